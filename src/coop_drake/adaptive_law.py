@@ -1,0 +1,294 @@
+"""The adaptive cooperative control law of Sections 3–4 as plain numpy functions.
+
+This module is the paper's block diagram without the Drake framework around it:
+
+* :func:`measure_arms` — everything that depends only on the measured arm state
+  [q; q̇]: the load pose and twist from arm 1 and its grasp (assumption A1), the
+  grasp-point Jacobians J_ei, the load Jacobians J_i = T_i⁻ᵀ J_ei (eq. 21) and
+  their time derivatives, J_i⁺, the null-space terms of v_r (eq. 33), the grasp
+  matrix G (eq. 9) and its pseudo-inverse (eq. 16).
+* :func:`evaluate_control_law` — everything that also depends on time, the
+  desired load state and the controller state [P̂_r; P̂_o; ∫e_f]: e (29), v_o (34),
+  v_r (33), a_r (42), a_o (43), ρ (36)–(37), τ (44)–(45) and the update laws
+  (46)–(47).
+
+The split is the controller's cache structure: Drake's simulator evaluates the
+controller twice per plant step at the same measured state but two different
+times (see :mod:`coop_drake.controller`), so the first half is computed once.
+
+Orientation. The paper writes e = x − x_d for a 6-vector x whose derivative is
+ẋ = [ẋ_p; ω]; no such x exists for rotations. Here the orientation error is the
+rotation vector φ = log(R R_dᵀ) (world frame) and the angular part of the load
+reference velocity is v_o,ω = E ω_d − γφ with E = R R_dᵀ. Because
+φ̇ = J_l(φ)⁻¹(ω − Eω_d) and J_l(φ)φ = φ, ω = v_o,ω gives φ̇ = −γφ exactly, the
+rotational counterpart of ė = −γe (eq. 81); at e = 0, v_o = ẋ_d as in (34).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from coop_drake.grasp import grasp_matrix, grasp_pinv
+from coop_drake.load_regressor import load_regressor
+from coop_drake.redundancy import jacobian_condition, pinv_right, pinv_right_dot
+from coop_drake.rotation import hat, left_jacobian_inverse, quaternion_to_rotation_matrix, rotation_log
+
+DESIRED_LOAD_STATE_SIZE = 19
+"""[p_d (3), quaternion w, x, y, z (4), v_d (3), ω_d (3), a_d (3), α_d (3)]."""
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (..., 3) arrays (faster than np.cross at this size)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+
+
+class ArmLayout:
+    """Maps stacked joint vectors (n = Σ n_i) to arrays padded per arm (k, m).
+
+    m = max n_i; arm i's joints fill the first n_i slots of row i, the rest are
+    zero. Padding lets the law run as a few batched numpy calls for all arms.
+
+    Args:
+        dofs: n_i of each arm.
+        q_c: (n,) stacked centre of the redundancy cost (88).
+        M_h: k matrices (n_i, n_i) of the cost (88).
+    """
+
+    def __init__(self, dofs, q_c=None, M_h=None):
+        self.dofs = tuple(int(d) for d in dofs)
+        self.k = len(self.dofs)
+        self.m = max(self.dofs)
+        self.n = sum(self.dofs)
+        self.index = np.concatenate([i * self.m + np.arange(d) for i, d in enumerate(self.dofs)])
+        self.slices = []
+        start = 0
+        for d in self.dofs:
+            self.slices.append(slice(start, start + d))
+            start += d
+        self.q_c = self.pad(np.zeros(self.n) if q_c is None else q_c)
+        self.M_h = np.zeros((self.k, self.m, self.m))
+        for i, d in enumerate(self.dofs):
+            self.M_h[i, :d, :d] = np.eye(d) if M_h is None else M_h[i]
+
+    def pad(self, x: np.ndarray) -> np.ndarray:
+        """(n,) stacked -> (k, m) padded with zeros."""
+        out = np.zeros(self.k * self.m)
+        out[self.index] = x
+        return out.reshape(self.k, self.m)
+
+    def unpad(self, x: np.ndarray) -> np.ndarray:
+        """(k, m) padded -> (n,) stacked."""
+        return x.reshape(-1)[self.index]
+
+
+@dataclasses.dataclass
+class ArmMeasurement:
+    """Quantities of the control law that depend only on the measured [q; q̇].
+
+    Arrays with an ``m`` axis are padded per arm to the largest n_i (padded
+    joints have zero Jacobian columns and zero entries everywhere).
+
+    Attributes:
+        q, qdot: (k, m) padded joint positions and velocities.
+        R_load, p_load: load orientation (3, 3) and centre-of-mass position (3,)
+            from arm 1 and its grasp (eq. 21, x = K_1(q_1)).
+        xdot: (6,) load twist [ẋ_p; ω] (eq. 15, from arm 1).
+        r: (k, 3) world vectors from the load centre of mass to each grasp point.
+        J_e: (k, 6, m) grasp-point Jacobians J_ei, rows [linear; angular] (eq. 11).
+        J: (k, 6, m) load Jacobians J_i = T_i⁻ᵀ J_ei (eq. 21).
+        J_pinv, J_pinv_dot: (k, m, 6) J_i⁺ and its exact time derivative.
+        null_velocity, null_velocity_dot: (k, m) μ_i P_Ji ∇H_i (eq. 33) and its
+            exact time derivative.
+        null_space_residual: (k,) ‖P_Ji ∇H_i‖ (Proposition 5).
+        G, G_pinv: grasp matrix (6, 6k) (eq. 9) and G⁺ (6k, 6) (eq. 16).
+        jacobian_condition: (k,) condition number of J_i (assumption A4).
+        dynamics: the arm-set kinematic state, for the regressor products.
+    """
+
+    q: np.ndarray
+    qdot: np.ndarray
+    R_load: np.ndarray
+    p_load: np.ndarray
+    xdot: np.ndarray
+    r: np.ndarray
+    J_e: np.ndarray
+    J: np.ndarray
+    J_pinv: np.ndarray
+    J_pinv_dot: np.ndarray
+    null_velocity: np.ndarray
+    null_velocity_dot: np.ndarray
+    null_space_residual: np.ndarray
+    G: np.ndarray
+    G_pinv: np.ndarray
+    jacobian_condition: np.ndarray
+    dynamics: object
+
+
+def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_load, gains) -> ArmMeasurement:
+    """Evaluates the state-only half of the control law.
+
+    Args:
+        arm_set: a :class:`coop_drake.arm_chain.ArmSet` of the k arms.
+        layout: the :class:`ArmLayout` of the arms (with q_c and M_h of eq. 88).
+        q_stacked, qdot_stacked: (n,) measured joint positions and velocities.
+        p_tool_load: (k, 3) load centre of mass in each tool frame.
+        R_tool_load: (k, 3, 3) load orientation in each tool frame.
+        gains: the :class:`coop_drake.controller_gains.ControllerGains`.
+    """
+    st = arm_set.kinematics(q_stacked, qdot_stacked)
+    R_tool, p_tool, twist_tool = st.R_tool, st.p_tool, st.twist_tool
+    # Rigid grasp (A1): each tool frame carries the load frame at a fixed offset.
+    p_load_i = p_tool + np.einsum("kij,kj->ki", R_tool, p_tool_load)
+    r = p_tool - p_load_i  # contact point minus load COM, world (eq. 6's r_i)
+    R_load = R_tool[0] @ R_tool_load[0]
+    p_load = p_load_i[0]
+    omega = twist_tool[0, 3:]
+    v_load = twist_tool[0, :3] + np.cross(omega, p_load - p_tool[0])
+    xdot = np.concatenate((v_load, omega))
+
+    J_e = st.point_jacobian(p_tool)  # (k, 6, m), J_ei of eq. (11)
+    J_e_dot = st.point_jacobian_dot(p_tool)
+    omega_i = twist_tool[:, 3:]
+    # J_i = T_i^{-T} J_ei (eq. 21): v_load = v_e + r_i x ω, i.e. [I Ω(r); 0 I] J_e.
+    Om = hat(r)  # Ω(r_i) of eq. (9), batched
+    Om_dot = hat(_cross(omega_i, r))  # ṙ_i = ω_i × r_i (r_i fixed in the tool)
+    J = J_e.copy()
+    J[:, :3] += Om @ J_e[:, 3:]
+    J_dot = J_e_dot.copy()
+    J_dot[:, :3] += Om_dot @ J_e[:, 3:] + Om @ J_e_dot[:, 3:]
+
+    # Right pseudo-inverse J⁺ = Jᵀ(JJᵀ)⁻¹ and d/dt J⁺ (eqs. 22–26, A4).
+    J_pinv = pinv_right(J)
+    J_pinv_dot = pinv_right_dot(J, J_dot, J_pinv)
+
+    # Null-space term μ P_J ∇H (eqs. 33, 88) and its derivative
+    # d/dt(P ∇H) = Ṗ ∇H + P M_h q̇ with Ṗ = −(J̇⁺J + J⁺J̇).
+    q = layout.pad(q_stacked)
+    qdot = layout.pad(qdot_stacked)
+    grad_H = np.einsum("kij,kj->ki", layout.M_h, q - layout.q_c)
+    grad_H_dot = np.einsum("kij,kj->ki", layout.M_h, qdot)
+    J_gH = np.einsum("kij,kj->ki", J, grad_H)
+    P_gH = grad_H - np.einsum("kij,kj->ki", J_pinv, J_gH)
+    Pdot_gH = -(
+        np.einsum("kij,kj->ki", J_pinv_dot, J_gH)
+        + np.einsum("kij,kj->ki", J_pinv, np.einsum("kij,kj->ki", J_dot, grad_H))
+    )
+    J_gHd = np.einsum("kij,kj->ki", J, grad_H_dot)
+    P_gHd = grad_H_dot - np.einsum("kij,kj->ki", J_pinv, J_gHd)
+    mu = gains.mu[:, None]
+
+    G = grasp_matrix(r)
+    return ArmMeasurement(
+        q=q, qdot=qdot, R_load=R_load, p_load=p_load, xdot=xdot, r=r, J_e=J_e, J=J,
+        J_pinv=J_pinv, J_pinv_dot=J_pinv_dot,
+        null_velocity=mu * P_gH, null_velocity_dot=mu * (Pdot_gH + P_gHd),
+        null_space_residual=np.linalg.norm(P_gH, axis=1),
+        G=G, G_pinv=grasp_pinv(G, validate=False), jacobian_condition=jacobian_condition(J), dynamics=st,
+    )
+
+
+@dataclasses.dataclass
+class ControlLawOutput:
+    """Everything eqs. (29)–(47) produce at one instant.
+
+    Attributes:
+        tau: (n,) joint torques, eq. (44), stacked.
+        P_r_dot, P_o_dot: parameter update rates, eqs. (46)–(47).
+        e: (6,) load pose error [p − p_d; φ] (eq. 29 with a rotation-vector error).
+        v_o, a_o: (6,) load reference velocity (34) and acceleration (43).
+        v_r, a_r: (n,) joint reference velocity (33) and acceleration (42).
+        s_r: (n,) q̇ − v_r; s_o: (6,) ẋ − v_o.
+        w, rate: the weight w_t and λ_t = ẇ/w.
+    """
+
+    tau: np.ndarray
+    P_r_dot: np.ndarray
+    P_o_dot: np.ndarray
+    e: np.ndarray
+    v_o: np.ndarray
+    a_o: np.ndarray
+    v_r: np.ndarray
+    a_r: np.ndarray
+    s_r: np.ndarray
+    s_o: np.ndarray
+    w: float
+    rate: float
+
+
+def load_reference(meas: ArmMeasurement, desired: np.ndarray, gamma: float):
+    """e (29), v_o (34) and v̇_o for the load, from the measurement and x_d.
+
+    Returns:
+        (e, v_o, v_o_dot), each (6,).
+    """
+    p_d = desired[0:3]
+    R_d = quaternion_to_rotation_matrix(desired[3:7], validate=False)
+    v_d, w_d, a_d, alpha_d = desired[7:10], desired[10:13], desired[13:16], desired[16:19]
+    v, w = meas.xdot[:3], meas.xdot[3:]
+    E = meas.R_load @ R_d.T
+    phi = rotation_log(E, validate=False)
+    e = np.concatenate((meas.p_load - p_d, phi))  # eq. (29)
+    Ew_d = E @ w_d
+    phi_dot = left_jacobian_inverse(phi, validate=False) @ (w - Ew_d)
+    v_o = np.concatenate((v_d - gamma * e[:3], Ew_d - gamma * phi))  # eq. (34)
+    # d/dt(E ω_d) = ω × Eω_d + E α_d, since Ė = [ω − Eω_d]× E.
+    v_o_dot = np.concatenate((a_d - gamma * (v - v_d), np.cross(w, Ew_d) + E @ alpha_d - gamma * phi_dot))
+    return e, v_o, v_o_dot
+
+
+def evaluate_control_law(meas, layout, t, desired, P_r, P_o, int_e_f, gains) -> ControlLawOutput:
+    """The time-dependent half of the law: eqs. (33)–(47) at one instant.
+
+    Args:
+        meas: :func:`measure_arms` at the current measured state.
+        layout: the arm-set padding layout.
+        t: time (s).
+        desired: (19,) desired load state (see ``DESIRED_LOAD_STATE_SIZE``).
+        P_r, P_o: current estimates P̂_r (s_r,), P̂_o (7,).
+        int_e_f: (6k,) ∫e_f.
+        gains: the validated gains.
+    """
+    w = gains.weighting.weight(t)
+    lam_t = gains.weighting.rate(t)
+    e, v_o, v_o_dot = load_reference(meas, desired, gains.gamma)
+    # eq. (33): v_r = J⁺ v_o + μ P_J ∇H, and its exact derivative.
+    v_r_pad = meas.J_pinv @ v_o + meas.null_velocity
+    v_r_dot_pad = meas.J_pinv_dot @ v_o + meas.J_pinv @ v_o_dot + meas.null_velocity_dot
+    v_r = layout.unpad(v_r_pad)
+    qdot = layout.unpad(meas.qdot)
+    a_r = layout.unpad(v_r_dot_pad) + lam_t * (v_r - qdot)  # eq. (42)
+    a_o = v_o_dot + lam_t * (v_o - meas.xdot)  # eq. (43)
+    s_r = qdot - v_r
+    s_o = meas.xdot - v_o
+    rho_r = w * s_r  # eq. (36)
+    rho_o = w * s_o  # eq. (37)
+    Y_r_P, Y_r_T_rho = meas.dynamics.dynamics_products(v_r, a_r, P_r, rho_r)  # eqs. (17), (19)
+    Y_o = load_regressor(meas.R_load, meas.xdot[3:], v_o, a_o)  # eq. (18)
+    # eq. (45): τ_f = F_I,d − K_f ∫e_f, with F_I,d carried from the load frame.
+    F_Id = internal_force_world(meas.R_load, gains.internal_force_load)
+    tau_f = F_Id - gains.K_f * int_e_f
+    # eq. (44): the load part is mapped through G⁺ and each arm's J_eiᵀ.
+    F_arm = (meas.G_pinv @ (Y_o @ P_o - gains.K_o @ s_o) + tau_f).reshape(-1, 6)
+    tau_load = layout.unpad(np.einsum("kij,ki->kj", meas.J_e, F_arm))
+    tau = Y_r_P - gains.K_r @ s_r + tau_load
+    P_r_dot = -(gains.adaptation_r @ Y_r_T_rho) * w  # eq. (46)
+    P_o_dot = -(gains.adaptation_o @ (Y_o.T @ rho_o)) * w  # eq. (47)
+    return ControlLawOutput(
+        tau=tau, P_r_dot=P_r_dot, P_o_dot=P_o_dot, e=e, v_o=v_o, a_o=a_o, v_r=v_r, a_r=a_r,
+        s_r=s_r, s_o=s_o, w=w, rate=lam_t,
+    )
+
+
+def internal_force_world(R_load: np.ndarray, F_load: np.ndarray) -> np.ndarray:
+    """Rotates per-arm wrenches [f; η] (k, 6) from the load frame to the world (6k,)."""
+    return (F_load.reshape(-1, 2, 3) @ R_load.T).reshape(-1)
+
+
+def internal_force_error(meas: ArmMeasurement, F_e: np.ndarray, gains):
+    """F_I = (I − G⁺G)F_e (eq. 16) and e_f = F_I − F_I,d, both (6k,)."""
+    F_I = F_e - meas.G_pinv @ (meas.G @ F_e)
+    return F_I, F_I - internal_force_world(meas.R_load, gains.internal_force_load)

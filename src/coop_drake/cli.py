@@ -1,0 +1,105 @@
+"""Command line interface: ``coop-drake {list,check,...}``.
+
+Subcommands are registered in :func:`build_parser`; each is a function
+``_cmd_NAME(args) -> int`` (the exit status). To add one, add a subparser there
+with ``set_defaults(func=...)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from coop_drake.model_files import list_scenarios
+
+DEFAULT_SCENARIO = "two_iiwa_box"
+
+__all__ = ["build_parser", "main", "DEFAULT_SCENARIO"]
+
+
+def _cmd_list(args) -> int:
+    from coop_drake.scenario import load_scenario
+
+    for name in list_scenarios():
+        try:
+            s = load_scenario(name)
+            detail = f"k={s.num_arms} arms, load {s.load.model}: {s.description}"
+        except Exception as e:  # noqa: BLE001 - list must still show the others
+            detail = f"INVALID: {e}"
+        mark = " (default)" if name == DEFAULT_SCENARIO else ""
+        print(f"{name}{mark}: {detail}")
+    return 0
+
+
+def _cmd_check(args) -> int:
+    from pydrake.systems.framework import DiagramBuilder
+
+    from coop_drake.cooperative_plant import AddCooperativePlant, AddStackedArmPorts
+    from coop_drake.initial_configuration import (
+        ORIENTATION_TOLERANCE,
+        POSITION_TOLERANCE,
+        grasp_mismatch,
+        set_initial_configuration,
+        solve_initial_configuration,
+    )
+    from coop_drake.scenario import load_scenario
+    from coop_drake.wrist_sensor import AddWristWrenchSensor
+
+    try:
+        scenario = load_scenario(args.scenario)
+        builder = DiagramBuilder()
+        handle = AddCooperativePlant(builder, scenario)
+        AddStackedArmPorts(builder, handle)
+        AddWristWrenchSensor(builder, handle)
+        diagram = builder.Build()
+        config = solve_initial_configuration(scenario)
+    except (FileNotFoundError, ValueError, RuntimeError) as e:
+        print(f"coop-drake check: {e}", file=sys.stderr)
+        return 1
+    context = diagram.CreateDefaultContext()
+    plant_context = handle.plant.GetMyMutableContextFromRoot(context)
+    set_initial_configuration(handle, plant_context, config)
+    ep, eo = grasp_mismatch(handle, plant_context)
+    systems = diagram.GetSystems()
+    n_in = sum(s.num_input_ports() for s in systems)
+    n_out = sum(s.num_output_ports() for s in systems)
+    print(f"scenario {scenario.name}: k={handle.k} arms {handle.arm_names}, n={handle.n} joints {handle.num_joints}")
+    print(f"diagram: {len(systems)} systems, {n_in} input ports, {n_out} output ports")
+    for i, name in enumerate(handle.arm_names):
+        print(f"  {name}: q = {[round(float(x), 4) for x in config.q_arms[i]]}")
+    ok = bool(ep.max() < POSITION_TOLERANCE and eo.max() < ORIENTATION_TOLERANCE)
+    print(
+        f"closed-chain grasp check: max position mismatch {ep.max():.3e} m, "
+        f"max orientation mismatch {eo.max():.3e} rad -> {'OK' if ok else 'FAILED'}"
+    )
+    return 0 if ok else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Returns the argument parser with one subparser per subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="coop-drake",
+        description="Adaptive control of redundant multiple robots in cooperative motion (Drake).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser("list", help="list the shipped scenarios")
+    p.set_defaults(func=_cmd_list)
+
+    p = sub.add_parser("check", help="build a scenario, solve its initial configuration, check the grasps")
+    p.add_argument(
+        "scenario", nargs="?", default=DEFAULT_SCENARIO, help=f"scenario name or YAML path (default {DEFAULT_SCENARIO})"
+    )
+    p.set_defaults(func=_cmd_check)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``coop-drake`` console script; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

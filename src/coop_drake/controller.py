@@ -1,0 +1,299 @@
+"""The adaptive cooperative controller of Theorem 1 (eqs. 44–47) as a Drake LeafSystem."""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from coop_drake.adaptive_law import (
+    DESIRED_LOAD_STATE_SIZE,
+    ArmLayout,
+    evaluate_control_law,
+    internal_force_error,
+    measure_arms,
+)
+from coop_drake.cache_entries import object_value_producer
+from coop_drake.arm_chain import ArmChain, ArmSet, true_parameters
+from coop_drake.controller_gains import ControllerGains, GainError
+
+LOAD_PARAMETER_COUNT = 7
+
+
+class InputError(RuntimeError):
+    """An input port carried NaN/Inf or an invalid value during a simulation."""
+
+
+def arm_chain_of(plant: MultibodyPlant, tool_body: str = "tool") -> ArmChain:
+    """The :class:`ArmChain` of an arm-only controller plant (its one arm model instance)."""
+    return ArmChain.from_plant(plant, _arm_instance(plant), tool_body=tool_body)
+
+
+def _arm_instance(plant: MultibodyPlant):
+    """The one model instance of an arm-only plant that has joints with dofs."""
+    instances = {
+        plant.get_joint(j).model_instance()
+        for j in plant.GetJointIndices()
+        if plant.get_joint(j).num_velocities() > 0
+    }
+    if len(instances) != 1:
+        raise ValueError(
+            f"an arm controller plant must hold exactly one arm model instance with joints; found {len(instances)}"
+        )
+    return instances.pop()
+
+
+class AdaptiveCooperativeController(LeafSystem):
+    """Adaptive velocity-tracking control of k redundant arms holding one load.
+
+    Implements eqs. (29)–(47) of Zribi, Ahmad & Luo (1996): torque (44) with the
+    force term (45), and the parameter update laws (46)–(47) as continuous state.
+
+    .. pydrake_system::
+
+        name: AdaptiveCooperativeController
+        input_ports:
+        - arm_state
+        - desired_load_state
+        - measured_wrenches
+        output_ports:
+        - actuation
+        - load_pose_error
+        - reference_velocity
+        - velocity_error
+        - load_velocity_error
+        - parameter_estimates
+        - internal_force_error
+        - null_space_residual
+        - jacobian_condition
+        - weight
+
+    Input ports:
+        arm_state: (2n) stacked [q_1 … q_k; q̇_1 … q̇_k], arms in construction order.
+        desired_load_state: (19) [p_d (3), unit quaternion w, x, y, z (4), v_d (3),
+            ω_d (3), a_d (3), α_d (3)], world frame. A quaternion whose norm is off
+            by more than 1e-3 is rejected; a smaller deviation is normalised.
+        measured_wrenches: (6k) F_e per arm, [f; η] that the arm applies ON the
+            load, at its grasp point, in the world frame (eqs. 2, 4).
+
+    Output ports:
+        actuation: (n) joint torques τ (eq. 44), stacked.
+        load_pose_error: (6) e = [p − p_d; log(R R_dᵀ)] (eq. 29).
+        reference_velocity: (n) v_r (eq. 33).
+        velocity_error: (n) q̇ − v_r (eq. 36 without the weight).
+        load_velocity_error: (6) ẋ − v_o (eq. 37 without the weight).
+        parameter_estimates: (s_r + 7) [P̂_r; P̂_o].
+        internal_force_error: (6k) e_f = F_I − F_I,d (Section 2.3).
+        null_space_residual: (k) ‖P_Ji ∇H_i‖ (Proposition 5).
+        jacobian_condition: (k) condition number of J_i (assumption A4).
+        weight: (2) [w_t, λ_t = ẇ_t / w_t].
+
+    State (continuous): [P̂_r (s_r); P̂_o (7); ∫e_f (6k)] with derivatives (46),
+    (47) and e_f.
+
+    Evaluation and caching. The law is split in two cache entries: the kinematic
+    half (Jacobians, pseudo-inverses, null-space terms, grasp matrix) depends on
+    ``arm_state`` only; the other half on time, state and ``desired_load_state``.
+    ``actuation`` does not depend on ``measured_wrenches`` (only ∫e_f does), so
+    there is no direct feedthrough from the wrench sensor. On a discrete plant,
+    Drake's simulator asks for the state derivative right after the plant step
+    and for the actuation at the start of the next step: the same measured state
+    at two times, so the kinematic half is computed once per step.
+
+    Args:
+        arm_plants: one finalized, unconstrained MultibodyPlant per arm holding that
+            arm alone with its base welded at its true base pose (the controller's
+            kinematic model; its inertias are the TRUE values, used only for
+            :func:`true_parameters`, never by the law).
+        grasp_poses: X_LT_i, the pose of each arm's tool frame in the load frame.
+        initial_robot_parameters: P̂_r(0), length s_r = Σ 10·b_i.
+        initial_load_parameters: P̂_o(0) = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz].
+        gains: validated :class:`ControllerGains` (build it with
+            :meth:`ControllerGains.build`, or with :func:`make_gains`).
+        tool_body: the name of the body that carries the grasp in each arm plant.
+        check_inputs: stop with :class:`InputError` on NaN/Inf inputs.
+    """
+
+    def __init__(
+        self,
+        arm_plants: Sequence[MultibodyPlant],
+        grasp_poses: Sequence[RigidTransform],
+        initial_robot_parameters,
+        initial_load_parameters,
+        gains: ControllerGains,
+        *,
+        tool_body: str = "tool",
+        check_inputs: bool = True,
+    ):
+        super().__init__()
+        if len(arm_plants) == 0:
+            raise ValueError("at least one arm is required")
+        if len(grasp_poses) != len(arm_plants):
+            raise ValueError(f"{len(arm_plants)} arm plants but {len(grasp_poses)} grasp poses")
+        self._chains = [arm_chain_of(p, tool_body) for p in arm_plants]
+        self.arm_set = ArmSet(self._chains)
+        dofs = [c.num_dofs for c in self._chains]
+        for i, d in enumerate(dofs):
+            if d < 6:
+                raise ValueError(f"arm {i} has {d} joints; at least 6 are needed for a 6-D load task")
+        self.k = len(dofs)
+        self.n = int(sum(dofs))
+        self.num_robot_parameters = int(sum(10 * c.num_bodies for c in self._chains))
+        P_r0 = np.asarray(initial_robot_parameters, dtype=float).reshape(-1)
+        P_o0 = np.asarray(initial_load_parameters, dtype=float).reshape(-1)
+        if P_r0.shape != (self.num_robot_parameters,):
+            raise GainError(
+                f"initial_robot_parameters: {self.num_robot_parameters} values (10 per moving body) "
+                f"are required, got {P_r0.size}"
+            )
+        if P_o0.shape != (LOAD_PARAMETER_COUNT,):
+            raise GainError(f"initial_load_parameters: 7 values are required, got {P_o0.size}")
+        if not (np.all(np.isfinite(P_r0)) and np.all(np.isfinite(P_o0))):
+            raise GainError("initial parameter estimates contain NaN or Inf")
+        if gains.K_r.shape != (self.n, self.n) or gains.mu.shape != (self.k,):
+            raise GainError("gains were built for a different number of arms or joints")
+        if gains.adaptation_r.shape[0] != self.num_robot_parameters:
+            raise GainError("gains were built for a different robot parameter count")
+        self.gains = gains
+        self.layout = ArmLayout(dofs, gains.q_c, gains.M_h)
+        X_TL = [X.inverse() for X in grasp_poses]
+        self._p_tool_load = np.array([X.translation() for X in X_TL])
+        self._R_tool_load = np.array([X.rotation().matrix() for X in X_TL])
+        self.grasp_offsets_load = np.array([X.translation() for X in grasp_poses])  # r_i in the load frame
+        self._check = bool(check_inputs)
+        k, n, s_r = self.k, self.n, self.num_robot_parameters
+        self._slice_P_r = slice(0, s_r)
+        self._slice_P_o = slice(s_r, s_r + 7)
+        self._slice_int = slice(s_r + 7, s_r + 7 + 6 * k)
+
+        self.arm_state_port = self.DeclareVectorInputPort("arm_state", 2 * n)
+        self.desired_port = self.DeclareVectorInputPort("desired_load_state", DESIRED_LOAD_STATE_SIZE)
+        self.wrench_port = self.DeclareVectorInputPort("measured_wrenches", 6 * k)
+        x0 = np.concatenate((P_r0, P_o0, np.zeros(6 * k)))
+        self.DeclareContinuousState(BasicVector(x0))
+
+        self._measurement_cache = self.DeclareCacheEntry(
+            "arm measurement (state-only half of the law)",
+            object_value_producer(self._calc_measurement),
+            {self.input_port_ticket(self.arm_state_port.get_index())},
+        )
+        self._law_cache = self.DeclareCacheEntry(
+            "control law (eqs. 29-47)",
+            object_value_producer(self._calc_law),
+            {
+                self._measurement_cache.ticket(),
+                self.time_ticket(),
+                self.xc_ticket(),
+                self.input_port_ticket(self.desired_port.get_index()),
+            },
+        )
+        self._force_cache = self.DeclareCacheEntry(
+            "internal force error",
+            object_value_producer(self._calc_force),
+            {self._measurement_cache.ticket(), self.input_port_ticket(self.wrench_port.get_index())},
+        )
+        law = {self._law_cache.ticket()}
+        meas = {self._measurement_cache.ticket()}
+        self.DeclareVectorOutputPort("actuation", n, lambda c, o: o.SetFromVector(self._law(c).tau), law)
+        self.DeclareVectorOutputPort("load_pose_error", 6, lambda c, o: o.SetFromVector(self._law(c).e), law)
+        self.DeclareVectorOutputPort("reference_velocity", n, lambda c, o: o.SetFromVector(self._law(c).v_r), law)
+        self.DeclareVectorOutputPort("velocity_error", n, lambda c, o: o.SetFromVector(self._law(c).s_r), law)
+        self.DeclareVectorOutputPort("load_velocity_error", 6, lambda c, o: o.SetFromVector(self._law(c).s_o), law)
+        self.DeclareVectorOutputPort(
+            "parameter_estimates", s_r + 7,
+            lambda c, o: o.SetFromVector(c.get_continuous_state_vector().CopyToVector()[: s_r + 7]),
+            {self.xc_ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "internal_force_error", 6 * k, lambda c, o: o.SetFromVector(self._force_cache.Eval(c)[1]),
+            {self._force_cache.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "null_space_residual", k, lambda c, o: o.SetFromVector(self._meas(c).null_space_residual), meas
+        )
+        self.DeclareVectorOutputPort(
+            "jacobian_condition", k, lambda c, o: o.SetFromVector(self._meas(c).jacobian_condition), meas
+        )
+        self.DeclareVectorOutputPort(
+            "weight", 2, lambda c, o: o.SetFromVector([self._law(c).w, self._law(c).rate]), law
+        )
+
+    # --- parameters -------------------------------------------------------------------
+    def true_robot_parameters(self) -> np.ndarray:
+        """P_r of the arm plants the controller was built from (for reporting only)."""
+        return np.concatenate([true_parameters(c) for c in self._chains])
+
+    def robot_parameter_count(self) -> int:
+        """s_r = Σ 10·b_i."""
+        return self.num_robot_parameters
+
+    def state_slices(self) -> dict:
+        """Slices of [P̂_r; P̂_o; ∫e_f] in the continuous state."""
+        return {"P_r": self._slice_P_r, "P_o": self._slice_P_o, "int_e_f": self._slice_int}
+
+    # --- calculations -----------------------------------------------------------------
+    def _fail_if_not_finite(self, context, name: str, x: np.ndarray) -> None:
+        if self._check and not np.isfinite(x).all():
+            bad = np.flatnonzero(~np.isfinite(x))
+            raise InputError(
+                f"AdaptiveCooperativeController: input port '{name}' has NaN/Inf at t = "
+                f"{context.get_time():.6f} s (entries {bad[:8].tolist()})"
+            )
+
+    def _meas(self, context):
+        return self._measurement_cache.Eval(context)
+
+    def _law(self, context):
+        return self._law_cache.Eval(context)
+
+    def _calc_measurement(self, context, value) -> None:
+        x = self.arm_state_port.Eval(context)
+        self._fail_if_not_finite(context, "arm_state", x)
+        n = self.n
+        value.set_value(
+            measure_arms(
+                self.arm_set, self.layout, x[:n], x[n:], self._p_tool_load, self._R_tool_load, self.gains
+            )
+        )
+
+    def _calc_law(self, context, value) -> None:
+        desired = np.array(self.desired_port.Eval(context))
+        self._fail_if_not_finite(context, "desired_load_state", desired)
+        qn = np.linalg.norm(desired[3:7])
+        if abs(qn - 1.0) > 1e-3:
+            raise InputError(
+                f"AdaptiveCooperativeController: desired_load_state quaternion has norm {qn:.6f} "
+                f"at t = {context.get_time():.6f} s (a unit quaternion w, x, y, z is required)"
+            )
+        desired[3:7] /= qn
+        xc = context.get_continuous_state_vector().CopyToVector()
+        value.set_value(
+            evaluate_control_law(
+                self._meas(context), self.layout, context.get_time(), desired,
+                xc[self._slice_P_r], xc[self._slice_P_o], xc[self._slice_int], self.gains,
+            )
+        )
+
+    def _calc_force(self, context, value) -> None:
+        F_e = self.wrench_port.Eval(context)
+        self._fail_if_not_finite(context, "measured_wrenches", F_e)
+        value.set_value(internal_force_error(self._meas(context), F_e, self.gains))
+
+    def DoCalcTimeDerivatives(self, context, derivatives) -> None:
+        law = self._law(context)
+        e_f = self._force_cache.Eval(context)[1]
+        derivatives.get_mutable_vector().SetFromVector(np.concatenate((law.P_r_dot, law.P_o_dot, e_f)))
+
+
+def AddAdaptiveCooperativeController(builder, *args, **kwargs) -> AdaptiveCooperativeController:
+    """Adds an :class:`AdaptiveCooperativeController` to ``builder`` and returns it.
+
+    The ports are not connected; see :func:`coop_drake.simulation.build_simulation`
+    for the full wiring.
+    """
+    controller = builder.AddSystem(AdaptiveCooperativeController(*args, **kwargs))
+    controller.set_name("adaptive_cooperative_controller")
+    return controller

@@ -1,0 +1,162 @@
+"""Load (object) dynamics and its regressor, property P5, eqs. (5)-(8), (18).
+
+The load is a rigid body with twist ``xdot = [xdot_p; omega]`` (world frame, linear
+velocity of its centre of mass first). Its Newton-Euler equations (5), (6) are written
+as (7)::
+
+    M(R) xddot + N(R, omega) xdot + G_l = F_o,
+    M = diag(m 1, I_W),  I_W = R I_B R^T,  G_l = [m g_l; 0],  g_l = -gravity,
+
+with ``I_B`` the rotational inertia about the centre of mass in the load frame. ``N`` is
+chosen so that ``N xdot = [0; omega x (I_W omega)]`` (eq. (8)) AND ``Mdot - 2 N`` is
+skew symmetric (property P3)::
+
+    N = diag(0, 1/2 ([omega]x I_W - I_W [omega]x - [I_W omega]x)).
+
+Check: ``N_w omega = 1/2 (omega x I omega + omega x I omega) = omega x I omega`` and,
+since ``d(I_W)/dt = [omega]x I_W - I_W [omega]x``, ``Mdot_w - 2 N_w = [I_W omega]x``.
+
+The regressor ``Y_o(R, omega, v_o, a_o)`` (6 x 7) satisfies
+``Y_o P_o = M a_o + N v_o + G_l`` (eq. (18)) with
+``P_o = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`` (``I_B`` entries; products are matrix
+entries as in Drake/SDF).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = [
+    "load_regressor",
+    "load_dynamics",
+    "load_matrices",
+    "load_parameters",
+    "load_inertia_from_parameters",
+]
+
+_DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+
+
+def _skew(x):
+    return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
+
+
+def _vec(name, x, size):
+    x = np.asarray(x, dtype=float)
+    if x.shape != (size,):
+        raise ValueError(f"{name} must be a vector of size {size}, got shape {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"{name} contains NaN or infinite entries")
+    return x
+
+
+def _rot(R):
+    R = np.asarray(R, dtype=float)
+    if R.shape != (3, 3):
+        raise ValueError(f"R must be a 3x3 rotation matrix, got shape {R.shape}")
+    if not np.all(np.isfinite(R)):
+        raise ValueError("R contains NaN or infinite entries")
+    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) <= 0:
+        raise ValueError("R is not a rotation matrix (R^T R != I or det(R) <= 0)")
+    return R
+
+
+def load_parameters(mass, I_body) -> np.ndarray:
+    """Pack ``P_o = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`` (inertia about the COM, load frame).
+
+    Args:
+        mass: Load mass (> 0).
+        I_body: ``(3, 3)`` symmetric rotational inertia about the COM in the load frame.
+    """
+    I_body = np.asarray(I_body, dtype=float)
+    if I_body.shape != (3, 3):
+        raise ValueError(f"I_body must have shape (3, 3), got {I_body.shape}")
+    if not np.all(np.isfinite(I_body)) or not np.isfinite(mass):
+        raise ValueError("mass and I_body must be finite")
+    if np.abs(I_body - I_body.T).max() > 1e-12 * max(1.0, np.abs(I_body).max()):
+        raise ValueError("I_body must be symmetric")
+    if mass <= 0:
+        raise ValueError(f"mass must be positive, got {mass}")
+    return np.array([mass, I_body[0, 0], I_body[1, 1], I_body[2, 2], I_body[0, 1],
+                     I_body[0, 2], I_body[1, 2]])
+
+
+def load_inertia_from_parameters(P_o):
+    """Inverse of :func:`load_parameters`: returns ``(mass, I_body (3, 3))``."""
+    P_o = _vec("P_o", P_o, 7)
+    m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz = P_o
+    return float(m), np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
+
+
+def load_matrices(R, omega, P_o, gravity=_DEFAULT_GRAVITY):
+    """``(M, N, G_l)`` of eq. (7)-(8) in the world frame.
+
+    Args:
+        R: ``(3, 3)`` load orientation in the world.
+        omega: ``(3,)`` angular velocity (world frame).
+        P_o: ``(7,)`` load parameters.
+        gravity: ``(3,)`` gravity vector.
+
+    Returns:
+        ``M`` (6, 6), ``N`` (6, 6), ``G_l`` (6,).
+    """
+    R = _rot(R)
+    omega = _vec("omega", omega, 3)
+    gravity = _vec("gravity", gravity, 3)
+    m, I_B = load_inertia_from_parameters(P_o)
+    I_W = R @ I_B @ R.T
+    M = np.zeros((6, 6))
+    M[:3, :3] = m * np.eye(3)
+    M[3:, 3:] = I_W  # eq. (8)
+    N = np.zeros((6, 6))
+    W = _skew(omega)
+    N[3:, 3:] = 0.5 * (W @ I_W - I_W @ W - _skew(I_W @ omega))  # N xdot = [0; w x I w], P3
+    G_l = np.zeros(6)
+    G_l[:3] = -m * gravity  # M1 g_l with g_l = -gravity, eqs. (5), (8)
+    return M, N, G_l
+
+
+def load_dynamics(R, omega, v_o, a_o, P_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
+    """Direct evaluation of ``M a_o + N v_o + G_l`` (left side of eq. (18))."""
+    v_o = _vec("v_o", v_o, 6)
+    a_o = _vec("a_o", a_o, 6)
+    M, N, G_l = load_matrices(R, omega, P_o, gravity)
+    return M @ a_o + N @ v_o + G_l
+
+
+def _L(x):
+    """3 x 6 matrix with ``I x = L(x) [Ixx, Iyy, Izz, Ixy, Ixz, Iyz]``."""
+    return np.array([[x[0], 0.0, 0.0, x[1], x[2], 0.0],
+                     [0.0, x[1], 0.0, x[0], 0.0, x[2]],
+                     [0.0, 0.0, x[2], 0.0, x[0], x[1]]])
+
+
+def load_regressor(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
+    """Load regressor ``Y_o`` (6 x 7) with ``Y_o P_o = M a_o + N v_o + G_l`` (eq. (18)).
+
+    Args:
+        R: ``(3, 3)`` load orientation in the world.
+        omega: ``(3,)`` load angular velocity (world frame).
+        v_o: ``(6,)`` reference twist ``[v; w]`` of the load.
+        a_o: ``(6,)`` reference acceleration of the load.
+        gravity: ``(3,)`` gravity vector (default ``(0, 0, -9.81)``).
+
+    Returns:
+        ``(6, 7)`` regressor; columns match ``P_o = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]``.
+    """
+    R = _rot(R)
+    omega = _vec("omega", omega, 3)
+    v_o = _vec("v_o", v_o, 6)
+    a_o = _vec("a_o", a_o, 6)
+    gravity = _vec("gravity", gravity, 3)
+    Y = np.zeros((6, 7))
+    Y[:3, 0] = a_o[:3] - gravity  # m (a + g_l), eq. (5)
+    vw = v_o[3:]
+    # Angular rows: I_W alpha + 1/2 (w x I_W v - I_W (w x v) + v x I_W w), I_W = R I_B R^T,
+    # i.e. R [L(alpha') + 1/2 [w']x L(v') + 1/2 [v']x L(w')] in load-frame coordinates,
+    # with alpha' = R^T (alpha - 1/2 w x v) (eqs. (6), (8) with the P3-consistent N).
+    x1 = R.T @ (a_o[3:] - 0.5 * np.cross(omega, vw))
+    wB = R.T @ omega
+    vB = R.T @ vw
+    Y[3:, 1:] = R @ (_L(x1) + 0.5 * _skew(wB) @ _L(vB) + 0.5 * _skew(vB) @ _L(wB))
+    return Y

@@ -1,0 +1,479 @@
+"""SO(3) utilities: quaternions, exp/log, left Jacobian, orientation error.
+
+Conventions (package-wide): quaternions are ``(w, x, y, z)``; rotation vectors
+``phi`` are world-frame (``R = exp([phi]x)``); angular velocities are world frame.
+
+The controller's orientation error is the world-frame rotation vector
+
+    phi = log(E),   E = R R_d^T,
+
+and, with ``dR/dt = [w]x R`` and ``dR_d/dt = [w_d]x R_d``,
+
+    dE/dt = [w - E w_d]x E,    d(phi)/dt = J_l^{-1}(phi) (w - E w_d),
+
+where ``J_l`` is the left Jacobian of SO(3) (``d exp(phi) exp(phi)^T =
+[J_l(phi) dphi]x``). Note ``J_l(phi) phi = phi``.
+
+All functions accept a single item (``(3,)``, ``(4,)``, ``(3, 3)``) or a batch
+with leading axes (``(..., 3)``, ``(..., 4)``, ``(..., 3, 3)``), using a fixed
+small number of numpy calls and no Python loops. Validation is done by the
+public functions unless ``validate=False``; the ``*_unchecked`` style hot paths
+are the same functions with ``validate=False``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = [
+    "hat",
+    "quaternion_to_rotation_matrix",
+    "rotation_matrix_to_quaternion",
+    "quaternion_multiply",
+    "quaternion_normalize",
+    "rotation_exp",
+    "rotation_log",
+    "left_jacobian",
+    "left_jacobian_inverse",
+    "orientation_error",
+    "orientation_error_rate",
+    "orientation_error_and_rate",
+]
+
+# Below this angle the closed forms lose accuracy (cancellation ~ eps/theta^2);
+# Taylor series truncated after theta^6 are exact to ~1e-16 there.
+_SMALL_ANGLE = 0.1
+_I1 = np.array([1, 2, 0])
+_I2 = np.array([2, 0, 1])
+
+
+def _check_finite(name: str, a: np.ndarray) -> None:
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} contains NaN or Inf")
+
+
+def _as_array(name: str, a, last_shape: tuple) -> np.ndarray:
+    a = np.asarray(a, dtype=float)
+    n = len(last_shape)
+    if a.ndim < n or a.shape[a.ndim - n:] != last_shape:
+        raise ValueError(
+            f"{name} must have shape {last_shape} or (..., {', '.join(map(str, last_shape))}); "
+            f"got {a.shape}")
+    return a
+
+
+def _check_rotation(name: str, R: np.ndarray, tol: float) -> None:
+    _check_finite(name, R)
+    RtR = np.swapaxes(R, -1, -2) @ R
+    if np.max(np.abs(RtR - np.eye(3)), initial=0.0) > tol:
+        raise ValueError(f"{name} is not orthonormal (|R^T R - I| > {tol})")
+    if np.any(np.linalg.det(R) <= 0.0):
+        raise ValueError(f"{name} has det <= 0 (not a proper rotation)")
+
+
+def hat(v: np.ndarray) -> np.ndarray:
+    """Skew-symmetric matrix ``[v]x`` with ``[v]x u = v x u`` (batched).
+
+    Args:
+        v: ``(..., 3)`` vector(s).
+
+    Returns:
+        ``(..., 3, 3)`` skew matrices.
+    """
+    v = np.asarray(v, dtype=float)
+    S = np.zeros(v.shape[:-1] + (3, 3))
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    S[..., 0, 1] = -z
+    S[..., 0, 2] = y
+    S[..., 1, 0] = z
+    S[..., 1, 2] = -x
+    S[..., 2, 0] = -y
+    S[..., 2, 1] = x
+    return S
+
+
+def quaternion_normalize(q: np.ndarray) -> np.ndarray:
+    """Return ``q / |q|`` (batched).
+
+    Raises:
+        ValueError: if ``q`` is not ``(..., 4)``, not finite, or has norm < 1e-12.
+    """
+    q = _as_array("q", q, (4,))
+    _check_finite("q", q)
+    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    if np.any(n < 1e-12):
+        raise ValueError("q has (near) zero norm; cannot normalise")
+    return q / n
+
+
+def quaternion_to_rotation_matrix(q: np.ndarray, *, normalize: bool = False,
+                                  validate: bool = True, tol: float = 1e-6) -> np.ndarray:
+    """Rotation matrix of a quaternion ``(w, x, y, z)`` (batched).
+
+    Args:
+        q: ``(..., 4)`` quaternion(s), ``(w, x, y, z)``.
+        normalize: if True, ``q`` is normalised first (any non-zero norm accepted).
+        validate: if True (and not ``normalize``), require finite, unit ``q``.
+        tol: allowed ``| |q| - 1 |`` when validating.
+
+    Returns:
+        ``(..., 3, 3)`` rotation matrices.
+
+    Raises:
+        ValueError: wrong shape, NaN/Inf, or non-unit quaternion.
+    """
+    if normalize:
+        q = quaternion_normalize(q)
+    else:
+        q = _as_array("q", q, (4,)) if validate else np.asarray(q, dtype=float)
+        if validate:
+            _check_finite("q", q)
+            if np.any(np.abs(np.linalg.norm(q, axis=-1) - 1.0) > tol):
+                raise ValueError(f"q is not a unit quaternion (| |q| - 1 | > {tol}); "
+                                 "pass normalize=True to normalise")
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    R = np.empty(q.shape[:-1] + (3, 3))
+    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    R[..., 0, 1] = 2 * (x * y - w * z)
+    R[..., 0, 2] = 2 * (x * z + w * y)
+    R[..., 1, 0] = 2 * (x * y + w * z)
+    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    R[..., 1, 2] = 2 * (y * z - w * x)
+    R[..., 2, 0] = 2 * (x * z - w * y)
+    R[..., 2, 1] = 2 * (y * z + w * x)
+    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return R
+
+
+def rotation_matrix_to_quaternion(R: np.ndarray, *, validate: bool = True,
+                                  tol: float = 1e-6) -> np.ndarray:
+    """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix (batched).
+
+    Uses Shepperd's method (the largest of ``w, x, y, z`` is computed from a
+    diagonal combination), so it is accurate for all rotations, including
+    angles near pi. The result is normalised.
+
+    Args:
+        R: ``(..., 3, 3)`` rotation matrix / matrices.
+        validate: if True, require finite, orthonormal, det +1 input.
+        tol: tolerance on ``|R^T R - I|`` when validating.
+
+    Returns:
+        ``(..., 4)`` quaternions with non-negative ``w``.
+
+    Raises:
+        ValueError: wrong shape, NaN/Inf, or not a rotation.
+    """
+    R = _as_array("R", R, (3, 3))
+    if validate:
+        _check_rotation("R", R, tol)
+    if R.ndim == 2:
+        return np.array(_quat_single(R.tolist()))
+    return _quat_batched(R)
+
+
+# c = [t0, t1, t2, t3, d21, d02, d10, s21, s02, s10] = R.reshape(9) @ _SHEP + _SHEP0, where
+# t_j = 4 * (w^2, x^2, y^2, z^2), d = differences, s = sums of off-diagonal pairs.
+_SHEP = np.zeros((9, 10))
+for _j, _signs in enumerate([(1, 1, 1), (1, -1, -1), (-1, 1, -1), (-1, -1, 1)]):
+    _SHEP[[0, 4, 8], _j] = _signs
+for _col, (_a, _b, _sg) in enumerate([(7, 5, -1), (2, 6, -1), (3, 1, -1),
+                                      (7, 5, 1), (2, 6, 1), (3, 1, 1)], start=4):
+    _SHEP[_a, _col] = 1.0
+    _SHEP[_b, _col] = _sg
+_SHEP0 = np.array([1.0, 1, 1, 1, 0, 0, 0, 0, 0, 0])
+# Candidate quaternion (times 4 q_pivot) for pivot w, x, y, z, as indices into c.
+_SHEP_IDX = np.array([[0, 4, 5, 6], [4, 1, 9, 8], [5, 9, 2, 7], [6, 8, 7, 3]])
+
+
+def _quat_batched(R: np.ndarray) -> np.ndarray:
+    c = R.reshape(R.shape[:-2] + (9,)) @ _SHEP + _SHEP0
+    cand = c[..., _SHEP_IDX]  # (..., 4 pivots, 4)
+    idx = np.argmax(c[..., :4], axis=-1)
+    q = np.take_along_axis(cand, idx[..., None, None], axis=-2)[..., 0, :]
+    # normalise and make w >= 0 in one scale
+    scale = np.where(q[..., :1] < 0.0, -1.0, 1.0) / np.sqrt(np.sum(q * q, axis=-1, keepdims=True))
+    return q * scale
+
+
+def _quat_single(m) -> tuple:
+    """Shepperd's method on a nested-list 3x3 rotation; returns (w, x, y, z), w >= 0."""
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = m
+    t0 = 1.0 + r00 + r11 + r22
+    t1 = 1.0 + r00 - r11 - r22
+    t2 = 1.0 - r00 + r11 - r22
+    t3 = 1.0 - r00 - r11 + r22
+    if t0 >= t1 and t0 >= t2 and t0 >= t3:
+        q = (t0, r21 - r12, r02 - r20, r10 - r01)
+    elif t1 >= t2 and t1 >= t3:
+        q = (r21 - r12, t1, r10 + r01, r02 + r20)
+    elif t2 >= t3:
+        q = (r02 - r20, r10 + r01, t2, r21 + r12)
+    else:
+        q = (r10 - r01, r02 + r20, r21 + r12, t3)
+    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    if q[0] < 0.0:
+        n = -n
+    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+
+
+def _log_single(m) -> tuple:
+    """Rotation vector (tuple) of a nested-list 3x3 rotation."""
+    w, x, y, z = _quat_single(m)
+    s = math.sqrt(x * x + y * y + z * z)
+    f = 2.0 / max(w, 0.5) if s < 1e-12 else 2.0 * math.atan2(s, w) / s
+    return (f * x, f * y, f * z)
+
+
+def _jl_inv_apply_single(phi, u) -> tuple:
+    """J_l^{-1}(phi) u = u - (phi x u)/2 + c(th) phi x (phi x u), scalar math."""
+    px, py, pz = phi
+    ux, uy, uz = u
+    th2 = px * px + py * py + pz * pz
+    th = math.sqrt(th2)
+    if th < _SMALL_ANGLE:
+        c = 1.0 / 12 + th2 / 720 + th2 * th2 / 30240 + th2 * th2 * th2 / 1209600
+    else:
+        c = 1.0 / th2 - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
+    cx, cy, cz = py * uz - pz * uy, pz * ux - px * uz, px * uy - py * ux  # phi x u
+    d = px * ux + py * uy + pz * uz
+    # phi x (phi x u) = phi (phi . u) - th^2 u
+    return (ux - 0.5 * cx + c * (px * d - th2 * ux),
+            uy - 0.5 * cy + c * (py * d - th2 * uy),
+            uz - 0.5 * cz + c * (pz * d - th2 * uz))
+
+
+def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Hamilton product ``a * b`` of ``(w, x, y, z)`` quaternions (batched).
+
+    ``R(a * b) = R(a) R(b)``.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw], axis=-1)
+
+
+def _theta(phi: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.sum(phi * phi, axis=-1))
+
+
+def rotation_exp(phi: np.ndarray, *, validate: bool = True) -> np.ndarray:
+    """Exponential map ``exp([phi]x)`` (Rodrigues), batched, series near 0.
+
+    Args:
+        phi: ``(..., 3)`` rotation vector(s) (angle * unit axis).
+        validate: check shape and finiteness.
+
+    Returns:
+        ``(..., 3, 3)`` rotation matrices.
+    """
+    phi = _as_array("phi", phi, (3,)) if validate else np.asarray(phi, dtype=float)
+    if validate:
+        _check_finite("phi", phi)
+    th = _theta(phi)
+    th2 = th * th
+    small = th < _SMALL_ANGLE
+    ths = np.where(small, 1.0, th)
+    # sin(th)/th and (1 - cos th)/th^2 with Taylor series near 0.
+    a = np.where(small, 1 - th2 / 6 * (1 - th2 / 20 * (1 - th2 / 42)), np.sin(ths) / ths)
+    half = np.sin(0.5 * ths) / ths
+    b = np.where(small, 0.5 - th2 / 24 * (1 - th2 / 30 * (1 - th2 / 56)), 2 * half * half)
+    K = hat(phi)
+    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+def rotation_log(R: np.ndarray, *, validate: bool = True, tol: float = 1e-6) -> np.ndarray:
+    """Logarithm map: rotation vector ``phi`` with ``exp([phi]x) = R``, ``|phi| <= pi``.
+
+    Goes through a Shepperd quaternion and ``phi = 2 atan2(|v|, w) v/|v|``, which
+    is accurate near angle 0 and near pi (where the axis is still well
+    defined; at exactly pi the sign of ``phi`` is arbitrary).
+
+    Args:
+        R: ``(..., 3, 3)`` rotation matrix / matrices.
+        validate: require finite, orthonormal, det +1 input.
+        tol: orthonormality tolerance.
+
+    Returns:
+        ``(..., 3)`` rotation vectors.
+    """
+    R = _as_array("R", R, (3, 3))
+    if validate:
+        _check_rotation("R", R, tol)
+    if R.ndim == 2:
+        return np.array(_log_single(R.tolist()))
+    return _quaternion_log(_quat_batched(R))
+
+
+def _quaternion_log(q: np.ndarray) -> np.ndarray:
+    """Rotation vector of unit quaternion(s) with ``w >= 0``."""
+    w = q[..., 0]
+    v = q[..., 1:]
+    s = np.sqrt(np.sum(v * v, axis=-1))
+    tiny = s < 1e-12
+    ss = np.where(tiny, 1.0, s)
+    # 2 atan2(s, w)/s -> 2/w as s -> 0 (w ~ 1 there).
+    f = np.where(tiny, 2.0 / np.maximum(w, 0.5), 2.0 * np.arctan2(s, w) / ss)
+    return f[..., None] * v
+
+
+def _jl_coefficients(th: np.ndarray):
+    """(1 - cos th)/th^2 and (th - sin th)/th^3, with series near 0."""
+    th2 = th * th
+    small = th < _SMALL_ANGLE
+    ths = np.where(small, 1.0, th)
+    half = np.sin(0.5 * ths) / ths
+    a = np.where(small, 0.5 - th2 / 24 * (1 - th2 / 30 * (1 - th2 / 56)), 2 * half * half)
+    b = np.where(small, 1.0 / 6 - th2 / 120 * (1 - th2 / 42 * (1 - th2 / 72)),
+                 (ths - np.sin(ths)) / (ths * ths * ths))
+    return a, b
+
+
+def left_jacobian(phi: np.ndarray, *, validate: bool = True) -> np.ndarray:
+    """Left Jacobian of SO(3), ``J_l(phi) = I + (1-cos)/th^2 K + (th-sin)/th^3 K^2``.
+
+    ``d/dt exp(phi) exp(phi)^T = [J_l(phi) phi_dot]x``, ``K = [phi]x``.
+
+    Args:
+        phi: ``(..., 3)`` rotation vector(s).
+        validate: check shape and finiteness.
+
+    Returns:
+        ``(..., 3, 3)``.
+    """
+    phi = _as_array("phi", phi, (3,)) if validate else np.asarray(phi, dtype=float)
+    if validate:
+        _check_finite("phi", phi)
+    a, b = _jl_coefficients(_theta(phi))
+    K = hat(phi)
+    return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
+
+
+def _jl_inverse_coefficient(th: np.ndarray) -> np.ndarray:
+    """c(th) = 1/th^2 - (1 + cos th)/(2 th sin th), series near 0."""
+    th2 = th * th
+    small = th < _SMALL_ANGLE
+    ths = np.where(small, 1.0, th)
+    closed = 1.0 / (ths * ths) - (1.0 + np.cos(ths)) / (2.0 * ths * np.sin(ths))
+    series = 1.0 / 12 + th2 / 720 + th2 * th2 / 30240 + th2 * th2 * th2 / 1209600
+    return np.where(small, series, closed)
+
+
+def left_jacobian_inverse(phi: np.ndarray, *, validate: bool = True) -> np.ndarray:
+    """Inverse left Jacobian ``J_l^{-1}(phi) = I - K/2 + c(th) K^2``.
+
+    ``c(th) = 1/th^2 - (1 + cos th)/(2 th sin th)`` (series near 0). Singular at
+    ``th = 2 pi``; ``rotation_log`` returns ``th <= pi`` so it is finite there.
+
+    Args:
+        phi: ``(..., 3)`` rotation vector(s), ``|phi| < 2 pi``.
+        validate: check shape, finiteness and ``|phi| < 2 pi``.
+
+    Returns:
+        ``(..., 3, 3)``.
+    """
+    phi = _as_array("phi", phi, (3,)) if validate else np.asarray(phi, dtype=float)
+    th = _theta(phi)
+    if validate:
+        _check_finite("phi", phi)
+        if np.any(th >= 2 * np.pi - 1e-9):
+            raise ValueError("phi has norm >= 2*pi; J_l^{-1} is singular there")
+    c = _jl_inverse_coefficient(th)
+    K = hat(phi)
+    return np.eye(3) - 0.5 * K + c[..., None, None] * (K @ K)
+
+
+def orientation_error(R: np.ndarray, R_d: np.ndarray, *, validate: bool = True,
+                      tol: float = 1e-6) -> np.ndarray:
+    """World-frame orientation error ``phi = log(R R_d^T)`` (batched).
+
+    Args:
+        R: ``(..., 3, 3)`` actual orientation(s).
+        R_d: ``(..., 3, 3)`` desired orientation(s) (broadcastable with ``R``).
+        validate: check both are rotations.
+        tol: orthonormality tolerance.
+
+    Returns:
+        ``(..., 3)`` rotation vector, ``|phi| <= pi``.
+    """
+    if validate:
+        R = _as_array("R", R, (3, 3))
+        R_d = _as_array("R_d", R_d, (3, 3))
+        _check_rotation("R", R, tol)
+        _check_rotation("R_d", R_d, tol)
+    E = R @ np.swapaxes(R_d, -1, -2)
+    return rotation_log(E, validate=False)
+
+
+def orientation_error_rate(phi: np.ndarray, omega: np.ndarray,
+                           omega_d_rotated: np.ndarray, *, validate: bool = True) -> np.ndarray:
+    """Time derivative of ``phi = log(R R_d^T)``: ``J_l^{-1}(phi) (omega - E omega_d)``.
+
+    Args:
+        phi: ``(..., 3)`` current error ``log(E)``, ``E = R R_d^T``.
+        omega: ``(..., 3)`` world angular velocity of ``R``.
+        omega_d_rotated: ``(..., 3)`` ``E @ omega_d``, the desired world angular
+            velocity rotated by the error (``E omega_d = R R_d^T omega_d``).
+        validate: check shapes/finiteness and ``|phi| < 2 pi``.
+
+    Returns:
+        ``(..., 3)`` ``d phi / dt``.
+    """
+    if validate:
+        omega = _as_array("omega", omega, (3,))
+        omega_d_rotated = _as_array("omega_d_rotated", omega_d_rotated, (3,))
+        _check_finite("omega", omega)
+        _check_finite("omega_d_rotated", omega_d_rotated)
+    phi = np.asarray(phi, dtype=float)
+    u = np.asarray(omega, dtype=float) - omega_d_rotated
+    if validate:
+        phi = _as_array("phi", phi, (3,))
+        _check_finite("phi", phi)
+        if np.any(_theta(phi) >= 2 * np.pi - 1e-9):
+            raise ValueError("phi has norm >= 2*pi; J_l^{-1} is singular there")
+    if phi.ndim == 1 and u.ndim == 1:
+        return np.array(_jl_inv_apply_single(phi.tolist(), u.tolist()))
+    # J_l^{-1} u = u - (phi x u)/2 + c (phi (phi . u) - th^2 u), batched.
+    th2 = np.sum(phi * phi, axis=-1, keepdims=True)
+    c = _jl_inverse_coefficient(np.sqrt(th2[..., 0]))[..., None]
+    pxu = phi[..., _I1] * u[..., _I2] - phi[..., _I2] * u[..., _I1]
+    d = np.sum(phi * u, axis=-1, keepdims=True)
+    return u - 0.5 * pxu + c * (phi * d - th2 * u)
+
+
+def orientation_error_and_rate(R: np.ndarray, R_d: np.ndarray, omega: np.ndarray,
+                               omega_d: np.ndarray, *, validate: bool = True):
+    """Convenience: ``(phi, phi_dot)`` from ``R, R_d, omega, omega_d`` (batched).
+
+    Returns:
+        ``phi = log(R R_d^T)`` and ``phi_dot = J_l^{-1}(phi)(omega - R R_d^T omega_d)``.
+    """
+    if validate:
+        R = _as_array("R", R, (3, 3))
+        R_d = _as_array("R_d", R_d, (3, 3))
+        _check_rotation("R", R, 1e-6)
+        _check_rotation("R_d", R_d, 1e-6)
+        omega_d = _as_array("omega_d", omega_d, (3,))
+        _check_finite("omega_d", omega_d)
+    R = np.asarray(R, dtype=float)
+    R_d = np.asarray(R_d, dtype=float)
+    omega = np.asarray(omega, dtype=float)
+    omega_d = np.asarray(omega_d, dtype=float)
+    if validate:
+        omega = _as_array("omega", omega, (3,))
+        _check_finite("omega", omega)
+    E = R @ np.swapaxes(R_d, -1, -2)
+    if E.ndim == 2 and omega.ndim == 1 and omega_d.ndim == 1:
+        phi = _log_single(E.tolist())
+        u = (omega - E @ omega_d).tolist()
+        return np.array(phi), np.array(_jl_inv_apply_single(phi, u))
+    phi = _quaternion_log(_quat_batched(E))
+    Ewd = (E @ omega_d[..., None])[..., 0]
+    return phi, orientation_error_rate(phi, omega, Ewd, validate=False)

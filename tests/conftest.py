@@ -1,0 +1,170 @@
+"""Shared fixtures and helpers for the coop_drake tests."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+import coop_drake
+
+
+def pytest_report_header(config):
+    return f"coop_drake {coop_drake.__version__} imported from {os.path.dirname(coop_drake.__file__)}"
+
+
+def write_five_dof_arm(path) -> str:
+    """Writes a 5-revolute-joint arm with the tool/wrist_ft_sensor convention; returns its path."""
+    links, joints = [], []
+    for i in range(6):
+        links.append(
+            f"""<link name="l{i}"><pose relative_to="{'__model__' if i == 0 else f'j{i}'}"/>
+  <inertial><pose>0 0 0.1 0 0 0</pose><mass>1</mass>
+  <inertia><ixx>0.01</ixx><iyy>0.01</iyy><izz>0.01</izz><ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia></inertial></link>"""
+        )
+    for i in range(1, 6):
+        axis = "0 0 1" if i % 2 else "0 1 0"
+        joints.append(
+            f"""<joint name="j{i}" type="revolute"><pose relative_to="l{i-1}">0 0 0.2 0 0 0</pose>
+  <parent>l{i-1}</parent><child>l{i}</child>
+  <axis><xyz>{axis}</xyz><limit><lower>-2</lower><upper>2</upper><effort>100</effort></limit></axis></joint>"""
+        )
+    text = f"""<?xml version="1.0"?>
+<sdf version="1.9"><model name="five_dof">
+{chr(10).join(links)}
+{chr(10).join(joints)}
+<joint name="wrist_ft_sensor" type="fixed"><pose relative_to="l5">0 0 0.2 0 0 0</pose><parent>l5</parent><child>tool</child></joint>
+<link name="tool"><pose relative_to="wrist_ft_sensor"/>
+  <inertial><mass>0.1</mass><inertia><ixx>1e-4</ixx><iyy>1e-4</iyy><izz>1e-4</izz><ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia></inertial></link>
+</model></sdf>
+"""
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(text)
+    return str(path)
+
+
+@pytest.fixture
+def five_dof_arm(tmp_path):
+    return write_five_dof_arm(tmp_path / "five_dof.sdf")
+
+
+@pytest.fixture(scope="session")
+def box_scenario():
+    from coop_drake.scenario import load_scenario
+
+    return load_scenario("two_iiwa_box")
+
+
+def holding_torques(handle, q, F_squeeze=None):
+    """Stacked torques that hold the load still: tau_i = -tau_g,i + J_ei^T F_ei.
+
+    With eq. (1) at rest (D qdd = C qd = 0): tau = G_r + J_e^T F_e, where
+    G_r = -tau_g (Drake's tau_g is the generalized gravity force) and F_e =
+    G^+ F_o + F_squeeze, F_o = [m_load (-g); 0] the wrench that balances the
+    load's weight (eq. 7 with xdd = 0), F_squeeze in ker G.
+
+    Returns:
+        (tau, F_e, G)
+    """
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    from coop_drake.cooperative_plant import arm_controller_plant
+    from coop_drake.grasp import grasp_matrix, grasp_pinv
+
+    scenario = handle.scenario
+    g = np.asarray(scenario.gravity, dtype=float)
+    plant = handle.plant
+    ctx = plant.CreateDefaultContext()
+    m_load = handle.load_body.CalcSpatialInertiaInBodyFrame(ctx).get_mass()
+    X_WL = scenario.load.initial_pose.to_rigid_transform()
+    taus_g, Js, r = [], [], []
+    for i in range(handle.k):
+        cp = arm_controller_plant(scenario, i)
+        c = cp.CreateDefaultContext()
+        cp.SetPositions(c, q[handle.q_slices[i]])
+        tool = cp.GetBodyByName(scenario.arms[i].tool_body).body_frame()
+        J = cp.CalcJacobianSpatialVelocity(c, JacobianWrtVariable.kV, tool, np.zeros(3), cp.world_frame(), cp.world_frame())
+        Js.append(np.vstack([J[3:], J[:3]]))
+        taus_g.append(cp.CalcGravityGeneralizedForces(c))
+        r.append(tool.CalcPoseInWorld(c).translation() - X_WL.translation())
+    G = grasp_matrix(np.asarray(r))
+    F_o = np.concatenate([-m_load * g, np.zeros(3)])
+    F_e = grasp_pinv(G) @ F_o
+    if F_squeeze is not None:
+        F_e = F_e + F_squeeze
+    tau = np.concatenate([-taus_g[i] + Js[i].T @ F_e[6 * i : 6 * i + 6] for i in range(handle.k)])
+    return tau, F_e, G
+
+
+class HoldingController:
+    """tau = tau0 + D(q0) (Kp (q0 - q) - Kd v) on the stacked arm state (zero at the hold point).
+
+    D(q0) is the block-diagonal arm inertia matrix, so the gains are
+    accelerations (1/s^2, 1/s) and explicit 1 ms feedback stays stable.
+    """
+
+    def __new__(cls, tau0, q0, kp, kd, D):
+        from pydrake.systems.framework import LeafSystem
+
+        n = len(q0)
+
+        class _Hold(LeafSystem):
+            def __init__(self):
+                super().__init__()
+                self.DeclareVectorInputPort("arm_state", 2 * n)
+                self.DeclareVectorOutputPort("arm_torques", n, self._calc)
+
+            def _calc(self, context, output):
+                x = self.get_input_port().Eval(context)
+                output.SetFromVector(tau0 + D @ (kp * (q0 - x[:n]) - kd * x[n:]))
+
+        return _Hold()
+
+
+def arm_inertia(handle, q):
+    """Block-diagonal D(q) of eq. (3) from the arms' controller plants."""
+    from coop_drake.cooperative_plant import arm_controller_plant
+
+    D = np.zeros((handle.n, handle.n))
+    for i, s in enumerate(handle.q_slices):
+        cp = arm_controller_plant(handle.scenario, i)
+        c = cp.CreateDefaultContext()
+        cp.SetPositions(c, q[s])
+        D[s, s] = cp.CalcMassMatrix(c)
+    return D
+
+
+def build_held_diagram(scenario, tau=None, F_squeeze=None, kp=100.0, kd=20.0):
+    """Cooperative plant + wrist sensor + holding torques.
+
+    The torques are the static holding torques plus a weak joint PD about the
+    initial posture (zero at the hold point; it only stabilises the arms'
+    self-motion, which constant torques leave unstable).
+
+    Returns:
+        dict with diagram, handle, sensor, config, tau, F_e_cmd, G.
+    """
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from coop_drake.cooperative_plant import AddCooperativePlant, AddStackedArmPorts
+    from coop_drake.initial_configuration import solve_initial_configuration
+    from coop_drake.wrist_sensor import AddWristWrenchSensor
+
+    builder = DiagramBuilder()
+    handle = AddCooperativePlant(builder, scenario)
+    state, actuation = AddStackedArmPorts(builder, handle)
+    sensor = AddWristWrenchSensor(builder, handle)
+    config = solve_initial_configuration(scenario)
+    F_e_cmd, G = None, None
+    if tau is None:
+        tau, F_e_cmd, G = holding_torques(handle, config.q, F_squeeze)
+    if kp == 0.0 and kd == 0.0:
+        source = builder.AddSystem(ConstantVectorSource(tau))
+    else:
+        source = builder.AddSystem(HoldingController(tau, config.q, kp, kd, arm_inertia(handle, config.q)))
+        builder.Connect(state.get_output_port(), source.get_input_port())
+    builder.Connect(source.get_output_port(), actuation.get_input_port())
+    diagram = builder.Build()
+    return dict(diagram=diagram, handle=handle, sensor=sensor, state=state, config=config, tau=tau, F_e_cmd=F_e_cmd, G=G)

@@ -1,0 +1,90 @@
+"""Model files are package data, found through importlib.resources."""
+
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from importlib import resources
+from pathlib import Path
+
+import pytest
+
+import coop_drake
+from coop_drake.model_files import list_models, list_scenarios, model_path, models_dir, scenario_path
+from coop_drake.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def test_models_are_package_data():
+    root = Path(os.fspath(resources.files("coop_drake.models")))
+    assert models_dir() == root
+    for name in ("iiwa14.sdf", "box_load.sdf", "plate_load.sdf"):
+        p = Path(model_path(name))
+        assert p.is_file() and p.parent == root
+    assert {"iiwa14.sdf", "box_load.sdf", "plate_load.sdf"} <= set(list_models())
+    for name in list_scenarios():
+        p = Path(scenario_path(name))
+        assert p.is_file() and p.parent == root / "scenarios"
+        assert Path(scenario_path(name + ".yaml")) == p
+
+
+def test_every_scenario_model_resolves():
+    for name in list_scenarios():
+        s = load_scenario(name)
+        for i in range(s.num_arms):
+            assert os.path.isfile(s.arm_model_path(i))
+        assert os.path.isfile(s.load_model_path())
+
+
+def test_user_absolute_paths(tmp_path):
+    src = Path(model_path("box_load.sdf"))
+    mine = tmp_path / "my_box.sdf"
+    shutil.copy(src, mine)
+    assert model_path(str(mine)) == str(mine.resolve())
+    y = tmp_path / "mine.yaml"
+    y.write_text(Path(scenario_path("two_iiwa_box")).read_text())
+    assert scenario_path(str(y)) == str(y.resolve())
+
+
+def test_unknown_names_are_clear(tmp_path):
+    with pytest.raises(FileNotFoundError, match="no shipped model named 'nope.sdf'.*iiwa14.sdf"):
+        model_path("nope.sdf")
+    with pytest.raises(FileNotFoundError, match="no shipped scenario named 'nope'.*two_iiwa_box"):
+        scenario_path("nope")
+    with pytest.raises(FileNotFoundError, match="model file not found"):
+        model_path(str(tmp_path / "missing.sdf"))
+
+
+def test_console_script_entry_point():
+    from importlib.metadata import entry_points
+
+    eps = [e for e in entry_points(group="console_scripts") if e.name == "coop-drake"]
+    assert eps and eps[0].value == "coop_drake.cli:main"
+
+
+def test_cli_list_and_check(capsys):
+    from coop_drake.cli import main
+
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == len(list_scenarios()) and any(line.startswith("two_iiwa_box (default)") for line in out)
+    assert main(["check"]) == 0
+    out = capsys.readouterr().out
+    assert "closed-chain grasp check" in out and "OK" in out and "systems" in out
+    assert main(["check", "no_such_scenario"]) == 1
+
+
+@pytest.mark.slow
+def test_wheel_contains_model_files(tmp_path):
+    """Builds the wheel (needs network for the build backend) and checks its data files."""
+    subprocess.run(
+        [sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path), str(REPO)], check=True
+    )
+    (wheel,) = tmp_path.glob("coop_drake-*.whl")
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for f in ("iiwa14.sdf", "box_load.sdf", "plate_load.sdf", "__init__.py"):
+        assert f"coop_drake/models/{f}" in names
+    for s in ("two_iiwa_box", "three_iiwa_plate", "four_iiwa_plate"):
+        assert f"coop_drake/models/scenarios/{s}.yaml" in names

@@ -1,0 +1,141 @@
+"""Scenario schema, loading and validation."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from coop_drake.model_files import list_scenarios
+from coop_drake.scenario import ArmSpec, LoadSpec, Pose, Scenario, ScenarioError, load_scenario
+
+GOOD = """
+name: tiny
+time_step: 0.001
+load: {model: box_load.sdf, body: load, initial_pose: {xyz: [0, 0, 0.95], rpy_deg: [0, 0, 0]}}
+arms:
+  - name: left
+    model: iiwa14.sdf
+    base_pose: {xyz: [-0.6, 0, 0], rpy_deg: [0, 0, 0]}
+    grasp_pose: {xyz: [-0.15, 0, 0], rpy_deg: [0, 90, 0]}
+    nominal_q: [0, -0.09, 0, -1.2, 0, 0.44, 0]
+"""
+
+
+def write(tmp_path, text, name="s.yaml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+def test_shipped_scenarios_load_and_default_is_two_arm_box():
+    names = list_scenarios()
+    assert {"two_iiwa_box", "three_iiwa_plate", "four_iiwa_plate"} <= set(names)
+    s = load_scenario("two_iiwa_box")
+    assert s.num_arms == 2 and s.load.model == "box_load.sdf"
+    assert [a.name for a in s.arms] == ["left", "right"]
+    d = np.subtract(s.arms[1].base_pose.xyz, s.arms[0].base_pose.xyz)
+    assert d == pytest.approx([1.2, 0, 0])
+    assert load_scenario("three_iiwa_plate").num_arms == 3
+    assert load_scenario("four_iiwa_plate").num_arms == 4
+
+
+def test_box_tool_z_points_into_end_faces():
+    s = load_scenario("two_iiwa_box")
+    for arm in s.arms:
+        X = arm.grasp_pose.to_rigid_transform()
+        z = X.rotation().matrix()[:, 2]
+        p = X.translation()
+        assert abs(p[0]) == pytest.approx(0.15)  # on an end face
+        assert z == pytest.approx(-np.sign(p[0]) * np.array([1, 0, 0]), abs=1e-12)  # inward normal
+
+
+def test_pose_degrees():
+    X = Pose(xyz=[1, 2, 3], rpy_deg=[0, 0, 90]).to_rigid_transform()
+    assert X.rotation().matrix() @ np.array([1, 0, 0]) == pytest.approx([0, 1, 0], abs=1e-15)
+    assert X.translation() == pytest.approx([1, 2, 3])
+
+
+def test_user_path_loads(tmp_path):
+    s = load_scenario(write(tmp_path, GOOD))
+    assert s.name == "tiny" and s.arms[0].nominal_q[3] == -1.2
+
+
+@pytest.mark.parametrize(
+    "bad, key",
+    [
+        (GOOD.replace("time_step:", "time_stepp:"), "time_stepp"),
+        (GOOD.replace("rpy_deg: [0, 90, 0]", "rpy: [0, 90, 0]"), "rpy"),
+        (GOOD.replace("    nominal_q:", "    nominal_qq:"), "nominal_qq"),
+    ],
+)
+def test_unknown_key_is_named(tmp_path, bad, key):
+    with pytest.raises(ScenarioError, match=f"unknown key '{key}'") as e:
+        load_scenario(write(tmp_path, bad))
+    assert "s.yaml" in str(e.value)
+
+
+def test_unknown_key_suggests_and_locates(tmp_path):
+    with pytest.raises(ScenarioError, match=r"arms\[0\]\.grasp_pose.*did you mean 'rpy_deg'"):
+        load_scenario(write(tmp_path, GOOD.replace("rpy_deg: [0, 90, 0]", "rpy_dg: [0, 90, 0]")))
+
+
+def test_wrong_type_is_clear(tmp_path):
+    with pytest.raises(ScenarioError, match="s.yaml"):
+        load_scenario(write(tmp_path, GOOD.replace("time_step: 0.001", "time_step: fast")))
+
+
+def base(**kw):
+    arms = kw.pop(
+        "arms",
+        [
+            ArmSpec(name="a", base_pose=Pose([-0.6, 0, 0])),
+            ArmSpec(name="b", base_pose=Pose([0.6, 0, 0])),
+        ],
+    )
+    return Scenario(arms=arms, **kw)
+
+
+@pytest.mark.parametrize("dt", [0.0, -1e-3, 0.011, float("nan")])
+def test_time_step_range(dt):
+    with pytest.raises(ScenarioError, match="time_step"):
+        base(time_step=dt).validate()
+
+
+def test_time_step_limits_accepted():
+    base(time_step=0.01).validate()
+    base(time_step=1e-4).validate()
+
+
+def test_duplicate_names():
+    with pytest.raises(ScenarioError, match="duplicate arm name 'a'"):
+        base(arms=[ArmSpec(name="a", base_pose=Pose([0, 0, 0])), ArmSpec(name="a", base_pose=Pose([1, 0, 0]))]).validate()
+
+
+def test_coinciding_bases():
+    with pytest.raises(ScenarioError, match="bases of arms 'a' and 'b' coincide"):
+        base(arms=[ArmSpec(name="a", base_pose=Pose([0, 0, 0])), ArmSpec(name="b", base_pose=Pose([0, 0.01, 0]))]).validate()
+
+
+def test_no_arms():
+    with pytest.raises(ScenarioError, match="at least one arm"):
+        Scenario(arms=[]).validate()
+
+
+def test_missing_model_file(tmp_path):
+    with pytest.raises(ScenarioError, match="arm 'b'.*model file missing.*nope.sdf"):
+        base(arms=[ArmSpec(name="a", base_pose=Pose([0, 0, 0])), ArmSpec(name="b", model="nope.sdf", base_pose=Pose([1, 0, 0]))]).validate()
+    with pytest.raises(ScenarioError, match="load model file missing"):
+        base(load=LoadSpec(model=str(tmp_path / "missing.sdf"))).validate()
+
+
+def test_bad_pose_size():
+    with pytest.raises(ScenarioError, match=r"grasp_pose\.xyz must be 3"):
+        base(arms=[ArmSpec(name="a", grasp_pose=Pose(xyz=[0, 0]))]).validate()
+
+
+def test_scenario_is_extensible():
+    # New fields with defaults (the lead adds controller/trajectory/duration) keep
+    # old files loading: the schema is a plain dataclass.
+    assert dataclasses.is_dataclass(Scenario)
+    names = {f.name for f in dataclasses.fields(Scenario)}
+    assert {"arms", "load", "time_step", "gravity"} <= names

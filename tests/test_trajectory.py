@@ -1,0 +1,164 @@
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.framework import DiagramBuilder
+
+from coop_drake.rotation import quaternion_to_rotation_matrix, rotation_exp, rotation_log
+from coop_drake.trajectory import (
+    STATE_SIZE, AddLoadTrajectorySource, Hold, LoadTrajectorySource, Periodic, PointToPoint,
+    Sequence, quintic)
+
+R0 = rotation_exp([0.2, -0.4, 0.3])
+RG = rotation_exp([-1.0, 0.8, 2.0])
+
+
+def make_trajectories():
+    p2p = PointToPoint([0.1, 0.2, 0.3], R0, [0.6, -0.1, 0.5], RG, duration=2.0)
+    circ = Periodic([0.5, 0.0, 0.4], R0, amplitude=0.1, period=1.5, shape="circle",
+                    plane_axes=([1, 0, 0], [0, 1, 1]), wobble_axis=[1, 1, 0],
+                    wobble_amplitude=0.3, wobble_period=0.8, duration=6.0)
+    eight = Periodic([0.5, 0.0, 0.4], R0, amplitude=0.2, period=2.0, shape="figure_eight",
+                     wobble_amplitude=0.2)
+    seq = Sequence([Hold([0.1, 0.2, 0.3], R0, duration=0.5), p2p,
+                    PointToPoint([0.6, -0.1, 0.5], RG, [0.5, 0.0, 0.4], R0, duration=1.0),
+                    Periodic([0.5, 0.0, 0.4], R0, 0.1, 1.0, duration=3.0)])
+    return {"p2p": p2p, "circle": circ, "eight": eight, "seq": seq}
+
+
+TRAJ = make_trajectories()
+
+
+def test_quintic():
+    assert quintic(0.0) == (0.0, 0.0, 0.0)
+    assert quintic(1.0) == (1.0, 0.0, 0.0)
+    h = 1e-6
+    for tau in [0.1, 0.5, 0.77]:
+        s, ds, dds = quintic(tau)
+        assert abs(ds - (quintic(tau + h)[0] - quintic(tau - h)[0]) / (2 * h)) < 1e-8
+        assert abs(dds - (quintic(tau + h)[1] - quintic(tau - h)[1]) / (2 * h)) < 1e-8
+
+
+@pytest.mark.parametrize("name", list(TRAJ))
+def test_derivatives_vs_finite_differences(name):
+    traj = TRAJ[name]
+    h = 1e-5
+    T = traj.duration if math.isfinite(traj.duration) else 5.0
+    for t in np.linspace(0.013, T + 0.5, 37):
+        s, sp, sm = traj(t), traj(t + h), traj(t - h)
+        np.testing.assert_allclose(s.v, (sp.p - sm.p) / (2 * h), atol=1e-7)
+        np.testing.assert_allclose(s.a, (sp.v - sm.v) / (2 * h), atol=1e-6)
+        # world angular velocity: log(R(t+h) R(t-h)^T) / 2h
+        np.testing.assert_allclose(s.omega, rotation_log(sp.R @ sm.R.T) / (2 * h), atol=1e-7)
+        np.testing.assert_allclose(s.alpha, (sp.omega - sm.omega) / (2 * h), atol=1e-6)
+        assert abs(np.linalg.norm(s.quaternion) - 1.0) < 1e-13
+        np.testing.assert_allclose(quaternion_to_rotation_matrix(s.quaternion), s.R)
+        # quaternion continuity (no sign flips)
+        assert np.linalg.norm(sp.quaternion - sm.quaternion) < 1e-3
+
+
+def assert_at_rest(s):
+    for v in (s.v, s.omega, s.a, s.alpha):
+        np.testing.assert_allclose(v, 0, atol=1e-12)
+
+
+def test_point_to_point_endpoints():
+    traj = TRAJ["p2p"]
+    for t in (-1.0, 0.0):
+        s = traj(t)
+        np.testing.assert_allclose(s.p, [0.1, 0.2, 0.3])
+        np.testing.assert_allclose(s.R, R0, atol=1e-14)
+        assert_at_rest(s)
+    for t in (2.0, 7.0):
+        s = traj(t)
+        np.testing.assert_allclose(s.p, [0.6, -0.1, 0.5], atol=1e-14)
+        np.testing.assert_allclose(s.R, RG, atol=1e-13)
+        assert_at_rest(s)
+    # geodesic: omega direction is constant = phi_goal
+    phi = rotation_log(RG @ R0.T)
+    w = traj(0.7).omega
+    np.testing.assert_allclose(np.cross(w, phi), 0, atol=1e-12)
+
+
+def test_periodic_starts_and_ends_at_rest():
+    traj = TRAJ["circle"]
+    s = traj(0.0)
+    np.testing.assert_allclose(s.p, [0.5, 0.0, 0.4])
+    np.testing.assert_allclose(s.R, R0, atol=1e-14)
+    assert_at_rest(s)
+    for t in (6.0, 9.0):
+        s = traj(t)
+        np.testing.assert_allclose(s.p, [0.5, 0.0, 0.4], atol=1e-14)
+        np.testing.assert_allclose(s.R, R0, atol=1e-14)
+        assert_at_rest(s)
+    # after ramp-in: on the circle of radius 0.1 in the plane span(x, (y+z)/sqrt2)
+    s = traj(2.0)
+    off = s.p - np.array([0.5, 0.0, 0.4])
+    assert abs(np.linalg.norm(off) - 0.1) < 1e-12
+    assert abs(off @ np.array([0, 1, -1]) / np.sqrt(2)) < 1e-12
+    # wobble about a fixed axis
+    np.testing.assert_allclose(np.cross(s.omega, [1, 1, 0]), 0, atol=1e-12)
+    # figure eight passes through the centre every half period after the ramp
+    e = TRAJ["eight"]
+    np.testing.assert_allclose(e(3.0).p, [0.5, 0.0, 0.4], atol=1e-12)
+    assert_at_rest(e(0.0))
+
+
+def test_sequence():
+    seq = TRAJ["seq"]
+    assert seq.duration == pytest.approx(0.5 + 2.0 + 1.0 + 3.0)
+    np.testing.assert_allclose(seq(0.3).p, [0.1, 0.2, 0.3])
+    np.testing.assert_allclose(seq(2.5).R, RG, atol=1e-13)
+    # halfway through the 1 s return move (s(1/2) = 1/2): the midpoint
+    np.testing.assert_allclose(seq(3.0).p, 0.5 * (np.array([0.6, -0.1, 0.5]) + [0.5, 0.0, 0.4]),
+                               atol=1e-14)
+    s_end = seq(10.0)
+    np.testing.assert_allclose(s_end.p, [0.5, 0.0, 0.4], atol=1e-13)
+    assert_at_rest(s_end)
+    with pytest.raises(ValueError, match="starts at"):
+        Sequence([Hold([0, 0, 0], np.eye(3), 1.0), Hold([1, 0, 0], np.eye(3))])
+    with pytest.raises(ValueError, match="rotation"):
+        Sequence([Hold([0, 0, 0], np.eye(3), 1.0), Hold([0, 0, 0], R0)])
+    with pytest.raises(ValueError, match="infinite"):
+        Sequence([Hold([0, 0, 0], np.eye(3)), Hold([0, 0, 0], np.eye(3))])
+
+
+def test_constructor_validation():
+    with pytest.raises(ValueError, match="duration"):
+        PointToPoint([0, 0, 0], R0, [1, 0, 0], RG, duration=0.0)
+    with pytest.raises(ValueError, match="p_goal"):
+        PointToPoint([0, 0, 0], R0, [1, 0], RG, duration=1.0)
+    with pytest.raises(ValueError, match="R0"):
+        PointToPoint([0, 0, 0], 2 * np.eye(3), [1, 0, 0], RG, duration=1.0)
+    with pytest.raises(ValueError, match="rotation"):
+        Hold([0, 0, 0], [1.0, 1.0, 0, 0])
+    with pytest.raises(ValueError, match="shape"):
+        Periodic([0, 0, 0], R0, 0.1, 1.0, shape="square")
+    with pytest.raises(ValueError, match="period"):
+        Periodic([0, 0, 0], R0, 0.1, -1.0)
+    with pytest.raises(ValueError, match="duration"):
+        Periodic([0, 0, 0], R0, 0.1, 1.0, duration=1.5)
+    with pytest.raises(ValueError, match="parallel"):
+        Periodic([0, 0, 0], R0, 0.1, 1.0, plane_axes=([1, 0, 0], [2, 0, 0]))
+    Hold([0, 0, 0], [1.0, 0, 0, 0])  # quaternion input accepted
+
+
+def test_leaf_system_output_matches_pure_evaluation():
+    builder = DiagramBuilder()
+    traj = TRAJ["seq"]
+    src = AddLoadTrajectorySource(builder, traj)
+    assert isinstance(src, LoadTrajectorySource)
+    assert src.get_name() == "load_trajectory"
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    port = src.GetOutputPort("desired_load_state")
+    assert port.size() == STATE_SIZE
+    sub = src.GetMyContextFromRoot(ctx)
+    for t in [0.0, 0.77, 2.9, 4.2, 11.0]:
+        ctx.SetTime(t)
+        y = port.Eval(sub)
+        np.testing.assert_array_equal(y, traj.evaluate_vector(t))
+        s = traj(t)
+        np.testing.assert_allclose(y, s.to_vector())
+    with pytest.raises(ValueError, match="trajectory"):
+        LoadTrajectorySource("not a trajectory")
