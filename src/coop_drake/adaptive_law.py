@@ -33,17 +33,10 @@ import numpy as np
 from coop_drake.grasp import grasp_matrix, grasp_pinv
 from coop_drake.load_regressor import load_regressor
 from coop_drake.redundancy import jacobian_condition, pinv_right, pinv_right_dot
-from coop_drake.rotation import hat, left_jacobian_inverse, quaternion_to_rotation_matrix, rotation_log
+from coop_drake.rotation import cross, hat, left_jacobian_inverse, quaternion_to_rotation_matrix, rotation_log
 
 DESIRED_LOAD_STATE_SIZE = 19
 """[p_d (3), quaternion w, x, y, z (4), v_d (3), ω_d (3), a_d (3), α_d (3)]."""
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross product of (..., 3) arrays (faster than np.cross at this size)."""
-    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
-    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
 
 
 class ArmLayout:
@@ -147,7 +140,7 @@ def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_l
     R_load = R_tool[0] @ R_tool_load[0]
     p_load = p_load_i[0]
     omega = twist_tool[0, 3:]
-    v_load = twist_tool[0, :3] + np.cross(omega, p_load - p_tool[0])
+    v_load = twist_tool[0, :3] + cross(omega, p_load - p_tool[0])
     xdot = np.concatenate((v_load, omega))
 
     J_e = st.point_jacobian(p_tool)  # (k, 6, m), J_ei of eq. (11)
@@ -155,7 +148,7 @@ def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_l
     omega_i = twist_tool[:, 3:]
     # J_i = T_i^{-T} J_ei (eq. 21): v_load = v_e + r_i x ω, i.e. [I Ω(r); 0 I] J_e.
     Om = hat(r)  # Ω(r_i) of eq. (9), batched
-    Om_dot = hat(_cross(omega_i, r))  # ṙ_i = ω_i × r_i (r_i fixed in the tool)
+    Om_dot = hat(cross(omega_i, r))  # ṙ_i = ω_i × r_i (r_i fixed in the tool)
     J = J_e.copy()
     J[:, :3] += Om @ J_e[:, 3:]
     J_dot = J_e_dot.copy()
@@ -236,7 +229,7 @@ def load_reference(meas: ArmMeasurement, desired: np.ndarray, gamma: float):
     phi_dot = left_jacobian_inverse(phi, validate=False) @ (w - Ew_d)
     v_o = np.concatenate((v_d - gamma * e[:3], Ew_d - gamma * phi))  # eq. (34)
     # d/dt(E ω_d) = ω × Eω_d + E α_d, since Ė = [ω − Eω_d]× E.
-    v_o_dot = np.concatenate((a_d - gamma * (v - v_d), np.cross(w, Ew_d) + E @ alpha_d - gamma * phi_dot))
+    v_o_dot = np.concatenate((a_d - gamma * (v - v_d), cross(w, Ew_d) + E @ alpha_d - gamma * phi_dot))
     return e, v_o, v_o_dot
 
 

@@ -1,6 +1,7 @@
 """Cache entries that hold Python objects in a Drake ``LeafSystem``."""
 
-from pydrake.systems.framework import AbstractValue, ValueProducer
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import ValueProducer
 
 
 def object_value_producer(calc) -> ValueProducer:

@@ -135,13 +135,13 @@ class AdaptiveCooperativeController(LeafSystem):
             raise ValueError(f"{len(arm_plants)} arm plants but {len(grasp_poses)} grasp poses")
         self._chains = [arm_chain_of(p, tool_body) for p in arm_plants]
         self.arm_set = ArmSet(self._chains)
-        dofs = [c.num_dofs for c in self._chains]
+        dofs = [c.n for c in self._chains]
         for i, d in enumerate(dofs):
             if d < 6:
                 raise ValueError(f"arm {i} has {d} joints; at least 6 are needed for a 6-D load task")
         self.k = len(dofs)
         self.n = int(sum(dofs))
-        self.num_robot_parameters = int(sum(10 * c.num_bodies for c in self._chains))
+        self.num_robot_parameters = int(sum(10 * c.b for c in self._chains))
         P_r0 = np.asarray(initial_robot_parameters, dtype=float).reshape(-1)
         P_o0 = np.asarray(initial_load_parameters, dtype=float).reshape(-1)
         if P_r0.shape != (self.num_robot_parameters,):

@@ -5,7 +5,6 @@ turned into a validated :class:`coop_drake.controller_gains.ControllerGains` by
 :func:`make_gains`.
 """
 
-from __future__ import annotations
 
 import dataclasses
 

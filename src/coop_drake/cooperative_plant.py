@@ -358,8 +358,12 @@ class StackedArmState(LeafSystem):
         super().__init__()
         self._idx = np.asarray(handle.plant_x_indices, dtype=int)
         self._nx = handle.plant.num_multibody_states()
-        self.DeclareVectorInputPort("plant_state", self._nx)
-        self.DeclareVectorOutputPort("arm_state", 2 * handle.n, self._calc)
+        port = self.DeclareVectorInputPort("plant_state", self._nx)
+        # Depends on the plant state only (not on time): lets the controller cache
+        # its state-only half across the two evaluations per plant step.
+        self.DeclareVectorOutputPort(
+            "arm_state", 2 * handle.n, self._calc, {self.input_port_ticket(port.get_index())}
+        )
 
     def _calc(self, context, output: BasicVector):
         output.SetFromVector(self.get_input_port(0).Eval(context)[self._idx])
@@ -380,8 +384,8 @@ class StackedArmActuation(LeafSystem):
         super().__init__()
         self._nu = handle.plant.num_actuated_dofs()
         self._idx = np.concatenate(handle.actuation_indices).astype(int)
-        self.DeclareVectorInputPort("arm_torques", handle.n)
-        self.DeclareVectorOutputPort("actuation", self._nu, self._calc)
+        port = self.DeclareVectorInputPort("arm_torques", handle.n)
+        self.DeclareVectorOutputPort("actuation", self._nu, self._calc, {self.input_port_ticket(port.get_index())})
 
     def _calc(self, context, output: BasicVector):
         u = np.zeros(self._nu)

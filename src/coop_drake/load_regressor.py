@@ -26,6 +26,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from coop_drake.rotation import cross
+
 __all__ = [
     "load_regressor",
     "load_dynamics",
@@ -155,7 +157,7 @@ def load_regressor(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
     # Angular rows: I_W alpha + 1/2 (w x I_W v - I_W (w x v) + v x I_W w), I_W = R I_B R^T,
     # i.e. R [L(alpha') + 1/2 [w']x L(v') + 1/2 [v']x L(w')] in load-frame coordinates,
     # with alpha' = R^T (alpha - 1/2 w x v) (eqs. (6), (8) with the P3-consistent N).
-    x1 = R.T @ (a_o[3:] - 0.5 * np.cross(omega, vw))
+    x1 = R.T @ (a_o[3:] - 0.5 * cross(omega, vw))
     wB = R.T @ omega
     vB = R.T @ vw
     Y[3:, 1:] = R @ (_L(x1) + 0.5 * _skew(wB) @ _L(vB) + 0.5 * _skew(vB) @ _L(wB))

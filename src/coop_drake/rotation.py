@@ -73,6 +73,16 @@ def _check_rotation(name: str, R: np.ndarray, tol: float) -> None:
         raise ValueError(f"{name} has det <= 0 (not a proper rotation)")
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of 3-vectors along the last axis (batched).
+
+    Several times faster than ``np.cross`` on the small arrays of the control loop.
+    """
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+
+
 def hat(v: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrix ``[v]x`` with ``[v]x u = v x u`` (batched).
 

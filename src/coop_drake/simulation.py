@@ -186,7 +186,7 @@ def build_simulation(
     gains = make_gains(
         config,
         dofs=list(handle.num_joints),
-        bodies=[c.num_bodies for c in chains],
+        bodies=[c.b for c in chains],
         grasp_offsets_load=grasp_offsets,
         nominal_q=nominal,
     )

@@ -1,6 +1,5 @@
 """The scenario's ``trajectory:`` section: the desired 6-DoF load motion."""
 
-from __future__ import annotations
 
 import dataclasses
 import math
@@ -21,6 +20,9 @@ class TrajectoryConfigError(ValueError):
 class TrajectoryConfig:
     """Desired load trajectory, relative to the load's initial pose.
 
+    Every kind ends with a hold at its final pose that lasts until the end of the
+    run (the scenario's ``duration``); :meth:`motion_time` says when it starts.
+
     Attributes:
         kind: ``"point_to_point"`` (minimum-jerk move, then a hold),
             ``"periodic"`` (circle or figure-eight with an orientation wobble,
@@ -38,7 +40,6 @@ class TrajectoryConfig:
         wobble_deg: periodic: amplitude of the orientation wobble (degrees).
         wobble_axis: periodic: world axis of the wobble.
         wobble_period: periodic: period of the wobble (s); 0 means ``period``.
-        hold_time: time held at the final pose at the end (s).
     """
 
     kind: str = "point_to_point"
@@ -54,7 +55,6 @@ class TrajectoryConfig:
     wobble_deg: float = 8.0
     wobble_axis: list[float] = dataclasses.field(default_factory=lambda: [1.0, 0.0, 0.0])
     wobble_period: float = 0.0
-    hold_time: float = 2.0
 
     def motion_time(self) -> float:
         """Duration of the motion, from the start of the run to the final hold (s)."""
@@ -74,10 +74,8 @@ class TrajectoryConfig:
         R0 = np.asarray(R0, dtype=float)
         if self.kind not in TRAJECTORY_KINDS:
             raise TrajectoryConfigError(f"trajectory.kind must be one of {TRAJECTORY_KINDS}, got {self.kind!r}")
-        for name in ("start_delay", "hold_time"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise TrajectoryConfigError(f"trajectory.{name} must be >= 0, got {v}")
+        if not (math.isfinite(self.start_delay) and self.start_delay >= 0):
+            raise TrajectoryConfigError(f"trajectory.start_delay must be >= 0, got {self.start_delay}")
         segments = []
         if self.start_delay > 0 or self.kind == "hold":
             segments.append(Hold(p0, R0, duration=self.start_delay if self.kind != "hold" else math.inf))

@@ -26,6 +26,7 @@ from pydrake.multibody.math import SpatialAcceleration, SpatialForce, SpatialVel
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
 from coop_drake.cooperative_plant import CooperativePlant
+from coop_drake.rotation import cross
 
 __all__ = ["WristWrenchSensor", "AddWristWrenchSensor"]
 
@@ -92,42 +93,51 @@ class WristWrenchSensor(LeafSystem):
             self._m.append(m)
             self._p_TScm.append(p.copy())
             self._I_Scm_T.append(I_cm)
-        self.DeclareAbstractInputPort("reaction_forces", AbstractValue.Make([SpatialForce()]))
-        self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        self.DeclareAbstractInputPort("body_spatial_accelerations", AbstractValue.Make([SpatialAcceleration()]))
-        self.DeclareAbstractInputPort("body_spatial_velocities", AbstractValue.Make([SpatialVelocity()]))
-        self.DeclareVectorOutputPort("measured_wrenches", 6 * self._k, self._calc)
+        self._p_TJc = np.array(self._p_TJc)
+        self._R_TJc = np.array(self._R_TJc)
+        self._m = np.array(self._m)
+        self._p_TScm = np.array(self._p_TScm)
+        self._I_Scm_T = np.array(self._I_Scm_T)
+        ports = [
+            self.DeclareAbstractInputPort("reaction_forces", AbstractValue.Make([SpatialForce()])),
+            self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()])),
+            self.DeclareAbstractInputPort("body_spatial_accelerations", AbstractValue.Make([SpatialAcceleration()])),
+            self.DeclareAbstractInputPort("body_spatial_velocities", AbstractValue.Make([SpatialVelocity()])),
+        ]
+        self.DeclareVectorOutputPort(
+            "measured_wrenches", 6 * self._k, self._calc, {self.input_port_ticket(p.get_index()) for p in ports}
+        )
 
     def _calc(self, context, output: BasicVector):
         F_all = self.get_input_port(0).Eval(context)
         X_all = self.get_input_port(1).Eval(context)
         A_all = self.get_input_port(2).Eval(context)
         V_all = self.get_input_port(3).Eval(context)
-        out = np.empty(6 * self._k)
-        g = self._g
-        for i in range(self._k):
-            X_WT = X_all[self._body[i]]
-            R = X_WT.rotation().matrix()
-            # Reaction of the link on the tool, at Jc, expressed in W; shift to To.
-            F = F_all[self._joint[i]]
-            R_WJc = R @ self._R_TJc[i]
-            f_link = R_WJc @ F.translational()
-            t_link = R_WJc @ F.rotational() + np.cross(R @ self._p_TJc[i], f_link)
-            # Tool momentum rate about To (world frame).
-            A = A_all[self._body[i]]
-            alpha, a_To = A.rotational(), A.translational()
-            m = self._m[i]
-            p = R @ self._p_TScm[i]
-            I_cm = R @ self._I_Scm_T[i] @ R.T
-            w = V_all[self._body[i]].rotational()
-            a_cm = a_To + np.cross(alpha, p) + np.cross(w, np.cross(w, p))
-            f_inertia = m * a_cm
-            t_inertia = I_cm @ alpha + np.cross(w, I_cm @ w) + np.cross(p, f_inertia)
-            f_grav = m * g
-            t_grav = np.cross(p, f_grav)
-            out[6 * i : 6 * i + 3] = f_link + f_grav - f_inertia
-            out[6 * i + 3 : 6 * i + 6] = t_link + t_grav - t_inertia
-        output.SetFromVector(out)
+        # Gather the k tools' quantities, then do the Newton-Euler algebra batched.
+        R = np.array([X_all[b].rotation().matrix() for b in self._body])
+        F = [F_all[j] for j in self._joint]
+        F_rot = np.array([f.rotational() for f in F])
+        F_tr = np.array([f.translational() for f in F])
+        A = [A_all[b] for b in self._body]
+        alpha = np.array([a.rotational() for a in A])
+        a_To = np.array([a.translational() for a in A])
+        w = np.array([V_all[b].rotational() for b in self._body])
+        mv = lambda M, x: (M @ x[..., None])[..., 0]  # noqa: E731  batched matrix-vector
+        # Reaction of the link on the tool, at Jc, expressed in W; shift to To.
+        R_WJc = R @ self._R_TJc
+        f_link = mv(R_WJc, F_tr)
+        t_link = mv(R_WJc, F_rot) + cross(mv(R, self._p_TJc), f_link)
+        # Tool momentum rate about To (world frame).
+        m = self._m[:, None]
+        p = mv(R, self._p_TScm)
+        I_cm = R @ self._I_Scm_T @ np.swapaxes(R, 1, 2)
+        a_cm = a_To + cross(alpha, p) + cross(w, cross(w, p))
+        f_inertia = m * a_cm
+        t_inertia = mv(I_cm, alpha) + cross(w, mv(I_cm, w)) + cross(p, f_inertia)
+        f_grav = m * self._g
+        t_grav = cross(p, f_grav)
+        out = np.concatenate((f_link + f_grav - f_inertia, t_link + t_grav - t_inertia), axis=1)
+        output.SetFromVector(out.reshape(-1))
 
 
 def AddWristWrenchSensor(builder: DiagramBuilder, handle: CooperativePlant) -> WristWrenchSensor:

@@ -1,0 +1,139 @@
+"""Closed-loop runs of the shipped scenarios: the paper's claims, measured.
+
+Each scenario is simulated once per module (its default 6 s: a motion, then a
+hold) with the adaptive law, and the two-arm one also with frozen estimates.
+"""
+
+import copy
+
+import numpy as np
+import pytest
+
+from coop_drake.grasp import grasp_matrix
+from coop_drake.reporting import summarize
+from coop_drake.rotation import quaternion_to_rotation_matrix
+from coop_drake.scenario import load_scenario
+from coop_drake.simulation import build_simulation, run_simulation
+
+
+def _run(name, frozen=False):
+    sc = load_scenario(name)
+    cfg = copy.deepcopy(sc.controller)
+    if frozen:  # Γ⁻¹ = 0: the same law with the wrong initial estimates held fixed
+        cfg.robot_adaptation = [0.0, 0.0, 0.0]
+        cfg.load_adaptation = [0.0, 0.0]
+    sim = build_simulation(sc, controller_config=cfg)
+    return sc, sim, run_simulation(sim)
+
+
+@pytest.fixture(scope="module")
+def two_arm():
+    return _run("two_iiwa_box")
+
+
+@pytest.fixture(scope="module")
+def two_arm_frozen():
+    return _run("two_iiwa_box", frozen=True)
+
+
+@pytest.fixture(scope="module")
+def three_arm():
+    return _run("three_iiwa_plate")
+
+
+RUNS = ["two_arm", "three_arm"]
+
+
+def test_adaptive_tracking_beats_frozen_estimates(two_arm, two_arm_frozen):
+    _, _, log = two_arm
+    _, _, frozen = two_arm_frozen
+    s, f = summarize(log), summarize(frozen)
+    assert log.status == "completed" and frozen.status == "completed"
+    # End of the hold of the default trajectory: < 1 mm and < 0.1 degree.
+    assert s["final_position_error_m"] < 1e-3
+    assert s["final_orientation_error_deg"] < 0.1
+    # The same gains without adaptation keep a steady error from the wrong masses.
+    assert f["final_position_error_m"] > 1e-3
+    assert f["final_position_error_m"] > 20 * s["final_position_error_m"]
+    assert f["rms_position_error_m"] > 1.5 * s["rms_position_error_m"]
+
+
+@pytest.mark.parametrize("run", RUNS)
+def test_final_tracking(run, request):
+    _, _, log = request.getfixturevalue(run)
+    s = summarize(log)
+    assert s["final_position_error_m"] < 1e-3
+    assert s["final_orientation_error_deg"] < 0.1
+
+
+@pytest.mark.parametrize("run", RUNS)
+def test_corollary_1_exponential_envelope(run, request):
+    """‖q̇ − v_r‖ and ‖ẋ − v_o‖ stay under C·e^{−λ(t − t_p)} while w_t = e^{λt}.
+
+    t_p is the time of the peak (the arms start at rest on the reference; the
+    error is created by the wrong estimates and peaks within ~0.1 s). The
+    envelope has the paper's rate λ and a constant C ≤ 1.5 times the peak.
+    """
+    sc, _, log = request.getfixturevalue(run)
+    lam = sc.controller.weighting.lam
+    t_end = sc.controller.weighting.cap_time  # w_t = e^{λt} up to here
+    for name in ("velocity_error", "load_velocity_error"):
+        sig = log[name]
+        m = sig.times <= t_end
+        t, x = sig.times[m], np.linalg.norm(sig.values[m], axis=1)
+        p = int(np.argmax(x))
+        assert t[p] < 0.5
+        envelope_constant = np.max(x[p:] * np.exp(lam * (t[p:] - t[p]))) / x[p]
+        assert envelope_constant <= 1.5, f"{name}: ‖s‖ e^(λ(t - t_p)) grew to {envelope_constant:.2f} × its peak"
+        assert x[-1] < np.exp(-lam * (t[-1] - t[p])) * 1.5 * x[p]
+
+
+@pytest.mark.parametrize("run", RUNS)
+def test_theorem_1_parameter_error_never_grows(run, request):
+    """V of eq. (54) is non-increasing, so P̃ᵀΓP̃ never exceeds 2V(0) (≈ its initial value,
+    since the arms start at rest on the reference, ρ(0) ≈ 0): P̂ stays bounded."""
+    _, sim, log = request.getfixturevalue(run)
+    g = sim.controller.gains
+    P = log["parameter_estimates"].values
+    assert np.isfinite(P).all()
+    s_r = log.true_robot_parameters.size
+    err = P - np.concatenate((log.true_robot_parameters, log.true_load_parameters))
+    Gr, Go = np.linalg.inv(g.adaptation_r), np.linalg.inv(g.adaptation_o)
+    W = np.einsum("ti,ij,tj->t", err[:, :s_r], Gr, err[:, :s_r]) + np.einsum("ti,ij,tj->t", err[:, s_r:], Go, err[:, s_r:])
+    rho0 = np.linalg.norm(log["velocity_error"].values[0])
+    assert rho0 < 1e-4
+    assert W.max() <= W[0] * (1 + 1e-6) + 1e-6
+
+
+@pytest.mark.parametrize("run", RUNS)
+def test_theorem_2_internal_forces_bounded_and_internal(run, request):
+    sc, sim, log = request.getfixturevalue(run)
+    FI = log["internal_force"]
+    Fe = log["measured_wrenches"].values
+    ls = log["load_state"]
+    k = sim.handle.k
+    r_load = np.array([X.translation() for X in sim.handle.X_LoadTool])
+    worst = 0.0
+    for j in range(0, FI.times.size, 10):
+        R = quaternion_to_rotation_matrix(ls.values[j, :4], normalize=True)
+        G = grasp_matrix(r_load @ R.T)
+        worst = max(worst, np.linalg.norm(G @ FI.values[j]) / max(1.0, np.linalg.norm(Fe[j])))
+    assert worst < 1e-9  # G F_I = 0 (eq. 16) to round-off
+    ef = log["internal_force_error"].values
+    assert np.isfinite(ef).all()
+    F_Id = np.linalg.norm(np.asarray(sc.controller.internal_force).reshape(k, 6)[:, :3], axis=1).max()
+    # e_f + K_f ∫e_f stays bounded (Theorem 2): here e_f never exceeds the initial squeeze error.
+    assert np.linalg.norm(ef.reshape(-1, k, 6)[:, :, :3], axis=2).max() <= F_Id + 1.0
+    # and after the motion the internal force is close to the desired one.
+    assert np.linalg.norm(ef[-1].reshape(k, 6)[:, :3], axis=1).max() < 0.5
+
+
+@pytest.mark.parametrize("run", RUNS)
+def test_proposition_5_null_space_residual_vanishes_in_the_hold(run, request):
+    sc, _, log = request.getfixturevalue(run)
+    nsr = log["null_space_residual"]
+    t_hold = sc.trajectory.motion_time()
+    m = nsr.times >= t_hold
+    start, end = nsr.values[m][0], nsr.values[-1]
+    assert np.all(end < 1e-3)
+    assert np.all(end < 0.2 * np.maximum(start, 1e-3))

@@ -1,0 +1,255 @@
+"""The controller alone, with fixed inputs, against a straightforward evaluation of (29)–(47).
+
+The reference below uses Drake's own kinematics and dynamics on each arm plant,
+numpy's pinv, the paper's T_i and G written out literally, and central finite
+differences (in time and along q + t·q̇) for v̇_r and v̇_o — nothing from the
+controller's fast path.
+"""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia, UnitInertia
+
+from coop_drake.arm_chain import parameters_to_inertias, true_parameters
+from coop_drake.controller import AdaptiveCooperativeController, InputError, arm_chain_of
+from coop_drake.controller_config import ControllerConfig, make_gains
+from coop_drake.controller_gains import GainError
+from coop_drake.cooperative_plant import arm_controller_plant
+from coop_drake.initial_configuration import solve_initial_configuration
+from coop_drake.load_regressor import load_dynamics, load_parameters
+from coop_drake.robot_regressor import autodiff_regressor, drake_dynamics
+from coop_drake.scenario import load_scenario
+from coop_drake.trajectory import PointToPoint
+from coop_drake.rotation import rotation_exp
+
+
+def _omega(r):
+    return np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+
+
+@pytest.fixture(scope="module")
+def setup():
+    sc = load_scenario("two_iiwa_box")
+    plants = [arm_controller_plant(sc, i) for i in range(sc.num_arms)]
+    chains = [arm_chain_of(p) for p in plants]
+    init = solve_initial_configuration(sc)
+    X_LT = [a.grasp_pose.to_rigid_transform() for a in sc.arms]
+    cfg = ControllerConfig()
+    cfg.internal_force = [[12.0, 0, 0, 0, 0, 0], [-12.0, 0, 0, 0, 0, 0]]
+    cfg.force_integral_gain = [0.7, 0.5, 0.3, 0.1, 0.2, 0.05]
+    cfg.weighting.kind = "exponential"
+    cfg.weighting.lam = 0.8
+    gains = make_gains(
+        cfg, dofs=[c.n for c in chains], bodies=[c.b for c in chains],
+        grasp_offsets_load=np.array([X.translation() for X in X_LT]), nominal_q=init.q + 0.05,
+    )
+    rng = np.random.default_rng(7)
+    true_r = [true_parameters(c) for c in chains]
+    P_r = np.concatenate([(p.reshape(-1, 10) * rng.uniform(0.7, 1.3, (p.size // 10, 1))).reshape(-1) for p in true_r])
+    P_o = load_parameters(3.1, np.diag([0.05, 0.08, 0.06]) + 0.004 * np.ones((3, 3)))
+    ctl = AdaptiveCooperativeController(plants, X_LT, P_r, P_o, gains)
+    return sc, plants, chains, init, X_LT, gains, ctl, P_r, P_o, rng
+
+
+class Reference:
+    """A literal, slow evaluation of the paper's law for the test's fixed inputs."""
+
+    def __init__(self, plants, X_LT, gains, traj):
+        self.plants = plants
+        self.contexts = [p.CreateDefaultContext() for p in plants]
+        self.X_TL = [X.inverse() for X in X_LT]
+        self.gains = gains
+        self.traj = traj
+        self.dofs = [p.num_positions() for p in plants]
+        self.cuts = np.cumsum([0] + self.dofs)
+
+    def arm(self, i, q, v=None):
+        p, c = self.plants[i], self.contexts[i]
+        qi = q[self.cuts[i]: self.cuts[i + 1]]
+        p.SetPositions(c, qi)
+        if v is not None:
+            p.SetVelocities(c, v[self.cuts[i]: self.cuts[i + 1]])
+        tool = p.GetFrameByName("tool")
+        X_WT = p.CalcRelativeTransform(c, p.world_frame(), tool)
+        Jw = p.CalcJacobianSpatialVelocity(c, JacobianWrtVariable.kV, tool, [0, 0, 0], p.world_frame(), p.world_frame())
+        J_e = np.vstack((Jw[3:], Jw[:3]))  # rows [linear; angular] (eq. 11)
+        X_WL = X_WT @ self.X_TL[i]
+        r = X_WT.translation() - X_WL.translation()
+        T = np.block([[np.eye(3), np.zeros((3, 3))], [_omega(r), np.eye(3)]])  # eq. (9)
+        J = np.linalg.inv(T.T) @ J_e  # eq. (21)
+        return X_WL, r, J_e, J
+
+    def v_r(self, t, q):
+        """v_r (33) and v_o (34) at time t and joint positions q (velocity-free)."""
+        X_WL, _, _, _ = self.arm(0, q)
+        d = self.traj.evaluate(t)
+        E = X_WL.rotation().matrix() @ d.R.T
+        aa = RotationMatrix(E).ToAngleAxis()
+        phi = aa.angle() * aa.axis()
+        e = np.concatenate((X_WL.translation() - d.p, phi))
+        v_o = np.concatenate((d.v - self.gains.gamma * e[:3], E @ d.omega - self.gains.gamma * phi))
+        out = []
+        for i in range(len(self.plants)):
+            _, _, _, J = self.arm(i, q)
+            Jp = np.linalg.pinv(J)
+            P = np.eye(J.shape[1]) - Jp @ J
+            qi = q[self.cuts[i]: self.cuts[i + 1]]
+            gH = self.gains.M_h[i] @ (qi - self.gains.q_c[self.cuts[i]: self.cuts[i + 1]])
+            out.append(Jp @ v_o + self.gains.mu[i] * P @ gH)
+        return np.concatenate(out), v_o, e
+
+
+def test_torque_and_state_derivatives_match_the_paper(setup):
+    sc, plants, chains, init, X_LT, gains, ctl, P_r, P_o, rng = setup
+    n, k = ctl.n, ctl.k
+    R0 = init.X_WLoad.rotation().matrix()
+    p0 = init.X_WLoad.translation()
+    traj = PointToPoint(p0, R0, p0 + [0.05, -0.03, 0.04], rotation_exp(np.array([0.1, -0.2, 0.15])) @ R0, 2.0)
+    t = 0.7
+    q = init.q + rng.normal(0, 0.01, n)  # the closed chain need not hold for the law itself
+    qdot = rng.normal(0, 0.2, n)
+    F_e = rng.normal(0, 5.0, 6 * k)
+    int_e_f = rng.normal(0, 1.0, 6 * k)
+
+    context = ctl.CreateDefaultContext()
+    context.SetTime(t)
+    ctl.GetInputPort("arm_state").FixValue(context, np.concatenate((q, qdot)))
+    ctl.GetInputPort("desired_load_state").FixValue(context, traj.evaluate_vector(t))
+    ctl.GetInputPort("measured_wrenches").FixValue(context, F_e)
+    s_r = ctl.robot_parameter_count()
+    x = context.get_mutable_continuous_state_vector()
+    x.SetFromVector(np.concatenate((P_r, P_o, int_e_f)))
+    tau = ctl.GetOutputPort("actuation").Eval(context)
+    deriv = ctl.EvalTimeDerivatives(context).get_vector().CopyToVector()
+
+    ref = Reference(plants, X_LT, gains, traj)
+    w, lam = np.exp(0.8 * t), 0.8
+    v_r, v_o, e = ref.v_r(t, q)
+    # Exact derivatives by central differences along (t, q + t q̇).
+    h = 1e-5
+    vp, vop, _ = ref.v_r(t + h, q + h * qdot)
+    vm, vom, _ = ref.v_r(t - h, q - h * qdot)
+    v_r_dot = (vp - vm) / (2 * h)
+    v_o_dot = (vop - vom) / (2 * h)
+    X_WL, _, J_e0, J0 = ref.arm(0, q, qdot)
+    xdot = J0 @ qdot[: ref.dofs[0]]  # eq. (15) from arm 1
+    a_r = v_r_dot + lam * (v_r - qdot)  # eq. (42)
+    a_o = v_o_dot + lam * (v_o - xdot)  # eq. (43)
+    s = qdot - v_r
+    s_o = xdot - v_o
+    rho, rho_o = w * s, w * s_o  # eqs. (36), (37)
+
+    YP, YT_rho, offset = [], [], 0
+    for i, p in enumerate(plants):
+        sl = slice(ref.cuts[i], ref.cuts[i + 1])
+        c = p.CreateDefaultContext()
+        b = chains[i].b
+        Pi = P_r[offset: offset + 10 * b]
+        for (m, com, I), name in zip(parameters_to_inertias(Pi), chains[i].body_names):
+            M = SpatialInertia(m, com, UnitInertia(*(np.diag(I) / m), *(I[[0, 0, 1], [1, 2, 2]] / m)).ShiftFromCenterOfMass(-com))
+            p.GetBodyByName(name).SetSpatialInertiaInBodyFrame(c, M)
+        YP.append(drake_dynamics(p, c, q[sl], qdot[sl], v_r[sl], a_r[sl]))  # Y_r P̂_r = D̂a + Ĉv + Ĝ (19)
+        Y = autodiff_regressor(p, p.CreateDefaultContext(), q[sl], qdot[sl], v_r[sl], a_r[sl])
+        YT_rho.append(Y.T @ rho[sl])
+        offset += 10 * b
+    YP, YT_rho = np.concatenate(YP), np.concatenate(YT_rho)
+    R = X_WL.rotation().matrix()
+    Y_o = np.column_stack([load_dynamics(R, xdot[3:], v_o, a_o, np.eye(7)[j]) for j in range(7)])  # (18)
+    rs, Jes = [], []
+    for i in range(k):
+        _, r, J_e, _ = ref.arm(i, q)
+        rs.append(r)
+        Jes.append(J_e)
+    G = np.hstack([np.block([[np.eye(3), np.zeros((3, 3))], [_omega(r), np.eye(3)]]) for r in rs])  # eq. (9)
+    G_pinv = np.linalg.pinv(G)  # eq. (16)
+    F_Id = np.concatenate([np.concatenate((R @ f[:3], R @ f[3:])) for f in gains.internal_force_load])
+    tau_f = F_Id - gains.K_f * int_e_f  # eq. (45)
+    F_arm = G_pinv @ (load_dynamics(R, xdot[3:], v_o, a_o, P_o) - gains.K_o @ s_o) + tau_f
+    tau_ref = YP - gains.K_r @ s + np.concatenate([Jes[i].T @ F_arm[6 * i: 6 * i + 6] for i in range(k)])  # (44)
+    P_r_dot = -gains.adaptation_r @ YT_rho * w  # eq. (46)
+    P_o_dot = -gains.adaptation_o @ (Y_o.T @ rho_o) * w  # eq. (47)
+    e_f = F_e - G_pinv @ (G @ F_e) - F_Id
+
+    np.testing.assert_allclose(ctl.GetOutputPort("load_pose_error").Eval(context), e, atol=1e-12)
+    np.testing.assert_allclose(ctl.GetOutputPort("reference_velocity").Eval(context), v_r, atol=1e-10)
+    np.testing.assert_allclose(ctl.GetOutputPort("velocity_error").Eval(context), s, atol=1e-10)
+    np.testing.assert_allclose(ctl.GetOutputPort("load_velocity_error").Eval(context), s_o, atol=1e-10)
+    np.testing.assert_allclose(tau, tau_ref, rtol=1e-6, atol=1e-6 * np.abs(tau_ref).max())
+    np.testing.assert_allclose(deriv[:s_r], P_r_dot, rtol=1e-6, atol=1e-6 * np.abs(P_r_dot).max())
+    np.testing.assert_allclose(deriv[s_r: s_r + 7], P_o_dot, rtol=1e-6, atol=1e-6 * np.abs(P_o_dot).max())
+    np.testing.assert_allclose(deriv[s_r + 7:], e_f, atol=1e-9)
+    np.testing.assert_allclose(ctl.GetOutputPort("internal_force_error").Eval(context), e_f, atol=1e-9)
+    np.testing.assert_allclose(ctl.GetOutputPort("weight").Eval(context), [w, lam], rtol=1e-14)
+    np.testing.assert_allclose(ctl.GetOutputPort("parameter_estimates").Eval(context), np.concatenate((P_r, P_o)))
+    # Proposition 5's residual ‖P_J ∇H‖ per arm.
+    for i in range(k):
+        _, _, _, J = ref.arm(i, q)
+        P = np.eye(J.shape[1]) - np.linalg.pinv(J) @ J
+        sl = slice(ref.cuts[i], ref.cuts[i + 1])
+        gH = gains.M_h[i] @ (q[sl] - gains.q_c[sl])
+        assert ctl.GetOutputPort("null_space_residual").Eval(context)[i] == pytest.approx(np.linalg.norm(P @ gH), rel=1e-9)
+
+
+def test_actuation_has_no_feedthrough_from_the_wrench_sensor(setup):
+    ctl = setup[6]
+    act = ctl.GetOutputPort("actuation").get_index()
+    assert not ctl.HasDirectFeedthrough(ctl.GetInputPort("measured_wrenches").get_index(), act)
+    assert ctl.HasDirectFeedthrough(ctl.GetInputPort("arm_state").get_index(), act)
+
+
+def _fixed_context(ctl, init, t=0.2):
+    c = ctl.CreateDefaultContext()
+    c.SetTime(t)
+    ctl.GetInputPort("arm_state").FixValue(c, np.concatenate((init.q, np.zeros(ctl.n))))
+    d = np.zeros(19)
+    d[0:3] = init.X_WLoad.translation()
+    d[3:7] = init.X_WLoad.rotation().ToQuaternion().wxyz()
+    ctl.GetInputPort("desired_load_state").FixValue(c, d)
+    ctl.GetInputPort("measured_wrenches").FixValue(c, np.zeros(6 * ctl.k))
+    return c, d
+
+
+def test_nan_inputs_stop_with_the_port_name_and_time(setup):
+    ctl, init = setup[6], setup[3]
+    c, d = _fixed_context(ctl, init)
+    d[1] = np.nan
+    ctl.GetInputPort("desired_load_state").FixValue(c, d)
+    with pytest.raises(InputError, match=r"desired_load_state.*t = 0.2"):
+        ctl.GetOutputPort("actuation").Eval(c)
+    c, d = _fixed_context(ctl, init)
+    ctl.GetInputPort("measured_wrenches").FixValue(c, np.full(6 * ctl.k, np.inf))
+    with pytest.raises(InputError, match="measured_wrenches"):
+        ctl.EvalTimeDerivatives(c)
+    c, d = _fixed_context(ctl, init)
+    x = np.concatenate((init.q, np.zeros(ctl.n)))
+    x[3] = np.nan
+    ctl.GetInputPort("arm_state").FixValue(c, x)
+    with pytest.raises(InputError, match="arm_state"):
+        ctl.GetOutputPort("actuation").Eval(c)
+
+
+def test_desired_quaternion_is_normalised_or_rejected(setup):
+    ctl, init = setup[6], setup[3]
+    c, d = _fixed_context(ctl, init)
+    tau = ctl.GetOutputPort("actuation").Eval(c).copy()
+    d[3:7] *= 1.0 + 5e-4
+    c2, _ = _fixed_context(ctl, init)
+    ctl.GetInputPort("desired_load_state").FixValue(c2, d)
+    np.testing.assert_allclose(ctl.GetOutputPort("actuation").Eval(c2), tau, rtol=1e-12, atol=1e-9)
+    d[3:7] *= 1.1
+    ctl.GetInputPort("desired_load_state").FixValue(c2, d)
+    with pytest.raises(InputError, match="quaternion has norm"):
+        ctl.GetOutputPort("actuation").Eval(c2)
+
+
+def test_construction_errors(setup):
+    sc, plants, chains, init, X_LT, gains, ctl, P_r, P_o, rng = setup
+    with pytest.raises(GainError, match="initial_robot_parameters"):
+        AdaptiveCooperativeController(plants, X_LT, P_r[:-1], P_o, gains)
+    with pytest.raises(GainError, match="initial_load_parameters"):
+        AdaptiveCooperativeController(plants, X_LT, P_r, P_o[:3], gains)
+    with pytest.raises(ValueError, match="grasp poses"):
+        AdaptiveCooperativeController(plants, X_LT[:1], P_r, P_o, gains)
+    with pytest.raises(GainError, match="different number of arms"):
+        AdaptiveCooperativeController(plants[:1], X_LT[:1], P_r[: P_r.size // 2], P_o, gains)
