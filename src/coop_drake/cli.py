@@ -75,6 +75,68 @@ def _cmd_check(args) -> int:
     return 0 if ok else 1
 
 
+class _ProgressBar:
+    """A one-line text progress bar on stderr (simulated time and real-time factor)."""
+
+    def __init__(self, stream=sys.stderr, width: int = 30):
+        import time
+
+        self._clock = time.perf_counter
+        self._start = self._clock()
+        self._stream = stream
+        self._width = width
+        self._tty = hasattr(stream, "isatty") and stream.isatty()
+        self._last_percent = -10
+
+    def __call__(self, t: float, duration: float) -> None:
+        frac = min(1.0, t / duration) if duration > 0 else 1.0
+        percent = int(round(100 * frac))
+        wall = self._clock() - self._start
+        rtf = t / wall if wall > 0 else float("nan")
+        bar = "#" * int(self._width * frac)
+        line = f"[{bar:<{self._width}}] {percent:3d}%  t = {t:6.2f} / {duration:.2f} s  real-time factor {rtf:5.2f}"
+        if self._tty:
+            self._stream.write("\r" + line)
+            if frac >= 1.0:
+                self._stream.write("\n")
+        elif percent >= self._last_percent + 10 or frac >= 1.0:  # logs: one line per 10 %
+            self._stream.write(line + "\n")
+            self._last_percent = percent
+        self._stream.flush()
+
+
+def _cmd_simulate(args) -> int:
+    import json
+    from pathlib import Path
+
+    from coop_drake.reporting import write_plots, write_summary
+    from coop_drake.scenario import load_scenario
+    from coop_drake.simulation import build_simulation, run_simulation
+
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.duration is not None and not args.duration > 0:
+            raise ValueError(f"--duration must be > 0 s, got {args.duration}")
+        sim = build_simulation(scenario)
+    except (FileNotFoundError, ValueError, RuntimeError) as e:
+        print(f"coop-drake simulate: {e}", file=sys.stderr)
+        return 1
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    duration = scenario.duration if args.duration is None else args.duration
+    print(f"simulating {scenario.name} for {duration:g} s (k = {sim.handle.k} arms, n = {sim.handle.n} joints)")
+    log = run_simulation(sim, duration, progress=None if args.quiet else _ProgressBar())
+    log.save_npz(out / "log.npz")
+    summary = write_summary(log, out / "summary.json")
+    plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
+    print(json.dumps({k: summary[k] for k in summary if not isinstance(summary[k], (dict, list))}, indent=1))
+    print(f"wrote {out / 'log.npz'}, {out / 'summary.json'} and {len(plots)} plots in {out}")
+    if log.status != "completed":
+        print(f"coop-drake simulate: run {log.status}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Returns the argument parser with one subparser per subcommand."""
     parser = argparse.ArgumentParser(
@@ -92,6 +154,18 @@ def build_parser() -> argparse.ArgumentParser:
         "scenario", nargs="?", default=DEFAULT_SCENARIO, help=f"scenario name or YAML path (default {DEFAULT_SCENARIO})"
     )
     p.set_defaults(func=_cmd_check)
+
+    p = sub.add_parser(
+        "simulate",
+        help="run the closed loop of a scenario; write log.npz, summary.json and PNG plots",
+    )
+    p.add_argument(
+        "scenario", nargs="?", default=DEFAULT_SCENARIO, help=f"scenario name or YAML path (default {DEFAULT_SCENARIO})"
+    )
+    p.add_argument("--duration", type=float, default=None, help="simulated time in s (default: the scenario's)")
+    p.add_argument("--output", default="out", help="output folder (default: out)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_simulate)
     return parser
 
 

@@ -24,12 +24,13 @@ entries as in Drake/SDF).
 
 from __future__ import annotations
 
-import numpy as np
+import math
 
-from coop_drake.rotation import cross
+import numpy as np
 
 __all__ = [
     "load_regressor",
+    "load_regressor_reference",
     "load_dynamics",
     "load_matrices",
     "load_parameters",
@@ -133,8 +134,47 @@ def _L(x):
                      [0.0, 0.0, x[2], 0.0, x[0], x[1]]])
 
 
+def _vec_list(name, x, size) -> list:
+    """Validated ``(size,)`` vector as a list of Python floats (same errors as :func:`_vec`)."""
+    x = np.asarray(x, dtype=float)
+    if x.shape != (size,):
+        raise ValueError(f"{name} must be a vector of size {size}, got shape {x.shape}")
+    xs = x.tolist()
+    # A sum of finite floats is finite unless it overflows; only then check entry-wise.
+    if not math.isfinite(sum(xs)) and not all(map(math.isfinite, xs)):
+        raise ValueError(f"{name} contains NaN or infinite entries")
+    return xs
+
+
+def _rot_list(R) -> list:
+    """Validated rotation as a flat list of 9 Python floats (same checks as :func:`_rot`)."""
+    R = np.asarray(R, dtype=float)
+    if R.shape != (3, 3):
+        raise ValueError(f"R must be a 3x3 rotation matrix, got shape {R.shape}")
+    r = R.ravel().tolist()
+    if not math.isfinite(sum(r)) and not all(map(math.isfinite, r)):
+        raise ValueError("R contains NaN or infinite entries")
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
+    # |R^T R - I|_max (symmetric: 6 distinct entries) and det(R), in scalar arithmetic.
+    dev = max(abs(r00 * r00 + r10 * r10 + r20 * r20 - 1.0),
+              abs(r01 * r01 + r11 * r11 + r21 * r21 - 1.0),
+              abs(r02 * r02 + r12 * r12 + r22 * r22 - 1.0),
+              abs(r00 * r01 + r10 * r11 + r20 * r21),
+              abs(r00 * r02 + r10 * r12 + r20 * r22),
+              abs(r01 * r02 + r11 * r12 + r21 * r22))
+    det = (r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20)
+           + r02 * (r10 * r21 - r11 * r20))
+    if not dev <= 1e-6 or det <= 0:
+        raise ValueError("R is not a rotation matrix (R^T R != I or det(R) <= 0)")
+    return r
+
+
 def load_regressor(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
     """Load regressor ``Y_o`` (6 x 7) with ``Y_o P_o = M a_o + N v_o + G_l`` (eq. (18)).
+
+    Evaluated in scalar (Python float) arithmetic and packed with a single numpy call,
+    since per-call overhead dominates at this size; :func:`load_regressor_reference`
+    is the matrix form it is tested against.
 
     Args:
         R: ``(3, 3)`` load orientation in the world.
@@ -145,6 +185,65 @@ def load_regressor(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
 
     Returns:
         ``(6, 7)`` regressor; columns match ``P_o = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]``.
+
+    Raises:
+        ValueError: wrong shapes, NaN/Inf entries, or ``R`` not a rotation.
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rot_list(R)
+    w0, w1, w2 = _vec_list("omega", omega, 3)
+    v = _vec_list("v_o", v_o, 6)
+    a = _vec_list("a_o", a_o, 6)
+    g0, g1, g2 = (_DEFAULT_GRAVITY if gravity is _DEFAULT_GRAVITY
+                  else _vec_list("gravity", gravity, 3))
+    u0, u1, u2 = v[3], v[4], v[5]
+    # Angular rows: I_W alpha + 1/2 (w x I_W v - I_W (w x v) + v x I_W w), I_W = R I_B R^T,
+    # i.e. R [L(alpha') + 1/2 [w']x L(v') + 1/2 [v']x L(w')] in load-frame coordinates,
+    # with alpha' = R^T (alpha - 1/2 w x v) (eqs. (6), (8) with the P3-consistent N).
+    c0 = a[3] - 0.5 * (w1 * u2 - w2 * u1)
+    c1 = a[4] - 0.5 * (w2 * u0 - w0 * u2)
+    c2 = a[5] - 0.5 * (w0 * u1 - w1 * u0)
+    x0 = r00 * c0 + r10 * c1 + r20 * c2  # alpha' = R^T (alpha - 1/2 w x v)
+    x1 = r01 * c0 + r11 * c1 + r21 * c2
+    x2 = r02 * c0 + r12 * c1 + r22 * c2
+    p0 = r00 * w0 + r10 * w1 + r20 * w2  # w' = R^T w
+    p1 = r01 * w0 + r11 * w1 + r21 * w2
+    p2 = r02 * w0 + r12 * w1 + r22 * w2
+    q0 = r00 * u0 + r10 * u1 + r20 * u2  # v' = R^T v
+    q1 = r01 * u0 + r11 * u1 + r21 * u2
+    q2 = r02 * u0 + r12 * u1 + r22 * u2
+    # Symmetrised products s_ij = (w'_i v'_j + w'_j v'_i) / 2.
+    s00, s11, s22 = p0 * q0, p1 * q1, p2 * q2
+    s01 = 0.5 * (p0 * q1 + p1 * q0)
+    s02 = 0.5 * (p0 * q2 + p2 * q0)
+    s12 = 0.5 * (p1 * q2 + p2 * q1)
+    # Body-frame block B = L(alpha') + 1/2 ([w']x L(v') + [v']x L(w')) (3 x 6), columns
+    # [Ixx, Iyy, Izz, Ixy, Ixz, Iyz]; row i is (b_i0, ..., b_i5).
+    b00, b01, b02, b03, b04, b05 = x0, -s12, s12, x1 - s02, x2 + s01, s11 - s22
+    b10, b11, b12, b13, b14, b15 = s02, x1, -s02, x0 + s12, s22 - s00, x2 - s01
+    b20, b21, b22, b23, b24, b25 = -s01, s01, x2, s00 - s11, x0 - s12, x1 + s02
+    return np.array((
+        a[0] - g0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,  # m (a + g_l), eq. (5)
+        a[1] - g1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+        a[2] - g2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+        0.0,  # R B, eq. (18)
+        r00 * b00 + r01 * b10 + r02 * b20, r00 * b01 + r01 * b11 + r02 * b21,
+        r00 * b02 + r01 * b12 + r02 * b22, r00 * b03 + r01 * b13 + r02 * b23,
+        r00 * b04 + r01 * b14 + r02 * b24, r00 * b05 + r01 * b15 + r02 * b25,
+        0.0,
+        r10 * b00 + r11 * b10 + r12 * b20, r10 * b01 + r11 * b11 + r12 * b21,
+        r10 * b02 + r11 * b12 + r12 * b22, r10 * b03 + r11 * b13 + r12 * b23,
+        r10 * b04 + r11 * b14 + r12 * b24, r10 * b05 + r11 * b15 + r12 * b25,
+        0.0,
+        r20 * b00 + r21 * b10 + r22 * b20, r20 * b01 + r21 * b11 + r22 * b21,
+        r20 * b02 + r21 * b12 + r22 * b22, r20 * b03 + r21 * b13 + r22 * b23,
+        r20 * b04 + r21 * b14 + r22 * b24, r20 * b05 + r21 * b15 + r22 * b25,
+    )).reshape(6, 7)
+
+
+def load_regressor_reference(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
+    """Matrix-form (slow) evaluation of :func:`load_regressor`, kept as the test reference.
+
+    Same arguments, result and errors as :func:`load_regressor` (eq. (18)).
     """
     R = _rot(R)
     omega = _vec("omega", omega, 3)
@@ -154,10 +253,7 @@ def load_regressor(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
     Y = np.zeros((6, 7))
     Y[:3, 0] = a_o[:3] - gravity  # m (a + g_l), eq. (5)
     vw = v_o[3:]
-    # Angular rows: I_W alpha + 1/2 (w x I_W v - I_W (w x v) + v x I_W w), I_W = R I_B R^T,
-    # i.e. R [L(alpha') + 1/2 [w']x L(v') + 1/2 [v']x L(w')] in load-frame coordinates,
-    # with alpha' = R^T (alpha - 1/2 w x v) (eqs. (6), (8) with the P3-consistent N).
-    x1 = R.T @ (a_o[3:] - 0.5 * cross(omega, vw))
+    x1 = R.T @ (a_o[3:] - 0.5 * np.cross(omega, vw))
     wB = R.T @ omega
     vB = R.T @ vw
     Y[3:, 1:] = R @ (_L(x1) + 0.5 * _skew(wB) @ _L(vB) + 0.5 * _skew(vB) @ _L(wB))

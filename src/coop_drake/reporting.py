@@ -115,8 +115,10 @@ def write_plots(log: SimulationLog, folder, lam: float | None = None) -> list[Pa
     ns = np.linalg.norm(s.values, axis=1) + tiny
     ax[1].semilogy(s.times, ns, label="‖q̇ − v_r‖")
     ax[1].semilogy(so.times, np.linalg.norm(so.values, axis=1) + tiny, label="‖ẋ − v_o‖")
-    if lam:
-        ax[1].semilogy(s.times, ns[0] * np.exp(-lam * s.times) + tiny, "k--", label=f"‖s(0)‖ e^(−{lam:g} t)")
+    if lam:  # Corollary 1: an envelope of rate λ from the peak of ‖q̇ − v_r‖
+        p = int(np.argmax(ns))
+        tp = s.times[p:]
+        ax[1].semilogy(tp, ns[p] * np.exp(-lam * (tp - tp[0])), "k--", label=f"peak · e^(−{lam:g} (t − t_peak))")
     ax[1].set_xlabel("t (s)")
     ax[1].set_ylabel("velocity errors")
     ax[1].legend()

@@ -73,11 +73,39 @@ def _check_rotation(name: str, R: np.ndarray, tol: float) -> None:
         raise ValueError(f"{name} has det <= 0 (not a proper rotation)")
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product of 3-vectors along the last axis (batched).
+# cross(a, b)_k = sum_ij eps_kij a_i b_j as one product of the flattened outer product.
+_F64 = np.dtype(np.float64)
+_EPS_CROSS = np.zeros((9, 3))
+for _k, _i, _j, _s in ((0, 1, 2, 1.0), (0, 2, 1, -1.0), (1, 2, 0, 1.0), (1, 0, 2, -1.0),
+                       (2, 0, 1, 1.0), (2, 1, 0, -1.0)):
+    _EPS_CROSS[3 * _i + _j, _k] = _s
 
-    Several times faster than ``np.cross`` on the small arrays of the control loop.
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product of 3-vectors along the last axis (batched, broadcasting).
+
+    Several times faster than ``np.cross`` on the small arrays of the control loop:
+    single vectors use scalar arithmetic, float batches one outer product and one
+    matrix product with the Levi-Civita tensor (bit-identical for finite input, since
+    the extra terms are exact zeros).
     """
+    if type(a) is np.ndarray and type(b) is np.ndarray and a.dtype == _F64 and b.dtype == _F64:
+        if a.shape == (3,) and b.shape == (3,):
+            a0, a1, a2 = a.tolist()
+            b0, b1, b2 = b.tolist()
+            return np.array((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0))
+        if a.shape[-1:] == (3,) and b.shape[-1:] == (3,):
+            o = a[..., :, None] * b[..., None, :]
+            c = o.reshape(o.shape[:-2] + (9,)) @ _EPS_CROSS
+            # Non-finite products make c non-finite (inf * 0); the sum of finite entries
+            # is finite unless it overflows. Either way the reference below decides.
+            if math.isfinite(c.sum()):
+                return c
+    return _cross_stack(a, b)
+
+
+def _cross_stack(a, b):
+    """Reference component-wise cross product (also used for non-float / non-finite input)."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
@@ -134,6 +162,9 @@ def quaternion_to_rotation_matrix(q: np.ndarray, *, normalize: bool = False,
     Raises:
         ValueError: wrong shape, NaN/Inf, or non-unit quaternion.
     """
+    q = np.asarray(q, dtype=float)
+    if q.shape == (4,):  # single quaternion: scalar arithmetic, one numpy call
+        return _quat_to_matrix_single(q.tolist(), normalize, validate, tol)
     if normalize:
         q = quaternion_normalize(q)
     else:
@@ -155,6 +186,30 @@ def quaternion_to_rotation_matrix(q: np.ndarray, *, normalize: bool = False,
     R[..., 2, 1] = 2 * (y * z + w * x)
     R[..., 2, 2] = 1 - 2 * (x * x + y * y)
     return R
+
+
+def _quat_to_matrix_single(q: list, normalize: bool, validate: bool, tol: float) -> np.ndarray:
+    """Scalar-arithmetic :func:`quaternion_to_rotation_matrix` for one ``(w, x, y, z)`` list.
+
+    Same checks (and messages) as the batched path; the formulas are identical, so the
+    entries are bit-identical to it.
+    """
+    w, x, y, z = q
+    if normalize or validate:
+        if not math.isfinite(w + x + y + z) and not all(map(math.isfinite, q)):
+            raise ValueError("q contains NaN or Inf")
+        n = math.sqrt(w * w + x * x + y * y + z * z)
+        if normalize:
+            if n < 1e-12:
+                raise ValueError("q has (near) zero norm; cannot normalise")
+            w, x, y, z = w / n, x / n, y / n, z / n
+        elif abs(n - 1.0) > tol:
+            raise ValueError(f"q is not a unit quaternion (| |q| - 1 | > {tol}); "
+                             "pass normalize=True to normalise")
+    return np.array((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+                     2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+                     2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
+                    ).reshape(3, 3)
 
 
 def rotation_matrix_to_quaternion(R: np.ndarray, *, validate: bool = True,
@@ -390,6 +445,10 @@ def left_jacobian_inverse(phi: np.ndarray, *, validate: bool = True) -> np.ndarr
         ``(..., 3, 3)``.
     """
     phi = _as_array("phi", phi, (3,)) if validate else np.asarray(phi, dtype=float)
+    if phi.shape == (3,):
+        out = _jl_inverse_single(phi.tolist(), validate)
+        if out is not None:
+            return out
     th = _theta(phi)
     if validate:
         _check_finite("phi", phi)
@@ -398,6 +457,31 @@ def left_jacobian_inverse(phi: np.ndarray, *, validate: bool = True) -> np.ndarr
     c = _jl_inverse_coefficient(th)
     K = hat(phi)
     return np.eye(3) - 0.5 * K + c[..., None, None] * (K @ K)
+
+
+def _jl_inverse_single(phi: list, validate: bool):
+    """Scalar-arithmetic ``J_l^{-1}(phi)`` for one rotation vector (one numpy call).
+
+    Mirrors the batched formula ``I - K/2 + c K^2`` entry by entry (``K^2`` written out
+    as the matrix product would form it). Returns None for non-finite ``|phi|`` so that
+    the batched path produces its usual errors / NaNs.
+    """
+    px, py, pz = phi
+    th = math.sqrt(px * px + py * py + pz * pz)
+    if not math.isfinite(th):
+        return None
+    if validate and th >= 2 * math.pi - 1e-9:
+        raise ValueError("phi has norm >= 2*pi; J_l^{-1} is singular there")
+    th2 = th * th
+    if th < _SMALL_ANGLE:
+        c = 1.0 / 12 + th2 / 720 + th2 * th2 / 30240 + th2 * th2 * th2 / 1209600
+    else:
+        c = 1.0 / (th * th) - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
+    hx, hy, hz = 0.5 * px, 0.5 * py, 0.5 * pz
+    return np.array((1.0 + c * (-(pz * pz) - py * py), hz + c * (py * px), c * (pz * px) - hy,
+                     c * (px * py) - hz, 1.0 + c * (-(pz * pz) - px * px), hx + c * (pz * py),
+                     hy + c * (px * pz), c * (py * pz) - hx, 1.0 + c * (-(py * py) - px * px))
+                    ).reshape(3, 3)
 
 
 def orientation_error(R: np.ndarray, R_d: np.ndarray, *, validate: bool = True,

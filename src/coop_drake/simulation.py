@@ -151,6 +151,7 @@ def build_simulation(
     *,
     controller_config: ControllerConfig | None = None,
     log_period: float = DEFAULT_LOG_PERIOD,
+    meshcat=None,
 ) -> CooperativeSimulation:
     """Builds the closed-loop diagram of a scenario.
 
@@ -158,6 +159,8 @@ def build_simulation(
         scenario: the scenario (validated).
         controller_config: overrides ``scenario.controller`` (ablations use this).
         log_period: sampling period of the loggers (s).
+        meshcat: a ``pydrake.geometry.Meshcat`` to visualise on (None: no
+            visualisation, the default; it costs time at every publish).
 
     Returns:
         The :class:`CooperativeSimulation`.
@@ -245,6 +248,10 @@ def build_simulation(
         logger = LogVectorOutput(port, builder, log_period)
         logger.set_name(f"log_{name}")
         loggers[name] = logger
+    if meshcat is not None:
+        from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
+
+        MeshcatVisualizer.AddToBuilder(builder, handle.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 32))
     diagram = builder.Build()
     diagram.set_name(f"coop_drake_{scenario.name}")
     return CooperativeSimulation(
@@ -266,6 +273,8 @@ def run_simulation(
     chunk: float = 0.1,
     max_torque: float | None = None,
     max_grasp_drift: float = 1e-3,
+    actions=(),
+    simulator: Simulator | None = None,
 ) -> SimulationLog:
     """Runs a built simulation and returns its log.
 
@@ -282,11 +291,16 @@ def run_simulation(
         chunk: check interval (s).
         max_torque: bound on any |τ_j| (default: 5× the largest effort limit).
         max_grasp_drift: bound on the tool/grasp mismatch (m).
+        actions: ``(t, action)`` pairs; ``action(sim, root_context)`` is called
+            once when the run reaches time t (the run stops exactly there),
+            e.g. to change the load's mass in the plant context mid-run.
+        simulator: a simulator from ``sim.create_simulator()`` to use (e.g. to
+            record a Meshcat replay around the run); a new one if None.
     """
     duration = sim.scenario.duration if duration is None else float(duration)
     if not (math.isfinite(duration) and duration > 0):
         raise ValueError(f"duration must be > 0, got {duration}")
-    simulator = sim.create_simulator()
+    simulator = sim.create_simulator() if simulator is None else simulator
     context = simulator.get_mutable_context()
     plant = sim.handle.plant
     plant_context = plant.GetMyContextFromRoot(context)
@@ -298,9 +312,14 @@ def run_simulation(
     status = "completed"
     wall0 = time.perf_counter()
     simulator.Initialize()
+    pending = sorted(((float(ta), fn) for ta, fn in actions), key=lambda x: x[0])
+    steps = max(1, int(math.ceil(duration / chunk - 1e-9)))
+    stops = sorted({duration if i == steps - 1 else (i + 1) * chunk for i in range(steps)}
+                   | {ta for ta, _ in pending if 0.0 <= ta < duration})
     t = 0.0
-    while t < duration - 1e-12:
-        t_next = min(duration, t + chunk)
+    for t_next in stops:
+        while pending and pending[0][0] <= t + 1e-12:
+            pending.pop(0)[1](sim, context)
         try:
             simulator.AdvanceTo(t_next)
         except Exception as err:  # the log so far is still returned

@@ -1,0 +1,109 @@
+"""Gain validation: every wrong gain fails at construction with a message naming it."""
+
+import numpy as np
+import pytest
+
+from coop_drake.controller_config import ControllerConfig, make_gains, per_joint
+from coop_drake.controller_gains import ControllerGains, GainError, as_matrix
+from coop_drake.scenario import ScenarioError, load_scenario
+from coop_drake.weighting import WeightingSchedule
+
+R_LOAD = np.array([[-0.15, 0.0, 0.0], [0.15, 0.0, 0.0]])
+
+
+def _kwargs(**over):
+    k = dict(
+        dofs=[7, 7], num_robot_parameters=160, grasp_offsets_load=R_LOAD, gamma=2.0, mu=-1.0,
+        K_r=np.ones(14), K_o=np.ones(6), adaptation_r=np.ones(160), adaptation_o=np.ones(7),
+        K_f=np.zeros(12), internal_force_load=[[5, 0, 0, 0, 0, 0], [-5, 0, 0, 0, 0, 0]],
+        q_c=np.zeros(14), M_h=[np.eye(7), np.eye(7)], weighting=WeightingSchedule("capped", 1.0, t1=2.0),
+    )
+    k.update(over)
+    return k
+
+
+def test_valid_gains_build():
+    g = ControllerGains.build(**_kwargs())
+    assert g.K_r.shape == (14, 14) and g.K_f.shape == (12,) and g.internal_force_load.shape == (2, 6)
+
+
+@pytest.mark.parametrize(
+    "over, match",
+    [
+        (dict(gamma=0.0), "gamma"),
+        (dict(mu=0.5), "mu must be <= 0"),
+        (dict(mu=[-1.0]), "mu: one value per arm"),
+        (dict(K_r=np.ones(13)), "K_r"),
+        (dict(K_r=np.diag(np.ones(14)) + np.triu(np.ones((14, 14)), 1)), "K_r must be symmetric"),
+        (dict(K_r=-np.ones(14)), "K_r must be positive definite"),
+        (dict(K_o=np.array([1, 1, 1, 1, 1, np.nan])), "K_o contains NaN"),
+        (dict(adaptation_r=-np.ones(160)), "Gamma_r\\^-1 must be positive semi-definite"),
+        (dict(adaptation_o=np.ones(6)), "Gamma_o"),
+        (dict(K_f=-np.ones(12)), "K_f must be positive semi-definite"),
+        (dict(K_f=np.ones((12, 12))), "K_f must be a diagonal"),
+        (dict(internal_force_load=[[5, 0, 0, 0, 0, 0], [5, 0, 0, 0, 0, 0]]), "not internal"),
+        (dict(internal_force_load=[[0, 0, 1, 0, 0, 0], [0, 0, -1, 0, 0, 0]]), "not internal"),
+        (dict(internal_force_load=np.zeros(11)), "6 values per arm"),
+        (dict(q_c=np.zeros(7)), "q_c"),
+        (dict(M_h=[np.eye(7)]), "M_h: one matrix per arm"),
+        (dict(M_h=[np.eye(7), -np.eye(7)]), "M_h\\[1\\] must be positive definite"),
+        (dict(weighting=1.0), "WeightingSchedule"),
+    ],
+)
+def test_bad_gains_are_refused(over, match):
+    with pytest.raises(GainError, match=match):
+        ControllerGains.build(**_kwargs(**over))
+
+
+def test_as_matrix_forms():
+    np.testing.assert_array_equal(as_matrix("x", 2.0, 3), 2 * np.eye(3))
+    np.testing.assert_array_equal(as_matrix("x", [1, 2, 3], 3), np.diag([1, 2, 3]))
+    assert as_matrix("x", np.zeros((3, 3)), 3, definite="psd").shape == (3, 3)
+    with pytest.raises(GainError, match="3x3"):
+        as_matrix("x", np.eye(2), 3)
+
+
+def test_per_joint_expansion():
+    np.testing.assert_array_equal(per_joint("d", [1, 2], [2, 2]), [1, 2, 1, 2])
+    np.testing.assert_array_equal(per_joint("d", [3], [2, 2]), [3, 3, 3, 3])
+    np.testing.assert_array_equal(per_joint("d", [1, 2, 3, 4, 5], [2, 3]), [1, 2, 3, 4, 5])
+    with pytest.raises(GainError, match="controller.d: 3 values"):
+        per_joint("d", [1, 2, 3], [2, 2])
+
+
+def test_make_gains_section_errors():
+    base = dict(dofs=[7, 7], bodies=[8, 8], grasp_offsets_load=R_LOAD, nominal_q=np.zeros(14))
+    for field, value, match in [
+        ("robot_adaptation", [1.0, 2.0], "robot_adaptation"),
+        ("load_adaptation", [1.0], "load_adaptation"),
+        ("force_integral_gain", [1.0, 2.0], "force_integral_gain"),
+        ("internal_force", [[1.0, 0, 0, 0, 0, 0]], "internal_force"),
+        ("load_damping", [1.0] * 5, "load_damping"),
+        ("joint_damping", [1.0] * 5, "joint_damping"),
+    ]:
+        cfg = ControllerConfig()
+        setattr(cfg, field, value)
+        with pytest.raises(GainError, match=match):
+            make_gains(cfg, **base)
+    cfg = ControllerConfig()
+    cfg.weighting.kind = "linear"
+    with pytest.raises(GainError, match="weighting"):
+        make_gains(cfg, **base)
+    cfg = ControllerConfig()
+    cfg.weighting.lam = -1.0
+    with pytest.raises(GainError, match="weighting"):
+        make_gains(cfg, **base)
+
+
+def test_unknown_controller_key_in_yaml_is_named(tmp_path):
+    text = open(load_scenario.__globals__["scenario_path"]("two_iiwa_box")).read()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace("  gamma: 2.0", "  gama: 2.0"))
+    with pytest.raises(ScenarioError, match="unknown key 'gama' in controller.*did you mean 'gamma'"):
+        load_scenario(bad)
+    bad.write_text(text.replace("  move_time: 2.5", "  move_tme: 2.5"))
+    with pytest.raises(ScenarioError, match="move_tme"):
+        load_scenario(bad)
+    bad.write_text(text.replace("duration: 6.0", "duration: -1.0"))
+    with pytest.raises(ScenarioError, match="duration must be > 0"):
+        load_scenario(bad)

@@ -1,0 +1,115 @@
+"""The wired diagram, the internal-force estimator, the CLI main job and stopped runs."""
+
+import json
+
+import numpy as np
+import pytest
+
+from coop_drake.cli import main
+from coop_drake.grasp import grasp_matrix
+from coop_drake.internal_force import InternalForceEstimator
+from coop_drake.rotation import quaternion_to_rotation_matrix, rotation_exp, rotation_matrix_to_quaternion
+from coop_drake.scenario import load_scenario
+from coop_drake.simulation import build_simulation, run_simulation
+from coop_drake.trajectory_config import TrajectoryConfig, TrajectoryConfigError
+
+
+def test_internal_force_estimator_splits_wrenches():
+    rng = np.random.default_rng(3)
+    r = rng.normal(0, 0.3, (3, 3))
+    F_Id = np.zeros((3, 6))
+    est = InternalForceEstimator(r, F_Id)
+    c = est.CreateDefaultContext()
+    R = rotation_exp(np.array([0.3, -0.2, 0.5]))
+    F_e = rng.normal(0, 10, 18)
+    est.GetInputPort("measured_wrenches").FixValue(c, F_e)
+    est.GetInputPort("load_state").FixValue(c, np.concatenate((rotation_matrix_to_quaternion(R), [0.1, 0.2, 0.3], np.zeros(6))))
+    F_I = est.GetOutputPort("internal_force").Eval(c)
+    F_o = est.GetOutputPort("object_wrench").Eval(c)
+    G = grasp_matrix(r @ R.T)
+    np.testing.assert_allclose(G @ F_I, 0, atol=1e-12)  # eq. (16): G F_I = 0
+    np.testing.assert_allclose(F_o, G @ F_e, atol=1e-12)  # eq. (13)
+    np.testing.assert_allclose(F_e, np.linalg.pinv(G) @ F_o + F_I, atol=1e-10)  # eq. (16)
+    np.testing.assert_allclose(est.GetOutputPort("internal_force_error").Eval(c), F_I, atol=1e-15)
+    with pytest.raises(ValueError, match="grasp_offsets_load"):
+        InternalForceEstimator(np.zeros((2, 2)))
+    with pytest.raises(ValueError, match="6k"):
+        InternalForceEstimator(r, np.zeros(5))
+
+
+def test_trajectory_config_builds_and_rejects():
+    R0 = np.eye(3)
+    p0 = np.array([0.0, 0.0, 1.0])
+    cfg = TrajectoryConfig(kind="point_to_point", start_delay=0.5, displacement=[0.1, 0, 0], rotation_deg=[0, 0, 30], move_time=1.0)
+    traj = cfg.build(p0, R0)
+    assert cfg.motion_time() == pytest.approx(1.5)
+    x = traj.evaluate(5.0)
+    np.testing.assert_allclose(x.p, p0 + [0.1, 0, 0], atol=1e-12)
+    np.testing.assert_allclose(x.R, rotation_exp(np.radians([0, 0, 30])), atol=1e-12)
+    assert np.allclose(traj.evaluate(0.3).p, p0)
+    cfg = TrajectoryConfig(kind="periodic", amplitude=0.05, period=2.0, cycles=1.0)
+    traj = cfg.build(p0, R0)
+    np.testing.assert_allclose(traj.evaluate(2.5).p, p0, atol=1e-12)  # back at the centre, held
+    assert np.linalg.norm(traj.evaluate(0.5).p - p0) > 0.01
+    for bad, match in [
+        (dict(kind="spiral"), "kind"),
+        (dict(move_time=0.0), "move_time"),
+        (dict(start_delay=-1.0), "start_delay"),
+        (dict(displacement=[0.1, 0.2]), "3 values"),
+        (dict(kind="periodic", period=0.0), "period"),
+        (dict(kind="periodic", shape="square"), "shape"),
+    ]:
+        with pytest.raises(TrajectoryConfigError, match=match):
+            TrajectoryConfig(**bad).build(p0, R0)
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return build_simulation(load_scenario("two_iiwa_box"))
+
+
+def test_diagram_wiring_and_initial_state(sim):
+    names = {s.get_name() for s in sim.diagram.GetSystems()}
+    assert {"adaptive_cooperative_controller", "internal_force_estimator", "load_trajectory", "wrist_wrench_sensor"} <= names
+    simulator = sim.create_simulator()
+    ctx = simulator.get_context()
+    c = sim.controller.GetMyContextFromRoot(ctx)
+    # At t = 0 the load sits on its desired pose and the grasps close the chains.
+    np.testing.assert_allclose(sim.controller.GetOutputPort("load_pose_error").Eval(c), 0, atol=1e-9)
+    assert sim.controller.GetOutputPort("actuation").Eval(c).shape == (14,)
+
+
+def test_a_diverging_run_stops_with_its_cause_and_keeps_the_log(sim, tmp_path):
+    def poison(s, root_context):  # NaN in P̂ at t = 0.2 s makes τ NaN
+        c = s.controller.GetMyMutableContextFromRoot(root_context)
+        x = c.get_mutable_continuous_state_vector()
+        v = x.CopyToVector()
+        v[0] = np.nan
+        x.SetFromVector(v)
+
+    log = run_simulation(sim, 0.6, actions=[(0.2, poison)])
+    assert log.status.startswith("stopped")
+    assert "t = 0.2" in log.status
+    assert log["load_pose_error"].times[-1] == pytest.approx(0.2, abs=0.011)
+    log.save_npz(tmp_path / "log.npz")
+    assert np.load(tmp_path / "log.npz")["load_pose_error/values"].shape[0] > 10
+    log = run_simulation(sim, 0.3, max_torque=1.0)
+    assert log.status.startswith("stopped: torque") and "exceeds the bound 1.0" in log.status
+
+
+def test_cli_simulate_writes_outputs(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "--duration", "0.3", "--output", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["simulated_time_s"] == pytest.approx(0.3)
+    for key in ("final_position_error_m", "max_orientation_error_deg", "max_internal_force_error_N",
+                "robot_parameter_estimate_norm", "final_null_space_residual", "real_time_factor", "wall_time_s"):
+        assert key in summary
+    data = np.load(out / "log.npz")
+    assert data["actuation/values"].shape == (61, 14)  # t = 0, 0.005, ..., 0.3
+    assert str(data["load_pose_error/unit"]) == "m | rad"
+    for png in ("tracking_error.png", "parameter_estimates.png", "internal_forces.png", "joint_torques.png"):
+        assert (out / png).stat().st_size > 10_000
+    assert main(["simulate", "no_such_scenario", "--output", str(out)]) == 1
+    assert "no_such_scenario" in capsys.readouterr().err
+    assert main(["simulate", "--duration", "-1", "--output", str(out)]) == 1
