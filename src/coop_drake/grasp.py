@@ -22,7 +22,11 @@ solve; per-call overhead dominates, ~10 us vs ~30-50 us on the dev machine).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from coop_drake.redundancy import _solve
 
 __all__ = [
     "skew",
@@ -111,11 +115,29 @@ def grasp_block(r: np.ndarray) -> np.ndarray:
     return grasp_blocks(r)[0]
 
 
-_EYE_ROWS: dict = {}
+_G_TEMPLATES: dict = {}
+
+
+def _g_template(k: int):
+    """Identity blocks of ``G`` (flat, ``(36 k,)``) and the ``(3 k, 36 k)`` 0/+-1 tensor
+    with ``r.ravel() @ T`` = the ``Omega(r_i)`` blocks of eq. (9), flattened."""
+    t = _G_TEMPLATES.get(k)
+    if t is None:
+        base = np.tile(np.eye(6), k)  # eq. (9): identity blocks of every T_i
+        T = np.zeros((3 * k, 6, 6 * k))
+        for i in range(k):
+            for row, col, comp, sign in ((0, 1, 2, -1.0), (0, 2, 1, 1.0), (1, 0, 2, 1.0),
+                                         (1, 2, 0, -1.0), (2, 0, 1, -1.0), (2, 1, 0, 1.0)):
+                T[3 * i + comp, 3 + row, 6 * i + col] = sign  # Omega(r_i) f = r_i x f
+        t = _G_TEMPLATES[k] = (base.reshape(-1), T.reshape(3 * k, 36 * k))
+    return t
 
 
 def grasp_matrix(r, *, validate: bool = True) -> np.ndarray:
     """Grasp matrix ``G = [T_1 ... T_k]`` of eq. (9).
+
+    Built as ``template + r.ravel() @ T`` with constant 0/+-1 tensors (exact: every
+    entry is one signed ``r`` component or a template entry).
 
     Args:
         r: list of ``k`` ``(3,)`` offsets or a ``(k, 3)`` array, world frame.
@@ -124,15 +146,26 @@ def grasp_matrix(r, *, validate: bool = True) -> np.ndarray:
 
     Returns:
         ``(6, 6k)`` grasp matrix.
+
+    Raises:
+        ValueError: (``validate``) ``r`` not ``(3,)`` / ``(k, 3)`` with ``k >= 1``, or
+            not finite.
     """
-    r = _as_offsets(r) if validate else np.asarray(r, dtype=float)
+    r = np.asarray(r, dtype=float)
+    if validate:
+        if r.ndim == 2 and r.shape[1] == 3 and r.shape[0] >= 1:
+            # sum of finite entries is finite unless it overflows (then the full check)
+            if not math.isfinite(sum(r.ravel().tolist())):
+                _check_finite("r", r)
+        else:
+            r = _as_offsets(r)
+    elif r.ndim == 1:
+        r = r[None, :]
     k = r.shape[0]
-    base = _EYE_ROWS.get(k)
-    if base is None:
-        base = _EYE_ROWS[k] = np.tile(np.eye(6), k)
-    G = base.copy()  # eq. (9): identity blocks of every T_i
-    G.reshape(6, k, 6)[3:, :, :3] = skew(r).transpose(1, 0, 2)  # eq. (9): Omega_i(r_i)
-    return G
+    base, T = _g_template(k)
+    G = r.reshape(3 * k) @ T  # eq. (9): Omega_i(r_i) blocks
+    G += base  # eq. (9): identity blocks
+    return G.reshape(6, 6 * k)
 
 
 def grasp_gram(r) -> np.ndarray:
@@ -170,7 +203,10 @@ def grasp_pinv(G: np.ndarray, *, validate: bool = True, rcond: float = 1e-10) ->
         if ev[0] <= rcond * ev[-1]:
             raise ValueError(f"G is rank deficient (eigenvalues of G G^T in "
                              f"[{ev[0]:.3g}, {ev[-1]:.3g}]); G G^T is not positive definite")
-    return np.linalg.solve(A, G).T  # eq. (16): G^T (G G^T)^{-1}  (A symmetric)
+    elif G.dtype != np.float64:
+        G = np.asarray(G, dtype=float)
+        A = G @ G.T
+    return _solve(A, G).T  # eq. (16): G^T (G G^T)^{-1}  (A symmetric)
 
 
 def grasp_pinv_from_offsets(r) -> np.ndarray:

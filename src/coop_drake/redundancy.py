@@ -36,12 +36,24 @@ with exact derivative :func:`pinv_damped_dot`; note that with damping
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+try:  # The gufuncs behind np.linalg.{solve, inv, eigvalsh}, without the wrapper overhead.
+    from numpy.linalg import _umath_linalg as _ulinalg
+
+    _RAW_SOLVE = _ulinalg.solve
+    _RAW_INV = _ulinalg.inv
+    _RAW_EIGVALSH = _ulinalg.eigvalsh_lo
+except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
+    _RAW_SOLVE = _RAW_INV = _RAW_EIGVALSH = None
 
 __all__ = [
     "check_jacobian",
     "pinv_right",
     "pinv_right_dot",
+    "pinv_right_and_dot",
     "nullspace_projector",
     "nullspace_projector_dot",
     "nullspace_basis",
@@ -57,6 +69,43 @@ __all__ = [
 ]
 
 _I6 = np.eye(6)
+
+
+# --------------------------------------------------------------------------------------
+# Low-overhead linear algebra for small float64 stacks (hot path).
+#
+# ``np.linalg.solve`` / ``inv`` / ``eigvalsh`` spend most of their time on a 6 x 6 in
+# wrapper code (type checks, an errstate context). These call the same LAPACK gufuncs
+# directly, so finite results are bit-identical. LAPACK failures (singular matrix, no
+# convergence) and NaN/Inf input make the raw result non-finite; then the public
+# function is called again, which returns or raises exactly as before.
+# --------------------------------------------------------------------------------------
+def _solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``np.linalg.solve(A, B)`` for float64 ``(..., m, m)``, ``(..., m, n)`` stacks."""
+    if _RAW_SOLVE is not None and A.dtype == np.float64 and B.dtype == np.float64 \
+            and B.ndim >= 2:
+        X = _RAW_SOLVE(A, B, signature="dd->d")
+        if math.isfinite(X.sum()):
+            return X
+    return np.linalg.solve(A, B)
+
+
+def _inv(A: np.ndarray) -> np.ndarray:
+    """``np.linalg.inv(A)`` for a float64 ``(..., m, m)`` stack."""
+    if _RAW_INV is not None and A.dtype == np.float64:
+        X = _RAW_INV(A, signature="d->d")
+        if math.isfinite(X.sum()):
+            return X
+    return np.linalg.inv(A)
+
+
+def _eigvalsh(A: np.ndarray) -> np.ndarray:
+    """``np.linalg.eigvalsh(A)`` (ascending, lower triangle) for a float64 stack."""
+    if _RAW_EIGVALSH is not None and A.dtype == np.float64:
+        ev = _RAW_EIGVALSH(A, signature="d->d")
+        if math.isfinite(ev.sum()):
+            return ev
+    return np.linalg.eigvalsh(A)
 
 
 def _T(a: np.ndarray) -> np.ndarray:
@@ -117,9 +166,8 @@ def pinv_right(J: np.ndarray, *, validate: bool = False) -> np.ndarray:
     Returns:
         ``(n, 6)`` or ``(k, n, 6)``; zero (padded) columns of ``J`` give zero rows.
     """
-    if validate:
-        J = check_jacobian(J)
-    return _T(np.linalg.solve(J @ _T(J), J))  # J^T (J J^T)^{-1}, A symmetric
+    J = check_jacobian(J) if validate else np.asarray(J, dtype=float)
+    return _T(_solve(J @ _T(J), J))  # J^T (J J^T)^{-1}, A symmetric
 
 
 def pinv_right_dot(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray | None = None, *,
@@ -127,6 +175,7 @@ def pinv_right_dot(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray | None = N
     """Exact ``d/dt J^+ = Jdot^T A^{-1} - J^T A^{-1} (Jdot J^T + J Jdot^T) A^{-1}``, ``A = J J^T``.
 
     Uses ``J^T A^{-1} = J^+``: ``dJ^+/dt = (Jdot^T - J^+ (Jdot J^T + J Jdot^T)) A^{-1}``.
+    When both ``J^+`` and ``dJ^+/dt`` are needed, :func:`pinv_right_and_dot` is cheaper.
 
     Args:
         J: ``(6, n)`` or ``(k, 6, n)``.
@@ -138,15 +187,56 @@ def pinv_right_dot(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray | None = N
         Same shape as ``J^+``.
     """
     J, Jdot = _check_pair(J, Jdot, validate)
+    J = np.asarray(J, dtype=float)
+    Jdot = np.asarray(Jdot, dtype=float)
     if Jpinv is None:
-        Jpinv = pinv_right(J)
-    return _pinv_dot_core(J, Jdot, Jpinv, J @ _T(J))
+        return _pinv_and_dot_core(J, Jdot)[1]
+    return _pinv_dot_core(J, Jdot, np.asarray(Jpinv, dtype=float), J @ _T(J))
+
+
+def pinv_right_and_dot(J: np.ndarray, Jdot: np.ndarray, *, validate: bool = False,
+                       with_condition: bool = False):
+    """Fused ``(J^+, dJ^+/dt)`` of Section 3.1 with one inverse of ``A = J J^T``, batched.
+
+    ``J^+ = J^T A^{-1}`` and ``dJ^+/dt = (Jdot^T - J^+ (Jdot J^T + J Jdot^T)) A^{-1}``
+    (the formulas of :func:`pinv_right` and :func:`pinv_right_dot`, with ``A^{-1}``
+    formed once and reused).
+
+    Args:
+        J: ``(6, n)`` or ``(k, 6, n)``, full row rank (zero-padded columns allowed).
+        Jdot: same shape, ``dJ/dt``.
+        validate: validate ``J`` and ``Jdot`` (:func:`check_jacobian`).
+        with_condition: also return :func:`jacobian_condition` of ``J`` (from the
+            same ``A``).
+
+    Returns:
+        ``(Jpinv, Jpinv_dot)``, each ``(n, 6)`` or ``(k, n, 6)``; with
+        ``with_condition`` a third item, the condition number (float or ``(k,)``).
+    """
+    J, Jdot = _check_pair(J, Jdot, validate)
+    J = np.asarray(J, dtype=float)
+    Jdot = np.asarray(Jdot, dtype=float)
+    Jpinv, Jpinv_dot, A = _pinv_and_dot_core(J, Jdot)
+    if with_condition:
+        return Jpinv, Jpinv_dot, jacobian_condition(J, A)
+    return Jpinv, Jpinv_dot
+
+
+def _pinv_and_dot_core(J, Jdot):
+    """``(J^+, dJ^+/dt, A)`` with a single ``A^{-1}``, ``A = J J^T`` (float arrays)."""
+    Jt = _T(J)
+    A = J @ Jt
+    Ainv = _inv(A)
+    Jpinv = Jt @ Ainv  # J^T (J J^T)^{-1}
+    JdJt = Jdot @ Jt
+    Jpinv_dot = (_T(Jdot) - Jpinv @ (JdJt + _T(JdJt))) @ Ainv
+    return Jpinv, Jpinv_dot, A
 
 
 def _pinv_dot_core(J, Jdot, Jpinv, A):
     JdJt = Jdot @ _T(J)
     X = _T(Jdot) - Jpinv @ (JdJt + _T(JdJt))  # Jdot^T - J^T A^-1 (Jdot J^T + J Jdot^T)
-    return _T(np.linalg.solve(A, _T(X)))  # ... A^{-1}  (A symmetric)
+    return _T(_solve(A, _T(X)))  # ... A^{-1}  (A symmetric)
 
 
 def nullspace_projector(J: np.ndarray, Jpinv: np.ndarray | None = None, *,
@@ -280,18 +370,33 @@ def manipulability(J: np.ndarray) -> np.ndarray:
     return np.sqrt(np.maximum(d, 0.0))
 
 
-def jacobian_condition(J: np.ndarray) -> np.ndarray:
+def jacobian_condition(J: np.ndarray, A: np.ndarray | None = None) -> np.ndarray:
     """Condition number of ``J`` = ``sqrt(cond(J J^T))`` (``inf`` if rank deficient).
+
+    Args:
+        J: ``(6, n)`` or ``(k, 6, n)``.
+        A: optional precomputed ``J J^T`` (same leading shape), e.g. from
+            :func:`pinv_right_and_dot`; then ``J`` is not used.
 
     Returns:
         float (unbatched) or ``(k,)``. Large values (e.g. > 1e4) signal a
         near-singular posture, where :func:`pinv_damped` is the fallback.
     """
-    J = np.asarray(J, dtype=float)
-    ev = np.linalg.eigvalsh(J @ _T(J))
+    if A is None:
+        J = np.asarray(J, dtype=float)
+        A = J @ _T(J)
+    else:
+        A = np.asarray(A, dtype=float)
+    ev = _eigvalsh(A)
     lo = ev[..., 0]
+    hi = ev[..., -1]
+    if ev.ndim == 1:
+        if lo > 0:
+            return np.sqrt(hi / lo)
+    elif min(lo.tolist(), default=1.0) > 0:
+        return np.sqrt(hi / lo)
     with np.errstate(divide="ignore", invalid="ignore"):
-        c = np.sqrt(np.where(lo > 0, ev[..., -1] / np.where(lo > 0, lo, 1.0), np.inf))
+        c = np.sqrt(np.where(lo > 0, hi / np.where(lo > 0, lo, 1.0), np.inf))
     return c
 
 
@@ -403,8 +508,9 @@ def reference_joint_velocity_and_rate(J: np.ndarray, Jdot: np.ndarray, v_o: np.n
         m = _active_diag(J.shape[-1], n_joints, J.shape[:-2])
         g = g * m
         gd = gd * m
+    J = np.asarray(J, dtype=float)
     Jt = _T(J)
-    Ainv = np.linalg.inv(J @ Jt)
+    Ainv = _inv(J @ Jt)
     Jpinv = Jt @ Ainv  # J^T (J J^T)^{-1}
     JdJt = Jdot @ Jt
     Jpinv_dot = (_T(Jdot) - Jpinv @ (JdJt + _T(JdJt))) @ Ainv
