@@ -7,7 +7,12 @@ run) of:
 * ``autodiff_us``: the AutoDiff reference regressor (``autodiff_regressor``);
 * ``drake_us``: one ``SetPositionsAndVelocities`` + ``CalcMassMatrix`` + ``CalcBiasTerm``
   + ``CalcGravityGeneralizedForces`` call set on the same continuous plant;
-* the ratios, and ``fast_us`` for 1-4 arms (alternating iiwa14 / gantry7).
+* the ratios, and ``fast_us`` for 1-4 arms (alternating iiwa14 / gantry7);
+* ``per_function_us``: the controller's small hot-path kernels (median of 2000 single
+  calls each, in blocks interleaved across kernels in one run), with ``two_arm_total_us`` (kinematics + fused
+  point Jacobian/derivative + dynamics products, two iiwa14) and
+  ``four_over_two_arms`` (the same for four arms, as a ratio);
+* ``load_regressor_over_reference``: fast ``load_regressor`` / matrix-form reference.
 
 Run: ``python benchmarks/bench_regressor.py``.
 """
@@ -28,6 +33,7 @@ from pydrake.multibody.plant import MultibodyPlant  # noqa: E402
 
 from coop_drake.arm_chain import ArmChain, ArmSet  # noqa: E402
 from coop_drake.robot_regressor import autodiff_regressor  # noqa: E402
+from coop_drake import grasp, load_regressor, redundancy, rotation  # noqa: E402
 
 BASES = {"iiwa14": "iiwa_link_0", "gantry7": "gantry_base"}
 
@@ -53,6 +59,80 @@ def median_us(fn, reps, blocks):
             fn()
         per.append((time.perf_counter() - t0) / reps * 1e6)
     return float(np.median(per))
+
+
+def single_call_us(fns, n=2000, rounds=10):
+    """Median single-call times (us): ``rounds`` blocks of ``n / rounds`` consecutive
+    calls per callable, blocks interleaved across callables (drift affects all alike)."""
+    for f in fns.values():
+        for _ in range(200):
+            f()
+    times = {name: [] for name in fns}
+    pc = time.perf_counter
+    for _ in range(rounds):
+        for name, f in fns.items():
+            t = times[name]
+            for _ in range(n // rounds):
+                t0 = pc()
+                f()
+                t.append(pc() - t0)
+    return {name: float(np.median(t) * 1e6) for name, t in times.items()}
+
+
+def kernels(rng):
+    R = rotation.rotation_exp(rng.normal(size=3))
+    w, phi, = rng.normal(size=(2, 3))
+    v_o, a_o = rng.normal(size=(2, 6))
+    quat = rng.normal(size=4)
+    quat /= np.linalg.norm(quat)
+    r = rng.normal(size=(2, 3))
+    G = grasp.grasp_matrix(r)
+    J, Jd = rng.normal(size=(2, 2, 6, 7))
+    A = J @ J.swapaxes(-1, -2)
+    Jp = redundancy.pinv_right(J)
+    fns = {
+        "load_regressor": lambda: load_regressor.load_regressor(R, w, v_o, a_o),
+        "load_regressor_reference": lambda: load_regressor.load_regressor_reference(R, w, v_o, a_o),
+        "left_jacobian_inverse": lambda: rotation.left_jacobian_inverse(phi, validate=False),
+        "quaternion_to_rotation_matrix": lambda: rotation.quaternion_to_rotation_matrix(
+            quat, validate=False),
+        "rotation_log": lambda: rotation.rotation_log(R, validate=False),
+        "cross": lambda: rotation.cross(w, phi),
+        "grasp_matrix": lambda: grasp.grasp_matrix(r),
+        "grasp_pinv": lambda: grasp.grasp_pinv(G, validate=False),
+        "jacobian_condition": lambda: redundancy.jacobian_condition(J),
+        "jacobian_condition_with_A": lambda: redundancy.jacobian_condition(J, A),
+        "pinv_right": lambda: redundancy.pinv_right(J),
+        "pinv_right_dot": lambda: redundancy.pinv_right_dot(J, Jd, Jp),
+        "pinv_right_and_dot": lambda: redundancy.pinv_right_and_dot(J, Jd),
+        "pinv_right_and_dot_with_condition": lambda: redundancy.pinv_right_and_dot(
+            J, Jd, with_condition=True),
+    }
+    arm_fns = {}
+    for k in (2, 4):
+        pk, mis = build(["iiwa14"] * k)
+        ak = ArmSet([ArmChain.from_plant(pk, m) for m in mis])
+        qk, uk, vk, ack, sk = rng.normal(size=(5, ak.n))
+        Pk = rng.normal(size=ak.n_params)
+        st = ak.kinematics(qk, uk)
+        p = st.p_tool.copy()
+
+        def total(ak=ak, qk=qk, uk=uk, vk=vk, ack=ack, sk=sk, Pk=Pk, p=p):
+            s2 = ak.kinematics(qk, uk)
+            s2.point_jacobian_and_dot(p)
+            s2.dynamics_products(vk, ack, Pk, sk)
+
+        arm_fns[f"arms{k}_total"] = total
+        if k == 2:
+            fns["ArmSet.kinematics"] = lambda ak=ak, qk=qk, uk=uk: ak.kinematics(qk, uk)
+            fns["point_jacobian"] = lambda st=st, p=p: st.point_jacobian(p)
+            fns["point_jacobian_dot"] = lambda st=st, p=p: st.point_jacobian_dot(p)
+            fns["point_jacobian_and_dot"] = lambda st=st, p=p: st.point_jacobian_and_dot(p)
+            fns["dynamics_products"] = lambda st=st, vk=vk, ack=ack, Pk=Pk, sk=sk: \
+                st.dynamics_products(vk, ack, Pk, sk)
+    out = single_call_us(fns)
+    tot = single_call_us(arm_fns)
+    return out, tot
 
 
 def main():
@@ -102,6 +182,11 @@ def main():
 
         multi[str(k)] = median_us(fk, 200, 20)
     out["fast_us_by_arms"] = multi
+    per, tot = kernels(rng)
+    out["per_function_us"] = per
+    out["load_regressor_over_reference"] = per["load_regressor"] / per["load_regressor_reference"]
+    out["two_arm_total_us"] = tot["arms2_total"]
+    out["four_over_two_arms"] = tot["arms4_total"] / tot["arms2_total"]
     out["numpy"] = np.__version__
     print(json.dumps(out))
 

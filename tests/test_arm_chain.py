@@ -211,3 +211,22 @@ def test_unsupported_joints():
     plant = MultibodyPlant(0.0)
     with pytest.raises(ValueError, match="finalized"):
         ArmChain.from_plant(plant, mi)
+
+
+def test_fused_point_jacobian_and_dot(single):
+    plant, mi, chain, arms = single
+    rng = np.random.default_rng(6)
+    for _ in range(10):
+        q, u = rng.normal(size=(2, 7))
+        st = arms.kinematics(q, u)
+        p_W = st.p_tool + rng.normal(size=(1, 3)) * 0.2
+        J, Jdot = st.point_jacobian_and_dot(p_W)
+        np.testing.assert_array_equal(J, st.point_jacobian(p_W))
+        np.testing.assert_allclose(Jdot, st.point_jacobian_dot(p_W), rtol=0,
+                                   atol=1e-14 * np.abs(Jdot).max())
+    with pytest.raises(ValueError, match="p_W must have shape"):
+        st.point_jacobian_and_dot(np.zeros(3))
+    with pytest.raises(ValueError, match="p_W contains NaN"):
+        st.point_jacobian_and_dot(np.full((1, 3), np.nan))
+    with pytest.raises(ValueError, match="p_W contains NaN"):
+        st.point_jacobian(np.array([[0.0, np.inf, 0.0]]))

@@ -101,3 +101,26 @@ def test_errors():
         is_internal(G, np.full(12, np.inf))
     with pytest.raises(ValueError, match="tol"):
         is_internal(G, np.zeros(12), tol=-1)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3, 4])
+def test_fast_grasp_matrix_equals_blocks(k):
+    r = offsets(k)
+    G = grasp_matrix(r)
+    np.testing.assert_array_equal(G, np.hstack(list(grasp_blocks(r))))
+    np.testing.assert_array_equal(grasp_matrix(r, validate=False), G)
+    np.testing.assert_allclose(grasp_pinv(G, validate=False), grasp_pinv(G), atol=0)
+    np.testing.assert_allclose(grasp_pinv(G, validate=False), np.linalg.solve(G @ G.T, G).T,
+                               atol=1e-15)
+    G2 = grasp_matrix(r)
+    G2[0, 0] = 5.0
+    assert grasp_matrix(r)[0, 0] == 1.0  # fresh array, template untouched
+
+
+def test_grasp_matrix_validation_fast_path():
+    with pytest.raises(ValueError, match="NaN"):
+        grasp_matrix(np.array([[0.0, 0, 0], [np.inf, 0, 0]]))
+    G = grasp_matrix(np.array([[1e308, 0, 0], [1e308, 0, 0]]))  # sum overflows, still finite
+    assert G[5, 1] == 1e308
+    np.testing.assert_array_equal(grasp_matrix(np.array([0.1, 0.2, 0.3])),
+                                  grasp_block(np.array([0.1, 0.2, 0.3])))

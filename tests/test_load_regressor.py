@@ -88,3 +88,44 @@ def test_parameter_roundtrip_and_bad_inputs():
         load_parameters(0.0, I_B)
     with pytest.raises(ValueError, match="symmetric"):
         load_parameters(1.0, np.triu(np.ones((3, 3))))
+
+
+def test_fast_regressor_equals_matrix_reference():
+    from coop_drake.load_regressor import load_regressor_reference
+
+    rng = np.random.default_rng(23)
+    for _ in range(200):
+        _, _, R = _random_load(rng)
+        w, g = rng.normal(size=(2, 3))
+        v_o, a_o = rng.normal(size=(2, 6)) * rng.uniform(0.1, 10.0)
+        for grav in (GRAVITY, g):
+            Y = load_regressor(R, w, v_o, a_o, grav)
+            ref = load_regressor_reference(R, w, v_o, a_o, grav)
+            assert Y.shape == (6, 7) and Y.dtype == np.float64
+            np.testing.assert_allclose(Y, ref, atol=1e-13 * max(1.0, np.abs(ref).max()))
+        # default gravity and list inputs
+        np.testing.assert_allclose(load_regressor(R.tolist(), list(w), list(v_o), list(a_o)),
+                                   load_regressor_reference(R, w, v_o, a_o), atol=1e-12)
+    # results are fresh arrays
+    assert load_regressor(R, w, v_o, a_o) is not load_regressor(R, w, v_o, a_o)
+
+
+def test_fast_regressor_errors():
+    R = np.eye(3)
+    z3, z6 = np.zeros(3), np.zeros(6)
+    with pytest.raises(ValueError, match="R must be a 3x3"):
+        load_regressor(np.eye(4), z3, z6, z6)
+    with pytest.raises(ValueError, match="R contains NaN"):
+        load_regressor(np.full((3, 3), np.inf), z3, z6, z6)
+    with pytest.raises(ValueError, match="not a rotation"):
+        load_regressor(-R, z3, z6, z6)  # det -1
+    with pytest.raises(ValueError, match="not a rotation"):
+        load_regressor(np.full((3, 3), 1e200), z3, z6, z6)  # finite, overflowing
+    with pytest.raises(ValueError, match="a_o contains NaN"):
+        load_regressor(R, z3, z6, np.r_[0, 0, 0, 0, np.inf, 0])
+    with pytest.raises(ValueError, match="gravity must be a vector of size 3"):
+        load_regressor(R, z3, z6, z6, np.zeros(2))
+    with pytest.raises(ValueError, match="gravity contains NaN"):
+        load_regressor(R, z3, z6, z6, [0, np.nan, 0])
+    big = np.full(6, 1e308)  # finite but the sum overflows: still accepted
+    assert np.isfinite(load_regressor(R, z3, z6, big)[:3, 0]).all()

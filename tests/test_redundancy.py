@@ -215,3 +215,37 @@ def test_validation_errors():
         pinv_right_dot(J, np.ones((6, 8)), validate=True)
     with pytest.raises(ValueError, match="n_joints"):
         nullspace_projector(J, n_joints=5)
+
+
+@pytest.mark.parametrize("k", [None, 2, 4])
+def test_fused_pinv_and_dot_and_condition(k):
+    from coop_drake.redundancy import pinv_right_and_dot
+
+    J0, J1, _ = random_J(k=k)
+    Jp, Jpd = pinv_right_and_dot(J0, J1, validate=True)
+    np.testing.assert_allclose(Jp, pinv_right(J0), atol=1e-12)
+    np.testing.assert_allclose(Jpd, pinv_right_dot(J0, J1), atol=1e-12)
+    np.testing.assert_allclose(Jpd, pinv_right_dot(J0, J1, pinv_right(J0)), atol=1e-12)
+    Jp3, Jpd3, c = pinv_right_and_dot(J0, J1, with_condition=True)
+    np.testing.assert_array_equal(Jp3, Jp)
+    np.testing.assert_array_equal(Jpd3, Jpd)
+    ref = np.linalg.cond(J0)
+    np.testing.assert_allclose(c, ref, rtol=1e-8)
+    np.testing.assert_allclose(jacobian_condition(J0, J0 @ np.swapaxes(J0, -1, -2)), ref, rtol=1e-8)
+    np.testing.assert_array_equal(jacobian_condition(J0), c)
+    # pseudo-inverse is exactly np.linalg.solve based, as before
+    np.testing.assert_array_equal(
+        pinv_right(J0), np.swapaxes(np.linalg.solve(J0 @ np.swapaxes(J0, -1, -2), J0), -1, -2))
+
+
+def test_fast_linalg_falls_back_on_singular():
+    J = np.zeros((2, 6, 7))
+    with pytest.raises(np.linalg.LinAlgError):
+        with np.errstate(invalid="ignore"):
+            pinv_right(J)
+    assert np.all(jacobian_condition(J) == np.inf)
+    Js = random_J(k=2)[0]
+    Js[1, 5] = 0.0
+    c = jacobian_condition(Js)
+    assert c[1] > 1e7 and np.isfinite(c[0])
+

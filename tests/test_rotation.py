@@ -175,3 +175,49 @@ def test_orientation_error_batched_and_validation():
         orientation_error(np.eye(3), np.ones((3, 3)))
     with pytest.raises(ValueError, match="omega"):
         orientation_error_rate(np.zeros(3), [np.inf, 0, 0], np.zeros(3))
+
+
+def test_single_fast_paths_equal_batched():
+    from coop_drake.rotation import cross
+
+    phis = np.concatenate([random_phis(40, max_angle=2 * np.pi - 0.1),
+                           [[0, 0, 0], [1e-9, 0, 0], [0.0999, 0, 0], [0.1, 0, 0], [0, 0.1001, 0]]])
+    for phi in phis:
+        for validate in (True, False):
+            np.testing.assert_allclose(left_jacobian_inverse(phi, validate=validate),
+                                       left_jacobian_inverse(phi[None], validate=validate)[0],
+                                       rtol=1e-14, atol=1e-15)
+    for q in random_quats(40):
+        for kw in ({}, {"validate": False}, {"normalize": True}):
+            np.testing.assert_allclose(quaternion_to_rotation_matrix(q, **kw),
+                                       quaternion_to_rotation_matrix(q[None], **kw)[0],
+                                       rtol=1e-15, atol=1e-16)
+        np.testing.assert_allclose(quaternion_to_rotation_matrix(3.0 * q, normalize=True),
+                                   quaternion_to_rotation_matrix(q), atol=1e-15)
+    assert quaternion_to_rotation_matrix(np.array([1, 0, 0, 0])).dtype == np.float64
+    a, b = rng.normal(size=(2, 3))
+    A, B = rng.normal(size=(2, 5, 2, 3))
+    np.testing.assert_array_equal(cross(a, b), np.cross(a, b))
+    np.testing.assert_array_equal(cross(A, B), np.cross(A, B))
+    np.testing.assert_array_equal(cross(a, B), np.cross(a, B))  # broadcasting
+    np.testing.assert_array_equal(cross(np.arange(3), np.arange(3, 6)),
+                                  np.cross(np.arange(3), np.arange(3, 6)))  # ints
+    with np.errstate(invalid="ignore"):
+        bad = np.array([[np.inf, 0, 0], [1.0, 2, 3]])
+        np.testing.assert_array_equal(cross(bad, B[0]), np.cross(bad, B[0]))
+
+
+def test_single_fast_path_validation():
+    with pytest.raises(ValueError, match="2\\*pi"):
+        left_jacobian_inverse(np.array([0.0, 0, 2 * np.pi]))
+    with pytest.raises(ValueError, match="NaN"):
+        left_jacobian_inverse(np.array([0.0, np.nan, 0]))
+    with pytest.raises(ValueError, match="shape"):
+        left_jacobian_inverse(np.zeros(4))
+    with np.errstate(invalid="ignore"):
+        assert np.isnan(left_jacobian_inverse(np.array([np.inf, 0, 0]), validate=False)).all()
+    with pytest.raises(ValueError, match="NaN"):
+        quaternion_to_rotation_matrix(np.array([1.0, 0, np.inf, 0]), normalize=True)
+    with pytest.raises(ValueError, match="unit"):
+        quaternion_to_rotation_matrix(np.array([1.0, 0, 0, 1e-2]), tol=1e-6)
+    quaternion_to_rotation_matrix(np.array([1.0, 0, 0, 1e-2]), tol=1e-3)

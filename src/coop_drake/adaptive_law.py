@@ -4,9 +4,9 @@ This module is the paper's block diagram without the Drake framework around it:
 
 * :func:`measure_arms` — everything that depends only on the measured arm state
   [q; q̇]: the load pose and twist from arm 1 and its grasp (assumption A1), the
-  grasp-point Jacobians J_ei, the load Jacobians J_i = T_i⁻ᵀ J_ei (eq. 21) and
-  their time derivatives, J_i⁺, the null-space terms of v_r (eq. 33), the grasp
-  matrix G (eq. 9) and its pseudo-inverse (eq. 16).
+  load Jacobians J_i = T_i⁻ᵀ J_ei (eq. 21) and their time derivatives, J_i⁺, the
+  null-space terms of v_r (eq. 33), the grasp matrix G (eq. 9) and its
+  pseudo-inverse (eq. 16).
 * :func:`evaluate_control_law` — everything that also depends on time, the
   desired load state and the controller state [P̂_r; P̂_o; ∫e_f]: e (29), v_o (34),
   v_r (33), a_r (42), a_o (43), ρ (36)–(37), τ (44)–(45) and the update laws
@@ -32,7 +32,7 @@ import numpy as np
 
 from coop_drake.grasp import grasp_matrix, grasp_pinv
 from coop_drake.load_regressor import load_regressor
-from coop_drake.redundancy import jacobian_condition, pinv_right, pinv_right_dot
+from coop_drake.redundancy import jacobian_condition, singularity_robust_pinv_and_dot
 from coop_drake.rotation import cross, hat, left_jacobian_inverse, quaternion_to_rotation_matrix, rotation_log
 
 DESIRED_LOAD_STATE_SIZE = 19
@@ -86,29 +86,28 @@ class ArmMeasurement:
     joints have zero Jacobian columns and zero entries everywhere).
 
     Attributes:
-        q, qdot: (k, m) padded joint positions and velocities.
+        qdot: (n,) stacked joint velocities.
         R_load, p_load: load orientation (3, 3) and centre-of-mass position (3,)
             from arm 1 and its grasp (eq. 21, x = K_1(q_1)).
-        xdot: (6,) load twist [ẋ_p; ω] (eq. 15, from arm 1).
+        xdot: (6,) load twist [ẋ_p; ω] = J_1 q̇_1 (eq. 15).
         r: (k, 3) world vectors from the load centre of mass to each grasp point.
-        J_e: (k, 6, m) grasp-point Jacobians J_ei, rows [linear; angular] (eq. 11).
-        J: (k, 6, m) load Jacobians J_i = T_i⁻ᵀ J_ei (eq. 21).
+        J: (k, 6, m) load Jacobians J_i = T_i⁻ᵀ J_ei (eq. 21): the Jacobian of the
+            load's centre of mass carried by arm i's tool.
         J_pinv, J_pinv_dot: (k, m, 6) J_i⁺ and its exact time derivative.
         null_velocity, null_velocity_dot: (k, m) μ_i P_Ji ∇H_i (eq. 33) and its
             exact time derivative.
         null_space_residual: (k,) ‖P_Ji ∇H_i‖ (Proposition 5).
         G, G_pinv: grasp matrix (6, 6k) (eq. 9) and G⁺ (6k, 6) (eq. 16).
-        jacobian_condition: (k,) condition number of J_i (assumption A4).
+        JJt: (k, 6, 6) J_i J_iᵀ (for the condition number, assumption A4).
+        damping: (k,) damped-least-squares damping in use (0: plain J⁺).
         dynamics: the arm-set kinematic state, for the regressor products.
     """
 
-    q: np.ndarray
     qdot: np.ndarray
     R_load: np.ndarray
     p_load: np.ndarray
     xdot: np.ndarray
     r: np.ndarray
-    J_e: np.ndarray
     J: np.ndarray
     J_pinv: np.ndarray
     J_pinv_dot: np.ndarray
@@ -117,8 +116,14 @@ class ArmMeasurement:
     null_space_residual: np.ndarray
     G: np.ndarray
     G_pinv: np.ndarray
-    jacobian_condition: np.ndarray
+    JJt: np.ndarray
+    damping: np.ndarray
     dynamics: object
+
+    @property
+    def jacobian_condition(self) -> np.ndarray:
+        """(k,) condition number of each J_i (large: near a singular posture)."""
+        return jacobian_condition(self.J, self.JJt)
 
 
 def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_load, gains) -> ArmMeasurement:
@@ -133,54 +138,34 @@ def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_l
         gains: the :class:`coop_drake.controller_gains.ControllerGains`.
     """
     st = arm_set.kinematics(q_stacked, qdot_stacked)
-    R_tool, p_tool, twist_tool = st.R_tool, st.p_tool, st.twist_tool
+    R_tool, p_tool = st.R_tool, st.p_tool
     # Rigid grasp (A1): each tool frame carries the load frame at a fixed offset.
-    p_load_i = p_tool + np.einsum("kij,kj->ki", R_tool, p_tool_load)
-    r = p_tool - p_load_i  # contact point minus load COM, world (eq. 6's r_i)
-    R_load = R_tool[0] @ R_tool_load[0]
-    p_load = p_load_i[0]
-    omega = twist_tool[0, 3:]
-    v_load = twist_tool[0, :3] + cross(omega, p_load - p_tool[0])
-    xdot = np.concatenate((v_load, omega))
-
-    J_e = st.point_jacobian(p_tool)  # (k, 6, m), J_ei of eq. (11)
-    J_e_dot = st.point_jacobian_dot(p_tool)
-    omega_i = twist_tool[:, 3:]
-    # J_i = T_i^{-T} J_ei (eq. 21): v_load = v_e + r_i x ω, i.e. [I Ω(r); 0 I] J_e.
-    Om = hat(r)  # Ω(r_i) of eq. (9), batched
-    Om_dot = hat(cross(omega_i, r))  # ṙ_i = ω_i × r_i (r_i fixed in the tool)
-    J = J_e.copy()
-    J[:, :3] += Om @ J_e[:, 3:]
-    J_dot = J_e_dot.copy()
-    J_dot[:, :3] += Om_dot @ J_e[:, 3:] + Om @ J_e_dot[:, 3:]
-
-    # Right pseudo-inverse J⁺ = Jᵀ(JJᵀ)⁻¹ and d/dt J⁺ (eqs. 22–26, A4).
-    J_pinv = pinv_right(J)
-    J_pinv_dot = pinv_right_dot(J, J_dot, J_pinv)
-
-    # Null-space term μ P_J ∇H (eqs. 33, 88) and its derivative
-    # d/dt(P ∇H) = Ṗ ∇H + P M_h q̇ with Ṗ = −(J̇⁺J + J⁺J̇).
-    q = layout.pad(q_stacked)
-    qdot = layout.pad(qdot_stacked)
-    grad_H = np.einsum("kij,kj->ki", layout.M_h, q - layout.q_c)
-    grad_H_dot = np.einsum("kij,kj->ki", layout.M_h, qdot)
-    J_gH = np.einsum("kij,kj->ki", J, grad_H)
-    P_gH = grad_H - np.einsum("kij,kj->ki", J_pinv, J_gH)
-    Pdot_gH = -(
-        np.einsum("kij,kj->ki", J_pinv_dot, J_gH)
-        + np.einsum("kij,kj->ki", J_pinv, np.einsum("kij,kj->ki", J_dot, grad_H))
+    rp = (R_tool @ p_tool_load[..., None])[..., 0]
+    p_load_i = p_tool + rp
+    r = -rp  # grasp point minus load COM, world (eq. 6's r_i)
+    # J_i = T_i^{-T} J_ei (eq. 21) is the Jacobian of the load COM point carried by
+    # arm i's tool; J̇_i its exact time derivative (the point moves with the tool).
+    J, J_dot = st.point_jacobian_and_dot(p_load_i)
+    # J_i⁺ = J_iᵀ(J_iJ_iᵀ)⁻¹ and d/dt J_i⁺ (eqs. 22–26), damped near singularities.
+    J_pinv, J_pinv_dot, JJt, damping = singularity_robust_pinv_and_dot(
+        J, J_dot, gains.singularity_threshold, gains.singularity_damping
     )
-    J_gHd = np.einsum("kij,kj->ki", J, grad_H_dot)
-    P_gHd = grad_H_dot - np.einsum("kij,kj->ki", J_pinv, J_gHd)
+    qdot = layout.pad(qdot_stacked)
+    xdot = J[0] @ qdot[0]  # eq. (15): ẋ = J_1 q̇_1
+    # Null-space term μ P_J ∇H (eqs. 33, 88) and its exact derivative
+    # d/dt(P ∇H) = Ṗ ∇H + P M_h q̇ with Ṗ = −(J̇⁺J + J⁺J̇); P is never formed.
+    V = layout.M_h @ np.stack((layout.pad(q_stacked) - layout.q_c, qdot), axis=-1)  # [∇H, M_h q̇]
+    JV = J @ V  # (k, 6, 2)
+    X = J_pinv @ np.concatenate((JV, J_dot @ V[..., :1]), axis=-1)  # J⁺[J∇H, J M_h q̇, J̇∇H]
+    P_gH = V[..., 0] - X[..., 0]
+    d_P_gH = V[..., 1] - X[..., 1] - (J_pinv_dot @ JV[..., :1])[..., 0] - X[..., 2]
     mu = gains.mu[:, None]
-
     G = grasp_matrix(r)
     return ArmMeasurement(
-        q=q, qdot=qdot, R_load=R_load, p_load=p_load, xdot=xdot, r=r, J_e=J_e, J=J,
-        J_pinv=J_pinv, J_pinv_dot=J_pinv_dot,
-        null_velocity=mu * P_gH, null_velocity_dot=mu * (Pdot_gH + P_gHd),
-        null_space_residual=np.linalg.norm(P_gH, axis=1),
-        G=G, G_pinv=grasp_pinv(G, validate=False), jacobian_condition=jacobian_condition(J), dynamics=st,
+        qdot=qdot_stacked, R_load=R_tool[0] @ R_tool_load[0], p_load=p_load_i[0], xdot=xdot, r=r, J=J,
+        J_pinv=J_pinv, J_pinv_dot=J_pinv_dot, null_velocity=mu * P_gH, null_velocity_dot=mu * d_P_gH,
+        null_space_residual=np.sqrt((P_gH * P_gH).sum(axis=1)), G=G, G_pinv=grasp_pinv(G, validate=False),
+        JJt=JJt, damping=damping, dynamics=st,
     )
 
 
@@ -218,17 +203,16 @@ def load_reference(meas: ArmMeasurement, desired: np.ndarray, gamma: float):
     Returns:
         (e, v_o, v_o_dot), each (6,).
     """
-    p_d = desired[0:3]
     R_d = quaternion_to_rotation_matrix(desired[3:7], validate=False)
     v_d, w_d, a_d, alpha_d = desired[7:10], desired[10:13], desired[13:16], desired[16:19]
     v, w = meas.xdot[:3], meas.xdot[3:]
     E = meas.R_load @ R_d.T
     phi = rotation_log(E, validate=False)
-    e = np.concatenate((meas.p_load - p_d, phi))  # eq. (29)
+    e = np.concatenate((meas.p_load - desired[0:3], phi))  # eq. (29)
     Ew_d = E @ w_d
     phi_dot = left_jacobian_inverse(phi, validate=False) @ (w - Ew_d)
-    v_o = np.concatenate((v_d - gamma * e[:3], Ew_d - gamma * phi))  # eq. (34)
-    # d/dt(E ω_d) = ω × Eω_d + E α_d, since Ė = [ω − Eω_d]× E.
+    # eq. (34); d/dt(E ω_d) = ω × Eω_d + E α_d, since Ė = [ω − Eω_d]× E.
+    v_o = np.concatenate((v_d - gamma * e[:3], Ew_d - gamma * phi))
     v_o_dot = np.concatenate((a_d - gamma * (v - v_d), cross(w, Ew_d) + E @ alpha_d - gamma * phi_dot))
     return e, v_o, v_o_dot
 
@@ -245,31 +229,31 @@ def evaluate_control_law(meas, layout, t, desired, P_r, P_o, int_e_f, gains) -> 
         int_e_f: (6k,) ∫e_f.
         gains: the validated gains.
     """
-    w = gains.weighting.weight(t)
-    lam_t = gains.weighting.rate(t)
+    w, lam_t = gains.weighting.weight_and_rate(t)
     e, v_o, v_o_dot = load_reference(meas, desired, gains.gamma)
     # eq. (33): v_r = J⁺ v_o + μ P_J ∇H, and its exact derivative.
-    v_r_pad = meas.J_pinv @ v_o + meas.null_velocity
-    v_r_dot_pad = meas.J_pinv_dot @ v_o + meas.J_pinv @ v_o_dot + meas.null_velocity_dot
-    v_r = layout.unpad(v_r_pad)
-    qdot = layout.unpad(meas.qdot)
-    a_r = layout.unpad(v_r_dot_pad) + lam_t * (v_r - qdot)  # eq. (42)
-    a_o = v_o_dot + lam_t * (v_o - meas.xdot)  # eq. (43)
+    Y = meas.J_pinv @ np.stack((v_o, v_o_dot), axis=1)  # (k, m, 2)
+    v_r = layout.unpad(Y[..., 0] + meas.null_velocity)
+    v_r_dot = layout.unpad(meas.J_pinv_dot @ v_o + Y[..., 1] + meas.null_velocity_dot)
+    qdot, xdot = meas.qdot, meas.xdot
     s_r = qdot - v_r
-    s_o = meas.xdot - v_o
+    s_o = xdot - v_o
+    a_r = v_r_dot - lam_t * s_r  # eq. (42): v̇_r + λ(v_r − q̇)
+    a_o = v_o_dot - lam_t * s_o  # eq. (43)
     rho_r = w * s_r  # eq. (36)
     rho_o = w * s_o  # eq. (37)
     Y_r_P, Y_r_T_rho = meas.dynamics.dynamics_products(v_r, a_r, P_r, rho_r)  # eqs. (17), (19)
-    Y_o = load_regressor(meas.R_load, meas.xdot[3:], v_o, a_o)  # eq. (18)
+    Y_o = load_regressor(meas.R_load, xdot[3:], v_o, a_o)  # eq. (18)
     # eq. (45): τ_f = F_I,d − K_f ∫e_f, with F_I,d carried from the load frame.
-    F_Id = internal_force_world(meas.R_load, gains.internal_force_load)
-    tau_f = F_Id - gains.K_f * int_e_f
-    # eq. (44): the load part is mapped through G⁺ and each arm's J_eiᵀ.
-    F_arm = (meas.G_pinv @ (Y_o @ P_o - gains.K_o @ s_o) + tau_f).reshape(-1, 6)
-    tau_load = layout.unpad(np.einsum("kij,ki->kj", meas.J_e, F_arm))
+    tau_f = internal_force_world(meas.R_load, gains.internal_force_load) - gains.K_f * int_e_f
+    # eq. (44): J_eᵀ[G⁺(Y_oP̂_o − K_o s_o) + τ_f]. With J_ei = T_iᵀ J_i, J_eiᵀF = J_iᵀ(T_i F):
+    # the wrench F = [f; η] at the grasp point shifted to the load COM, [f; η + r_i × f].
+    F = (meas.G_pinv @ (Y_o @ P_o - gains.K_o @ s_o) + tau_f).reshape(-1, 6)
+    F[:, 3:] += cross(meas.r, F[:, :3])
+    tau_load = layout.unpad((np.swapaxes(meas.J, 1, 2) @ F[..., None])[..., 0])
     tau = Y_r_P - gains.K_r @ s_r + tau_load
-    P_r_dot = -(gains.adaptation_r @ Y_r_T_rho) * w  # eq. (46)
-    P_o_dot = -(gains.adaptation_o @ (Y_o.T @ rho_o)) * w  # eq. (47)
+    P_r_dot = (gains.adaptation_r @ Y_r_T_rho) * (-w)  # eq. (46)
+    P_o_dot = (gains.adaptation_o @ (Y_o.T @ rho_o)) * (-w)  # eq. (47)
     return ControlLawOutput(
         tau=tau, P_r_dot=P_r_dot, P_o_dot=P_o_dot, e=e, v_o=v_o, a_o=a_o, v_r=v_r, a_r=a_r,
         s_r=s_r, s_o=s_o, w=w, rate=lam_t,

@@ -558,6 +558,11 @@ class ArmSet:
         self._qidx = qidx
         self._sel = sel
         self._pi_idx = np.asarray(pi_idx, dtype=int)
+        # Gather map P_hat -> (k, B, 10) slots; unused slots read the trailing zero of _pext.
+        pgather = np.full(k * B * 10, self.n_params, dtype=int)
+        pgather[self._pi_idx] = np.arange(self.n_params)
+        self._pgather = pgather
+        self._pext = np.zeros(self.n_params + 1)
         self._tau_idx = tau_idx
         # Pointer-jumping schedule over flat slot indices (k * B).
         flat_parent = (parent + B * np.arange(k)[:, None]).reshape(-1)
@@ -684,9 +689,12 @@ class ArmSetState:
         k = self.arm_set.k
         if p_W.shape != (k, 3):
             raise ValueError(f"p_W must have shape ({k}, 3), got {p_W.shape}")
-        if not np.all(np.isfinite(p_W)):
+        # A sum of finite floats is finite unless it overflows; only then check entry-wise.
+        if not math.isfinite(sum(p_W.ravel().tolist())) and not np.all(np.isfinite(p_W)):
             raise ValueError("p_W contains NaN or infinite entries")
-        return (p_W @ _TP + _T0).reshape(k, 6, 6)
+        T = p_W @ _TP
+        T += _T0
+        return T.reshape(k, 6, 6)
 
     def point_jacobian(self, p_W) -> np.ndarray:
         """Jacobians of points rigidly attached to each tool body.
@@ -716,6 +724,26 @@ class ArmSetState:
         pdot = (T[:, :3, :] @ Vt[..., None])[..., 0]  # velocity of the point
         Tdot = (pdot @ _TP).reshape(-1, 6, 6)
         return (T @ self.Sdot.swapaxes(-1, -2) + Tdot @ self.S.swapaxes(-1, -2)) @ self.arm_set._sel
+
+    def point_jacobian_and_dot(self, p_W):
+        """Fused :meth:`point_jacobian` and :meth:`point_jacobian_dot` (one validation,
+        one shift matrix, shared products); results equal the separate calls.
+
+        Args:
+            p_W: ``(k, 3)`` current world positions of the points (one per arm).
+
+        Returns:
+            ``(J, Jdot)``, each ``(k, 6, n_max)`` (layout of :meth:`point_jacobian`).
+        """
+        T = self._shift(p_W)
+        A = self.arm_set
+        St = self.S.swapaxes(-1, -2)
+        Vt = self._Vu.reshape(-1, 6).take(A._tool_flat, axis=0)  # tool twist
+        pdot = (T[:, :3, :] @ Vt[..., None])[..., 0]  # velocity of the point
+        Tdot = (pdot @ _TP).reshape(-1, 6, 6)
+        J = (T @ St) @ A._sel
+        Jdot = (T @ self.Sdot.swapaxes(-1, -2) + Tdot @ St) @ A._sel
+        return J, Jdot
 
     def tool_jacobian(self) -> np.ndarray:
         """Jacobian of the tool frame origin, ``(k, 6, n_max)`` (see point_jacobian)."""
@@ -781,14 +809,15 @@ class ArmSetState:
         P_hat = np.asarray(P_hat, dtype=float)
         if P_hat.shape != (A.n_params,):
             raise ValueError(f"P_hat must be a vector of size {A.n_params}, got shape {P_hat.shape}")
-        pb = np.zeros(k * B * 10)
-        pb[A._pi_idx] = P_hat
+        pe = A._pext
+        pe[:-1] = P_hat
+        pb = pe.take(A._pgather)  # zero for the world / padding slots
         f = K @ pb.reshape(k, B, 10, 1)  # body-frame forces f_b^B = K_b pi_b
         fO = self._XinvT @ f  # world-origin forces X^-T f^B
         F = A._mask2T.dot(fO.reshape(k * B, 6)).reshape(k, B, 6)  # sum over descendants-or-self
         tau = (self.S * F).sum(-1).reshape(-1).take(A._tau_idx)  # tau_j = S_j^T F_j
         yts = (y[:, :, None, :] @ K).reshape(-1).take(A._pi_idx)  # K_b^T J_b^B s
-        if not np.isfinite(P_hat).all():
+        if not math.isfinite(P_hat.sum()) and not np.isfinite(P_hat).all():
             raise ValueError("P_hat contains NaN or infinite entries")
         return tau, yts
 

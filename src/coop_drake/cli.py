@@ -117,23 +117,61 @@ def _cmd_simulate(args) -> int:
         scenario = load_scenario(args.scenario)
         if args.duration is not None and not args.duration > 0:
             raise ValueError(f"--duration must be > 0 s, got {args.duration}")
-        sim = build_simulation(scenario)
+        replay = bool(getattr(args, "html", None) or getattr(args, "meshcat", False))
+        sim = None if replay else build_simulation(scenario)
     except (FileNotFoundError, ValueError, RuntimeError) as e:
         print(f"coop-drake simulate: {e}", file=sys.stderr)
         return 1
     out = Path(args.output)
     out.mkdir(parents=True, exist_ok=True)
     duration = scenario.duration if args.duration is None else args.duration
-    print(f"simulating {scenario.name} for {duration:g} s (k = {sim.handle.k} arms, n = {sim.handle.n} joints)")
-    log = run_simulation(sim, duration, progress=None if args.quiet else _ProgressBar())
+    print(f"simulating {scenario.name} for {duration:g} s (k = {scenario.num_arms} arms)")
+    progress = None if args.quiet else _ProgressBar()
+    if replay:
+        from coop_drake.replay import record_replay
+
+        try:
+            log, meshcat = record_replay(scenario, duration=duration, html=args.html, live=args.meshcat,
+                                         progress=progress)
+        except RuntimeError as e:
+            print(f"coop-drake simulate: {e}", file=sys.stderr)
+            return 1
+        if args.html:
+            print(f"wrote the 3-D replay {args.html}")
+    else:
+        log = run_simulation(sim, duration, progress=progress)
     log.save_npz(out / "log.npz")
     summary = write_summary(log, out / "summary.json")
     plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
     print(json.dumps({k: summary[k] for k in summary if not isinstance(summary[k], (dict, list))}, indent=1))
     print(f"wrote {out / 'log.npz'}, {out / 'summary.json'} and {len(plots)} plots in {out}")
+    if replay and args.meshcat:
+        try:
+            input(f"Meshcat replay at {meshcat.web_url()} — press Enter to quit ")
+        except EOFError:
+            pass
     if log.status != "completed":
         print(f"coop-drake simulate: run {log.status}", file=sys.stderr)
         return 2
+    return 0
+
+
+def _cmd_experiment(args) -> int:
+    from coop_drake.experiments import ExperimentError, run_experiment
+    from coop_drake.scenario import ScenarioError
+
+    if args.duration is not None and not args.duration > 0:
+        print(f"coop-drake experiment: --duration must be > 0 s, got {args.duration}", file=sys.stderr)
+        return 1
+    try:
+        results = run_experiment(args.name, args.output, duration=args.duration, scenario=args.scenario)
+    except (ExperimentError, ScenarioError, FileNotFoundError) as e:
+        print(f"coop-drake experiment: {e}", file=sys.stderr)
+        return 1
+    table = results.get("table_markdown")
+    if table:
+        print(table)
+    print(f"wrote results.json and {len(results.get('figures', []))} figure(s) in {args.output}")
     return 0
 
 
@@ -165,13 +203,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, help="simulated time in s (default: the scenario's)")
     p.add_argument("--output", default="out", help="output folder (default: out)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--html", default=None, metavar="PATH",
+                   help="also record the run with Meshcat and write a self-contained HTML replay to PATH")
+    p.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat on localhost")
     p.set_defaults(func=_cmd_simulate)
+
+    from coop_drake.experiments import EXPERIMENTS
+
+    p = sub.add_parser("experiment", help="reproduce one of the paper's guarantees; write figures and results.json")
+    p.add_argument("name", choices=EXPERIMENTS, help="the experiment")
+    p.add_argument("--output", default=None, help="output folder (default: out/experiments/NAME)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time of each run in s (default: the experiment's)")
+    p.add_argument("--scenario", default=None, help="scenario name or YAML path (default: the experiment's)")
+    p.set_defaults(func=_cmd_experiment)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``coop-drake`` console script; returns the exit status."""
     args = build_parser().parse_args(argv)
+    if getattr(args, "command", None) == "experiment" and args.output is None:
+        args.output = f"out/experiments/{args.name}"
     return int(args.func(args))
 
 

@@ -69,6 +69,7 @@ class AdaptiveCooperativeController(LeafSystem):
         - internal_force_error
         - null_space_residual
         - jacobian_condition
+        - singularity_damping
         - weight
 
     Input ports:
@@ -89,6 +90,8 @@ class AdaptiveCooperativeController(LeafSystem):
         internal_force_error: (6k) e_f = F_I − F_I,d (Section 2.3).
         null_space_residual: (k) ‖P_Ji ∇H_i‖ (Proposition 5).
         jacobian_condition: (k) condition number of J_i (assumption A4).
+        singularity_damping: (k) damping of J_i⁺ in use (0 away from singular
+            postures; see ``ControllerGains.singularity_threshold``).
         weight: (2) [w_t, λ_t = ẇ_t / w_t].
 
     State (continuous): [P̂_r (s_r); P̂_o (7); ∫e_f (6k)] with derivatives (46),
@@ -164,6 +167,8 @@ class AdaptiveCooperativeController(LeafSystem):
         self._R_tool_load = np.array([X.rotation().matrix() for X in X_TL])
         self.grasp_offsets_load = np.array([X.translation() for X in grasp_poses])  # r_i in the load frame
         self._check = bool(check_inputs)
+        #: How often each half of the law was computed (for benchmarks and tests).
+        self.evaluation_counts = {"measurement": 0, "law": 0}
         k, n, s_r = self.k, self.n, self.num_robot_parameters
         self._slice_P_r = slice(0, s_r)
         self._slice_P_o = slice(s_r, s_r + 7)
@@ -218,6 +223,9 @@ class AdaptiveCooperativeController(LeafSystem):
             "jacobian_condition", k, lambda c, o: o.SetFromVector(self._meas(c).jacobian_condition), meas
         )
         self.DeclareVectorOutputPort(
+            "singularity_damping", k, lambda c, o: o.SetFromVector(self._meas(c).damping), meas
+        )
+        self.DeclareVectorOutputPort(
             "weight", 2, lambda c, o: o.SetFromVector([self._law(c).w, self._law(c).rate]), law
         )
 
@@ -250,6 +258,7 @@ class AdaptiveCooperativeController(LeafSystem):
         return self._law_cache.Eval(context)
 
     def _calc_measurement(self, context, value) -> None:
+        self.evaluation_counts["measurement"] += 1
         x = self.arm_state_port.Eval(context)
         self._fail_if_not_finite(context, "arm_state", x)
         n = self.n
@@ -260,6 +269,7 @@ class AdaptiveCooperativeController(LeafSystem):
         )
 
     def _calc_law(self, context, value) -> None:
+        self.evaluation_counts["law"] += 1
         desired = np.array(self.desired_port.Eval(context))
         self._fail_if_not_finite(context, "desired_load_state", desired)
         qn = np.linalg.norm(desired[3:7])

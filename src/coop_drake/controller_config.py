@@ -105,6 +105,10 @@ class ControllerConfig:
         redundancy_weight: diagonal of M_h (eq. 88), per joint.
         redundancy_center: q_c (eq. 88), per joint; empty means each arm's
             nominal posture from the scenario.
+        singularity_threshold: σ_min(J_i) below which J_i⁺ is replaced by a damped
+            least-squares inverse (fallback for postures near a singularity,
+            assumption A4); 0 disables the fallback.
+        singularity_damping: damping factor reached at σ_min = 0.
         weighting: see :class:`WeightingConfig`.
         initial_estimate: see :class:`InitialEstimateConfig`.
     """
@@ -119,6 +123,8 @@ class ControllerConfig:
     internal_force: list[list[float]] = dataclasses.field(default_factory=list)
     redundancy_weight: list[float] = dataclasses.field(default_factory=lambda: [1.0])
     redundancy_center: list[float] = dataclasses.field(default_factory=list)
+    singularity_threshold: float = 0.02
+    singularity_damping: float = 0.05
     weighting: WeightingConfig = dataclasses.field(default_factory=WeightingConfig)
     initial_estimate: InitialEstimateConfig = dataclasses.field(default_factory=InitialEstimateConfig)
 
@@ -203,4 +209,6 @@ def make_gains(
         q_c=q_c,
         M_h=M_h,
         weighting=config.weighting.schedule(),
+        singularity_threshold=config.singularity_threshold,
+        singularity_damping=config.singularity_damping,
     )

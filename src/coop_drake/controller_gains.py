@@ -81,6 +81,10 @@ class ControllerGains:
         M_h: list of k (n_i, n_i) positive definite weights of the cost (88).
         weighting: the schedule of w_t with its λ ≥ 0 (eq. 36: exact exponential
             e^{λt}, or capped); λ = 0 is the plain Slotine–Li weighting.
+        singularity_threshold: σ_min(J_i) below which J_i⁺ is damped (the fallback
+            when assumption A4 fails; see
+            :func:`coop_drake.redundancy.singularity_robust_pinv_and_dot`); 0 disables it.
+        singularity_damping: the damping factor reached at σ_min = 0.
     """
 
     gamma: float
@@ -94,6 +98,8 @@ class ControllerGains:
     q_c: np.ndarray
     M_h: tuple
     weighting: WeightingSchedule
+    singularity_threshold: float = 0.0
+    singularity_damping: float = 0.0
 
     @staticmethod
     def build(
@@ -112,6 +118,8 @@ class ControllerGains:
         q_c,
         M_h,
         weighting: WeightingSchedule,
+        singularity_threshold: float = 0.02,
+        singularity_damping: float = 0.05,
         internal_force_tol: float = 1e-9,
     ) -> "ControllerGains":
         """Checks every gain and returns the validated set.
@@ -175,8 +183,12 @@ class ControllerGains:
         M_h = tuple(as_matrix(f"M_h[{i}]", m, dofs[i]) for i, m in enumerate(M_h))
         if not isinstance(weighting, WeightingSchedule):
             raise GainError("weighting must be a WeightingSchedule")
+        for name, val in (("singularity_threshold", singularity_threshold), ("singularity_damping", singularity_damping)):
+            if not (np.isfinite(val) and val >= 0.0):
+                raise GainError(f"{name} must be >= 0, got {val}")
         return ControllerGains(
             gamma=gamma, mu=mu, K_r=K_r, K_o=K_o, adaptation_r=adaptation_r,
             adaptation_o=adaptation_o, K_f=K_f, internal_force_load=F_Id, q_c=q_c, M_h=M_h,
-            weighting=weighting,
+            weighting=weighting, singularity_threshold=float(singularity_threshold),
+            singularity_damping=float(singularity_damping),
         )

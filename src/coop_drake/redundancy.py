@@ -524,3 +524,56 @@ def reference_joint_velocity_and_rate(J: np.ndarray, Jdot: np.ndarray, v_o: np.n
     v_r_dot = ((Jpinv_dot @ u[..., None])[..., 0] + (Jpinv @ ud[..., None])[..., 0]
                + mu_c * gd)
     return v_r, v_r_dot, Jpinv, Jpinv_dot
+
+
+def singularity_robust_pinv_and_dot(J: np.ndarray, Jdot: np.ndarray, sigma_threshold: float,
+                                    max_damping: float):
+    """``J^+`` and ``dJ^+/dt`` with damping switched on smoothly near singularities.
+
+    The documented fallback for assumption (A4) failing. With ``A = J J^T`` and
+    ``s = lambda_min(A) = sigma_min(J)^2``, the damping is
+
+        ``d(s) = max_damping^2 (1 - s / s0)^2`` for ``s < s0 = sigma_threshold^2``, else 0,
+
+    and ``J^+ = J^T (A + d I)^{-1}`` (damped least squares). ``d`` is C1 in ``s``,
+    and the returned derivative is exact, including ``dd/dt = d'(s) u^T Adot u``
+    (``u`` the unit eigenvector of ``s``, ``Adot = Jdot J^T + J Jdot^T``), so
+    ``dv_r/dt`` in eq. (42) stays exact. Away from singularities (``s >= s0``)
+    this is exactly :func:`pinv_right_and_dot`. When damping is active, ``J J^+ != I``:
+    eq. (35) ``v_o = J v_r`` holds only approximately, by design.
+
+    The eigen-decomposition is computed only for the arms that may be near the
+    threshold: ``1 / trace(A^{-1}) <= s`` always, so arms with
+    ``1 / trace(A^{-1}) >= s0`` skip it.
+
+    Args:
+        J, Jdot: ``(k, 6, n)`` (zero-padded columns allowed).
+        sigma_threshold: ``sigma_min(J)`` below which damping starts (> 0).
+        max_damping: the damping factor reached at ``sigma_min = 0`` (>= 0).
+
+    Returns:
+        ``(Jpinv, Jpinv_dot, A, damping)``: ``(k, n, 6)``, ``(k, n, 6)``,
+        ``(k, 6, 6)`` and the per-arm damping ``d`` (``(k,)``, 0 when off).
+    """
+    Jt = _T(J)
+    A = J @ Jt
+    Ainv = _inv(A)
+    damping = np.zeros(J.shape[0])
+    s0 = sigma_threshold * sigma_threshold
+    JdJt = Jdot @ Jt
+    Adot = JdJt + _T(JdJt)
+    near = 1.0 / np.trace(Ainv, axis1=-2, axis2=-1) < s0
+    if near.any():
+        damping_rate = np.zeros(J.shape[0])
+        for i in np.flatnonzero(near):
+            ev, U = np.linalg.eigh(A[i])
+            s = ev[0]
+            if s < s0:
+                u = U[:, 0]
+                damping[i] = max_damping ** 2 * (1.0 - s / s0) ** 2
+                damping_rate[i] = -2.0 * max_damping ** 2 * (1.0 - s / s0) / s0 * (u @ Adot[i] @ u)
+                Ainv[i] = np.linalg.inv(A[i] + damping[i] * np.eye(A.shape[-1]))
+                Adot[i] = Adot[i] + damping_rate[i] * np.eye(A.shape[-1])
+    Jpinv = Jt @ Ainv
+    Jpinv_dot = (_T(Jdot) - Jpinv @ Adot) @ Ainv
+    return Jpinv, Jpinv_dot, A, damping

@@ -27,6 +27,7 @@ from pydrake.systems.primitives import LogVectorOutput
 from coop_drake.arm_chain import true_parameters
 from coop_drake.controller import AddAdaptiveCooperativeController, AdaptiveCooperativeController, arm_chain_of
 from coop_drake.controller_config import ControllerConfig, make_gains
+from coop_drake.faults import FaultConfig, JointVelocityNoise, WrenchSensorFault, perturbed_grasp_poses
 from coop_drake.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, CooperativePlant, arm_controller_plant
 from coop_drake.initial_configuration import (
     InitialConfiguration,
@@ -65,6 +66,11 @@ class SimulationLog:
         status: ``"completed"`` or ``"stopped: <reason>"``.
         end_time: simulated time reached (s).
         wall_time: wall-clock time of the run (s).
+        effort_limits: (n,) the plant's actuator effort limits in the stacked
+            joint order (N·m or N; inf where unlimited), None if unknown. The
+            plant clamps the commanded torque (``actuation``) to ±these.
+        events: what happened during the run besides the loop itself, e.g.
+            ``"t = 0.5000 s: payload mass x1.5 (5 kg -> 7.5 kg)"``.
     """
 
     signals: dict
@@ -76,6 +82,8 @@ class SimulationLog:
     status: str = "completed"
     end_time: float = 0.0
     wall_time: float = 0.0
+    effort_limits: np.ndarray | None = None
+    events: list = dataclasses.field(default_factory=list)
 
     def __getitem__(self, name: str) -> Signal:
         return self.signals[name]
@@ -101,6 +109,9 @@ class SimulationLog:
         data["meta/dofs"] = np.array(self.dofs)
         data["meta/true_robot_parameters"] = self.true_robot_parameters
         data["meta/true_load_parameters"] = self.true_load_parameters
+        if self.effort_limits is not None:
+            data["meta/effort_limits"] = np.asarray(self.effort_limits, dtype=float)
+        data["meta/events"] = np.array(list(self.events), dtype=str)
         np.savez_compressed(path, **data)
 
 
@@ -118,6 +129,9 @@ class CooperativeSimulation:
     true_robot_parameters: np.ndarray
     true_load_parameters: np.ndarray
     signal_info: dict
+    faults: FaultConfig | None = None
+    fault_systems: dict = dataclasses.field(default_factory=dict)
+    effort_limits: np.ndarray | None = None
 
     def create_simulator(self) -> Simulator:
         """A Simulator with explicit Euler at the plant's step and the initial configuration set.
@@ -152,6 +166,7 @@ def build_simulation(
     controller_config: ControllerConfig | None = None,
     log_period: float = DEFAULT_LOG_PERIOD,
     meshcat=None,
+    faults: FaultConfig | None = None,
 ) -> CooperativeSimulation:
     """Builds the closed-loop diagram of a scenario.
 
@@ -161,11 +176,29 @@ def build_simulation(
         log_period: sampling period of the loggers (s).
         meshcat: a ``pydrake.geometry.Meshcat`` to visualise on (None: no
             visualisation, the default; it costs time at every publish).
+        faults: sensor faults and model errors (:class:`coop_drake.faults.FaultConfig`);
+            None uses ``scenario.faults`` (None there too: today's fault-free
+            diagram exactly). With faults: a :class:`~coop_drake.faults.WrenchSensorFault`
+            between the wrist sensor and the controller and/or a
+            :class:`~coop_drake.faults.JointVelocityNoise` between the arm state and
+            the controller (inserted only when their noise/bias is nonzero); the
+            controller is built with the grasp offsets scaled by
+            ``1 + grasp_offset_error`` while the plant keeps the true grasps; a
+            payload change is applied by :func:`run_simulation`. The
+            :class:`~coop_drake.internal_force.InternalForceEstimator` always sees
+            the TRUE wrenches and grasp offsets. Extra logged signals with faults:
+            ``true_wrenches`` (the sensor before the fault), ``true_internal_force_error``
+            (estimator, true F_e and r_i), and ``measured_arm_state`` (with
+            velocity noise); ``measured_wrenches`` is what the controller sees.
 
     Returns:
         The :class:`CooperativeSimulation`.
     """
     config = scenario.controller if controller_config is None else controller_config
+    if faults is None:
+        faults = getattr(scenario, "faults", None)
+    if faults is not None:
+        faults.validate(scenario.num_arms)
     builder = DiagramBuilder()
     handle = AddCooperativePlant(builder, scenario)
     plant = handle.plant
@@ -186,17 +219,21 @@ def build_simulation(
     true_per_arm = [true_parameters(c) for c in chains]
     P_r_true = np.concatenate(true_per_arm)
     nominal = np.concatenate([np.asarray(a.nominal_q, float) if a.nominal_q else initial.q_arms[i] for i, a in enumerate(scenario.arms)])
+    # The controller's grasp poses: the true ones, or the perturbed ones of a grasp offset fault.
+    controller_grasps = list(handle.X_LoadTool)
+    if faults is not None and faults.grasp_offset_error != 0.0:
+        controller_grasps = perturbed_grasp_poses(handle.X_LoadTool, faults.grasp_offset_error)
     gains = make_gains(
         config,
         dofs=list(handle.num_joints),
         bodies=[c.b for c in chains],
-        grasp_offsets_load=grasp_offsets,
+        grasp_offsets_load=np.array([X.translation() for X in controller_grasps]),
         nominal_q=nominal,
     )
     controller = AddAdaptiveCooperativeController(
         builder,
         arm_plants,
-        handle.X_LoadTool,
+        controller_grasps,
         config.initial_estimate.robot_parameters(true_per_arm),
         config.initial_estimate.load_parameters(P_o_true),
         gains,
@@ -208,9 +245,30 @@ def build_simulation(
     source.set_name("load_trajectory")
     estimator = AddInternalForceEstimator(builder, grasp_offsets, gains.internal_force_load)
 
-    builder.Connect(arm_state.get_output_port(), controller.GetInputPort("arm_state"))
+    # Measurement paths to the controller, with the faults inserted.
+    fault_systems = {}
+    arm_state_to_controller = arm_state.get_output_port()
+    wrenches_to_controller = sensor.GetOutputPort("measured_wrenches")
+    if faults is not None and faults.has_wrench_fault:
+        wf = builder.AddSystem(WrenchSensorFault(
+            k, faults.wrench_noise_std[0], faults.wrench_noise_std[1], faults.wrench_bias, faults.arms(k),
+            period=scenario.time_step, seed=faults.seed,
+        ))
+        wf.set_name("wrench_sensor_fault")
+        builder.Connect(wrenches_to_controller, wf.get_input_port())
+        wrenches_to_controller = wf.get_output_port()
+        fault_systems["wrench_sensor_fault"] = wf
+    if faults is not None and faults.joint_velocity_noise_std > 0.0:
+        vn = builder.AddSystem(JointVelocityNoise(
+            handle.n, faults.joint_velocity_noise_std, period=scenario.time_step, seed=faults.seed + 1,
+        ))
+        vn.set_name("joint_velocity_noise")
+        builder.Connect(arm_state_to_controller, vn.get_input_port())
+        arm_state_to_controller = vn.get_output_port()
+        fault_systems["joint_velocity_noise"] = vn
+    builder.Connect(arm_state_to_controller, controller.GetInputPort("arm_state"))
     builder.Connect(source.get_output_port(), controller.GetInputPort("desired_load_state"))
-    builder.Connect(sensor.GetOutputPort("measured_wrenches"), controller.GetInputPort("measured_wrenches"))
+    builder.Connect(wrenches_to_controller, controller.GetInputPort("measured_wrenches"))
     builder.Connect(controller.GetOutputPort("actuation"), arm_actuation.get_input_port())
     builder.Connect(sensor.GetOutputPort("measured_wrenches"), estimator.GetInputPort("measured_wrenches"))
     load_state_port = plant.get_state_output_port(handle.load_instance)
@@ -235,7 +293,7 @@ def build_simulation(
         "load_velocity_error": (controller.GetOutputPort("load_velocity_error"), "m/s | rad/s", twist_labels),
         "parameter_estimates": (controller.GetOutputPort("parameter_estimates"), "kg, kg·m, kg·m²",
                                 [f"P_r[{j}]" for j in range(s_r)] + [f"P_o[{j}]" for j in range(7)]),
-        "measured_wrenches": (sensor.GetOutputPort("measured_wrenches"), "N | N·m", wrench_labels),
+        "measured_wrenches": (wrenches_to_controller, "N | N·m", wrench_labels),
         "internal_force": (estimator.GetOutputPort("internal_force"), "N | N·m", wrench_labels),
         "object_wrench": (estimator.GetOutputPort("object_wrench"), "N | N·m", ["fx", "fy", "fz", "tx", "ty", "tz"]),
         "internal_force_error": (controller.GetOutputPort("internal_force_error"), "N | N·m", wrench_labels),
@@ -243,6 +301,11 @@ def build_simulation(
         "jacobian_condition": (controller.GetOutputPort("jacobian_condition"), "1", list(handle.arm_names)),
         "weight": (controller.GetOutputPort("weight"), "1 | 1/s", ["w", "lambda_t"]),
     }
+    if faults is not None:
+        info["true_wrenches"] = (sensor.GetOutputPort("measured_wrenches"), "N | N·m", wrench_labels)
+        info["true_internal_force_error"] = (estimator.GetOutputPort("internal_force_error"), "N | N·m", wrench_labels)
+        if "joint_velocity_noise" in fault_systems:
+            info["measured_arm_state"] = (arm_state_to_controller, info["arm_state"][1], info["arm_state"][2])
     loggers = {}
     for name, (port, unit, labels) in info.items():
         logger = LogVectorOutput(port, builder, log_period)
@@ -258,7 +321,45 @@ def build_simulation(
         scenario=scenario, diagram=diagram, handle=handle, controller=controller, trajectory_source=source,
         initial_configuration=initial, loggers=loggers, true_robot_parameters=P_r_true,
         true_load_parameters=P_o_true, signal_info={n: (u, l) for n, (_, u, l) in info.items()},
+        faults=faults, fault_systems=fault_systems, effort_limits=stacked_effort_limits(handle),
     )
+
+
+def stacked_effort_limits(handle: CooperativePlant) -> np.ndarray:
+    """The plant's actuator effort limits (n,) in the stacked joint order (inf: unlimited)."""
+    plant = handle.plant
+    by_input = {}
+    for a in plant.GetJointActuatorIndices():
+        actuator = plant.get_joint_actuator(a)
+        by_input[actuator.input_start()] = actuator.effort_limit()
+    return np.array([by_input[int(j)] for idx in handle.actuation_indices for j in idx], dtype=float)
+
+
+def payload_change_action(factor: float):
+    """A :func:`run_simulation` action scaling the load's mass and rotational inertia by ``factor``.
+
+    The load's spatial inertia in the plant context becomes
+    ``SpatialInertia(factor·m, p_com, G)`` (same COM, same unit inertia: a
+    uniformly denser load). The controller is not told.
+    """
+    factor = float(factor)
+    if not (math.isfinite(factor) and factor > 0):
+        raise ValueError(f"payload factor must be finite and > 0, got {factor}")
+
+    def action(sim: CooperativeSimulation, root_context) -> str:
+        from pydrake.multibody.tree import SpatialInertia
+
+        plant = sim.handle.plant
+        body = sim.handle.load_body
+        plant_context = plant.GetMyMutableContextFromRoot(root_context)
+        M = body.CalcSpatialInertiaInBodyFrame(plant_context)
+        m = M.get_mass()
+        body.SetSpatialInertiaInBodyFrame(
+            plant_context, SpatialInertia(m * factor, M.get_com(), M.get_unit_inertia())
+        )
+        return f"payload mass x{factor:g} ({m:.4g} kg -> {m * factor:.4g} kg)"
+
+    return action
 
 
 class RunStopped(RuntimeError):
@@ -293,7 +394,10 @@ def run_simulation(
         max_grasp_drift: bound on the tool/grasp mismatch (m).
         actions: ``(t, action)`` pairs; ``action(sim, root_context)`` is called
             once when the run reaches time t (the run stops exactly there),
-            e.g. to change the load's mass in the plant context mid-run.
+            e.g. to change the load's mass in the plant context mid-run
+            (:func:`payload_change_action`). A string it returns is recorded in
+            ``log.events``. A payload change of ``sim.faults`` is added here
+            automatically.
         simulator: a simulator from ``sim.create_simulator()`` to use (e.g. to
             record a Meshcat replay around the run); a new one if None.
     """
@@ -312,6 +416,10 @@ def run_simulation(
     status = "completed"
     wall0 = time.perf_counter()
     simulator.Initialize()
+    actions = list(actions)
+    if sim.faults is not None and sim.faults.has_payload_change:
+        actions.append((sim.faults.payload_change_time, payload_change_action(sim.faults.payload_mass_factor)))
+    events = []
     pending = sorted(((float(ta), fn) for ta, fn in actions), key=lambda x: x[0])
     steps = max(1, int(math.ceil(duration / chunk - 1e-9)))
     stops = sorted({duration if i == steps - 1 else (i + 1) * chunk for i in range(steps)}
@@ -319,7 +427,9 @@ def run_simulation(
     t = 0.0
     for t_next in stops:
         while pending and pending[0][0] <= t + 1e-12:
-            pending.pop(0)[1](sim, context)
+            note = pending.pop(0)[1](sim, context)
+            if isinstance(note, str):
+                events.append(f"t = {context.get_time():.4f} s: {note}")
         try:
             simulator.AdvanceTo(t_next)
         except Exception as err:  # the log so far is still returned
@@ -330,7 +440,14 @@ def run_simulation(
         if not np.isfinite(x).all():
             status = f"stopped: non-finite plant state at t = {t:.4f} s"
             break
+        xc = controller_context.get_continuous_state_vector().CopyToVector()
+        if not np.isfinite(xc).all():
+            status = f"stopped: non-finite controller state (P̂ or ∫e_f) at t = {t:.4f} s"
+            break
         tau = sim.controller.GetOutputPort("actuation").Eval(controller_context)
+        if not np.isfinite(tau).all():
+            status = f"stopped: non-finite torque at t = {t:.4f} s"
+            break
         if np.max(np.abs(tau)) > max_torque:
             j = int(np.argmax(np.abs(tau)))
             status = f"stopped: torque {tau[j]:.1f} on joint {j} exceeds the bound {max_torque:.1f} at t = {t:.4f} s"
@@ -351,4 +468,5 @@ def run_simulation(
         signals=signals, scenario_name=sim.scenario.name, true_robot_parameters=sim.true_robot_parameters,
         true_load_parameters=sim.true_load_parameters, arm_names=list(sim.handle.arm_names),
         dofs=list(sim.handle.num_joints), status=status, end_time=float(context.get_time()), wall_time=wall,
+        effort_limits=None if sim.effort_limits is None else np.array(sim.effort_limits), events=events,
     )

@@ -1,0 +1,200 @@
+"""Performance benchmark of the controller and the closed loop (issue: performance).
+
+Everything is measured side by side in one run, as medians of repeated calls, so the
+ratios are meaningful on a shared, noisy machine; absolute times are not asserted
+anywhere (see ``benchmarks/bench_controller.py`` and ``coop-drake bench``).
+"""
+
+from __future__ import annotations
+
+import copy
+import statistics
+import time
+
+import numpy as np
+
+SCENARIOS_BY_ARMS = {1: "two_iiwa_box", 2: "two_iiwa_box", 3: "three_iiwa_plate", 4: "four_iiwa_plate"}
+
+
+def _median_us(fn, repeats: int, warmup: int = 20) -> float:
+    for _ in range(warmup):
+        fn()
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        samples.append(time.perf_counter() - t0)
+    return 1e6 * statistics.median(samples)
+
+
+def _scenario_with_arms(k: int):
+    from coop_drake.scenario import load_scenario
+
+    sc = load_scenario(SCENARIOS_BY_ARMS[k])
+    if k == 1:  # one arm of the default scenario holding the box alone
+        sc = copy.deepcopy(sc)
+        sc.name = "one_iiwa_box"
+        sc.arms = sc.arms[:1]
+        sc.controller.internal_force = []
+    return sc
+
+
+def controller_evaluation(sim, repeats: int = 300) -> dict:
+    """Median time of one full controller evaluation (actuation + state derivatives at
+    one context, both halves of the law recomputed) and of its stages."""
+    from coop_drake.adaptive_law import evaluate_control_law, load_reference, measure_arms
+
+    ctl = sim.controller
+    simulator = sim.create_simulator()
+    root = simulator.get_mutable_context()
+    c = ctl.GetMyMutableContextFromRoot(root)
+    x0 = ctl.arm_state_port.Eval(c).copy()
+    rng = np.random.default_rng(0)
+    x = x0 + np.concatenate((rng.normal(0, 1e-3, ctl.n), rng.normal(0, 0.1, ctl.n)))
+    ctl.arm_state_port.FixValue(c, x)
+    actuation = ctl.GetOutputPort("actuation")
+    state = [0]
+
+    def full():
+        state[0] += 1
+        x[0] = x0[0] + 1e-9 * (state[0] % 7)  # a new measured state: nothing is cached
+        ctl.arm_state_port.FixValue(c, x)
+        actuation.Eval(c)
+        ctl.EvalTimeDerivatives(c)
+
+    n = ctl.n
+    xc = c.get_continuous_state_vector().CopyToVector()
+    desired = ctl.desired_port.Eval(c).copy()
+    sl = ctl.state_slices()
+    meas = measure_arms(ctl.arm_set, ctl.layout, x[:n], x[n:], ctl._p_tool_load, ctl._R_tool_load, ctl.gains)
+    st = meas.dynamics
+    v = rng.normal(0, 0.1, n)
+    out = {
+        "controller_evaluation_us": _median_us(full, repeats),
+        "stages_us": {
+            "kinematics (forward kinematics, twists)": _median_us(lambda: ctl.arm_set.kinematics(x[:n], x[n:]), repeats),
+            "state-only half (kinematics + Jacobians, pseudo-inverses, null space, G+)": _median_us(
+                lambda: measure_arms(ctl.arm_set, ctl.layout, x[:n], x[n:], ctl._p_tool_load, ctl._R_tool_load, ctl.gains),
+                repeats),
+            "robot regressor products (Y_r P_r, Y_r^T rho)": _median_us(
+                lambda: st.dynamics_products(v, v, xc[sl["P_r"]], v), repeats),
+            "load reference (e, v_o, dv_o)": _median_us(lambda: load_reference(meas, desired, ctl.gains.gamma), repeats),
+            "time-dependent half (eqs. 33-47, incl. regressors and load terms)": _median_us(
+                lambda: evaluate_control_law(meas, ctl.layout, 0.5, desired, xc[sl["P_r"]], xc[sl["P_o"]], xc[sl["int_e_f"]],
+                                             ctl.gains), repeats),
+        },
+    }
+    return out
+
+
+def drake_dynamics_reference_us(sim, repeats: int = 300) -> float:
+    """One CalcMassMatrix + CalcBiasTerm + CalcGravityGeneralizedForces on one arm plant."""
+    from coop_drake.cooperative_plant import arm_controller_plant
+
+    plant = arm_controller_plant(sim.scenario, 0)
+    ctx = plant.CreateDefaultContext()
+    q = np.linspace(0.1, 0.7, plant.num_positions())
+    qd = np.linspace(-0.3, 0.3, plant.num_velocities())
+    i = [0]
+
+    def call():
+        i[0] += 1
+        q[0] = 0.1 + 1e-9 * (i[0] % 5)
+        plant.SetPositionsAndVelocities(ctx, np.concatenate((q, qd)))
+        plant.CalcMassMatrix(ctx)
+        plant.CalcBiasTerm(ctx)
+        plant.CalcGravityGeneralizedForces(ctx)
+
+    return _median_us(call, repeats)
+
+
+def regressor_per_arm_us(sim, repeats: int = 300) -> float:
+    """One arm's kinematics + Y_r P̂ and Y_rᵀ s (the fast exact path)."""
+    from coop_drake.arm_chain import ArmSet
+
+    ctl = sim.controller
+    arm = ArmSet([ctl.arm_set.chains[0]]) if hasattr(ctl.arm_set, "chains") else None
+    if arm is None:
+        from coop_drake.controller import arm_chain_of
+        from coop_drake.cooperative_plant import arm_controller_plant
+
+        arm = ArmSet([arm_chain_of(arm_controller_plant(sim.scenario, 0))])
+    n = arm.n
+    rng = np.random.default_rng(1)
+    q, qd, v, a, s = (rng.normal(0, 0.5, n) for _ in range(5))
+    P = rng.normal(0, 1, arm.n_params)
+    return _median_us(lambda: arm.kinematics(q, qd).dynamics_products(v, a, P, s), repeats)
+
+
+def closed_loop(sim, duration: float) -> dict:
+    """Wall time of the full closed loop and of the same plant driven by constant torques."""
+    from pydrake.systems.analysis import Simulator, SimulatorConfig, ApplySimulatorConfig
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from coop_drake.cooperative_plant import AddCooperativePlant
+    from coop_drake.initial_configuration import set_initial_configuration
+    from coop_drake.simulation import run_simulation
+
+    counts0 = dict(sim.controller.evaluation_counts)
+    log = run_simulation(sim, duration)
+    steps = round(log.end_time / sim.scenario.time_step)
+    evals = {k: (sim.controller.evaluation_counts[k] - counts0[k]) / steps for k in counts0}
+
+    builder = DiagramBuilder()
+    handle = AddCooperativePlant(builder, sim.scenario)
+    plant = handle.plant
+    u = builder.AddSystem(ConstantVectorSource(np.zeros(plant.num_actuated_dofs())))
+    builder.Connect(u.get_output_port(), plant.get_actuation_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="explicit_euler", max_step_size=sim.scenario.time_step,
+                                         target_realtime_rate=0.0, publish_every_time_step=False), simulator)
+    set_initial_configuration(handle, plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()),
+                              sim.initial_configuration)
+    simulator.Initialize()
+    t0 = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    plant_wall = time.perf_counter() - t0
+    return {
+        "duration_s": duration,
+        "closed_loop_wall_s": log.wall_time,
+        "plant_only_wall_s": plant_wall,
+        "closed_loop_over_plant_only": log.wall_time / plant_wall,
+        "closed_loop_real_time_factor": duration / log.wall_time,
+        "plant_only_real_time_factor": duration / plant_wall,
+        "status": log.status,
+        "controller_evaluations_per_plant_step": evals,
+    }
+
+
+def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=(1, 2, 3, 4)) -> dict:
+    """All figures of the performance issue in one JSON-serialisable dict."""
+    from coop_drake.simulation import build_simulation
+
+    sims = {k: build_simulation(_scenario_with_arms(k)) for k in arms}
+    base = sims.get(2) or next(iter(sims.values()))
+    evals = {k: controller_evaluation(s, repeats) for k, s in sims.items()}
+    ref = drake_dynamics_reference_us(base, repeats)
+    reg = regressor_per_arm_us(base, repeats)
+    result = {
+        "scenario": base.scenario.name,
+        "controller_evaluation_us": evals[2]["controller_evaluation_us"] if 2 in evals else None,
+        "controller_stages_us": evals[2]["stages_us"] if 2 in evals else None,
+        "controller_evaluation_us_by_arms": {str(k): v["controller_evaluation_us"] for k, v in evals.items()},
+        "four_over_two_arms": (evals[4]["controller_evaluation_us"] / evals[2]["controller_evaluation_us"])
+        if 4 in evals and 2 in evals else None,
+        "regressor_per_arm_us": reg,
+        "drake_mass_bias_gravity_us": ref,
+        "regressor_over_drake_dynamics": reg / ref,
+        "closed_loop": closed_loop(base, duration),
+        "integrator": "explicit_euler at max_step_size = plant time step",
+        "integrator_why": (
+            "the plant is discrete (SAP, needed for the weld constraints) and steps itself; the controller's "
+            "continuous state [P_r; P_o; int e_f] is non-stiff at the plant rate and is integrated once per "
+            "step. The simulator evaluates the state derivative right after the plant step and the actuation "
+            "at the start of the next one, so the time-dependent half of the law runs twice per step and the "
+            "state-only half (cached on arm_state) once."
+        ),
+    }
+    return result
