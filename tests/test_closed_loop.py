@@ -137,3 +137,24 @@ def test_proposition_5_null_space_residual_vanishes_in_the_hold(run, request):
     start, end = nsr.values[m][0], nsr.values[-1]
     assert np.all(end < 1e-3)
     assert np.all(end < 0.2 * np.maximum(start, 1e-3))
+
+
+def test_near_singular_posture_is_survived_by_the_damped_fallback():
+    """Lifting the box 0.22 m stretches the arms towards a singular posture (A4 fails):
+    with the plain J⁺ the torques explode and the run stops; with the documented
+    damped-least-squares fallback it completes with bounded torques, and the summary
+    reports the singularity."""
+    sc = load_scenario("two_iiwa_box")
+    sc.trajectory.displacement = [0.0, 0.0, 0.22]
+    sc.trajectory.rotation_deg = [0.0, 0.0, 0.0]
+    sc.trajectory.move_time = 2.0
+    plain = copy.deepcopy(sc.controller)
+    plain.singularity_threshold = 0.0
+    log = run_simulation(build_simulation(sc, controller_config=plain), 3.0)
+    assert log.status.startswith("stopped: torque")
+    log = run_simulation(build_simulation(sc), 3.0)
+    s = summarize(log)
+    assert log.status == "completed"
+    assert s["singularity_fallback_active_fraction"] > 0.05
+    assert s["max_jacobian_condition"] > 50
+    assert np.isfinite(log["actuation"].values).all()

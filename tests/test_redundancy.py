@@ -249,3 +249,32 @@ def test_fast_linalg_falls_back_on_singular():
     c = jacobian_condition(Js)
     assert c[1] > 1e7 and np.isfinite(c[0])
 
+
+
+def test_singularity_robust_pinv_is_plain_away_from_singularities_and_exact_near_them():
+    from coop_drake.redundancy import pinv_right_and_dot, singularity_robust_pinv_and_dot
+
+    rng = np.random.default_rng(11)
+    J0, J1, J2 = rng.normal(size=(3, 2, 6, 7))
+    Jp, Jpd = pinv_right_and_dot(J0, J1)
+    Sp, Spd, A, d = singularity_robust_pinv_and_dot(J0, J1, 1e-3, 0.1)
+    np.testing.assert_allclose(Sp, Jp, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Spd, Jpd, rtol=1e-10, atol=1e-10)
+    assert np.all(d == 0)
+    # Near-singular: scale one row direction down so that sigma_min < threshold.
+    U = np.eye(6)
+    Jn = J0.copy()
+    Jn[0, 5] *= 1e-3
+    Jn[1] *= 20.0  # arm 2 far from singular
+    assert np.linalg.svd(Jn[1], compute_uv=False).min() > 0.5
+    J_of_t = lambda t: Jn + t * J1 + t * t * J2  # noqa: E731
+    thr, dmax = 0.5, 0.2
+    Sp, Spd, A, d = singularity_robust_pinv_and_dot(Jn, J1, thr, dmax)
+    assert d[0] > 0 and d[1] == 0.0
+    np.testing.assert_allclose(A, Jn @ np.swapaxes(Jn, 1, 2))
+    # The damped inverse is J^T (A + d I)^-1 and its derivative is exact (includes dd/dt).
+    np.testing.assert_allclose(Sp[0], Jn[0].T @ np.linalg.inv(A[0] + d[0] * U), rtol=1e-10)
+    h = 1e-6
+    fd = (singularity_robust_pinv_and_dot(J_of_t(h), J1, thr, dmax)[0]
+          - singularity_robust_pinv_and_dot(J_of_t(-h), J1, thr, dmax)[0]) / (2 * h)
+    np.testing.assert_allclose(Spd, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())

@@ -72,9 +72,30 @@ def summarize(log: SimulationLog) -> dict:
             "final_null_space_residual": [float(x) for x in nsr[-1]],
             "max_abs_torque": float(np.abs(tau).max()),
             "max_jacobian_condition": float(cond.max()),
+            "singularity_fallback_active_fraction": float(np.mean(log["singularity_damping"].values.max(axis=1) > 0))
+            if "singularity_damping" in log.signals else 0.0,
+            "max_torque_jump": float(np.abs(np.diff(tau, axis=0)).max()) if tau.shape[0] > 1 else 0.0,
+            "parameter_estimate_growth": _parameter_growth(log["parameter_estimates"].times, P),
         }
     )
+    limits = getattr(log, "effort_limits", None)
+    if limits is not None and np.size(limits) == tau.shape[1]:
+        # The plant clamps |τ_j| to its effort limit: a sample is saturated when any
+        # commanded |τ_j| reaches its limit (to 1e-9 relative).
+        at_limit = np.abs(tau) >= np.asarray(limits, dtype=float) * (1 - 1e-9)
+        out["torque_saturation_fraction"] = float(at_limit.any(axis=1).mean())
+        out["torque_saturation_fraction_per_joint"] = [float(x) for x in at_limit.mean(axis=0)]
     return out
+
+
+def _parameter_growth(times: np.ndarray, P: np.ndarray, t_ref: float = 10.0) -> dict:
+    """Relative change of ‖P̂‖ from the reference time (10 s, or half the run if shorter) to the end."""
+    t_ref = min(t_ref, 0.5 * float(times[-1]))
+    j = int(np.searchsorted(times, t_ref))
+    j = min(j, len(times) - 1)
+    n_ref, n_end = float(np.linalg.norm(P[j])), float(np.linalg.norm(P[-1]))
+    return {"reference_time_s": float(times[j]), "norm_at_reference": n_ref, "norm_final": n_end,
+            "relative_change": (n_end - n_ref) / n_ref if n_ref > 0 else math.nan}
 
 
 def write_summary(log: SimulationLog, path) -> dict:

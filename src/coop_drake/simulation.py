@@ -299,6 +299,7 @@ def build_simulation(
         "internal_force_error": (controller.GetOutputPort("internal_force_error"), "N | N·m", wrench_labels),
         "null_space_residual": (controller.GetOutputPort("null_space_residual"), "rad", list(handle.arm_names)),
         "jacobian_condition": (controller.GetOutputPort("jacobian_condition"), "1", list(handle.arm_names)),
+        "singularity_damping": (controller.GetOutputPort("singularity_damping"), "1", list(handle.arm_names)),
         "weight": (controller.GetOutputPort("weight"), "1 | 1/s", ["w", "lambda_t"]),
     }
     if faults is not None:
