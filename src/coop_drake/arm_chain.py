@@ -50,6 +50,9 @@ from typing import Sequence
 
 import numpy as np
 
+from coop_drake.input_checks import finite_vector
+from coop_drake.rotation import hat
+
 __all__ = [
     "ArmChain",
     "ArmSet",
@@ -72,8 +75,7 @@ _JOINT_TYPES = {"weld": JOINT_WELD, "revolute": JOINT_REVOLUTE, "prismatic": JOI
 # --------------------------------------------------------------------------------------
 # Small spatial-algebra helpers (angular-first, used only at set-up time).
 # --------------------------------------------------------------------------------------
-def _skew(x: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
+_skew = hat
 
 
 def _motion_transform(T: np.ndarray) -> np.ndarray:
@@ -175,13 +177,7 @@ def _pose_to_matrix(X) -> np.ndarray:
     return np.asarray(X.GetAsMatrix4(), dtype=float)
 
 
-def _check_vector(name: str, x, size: int) -> np.ndarray:
-    x = np.asarray(x, dtype=float)
-    if x.shape != (size,):
-        raise ValueError(f"{name} must be a vector of size {size}, got shape {x.shape}")
-    if not np.all(np.isfinite(x)):
-        raise ValueError(f"{name} contains NaN or infinite entries")
-    return x
+_check_vector = finite_vector
 
 
 # --------------------------------------------------------------------------------------

@@ -63,7 +63,7 @@ def controller_evaluation(sim, repeats: int = 300) -> dict:
         ctl.EvalTimeDerivatives(c)
 
     n = ctl.n
-    xc = c.get_continuous_state_vector().CopyToVector()
+    xc = ctl.estimator_state(c)
     desired = ctl.desired_port.Eval(c).copy()
     sl = ctl.state_slices()
     meas = measure_arms(ctl.arm_set, ctl.layout, x[:n], x[n:], ctl._p_tool_load, ctl._R_tool_load, ctl.gains)

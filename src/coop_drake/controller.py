@@ -179,6 +179,7 @@ class AdaptiveCooperativeController(LeafSystem):
         self.wrench_port = self.DeclareVectorInputPort("measured_wrenches", 6 * k)
         x0 = np.concatenate((P_r0, P_o0, np.zeros(6 * k)))
         self.DeclareContinuousState(BasicVector(x0))
+        state_ticket = self.xc_ticket()
 
         self._measurement_cache = self.DeclareCacheEntry(
             "arm measurement (state-only half of the law)",
@@ -191,7 +192,7 @@ class AdaptiveCooperativeController(LeafSystem):
             {
                 self._measurement_cache.ticket(),
                 self.time_ticket(),
-                self.xc_ticket(),
+                state_ticket,
                 self.input_port_ticket(self.desired_port.get_index()),
             },
         )
@@ -209,8 +210,8 @@ class AdaptiveCooperativeController(LeafSystem):
         self.DeclareVectorOutputPort("load_velocity_error", 6, lambda c, o: o.SetFromVector(self._law(c).s_o), law)
         self.DeclareVectorOutputPort(
             "parameter_estimates", s_r + 7,
-            lambda c, o: o.SetFromVector(c.get_continuous_state_vector().CopyToVector()[: s_r + 7]),
-            {self.xc_ticket()},
+            lambda c, o: o.SetFromVector(self.estimator_state(c)[: s_r + 7]),
+            {state_ticket},
         )
         self.DeclareVectorOutputPort(
             "internal_force_error", 6 * k, lambda c, o: o.SetFromVector(self._force_cache.Eval(c)[1]),
@@ -239,7 +240,7 @@ class AdaptiveCooperativeController(LeafSystem):
         return self.num_robot_parameters
 
     def state_slices(self) -> dict:
-        """Slices of [P̂_r; P̂_o; ∫e_f] in the continuous state."""
+        """Slices of [P̂_r; P̂_o; ∫e_f] in the controller's continuous state."""
         return {"P_r": self._slice_P_r, "P_o": self._slice_P_o, "int_e_f": self._slice_int}
 
     # --- calculations -----------------------------------------------------------------
@@ -279,7 +280,7 @@ class AdaptiveCooperativeController(LeafSystem):
                 f"at t = {context.get_time():.6f} s (a unit quaternion w, x, y, z is required)"
             )
         desired[3:7] /= qn
-        xc = context.get_continuous_state_vector().CopyToVector()
+        xc = self.estimator_state(context)
         value.set_value(
             evaluate_control_law(
                 self._meas(context), self.layout, context.get_time(), desired,
@@ -292,10 +293,18 @@ class AdaptiveCooperativeController(LeafSystem):
         self._fail_if_not_finite(context, "measured_wrenches", F_e)
         value.set_value(internal_force_error(self._meas(context), F_e, self.gains))
 
-    def DoCalcTimeDerivatives(self, context, derivatives) -> None:
+    def estimator_state(self, context) -> np.ndarray:
+        """[P̂_r; P̂_o; ∫e_f], the controller's continuous state, at ``context``."""
+        return context.get_continuous_state_vector().CopyToVector()
+
+    def state_derivative(self, context) -> np.ndarray:
+        """d/dt [P̂_r; P̂_o; ∫e_f] = [(46); (47); e_f] at ``context``."""
         law = self._law(context)
         e_f = self._force_cache.Eval(context)[1]
-        derivatives.get_mutable_vector().SetFromVector(np.concatenate((law.P_r_dot, law.P_o_dot, e_f)))
+        return np.concatenate((law.P_r_dot, law.P_o_dot, e_f))
+
+    def DoCalcTimeDerivatives(self, context, derivatives) -> None:
+        derivatives.get_mutable_vector().SetFromVector(self.state_derivative(context))
 
 
 def AddAdaptiveCooperativeController(builder, *args, **kwargs) -> AdaptiveCooperativeController:

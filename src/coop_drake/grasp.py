@@ -26,6 +26,9 @@ import math
 
 import numpy as np
 
+from coop_drake.input_checks import check_finite
+from coop_drake.rotation import hat
+
 from coop_drake.redundancy import _solve
 
 __all__ = [
@@ -43,11 +46,6 @@ __all__ = [
 ]
 
 
-def _check_finite(name: str, a: np.ndarray) -> None:
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains NaN or Inf")
-
-
 def _as_offsets(r) -> np.ndarray:
     r = np.asarray(r, dtype=float)
     if r.ndim == 1:
@@ -55,7 +53,7 @@ def _as_offsets(r) -> np.ndarray:
     if r.ndim != 2 or r.shape[1] != 3 or r.shape[0] < 1:
         raise ValueError(f"r must be a (3,) vector, a list of (3,) vectors or a (k, 3) "
                          f"array with k >= 1; got shape {r.shape}")
-    _check_finite("r", r)
+    check_finite("r", r)
     return r
 
 
@@ -63,7 +61,7 @@ def _check_G(G) -> np.ndarray:
     G = np.asarray(G, dtype=float)
     if G.ndim != 2 or G.shape[0] != 6 or G.shape[1] < 6 or G.shape[1] % 6 != 0:
         raise ValueError(f"G must have shape (6, 6k) with k >= 1; got {G.shape}")
-    _check_finite("G", G)
+    check_finite("G", G)
     return G
 
 
@@ -79,14 +77,7 @@ def skew(r: np.ndarray) -> np.ndarray:
     r = np.asarray(r, dtype=float)
     if r.shape[-1:] != (3,):
         raise ValueError(f"r must have shape (..., 3); got {r.shape}")
-    S = np.zeros(r.shape[:-1] + (3, 3))
-    S[..., 0, 1] = -r[..., 2]  # eq. (9): Omega_i
-    S[..., 0, 2] = r[..., 1]
-    S[..., 1, 0] = r[..., 2]
-    S[..., 1, 2] = -r[..., 0]
-    S[..., 2, 0] = -r[..., 1]
-    S[..., 2, 1] = r[..., 0]
-    return S
+    return hat(r)  # eq. (9): Omega_i
 
 
 def grasp_blocks(r) -> np.ndarray:
@@ -156,7 +147,7 @@ def grasp_matrix(r, *, validate: bool = True) -> np.ndarray:
         if r.ndim == 2 and r.shape[1] == 3 and r.shape[0] >= 1:
             # sum of finite entries is finite unless it overflows (then the full check)
             if not math.isfinite(sum(r.ravel().tolist())):
-                _check_finite("r", r)
+                check_finite("r", r)
         else:
             r = _as_offsets(r)
     elif r.ndim == 1:
@@ -275,7 +266,7 @@ def decompose_wrenches(G: np.ndarray, F_e: np.ndarray, G_pinv: np.ndarray | None
         F_e = np.asarray(F_e, dtype=float)
         if F_e.shape != (G.shape[1],):
             raise ValueError(f"F_e must have shape ({G.shape[1]},); got {F_e.shape}")
-        _check_finite("F_e", F_e)
+        check_finite("F_e", F_e)
     if G_pinv is None:
         G_pinv = grasp_pinv(G, validate=validate)
     F_o = G @ F_e  # eq. (13)
@@ -303,7 +294,7 @@ def project_internal_force(G: np.ndarray, F_Id: np.ndarray, G_pinv: np.ndarray |
         F_Id = np.asarray(F_Id, dtype=float)
         if F_Id.shape != (G.shape[1],):
             raise ValueError(f"F_Id must have shape ({G.shape[1]},); got {F_Id.shape}")
-        _check_finite("F_Id", F_Id)
+        check_finite("F_Id", F_Id)
     if G_pinv is None:
         G_pinv = grasp_pinv(G, validate=validate)
     return F_Id - G_pinv @ (G @ F_Id)  # eq. (16): F_I in ker G
@@ -322,7 +313,7 @@ def is_internal(G: np.ndarray, F_Id: np.ndarray, tol: float = 1e-9) -> bool:
     F_Id = np.asarray(F_Id, dtype=float)
     if F_Id.shape != (G.shape[1],):
         raise ValueError(f"F_Id must have shape ({G.shape[1]},); got {F_Id.shape}")
-    _check_finite("F_Id", F_Id)
+    check_finite("F_Id", F_Id)
     if not tol >= 0:
         raise ValueError(f"tol must be >= 0; got {tol}")
     scale = max(1.0, float(np.max(np.abs(F_Id))))

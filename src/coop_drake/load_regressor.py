@@ -28,6 +28,9 @@ import math
 
 import numpy as np
 
+from coop_drake.input_checks import finite_vector
+from coop_drake.rotation import hat
+
 __all__ = [
     "load_regressor",
     "load_regressor_reference",
@@ -40,17 +43,8 @@ __all__ = [
 _DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
 
 
-def _skew(x):
-    return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
-
-
-def _vec(name, x, size):
-    x = np.asarray(x, dtype=float)
-    if x.shape != (size,):
-        raise ValueError(f"{name} must be a vector of size {size}, got shape {x.shape}")
-    if not np.all(np.isfinite(x)):
-        raise ValueError(f"{name} contains NaN or infinite entries")
-    return x
+_skew = hat
+_vec = finite_vector
 
 
 def _rot(R):

@@ -27,6 +27,8 @@ import math
 
 import numpy as np
 
+from coop_drake.input_checks import check_finite
+
 __all__ = [
     "hat",
     "quaternion_to_rotation_matrix",
@@ -49,11 +51,6 @@ _I1 = np.array([1, 2, 0])
 _I2 = np.array([2, 0, 1])
 
 
-def _check_finite(name: str, a: np.ndarray) -> None:
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} contains NaN or Inf")
-
-
 def _as_array(name: str, a, last_shape: tuple) -> np.ndarray:
     a = np.asarray(a, dtype=float)
     n = len(last_shape)
@@ -65,7 +62,7 @@ def _as_array(name: str, a, last_shape: tuple) -> np.ndarray:
 
 
 def _check_rotation(name: str, R: np.ndarray, tol: float) -> None:
-    _check_finite(name, R)
+    check_finite(name, R)
     RtR = np.swapaxes(R, -1, -2) @ R
     if np.max(np.abs(RtR - np.eye(3)), initial=0.0) > tol:
         raise ValueError(f"{name} is not orthonormal (|R^T R - I| > {tol})")
@@ -139,7 +136,7 @@ def quaternion_normalize(q: np.ndarray) -> np.ndarray:
         ValueError: if ``q`` is not ``(..., 4)``, not finite, or has norm < 1e-12.
     """
     q = _as_array("q", q, (4,))
-    _check_finite("q", q)
+    check_finite("q", q)
     n = np.linalg.norm(q, axis=-1, keepdims=True)
     if np.any(n < 1e-12):
         raise ValueError("q has (near) zero norm; cannot normalise")
@@ -170,7 +167,7 @@ def quaternion_to_rotation_matrix(q: np.ndarray, *, normalize: bool = False,
     else:
         q = _as_array("q", q, (4,)) if validate else np.asarray(q, dtype=float)
         if validate:
-            _check_finite("q", q)
+            check_finite("q", q)
             if np.any(np.abs(np.linalg.norm(q, axis=-1) - 1.0) > tol):
                 raise ValueError(f"q is not a unit quaternion (| |q| - 1 | > {tol}); "
                                  "pass normalize=True to normalise")
@@ -341,7 +338,7 @@ def rotation_exp(phi: np.ndarray, *, validate: bool = True) -> np.ndarray:
     """
     phi = _as_array("phi", phi, (3,)) if validate else np.asarray(phi, dtype=float)
     if validate:
-        _check_finite("phi", phi)
+        check_finite("phi", phi)
     th = _theta(phi)
     th2 = th * th
     small = th < _SMALL_ANGLE
@@ -415,7 +412,7 @@ def left_jacobian(phi: np.ndarray, *, validate: bool = True) -> np.ndarray:
     """
     phi = _as_array("phi", phi, (3,)) if validate else np.asarray(phi, dtype=float)
     if validate:
-        _check_finite("phi", phi)
+        check_finite("phi", phi)
     a, b = _jl_coefficients(_theta(phi))
     K = hat(phi)
     return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
@@ -451,7 +448,7 @@ def left_jacobian_inverse(phi: np.ndarray, *, validate: bool = True) -> np.ndarr
             return out
     th = _theta(phi)
     if validate:
-        _check_finite("phi", phi)
+        check_finite("phi", phi)
         if np.any(th >= 2 * np.pi - 1e-9):
             raise ValueError("phi has norm >= 2*pi; J_l^{-1} is singular there")
     c = _jl_inverse_coefficient(th)
@@ -523,13 +520,13 @@ def orientation_error_rate(phi: np.ndarray, omega: np.ndarray,
     if validate:
         omega = _as_array("omega", omega, (3,))
         omega_d_rotated = _as_array("omega_d_rotated", omega_d_rotated, (3,))
-        _check_finite("omega", omega)
-        _check_finite("omega_d_rotated", omega_d_rotated)
+        check_finite("omega", omega)
+        check_finite("omega_d_rotated", omega_d_rotated)
     phi = np.asarray(phi, dtype=float)
     u = np.asarray(omega, dtype=float) - omega_d_rotated
     if validate:
         phi = _as_array("phi", phi, (3,))
-        _check_finite("phi", phi)
+        check_finite("phi", phi)
         if np.any(_theta(phi) >= 2 * np.pi - 1e-9):
             raise ValueError("phi has norm >= 2*pi; J_l^{-1} is singular there")
     if phi.ndim == 1 and u.ndim == 1:
@@ -555,14 +552,14 @@ def orientation_error_and_rate(R: np.ndarray, R_d: np.ndarray, omega: np.ndarray
         _check_rotation("R", R, 1e-6)
         _check_rotation("R_d", R_d, 1e-6)
         omega_d = _as_array("omega_d", omega_d, (3,))
-        _check_finite("omega_d", omega_d)
+        check_finite("omega_d", omega_d)
     R = np.asarray(R, dtype=float)
     R_d = np.asarray(R_d, dtype=float)
     omega = np.asarray(omega, dtype=float)
     omega_d = np.asarray(omega_d, dtype=float)
     if validate:
         omega = _as_array("omega", omega, (3,))
-        _check_finite("omega", omega)
+        check_finite("omega", omega)
     E = R @ np.swapaxes(R_d, -1, -2)
     if E.ndim == 2 and omega.ndim == 1 and omega_d.ndim == 1:
         phi = _log_single(E.tolist())
