@@ -100,8 +100,53 @@ class Reference:
         return np.concatenate(out), v_o, e
 
 
-def test_torque_and_state_derivatives_match_the_paper(setup):
-    sc, plants, chains, init, X_LT, gains, ctl, P_r, P_o, rng = setup
+@pytest.fixture(scope="module")
+def mixed_setup(tmp_path_factory):
+    """An iiwa14 and a 6-joint variant (joint 7 welded): arms of different n_i, so the
+    law's per-arm padding is exercised (n = 13, m = 7)."""
+    import copy
+
+    from coop_drake.model_files import model_path
+
+    sc = copy.deepcopy(load_scenario("two_iiwa_box"))
+    text = open(model_path("iiwa14.sdf")).read()
+    start = text.index('<joint name="iiwa_joint_7" type="revolute">')
+    end = text.index("</joint>", start) + len("</joint>")
+    joint = text[start:end]
+    six = joint.replace('type="revolute"', 'type="fixed"')
+    six = six[: six.index("<axis>")] + six[six.index("</axis>") + len("</axis>"):]
+    path = tmp_path_factory.mktemp("models") / "iiwa6.sdf"
+    path.write_text(text.replace(joint, six))
+    sc.arms[1].model = str(path)
+    sc.arms[1].nominal_q = sc.arms[1].nominal_q[:6]
+    plants = [arm_controller_plant(sc, i) for i in range(2)]
+    chains = [arm_chain_of(p) for p in plants]
+    assert [c.n for c in chains] == [7, 6]
+    X_LT = [a.grasp_pose.to_rigid_transform() for a in sc.arms]
+    cfg = ControllerConfig()
+    cfg.joint_damping = [5.0]
+    cfg.internal_force = [[12.0, 0, 0, 0, 0, 0], [-12.0, 0, 0, 0, 0, 0]]
+    cfg.force_integral_gain = [0.7, 0.5, 0.3, 0.1, 0.2, 0.05]
+    cfg.weighting.kind = "exponential"
+    cfg.weighting.lam = 0.8
+    init = solve_initial_configuration(load_scenario("two_iiwa_box"))
+    q0 = np.concatenate((init.q_arms[0], init.q_arms[1][:6]))
+    gains = make_gains(
+        cfg, dofs=[7, 6], bodies=[c.b for c in chains],
+        grasp_offsets_load=np.array([X.translation() for X in X_LT]), nominal_q=q0 + 0.05,
+    )
+    rng = np.random.default_rng(5)
+    true_r = [true_parameters(c) for c in chains]
+    P_r = np.concatenate([(p.reshape(-1, 10) * rng.uniform(0.7, 1.3, (p.size // 10, 1))).reshape(-1) for p in true_r])
+    P_o = load_parameters(3.1, np.diag([0.05, 0.08, 0.06]) + 0.004 * np.ones((3, 3)))
+    ctl = AdaptiveCooperativeController(plants, X_LT, P_r, P_o, gains)
+    Init = type("Init", (), {"q": q0, "X_WLoad": init.X_WLoad})
+    return sc, plants, chains, Init, X_LT, gains, ctl, P_r, P_o, rng
+
+
+@pytest.mark.parametrize("arms", ["setup", "mixed_setup"])
+def test_torque_and_state_derivatives_match_the_paper(arms, request):
+    sc, plants, chains, init, X_LT, gains, ctl, P_r, P_o, rng = request.getfixturevalue(arms)
     n, k = ctl.n, ctl.k
     R0 = init.X_WLoad.rotation().matrix()
     p0 = init.X_WLoad.translation()
