@@ -139,3 +139,116 @@ def test_scenario_is_extensible():
     assert dataclasses.is_dataclass(Scenario)
     names = {f.name for f in dataclasses.fields(Scenario)}
     assert {"arms", "load", "time_step", "gravity"} <= names
+
+
+# --- bad input (issue 7): each a clear error naming the field and what is allowed ------
+
+
+@pytest.mark.parametrize(
+    "old, new, match",
+    [
+        ("time_step: 0.001", "time_step: fast", r"time_step must be a number, got 'fast' \(a string\)"),
+        ("[-0.15, 0, 0]", "[-0.15, zero, 0]", r"arms\[0\]\.grasp_pose\.xyz\[1\] must be a number, got 'zero'"),
+        ("    model: iiwa14.sdf", "    model: [iiwa14.sdf]", r"arms\[0\]\.model must be a string, got \['iiwa14.sdf'\]"),
+        ("nominal_q: [0, -0.09, 0, -1.2, 0, 0.44, 0]", "nominal_q: 0.5", r"arms\[0\]\.nominal_q must be a list of numbers"),
+        ("load: {", "load: 3\nx: {", r"load must be a mapping \(key: value\), got 3"),
+    ],
+)
+def test_wrong_type_names_the_field(tmp_path, old, new, match):
+    assert old in GOOD
+    with pytest.raises(ScenarioError, match=match) as e:
+        load_scenario(write(tmp_path, GOOD.replace(old, new, 1)))
+    assert "s.yaml" in str(e.value)
+
+
+def test_exponent_floats_still_load(tmp_path):
+    # YAML 1.1 reads 1e-3 as a string; Drake converts it, so it must not be rejected.
+    assert load_scenario(write(tmp_path, GOOD.replace("time_step: 0.001", "time_step: 1e-3"))).time_step == 1e-3
+
+
+@pytest.mark.parametrize("value", ["0", "-1.0"])
+def test_duration_must_be_positive(tmp_path, value):
+    with pytest.raises(ScenarioError, match=rf"duration must be > 0 s, got {float(value)}"):
+        load_scenario(write(tmp_path, GOOD + f"duration: {value}\n"))
+
+
+@pytest.mark.parametrize("value, ok", [("0.0", False), ("-0.001", False), ("0.0101", False), ("0.01", True)])
+def test_time_step_range_from_yaml(tmp_path, value, ok):
+    path = write(tmp_path, GOOD.replace("time_step: 0.001", f"time_step: {value}"))
+    if ok:
+        assert load_scenario(path).time_step == 0.01
+    else:
+        with pytest.raises(ScenarioError, match=r"time_step must be in \(0, 0.01\] s"):
+            load_scenario(path)
+
+
+def test_missing_model_file_from_yaml(tmp_path):
+    with pytest.raises(ScenarioError, match="arm 'left': model file missing.*nope.sdf"):
+        load_scenario(write(tmp_path, GOOD.replace("model: iiwa14.sdf", "model: nope.sdf")))
+
+
+def _with_mass(tmp_path, model, old, new):
+    from coop_drake.model_files import model_path
+
+    text = open(model_path(model)).read()
+    assert old in text
+    p = tmp_path / f"bad_{model}"
+    p.write_text(text.replace(old, new, 1))
+    return str(p)
+
+
+@pytest.mark.parametrize("mass", ["0.0", "-5.0"])
+def test_load_mass_must_be_positive(tmp_path, mass):
+    # Drake's parser replaces an invalid inertia by a 1 kg default (with a warning): the
+    # check reads the file and the parsed plant.
+    p = _with_mass(tmp_path, "box_load.sdf", "<mass>5.0</mass>", f"<mass>{mass}</mass>")
+    with pytest.raises(ScenarioError, match=rf"load \(model .*, body 'load'\): mass is {float(mass):g} kg; the load needs a finite mass > 0"):
+        base(load=LoadSpec(model=p)).validate()
+
+
+def test_arm_body_mass_must_be_positive(tmp_path):
+    p = _with_mass(tmp_path, "iiwa14.sdf", "<mass>6.35</mass>", "<mass>-6.35</mass>")
+    arms = [ArmSpec(name="a", base_pose=Pose([-0.6, 0, 0])), ArmSpec(name="b", model=p, base_pose=Pose([0.6, 0, 0]))]
+    with pytest.raises(ScenarioError, match=r"arm 'b' .*body 'iiwa_link_2' has mass -6.35 kg; every arm body needs a finite mass > 0"):
+        base(arms=arms).validate()
+
+
+def test_load_com_must_be_the_frame_origin(tmp_path):
+    p = _with_mass(tmp_path, "box_load.sdf", "<pose>0 0 0 0 0 0</pose>", "<pose>0.05 0 0 0 0 0</pose>")
+    with pytest.raises(ScenarioError, match="body frame origin must be the centre of mass"):
+        base(load=LoadSpec(model=p)).validate()
+
+
+@pytest.mark.parametrize(
+    "xyz, ok",
+    [([-0.15, 0, 0], True), ([-0.169, 0.05, 0], True), ([-0.2, 0, 0], False), ([0, 0.13, 0], False), ([0, 0, -0.1], False)],
+)
+def test_grasp_point_must_lie_on_the_load(xyz, ok):
+    # box_load: 0.30 x 0.20 x 0.15 m, so the allowed box is +-0.17, +-0.12, +-0.095 m.
+    arms = [ArmSpec(name="a", base_pose=Pose([-0.6, 0, 0]), grasp_pose=Pose(xyz)), ArmSpec(name="b", base_pose=Pose([0.6, 0, 0]))]
+    if ok:
+        base(arms=arms).validate()
+    else:
+        with pytest.raises(ScenarioError, match=r"arm 'a': grasp_pose.xyz .* is off the load.*enlarged by 0.02 m.*x in \[-0.170, 0.170\]"):
+            base(arms=arms).validate()
+
+
+def test_grasp_without_load_geometry_uses_the_com_distance(tmp_path):
+    from coop_drake.model_files import model_path
+
+    text = open(model_path("box_load.sdf")).read()
+    start, end = text.index("<visual"), text.index("</visual>") + len("</visual>")
+    p = tmp_path / "bare.sdf"
+    p.write_text(text[:start] + text[end:])
+    arms = [ArmSpec(name="a", base_pose=Pose([-0.6, 0, 0]), grasp_pose=Pose([0.4, 0, 0])), ArmSpec(name="b", base_pose=Pose([0.6, 0, 0]))]
+    base(load=LoadSpec(model=str(p)), arms=arms).validate()
+    arms[0].grasp_pose = Pose([0.6, 0, 0])
+    with pytest.raises(ScenarioError, match="0.600 m from the load's centre of mass; a load without geometry allows at most 0.5 m"):
+        base(load=LoadSpec(model=str(p)), arms=arms).validate()
+
+
+def test_coinciding_bases_from_yaml(tmp_path):
+    second = GOOD.split("arms:\n")[1].replace("name: left", "name: right")
+    text = GOOD + second.replace("grasp_pose: {xyz: [-0.15, 0, 0]", "grasp_pose: {xyz: [0.15, 0, 0]")
+    with pytest.raises(ScenarioError, match=r"bases of arms 'left' and 'right' coincide \(0 m apart, need >= 0.05 m\)"):
+        load_scenario(write(tmp_path, text))

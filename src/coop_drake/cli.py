@@ -175,6 +175,18 @@ def _cmd_experiment(args) -> int:
     return 0
 
 
+def _cmd_bench(args) -> int:
+    import json
+
+    from coop_drake.benchmark import run_benchmark
+
+    if not (args.duration > 0 and args.repeats > 0):
+        print("coop-drake bench: --duration and --repeats must be > 0", file=sys.stderr)
+        return 1
+    print(json.dumps(run_benchmark(duration=args.duration, repeats=args.repeats), indent=1))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Returns the argument parser with one subparser per subcommand."""
     parser = argparse.ArgumentParser(
@@ -216,6 +228,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, help="simulated time of each run in s (default: the experiment's)")
     p.add_argument("--scenario", default=None, help="scenario name or YAML path (default: the experiment's)")
     p.set_defaults(func=_cmd_experiment)
+
+    p = sub.add_parser("bench", help="benchmark the controller and the closed loop; print one JSON object")
+    p.add_argument("--duration", type=float, default=2.0, help="simulated time of the closed-loop runs in s")
+    p.add_argument("--repeats", type=int, default=300, help="repetitions of each timed call")
+    p.set_defaults(func=_cmd_bench)
     return parser
 
 

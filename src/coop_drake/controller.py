@@ -66,6 +66,7 @@ class AdaptiveCooperativeController(LeafSystem):
         - velocity_error
         - load_velocity_error
         - parameter_estimates
+        - internal_force_integral
         - internal_force_error
         - null_space_residual
         - jacobian_condition
@@ -87,6 +88,7 @@ class AdaptiveCooperativeController(LeafSystem):
         velocity_error: (n) q̇ − v_r (eq. 36 without the weight).
         load_velocity_error: (6) ẋ − v_o (eq. 37 without the weight).
         parameter_estimates: (s_r + 7) [P̂_r; P̂_o].
+        internal_force_integral: (6k) ∫e_f (the integral of eq. 45).
         internal_force_error: (6k) e_f = F_I − F_I,d (Section 2.3).
         null_space_residual: (k) ‖P_Ji ∇H_i‖ (Proposition 5).
         jacobian_condition: (k) condition number of J_i (assumption A4).
@@ -211,6 +213,10 @@ class AdaptiveCooperativeController(LeafSystem):
         self.DeclareVectorOutputPort(
             "parameter_estimates", s_r + 7,
             lambda c, o: o.SetFromVector(self.estimator_state(c)[: s_r + 7]),
+            {state_ticket},
+        )
+        self.DeclareVectorOutputPort(
+            "internal_force_integral", 6 * k, lambda c, o: o.SetFromVector(self.estimator_state(c)[self._slice_int]),
             {state_ticket},
         )
         self.DeclareVectorOutputPort(

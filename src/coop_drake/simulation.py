@@ -297,6 +297,7 @@ def build_simulation(
         "internal_force": (estimator.GetOutputPort("internal_force"), "N | N·m", wrench_labels),
         "object_wrench": (estimator.GetOutputPort("object_wrench"), "N | N·m", ["fx", "fy", "fz", "tx", "ty", "tz"]),
         "internal_force_error": (controller.GetOutputPort("internal_force_error"), "N | N·m", wrench_labels),
+        "internal_force_integral": (controller.GetOutputPort("internal_force_integral"), "N·s | N·m·s", wrench_labels),
         "null_space_residual": (controller.GetOutputPort("null_space_residual"), "rad", list(handle.arm_names)),
         "jacobian_condition": (controller.GetOutputPort("jacobian_condition"), "1", list(handle.arm_names)),
         "singularity_damping": (controller.GetOutputPort("singularity_damping"), "1", list(handle.arm_names)),
@@ -441,7 +442,7 @@ def run_simulation(
         if not np.isfinite(x).all():
             status = f"stopped: non-finite plant state at t = {t:.4f} s"
             break
-        xc = controller_context.get_continuous_state_vector().CopyToVector()
+        xc = sim.controller.estimator_state(controller_context)
         if not np.isfinite(xc).all():
             status = f"stopped: non-finite controller state (P̂ or ∫e_f) at t = {t:.4f} s"
             break

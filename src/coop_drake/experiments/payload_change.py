@@ -33,9 +33,11 @@ from coop_drake.scenario import load_scenario
 
 DEFAULT_DURATION = 12.0
 DEFAULT_CHANGE_TIME = 5.0
-#: Recovery: ‖e_p‖ back under max(RECOVERY_ABSOLUTE, RECOVERY_FACTOR × its pre-change value), for good.
+#: Recovery: ‖e_p‖ back, for good, under RECOVERY_ABSOLUTE (m), and under
+#: max(RECOVERY_FACTOR × its pre-change value, RECOVERY_PEAK_FRACTION × its post-change peak).
 RECOVERY_ABSOLUTE = 1e-3
 RECOVERY_FACTOR = 2.0
+RECOVERY_PEAK_FRACTION = 0.05
 
 
 def mass_change_action(factor: float, record: dict):
@@ -92,7 +94,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, c
     sc.trajectory.kind = "hold"
     sc.trajectory.start_delay = 0.0
     T = DEFAULT_DURATION if duration is None else float(duration)
-    tc = (DEFAULT_CHANGE_TIME if T > DEFAULT_CHANGE_TIME / 0.4 else 0.4 * T) if change_time is None else float(change_time)
+    tc = (DEFAULT_CHANGE_TIME if T >= 2 * DEFAULT_CHANGE_TIME else 0.4 * T) if change_time is None else float(change_time)
     if not 0 < tc < T:
         raise ExperimentError(f"change_time must lie in (0, duration = {T:g}) s, got {tc}")
     if not mass_change > -1:
@@ -107,10 +109,11 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, c
     _, eo = orientation_error(log)
     before = (t > tc - 0.1 * tc) & (t <= tc)
     pre = float(ep[before].max()) if before.any() else float(ep[t <= tc][-1])
-    threshold = max(RECOVERY_ABSOLUTE, RECOVERY_FACTOR * pre)
-    rec = recovery_time(t, ep, tc, threshold)
-    rec_2x = recovery_time(t, ep, tc, RECOVERY_FACTOR * pre)
     after = t > tc
+    peak = float(ep[after].max())
+    threshold = max(RECOVERY_FACTOR * pre, RECOVERY_PEAK_FRACTION * peak)
+    rec = recovery_time(t, ep, tc, threshold)
+    rec_abs = recovery_time(t, ep, tc, RECOVERY_ABSOLUTE)
     P = log["parameter_estimates"]
     nr = log.true_robot_parameters.size
     Fe = log["measured_wrenches"].values
@@ -125,8 +128,9 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, c
         "pre_change_position_error_mm": 1e3 * pre,
         "peak_position_error_after_change_mm": float(1e3 * ep[after].max()),
         "recovery_threshold_mm": 1e3 * threshold,
+        "recovery_rule": "stays under max(2 × pre-change error, 5 % of the post-change peak)",
         "recovery_time_s": rec,
-        "recovery_time_to_2x_pre_change_s": rec_2x,
+        "recovery_time_to_1mm_s": rec_abs,
         "final_position_error_mm": float(1e3 * ep[-1]),
         "final_orientation_error_deg": float(np.degrees(eo[-1])),
         "load_mass_estimate": {"at_change": float(np.interp(tc, P.times, P.values[:, nr])), "final": float(P.values[-1, nr])},
