@@ -33,7 +33,7 @@ import numpy as np
 from coop_drake.grasp import grasp_matrix, grasp_pinv
 from coop_drake.load_regressor import load_regressor
 from coop_drake.redundancy import jacobian_condition, singularity_robust_pinv_and_dot
-from coop_drake.rotation import cross, hat, left_jacobian_inverse, quaternion_to_rotation_matrix, rotation_log
+from coop_drake.rotation import hat, left_jacobian_inverse_apply, rotation_log_scalar
 
 DESIRED_LOAD_STATE_SIZE = 19
 """[p_d (3), quaternion w, x, y, z (4), v_d (3), ω_d (3), a_d (3), α_d (3)]."""
@@ -98,6 +98,7 @@ class ArmMeasurement:
             exact time derivative.
         null_space_residual: (k,) ‖P_Ji ∇H_i‖ (Proposition 5).
         G, G_pinv: grasp matrix (6, 6k) (eq. 9) and G⁺ (6k, 6) (eq. 16).
+        Omega: (k, 3, 3) Ω(r_i) of eq. (9).
         JJt: (k, 6, 6) J_i J_iᵀ (for the condition number, assumption A4).
         damping: (k,) damped-least-squares damping in use (0: plain J⁺).
         dynamics: the arm-set kinematic state, for the regressor products.
@@ -116,6 +117,7 @@ class ArmMeasurement:
     null_space_residual: np.ndarray
     G: np.ndarray
     G_pinv: np.ndarray
+    Omega: np.ndarray
     JJt: np.ndarray
     damping: np.ndarray
     dynamics: object
@@ -161,10 +163,11 @@ def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_l
     d_P_gH = V[..., 1] - X[..., 1] - (J_pinv_dot @ JV[..., :1])[..., 0] - X[..., 2]
     mu = gains.mu[:, None]
     G = grasp_matrix(r)
+    Omega = hat(r)
     return ArmMeasurement(
         qdot=qdot_stacked, R_load=R_tool[0] @ R_tool_load[0], p_load=p_load_i[0], xdot=xdot, r=r, J=J,
         J_pinv=J_pinv, J_pinv_dot=J_pinv_dot, null_velocity=mu * P_gH, null_velocity_dot=mu * d_P_gH,
-        null_space_residual=np.sqrt((P_gH * P_gH).sum(axis=1)), G=G, G_pinv=grasp_pinv(G, validate=False),
+        null_space_residual=np.sqrt((P_gH * P_gH).sum(axis=1)), G=G, G_pinv=grasp_pinv(G, validate=False), Omega=Omega,
         JJt=JJt, damping=damping, dynamics=st,
     )
 
@@ -200,20 +203,39 @@ class ControlLawOutput:
 def load_reference(meas: ArmMeasurement, desired: np.ndarray, gamma: float):
     """e (29), v_o (34) and v̇_o for the load, from the measurement and x_d.
 
+    Written in scalar arithmetic (a few dozen floats; numpy's per-call cost would
+    dominate). With E = R R_dᵀ, φ = log E and Ė = [ω − Eω_d]× E:
+    φ̇ = J_l(φ)⁻¹(ω − Eω_d) and d/dt(Eω_d) = ω × Eω_d + E α_d.
+
     Returns:
         (e, v_o, v_o_dot), each (6,).
     """
-    R_d = quaternion_to_rotation_matrix(desired[3:7], validate=False)
-    v_d, w_d, a_d, alpha_d = desired[7:10], desired[10:13], desired[13:16], desired[16:19]
-    v, w = meas.xdot[:3], meas.xdot[3:]
-    E = meas.R_load @ R_d.T
-    phi = rotation_log(E, validate=False)
-    e = np.concatenate((meas.p_load - desired[0:3], phi))  # eq. (29)
-    Ew_d = E @ w_d
-    phi_dot = left_jacobian_inverse(phi, validate=False) @ (w - Ew_d)
-    # eq. (34); d/dt(E ω_d) = ω × Eω_d + E α_d, since Ė = [ω − Eω_d]× E.
-    v_o = np.concatenate((v_d - gamma * e[:3], Ew_d - gamma * phi))
-    v_o_dot = np.concatenate((a_d - gamma * (v - v_d), cross(w, Ew_d) + E @ alpha_d - gamma * phi_dot))
+    d = desired.tolist()
+    w_, x_, y_, z_ = d[3:7]  # R_d from the unit quaternion (w, x, y, z)
+    Rd = (
+        (1 - 2 * (y_ * y_ + z_ * z_), 2 * (x_ * y_ - w_ * z_), 2 * (x_ * z_ + w_ * y_)),
+        (2 * (x_ * y_ + w_ * z_), 1 - 2 * (x_ * x_ + z_ * z_), 2 * (y_ * z_ - w_ * x_)),
+        (2 * (x_ * z_ - w_ * y_), 2 * (y_ * z_ + w_ * x_), 1 - 2 * (x_ * x_ + y_ * y_)),
+    )
+    R = meas.R_load.tolist()
+    E = [[R[i][0] * Rd[j][0] + R[i][1] * Rd[j][1] + R[i][2] * Rd[j][2] for j in range(3)] for i in range(3)]
+    phi = rotation_log_scalar(E)
+    wd, ald = d[10:13], d[16:19]
+    Ewd = [E[i][0] * wd[0] + E[i][1] * wd[1] + E[i][2] * wd[2] for i in range(3)]
+    Eal = [E[i][0] * ald[0] + E[i][1] * ald[1] + E[i][2] * ald[2] for i in range(3)]
+    v0, v1, v2, w0, w1, w2 = meas.xdot.tolist()
+    phi_dot = left_jacobian_inverse_apply(phi, (w0 - Ewd[0], w1 - Ewd[1], w2 - Ewd[2]))
+    p = meas.p_load.tolist()
+    ep = (p[0] - d[0], p[1] - d[1], p[2] - d[2])
+    vd, ad = d[7:10], d[13:16]
+    wxE = (w1 * Ewd[2] - w2 * Ewd[1], w2 * Ewd[0] - w0 * Ewd[2], w0 * Ewd[1] - w1 * Ewd[0])
+    g = gamma
+    e = np.array((*ep, *phi))  # eq. (29)
+    v_o = np.array([vd[i] - g * ep[i] for i in range(3)] + [Ewd[i] - g * phi[i] for i in range(3)])  # eq. (34)
+    v_o_dot = np.array(
+        [ad[0] - g * (v0 - vd[0]), ad[1] - g * (v1 - vd[1]), ad[2] - g * (v2 - vd[2])]
+        + [wxE[i] + Eal[i] - g * phi_dot[i] for i in range(3)]
+    )
     return e, v_o, v_o_dot
 
 
@@ -249,7 +271,7 @@ def evaluate_control_law(meas, layout, t, desired, P_r, P_o, int_e_f, gains) -> 
     # eq. (44): J_eᵀ[G⁺(Y_oP̂_o − K_o s_o) + τ_f]. With J_ei = T_iᵀ J_i, J_eiᵀF = J_iᵀ(T_i F):
     # the wrench F = [f; η] at the grasp point shifted to the load COM, [f; η + r_i × f].
     F = (meas.G_pinv @ (Y_o @ P_o - gains.K_o @ s_o) + tau_f).reshape(-1, 6)
-    F[:, 3:] += cross(meas.r, F[:, :3])
+    F[:, 3:] += (meas.Omega @ F[:, :3, None])[..., 0]  # r_i × f_i
     tau_load = layout.unpad((np.swapaxes(meas.J, 1, 2) @ F[..., None])[..., 0])
     tau = Y_r_P - gains.K_r @ s_r + tau_load
     P_r_dot = (gains.adaptation_r @ Y_r_T_rho) * (-w)  # eq. (46)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import Sequence
 
 import numpy as np
@@ -251,7 +252,8 @@ class AdaptiveCooperativeController(LeafSystem):
 
     # --- calculations -----------------------------------------------------------------
     def _fail_if_not_finite(self, context, name: str, x: np.ndarray) -> None:
-        if self._check and not np.isfinite(x).all():
+        # A sum of finite floats is finite unless it overflows: check entries only then.
+        if self._check and not math.isfinite(x.sum()) and not np.isfinite(x).all():
             bad = np.flatnonzero(~np.isfinite(x))
             raise InputError(
                 f"AdaptiveCooperativeController: input port '{name}' has NaN/Inf at t = "
@@ -277,15 +279,18 @@ class AdaptiveCooperativeController(LeafSystem):
 
     def _calc_law(self, context, value) -> None:
         self.evaluation_counts["law"] += 1
-        desired = np.array(self.desired_port.Eval(context))
+        desired = self.desired_port.Eval(context)
         self._fail_if_not_finite(context, "desired_load_state", desired)
-        qn = np.linalg.norm(desired[3:7])
+        qw, qx, qy, qz = desired[3:7].tolist()
+        qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
         if abs(qn - 1.0) > 1e-3:
             raise InputError(
                 f"AdaptiveCooperativeController: desired_load_state quaternion has norm {qn:.6f} "
                 f"at t = {context.get_time():.6f} s (a unit quaternion w, x, y, z is required)"
             )
-        desired[3:7] /= qn
+        if qn != 1.0:
+            desired = desired.copy()
+            desired[3:7] /= qn
         xc = self.estimator_state(context)
         value.set_value(
             evaluate_control_law(

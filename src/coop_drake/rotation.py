@@ -568,3 +568,15 @@ def orientation_error_and_rate(R: np.ndarray, R_d: np.ndarray, omega: np.ndarray
     phi = _quaternion_log(_quat_batched(E))
     Ewd = (E @ omega_d[..., None])[..., 0]
     return phi, orientation_error_rate(phi, omega, Ewd, validate=False)
+
+
+def rotation_log_scalar(m) -> tuple:
+    """:func:`rotation_log` of one rotation given as nested lists (3x3), in scalar
+    arithmetic; returns the rotation vector as a tuple of 3 floats (no validation)."""
+    return _log_single(m)
+
+
+def left_jacobian_inverse_apply(phi, u) -> tuple:
+    """``J_l^{-1}(phi) u`` for one rotation vector and one 3-vector (tuples or lists of
+    floats), in scalar arithmetic; returns a tuple of 3 floats (no validation)."""
+    return _jl_inv_apply_single(phi, u)
