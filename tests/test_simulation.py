@@ -113,3 +113,12 @@ def test_cli_simulate_writes_outputs(tmp_path, capsys):
     assert main(["simulate", "no_such_scenario", "--output", str(out)]) == 1
     assert "no_such_scenario" in capsys.readouterr().err
     assert main(["simulate", "--duration", "-1", "--output", str(out)]) == 1
+
+
+def test_cli_fault_study(tmp_path):
+    out = tmp_path / "faults"
+    assert main(["faults", "--duration", "0.2", "--output", str(out)]) == 0
+    result = json.loads((out / "fault_study.json").read_text())
+    assert result  # one entry per run, compared with the fault-free run
+    assert (out / "fault_study.png").stat().st_size > 10_000
+    assert main(["faults", "--duration", "0", "--output", str(out)]) == 1

@@ -175,6 +175,23 @@ def _cmd_experiment(args) -> int:
     return 0
 
 
+def _cmd_faults(args) -> int:
+    import json
+
+    from coop_drake.robustness import run_fault_study
+
+    if not args.duration > 0:
+        print(f"coop-drake faults: --duration must be > 0 s, got {args.duration}", file=sys.stderr)
+        return 1
+    try:
+        result = run_fault_study(args.scenario, duration=args.duration, output=args.output)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"coop-drake faults: {e}", file=sys.stderr)
+        return 1
+    print(json.dumps(result, indent=1, default=str))
+    return 0
+
+
 def _cmd_bench(args) -> int:
     import json
 
@@ -228,6 +245,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--duration", type=float, default=None, help="simulated time of each run in s (default: the experiment's)")
     p.add_argument("--scenario", default=None, help="scenario name or YAML path (default: the experiment's)")
     p.set_defaults(func=_cmd_experiment)
+
+    p = sub.add_parser("faults", help="run the fault study (sensor noise, saturation, payload, grasp error)")
+    p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help=f"scenario (default {DEFAULT_SCENARIO})")
+    p.add_argument("--duration", type=float, default=3.0, help="simulated time of each run in s")
+    p.add_argument("--output", default="out/faults", help="output folder (default: out/faults)")
+    p.set_defaults(func=_cmd_faults)
 
     p = sub.add_parser("bench", help="benchmark the controller and the closed loop; print one JSON object")
     p.add_argument("--duration", type=float, default=2.0, help="simulated time of the closed-loop runs in s")
