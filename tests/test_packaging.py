@@ -88,3 +88,20 @@ def test_wheel_contains_model_files(tmp_path):
         assert f"coop_drake/models/{f}" in names
     for s in ("two_iiwa_box", "three_iiwa_plate", "four_iiwa_plate"):
         assert f"coop_drake/models/scenarios/{s}.yaml" in names
+
+
+def test_every_subpackage_is_installed():
+    """Each folder of src/coop_drake with an __init__.py is a package listed in pyproject.toml."""
+    import importlib
+    import pathlib
+
+    import coop_drake
+
+    for sub in ("experiments",):
+        importlib.import_module(f"coop_drake.{sub}")
+    root = pathlib.Path(__file__).resolve().parents[1]
+    pyproject = (root / "pyproject.toml").read_text()
+    for init in (root / "src" / "coop_drake").rglob("__init__.py"):
+        rel = init.parent.relative_to(root / "src")
+        assert f'"{".".join(rel.parts)}"' in pyproject, f"{rel} is not listed in pyproject.toml packages"
+    assert pathlib.Path(coop_drake.__file__).exists()
