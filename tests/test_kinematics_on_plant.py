@@ -84,3 +84,15 @@ def test_joint_velocities_consistent_with_the_chain_give_the_load_twist(chain):
             p_T = plant.EvalBodyPoseInWorld(pc, tool).translation()
             v_L = V.translational() + np.cross(V.rotational(), X_WL.translation() - p_T)
             np.testing.assert_allclose(np.concatenate((v_L, V.rotational())), xdot, atol=1e-8)
+
+
+def test_all_arms_agree_on_the_load_pose(chain):
+    from coop_drake.adaptive_law import load_pose_disagreement
+
+    sc, sim, handle, pc, init = chain
+    m = _measure(sim, init.q, np.zeros(handle.n))
+    assert np.all(load_pose_disagreement(m) < 1e-9)
+    q = init.q.copy()
+    q[handle.num_joints[0] + 1] += 0.01  # arm 2's shoulder off its grasp: detected
+    d = load_pose_disagreement(_measure(sim, q, np.zeros(handle.n)))
+    assert d[0] > 1e-3 and d[1] > 1e-3

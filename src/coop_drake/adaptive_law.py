@@ -89,6 +89,9 @@ class ArmMeasurement:
         qdot: (n,) stacked joint velocities.
         R_load, p_load: load orientation (3, 3) and centre-of-mass position (3,)
             from arm 1 and its grasp (eq. 21, x = K_1(q_1)).
+        R_load_arms, p_load_arms: (k, 3, 3), (k, 3) the same from each arm
+            (x = K_i(q_i)); under assumption A1 they agree, see
+            :func:`load_pose_disagreement`.
         xdot: (6,) load twist [ẋ_p; ω] = J_1 q̇_1 (eq. 15).
         r: (k, 3) world vectors from the load centre of mass to each grasp point.
         J: (k, 6, m) load Jacobians J_i = T_i⁻ᵀ J_ei (eq. 21): the Jacobian of the
@@ -107,6 +110,8 @@ class ArmMeasurement:
     qdot: np.ndarray
     R_load: np.ndarray
     p_load: np.ndarray
+    R_load_arms: np.ndarray
+    p_load_arms: np.ndarray
     xdot: np.ndarray
     r: np.ndarray
     J: np.ndarray
@@ -164,8 +169,10 @@ def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_l
     mu = gains.mu[:, None]
     G = grasp_matrix(r)
     Omega = hat(r)
+    R_load_i = R_tool @ R_tool_load
     return ArmMeasurement(
-        qdot=qdot_stacked, R_load=R_tool[0] @ R_tool_load[0], p_load=p_load_i[0], xdot=xdot, r=r, J=J,
+        qdot=qdot_stacked, R_load=R_load_i[0], p_load=p_load_i[0], R_load_arms=R_load_i, p_load_arms=p_load_i,
+        xdot=xdot, r=r, J=J,
         J_pinv=J_pinv, J_pinv_dot=J_pinv_dot, null_velocity=mu * P_gH, null_velocity_dot=mu * d_P_gH,
         null_space_residual=np.sqrt((P_gH * P_gH).sum(axis=1)), G=G, G_pinv=grasp_pinv(G, validate=False), Omega=Omega,
         JJt=JJt, damping=damping, dynamics=st,
@@ -280,6 +287,17 @@ def evaluate_control_law(meas, layout, t, desired, P_r, P_o, int_e_f, gains) -> 
         tau=tau, P_r_dot=P_r_dot, P_o_dot=P_o_dot, e=e, v_o=v_o, a_o=a_o, v_r=v_r, a_r=a_r,
         s_r=s_r, s_o=s_o, w=w, rate=lam_t,
     )
+
+
+def load_pose_disagreement(meas: ArmMeasurement) -> np.ndarray:
+    """[max_i ‖p_i − p_1‖ (m), max_i ∠(R_1ᵀR_i) (rad)]: how far the load poses that the
+    arms' kinematics and grasps give (x = K_i(q_i), eq. 21) are from arm 1's. Zero
+    for a rigid grasp (A1); a slipping grasp or a wrong grasp offset shows here."""
+    dp = np.sqrt(((meas.p_load_arms - meas.p_load) ** 2).sum(axis=1)).max()
+    A = meas.R_load.T @ meas.R_load_arms  # (k, 3, 3) relative rotations
+    cos = (np.trace(A, axis1=1, axis2=2) - 1.0) * 0.5
+    sin = 0.5 * np.sqrt((A[:, 2, 1] - A[:, 1, 2]) ** 2 + (A[:, 0, 2] - A[:, 2, 0]) ** 2 + (A[:, 1, 0] - A[:, 0, 1]) ** 2)
+    return np.array([dp, float(np.arctan2(sin, cos).max())])  # atan2: accurate near 0
 
 
 def internal_force_world(R_load: np.ndarray, F_load: np.ndarray) -> np.ndarray:

@@ -638,7 +638,7 @@ class ArmSetState:
     """
 
     __slots__ = ("arm_set", "X_W", "S", "Sdot", "_XinvT", "_ncrmS", "_u", "_Vu",
-                 "_VuB", "R_tool", "p_tool", "twist_tool")
+                 "_VuB", "_R_tool", "_p_tool", "_twist_tool")
 
     def __init__(self, arm_set: ArmSet, qs: np.ndarray):
         A = arm_set
@@ -669,15 +669,40 @@ class ArmSetState:
         self._u = u[..., None]
         VuB = (Vu[:, :, None, :] @ XinvT).reshape(k, B, 6)  # body-frame twists X^-1 V
         self._VuB = VuB
-        tl = A._tool_flat
-        Xt = X.reshape(k * B, 6, 6).take(tl, axis=0)
+        self._R_tool = self._p_tool = self._twist_tool = None  # computed when first asked for
+
+    def _tool_pose(self):
+        A = self.arm_set
+        Xt = self.X_W.reshape(A.k * A.B, 6, 6).take(A._tool_flat, axis=0)
         R = Xt[:, :3, :3]
-        px = (Xt[:, 3:, :3] @ R.swapaxes(-1, -2)).reshape(k, 9)
-        self.R_tool = R
-        self.p_tool = px.take(_VEE_IDX, axis=1)
-        # Tool twist: body-frame [w_B; v_B] rotated to the world, reordered to [v; w].
-        wv = R @ VuB.reshape(k * B, 2, 3).take(tl, axis=0).swapaxes(-1, -2)  # (k, 3, 2)
-        self.twist_tool = wv[:, :, ::-1].swapaxes(-1, -2).reshape(k, 6)
+        px = (Xt[:, 3:, :3] @ R.swapaxes(-1, -2)).reshape(A.k, 9)
+        self._R_tool = R
+        self._p_tool = px.take(_VEE_IDX, axis=1)
+
+    @property
+    def R_tool(self) -> np.ndarray:
+        """``(k, 3, 3)`` world orientation of each tool frame."""
+        if self._R_tool is None:
+            self._tool_pose()
+        return self._R_tool
+
+    @property
+    def p_tool(self) -> np.ndarray:
+        """``(k, 3)`` world position of each tool frame origin."""
+        if self._p_tool is None:
+            self._tool_pose()
+        return self._p_tool
+
+    @property
+    def twist_tool(self) -> np.ndarray:
+        """``(k, 6)`` tool twist ``[v; w]`` (world frame, at the tool origin)."""
+        if self._twist_tool is None:
+            A = self.arm_set
+            # Body-frame [w_B; v_B] rotated to the world, reordered to [v; w].
+            wv = self.R_tool @ self._VuB.reshape(A.k * A.B, 2, 3).take(A._tool_flat, axis=0).swapaxes(-1, -2)
+            self._twist_tool = wv[:, :, ::-1].swapaxes(-1, -2).reshape(A.k, 6)
+        return self._twist_tool
+
 
     # ---- Jacobians -------------------------------------------------------------------
     def _shift(self, p_W):

@@ -15,6 +15,7 @@ from coop_drake.adaptive_law import (
     ArmLayout,
     evaluate_control_law,
     internal_force_error,
+    load_pose_disagreement,
     measure_arms,
 )
 from coop_drake.cache_entries import object_value_producer
@@ -71,6 +72,7 @@ class AdaptiveCooperativeController(LeafSystem):
         - internal_force_error
         - null_space_residual
         - jacobian_condition
+        - load_pose_disagreement
         - singularity_damping
         - weight
 
@@ -93,6 +95,8 @@ class AdaptiveCooperativeController(LeafSystem):
         internal_force_error: (6k) e_f = F_I − F_I,d (Section 2.3).
         null_space_residual: (k) ‖P_Ji ∇H_i‖ (Proposition 5).
         jacobian_condition: (k) condition number of J_i (assumption A4).
+        load_pose_disagreement: (2) [m, rad] largest distance between the load
+            poses the arms' kinematics give and arm 1's (zero for rigid grasps, A1).
         singularity_damping: (k) damping of J_i⁺ in use (0 away from singular
             postures; see ``ControllerGains.singularity_threshold``).
         weight: (2) [w_t, λ_t = ẇ_t / w_t].
@@ -229,6 +233,9 @@ class AdaptiveCooperativeController(LeafSystem):
         )
         self.DeclareVectorOutputPort(
             "jacobian_condition", k, lambda c, o: o.SetFromVector(self._meas(c).jacobian_condition), meas
+        )
+        self.DeclareVectorOutputPort(
+            "load_pose_disagreement", 2, lambda c, o: o.SetFromVector(load_pose_disagreement(self._meas(c))), meas
         )
         self.DeclareVectorOutputPort(
             "singularity_damping", k, lambda c, o: o.SetFromVector(self._meas(c).damping), meas

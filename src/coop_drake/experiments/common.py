@@ -35,6 +35,7 @@ DEFAULT_SCENARIO = "two_iiwa_box"
 __all__ = [
     "DEFAULT_SCENARIO",
     "ExperimentError",
+    "hold_scenario",
     "modified_config",
     "simulate",
     "lyapunov_function",
@@ -55,6 +56,16 @@ __all__ = [
 
 class ExperimentError(ValueError):
     """An experiment was asked for with a bad name or bad arguments."""
+
+
+def hold_scenario(scenario=None):
+    """The scenario (default :data:`DEFAULT_SCENARIO`) with its load held at the start pose."""
+    from coop_drake.scenario import load_scenario
+
+    sc = load_scenario(scenario or DEFAULT_SCENARIO)
+    sc.trajectory.kind = "hold"
+    sc.trajectory.start_delay = 0.0
+    return sc
 
 
 def modified_config(config: ControllerConfig, **changes) -> ControllerConfig:

@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.experiments.common import (
-    DEFAULT_SCENARIO,
     ExperimentError,
+    hold_scenario,
     lyapunov_function,
     modified_config,
     orientation_error,
@@ -29,7 +29,6 @@ from coop_drake.experiments.common import (
     write_json,
 )
 from coop_drake.load_regressor import load_parameters
-from coop_drake.scenario import load_scenario
 
 DEFAULT_DURATION = 12.0
 DEFAULT_CHANGE_TIME = 5.0
@@ -90,9 +89,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, c
     """
     folder = Path(output)
     folder.mkdir(parents=True, exist_ok=True)
-    sc = load_scenario(scenario or DEFAULT_SCENARIO)
-    sc.trajectory.kind = "hold"
-    sc.trajectory.start_delay = 0.0
+    sc = hold_scenario(scenario)
     T = DEFAULT_DURATION if duration is None else float(duration)
     tc = (DEFAULT_CHANGE_TIME if T >= 2 * DEFAULT_CHANGE_TIME else 0.4 * T) if change_time is None else float(change_time)
     if not 0 < tc < T:

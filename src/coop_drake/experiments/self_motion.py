@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.experiments.common import (
-    DEFAULT_SCENARIO,
     ExperimentError,
+    hold_scenario,
     largest_relative_increase,
     modified_config,
     orientation_error,
@@ -29,7 +29,6 @@ from coop_drake.experiments.common import (
     write_json,
 )
 from coop_drake.initial_configuration import solve_initial_configuration
-from coop_drake.scenario import load_scenario
 
 DEFAULT_DURATION = 8.0
 
@@ -47,9 +46,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, o
     """
     folder = Path(output)
     folder.mkdir(parents=True, exist_ok=True)
-    sc = load_scenario(scenario or DEFAULT_SCENARIO)
-    sc.trajectory.kind = "hold"
-    sc.trajectory.start_delay = 0.0
+    sc = hold_scenario(scenario)
     T = DEFAULT_DURATION if duration is None else float(duration)
     q0 = solve_initial_configuration(sc).q_arms
     joints = [int(j) for j in joints]
