@@ -72,6 +72,8 @@ def summarize(log: SimulationLog) -> dict:
             "final_null_space_residual": [float(x) for x in nsr[-1]],
             "max_abs_torque": float(np.abs(tau).max()),
             "max_jacobian_condition": float(cond.max()),
+            "max_load_pose_disagreement_m": float(log["load_pose_disagreement"].values[:, 0].max())
+            if "load_pose_disagreement" in log.signals else 0.0,
             "singularity_fallback_active_fraction": float(np.mean(log["singularity_damping"].values.max(axis=1) > 0))
             if "singularity_damping" in log.signals else 0.0,
             "max_torque_jump": float(np.abs(np.diff(tau, axis=0)).max()) if tau.shape[0] > 1 else 0.0,

@@ -301,6 +301,7 @@ def build_simulation(
         "null_space_residual": (controller.GetOutputPort("null_space_residual"), "rad", list(handle.arm_names)),
         "jacobian_condition": (controller.GetOutputPort("jacobian_condition"), "1", list(handle.arm_names)),
         "singularity_damping": (controller.GetOutputPort("singularity_damping"), "1", list(handle.arm_names)),
+        "load_pose_disagreement": (controller.GetOutputPort("load_pose_disagreement"), "m | rad", ["position", "angle"]),
         "weight": (controller.GetOutputPort("weight"), "1 | 1/s", ["w", "lambda_t"]),
     }
     if faults is not None:
