@@ -57,11 +57,6 @@ class ArmLayout:
         self.m = max(self.dofs)
         self.n = sum(self.dofs)
         self.index = np.concatenate([i * self.m + np.arange(d) for i, d in enumerate(self.dofs)])
-        self.slices = []
-        start = 0
-        for d in self.dofs:
-            self.slices.append(slice(start, start + d))
-            start += d
         self.q_c = self.pad(np.zeros(self.n) if q_c is None else q_c)
         self.M_h = np.zeros((self.k, self.m, self.m))
         for i, d in enumerate(self.dofs):

@@ -113,14 +113,13 @@ class WristWrenchSensor(LeafSystem):
         X_all = self.get_input_port(1).Eval(context)
         A_all = self.get_input_port(2).Eval(context)
         V_all = self.get_input_port(3).Eval(context)
-        # Gather the k tools' quantities, then do the Newton-Euler algebra batched.
+        # Gather the k tools' quantities (one accessor call per object), then do the
+        # Newton-Euler algebra batched.
         R = np.array([X_all[b].rotation().matrix() for b in self._body])
-        F = [F_all[j] for j in self._joint]
-        F_rot = np.array([f.rotational() for f in F])
-        F_tr = np.array([f.translational() for f in F])
-        A = [A_all[b] for b in self._body]
-        alpha = np.array([a.rotational() for a in A])
-        a_To = np.array([a.translational() for a in A])
+        F = np.array([F_all[j].get_coeffs() for j in self._joint])  # [torque; force] at Jc, in Jc
+        F_rot, F_tr = F[:, :3], F[:, 3:]
+        A = np.array([A_all[b].get_coeffs() for b in self._body])  # [alpha; a_To], world
+        alpha, a_To = A[:, :3], A[:, 3:]
         w = np.array([V_all[b].rotational() for b in self._body])
         mv = lambda M, x: (M @ x[..., None])[..., 0]  # noqa: E731  batched matrix-vector
         # Reaction of the link on the tool, at Jc, expressed in W; shift to To.
@@ -133,10 +132,10 @@ class WristWrenchSensor(LeafSystem):
         I_cm = R @ self._I_Scm_T @ np.swapaxes(R, 1, 2)
         a_cm = a_To + cross(alpha, p) + cross(w, cross(w, p))
         f_inertia = m * a_cm
-        t_inertia = mv(I_cm, alpha) + cross(w, mv(I_cm, w)) + cross(p, f_inertia)
         f_grav = m * self._g
-        t_grav = cross(p, f_grav)
-        out = np.concatenate((f_link + f_grav - f_inertia, t_link + t_grav - t_inertia), axis=1)
+        # t_grav - t_inertia = p x (f_grav - f_inertia) - (I_cm alpha + w x I_cm w)
+        t_rest = cross(p, f_grav - f_inertia) - mv(I_cm, alpha) - cross(w, mv(I_cm, w))
+        out = np.concatenate((f_link + f_grav - f_inertia, t_link + t_rest), axis=1)
         output.SetFromVector(out.reshape(-1))
 
 
