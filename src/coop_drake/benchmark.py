@@ -112,13 +112,7 @@ def regressor_per_arm_us(sim, repeats: int = 300) -> float:
     """One arm's kinematics + Y_r P̂ and Y_rᵀ s (the fast exact path)."""
     from coop_drake.arm_chain import ArmSet
 
-    ctl = sim.controller
-    arm = ArmSet([ctl.arm_set.chains[0]]) if hasattr(ctl.arm_set, "chains") else None
-    if arm is None:
-        from coop_drake.controller import arm_chain_of
-        from coop_drake.cooperative_plant import arm_controller_plant
-
-        arm = ArmSet([arm_chain_of(arm_controller_plant(sim.scenario, 0))])
+    arm = ArmSet([sim.controller.arm_set.chains[0]])
     n = arm.n
     rng = np.random.default_rng(1)
     q, qd, v, a, s = (rng.normal(0, 0.5, n) for _ in range(5))

@@ -143,15 +143,14 @@ class AdaptiveCooperativeController(LeafSystem):
             raise ValueError("at least one arm is required")
         if len(grasp_poses) != len(arm_plants):
             raise ValueError(f"{len(arm_plants)} arm plants but {len(grasp_poses)} grasp poses")
-        self._chains = [arm_chain_of(p, tool_body) for p in arm_plants]
-        self.arm_set = ArmSet(self._chains)
-        dofs = [c.n for c in self._chains]
+        self.arm_set = ArmSet([arm_chain_of(p, tool_body) for p in arm_plants])
+        dofs = [c.n for c in self.arm_set.chains]
         for i, d in enumerate(dofs):
             if d < 6:
                 raise ValueError(f"arm {i} has {d} joints; at least 6 are needed for a 6-D load task")
         self.k = len(dofs)
         self.n = int(sum(dofs))
-        self.num_robot_parameters = int(sum(10 * c.b for c in self._chains))
+        self.num_robot_parameters = int(sum(10 * c.b for c in self.arm_set.chains))
         P_r0 = np.asarray(initial_robot_parameters, dtype=float).reshape(-1)
         P_o0 = np.asarray(initial_load_parameters, dtype=float).reshape(-1)
         if P_r0.shape != (self.num_robot_parameters,):
@@ -247,7 +246,7 @@ class AdaptiveCooperativeController(LeafSystem):
     # --- parameters -------------------------------------------------------------------
     def true_robot_parameters(self) -> np.ndarray:
         """P_r of the arm plants the controller was built from (for reporting only)."""
-        return np.concatenate([true_parameters(c) for c in self._chains])
+        return np.concatenate([true_parameters(c) for c in self.arm_set.chains])
 
     def robot_parameter_count(self) -> int:
         """s_r = Σ 10·b_i."""
