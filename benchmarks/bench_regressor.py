@@ -3,11 +3,14 @@
 Prints ONE JSON object with median times (microseconds per call, all measured in this
 run) of:
 
-* ``fast_us``: one iiwa14 ``ArmSet.kinematics`` + ``ArmSetState.dynamics_products``;
+* ``compiled_us``: one iiwa14 ``CompiledArmSet.dynamics_products`` (kinematics included),
+  the path the controller uses;
+* ``numpy_us``: the same with the numpy reference ``ArmSet.kinematics`` +
+  ``ArmSetState.dynamics_products``;
 * ``autodiff_us``: the AutoDiff reference regressor (``autodiff_regressor``);
 * ``drake_us``: one ``SetPositionsAndVelocities`` + ``CalcMassMatrix`` + ``CalcBiasTerm``
   + ``CalcGravityGeneralizedForces`` call set on the same continuous plant;
-* the ratios, and ``fast_us`` for 1-4 arms (alternating iiwa14 / gantry7);
+* the ratios, and ``compiled_us`` / ``numpy_us`` for 1-4 arms (alternating iiwa14 / gantry7);
 * ``per_function_us``: the controller's small hot-path kernels (median of 2000 single
   calls each, in blocks interleaved across kernels in one run), with ``two_arm_total_us`` (kinematics + fused
   point Jacobian/derivative + dynamics products, two iiwa14) and
@@ -32,6 +35,7 @@ from pydrake.multibody.parsing import Parser  # noqa: E402
 from pydrake.multibody.plant import MultibodyPlant  # noqa: E402
 
 from coop_drake.arm_chain import ArmChain, ArmSet  # noqa: E402
+from coop_drake.compiled_law import CompiledArmSet  # noqa: E402
 from coop_drake.robot_regressor import autodiff_regressor  # noqa: E402
 from coop_drake import grasp, load_regressor, redundancy, rotation  # noqa: E402
 
@@ -145,7 +149,12 @@ def main():
     P = rng.normal(size=arms.n_params)
     x = np.r_[q, u]
 
-    def fast():
+    compiled_arms = CompiledArmSet(arms)
+
+    def compiled():
+        compiled_arms.dynamics_products(q, u, v, a, P, s)
+
+    def numpy_path():
         st = arms.kinematics(q, u)
         st.dynamics_products(v, a, P, s)
 
@@ -160,17 +169,20 @@ def main():
 
     out = {}
     # Interleave the measurements so that machine-load drifts affect all alike.
-    f1, d1 = [], []
+    c1, f1, d1 = [], [], []
     for _ in range(5):
-        f1.append(median_us(fast, 200, 10))
+        c1.append(median_us(compiled, 200, 10))
+        f1.append(median_us(numpy_path, 200, 10))
         d1.append(median_us(drake, 200, 10))
-    out["fast_us"] = float(np.median(f1))
+    out["compiled_us"] = float(np.median(c1))
+    out["numpy_us"] = float(np.median(f1))
     out["drake_us"] = float(np.median(d1))
     out["autodiff_us"] = median_us(ad, 5, 10)
-    out["fast_over_drake"] = out["fast_us"] / out["drake_us"]
-    out["autodiff_over_fast"] = out["autodiff_us"] / out["fast_us"]
+    out["compiled_over_drake"] = out["compiled_us"] / out["drake_us"]
+    out["numpy_over_drake"] = out["numpy_us"] / out["drake_us"]
+    out["autodiff_over_compiled"] = out["autodiff_us"] / out["compiled_us"]
     names = ["iiwa14", "gantry7", "iiwa14", "gantry7"]
-    multi = {}
+    multi, multi_c = {}, {}
     for k in range(1, 5):
         pk, mis = build(names[:k])
         ak = ArmSet([ArmChain.from_plant(pk, m) for m in mis])
@@ -180,8 +192,11 @@ def main():
         def fk():
             ak.kinematics(qk, uk).dynamics_products(vk, ack, Pk, sk)
 
+        ck = CompiledArmSet(ak)
         multi[str(k)] = median_us(fk, 200, 20)
-    out["fast_us_by_arms"] = multi
+        multi_c[str(k)] = median_us(lambda: ck.dynamics_products(qk, uk, vk, ack, Pk, sk), 200, 20)
+    out["compiled_us_by_arms"] = multi_c
+    out["numpy_us_by_arms"] = multi
     per, tot = kernels(rng)
     out["per_function_us"] = per
     out["load_regressor_over_reference"] = per["load_regressor"] / per["load_regressor_reference"]

@@ -44,6 +44,21 @@ def write_five_dof_arm(path) -> str:
     return str(path)
 
 
+def write_six_joint_iiwa(path) -> str:
+    """Writes the project's iiwa14 with joint 7 welded (a 6-joint arm, same bodies); returns its path."""
+    from coop_drake.model_files import model_path
+
+    text = open(model_path("iiwa14.sdf"), encoding="utf-8").read()
+    start = text.index('<joint name="iiwa_joint_7" type="revolute">')
+    end = text.index("</joint>", start) + len("</joint>")
+    joint = text[start:end]
+    six = joint.replace('type="revolute"', 'type="fixed"')
+    six = six[: six.index("<axis>")] + six[six.index("</axis>") + len("</axis>"):]
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(text.replace(joint, six))
+    return str(path)
+
+
 @pytest.fixture
 def five_dof_arm(tmp_path):
     return write_five_dof_arm(tmp_path / "five_dof.sdf")

@@ -106,17 +106,10 @@ def mixed_setup(tmp_path_factory):
     law's per-arm padding is exercised (n = 13, m = 7)."""
     import copy
 
-    from coop_drake.model_files import model_path
+    from conftest import write_six_joint_iiwa
 
     sc = copy.deepcopy(load_scenario("two_iiwa_box"))
-    text = open(model_path("iiwa14.sdf")).read()
-    start = text.index('<joint name="iiwa_joint_7" type="revolute">')
-    end = text.index("</joint>", start) + len("</joint>")
-    joint = text[start:end]
-    six = joint.replace('type="revolute"', 'type="fixed"')
-    six = six[: six.index("<axis>")] + six[six.index("</axis>") + len("</axis>"):]
-    path = tmp_path_factory.mktemp("models") / "iiwa6.sdf"
-    path.write_text(text.replace(joint, six))
+    path = write_six_joint_iiwa(tmp_path_factory.mktemp("models") / "iiwa6.sdf")
     sc.arms[1].model = str(path)
     sc.arms[1].nominal_q = sc.arms[1].nominal_q[:6]
     plants = [arm_controller_plant(sc, i) for i in range(2)]
@@ -144,9 +137,13 @@ def mixed_setup(tmp_path_factory):
     return sc, plants, chains, Init, X_LT, gains, ctl, P_r, P_o, rng
 
 
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
 @pytest.mark.parametrize("arms", ["setup", "mixed_setup"])
-def test_torque_and_state_derivatives_match_the_paper(arms, request):
-    sc, plants, chains, init, X_LT, gains, ctl, P_r, P_o, rng = request.getfixturevalue(arms)
+def test_torque_and_state_derivatives_match_the_paper(arms, backend, request):
+    sc, plants, chains, init, X_LT, gains, _, P_r, P_o, _ = request.getfixturevalue(arms)
+    ctl = AdaptiveCooperativeController(plants, X_LT, P_r, P_o, gains, backend=backend)
+    assert ctl.backend == backend
+    rng = np.random.default_rng(11)
     n, k = ctl.n, ctl.k
     R0 = init.X_WLoad.rotation().matrix()
     p0 = init.X_WLoad.translation()
@@ -298,3 +295,5 @@ def test_construction_errors(setup):
         AdaptiveCooperativeController(plants, X_LT[:1], P_r, P_o, gains)
     with pytest.raises(GainError, match="different number of arms"):
         AdaptiveCooperativeController(plants[:1], X_LT[:1], P_r[: P_r.size // 2], P_o, gains)
+    with pytest.raises(ValueError, match="backend must be one of"):
+        AdaptiveCooperativeController(plants, X_LT, P_r, P_o, gains, backend="fortran")

@@ -86,6 +86,48 @@ def test_stacked_systems(box_scenario):
     assert np.array_equal(actuation.get_output_port().Eval(ac), h.actuation_from_stacked(q))
 
 
+def test_stacked_systems_are_drake_selectors(box_scenario):
+    """C++ element copies (no Python callback per step), with the documented port names."""
+    from pydrake.systems.primitives import Selector
+
+    _, h, state, actuation = build(box_scenario)
+    assert isinstance(state, Selector) and isinstance(actuation, Selector)
+    assert state.get_input_port().get_name() == "plant_state" and state.get_output_port().get_name() == "arm_state"
+    assert state.get_input_port().size() == h.plant.num_multibody_states()
+    assert actuation.get_input_port().get_name() == "arm_torques"
+    assert actuation.get_output_port().get_name() == "actuation"
+    assert actuation.get_output_port().size() == h.plant.num_actuated_dofs()
+
+
+def test_actuators_outside_the_arms_get_zero(box_scenario, tmp_path):
+    """A load model with an actuated joint: the scatterer drives it with 0 (a zero source)."""
+    load = tmp_path / "load.sdf"
+    load.write_text("""<?xml version="1.0"?>
+<sdf version="1.9"><model name="flapped_box">
+  <link name="load"><inertial><mass>5.0</mass>
+    <inertia><ixx>0.026</ixx><iyy>0.047</iyy><izz>0.054</izz><ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia></inertial></link>
+  <link name="flap"><pose>0 0 0.1 0 0 0</pose><inertial><mass>0.1</mass>
+    <inertia><ixx>1e-4</ixx><iyy>1e-4</iyy><izz>1e-4</izz><ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia></inertial></link>
+  <joint name="hinge" type="revolute"><parent>load</parent><child>flap</child>
+    <axis><xyz>1 0 0</xyz><limit><lower>-1</lower><upper>1</upper><effort>10</effort></limit></axis></joint>
+</model></sdf>
+""")
+    s = dataclasses.replace(box_scenario, load=dataclasses.replace(box_scenario.load, model=str(load)))
+    builder, h, state, actuation = build(s)
+    p = h.plant
+    assert p.num_actuated_dofs() == h.n + 1
+    assert actuation.num_input_ports() == 2 and actuation.HasInputPort("unused_actuation")
+    diagram = builder.Build()
+    ctx = diagram.CreateDefaultContext()
+    ac = actuation.GetMyMutableContextFromRoot(ctx)
+    tau = np.linspace(1, 2, h.n)
+    actuation.GetInputPort("arm_torques").FixValue(ac, tau)
+    u = actuation.GetOutputPort("actuation").Eval(ac)
+    (hinge,) = [p.get_joint_actuator(a) for a in p.GetJointActuatorIndices(h.load_instance)]
+    assert u[hinge.input_start()] == 0.0
+    assert np.array_equal(u, h.actuation_from_stacked(tau))
+
+
 def test_mismatched_sizes_are_clear(box_scenario):
     _, h, _, _ = build(box_scenario)
     ctx = h.plant.CreateDefaultContext()

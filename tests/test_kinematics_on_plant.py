@@ -5,7 +5,7 @@ import pytest
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import DiagramBuilder
 
-from coop_drake.adaptive_law import measure_arms
+from coop_drake.adaptive_law import NumpyControlLaw
 from coop_drake.cooperative_plant import AddCooperativePlant
 from coop_drake.grasp import grasp_matrix, grasp_pinv
 from coop_drake.initial_configuration import set_initial_configuration, solve_initial_configuration
@@ -14,10 +14,15 @@ from coop_drake.scenario import load_scenario
 from coop_drake.simulation import build_simulation
 
 
-@pytest.fixture(scope="module", params=["two_iiwa_box", "three_iiwa_plate"])
+@pytest.fixture(scope="module", params=[("two_iiwa_box", "compiled"), ("three_iiwa_plate", "compiled"),
+                                        ("two_iiwa_box", "numpy")], ids=lambda p: "-".join(p))
 def chain(request):
-    sc = load_scenario(request.param)
+    name, backend = request.param
+    sc = load_scenario(name)
     sim = build_simulation(sc)
+    if backend == "numpy":  # the reference implementation of the same law
+        ctl = sim.controller
+        sim.controller.law = NumpyControlLaw(ctl.arm_set, ctl.layout, ctl._p_tool_load, ctl._R_tool_load, ctl.gains)
     builder = DiagramBuilder()
     handle = AddCooperativePlant(builder, sc)
     diagram = builder.Build()
@@ -29,8 +34,7 @@ def chain(request):
 
 
 def _measure(sim, q, qdot):
-    ctl = sim.controller
-    return measure_arms(ctl.arm_set, ctl.layout, q, qdot, ctl._p_tool_load, ctl._R_tool_load, ctl.gains)
+    return sim.controller.law.measure(q, qdot)
 
 
 def test_load_pose_from_arm_kinematics(chain):

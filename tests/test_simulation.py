@@ -35,6 +35,31 @@ def test_internal_force_estimator_splits_wrenches():
         InternalForceEstimator(np.zeros((2, 2)))
     with pytest.raises(ValueError, match="6k"):
         InternalForceEstimator(r, np.zeros(5))
+    for q, match in (([np.nan, 0, 0, 1], "NaN or Inf"), ([0, 0, 0, 0], "zero norm")):
+        est.GetInputPort("load_state").FixValue(c, np.concatenate((q, np.zeros(9))))
+        with pytest.raises(ValueError, match=f"load_state quaternion .* {match}"):
+            est.GetOutputPort("internal_force").Eval(c)
+
+
+def test_internal_force_estimator_with_desired_internal_forces():
+    """e_f = F_I - F_I,d with F_I,d given in the load frame and rotated with the load; a
+    non-unit quaternion is normalised."""
+    rng = np.random.default_rng(4)
+    r = np.array([[-0.15, 0.0, 0.0], [0.15, 0.0, 0.0]])
+    F_Id = np.array([[20.0, 0, 0, 0, 0, 0], [-20.0, 0, 0, 0, 0, 0]])  # a squeeze, in ker G
+    est = InternalForceEstimator(r, F_Id)
+    c = est.CreateDefaultContext()
+    R = rotation_exp(np.array([0.2, 0.4, -0.3]))
+    F_e = rng.normal(0, 10, 12)
+    est.GetInputPort("measured_wrenches").FixValue(c, F_e)
+    x = np.concatenate((2.0 * rotation_matrix_to_quaternion(R), [0.1, 0.2, 0.3], np.zeros(6)))
+    est.GetInputPort("load_state").FixValue(c, x)
+    F_I = est.GetOutputPort("internal_force").Eval(c)
+    G = grasp_matrix(r @ R.T)
+    np.testing.assert_allclose(F_I, F_e - np.linalg.pinv(G) @ (G @ F_e), atol=1e-12)
+    F_Id_world = (F_Id.reshape(2, 2, 3) @ R.T).reshape(-1)
+    np.testing.assert_allclose(G @ F_Id_world, 0, atol=1e-12)
+    np.testing.assert_allclose(est.GetOutputPort("internal_force_error").Eval(c), F_I - F_Id_world, atol=1e-12)
 
 
 def test_trajectory_config_builds_and_rejects():
@@ -77,6 +102,31 @@ def test_diagram_wiring_and_initial_state(sim):
     # At t = 0 the load sits on its desired pose and the grasps close the chains.
     np.testing.assert_allclose(sim.controller.GetOutputPort("load_pose_error").Eval(c), 0, atol=1e-9)
     assert sim.controller.GetOutputPort("actuation").Eval(c).shape == (14,)
+
+
+def test_every_signal_is_logged_at_the_log_period_with_its_labels(sim):
+    """All signals share one sink; each one's rows are exactly its port's values at the samples."""
+    simulator = sim.create_simulator()
+    log = run_simulation(sim, 0.05, simulator=simulator)
+    assert log.status == "completed"
+    root = simulator.get_context()
+    assert set(log.signals) == set(sim.signal_info) == set(sim.loggers)
+    for name, signal in log.signals.items():
+        np.testing.assert_allclose(signal.times, np.arange(11) * 0.005, rtol=0, atol=1e-12)
+        assert signal.values.shape == (11, len(signal.labels)), name
+        assert (signal.unit, signal.labels) == sim.signal_info[name]
+    # the last sample (t = 0.05 s) is each port's value in the final context
+    ports = {"arm_state": sim.diagram.GetSubsystemByName("stacked_arm_state").get_output_port(),
+             "desired_load_state": sim.trajectory_source.get_output_port(),
+             "measured_wrenches": sim.diagram.GetSubsystemByName("wrist_wrench_sensor").get_output_port(),
+             "actuation": sim.controller.GetOutputPort("actuation"),
+             "parameter_estimates": sim.controller.GetOutputPort("parameter_estimates"),
+             "load_state": sim.handle.plant.get_state_output_port(sim.handle.load_instance)}
+    est = sim.diagram.GetSubsystemByName("internal_force_estimator")
+    ports.update({n: est.GetOutputPort(n) for n in ("internal_force", "object_wrench")})
+    for name, port in ports.items():
+        value = port.Eval(port.get_system().GetMyContextFromRoot(root))
+        np.testing.assert_array_equal(log[name].values[-1], value, err_msg=name)
 
 
 def test_a_diverging_run_stops_with_its_cause_and_keeps_the_log(sim, tmp_path):

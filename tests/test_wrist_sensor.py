@@ -104,6 +104,99 @@ def test_sensor_ports_and_size_checks(box_scenario):
     assert sensor.get_output_port().get_name() == "measured_wrenches"
     assert sensor.get_output_port().size() == 12
     names = [sensor.get_input_port(i).get_name() for i in range(sensor.num_input_ports())]
-    assert names[:3] == ["reaction_forces", "body_poses", "body_spatial_accelerations"]
+    assert names == ["reaction_forces", "body_spatial_accelerations", "plant_state"]
     with pytest.raises(ValueError, match="gravity must have 3 entries"):
         WristWrenchSensor(h, gravity=[0, 0])
+    with pytest.raises(ValueError, match=r"plant state has shape \(3,\), expected \(41,\)"):
+        sensor.tool_kinematics(np.zeros(3))
+
+
+def newton_euler_reference(h, pc, g):
+    """F_e from Drake's own tool pose, velocity and acceleration (the body list ports), in numpy.
+
+    Newton-Euler on each tool body (module docstring of coop_drake.wrist_sensor): the
+    link's reaction on the tool, shifted from Jc to the tool origin, plus the tool's
+    weight, minus its momentum rate about the tool origin.
+    """
+    p = h.plant
+    F_all = p.get_reaction_forces_output_port().Eval(pc)
+    A_all = p.get_body_spatial_accelerations_output_port().Eval(pc)
+    out = []
+    for joint, tool in zip(h.sensor_joints, h.tool_bodies):
+        X_WT = p.EvalBodyPoseInWorld(pc, tool)
+        w = p.EvalBodySpatialVelocityInWorld(pc, tool).rotational()
+        A = A_all[int(tool.index())]
+        alpha, a_To = A.rotational(), A.translational()
+        F = F_all[int(joint.index())]
+        X_TJc = joint.frame_on_child().GetFixedPoseInBodyFrame()
+        R = X_WT.rotation().matrix()
+        R_WJc = R @ X_TJc.rotation().matrix()
+        f_link = R_WJc @ F.translational()
+        t_link = R_WJc @ F.rotational() + np.cross(R @ X_TJc.translation(), f_link)
+        M = tool.CalcSpatialInertiaInBodyFrame(p.CreateDefaultContext())
+        m, p_com = M.get_mass(), R @ M.get_com()
+        I_cm = R @ M.Shift(M.get_com()).CalcRotationalInertia().CopyToFullMatrix3() @ R.T
+        f_rest = m * np.asarray(g) - m * (a_To + np.cross(alpha, p_com) + np.cross(w, np.cross(w, p_com)))
+        t_rest = np.cross(p_com, f_rest) - I_cm @ alpha - np.cross(w, I_cm @ w)
+        out.append(np.concatenate((f_link + f_rest, t_link + t_rest)))
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize("name", ["two_iiwa_box", "three_iiwa_plate"])
+def test_sensor_matches_newton_euler_on_drakes_tool_kinematics(name):
+    """The sensor's kinematics (tool R_WT, w_WT from the joint chain) and algebra agree to
+    rounding with Newton-Euler on Drake's own tool pose, velocity and acceleration, while
+    the arms move (joint velocities kicked off the hold, so w, alpha, the reactions and
+    the gyroscopic terms are all nonzero)."""
+    s = load_scenario(name)
+    d = build_held_diagram(s)
+    h, sensor = d["handle"], d["sensor"]
+    sim = Simulator(d["diagram"])
+    ctx = sim.get_mutable_context()
+    pc = h.plant.GetMyMutableContextFromRoot(ctx)
+    set_initial_configuration(h, pc, d["config"])
+    h.set_arm_velocities(pc, 0.3 * np.sin(np.arange(h.n)))
+    for t in (0.003, 0.02, 0.1):
+        sim.AdvanceTo(t)
+        F_e = sensor.get_output_port().Eval(sensor.GetMyContextFromRoot(ctx))
+        ref = newton_euler_reference(h, pc, s.gravity)
+        scale = np.abs(ref).max()
+        assert scale > 1.0
+        np.testing.assert_allclose(F_e, ref, rtol=0, atol=1e-12 * scale)
+        R, w = sensor.tool_kinematics(h.plant.GetPositionsAndVelocities(pc))
+        for i, tool in enumerate(h.tool_bodies):
+            np.testing.assert_allclose(R[i], h.plant.EvalBodyPoseInWorld(pc, tool).rotation().matrix(), rtol=0, atol=1e-14)
+            w_drake = h.plant.EvalBodySpatialVelocityInWorld(pc, tool).rotational()
+            assert np.linalg.norm(w_drake) > 1e-3
+            np.testing.assert_allclose(w[i], w_drake, rtol=0, atol=1e-14 * max(1.0, np.linalg.norm(w_drake)))
+
+
+def test_tool_kinematics_with_prismatic_joints(box_scenario):
+    """The joint chain handles prismatic joints (the gantry arm): R_WT and w_WT as Drake's."""
+    import dataclasses
+
+    from pydrake.systems.framework import DiagramBuilder
+
+    from coop_drake.cooperative_plant import AddCooperativePlant
+    from coop_drake.model_files import model_path
+    from coop_drake.wrist_sensor import WristWrenchSensor
+
+    try:
+        path = model_path("gantry7.sdf")
+    except FileNotFoundError:
+        pytest.skip("gantry7.sdf not shipped")
+    arms = [box_scenario.arms[0], dataclasses.replace(box_scenario.arms[1], model=path, nominal_q=[])]
+    h = AddCooperativePlant(DiagramBuilder(), dataclasses.replace(box_scenario, arms=arms))
+    sensor = WristWrenchSensor(h)
+    p = h.plant
+    kinds = {p.get_joint(j).type_name() for j in p.GetJointIndices(h.arm_instances[1])}
+    assert "prismatic" in kinds
+    ctx = p.CreateDefaultContext()
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        h.set_arm_positions(ctx, rng.uniform(-0.5, 0.5, h.n))
+        h.set_arm_velocities(ctx, rng.normal(0, 1, h.n))
+        R, w = sensor.tool_kinematics(p.GetPositionsAndVelocities(ctx))
+        for i, tool in enumerate(h.tool_bodies):
+            np.testing.assert_allclose(R[i], p.EvalBodyPoseInWorld(ctx, tool).rotation().matrix(), rtol=0, atol=1e-14)
+            np.testing.assert_allclose(w[i], p.EvalBodySpatialVelocityInWorld(ctx, tool).rotational(), rtol=0, atol=1e-13)

@@ -33,7 +33,7 @@ import numpy as np
 from coop_drake.grasp import grasp_matrix, grasp_pinv
 from coop_drake.load_regressor import load_regressor
 from coop_drake.redundancy import jacobian_condition, singularity_robust_pinv_and_dot
-from coop_drake.rotation import hat, left_jacobian_inverse_apply, rotation_log_scalar
+from coop_drake.rotation import cross, left_jacobian_inverse_apply, rotation_log_scalar
 
 DESIRED_LOAD_STATE_SIZE = 19
 """[p_d (3), quaternion w, x, y, z (4), v_d (3), ω_d (3), a_d (3), α_d (3)]."""
@@ -96,10 +96,10 @@ class ArmMeasurement:
             exact time derivative.
         null_space_residual: (k,) ‖P_Ji ∇H_i‖ (Proposition 5).
         G, G_pinv: grasp matrix (6, 6k) (eq. 9) and G⁺ (6k, 6) (eq. 16).
-        Omega: (k, 3, 3) Ω(r_i) of eq. (9).
         JJt: (k, 6, 6) J_i J_iᵀ (for the condition number, assumption A4).
         damping: (k,) damped-least-squares damping in use (0: plain J⁺).
-        dynamics: the arm-set kinematic state, for the regressor products.
+        dynamics: the arm-set kinematic state, for the regressor products (an
+            ``ArmSetState``; the compiled law keeps its own kinematic arrays here).
     """
 
     qdot: np.ndarray
@@ -117,7 +117,6 @@ class ArmMeasurement:
     null_space_residual: np.ndarray
     G: np.ndarray
     G_pinv: np.ndarray
-    Omega: np.ndarray
     JJt: np.ndarray
     damping: np.ndarray
     dynamics: object
@@ -126,6 +125,11 @@ class ArmMeasurement:
     def jacobian_condition(self) -> np.ndarray:
         """(k,) condition number of each J_i (large: near a singular posture)."""
         return jacobian_condition(self.J, self.JJt)
+
+    @property
+    def load_pose_disagreement(self) -> np.ndarray:
+        """(2,) see :func:`load_pose_disagreement`."""
+        return load_pose_disagreement(self)
 
 
 def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_load, gains) -> ArmMeasurement:
@@ -163,13 +167,12 @@ def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_l
     d_P_gH = V[..., 1] - X[..., 1] - (J_pinv_dot @ JV[..., :1])[..., 0] - X[..., 2]
     mu = gains.mu[:, None]
     G = grasp_matrix(r)
-    Omega = hat(r)
     R_load_i = R_tool @ R_tool_load
     return ArmMeasurement(
         qdot=qdot_stacked, R_load=R_load_i[0], p_load=p_load_i[0], R_load_arms=R_load_i, p_load_arms=p_load_i,
         xdot=xdot, r=r, J=J,
         J_pinv=J_pinv, J_pinv_dot=J_pinv_dot, null_velocity=mu * P_gH, null_velocity_dot=mu * d_P_gH,
-        null_space_residual=np.sqrt((P_gH * P_gH).sum(axis=1)), G=G, G_pinv=grasp_pinv(G, validate=False), Omega=Omega,
+        null_space_residual=np.sqrt((P_gH * P_gH).sum(axis=1)), G=G, G_pinv=grasp_pinv(G, validate=False),
         JJt=JJt, damping=damping, dynamics=st,
     )
 
@@ -200,6 +203,11 @@ class ControlLawOutput:
     s_o: np.ndarray
     w: float
     rate: float
+
+    @property
+    def parameter_rates(self) -> np.ndarray:
+        """[Ṗ_r; Ṗ_o], eqs. (46)–(47)."""
+        return np.concatenate((self.P_r_dot, self.P_o_dot))
 
 
 def load_reference(meas: ArmMeasurement, desired: np.ndarray, gamma: float):
@@ -267,13 +275,13 @@ def evaluate_control_law(meas, layout, t, desired, P_r, P_o, int_e_f, gains) -> 
     rho_r = w * s_r  # eq. (36)
     rho_o = w * s_o  # eq. (37)
     Y_r_P, Y_r_T_rho = meas.dynamics.dynamics_products(v_r, a_r, P_r, rho_r)  # eqs. (17), (19)
-    Y_o = load_regressor(meas.R_load, xdot[3:], v_o, a_o)  # eq. (18)
+    Y_o = load_regressor(meas.R_load, xdot[3:], v_o, a_o, meas.dynamics.arm_set.gravity)  # eq. (18)
     # eq. (45): τ_f = F_I,d − K_f ∫e_f, with F_I,d carried from the load frame.
     tau_f = internal_force_world(meas.R_load, gains.internal_force_load) - gains.K_f * int_e_f
     # eq. (44): J_eᵀ[G⁺(Y_oP̂_o − K_o s_o) + τ_f]. With J_ei = T_iᵀ J_i, J_eiᵀF = J_iᵀ(T_i F):
     # the wrench F = [f; η] at the grasp point shifted to the load COM, [f; η + r_i × f].
     F = (meas.G_pinv @ (Y_o @ P_o - gains.K_o @ s_o) + tau_f).reshape(-1, 6)
-    F[:, 3:] += (meas.Omega @ F[:, :3, None])[..., 0]  # r_i × f_i
+    F[:, 3:] += cross(meas.r, F[:, :3])  # Ω(r_i) f_i = r_i × f_i (eq. 9)
     tau_load = layout.unpad((np.swapaxes(meas.J, 1, 2) @ F[..., None])[..., 0])
     tau = Y_r_P - gains.K_r @ s_r + tau_load
     P_r_dot = (gains.adaptation_r @ Y_r_T_rho) * (-w)  # eq. (46)
@@ -304,3 +312,35 @@ def internal_force_error(meas: ArmMeasurement, F_e: np.ndarray, gains):
     """F_I = (I − G⁺G)F_e (eq. 16) and e_f = F_I − F_I,d, both (6k,)."""
     F_I = F_e - meas.G_pinv @ (meas.G @ F_e)
     return F_I, F_I - internal_force_world(meas.R_load, gains.internal_force_load)
+
+
+class NumpyControlLaw:
+    """:func:`measure_arms` and :func:`evaluate_control_law` bound to one arm set: the
+    reference implementation of the law, with the interface of
+    :class:`coop_drake.compiled_law.CompiledControlLaw` (same arguments).
+
+    Args:
+        arm_set: the :class:`coop_drake.arm_chain.ArmSet` of the k arms.
+        layout: their :class:`ArmLayout`.
+        p_tool_load, R_tool_load: (k, 3), (k, 3, 3) load COM and orientation in each tool frame.
+        gains: the validated :class:`coop_drake.controller_gains.ControllerGains`.
+    """
+
+    def __init__(self, arm_set, layout, p_tool_load, R_tool_load, gains):
+        self.arm_set, self.layout, self.gains = arm_set, layout, gains
+        self.p_tool_load = np.asarray(p_tool_load, dtype=float)
+        self.R_tool_load = np.asarray(R_tool_load, dtype=float)
+
+    def measure(self, q, qdot, *, validate: bool = True) -> ArmMeasurement:
+        """The state-only half at the measured (q, q̇) (stacked, (n,) each); this
+        reference always validates its inputs (``validate`` is for interface parity)."""
+        return measure_arms(self.arm_set, self.layout, q, qdot, self.p_tool_load, self.R_tool_load, self.gains)
+
+    def evaluate(self, meas: ArmMeasurement, t: float, desired, P_r, P_o, int_e_f, *,
+                 validate: bool = True) -> ControlLawOutput:
+        """The time-dependent half at time t (see :func:`evaluate_control_law`)."""
+        return evaluate_control_law(meas, self.layout, t, desired, P_r, P_o, int_e_f, self.gains)
+
+    def internal_force_error(self, meas: ArmMeasurement, F_e, *, validate: bool = True):
+        """(F_I, e_f) of the measured wrenches F_e (see :func:`internal_force_error`)."""
+        return internal_force_error(meas, F_e, self.gains)

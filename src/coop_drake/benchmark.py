@@ -41,8 +41,10 @@ def _scenario_with_arms(k: int):
 
 def controller_evaluation(sim, repeats: int = 300) -> dict:
     """Median time of one full controller evaluation (actuation + state derivatives at
-    one context, both halves of the law recomputed) and of its stages."""
-    from coop_drake.adaptive_law import evaluate_control_law, load_reference, measure_arms
+    one context, both halves of the law recomputed) with the compiled law and with the
+    numpy reference, and the compiled law's stages."""
+    from coop_drake import compiled_law as kernels
+    from coop_drake.adaptive_law import NumpyControlLaw
 
     ctl = sim.controller
     simulator = sim.create_simulator()
@@ -63,28 +65,41 @@ def controller_evaluation(sim, repeats: int = 300) -> dict:
         ctl.EvalTimeDerivatives(c)
 
     n = ctl.n
+    q, qd = x[:n].copy(), x[n:].copy()
     xc = ctl.estimator_state(c)
     desired = ctl.desired_port.Eval(c).copy()
     sl = ctl.state_slices()
-    meas = measure_arms(ctl.arm_set, ctl.layout, x[:n], x[n:], ctl._p_tool_load, ctl._R_tool_load, ctl.gains)
-    st = meas.dynamics
+    P_r, P_o, int_e_f = xc[sl["P_r"]], xc[sl["P_o"]], xc[sl["int_e_f"]]
+    compiled = ctl.law if ctl.backend == "compiled" else kernels.CompiledControlLaw(
+        ctl.arm_set, ctl.layout, ctl._p_tool_load, ctl._R_tool_load, ctl.gains)
+    A = compiled.arms
+    meas = compiled.measure(q, qd)
+    kin = (meas.R_bodies, meas.p_bodies, meas.S, meas.Sdot, meas.V)
     v = rng.normal(0, 0.1, n)
-    out = {
-        "controller_evaluation_us": _median_us(full, repeats),
-        "stages_us": {
-            "kinematics (forward kinematics, twists)": _median_us(lambda: ctl.arm_set.kinematics(x[:n], x[n:]), repeats),
-            "state-only half (kinematics + Jacobians, pseudo-inverses, null space, G+)": _median_us(
-                lambda: measure_arms(ctl.arm_set, ctl.layout, x[:n], x[n:], ctl._p_tool_load, ctl._R_tool_load, ctl.gains),
-                repeats),
-            "robot regressor products (Y_r P_r, Y_r^T rho)": _median_us(
-                lambda: st.dynamics_products(v, v, xc[sl["P_r"]], v), repeats),
-            "load reference (e, v_o, dv_o)": _median_us(lambda: load_reference(meas, desired, ctl.gains.gamma), repeats),
-            "time-dependent half (eqs. 33-47, incl. regressors and load terms)": _median_us(
-                lambda: evaluate_control_law(meas, ctl.layout, 0.5, desired, xc[sl["P_r"]], xc[sl["P_o"]], xc[sl["int_e_f"]],
-                                             ctl.gains), repeats),
-        },
+    law = ctl.law
+    evaluation = _median_us(full, repeats)
+    ctl.law = NumpyControlLaw(ctl.arm_set, ctl.layout, ctl._p_tool_load, ctl._R_tool_load, ctl.gains)
+    try:
+        reference = _median_us(full, repeats)
+    finally:
+        ctl.law = law
+    measure = _median_us(lambda: compiled.measure(q, qd), repeats)
+    evaluate = _median_us(lambda: compiled.evaluate(meas, 0.5, desired, P_r, P_o, int_e_f), repeats)
+    stages = {
+        "kinematics (poses, S, dS/dt, body twists)": _median_us(
+            lambda: kernels._forward_kinematics(q, qd, A.nbody, A.parent, A.jtype, A.axis, A.X_PF, A.X_MC, A.qidx),
+            repeats),
+        "state-only half (kinematics, Jacobians, pseudo-inverses, null space, G+), with its Python call": measure,
+        "robot regressor products (Y_r P_r, Y_r^T rho)": _median_us(
+            lambda: kernels._regressor_products(A.nbody, A.parent, A.qidx, A.pofs, *kin, qd, v, v, P_r, v, A.gravity),
+            repeats),
+        "load reference (e, v_o, dv_o)": _median_us(
+            lambda: kernels._load_reference(meas.R_load, meas.p_load, meas.xdot, desired, 1.0), repeats),
+        "time-dependent half (eqs. 33-47, incl. regressors and load terms), with its Python call": evaluate,
+        "the rest: Drake framework (ports, cache entries, LeafSystem callbacks), input checks, e_f (eq. 16)": (
+            evaluation - measure - evaluate),
     }
-    return out
+    return {"controller_evaluation_us": evaluation, "numpy_reference_us": reference, "stages_us": stages}
 
 
 def drake_dynamics_reference_us(sim, repeats: int = 300) -> float:
@@ -108,32 +123,31 @@ def drake_dynamics_reference_us(sim, repeats: int = 300) -> float:
     return _median_us(call, repeats)
 
 
-def regressor_per_arm_us(sim, repeats: int = 300) -> float:
-    """One arm's kinematics + Y_r P̂ and Y_rᵀ s (the fast exact path)."""
+def regressor_per_arm_us(sim, repeats: int = 300) -> dict:
+    """One arm's kinematics + Y_r P̂ and Y_rᵀ s: compiled, and the numpy reference."""
     from coop_drake.arm_chain import ArmSet
+    from coop_drake.compiled_law import CompiledArmSet
 
     arm = ArmSet([sim.controller.arm_set.chains[0]])
+    fast = CompiledArmSet(arm)
     n = arm.n
     rng = np.random.default_rng(1)
     q, qd, v, a, s = (rng.normal(0, 0.5, n) for _ in range(5))
     P = rng.normal(0, 1, arm.n_params)
-    return _median_us(lambda: arm.kinematics(q, qd).dynamics_products(v, a, P, s), repeats)
+    return {
+        "compiled": _median_us(lambda: fast.dynamics_products(q, qd, v, a, P, s), repeats),
+        "numpy": _median_us(lambda: arm.kinematics(q, qd).dynamics_products(v, a, P, s), repeats),
+    }
 
 
-def closed_loop(sim, duration: float) -> dict:
-    """Wall time of the full closed loop and of the same plant driven by constant torques."""
-    from pydrake.systems.analysis import Simulator, SimulatorConfig, ApplySimulatorConfig
+def _plant_only_wall(sim, duration: float) -> float:
+    """Wall time of the scenario's plant alone, driven by a constant (zero) torque source."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
     from coop_drake.cooperative_plant import AddCooperativePlant
     from coop_drake.initial_configuration import set_initial_configuration
-    from coop_drake.simulation import run_simulation
-
-    counts0 = dict(sim.controller.evaluation_counts)
-    log = run_simulation(sim, duration)
-    steps = round(log.end_time / sim.scenario.time_step)
-    evals = {k: (sim.controller.evaluation_counts[k] - counts0[k]) / steps for k in counts0}
 
     builder = DiagramBuilder()
     handle = AddCooperativePlant(builder, sim.scenario)
@@ -149,39 +163,71 @@ def closed_loop(sim, duration: float) -> dict:
     simulator.Initialize()
     t0 = time.perf_counter()
     simulator.AdvanceTo(duration)
-    plant_wall = time.perf_counter() - t0
+    return time.perf_counter() - t0
+
+
+def closed_loop(sim, duration: float, repeats: int = 3) -> dict:
+    """Wall time of the full closed loop and of the same plant driven by constant torques.
+
+    The two are run alternately ``repeats`` times (a fresh diagram each time, after one
+    short warm-up run), so that a slow spell of the shared machine hits both; the
+    headline ratio is that of the fastest runs (the least disturbed ones), the ratio of
+    the medians is reported beside it.
+    """
+    from coop_drake.simulation import build_simulation, run_simulation
+
+    run_simulation(build_simulation(sim.scenario), min(duration, 0.05))  # warm-up
+    closed, plant, evals, status = [], [], None, None
+    for i in range(max(1, int(repeats))):
+        s = sim if i == 0 else build_simulation(sim.scenario)
+        counts0 = dict(s.controller.evaluation_counts)
+        log = run_simulation(s, duration)
+        closed.append(log.wall_time)
+        status = log.status if status in (None, "completed") else status
+        if evals is None:
+            steps = round(log.end_time / s.scenario.time_step)
+            evals = {k: (s.controller.evaluation_counts[k] - counts0[k]) / steps for k in counts0}
+        plant.append(_plant_only_wall(s, duration))
+    best_closed, best_plant = min(closed), min(plant)
     return {
         "duration_s": duration,
-        "closed_loop_wall_s": log.wall_time,
-        "plant_only_wall_s": plant_wall,
-        "closed_loop_over_plant_only": log.wall_time / plant_wall,
-        "closed_loop_real_time_factor": duration / log.wall_time,
-        "plant_only_real_time_factor": duration / plant_wall,
-        "status": log.status,
+        "repeats": len(closed),
+        "closed_loop_wall_s": best_closed,
+        "plant_only_wall_s": best_plant,
+        "closed_loop_over_plant_only": best_closed / best_plant,
+        "closed_loop_over_plant_only_of_medians": statistics.median(closed) / statistics.median(plant),
+        "closed_loop_wall_s_all": closed,
+        "plant_only_wall_s_all": plant,
+        "closed_loop_real_time_factor": duration / best_closed,
+        "plant_only_real_time_factor": duration / best_plant,
+        "status": status,
         "controller_evaluations_per_plant_step": evals,
     }
 
 
-def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=(1, 2, 3, 4)) -> dict:
+def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=(1, 2, 3, 4), loop_repeats: int = 3) -> dict:
     """All figures of the performance issue in one JSON-serialisable dict."""
     from coop_drake.simulation import build_simulation
 
     sims = {k: build_simulation(_scenario_with_arms(k)) for k in arms}
     base = sims.get(2) or next(iter(sims.values()))
+    controller_evaluation(base, repeats)  # warm-up: the first timings of a process run slow
     evals = {k: controller_evaluation(s, repeats) for k, s in sims.items()}
     ref = drake_dynamics_reference_us(base, repeats)
     reg = regressor_per_arm_us(base, repeats)
     result = {
         "scenario": base.scenario.name,
         "controller_evaluation_us": evals[2]["controller_evaluation_us"] if 2 in evals else None,
+        "controller_evaluation_numpy_reference_us": evals[2]["numpy_reference_us"] if 2 in evals else None,
         "controller_stages_us": evals[2]["stages_us"] if 2 in evals else None,
         "controller_evaluation_us_by_arms": {str(k): v["controller_evaluation_us"] for k, v in evals.items()},
         "four_over_two_arms": (evals[4]["controller_evaluation_us"] / evals[2]["controller_evaluation_us"])
         if 4 in evals and 2 in evals else None,
-        "regressor_per_arm_us": reg,
+        "regressor_per_arm_us": reg["compiled"],
+        "regressor_per_arm_numpy_reference_us": reg["numpy"],
         "drake_mass_bias_gravity_us": ref,
-        "regressor_over_drake_dynamics": reg / ref,
-        "closed_loop": closed_loop(base, duration),
+        "regressor_over_drake_dynamics": reg["compiled"] / ref,
+        "closed_loop": closed_loop(base, duration, loop_repeats),
         "integrator": "explicit_euler at max_step_size = plant time step",
         "integrator_why": (
             "the plant is discrete (SAP, needed for the weld constraints) and steps itself; the controller's "

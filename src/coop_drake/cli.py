@@ -197,10 +197,11 @@ def _cmd_bench(args) -> int:
 
     from coop_drake.benchmark import run_benchmark
 
-    if not (args.duration > 0 and args.repeats > 0):
-        print("coop-drake bench: --duration and --repeats must be > 0", file=sys.stderr)
+    if not (args.duration > 0 and args.repeats > 0 and args.loop_repeats > 0):
+        print("coop-drake bench: --duration, --repeats and --loop-repeats must be > 0", file=sys.stderr)
         return 1
-    print(json.dumps(run_benchmark(duration=args.duration, repeats=args.repeats), indent=1))
+    print(json.dumps(run_benchmark(duration=args.duration, repeats=args.repeats, loop_repeats=args.loop_repeats),
+                     indent=1))
     return 0
 
 
@@ -255,6 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmark the controller and the closed loop; print one JSON object")
     p.add_argument("--duration", type=float, default=2.0, help="simulated time of the closed-loop runs in s")
     p.add_argument("--repeats", type=int, default=300, help="repetitions of each timed call")
+    p.add_argument("--loop-repeats", type=int, default=3,
+                   help="closed-loop and plant-only runs, alternated (the fastest of each is compared)")
     p.set_defaults(func=_cmd_bench)
     return parser
 

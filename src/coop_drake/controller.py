@@ -13,14 +13,14 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from coop_drake.adaptive_law import (
     DESIRED_LOAD_STATE_SIZE,
     ArmLayout,
-    evaluate_control_law,
-    internal_force_error,
-    load_pose_disagreement,
-    measure_arms,
+    NumpyControlLaw,
 )
 from coop_drake.cache_entries import object_value_producer
+from coop_drake.compiled_law import CompiledControlLaw, all_finite, quaternion_norm_if_finite
 from coop_drake.arm_chain import ArmChain, ArmSet, true_parameters
 from coop_drake.controller_gains import ControllerGains, GainError
+
+LAW_BACKENDS = ("compiled", "numpy")
 
 LOAD_PARAMETER_COUNT = 7
 
@@ -125,6 +125,10 @@ class AdaptiveCooperativeController(LeafSystem):
             :meth:`ControllerGains.build`, or with :func:`make_gains`).
         tool_body: the name of the body that carries the grasp in each arm plant.
         check_inputs: stop with :class:`InputError` on NaN/Inf inputs.
+        backend: ``"compiled"`` (default): the law as numba kernels
+            (:mod:`coop_drake.compiled_law`, a few µs per evaluation); ``"numpy"``:
+            the reference implementation (:mod:`coop_drake.adaptive_law`), same
+            results to rounding, several times slower.
     """
 
     def __init__(
@@ -137,8 +141,11 @@ class AdaptiveCooperativeController(LeafSystem):
         *,
         tool_body: str = "tool",
         check_inputs: bool = True,
+        backend: str = "compiled",
     ):
         super().__init__()
+        if backend not in LAW_BACKENDS:
+            raise ValueError(f"backend must be one of {LAW_BACKENDS}, got {backend!r}")
         if len(arm_plants) == 0:
             raise ValueError("at least one arm is required")
         if len(grasp_poses) != len(arm_plants):
@@ -172,6 +179,10 @@ class AdaptiveCooperativeController(LeafSystem):
         self._p_tool_load = np.array([X.translation() for X in X_TL])
         self._R_tool_load = np.array([X.rotation().matrix() for X in X_TL])
         self.grasp_offsets_load = np.array([X.translation() for X in grasp_poses])  # r_i in the load frame
+        law_class = CompiledControlLaw if backend == "compiled" else NumpyControlLaw
+        #: The law's implementation (``measure`` and ``evaluate``), see ``backend``.
+        self.law = law_class(self.arm_set, self.layout, self._p_tool_load, self._R_tool_load, gains)
+        self.backend = backend
         self._check = bool(check_inputs)
         #: How often each half of the law was computed (for benchmarks and tests).
         self.evaluation_counts = {"measurement": 0, "law": 0}
@@ -234,7 +245,7 @@ class AdaptiveCooperativeController(LeafSystem):
             "jacobian_condition", k, lambda c, o: o.SetFromVector(self._meas(c).jacobian_condition), meas
         )
         self.DeclareVectorOutputPort(
-            "load_pose_disagreement", 2, lambda c, o: o.SetFromVector(load_pose_disagreement(self._meas(c))), meas
+            "load_pose_disagreement", 2, lambda c, o: o.SetFromVector(self._meas(c).load_pose_disagreement), meas
         )
         self.DeclareVectorOutputPort(
             "singularity_damping", k, lambda c, o: o.SetFromVector(self._meas(c).damping), meas
@@ -258,8 +269,7 @@ class AdaptiveCooperativeController(LeafSystem):
 
     # --- calculations -----------------------------------------------------------------
     def _fail_if_not_finite(self, context, name: str, x: np.ndarray) -> None:
-        # A sum of finite floats is finite unless it overflows: check entries only then.
-        if self._check and not math.isfinite(x.sum()) and not np.isfinite(x).all():
+        if self._check and not all_finite(x):
             bad = np.flatnonzero(~np.isfinite(x))
             raise InputError(
                 f"AdaptiveCooperativeController: input port '{name}' has NaN/Inf at t = "
@@ -277,38 +287,33 @@ class AdaptiveCooperativeController(LeafSystem):
         x = self.arm_state_port.Eval(context)
         self._fail_if_not_finite(context, "arm_state", x)
         n = self.n
-        value.set_value(
-            measure_arms(
-                self.arm_set, self.layout, x[:n], x[n:], self._p_tool_load, self._R_tool_load, self.gains
-            )
-        )
+        value.set_value(self.law.measure(x[:n], x[n:], validate=False))  # sizes fixed by the port
 
     def _calc_law(self, context, value) -> None:
         self.evaluation_counts["law"] += 1
         desired = self.desired_port.Eval(context)
-        self._fail_if_not_finite(context, "desired_load_state", desired)
-        qw, qx, qy, qz = desired[3:7].tolist()
-        qn = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        qn = quaternion_norm_if_finite(desired) if self._check else 1.0
+        if not math.isfinite(qn):
+            self._fail_if_not_finite(context, "desired_load_state", desired)
         if abs(qn - 1.0) > 1e-3:
             raise InputError(
                 f"AdaptiveCooperativeController: desired_load_state quaternion has norm {qn:.6f} "
                 f"at t = {context.get_time():.6f} s (a unit quaternion w, x, y, z is required)"
             )
         if qn != 1.0:
-            desired = desired.copy()
-            desired[3:7] /= qn
+            desired[3:7] /= qn  # Eval returned a copy
         xc = self.estimator_state(context)
         value.set_value(
-            evaluate_control_law(
-                self._meas(context), self.layout, context.get_time(), desired,
-                xc[self._slice_P_r], xc[self._slice_P_o], xc[self._slice_int], self.gains,
+            self.law.evaluate(
+                self._meas(context), context.get_time(), desired,
+                xc[self._slice_P_r], xc[self._slice_P_o], xc[self._slice_int], validate=False,
             )
         )
 
     def _calc_force(self, context, value) -> None:
         F_e = self.wrench_port.Eval(context)
         self._fail_if_not_finite(context, "measured_wrenches", F_e)
-        value.set_value(internal_force_error(self._meas(context), F_e, self.gains))
+        value.set_value(self.law.internal_force_error(self._meas(context), F_e, validate=False))
 
     def estimator_state(self, context) -> np.ndarray:
         """[P̂_r; P̂_o; ∫e_f], the controller's continuous state, at ``context``."""
@@ -316,9 +321,8 @@ class AdaptiveCooperativeController(LeafSystem):
 
     def state_derivative(self, context) -> np.ndarray:
         """d/dt [P̂_r; P̂_o; ∫e_f] = [(46); (47); e_f] at ``context``."""
-        law = self._law(context)
         e_f = self._force_cache.Eval(context)[1]
-        return np.concatenate((law.P_r_dot, law.P_o_dot, e_f))
+        return np.concatenate((self._law(context).parameter_rates, e_f))
 
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
         derivatives.get_mutable_vector().SetFromVector(self.state_derivative(context))

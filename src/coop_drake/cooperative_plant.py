@@ -30,7 +30,8 @@ from pydrake.multibody.plant import (
     MultibodyPlantConfig,
 )
 from pydrake.multibody.tree import ModelInstanceIndex
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Selector, SelectorParams
 
 from coop_drake.scenario import ArmSpec, Scenario, ScenarioError
 
@@ -343,37 +344,42 @@ def AddCooperativePlant(builder: DiagramBuilder, scenario: Scenario) -> Cooperat
     )
 
 
-class StackedArmState(LeafSystem):
+class StackedArmState(Selector):
     """Selects the stacked arm state from the plant state.
+
+    A Drake :class:`~pydrake.systems.primitives.Selector` (C++, element copies, no
+    Python callback at run time).
 
     Input ports:
         plant_state: the plant's state [q_plant; v_plant]
             (``plant.num_multibody_states()``).
 
     Output ports:
-        arm_state: [q_1..q_k; qdot_1..qdot_k] (2n).
+        arm_state: [q_1..q_k; qdot_1..qdot_k] (2n). It depends on the plant state
+            only (not on time): the controller caches its state-only half on it
+            across the two evaluations per plant step.
     """
 
     def __init__(self, handle: CooperativePlant):
-        super().__init__()
-        self._idx = np.asarray(handle.plant_x_indices, dtype=int)
-        self._nx = handle.plant.num_multibody_states()
-        port = self.DeclareVectorInputPort("plant_state", self._nx)
-        # Depends on the plant state only (not on time): lets the controller cache
-        # its state-only half across the two evaluations per plant step.
-        self.DeclareVectorOutputPort(
-            "arm_state", 2 * handle.n, self._calc, {self.input_port_ticket(port.get_index())}
-        )
-
-    def _calc(self, context, output: BasicVector):
-        output.SetFromVector(self.get_input_port(0).Eval(context)[self._idx])
+        P = SelectorParams
+        params = P()
+        params.inputs = [P.InputPortParams(name="plant_state", size=handle.plant.num_multibody_states())]
+        selections = [P.OutputSelection(input_port_index=0, input_offset=int(i)) for i in handle.plant_x_indices]
+        params.outputs = [P.OutputPortParams(name="arm_state", selections=selections)]
+        super().__init__(params)
 
 
-class StackedArmActuation(LeafSystem):
+class StackedArmActuation(Selector):
     """Scatters stacked arm torques into the plant's actuation vector.
+
+    A Drake :class:`~pydrake.systems.primitives.Selector` (C++, element copies, no
+    Python callback at run time).
 
     Input ports:
         arm_torques: tau = [tau_1; ...; tau_k] (n).
+        unused_actuation: only if the plant has actuators that drive no arm joint
+            (e.g. an actuated load model): their values (one input entry, fed
+            with zero by :func:`AddStackedArmPorts`, is used for all of them).
 
     Output ports:
         actuation: the plant's full actuation vector (``plant.num_actuated_dofs()``),
@@ -381,24 +387,29 @@ class StackedArmActuation(LeafSystem):
     """
 
     def __init__(self, handle: CooperativePlant):
-        super().__init__()
-        self._nu = handle.plant.num_actuated_dofs()
-        self._idx = np.concatenate(handle.actuation_indices).astype(int)
-        port = self.DeclareVectorInputPort("arm_torques", handle.n)
-        self.DeclareVectorOutputPort("actuation", self._nu, self._calc, {self.input_port_ticket(port.get_index())})
-
-    def _calc(self, context, output: BasicVector):
-        u = np.zeros(self._nu)
-        u[self._idx] = self.get_input_port(0).Eval(context)
-        output.SetFromVector(u)
+        P = SelectorParams
+        nu = handle.plant.num_actuated_dofs()
+        source = np.full(nu, -1, dtype=int)  # stacked index driving each actuation entry
+        source[np.concatenate(handle.actuation_indices).astype(int)] = np.arange(handle.n)
+        inputs = [P.InputPortParams(name="arm_torques", size=handle.n)]
+        if np.any(source < 0):
+            inputs.append(P.InputPortParams(name="unused_actuation", size=1))
+        selections = [P.OutputSelection(input_port_index=0, input_offset=int(s)) if s >= 0
+                      else P.OutputSelection(input_port_index=1, input_offset=0) for s in source]
+        params = P()
+        params.inputs = inputs
+        params.outputs = [P.OutputPortParams(name="actuation", selections=selections)]
+        super().__init__(params)
 
 
 def AddStackedArmPorts(builder: DiagramBuilder, handle: CooperativePlant):
     """Adds and wires :class:`StackedArmState` and :class:`StackedArmActuation`.
 
     The state selector reads ``plant.get_state_output_port()``; the actuation
-    scatterer drives ``plant.get_actuation_input_port()``. Connect a controller
-    to ``state.get_output_port()`` (2n) and ``actuation.get_input_port()`` (n).
+    scatterer drives ``plant.get_actuation_input_port()`` (and, if the plant has
+    actuators outside the arms, gets a zero source for them). Connect a controller
+    to ``state.get_output_port()`` (2n) and ``actuation.GetInputPort("arm_torques")``
+    (n; ``actuation.get_input_port()`` when every actuator is an arm joint).
 
     Returns:
         (state, actuation): the two systems.
@@ -408,6 +419,10 @@ def AddStackedArmPorts(builder: DiagramBuilder, handle: CooperativePlant):
     state.set_name("stacked_arm_state")
     actuation = builder.AddSystem(StackedArmActuation(handle))
     actuation.set_name("stacked_arm_actuation")
-    builder.Connect(plant.get_state_output_port(), state.get_input_port())
-    builder.Connect(actuation.get_output_port(), plant.get_actuation_input_port())
+    builder.Connect(plant.get_state_output_port(), state.GetInputPort("plant_state"))
+    builder.Connect(actuation.GetOutputPort("actuation"), plant.get_actuation_input_port())
+    if actuation.HasInputPort("unused_actuation"):
+        zero = builder.AddSystem(ConstantVectorSource(np.zeros(1)))
+        zero.set_name("unused_actuation")
+        builder.Connect(zero.get_output_port(), actuation.GetInputPort("unused_actuation"))
     return state, actuation

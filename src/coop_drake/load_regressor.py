@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from coop_drake.input_checks import finite_vector
@@ -33,6 +34,7 @@ from coop_drake.rotation import hat
 
 __all__ = [
     "load_regressor",
+    "load_regressor_kernel",
     "load_regressor_reference",
     "load_dynamics",
     "load_matrices",
@@ -166,9 +168,9 @@ def _rot_list(R) -> list:
 def load_regressor(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
     """Load regressor ``Y_o`` (6 x 7) with ``Y_o P_o = M a_o + N v_o + G_l`` (eq. (18)).
 
-    Evaluated in scalar (Python float) arithmetic and packed with a single numpy call,
-    since per-call overhead dominates at this size; :func:`load_regressor_reference`
-    is the matrix form it is tested against.
+    Validates its arguments and evaluates :func:`load_regressor_kernel` (compiled
+    scalar arithmetic, also used by :mod:`coop_drake.compiled_law`);
+    :func:`load_regressor_reference` is the matrix form it is tested against.
 
     Args:
         R: ``(3, 3)`` load orientation in the world.
@@ -183,19 +185,27 @@ def load_regressor(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
     Raises:
         ValueError: wrong shapes, NaN/Inf entries, or ``R`` not a rotation.
     """
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = _rot_list(R)
-    w0, w1, w2 = _vec_list("omega", omega, 3)
-    v = _vec_list("v_o", v_o, 6)
-    a = _vec_list("a_o", a_o, 6)
-    g0, g1, g2 = (_DEFAULT_GRAVITY if gravity is _DEFAULT_GRAVITY
-                  else _vec_list("gravity", gravity, 3))
-    u0, u1, u2 = v[3], v[4], v[5]
+    _rot_list(R)
+    args = [np.asarray(R, dtype=float)]
+    for name, x, size in (("omega", omega, 3), ("v_o", v_o, 6), ("a_o", a_o, 6), ("gravity", gravity, 3)):
+        args.append(np.asarray(_vec_list(name, x, size)))
+    return load_regressor_kernel(*args)
+
+
+@numba.njit(cache=True, nogil=True)
+def load_regressor_kernel(R, omega, v_o, a_o, gravity):
+    """:func:`load_regressor` without validation (compiled; arrays of the documented shapes)."""
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
+    w0, w1, w2 = omega[0], omega[1], omega[2]
+    u0, u1, u2 = v_o[3], v_o[4], v_o[5]
     # Angular rows: I_W alpha + 1/2 (w x I_W v - I_W (w x v) + v x I_W w), I_W = R I_B R^T,
     # i.e. R [L(alpha') + 1/2 [w']x L(v') + 1/2 [v']x L(w')] in load-frame coordinates,
     # with alpha' = R^T (alpha - 1/2 w x v) (eqs. (6), (8) with the P3-consistent N).
-    c0 = a[3] - 0.5 * (w1 * u2 - w2 * u1)
-    c1 = a[4] - 0.5 * (w2 * u0 - w0 * u2)
-    c2 = a[5] - 0.5 * (w0 * u1 - w1 * u0)
+    c0 = a_o[3] - 0.5 * (w1 * u2 - w2 * u1)
+    c1 = a_o[4] - 0.5 * (w2 * u0 - w0 * u2)
+    c2 = a_o[5] - 0.5 * (w0 * u1 - w1 * u0)
     x0 = r00 * c0 + r10 * c1 + r20 * c2  # alpha' = R^T (alpha - 1/2 w x v)
     x1 = r01 * c0 + r11 * c1 + r21 * c2
     x2 = r02 * c0 + r12 * c1 + r22 * c2
@@ -211,27 +221,17 @@ def load_regressor(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
     s02 = 0.5 * (p0 * q2 + p2 * q0)
     s12 = 0.5 * (p1 * q2 + p2 * q1)
     # Body-frame block B = L(alpha') + 1/2 ([w']x L(v') + [v']x L(w')) (3 x 6), columns
-    # [Ixx, Iyy, Izz, Ixy, Ixz, Iyz]; row i is (b_i0, ..., b_i5).
-    b00, b01, b02, b03, b04, b05 = x0, -s12, s12, x1 - s02, x2 + s01, s11 - s22
-    b10, b11, b12, b13, b14, b15 = s02, x1, -s02, x0 + s12, s22 - s00, x2 - s01
-    b20, b21, b22, b23, b24, b25 = -s01, s01, x2, s00 - s11, x0 - s12, x1 + s02
-    return np.array((
-        a[0] - g0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,  # m (a + g_l), eq. (5)
-        a[1] - g1, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-        a[2] - g2, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-        0.0,  # R B, eq. (18)
-        r00 * b00 + r01 * b10 + r02 * b20, r00 * b01 + r01 * b11 + r02 * b21,
-        r00 * b02 + r01 * b12 + r02 * b22, r00 * b03 + r01 * b13 + r02 * b23,
-        r00 * b04 + r01 * b14 + r02 * b24, r00 * b05 + r01 * b15 + r02 * b25,
-        0.0,
-        r10 * b00 + r11 * b10 + r12 * b20, r10 * b01 + r11 * b11 + r12 * b21,
-        r10 * b02 + r11 * b12 + r12 * b22, r10 * b03 + r11 * b13 + r12 * b23,
-        r10 * b04 + r11 * b14 + r12 * b24, r10 * b05 + r11 * b15 + r12 * b25,
-        0.0,
-        r20 * b00 + r21 * b10 + r22 * b20, r20 * b01 + r21 * b11 + r22 * b21,
-        r20 * b02 + r21 * b12 + r22 * b22, r20 * b03 + r21 * b13 + r22 * b23,
-        r20 * b04 + r21 * b14 + r22 * b24, r20 * b05 + r21 * b15 + r22 * b25,
-    )).reshape(6, 7)
+    # [Ixx, Iyy, Izz, Ixy, Ixz, Iyz].
+    Bm = np.empty((3, 6))
+    Bm[0, 0], Bm[0, 1], Bm[0, 2], Bm[0, 3], Bm[0, 4], Bm[0, 5] = x0, -s12, s12, x1 - s02, x2 + s01, s11 - s22
+    Bm[1, 0], Bm[1, 1], Bm[1, 2], Bm[1, 3], Bm[1, 4], Bm[1, 5] = s02, x1, -s02, x0 + s12, s22 - s00, x2 - s01
+    Bm[2, 0], Bm[2, 1], Bm[2, 2], Bm[2, 3], Bm[2, 4], Bm[2, 5] = -s01, s01, x2, s00 - s11, x0 - s12, x1 + s02
+    Y = np.zeros((6, 7))
+    for i in range(3):
+        Y[i, 0] = a_o[i] - gravity[i]  # m (a + g_l), eq. (5)
+        for c in range(6):  # R B, eq. (18)
+            Y[3 + i, 1 + c] = R[i, 0] * Bm[0, c] + R[i, 1] * Bm[1, c] + R[i, 2] * Bm[2, c]
+    return Y
 
 
 def load_regressor_reference(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:

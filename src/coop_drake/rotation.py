@@ -25,9 +25,12 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from coop_drake.input_checks import check_finite
+
+_jit = numba.njit(cache=True, nogil=True)
 
 __all__ = [
     "hat",
@@ -232,7 +235,7 @@ def rotation_matrix_to_quaternion(R: np.ndarray, *, validate: bool = True,
     if validate:
         _check_rotation("R", R, tol)
     if R.ndim == 2:
-        return np.array(_quat_single(R.tolist()))
+        return np.array(quaternion_from_rotation_kernel(R))
     return _quat_batched(R)
 
 
@@ -260,39 +263,45 @@ def _quat_batched(R: np.ndarray) -> np.ndarray:
     return q * scale
 
 
-def _quat_single(m) -> tuple:
-    """Shepperd's method on a nested-list 3x3 rotation; returns (w, x, y, z), w >= 0."""
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = m
+@_jit
+def quaternion_from_rotation_kernel(R):
+    """Shepperd's method on one 3x3 rotation (array, no validation); returns (w, x, y, z)
+    with w >= 0. Compiled: also called from the kernels of coop_drake.compiled_law."""
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
     t0 = 1.0 + r00 + r11 + r22
     t1 = 1.0 + r00 - r11 - r22
     t2 = 1.0 - r00 + r11 - r22
     t3 = 1.0 - r00 - r11 + r22
     if t0 >= t1 and t0 >= t2 and t0 >= t3:
-        q = (t0, r21 - r12, r02 - r20, r10 - r01)
+        q0, q1, q2, q3 = t0, r21 - r12, r02 - r20, r10 - r01
     elif t1 >= t2 and t1 >= t3:
-        q = (r21 - r12, t1, r10 + r01, r02 + r20)
+        q0, q1, q2, q3 = r21 - r12, t1, r10 + r01, r02 + r20
     elif t2 >= t3:
-        q = (r02 - r20, r10 + r01, t2, r21 + r12)
+        q0, q1, q2, q3 = r02 - r20, r10 + r01, t2, r21 + r12
     else:
-        q = (r10 - r01, r02 + r20, r21 + r12, t3)
-    n = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    if q[0] < 0.0:
+        q0, q1, q2, q3 = r10 - r01, r02 + r20, r21 + r12, t3
+    n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    if q0 < 0.0:
         n = -n
-    return (q[0] / n, q[1] / n, q[2] / n, q[3] / n)
+    return q0 / n, q1 / n, q2 / n, q3 / n
 
 
-def _log_single(m) -> tuple:
-    """Rotation vector (tuple) of a nested-list 3x3 rotation."""
-    w, x, y, z = _quat_single(m)
+@_jit
+def rotation_log_kernel(R):
+    """Rotation vector (x, y, z) of one 3x3 rotation (array, no validation), through its
+    quaternion; compiled (see :func:`quaternion_from_rotation_kernel`)."""
+    w, x, y, z = quaternion_from_rotation_kernel(R)
     s = math.sqrt(x * x + y * y + z * z)
     f = 2.0 / max(w, 0.5) if s < 1e-12 else 2.0 * math.atan2(s, w) / s
-    return (f * x, f * y, f * z)
+    return f * x, f * y, f * z
 
 
-def _jl_inv_apply_single(phi, u) -> tuple:
-    """J_l^{-1}(phi) u = u - (phi x u)/2 + c(th) phi x (phi x u), scalar math."""
-    px, py, pz = phi
-    ux, uy, uz = u
+@_jit
+def left_jacobian_inverse_apply_kernel(px, py, pz, ux, uy, uz):
+    """J_l^{-1}(phi) u = u - (phi x u)/2 + c(th) phi x (phi x u) for one rotation vector
+    and one 3-vector given as scalars; returns 3 floats (compiled, no validation)."""
     th2 = px * px + py * py + pz * pz
     th = math.sqrt(th2)
     if th < _SMALL_ANGLE:
@@ -305,6 +314,21 @@ def _jl_inv_apply_single(phi, u) -> tuple:
     return (ux - 0.5 * cx + c * (px * d - th2 * ux),
             uy - 0.5 * cy + c * (py * d - th2 * uy),
             uz - 0.5 * cz + c * (pz * d - th2 * uz))
+
+
+@_jit
+def rotation_from_unit_quaternion_kernel(w, x, y, z, out):
+    """Writes R(q) of a unit quaternion (w, x, y, z) into the 3x3 ``out`` (compiled,
+    no validation or normalisation)."""
+    out[0, 0] = 1 - 2 * (y * y + z * z)
+    out[0, 1] = 2 * (x * y - w * z)
+    out[0, 2] = 2 * (x * z + w * y)
+    out[1, 0] = 2 * (x * y + w * z)
+    out[1, 1] = 1 - 2 * (x * x + z * z)
+    out[1, 2] = 2 * (y * z - w * x)
+    out[2, 0] = 2 * (x * z - w * y)
+    out[2, 1] = 2 * (y * z + w * x)
+    out[2, 2] = 1 - 2 * (x * x + y * y)
 
 
 def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -370,7 +394,7 @@ def rotation_log(R: np.ndarray, *, validate: bool = True, tol: float = 1e-6) -> 
     if validate:
         _check_rotation("R", R, tol)
     if R.ndim == 2:
-        return np.array(_log_single(R.tolist()))
+        return np.array(rotation_log_kernel(R))
     return _quaternion_log(_quat_batched(R))
 
 
@@ -530,7 +554,7 @@ def orientation_error_rate(phi: np.ndarray, omega: np.ndarray,
         if np.any(_theta(phi) >= 2 * np.pi - 1e-9):
             raise ValueError("phi has norm >= 2*pi; J_l^{-1} is singular there")
     if phi.ndim == 1 and u.ndim == 1:
-        return np.array(_jl_inv_apply_single(phi.tolist(), u.tolist()))
+        return np.array(left_jacobian_inverse_apply_kernel(*phi.tolist(), *u.tolist()))
     # J_l^{-1} u = u - (phi x u)/2 + c (phi (phi . u) - th^2 u), batched.
     th2 = np.sum(phi * phi, axis=-1, keepdims=True)
     c = _jl_inverse_coefficient(np.sqrt(th2[..., 0]))[..., None]
@@ -562,21 +586,21 @@ def orientation_error_and_rate(R: np.ndarray, R_d: np.ndarray, omega: np.ndarray
         check_finite("omega", omega)
     E = R @ np.swapaxes(R_d, -1, -2)
     if E.ndim == 2 and omega.ndim == 1 and omega_d.ndim == 1:
-        phi = _log_single(E.tolist())
+        phi = rotation_log_kernel(E)
         u = (omega - E @ omega_d).tolist()
-        return np.array(phi), np.array(_jl_inv_apply_single(phi, u))
+        return np.array(phi), np.array(left_jacobian_inverse_apply_kernel(*phi, *u))
     phi = _quaternion_log(_quat_batched(E))
     Ewd = (E @ omega_d[..., None])[..., 0]
     return phi, orientation_error_rate(phi, omega, Ewd, validate=False)
 
 
 def rotation_log_scalar(m) -> tuple:
-    """:func:`rotation_log` of one rotation given as nested lists (3x3), in scalar
-    arithmetic; returns the rotation vector as a tuple of 3 floats (no validation)."""
-    return _log_single(m)
+    """:func:`rotation_log` of one rotation given as nested lists (3x3); returns the
+    rotation vector as a tuple of 3 floats (no validation)."""
+    return rotation_log_kernel(np.array(m, dtype=float))
 
 
 def left_jacobian_inverse_apply(phi, u) -> tuple:
     """``J_l^{-1}(phi) u`` for one rotation vector and one 3-vector (tuples or lists of
-    floats), in scalar arithmetic; returns a tuple of 3 floats (no validation)."""
-    return _jl_inv_apply_single(phi, u)
+    floats); returns a tuple of 3 floats (no validation)."""
+    return left_jacobian_inverse_apply_kernel(*phi, *u)

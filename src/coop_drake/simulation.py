@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 from pydrake.systems.analysis import Simulator, SimulatorConfig, ApplySimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import LogVectorOutput
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from coop_drake.arm_chain import true_parameters
 from coop_drake.controller import AddAdaptiveCooperativeController, AdaptiveCooperativeController, arm_chain_of
@@ -154,6 +154,46 @@ class CooperativeSimulation:
         plant_context = self.handle.plant.GetMyMutableContextFromRoot(context)
         set_initial_configuration(self.handle, plant_context, self.initial_configuration)
         return simulator
+
+
+class SignalLogger:
+    """One logged signal's rows of the shared ``VectorLogSink`` of :func:`build_simulation`.
+
+    ``FindLog(context)`` works as ``VectorLogSink.FindLog``: the returned log has
+    ``sample_times()`` (N,) and ``data()`` (width, N), this signal's rows only.
+
+    Attributes:
+        sink: the shared ``VectorLogSink``.
+        rows: this signal's rows in the sink's data.
+    """
+
+    def __init__(self, sink, start: int, size: int):
+        self.sink = sink
+        self.rows = slice(start, start + size)
+
+    def FindLog(self, context) -> "SignalLog":
+        """This signal's samples in the log held by the root ``context``."""
+        return SignalLog(self.sink.FindLog(context), self.rows)
+
+
+class SignalLog:
+    """A view of some rows of a ``VectorLog`` (see :class:`SignalLogger`)."""
+
+    def __init__(self, log, rows: slice):
+        self._log = log
+        self._rows = rows
+
+    def sample_times(self) -> np.ndarray:
+        """The sample times (N,)."""
+        return self._log.sample_times()
+
+    def data(self) -> np.ndarray:
+        """The samples (width, N)."""
+        return self._log.data()[self._rows]
+
+    def num_samples(self) -> int:
+        """N."""
+        return self._log.num_samples()
 
 
 def _arm_labels(handle: CooperativePlant, prefix: str) -> list[str]:
@@ -309,11 +349,18 @@ def build_simulation(
         info["true_internal_force_error"] = (estimator.GetOutputPort("internal_force_error"), "N | N·m", wrench_labels)
         if "joint_velocity_noise" in fault_systems:
             info["measured_arm_state"] = (arm_state_to_controller, info["arm_state"][1], info["arm_state"][2])
-    loggers = {}
-    for name, (port, unit, labels) in info.items():
-        logger = LogVectorOutput(port, builder, log_period)
-        logger.set_name(f"log_{name}")
-        loggers[name] = logger
+    # One sink for all signals (a C++ Multiplexer in front): the same samples as one
+    # sink per signal, but one periodic event instead of ~20 to schedule every step.
+    mux = builder.AddSystem(Multiplexer([port.size() for port, _, _ in info.values()]))
+    mux.set_name("logged_signals")
+    for i, (port, _, _) in enumerate(info.values()):
+        builder.Connect(port, mux.get_input_port(i))
+    sink = LogVectorOutput(mux.get_output_port(), builder, log_period)
+    sink.set_name("log")
+    loggers, start = {}, 0
+    for name, (port, _, _) in info.items():
+        loggers[name] = SignalLogger(sink, start, port.size())
+        start += port.size()
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 

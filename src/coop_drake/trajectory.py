@@ -242,19 +242,26 @@ class PointToPoint(LoadTrajectory):
         # q(t) = [cos(s theta/2), sin(s theta/2) axis] * q0 = cos(.) m_c + sin(.) m_s
         self._m_c = M[:, 0].copy()
         self._m_s = M[:, 1:] @ axis
+        # The same numbers as Python floats: _fill runs once per plant step, and scalar
+        # arithmetic with one array assignment costs a fraction of six small numpy ops.
+        self._scalars = tuple(x.tolist() for x in (self._p0, self._dp, self._m_c, self._m_s, self._phi))
 
     def _fill(self, t, out):
         T = self.duration
         s, ds, dds = quintic(t / T)
         ds /= T
         dds /= T * T
-        out[P_SLICE] = self._p0 + s * self._dp
+        (p0, p1, p2), (d0, d1, d2), (c0, c1, c2, c3), (m0, m1, m2, m3), (f0, f1, f2) = self._scalars
         h = s * self._half_theta
-        out[Q_SLICE] = math.cos(h) * self._m_c + math.sin(h) * self._m_s
-        out[V_SLICE] = ds * self._dp
-        out[W_SLICE] = ds * self._phi  # omega = sdot phi
-        out[A_SLICE] = dds * self._dp
-        out[ALPHA_SLICE] = dds * self._phi  # alpha = sddot phi
+        ch, sh = math.cos(h), math.sin(h)
+        out[:] = (
+            p0 + s * d0, p1 + s * d1, p2 + s * d2,  # p = p0 + s (p_goal - p0)
+            ch * c0 + sh * m0, ch * c1 + sh * m1, ch * c2 + sh * m2, ch * c3 + sh * m3,  # exp(s phi) R0
+            ds * d0, ds * d1, ds * d2,
+            ds * f0, ds * f1, ds * f2,  # omega = sdot phi
+            dds * d0, dds * d1, dds * d2,
+            dds * f0, dds * f1, dds * f2,  # alpha = sddot phi
+        )
 
 
 class Periodic(LoadTrajectory):

@@ -1,0 +1,225 @@
+"""The compiled law (coop_drake.compiled_law) against the numpy reference (adaptive_law).
+
+The numpy functions are themselves tested against Drake and a literal evaluation of
+the paper (tests/test_controller.py, test_arm_chain.py, test_robot_regressor.py); here
+the compiled kernels must give the same numbers, to rounding, on arm sets that
+exercise every branch: revolute and prismatic joints, arms of different joint
+counts (padding), one to three arms, damped pseudo-inverses near a singularity, and
+dense (non-diagonal) gain matrices.
+"""
+
+import pathlib
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+
+from conftest import write_six_joint_iiwa
+from coop_drake.adaptive_law import ArmLayout, NumpyControlLaw
+from coop_drake.arm_chain import ArmChain, ArmSet
+from coop_drake.compiled_law import CompiledArmSet, CompiledControlLaw, SingularJacobianError, _cholesky_inverse, _min_eigenpair
+from coop_drake.controller_gains import ControllerGains
+from coop_drake.rotation import rotation_exp
+from coop_drake.weighting import WeightingSchedule
+
+MODELS = pathlib.Path(__file__).resolve().parents[1] / "models"
+BASES = {"iiwa14": "iiwa_link_0", "iiwa6": "iiwa_link_0", "gantry7": "gantry_base"}
+
+MEASUREMENT_FIELDS = ("qdot", "R_load", "p_load", "R_load_arms", "p_load_arms", "xdot", "r", "J", "J_pinv",
+                      "J_pinv_dot", "null_velocity", "null_velocity_dot", "null_space_residual", "G", "G_pinv",
+                      "JJt", "damping")
+LAW_FIELDS = ("tau", "P_r_dot", "P_o_dot", "e", "v_o", "a_o", "v_r", "a_r", "s_r", "s_o", "w", "rate")
+
+
+def _arm_set(names, tmp_path):
+    plant = MultibodyPlant(0.0)
+    instances = []
+    for i, name in enumerate(names):
+        path = write_six_joint_iiwa(tmp_path / "iiwa6.sdf") if name == "iiwa6" else str(MODELS / f"{name}.sdf")
+        mi = Parser(plant).AddModels(path)[0]
+        plant.RenameModelInstance(mi, f"arm{i}")
+        X = RigidTransform(RollPitchYaw(0.1 * i, -0.2, 0.4 + i), [0.5 - 0.6 * i, -0.4 + 0.3 * i, 0.1])
+        plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(BASES[name], mi), X)
+        instances.append(mi)
+    plant.Finalize()
+    return ArmSet([ArmChain.from_plant(plant, mi) for mi in instances])
+
+
+def _gains(arm_set, rng, *, dense, threshold=0.02, damping=0.05, lam=0.6):
+    dofs = list(arm_set.n_dofs)
+    k, n, s_r = arm_set.k, arm_set.n, arm_set.n_params
+
+    def spd(size, scale):
+        if not dense:
+            return scale * rng.uniform(0.5, 1.5, size)
+        A = rng.normal(size=(size, size))
+        return scale * (A @ A.T / size + np.eye(size))
+
+    r_load = rng.normal(0, 0.2, (k, 3))
+    return ControllerGains.build(
+        dofs=dofs, num_robot_parameters=s_r, grasp_offsets_load=r_load, gamma=1.7,
+        mu=-rng.uniform(0.1, 1.0, k), K_r=spd(n, 3.0), K_o=spd(6, 5.0), adaptation_r=spd(s_r, 0.01),
+        adaptation_o=spd(7, 0.1), K_f=rng.uniform(0, 1, 6 * k), internal_force_load=np.zeros((k, 6)),
+        q_c=rng.normal(0, 0.3, n), M_h=[spd(d, 1.0) if dense else np.diag(spd(d, 1.0)) for d in dofs],
+        weighting=WeightingSchedule("capped", lam, t1=2.0, t_blend=1.0),
+        singularity_threshold=threshold, singularity_damping=damping,
+    )
+
+
+def _laws(arm_set, gains, rng):
+    k = arm_set.k
+    layout = ArmLayout(arm_set.n_dofs, gains.q_c, gains.M_h)
+    p_tool_load = rng.normal(0, 0.15, (k, 3))
+    R_tool_load = np.array([rotation_exp(rng.normal(0, 1.0, 3)) for _ in range(k)])
+    args = (arm_set, layout, p_tool_load, R_tool_load, gains)
+    return CompiledControlLaw(*args), NumpyControlLaw(*args)
+
+
+def _inputs(arm_set, rng):
+    n, k = arm_set.n, arm_set.k
+    q = rng.uniform(-1.5, 1.5, n)
+    qdot = rng.normal(0, 0.5, n)
+    desired = np.concatenate((rng.normal(0, 0.5, 3), rng.normal(size=4), rng.normal(0, 0.3, 12)))
+    desired[3:7] /= np.linalg.norm(desired[3:7])
+    P_r = rng.normal(0, 1.0, arm_set.n_params)
+    P_o = rng.normal(0, 1.0, 7)
+    int_e_f = rng.normal(0, 1.0, 6 * k)
+    return q, qdot, desired, P_r, P_o, int_e_f
+
+
+def _assert_same(a, b, fields, rtol):
+    for f in fields:
+        x, y = np.asarray(getattr(a, f), dtype=float), np.asarray(getattr(b, f), dtype=float)
+        assert x.shape == y.shape, f
+        scale = max(1.0, float(np.abs(y).max()))
+        np.testing.assert_allclose(x, y, rtol=0, atol=rtol * scale, err_msg=f)
+
+
+@pytest.mark.parametrize("names", [["iiwa14", "gantry7"], ["iiwa14"], ["iiwa14", "iiwa6", "gantry7"]],
+                         ids=["iiwa+gantry", "one_iiwa", "iiwa+iiwa6+gantry"])
+@pytest.mark.parametrize("dense", [False, True], ids=["diagonal_gains", "dense_gains"])
+def test_compiled_law_equals_the_numpy_reference(names, dense, tmp_path):
+    rng = np.random.default_rng(len(names) + 10 * dense)
+    arm_set = _arm_set(names, tmp_path)
+    gains = _gains(arm_set, rng, dense=dense)
+    compiled, reference = _laws(arm_set, gains, rng)
+    for trial in range(10):
+        q, qdot, desired, P_r, P_o, int_e_f = _inputs(arm_set, rng)
+        mc, mn = compiled.measure(q, qdot), reference.measure(q, qdot)
+        _assert_same(mc, mn, MEASUREMENT_FIELDS, 1e-11)
+        t = rng.uniform(0, 5.0)  # across the capped weighting's blend
+        oc = compiled.evaluate(mc, t, desired, P_r, P_o, int_e_f)
+        on = reference.evaluate(mn, t, desired, P_r, P_o, int_e_f)
+        _assert_same(oc, on, LAW_FIELDS + ("parameter_rates",), 1e-10)
+        F_e = rng.normal(0, 10.0, 6 * arm_set.k)
+        for x, y in zip(compiled.internal_force_error(mc, F_e), reference.internal_force_error(mn, F_e)):
+            np.testing.assert_allclose(x, y, rtol=0, atol=1e-11 * np.abs(F_e).max())
+        # cond(J) = sqrt(cond(J Jᵀ)): rounding of J Jᵀ moves it by about eps·cond³ (at random
+        # postures it reaches 1e5), so that is the scale of agreement to expect.
+        c, cn = mc.jacobian_condition, mn.jacobian_condition
+        assert np.all(np.abs(c - cn) <= 1e-12 * cn + 1e-14 * cn ** 3)
+        # The diagnostics the controller reports, computed by their own kernel.
+        np.testing.assert_allclose(mc.null_space_residual, mn.null_space_residual, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(mc.damping, mn.damping, rtol=1e-10, atol=1e-15)
+        np.testing.assert_allclose(mc.load_pose_disagreement, mn.load_pose_disagreement, rtol=1e-9, atol=1e-15)
+        assert arm_set.k == 1 or mn.load_pose_disagreement[0] > 0.01  # random postures: the arms disagree
+
+
+def test_damped_pseudo_inverse_near_a_singularity_equals_the_reference(tmp_path):
+    """A threshold above every σ_min(J_i) keeps the damping on, so the eigen-decomposition,
+    the damping and its exact time derivative (coop_drake.redundancy) are all compared."""
+    rng = np.random.default_rng(3)
+    arm_set = _arm_set(["iiwa14", "gantry7"], tmp_path)
+    gains = _gains(arm_set, rng, dense=False, threshold=5.0, damping=0.3)
+    compiled, reference = _laws(arm_set, gains, rng)
+    for _ in range(10):
+        q, qdot, desired, P_r, P_o, int_e_f = _inputs(arm_set, rng)
+        mc, mn = compiled.measure(q, qdot), reference.measure(q, qdot)
+        assert np.all(mn.damping > 0)
+        _assert_same(mc, mn, MEASUREMENT_FIELDS, 1e-10)
+        oc = compiled.evaluate(mc, 0.3, desired, P_r, P_o, int_e_f)
+        on = reference.evaluate(mn, 0.3, desired, P_r, P_o, int_e_f)
+        _assert_same(oc, on, LAW_FIELDS, 1e-9)
+
+
+def test_small_dense_kernels():
+    rng = np.random.default_rng(0)
+    A = rng.normal(size=(6, 6))
+    A = A @ A.T + 0.1 * np.eye(6)
+    out = np.empty((6, 6))
+    assert _cholesky_inverse(A, out)
+    np.testing.assert_allclose(out @ A, np.eye(6), atol=1e-12)
+    assert not _cholesky_inverse(np.ones((2, 2)), np.empty((2, 2)))  # singular
+    assert not _cholesky_inverse(np.array([[1.0, np.nan], [np.nan, 1.0]]), np.empty((2, 2)))
+    ev, u = _min_eigenpair(A)
+    w, V = np.linalg.eigh(A)
+    assert ev == pytest.approx(w[0], rel=1e-12)
+    assert abs(u @ V[:, 0]) == pytest.approx(1.0, abs=1e-10)
+
+
+def test_bad_inputs_are_named(tmp_path):
+    rng = np.random.default_rng(1)
+    arm_set = _arm_set(["iiwa14", "gantry7"], tmp_path)
+    compiled, _ = _laws(arm_set, _gains(arm_set, rng, dense=False), rng)
+    q, qdot, desired, P_r, P_o, int_e_f = _inputs(arm_set, rng)
+    with pytest.raises(ValueError, match="q must be a vector of size 14"):
+        compiled.measure(q[:-1], qdot)
+    bad = qdot.copy()
+    bad[2] = np.nan
+    with pytest.raises(ValueError, match="qdot contains NaN"):
+        compiled.measure(q, bad)
+    meas = compiled.measure(q, qdot)
+    with pytest.raises(ValueError, match="P_r must be a vector of size"):
+        compiled.evaluate(meas, 0.1, desired, P_r[:-1], P_o, int_e_f)
+    with pytest.raises(ValueError, match="desired must be a vector of size 19"):
+        compiled.evaluate(meas, 0.1, desired[:7], P_r, P_o, int_e_f)
+
+
+def test_singular_jacobian_without_damping_is_an_error(tmp_path):
+    """At a singular posture J Jᵀ loses rank; with the damped fallback switched off the
+    compiled law refuses instead of returning a meaningless J⁺."""
+    rng = np.random.default_rng(2)
+    arm_set = _arm_set(["iiwa14"], tmp_path)
+    gains = _gains(arm_set, rng, dense=False, threshold=0.0, damping=0.0)
+    compiled, _ = _laws(arm_set, gains, rng)
+    # iiwa14 at q = 0 is stretched out: joints 1, 3, 5, 7 share one axis, and the
+    # translational rows along that axis vanish, so rank J = 5 < 6 exactly.
+    q = np.zeros(7)
+    J = compiled.measure(q + 0.3, np.zeros(7)).J[0]
+    assert np.linalg.matrix_rank(J) == 6
+    with pytest.raises(SingularJacobianError, match=r"arm 0: .*singularity_threshold"):
+        compiled.measure(q, np.zeros(7))
+
+
+def test_gains_of_a_different_arm_set_are_refused(tmp_path):
+    rng = np.random.default_rng(4)
+    arm_set = _arm_set(["iiwa14", "gantry7"], tmp_path)
+    gains = _gains(arm_set, rng, dense=False)
+    layout = ArmLayout([7], gains.q_c[:7], gains.M_h[:1])
+    with pytest.raises(ValueError, match="different arms"):
+        CompiledControlLaw(arm_set, layout, np.zeros((2, 3)), np.stack([np.eye(3)] * 2), gains)
+    with pytest.raises(ValueError, match="p_tool_load"):
+        CompiledControlLaw(arm_set, ArmLayout([7, 7], gains.q_c, gains.M_h), np.zeros((1, 3)), np.eye(3)[None], gains)
+
+
+def test_compiled_regressor_products_equal_the_numpy_reference(tmp_path):
+    """Y_r P̂ and Y_rᵀ s (eq. 17) of CompiledArmSet against ArmSetState.dynamics_products
+    (itself tested against Drake and AutoDiff) and against the full regressor Y_r."""
+    rng = np.random.default_rng(6)
+    arm_set = _arm_set(["iiwa14", "iiwa6", "gantry7"], tmp_path)
+    fast = CompiledArmSet(arm_set)
+    for _ in range(10):
+        q, qdot, v, a, s = rng.normal(size=(5, arm_set.n))
+        P = rng.normal(size=arm_set.n_params)
+        st = arm_set.kinematics(q, qdot)
+        tau, yts = fast.dynamics_products(q, qdot, v, a, P, s)
+        tau_ref, yts_ref = st.dynamics_products(v, a, P, s)
+        np.testing.assert_allclose(tau, tau_ref, rtol=0, atol=1e-11 * np.abs(tau_ref).max())
+        np.testing.assert_allclose(yts, yts_ref, rtol=0, atol=1e-11 * np.abs(yts_ref).max())
+        Y = st.regressor(v, a)
+        np.testing.assert_allclose(tau, Y @ P, rtol=0, atol=1e-11 * np.abs(tau_ref).max())
+        np.testing.assert_allclose(yts, Y.T @ s, rtol=0, atol=1e-11 * np.abs(yts_ref).max())
+    with pytest.raises(ValueError, match="P_hat must be a vector of size"):
+        fast.dynamics_products(q, qdot, v, a, P[:-1], s)
