@@ -158,3 +158,24 @@ def test_near_singular_posture_is_survived_by_the_damped_fallback():
     assert s["singularity_fallback_active_fraction"] > 0.05
     assert s["max_jacobian_condition"] > 50
     assert np.isfinite(log["actuation"].values).all()
+
+
+def test_compiled_and_numpy_controllers_give_the_same_closed_loop():
+    """The same scenario with the compiled law and with the numpy reference: the logged
+    trajectories agree to rounding over 0.5 s of motion (relative to each signal's
+    largest value; the stiff weld constraints amplify rounding in the forces)."""
+    sc = load_scenario("two_iiwa_box")
+    logs = {}
+    for backend in ("compiled", "numpy"):
+        sim = build_simulation(sc, controller_backend=backend)
+        assert sim.controller.backend == backend
+        logs[backend] = run_simulation(sim, 0.5)
+        assert logs[backend].status == "completed"
+    a, b = logs["compiled"], logs["numpy"]
+    # measured here: ~4e-13 (state, torques, pose error), 3e-15 (estimates), 1e-10 (the
+    # internal forces, through the stiff welds)
+    for name, rtol in (("arm_state", 1e-10), ("actuation", 1e-10), ("load_pose_error", 1e-10),
+                       ("parameter_estimates", 1e-10), ("internal_force_error", 1e-8)):
+        x, y = a[name].values, b[name].values
+        np.testing.assert_array_equal(a[name].times, b[name].times)
+        assert np.abs(x - y).max() <= rtol * np.abs(y).max(), name

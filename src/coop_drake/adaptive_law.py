@@ -16,6 +16,10 @@ The split is the controller's cache structure: Drake's simulator evaluates the
 controller twice per plant step at the same measured state but two different
 times (see :mod:`coop_drake.controller`), so the first half is computed once.
 
+These functions are the reference implementation (:class:`NumpyControlLaw`); the
+controller runs by default their compiled twin, :mod:`coop_drake.compiled_law`,
+which the tests hold to these results.
+
 Orientation. The paper writes e = x − x_d for a 6-vector x whose derivative is
 ẋ = [ẋ_p; ω]; no such x exists for rotations. Here the orientation error is the
 rotation vector φ = log(R R_dᵀ) (world frame) and the angular part of the load

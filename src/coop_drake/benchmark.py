@@ -85,10 +85,12 @@ def controller_evaluation(sim, repeats: int = 300) -> dict:
         ctl.law = law
     measure = _median_us(lambda: compiled.measure(q, qd), repeats)
     evaluate = _median_us(lambda: compiled.evaluate(meas, 0.5, desired, P_r, P_o, int_e_f), repeats)
+    kinematics = _median_us(
+        lambda: kernels._forward_kinematics(q, qd, A.nbody, A.parent, A.jtype, A.axis, A.X_PF, A.X_MC, A.qidx),
+        repeats)
     stages = {
-        "kinematics (poses, S, dS/dt, body twists)": _median_us(
-            lambda: kernels._forward_kinematics(q, qd, A.nbody, A.parent, A.jtype, A.axis, A.X_PF, A.X_MC, A.qidx),
-            repeats),
+        "kinematics (poses, S, dS/dt, body twists)": kinematics,
+        "Jacobians, pseudo-inverses, null space, G+ (state-only half minus kinematics)": measure - kinematics,
         "state-only half (kinematics, Jacobians, pseudo-inverses, null space, G+), with its Python call": measure,
         "robot regressor products (Y_r P_r, Y_r^T rho)": _median_us(
             lambda: kernels._regressor_products(A.nbody, A.parent, A.qidx, A.pofs, *kin, qd, v, v, P_r, v, A.gravity),

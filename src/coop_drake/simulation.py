@@ -207,6 +207,7 @@ def build_simulation(
     log_period: float = DEFAULT_LOG_PERIOD,
     meshcat=None,
     faults: FaultConfig | None = None,
+    controller_backend: str = "compiled",
 ) -> CooperativeSimulation:
     """Builds the closed-loop diagram of a scenario.
 
@@ -230,6 +231,9 @@ def build_simulation(
             ``true_wrenches`` (the sensor before the fault), ``true_internal_force_error``
             (estimator, true F_e and r_i), and ``measured_arm_state`` (with
             velocity noise); ``measured_wrenches`` is what the controller sees.
+        controller_backend: the controller's implementation of the law:
+            ``"compiled"`` (numba kernels, the default) or ``"numpy"`` (the
+            reference; same results to rounding, several times slower).
 
     Returns:
         The :class:`CooperativeSimulation`.
@@ -278,6 +282,7 @@ def build_simulation(
         config.initial_estimate.load_parameters(P_o_true),
         gains,
         tool_body=scenario.arms[0].tool_body,
+        backend=controller_backend,
     )
     X_WL0 = initial.X_WLoad
     trajectory = scenario.trajectory.build(X_WL0.translation(), X_WL0.rotation().matrix())
