@@ -388,8 +388,8 @@ def _measurement_views(buf, k, m, B):
 @_jit
 def _measure_kernel(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, qoff, dofs, tool,
                     p_tool_load, R_tool_load, q_c, M_h, mu, s0, max_damping, buf):
-    """Fills the zeroed measurement buffer ``buf``; returns 0, or i + 1 if J_i J_iᵀ
-    cannot be inverted (no damping configured)."""
+    """Fills the zeroed measurement buffer ``buf``; returns 0, i + 1 if J_i J_iᵀ cannot
+    be inverted (no damping configured), or -1 if G Gᵀ cannot (non-finite input)."""
     k = nbody.shape[0]
     m = M_h.shape[1]
     B = parent.shape[1]
@@ -989,11 +989,13 @@ class CompiledControlLaw:
         status = _measure_kernel(
             q, qdot, A.nbody, A.parent, A.jtype, A.axis, A.X_PF, A.X_MC, A.qidx, A.qoff, A.dofs, A.tool,
             self.p_tool_load, self.R_tool_load, self.q_c, self.M_h, self.mu, self.s0, self.max_damping, buf)
-        if status != 0:
+        if status > 0:
             raise SingularJacobianError(
                 f"arm {status - 1}: J J^T is singular (the arm is at a singular posture, assumption A4) and "
                 "no damping is configured; set the controller's singularity_threshold and singularity_damping"
             )
+        if status < 0:  # G G^T >= k I for finite grasp offsets: only non-finite input gets here
+            raise SingularJacobianError("G G^T is not positive definite: the grasp offsets r_i are not finite")
         return CompiledMeasurement(buf, qdot, self.k, self.m, self._B)
 
     def evaluate(self, meas: "CompiledMeasurement", t: float, desired, P_r, P_o, int_e_f, *,
