@@ -19,8 +19,9 @@ from pydrake.multibody.plant import MultibodyPlant
 from conftest import write_six_joint_iiwa
 from coop_drake.adaptive_law import ArmLayout, NumpyControlLaw
 from coop_drake.arm_chain import ArmChain, ArmSet
-from coop_drake.compiled_law import CompiledArmSet, CompiledControlLaw, SingularJacobianError, _cholesky_inverse, _min_eigenpair
+from coop_drake.compiled_law import CompiledArmSet, CompiledControlLaw, SingularJacobianError, _min_eigenpair
 from coop_drake.controller_gains import ControllerGains
+from coop_drake.redundancy import cholesky_inverse_kernel
 from coop_drake.rotation import rotation_exp
 from coop_drake.weighting import WeightingSchedule
 
@@ -149,10 +150,10 @@ def test_small_dense_kernels():
     A = rng.normal(size=(6, 6))
     A = A @ A.T + 0.1 * np.eye(6)
     out = np.empty((6, 6))
-    assert _cholesky_inverse(A, out)
+    assert cholesky_inverse_kernel(A, out)
     np.testing.assert_allclose(out @ A, np.eye(6), atol=1e-12)
-    assert not _cholesky_inverse(np.ones((2, 2)), np.empty((2, 2)))  # singular
-    assert not _cholesky_inverse(np.array([[1.0, np.nan], [np.nan, 1.0]]), np.empty((2, 2)))
+    assert not cholesky_inverse_kernel(np.ones((2, 2)), np.empty((2, 2)))  # singular
+    assert not cholesky_inverse_kernel(np.array([[1.0, np.nan], [np.nan, 1.0]]), np.empty((2, 2)))
     ev, u = _min_eigenpair(A)
     w, V = np.linalg.eigh(A)
     assert ev == pytest.approx(w[0], rel=1e-12)

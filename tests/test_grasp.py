@@ -124,3 +124,34 @@ def test_grasp_matrix_validation_fast_path():
     assert G[5, 1] == 1e308
     np.testing.assert_array_equal(grasp_matrix(np.array([0.1, 0.2, 0.3])),
                                   grasp_block(np.array([0.1, 0.2, 0.3])))
+
+
+def test_compiled_grasp_kernels_match_the_numpy_functions():
+    """grasp_matrix_and_pinv_kernel, wrenches_to_world_kernel and internal_force_kernel
+    (used by the compiled law and the estimator) against grasp_matrix, grasp_pinv and
+    eqs. (13), (16) written with them."""
+    from coop_drake.adaptive_law import internal_force_world
+    from coop_drake.grasp import grasp_matrix_and_pinv_kernel, internal_force_kernel, wrenches_to_world_kernel
+    from coop_drake.rotation import rotation_exp
+
+    rng = np.random.default_rng(12)
+    for k in (1, 2, 4):
+        r = rng.normal(0, 0.4, (k, 3))
+        G, G_pinv = np.empty((6, 6 * k)), np.empty((6 * k, 6))
+        assert grasp_matrix_and_pinv_kernel(r, G, G_pinv)
+        np.testing.assert_array_equal(G, grasp_matrix(r))
+        np.testing.assert_allclose(G_pinv, grasp_pinv(grasp_matrix(r)), atol=1e-13)
+        R = rotation_exp(rng.normal(size=3))
+        F_load = rng.normal(0, 5, (k, 6))
+        F_Id = np.empty(6 * k)
+        wrenches_to_world_kernel(R, F_load, F_Id)
+        np.testing.assert_allclose(F_Id, internal_force_world(R, F_load), atol=1e-13)
+        F_e = rng.normal(0, 10, 6 * k)
+        F_o, F_I, e_f = np.empty(6), np.empty(6 * k), np.empty(6 * k)
+        internal_force_kernel(G, G_pinv, F_e, F_Id, F_o, F_I, e_f)
+        np.testing.assert_allclose(F_o, G @ F_e, atol=1e-12)
+        np.testing.assert_allclose(F_I, F_e - grasp_pinv(G) @ (G @ F_e), atol=1e-12)
+        np.testing.assert_allclose(G @ F_I, 0, atol=1e-12)
+        np.testing.assert_allclose(e_f, F_I - F_Id, atol=1e-15)
+    r[0, 0] = np.nan
+    assert not grasp_matrix_and_pinv_kernel(r, G, G_pinv)

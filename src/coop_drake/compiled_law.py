@@ -34,8 +34,10 @@ import numba
 import numpy as np
 
 from coop_drake.arm_chain import JOINT_PRISMATIC, JOINT_REVOLUTE
+from coop_drake.grasp import grasp_matrix_and_pinv_kernel, internal_force_kernel, wrenches_to_world_kernel
 from coop_drake.input_checks import finite_vector
 from coop_drake.load_regressor import load_regressor_kernel
+from coop_drake.redundancy import cholesky_inverse_kernel
 from coop_drake.rotation import (left_jacobian_inverse_apply_kernel, rotation_from_unit_quaternion_kernel,
                                  rotation_log_kernel)
 
@@ -51,43 +53,6 @@ class SingularJacobianError(RuntimeError):
 # --------------------------------------------------------------------------------------
 # Small dense algebra (6 x 6 and below).
 # --------------------------------------------------------------------------------------
-@_jit
-def _cholesky_inverse(A, out):
-    """out = A⁻¹ for a symmetric positive definite A (n x n); False if A is not PD."""
-    n = A.shape[0]
-    L = np.zeros((n, n))
-    for j in range(n):
-        d = A[j, j]
-        for c in range(j):
-            d -= L[j, c] * L[j, c]
-        if not d > 0.0:  # also catches NaN
-            return False
-        d = math.sqrt(d)
-        L[j, j] = d
-        for i in range(j + 1, n):
-            x = A[i, j]
-            for c in range(j):
-                x -= L[i, c] * L[j, c]
-            L[i, j] = x / d
-    # L⁻¹ (lower triangular), then A⁻¹ = L⁻ᵀ L⁻¹.
-    Li = np.zeros((n, n))
-    for j in range(n):
-        Li[j, j] = 1.0 / L[j, j]
-        for i in range(j + 1, n):
-            x = 0.0
-            for c in range(j, i):
-                x -= L[i, c] * Li[c, j]
-            Li[i, j] = x / L[i, i]
-    for i in range(n):
-        for j in range(i + 1):
-            x = 0.0
-            for c in range(i, n):
-                x += Li[c, i] * Li[c, j]
-            out[i, j] = x
-            out[j, i] = x
-    return True
-
-
 @_jit
 def _min_eigenpair(A):
     """Smallest eigenvalue and a unit eigenvector of a symmetric A."""
@@ -455,7 +420,7 @@ def _measure_kernel(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, qoff, d
                     y += Jdot[i, a, j] * J[i, c, j] + J[i, a, j] * Jdot[i, c, j]
                 A[i, a, c] = x
                 Adot[a, c] = y
-        ok = _cholesky_inverse(A[i], Ainv)
+        ok = cholesky_inverse_kernel(A[i], Ainv)
         tr = 0.0
         if ok:
             for a in range(6):
@@ -475,7 +440,7 @@ def _measure_kernel(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, qoff, d
                     for c in range(6):
                         Ad[a, c] = A[i, a, c] + (d if a == c else 0.0)
                     Adot[a, a] += rate
-                ok = _cholesky_inverse(Ad, Ainv)
+                ok = cholesky_inverse_kernel(Ad, Ainv)
             if not ok:
                 status = i + 1
                 continue
@@ -535,33 +500,9 @@ def _measure_kernel(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, qoff, d
             null_velocity_dot[i, j] = mu[i] * (g1[j] - x1 - x3 - x2)
             ss += pg * pg
         residual[i] = math.sqrt(ss)
-    # Grasp matrix G = [T_1 … T_k], T_i = [[I, 0], [Ω(r_i), I]] (eq. 9), G⁺ = Gᵀ(GGᵀ)⁻¹ (16).
-    for i in range(k):
-        for a in range(6):
-            G[a, 6 * i + a] = 1.0
-        r0, r1, r2 = r[i, 0], r[i, 1], r[i, 2]
-        G[3, 6 * i + 1] = -r2
-        G[3, 6 * i + 2] = r1
-        G[4, 6 * i + 0] = r2
-        G[4, 6 * i + 2] = -r0
-        G[5, 6 * i + 0] = -r1
-        G[5, 6 * i + 1] = r0
-    GG = np.zeros((6, 6))
-    for a in range(6):
-        for c in range(6):
-            x = 0.0
-            for j in range(6 * k):
-                x += G[a, j] * G[c, j]
-            GG[a, c] = x
-    GGinv = np.empty((6, 6))
-    if not _cholesky_inverse(GG, GGinv):
+    # Grasp matrix G (eq. 9) and G⁺ = Gᵀ(GGᵀ)⁻¹ (eq. 16).
+    if not grasp_matrix_and_pinv_kernel(r, G, G_pinv):
         status = -1
-    for j in range(6 * k):
-        for c in range(6):
-            x = 0.0
-            for a in range(6):
-                x += G[a, j] * GGinv[a, c]
-            G_pinv[j, c] = x
     return status
 
 
@@ -571,21 +512,12 @@ def _internal_force_kernel(buf, k, m, B, F_e, F_Id_load):
     frame by arm 1's R_load), both (6k,)."""
     views = _measurement_views(buf, k, m, B)
     R_load, G, G_pinv = views[0][0], views[10], views[11]
-    Fo = np.zeros(6)
-    for a in range(6):
-        for j in range(6 * k):
-            Fo[a] += G[a, j] * F_e[j]
+    F_Id = np.empty(6 * k)
+    wrenches_to_world_kernel(R_load, F_Id_load, F_Id)
+    F_o = np.empty(6)
     F_I = np.empty(6 * k)
     e_f = np.empty(6 * k)
-    for j in range(6 * k):
-        x = F_e[j]
-        for a in range(6):
-            x -= G_pinv[j, a] * Fo[a]
-        F_I[j] = x
-        i, a = j // 6, j % 6
-        h = 3 * (a // 3)
-        e_f[j] = x - (R_load[a - h, 0] * F_Id_load[i, h] + R_load[a - h, 1] * F_Id_load[i, h + 1]
-                      + R_load[a - h, 2] * F_Id_load[i, h + 2])
+    internal_force_kernel(G, G_pinv, F_e, F_Id, F_o, F_I, e_f)
     return F_I, e_f
 
 
@@ -824,16 +756,15 @@ def _law_kernel(nbody, parent, qidx, pofs, qoff, dofs, gravity, meas, m, qd, w, 
             x -= K_o[a, c] * s_o[c]
         Fo[a] = x
     tau[:] = Y_r_P
+    F_Id = np.empty(6 * k)
+    wrenches_to_world_kernel(R_load, F_Id_load, F_Id)
     Fi = np.empty(6)
     for i in range(k):
         for a in range(6):
             x = 0.0
             for c in range(6):
                 x += G_pinv[6 * i + a, c] * Fo[c]
-            h = 3 * (a // 3)
-            Fd = R_load[a - h, 0] * F_Id_load[i, h] + R_load[a - h, 1] * F_Id_load[i, h + 1] \
-                + R_load[a - h, 2] * F_Id_load[i, h + 2]
-            Fi[a] = x + Fd - K_f[6 * i + a] * int_e_f[6 * i + a]
+            Fi[a] = x + F_Id[6 * i + a] - K_f[6 * i + a] * int_e_f[6 * i + a]
         f0, f1, f2 = Fi[0], Fi[1], Fi[2]
         Fi[3] += r[i, 1] * f2 - r[i, 2] * f1
         Fi[4] += r[i, 2] * f0 - r[i, 0] * f2

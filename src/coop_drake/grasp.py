@@ -24,14 +24,18 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from coop_drake.input_checks import check_finite
 from coop_drake.rotation import hat
 
-from coop_drake.redundancy import _solve
+from coop_drake.redundancy import _solve, cholesky_inverse_kernel
 
 __all__ = [
+    "grasp_matrix_and_pinv_kernel",
+    "internal_force_kernel",
+    "wrenches_to_world_kernel",
     "skew",
     "grasp_block",
     "grasp_blocks",
@@ -318,3 +322,72 @@ def is_internal(G: np.ndarray, F_Id: np.ndarray, tol: float = 1e-9) -> bool:
         raise ValueError(f"tol must be >= 0; got {tol}")
     scale = max(1.0, float(np.max(np.abs(F_Id))))
     return bool(np.max(np.abs(G @ F_Id)) <= tol * scale)
+
+
+# --------------------------------------------------------------------------------------
+# Compiled kernels (no validation; used by coop_drake.compiled_law and
+# coop_drake.internal_force, tested against the functions above).
+# --------------------------------------------------------------------------------------
+@numba.njit(cache=True, nogil=True)
+def grasp_matrix_and_pinv_kernel(r, G, G_pinv):
+    """Writes G = [T_1 … T_k], T_i = [[I, 0], [Ω(r_i), I]] (eq. 9) and G⁺ = Gᵀ(GGᵀ)⁻¹
+    (eq. 16) for offsets r (k, 3) into G (6, 6k) and G_pinv (6k, 6); returns False if
+    G Gᵀ is not positive definite (only for non-finite r: G Gᵀ ≥ k I)."""
+    k = r.shape[0]
+    G[:, :] = 0.0
+    for i in range(k):
+        for a in range(6):
+            G[a, 6 * i + a] = 1.0
+        r0, r1, r2 = r[i, 0], r[i, 1], r[i, 2]
+        G[3, 6 * i + 1] = -r2
+        G[3, 6 * i + 2] = r1
+        G[4, 6 * i + 0] = r2
+        G[4, 6 * i + 2] = -r0
+        G[5, 6 * i + 0] = -r1
+        G[5, 6 * i + 1] = r0
+    GG = np.zeros((6, 6))
+    for a in range(6):
+        for c in range(6):
+            x = 0.0
+            for j in range(6 * k):
+                x += G[a, j] * G[c, j]
+            GG[a, c] = x
+    GGinv = np.empty((6, 6))
+    if not cholesky_inverse_kernel(GG, GGinv):
+        return False
+    for j in range(6 * k):
+        for c in range(6):
+            x = 0.0
+            for a in range(6):
+                x += G[a, j] * GGinv[a, c]
+            G_pinv[j, c] = x
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def wrenches_to_world_kernel(R, F_load, out):
+    """out (6k,) = per-arm wrenches [f; η] (k, 6) rotated from the load frame by R
+    (the compiled twin of :func:`coop_drake.adaptive_law.internal_force_world`)."""
+    for i in range(F_load.shape[0]):
+        for h in range(2):
+            for a in range(3):
+                out[6 * i + 3 * h + a] = R[a, 0] * F_load[i, 3 * h] + R[a, 1] * F_load[i, 3 * h + 1] \
+                    + R[a, 2] * F_load[i, 3 * h + 2]
+
+
+@numba.njit(cache=True, nogil=True)
+def internal_force_kernel(G, G_pinv, F_e, F_Id, F_o, F_I, e_f):
+    """F_o = G F_e (eq. 13), F_I = F_e − G⁺F_o (eq. 16) and e_f = F_I − F_I,d (F_Id in
+    the world), written into F_o (6,), F_I and e_f (6k,)."""
+    n = F_e.shape[0]
+    for a in range(6):
+        x = 0.0
+        for j in range(n):
+            x += G[a, j] * F_e[j]
+        F_o[a] = x
+    for j in range(n):
+        x = F_e[j]
+        for a in range(6):
+            x -= G_pinv[j, a] * F_o[a]
+        F_I[j] = x
+        e_f[j] = x - F_Id[j]

@@ -1,8 +1,10 @@
 """Internal-force estimation (Section 2.3, eqs. 13 and 16) as a Drake LeafSystem.
 
-The decomposition runs in one compiled kernel (:func:`_decompose_kernel`): the
-numpy version (:func:`coop_drake.grasp.grasp_matrix`, :func:`~coop_drake.grasp.grasp_pinv`)
-spends its time in per-call overhead at this size (6 x 6k).
+The decomposition runs in one compiled kernel (:func:`_decompose_kernel`) built from
+the compiled grasp kernels of :mod:`coop_drake.grasp` (the same ones the compiled law
+uses); the numpy versions (:func:`coop_drake.grasp.grasp_matrix`,
+:func:`~coop_drake.grasp.grasp_pinv`) spend their time in per-call overhead at this
+size (6 x 6k).
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from coop_drake.cache_entries import object_value_producer
+from coop_drake.grasp import grasp_matrix_and_pinv_kernel, internal_force_kernel, wrenches_to_world_kernel
 from coop_drake.rotation import rotation_from_unit_quaternion_kernel
 
 FREE_BODY_STATE_SIZE = 13
@@ -24,12 +27,11 @@ _QUATERNION_OK, _QUATERNION_NOT_FINITE, _QUATERNION_ZERO = 0, 1, 2
 
 @numba.njit(cache=True)
 def _decompose_kernel(F_e, x, r_load, F_Id_load, F_I, F_o, e_f):
-    """F_o = G F_e (13), F_I = F_e - G^T (G G^T)^-1 F_o (16), e_f = F_I - R F_I,d.
+    """F_o = G F_e (13), F_I = (I − G⁺G) F_e (16), e_f = F_I − R F_I,d.
 
     G (eq. 9) has the offsets r_i = R r_i,load rotated with the load, R from the
-    normalised quaternion x[0:4]. G G^T (6 x 6, positive definite: >= k I, see
-    :mod:`coop_drake.grasp`) is solved by Cholesky. Writes F_I, F_o, e_f and returns a
-    _QUATERNION_* status (the outputs are not written unless it is _QUATERNION_OK).
+    normalised quaternion x[0:4]. Writes F_I, F_o, e_f and returns a _QUATERNION_*
+    status (the outputs are not written unless it is _QUATERNION_OK).
     """
     w, qx, qy, qz = x[0], x[1], x[2], x[3]
     if not (math.isfinite(w) and math.isfinite(qx) and math.isfinite(qy) and math.isfinite(qz)):
@@ -44,73 +46,12 @@ def _decompose_kernel(F_e, x, r_load, F_Id_load, F_I, F_o, e_f):
     for i in range(k):
         for a in range(3):
             r[i, a] = R[a, 0] * r_load[i, 0] + R[a, 1] * r_load[i, 1] + R[a, 2] * r_load[i, 2]
-    # F_o = sum_i T_i F_ei = [sum f_i; sum (r_i x f_i + eta_i)]   (eqs. 9, 13)
-    for a in range(6):
-        F_o[a] = 0.0
-    for i in range(k):
-        f = F_e[6 * i:6 * i + 3]
-        F_o[0] += f[0]
-        F_o[1] += f[1]
-        F_o[2] += f[2]
-        F_o[3] += r[i, 1] * f[2] - r[i, 2] * f[1] + F_e[6 * i + 3]
-        F_o[4] += r[i, 2] * f[0] - r[i, 0] * f[2] + F_e[6 * i + 4]
-        F_o[5] += r[i, 0] * f[1] - r[i, 1] * f[0] + F_e[6 * i + 5]
-    # G G^T = [[k I, -[c]x], [[c]x, k I + sum (|r_i|^2 I - r_i r_i^T)]], c = sum r_i
-    A = np.zeros((6, 6))
-    c = np.zeros(3)
-    for i in range(k):
-        rr = r[i, 0] * r[i, 0] + r[i, 1] * r[i, 1] + r[i, 2] * r[i, 2]
-        for a in range(3):
-            c[a] += r[i, a]
-            for b in range(3):
-                A[3 + a, 3 + b] -= r[i, a] * r[i, b]
-            A[3 + a, 3 + a] += rr
-    for a in range(3):
-        A[a, a] = k
-        A[3 + a, 3 + a] += k
-    A[4, 0] = A[0, 4] = c[2]
-    A[5, 0] = A[0, 5] = -c[1]
-    A[3, 1] = A[1, 3] = -c[2]
-    A[5, 1] = A[1, 5] = c[0]
-    A[3, 2] = A[2, 3] = c[1]
-    A[4, 2] = A[2, 4] = -c[0]
-    # z = (G G^T)^-1 F_o by Cholesky, A = L L^T.
-    L = np.zeros((6, 6))
-    for j in range(6):
-        d = A[j, j]
-        for m in range(j):
-            d -= L[j, m] * L[j, m]
-        L[j, j] = math.sqrt(d)
-        for i in range(j + 1, 6):
-            s = A[i, j]
-            for m in range(j):
-                s -= L[i, m] * L[j, m]
-            L[i, j] = s / L[j, j]
-    z = np.empty(6)
-    for i in range(6):
-        s = F_o[i]
-        for m in range(i):
-            s -= L[i, m] * z[m]
-        z[i] = s / L[i, i]
-    for i in range(5, -1, -1):
-        s = z[i]
-        for m in range(i + 1, 6):
-            s -= L[m, i] * z[m]
-        z[i] = s / L[i, i]
-    # F_I = F_e - G^T z, T_i^T z = [z_f - r_i x z_eta; z_eta]   (eq. 16)
-    for i in range(k):
-        o = 6 * i
-        F_I[o + 0] = F_e[o + 0] - (z[0] - (r[i, 1] * z[5] - r[i, 2] * z[4]))
-        F_I[o + 1] = F_e[o + 1] - (z[1] - (r[i, 2] * z[3] - r[i, 0] * z[5]))
-        F_I[o + 2] = F_e[o + 2] - (z[2] - (r[i, 0] * z[4] - r[i, 1] * z[3]))
-        F_I[o + 3] = F_e[o + 3] - z[3]
-        F_I[o + 4] = F_e[o + 4] - z[4]
-        F_I[o + 5] = F_e[o + 5] - z[5]
-        for h in range(2):  # e_f = F_I - F_I,d with F_I,d rotated into the world
-            for a in range(3):
-                Fd = R[a, 0] * F_Id_load[i, 3 * h] + R[a, 1] * F_Id_load[i, 3 * h + 1] \
-                    + R[a, 2] * F_Id_load[i, 3 * h + 2]
-                e_f[o + 3 * h + a] = F_I[o + 3 * h + a] - Fd
+    G = np.empty((6, 6 * k))
+    G_pinv = np.empty((6 * k, 6))
+    grasp_matrix_and_pinv_kernel(r, G, G_pinv)  # G G^T >= k I: positive definite for finite r
+    F_Id = np.empty(6 * k)
+    wrenches_to_world_kernel(R, F_Id_load, F_Id)
+    internal_force_kernel(G, G_pinv, F_e, F_Id, F_o, F_I, e_f)
     return _QUATERNION_OK
 
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 try:  # The gufuncs behind np.linalg.{solve, inv, eigvalsh}, without the wrapper overhead.
@@ -106,6 +107,44 @@ def _eigvalsh(A: np.ndarray) -> np.ndarray:
         if math.isfinite(ev.sum()):
             return ev
     return np.linalg.eigvalsh(A)
+
+
+@numba.njit(cache=True, nogil=True)
+def cholesky_inverse_kernel(A, out):
+    """out = A⁻¹ for a symmetric positive definite A (n x n) by Cholesky; returns False
+    (out undefined) if A is not positive definite or not finite. Compiled."""
+    n = A.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        d = A[j, j]
+        for c in range(j):
+            d -= L[j, c] * L[j, c]
+        if not d > 0.0:  # also catches NaN
+            return False
+        d = math.sqrt(d)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            x = A[i, j]
+            for c in range(j):
+                x -= L[i, c] * L[j, c]
+            L[i, j] = x / d
+    # L⁻¹ (lower triangular), then A⁻¹ = L⁻ᵀ L⁻¹.
+    Li = np.zeros((n, n))
+    for j in range(n):
+        Li[j, j] = 1.0 / L[j, j]
+        for i in range(j + 1, n):
+            x = 0.0
+            for c in range(j, i):
+                x -= L[i, c] * Li[c, j]
+            Li[i, j] = x / L[i, i]
+    for i in range(n):
+        for j in range(i + 1):
+            x = 0.0
+            for c in range(i, n):
+                x += Li[c, i] * Li[c, j]
+            out[i, j] = x
+            out[j, i] = x
+    return True
 
 
 def _T(a: np.ndarray) -> np.ndarray:
