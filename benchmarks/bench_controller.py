@@ -7,7 +7,7 @@ Usage: python benchmarks/bench_controller.py [--duration 2.0] [--repeats 300] [-
 import argparse
 import json
 
-from coop_drake.benchmark import run_benchmark
+from coop_drake.app.benchmark import run_benchmark
 
 if __name__ == "__main__":
     parser = argparse.ArgumentParser(description=__doc__)

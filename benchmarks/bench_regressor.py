@@ -34,10 +34,12 @@ from pydrake.math import RigidTransform, RollPitchYaw  # noqa: E402
 from pydrake.multibody.parsing import Parser  # noqa: E402
 from pydrake.multibody.plant import MultibodyPlant  # noqa: E402
 
-from coop_drake.arm_chain import ArmChain, ArmSet  # noqa: E402
-from coop_drake.compiled_law import CompiledArmSet  # noqa: E402
-from coop_drake.robot_regressor import autodiff_regressor  # noqa: E402
-from coop_drake import grasp, load_regressor, redundancy, rotation  # noqa: E402
+from coop_drake.plant.arm_model import arm_chain_from_plant  # noqa: E402
+from coop_drake.dynamics.arm_chain import ArmChain, ArmSet  # noqa: E402
+from coop_drake.dynamics.compiled_chain import CompiledArmSet  # noqa: E402
+from coop_drake.plant.drake_reference import autodiff_regressor  # noqa: E402
+from coop_drake.geometry import grasp, rotation  # noqa: E402
+from coop_drake.dynamics import load_regressor, redundancy  # noqa: E402
 
 BASES = {"iiwa14": "iiwa_link_0", "gantry7": "gantry_base"}
 
@@ -115,7 +117,7 @@ def kernels(rng):
     arm_fns = {}
     for k in (2, 4):
         pk, mis = build(["iiwa14"] * k)
-        ak = ArmSet([ArmChain.from_plant(pk, m) for m in mis])
+        ak = ArmSet([arm_chain_from_plant(pk, m) for m in mis])
         qk, uk, vk, ack, sk = rng.normal(size=(5, ak.n))
         Pk = rng.normal(size=ak.n_params)
         st = ak.kinematics(qk, uk)
@@ -143,7 +145,7 @@ def main():
     rng = np.random.default_rng(0)
     plant, (mi,) = build(["iiwa14"])
     ctx = plant.CreateDefaultContext()
-    chain = ArmChain.from_plant(plant, mi)
+    chain = arm_chain_from_plant(plant, mi)
     arms = ArmSet([chain])
     q, u, v, a, s = rng.normal(size=(5, 7))
     P = rng.normal(size=arms.n_params)
@@ -185,7 +187,7 @@ def main():
     multi, multi_c = {}, {}
     for k in range(1, 5):
         pk, mis = build(names[:k])
-        ak = ArmSet([ArmChain.from_plant(pk, m) for m in mis])
+        ak = ArmSet([arm_chain_from_plant(pk, m) for m in mis])
         qk, uk, vk, ack, sk = rng.normal(size=(5, ak.n))
         Pk = rng.normal(size=ak.n_params)
 

@@ -46,7 +46,7 @@ def write_five_dof_arm(path) -> str:
 
 def write_six_joint_iiwa(path) -> str:
     """Writes the project's iiwa14 with joint 7 welded (a 6-joint arm, same bodies); returns its path."""
-    from coop_drake.model_files import model_path
+    from coop_drake.config.model_files import model_path
 
     text = open(model_path("iiwa14.sdf"), encoding="utf-8").read()
     start = text.index('<joint name="iiwa_joint_7" type="revolute">')
@@ -66,7 +66,7 @@ def five_dof_arm(tmp_path):
 
 @pytest.fixture(scope="session")
 def box_scenario():
-    from coop_drake.scenario import load_scenario
+    from coop_drake.config.scenario import load_scenario
 
     return load_scenario("two_iiwa_box")
 
@@ -84,8 +84,8 @@ def holding_torques(handle, q, F_squeeze=None):
     """
     from pydrake.multibody.tree import JacobianWrtVariable
 
-    from coop_drake.cooperative_plant import arm_controller_plant
-    from coop_drake.grasp import grasp_matrix, grasp_pinv
+    from coop_drake.plant.cooperative_plant import arm_controller_plant
+    from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
 
     scenario = handle.scenario
     g = np.asarray(scenario.gravity, dtype=float)
@@ -139,7 +139,7 @@ class HoldingController:
 
 def arm_inertia(handle, q):
     """Block-diagonal D(q) of eq. (3) from the arms' controller plants."""
-    from coop_drake.cooperative_plant import arm_controller_plant
+    from coop_drake.plant.cooperative_plant import arm_controller_plant
 
     D = np.zeros((handle.n, handle.n))
     for i, s in enumerate(handle.q_slices):
@@ -163,9 +163,9 @@ def build_held_diagram(scenario, tau=None, F_squeeze=None, kp=100.0, kd=20.0):
     from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.primitives import ConstantVectorSource
 
-    from coop_drake.cooperative_plant import AddCooperativePlant, AddStackedArmPorts
-    from coop_drake.initial_configuration import solve_initial_configuration
-    from coop_drake.wrist_sensor import AddWristWrenchSensor
+    from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts
+    from coop_drake.plant.initial_configuration import solve_initial_configuration
+    from coop_drake.systems.wrist_sensor import AddWristWrenchSensor
 
     builder = DiagramBuilder()
     handle = AddCooperativePlant(builder, scenario)

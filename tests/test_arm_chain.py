@@ -1,4 +1,4 @@
-"""Tests of the batched kinematics engine (coop_drake.arm_chain) against Drake."""
+"""Tests of the batched kinematics engine (coop_drake.dynamics.arm_chain) against Drake."""
 
 import pathlib
 
@@ -9,7 +9,8 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
-from coop_drake.arm_chain import (ArmChain, ArmSet, inertias_to_parameters,
+from coop_drake.plant.arm_model import arm_chain_from_plant
+from coop_drake.dynamics.arm_chain import (ArmChain, ArmSet, inertias_to_parameters,
                                   parameters_to_inertias, true_parameters)
 
 MODELS = pathlib.Path(__file__).resolve().parents[1] / "models"
@@ -34,7 +35,7 @@ def build(names):
 @pytest.fixture(scope="module", params=["iiwa14", "gantry7"])
 def single(request):
     plant, (mi,) = build([request.param])
-    chain = ArmChain.from_plant(plant, mi)
+    chain = arm_chain_from_plant(plant, mi)
     return plant, mi, chain, ArmSet([chain])
 
 
@@ -122,7 +123,7 @@ def test_jacobian_dot_finite_difference(single):
 
 def test_two_arm_set_block_diagonal():
     plant, (m1, m2) = build(["iiwa14", "gantry7"])
-    c1, c2 = ArmChain.from_plant(plant, m1), ArmChain.from_plant(plant, m2)
+    c1, c2 = arm_chain_from_plant(plant, m1), arm_chain_from_plant(plant, m2)
     arms = ArmSet([c1, c2])
     singles = [ArmSet([c1]), ArmSet([c2])]
     assert arms.n == 14 and arms.n_params == 160
@@ -178,7 +179,7 @@ def test_bad_inputs(single):
     with pytest.raises(ValueError, match="p_W must have shape"):
         st.point_jacobian(np.zeros(3))
     with pytest.raises(ValueError, match="tool body 'nope'"):
-        ArmChain.from_plant(plant, mi, tool_body="nope")
+        arm_chain_from_plant(plant, mi, tool_body="nope")
     with pytest.raises(ValueError, match="multiple of 10"):
         parameters_to_inertias(np.zeros(11))
     with pytest.raises(ValueError, match="mass must be positive"):
@@ -197,7 +198,7 @@ def test_unsupported_joints():
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base", mi))
     plant.Finalize()
     with pytest.raises(ValueError, match="unsupported type|positions but"):
-        ArmChain.from_plant(plant, mi, tool_body="l1")
+        arm_chain_from_plant(plant, mi, tool_body="l1")
     # Free (quaternion) body: positions != velocities.
     sdf_free = """<?xml version="1.0"?>
 <sdf version="1.9"><model name="f">
@@ -207,10 +208,10 @@ def test_unsupported_joints():
     mi = Parser(plant).AddModelsFromString(sdf_free, "sdf")[0]
     plant.Finalize()
     with pytest.raises(ValueError, match="7 positions but 6 velocities"):
-        ArmChain.from_plant(plant, mi, tool_body="l1")
+        arm_chain_from_plant(plant, mi, tool_body="l1")
     plant = MultibodyPlant(0.0)
     with pytest.raises(ValueError, match="finalized"):
-        ArmChain.from_plant(plant, mi)
+        arm_chain_from_plant(plant, mi)
 
 
 def test_fused_point_jacobian_and_dot(single):

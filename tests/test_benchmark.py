@@ -4,7 +4,7 @@ import json
 
 import pytest
 
-from coop_drake.benchmark import run_benchmark
+from coop_drake.app.benchmark import run_benchmark
 
 
 def test_benchmark_reports_every_figure_and_the_evaluation_structure():

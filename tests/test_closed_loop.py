@@ -9,11 +9,11 @@ import copy
 import numpy as np
 import pytest
 
-from coop_drake.grasp import grasp_matrix
-from coop_drake.reporting import summarize
-from coop_drake.rotation import quaternion_to_rotation_matrix
-from coop_drake.scenario import load_scenario
-from coop_drake.simulation import build_simulation, run_simulation
+from coop_drake.geometry.grasp import grasp_matrix
+from coop_drake.app.reporting import summarize
+from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
+from coop_drake.config.scenario import load_scenario
+from coop_drake.app.simulation import build_simulation, run_simulation
 
 
 def _run(name, frozen=False):

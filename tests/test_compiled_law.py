@@ -1,4 +1,4 @@
-"""The compiled law (coop_drake.compiled_law) against the numpy reference (adaptive_law).
+"""The compiled law (coop_drake.law.compiled_law) against the numpy reference (adaptive_law).
 
 The numpy functions are themselves tested against Drake and a literal evaluation of
 the paper (tests/test_controller.py, test_arm_chain.py, test_robot_regressor.py); here
@@ -17,13 +17,16 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
 from conftest import write_six_joint_iiwa
-from coop_drake.adaptive_law import ArmLayout, NumpyControlLaw
-from coop_drake.arm_chain import ArmChain, ArmSet
-from coop_drake.compiled_law import CompiledArmSet, CompiledControlLaw, SingularJacobianError, _min_eigenpair
-from coop_drake.controller_gains import ControllerGains
-from coop_drake.redundancy import cholesky_inverse_kernel
-from coop_drake.rotation import rotation_exp
-from coop_drake.weighting import WeightingSchedule
+from coop_drake.plant.arm_model import arm_chain_from_plant
+from coop_drake.law.reference_law import ArmLayout, NumpyControlLaw
+from coop_drake.dynamics.arm_chain import ArmChain, ArmSet
+from coop_drake.dynamics.compiled_chain import CompiledArmSet
+from coop_drake.law.compiled_law import CompiledControlLaw, SingularJacobianError
+from coop_drake.numerics.dense import min_eigenpair as _min_eigenpair
+from coop_drake.law.gains import ControllerGains
+from coop_drake.dynamics.redundancy import cholesky_inverse_kernel
+from coop_drake.geometry.rotation import rotation_exp
+from coop_drake.law.weighting import WeightingSchedule
 
 MODELS = pathlib.Path(__file__).resolve().parents[1] / "models"
 BASES = {"iiwa14": "iiwa_link_0", "iiwa6": "iiwa_link_0", "gantry7": "gantry_base"}
@@ -45,7 +48,7 @@ def _arm_set(names, tmp_path):
         plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(BASES[name], mi), X)
         instances.append(mi)
     plant.Finalize()
-    return ArmSet([ArmChain.from_plant(plant, mi) for mi in instances])
+    return ArmSet([arm_chain_from_plant(plant, mi) for mi in instances])
 
 
 def _gains(arm_set, rng, *, dense, threshold=0.02, damping=0.05, lam=0.6):
@@ -130,7 +133,7 @@ def test_compiled_law_equals_the_numpy_reference(names, dense, tmp_path):
 
 def test_damped_pseudo_inverse_near_a_singularity_equals_the_reference(tmp_path):
     """A threshold above every σ_min(J_i) keeps the damping on, so the eigen-decomposition,
-    the damping and its exact time derivative (coop_drake.redundancy) are all compared."""
+    the damping and its exact time derivative (coop_drake.dynamics.redundancy) are all compared."""
     rng = np.random.default_rng(3)
     arm_set = _arm_set(["iiwa14", "gantry7"], tmp_path)
     gains = _gains(arm_set, rng, dense=False, threshold=5.0, damping=0.3)

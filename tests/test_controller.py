@@ -11,17 +11,18 @@ import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia, UnitInertia
 
-from coop_drake.arm_chain import parameters_to_inertias, true_parameters
-from coop_drake.controller import AdaptiveCooperativeController, InputError, arm_chain_of
-from coop_drake.controller_config import ControllerConfig, make_gains
-from coop_drake.controller_gains import GainError
-from coop_drake.cooperative_plant import arm_controller_plant
-from coop_drake.initial_configuration import solve_initial_configuration
-from coop_drake.load_regressor import load_dynamics, load_parameters
-from coop_drake.robot_regressor import autodiff_regressor, drake_dynamics
-from coop_drake.scenario import load_scenario
-from coop_drake.trajectory import PointToPoint
-from coop_drake.rotation import rotation_exp
+from coop_drake.dynamics.arm_chain import parameters_to_inertias, true_parameters
+from coop_drake.plant.arm_model import arm_chain_of
+from coop_drake.systems.controller import AdaptiveCooperativeController, InputError
+from coop_drake.config.controller_config import ControllerConfig, make_gains
+from coop_drake.errors import GainError, ParameterEstimateError
+from coop_drake.plant.cooperative_plant import arm_controller_plant
+from coop_drake.plant.initial_configuration import solve_initial_configuration
+from coop_drake.dynamics.load_regressor import load_dynamics, load_parameters
+from coop_drake.plant.drake_reference import autodiff_regressor, drake_dynamics
+from coop_drake.config.scenario import load_scenario
+from coop_drake.trajectories.load_trajectory import PointToPoint
+from coop_drake.geometry.rotation import rotation_exp
 
 
 def _omega(r):
@@ -287,9 +288,9 @@ def test_desired_quaternion_is_normalised_or_rejected(setup):
 
 def test_construction_errors(setup):
     sc, plants, chains, init, X_LT, gains, ctl, P_r, P_o, rng = setup
-    with pytest.raises(GainError, match="initial_robot_parameters"):
+    with pytest.raises(ParameterEstimateError, match="initial_robot_parameters"):
         AdaptiveCooperativeController(plants, X_LT, P_r[:-1], P_o, gains)
-    with pytest.raises(GainError, match="initial_load_parameters"):
+    with pytest.raises(ParameterEstimateError, match="initial_load_parameters"):
         AdaptiveCooperativeController(plants, X_LT, P_r, P_o[:3], gains)
     with pytest.raises(ValueError, match="grasp poses"):
         AdaptiveCooperativeController(plants, X_LT[:1], P_r, P_o, gains)

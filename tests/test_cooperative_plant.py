@@ -8,15 +8,15 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
 
-from coop_drake.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, arm_controller_plant
-from coop_drake.initial_configuration import (
+from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, arm_controller_plant
+from coop_drake.plant.initial_configuration import (
     UnreachableGraspError,
     grasp_mismatch,
     set_initial_configuration,
     solve_initial_configuration,
 )
-from coop_drake.model_files import model_path
-from coop_drake.scenario import ArmSpec, Pose, ScenarioError, load_scenario
+from coop_drake.config.model_files import model_path
+from coop_drake.config.scenario import ArmSpec, Pose, ScenarioError, load_scenario
 
 
 def build(scenario):

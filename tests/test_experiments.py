@@ -8,8 +8,8 @@ import json
 import numpy as np
 import pytest
 
-from coop_drake.cli import main
-from coop_drake.experiments import EXPERIMENTS, ExperimentError, run_experiment
+from coop_drake.app.cli import main
+from coop_drake.app.experiments import EXPERIMENTS, ExperimentError, run_experiment
 
 
 def _claim(results, scenario, cid):

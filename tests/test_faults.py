@@ -9,10 +9,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from coop_drake.faults import FaultConfig, FaultConfigError, JointVelocityNoise, WrenchSensorFault, perturbed_grasp_poses
-from coop_drake.model_files import model_path
-from coop_drake.scenario import load_scenario
-from coop_drake.simulation import build_simulation, payload_change_action, run_simulation
+from coop_drake.config.fault_config import FaultConfig, FaultConfigError
+from coop_drake.systems.faults import JointVelocityNoise, WrenchSensorFault, perturbed_grasp_poses
+from coop_drake.config.model_files import model_path
+from coop_drake.config.scenario import load_scenario
+from coop_drake.app.simulation import build_simulation, payload_change_action, run_simulation
 
 H = 1e-3
 
@@ -85,8 +86,8 @@ def test_fault_config_yaml_and_validation():
 
 
 def test_scenario_faults_section(tmp_path):
-    from coop_drake.model_files import scenario_path
-    from coop_drake.scenario import ScenarioError
+    from coop_drake.config.model_files import scenario_path
+    from coop_drake.config.scenario import ScenarioError
 
     text = open(scenario_path("two_iiwa_box")).read()
     p = tmp_path / "f.yaml"
@@ -174,8 +175,8 @@ def test_plant_clamps_torque_at_the_effort_limit():
 
 
 def test_summary_reports_saturation(box, tmp_path):
-    from coop_drake.reporting import summarize
-    from coop_drake.robustness import scenario_with_effort_limit
+    from coop_drake.app.reporting import summarize
+    from coop_drake.app.robustness import scenario_with_effort_limit
 
     sc = scenario_with_effort_limit(box, 0, "iiwa_joint_6", 2.5, tmp_path)
     sim = build_simulation(sc)

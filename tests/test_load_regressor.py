@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from coop_drake.load_regressor import (load_dynamics, load_inertia_from_parameters,
+from coop_drake.dynamics.load_regressor import (load_dynamics, load_inertia_from_parameters,
                                        load_matrices, load_parameters, load_regressor)
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
@@ -91,7 +91,7 @@ def test_parameter_roundtrip_and_bad_inputs():
 
 
 def test_fast_regressor_equals_matrix_reference():
-    from coop_drake.load_regressor import load_regressor_reference
+    from coop_drake.dynamics.load_regressor import load_regressor_reference
 
     rng = np.random.default_rng(23)
     for _ in range(200):

@@ -11,8 +11,8 @@ from pathlib import Path
 import pytest
 
 import coop_drake
-from coop_drake.model_files import list_models, list_scenarios, model_path, models_dir, scenario_path
-from coop_drake.scenario import load_scenario
+from coop_drake.config.model_files import list_models, list_scenarios, model_path, models_dir, scenario_path
+from coop_drake.config.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -61,11 +61,11 @@ def test_console_script_entry_point():
     from importlib.metadata import entry_points
 
     eps = [e for e in entry_points(group="console_scripts") if e.name == "coop-drake"]
-    assert eps and eps[0].value == "coop_drake.cli:main"
+    assert eps and eps[0].value == "coop_drake.app.cli:main"
 
 
 def test_cli_list_and_check(capsys):
-    from coop_drake.cli import main
+    from coop_drake.app.cli import main
 
     assert main(["list"]) == 0
     out = capsys.readouterr().out.splitlines()
@@ -97,9 +97,10 @@ def test_every_subpackage_is_installed():
 
     import coop_drake
 
-    for sub in ("experiments",):
-        importlib.import_module(f"coop_drake.{sub}")
     root = pathlib.Path(__file__).resolve().parents[1]
+    src = root / "src" / "coop_drake"
+    for init in src.rglob("__init__.py"):
+        importlib.import_module(".".join(init.parent.relative_to(root / "src").parts))
     pyproject = (root / "pyproject.toml").read_text()
     for init in (root / "src" / "coop_drake").rglob("__init__.py"):
         rel = init.parent.relative_to(root / "src")

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from coop_drake.redundancy import (
+from coop_drake.dynamics.redundancy import (
     check_jacobian, jacobian_condition, manipulability, nullspace_basis, nullspace_projector,
     nullspace_projector_dot, pinv_damped, pinv_damped_dot, pinv_right, pinv_right_dot,
     quadratic_cost, quadratic_cost_gradient, reference_joint_velocity,
@@ -219,7 +219,7 @@ def test_validation_errors():
 
 @pytest.mark.parametrize("k", [None, 2, 4])
 def test_fused_pinv_and_dot_and_condition(k):
-    from coop_drake.redundancy import pinv_right_and_dot
+    from coop_drake.dynamics.redundancy import pinv_right_and_dot
 
     J0, J1, _ = random_J(k=k)
     Jp, Jpd = pinv_right_and_dot(J0, J1, validate=True)
@@ -252,7 +252,7 @@ def test_fast_linalg_falls_back_on_singular():
 
 
 def test_singularity_robust_pinv_is_plain_away_from_singularities_and_exact_near_them():
-    from coop_drake.redundancy import pinv_right_and_dot, singularity_robust_pinv_and_dot
+    from coop_drake.dynamics.redundancy import pinv_right_and_dot, singularity_robust_pinv_and_dot
 
     rng = np.random.default_rng(11)
     J0, J1, J2 = rng.normal(size=(3, 2, 6, 7))

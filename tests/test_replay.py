@@ -1,7 +1,7 @@
 """The 3-D Meshcat replay of ``coop-drake simulate --html``."""
 
-from coop_drake.cli import main
-from coop_drake.replay import html_is_self_contained, replay_commands, replay_scene_paths
+from coop_drake.app.cli import main
+from coop_drake.app.replay import html_is_self_contained, replay_commands, replay_scene_paths
 
 
 def test_simulate_writes_a_self_contained_html_replay(tmp_path):

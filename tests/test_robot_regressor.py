@@ -8,10 +8,10 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from coop_drake.arm_chain import ArmChain, ArmSet, true_parameters
-from coop_drake.robot_regressor import (autodiff_regressor, drake_dynamics,
-                                        regressor_products, robot_dynamics,
-                                        robot_regressor)
+from coop_drake.plant.arm_model import arm_chain_from_plant
+from coop_drake.dynamics.arm_chain import ArmChain, ArmSet, true_parameters
+from coop_drake.dynamics.robot_regressor import regressor_products, robot_dynamics, robot_regressor
+from coop_drake.plant.drake_reference import autodiff_regressor, drake_dynamics
 
 MODELS = pathlib.Path(__file__).resolve().parents[1] / "models"
 BASES = {"iiwa14": "iiwa_link_0", "gantry7": "gantry_base"}
@@ -29,7 +29,7 @@ def arm(request):
     plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(BASES[request.param], mi),
                      X_BASE[request.param])
     plant.Finalize()
-    chain = ArmChain.from_plant(plant, mi)
+    chain = arm_chain_from_plant(plant, mi)
     return plant, plant.CreateDefaultContext(), chain, ArmSet([chain])
 
 

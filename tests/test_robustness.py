@@ -6,10 +6,10 @@ import json
 import numpy as np
 import pytest
 
-from coop_drake.reporting import summarize
-from coop_drake.robustness import BOUNDS, run_fault_study, true_errors
-from coop_drake.scenario import load_scenario
-from coop_drake.simulation import build_simulation, run_simulation
+from coop_drake.app.reporting import summarize
+from coop_drake.app.robustness import BOUNDS, run_fault_study, true_errors
+from coop_drake.config.scenario import load_scenario
+from coop_drake.app.simulation import build_simulation, run_simulation
 
 
 @pytest.fixture(scope="module")

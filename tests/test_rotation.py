@@ -3,7 +3,7 @@ import pytest
 from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.math import RotationMatrix
 
-from coop_drake.rotation import (
+from coop_drake.geometry.rotation import (
     hat, left_jacobian, left_jacobian_inverse, orientation_error, orientation_error_and_rate,
     orientation_error_rate, quaternion_multiply, quaternion_to_rotation_matrix,
     rotation_exp, rotation_log, rotation_matrix_to_quaternion)
@@ -178,7 +178,7 @@ def test_orientation_error_batched_and_validation():
 
 
 def test_single_fast_paths_equal_batched():
-    from coop_drake.rotation import cross
+    from coop_drake.geometry.rotation import cross
 
     phis = np.concatenate([random_phis(40, max_angle=2 * np.pi - 0.1),
                            [[0, 0, 0], [1e-9, 0, 0], [0.0999, 0, 0], [0.1, 0, 0], [0, 0.1001, 0]]])

@@ -5,8 +5,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from coop_drake.model_files import list_scenarios
-from coop_drake.scenario import ArmSpec, LoadSpec, Pose, Scenario, ScenarioError, load_scenario
+from coop_drake.config.model_files import list_scenarios
+from coop_drake.config.scenario import ArmSpec, LoadSpec, Pose, Scenario, ScenarioError, load_scenario
 
 GOOD = """
 name: tiny
@@ -188,7 +188,7 @@ def test_missing_model_file_from_yaml(tmp_path):
 
 
 def _with_mass(tmp_path, model, old, new):
-    from coop_drake.model_files import model_path
+    from coop_drake.config.model_files import model_path
 
     text = open(model_path(model)).read()
     assert old in text
@@ -234,7 +234,7 @@ def test_grasp_point_must_lie_on_the_load(xyz, ok):
 
 
 def test_grasp_without_load_geometry_uses_the_com_distance(tmp_path):
-    from coop_drake.model_files import model_path
+    from coop_drake.config.model_files import model_path
 
     text = open(model_path("box_load.sdf")).read()
     start, end = text.index("<visual"), text.index("</visual>") + len("</visual>")

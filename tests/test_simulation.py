@@ -5,13 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from coop_drake.cli import main
-from coop_drake.grasp import grasp_matrix
-from coop_drake.internal_force import InternalForceEstimator
-from coop_drake.rotation import quaternion_to_rotation_matrix, rotation_exp, rotation_matrix_to_quaternion
-from coop_drake.scenario import load_scenario
-from coop_drake.simulation import build_simulation, run_simulation
-from coop_drake.trajectory_config import TrajectoryConfig, TrajectoryConfigError
+from coop_drake.app.cli import main
+from coop_drake.geometry.grasp import grasp_matrix
+from coop_drake.systems.internal_force import InternalForceEstimator
+from coop_drake.geometry.rotation import quaternion_to_rotation_matrix, rotation_exp, rotation_matrix_to_quaternion
+from coop_drake.config.scenario import load_scenario
+from coop_drake.app.simulation import build_simulation, run_simulation
+from coop_drake.config.trajectory_config import TrajectoryConfig, TrajectoryConfigError
 
 
 def test_internal_force_estimator_splits_wrenches():

@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-from coop_drake.rotation import quaternion_to_rotation_matrix, rotation_exp, rotation_log
-from coop_drake.trajectory import (
-    STATE_SIZE, AddLoadTrajectorySource, Hold, LoadTrajectorySource, Periodic, PointToPoint,
-    Sequence, quintic)
+from coop_drake.geometry.rotation import quaternion_to_rotation_matrix, rotation_exp, rotation_log
+from coop_drake.systems.trajectory_source import AddLoadTrajectorySource, LoadTrajectorySource
+from coop_drake.trajectories.load_trajectory import STATE_SIZE, Hold, Periodic, PointToPoint, Sequence, quintic
 
 R0 = rotation_exp([0.2, -0.4, 0.3])
 RG = rotation_exp([-1.0, 0.8, 2.0])

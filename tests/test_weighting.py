@@ -3,7 +3,8 @@ import math
 import numpy as np
 import pytest
 
-from coop_drake.weighting import LOG_W_LIMIT, WeightingSchedule, WeightOverflowError
+from coop_drake.errors import RunError
+from coop_drake.law.weighting import LOG_W_LIMIT, WeightingSchedule, WeightOverflowError
 
 SCHEDULES = [
     WeightingSchedule("exponential", 2.0),
@@ -58,7 +59,7 @@ def test_exponential_refuses_overflow():
         ws.weight(40.0)
     with pytest.raises(OverflowError):
         ws.rate(tmax * 1.01)
-    with pytest.raises(ValueError):  # also a ValueError subclass
+    with pytest.raises(RunError):  # a failure while running (coop_drake.errors)
         ws.weight(1e6)
 
 

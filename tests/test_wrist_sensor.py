@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
-from coop_drake.grasp import decompose_wrenches, grasp_matrix
-from coop_drake.initial_configuration import set_initial_configuration
-from coop_drake.scenario import load_scenario
+from coop_drake.geometry.grasp import decompose_wrenches, grasp_matrix
+from coop_drake.plant.initial_configuration import set_initial_configuration
+from coop_drake.config.scenario import load_scenario
 from conftest import build_held_diagram
 
 T_SIM = 1.0
@@ -95,8 +95,8 @@ def test_squeeze_is_internal_force():
 def test_sensor_ports_and_size_checks(box_scenario):
     from pydrake.systems.framework import DiagramBuilder
 
-    from coop_drake.cooperative_plant import AddCooperativePlant
-    from coop_drake.wrist_sensor import AddWristWrenchSensor, WristWrenchSensor
+    from coop_drake.plant.cooperative_plant import AddCooperativePlant
+    from coop_drake.systems.wrist_sensor import AddWristWrenchSensor, WristWrenchSensor
 
     builder = DiagramBuilder()
     h = AddCooperativePlant(builder, box_scenario)
@@ -114,7 +114,7 @@ def test_sensor_ports_and_size_checks(box_scenario):
 def newton_euler_reference(h, pc, g):
     """F_e from Drake's own tool pose, velocity and acceleration (the body list ports), in numpy.
 
-    Newton-Euler on each tool body (module docstring of coop_drake.wrist_sensor): the
+    Newton-Euler on each tool body (module docstring of coop_drake.systems.wrist_sensor): the
     link's reaction on the tool, shifted from Jc to the tool origin, plus the tool's
     weight, minus its momentum rate about the tool origin.
     """
@@ -177,9 +177,9 @@ def test_tool_kinematics_with_prismatic_joints(box_scenario):
 
     from pydrake.systems.framework import DiagramBuilder
 
-    from coop_drake.cooperative_plant import AddCooperativePlant
-    from coop_drake.model_files import model_path
-    from coop_drake.wrist_sensor import WristWrenchSensor
+    from coop_drake.plant.cooperative_plant import AddCooperativePlant
+    from coop_drake.config.model_files import model_path
+    from coop_drake.systems.wrist_sensor import WristWrenchSensor
 
     try:
         path = model_path("gantry7.sdf")

@@ -4,6 +4,30 @@ An implementation, as Drake systems, of M. Zribi, S. Ahmad and S. Luo, "Adaptive
 Control of Redundant Multiple Robots in Cooperative Motion" (J. Intelligent and
 Robotic Systems, 1996). Equation numbers in docstrings refer to that paper.
 
+The public API is re-exported here, so that scripts do not depend on the internal
+layout::
+
+    from coop_drake import load_scenario, build_simulation, run_simulation, summarize
+
+The subpackages are layers, each importing only those listed before it:
+
+* ``errors`` (module) — the exception hierarchy under :class:`CoopDrakeError`.
+* ``numerics`` — argument checks and small dense linear algebra.
+* ``geometry`` — rotations, quaternions and the grasp matrix (eqs. 9, 13–16).
+* ``dynamics`` — arm chains, kinematics, the regressors Y_r and Y_o, redundancy
+  (eqs. 17–26, 88): a numpy reference and its compiled twin.
+* ``trajectories`` — desired load trajectories (pure math).
+* ``law`` — the adaptive law (eqs. 29–47), its gains, weighting and data layouts.
+* ``config`` — the scenario file schema and its validation.
+* ``plant`` — the cooperative MultibodyPlant, arm models read from it, the initial
+  configuration.
+* ``systems`` — the Drake LeafSystems: controller, wrist sensor, internal-force
+  estimator, trajectory source, faults.
+* ``app`` — simulation, reporting, replay, experiments, benchmark, command line.
+
+``numerics``, ``geometry``, ``dynamics``, ``trajectories`` and ``law`` import no
+pydrake.
+
 Conventions used everywhere in the package (the paper's, not Drake's):
 
 * Twists are ordered linear first, ``[v; w]``; wrenches force first, ``[f; eta]``.
@@ -18,4 +42,68 @@ Conventions used everywhere in the package (the paper's, not Drake's):
   rotational inertia about its centre of mass in the load frame (7).
 """
 
-__version__ = "0.1.0"
+from __future__ import annotations
+
+import importlib
+
+__version__ = "0.2.0"
+
+# Public name -> module that defines it. Imported on first use (PEP 562), so that
+# ``import coop_drake.geometry`` does not load pydrake or compile anything.
+_PUBLIC = {
+    # errors
+    "CoopDrakeError": "coop_drake.errors",
+    # configuration
+    "Scenario": "coop_drake.config.scenario",
+    "load_scenario": "coop_drake.config.scenario",
+    "list_scenarios": "coop_drake.config.model_files",
+    "model_path": "coop_drake.config.model_files",
+    "ControllerConfig": "coop_drake.config.controller_config",
+    "make_gains": "coop_drake.config.controller_config",
+    "TrajectoryConfig": "coop_drake.config.trajectory_config",
+    "FaultConfig": "coop_drake.config.fault_config",
+    # the law
+    "ControllerGains": "coop_drake.law.gains",
+    "WeightingSchedule": "coop_drake.law.weighting",
+    # trajectories
+    "LoadTrajectory": "coop_drake.trajectories.load_trajectory",
+    "PointToPoint": "coop_drake.trajectories.load_trajectory",
+    "Periodic": "coop_drake.trajectories.load_trajectory",
+    "Hold": "coop_drake.trajectories.load_trajectory",
+    # the plant
+    "CooperativePlant": "coop_drake.plant.cooperative_plant",
+    "AddCooperativePlant": "coop_drake.plant.cooperative_plant",
+    "arm_controller_plant": "coop_drake.plant.cooperative_plant",
+    "solve_initial_configuration": "coop_drake.plant.initial_configuration",
+    # systems
+    "AdaptiveCooperativeController": "coop_drake.systems.controller",
+    "AddAdaptiveCooperativeController": "coop_drake.systems.controller",
+    "WristWrenchSensor": "coop_drake.systems.wrist_sensor",
+    "AddWristWrenchSensor": "coop_drake.systems.wrist_sensor",
+    "InternalForceEstimator": "coop_drake.systems.internal_force",
+    "AddInternalForceEstimator": "coop_drake.systems.internal_force",
+    "LoadTrajectorySource": "coop_drake.systems.trajectory_source",
+    "AddLoadTrajectorySource": "coop_drake.systems.trajectory_source",
+    # application
+    "CooperativeSimulation": "coop_drake.app.simulation",
+    "SimulationLog": "coop_drake.app.simulation",
+    "build_simulation": "coop_drake.app.simulation",
+    "run_simulation": "coop_drake.app.simulation",
+    "summarize": "coop_drake.app.reporting",
+    "write_plots": "coop_drake.app.reporting",
+}
+
+__all__ = sorted(_PUBLIC) + ["__version__"]
+
+
+def __getattr__(name: str):
+    module = _PUBLIC.get(name)
+    if module is None:
+        raise AttributeError(f"module 'coop_drake' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return __all__

@@ -1,0 +1,244 @@
+"""Performance benchmark of the controller and the closed loop (issue: performance).
+
+Everything is measured side by side in one run, as medians of repeated calls, so the
+ratios are meaningful on a shared, noisy machine; absolute times are not asserted
+anywhere (see ``benchmarks/bench_controller.py`` and ``coop-drake bench``).
+"""
+
+from __future__ import annotations
+
+import copy
+import statistics
+import time
+
+import numpy as np
+
+SCENARIOS_BY_ARMS = {1: "two_iiwa_box", 2: "two_iiwa_box", 3: "three_iiwa_plate", 4: "four_iiwa_plate"}
+
+
+def _median_us(fn, repeats: int, warmup: int = 20) -> float:
+    for _ in range(warmup):
+        fn()
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        samples.append(time.perf_counter() - t0)
+    return 1e6 * statistics.median(samples)
+
+
+def _scenario_with_arms(k: int):
+    from coop_drake.config.scenario import load_scenario
+
+    sc = load_scenario(SCENARIOS_BY_ARMS[k])
+    if k == 1:  # one arm of the default scenario holding the box alone
+        sc = copy.deepcopy(sc)
+        sc.name = "one_iiwa_box"
+        sc.arms = sc.arms[:1]
+        sc.controller.internal_force = []
+    return sc
+
+
+def controller_evaluation(sim, repeats: int = 300) -> dict:
+    """Median time of one full controller evaluation (actuation + state derivatives at
+    one context, both halves of the law recomputed) with the compiled law and with the
+    numpy reference, and the compiled law's stages."""
+    from coop_drake.dynamics import compiled_chain as kernels
+    from coop_drake.law import compiled_law as law_kernels
+    from coop_drake.law.compiled_law import CompiledControlLaw
+    from coop_drake.law.reference_law import NumpyControlLaw
+
+    ctl = sim.controller
+    simulator = sim.create_simulator()
+    root = simulator.get_mutable_context()
+    c = ctl.GetMyMutableContextFromRoot(root)
+    x0 = ctl.arm_state_port.Eval(c).copy()
+    rng = np.random.default_rng(0)
+    x = x0 + np.concatenate((rng.normal(0, 1e-3, ctl.n), rng.normal(0, 0.1, ctl.n)))
+    ctl.arm_state_port.FixValue(c, x)
+    actuation = ctl.GetOutputPort("actuation")
+    state = [0]
+
+    def full():
+        state[0] += 1
+        x[0] = x0[0] + 1e-9 * (state[0] % 7)  # a new measured state: nothing is cached
+        ctl.arm_state_port.FixValue(c, x)
+        actuation.Eval(c)
+        ctl.EvalTimeDerivatives(c)
+
+    n = ctl.n
+    q, qd = x[:n].copy(), x[n:].copy()
+    xc = ctl.estimator_state(c)
+    desired = ctl.desired_port.Eval(c).copy()
+    sl = ctl.state_slices()
+    P_r, P_o, int_e_f = xc[sl["P_r"]], xc[sl["P_o"]], xc[sl["int_e_f"]]
+    compiled = ctl.law if ctl.backend == "compiled" else CompiledControlLaw(
+        ctl.arm_set, ctl.layout, ctl._p_tool_load, ctl._R_tool_load, ctl.gains)
+    A = compiled.arms
+    meas = compiled.measure(q, qd)
+    kin = (meas.R_bodies, meas.p_bodies, meas.S, meas.Sdot, meas.V)
+    v = rng.normal(0, 0.1, n)
+    law = ctl.law
+    evaluation = _median_us(full, repeats)
+    ctl.law = NumpyControlLaw(ctl.arm_set, ctl.layout, ctl._p_tool_load, ctl._R_tool_load, ctl.gains)
+    try:
+        reference = _median_us(full, repeats)
+    finally:
+        ctl.law = law
+    measure = _median_us(lambda: compiled.measure(q, qd), repeats)
+    evaluate = _median_us(lambda: compiled.evaluate(meas, 0.5, desired, P_r, P_o, int_e_f), repeats)
+    kinematics = _median_us(
+        lambda: kernels.forward_kinematics(q, qd, A.nbody, A.parent, A.jtype, A.axis, A.X_PF, A.X_MC, A.qidx),
+        repeats)
+    stages = {
+        "kinematics (poses, S, dS/dt, body twists)": kinematics,
+        "Jacobians, pseudo-inverses, null space, G+ (state-only half minus kinematics)": measure - kinematics,
+        "state-only half (kinematics, Jacobians, pseudo-inverses, null space, G+), with its Python call": measure,
+        "robot regressor products (Y_r P_r, Y_r^T rho)": _median_us(
+            lambda: kernels.regressor_products(A.nbody, A.parent, A.qidx, A.pofs, *kin, qd, v, v, P_r, v, A.gravity),
+            repeats),
+        "load reference (e, v_o, dv_o)": _median_us(
+            lambda: law_kernels._load_reference(meas.R_load, meas.p_load, meas.xdot, desired, 1.0), repeats),
+        "time-dependent half (eqs. 33-47, incl. regressors and load terms), with its Python call": evaluate,
+        "the rest: Drake framework (ports, cache entries, LeafSystem callbacks), input checks, e_f (eq. 16)": (
+            evaluation - measure - evaluate),
+    }
+    return {"controller_evaluation_us": evaluation, "numpy_reference_us": reference, "stages_us": stages}
+
+
+def drake_dynamics_reference_us(sim, repeats: int = 300) -> float:
+    """One CalcMassMatrix + CalcBiasTerm + CalcGravityGeneralizedForces on one arm plant."""
+    from coop_drake.plant.cooperative_plant import arm_controller_plant
+
+    plant = arm_controller_plant(sim.scenario, 0)
+    ctx = plant.CreateDefaultContext()
+    q = np.linspace(0.1, 0.7, plant.num_positions())
+    qd = np.linspace(-0.3, 0.3, plant.num_velocities())
+    i = [0]
+
+    def call():
+        i[0] += 1
+        q[0] = 0.1 + 1e-9 * (i[0] % 5)
+        plant.SetPositionsAndVelocities(ctx, np.concatenate((q, qd)))
+        plant.CalcMassMatrix(ctx)
+        plant.CalcBiasTerm(ctx)
+        plant.CalcGravityGeneralizedForces(ctx)
+
+    return _median_us(call, repeats)
+
+
+def regressor_per_arm_us(sim, repeats: int = 300) -> dict:
+    """One arm's kinematics + Y_r P̂ and Y_rᵀ s: compiled, and the numpy reference."""
+    from coop_drake.dynamics.arm_chain import ArmSet
+    from coop_drake.dynamics.compiled_chain import CompiledArmSet
+
+    arm = ArmSet([sim.controller.arm_set.chains[0]])
+    fast = CompiledArmSet(arm)
+    n = arm.n
+    rng = np.random.default_rng(1)
+    q, qd, v, a, s = (rng.normal(0, 0.5, n) for _ in range(5))
+    P = rng.normal(0, 1, arm.n_params)
+    return {
+        "compiled": _median_us(lambda: fast.dynamics_products(q, qd, v, a, P, s), repeats),
+        "numpy": _median_us(lambda: arm.kinematics(q, qd).dynamics_products(v, a, P, s), repeats),
+    }
+
+
+def _plant_only_wall(sim, duration: float) -> float:
+    """Wall time of the scenario's plant alone, driven by a constant (zero) torque source."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    from coop_drake.plant.cooperative_plant import AddCooperativePlant
+    from coop_drake.plant.initial_configuration import set_initial_configuration
+
+    builder = DiagramBuilder()
+    handle = AddCooperativePlant(builder, sim.scenario)
+    plant = handle.plant
+    u = builder.AddSystem(ConstantVectorSource(np.zeros(plant.num_actuated_dofs())))
+    builder.Connect(u.get_output_port(), plant.get_actuation_input_port())
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="explicit_euler", max_step_size=sim.scenario.time_step,
+                                         target_realtime_rate=0.0, publish_every_time_step=False), simulator)
+    set_initial_configuration(handle, plant.GetMyMutableContextFromRoot(simulator.get_mutable_context()),
+                              sim.initial_configuration)
+    simulator.Initialize()
+    t0 = time.perf_counter()
+    simulator.AdvanceTo(duration)
+    return time.perf_counter() - t0
+
+
+def closed_loop(sim, duration: float, repeats: int = 3) -> dict:
+    """Wall time of the full closed loop and of the same plant driven by constant torques.
+
+    The two are run alternately ``repeats`` times (a fresh diagram each time, after one
+    short warm-up run), so that a slow spell of the shared machine hits both; the
+    headline ratio is that of the fastest runs (the least disturbed ones), the ratio of
+    the medians is reported beside it.
+    """
+    from coop_drake.app.simulation import build_simulation, run_simulation
+
+    run_simulation(build_simulation(sim.scenario), min(duration, 0.05))  # warm-up
+    closed, plant, evals, status = [], [], None, None
+    for i in range(max(1, int(repeats))):
+        s = sim if i == 0 else build_simulation(sim.scenario)
+        counts0 = dict(s.controller.evaluation_counts)
+        log = run_simulation(s, duration)
+        closed.append(log.wall_time)
+        status = log.status if status in (None, "completed") else status
+        if evals is None:
+            steps = round(log.end_time / s.scenario.time_step)
+            evals = {k: (s.controller.evaluation_counts[k] - counts0[k]) / steps for k in counts0}
+        plant.append(_plant_only_wall(s, duration))
+    best_closed, best_plant = min(closed), min(plant)
+    return {
+        "duration_s": duration,
+        "repeats": len(closed),
+        "closed_loop_wall_s": best_closed,
+        "plant_only_wall_s": best_plant,
+        "closed_loop_over_plant_only": best_closed / best_plant,
+        "closed_loop_over_plant_only_of_medians": statistics.median(closed) / statistics.median(plant),
+        "closed_loop_wall_s_all": closed,
+        "plant_only_wall_s_all": plant,
+        "closed_loop_real_time_factor": duration / best_closed,
+        "plant_only_real_time_factor": duration / best_plant,
+        "status": status,
+        "controller_evaluations_per_plant_step": evals,
+    }
+
+
+def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=(1, 2, 3, 4), loop_repeats: int = 3) -> dict:
+    """All figures of the performance issue in one JSON-serialisable dict."""
+    from coop_drake.app.simulation import build_simulation
+
+    sims = {k: build_simulation(_scenario_with_arms(k)) for k in arms}
+    base = sims.get(2) or next(iter(sims.values()))
+    controller_evaluation(base, repeats)  # warm-up: the first timings of a process run slow
+    evals = {k: controller_evaluation(s, repeats) for k, s in sims.items()}
+    ref = drake_dynamics_reference_us(base, repeats)
+    reg = regressor_per_arm_us(base, repeats)
+    result = {
+        "scenario": base.scenario.name,
+        "controller_evaluation_us": evals[2]["controller_evaluation_us"] if 2 in evals else None,
+        "controller_evaluation_numpy_reference_us": evals[2]["numpy_reference_us"] if 2 in evals else None,
+        "controller_stages_us": evals[2]["stages_us"] if 2 in evals else None,
+        "controller_evaluation_us_by_arms": {str(k): v["controller_evaluation_us"] for k, v in evals.items()},
+        "four_over_two_arms": (evals[4]["controller_evaluation_us"] / evals[2]["controller_evaluation_us"])
+        if 4 in evals and 2 in evals else None,
+        "regressor_per_arm_us": reg["compiled"],
+        "regressor_per_arm_numpy_reference_us": reg["numpy"],
+        "drake_mass_bias_gravity_us": ref,
+        "regressor_over_drake_dynamics": reg["compiled"] / ref,
+        "closed_loop": closed_loop(base, duration, loop_repeats),
+        "integrator": "explicit_euler at max_step_size = plant time step",
+        "integrator_why": (
+            "the plant is discrete (SAP, needed for the weld constraints) and steps itself; the controller's "
+            "continuous state [P_r; P_o; int e_f] is non-stiff at the plant rate and is integrated once per "
+            "step. The simulator evaluates the state derivative right after the plant step and the actuation "
+            "at the start of the next one, so the time-dependent half of the law runs twice per step and the "
+            "state-only half (cached on arm_state) once."
+        ),
+    }
+    return result

@@ -1,0 +1,274 @@
+"""Command line interface: ``coop-drake {list,check,...}``.
+
+Subcommands are registered in :func:`build_parser`; each is a function
+``_cmd_NAME(args) -> int`` (the exit status). To add one, add a subparser there
+with ``set_defaults(func=...)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from coop_drake.config.model_files import list_scenarios
+
+DEFAULT_SCENARIO = "two_iiwa_box"
+
+__all__ = ["build_parser", "main", "DEFAULT_SCENARIO"]
+
+
+def _cmd_list(args) -> int:
+    from coop_drake.config.scenario import load_scenario
+
+    for name in list_scenarios():
+        try:
+            s = load_scenario(name)
+            detail = f"k={s.num_arms} arms, load {s.load.model}: {s.description}"
+        except Exception as e:  # noqa: BLE001 - list must still show the others
+            detail = f"INVALID: {e}"
+        mark = " (default)" if name == DEFAULT_SCENARIO else ""
+        print(f"{name}{mark}: {detail}")
+    return 0
+
+
+def _cmd_check(args) -> int:
+    from pydrake.systems.framework import DiagramBuilder
+
+    from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts
+    from coop_drake.plant.initial_configuration import (
+        ORIENTATION_TOLERANCE,
+        POSITION_TOLERANCE,
+        grasp_mismatch,
+        set_initial_configuration,
+        solve_initial_configuration,
+    )
+    from coop_drake.config.scenario import load_scenario
+    from coop_drake.systems.wrist_sensor import AddWristWrenchSensor
+
+    try:
+        scenario = load_scenario(args.scenario)
+        builder = DiagramBuilder()
+        handle = AddCooperativePlant(builder, scenario)
+        AddStackedArmPorts(builder, handle)
+        AddWristWrenchSensor(builder, handle)
+        diagram = builder.Build()
+        config = solve_initial_configuration(scenario)
+    except (FileNotFoundError, ValueError, RuntimeError) as e:
+        print(f"coop-drake check: {e}", file=sys.stderr)
+        return 1
+    context = diagram.CreateDefaultContext()
+    plant_context = handle.plant.GetMyMutableContextFromRoot(context)
+    set_initial_configuration(handle, plant_context, config)
+    ep, eo = grasp_mismatch(handle, plant_context)
+    systems = diagram.GetSystems()
+    n_in = sum(s.num_input_ports() for s in systems)
+    n_out = sum(s.num_output_ports() for s in systems)
+    print(f"scenario {scenario.name}: k={handle.k} arms {handle.arm_names}, n={handle.n} joints {handle.num_joints}")
+    print(f"diagram: {len(systems)} systems, {n_in} input ports, {n_out} output ports")
+    for i, name in enumerate(handle.arm_names):
+        print(f"  {name}: q = {[round(float(x), 4) for x in config.q_arms[i]]}")
+    ok = bool(ep.max() < POSITION_TOLERANCE and eo.max() < ORIENTATION_TOLERANCE)
+    print(
+        f"closed-chain grasp check: max position mismatch {ep.max():.3e} m, "
+        f"max orientation mismatch {eo.max():.3e} rad -> {'OK' if ok else 'FAILED'}"
+    )
+    return 0 if ok else 1
+
+
+class _ProgressBar:
+    """A one-line text progress bar on stderr (simulated time and real-time factor)."""
+
+    def __init__(self, stream=sys.stderr, width: int = 30):
+        import time
+
+        self._clock = time.perf_counter
+        self._start = self._clock()
+        self._stream = stream
+        self._width = width
+        self._tty = hasattr(stream, "isatty") and stream.isatty()
+        self._last_percent = -10
+
+    def __call__(self, t: float, duration: float) -> None:
+        frac = min(1.0, t / duration) if duration > 0 else 1.0
+        percent = int(round(100 * frac))
+        wall = self._clock() - self._start
+        rtf = t / wall if wall > 0 else float("nan")
+        bar = "#" * int(self._width * frac)
+        line = f"[{bar:<{self._width}}] {percent:3d}%  t = {t:6.2f} / {duration:.2f} s  real-time factor {rtf:5.2f}"
+        if self._tty:
+            self._stream.write("\r" + line)
+            if frac >= 1.0:
+                self._stream.write("\n")
+        elif percent >= self._last_percent + 10 or frac >= 1.0:  # logs: one line per 10 %
+            self._stream.write(line + "\n")
+            self._last_percent = percent
+        self._stream.flush()
+
+
+def _cmd_simulate(args) -> int:
+    import json
+    from pathlib import Path
+
+    from coop_drake.app.reporting import write_plots, write_summary
+    from coop_drake.config.scenario import load_scenario
+    from coop_drake.app.simulation import build_simulation, run_simulation
+
+    try:
+        scenario = load_scenario(args.scenario)
+        if args.duration is not None and not args.duration > 0:
+            raise ValueError(f"--duration must be > 0 s, got {args.duration}")
+        replay = bool(getattr(args, "html", None) or getattr(args, "meshcat", False))
+        sim = None if replay else build_simulation(scenario)
+    except (FileNotFoundError, ValueError, RuntimeError) as e:
+        print(f"coop-drake simulate: {e}", file=sys.stderr)
+        return 1
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    duration = scenario.duration if args.duration is None else args.duration
+    print(f"simulating {scenario.name} for {duration:g} s (k = {scenario.num_arms} arms)")
+    progress = None if args.quiet else _ProgressBar()
+    if replay:
+        from coop_drake.app.replay import record_replay
+
+        try:
+            log, meshcat = record_replay(scenario, duration=duration, html=args.html, live=args.meshcat,
+                                         progress=progress)
+        except RuntimeError as e:
+            print(f"coop-drake simulate: {e}", file=sys.stderr)
+            return 1
+        if args.html:
+            print(f"wrote the 3-D replay {args.html}")
+    else:
+        log = run_simulation(sim, duration, progress=progress)
+    log.save_npz(out / "log.npz")
+    summary = write_summary(log, out / "summary.json")
+    plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
+    print(json.dumps({k: summary[k] for k in summary if not isinstance(summary[k], (dict, list))}, indent=1))
+    print(f"wrote {out / 'log.npz'}, {out / 'summary.json'} and {len(plots)} plots in {out}")
+    if replay and args.meshcat:
+        try:
+            input(f"Meshcat replay at {meshcat.web_url()} — press Enter to quit ")
+        except EOFError:
+            pass
+    if log.status != "completed":
+        print(f"coop-drake simulate: run {log.status}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _cmd_experiment(args) -> int:
+    from coop_drake.app.experiments import ExperimentError, run_experiment
+    from coop_drake.config.scenario import ScenarioError
+
+    if args.duration is not None and not args.duration > 0:
+        print(f"coop-drake experiment: --duration must be > 0 s, got {args.duration}", file=sys.stderr)
+        return 1
+    try:
+        results = run_experiment(args.name, args.output, duration=args.duration, scenario=args.scenario)
+    except (ExperimentError, ScenarioError, FileNotFoundError) as e:
+        print(f"coop-drake experiment: {e}", file=sys.stderr)
+        return 1
+    table = results.get("table_markdown")
+    if table:
+        print(table)
+    print(f"wrote results.json and {len(results.get('figures', []))} figure(s) in {args.output}")
+    return 0
+
+
+def _cmd_faults(args) -> int:
+    import json
+
+    from coop_drake.app.robustness import run_fault_study
+
+    if not args.duration > 0:
+        print(f"coop-drake faults: --duration must be > 0 s, got {args.duration}", file=sys.stderr)
+        return 1
+    try:
+        result = run_fault_study(args.scenario, duration=args.duration, output=args.output)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"coop-drake faults: {e}", file=sys.stderr)
+        return 1
+    print(json.dumps(result, indent=1, default=str))
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    import json
+
+    from coop_drake.app.benchmark import run_benchmark
+
+    if not (args.duration > 0 and args.repeats > 0 and args.loop_repeats > 0):
+        print("coop-drake bench: --duration, --repeats and --loop-repeats must be > 0", file=sys.stderr)
+        return 1
+    print(json.dumps(run_benchmark(duration=args.duration, repeats=args.repeats, loop_repeats=args.loop_repeats),
+                     indent=1))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Returns the argument parser with one subparser per subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="coop-drake",
+        description="Adaptive control of redundant multiple robots in cooperative motion (Drake).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser("list", help="list the shipped scenarios")
+    p.set_defaults(func=_cmd_list)
+
+    p = sub.add_parser("check", help="build a scenario, solve its initial configuration, check the grasps")
+    p.add_argument(
+        "scenario", nargs="?", default=DEFAULT_SCENARIO, help=f"scenario name or YAML path (default {DEFAULT_SCENARIO})"
+    )
+    p.set_defaults(func=_cmd_check)
+
+    p = sub.add_parser(
+        "simulate",
+        help="run the closed loop of a scenario; write log.npz, summary.json and PNG plots",
+    )
+    p.add_argument(
+        "scenario", nargs="?", default=DEFAULT_SCENARIO, help=f"scenario name or YAML path (default {DEFAULT_SCENARIO})"
+    )
+    p.add_argument("--duration", type=float, default=None, help="simulated time in s (default: the scenario's)")
+    p.add_argument("--output", default="out", help="output folder (default: out)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--html", default=None, metavar="PATH",
+                   help="also record the run with Meshcat and write a self-contained HTML replay to PATH")
+    p.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat on localhost")
+    p.set_defaults(func=_cmd_simulate)
+
+    from coop_drake.app.experiments import EXPERIMENTS
+
+    p = sub.add_parser("experiment", help="reproduce one of the paper's guarantees; write figures and results.json")
+    p.add_argument("name", choices=EXPERIMENTS, help="the experiment")
+    p.add_argument("--output", default=None, help="output folder (default: out/experiments/NAME)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time of each run in s (default: the experiment's)")
+    p.add_argument("--scenario", default=None, help="scenario name or YAML path (default: the experiment's)")
+    p.set_defaults(func=_cmd_experiment)
+
+    p = sub.add_parser("faults", help="run the fault study (sensor noise, saturation, payload, grasp error)")
+    p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help=f"scenario (default {DEFAULT_SCENARIO})")
+    p.add_argument("--duration", type=float, default=3.0, help="simulated time of each run in s")
+    p.add_argument("--output", default="out/faults", help="output folder (default: out/faults)")
+    p.set_defaults(func=_cmd_faults)
+
+    p = sub.add_parser("bench", help="benchmark the controller and the closed loop; print one JSON object")
+    p.add_argument("--duration", type=float, default=2.0, help="simulated time of the closed-loop runs in s")
+    p.add_argument("--repeats", type=int, default=300, help="repetitions of each timed call")
+    p.add_argument("--loop-repeats", type=int, default=3,
+                   help="closed-loop and plant-only runs, alternated (the fastest of each is compared)")
+    p.set_defaults(func=_cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``coop-drake`` console script; returns the exit status."""
+    args = build_parser().parse_args(argv)
+    if getattr(args, "command", None) == "experiment" and args.output is None:
+        args.output = f"out/experiments/{args.name}"
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

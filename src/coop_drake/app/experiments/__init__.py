@@ -1,0 +1,61 @@
+"""Experiments that reproduce the guarantees of Zribi, Ahmad & Luo (1996).
+
+Each experiment is a module with a ``run(output, *, duration=None, scenario=None, ...)``
+function that simulates, writes PNG figures and a ``results.json`` into
+``output`` and returns the results dict:
+
+* ``claims`` — Theorem 1 (eqs. 54–59), Corollary 1, Theorem 2 (eq. 60, 16),
+  Proposition 5 (eqs. 88–91) and e → 0, measured;
+* ``ablations`` — the adaptive law against five variants with one part removed;
+* ``weighting`` — the exact w_t = e^{λt} against the capped weighting over a long horizon;
+* ``payload_change`` — the load mass changes by +50 % during a hold; re-adaptation;
+* ``self_motion`` — the load held still while the arms move on their self-motion
+  manifolds to the minimiser of H_i (eq. 88; the paper's Figure 1).
+
+Use :func:`run_experiment` (also ``coop-drake experiment NAME``).
+"""
+
+from __future__ import annotations
+
+import importlib
+
+from coop_drake.app.experiments.common import ExperimentError
+
+EXPERIMENTS = ("claims", "ablations", "weighting", "payload_change", "self_motion")
+
+__all__ = ["EXPERIMENTS", "ExperimentError", "run_experiment"]
+
+
+def run_experiment(name: str, output, duration: float | None = None, scenario: str | None = None, **options) -> dict:
+    """Runs experiment ``name`` and writes its figures and ``results.json`` into ``output``.
+
+    Args:
+        name: one of :data:`EXPERIMENTS`.
+        output: output folder (created if missing).
+        duration: simulated time of each run (s); default: the experiment's own.
+        scenario: scenario name or YAML path; default: the experiment's own.
+        **options: experiment-specific keyword arguments (see each module's ``run``).
+
+    Returns:
+        The results dict written to ``results.json``.
+
+    Raises:
+        ExperimentError: unknown name, bad duration or unknown option.
+    """
+    if name not in EXPERIMENTS:
+        raise ExperimentError(f"unknown experiment {name!r}; choose one of: {', '.join(EXPERIMENTS)}")
+    if duration is not None:
+        try:
+            duration = float(duration)
+        except (TypeError, ValueError):
+            raise ExperimentError(f"duration must be a number of seconds, got {duration!r}") from None
+        if not (duration > 0 and duration < float("inf")):
+            raise ExperimentError(f"duration must be > 0 s, got {duration}")
+    module = importlib.import_module(f"coop_drake.app.experiments.{name}")
+    import inspect
+
+    allowed = set(inspect.signature(module.run).parameters) - {"output", "duration", "scenario"}
+    unknown = sorted(set(options) - allowed)
+    if unknown:
+        raise ExperimentError(f"experiment {name!r} has no option(s) {unknown}; its options: {sorted(allowed) or 'none'}")
+    return module.run(output, duration=duration, scenario=scenario, **options)

@@ -1,0 +1,214 @@
+"""The scenario's ``controller:`` section: gains, weighting and the initial estimate.
+
+These dataclasses are read from YAML by ``yaml_load_typed`` (unknown keys fail) and
+turned into a validated :class:`coop_drake.law.gains.ControllerGains` by
+:func:`make_gains`.
+"""
+
+
+import dataclasses
+
+import numpy as np
+
+from coop_drake.law.gains import ControllerGains, GainError
+from coop_drake.law.weighting import WeightingSchedule
+
+
+@dataclasses.dataclass
+class WeightingConfig:
+    """The weighting w_t of eqs. (36)–(47).
+
+    Attributes:
+        kind: ``"exponential"`` — the paper's w_t = e^{λt}, exact, refused once w_t²
+            would overflow; or ``"capped"`` — e^{λt} until ``cap_time``, then a C¹
+            blend over ``blend_time`` to a constant (Theorem 1 still holds; the
+            e^{−λt} rate of Corollary 1 only while w grows).
+        lam: λ ≥ 0 (1/s).
+        cap_time: with ``capped``: when the blend to a constant starts (s).
+        blend_time: with ``capped``: length of the blend (s).
+    """
+
+    kind: str = "capped"
+    lam: float = 1.0
+    cap_time: float = 3.0
+    blend_time: float = 1.0
+
+    def schedule(self) -> WeightingSchedule:
+        """The :class:`WeightingSchedule` this section describes."""
+        try:
+            if self.kind == "exponential":
+                return WeightingSchedule("exponential", self.lam)
+            if self.kind == "capped":
+                return WeightingSchedule("capped", self.lam, t1=self.cap_time, t_blend=self.blend_time)
+        except ValueError as err:
+            raise GainError(f"controller.weighting: {err}") from None
+        raise GainError(f"controller.weighting.kind must be 'exponential' or 'capped', got {self.kind!r}")
+
+
+@dataclasses.dataclass
+class InitialEstimateConfig:
+    """How wrong the controller's initial parameter estimates are.
+
+    The estimates start from the true values scaled per body: arm body j gets the
+    factor 1 + arm_error·(−1)^j (all 10 parameters of the body, so each estimated
+    body is a physically valid, uniformly scaled copy), the load's mass is scaled
+    by 1 + load_mass_error and its inertia by 1 + load_inertia_error.
+
+    Attributes:
+        arm_error: relative error of every arm body (e.g. 0.3 for ±30 %).
+        load_mass_error: relative error of the load mass (e.g. -0.5).
+        load_inertia_error: relative error of the load inertia (e.g. 0.5).
+    """
+
+    arm_error: float = 0.3
+    load_mass_error: float = -0.5
+    load_inertia_error: float = 0.5
+
+    def robot_parameters(self, true_per_arm: list[np.ndarray]) -> np.ndarray:
+        """P̂_r(0) from the true per-arm parameter vectors (10 per body)."""
+        out = []
+        for pi in true_per_arm:
+            b = pi.size // 10
+            signs = np.where(np.arange(b) % 2 == 0, 1.0, -1.0)
+            out.append((pi.reshape(b, 10) * (1.0 + self.arm_error * signs)[:, None]).reshape(-1))
+        return np.concatenate(out)
+
+    def load_parameters(self, true_load: np.ndarray) -> np.ndarray:
+        """P̂_o(0) from the true [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]."""
+        est = np.array(true_load, dtype=float)
+        est[0] *= 1.0 + self.load_mass_error
+        est[1:] *= 1.0 + self.load_inertia_error
+        if est[0] <= 0.0:
+            raise GainError("controller.initial_estimate.load_mass_error must leave a positive mass estimate")
+        return est
+
+
+@dataclasses.dataclass
+class ControllerConfig:
+    """Gains of the adaptive law (44)–(47) and of the redundancy cost (88).
+
+    Diagonal gains are lists; a per-joint list has either n_i entries (applied to
+    every arm, when all arms have n_i joints) or n = Σ n_i entries (all arms).
+
+    Attributes:
+        gamma: γ > 0 of v_o = ẋ_d − γe (eq. 34), 1/s.
+        mu: μ ≤ 0 of the null-space term of v_r (eq. 33), one value for all arms.
+        joint_damping: diagonal of K_r (N·m·s/rad), per joint. With a discrete
+            plant of step h the damping acts explicitly: keep h·K_r/I_eff < 2.
+        load_damping: diagonal of K_o (6): [N·s/m ×3, N·m·s/rad ×3].
+        robot_adaptation: Γ_r⁻¹ per parameter kind [mass, first moment, inertia]
+            (applied to each body's 10 parameters). Zeros freeze P̂_r.
+        load_adaptation: Γ_o⁻¹ per kind [mass, inertia]. Zeros freeze P̂_o.
+        force_integral_gain: diagonal of K_f (6, per arm; eq. 45) ≥ 0.
+        internal_force: F_I,d per arm as [f (3); η (3)] in the LOAD frame; it must
+            be internal (G F_I,d = 0). Empty means zero.
+        redundancy_weight: diagonal of M_h (eq. 88), per joint.
+        redundancy_center: q_c (eq. 88), per joint; empty means each arm's
+            nominal posture from the scenario.
+        singularity_threshold: σ_min(J_i) below which J_i⁺ is replaced by a damped
+            least-squares inverse (fallback for postures near a singularity,
+            assumption A4); 0 disables the fallback.
+        singularity_damping: damping factor reached at σ_min = 0.
+        weighting: see :class:`WeightingConfig`.
+        initial_estimate: see :class:`InitialEstimateConfig`.
+    """
+
+    gamma: float = 2.0
+    mu: float = -2.0
+    joint_damping: list[float] = dataclasses.field(default_factory=lambda: [40.0, 40.0, 20.0, 20.0, 8.0, 4.0, 2.0])
+    load_damping: list[float] = dataclasses.field(default_factory=lambda: [60.0, 60.0, 60.0, 6.0, 6.0, 6.0])
+    robot_adaptation: list[float] = dataclasses.field(default_factory=lambda: [0.5, 0.05, 0.005])
+    load_adaptation: list[float] = dataclasses.field(default_factory=lambda: [2.0, 0.02])
+    force_integral_gain: list[float] = dataclasses.field(default_factory=lambda: [0.5, 0.5, 0.5, 0.0, 0.0, 0.0])
+    internal_force: list[list[float]] = dataclasses.field(default_factory=list)
+    redundancy_weight: list[float] = dataclasses.field(default_factory=lambda: [1.0])
+    redundancy_center: list[float] = dataclasses.field(default_factory=list)
+    singularity_threshold: float = 0.02
+    singularity_damping: float = 0.05
+    weighting: WeightingConfig = dataclasses.field(default_factory=WeightingConfig)
+    initial_estimate: InitialEstimateConfig = dataclasses.field(default_factory=InitialEstimateConfig)
+
+
+def per_joint(name: str, values, dofs: list[int]) -> np.ndarray:
+    """Expands a per-joint list to all n = Σ n_i joints (see :class:`ControllerConfig`).
+
+    A single value applies to every joint; n_i values apply to every arm when all
+    arms have n_i joints; n values are taken as they are.
+    """
+    v = np.asarray(values, dtype=float).reshape(-1)
+    n = int(sum(dofs))
+    if v.size == 1:
+        return np.full(n, v[0])
+    if v.size == n:
+        return v
+    if len(set(dofs)) == 1 and v.size == dofs[0]:
+        return np.tile(v, len(dofs))
+    raise GainError(
+        f"controller.{name}: {v.size} values given; 1, {n} (all joints) "
+        + (f"or {dofs[0]} (per arm) " if len(set(dofs)) == 1 else "")
+        + "are allowed"
+    )
+
+
+def make_gains(
+    config: ControllerConfig,
+    *,
+    dofs: list[int],
+    bodies: list[int],
+    grasp_offsets_load: np.ndarray,
+    nominal_q: np.ndarray,
+) -> ControllerGains:
+    """Builds the validated :class:`ControllerGains` of a scenario.
+
+    Args:
+        config: the scenario's controller section.
+        dofs: n_i per arm.
+        bodies: b_i (moving bodies, 10 parameters each) per arm.
+        grasp_offsets_load: (k, 3) grasp points minus load COM, load frame.
+        nominal_q: (n,) stacked nominal postures (default q_c).
+    """
+    k = len(dofs)
+    ra = np.asarray(config.robot_adaptation, dtype=float)
+    if ra.shape != (3,):
+        raise GainError("controller.robot_adaptation: 3 values [mass, first moment, inertia] are required")
+    la = np.asarray(config.load_adaptation, dtype=float)
+    if la.shape != (2,):
+        raise GainError("controller.load_adaptation: 2 values [mass, inertia] are required")
+    per_body = np.concatenate(([ra[0]], np.full(3, ra[1]), np.full(6, ra[2])))
+    adaptation_r = np.tile(per_body, int(sum(bodies)))
+    adaptation_o = np.concatenate(([la[0]], np.full(6, la[1])))
+    kf = np.asarray(config.force_integral_gain, dtype=float)
+    if kf.size not in (1, 6, 6 * k):
+        raise GainError(f"controller.force_integral_gain: 1, 6 or {6 * k} values are required, got {kf.size}")
+    K_f = np.full(6 * k, kf[0]) if kf.size == 1 else (np.tile(kf, k) if kf.size == 6 else kf)
+    if config.internal_force:
+        F_Id = np.asarray(config.internal_force, dtype=float)
+        if F_Id.shape != (k, 6):
+            raise GainError(f"controller.internal_force: {k} rows of 6 values [f; eta] are required, got shape {F_Id.shape}")
+    else:
+        F_Id = np.zeros((k, 6))
+    q_c = per_joint("redundancy_center", config.redundancy_center, dofs) if config.redundancy_center else nominal_q
+    m_h = per_joint("redundancy_weight", config.redundancy_weight, dofs)
+    starts = np.cumsum([0] + list(dofs))
+    M_h = [np.diag(m_h[starts[i]: starts[i + 1]]) for i in range(k)]
+    lo = np.asarray(config.load_damping, dtype=float)
+    if lo.shape != (6,):
+        raise GainError(f"controller.load_damping: 6 values are required, got {lo.size}")
+    return ControllerGains.build(
+        dofs=dofs,
+        num_robot_parameters=int(10 * sum(bodies)),
+        grasp_offsets_load=grasp_offsets_load,
+        gamma=config.gamma,
+        mu=config.mu,
+        K_r=per_joint("joint_damping", config.joint_damping, dofs),
+        K_o=lo,
+        adaptation_r=adaptation_r,
+        adaptation_o=adaptation_o,
+        K_f=K_f,
+        internal_force_load=F_Id,
+        q_c=q_c,
+        M_h=M_h,
+        weighting=config.weighting.schedule(),
+        singularity_threshold=config.singularity_threshold,
+        singularity_damping=config.singularity_damping,
+    )

@@ -1,0 +1,13 @@
+"""Dynamics: arm chains, their kinematics, the regressors and redundancy resolution.
+
+* ``arm_chain`` — the plain-array description of an arm (:class:`ArmChain`) and the
+  batched numpy engine (:class:`ArmSet`): forward kinematics, point Jacobians and
+  their rates, Y_r P̂ and Y_rᵀ s (eq. 17) by a Christoffel-polarised Newton–Euler
+  pass. The reference.
+* ``compiled_chain`` — the same kinematics and regressor products as numba kernels.
+* ``robot_regressor`` (P4, eq. 17), ``load_regressor`` (P3, P5, eqs. 5–8, 18).
+* ``redundancy`` — J⁺, P_J, N_J and their rates, H_i (eqs. 21–26, 33, 88).
+
+Imports :mod:`coop_drake.numerics` and :mod:`coop_drake.geometry`; no pydrake (arm
+chains are read from a plant by :mod:`coop_drake.plant.arm_model`).
+"""

@@ -1,0 +1,50 @@
+"""Robot regressor ``Y_r`` of property P4, eq. (17): ``D a + C v + G_r = Y_r P_r``.
+
+Public API:
+
+* :func:`robot_regressor` / :func:`regressor_products` / :func:`robot_dynamics` --
+  thin wrappers over the batched engine :class:`coop_drake.dynamics.arm_chain.ArmSetState`
+  (fast path used by the controller, eqs. (44), (46)).
+Drake's own dynamics and the AutoDiff regressor, the exact references these are tested
+against, are in :mod:`coop_drake.plant.drake_reference`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from coop_drake.dynamics.arm_chain import ArmSetState
+
+__all__ = [
+    "robot_regressor",
+    "regressor_products",
+    "robot_dynamics",
+]
+
+
+def robot_regressor(state: ArmSetState, v, a) -> np.ndarray:
+    """Block-diagonal ``Y_r(q, qdot, v, a)`` of all arms (eqs. (3), (17)).
+
+    Args:
+        state: ``ArmSet.kinematics(q, qdot)``.
+        v: ``(n,)`` reference velocity ``v_r``.
+        a: ``(n,)`` reference acceleration ``a_r``.
+
+    Returns:
+        ``(n, sum 10 b_i)`` regressor.
+    """
+    return state.regressor(v, a)
+
+
+def regressor_products(state: ArmSetState, v, a, P_hat, s):
+    """``(Y_r P_hat, Y_r^T s)`` without forming ``Y_r`` (used by (44) and (46))."""
+    return state.dynamics_products(v, a, P_hat, s)
+
+
+def robot_dynamics(state: ArmSetState, v, a, P) -> np.ndarray:
+    """``Y_r(q, qdot, v, a) P`` (``= D a + C v + G_r`` when ``P`` is the true ``P_r``)."""
+    return state.inverse_dynamics(v, a, P)
+
+
+
+

@@ -1,0 +1,110 @@
+"""Every exception coop_drake raises on purpose, under one base class.
+
+::
+
+    CoopDrakeError
+    ├── ConfigurationError (also a ValueError): bad input before anything runs
+    │   ├── ScenarioError: a scenario file or object (names the file and the field)
+    │   │   ├── TrajectoryConfigError: its ``trajectory:`` section
+    │   │   ├── FaultConfigError: its ``faults:`` section
+    │   │   └── UnreachableGraspError: an arm cannot reach its grasp (names the arm)
+    │   ├── GainError: a controller gain has the wrong size, sign or value
+    │   ├── ParameterEstimateError: an initial estimate P̂_r(0), P̂_o(0) is malformed
+    │   └── ExperimentError: an experiment asked for by a bad name or arguments
+    └── RunError (also a RuntimeError): a failure while the closed loop runs
+        ├── InputError: a system's input port carried NaN/Inf or an invalid value
+        ├── SingularJacobianError: J_i J_iᵀ (or G Gᵀ) singular and no damping set
+        │   (the same type from the compiled and the numpy law)
+        ├── WeightOverflowError (also an OverflowError): w_t² of eq. (46) would overflow
+        └── RunStopped: a run stopped early (raised by ``SimulationLog.raise_if_stopped``;
+            carries the log, which keeps everything recorded up to the stop)
+
+``except coop_drake.CoopDrakeError`` catches all of them; the built-in bases keep
+``except ValueError`` / ``except RuntimeError`` working as before. Plain ``ValueError``
+is still raised by the low-level math functions for a wrongly shaped or non-finite
+argument (as numpy does).
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "CoopDrakeError",
+    "ConfigurationError",
+    "ScenarioError",
+    "TrajectoryConfigError",
+    "FaultConfigError",
+    "UnreachableGraspError",
+    "GainError",
+    "ParameterEstimateError",
+    "ExperimentError",
+    "RunError",
+    "InputError",
+    "SingularJacobianError",
+    "WeightOverflowError",
+    "RunStopped",
+]
+
+
+class CoopDrakeError(Exception):
+    """Base class of every error coop_drake raises on purpose."""
+
+
+class ConfigurationError(CoopDrakeError, ValueError):
+    """Invalid input found before a run starts; the message names what and where."""
+
+
+class ScenarioError(ConfigurationError):
+    """A scenario file or object is invalid; the message says what and where."""
+
+
+class TrajectoryConfigError(ScenarioError):
+    """The ``trajectory:`` section of a scenario is invalid."""
+
+
+class FaultConfigError(ScenarioError):
+    """The ``faults:`` section (a FaultConfig) is invalid; the message names the field and what is allowed."""
+
+
+class UnreachableGraspError(ScenarioError):
+    """An arm cannot reach its grasp; the message names the arm."""
+
+
+class GainError(ConfigurationError):
+    """A controller gain has the wrong size, sign or value."""
+
+
+class ParameterEstimateError(ConfigurationError):
+    """An initial parameter estimate (P̂_r(0) or P̂_o(0)) has the wrong size or non-finite entries."""
+
+
+class ExperimentError(ConfigurationError):
+    """An experiment was asked for with a bad name or bad arguments."""
+
+
+class RunError(CoopDrakeError, RuntimeError):
+    """A failure while the closed loop runs."""
+
+
+class InputError(RunError):
+    """An input port carried NaN/Inf or an invalid value during a simulation."""
+
+
+class SingularJacobianError(RunError):
+    """J_i J_iᵀ (or G Gᵀ) is not positive definite and no damping is configured."""
+
+
+class WeightOverflowError(RunError, OverflowError):
+    """``w_t`` (or ``w_t**2`` in eq. 46) would overflow float64."""
+
+
+class RunStopped(RunError):
+    """A run stopped before its end (divergence, an error inside the diagram).
+
+    Attributes:
+        log: the :class:`~coop_drake.app.simulation.SimulationLog` recorded up to
+            the stop (``log.status`` says why).
+    """
+
+    def __init__(self, message: str, log=None):
+        super().__init__(message)
+        self.log = log

@@ -1,0 +1,9 @@
+"""The adaptive cooperative control law of Sections 3–4 (eqs. 29–47), without Drake.
+
+* ``reference_law`` — the law as plain numpy functions: the reference.
+* ``compiled_law`` — the same law as numba kernels: what the controller runs.
+* ``gains`` — the validated gains (K_r, K_o, Γ⁻¹, K_f, μ, M_h, F_I,d, γ).
+* ``weighting`` — w_t and λ_t of eqs. (36)–(47).
+
+Imports the layers below it (numerics, geometry, dynamics); no pydrake.
+"""

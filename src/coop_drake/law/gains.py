@@ -1,0 +1,192 @@
+"""Validated gains of the adaptive cooperative controller (Theorem 1, eqs. 33–47, 88).
+
+:class:`ControllerGains` is the numeric form the controller uses; every matrix is
+checked for size, symmetry and definiteness when it is built, so that a wrong gain
+fails at construction with a message naming it, never deep inside a simulation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from coop_drake.errors import GainError
+from coop_drake.geometry.grasp import grasp_matrix
+from coop_drake.law.weighting import WeightingSchedule
+
+
+
+def _finite(name: str, x: np.ndarray) -> np.ndarray:
+    if not np.all(np.isfinite(x)):
+        raise GainError(f"{name} contains NaN or Inf: {x}")
+    return x
+
+
+def as_matrix(name: str, value, size: int, *, definite: str = "pd") -> np.ndarray:
+    """Return ``value`` as a symmetric ``size x size`` matrix, checked.
+
+    Args:
+        name: the gain's name, used in error messages.
+        value: a scalar (times identity), a vector (a diagonal) or a full matrix.
+        size: the required dimension.
+        definite: ``"pd"`` (positive definite) or ``"psd"`` (positive semi-definite).
+
+    Raises:
+        GainError: wrong size, not symmetric, not (semi-)definite, NaN.
+    """
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 0:
+        a = float(a) * np.eye(size)
+    elif a.ndim == 1:
+        if a.shape != (size,):
+            raise GainError(f"{name}: a diagonal of length {size} is required, got length {a.shape[0]}")
+        a = np.diag(a)
+    elif a.shape != (size, size):
+        raise GainError(f"{name}: a {size}x{size} matrix is required, got shape {a.shape}")
+    _finite(name, a)
+    if not np.allclose(a, a.T, rtol=1e-12, atol=1e-12 * max(1.0, np.abs(a).max())):
+        raise GainError(f"{name} must be symmetric")
+    eig = np.linalg.eigvalsh(0.5 * (a + a.T)) if size else np.zeros(0)
+    scale = max(1.0, float(np.abs(a).max())) if size else 1.0
+    if definite == "pd" and size and eig.min() <= 0.0:
+        raise GainError(f"{name} must be positive definite (smallest eigenvalue {eig.min():.3g})")
+    if definite == "psd" and size and eig.min() < -1e-12 * scale:
+        raise GainError(f"{name} must be positive semi-definite (smallest eigenvalue {eig.min():.3g})")
+    return a
+
+
+@dataclasses.dataclass(frozen=True)
+class ControllerGains:
+    """All gains of eqs. (33)–(47) and the redundancy cost (88), validated.
+
+    Attributes:
+        gamma: γ > 0, the load pose error rate in v_o = ẋ_d − γe (eq. 34).
+        mu: (k,) μ_i ≤ 0 of the null-space term of v_r (eq. 33). The paper asks for
+            μ_i < 0 (Proposition 5); μ_i = 0 switches redundancy resolution off for
+            that arm (used by the ablation), μ_i > 0 is refused (it climbs H_i).
+        K_r: (n, n) positive definite joint damping of eq. (44).
+        K_o: (6, 6) positive definite load damping of eq. (44).
+        adaptation_r: (s_r, s_r) Γ_r⁻¹ of eq. (46), positive semi-definite
+            (zero freezes the robot estimates; the paper's Γ_r positive definite
+            corresponds to a positive definite Γ_r⁻¹).
+        adaptation_o: (7, 7) Γ_o⁻¹ of eq. (47), as above.
+        K_f: (6k,) the diagonal of K_f ≥ 0 of eq. (45).
+        internal_force_load: (k, 6) F_I,d per arm as [f; η] in the LOAD frame; it is
+            rotated with the load into the world, so G F_I,d = 0 holds at every
+            orientation (checked at construction with the load-frame grasp offsets).
+        q_c: (n,) the centre of the redundancy cost (88) per arm, stacked.
+        M_h: list of k (n_i, n_i) positive definite weights of the cost (88).
+        weighting: the schedule of w_t with its λ ≥ 0 (eq. 36: exact exponential
+            e^{λt}, or capped); λ = 0 is the plain Slotine–Li weighting.
+        singularity_threshold: σ_min(J_i) below which J_i⁺ is damped (the fallback
+            when assumption A4 fails; see
+            :func:`coop_drake.dynamics.redundancy.singularity_robust_pinv_and_dot`); 0 disables it.
+        singularity_damping: the damping factor reached at σ_min = 0.
+    """
+
+    gamma: float
+    mu: np.ndarray
+    K_r: np.ndarray
+    K_o: np.ndarray
+    adaptation_r: np.ndarray
+    adaptation_o: np.ndarray
+    K_f: np.ndarray
+    internal_force_load: np.ndarray
+    q_c: np.ndarray
+    M_h: tuple
+    weighting: WeightingSchedule
+    singularity_threshold: float = 0.0
+    singularity_damping: float = 0.0
+
+    @staticmethod
+    def build(
+        *,
+        dofs: list[int],
+        num_robot_parameters: int,
+        grasp_offsets_load: np.ndarray,
+        gamma: float,
+        mu,
+        K_r,
+        K_o,
+        adaptation_r,
+        adaptation_o,
+        K_f,
+        internal_force_load,
+        q_c,
+        M_h,
+        weighting: WeightingSchedule,
+        singularity_threshold: float = 0.02,
+        singularity_damping: float = 0.05,
+        internal_force_tol: float = 1e-9,
+    ) -> "ControllerGains":
+        """Checks every gain and returns the validated set.
+
+        Args:
+            dofs: n_i of each arm, in order.
+            num_robot_parameters: s_r, the length of P_r (10 per moving body).
+            grasp_offsets_load: (k, 3) r_i in the load frame (contact point minus
+                load centre of mass), used to check G F_I,d = 0.
+            internal_force_tol: tolerance of ‖G F_I,d‖ relative to ‖F_I,d‖.
+            Other arguments: see the class attributes; matrices may be given as a
+            scalar (times identity), a diagonal vector or a full matrix.
+
+        Raises:
+            GainError: naming the gain that is wrong and why.
+        """
+        k = len(dofs)
+        n = int(sum(dofs))
+        gamma = float(gamma)
+        if not np.isfinite(gamma) or gamma <= 0.0:
+            raise GainError(f"gamma must be > 0, got {gamma}")
+        mu = np.broadcast_to(np.asarray(mu, dtype=float), (k,)).copy() if np.ndim(mu) == 0 else np.asarray(mu, float)
+        if mu.shape != (k,):
+            raise GainError(f"mu: one value per arm ({k}) is required, got shape {mu.shape}")
+        _finite("mu", mu)
+        if np.any(mu > 0.0):
+            raise GainError(f"mu must be <= 0 for every arm (Proposition 5 needs mu < 0), got {mu}")
+        K_r = as_matrix("K_r", K_r, n)
+        K_o = as_matrix("K_o", K_o, 6)
+        adaptation_r = as_matrix("adaptation gain Gamma_r^-1", adaptation_r, num_robot_parameters, definite="psd")
+        adaptation_o = as_matrix("adaptation gain Gamma_o^-1", adaptation_o, 7, definite="psd")
+        K_f = np.asarray(K_f, dtype=float)
+        if K_f.ndim == 2:
+            if K_f.shape != (6 * k, 6 * k) or np.any(K_f - np.diag(np.diag(K_f))):
+                raise GainError(f"K_f must be a diagonal {6 * k}x{6 * k} matrix")
+            K_f = np.diag(K_f).copy()
+        K_f = np.broadcast_to(K_f, (6 * k,)).copy() if K_f.ndim == 0 else K_f
+        if K_f.shape != (6 * k,):
+            raise GainError(f"K_f: a diagonal of length 6k = {6 * k} is required, got shape {K_f.shape}")
+        _finite("K_f", K_f)
+        if np.any(K_f < 0.0):
+            raise GainError("K_f must be positive semi-definite (all diagonal entries >= 0)")
+        F_Id = np.asarray(internal_force_load, dtype=float)
+        if F_Id.size != 6 * k:
+            raise GainError(f"internal force F_Id: 6 values per arm ({6 * k}) are required, got {F_Id.size}")
+        F_Id = F_Id.reshape(k, 6)
+        _finite("F_Id", F_Id)
+        r = np.asarray(grasp_offsets_load, dtype=float).reshape(k, 3)
+        residual = grasp_matrix(r) @ F_Id.reshape(-1)
+        if np.linalg.norm(residual) > internal_force_tol * max(1.0, np.linalg.norm(F_Id)):
+            raise GainError(
+                "desired internal force F_Id is not internal: G F_Id = "
+                f"{np.array2string(residual, precision=4)} (it must be 0; eq. 16)"
+            )
+        q_c = np.asarray(q_c, dtype=float)
+        if q_c.shape != (n,):
+            raise GainError(f"q_c: {n} values (all arms' joints, stacked) are required, got shape {q_c.shape}")
+        _finite("q_c", q_c)
+        if len(M_h) != k:
+            raise GainError(f"M_h: one matrix per arm ({k}) is required, got {len(M_h)}")
+        M_h = tuple(as_matrix(f"M_h[{i}]", m, dofs[i]) for i, m in enumerate(M_h))
+        if not isinstance(weighting, WeightingSchedule):
+            raise GainError("weighting must be a WeightingSchedule")
+        for name, val in (("singularity_threshold", singularity_threshold), ("singularity_damping", singularity_damping)):
+            if not (np.isfinite(val) and val >= 0.0):
+                raise GainError(f"{name} must be >= 0, got {val}")
+        return ControllerGains(
+            gamma=gamma, mu=mu, K_r=K_r, K_o=K_o, adaptation_r=adaptation_r,
+            adaptation_o=adaptation_o, K_f=K_f, internal_force_load=F_Id, q_c=q_c, M_h=M_h,
+            weighting=weighting, singularity_threshold=float(singularity_threshold),
+            singularity_damping=float(singularity_damping),
+        )

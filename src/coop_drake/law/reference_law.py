@@ -1,0 +1,350 @@
+"""The adaptive cooperative control law of Sections 3–4 as plain numpy functions.
+
+This module is the paper's block diagram without the Drake framework around it:
+
+* :func:`measure_arms` — everything that depends only on the measured arm state
+  [q; q̇]: the load pose and twist from arm 1 and its grasp (assumption A1), the
+  load Jacobians J_i = T_i⁻ᵀ J_ei (eq. 21) and their time derivatives, J_i⁺, the
+  null-space terms of v_r (eq. 33), the grasp matrix G (eq. 9) and its
+  pseudo-inverse (eq. 16).
+* :func:`evaluate_control_law` — everything that also depends on time, the
+  desired load state and the controller state [P̂_r; P̂_o; ∫e_f]: e (29), v_o (34),
+  v_r (33), a_r (42), a_o (43), ρ (36)–(37), τ (44)–(45) and the update laws
+  (46)–(47).
+
+The split is the controller's cache structure: Drake's simulator evaluates the
+controller twice per plant step at the same measured state but two different
+times (see :mod:`coop_drake.systems.controller`), so the first half is computed once.
+
+These functions are the reference implementation (:class:`NumpyControlLaw`); the
+controller runs by default their compiled twin, :mod:`coop_drake.law.compiled_law`,
+which the tests hold to these results.
+
+Orientation. The paper writes e = x − x_d for a 6-vector x whose derivative is
+ẋ = [ẋ_p; ω]; no such x exists for rotations. Here the orientation error is the
+rotation vector φ = log(R R_dᵀ) (world frame) and the angular part of the load
+reference velocity is v_o,ω = E ω_d − γφ with E = R R_dᵀ. Because
+φ̇ = J_l(φ)⁻¹(ω − Eω_d) and J_l(φ)φ = φ, ω = v_o,ω gives φ̇ = −γφ exactly, the
+rotational counterpart of ė = −γe (eq. 81); at e = 0, v_o = ẋ_d as in (34).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
+from coop_drake.dynamics.load_regressor import load_regressor
+from coop_drake.dynamics.redundancy import jacobian_condition, singularity_robust_pinv_and_dot
+from coop_drake.geometry.rotation import cross, left_jacobian_inverse_apply, rotation_log_scalar
+
+DESIRED_LOAD_STATE_SIZE = 19
+"""[p_d (3), quaternion w, x, y, z (4), v_d (3), ω_d (3), a_d (3), α_d (3)]."""
+
+
+class ArmLayout:
+    """Maps stacked joint vectors (n = Σ n_i) to arrays padded per arm (k, m).
+
+    m = max n_i; arm i's joints fill the first n_i slots of row i, the rest are
+    zero. Padding lets the law run as a few batched numpy calls for all arms.
+
+    Args:
+        dofs: n_i of each arm.
+        q_c: (n,) stacked centre of the redundancy cost (88).
+        M_h: k matrices (n_i, n_i) of the cost (88).
+    """
+
+    def __init__(self, dofs, q_c=None, M_h=None):
+        self.dofs = tuple(int(d) for d in dofs)
+        self.k = len(self.dofs)
+        self.m = max(self.dofs)
+        self.n = sum(self.dofs)
+        self.index = np.concatenate([i * self.m + np.arange(d) for i, d in enumerate(self.dofs)])
+        self.q_c = self.pad(np.zeros(self.n) if q_c is None else q_c)
+        self.M_h = np.zeros((self.k, self.m, self.m))
+        for i, d in enumerate(self.dofs):
+            self.M_h[i, :d, :d] = np.eye(d) if M_h is None else M_h[i]
+
+    def pad(self, x: np.ndarray) -> np.ndarray:
+        """(n,) stacked -> (k, m) padded with zeros."""
+        out = np.zeros(self.k * self.m)
+        out[self.index] = x
+        return out.reshape(self.k, self.m)
+
+    def unpad(self, x: np.ndarray) -> np.ndarray:
+        """(k, m) padded -> (n,) stacked."""
+        return x.reshape(-1)[self.index]
+
+
+@dataclasses.dataclass
+class ArmMeasurement:
+    """Quantities of the control law that depend only on the measured [q; q̇].
+
+    Arrays with an ``m`` axis are padded per arm to the largest n_i (padded
+    joints have zero Jacobian columns and zero entries everywhere).
+
+    Attributes:
+        qdot: (n,) stacked joint velocities.
+        R_load, p_load: load orientation (3, 3) and centre-of-mass position (3,)
+            from arm 1 and its grasp (eq. 21, x = K_1(q_1)).
+        R_load_arms, p_load_arms: (k, 3, 3), (k, 3) the same from each arm
+            (x = K_i(q_i)); under assumption A1 they agree, see
+            :func:`load_pose_disagreement`.
+        xdot: (6,) load twist [ẋ_p; ω] = J_1 q̇_1 (eq. 15).
+        r: (k, 3) world vectors from the load centre of mass to each grasp point.
+        J: (k, 6, m) load Jacobians J_i = T_i⁻ᵀ J_ei (eq. 21): the Jacobian of the
+            load's centre of mass carried by arm i's tool.
+        J_pinv, J_pinv_dot: (k, m, 6) J_i⁺ and its exact time derivative.
+        null_velocity, null_velocity_dot: (k, m) μ_i P_Ji ∇H_i (eq. 33) and its
+            exact time derivative.
+        null_space_residual: (k,) ‖P_Ji ∇H_i‖ (Proposition 5).
+        G, G_pinv: grasp matrix (6, 6k) (eq. 9) and G⁺ (6k, 6) (eq. 16).
+        JJt: (k, 6, 6) J_i J_iᵀ (for the condition number, assumption A4).
+        damping: (k,) damped-least-squares damping in use (0: plain J⁺).
+        dynamics: the arm-set kinematic state, for the regressor products (an
+            ``ArmSetState``; the compiled law keeps its own kinematic arrays here).
+    """
+
+    qdot: np.ndarray
+    R_load: np.ndarray
+    p_load: np.ndarray
+    R_load_arms: np.ndarray
+    p_load_arms: np.ndarray
+    xdot: np.ndarray
+    r: np.ndarray
+    J: np.ndarray
+    J_pinv: np.ndarray
+    J_pinv_dot: np.ndarray
+    null_velocity: np.ndarray
+    null_velocity_dot: np.ndarray
+    null_space_residual: np.ndarray
+    G: np.ndarray
+    G_pinv: np.ndarray
+    JJt: np.ndarray
+    damping: np.ndarray
+    dynamics: object
+
+    @property
+    def jacobian_condition(self) -> np.ndarray:
+        """(k,) condition number of each J_i (large: near a singular posture)."""
+        return jacobian_condition(self.J, self.JJt)
+
+    @property
+    def load_pose_disagreement(self) -> np.ndarray:
+        """(2,) see :func:`load_pose_disagreement`."""
+        return load_pose_disagreement(self)
+
+
+def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_load, gains) -> ArmMeasurement:
+    """Evaluates the state-only half of the control law.
+
+    Args:
+        arm_set: a :class:`coop_drake.dynamics.arm_chain.ArmSet` of the k arms.
+        layout: the :class:`ArmLayout` of the arms (with q_c and M_h of eq. 88).
+        q_stacked, qdot_stacked: (n,) measured joint positions and velocities.
+        p_tool_load: (k, 3) load centre of mass in each tool frame.
+        R_tool_load: (k, 3, 3) load orientation in each tool frame.
+        gains: the :class:`coop_drake.law.gains.ControllerGains`.
+    """
+    st = arm_set.kinematics(q_stacked, qdot_stacked)
+    R_tool, p_tool = st.R_tool, st.p_tool
+    # Rigid grasp (A1): each tool frame carries the load frame at a fixed offset.
+    rp = (R_tool @ p_tool_load[..., None])[..., 0]
+    p_load_i = p_tool + rp
+    r = -rp  # grasp point minus load COM, world (eq. 6's r_i)
+    # J_i = T_i^{-T} J_ei (eq. 21) is the Jacobian of the load COM point carried by
+    # arm i's tool; J̇_i its exact time derivative (the point moves with the tool).
+    J, J_dot = st.point_jacobian_and_dot(p_load_i)
+    # J_i⁺ = J_iᵀ(J_iJ_iᵀ)⁻¹ and d/dt J_i⁺ (eqs. 22–26), damped near singularities.
+    J_pinv, J_pinv_dot, JJt, damping = singularity_robust_pinv_and_dot(
+        J, J_dot, gains.singularity_threshold, gains.singularity_damping
+    )
+    qdot = layout.pad(qdot_stacked)
+    xdot = J[0] @ qdot[0]  # eq. (15): ẋ = J_1 q̇_1
+    # Null-space term μ P_J ∇H (eqs. 33, 88) and its exact derivative
+    # d/dt(P ∇H) = Ṗ ∇H + P M_h q̇ with Ṗ = −(J̇⁺J + J⁺J̇); P is never formed.
+    V = layout.M_h @ np.stack((layout.pad(q_stacked) - layout.q_c, qdot), axis=-1)  # [∇H, M_h q̇]
+    JV = J @ V  # (k, 6, 2)
+    X = J_pinv @ np.concatenate((JV, J_dot @ V[..., :1]), axis=-1)  # J⁺[J∇H, J M_h q̇, J̇∇H]
+    P_gH = V[..., 0] - X[..., 0]
+    d_P_gH = V[..., 1] - X[..., 1] - (J_pinv_dot @ JV[..., :1])[..., 0] - X[..., 2]
+    mu = gains.mu[:, None]
+    G = grasp_matrix(r)
+    R_load_i = R_tool @ R_tool_load
+    return ArmMeasurement(
+        qdot=qdot_stacked, R_load=R_load_i[0], p_load=p_load_i[0], R_load_arms=R_load_i, p_load_arms=p_load_i,
+        xdot=xdot, r=r, J=J,
+        J_pinv=J_pinv, J_pinv_dot=J_pinv_dot, null_velocity=mu * P_gH, null_velocity_dot=mu * d_P_gH,
+        null_space_residual=np.sqrt((P_gH * P_gH).sum(axis=1)), G=G, G_pinv=grasp_pinv(G, validate=False),
+        JJt=JJt, damping=damping, dynamics=st,
+    )
+
+
+@dataclasses.dataclass
+class ControlLawOutput:
+    """Everything eqs. (29)–(47) produce at one instant.
+
+    Attributes:
+        tau: (n,) joint torques, eq. (44), stacked.
+        P_r_dot, P_o_dot: parameter update rates, eqs. (46)–(47).
+        e: (6,) load pose error [p − p_d; φ] (eq. 29 with a rotation-vector error).
+        v_o, a_o: (6,) load reference velocity (34) and acceleration (43).
+        v_r, a_r: (n,) joint reference velocity (33) and acceleration (42).
+        s_r: (n,) q̇ − v_r; s_o: (6,) ẋ − v_o.
+        w, rate: the weight w_t and λ_t = ẇ/w.
+    """
+
+    tau: np.ndarray
+    P_r_dot: np.ndarray
+    P_o_dot: np.ndarray
+    e: np.ndarray
+    v_o: np.ndarray
+    a_o: np.ndarray
+    v_r: np.ndarray
+    a_r: np.ndarray
+    s_r: np.ndarray
+    s_o: np.ndarray
+    w: float
+    rate: float
+
+    @property
+    def parameter_rates(self) -> np.ndarray:
+        """[Ṗ_r; Ṗ_o], eqs. (46)–(47)."""
+        return np.concatenate((self.P_r_dot, self.P_o_dot))
+
+
+def load_reference(meas: ArmMeasurement, desired: np.ndarray, gamma: float):
+    """e (29), v_o (34) and v̇_o for the load, from the measurement and x_d.
+
+    Written in scalar arithmetic (a few dozen floats; numpy's per-call cost would
+    dominate). With E = R R_dᵀ, φ = log E and Ė = [ω − Eω_d]× E:
+    φ̇ = J_l(φ)⁻¹(ω − Eω_d) and d/dt(Eω_d) = ω × Eω_d + E α_d.
+
+    Returns:
+        (e, v_o, v_o_dot), each (6,).
+    """
+    d = desired.tolist()
+    w_, x_, y_, z_ = d[3:7]  # R_d from the unit quaternion (w, x, y, z)
+    Rd = (
+        (1 - 2 * (y_ * y_ + z_ * z_), 2 * (x_ * y_ - w_ * z_), 2 * (x_ * z_ + w_ * y_)),
+        (2 * (x_ * y_ + w_ * z_), 1 - 2 * (x_ * x_ + z_ * z_), 2 * (y_ * z_ - w_ * x_)),
+        (2 * (x_ * z_ - w_ * y_), 2 * (y_ * z_ + w_ * x_), 1 - 2 * (x_ * x_ + y_ * y_)),
+    )
+    R = meas.R_load.tolist()
+    E = [[R[i][0] * Rd[j][0] + R[i][1] * Rd[j][1] + R[i][2] * Rd[j][2] for j in range(3)] for i in range(3)]
+    phi = rotation_log_scalar(E)
+    wd, ald = d[10:13], d[16:19]
+    Ewd = [E[i][0] * wd[0] + E[i][1] * wd[1] + E[i][2] * wd[2] for i in range(3)]
+    Eal = [E[i][0] * ald[0] + E[i][1] * ald[1] + E[i][2] * ald[2] for i in range(3)]
+    v0, v1, v2, w0, w1, w2 = meas.xdot.tolist()
+    phi_dot = left_jacobian_inverse_apply(phi, (w0 - Ewd[0], w1 - Ewd[1], w2 - Ewd[2]))
+    p = meas.p_load.tolist()
+    ep = (p[0] - d[0], p[1] - d[1], p[2] - d[2])
+    vd, ad = d[7:10], d[13:16]
+    wxE = (w1 * Ewd[2] - w2 * Ewd[1], w2 * Ewd[0] - w0 * Ewd[2], w0 * Ewd[1] - w1 * Ewd[0])
+    g = gamma
+    e = np.array((*ep, *phi))  # eq. (29)
+    v_o = np.array([vd[i] - g * ep[i] for i in range(3)] + [Ewd[i] - g * phi[i] for i in range(3)])  # eq. (34)
+    v_o_dot = np.array(
+        [ad[0] - g * (v0 - vd[0]), ad[1] - g * (v1 - vd[1]), ad[2] - g * (v2 - vd[2])]
+        + [wxE[i] + Eal[i] - g * phi_dot[i] for i in range(3)]
+    )
+    return e, v_o, v_o_dot
+
+
+def evaluate_control_law(meas, layout, t, desired, P_r, P_o, int_e_f, gains) -> ControlLawOutput:
+    """The time-dependent half of the law: eqs. (33)–(47) at one instant.
+
+    Args:
+        meas: :func:`measure_arms` at the current measured state.
+        layout: the arm-set padding layout.
+        t: time (s).
+        desired: (19,) desired load state (see ``DESIRED_LOAD_STATE_SIZE``).
+        P_r, P_o: current estimates P̂_r (s_r,), P̂_o (7,).
+        int_e_f: (6k,) ∫e_f.
+        gains: the validated gains.
+    """
+    w, lam_t = gains.weighting.weight_and_rate(t)
+    e, v_o, v_o_dot = load_reference(meas, desired, gains.gamma)
+    # eq. (33): v_r = J⁺ v_o + μ P_J ∇H, and its exact derivative.
+    Y = meas.J_pinv @ np.stack((v_o, v_o_dot), axis=1)  # (k, m, 2)
+    v_r = layout.unpad(Y[..., 0] + meas.null_velocity)
+    v_r_dot = layout.unpad(meas.J_pinv_dot @ v_o + Y[..., 1] + meas.null_velocity_dot)
+    qdot, xdot = meas.qdot, meas.xdot
+    s_r = qdot - v_r
+    s_o = xdot - v_o
+    a_r = v_r_dot - lam_t * s_r  # eq. (42): v̇_r + λ(v_r − q̇)
+    a_o = v_o_dot - lam_t * s_o  # eq. (43)
+    rho_r = w * s_r  # eq. (36)
+    rho_o = w * s_o  # eq. (37)
+    Y_r_P, Y_r_T_rho = meas.dynamics.dynamics_products(v_r, a_r, P_r, rho_r)  # eqs. (17), (19)
+    Y_o = load_regressor(meas.R_load, xdot[3:], v_o, a_o, meas.dynamics.arm_set.gravity)  # eq. (18)
+    # eq. (45): τ_f = F_I,d − K_f ∫e_f, with F_I,d carried from the load frame.
+    tau_f = internal_force_world(meas.R_load, gains.internal_force_load) - gains.K_f * int_e_f
+    # eq. (44): J_eᵀ[G⁺(Y_oP̂_o − K_o s_o) + τ_f]. With J_ei = T_iᵀ J_i, J_eiᵀF = J_iᵀ(T_i F):
+    # the wrench F = [f; η] at the grasp point shifted to the load COM, [f; η + r_i × f].
+    F = (meas.G_pinv @ (Y_o @ P_o - gains.K_o @ s_o) + tau_f).reshape(-1, 6)
+    F[:, 3:] += cross(meas.r, F[:, :3])  # Ω(r_i) f_i = r_i × f_i (eq. 9)
+    tau_load = layout.unpad((np.swapaxes(meas.J, 1, 2) @ F[..., None])[..., 0])
+    tau = Y_r_P - gains.K_r @ s_r + tau_load
+    P_r_dot = (gains.adaptation_r @ Y_r_T_rho) * (-w)  # eq. (46)
+    P_o_dot = (gains.adaptation_o @ (Y_o.T @ rho_o)) * (-w)  # eq. (47)
+    return ControlLawOutput(
+        tau=tau, P_r_dot=P_r_dot, P_o_dot=P_o_dot, e=e, v_o=v_o, a_o=a_o, v_r=v_r, a_r=a_r,
+        s_r=s_r, s_o=s_o, w=w, rate=lam_t,
+    )
+
+
+def load_pose_disagreement(meas: ArmMeasurement) -> np.ndarray:
+    """[max_i ‖p_i − p_1‖ (m), max_i ∠(R_1ᵀR_i) (rad)]: how far the load poses that the
+    arms' kinematics and grasps give (x = K_i(q_i), eq. 21) are from arm 1's. Zero
+    for a rigid grasp (A1); a slipping grasp or a wrong grasp offset shows here."""
+    dp = np.sqrt(((meas.p_load_arms - meas.p_load) ** 2).sum(axis=1)).max()
+    A = meas.R_load.T @ meas.R_load_arms  # (k, 3, 3) relative rotations
+    cos = (np.trace(A, axis1=1, axis2=2) - 1.0) * 0.5
+    sin = 0.5 * np.sqrt((A[:, 2, 1] - A[:, 1, 2]) ** 2 + (A[:, 0, 2] - A[:, 2, 0]) ** 2 + (A[:, 1, 0] - A[:, 0, 1]) ** 2)
+    return np.array([dp, float(np.arctan2(sin, cos).max())])  # atan2: accurate near 0
+
+
+def internal_force_world(R_load: np.ndarray, F_load: np.ndarray) -> np.ndarray:
+    """Rotates per-arm wrenches [f; η] (k, 6) from the load frame to the world (6k,)."""
+    return (F_load.reshape(-1, 2, 3) @ R_load.T).reshape(-1)
+
+
+def internal_force_error(meas: ArmMeasurement, F_e: np.ndarray, gains):
+    """F_I = (I − G⁺G)F_e (eq. 16) and e_f = F_I − F_I,d, both (6k,)."""
+    F_I = F_e - meas.G_pinv @ (meas.G @ F_e)
+    return F_I, F_I - internal_force_world(meas.R_load, gains.internal_force_load)
+
+
+class NumpyControlLaw:
+    """:func:`measure_arms` and :func:`evaluate_control_law` bound to one arm set: the
+    reference implementation of the law, with the interface of
+    :class:`coop_drake.law.compiled_law.CompiledControlLaw` (same arguments).
+
+    Args:
+        arm_set: the :class:`coop_drake.dynamics.arm_chain.ArmSet` of the k arms.
+        layout: their :class:`ArmLayout`.
+        p_tool_load, R_tool_load: (k, 3), (k, 3, 3) load COM and orientation in each tool frame.
+        gains: the validated :class:`coop_drake.law.gains.ControllerGains`.
+    """
+
+    def __init__(self, arm_set, layout, p_tool_load, R_tool_load, gains):
+        self.arm_set, self.layout, self.gains = arm_set, layout, gains
+        self.p_tool_load = np.asarray(p_tool_load, dtype=float)
+        self.R_tool_load = np.asarray(R_tool_load, dtype=float)
+
+    def measure(self, q, qdot, *, validate: bool = True) -> ArmMeasurement:
+        """The state-only half at the measured (q, q̇) (stacked, (n,) each); this
+        reference always validates its inputs (``validate`` is for interface parity)."""
+        return measure_arms(self.arm_set, self.layout, q, qdot, self.p_tool_load, self.R_tool_load, self.gains)
+
+    def evaluate(self, meas: ArmMeasurement, t: float, desired, P_r, P_o, int_e_f, *,
+                 validate: bool = True) -> ControlLawOutput:
+        """The time-dependent half at time t (see :func:`evaluate_control_law`)."""
+        return evaluate_control_law(meas, self.layout, t, desired, P_r, P_o, int_e_f, self.gains)
+
+    def internal_force_error(self, meas: ArmMeasurement, F_e, *, validate: bool = True):
+        """(F_I, e_f) of the measured wrenches F_e (see :func:`internal_force_error`)."""
+        return internal_force_error(meas, F_e, self.gains)

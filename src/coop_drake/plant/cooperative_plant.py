@@ -1,0 +1,428 @@
+"""The simulated cooperative system: k arms rigidly holding one free load.
+
+:func:`AddCooperativePlant` builds a discrete (SAP) ``MultibodyPlant`` with the
+scenario's arms, each base welded to the world, one FREE load body, and one weld
+constraint per arm between its tool frame and its grasp frame on the load.
+
+Stacked-arm conventions (used everywhere in the package)::
+
+    q   = [q_1; ...; q_k]            (n = sum n_i)
+    v   = [qdot_1; ...; qdot_k]      (n)
+    x   = [q; v]                     (2n), the "arm state"
+    tau = [tau_1; ...; tau_k]        (n)
+
+Within arm i the joint order is that of :func:`arm_controller_plant` (the arm
+alone), so the controller's model and the simulated arm agree joint by joint.
+The plant's own ordering (which also holds the load's 7 positions, quaternion
+first, and 6 velocities, angular first) is mapped by name, never assumed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, Selector, SelectorParams
+
+from coop_drake.config.scenario import ArmSpec, Scenario, ScenarioError
+
+__all__ = [
+    "CooperativePlant",
+    "AddCooperativePlant",
+    "arm_controller_plant",
+    "StackedArmState",
+    "StackedArmActuation",
+    "AddStackedArmPorts",
+    "MIN_ARM_JOINTS",
+]
+
+#: An arm needs at least this many joints to hold a 6-DOF grasp.
+MIN_ARM_JOINTS = 6
+
+
+def _add_arm(plant: MultibodyPlant, scenario: Scenario, i: int) -> ModelInstanceIndex:
+    """Parses arm i into plant, renames its instance, welds its base."""
+    arm = scenario.arms[i]
+    parser = Parser(plant)
+    parser.SetAutoRenaming(True)
+    instances = parser.AddModels(scenario.arm_model_path(i))
+    if len(instances) != 1:
+        raise ScenarioError(f"arm {arm.name!r}: model {arm.model!r} holds {len(instances)} models, need exactly 1")
+    instance = instances[0]
+    plant.RenameModelInstance(instance, arm.name)
+    body_indices = plant.GetBodyIndices(instance)
+    if arm.base_body:
+        if not plant.HasBodyNamed(arm.base_body, instance):
+            raise ScenarioError(f"arm {arm.name!r}: no base body {arm.base_body!r} in {arm.model!r}")
+        base = plant.GetBodyByName(arm.base_body, instance)
+    else:
+        base = plant.get_body(body_indices[0])
+    for name in (arm.tool_body,):
+        if not plant.HasBodyNamed(name, instance):
+            raise ScenarioError(f"arm {arm.name!r}: no tool body {name!r} in {arm.model!r}")
+    if not plant.HasJointNamed(arm.sensor_joint, instance):
+        raise ScenarioError(f"arm {arm.name!r}: no sensor joint {arm.sensor_joint!r} in {arm.model!r}")
+    plant.WeldFrames(plant.world_frame(), base.body_frame(), arm.base_pose.to_rigid_transform())
+    return instance
+
+
+def _arm_joints(plant: MultibodyPlant, instance: ModelInstanceIndex, arm: ArmSpec):
+    """Returns the arm's movable joints in position order, checking they are 1-DOF."""
+    joints = [plant.get_joint(j) for j in plant.GetJointIndices(instance)]
+    movable = [j for j in joints if j.num_positions() > 0]
+    for j in movable:
+        if j.num_positions() != 1 or j.num_velocities() != 1:
+            raise ScenarioError(
+                f"arm {arm.name!r}: joint {j.name()!r} has {j.num_positions()} positions; "
+                "only 1-DOF (revolute/prismatic) arm joints are supported"
+            )
+    movable.sort(key=lambda j: j.position_start())
+    return movable
+
+
+def arm_controller_plant(scenario: Scenario, i: int) -> MultibodyPlant:
+    """Returns the controller's model of arm i: the arm alone, base welded.
+
+    A finalized CONTINUOUS (time_step = 0) plant, unconstrained (no load, no
+    weld constraint), with the arm's base welded at the scenario's base pose and
+    the scenario's gravity, so world-frame quantities (Jacobians, gravity
+    torques) agree with the cooperative plant. The arm's model instance is
+    named after the arm; its tool body/frame is ``scenario.arms[i].tool_body``.
+    Its position order is the stacked order of arm i.
+
+    Raises:
+        IndexError: i out of range.
+        ScenarioError: model problems, or fewer than 6 joints (naming the arm).
+    """
+    if not 0 <= i < scenario.num_arms:
+        raise IndexError(f"arm index {i} out of range for a scenario with {scenario.num_arms} arms")
+    plant = MultibodyPlant(time_step=0.0)
+    instance = _add_arm(plant, scenario, i)
+    plant.mutable_gravity_field().set_gravity_vector(np.asarray(scenario.gravity, dtype=float))
+    plant.Finalize()
+    n = plant.num_positions()
+    if n < MIN_ARM_JOINTS:
+        raise ScenarioError(
+            f"arm {scenario.arms[i].name!r} ({scenario.arms[i].model}) has {n} joints; "
+            f"at least {MIN_ARM_JOINTS} are needed to hold a rigid grasp"
+        )
+    _arm_joints(plant, instance, scenario.arms[i])
+    return plant
+
+
+@dataclass
+class CooperativePlant:
+    """Handle returned by :func:`AddCooperativePlant`.
+
+    Attributes:
+        scenario: the scenario it was built from.
+        plant: the discrete (SAP) MultibodyPlant (finalized).
+        scene_graph: its SceneGraph.
+        arm_instances: arm model instances, in stacked order.
+        arm_names: arm names, in stacked order.
+        num_joints: n_i per arm.
+        n: total number of arm joints, sum n_i.
+        q_slices: arm i's slice into the stacked q (and v, tau): q[q_slices[i]].
+        plant_q_indices: per arm, indices into the plant's position vector, in
+            the arm's joint order (plant_q[plant_q_indices[i]] == q_i).
+        plant_v_indices: same into the plant's velocity vector.
+        plant_x_indices: all arms, indices into the plant state [q_plant; v_plant]
+            giving the stacked arm state [q; v] (2n).
+        actuation_indices: per arm, indices into the plant's full actuation
+            input vector, in the arm's joint order.
+        load_instance: the load's model instance.
+        load_body: the free load body.
+        load_q_indices: the load's 7 positions (quaternion w,x,y,z then xyz) in
+            the plant's position vector.
+        load_v_indices: the load's 6 velocities (angular then linear, world) in
+            the plant's velocity vector.
+        tool_bodies: per arm, the tool body (carries the weld constraint).
+        sensor_joints: per arm, the wrist F/T sensor weld joint.
+        X_LoadTool: per arm, the grasp pose (tool frame in the load frame).
+        X_WBase: per arm, the base pose in the world.
+        weld_constraint_ids: per arm, the weld constraint id.
+    """
+
+    scenario: Scenario
+    plant: MultibodyPlant
+    scene_graph: object
+    arm_instances: list
+    arm_names: list[str]
+    num_joints: list[int]
+    n: int
+    q_slices: list[slice]
+    plant_q_indices: list[np.ndarray]
+    plant_v_indices: list[np.ndarray]
+    plant_x_indices: np.ndarray
+    actuation_indices: list[np.ndarray]
+    load_instance: object
+    load_body: object
+    load_q_indices: np.ndarray
+    load_v_indices: np.ndarray
+    tool_bodies: list
+    sensor_joints: list
+    X_LoadTool: list[RigidTransform]
+    X_WBase: list[RigidTransform]
+    weld_constraint_ids: list = field(default_factory=list)
+
+    @property
+    def k(self) -> int:
+        """Number of arms."""
+        return len(self.arm_names)
+
+    def arm_state(self, plant_state: np.ndarray) -> np.ndarray:
+        """Returns the stacked arm state [q; v] (2n) from the plant state [q_plant; v_plant]."""
+        plant_state = np.asarray(plant_state)
+        if plant_state.shape != (self.plant.num_multibody_states(),):
+            raise ValueError(
+                f"plant state has shape {plant_state.shape}, expected ({self.plant.num_multibody_states()},)"
+            )
+        return plant_state[self.plant_x_indices]
+
+    def arm_positions(self, plant_context) -> np.ndarray:
+        """Returns the stacked q (n) from a plant context."""
+        return self.plant.GetPositions(plant_context)[np.concatenate(self.plant_q_indices)]
+
+    def arm_velocities(self, plant_context) -> np.ndarray:
+        """Returns the stacked v (n) from a plant context."""
+        return self.plant.GetVelocities(plant_context)[np.concatenate(self.plant_v_indices)]
+
+    def set_arm_positions(self, plant_context, q: np.ndarray) -> None:
+        """Sets the stacked arm positions q (n) in a plant context."""
+        q = self._check(q, self.n, "stacked arm positions q")
+        full = self.plant.GetPositions(plant_context).copy()
+        full[np.concatenate(self.plant_q_indices)] = q
+        self.plant.SetPositions(plant_context, full)
+
+    def set_arm_velocities(self, plant_context, v: np.ndarray) -> None:
+        """Sets the stacked arm velocities v (n) in a plant context."""
+        v = self._check(v, self.n, "stacked arm velocities v")
+        full = self.plant.GetVelocities(plant_context).copy()
+        full[np.concatenate(self.plant_v_indices)] = v
+        self.plant.SetVelocities(plant_context, full)
+
+    def actuation_from_stacked(self, tau: np.ndarray) -> np.ndarray:
+        """Maps stacked arm torques tau (n) to the plant's full actuation vector."""
+        tau = self._check(tau, self.n, "stacked arm torques tau")
+        u = np.zeros(self.plant.num_actuated_dofs())
+        for i, s in enumerate(self.q_slices):
+            u[self.actuation_indices[i]] = tau[s]
+        return u
+
+    def load_pose(self, plant_context) -> RigidTransform:
+        """Returns the load pose X_WLoad."""
+        return self.plant.EvalBodyPoseInWorld(plant_context, self.load_body)
+
+    def tool_pose(self, plant_context, i: int) -> RigidTransform:
+        """Returns arm i's tool pose X_WTool."""
+        return self.plant.EvalBodyPoseInWorld(plant_context, self.tool_bodies[i])
+
+    @staticmethod
+    def _check(x, size, what):
+        x = np.asarray(x, dtype=float)
+        if x.shape != (size,):
+            raise ValueError(f"{what} has shape {x.shape}, expected ({size},)")
+        return x
+
+
+def AddCooperativePlant(builder: DiagramBuilder, scenario: Scenario) -> CooperativePlant:
+    """Adds the cooperative plant and its SceneGraph to builder.
+
+    A discrete MultibodyPlant (SAP, ``scenario.time_step``) with the k arms of
+    the scenario (bases welded), the free load body, and a weld constraint per
+    arm holding the arm's tool frame at its grasp pose on the load. The plant is
+    finalized.
+
+    Args:
+        builder: the diagram builder.
+        scenario: a scenario (validated here).
+
+    Returns:
+        The :class:`CooperativePlant` handle.
+
+    Raises:
+        ScenarioError: invalid scenario, a model without the named bodies or
+            joints, an arm with < 6 joints or with unactuated joints (naming
+            the arm), a load body that is not free.
+    """
+    scenario.validate()
+    config = MultibodyPlantConfig(time_step=scenario.time_step, discrete_contact_approximation="sap")
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+    arm_instances = [_add_arm(plant, scenario, i) for i in range(scenario.num_arms)]
+
+    parser = Parser(plant)
+    parser.SetAutoRenaming(True)
+    load_instances = parser.AddModels(scenario.load_model_path())
+    if len(load_instances) != 1:
+        raise ScenarioError(f"load model {scenario.load.model!r} holds {len(load_instances)} models, need exactly 1")
+    load_instance = load_instances[0]
+    if not plant.HasBodyNamed(scenario.load.body, load_instance):
+        raise ScenarioError(f"load model {scenario.load.model!r} has no body {scenario.load.body!r}")
+    load_body = plant.GetBodyByName(scenario.load.body, load_instance)
+    plant.mutable_gravity_field().set_gravity_vector(np.asarray(scenario.gravity, dtype=float))
+
+    tool_bodies, sensor_joints, X_LoadTool, X_WBase, constraint_ids = [], [], [], [], []
+    for arm, instance in zip(scenario.arms, arm_instances):
+        tool = plant.GetBodyByName(arm.tool_body, instance)
+        X = arm.grasp_pose.to_rigid_transform()
+        constraint_ids.append(plant.AddWeldConstraint(tool, RigidTransform(), load_body, X))
+        tool_bodies.append(tool)
+        sensor_joints.append(plant.GetJointByName(arm.sensor_joint, instance))
+        X_LoadTool.append(X)
+        X_WBase.append(arm.base_pose.to_rigid_transform())
+    plant.Finalize()
+
+    if not load_body.is_floating_base_body():
+        raise ScenarioError(f"load body {scenario.load.body!r} must be a free body (do not weld it)")
+
+    # Map the stacked arm order (the controller plant's order) to the plant's.
+    num_joints, q_slices, plant_q, plant_v, act = [], [], [], [], []
+    start = 0
+    for i, (arm, instance) in enumerate(zip(scenario.arms, arm_instances)):
+        ctrl = arm_controller_plant(scenario, i)  # raises for < 6 joints
+        ctrl_instance = ctrl.GetModelInstanceByName(arm.name)
+        ctrl_joints = _arm_joints(ctrl, ctrl_instance, arm)
+        qi, vi, ai = [], [], []
+        for cj in ctrl_joints:
+            j = plant.GetJointByName(cj.name(), instance)
+            qi.append(j.position_start())
+            vi.append(j.velocity_start())
+            actuators = [
+                plant.get_joint_actuator(a)
+                for a in plant.GetJointActuatorIndices(instance)
+                if plant.get_joint_actuator(a).joint().index() == j.index()
+            ]
+            if len(actuators) != 1:
+                raise ScenarioError(
+                    f"arm {arm.name!r}: joint {j.name()!r} has {len(actuators)} actuators, need exactly 1 "
+                    "(add an <effort> limit in the model)"
+                )
+            ai.append(actuators[0].input_start())
+        n_i = len(qi)
+        num_joints.append(n_i)
+        q_slices.append(slice(start, start + n_i))
+        start += n_i
+        plant_q.append(np.asarray(qi, dtype=int))
+        plant_v.append(np.asarray(vi, dtype=int))
+        act.append(np.asarray(ai, dtype=int))
+    nq = plant.num_positions()
+    plant_x = np.concatenate(plant_q + [nq + idx for idx in plant_v])
+
+    q0 = load_body.floating_positions_start()
+    v0 = load_body.floating_velocities_start_in_v()
+    return CooperativePlant(
+        scenario=scenario,
+        plant=plant,
+        scene_graph=scene_graph,
+        arm_instances=arm_instances,
+        arm_names=[a.name for a in scenario.arms],
+        num_joints=num_joints,
+        n=start,
+        q_slices=q_slices,
+        plant_q_indices=plant_q,
+        plant_v_indices=plant_v,
+        plant_x_indices=plant_x,
+        actuation_indices=act,
+        load_instance=load_instance,
+        load_body=load_body,
+        load_q_indices=np.arange(q0, q0 + 7),
+        load_v_indices=np.arange(v0, v0 + 6),
+        tool_bodies=tool_bodies,
+        sensor_joints=sensor_joints,
+        X_LoadTool=X_LoadTool,
+        X_WBase=X_WBase,
+        weld_constraint_ids=constraint_ids,
+    )
+
+
+class StackedArmState(Selector):
+    """Selects the stacked arm state from the plant state.
+
+    A Drake :class:`~pydrake.systems.primitives.Selector` (C++, element copies, no
+    Python callback at run time).
+
+    Input ports:
+        plant_state: the plant's state [q_plant; v_plant]
+            (``plant.num_multibody_states()``).
+
+    Output ports:
+        arm_state: [q_1..q_k; qdot_1..qdot_k] (2n). It depends on the plant state
+            only (not on time): the controller caches its state-only half on it
+            across the two evaluations per plant step.
+    """
+
+    def __init__(self, handle: CooperativePlant):
+        P = SelectorParams
+        params = P()
+        params.inputs = [P.InputPortParams(name="plant_state", size=handle.plant.num_multibody_states())]
+        selections = [P.OutputSelection(input_port_index=0, input_offset=int(i)) for i in handle.plant_x_indices]
+        params.outputs = [P.OutputPortParams(name="arm_state", selections=selections)]
+        super().__init__(params)
+
+
+class StackedArmActuation(Selector):
+    """Scatters stacked arm torques into the plant's actuation vector.
+
+    A Drake :class:`~pydrake.systems.primitives.Selector` (C++, element copies, no
+    Python callback at run time).
+
+    Input ports:
+        arm_torques: tau = [tau_1; ...; tau_k] (n).
+        unused_actuation: only if the plant has actuators that drive no arm joint
+            (e.g. an actuated load model): their values (one input entry, fed
+            with zero by :func:`AddStackedArmPorts`, is used for all of them).
+
+    Output ports:
+        actuation: the plant's full actuation vector (``plant.num_actuated_dofs()``),
+            to be connected to ``plant.get_actuation_input_port()``.
+    """
+
+    def __init__(self, handle: CooperativePlant):
+        P = SelectorParams
+        nu = handle.plant.num_actuated_dofs()
+        source = np.full(nu, -1, dtype=int)  # stacked index driving each actuation entry
+        source[np.concatenate(handle.actuation_indices).astype(int)] = np.arange(handle.n)
+        inputs = [P.InputPortParams(name="arm_torques", size=handle.n)]
+        if np.any(source < 0):
+            inputs.append(P.InputPortParams(name="unused_actuation", size=1))
+        selections = [P.OutputSelection(input_port_index=0, input_offset=int(s)) if s >= 0
+                      else P.OutputSelection(input_port_index=1, input_offset=0) for s in source]
+        params = P()
+        params.inputs = inputs
+        params.outputs = [P.OutputPortParams(name="actuation", selections=selections)]
+        super().__init__(params)
+
+
+def AddStackedArmPorts(builder: DiagramBuilder, handle: CooperativePlant):
+    """Adds and wires :class:`StackedArmState` and :class:`StackedArmActuation`.
+
+    The state selector reads ``plant.get_state_output_port()``; the actuation
+    scatterer drives ``plant.get_actuation_input_port()`` (and, if the plant has
+    actuators outside the arms, gets a zero source for them). Connect a controller
+    to ``state.get_output_port()`` (2n) and ``actuation.GetInputPort("arm_torques")``
+    (n; ``actuation.get_input_port()`` when every actuator is an arm joint).
+
+    Returns:
+        (state, actuation): the two systems.
+    """
+    plant = handle.plant
+    state = builder.AddSystem(StackedArmState(handle))
+    state.set_name("stacked_arm_state")
+    actuation = builder.AddSystem(StackedArmActuation(handle))
+    actuation.set_name("stacked_arm_actuation")
+    builder.Connect(plant.get_state_output_port(), state.GetInputPort("plant_state"))
+    builder.Connect(actuation.GetOutputPort("actuation"), plant.get_actuation_input_port())
+    if actuation.HasInputPort("unused_actuation"):
+        zero = builder.AddSystem(ConstantVectorSource(np.zeros(1)))
+        zero.set_name("unused_actuation")
+        builder.Connect(zero.get_output_port(), actuation.GetInputPort("unused_actuation"))
+    return state, actuation

@@ -1,0 +1,322 @@
+"""The adaptive cooperative controller of Theorem 1 (eqs. 44–47) as a Drake LeafSystem."""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from coop_drake.errors import GainError, InputError, ParameterEstimateError
+from coop_drake.law.reference_law import (
+    DESIRED_LOAD_STATE_SIZE,
+    ArmLayout,
+    NumpyControlLaw,
+)
+from coop_drake.systems.cache_entries import object_value_producer
+from coop_drake.dynamics.compiled_chain import all_finite
+from coop_drake.law.compiled_law import CompiledControlLaw, quaternion_norm_if_finite
+from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
+from coop_drake.plant.arm_model import arm_chain_of
+from coop_drake.law.gains import ControllerGains
+
+LAW_BACKENDS = ("compiled", "numpy")
+
+LOAD_PARAMETER_COUNT = 7
+
+
+
+
+
+class AdaptiveCooperativeController(LeafSystem):
+    """Adaptive velocity-tracking control of k redundant arms holding one load.
+
+    Implements eqs. (29)–(47) of Zribi, Ahmad & Luo (1996): torque (44) with the
+    force term (45), and the parameter update laws (46)–(47) as continuous state.
+
+    .. pydrake_system::
+
+        name: AdaptiveCooperativeController
+        input_ports:
+        - arm_state
+        - desired_load_state
+        - measured_wrenches
+        output_ports:
+        - actuation
+        - load_pose_error
+        - reference_velocity
+        - velocity_error
+        - load_velocity_error
+        - parameter_estimates
+        - internal_force_integral
+        - internal_force_error
+        - null_space_residual
+        - jacobian_condition
+        - load_pose_disagreement
+        - singularity_damping
+        - weight
+
+    Input ports:
+        arm_state: (2n) stacked [q_1 … q_k; q̇_1 … q̇_k], arms in construction order.
+        desired_load_state: (19) [p_d (3), unit quaternion w, x, y, z (4), v_d (3),
+            ω_d (3), a_d (3), α_d (3)], world frame. A quaternion whose norm is off
+            by more than 1e-3 is rejected; a smaller deviation is normalised.
+        measured_wrenches: (6k) F_e per arm, [f; η] that the arm applies ON the
+            load, at its grasp point, in the world frame (eqs. 2, 4).
+
+    Output ports:
+        actuation: (n) joint torques τ (eq. 44), stacked.
+        load_pose_error: (6) e = [p − p_d; log(R R_dᵀ)] (eq. 29).
+        reference_velocity: (n) v_r (eq. 33).
+        velocity_error: (n) q̇ − v_r (eq. 36 without the weight).
+        load_velocity_error: (6) ẋ − v_o (eq. 37 without the weight).
+        parameter_estimates: (s_r + 7) [P̂_r; P̂_o].
+        internal_force_integral: (6k) ∫e_f (the integral of eq. 45).
+        internal_force_error: (6k) e_f = F_I − F_I,d (Section 2.3).
+        null_space_residual: (k) ‖P_Ji ∇H_i‖ (Proposition 5).
+        jacobian_condition: (k) condition number of J_i (assumption A4).
+        load_pose_disagreement: (2) [m, rad] largest distance between the load
+            poses the arms' kinematics give and arm 1's (zero for rigid grasps, A1).
+        singularity_damping: (k) damping of J_i⁺ in use (0 away from singular
+            postures; see ``ControllerGains.singularity_threshold``).
+        weight: (2) [w_t, λ_t = ẇ_t / w_t].
+
+    State (continuous): [P̂_r (s_r); P̂_o (7); ∫e_f (6k)] with derivatives (46),
+    (47) and e_f.
+
+    Evaluation and caching. The law is split in two cache entries: the kinematic
+    half (Jacobians, pseudo-inverses, null-space terms, grasp matrix) depends on
+    ``arm_state`` only; the other half on time, state and ``desired_load_state``.
+    ``actuation`` does not depend on ``measured_wrenches`` (only ∫e_f does), so
+    there is no direct feedthrough from the wrench sensor. On a discrete plant,
+    Drake's simulator asks for the state derivative right after the plant step
+    and for the actuation at the start of the next step: the same measured state
+    at two times, so the kinematic half is computed once per step.
+
+    Args:
+        arm_plants: one finalized, unconstrained MultibodyPlant per arm holding that
+            arm alone with its base welded at its true base pose (the controller's
+            kinematic model; its inertias are the TRUE values, used only for
+            :func:`true_parameters`, never by the law).
+        grasp_poses: X_LT_i, the pose of each arm's tool frame in the load frame.
+        initial_robot_parameters: P̂_r(0), length s_r = Σ 10·b_i.
+        initial_load_parameters: P̂_o(0) = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz].
+        gains: validated :class:`ControllerGains` (build it with
+            :meth:`ControllerGains.build`, or with :func:`make_gains`).
+        tool_body: the name of the body that carries the grasp in each arm plant.
+        check_inputs: stop with :class:`InputError` on NaN/Inf inputs.
+        backend: ``"compiled"`` (default): the law as numba kernels
+            (:mod:`coop_drake.law.compiled_law`, a few µs per evaluation); ``"numpy"``:
+            the reference implementation (:mod:`coop_drake.law.reference_law`), same
+            results to rounding, several times slower.
+    """
+
+    def __init__(
+        self,
+        arm_plants: Sequence[MultibodyPlant],
+        grasp_poses: Sequence[RigidTransform],
+        initial_robot_parameters,
+        initial_load_parameters,
+        gains: ControllerGains,
+        *,
+        tool_body: str = "tool",
+        check_inputs: bool = True,
+        backend: str = "compiled",
+    ):
+        super().__init__()
+        if backend not in LAW_BACKENDS:
+            raise ValueError(f"backend must be one of {LAW_BACKENDS}, got {backend!r}")
+        if len(arm_plants) == 0:
+            raise ValueError("at least one arm is required")
+        if len(grasp_poses) != len(arm_plants):
+            raise ValueError(f"{len(arm_plants)} arm plants but {len(grasp_poses)} grasp poses")
+        self.arm_set = ArmSet([arm_chain_of(p, tool_body) for p in arm_plants])
+        dofs = [c.n for c in self.arm_set.chains]
+        for i, d in enumerate(dofs):
+            if d < 6:
+                raise ValueError(f"arm {i} has {d} joints; at least 6 are needed for a 6-D load task")
+        self.k = len(dofs)
+        self.n = int(sum(dofs))
+        self.num_robot_parameters = int(sum(10 * c.b for c in self.arm_set.chains))
+        P_r0 = np.asarray(initial_robot_parameters, dtype=float).reshape(-1)
+        P_o0 = np.asarray(initial_load_parameters, dtype=float).reshape(-1)
+        if P_r0.shape != (self.num_robot_parameters,):
+            raise ParameterEstimateError(
+                f"initial_robot_parameters: {self.num_robot_parameters} values (10 per moving body) "
+                f"are required, got {P_r0.size}"
+            )
+        if P_o0.shape != (LOAD_PARAMETER_COUNT,):
+            raise ParameterEstimateError(f"initial_load_parameters: 7 values are required, got {P_o0.size}")
+        if not (np.all(np.isfinite(P_r0)) and np.all(np.isfinite(P_o0))):
+            raise ParameterEstimateError("initial parameter estimates contain NaN or Inf")
+        if gains.K_r.shape != (self.n, self.n) or gains.mu.shape != (self.k,):
+            raise GainError("gains were built for a different number of arms or joints")
+        if gains.adaptation_r.shape[0] != self.num_robot_parameters:
+            raise GainError("gains were built for a different robot parameter count")
+        self.gains = gains
+        self.layout = ArmLayout(dofs, gains.q_c, gains.M_h)
+        X_TL = [X.inverse() for X in grasp_poses]
+        self._p_tool_load = np.array([X.translation() for X in X_TL])
+        self._R_tool_load = np.array([X.rotation().matrix() for X in X_TL])
+        self.grasp_offsets_load = np.array([X.translation() for X in grasp_poses])  # r_i in the load frame
+        law_class = CompiledControlLaw if backend == "compiled" else NumpyControlLaw
+        #: The law's implementation (``measure`` and ``evaluate``), see ``backend``.
+        self.law = law_class(self.arm_set, self.layout, self._p_tool_load, self._R_tool_load, gains)
+        self.backend = backend
+        self._check = bool(check_inputs)
+        #: How often each half of the law was computed (for benchmarks and tests).
+        self.evaluation_counts = {"measurement": 0, "law": 0}
+        k, n, s_r = self.k, self.n, self.num_robot_parameters
+        self._slice_P_r = slice(0, s_r)
+        self._slice_P_o = slice(s_r, s_r + 7)
+        self._slice_int = slice(s_r + 7, s_r + 7 + 6 * k)
+
+        self.arm_state_port = self.DeclareVectorInputPort("arm_state", 2 * n)
+        self.desired_port = self.DeclareVectorInputPort("desired_load_state", DESIRED_LOAD_STATE_SIZE)
+        self.wrench_port = self.DeclareVectorInputPort("measured_wrenches", 6 * k)
+        x0 = np.concatenate((P_r0, P_o0, np.zeros(6 * k)))
+        self.DeclareContinuousState(BasicVector(x0))
+        state_ticket = self.xc_ticket()
+
+        self._measurement_cache = self.DeclareCacheEntry(
+            "arm measurement (state-only half of the law)",
+            object_value_producer(self._calc_measurement),
+            {self.input_port_ticket(self.arm_state_port.get_index())},
+        )
+        self._law_cache = self.DeclareCacheEntry(
+            "control law (eqs. 29-47)",
+            object_value_producer(self._calc_law),
+            {
+                self._measurement_cache.ticket(),
+                self.time_ticket(),
+                state_ticket,
+                self.input_port_ticket(self.desired_port.get_index()),
+            },
+        )
+        self._force_cache = self.DeclareCacheEntry(
+            "internal force error",
+            object_value_producer(self._calc_force),
+            {self._measurement_cache.ticket(), self.input_port_ticket(self.wrench_port.get_index())},
+        )
+        law = {self._law_cache.ticket()}
+        meas = {self._measurement_cache.ticket()}
+        self.DeclareVectorOutputPort("actuation", n, lambda c, o: o.SetFromVector(self._law(c).tau), law)
+        self.DeclareVectorOutputPort("load_pose_error", 6, lambda c, o: o.SetFromVector(self._law(c).e), law)
+        self.DeclareVectorOutputPort("reference_velocity", n, lambda c, o: o.SetFromVector(self._law(c).v_r), law)
+        self.DeclareVectorOutputPort("velocity_error", n, lambda c, o: o.SetFromVector(self._law(c).s_r), law)
+        self.DeclareVectorOutputPort("load_velocity_error", 6, lambda c, o: o.SetFromVector(self._law(c).s_o), law)
+        self.DeclareVectorOutputPort(
+            "parameter_estimates", s_r + 7,
+            lambda c, o: o.SetFromVector(self.estimator_state(c)[: s_r + 7]),
+            {state_ticket},
+        )
+        self.DeclareVectorOutputPort(
+            "internal_force_integral", 6 * k, lambda c, o: o.SetFromVector(self.estimator_state(c)[self._slice_int]),
+            {state_ticket},
+        )
+        self.DeclareVectorOutputPort(
+            "internal_force_error", 6 * k, lambda c, o: o.SetFromVector(self._force_cache.Eval(c)[1]),
+            {self._force_cache.ticket()},
+        )
+        self.DeclareVectorOutputPort(
+            "null_space_residual", k, lambda c, o: o.SetFromVector(self._meas(c).null_space_residual), meas
+        )
+        self.DeclareVectorOutputPort(
+            "jacobian_condition", k, lambda c, o: o.SetFromVector(self._meas(c).jacobian_condition), meas
+        )
+        self.DeclareVectorOutputPort(
+            "load_pose_disagreement", 2, lambda c, o: o.SetFromVector(self._meas(c).load_pose_disagreement), meas
+        )
+        self.DeclareVectorOutputPort(
+            "singularity_damping", k, lambda c, o: o.SetFromVector(self._meas(c).damping), meas
+        )
+        self.DeclareVectorOutputPort(
+            "weight", 2, lambda c, o: o.SetFromVector([self._law(c).w, self._law(c).rate]), law
+        )
+
+    # --- parameters -------------------------------------------------------------------
+    def true_robot_parameters(self) -> np.ndarray:
+        """P_r of the arm plants the controller was built from (for reporting only)."""
+        return np.concatenate([true_parameters(c) for c in self.arm_set.chains])
+
+    def robot_parameter_count(self) -> int:
+        """s_r = Σ 10·b_i."""
+        return self.num_robot_parameters
+
+    def state_slices(self) -> dict:
+        """Slices of [P̂_r; P̂_o; ∫e_f] in the controller's continuous state."""
+        return {"P_r": self._slice_P_r, "P_o": self._slice_P_o, "int_e_f": self._slice_int}
+
+    # --- calculations -----------------------------------------------------------------
+    def _fail_if_not_finite(self, context, name: str, x: np.ndarray) -> None:
+        if self._check and not all_finite(x):
+            bad = np.flatnonzero(~np.isfinite(x))
+            raise InputError(
+                f"AdaptiveCooperativeController: input port '{name}' has NaN/Inf at t = "
+                f"{context.get_time():.6f} s (entries {bad[:8].tolist()})"
+            )
+
+    def _meas(self, context):
+        return self._measurement_cache.Eval(context)
+
+    def _law(self, context):
+        return self._law_cache.Eval(context)
+
+    def _calc_measurement(self, context, value) -> None:
+        self.evaluation_counts["measurement"] += 1
+        x = self.arm_state_port.Eval(context)
+        self._fail_if_not_finite(context, "arm_state", x)
+        n = self.n
+        value.set_value(self.law.measure(x[:n], x[n:], validate=False))  # sizes fixed by the port
+
+    def _calc_law(self, context, value) -> None:
+        self.evaluation_counts["law"] += 1
+        desired = self.desired_port.Eval(context)
+        qn = quaternion_norm_if_finite(desired) if self._check else 1.0
+        if not math.isfinite(qn):
+            self._fail_if_not_finite(context, "desired_load_state", desired)
+        if abs(qn - 1.0) > 1e-3:
+            raise InputError(
+                f"AdaptiveCooperativeController: desired_load_state quaternion has norm {qn:.6f} "
+                f"at t = {context.get_time():.6f} s (a unit quaternion w, x, y, z is required)"
+            )
+        if qn != 1.0:
+            desired[3:7] /= qn  # Eval returned a copy
+        xc = self.estimator_state(context)
+        value.set_value(
+            self.law.evaluate(
+                self._meas(context), context.get_time(), desired,
+                xc[self._slice_P_r], xc[self._slice_P_o], xc[self._slice_int], validate=False,
+            )
+        )
+
+    def _calc_force(self, context, value) -> None:
+        F_e = self.wrench_port.Eval(context)
+        self._fail_if_not_finite(context, "measured_wrenches", F_e)
+        value.set_value(self.law.internal_force_error(self._meas(context), F_e, validate=False))
+
+    def estimator_state(self, context) -> np.ndarray:
+        """[P̂_r; P̂_o; ∫e_f], the controller's continuous state, at ``context``."""
+        return context.get_continuous_state_vector().CopyToVector()
+
+    def state_derivative(self, context) -> np.ndarray:
+        """d/dt [P̂_r; P̂_o; ∫e_f] = [(46); (47); e_f] at ``context``."""
+        e_f = self._force_cache.Eval(context)[1]
+        return np.concatenate((self._law(context).parameter_rates, e_f))
+
+    def DoCalcTimeDerivatives(self, context, derivatives) -> None:
+        derivatives.get_mutable_vector().SetFromVector(self.state_derivative(context))
+
+
+def AddAdaptiveCooperativeController(builder, *args, **kwargs) -> AdaptiveCooperativeController:
+    """Adds an :class:`AdaptiveCooperativeController` to ``builder`` and returns it.
+
+    The ports are not connected; see :func:`coop_drake.app.simulation.build_simulation`
+    for the full wiring.
+    """
+    controller = builder.AddSystem(AdaptiveCooperativeController(*args, **kwargs))
+    controller.set_name("adaptive_cooperative_controller")
+    return controller

@@ -1,0 +1,336 @@
+"""Wrist force/torque sensing: the wrenches the arms apply on the load (F_e).
+
+Each arm's wrist sensor is the fixed joint (``wrist_ft_sensor``) between its last
+link and its small ``tool`` body; the tool carries the weld constraint to the load.
+The plant reports that joint's reaction ``F_TJc_Jc``: the spatial force the last
+link applies on the tool (the joint's child body), at and expressed in the
+joint's child frame Jc. That includes the force needed to carry and accelerate
+the tool itself. Newton-Euler on the tool body,
+
+    F_link->tool + F_gravity,tool + F_load->tool = M_tool A_tool + b(w),
+
+gives the wrench the arm applies ON the load at the grasp point (tool origin):
+
+    F_e,i = -F_load->tool = F_link->tool + F_gravity,tool - (M_tool A_tool + b),
+
+which is eq. (2)'s ``F_ei = [f_ei; eta_ei]``, here expressed in the world frame at
+the tool frame origin; :class:`WristWrenchSensor` stacks them as in eq. (4).
+
+Cost. The sensor runs once per plant step. Drake's list-valued ports cost a few µs
+each to convert to Python (one object per body or joint), so the sensor reads only
+the two lists nothing else provides — the joint reaction forces and the body
+spatial accelerations, both sampled by the discrete plant at its last step — and
+gets each tool's orientation R_WT and angular velocity w_WT from the plant state
+vector through the arm's joint chain (rotations only: the tool's position is not
+needed). One compiled kernel (:func:`_wrench_kernel`) does the chain and the
+Newton-Euler algebra for all k arms.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.multibody.math import SpatialAcceleration, SpatialForce
+from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint, WeldJoint
+from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+
+from coop_drake.plant.cooperative_plant import CooperativePlant
+
+__all__ = ["WristWrenchSensor", "AddWristWrenchSensor"]
+
+_jit = numba.njit(cache=True)
+
+# Joint kinds along a chain (rows of ``chain_int``).
+_PRISMATIC = 0
+_REVOLUTE = 1
+# Columns of the per-arm tool table (``tool``): R_TJc (9), p_TJc (3), m (1), p_TScm (3), I_Scm_T (9).
+_TOOL_COLUMNS = 25
+
+
+@_jit
+def _chain_kernel(x, chain_rot, chain_axis, chain_int, arm_start, R_out, w_out):
+    """Tool orientation R_WT and angular velocity w_WT (world) of each arm from [q; v].
+
+    Arm i's chain is its movable joints j = arm_start[i] .. arm_start[i + 1] - 1 from
+    the world out, each preceded by the fixed rotation chain_rot[j + i] (every weld
+    and frame offset since the previous joint, merged) and followed, after the last
+    joint, by chain_rot[arm_start[i + 1] + i] (up to the tool frame). A revolute
+    joint turns by q about its axis a (same in its frames F and M, Rodrigues' formula)
+    and adds qdot R_WF a to the angular velocity; a prismatic joint only translates.
+    Writes R_out (k, 3, 3) and w_out (k, 3); allocates nothing.
+    """
+    k = arm_start.shape[0] - 1
+    for i in range(k):
+        R = R_out[i]
+        for r in range(3):
+            for c in range(3):
+                R[r, c] = 1.0 if r == c else 0.0
+        w0 = 0.0
+        w1 = 0.0
+        w2 = 0.0
+        for j in range(arm_start[i], arm_start[i + 1] + 1):
+            _right_multiply(R, chain_rot[j + i])
+            if j == arm_start[i + 1] or chain_int[j, 0] != _REVOLUTE:
+                continue
+            a0, a1, a2 = chain_axis[j, 0], chain_axis[j, 1], chain_axis[j, 2]
+            q = x[chain_int[j, 1]]
+            qd = x[chain_int[j, 2]]
+            w0 += qd * (R[0, 0] * a0 + R[0, 1] * a1 + R[0, 2] * a2)  # qdot R_WF a
+            w1 += qd * (R[1, 0] * a0 + R[1, 1] * a1 + R[1, 2] * a2)
+            w2 += qd * (R[2, 0] * a0 + R[2, 1] * a1 + R[2, 2] * a2)
+            s = np.sin(q)
+            c = np.cos(q)
+            t = 1.0 - c
+            # R <- R R_FM(q), R_FM = c I + s [a]x + (1 - c) a a^T
+            for r in range(3):
+                x0, x1, x2 = R[r, 0], R[r, 1], R[r, 2]
+                R[r, 0] = x0 * (t * a0 * a0 + c) + x1 * (t * a0 * a1 + s * a2) + x2 * (t * a0 * a2 - s * a1)
+                R[r, 1] = x0 * (t * a0 * a1 - s * a2) + x1 * (t * a1 * a1 + c) + x2 * (t * a1 * a2 + s * a0)
+                R[r, 2] = x0 * (t * a0 * a2 + s * a1) + x1 * (t * a1 * a2 - s * a0) + x2 * (t * a2 * a2 + c)
+        w_out[i, 0] = w0
+        w_out[i, 1] = w1
+        w_out[i, 2] = w2
+
+
+@_jit
+def _right_multiply(R, F):
+    """R <- R F in place (3 x 3)."""
+    for r in range(3):
+        x0, x1, x2 = R[r, 0], R[r, 1], R[r, 2]
+        for c in range(3):
+            R[r, c] = x0 * F[0, c] + x1 * F[1, c] + x2 * F[2, c]
+
+
+@_jit
+def _mv(M, x0, x1, x2):
+    """M x for 3 x 3 M, as three scalars."""
+    return (M[0, 0] * x0 + M[0, 1] * x1 + M[0, 2] * x2,
+            M[1, 0] * x0 + M[1, 1] * x1 + M[1, 2] * x2,
+            M[2, 0] * x0 + M[2, 1] * x1 + M[2, 2] * x2)
+
+
+@_jit
+def _cross(a0, a1, a2, b0, b1, b2):
+    """a x b, as three scalars."""
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@_jit
+def _wrench_kernel(x, F, A, chain_rot, chain_axis, chain_int, arm_start, tool, g, out):
+    """F_e (6k, force first, world) into out from the plant state x = [q; v], the sensor
+    joints' reactions F (k, 6: [torque; force] on the tool at Jc, in Jc) and the tools'
+    spatial accelerations A (k, 6: [alpha; a_To], world). See the module docstring."""
+    R_all = np.empty((F.shape[0], 3, 3))
+    w_all = np.empty((F.shape[0], 3))
+    _chain_kernel(x, chain_rot, chain_axis, chain_int, arm_start, R_all, w_all)
+    g0, g1, g2 = g[0], g[1], g[2]
+    for i in range(F.shape[0]):
+        R = R_all[i]
+        w0, w1, w2 = w_all[i, 0], w_all[i, 1], w_all[i, 2]
+        row = tool[i]
+        m = row[12]
+        al0, al1, al2 = A[i, 0], A[i, 1], A[i, 2]
+        # Reaction of the link on the tool, at Jc, in W (R_WJc = R R_TJc); shifted to To.
+        u0, u1, u2 = _mv(row[0:9].reshape((3, 3)), F[i, 3], F[i, 4], F[i, 5])
+        fl0, fl1, fl2 = _mv(R, u0, u1, u2)
+        u0, u1, u2 = _mv(row[0:9].reshape((3, 3)), F[i, 0], F[i, 1], F[i, 2])
+        tl0, tl1, tl2 = _mv(R, u0, u1, u2)
+        pj0, pj1, pj2 = _mv(R, row[9], row[10], row[11])
+        c0, c1, c2 = _cross(pj0, pj1, pj2, fl0, fl1, fl2)
+        tl0, tl1, tl2 = tl0 + c0, tl1 + c1, tl2 + c2
+        # Tool momentum rate about To (world): COM offset p = R p_TScm, I_cm = R I_Scm_T R^T.
+        p0, p1, p2 = _mv(R, row[13], row[14], row[15])
+        # a_cm = a_To + alpha x p + w x (w x p);  f_rest = f_grav - f_inertia = m g - m a_cm
+        c0, c1, c2 = _cross(al0, al1, al2, p0, p1, p2)
+        d0, d1, d2 = _cross(w0, w1, w2, p0, p1, p2)
+        e0, e1, e2 = _cross(w0, w1, w2, d0, d1, d2)
+        fg0, fg1, fg2 = m * g0, m * g1, m * g2
+        fi0 = m * (A[i, 3] + c0 + e0)
+        fi1 = m * (A[i, 4] + c1 + e1)
+        fi2 = m * (A[i, 5] + c2 + e2)
+        fr0, fr1, fr2 = fg0 - fi0, fg1 - fi1, fg2 - fi2
+        # t_grav - t_inertia = p x f_rest - (I_cm alpha + w x I_cm w), I_cm y = R (I (R^T y))
+        I_T = row[16:25].reshape((3, 3))
+        u0 = R[0, 0] * al0 + R[1, 0] * al1 + R[2, 0] * al2
+        u1 = R[0, 1] * al0 + R[1, 1] * al1 + R[2, 1] * al2
+        u2 = R[0, 2] * al0 + R[1, 2] * al1 + R[2, 2] * al2
+        u0, u1, u2 = _mv(I_T, u0, u1, u2)
+        ia0, ia1, ia2 = _mv(R, u0, u1, u2)
+        u0 = R[0, 0] * w0 + R[1, 0] * w1 + R[2, 0] * w2
+        u1 = R[0, 1] * w0 + R[1, 1] * w1 + R[2, 1] * w2
+        u2 = R[0, 2] * w0 + R[1, 2] * w1 + R[2, 2] * w2
+        u0, u1, u2 = _mv(I_T, u0, u1, u2)
+        iw0, iw1, iw2 = _mv(R, u0, u1, u2)
+        c0, c1, c2 = _cross(p0, p1, p2, fr0, fr1, fr2)
+        d0, d1, d2 = _cross(w0, w1, w2, iw0, iw1, iw2)
+        o = 6 * i
+        out[o + 0] = fl0 + fg0 - fi0
+        out[o + 1] = fl1 + fg1 - fi1
+        out[o + 2] = fl2 + fg2 - fi2
+        out[o + 3] = tl0 + (c0 - ia0 - d0)
+        out[o + 4] = tl1 + (c1 - ia1 - d1)
+        out[o + 5] = tl2 + (c2 - ia2 - d2)
+
+
+def _tool_chain(plant, tool, arm_name: str):
+    """Arm's chain from the world to ``tool``: [(fixed R, joint or None)], world first.
+
+    Each entry is the fixed rotation accumulated since the previous movable joint and
+    the movable joint that follows it (None for the trailing entry up to the tool).
+    """
+    parent_joint = {}
+    for j in plant.GetJointIndices():
+        joint = plant.get_joint(j)
+        parent_joint[int(joint.child_body().index())] = joint
+    path = []
+    body = tool
+    world = int(plant.world_body().index())
+    while int(body.index()) != world:
+        joint = parent_joint.get(int(body.index()))
+        if joint is None:
+            raise ValueError(f"arm {arm_name!r}: body {body.name()!r} has no inboard joint")
+        path.append(joint)
+        body = joint.parent_body()
+    path.reverse()
+    entries, R = [], np.eye(3)
+    for joint in path:
+        R_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame().rotation().matrix()
+        R_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().rotation().matrix()
+        R = R @ R_PF
+        if isinstance(joint, WeldJoint):
+            R = R @ joint.X_FM().rotation().matrix()
+        elif isinstance(joint, (RevoluteJoint, PrismaticJoint)):
+            entries.append((R, joint))
+            R = np.eye(3)
+        else:
+            raise ValueError(
+                f"arm {arm_name!r}: joint {joint.name()!r} ({joint.type_name()}) between the world and the tool "
+                "is not supported by the wrist sensor (revolute, prismatic and weld joints only)"
+            )
+        R = R @ R_CM.T  # frame M to the child body frame
+    entries.append((R, None))
+    return entries
+
+
+class WristWrenchSensor(LeafSystem):
+    """Measures F_e = [F_e1; ...; F_ek] (eqs. 2 and 4) from the plant's reaction forces.
+
+    F_ei = [f_ei; eta_ei] is the wrench arm i applies on the load at its grasp
+    point (tool frame origin), expressed in the world frame, with the tool's own
+    weight and inertia removed.
+
+    Input ports:
+        reaction_forces: ``plant.get_reaction_forces_output_port()`` (abstract,
+            list of SpatialForce indexed by JointIndex).
+        body_spatial_accelerations:
+            ``plant.get_body_spatial_accelerations_output_port()`` (abstract,
+            list of SpatialAcceleration indexed by BodyIndex).
+        plant_state: ``plant.get_state_output_port()`` ([q; v],
+            ``plant.num_multibody_states()``), for each tool's orientation and
+            angular velocity (gyroscopic and centripetal terms).
+
+    Output ports:
+        measured_wrenches: F_e (6k), force first, world frame.
+
+    Args:
+        handle: the cooperative plant handle.
+        gravity: gravity vector; the plant's if None.
+
+    Raises:
+        ValueError: gravity not a 3-vector; a sensor joint whose child is not the
+            tool; a joint other than revolute, prismatic or weld between the world
+            and a tool (naming the arm and joint).
+    """
+
+    def __init__(self, handle: CooperativePlant, gravity=None):
+        super().__init__()
+        plant = handle.plant
+        self._k = handle.k
+        g = plant.gravity_field().gravity_vector() if gravity is None else np.asarray(gravity, dtype=float)
+        if g.shape != (3,):
+            raise ValueError(f"gravity must have 3 entries, got shape {g.shape}")
+        self._g = np.array(g, dtype=float)
+        nq = plant.num_positions()
+        self._joint, self._body, tool_rows = [], [], []
+        chain_rot, chain_axis, chain_int, arm_start = [], [], [], [0]
+        context = plant.CreateDefaultContext()
+        for i, (joint, tool) in enumerate(zip(handle.sensor_joints, handle.tool_bodies)):
+            if joint.child_body().index() != tool.index():
+                raise ValueError(
+                    f"arm {handle.arm_names[i]!r}: sensor joint {joint.name()!r} must have the tool body "
+                    f"{tool.name()!r} as its child, not {joint.child_body().name()!r}"
+                )
+            X_TJc = joint.frame_on_child().GetFixedPoseInBodyFrame()
+            M = tool.CalcSpatialInertiaInBodyFrame(context)
+            m = M.get_mass()
+            p = M.get_com()
+            I_To = M.CalcRotationalInertia().CopyToFullMatrix3()
+            I_cm = I_To - m * (np.dot(p, p) * np.eye(3) - np.outer(p, p))  # about the COM, tool frame
+            self._joint.append(int(joint.index()))
+            self._body.append(int(tool.index()))
+            tool_rows.append(np.concatenate((X_TJc.rotation().matrix().ravel(), X_TJc.translation(), [m], p,
+                                             I_cm.ravel())))
+            for R, chain_joint in _tool_chain(plant, tool, handle.arm_names[i]):
+                chain_rot.append(R)
+                if chain_joint is None:
+                    continue
+                revolute = isinstance(chain_joint, RevoluteJoint)
+                axis = chain_joint.revolute_axis() if revolute else chain_joint.translation_axis()
+                chain_axis.append(axis)
+                chain_int.append((_REVOLUTE if revolute else _PRISMATIC, chain_joint.position_start(),
+                                  nq + chain_joint.velocity_start()))
+            arm_start.append(len(chain_int))
+        self._tool = np.array(tool_rows, dtype=float).reshape(self._k, _TOOL_COLUMNS)
+        self._chain_rot = np.array(chain_rot, dtype=float).reshape(-1, 3, 3)
+        self._chain_axis = np.array(chain_axis, dtype=float).reshape(-1, 3)
+        self._chain_int = np.array(chain_int, dtype=np.int64).reshape(-1, 3)
+        self._arm_start = np.array(arm_start, dtype=np.int64)
+        self._nx = plant.num_multibody_states()
+        self._reactions = self.DeclareAbstractInputPort("reaction_forces", AbstractValue.Make([SpatialForce()]))
+        self._accelerations = self.DeclareAbstractInputPort(
+            "body_spatial_accelerations", AbstractValue.Make([SpatialAcceleration()])
+        )
+        self._state = self.DeclareVectorInputPort("plant_state", self._nx)
+        ports = (self._reactions, self._accelerations, self._state)
+        self.DeclareVectorOutputPort(
+            "measured_wrenches", 6 * self._k, self._calc, {self.input_port_ticket(p.get_index()) for p in ports}
+        )
+
+    def tool_kinematics(self, plant_state) -> tuple[np.ndarray, np.ndarray]:
+        """Each tool's orientation R_WT (k, 3, 3) and angular velocity w_WT (k, 3, world)
+        from the plant state [q; v], as the sensor computes them."""
+        x = np.asarray(plant_state, dtype=float)
+        if x.shape != (self._nx,):
+            raise ValueError(f"plant state has shape {x.shape}, expected ({self._nx},)")
+        R = np.empty((self._k, 3, 3))
+        w = np.empty((self._k, 3))
+        _chain_kernel(x, self._chain_rot, self._chain_axis, self._chain_int, self._arm_start, R, w)
+        return R, w
+
+    def _calc(self, context, output: BasicVector):
+        F_all = self._reactions.Eval(context)
+        A_all = self._accelerations.Eval(context)
+        F, A = np.empty((self._k, 6)), np.empty((self._k, 6))
+        for i, (j, b) in enumerate(zip(self._joint, self._body)):
+            F[i] = F_all[j].get_coeffs()  # [torque; force] at Jc, in Jc
+            A[i] = A_all[b].get_coeffs()  # [alpha; a_To], world
+        _wrench_kernel(self._state.Eval(context), F, A, self._chain_rot, self._chain_axis, self._chain_int,
+                       self._arm_start, self._tool, self._g, output.get_mutable_value())
+
+
+def AddWristWrenchSensor(builder: DiagramBuilder, handle: CooperativePlant) -> WristWrenchSensor:
+    """Adds a :class:`WristWrenchSensor` for handle's plant and wires its inputs.
+
+    Returns:
+        The sensor; its ``get_output_port()`` is ``measured_wrenches`` (6k).
+    """
+    plant = handle.plant
+    sensor = builder.AddSystem(WristWrenchSensor(handle))
+    sensor.set_name("wrist_wrench_sensor")
+    builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
+    builder.Connect(
+        plant.get_body_spatial_accelerations_output_port(), sensor.GetInputPort("body_spatial_accelerations")
+    )
+    builder.Connect(plant.get_state_output_port(), sensor.GetInputPort("plant_state"))
+    return sensor

@@ -1,0 +1,428 @@
+"""Desired 6-DoF load trajectories (world frame) with exact derivatives, and a Drake source.
+
+Every trajectory evaluates, at time ``t``, the desired load state
+
+    [p_d (3), quaternion (w, x, y, z) (4), v_d (3), omega_d (3), a_d (3), alpha_d (3)]
+
+(19 numbers, all world frame; ``omega_d``/``alpha_d`` are the world angular
+velocity/acceleration, ``dR_d/dt = [omega_d]x R_d``). These give ``x_d``,
+``xdot_d = [v_d; omega_d]`` and ``xddot_d = [a_d; alpha_d]`` of eqs. (29)-(34).
+Trajectories are defined for all ``t``: before ``0`` they hold the initial pose at
+rest, after ``duration`` the final pose at rest. Derivatives are analytic and
+mutually consistent (tested against finite differences).
+
+Classes: :class:`Hold`, :class:`PointToPoint` (quintic / minimum-jerk, geodesic
+rotation), :class:`Periodic` (circle or figure-eight with an orientation wobble,
+smoothly ramped in and out) and :class:`Sequence` (back-to-back segments).
+:class:`LoadTrajectorySource` wraps any of them as a Drake ``LeafSystem``.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from coop_drake.geometry.rotation import (quaternion_multiply, quaternion_to_rotation_matrix,
+                       rotation_log, rotation_matrix_to_quaternion)
+
+__all__ = [
+    "STATE_SIZE",
+    "LoadState",
+    "LoadTrajectory",
+    "Hold",
+    "PointToPoint",
+    "Periodic",
+    "Sequence",
+    "quintic",
+]
+
+#: Size of the ``desired_load_state`` vector.
+STATE_SIZE = 19
+P_SLICE, Q_SLICE, V_SLICE = slice(0, 3), slice(3, 7), slice(7, 10)
+W_SLICE, A_SLICE, ALPHA_SLICE = slice(10, 13), slice(13, 16), slice(16, 19)
+
+
+def quintic(tau: float) -> tuple[float, float, float]:
+    """Minimum-jerk time scaling on ``tau in [0, 1]`` (clamped outside).
+
+    ``s = 10 tau^3 - 15 tau^4 + 6 tau^5``; returns ``(s, ds/dtau, d2s/dtau2)``,
+    with ``s, s', s''`` = ``(0, 0, 0)`` at 0 and ``(1, 0, 0)`` at 1.
+    """
+    if tau <= 0.0:
+        return 0.0, 0.0, 0.0
+    if tau >= 1.0:
+        return 1.0, 0.0, 0.0
+    t2 = tau * tau
+    return (t2 * tau * (10.0 + tau * (-15.0 + 6.0 * tau)),
+            30.0 * t2 * (1.0 - tau) * (1.0 - tau),
+            60.0 * tau * (1.0 + tau * (-3.0 + 2.0 * tau)))
+
+
+def _as_vec3(name: str, v) -> np.ndarray:
+    v = np.asarray(v, dtype=float)
+    if v.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,); got {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise ValueError(f"{name} contains NaN or Inf")
+    return v.copy()
+
+
+def _as_unit(name: str, v) -> np.ndarray:
+    v = _as_vec3(name, v)
+    n = np.linalg.norm(v)
+    if n < 1e-12:
+        raise ValueError(f"{name} must be non-zero")
+    return v / n
+
+
+def _as_quaternion(name: str, rot) -> np.ndarray:
+    """Unit quaternion (w >= 0) from a (3, 3) rotation matrix or a (4,) quaternion."""
+    rot = np.asarray(rot, dtype=float)
+    if not np.all(np.isfinite(rot)):
+        raise ValueError(f"{name} contains NaN or Inf")
+    if rot.shape == (3, 3):
+        try:
+            return rotation_matrix_to_quaternion(rot)
+        except ValueError as e:
+            raise ValueError(f"{name}: {e}") from None
+    if rot.shape == (4,):
+        n = np.linalg.norm(rot)
+        if abs(n - 1.0) > 1e-6:
+            raise ValueError(f"{name} is not a unit quaternion (norm {n})")
+        q = rot / n
+        return q if q[0] >= 0 else -q
+    raise ValueError(f"{name} must be a (3, 3) rotation matrix or a (4,) quaternion "
+                     f"(w, x, y, z); got shape {rot.shape}")
+
+
+def _right_mult_columns(q0: np.ndarray) -> np.ndarray:
+    """``M`` with ``M @ a = a * q0`` (Hamilton product) for any quaternion ``a``."""
+    return quaternion_multiply(np.eye(4), q0).T
+
+
+@dataclass(frozen=True)
+class LoadState:
+    """Desired load state at one instant (world frame).
+
+    Attributes:
+        p: ``(3,)`` position ``p_d``.
+        R: ``(3, 3)`` rotation ``R_d``.
+        quaternion: ``(4,)`` ``(w, x, y, z)`` of ``R_d``.
+        v: ``(3,)`` linear velocity.
+        omega: ``(3,)`` angular velocity.
+        a: ``(3,)`` linear acceleration.
+        alpha: ``(3,)`` angular acceleration.
+    """
+
+    p: np.ndarray
+    R: np.ndarray
+    quaternion: np.ndarray
+    v: np.ndarray
+    omega: np.ndarray
+    a: np.ndarray
+    alpha: np.ndarray
+
+    @property
+    def twist(self) -> np.ndarray:
+        """``xdot_d = [v; omega]`` (6,)."""
+        return np.concatenate([self.v, self.omega])
+
+    @property
+    def acceleration(self) -> np.ndarray:
+        """``xddot_d = [a; alpha]`` (6,)."""
+        return np.concatenate([self.a, self.alpha])
+
+    def to_vector(self) -> np.ndarray:
+        """The 19-vector ``[p, quaternion, v, omega, a, alpha]``."""
+        return np.concatenate([self.p, self.quaternion, self.v, self.omega, self.a, self.alpha])
+
+
+class LoadTrajectory:
+    """Base class. Subclasses implement ``_fill(t, out)`` writing the 19-vector.
+
+    Attributes:
+        duration: time (from local 0) after which the final pose is held at rest
+            (``inf`` for endless trajectories).
+    """
+
+    duration: float = math.inf
+
+    def _fill(self, t: float, out: np.ndarray) -> None:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def initial_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(p, quaternion)`` at ``t = 0``."""
+        x = self.evaluate_vector(0.0)
+        return x[P_SLICE].copy(), x[Q_SLICE].copy()
+
+    def final_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(p, quaternion)`` at ``t = duration`` (raises for endless trajectories)."""
+        if not math.isfinite(self.duration):
+            raise ValueError("trajectory has infinite duration; no final pose")
+        x = self.evaluate_vector(self.duration)
+        return x[P_SLICE].copy(), x[Q_SLICE].copy()
+
+    def evaluate_vector(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
+        """The 19-vector at ``t`` (written into ``out`` if given). Cheap: hot path."""
+        if out is None:
+            out = np.empty(STATE_SIZE)
+        self._fill(float(t), out)
+        return out
+
+    def evaluate(self, t: float) -> LoadState:
+        """The :class:`LoadState` at ``t``."""
+        x = self.evaluate_vector(t)
+        q = x[Q_SLICE].copy()
+        return LoadState(p=x[P_SLICE].copy(),
+                         R=quaternion_to_rotation_matrix(q, validate=False),
+                         quaternion=q, v=x[V_SLICE].copy(), omega=x[W_SLICE].copy(),
+                         a=x[A_SLICE].copy(), alpha=x[ALPHA_SLICE].copy())
+
+    __call__ = evaluate
+
+
+class Hold(LoadTrajectory):
+    """Constant pose at rest.
+
+    Args:
+        position: ``(3,)`` world position.
+        rotation: ``(3, 3)`` rotation matrix or ``(4,)`` unit quaternion ``(w, x, y, z)``.
+        duration: segment length (for :class:`Sequence`); ``inf`` by default.
+    """
+
+    def __init__(self, position, rotation, duration: float = math.inf):
+        if not duration >= 0:
+            raise ValueError(f"duration must be >= 0; got {duration}")
+        self.duration = float(duration)
+        self._x = np.zeros(STATE_SIZE)
+        self._x[P_SLICE] = _as_vec3("position", position)
+        self._x[Q_SLICE] = _as_quaternion("rotation", rotation)
+
+    def _fill(self, t, out):
+        out[:] = self._x
+
+
+class PointToPoint(LoadTrajectory):
+    """Minimum-jerk move between two poses, then a hold at the goal.
+
+    With ``s(t) = quintic(t / duration)``:
+
+    * ``p(t) = p0 + s (p_goal - p0)``, ``v = sdot (p_goal - p0)``, ``a = sddot (p_goal - p0)``;
+    * ``R(t) = exp(s phi) R0`` with the world-frame ``phi = log(R_goal R0^T)``
+      (geodesic, ``|phi| <= pi``), ``omega = sdot phi``, ``alpha = sddot phi``.
+
+    Args:
+        p0, p_goal: ``(3,)`` start and goal positions.
+        R0, R_goal: start/goal rotations, ``(3, 3)`` or ``(4,)`` quaternions.
+        duration: move time ``> 0``.
+    """
+
+    def __init__(self, p0, R0, p_goal, R_goal, duration: float):
+        duration = float(duration)
+        if not (math.isfinite(duration) and duration > 0):
+            raise ValueError(f"duration must be finite and > 0; got {duration}")
+        self.duration = duration
+        self._p0 = _as_vec3("p0", p0)
+        self._dp = _as_vec3("p_goal", p_goal) - self._p0
+        q0 = _as_quaternion("R0", R0)
+        qg = _as_quaternion("R_goal", R_goal)
+        R0m = quaternion_to_rotation_matrix(q0)
+        Rg = quaternion_to_rotation_matrix(qg)
+        self._phi = rotation_log(Rg @ R0m.T)
+        theta = float(np.linalg.norm(self._phi))
+        self._half_theta = 0.5 * theta
+        axis = self._phi / theta if theta > 0 else np.zeros(3)
+        M = _right_mult_columns(q0)
+        # q(t) = [cos(s theta/2), sin(s theta/2) axis] * q0 = cos(.) m_c + sin(.) m_s
+        self._m_c = M[:, 0].copy()
+        self._m_s = M[:, 1:] @ axis
+        # The same numbers as Python floats: _fill runs once per plant step, and scalar
+        # arithmetic with one array assignment costs a fraction of six small numpy ops.
+        self._scalars = tuple(x.tolist() for x in (self._p0, self._dp, self._m_c, self._m_s, self._phi))
+
+    def _fill(self, t, out):
+        T = self.duration
+        s, ds, dds = quintic(t / T)
+        ds /= T
+        dds /= T * T
+        (p0, p1, p2), (d0, d1, d2), (c0, c1, c2, c3), (m0, m1, m2, m3), (f0, f1, f2) = self._scalars
+        h = s * self._half_theta
+        ch, sh = math.cos(h), math.sin(h)
+        out[:] = (
+            p0 + s * d0, p1 + s * d1, p2 + s * d2,  # p = p0 + s (p_goal - p0)
+            ch * c0 + sh * m0, ch * c1 + sh * m1, ch * c2 + sh * m2, ch * c3 + sh * m3,  # exp(s phi) R0
+            ds * d0, ds * d1, ds * d2,
+            ds * f0, ds * f1, ds * f2,  # omega = sdot phi
+            dds * d0, dds * d1, dds * d2,
+            dds * f0, dds * f1, dds * f2,  # alpha = sddot phi
+        )
+
+
+class Periodic(LoadTrajectory):
+    """Circle or figure-eight about a centre with an orientation wobble, ramped in/out.
+
+    Exact formula, with ``tau = t``, ``Om = 2 pi / period``, ``Om_w = 2 pi / wobble_period``
+    and plane axes ``u1, u2`` (orthonormalised):
+
+    * base path ``f(tau)``: circle ``A [cos(Om tau), sin(Om tau)]``; figure-eight
+      (1:2 Lissajous) ``A [sin(Om tau), sin(2 Om tau) / 2]``;
+    * ramp ``beta(tau)``: ``quintic(tau / T_r)`` on ``[0, T_r]``, 1 afterwards; with a
+      finite ``duration`` D also ``quintic((D - tau) / T_r)`` on ``[D - T_r, D]``
+      and 0 after ``D`` (requires ``D >= 2 T_r``); 0 before 0;
+    * ``p = c + beta(tau) (f_1 u1 + f_2 u2)``, so ``v = beta' f + beta f'`` and
+      ``a = beta'' f + 2 beta' f' + beta f''`` (mapped into the plane);
+    * ``theta = beta(tau) A_w sin(Om_w tau)``, ``R = exp(theta axis) R0``,
+      ``omega = thetadot axis``, ``alpha = thetaddot axis``.
+
+    Hence the trajectory starts (and, for finite ``duration``, ends) at rest at
+    ``(centre, R0)`` with zero acceleration; the circle spirals out to radius
+    ``A`` during the first ``T_r``.
+
+    Args:
+        centre: ``(3,)`` centre, also the start pose's position.
+        R0: nominal rotation, ``(3, 3)`` or ``(4,)``.
+        amplitude: ``A >= 0`` (circle radius / figure-eight half-width).
+        period: ``> 0``, time of one loop.
+        shape: ``"circle"`` or ``"figure_eight"``.
+        plane_axes: ``(u1, u2)`` spanning the plane (default world x, y).
+        wobble_axis: world axis of the orientation wobble.
+        wobble_amplitude: ``A_w`` in rad (default 0).
+        wobble_period: ``T_w > 0`` (default ``period``).
+        ramp_time: ``T_r > 0`` (default ``period``).
+        duration: ``inf`` (default) or finite ``>= 2 T_r``: ramp out and hold.
+    """
+
+    def __init__(self, centre, R0, amplitude: float, period: float, shape: str = "circle", *,
+                 plane_axes=((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)), wobble_axis=(0.0, 0.0, 1.0),
+                 wobble_amplitude: float = 0.0, wobble_period: float | None = None,
+                 ramp_time: float | None = None, duration: float = math.inf):
+        if shape not in ("circle", "figure_eight"):
+            raise ValueError(f"shape must be 'circle' or 'figure_eight'; got {shape!r}")
+        for name, val in (("amplitude", amplitude), ("wobble_amplitude", wobble_amplitude)):
+            if not (math.isfinite(val) and val >= 0):
+                raise ValueError(f"{name} must be finite and >= 0; got {val}")
+        wobble_period = period if wobble_period is None else wobble_period
+        ramp_time = period if ramp_time is None else ramp_time
+        for name, val in (("period", period), ("wobble_period", wobble_period),
+                          ("ramp_time", ramp_time)):
+            if not (math.isfinite(val) and val > 0):
+                raise ValueError(f"{name} must be finite and > 0; got {val}")
+        if not (duration == math.inf or (math.isfinite(duration) and duration >= 2 * ramp_time)):
+            raise ValueError(f"duration must be inf or >= 2 * ramp_time = {2 * ramp_time}; "
+                             f"got {duration}")
+        self.shape = shape
+        self.duration = float(duration)
+        self._c = _as_vec3("centre", centre)
+        u1 = _as_unit("plane_axes[0]", plane_axes[0])
+        u2 = _as_vec3("plane_axes[1]", plane_axes[1])
+        u2 = u2 - (u2 @ u1) * u1
+        if np.linalg.norm(u2) < 1e-9:
+            raise ValueError("plane_axes must not be parallel")
+        u2 /= np.linalg.norm(u2)
+        self._U = np.stack([u1, u2], axis=1)  # (3, 2)
+        self._A = float(amplitude)
+        self._Om = 2 * math.pi / period
+        self._Aw = float(wobble_amplitude)
+        self._Omw = 2 * math.pi / wobble_period
+        self._Tr = float(ramp_time)
+        self._axis = _as_unit("wobble_axis", wobble_axis)
+        q0 = _as_quaternion("R0", R0)
+        M = _right_mult_columns(q0)
+        self._m_c = M[:, 0].copy()
+        self._m_s = M[:, 1:] @ self._axis
+
+    def _ramp(self, t):
+        Tr = self._Tr
+        if t < Tr:
+            b, db, ddb = quintic(t / Tr)
+            return b, db / Tr, ddb / (Tr * Tr)
+        D = self.duration
+        if t > D - Tr:
+            b, db, ddb = quintic((D - t) / Tr)
+            return b, -db / Tr, ddb / (Tr * Tr)
+        return 1.0, 0.0, 0.0
+
+    def _fill(self, t, out):
+        b, db, ddb = self._ramp(t)
+        A, Om = self._A, self._Om
+        if self.shape == "circle":
+            c, s = math.cos(Om * t), math.sin(Om * t)
+            f = (A * c, A * s)
+            df = (-A * Om * s, A * Om * c)
+            ddf = (-A * Om * Om * c, -A * Om * Om * s)
+        else:
+            s1, c1 = math.sin(Om * t), math.cos(Om * t)
+            s2, c2 = math.sin(2 * Om * t), math.cos(2 * Om * t)
+            f = (A * s1, 0.5 * A * s2)
+            df = (A * Om * c1, A * Om * c2)
+            ddf = (-A * Om * Om * s1, -2 * A * Om * Om * s2)
+        U = self._U
+        C = np.array([[b * f[0], db * f[0] + b * df[0], ddb * f[0] + 2 * db * df[0] + b * ddf[0]],
+                      [b * f[1], db * f[1] + b * df[1], ddb * f[1] + 2 * db * df[1] + b * ddf[1]]])
+        PVA = U @ C  # columns: offset, velocity, acceleration
+        out[P_SLICE] = self._c + PVA[:, 0]
+        out[V_SLICE] = PVA[:, 1]
+        out[A_SLICE] = PVA[:, 2]
+        Aw, Omw = self._Aw, self._Omw
+        g, dg, ddg = (Aw * math.sin(Omw * t), Aw * Omw * math.cos(Omw * t),
+                      -Aw * Omw * Omw * math.sin(Omw * t))
+        th = b * g
+        dth = db * g + b * dg
+        ddth = ddb * g + 2 * db * dg + b * ddg
+        out[Q_SLICE] = math.cos(0.5 * th) * self._m_c + math.sin(0.5 * th) * self._m_s
+        out[W_SLICE] = dth * self._axis  # omega = thetadot axis
+        out[ALPHA_SLICE] = ddth * self._axis  # alpha = thetaddot axis
+
+
+class Sequence(LoadTrajectory):
+    """Segments played back to back (segment ``i`` runs in its local time from 0).
+
+    All segments but the last must have finite duration, and each must start
+    where the previous one ends (position within ``tol``, rotation within
+    ``tol`` rad); since every segment starts and ends at rest, the sequence is
+    continuous in pose and velocity. Quaternion signs are aligned across
+    segments so the output quaternion is continuous.
+
+    Args:
+        segments: list of :class:`LoadTrajectory`.
+        tol: junction tolerance.
+    """
+
+    def __init__(self, segments, tol: float = 1e-6):
+        segments = list(segments)
+        if not segments or not all(isinstance(s, LoadTrajectory) for s in segments):
+            raise ValueError("segments must be a non-empty list of LoadTrajectory")
+        starts, signs, t = [], [], 0.0
+        for i, seg in enumerate(segments):
+            if i < len(segments) - 1 and not math.isfinite(seg.duration):
+                raise ValueError(f"segments[{i}] has infinite duration but is not last")
+            p0, q0 = seg.initial_pose()
+            sign = 1.0
+            if i > 0:
+                pp, qp = segments[i - 1].final_pose()
+                qp = qp * signs[-1]
+                if np.linalg.norm(p0 - pp) > tol:
+                    raise ValueError(f"segments[{i}] starts at {p0}, but segments[{i - 1}] ends "
+                                     f"at {pp}")
+                if 2 * math.acos(min(1.0, abs(float(q0 @ qp)))) > tol:
+                    raise ValueError(f"segments[{i}] starts at a different rotation than "
+                                     f"segments[{i - 1}] ends")
+                sign = -1.0 if float(q0 @ qp) < 0 else 1.0
+            starts.append(t)
+            signs.append(sign)
+            t += seg.duration
+        self.segments = segments
+        self._starts = starts
+        self._signs = signs
+        self.duration = t
+
+    def _fill(self, t, out):
+        i = max(0, bisect.bisect_right(self._starts, t) - 1)
+        self.segments[i]._fill(t - self._starts[i], out)
+        if self._signs[i] < 0:
+            out[Q_SLICE] *= -1.0
+
+
