@@ -84,3 +84,25 @@ def test_public_api_resolves():
         assert getattr(coop_drake, name) is not None, name
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         coop_drake.nope  # noqa: B018
+
+
+def test_one_exception_hierarchy():
+    """Every exception class the package defines derives from CoopDrakeError and lives in
+    coop_drake.errors; the classes other modules use are those same objects."""
+    import inspect
+
+    from coop_drake import errors
+
+    classes = [c for _, c in inspect.getmembers(errors, inspect.isclass) if c.__module__ == errors.__name__]
+    assert {c.__name__ for c in classes} == set(errors.__all__)
+    for c in classes:
+        assert issubclass(c, errors.CoopDrakeError), c
+    for rel, path in _modules():
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ClassDef) and rel != pathlib.Path("errors.py"):
+                bases = {ast.unparse(b) for b in node.bases}
+                assert not any(b.endswith(("Error", "Exception")) for b in bases), (
+                    f"{rel}:{node.lineno}: exception class {node.name} defined outside coop_drake/errors.py"
+                )
+    assert issubclass(errors.ConfigurationError, ValueError) and issubclass(errors.RunError, RuntimeError)

@@ -5,6 +5,8 @@ import json
 import numpy as np
 import pytest
 
+from coop_drake.errors import CoopDrakeError, RunStopped
+
 from coop_drake.app.cli import main
 from coop_drake.geometry.grasp import grasp_matrix
 from coop_drake.systems.internal_force import InternalForceEstimator
@@ -108,7 +110,8 @@ def test_every_signal_is_logged_at_the_log_period_with_its_labels(sim):
     """All signals share one sink; each one's rows are exactly its port's values at the samples."""
     simulator = sim.create_simulator()
     log = run_simulation(sim, 0.05, simulator=simulator)
-    assert log.status == "completed"
+    assert log.status == "completed" and not log.stopped
+    assert log.raise_if_stopped() is log
     root = simulator.get_context()
     assert set(log.signals) == set(sim.signal_info) == set(sim.loggers)
     for name, signal in log.signals.items():
@@ -143,6 +146,10 @@ def test_a_diverging_run_stops_with_its_cause_and_keeps_the_log(sim, tmp_path):
     assert log["load_pose_error"].times[-1] == pytest.approx(0.2, abs=0.011)
     log.save_npz(tmp_path / "log.npz")
     assert np.load(tmp_path / "log.npz")["load_pose_error/values"].shape[0] > 10
+    assert log.stopped
+    with pytest.raises(RunStopped, match="stopped") as info:  # one of the coop_drake.errors
+        log.raise_if_stopped()
+    assert isinstance(info.value, CoopDrakeError) and info.value.log is log
     log = run_simulation(sim, 0.3, max_torque=1.0)
     assert log.status.startswith("stopped: torque") and "exceeds the bound 1.0" in log.status
 

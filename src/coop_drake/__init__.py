@@ -91,6 +91,9 @@ _PUBLIC = {
     "run_simulation": "coop_drake.app.simulation",
     "summarize": "coop_drake.app.reporting",
     "write_plots": "coop_drake.app.reporting",
+    "run_experiment": "coop_drake.app.experiments",
+    "run_fault_study": "coop_drake.app.robustness",
+    "record_replay": "coop_drake.app.replay",
 }
 
 __all__ = sorted(_PUBLIC) + ["__version__"]

@@ -29,6 +29,7 @@ from coop_drake.plant.arm_model import arm_chain_of
 from coop_drake.systems.controller import AddAdaptiveCooperativeController, AdaptiveCooperativeController
 from coop_drake.config.controller_config import ControllerConfig, make_gains
 from coop_drake.config.fault_config import FaultConfig
+from coop_drake.errors import RunStopped
 from coop_drake.systems.faults import JointVelocityNoise, WrenchSensorFault, perturbed_grasp_poses
 from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, CooperativePlant, arm_controller_plant
 from coop_drake.plant.initial_configuration import (
@@ -89,6 +90,18 @@ class SimulationLog:
 
     def __getitem__(self, name: str) -> Signal:
         return self.signals[name]
+
+    @property
+    def stopped(self) -> bool:
+        """True if the run ended before its duration (see ``status``)."""
+        return self.status != "completed"
+
+    def raise_if_stopped(self) -> "SimulationLog":
+        """Returns the log of a completed run; raises :class:`~coop_drake.errors.RunStopped`
+        (carrying this log, with everything recorded up to the stop) otherwise."""
+        if self.stopped:
+            raise RunStopped(f"run of {self.scenario_name!r} {self.status}", log=self)
+        return self
 
     @property
     def real_time_factor(self) -> float:
