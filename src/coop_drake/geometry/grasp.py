@@ -69,6 +69,15 @@ def _check_G(G) -> np.ndarray:
     return G
 
 
+def _stacked_wrenches(name: str, F, G: np.ndarray) -> np.ndarray:
+    """F as a finite float (6k,) array matching the columns of G; else a ValueError naming ``name``."""
+    F = np.asarray(F, dtype=float)
+    if F.shape != (G.shape[1],):
+        raise ValueError(f"{name} must have shape ({G.shape[1]},); got {F.shape}")
+    check_finite(name, F)
+    return F
+
+
 def skew(r: np.ndarray) -> np.ndarray:
     """``Omega(r)`` of eq. (9): the cross-product matrix, ``Omega(r) f = r x f``.
 
@@ -267,10 +276,7 @@ def decompose_wrenches(G: np.ndarray, F_e: np.ndarray, G_pinv: np.ndarray | None
     """
     if validate:
         G = _check_G(G)
-        F_e = np.asarray(F_e, dtype=float)
-        if F_e.shape != (G.shape[1],):
-            raise ValueError(f"F_e must have shape ({G.shape[1]},); got {F_e.shape}")
-        check_finite("F_e", F_e)
+        F_e = _stacked_wrenches("F_e", F_e, G)
     if G_pinv is None:
         G_pinv = grasp_pinv(G, validate=validate)
     F_o = G @ F_e  # eq. (13)
@@ -295,10 +301,7 @@ def project_internal_force(G: np.ndarray, F_Id: np.ndarray, G_pinv: np.ndarray |
     """
     if validate:
         G = _check_G(G)
-        F_Id = np.asarray(F_Id, dtype=float)
-        if F_Id.shape != (G.shape[1],):
-            raise ValueError(f"F_Id must have shape ({G.shape[1]},); got {F_Id.shape}")
-        check_finite("F_Id", F_Id)
+        F_Id = _stacked_wrenches("F_Id", F_Id, G)
     if G_pinv is None:
         G_pinv = grasp_pinv(G, validate=validate)
     return F_Id - G_pinv @ (G @ F_Id)  # eq. (16): F_I in ker G
