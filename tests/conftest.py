@@ -179,7 +179,7 @@ def build_held_diagram(scenario, tau=None, F_squeeze=None, kp=100.0, kd=20.0):
         source = builder.AddSystem(ConstantVectorSource(tau))
     else:
         source = builder.AddSystem(HoldingController(tau, config.q, kp, kd, arm_inertia(handle, config.q)))
-        builder.Connect(state.get_output_port(), source.get_input_port())
-    builder.Connect(source.get_output_port(), actuation.get_input_port())
+        builder.Connect(state.get_arm_state_output_port(), source.get_input_port())
+    builder.Connect(source.get_output_port(), actuation.get_arm_torques_input_port())
     diagram = builder.Build()
     return dict(diagram=diagram, handle=handle, sensor=sensor, state=state, config=config, tau=tau, F_e_cmd=F_e_cmd, G=G)

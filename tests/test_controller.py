@@ -157,13 +157,13 @@ def test_torque_and_state_derivatives_match_the_paper(arms, backend, request):
 
     context = ctl.CreateDefaultContext()
     context.SetTime(t)
-    ctl.GetInputPort("arm_state").FixValue(context, np.concatenate((q, qdot)))
-    ctl.GetInputPort("desired_load_state").FixValue(context, traj.evaluate_vector(t))
-    ctl.GetInputPort("measured_wrenches").FixValue(context, F_e)
+    ctl.get_arm_state_input_port().FixValue(context, np.concatenate((q, qdot)))
+    ctl.get_desired_load_state_input_port().FixValue(context, traj.evaluate_vector(t))
+    ctl.get_measured_wrenches_input_port().FixValue(context, F_e)
     s_r = ctl.robot_parameter_count()
     x = context.get_mutable_continuous_state_vector()
     x.SetFromVector(np.concatenate((P_r, P_o, int_e_f)))
-    tau = ctl.GetOutputPort("actuation").Eval(context)
+    tau = ctl.get_actuation_output_port().Eval(context)
     deriv = ctl.EvalTimeDerivatives(context).get_vector().CopyToVector()
 
     ref = Reference(plants, X_LT, gains, traj)
@@ -214,42 +214,42 @@ def test_torque_and_state_derivatives_match_the_paper(arms, backend, request):
     P_o_dot = -gains.adaptation_o @ (Y_o.T @ rho_o) * w  # eq. (47)
     e_f = F_e - G_pinv @ (G @ F_e) - F_Id
 
-    np.testing.assert_allclose(ctl.GetOutputPort("load_pose_error").Eval(context), e, atol=1e-12)
-    np.testing.assert_allclose(ctl.GetOutputPort("reference_velocity").Eval(context), v_r, atol=1e-10)
-    np.testing.assert_allclose(ctl.GetOutputPort("velocity_error").Eval(context), s, atol=1e-10)
-    np.testing.assert_allclose(ctl.GetOutputPort("load_velocity_error").Eval(context), s_o, atol=1e-10)
+    np.testing.assert_allclose(ctl.get_load_pose_error_output_port().Eval(context), e, atol=1e-12)
+    np.testing.assert_allclose(ctl.get_reference_velocity_output_port().Eval(context), v_r, atol=1e-10)
+    np.testing.assert_allclose(ctl.get_velocity_error_output_port().Eval(context), s, atol=1e-10)
+    np.testing.assert_allclose(ctl.get_load_velocity_error_output_port().Eval(context), s_o, atol=1e-10)
     np.testing.assert_allclose(tau, tau_ref, rtol=1e-6, atol=1e-6 * np.abs(tau_ref).max())
     np.testing.assert_allclose(deriv[:s_r], P_r_dot, rtol=1e-6, atol=1e-6 * np.abs(P_r_dot).max())
     np.testing.assert_allclose(deriv[s_r: s_r + 7], P_o_dot, rtol=1e-6, atol=1e-6 * np.abs(P_o_dot).max())
     np.testing.assert_allclose(deriv[s_r + 7:], e_f, atol=1e-9)
-    np.testing.assert_allclose(ctl.GetOutputPort("internal_force_error").Eval(context), e_f, atol=1e-9)
-    np.testing.assert_allclose(ctl.GetOutputPort("weight").Eval(context), [w, lam], rtol=1e-14)
-    np.testing.assert_allclose(ctl.GetOutputPort("parameter_estimates").Eval(context), np.concatenate((P_r, P_o)))
+    np.testing.assert_allclose(ctl.get_internal_force_error_output_port().Eval(context), e_f, atol=1e-9)
+    np.testing.assert_allclose(ctl.get_weight_output_port().Eval(context), [w, lam], rtol=1e-14)
+    np.testing.assert_allclose(ctl.get_parameter_estimates_output_port().Eval(context), np.concatenate((P_r, P_o)))
     # Proposition 5's residual ‖P_J ∇H‖ per arm.
     for i in range(k):
         _, _, _, J = ref.arm(i, q)
         P = np.eye(J.shape[1]) - np.linalg.pinv(J) @ J
         sl = slice(ref.cuts[i], ref.cuts[i + 1])
         gH = gains.M_h[i] @ (q[sl] - gains.q_c[sl])
-        assert ctl.GetOutputPort("null_space_residual").Eval(context)[i] == pytest.approx(np.linalg.norm(P @ gH), rel=1e-9)
+        assert ctl.get_null_space_residual_output_port().Eval(context)[i] == pytest.approx(np.linalg.norm(P @ gH), rel=1e-9)
 
 
 def test_actuation_has_no_feedthrough_from_the_wrench_sensor(setup):
     ctl = setup[6]
-    act = ctl.GetOutputPort("actuation").get_index()
-    assert not ctl.HasDirectFeedthrough(ctl.GetInputPort("measured_wrenches").get_index(), act)
-    assert ctl.HasDirectFeedthrough(ctl.GetInputPort("arm_state").get_index(), act)
+    act = ctl.get_actuation_output_port().get_index()
+    assert not ctl.HasDirectFeedthrough(ctl.get_measured_wrenches_input_port().get_index(), act)
+    assert ctl.HasDirectFeedthrough(ctl.get_arm_state_input_port().get_index(), act)
 
 
 def _fixed_context(ctl, init, t=0.2):
     c = ctl.CreateDefaultContext()
     c.SetTime(t)
-    ctl.GetInputPort("arm_state").FixValue(c, np.concatenate((init.q, np.zeros(ctl.n))))
+    ctl.get_arm_state_input_port().FixValue(c, np.concatenate((init.q, np.zeros(ctl.n))))
     d = np.zeros(19)
     d[0:3] = init.X_WLoad.translation()
     d[3:7] = init.X_WLoad.rotation().ToQuaternion().wxyz()
-    ctl.GetInputPort("desired_load_state").FixValue(c, d)
-    ctl.GetInputPort("measured_wrenches").FixValue(c, np.zeros(6 * ctl.k))
+    ctl.get_desired_load_state_input_port().FixValue(c, d)
+    ctl.get_measured_wrenches_input_port().FixValue(c, np.zeros(6 * ctl.k))
     return c, d
 
 
@@ -257,33 +257,33 @@ def test_nan_inputs_stop_with_the_port_name_and_time(setup):
     ctl, init = setup[6], setup[3]
     c, d = _fixed_context(ctl, init)
     d[1] = np.nan
-    ctl.GetInputPort("desired_load_state").FixValue(c, d)
+    ctl.get_desired_load_state_input_port().FixValue(c, d)
     with pytest.raises(InputError, match=r"desired_load_state.*t = 0.2"):
-        ctl.GetOutputPort("actuation").Eval(c)
+        ctl.get_actuation_output_port().Eval(c)
     c, d = _fixed_context(ctl, init)
-    ctl.GetInputPort("measured_wrenches").FixValue(c, np.full(6 * ctl.k, np.inf))
+    ctl.get_measured_wrenches_input_port().FixValue(c, np.full(6 * ctl.k, np.inf))
     with pytest.raises(InputError, match="measured_wrenches"):
         ctl.EvalTimeDerivatives(c)
     c, d = _fixed_context(ctl, init)
     x = np.concatenate((init.q, np.zeros(ctl.n)))
     x[3] = np.nan
-    ctl.GetInputPort("arm_state").FixValue(c, x)
+    ctl.get_arm_state_input_port().FixValue(c, x)
     with pytest.raises(InputError, match="arm_state"):
-        ctl.GetOutputPort("actuation").Eval(c)
+        ctl.get_actuation_output_port().Eval(c)
 
 
 def test_desired_quaternion_is_normalised_or_rejected(setup):
     ctl, init = setup[6], setup[3]
     c, d = _fixed_context(ctl, init)
-    tau = ctl.GetOutputPort("actuation").Eval(c).copy()
+    tau = ctl.get_actuation_output_port().Eval(c).copy()
     d[3:7] *= 1.0 + 5e-4
     c2, _ = _fixed_context(ctl, init)
-    ctl.GetInputPort("desired_load_state").FixValue(c2, d)
-    np.testing.assert_allclose(ctl.GetOutputPort("actuation").Eval(c2), tau, rtol=1e-12, atol=1e-9)
+    ctl.get_desired_load_state_input_port().FixValue(c2, d)
+    np.testing.assert_allclose(ctl.get_actuation_output_port().Eval(c2), tau, rtol=1e-12, atol=1e-9)
     d[3:7] *= 1.1
-    ctl.GetInputPort("desired_load_state").FixValue(c2, d)
+    ctl.get_desired_load_state_input_port().FixValue(c2, d)
     with pytest.raises(InputError, match="quaternion has norm"):
-        ctl.GetOutputPort("actuation").Eval(c2)
+        ctl.get_actuation_output_port().Eval(c2)
 
 
 def test_construction_errors(setup):

@@ -78,12 +78,12 @@ def test_stacked_systems(box_scenario):
     pc = h.plant.GetMyMutableContextFromRoot(ctx)
     q = np.linspace(-1, 1, h.n)
     h.set_arm_positions(pc, q)
-    assert state.get_output_port().size() == 2 * h.n and actuation.get_input_port().size() == h.n
-    out = state.get_output_port().Eval(state.GetMyContextFromRoot(ctx))
+    assert state.get_arm_state_output_port().size() == 2 * h.n and actuation.get_arm_torques_input_port().size() == h.n
+    out = state.get_arm_state_output_port().Eval(state.GetMyContextFromRoot(ctx))
     assert np.array_equal(out, np.concatenate([q, np.zeros(h.n)]))
     ac = actuation.GetMyMutableContextFromRoot(ctx)
-    actuation.get_input_port().FixValue(ac, q)
-    assert np.array_equal(actuation.get_output_port().Eval(ac), h.actuation_from_stacked(q))
+    actuation.get_arm_torques_input_port().FixValue(ac, q)
+    assert np.array_equal(actuation.get_actuation_output_port().Eval(ac), h.actuation_from_stacked(q))
 
 
 def test_stacked_systems_are_drake_selectors(box_scenario):
@@ -92,11 +92,12 @@ def test_stacked_systems_are_drake_selectors(box_scenario):
 
     _, h, state, actuation = build(box_scenario)
     assert isinstance(state, Selector) and isinstance(actuation, Selector)
-    assert state.get_input_port().get_name() == "plant_state" and state.get_output_port().get_name() == "arm_state"
-    assert state.get_input_port().size() == h.plant.num_multibody_states()
-    assert actuation.get_input_port().get_name() == "arm_torques"
-    assert actuation.get_output_port().get_name() == "actuation"
-    assert actuation.get_output_port().size() == h.plant.num_actuated_dofs()
+    assert state.get_plant_state_input_port().get_name() == "plant_state"
+    assert state.get_arm_state_output_port().get_name() == "arm_state"
+    assert state.get_plant_state_input_port().size() == h.plant.num_multibody_states()
+    assert actuation.get_arm_torques_input_port().get_name() == "arm_torques"
+    assert actuation.get_actuation_output_port().get_name() == "actuation"
+    assert actuation.get_actuation_output_port().size() == h.plant.num_actuated_dofs()
 
 
 def test_actuators_outside_the_arms_get_zero(box_scenario, tmp_path):
@@ -116,13 +117,14 @@ def test_actuators_outside_the_arms_get_zero(box_scenario, tmp_path):
     builder, h, state, actuation = build(s)
     p = h.plant
     assert p.num_actuated_dofs() == h.n + 1
-    assert actuation.num_input_ports() == 2 and actuation.HasInputPort("unused_actuation")
+    assert actuation.num_input_ports() == 2
+    assert actuation.get_unused_actuation_input_port() is actuation.get_input_port(1)
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
     ac = actuation.GetMyMutableContextFromRoot(ctx)
     tau = np.linspace(1, 2, h.n)
-    actuation.GetInputPort("arm_torques").FixValue(ac, tau)
-    u = actuation.GetOutputPort("actuation").Eval(ac)
+    actuation.get_arm_torques_input_port().FixValue(ac, tau)
+    u = actuation.get_actuation_output_port().Eval(ac)
     (hinge,) = [p.get_joint_actuator(a) for a in p.GetJointActuatorIndices(h.load_instance)]
     assert u[hinge.input_start()] == 0.0
     assert np.array_equal(u, h.actuation_from_stacked(tau))

@@ -18,28 +18,29 @@ from coop_drake.app.simulation import build_simulation, payload_change_action, r
 H = 1e-3
 
 
-def _fault_diagram(system, u):
+def _fault_diagram(system, input_port, u):
+    """``system`` fed with the constant ``u`` on ``input_port`` (one of its ports)."""
     builder = DiagramBuilder()
     src = builder.AddSystem(ConstantVectorSource(u))
     sys = builder.AddSystem(system)
-    builder.Connect(src.get_output_port(), sys.get_input_port())
+    builder.Connect(src.get_output_port(), input_port)
     return builder.Build(), sys
 
 
 def test_wrench_fault_is_held_over_the_step_and_reproducible():
     u = np.arange(12.0)
     fault = WrenchSensorFault(2, 1.0, 0.1, [2, 0, -2, 0.1, 0, 0], arms=[0], period=H, seed=7)
-    diagram, sys = _fault_diagram(fault, u)
+    diagram, sys = _fault_diagram(fault, fault.get_measured_wrenches_input_port(), u)
     sim = Simulator(diagram)
     ctx = sys.GetMyContextFromRoot(sim.get_context())
     samples = []
     for j in range(1, 401):
         sim.AdvanceTo(j * H + 0.3 * H)  # mid-step: the update at j·H has happened
-        y1 = sys.get_output_port().Eval(ctx).copy()
-        y2 = sys.get_output_port().Eval(ctx).copy()  # a second evaluation in the same step
+        y1 = sys.get_measured_wrenches_output_port().Eval(ctx).copy()
+        y2 = sys.get_measured_wrenches_output_port().Eval(ctx).copy()  # a second evaluation in the same step
         np.testing.assert_array_equal(y1, y2)
         sim.AdvanceTo(j * H + 0.9 * H)  # still inside the step: same held sample
-        np.testing.assert_array_equal(sys.get_output_port().Eval(ctx), y1)
+        np.testing.assert_array_equal(sys.get_measured_wrenches_output_port().Eval(ctx), y1)
         samples.append(y1 - u)
     d = np.array(samples)
     np.testing.assert_array_equal(d[:, 6:], 0.0)  # arm 1 is not faulty
@@ -48,10 +49,12 @@ def test_wrench_fault_is_held_over_the_step_and_reproducible():
     assert np.all(np.abs(d[:, :6].mean(axis=0) - [2, 0, -2, 0.1, 0, 0]) < 4 * np.array([1, 1, 1, .1, .1, .1]) / 20)
     np.testing.assert_allclose(d[:, :6].std(axis=0), [1, 1, 1, 0.1, 0.1, 0.1], rtol=0.15)
     # the same seed gives the same noise, another seed another one
-    diagram2, sys2 = _fault_diagram(WrenchSensorFault(2, 1.0, 0.1, [2, 0, -2, 0.1, 0, 0], arms=[0], period=H, seed=7), u)
+    fault2 = WrenchSensorFault(2, 1.0, 0.1, [2, 0, -2, 0.1, 0, 0], arms=[0], period=H, seed=7)
+    diagram2, sys2 = _fault_diagram(fault2, fault2.get_measured_wrenches_input_port(), u)
     sim2 = Simulator(diagram2)
     sim2.AdvanceTo(400 * H + 0.3 * H)
-    np.testing.assert_array_equal(sys2.get_output_port().Eval(sys2.GetMyContextFromRoot(sim2.get_context())) - u, d[-1])
+    y_last = sys2.get_measured_wrenches_output_port().Eval(sys2.GetMyContextFromRoot(sim2.get_context()))
+    np.testing.assert_array_equal(y_last - u, d[-1])
     with pytest.raises(ValueError, match="out of range"):
         WrenchSensorFault(2, 1.0, 0.1, arms=[2], period=H)
 
@@ -59,11 +62,12 @@ def test_wrench_fault_is_held_over_the_step_and_reproducible():
 def test_joint_velocity_noise_only_on_qdot():
     n = 4
     u = np.arange(2.0 * n)
-    diagram, sys = _fault_diagram(JointVelocityNoise(n, 0.05, period=H, seed=1), u)
+    noise = JointVelocityNoise(n, 0.05, period=H, seed=1)
+    diagram, sys = _fault_diagram(noise, noise.get_arm_state_input_port(), u)
     sim = Simulator(diagram)
     ctx = sys.GetMyContextFromRoot(sim.get_context())
     sim.AdvanceTo(2.5 * H)
-    y = sys.get_output_port().Eval(ctx)
+    y = sys.get_arm_state_output_port().Eval(ctx)
     np.testing.assert_array_equal(y[:n], u[:n])
     assert np.all(y[n:] != u[n:]) and np.all(np.abs(y[n:] - u[n:]) < 0.5)
 
@@ -133,7 +137,7 @@ def test_fault_insertion_and_none_is_todays_diagram(box):
     root = sim.get_context()
     wf = faulty.fault_systems["wrench_sensor_fault"]
     c = wf.GetMyContextFromRoot(root)
-    d = wf.get_output_port().Eval(c) - wf.get_input_port().Eval(c)
+    d = wf.get_measured_wrenches_output_port().Eval(c) - wf.get_measured_wrenches_input_port().Eval(c)
     assert np.all(d[:6] != 0) and np.all(d[6:] == 0)
 
 

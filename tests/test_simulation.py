@@ -22,23 +22,23 @@ def test_internal_force_estimator_splits_wrenches():
     c = est.CreateDefaultContext()
     R = rotation_exp(np.array([0.3, -0.2, 0.5]))
     F_e = rng.normal(0, 10, 18)
-    est.GetInputPort("measured_wrenches").FixValue(c, F_e)
-    est.GetInputPort("load_state").FixValue(c, np.concatenate((rotation_matrix_to_quaternion(R), [0.1, 0.2, 0.3], np.zeros(6))))
-    F_I = est.GetOutputPort("internal_force").Eval(c)
-    F_o = est.GetOutputPort("object_wrench").Eval(c)
+    est.get_measured_wrenches_input_port().FixValue(c, F_e)
+    est.get_load_state_input_port().FixValue(c, np.concatenate((rotation_matrix_to_quaternion(R), [0.1, 0.2, 0.3], np.zeros(6))))
+    F_I = est.get_internal_force_output_port().Eval(c)
+    F_o = est.get_object_wrench_output_port().Eval(c)
     G = grasp_matrix(r @ R.T)
     np.testing.assert_allclose(G @ F_I, 0, atol=1e-12)  # eq. (16): G F_I = 0
     np.testing.assert_allclose(F_o, G @ F_e, atol=1e-12)  # eq. (13)
     np.testing.assert_allclose(F_e, np.linalg.pinv(G) @ F_o + F_I, atol=1e-10)  # eq. (16)
-    np.testing.assert_allclose(est.GetOutputPort("internal_force_error").Eval(c), F_I, atol=1e-15)
+    np.testing.assert_allclose(est.get_internal_force_error_output_port().Eval(c), F_I, atol=1e-15)
     with pytest.raises(ValueError, match="grasp_offsets_load"):
         InternalForceEstimator(np.zeros((2, 2)))
     with pytest.raises(ValueError, match="6k"):
         InternalForceEstimator(r, np.zeros(5))
     for q, match in (([np.nan, 0, 0, 1], "NaN or Inf"), ([0, 0, 0, 0], "zero norm")):
-        est.GetInputPort("load_state").FixValue(c, np.concatenate((q, np.zeros(9))))
+        est.get_load_state_input_port().FixValue(c, np.concatenate((q, np.zeros(9))))
         with pytest.raises(ValueError, match=f"load_state quaternion .* {match}"):
-            est.GetOutputPort("internal_force").Eval(c)
+            est.get_internal_force_output_port().Eval(c)
 
 
 def test_internal_force_estimator_with_desired_internal_forces():
@@ -51,15 +51,15 @@ def test_internal_force_estimator_with_desired_internal_forces():
     c = est.CreateDefaultContext()
     R = rotation_exp(np.array([0.2, 0.4, -0.3]))
     F_e = rng.normal(0, 10, 12)
-    est.GetInputPort("measured_wrenches").FixValue(c, F_e)
+    est.get_measured_wrenches_input_port().FixValue(c, F_e)
     x = np.concatenate((2.0 * rotation_matrix_to_quaternion(R), [0.1, 0.2, 0.3], np.zeros(6)))
-    est.GetInputPort("load_state").FixValue(c, x)
-    F_I = est.GetOutputPort("internal_force").Eval(c)
+    est.get_load_state_input_port().FixValue(c, x)
+    F_I = est.get_internal_force_output_port().Eval(c)
     G = grasp_matrix(r @ R.T)
     np.testing.assert_allclose(F_I, F_e - np.linalg.pinv(G) @ (G @ F_e), atol=1e-12)
     F_Id_world = (F_Id.reshape(2, 2, 3) @ R.T).reshape(-1)
     np.testing.assert_allclose(G @ F_Id_world, 0, atol=1e-12)
-    np.testing.assert_allclose(est.GetOutputPort("internal_force_error").Eval(c), F_I - F_Id_world, atol=1e-12)
+    np.testing.assert_allclose(est.get_internal_force_error_output_port().Eval(c), F_I - F_Id_world, atol=1e-12)
 
 
 def test_trajectory_config_builds_and_rejects():
@@ -100,8 +100,8 @@ def test_diagram_wiring_and_initial_state(sim):
     ctx = simulator.get_context()
     c = sim.controller.GetMyContextFromRoot(ctx)
     # At t = 0 the load sits on its desired pose and the grasps close the chains.
-    np.testing.assert_allclose(sim.controller.GetOutputPort("load_pose_error").Eval(c), 0, atol=1e-9)
-    assert sim.controller.GetOutputPort("actuation").Eval(c).shape == (14,)
+    np.testing.assert_allclose(sim.controller.get_load_pose_error_output_port().Eval(c), 0, atol=1e-9)
+    assert sim.controller.get_actuation_output_port().Eval(c).shape == (14,)
 
 
 def test_every_signal_is_logged_at_the_log_period_with_its_labels(sim):
@@ -116,14 +116,15 @@ def test_every_signal_is_logged_at_the_log_period_with_its_labels(sim):
         assert signal.values.shape == (11, len(signal.labels)), name
         assert (signal.unit, signal.labels) == sim.signal_info[name]
     # the last sample (t = 0.05 s) is each port's value in the final context
-    ports = {"arm_state": sim.diagram.GetSubsystemByName("stacked_arm_state").get_output_port(),
-             "desired_load_state": sim.trajectory_source.get_output_port(),
-             "measured_wrenches": sim.diagram.GetSubsystemByName("wrist_wrench_sensor").get_output_port(),
-             "actuation": sim.controller.GetOutputPort("actuation"),
-             "parameter_estimates": sim.controller.GetOutputPort("parameter_estimates"),
+    sensor = sim.diagram.GetSubsystemByName("wrist_wrench_sensor")
+    ports = {"arm_state": sim.diagram.GetSubsystemByName("stacked_arm_state").get_arm_state_output_port(),
+             "desired_load_state": sim.trajectory_source.get_desired_load_state_output_port(),
+             "measured_wrenches": sensor.get_measured_wrenches_output_port(),
+             "actuation": sim.controller.get_actuation_output_port(),
+             "parameter_estimates": sim.controller.get_parameter_estimates_output_port(),
              "load_state": sim.handle.plant.get_state_output_port(sim.handle.load_instance)}
     est = sim.diagram.GetSubsystemByName("internal_force_estimator")
-    ports.update({n: est.GetOutputPort(n) for n in ("internal_force", "object_wrench")})
+    ports.update(internal_force=est.get_internal_force_output_port(), object_wrench=est.get_object_wrench_output_port())
     for name, port in ports.items():
         value = port.Eval(port.get_system().GetMyContextFromRoot(root))
         np.testing.assert_array_equal(log[name].values[-1], value, err_msg=name)

@@ -150,7 +150,7 @@ def test_leaf_system_output_matches_pure_evaluation():
     assert src.get_name() == "load_trajectory"
     diagram = builder.Build()
     ctx = diagram.CreateDefaultContext()
-    port = src.GetOutputPort("desired_load_state")
+    port = src.get_desired_load_state_output_port()
     assert port.size() == STATE_SIZE
     sub = src.GetMyContextFromRoot(ctx)
     for t in [0.0, 0.77, 2.9, 4.2, 11.0]:

@@ -21,7 +21,7 @@ def run(d, t=T_SIM):
     X0 = h.load_pose(pc)
     sim.AdvanceTo(t)
     sensor = d["sensor"]
-    F_e = sensor.get_output_port().Eval(sensor.GetMyContextFromRoot(ctx))
+    F_e = sensor.get_measured_wrenches_output_port().Eval(sensor.GetMyContextFromRoot(ctx))
     return sim, pc, X0, F_e
 
 
@@ -101,8 +101,8 @@ def test_sensor_ports_and_size_checks(box_scenario):
     builder = DiagramBuilder()
     h = AddCooperativePlant(builder, box_scenario)
     sensor = AddWristWrenchSensor(builder, h)
-    assert sensor.get_output_port().get_name() == "measured_wrenches"
-    assert sensor.get_output_port().size() == 12
+    assert sensor.get_measured_wrenches_output_port().get_name() == "measured_wrenches"
+    assert sensor.get_measured_wrenches_output_port().size() == 12
     names = [sensor.get_input_port(i).get_name() for i in range(sensor.num_input_ports())]
     assert names == ["reaction_forces", "body_spatial_accelerations", "plant_state"]
     with pytest.raises(ValueError, match="gravity must have 3 entries"):
@@ -158,7 +158,7 @@ def test_sensor_matches_newton_euler_on_drakes_tool_kinematics(name):
     h.set_arm_velocities(pc, 0.3 * np.sin(np.arange(h.n)))
     for t in (0.003, 0.02, 0.1):
         sim.AdvanceTo(t)
-        F_e = sensor.get_output_port().Eval(sensor.GetMyContextFromRoot(ctx))
+        F_e = sensor.get_measured_wrenches_output_port().Eval(sensor.GetMyContextFromRoot(ctx))
         ref = newton_euler_reference(h, pc, s.gravity)
         scale = np.abs(ref).max()
         assert scale > 1.0

@@ -52,24 +52,25 @@ def controller_evaluation(sim, repeats: int = 300) -> dict:
     simulator = sim.create_simulator()
     root = simulator.get_mutable_context()
     c = ctl.GetMyMutableContextFromRoot(root)
-    x0 = ctl.arm_state_port.Eval(c).copy()
+    arm_state = ctl.get_arm_state_input_port()
+    x0 = arm_state.Eval(c).copy()
     rng = np.random.default_rng(0)
     x = x0 + np.concatenate((rng.normal(0, 1e-3, ctl.n), rng.normal(0, 0.1, ctl.n)))
-    ctl.arm_state_port.FixValue(c, x)
-    actuation = ctl.GetOutputPort("actuation")
+    arm_state.FixValue(c, x)
+    actuation = ctl.get_actuation_output_port()
     state = [0]
 
     def full():
         state[0] += 1
         x[0] = x0[0] + 1e-9 * (state[0] % 7)  # a new measured state: nothing is cached
-        ctl.arm_state_port.FixValue(c, x)
+        arm_state.FixValue(c, x)
         actuation.Eval(c)
         ctl.EvalTimeDerivatives(c)
 
     n = ctl.n
     q, qd = x[:n].copy(), x[n:].copy()
     xc = ctl.estimator_state(c)
-    desired = ctl.desired_port.Eval(c).copy()
+    desired = ctl.get_desired_load_state_input_port().Eval(c).copy()
     sl = ctl.state_slices()
     P_r, P_o, int_e_f = xc[sl["P_r"]], xc[sl["P_o"]], xc[sl["int_e_f"]]
     compiled = ctl.law if ctl.backend == "compiled" else CompiledControlLaw(

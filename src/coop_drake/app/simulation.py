@@ -294,66 +294,71 @@ def build_simulation(
 
     # Measurement paths to the controller, with the faults inserted.
     fault_systems = {}
-    arm_state_to_controller = arm_state.get_output_port()
-    wrenches_to_controller = sensor.GetOutputPort("measured_wrenches")
+    arm_state_to_controller = arm_state.get_arm_state_output_port()
+    wrenches_to_controller = sensor.get_measured_wrenches_output_port()
     if faults is not None and faults.has_wrench_fault:
         wf = builder.AddSystem(WrenchSensorFault(
             k, faults.wrench_noise_std[0], faults.wrench_noise_std[1], faults.wrench_bias, faults.arms(k),
             period=scenario.time_step, seed=faults.seed,
         ))
         wf.set_name("wrench_sensor_fault")
-        builder.Connect(wrenches_to_controller, wf.get_input_port())
-        wrenches_to_controller = wf.get_output_port()
+        builder.Connect(wrenches_to_controller, wf.get_measured_wrenches_input_port())
+        wrenches_to_controller = wf.get_measured_wrenches_output_port()
         fault_systems["wrench_sensor_fault"] = wf
     if faults is not None and faults.joint_velocity_noise_std > 0.0:
         vn = builder.AddSystem(JointVelocityNoise(
             handle.n, faults.joint_velocity_noise_std, period=scenario.time_step, seed=faults.seed + 1,
         ))
         vn.set_name("joint_velocity_noise")
-        builder.Connect(arm_state_to_controller, vn.get_input_port())
-        arm_state_to_controller = vn.get_output_port()
+        builder.Connect(arm_state_to_controller, vn.get_arm_state_input_port())
+        arm_state_to_controller = vn.get_arm_state_output_port()
         fault_systems["joint_velocity_noise"] = vn
-    builder.Connect(arm_state_to_controller, controller.GetInputPort("arm_state"))
-    builder.Connect(source.get_output_port(), controller.GetInputPort("desired_load_state"))
-    builder.Connect(wrenches_to_controller, controller.GetInputPort("measured_wrenches"))
-    builder.Connect(controller.GetOutputPort("actuation"), arm_actuation.get_input_port())
-    builder.Connect(sensor.GetOutputPort("measured_wrenches"), estimator.GetInputPort("measured_wrenches"))
+    builder.Connect(arm_state_to_controller, controller.get_arm_state_input_port())
+    builder.Connect(source.get_desired_load_state_output_port(), controller.get_desired_load_state_input_port())
+    builder.Connect(wrenches_to_controller, controller.get_measured_wrenches_input_port())
+    builder.Connect(controller.get_actuation_output_port(), arm_actuation.get_arm_torques_input_port())
+    builder.Connect(sensor.get_measured_wrenches_output_port(), estimator.get_measured_wrenches_input_port())
     load_state_port = plant.get_state_output_port(handle.load_instance)
-    builder.Connect(load_state_port, estimator.GetInputPort("load_state"))
+    builder.Connect(load_state_port, estimator.get_load_state_input_port())
 
     wrench_labels = [f"{a}/{c}" for a in handle.arm_names for c in ("fx", "fy", "fz", "tx", "ty", "tz")]
     pose_labels = ["x", "y", "z", "rx", "ry", "rz"]
     twist_labels = ["vx", "vy", "vz", "wx", "wy", "wz"]
     s_r = controller.robot_parameter_count()
     info = {
-        "arm_state": (arm_state.get_output_port(), "rad | rad/s (m, m/s for prismatic joints)",
+        "arm_state": (arm_state.get_arm_state_output_port(), "rad | rad/s (m, m/s for prismatic joints)",
                       _arm_labels(handle, "q") + _arm_labels(handle, "qdot")),
-        "actuation": (controller.GetOutputPort("actuation"), "N·m (N for prismatic joints)", _arm_labels(handle, "tau")),
+        "actuation": (controller.get_actuation_output_port(), "N·m (N for prismatic joints)",
+                      _arm_labels(handle, "tau")),
         "load_state": (load_state_port, "quaternion | m | rad/s | m/s",
                        ["qw", "qx", "qy", "qz", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz"]),
-        "desired_load_state": (source.get_output_port(), "m | quaternion | m/s | rad/s | m/s² | rad/s²",
+        "desired_load_state": (source.get_desired_load_state_output_port(),
+                               "m | quaternion | m/s | rad/s | m/s² | rad/s²",
                                ["x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz",
                                 "ax", "ay", "az", "alx", "aly", "alz"]),
-        "load_pose_error": (controller.GetOutputPort("load_pose_error"), "m | rad", pose_labels),
-        "reference_velocity": (controller.GetOutputPort("reference_velocity"), "rad/s", _arm_labels(handle, "vr")),
-        "velocity_error": (controller.GetOutputPort("velocity_error"), "rad/s", _arm_labels(handle, "s")),
-        "load_velocity_error": (controller.GetOutputPort("load_velocity_error"), "m/s | rad/s", twist_labels),
-        "parameter_estimates": (controller.GetOutputPort("parameter_estimates"), "kg, kg·m, kg·m²",
+        "load_pose_error": (controller.get_load_pose_error_output_port(), "m | rad", pose_labels),
+        "reference_velocity": (controller.get_reference_velocity_output_port(), "rad/s", _arm_labels(handle, "vr")),
+        "velocity_error": (controller.get_velocity_error_output_port(), "rad/s", _arm_labels(handle, "s")),
+        "load_velocity_error": (controller.get_load_velocity_error_output_port(), "m/s | rad/s", twist_labels),
+        "parameter_estimates": (controller.get_parameter_estimates_output_port(), "kg, kg·m, kg·m²",
                                 [f"P_r[{j}]" for j in range(s_r)] + [f"P_o[{j}]" for j in range(7)]),
         "measured_wrenches": (wrenches_to_controller, "N | N·m", wrench_labels),
-        "internal_force": (estimator.GetOutputPort("internal_force"), "N | N·m", wrench_labels),
-        "object_wrench": (estimator.GetOutputPort("object_wrench"), "N | N·m", ["fx", "fy", "fz", "tx", "ty", "tz"]),
-        "internal_force_error": (controller.GetOutputPort("internal_force_error"), "N | N·m", wrench_labels),
-        "internal_force_integral": (controller.GetOutputPort("internal_force_integral"), "N·s | N·m·s", wrench_labels),
-        "null_space_residual": (controller.GetOutputPort("null_space_residual"), "rad", list(handle.arm_names)),
-        "jacobian_condition": (controller.GetOutputPort("jacobian_condition"), "1", list(handle.arm_names)),
-        "singularity_damping": (controller.GetOutputPort("singularity_damping"), "1", list(handle.arm_names)),
-        "load_pose_disagreement": (controller.GetOutputPort("load_pose_disagreement"), "m | rad", ["position", "angle"]),
-        "weight": (controller.GetOutputPort("weight"), "1 | 1/s", ["w", "lambda_t"]),
+        "internal_force": (estimator.get_internal_force_output_port(), "N | N·m", wrench_labels),
+        "object_wrench": (estimator.get_object_wrench_output_port(), "N | N·m", ["fx", "fy", "fz", "tx", "ty", "tz"]),
+        "internal_force_error": (controller.get_internal_force_error_output_port(), "N | N·m", wrench_labels),
+        "internal_force_integral": (controller.get_internal_force_integral_output_port(), "N·s | N·m·s",
+                                    wrench_labels),
+        "null_space_residual": (controller.get_null_space_residual_output_port(), "rad", list(handle.arm_names)),
+        "jacobian_condition": (controller.get_jacobian_condition_output_port(), "1", list(handle.arm_names)),
+        "singularity_damping": (controller.get_singularity_damping_output_port(), "1", list(handle.arm_names)),
+        "load_pose_disagreement": (controller.get_load_pose_disagreement_output_port(), "m | rad",
+                                   ["position", "angle"]),
+        "weight": (controller.get_weight_output_port(), "1 | 1/s", ["w", "lambda_t"]),
     }
     if faults is not None:
-        info["true_wrenches"] = (sensor.GetOutputPort("measured_wrenches"), "N | N·m", wrench_labels)
-        info["true_internal_force_error"] = (estimator.GetOutputPort("internal_force_error"), "N | N·m", wrench_labels)
+        info["true_wrenches"] = (sensor.get_measured_wrenches_output_port(), "N | N·m", wrench_labels)
+        info["true_internal_force_error"] = (estimator.get_internal_force_error_output_port(), "N | N·m",
+                                             wrench_labels)
         if "joint_velocity_noise" in fault_systems:
             info["measured_arm_state"] = (arm_state_to_controller, info["arm_state"][1], info["arm_state"][2])
     # One sink for all signals (a C++ Multiplexer in front): the same samples as one
@@ -498,7 +503,7 @@ def run_simulation(
         if not np.isfinite(xc).all():
             status = f"stopped: non-finite controller state (P̂ or ∫e_f) at t = {t:.4f} s"
             break
-        tau = sim.controller.GetOutputPort("actuation").Eval(controller_context)
+        tau = sim.controller.get_actuation_output_port().Eval(controller_context)
         if not np.isfinite(tau).all():
             status = f"stopped: non-finite torque at t = {t:.4f} s"
             break

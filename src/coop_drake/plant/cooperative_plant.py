@@ -30,7 +30,7 @@ from pydrake.multibody.plant import (
     MultibodyPlantConfig,
 )
 from pydrake.multibody.tree import ModelInstanceIndex
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import ConstantVectorSource, Selector, SelectorParams
 
 from coop_drake.config.scenario import ArmSpec, Scenario, ScenarioError
@@ -350,12 +350,20 @@ class StackedArmState(Selector):
     A Drake :class:`~pydrake.systems.primitives.Selector` (C++, element copies, no
     Python callback at run time).
 
+    .. pydrake_system::
+
+        name: StackedArmState
+        input_ports:
+        - plant_state
+        output_ports:
+        - arm_state
+
     Input ports:
-        plant_state: the plant's state [q_plant; v_plant]
-            (``plant.num_multibody_states()``).
+        plant_state: (n_x) the plant's state [q_plant; v_plant],
+            n_x = ``plant.num_multibody_states()``.
 
     Output ports:
-        arm_state: [q_1..q_k; qdot_1..qdot_k] (2n). It depends on the plant state
+        arm_state: (2n) [q_1..q_k; qdot_1..qdot_k]. It depends on the plant state
             only (not on time): the controller caches its state-only half on it
             across the two evaluations per plant step.
     """
@@ -367,6 +375,16 @@ class StackedArmState(Selector):
         selections = [P.OutputSelection(input_port_index=0, input_offset=int(i)) for i in handle.plant_x_indices]
         params.outputs = [P.OutputPortParams(name="arm_state", selections=selections)]
         super().__init__(params)
+        self._plant_state_port = self.get_input_port(0)
+        self._arm_state_port = self.get_output_port(0)
+
+    def get_plant_state_input_port(self) -> InputPort:
+        """``plant_state`` (n_x): connect ``plant.get_state_output_port()``."""
+        return self._plant_state_port
+
+    def get_arm_state_output_port(self) -> OutputPort:
+        """``arm_state`` (2n): the stacked [q; q̇]."""
+        return self._arm_state_port
 
 
 class StackedArmActuation(Selector):
@@ -375,15 +393,27 @@ class StackedArmActuation(Selector):
     A Drake :class:`~pydrake.systems.primitives.Selector` (C++, element copies, no
     Python callback at run time).
 
+    .. pydrake_system::
+
+        name: StackedArmActuation
+        input_ports:
+        - arm_torques
+        - <span style="color:gray">unused_actuation</span>
+        output_ports:
+        - actuation
+
+    The port in gray exists only if the plant has actuators that drive no arm joint.
+
     Input ports:
-        arm_torques: tau = [tau_1; ...; tau_k] (n).
-        unused_actuation: only if the plant has actuators that drive no arm joint
-            (e.g. an actuated load model): their values (one input entry, fed
+        arm_torques: (n) tau = [tau_1; ...; tau_k].
+        unused_actuation: (1) only if the plant has actuators that drive no arm
+            joint (e.g. an actuated load model): their value (one input entry, fed
             with zero by :func:`AddStackedArmPorts`, is used for all of them).
 
     Output ports:
-        actuation: the plant's full actuation vector (``plant.num_actuated_dofs()``),
-            to be connected to ``plant.get_actuation_input_port()``.
+        actuation: (n_u) the plant's full actuation vector, n_u =
+            ``plant.num_actuated_dofs()``, to be connected to
+            ``plant.get_actuation_input_port()``.
     """
 
     def __init__(self, handle: CooperativePlant):
@@ -400,6 +430,22 @@ class StackedArmActuation(Selector):
         params.inputs = inputs
         params.outputs = [P.OutputPortParams(name="actuation", selections=selections)]
         super().__init__(params)
+        self._arm_torques_port = self.get_input_port(0)
+        self._unused_actuation_port = self.get_input_port(1) if len(inputs) == 2 else None
+        self._actuation_port = self.get_output_port(0)
+
+    def get_arm_torques_input_port(self) -> InputPort:
+        """``arm_torques`` (n): the stacked arm torques τ."""
+        return self._arm_torques_port
+
+    def get_unused_actuation_input_port(self) -> InputPort | None:
+        """``unused_actuation`` (1), or None when every plant actuator drives an arm joint
+        (the port is then not declared)."""
+        return self._unused_actuation_port
+
+    def get_actuation_output_port(self) -> OutputPort:
+        """``actuation`` (n_u): connect to ``plant.get_actuation_input_port()``."""
+        return self._actuation_port
 
 
 def AddStackedArmPorts(builder: DiagramBuilder, handle: CooperativePlant):
@@ -408,8 +454,8 @@ def AddStackedArmPorts(builder: DiagramBuilder, handle: CooperativePlant):
     The state selector reads ``plant.get_state_output_port()``; the actuation
     scatterer drives ``plant.get_actuation_input_port()`` (and, if the plant has
     actuators outside the arms, gets a zero source for them). Connect a controller
-    to ``state.get_output_port()`` (2n) and ``actuation.GetInputPort("arm_torques")``
-    (n; ``actuation.get_input_port()`` when every actuator is an arm joint).
+    to ``state.get_arm_state_output_port()`` (2n) and
+    ``actuation.get_arm_torques_input_port()`` (n).
 
     Returns:
         (state, actuation): the two systems.
@@ -419,10 +465,11 @@ def AddStackedArmPorts(builder: DiagramBuilder, handle: CooperativePlant):
     state.set_name("stacked_arm_state")
     actuation = builder.AddSystem(StackedArmActuation(handle))
     actuation.set_name("stacked_arm_actuation")
-    builder.Connect(plant.get_state_output_port(), state.GetInputPort("plant_state"))
-    builder.Connect(actuation.GetOutputPort("actuation"), plant.get_actuation_input_port())
-    if actuation.HasInputPort("unused_actuation"):
+    builder.Connect(plant.get_state_output_port(), state.get_plant_state_input_port())
+    builder.Connect(actuation.get_actuation_output_port(), plant.get_actuation_input_port())
+    unused = actuation.get_unused_actuation_input_port()
+    if unused is not None:
         zero = builder.AddSystem(ConstantVectorSource(np.zeros(1)))
         zero.set_name("unused_actuation")
-        builder.Connect(zero.get_output_port(), actuation.GetInputPort("unused_actuation"))
+        builder.Connect(zero.get_output_port(), unused)
     return state, actuation

@@ -8,7 +8,7 @@ from typing import Sequence
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
 
 from coop_drake.errors import GainError, InputError, ParameterEstimateError
 from coop_drake.law.reference_law import (
@@ -58,6 +58,10 @@ class AdaptiveCooperativeController(LeafSystem):
         - load_pose_disagreement
         - singularity_damping
         - weight
+
+    Each port has one getter named after it, ``get_<name>_input_port()`` /
+    ``get_<name>_output_port()`` (``get_arm_state_input_port()``,
+    ``get_actuation_output_port()``, …).
 
     Input ports:
         arm_state: (2n) stacked [q_1 … q_k; q̇_1 … q̇_k], arms in construction order.
@@ -174,9 +178,9 @@ class AdaptiveCooperativeController(LeafSystem):
         self._slice_P_o = slice(s_r, s_r + 7)
         self._slice_int = slice(s_r + 7, s_r + 7 + 6 * k)
 
-        self.arm_state_port = self.DeclareVectorInputPort("arm_state", 2 * n)
-        self.desired_port = self.DeclareVectorInputPort("desired_load_state", DESIRED_LOAD_STATE_SIZE)
-        self.wrench_port = self.DeclareVectorInputPort("measured_wrenches", 6 * k)
+        self._arm_state_port = self.DeclareVectorInputPort("arm_state", 2 * n)
+        self._desired_load_state_port = self.DeclareVectorInputPort("desired_load_state", DESIRED_LOAD_STATE_SIZE)
+        self._measured_wrenches_port = self.DeclareVectorInputPort("measured_wrenches", 6 * k)
         x0 = np.concatenate((P_r0, P_o0, np.zeros(6 * k)))
         self.DeclareContinuousState(BasicVector(x0))
         state_ticket = self.xc_ticket()
@@ -184,7 +188,7 @@ class AdaptiveCooperativeController(LeafSystem):
         self._measurement_cache = self.DeclareCacheEntry(
             "arm measurement (state-only half of the law)",
             object_value_producer(self._calc_measurement),
-            {self.input_port_ticket(self.arm_state_port.get_index())},
+            {self.input_port_ticket(self._arm_state_port.get_index())},
         )
         self._law_cache = self.DeclareCacheEntry(
             "control law (eqs. 29-47)",
@@ -193,49 +197,117 @@ class AdaptiveCooperativeController(LeafSystem):
                 self._measurement_cache.ticket(),
                 self.time_ticket(),
                 state_ticket,
-                self.input_port_ticket(self.desired_port.get_index()),
+                self.input_port_ticket(self._desired_load_state_port.get_index()),
             },
         )
         self._force_cache = self.DeclareCacheEntry(
             "internal force error",
             object_value_producer(self._calc_force),
-            {self._measurement_cache.ticket(), self.input_port_ticket(self.wrench_port.get_index())},
+            {self._measurement_cache.ticket(), self.input_port_ticket(self._measured_wrenches_port.get_index())},
         )
         law = {self._law_cache.ticket()}
         meas = {self._measurement_cache.ticket()}
-        self.DeclareVectorOutputPort("actuation", n, lambda c, o: o.SetFromVector(self._law(c).tau), law)
-        self.DeclareVectorOutputPort("load_pose_error", 6, lambda c, o: o.SetFromVector(self._law(c).e), law)
-        self.DeclareVectorOutputPort("reference_velocity", n, lambda c, o: o.SetFromVector(self._law(c).v_r), law)
-        self.DeclareVectorOutputPort("velocity_error", n, lambda c, o: o.SetFromVector(self._law(c).s_r), law)
-        self.DeclareVectorOutputPort("load_velocity_error", 6, lambda c, o: o.SetFromVector(self._law(c).s_o), law)
-        self.DeclareVectorOutputPort(
+        output = self.DeclareVectorOutputPort
+        self._actuation_port = output("actuation", n, lambda c, o: o.SetFromVector(self._law(c).tau), law)
+        self._load_pose_error_port = output("load_pose_error", 6, lambda c, o: o.SetFromVector(self._law(c).e), law)
+        self._reference_velocity_port = output(
+            "reference_velocity", n, lambda c, o: o.SetFromVector(self._law(c).v_r), law)
+        self._velocity_error_port = output("velocity_error", n, lambda c, o: o.SetFromVector(self._law(c).s_r), law)
+        self._load_velocity_error_port = output(
+            "load_velocity_error", 6, lambda c, o: o.SetFromVector(self._law(c).s_o), law)
+        self._parameter_estimates_port = output(
             "parameter_estimates", s_r + 7,
             lambda c, o: o.SetFromVector(self.estimator_state(c)[: s_r + 7]),
             {state_ticket},
         )
-        self.DeclareVectorOutputPort(
+        self._internal_force_integral_port = output(
             "internal_force_integral", 6 * k, lambda c, o: o.SetFromVector(self.estimator_state(c)[self._slice_int]),
             {state_ticket},
         )
-        self.DeclareVectorOutputPort(
+        self._internal_force_error_port = output(
             "internal_force_error", 6 * k, lambda c, o: o.SetFromVector(self._force_cache.Eval(c)[1]),
             {self._force_cache.ticket()},
         )
-        self.DeclareVectorOutputPort(
+        self._null_space_residual_port = output(
             "null_space_residual", k, lambda c, o: o.SetFromVector(self._meas(c).null_space_residual), meas
         )
-        self.DeclareVectorOutputPort(
+        self._jacobian_condition_port = output(
             "jacobian_condition", k, lambda c, o: o.SetFromVector(self._meas(c).jacobian_condition), meas
         )
-        self.DeclareVectorOutputPort(
+        self._load_pose_disagreement_port = output(
             "load_pose_disagreement", 2, lambda c, o: o.SetFromVector(self._meas(c).load_pose_disagreement), meas
         )
-        self.DeclareVectorOutputPort(
+        self._singularity_damping_port = output(
             "singularity_damping", k, lambda c, o: o.SetFromVector(self._meas(c).damping), meas
         )
-        self.DeclareVectorOutputPort(
+        self._weight_port = output(
             "weight", 2, lambda c, o: o.SetFromVector([self._law(c).w, self._law(c).rate]), law
         )
+
+    # --- ports: one getter per port, named get_<port name>_<input|output>_port ----------
+    def get_arm_state_input_port(self) -> InputPort:
+        """``arm_state`` (2n): stacked [q; q̇]."""
+        return self._arm_state_port
+
+    def get_desired_load_state_input_port(self) -> InputPort:
+        """``desired_load_state`` (19): [p_d, quaternion, v_d, ω_d, a_d, α_d]."""
+        return self._desired_load_state_port
+
+    def get_measured_wrenches_input_port(self) -> InputPort:
+        """``measured_wrenches`` (6k): F_e per arm (eqs. 2, 4)."""
+        return self._measured_wrenches_port
+
+    def get_actuation_output_port(self) -> OutputPort:
+        """``actuation`` (n): joint torques τ (eq. 44)."""
+        return self._actuation_port
+
+    def get_load_pose_error_output_port(self) -> OutputPort:
+        """``load_pose_error`` (6): e (eq. 29)."""
+        return self._load_pose_error_port
+
+    def get_reference_velocity_output_port(self) -> OutputPort:
+        """``reference_velocity`` (n): v_r (eq. 33)."""
+        return self._reference_velocity_port
+
+    def get_velocity_error_output_port(self) -> OutputPort:
+        """``velocity_error`` (n): q̇ − v_r."""
+        return self._velocity_error_port
+
+    def get_load_velocity_error_output_port(self) -> OutputPort:
+        """``load_velocity_error`` (6): ẋ − v_o."""
+        return self._load_velocity_error_port
+
+    def get_parameter_estimates_output_port(self) -> OutputPort:
+        """``parameter_estimates`` (s_r + 7): [P̂_r; P̂_o]."""
+        return self._parameter_estimates_port
+
+    def get_internal_force_integral_output_port(self) -> OutputPort:
+        """``internal_force_integral`` (6k): ∫e_f (eq. 45)."""
+        return self._internal_force_integral_port
+
+    def get_internal_force_error_output_port(self) -> OutputPort:
+        """``internal_force_error`` (6k): e_f = F_I − F_I,d."""
+        return self._internal_force_error_port
+
+    def get_null_space_residual_output_port(self) -> OutputPort:
+        """``null_space_residual`` (k): ‖P_Ji ∇H_i‖ (Proposition 5)."""
+        return self._null_space_residual_port
+
+    def get_jacobian_condition_output_port(self) -> OutputPort:
+        """``jacobian_condition`` (k): condition number of each J_i."""
+        return self._jacobian_condition_port
+
+    def get_load_pose_disagreement_output_port(self) -> OutputPort:
+        """``load_pose_disagreement`` (2): [m, rad] between the arms' load poses."""
+        return self._load_pose_disagreement_port
+
+    def get_singularity_damping_output_port(self) -> OutputPort:
+        """``singularity_damping`` (k): damping of each J_i⁺ in use."""
+        return self._singularity_damping_port
+
+    def get_weight_output_port(self) -> OutputPort:
+        """``weight`` (2): [w_t, λ_t]."""
+        return self._weight_port
 
     # --- parameters -------------------------------------------------------------------
     def true_robot_parameters(self) -> np.ndarray:
@@ -267,14 +339,14 @@ class AdaptiveCooperativeController(LeafSystem):
 
     def _calc_measurement(self, context, value) -> None:
         self.evaluation_counts["measurement"] += 1
-        x = self.arm_state_port.Eval(context)
+        x = self._arm_state_port.Eval(context)
         self._fail_if_not_finite(context, "arm_state", x)
         n = self.n
         value.set_value(self.law.measure(x[:n], x[n:], validate=False))  # sizes fixed by the port
 
     def _calc_law(self, context, value) -> None:
         self.evaluation_counts["law"] += 1
-        desired = self.desired_port.Eval(context)
+        desired = self._desired_load_state_port.Eval(context)
         qn = quaternion_norm_if_finite(desired) if self._check else 1.0
         if not math.isfinite(qn):
             self._fail_if_not_finite(context, "desired_load_state", desired)
@@ -294,7 +366,7 @@ class AdaptiveCooperativeController(LeafSystem):
         )
 
     def _calc_force(self, context, value) -> None:
-        F_e = self.wrench_port.Eval(context)
+        F_e = self._measured_wrenches_port.Eval(context)
         self._fail_if_not_finite(context, "measured_wrenches", F_e)
         value.set_value(self.law.internal_force_error(self._meas(context), F_e, validate=False))
 

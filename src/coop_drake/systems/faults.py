@@ -22,7 +22,7 @@ robustness study (:mod:`coop_drake.app.robustness`).
 import math
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
 
 __all__ = ["WrenchSensorFault", "JointVelocityNoise", "perturbed_grasp_poses"]
 
@@ -31,6 +31,9 @@ class _HeldNoise(LeafSystem):
     """Base: y = u + std ⊙ ξ_j + bias with ξ_j ~ N(0, I) drawn at every period and held.
 
     Discrete state: [j; ξ_j] (the sample counter and the held sample).
+
+    One input and one output port, both named ``port_name``; the subclasses name
+    their getters after it.
     """
 
     def __init__(self, port_name: str, size: int, std: np.ndarray, bias: np.ndarray, period: float, seed: int):
@@ -52,7 +55,7 @@ class _HeldNoise(LeafSystem):
         x0 = np.concatenate(([0.0], self._draw(0)))
         self._xd = self.DeclareDiscreteState(BasicVector(x0))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._update)
-        self.DeclareVectorOutputPort(
+        self._out = self.DeclareVectorOutputPort(
             port_name, size, self._calc, {self.input_port_ticket(self._in.get_index()), self.xd_ticket()}
         )
 
@@ -126,6 +129,14 @@ class WrenchSensorFault(_HeldNoise):
         self.faulty_arms = arms
         super().__init__("measured_wrenches", 6 * k, std.reshape(-1), b.reshape(-1), period, seed)
 
+    def get_measured_wrenches_input_port(self) -> InputPort:
+        """``measured_wrenches`` (6k): the true F_e."""
+        return self._in
+
+    def get_measured_wrenches_output_port(self) -> OutputPort:
+        """``measured_wrenches`` (6k): F_e + noise + bias."""
+        return self._out
+
 
 class JointVelocityNoise(_HeldNoise):
     """White noise on the q̇ half of the stacked arm state (q passes unchanged).
@@ -160,6 +171,14 @@ class JointVelocityNoise(_HeldNoise):
         n = int(num_joints)
         s = np.concatenate((np.zeros(n), np.full(n, float(std))))
         super().__init__("arm_state", 2 * n, s, np.zeros(2 * n), period, seed)
+
+    def get_arm_state_input_port(self) -> InputPort:
+        """``arm_state`` (2n): the true [q; q̇]."""
+        return self._in
+
+    def get_arm_state_output_port(self) -> OutputPort:
+        """``arm_state`` (2n): [q; q̇ + noise]."""
+        return self._out
 
 
 def perturbed_grasp_poses(grasp_poses, relative_error: float):

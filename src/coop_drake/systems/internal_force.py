@@ -13,7 +13,7 @@ import math
 
 import numba
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
 
 from coop_drake.systems.cache_entries import object_value_producer
 from coop_drake.geometry.grasp import grasp_matrix_and_pinv_kernel, internal_force_kernel, wrenches_to_world_kernel
@@ -107,24 +107,53 @@ class InternalForceEstimator(LeafSystem):
             raise ValueError(f"desired_internal_force_load must have 6k = {6 * self.k} values, got {F.size}")
         self._F_Id_load = np.ascontiguousarray(F.reshape(self.k, 6), dtype=float)
         k = self.k
-        self.wrench_port = self.DeclareVectorInputPort("measured_wrenches", 6 * k)
-        self.load_port = self.DeclareVectorInputPort("load_state", FREE_BODY_STATE_SIZE)
+        self._measured_wrenches_port = self.DeclareVectorInputPort("measured_wrenches", 6 * k)
+        self._load_state_port = self.DeclareVectorInputPort("load_state", FREE_BODY_STATE_SIZE)
         self._cache = self.DeclareCacheEntry(
             "wrench decomposition",
             object_value_producer(self._calc),
-            {self.input_port_ticket(self.wrench_port.get_index()), self.input_port_ticket(self.load_port.get_index())},
+            {
+                self.input_port_ticket(self._measured_wrenches_port.get_index()),
+                self.input_port_ticket(self._load_state_port.get_index()),
+            },
         )
         t = {self._cache.ticket()}
-        self.DeclareVectorOutputPort("internal_force", 6 * k, lambda c, o: o.SetFromVector(self._cache.Eval(c)[0]), t)
-        self.DeclareVectorOutputPort("object_wrench", 6, lambda c, o: o.SetFromVector(self._cache.Eval(c)[1]), t)
-        self.DeclareVectorOutputPort(
+        self._internal_force_port = self.DeclareVectorOutputPort(
+            "internal_force", 6 * k, lambda c, o: o.SetFromVector(self._cache.Eval(c)[0]), t
+        )
+        self._object_wrench_port = self.DeclareVectorOutputPort(
+            "object_wrench", 6, lambda c, o: o.SetFromVector(self._cache.Eval(c)[1]), t
+        )
+        self._internal_force_error_port = self.DeclareVectorOutputPort(
             "internal_force_error", 6 * k, lambda c, o: o.SetFromVector(self._cache.Eval(c)[2]), t
         )
 
+    # --- ports: one getter per port, named get_<port name>_<input|output>_port ----------
+    def get_measured_wrenches_input_port(self) -> InputPort:
+        """``measured_wrenches`` (6k): F_e (eqs. 2, 4), world frame."""
+        return self._measured_wrenches_port
+
+    def get_load_state_input_port(self) -> InputPort:
+        """``load_state`` (13): the load's free-body state, Drake's order."""
+        return self._load_state_port
+
+    def get_internal_force_output_port(self) -> OutputPort:
+        """``internal_force`` (6k): F_I (eq. 16)."""
+        return self._internal_force_port
+
+    def get_object_wrench_output_port(self) -> OutputPort:
+        """``object_wrench`` (6): F_o = G F_e (eq. 13)."""
+        return self._object_wrench_port
+
+    def get_internal_force_error_output_port(self) -> OutputPort:
+        """``internal_force_error`` (6k): e_f = F_I − F_I,d."""
+        return self._internal_force_error_port
+
     def _calc(self, context, value) -> None:
         F_I, F_o, e_f = np.empty(6 * self.k), np.empty(6), np.empty(6 * self.k)
-        x = self.load_port.Eval(context)
-        status = _decompose_kernel(self.wrench_port.Eval(context), x, self._r_load, self._F_Id_load, F_I, F_o, e_f)
+        x = self._load_state_port.Eval(context)
+        F_e = self._measured_wrenches_port.Eval(context)
+        status = _decompose_kernel(F_e, x, self._r_load, self._F_Id_load, F_I, F_o, e_f)
         if status == _QUATERNION_NOT_FINITE:
             raise ValueError(f"internal force estimator: load_state quaternion {x[0:4]} contains NaN or Inf")
         if status == _QUATERNION_ZERO:

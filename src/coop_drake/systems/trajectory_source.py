@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, OutputPort
 
 from coop_drake.trajectories.load_trajectory import STATE_SIZE, LoadTrajectory
 
@@ -13,10 +13,16 @@ __all__ = ["LoadTrajectorySource", "AddLoadTrajectorySource"]
 class LoadTrajectorySource(LeafSystem):
     """Drake source system publishing a :class:`LoadTrajectory` (time-dependent only).
 
+    .. pydrake_system::
+
+        name: LoadTrajectorySource
+        output_ports:
+        - desired_load_state
+
     Output ports:
-        desired_load_state: size 19, ``[p_d (3), quaternion w, x, y, z (4),
-        v_d (3), omega_d (3), a_d (3), alpha_d (3)]``, all world frame, evaluated
-        at the context time (depends on time only).
+        desired_load_state: (19) ``[p_d (3), quaternion w, x, y, z (4),
+            v_d (3), omega_d (3), a_d (3), alpha_d (3)]``, all world frame, evaluated
+            at the context time (depends on time only).
 
     Args:
         trajectory: the :class:`LoadTrajectory` to publish.
@@ -27,8 +33,13 @@ class LoadTrajectorySource(LeafSystem):
         if not isinstance(trajectory, LoadTrajectory):
             raise ValueError(f"trajectory must be a LoadTrajectory; got {type(trajectory)}")
         self._trajectory = trajectory
-        self.DeclareVectorOutputPort("desired_load_state", STATE_SIZE, self._calc,
-                                     prerequisites_of_calc={self.time_ticket()})
+        self._desired_load_state_port = self.DeclareVectorOutputPort(
+            "desired_load_state", STATE_SIZE, self._calc, prerequisites_of_calc={self.time_ticket()}
+        )
+
+    def get_desired_load_state_output_port(self) -> OutputPort:
+        """``desired_load_state`` (19): the trajectory at the context time."""
+        return self._desired_load_state_port
 
     @property
     def trajectory(self) -> LoadTrajectory:

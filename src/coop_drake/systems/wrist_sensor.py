@@ -33,7 +33,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialAcceleration, SpatialForce
 from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint, WeldJoint
-from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import BasicVector, DiagramBuilder, InputPort, LeafSystem, OutputPort
 
 from coop_drake.plant.cooperative_plant import CooperativePlant
 
@@ -220,18 +220,27 @@ class WristWrenchSensor(LeafSystem):
     point (tool frame origin), expressed in the world frame, with the tool's own
     weight and inertia removed.
 
+    .. pydrake_system::
+
+        name: WristWrenchSensor
+        input_ports:
+        - reaction_forces
+        - body_spatial_accelerations
+        - plant_state
+        output_ports:
+        - measured_wrenches
+
     Input ports:
-        reaction_forces: ``plant.get_reaction_forces_output_port()`` (abstract,
-            list of SpatialForce indexed by JointIndex).
-        body_spatial_accelerations:
-            ``plant.get_body_spatial_accelerations_output_port()`` (abstract,
-            list of SpatialAcceleration indexed by BodyIndex).
-        plant_state: ``plant.get_state_output_port()`` ([q; v],
-            ``plant.num_multibody_states()``), for each tool's orientation and
+        reaction_forces: (abstract) list of SpatialForce indexed by JointIndex,
+            from ``plant.get_reaction_forces_output_port()``.
+        body_spatial_accelerations: (abstract) list of SpatialAcceleration indexed
+            by BodyIndex, from ``plant.get_body_spatial_accelerations_output_port()``.
+        plant_state: (n_x) [q; v] from ``plant.get_state_output_port()``, n_x =
+            ``plant.num_multibody_states()``, for each tool's orientation and
             angular velocity (gyroscopic and centripetal terms).
 
     Output ports:
-        measured_wrenches: F_e (6k), force first, world frame.
+        measured_wrenches: (6k) F_e, [f; η] per arm (force first), world frame.
 
     Args:
         handle: the cooperative plant handle.
@@ -293,9 +302,26 @@ class WristWrenchSensor(LeafSystem):
         )
         self._state = self.DeclareVectorInputPort("plant_state", self._nx)
         ports = (self._reactions, self._accelerations, self._state)
-        self.DeclareVectorOutputPort(
+        self._measured_wrenches_port = self.DeclareVectorOutputPort(
             "measured_wrenches", 6 * self._k, self._calc, {self.input_port_ticket(p.get_index()) for p in ports}
         )
+
+    # --- ports: one getter per port, named get_<port name>_<input|output>_port ----------
+    def get_reaction_forces_input_port(self) -> InputPort:
+        """``reaction_forces`` (abstract): the plant's joint reaction forces."""
+        return self._reactions
+
+    def get_body_spatial_accelerations_input_port(self) -> InputPort:
+        """``body_spatial_accelerations`` (abstract): the plant's body spatial accelerations."""
+        return self._accelerations
+
+    def get_plant_state_input_port(self) -> InputPort:
+        """``plant_state`` (``plant.num_multibody_states()``): [q; v] of the plant."""
+        return self._state
+
+    def get_measured_wrenches_output_port(self) -> OutputPort:
+        """``measured_wrenches`` (6k): F_e (eqs. 2, 4), world frame."""
+        return self._measured_wrenches_port
 
     def tool_kinematics(self, plant_state) -> tuple[np.ndarray, np.ndarray]:
         """Each tool's orientation R_WT (k, 3, 3) and angular velocity w_WT (k, 3, world)
@@ -323,14 +349,14 @@ def AddWristWrenchSensor(builder: DiagramBuilder, handle: CooperativePlant) -> W
     """Adds a :class:`WristWrenchSensor` for handle's plant and wires its inputs.
 
     Returns:
-        The sensor; its ``get_output_port()`` is ``measured_wrenches`` (6k).
+        The sensor; read F_e (6k) from ``sensor.get_measured_wrenches_output_port()``.
     """
     plant = handle.plant
     sensor = builder.AddSystem(WristWrenchSensor(handle))
     sensor.set_name("wrist_wrench_sensor")
-    builder.Connect(plant.get_reaction_forces_output_port(), sensor.GetInputPort("reaction_forces"))
+    builder.Connect(plant.get_reaction_forces_output_port(), sensor.get_reaction_forces_input_port())
     builder.Connect(
-        plant.get_body_spatial_accelerations_output_port(), sensor.GetInputPort("body_spatial_accelerations")
+        plant.get_body_spatial_accelerations_output_port(), sensor.get_body_spatial_accelerations_input_port()
     )
-    builder.Connect(plant.get_state_output_port(), sensor.GetInputPort("plant_state"))
+    builder.Connect(plant.get_state_output_port(), sensor.get_plant_state_input_port())
     return sensor
