@@ -1,9 +1,13 @@
 """Gain validation: every wrong gain fails at construction with a message naming it."""
 
+import dataclasses
+import pathlib
+
 import numpy as np
 import pytest
 
-from coop_drake.config.controller_config import ControllerConfig, make_gains, per_joint
+from coop_drake.config import controller_config
+from coop_drake.config.controller_config import ControllerConfig, WeightingConfig, make_gains, per_joint
 from coop_drake.law.gains import ControllerGains, GainError, as_matrix
 from coop_drake.config.scenario import ScenarioError, load_scenario
 from coop_drake.law.weighting import WeightingSchedule
@@ -107,3 +111,72 @@ def test_unknown_controller_key_in_yaml_is_named(tmp_path):
     bad.write_text(text.replace("duration: 6.0", "duration: -1.0"))
     with pytest.raises(ScenarioError, match="duration must be > 0"):
         load_scenario(bad)
+
+
+# --- the one table of gain names: YAML key -> ControllerGains field -> paper -> unit -> shape ---
+
+def test_gain_names_cover_every_yaml_key_and_every_gains_field_once():
+    rows = controller_config.GAIN_NAMES
+    assert [r.yaml_key for r in rows] == [f.name for f in dataclasses.fields(ControllerConfig)]
+    fields = [r.gains_field for r in rows if r.gains_field]
+    assert sorted(fields) == sorted(f.name for f in dataclasses.fields(ControllerGains))
+    assert [r.yaml_key for r in rows if not r.gains_field] == ["initial_estimate"]
+    assert controller_config.GAINS_FIELD["joint_damping"] == "K_r"
+    for r in rows:
+        assert r.symbol and r.unit and r.yaml_form and r.gains_shape, r
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, WeightingSchedule):
+        return (a.kind, a.lam, a.t1, a.t_blend) == (b.kind, b.lam, b.t1, b.t_blend)
+    if isinstance(a, tuple):
+        return len(a) == len(b) and all(np.array_equal(x, y) for x, y in zip(a, b))
+    return np.array_equal(a, b)
+
+
+def test_make_gains_puts_each_yaml_key_into_the_field_the_table_names():
+    """Changing one YAML key changes exactly the ControllerGains field GAIN_NAMES maps it to."""
+    base = dict(dofs=[7, 7], bodies=[8, 8], grasp_offsets_load=R_LOAD, nominal_q=np.zeros(14))
+    other = {
+        "gamma": 3.0, "mu": -1.0, "joint_damping": [7.0], "load_damping": [1.0] * 6,
+        "robot_adaptation": [1.0, 1.0, 1.0], "load_adaptation": [1.0, 1.0], "force_integral_gain": [0.1],
+        "internal_force": [[5.0, 0, 0, 0, 0, 0], [-5.0, 0, 0, 0, 0, 0]], "redundancy_weight": [2.0],
+        "redundancy_center": [0.1], "singularity_threshold": 0.01, "singularity_damping": 0.1,
+        "weighting": WeightingConfig(lam=0.5),
+    }
+    assert set(other) == set(controller_config.GAINS_FIELD)
+    reference = make_gains(ControllerConfig(), **base)
+    names = [f.name for f in dataclasses.fields(ControllerGains)]
+    for key, value in other.items():
+        changed = make_gains(dataclasses.replace(ControllerConfig(), **{key: value}), **base)
+        differ = [f for f in names if not _same(getattr(reference, f), getattr(changed, f))]
+        assert differ == [controller_config.GAINS_FIELD[key]], key
+    np.testing.assert_array_equal(make_gains(ControllerConfig(joint_damping=[7.0]), **base).K_r, 7.0 * np.eye(14))
+
+
+@pytest.mark.parametrize(
+    "key, value, match",
+    [
+        ("joint_damping", [-1.0], r"controller\.joint_damping \(K_r\) must be positive definite"),
+        ("load_damping", [-1.0] * 6, r"controller\.load_damping \(K_o\) must be positive definite"),
+        ("robot_adaptation", [-1.0, 0.0, 0.0], r"controller\.robot_adaptation \(adaptation_r\) must be positive semi"),
+        ("force_integral_gain", [-1.0], r"controller\.force_integral_gain \(K_f\) must be positive semi"),
+        ("internal_force", [[1.0, 0, 0, 0, 0, 0], [1.0, 0, 0, 0, 0, 0]],
+         r"controller\.internal_force \(internal_force_load\) is not internal"),
+        ("redundancy_weight", [-1.0], r"controller\.redundancy_weight \(M_h\)\[0\] must be positive definite"),
+        ("gamma", -1.0, r"controller\.gamma must be > 0"),
+        ("mu", 1.0, r"controller\.mu must be <= 0"),
+        ("singularity_damping", -1.0, r"controller\.singularity_damping must be >= 0"),
+    ],
+)
+def test_make_gains_errors_name_the_yaml_key(key, value, match):
+    base = dict(dofs=[7, 7], bodies=[8, 8], grasp_offsets_load=R_LOAD, nominal_q=np.zeros(14))
+    with pytest.raises(GainError, match=match):
+        make_gains(dataclasses.replace(ControllerConfig(), **{key: value}), **base)
+
+
+def test_readme_gain_table_is_the_mapping():
+    readme = (pathlib.Path(__file__).resolve().parents[1] / "README.md").read_text()
+    start = readme.index("<!-- gain table:")
+    table = readme[readme.index("\n", start) + 1: readme.index("\n<!-- end of gain table -->")]
+    assert table == controller_config.gain_table_markdown()

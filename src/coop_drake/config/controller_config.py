@@ -2,7 +2,10 @@
 
 These dataclasses are read from YAML by ``yaml_load_typed`` (unknown keys fail) and
 turned into a validated :class:`coop_drake.law.gains.ControllerGains` by
-:func:`make_gains`.
+:func:`make_gains`. The YAML keys are not the code's names (``joint_damping`` is
+``K_r``): :data:`GAIN_NAMES` is the one table between them, with each gain's paper
+symbol, unit and shape; :func:`make_gains` maps the keys through it and README's
+"Gain names" table is :func:`gain_table_markdown` (checked by a test).
 """
 
 
@@ -12,6 +15,74 @@ import numpy as np
 
 from coop_drake.law.gains import ControllerGains, GainError
 from coop_drake.law.weighting import WeightingSchedule
+
+
+@dataclasses.dataclass(frozen=True)
+class GainName:
+    """One row of :data:`GAIN_NAMES`: a ``controller:`` key and what it is in the code and the paper.
+
+    Attributes:
+        yaml_key: the key under ``controller:`` (a :class:`ControllerConfig` field).
+        gains_field: the :class:`~coop_drake.law.gains.ControllerGains` field it
+            becomes; empty for a key that is not a gain (``initial_estimate``).
+        symbol: the paper's symbol and the equation that uses it.
+        unit: SI unit of the values.
+        yaml_form: what the YAML value holds.
+        gains_shape: what the ``ControllerGains`` field holds.
+    """
+
+    yaml_key: str
+    gains_field: str
+    symbol: str
+    unit: str
+    yaml_form: str
+    gains_shape: str
+
+
+#: The one table of names: YAML key → ControllerGains field → paper symbol → unit → shape.
+#: n_i joints of arm i, n = Σ n_i, k arms, s_r = Σ 10·b_i robot parameters.
+GAIN_NAMES = (
+    GainName("gamma", "gamma", "γ (34)", "1/s", "one value > 0", "float"),
+    GainName("mu", "mu", "μ_i (33)", "1/s (per unit M_h)", "one value ≤ 0, all arms", "(k,)"),
+    GainName("joint_damping", "K_r", "K_r (44)", "N·m·s/rad (N·s/m prismatic)",
+             "diagonal: 1, n_i (each arm) or n values", "(n, n)"),
+    GainName("load_damping", "K_o", "K_o (44)", "N·s/m ×3, N·m·s/rad ×3", "diagonal: 6 values", "(6, 6)"),
+    GainName("robot_adaptation", "adaptation_r", "Γ_r⁻¹ (46)", "kg²/J, (kg·m)²/J, (kg·m²)²/J",
+             "3 values [mass, first moment, inertia], each body", "(s_r, s_r) diagonal"),
+    GainName("load_adaptation", "adaptation_o", "Γ_o⁻¹ (47)", "kg²/J, (kg·m²)²/J",
+             "2 values [mass, inertia]", "(7, 7) diagonal"),
+    GainName("force_integral_gain", "K_f", "K_f (45)", "1/s", "diagonal: 1, 6 (each arm) or 6k values",
+             "(6k,) the diagonal"),
+    GainName("internal_force", "internal_force_load", "F_I,d (45), load frame", "N, N·m",
+             "k rows [f (3); η (3)]; empty: zero", "(k, 6)"),
+    GainName("redundancy_weight", "M_h", "M_h (88)", "1", "diagonals: 1, n_i (each arm) or n values",
+             "k matrices (n_i, n_i)"),
+    GainName("redundancy_center", "q_c", "q_c (88)", "rad (m prismatic)",
+             "1, n_i (each arm) or n values; empty: nominal_q", "(n,)"),
+    GainName("singularity_threshold", "singularity_threshold", "σ_min(J_i) below which J_i⁺ is damped (A4)",
+             "as σ(J_i)", "one value ≥ 0; 0: off", "float"),
+    GainName("singularity_damping", "singularity_damping", "damping of J_i⁺ at σ_min = 0 (A4)", "as σ(J_i)",
+             "one value ≥ 0", "float"),
+    GainName("weighting", "weighting", "w_t, λ (36)", "λ 1/s; times s",
+             "{kind, lam, cap_time, blend_time}", "WeightingSchedule"),
+    GainName("initial_estimate", "", "P̂_r(0), P̂_o(0) (46), (47)", "1 (relative errors)",
+             "{arm_error, load_mass_error, load_inertia_error}", "not a gain: the controller's initial state"),
+)
+
+#: ControllerGains field of each gain's YAML key (the rows of :data:`GAIN_NAMES` that are gains).
+GAINS_FIELD = {row.yaml_key: row.gains_field for row in GAIN_NAMES if row.gains_field}
+
+
+def gain_table_markdown() -> str:
+    """:data:`GAIN_NAMES` as the Markdown table README.md shows under "Gain names"."""
+    lines = [
+        "| YAML key (`controller:`) | `ControllerGains` field | paper | unit | YAML value | in `ControllerGains` |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in GAIN_NAMES:
+        field = f"`{row.gains_field}`" if row.gains_field else "—"
+        lines.append(f"| `{row.yaml_key}` | {field} | {row.symbol} | {row.unit} | {row.yaml_form} | {row.gains_shape} |")
+    return "\n".join(lines)
 
 
 @dataclasses.dataclass
@@ -89,6 +160,8 @@ class ControllerConfig:
 
     Diagonal gains are lists; a per-joint list has either n_i entries (applied to
     every arm, when all arms have n_i joints) or n = Σ n_i entries (all arms).
+    :data:`GAIN_NAMES` maps each field to its ``ControllerGains`` name, paper symbol,
+    unit and shape.
 
     Attributes:
         gamma: γ > 0 of v_o = ẋ_d − γe (eq. 34), 1/s.
@@ -129,6 +202,12 @@ class ControllerConfig:
     initial_estimate: InitialEstimateConfig = dataclasses.field(default_factory=InitialEstimateConfig)
 
 
+def _yaml_name(key: str) -> str:
+    """How an error message calls a gain: its YAML key, and its code name where that differs."""
+    field = GAINS_FIELD[key]
+    return f"controller.{key}" if field == key else f"controller.{key} ({field})"
+
+
 def per_joint(name: str, values, dofs: list[int]) -> np.ndarray:
     """Expands a per-joint list to all n = Σ n_i joints (see :class:`ControllerConfig`).
 
@@ -159,6 +238,11 @@ def make_gains(
     nominal_q: np.ndarray,
 ) -> ControllerGains:
     """Builds the validated :class:`ControllerGains` of a scenario.
+
+    Each ``controller:`` value is expanded to its full form (see :data:`GAIN_NAMES`)
+    and handed to :meth:`ControllerGains.build` under the field name the table gives;
+    errors name the YAML key (``controller.joint_damping (K_r) must be positive
+    definite``).
 
     Args:
         config: the scenario's controller section.
@@ -194,21 +278,25 @@ def make_gains(
     lo = np.asarray(config.load_damping, dtype=float)
     if lo.shape != (6,):
         raise GainError(f"controller.load_damping: 6 values are required, got {lo.size}")
+    by_yaml_key = {
+        "gamma": config.gamma,
+        "mu": config.mu,
+        "joint_damping": per_joint("joint_damping", config.joint_damping, dofs),
+        "load_damping": lo,
+        "robot_adaptation": adaptation_r,
+        "load_adaptation": adaptation_o,
+        "force_integral_gain": K_f,
+        "internal_force": F_Id,
+        "redundancy_center": q_c,
+        "redundancy_weight": M_h,
+        "weighting": config.weighting.schedule(),
+        "singularity_threshold": config.singularity_threshold,
+        "singularity_damping": config.singularity_damping,
+    }
     return ControllerGains.build(
         dofs=dofs,
         num_robot_parameters=int(10 * sum(bodies)),
         grasp_offsets_load=grasp_offsets_load,
-        gamma=config.gamma,
-        mu=config.mu,
-        K_r=per_joint("joint_damping", config.joint_damping, dofs),
-        K_o=lo,
-        adaptation_r=adaptation_r,
-        adaptation_o=adaptation_o,
-        K_f=K_f,
-        internal_force_load=F_Id,
-        q_c=q_c,
-        M_h=M_h,
-        weighting=config.weighting.schedule(),
-        singularity_threshold=config.singularity_threshold,
-        singularity_damping=config.singularity_damping,
+        names={GAINS_FIELD[key]: _yaml_name(key) for key in by_yaml_key},
+        **{GAINS_FIELD[key]: value for key, value in by_yaml_key.items()},
     )

@@ -15,6 +15,24 @@ from coop_drake.errors import GainError
 from coop_drake.geometry.grasp import grasp_matrix
 from coop_drake.law.weighting import WeightingSchedule
 
+#: How :meth:`ControllerGains.build` names each field in its error messages unless
+#: told otherwise (``names=``; :func:`coop_drake.config.controller_config.make_gains`
+#: passes the scenario's YAML keys).
+DEFAULT_FIELD_NAMES = {
+    "gamma": "gamma",
+    "mu": "mu",
+    "K_r": "K_r",
+    "K_o": "K_o",
+    "adaptation_r": "adaptation gain Gamma_r^-1",
+    "adaptation_o": "adaptation gain Gamma_o^-1",
+    "K_f": "K_f",
+    "internal_force_load": "desired internal force F_Id",
+    "q_c": "q_c",
+    "M_h": "M_h",
+    "weighting": "weighting",
+    "singularity_threshold": "singularity_threshold",
+    "singularity_damping": "singularity_damping",
+}
 
 
 def _finite(name: str, x: np.ndarray) -> np.ndarray:
@@ -59,6 +77,10 @@ def as_matrix(name: str, value, size: int, *, definite: str = "pd") -> np.ndarra
 @dataclasses.dataclass(frozen=True)
 class ControllerGains:
     """All gains of eqs. (33)–(47) and the redundancy cost (88), validated.
+
+    The scenario's YAML key of each field (``joint_damping`` for ``K_r``, …), its
+    paper symbol, unit and shape are listed in ONE table,
+    ``coop_drake.config.controller_config.GAIN_NAMES`` (README, "Gain names").
 
     Attributes:
         gamma: γ > 0, the load pose error rate in v_o = ẋ_d − γe (eq. 34).
@@ -119,6 +141,7 @@ class ControllerGains:
         singularity_threshold: float = 0.02,
         singularity_damping: float = 0.05,
         internal_force_tol: float = 1e-9,
+        names: dict | None = None,
     ) -> "ControllerGains":
         """Checks every gain and returns the validated set.
 
@@ -128,62 +151,69 @@ class ControllerGains:
             grasp_offsets_load: (k, 3) r_i in the load frame (contact point minus
                 load centre of mass), used to check G F_I,d = 0.
             internal_force_tol: tolerance of ‖G F_I,d‖ relative to ‖F_I,d‖.
+            names: field name -> how error messages call it (default
+                :data:`DEFAULT_FIELD_NAMES`; fields not given keep their default).
             Other arguments: see the class attributes; matrices may be given as a
             scalar (times identity), a diagonal vector or a full matrix.
 
         Raises:
             GainError: naming the gain that is wrong and why.
         """
+        name = {**DEFAULT_FIELD_NAMES, **(names or {})}
         k = len(dofs)
         n = int(sum(dofs))
         gamma = float(gamma)
         if not np.isfinite(gamma) or gamma <= 0.0:
-            raise GainError(f"gamma must be > 0, got {gamma}")
+            raise GainError(f"{name['gamma']} must be > 0, got {gamma}")
         mu = np.broadcast_to(np.asarray(mu, dtype=float), (k,)).copy() if np.ndim(mu) == 0 else np.asarray(mu, float)
         if mu.shape != (k,):
-            raise GainError(f"mu: one value per arm ({k}) is required, got shape {mu.shape}")
-        _finite("mu", mu)
+            raise GainError(f"{name['mu']}: one value per arm ({k}) is required, got shape {mu.shape}")
+        _finite(name["mu"], mu)
         if np.any(mu > 0.0):
-            raise GainError(f"mu must be <= 0 for every arm (Proposition 5 needs mu < 0), got {mu}")
-        K_r = as_matrix("K_r", K_r, n)
-        K_o = as_matrix("K_o", K_o, 6)
-        adaptation_r = as_matrix("adaptation gain Gamma_r^-1", adaptation_r, num_robot_parameters, definite="psd")
-        adaptation_o = as_matrix("adaptation gain Gamma_o^-1", adaptation_o, 7, definite="psd")
+            raise GainError(f"{name['mu']} must be <= 0 for every arm (Proposition 5 needs mu < 0), got {mu}")
+        K_r = as_matrix(name["K_r"], K_r, n)
+        K_o = as_matrix(name["K_o"], K_o, 6)
+        adaptation_r = as_matrix(name["adaptation_r"], adaptation_r, num_robot_parameters, definite="psd")
+        adaptation_o = as_matrix(name["adaptation_o"], adaptation_o, 7, definite="psd")
         K_f = np.asarray(K_f, dtype=float)
         if K_f.ndim == 2:
             if K_f.shape != (6 * k, 6 * k) or np.any(K_f - np.diag(np.diag(K_f))):
-                raise GainError(f"K_f must be a diagonal {6 * k}x{6 * k} matrix")
+                raise GainError(f"{name['K_f']} must be a diagonal {6 * k}x{6 * k} matrix")
             K_f = np.diag(K_f).copy()
         K_f = np.broadcast_to(K_f, (6 * k,)).copy() if K_f.ndim == 0 else K_f
         if K_f.shape != (6 * k,):
-            raise GainError(f"K_f: a diagonal of length 6k = {6 * k} is required, got shape {K_f.shape}")
-        _finite("K_f", K_f)
+            raise GainError(f"{name['K_f']}: a diagonal of length 6k = {6 * k} is required, got shape {K_f.shape}")
+        _finite(name["K_f"], K_f)
         if np.any(K_f < 0.0):
-            raise GainError("K_f must be positive semi-definite (all diagonal entries >= 0)")
+            raise GainError(f"{name['K_f']} must be positive semi-definite (all diagonal entries >= 0)")
         F_Id = np.asarray(internal_force_load, dtype=float)
         if F_Id.size != 6 * k:
-            raise GainError(f"internal force F_Id: 6 values per arm ({6 * k}) are required, got {F_Id.size}")
+            raise GainError(
+                f"{name['internal_force_load']}: 6 values per arm ({6 * k}) are required, got {F_Id.size}"
+            )
         F_Id = F_Id.reshape(k, 6)
-        _finite("F_Id", F_Id)
+        _finite(name["internal_force_load"], F_Id)
         r = np.asarray(grasp_offsets_load, dtype=float).reshape(k, 3)
         residual = grasp_matrix(r) @ F_Id.reshape(-1)
         if np.linalg.norm(residual) > internal_force_tol * max(1.0, np.linalg.norm(F_Id)):
             raise GainError(
-                "desired internal force F_Id is not internal: G F_Id = "
+                f"{name['internal_force_load']} is not internal: G F_Id = "
                 f"{np.array2string(residual, precision=4)} (it must be 0; eq. 16)"
             )
         q_c = np.asarray(q_c, dtype=float)
         if q_c.shape != (n,):
-            raise GainError(f"q_c: {n} values (all arms' joints, stacked) are required, got shape {q_c.shape}")
-        _finite("q_c", q_c)
+            raise GainError(
+                f"{name['q_c']}: {n} values (all arms' joints, stacked) are required, got shape {q_c.shape}"
+            )
+        _finite(name["q_c"], q_c)
         if len(M_h) != k:
-            raise GainError(f"M_h: one matrix per arm ({k}) is required, got {len(M_h)}")
-        M_h = tuple(as_matrix(f"M_h[{i}]", m, dofs[i]) for i, m in enumerate(M_h))
+            raise GainError(f"{name['M_h']}: one matrix per arm ({k}) is required, got {len(M_h)}")
+        M_h = tuple(as_matrix(f"{name['M_h']}[{i}]", m, dofs[i]) for i, m in enumerate(M_h))
         if not isinstance(weighting, WeightingSchedule):
-            raise GainError("weighting must be a WeightingSchedule")
-        for name, val in (("singularity_threshold", singularity_threshold), ("singularity_damping", singularity_damping)):
+            raise GainError(f"{name['weighting']} must be a WeightingSchedule")
+        for field, val in (("singularity_threshold", singularity_threshold), ("singularity_damping", singularity_damping)):
             if not (np.isfinite(val) and val >= 0.0):
-                raise GainError(f"{name} must be >= 0, got {val}")
+                raise GainError(f"{name[field]} must be >= 0, got {val}")
         return ControllerGains(
             gamma=gamma, mu=mu, K_r=K_r, K_o=K_o, adaptation_r=adaptation_r,
             adaptation_o=adaptation_o, K_f=K_f, internal_force_load=F_Id, q_c=q_c, M_h=M_h,
