@@ -232,7 +232,7 @@ def build_simulation(
         log_period: sampling period of the loggers (s).
         meshcat: a ``pydrake.geometry.Meshcat`` to visualise on (None: no
             visualisation, the default; it costs time at every publish).
-        faults: sensor faults and model errors (:class:`coop_drake.systems.faults.FaultConfig`);
+        faults: sensor faults and model errors (:class:`coop_drake.config.fault_config.FaultConfig`);
             None uses ``scenario.faults`` (None there too: today's fault-free
             diagram exactly). With faults: a :class:`~coop_drake.systems.faults.WrenchSensorFault`
             between the wrist sensor and the controller and/or a

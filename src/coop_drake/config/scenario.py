@@ -132,7 +132,7 @@ class Scenario:
         trajectory: the desired load motion
             (:class:`coop_drake.config.trajectory_config.TrajectoryConfig`).
         faults: sensor faults and model errors of the run
-            (:class:`coop_drake.systems.faults.FaultConfig`); None (default): none.
+            (:class:`coop_drake.config.fault_config.FaultConfig`); None (default): none.
 
     Validation (:meth:`validate`) also parses the model files: every arm body
     and the load body must have a finite mass > 0 (read from the file and from
