@@ -5,7 +5,8 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix, rotation_exp, rotation_log
-from coop_drake.systems.trajectory_source import AddLoadTrajectorySource, LoadTrajectorySource
+from coop_drake.systems.trajectory_source import AddLoadTrajectorySource, DesiredLoadState, LoadTrajectorySource
+from coop_drake.trajectories import load_state_layout as layout
 from coop_drake.trajectories.load_trajectory import STATE_SIZE, Hold, Periodic, PointToPoint, Sequence, quintic
 
 R0 = rotation_exp([0.2, -0.4, 0.3])
@@ -161,3 +162,41 @@ def test_leaf_system_output_matches_pure_evaluation():
         np.testing.assert_allclose(y, s.to_vector())
     with pytest.raises(ValueError, match="trajectory"):
         LoadTrajectorySource("not a trajectory")
+
+
+def test_the_desired_load_state_layout():
+    """One description: 19 numbers in six consecutive parts, the slices, the numba views
+    and Drake's namedview agree with it and with LoadState."""
+    d = layout.DESIRED_LOAD_STATE
+    assert STATE_SIZE == layout.DESIRED_LOAD_STATE_SIZE == d.size() == 19
+    parts = (layout.POSITION, layout.QUATERNION, layout.VELOCITY, layout.ANGULAR_VELOCITY, layout.ACCELERATION,
+             layout.ANGULAR_ACCELERATION)
+    assert parts == tuple(d.slices().values())
+    assert [sl.stop - sl.start for sl in parts] == [3, 4, 3, 3, 3, 3]
+    assert all(a.stop == b.start for a, b in zip(parts, parts[1:])) and parts[0].start == 0
+    x = TRAJ["circle"].evaluate_vector(0.9)
+    s = TRAJ["circle"](0.9)
+    for sl, value in zip(parts, (s.p, s.quaternion, s.v, s.omega, s.a, s.alpha)):
+        np.testing.assert_array_equal(x[sl], value)
+    fast = d.numba_views(x)
+    for name, sl in zip(d.names, parts):
+        np.testing.assert_array_equal(getattr(fast, name), x[sl])
+    view = DesiredLoadState(x)
+    assert DesiredLoadState.get_fields() == layout.DESIRED_LOAD_STATE_COMPONENTS
+    assert len(DesiredLoadState.get_fields()) == 19
+    assert (view.position_x, view.quaternion_w, view.velocity_z, view.angular_velocity_x, view.acceleration_y,
+            view.angular_acceleration_z) == (s.p[0], s.quaternion[0], s.v[2], s.omega[0], s.a[1], s.alpha[2])
+    view.quaternion_x = 5.0  # a view: writes the vector
+    assert x[layout.QUATERNION][1] == 5.0
+
+
+def test_source_names_its_output():
+    builder = DiagramBuilder()
+    src = AddLoadTrajectorySource(builder, TRAJ["p2p"])
+    ctx = src.CreateDefaultContext()
+    ctx.SetTime(1.3)
+    x_d = src.desired_load_state(ctx)
+    assert isinstance(x_d, DesiredLoadState)
+    s = TRAJ["p2p"](1.3)
+    np.testing.assert_array_equal(x_d[:], s.to_vector())
+    assert (x_d.position_y, x_d.quaternion_z, x_d.angular_acceleration_x) == (s.p[1], s.quaternion[3], s.alpha[0])

@@ -1,13 +1,27 @@
-"""The desired load trajectory as a Drake source system."""
+"""The desired load trajectory as a Drake source system, and Drake's named view of its output."""
 
 from __future__ import annotations
 
-import numpy as np
+from pydrake.common.containers import namedview
 from pydrake.systems.framework import LeafSystem
 
-from coop_drake.trajectories.load_trajectory import STATE_SIZE, LoadTrajectory
+from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_COMPONENTS, DESIRED_LOAD_STATE_SIZE
+from coop_drake.trajectories.load_trajectory import LoadTrajectory
 
-__all__ = ["LoadTrajectorySource", "AddLoadTrajectorySource"]
+__all__ = ["DesiredLoadState", "LoadTrajectorySource", "AddLoadTrajectorySource"]
+
+DesiredLoadState = namedview("DesiredLoadState", DESIRED_LOAD_STATE_COMPONENTS)
+"""Drake ``namedview`` of a ``desired_load_state`` vector (the output of
+:class:`LoadTrajectorySource`, the input of
+:class:`~coop_drake.systems.controller.AdaptiveCooperativeController`), generated from
+:data:`coop_drake.trajectories.load_state_layout.DESIRED_LOAD_STATE`: its components are
+``position_x/y/z``, ``quaternion_w/x/y/z``, ``velocity_x/y/z``, ``angular_velocity_x/y/z``,
+``acceleration_x/y/z`` and ``angular_acceleration_x/y/z``. It aliases the vector it wraps::
+
+    x_d = DesiredLoadState(port.Eval(context))
+    x_d.position_z, x_d.quaternion_w
+    x_d = DesiredLoadState.Zero(); x_d.quaternion_w = 1.0; port.FixValue(context, x_d[:])
+"""
 
 
 class LoadTrajectorySource(LeafSystem):
@@ -16,7 +30,8 @@ class LoadTrajectorySource(LeafSystem):
     Output ports:
         desired_load_state: size 19, ``[p_d (3), quaternion w, x, y, z (4),
         v_d (3), omega_d (3), a_d (3), alpha_d (3)]``, all world frame, evaluated
-        at the context time (depends on time only).
+        at the context time (depends on time only); see :data:`DesiredLoadState`
+        for its components by name (and :meth:`desired_load_state`).
 
     Args:
         trajectory: the :class:`LoadTrajectory` to publish.
@@ -27,13 +42,17 @@ class LoadTrajectorySource(LeafSystem):
         if not isinstance(trajectory, LoadTrajectory):
             raise ValueError(f"trajectory must be a LoadTrajectory; got {type(trajectory)}")
         self._trajectory = trajectory
-        self.DeclareVectorOutputPort("desired_load_state", STATE_SIZE, self._calc,
+        self.DeclareVectorOutputPort("desired_load_state", DESIRED_LOAD_STATE_SIZE, self._calc,
                                      prerequisites_of_calc={self.time_ticket()})
 
     @property
     def trajectory(self) -> LoadTrajectory:
         """The published trajectory."""
         return self._trajectory
+
+    def desired_load_state(self, context) -> DesiredLoadState:
+        """The output at ``context`` (this system's context) as a :data:`DesiredLoadState`."""
+        return DesiredLoadState(self.get_output_port().Eval(context))
 
     def _calc(self, context, output):
         self._trajectory._fill(context.get_time(), output.get_mutable_value())
@@ -51,4 +70,3 @@ def AddLoadTrajectorySource(builder, trajectory: LoadTrajectory,
     source = builder.AddSystem(LoadTrajectorySource(trajectory))
     source.set_name(name)
     return source
-

@@ -5,7 +5,8 @@ Every trajectory evaluates, at time ``t``, the desired load state
     [p_d (3), quaternion (w, x, y, z) (4), v_d (3), omega_d (3), a_d (3), alpha_d (3)]
 
 (19 numbers, all world frame; ``omega_d``/``alpha_d`` are the world angular
-velocity/acceleration, ``dR_d/dt = [omega_d]x R_d``). These give ``x_d``,
+velocity/acceleration, ``dR_d/dt = [omega_d]x R_d``), described once by
+:data:`coop_drake.trajectories.load_state_layout.DESIRED_LOAD_STATE`. These give ``x_d``,
 ``xdot_d = [v_d; omega_d]`` and ``xddot_d = [a_d; alpha_d]`` of eqs. (29)-(34).
 Trajectories are defined for all ``t``: before ``0`` they hold the initial pose at
 rest, after ``duration`` the final pose at rest. Derivatives are analytic and
@@ -14,7 +15,8 @@ mutually consistent (tested against finite differences).
 Classes: :class:`Hold`, :class:`PointToPoint` (quintic / minimum-jerk, geodesic
 rotation), :class:`Periodic` (circle or figure-eight with an orientation wobble,
 smoothly ramped in and out) and :class:`Sequence` (back-to-back segments).
-:class:`LoadTrajectorySource` wraps any of them as a Drake ``LeafSystem``.
+:class:`coop_drake.systems.trajectory_source.LoadTrajectorySource` wraps any of them as a
+Drake ``LeafSystem``.
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ import numpy as np
 
 from coop_drake.geometry.rotation import (quaternion_multiply, quaternion_to_rotation_matrix,
                        rotation_log, rotation_matrix_to_quaternion)
+from coop_drake.trajectories.load_state_layout import (ACCELERATION, ANGULAR_ACCELERATION, ANGULAR_VELOCITY,
+                                                       DESIRED_LOAD_STATE, DESIRED_LOAD_STATE_SIZE, POSITION,
+                                                       QUATERNION, VELOCITY)
 
 __all__ = [
     "STATE_SIZE",
@@ -39,10 +44,8 @@ __all__ = [
     "quintic",
 ]
 
-#: Size of the ``desired_load_state`` vector.
-STATE_SIZE = 19
-P_SLICE, Q_SLICE, V_SLICE = slice(0, 3), slice(3, 7), slice(7, 10)
-W_SLICE, A_SLICE, ALPHA_SLICE = slice(10, 13), slice(13, 16), slice(16, 19)
+#: Size of the ``desired_load_state`` vector (19; see ``load_state_layout``).
+STATE_SIZE = DESIRED_LOAD_STATE_SIZE
 
 
 def quintic(tau: float) -> tuple[float, float, float]:
@@ -136,12 +139,17 @@ class LoadState:
         return np.concatenate([self.a, self.alpha])
 
     def to_vector(self) -> np.ndarray:
-        """The 19-vector ``[p, quaternion, v, omega, a, alpha]``."""
-        return np.concatenate([self.p, self.quaternion, self.v, self.omega, self.a, self.alpha])
+        """The desired load state vector ``[p, quaternion, v, omega, a, alpha]`` (19,)."""
+        return np.concatenate([getattr(self, _LOAD_STATE_ATTRIBUTE[name]) for name in DESIRED_LOAD_STATE.names])
+
+
+#: The :class:`LoadState` attribute of each field of the desired load state vector.
+_LOAD_STATE_ATTRIBUTE = {"position": "p", "quaternion": "quaternion", "velocity": "v", "angular_velocity": "omega",
+                         "acceleration": "a", "angular_acceleration": "alpha"}
 
 
 class LoadTrajectory:
-    """Base class. Subclasses implement ``_fill(t, out)`` writing the 19-vector.
+    """Base class. Subclasses implement ``_fill(t, out)`` writing the desired load state (19,).
 
     Attributes:
         duration: time (from local 0) after which the final pose is held at rest
@@ -156,17 +164,17 @@ class LoadTrajectory:
     def initial_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """``(p, quaternion)`` at ``t = 0``."""
         x = self.evaluate_vector(0.0)
-        return x[P_SLICE].copy(), x[Q_SLICE].copy()
+        return x[POSITION].copy(), x[QUATERNION].copy()
 
     def final_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """``(p, quaternion)`` at ``t = duration`` (raises for endless trajectories)."""
         if not math.isfinite(self.duration):
             raise ValueError("trajectory has infinite duration; no final pose")
         x = self.evaluate_vector(self.duration)
-        return x[P_SLICE].copy(), x[Q_SLICE].copy()
+        return x[POSITION].copy(), x[QUATERNION].copy()
 
     def evaluate_vector(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
-        """The 19-vector at ``t`` (written into ``out`` if given). Cheap: hot path."""
+        """The desired load state vector (19,) at ``t`` (written into ``out`` if given). Cheap: hot path."""
         if out is None:
             out = np.empty(STATE_SIZE)
         self._fill(float(t), out)
@@ -175,11 +183,8 @@ class LoadTrajectory:
     def evaluate(self, t: float) -> LoadState:
         """The :class:`LoadState` at ``t``."""
         x = self.evaluate_vector(t)
-        q = x[Q_SLICE].copy()
-        return LoadState(p=x[P_SLICE].copy(),
-                         R=quaternion_to_rotation_matrix(q, validate=False),
-                         quaternion=q, v=x[V_SLICE].copy(), omega=x[W_SLICE].copy(),
-                         a=x[A_SLICE].copy(), alpha=x[ALPHA_SLICE].copy())
+        parts = {_LOAD_STATE_ATTRIBUTE[name]: view.copy() for name, view in DESIRED_LOAD_STATE.views(x)._asdict().items()}
+        return LoadState(R=quaternion_to_rotation_matrix(parts["quaternion"], validate=False), **parts)
 
     __call__ = evaluate
 
@@ -198,8 +203,8 @@ class Hold(LoadTrajectory):
             raise ValueError(f"duration must be >= 0; got {duration}")
         self.duration = float(duration)
         self._x = np.zeros(STATE_SIZE)
-        self._x[P_SLICE] = _as_vec3("position", position)
-        self._x[Q_SLICE] = _as_quaternion("rotation", rotation)
+        self._x[POSITION] = _as_vec3("position", position)
+        self._x[QUATERNION] = _as_quaternion("rotation", rotation)
 
     def _fill(self, t, out):
         out[:] = self._x
@@ -251,7 +256,7 @@ class PointToPoint(LoadTrajectory):
         (p0, p1, p2), (d0, d1, d2), (c0, c1, c2, c3), (m0, m1, m2, m3), (f0, f1, f2) = self._scalars
         h = s * self._half_theta
         ch, sh = math.cos(h), math.sin(h)
-        out[:] = (
+        out[:] = (  # the fields of DESIRED_LOAD_STATE in order (checked below the class)
             p0 + s * d0, p1 + s * d1, p2 + s * d2,  # p = p0 + s (p_goal - p0)
             ch * c0 + sh * m0, ch * c1 + sh * m1, ch * c2 + sh * m2, ch * c3 + sh * m3,  # exp(s phi) R0
             ds * d0, ds * d1, ds * d2,
@@ -259,6 +264,13 @@ class PointToPoint(LoadTrajectory):
             dds * d0, dds * d1, dds * d2,
             dds * f0, dds * f1, dds * f2,  # alpha = sddot phi
         )
+
+
+# PointToPoint._fill writes the whole vector in one assignment, so it relies on this order.
+if DESIRED_LOAD_STATE.names != ("position", "quaternion", "velocity", "angular_velocity", "acceleration",
+                                "angular_acceleration"):
+    raise ImportError("PointToPoint._fill writes the desired load state in an order that is no longer "
+                      f"DESIRED_LOAD_STATE's ({', '.join(DESIRED_LOAD_STATE.names)}); update it")
 
 
 class Periodic(LoadTrajectory):
@@ -363,18 +375,18 @@ class Periodic(LoadTrajectory):
         C = np.array([[b * f[0], db * f[0] + b * df[0], ddb * f[0] + 2 * db * df[0] + b * ddf[0]],
                       [b * f[1], db * f[1] + b * df[1], ddb * f[1] + 2 * db * df[1] + b * ddf[1]]])
         PVA = U @ C  # columns: offset, velocity, acceleration
-        out[P_SLICE] = self._c + PVA[:, 0]
-        out[V_SLICE] = PVA[:, 1]
-        out[A_SLICE] = PVA[:, 2]
+        out[POSITION] = self._c + PVA[:, 0]
+        out[VELOCITY] = PVA[:, 1]
+        out[ACCELERATION] = PVA[:, 2]
         Aw, Omw = self._Aw, self._Omw
         g, dg, ddg = (Aw * math.sin(Omw * t), Aw * Omw * math.cos(Omw * t),
                       -Aw * Omw * Omw * math.sin(Omw * t))
         th = b * g
         dth = db * g + b * dg
         ddth = ddb * g + 2 * db * dg + b * ddg
-        out[Q_SLICE] = math.cos(0.5 * th) * self._m_c + math.sin(0.5 * th) * self._m_s
-        out[W_SLICE] = dth * self._axis  # omega = thetadot axis
-        out[ALPHA_SLICE] = ddth * self._axis  # alpha = thetaddot axis
+        out[QUATERNION] = math.cos(0.5 * th) * self._m_c + math.sin(0.5 * th) * self._m_s
+        out[ANGULAR_VELOCITY] = dth * self._axis  # omega = thetadot axis
+        out[ANGULAR_ACCELERATION] = ddth * self._axis  # alpha = thetaddot axis
 
 
 class Sequence(LoadTrajectory):
@@ -423,6 +435,6 @@ class Sequence(LoadTrajectory):
         i = max(0, bisect.bisect_right(self._starts, t) - 1)
         self.segments[i]._fill(t - self._starts[i], out)
         if self._signs[i] < 0:
-            out[Q_SLICE] *= -1.0
+            out[QUATERNION] *= -1.0
 
 
