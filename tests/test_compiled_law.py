@@ -8,6 +8,7 @@ counts (padding), one to three arms, damped pseudo-inverses near a singularity, 
 dense (non-diagonal) gain matrices.
 """
 
+import dataclasses
 import pathlib
 
 import numpy as np
@@ -22,6 +23,8 @@ from coop_drake.law.reference_law import ArmLayout, NumpyControlLaw
 from coop_drake.dynamics.arm_chain import ArmChain, ArmSet
 from coop_drake.dynamics.compiled_chain import CompiledArmSet
 from coop_drake.law.compiled_law import CompiledControlLaw, SingularJacobianError
+from coop_drake.law.layout import (ARM_1_LOAD_POSE, ARM_MEASUREMENT_FIELDS, LAW_OUTPUT, LOAD_PARAMETER_COUNT,
+                                   MEASUREMENT, PARAMETER_RATE_FIELDS)
 from coop_drake.numerics.dense import min_eigenpair as _min_eigenpair
 from coop_drake.law.gains import ControllerGains
 from coop_drake.dynamics.redundancy import cholesky_inverse_kernel
@@ -31,10 +34,10 @@ from coop_drake.law.weighting import WeightingSchedule
 MODELS = pathlib.Path(__file__).resolve().parents[1] / "models"
 BASES = {"iiwa14": "iiwa_link_0", "iiwa6": "iiwa_link_0", "gantry7": "gantry_base"}
 
-MEASUREMENT_FIELDS = ("qdot", "R_load", "p_load", "R_load_arms", "p_load_arms", "xdot", "r", "J", "J_pinv",
-                      "J_pinv_dot", "null_velocity", "null_velocity_dot", "null_space_residual", "G", "G_pinv",
-                      "JJt", "damping")
-LAW_FIELDS = ("tau", "P_r_dot", "P_o_dot", "e", "v_o", "a_o", "v_r", "a_r", "s_r", "s_o", "w", "rate")
+#: What both measurements have: the input q̇, arm 1's load pose and the fields of the layout they share.
+MEASUREMENT_FIELDS = ("qdot", *ARM_1_LOAD_POSE, *ARM_MEASUREMENT_FIELDS)
+#: The law's outputs, and the weight w_t and rate λ_t that both outputs carry besides.
+LAW_FIELDS = (*LAW_OUTPUT.names, "w", "rate")
 
 
 def _arm_set(names, tmp_path):
@@ -146,6 +149,51 @@ def test_damped_pseudo_inverse_near_a_singularity_equals_the_reference(tmp_path)
         oc = compiled.evaluate(mc, 0.3, desired, P_r, P_o, int_e_f)
         on = reference.evaluate(mn, 0.3, desired, P_r, P_o, int_e_f)
         _assert_same(oc, on, LAW_FIELDS, 1e-9)
+
+
+def test_results_are_views_of_one_buffer_laid_out_by_the_description(tmp_path):
+    """The generated layout: each attribute of the compiled results is a view of its flat
+    buffer where MEASUREMENT / LAW_OUTPUT place it; [Ṗ_r; Ṗ_o] and arm 1's load pose are
+    views too (no copies); the reference law's results have the same fields."""
+    rng = np.random.default_rng(5)
+    arm_set = _arm_set(["iiwa14", "iiwa6", "gantry7"], tmp_path)
+    compiled, reference = _laws(arm_set, _gains(arm_set, rng, dense=False), rng)
+    q, qdot, desired, P_r, P_o, int_e_f = _inputs(arm_set, rng)
+    meas = compiled.measure(q, qdot)
+    dims = dict(k=arm_set.k, m=max(arm_set.n_dofs), B=compiled.arms.parent.shape[1])
+    assert meas.buffer.shape == (MEASUREMENT.size(**dims),)
+    # The hand-written layout this description replaced (sizes of its 19 fields, in order).
+    k, m, B = dims["k"], dims["m"], dims["B"]
+    assert MEASUREMENT.size(**dims) == (9 * k + 3 * k + 6 + 3 * k + 3 * 6 * k * m + 2 * k * m + k + 3 * 36 * k + k
+                                        + 12 * k * B + 18 * k * B)
+    slices = MEASUREMENT.slices(**dims)
+    for name in MEASUREMENT.names:
+        view = getattr(meas, name)
+        assert view.shape == MEASUREMENT.shapes(**dims)[name], name
+        if name not in ("null_space_residual", "damping"):  # those two come from the diagnostics kernel
+            assert np.shares_memory(view, meas.buffer[slices[name]]), name
+    for attribute, field in ARM_1_LOAD_POSE.items():
+        assert np.shares_memory(getattr(meas, attribute), meas.buffer)
+        np.testing.assert_array_equal(getattr(meas, attribute), getattr(meas, field)[0])
+    out = compiled.evaluate(meas, 0.4, desired, P_r, P_o, int_e_f)
+    law_dims = dict(n=arm_set.n, s_r=arm_set.n_params)
+    assert out.buffer.shape == (LAW_OUTPUT.size(**law_dims),)
+    for name, sl in LAW_OUTPUT.slices(**law_dims).items():
+        assert np.shares_memory(getattr(out, name), out.buffer[sl]) and getattr(out, name).size == sl.stop - sl.start
+    assert out.P_o_dot.shape == (LOAD_PARAMETER_COUNT,) == (7,)
+    rates = out.parameter_rates
+    assert np.shares_memory(rates, out.P_r_dot) and np.shares_memory(rates, out.P_o_dot)
+    np.testing.assert_array_equal(rates, np.concatenate([getattr(out, f) for f in PARAMETER_RATE_FIELDS]))
+    # The reference's dataclasses carry the same fields, generated from the same description.
+    mn = reference.measure(q, qdot)
+    assert [f.name for f in dataclasses.fields(mn)] == ["qdot", *ARM_1_LOAD_POSE, *ARM_MEASUREMENT_FIELDS, "dynamics"]
+    on = reference.evaluate(mn, 0.4, desired, P_r, P_o, int_e_f)
+    assert tuple(f.name for f in dataclasses.fields(on)) == LAW_FIELDS
+    np.testing.assert_array_equal(on.parameter_rates, np.concatenate((on.P_r_dot, on.P_o_dot)))
+    with pytest.raises(AttributeError, match="CompiledMeasurement has no attribute 'Jdot'"):
+        meas.Jdot
+    with pytest.raises(AttributeError, match="CompiledLawOutput has no attribute 'tau_dot'"):
+        out.tau_dot
 
 
 def test_small_dense_kernels():

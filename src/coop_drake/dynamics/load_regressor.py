@@ -33,6 +33,8 @@ from coop_drake.numerics.checks import finite_vector
 from coop_drake.geometry.rotation import hat
 
 __all__ = [
+    "LOAD_PARAMETER_NAMES",
+    "LOAD_PARAMETER_COUNT",
     "load_regressor",
     "load_regressor_kernel",
     "load_regressor_reference",
@@ -43,6 +45,12 @@ __all__ = [
 ]
 
 _DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+
+#: The load parameters P_o of eqs. (7), (18), in order: the mass m and the rotational
+#: inertia about the centre of mass in the load frame (matrix entries, as in Drake/SDF).
+LOAD_PARAMETER_NAMES = ("m", "Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz")
+#: Their number, 7: the columns of Y_o.
+LOAD_PARAMETER_COUNT = len(LOAD_PARAMETER_NAMES)
 
 
 _skew = hat
@@ -82,7 +90,7 @@ def load_parameters(mass, I_body) -> np.ndarray:
 
 def load_inertia_from_parameters(P_o):
     """Inverse of :func:`load_parameters`: returns ``(mass, I_body (3, 3))``."""
-    P_o = _vec("P_o", P_o, 7)
+    P_o = _vec("P_o", P_o, LOAD_PARAMETER_COUNT)
     m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz = P_o
     return float(m), np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
 
@@ -226,7 +234,7 @@ def load_regressor_kernel(R, omega, v_o, a_o, gravity):
     Bm[0, 0], Bm[0, 1], Bm[0, 2], Bm[0, 3], Bm[0, 4], Bm[0, 5] = x0, -s12, s12, x1 - s02, x2 + s01, s11 - s22
     Bm[1, 0], Bm[1, 1], Bm[1, 2], Bm[1, 3], Bm[1, 4], Bm[1, 5] = s02, x1, -s02, x0 + s12, s22 - s00, x2 - s01
     Bm[2, 0], Bm[2, 1], Bm[2, 2], Bm[2, 3], Bm[2, 4], Bm[2, 5] = -s01, s01, x2, s00 - s11, x0 - s12, x1 + s02
-    Y = np.zeros((6, 7))
+    Y = np.zeros((6, LOAD_PARAMETER_COUNT))
     for i in range(3):
         Y[i, 0] = a_o[i] - gravity[i]  # m (a + g_l), eq. (5)
         for c in range(6):  # R B, eq. (18)
@@ -244,7 +252,7 @@ def load_regressor_reference(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np
     v_o = _vec("v_o", v_o, 6)
     a_o = _vec("a_o", a_o, 6)
     gravity = _vec("gravity", gravity, 3)
-    Y = np.zeros((6, 7))
+    Y = np.zeros((6, LOAD_PARAMETER_COUNT))
     Y[:3, 0] = a_o[:3] - gravity  # m (a + g_l), eq. (5)
     vw = v_o[3:]
     x1 = R.T @ (a_o[3:] - 0.5 * np.cross(omega, vw))

@@ -24,6 +24,12 @@ Kernels:
 * :func:`_law_kernel` — the time-dependent half: e (29), v_o (34), v_r (33), a_r (42),
   a_o (43), ρ (36)–(37), the regressor products Y_r P̂_r and Y_rᵀρ_r (17) by a
   Christoffel-polarised Newton–Euler pass, Y_o (18), τ (44)–(45) and (46)–(47).
+
+Each fills one flat buffer whose layout, and the kernels' views of it, are generated
+from :data:`coop_drake.law.layout.MEASUREMENT` and :data:`coop_drake.law.layout.LAW_OUTPUT`
+(the desired load state's from :data:`coop_drake.law.layout.DESIRED_LOAD_STATE`). Numba
+caches these kernels with the layouts compiled in; this module checks at import that the
+cache matches the descriptions (see :mod:`coop_drake.numerics.buffer_layout`).
 """
 
 from __future__ import annotations
@@ -42,11 +48,36 @@ from coop_drake.dynamics.load_regressor import load_regressor_kernel
 from coop_drake.numerics.dense import cholesky_inverse_kernel, jacobi_eigen, min_eigenpair
 from coop_drake.geometry.rotation import (left_jacobian_inverse_apply_kernel, rotation_from_unit_quaternion_kernel,
                                  rotation_log_kernel)
+from coop_drake.law.layout import (ARM_1_LOAD_POSE, DESIRED_LOAD_STATE, DESIRED_LOAD_STATE_SIZE, LAW_OUTPUT,
+                                   LOAD_PARAMETER_COUNT, MEASUREMENT, PARAMETER_RATE_FIELDS)
 
 __all__ = ["CompiledArmSet", "CompiledControlLaw", "SingularJacobianError", "all_finite", "quaternion_norm_if_finite"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
+# The kernels' views of their buffers, generated from the layouts (coop_drake.law.layout).
+_measurement_views = MEASUREMENT.numba_views
+_law_views = LAW_OUTPUT.numba_views
+#: Where each part of the desired load state starts (compile-time constants: the few
+#: entries the kernels read cost no views).
+_X_D = DESIRED_LOAD_STATE.offsets_tuple()
+
+#: The layouts the kernels read, as numba freezes them into its cache of this module.
+_LAYOUT_FINGERPRINTS = (MEASUREMENT.fingerprint(), LAW_OUTPUT.fingerprint(), DESIRED_LOAD_STATE.fingerprint())
+
+
+@_jit
+def _cached_layout_fingerprints():
+    """The fingerprints of the layouts this module's kernels were compiled with: a cached
+    copy keeps the values of the time it was compiled, like the kernels' offsets."""
+    return _LAYOUT_FINGERPRINTS
+
+
+if _cached_layout_fingerprints() != _LAYOUT_FINGERPRINTS:
+    raise ImportError(
+        f"numba's cache of {__file__} was compiled for other data layouts than coop_drake.law.layout and "
+        f"coop_drake.trajectories.load_state_layout describe now: delete the files compiled_law.*.nbi and "
+        f"compiled_law.*.nbc in {_cached_layout_fingerprints.stats.cache_path} and import again")
 
 
 # --------------------------------------------------------------------------------------
@@ -74,62 +105,6 @@ def _gain_times(diag, MT, y, scale, out):
 # --------------------------------------------------------------------------------------
 
 
-MEASUREMENT_FIELDS = ("R_load_arms", "p_load_arms", "xdot", "r", "J", "J_pinv", "J_pinv_dot", "null_velocity",
-                      "null_velocity_dot", "null_space_residual", "G", "G_pinv", "JJt", "damping",
-                      "R_bodies", "p_bodies", "S", "Sdot", "V")
-"""The views of :func:`_measurement_views`, in order (see ArmMeasurement for their meaning;
-R_bodies, p_bodies, S, Sdot, V are the kinematics of :func:`_forward_kinematics`)."""
-
-
-def _measurement_size(k: int, m: int, B: int) -> int:
-    return 9 * k + 3 * k + 6 + 3 * k + 3 * 6 * k * m + 2 * k * m + k + 3 * 36 * k + k + 12 * k * B + 18 * k * B
-
-
-@_jit
-def _measurement_views(buf, k, m, B):
-    """The arrays of one measurement as views of its flat buffer (MEASUREMENT_FIELDS)."""
-    o = 0
-    R_load = buf[o:o + 9 * k].reshape((k, 3, 3))
-    o += 9 * k
-    p_load = buf[o:o + 3 * k].reshape((k, 3))
-    o += 3 * k
-    xdot = buf[o:o + 6]
-    o += 6
-    r = buf[o:o + 3 * k].reshape((k, 3))
-    o += 3 * k
-    J = buf[o:o + 6 * k * m].reshape((k, 6, m))
-    o += 6 * k * m
-    J_pinv = buf[o:o + 6 * k * m].reshape((k, m, 6))
-    o += 6 * k * m
-    J_pinv_dot = buf[o:o + 6 * k * m].reshape((k, m, 6))
-    o += 6 * k * m
-    null_velocity = buf[o:o + k * m].reshape((k, m))
-    o += k * m
-    null_velocity_dot = buf[o:o + k * m].reshape((k, m))
-    o += k * m
-    residual = buf[o:o + k]
-    o += k
-    G = buf[o:o + 36 * k].reshape((6, 6 * k))
-    o += 36 * k
-    G_pinv = buf[o:o + 36 * k].reshape((6 * k, 6))
-    o += 36 * k
-    A = buf[o:o + 36 * k].reshape((k, 6, 6))
-    o += 36 * k
-    damping = buf[o:o + k]
-    o += k
-    R = buf[o:o + 9 * k * B].reshape((k, B, 3, 3))
-    o += 9 * k * B
-    p = buf[o:o + 3 * k * B].reshape((k, B, 3))
-    o += 3 * k * B
-    S = buf[o:o + 6 * k * B].reshape((k, B, 6))
-    o += 6 * k * B
-    Sdot = buf[o:o + 6 * k * B].reshape((k, B, 6))
-    o += 6 * k * B
-    V = buf[o:o + 6 * k * B].reshape((k, B, 6))
-    return (R_load, p_load, xdot, r, J, J_pinv, J_pinv_dot, null_velocity, null_velocity_dot, residual, G, G_pinv,
-            A, damping, R, p, S, Sdot, V)
-
-
 @_jit
 def _measure_kernel(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, qoff, dofs, tool,
                     p_tool_load, R_tool_load, q_c, M_h, mu, s0, max_damping, buf):
@@ -138,8 +113,12 @@ def _measure_kernel(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, qoff, d
     k = nbody.shape[0]
     m = M_h.shape[1]
     B = parent.shape[1]
-    (R_load, p_load, xdot, r, J, J_pinv, J_pinv_dot, null_velocity, null_velocity_dot, residual, G, G_pinv,
-     A, damping, R, p, S, Sdot, V) = _measurement_views(buf, k, m, B)
+    views = _measurement_views(buf, k, m, B)
+    R_load, p_load, xdot, r, J = views.R_load_arms, views.p_load_arms, views.xdot, views.r, views.J
+    J_pinv, J_pinv_dot, A, damping = views.J_pinv, views.J_pinv_dot, views.JJt, views.damping
+    null_velocity, null_velocity_dot, residual = views.null_velocity, views.null_velocity_dot, views.null_space_residual
+    G, G_pinv = views.G, views.G_pinv
+    R, p, S, Sdot, V = views.R_bodies, views.p_bodies, views.S, views.Sdot, views.V
     fill_forward_kinematics(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, R, p, S, Sdot, V)
     Jdot = np.zeros((k, 6, m))
     for i in range(k):
@@ -291,7 +270,7 @@ def _internal_force_kernel(buf, k, m, B, F_e, F_Id_load):
     """F_I = F_e − G⁺(G F_e) (eq. 16) and e_f = F_I − F_I,d (F_I,d rotated from the load
     frame by arm 1's R_load), both (6k,)."""
     views = _measurement_views(buf, k, m, B)
-    R_load, G, G_pinv = views[0][0], views[10], views[11]
+    R_load, G, G_pinv = views.R_load_arms[0], views.G, views.G_pinv
     F_Id = np.empty(6 * k)
     wrenches_to_world_kernel(R_load, F_Id_load, F_Id)
     F_o = np.empty(6)
@@ -307,7 +286,8 @@ def _diagnostics_kernel(buf, k, m, B):
     measurement (see ArmMeasurement.jacobian_condition and
     coop_drake.law.reference_law.load_pose_disagreement)."""
     views = _measurement_views(buf, k, m, B)
-    R_load, p_load, residual, A, damping = views[0], views[1], views[9], views[12], views[13]
+    R_load, p_load, residual = views.R_load_arms, views.p_load_arms, views.null_space_residual
+    A, damping = views.JJt, views.damping
     out = np.empty(3 * k + 2)
     for i in range(k):
         out[i] = residual[i]
@@ -342,8 +322,9 @@ def _diagnostics_kernel(buf, k, m, B):
 def _load_reference(R, p, xdot, desired, gamma):
     """e (29), v_o (34) and v̇_o (see coop_drake.law.reference_law.load_reference)."""
     d = desired
+    p_d, q_d, v_d, w_d, a_d, alpha_d = _X_D  # offsets of p_d, the quaternion, v_d, ω_d, a_d, α_d
     Rd = np.empty((3, 3))
-    rotation_from_unit_quaternion_kernel(d[3], d[4], d[5], d[6], Rd)
+    rotation_from_unit_quaternion_kernel(d[q_d], d[q_d + 1], d[q_d + 2], d[q_d + 3], Rd)
     E = np.empty((3, 3))  # E = R R_dᵀ
     for i in range(3):
         for j in range(3):
@@ -352,8 +333,8 @@ def _load_reference(R, p, xdot, desired, gamma):
     Ewd = np.empty(3)
     Eal = np.empty(3)
     for i in range(3):
-        Ewd[i] = E[i, 0] * d[10] + E[i, 1] * d[11] + E[i, 2] * d[12]
-        Eal[i] = E[i, 0] * d[16] + E[i, 1] * d[17] + E[i, 2] * d[18]
+        Ewd[i] = E[i, 0] * d[w_d] + E[i, 1] * d[w_d + 1] + E[i, 2] * d[w_d + 2]
+        Eal[i] = E[i, 0] * d[alpha_d] + E[i, 1] * d[alpha_d + 1] + E[i, 2] * d[alpha_d + 2]
     v0, v1, v2, w0, w1, w2 = xdot[0], xdot[1], xdot[2], xdot[3], xdot[4], xdot[5]
     pd0, pd1, pd2 = left_jacobian_inverse_apply_kernel(phi0, phi1, phi2, w0 - Ewd[0], w1 - Ewd[1], w2 - Ewd[2])
     g = gamma
@@ -362,9 +343,9 @@ def _load_reference(R, p, xdot, desired, gamma):
     v_o_dot = np.empty(6)
     e[3], e[4], e[5] = phi0, phi1, phi2
     for i in range(3):
-        e[i] = p[i] - d[i]
-        v_o[i] = d[7 + i] - g * e[i]
-        v_o_dot[i] = d[13 + i] - g * (xdot[i] - d[7 + i])
+        e[i] = p[i] - d[p_d + i]
+        v_o[i] = d[v_d + i] - g * e[i]
+        v_o_dot[i] = d[a_d + i] - g * (xdot[i] - d[v_d + i])
     v_o[3], v_o[4], v_o[5] = Ewd[0] - g * phi0, Ewd[1] - g * phi1, Ewd[2] - g * phi2
     v_o_dot[3] = w1 * Ewd[2] - w2 * Ewd[1] + Eal[0] - g * pd0
     v_o_dot[4] = w2 * Ewd[0] - w0 * Ewd[2] + Eal[1] - g * pd1
@@ -372,45 +353,22 @@ def _load_reference(R, p, xdot, desired, gamma):
     return e, v_o, v_o_dot
 
 
-LAW_FIELDS = ("tau", "P_r_dot", "P_o_dot", "e", "v_o", "a_o", "v_r", "a_r", "s_r", "s_o")
-"""The views of :func:`_law_views`, in order (see ControlLawOutput)."""
-
-
-def _law_sizes(n: int, s_r: int) -> tuple:
-    return (n, s_r, 7, 6, 6, 6, n, n, n, 6)
-
-
-@_jit
-def _law_views(out, n, s_r):
-    """The arrays of one law evaluation as views of its flat buffer (LAW_FIELDS)."""
-    tau = out[0:n]
-    o = n
-    P_r_dot = out[o:o + s_r]
-    o += s_r
-    P_o_dot = out[o:o + 7]
-    o += 7
-    e = out[o:o + 6]
-    v_o = out[o + 6:o + 12]
-    a_o = out[o + 12:o + 18]
-    o += 18
-    v_r = out[o:o + n]
-    a_r = out[o + n:o + 2 * n]
-    s_r = out[o + 2 * n:o + 3 * n]
-    s_o = out[o + 3 * n:o + 3 * n + 6]
-    return tau, P_r_dot, P_o_dot, e, v_o, a_o, v_r, a_r, s_r, s_o
-
-
 @_jit
 def _law_kernel(nbody, parent, qidx, pofs, qoff, dofs, gravity, meas, m, qd, w, lam, desired, P_r, P_o,
                 int_e_f, gamma, K_r, adaptation_r, adaptation_o, K_o, K_f, F_Id_load, out):
-    """Fills ``out`` (see :func:`_law_views`) from the measurement buffer ``meas``."""
+    """Fills ``out`` (layout LAW_OUTPUT) from the measurement buffer ``meas`` (layout MEASUREMENT)."""
     k, B = parent.shape
     n = qd.shape[0]
-    (R_load_arms, p_load_arms, xdot, r, J, J_pinv, J_pinv_dot, null_velocity, null_velocity_dot, _res, _G,
-     G_pinv, _A, _damping, R, p, S, Sdot, V) = _measurement_views(meas, k, m, B)
-    R_load = R_load_arms[0]
-    p_load = p_load_arms[0]
-    tau, P_r_dot, P_o_dot, e_out, v_o_out, a_o_out, v_r, a_r, s_r, s_o = _law_views(out, n, P_r.shape[0])
+    views = _measurement_views(meas, k, m, B)
+    R_load = views.R_load_arms[0]
+    p_load = views.p_load_arms[0]
+    xdot, r, J, J_pinv, J_pinv_dot = views.xdot, views.r, views.J, views.J_pinv, views.J_pinv_dot
+    null_velocity, null_velocity_dot, G_pinv = views.null_velocity, views.null_velocity_dot, views.G_pinv
+    R, p, S, Sdot, V = views.R_bodies, views.p_bodies, views.S, views.Sdot, views.V
+    result = _law_views(out, n, P_r.shape[0])
+    tau, P_r_dot, P_o_dot = result.tau, result.P_r_dot, result.P_o_dot
+    e_out, v_o_out, a_o_out = result.e, result.v_o, result.a_o
+    v_r, a_r, s_r, s_o = result.v_r, result.a_r, result.s_r, result.s_o
     e, v_o, v_o_dot = _load_reference(R_load, p_load, xdot, desired, gamma)
     # eq. (33): v_r = J⁺ v_o + μ P_J ∇H, and its exact derivative.
     v_r_dot = np.empty(n)
@@ -445,7 +403,7 @@ def _law_kernel(nbody, parent, qidx, pofs, qoff, dofs, gravity, meas, m, qd, w, 
     Fo = np.empty(6)
     for a in range(6):
         x = 0.0
-        for c in range(7):
+        for c in range(LOAD_PARAMETER_COUNT):
             x += Y_o[a, c] * P_o[c]
         for c in range(6):
             x -= K_o[a, c] * s_o[c]
@@ -472,8 +430,8 @@ def _law_kernel(nbody, parent, qidx, pofs, qoff, dofs, gravity, meas, m, qd, w, 
     _gain_times(K_r[0], K_r[1], s_r, -1.0, tau)
     P_r_dot[:] = 0.0
     _gain_times(adaptation_r[0], adaptation_r[1], Y_r_T_rho, -w, P_r_dot)  # eq. (46)
-    yo = np.zeros(7)
-    for c in range(7):
+    yo = np.zeros(LOAD_PARAMETER_COUNT)
+    for c in range(LOAD_PARAMETER_COUNT):
         for a in range(6):
             yo[c] += Y_o[a, c] * rho_o[a]
     P_o_dot[:] = 0.0
@@ -528,13 +486,13 @@ class CompiledControlLaw:
         self._K_f = np.ascontiguousarray(gains.K_f, dtype=float)
         self._F_Id_load = np.ascontiguousarray(np.reshape(gains.internal_force_load, (k, 6)), dtype=float)
         self._B = A.parent.shape[1]
-        self._measurement_size = _measurement_size(k, self.m, self._B)
-        sizes = _law_sizes(A.n, A.n_params)
-        ends = np.cumsum(sizes).tolist()
-        self._law_size = ends[-1]
-        self._law_slices = {name: slice(e - d, e) for name, d, e in zip(LAW_FIELDS, sizes, ends)}
+        self._measurement_size = MEASUREMENT.size(k=k, m=self.m, B=self._B)
+        law_dims = {"n": A.n, "s_r": A.n_params}
+        self._law_size = LAW_OUTPUT.size(**law_dims)
+        self._law_slices = LAW_OUTPUT.slices(**law_dims)
         # [P̂_r rate; P̂_o rate] are adjacent: the state derivative without a copy.
-        self._law_slices["parameter_rates"] = slice(ends[0], ends[2])
+        self._law_slices["parameter_rates"] = LAW_OUTPUT.span(PARAMETER_RATE_FIELDS[0], PARAMETER_RATE_FIELDS[-1],
+                                                              **law_dims)
 
     def measure(self, q, qdot, *, validate: bool = True) -> "CompiledMeasurement":
         """The state-only half (see :func:`coop_drake.law.reference_law.measure_arms`).
@@ -574,9 +532,9 @@ class CompiledControlLaw:
         g = self.gains
         w, lam = g.weighting.weight_and_rate(t)
         if validate:
-            desired = checked_vector("desired", desired, 19)
+            desired = checked_vector("desired", desired, DESIRED_LOAD_STATE_SIZE)
             P_r = checked_vector("P_r", P_r, A.n_params)
-            P_o = checked_vector("P_o", P_o, 7)
+            P_o = checked_vector("P_o", P_o, LOAD_PARAMETER_COUNT)
             int_e_f = checked_vector("int_e_f", int_e_f, 6 * self.k)
         out = np.empty(self._law_size)
         _law_kernel(
@@ -595,11 +553,13 @@ class CompiledControlLaw:
 
 
 class CompiledMeasurement:
-    """The state-only half of the law in one flat buffer (:func:`_measurement_views`).
+    """The state-only half of the law in one flat buffer (layout :data:`coop_drake.law.layout.MEASUREMENT`).
 
     Has the attributes of :class:`coop_drake.law.reference_law.ArmMeasurement` (``J``,
-    ``J_pinv``, ``G``, ``R_load``, ``jacobian_condition`` …); the views are made
-    the first time one is asked for, since the compiled law reads the buffer itself.
+    ``J_pinv``, ``G``, ``R_load``, ``jacobian_condition`` …) and the arms' kinematics
+    (``R_bodies``, ``p_bodies``, ``S``, ``Sdot``, ``V``), all views of the buffer; the
+    views are made the first time one is asked for, since the compiled law reads the
+    buffer itself.
     """
 
     __slots__ = ("buffer", "qdot", "_dims", "_views", "_diagnostics")
@@ -643,9 +603,10 @@ class CompiledMeasurement:
             raise AttributeError(name)
         views = self._views
         if views is None:
-            views = self._views = dict(zip(MEASUREMENT_FIELDS, _measurement_views(self.buffer, *self._dims)))
-            views["R_load"] = views["R_load_arms"][0]
-            views["p_load"] = views["p_load_arms"][0]
+            views = MEASUREMENT.views(self.buffer, **dict(zip(MEASUREMENT.dimensions, self._dims)))._asdict()
+            for attribute, field in ARM_1_LOAD_POSE.items():
+                views[attribute] = views[field][0]
+            self._views = views
         try:
             return views[name]
         except KeyError:
@@ -653,8 +614,10 @@ class CompiledMeasurement:
 
 
 class CompiledLawOutput:
-    """One evaluation of the compiled law in one flat buffer (:func:`_law_views`), with
-    the attributes of :class:`coop_drake.law.reference_law.ControlLawOutput`."""
+    """One evaluation of the compiled law in one flat buffer (layout
+    :data:`coop_drake.law.layout.LAW_OUTPUT`), with the attributes of
+    :class:`coop_drake.law.reference_law.ControlLawOutput`: its fields and
+    ``parameter_rates`` (the [Ṗ_r; Ṗ_o] slice, no copy) as views of the buffer."""
 
     __slots__ = ("buffer", "_slices", "w", "rate")
 
@@ -683,11 +646,12 @@ def _gain_operand(M) -> tuple:
 
 @_jit
 def quaternion_norm_if_finite(desired):
-    """‖desired[3:7]‖ (the desired load quaternion), or NaN if any entry of the desired
+    """The norm of the desired load state's quaternion, or NaN if any entry of the desired
     load state is NaN or infinite."""
     for v in desired:
         if not math.isfinite(v):
             return np.nan
-    return math.sqrt(desired[3] ** 2 + desired[4] ** 2 + desired[5] ** 2 + desired[6] ** 2)
+    q = _X_D.quaternion
+    return math.sqrt(desired[q] ** 2 + desired[q + 1] ** 2 + desired[q + 2] ** 2 + desired[q + 3] ** 2)
 
 

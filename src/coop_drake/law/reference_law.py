@@ -38,9 +38,10 @@ from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
 from coop_drake.dynamics.load_regressor import load_regressor
 from coop_drake.dynamics.redundancy import jacobian_condition, singularity_robust_pinv_and_dot
 from coop_drake.geometry.rotation import cross, left_jacobian_inverse_apply, rotation_log_scalar
-
-DESIRED_LOAD_STATE_SIZE = 19
-"""[p_d (3), quaternion w, x, y, z (4), v_d (3), ω_d (3), a_d (3), α_d (3)]."""
+from coop_drake.law.layout import ARM_1_LOAD_POSE, ARM_MEASUREMENT_FIELDS, LAW_OUTPUT, MEASUREMENT, PARAMETER_RATE_FIELDS
+from coop_drake.law.layout import DESIRED_LOAD_STATE_SIZE  # noqa: F401 (defined here before; kept importable)
+from coop_drake.trajectories.load_state_layout import (ACCELERATION, ANGULAR_ACCELERATION, ANGULAR_VELOCITY, POSITION,
+                                                       QUATERNION, VELOCITY)
 
 
 class ArmLayout:
@@ -77,53 +78,15 @@ class ArmLayout:
         return x.reshape(-1)[self.index]
 
 
-@dataclasses.dataclass
-class ArmMeasurement:
-    """Quantities of the control law that depend only on the measured [q; q̇].
+def _attributes(layout, names) -> str:
+    """The ``Attributes:`` lines of a generated docstring for the fields ``names`` of ``layout``."""
+    return "".join(f"    {name}: {layout.summary(name)}.\n" for name in names)
 
-    Arrays with an ``m`` axis are padded per arm to the largest n_i (padded
-    joints have zero Jacobian columns and zero entries everywhere).
 
-    Attributes:
-        qdot: (n,) stacked joint velocities.
-        R_load, p_load: load orientation (3, 3) and centre-of-mass position (3,)
-            from arm 1 and its grasp (eq. 21, x = K_1(q_1)).
-        R_load_arms, p_load_arms: (k, 3, 3), (k, 3) the same from each arm
-            (x = K_i(q_i)); under assumption A1 they agree, see
-            :func:`load_pose_disagreement`.
-        xdot: (6,) load twist [ẋ_p; ω] = J_1 q̇_1 (eq. 15).
-        r: (k, 3) world vectors from the load centre of mass to each grasp point.
-        J: (k, 6, m) load Jacobians J_i = T_i⁻ᵀ J_ei (eq. 21): the Jacobian of the
-            load's centre of mass carried by arm i's tool.
-        J_pinv, J_pinv_dot: (k, m, 6) J_i⁺ and its exact time derivative.
-        null_velocity, null_velocity_dot: (k, m) μ_i P_Ji ∇H_i (eq. 33) and its
-            exact time derivative.
-        null_space_residual: (k,) ‖P_Ji ∇H_i‖ (Proposition 5).
-        G, G_pinv: grasp matrix (6, 6k) (eq. 9) and G⁺ (6k, 6) (eq. 16).
-        JJt: (k, 6, 6) J_i J_iᵀ (for the condition number, assumption A4).
-        damping: (k,) damped-least-squares damping in use (0: plain J⁺).
-        dynamics: the arm-set kinematic state, for the regressor products (an
-            ``ArmSetState``; the compiled law keeps its own kinematic arrays here).
-    """
+class _ArmMeasurementProperties:
+    """What :class:`ArmMeasurement` computes from its fields."""
 
-    qdot: np.ndarray
-    R_load: np.ndarray
-    p_load: np.ndarray
-    R_load_arms: np.ndarray
-    p_load_arms: np.ndarray
-    xdot: np.ndarray
-    r: np.ndarray
-    J: np.ndarray
-    J_pinv: np.ndarray
-    J_pinv_dot: np.ndarray
-    null_velocity: np.ndarray
-    null_velocity_dot: np.ndarray
-    null_space_residual: np.ndarray
-    G: np.ndarray
-    G_pinv: np.ndarray
-    JJt: np.ndarray
-    damping: np.ndarray
-    dynamics: object
+    __slots__ = ()
 
     @property
     def jacobian_condition(self) -> np.ndarray:
@@ -134,6 +97,30 @@ class ArmMeasurement:
     def load_pose_disagreement(self) -> np.ndarray:
         """(2,) see :func:`load_pose_disagreement`."""
         return load_pose_disagreement(self)
+
+
+ArmMeasurement = dataclasses.make_dataclass(
+    "ArmMeasurement",
+    [("qdot", np.ndarray)] + [(name, np.ndarray) for name in (*ARM_1_LOAD_POSE, *ARM_MEASUREMENT_FIELDS)]
+    + [("dynamics", object)],
+    bases=(_ArmMeasurementProperties,),
+    namespace={"__module__": __name__, "__doc__": (
+        """Quantities of the control law that depend only on the measured [q; q̇].
+
+Its fields other than qdot, R_load, p_load and dynamics are those of
+:data:`coop_drake.law.layout.MEASUREMENT` (:data:`~coop_drake.law.layout.ARM_MEASUREMENT_FIELDS`),
+the compiled law's measurement buffer. Arrays with an ``m`` axis are padded per arm to
+the largest n_i (padded joints have zero Jacobian columns and zero entries everywhere).
+
+Attributes:
+    qdot: (n,) stacked joint velocities.
+    R_load, p_load: load orientation (3, 3) and centre-of-mass position (3,) from arm 1
+        and its grasp (eq. 21, x = K_1(q_1)): arm 1's rows of R_load_arms, p_load_arms.
+""" + _attributes(MEASUREMENT, ARM_MEASUREMENT_FIELDS) + """\
+    dynamics: the arm-set kinematic state, for the regressor products (an
+        ``ArmSetState``; the compiled law keeps its own kinematic arrays instead).
+""")},
+)
 
 
 def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_load, gains) -> ArmMeasurement:
@@ -181,37 +168,32 @@ def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_l
     )
 
 
-@dataclasses.dataclass
-class ControlLawOutput:
-    """Everything eqs. (29)–(47) produce at one instant.
+class _ControlLawOutputProperties:
+    """What :class:`ControlLawOutput` computes from its fields."""
 
-    Attributes:
-        tau: (n,) joint torques, eq. (44), stacked.
-        P_r_dot, P_o_dot: parameter update rates, eqs. (46)–(47).
-        e: (6,) load pose error [p − p_d; φ] (eq. 29 with a rotation-vector error).
-        v_o, a_o: (6,) load reference velocity (34) and acceleration (43).
-        v_r, a_r: (n,) joint reference velocity (33) and acceleration (42).
-        s_r: (n,) q̇ − v_r; s_o: (6,) ẋ − v_o.
-        w, rate: the weight w_t and λ_t = ẇ/w.
-    """
-
-    tau: np.ndarray
-    P_r_dot: np.ndarray
-    P_o_dot: np.ndarray
-    e: np.ndarray
-    v_o: np.ndarray
-    a_o: np.ndarray
-    v_r: np.ndarray
-    a_r: np.ndarray
-    s_r: np.ndarray
-    s_o: np.ndarray
-    w: float
-    rate: float
+    __slots__ = ()
 
     @property
     def parameter_rates(self) -> np.ndarray:
         """[Ṗ_r; Ṗ_o], eqs. (46)–(47)."""
-        return np.concatenate((self.P_r_dot, self.P_o_dot))
+        return np.concatenate([getattr(self, name) for name in PARAMETER_RATE_FIELDS])
+
+
+ControlLawOutput = dataclasses.make_dataclass(
+    "ControlLawOutput",
+    [(name, np.ndarray) for name in LAW_OUTPUT.names] + [("w", float), ("rate", float)],
+    bases=(_ControlLawOutputProperties,),
+    namespace={"__module__": __name__, "__doc__": (
+        """Everything eqs. (29)–(47) produce at one instant.
+
+Its array fields are those of :data:`coop_drake.law.layout.LAW_OUTPUT`, the compiled
+law's output buffer (dimensions n joints, s_r robot parameters).
+
+Attributes:
+""" + _attributes(LAW_OUTPUT, LAW_OUTPUT.names) + """\
+    w, rate: the weight w_t and λ_t = ẇ/w.
+""")},
+)
 
 
 def load_reference(meas: ArmMeasurement, desired: np.ndarray, gamma: float):
@@ -225,7 +207,7 @@ def load_reference(meas: ArmMeasurement, desired: np.ndarray, gamma: float):
         (e, v_o, v_o_dot), each (6,).
     """
     d = desired.tolist()
-    w_, x_, y_, z_ = d[3:7]  # R_d from the unit quaternion (w, x, y, z)
+    w_, x_, y_, z_ = d[QUATERNION]  # R_d from the unit quaternion (w, x, y, z)
     Rd = (
         (1 - 2 * (y_ * y_ + z_ * z_), 2 * (x_ * y_ - w_ * z_), 2 * (x_ * z_ + w_ * y_)),
         (2 * (x_ * y_ + w_ * z_), 1 - 2 * (x_ * x_ + z_ * z_), 2 * (y_ * z_ - w_ * x_)),
@@ -234,14 +216,15 @@ def load_reference(meas: ArmMeasurement, desired: np.ndarray, gamma: float):
     R = meas.R_load.tolist()
     E = [[R[i][0] * Rd[j][0] + R[i][1] * Rd[j][1] + R[i][2] * Rd[j][2] for j in range(3)] for i in range(3)]
     phi = rotation_log_scalar(E)
-    wd, ald = d[10:13], d[16:19]
+    wd, ald = d[ANGULAR_VELOCITY], d[ANGULAR_ACCELERATION]
     Ewd = [E[i][0] * wd[0] + E[i][1] * wd[1] + E[i][2] * wd[2] for i in range(3)]
     Eal = [E[i][0] * ald[0] + E[i][1] * ald[1] + E[i][2] * ald[2] for i in range(3)]
     v0, v1, v2, w0, w1, w2 = meas.xdot.tolist()
     phi_dot = left_jacobian_inverse_apply(phi, (w0 - Ewd[0], w1 - Ewd[1], w2 - Ewd[2]))
     p = meas.p_load.tolist()
-    ep = (p[0] - d[0], p[1] - d[1], p[2] - d[2])
-    vd, ad = d[7:10], d[13:16]
+    pd = d[POSITION]
+    ep = (p[0] - pd[0], p[1] - pd[1], p[2] - pd[2])
+    vd, ad = d[VELOCITY], d[ACCELERATION]
     wxE = (w1 * Ewd[2] - w2 * Ewd[1], w2 * Ewd[0] - w0 * Ewd[2], w0 * Ewd[1] - w1 * Ewd[0])
     g = gamma
     e = np.array((*ep, *phi))  # eq. (29)
@@ -260,8 +243,9 @@ def evaluate_control_law(meas, layout, t, desired, P_r, P_o, int_e_f, gains) -> 
         meas: :func:`measure_arms` at the current measured state.
         layout: the arm-set padding layout.
         t: time (s).
-        desired: (19,) desired load state (see ``DESIRED_LOAD_STATE_SIZE``).
-        P_r, P_o: current estimates P̂_r (s_r,), P̂_o (7,).
+        desired: (19,) desired load state (layout
+            :data:`coop_drake.trajectories.load_state_layout.DESIRED_LOAD_STATE`).
+        P_r, P_o: current estimates P̂_r (s_r,), P̂_o (7,) (``LOAD_PARAMETER_COUNT``).
         int_e_f: (6k,) ∫e_f.
         gains: the validated gains.
     """
