@@ -38,7 +38,7 @@ from coop_drake.plant.initial_configuration import (
     solve_initial_configuration,
 )
 from coop_drake.systems.internal_force import AddInternalForceEstimator
-from coop_drake.dynamics.load_regressor import load_parameters
+from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_COUNT, load_parameters
 from coop_drake.config.scenario import Scenario
 from coop_drake.systems.trajectory_source import LoadTrajectorySource
 from coop_drake.systems.wrist_sensor import AddWristWrenchSensor
@@ -339,7 +339,7 @@ def build_simulation(
         "velocity_error": (controller.GetOutputPort("velocity_error"), "rad/s", _arm_labels(handle, "s")),
         "load_velocity_error": (controller.GetOutputPort("load_velocity_error"), "m/s | rad/s", twist_labels),
         "parameter_estimates": (controller.GetOutputPort("parameter_estimates"), "kg, kg·m, kg·m²",
-                                [f"P_r[{j}]" for j in range(s_r)] + [f"P_o[{j}]" for j in range(7)]),
+                                [f"P_r[{j}]" for j in range(s_r)] + [f"P_o[{j}]" for j in range(LOAD_PARAMETER_COUNT)]),
         "measured_wrenches": (wrenches_to_controller, "N | N·m", wrench_labels),
         "internal_force": (estimator.GetOutputPort("internal_force"), "N | N·m", wrench_labels),
         "object_wrench": (estimator.GetOutputPort("object_wrench"), "N | N·m", ["fx", "fy", "fz", "tx", "ty", "tz"]),

@@ -11,24 +11,17 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from coop_drake.errors import GainError, InputError, ParameterEstimateError
-from coop_drake.law.reference_law import (
-    DESIRED_LOAD_STATE_SIZE,
-    ArmLayout,
-    NumpyControlLaw,
-)
+from coop_drake.law.layout import ESTIMATOR_STATE, LOAD_PARAMETER_COUNT, LOAD_PARAMETER_NAMES
+from coop_drake.law.reference_law import ArmLayout, NumpyControlLaw
 from coop_drake.systems.cache_entries import object_value_producer
 from coop_drake.dynamics.compiled_chain import all_finite
 from coop_drake.law.compiled_law import CompiledControlLaw, quaternion_norm_if_finite
 from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
 from coop_drake.plant.arm_model import arm_chain_of
 from coop_drake.law.gains import ControllerGains
+from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_SIZE, QUATERNION
 
 LAW_BACKENDS = ("compiled", "numpy")
-
-LOAD_PARAMETER_COUNT = 7
-
-
-
 
 
 class AdaptiveCooperativeController(LeafSystem):
@@ -64,6 +57,8 @@ class AdaptiveCooperativeController(LeafSystem):
         desired_load_state: (19) [p_d (3), unit quaternion w, x, y, z (4), v_d (3),
             ω_d (3), a_d (3), α_d (3)], world frame. A quaternion whose norm is off
             by more than 1e-3 is rejected; a smaller deviation is normalised.
+            :data:`coop_drake.systems.trajectory_source.DesiredLoadState` names its
+            components (``DesiredLoadState(v).quaternion_w`` …).
         measured_wrenches: (6k) F_e per arm, [f; η] that the arm applies ON the
             load, at its grasp point, in the world frame (eqs. 2, 4).
 
@@ -149,7 +144,9 @@ class AdaptiveCooperativeController(LeafSystem):
                 f"are required, got {P_r0.size}"
             )
         if P_o0.shape != (LOAD_PARAMETER_COUNT,):
-            raise ParameterEstimateError(f"initial_load_parameters: 7 values are required, got {P_o0.size}")
+            raise ParameterEstimateError(
+                f"initial_load_parameters: {LOAD_PARAMETER_COUNT} values [{', '.join(LOAD_PARAMETER_NAMES)}] are "
+                f"required, got {P_o0.size}")
         if not (np.all(np.isfinite(P_r0)) and np.all(np.isfinite(P_o0))):
             raise ParameterEstimateError("initial parameter estimates contain NaN or Inf")
         if gains.K_r.shape != (self.n, self.n) or gains.mu.shape != (self.k,):
@@ -170,9 +167,8 @@ class AdaptiveCooperativeController(LeafSystem):
         #: How often each half of the law was computed (for benchmarks and tests).
         self.evaluation_counts = {"measurement": 0, "law": 0}
         k, n, s_r = self.k, self.n, self.num_robot_parameters
-        self._slice_P_r = slice(0, s_r)
-        self._slice_P_o = slice(s_r, s_r + 7)
-        self._slice_int = slice(s_r + 7, s_r + 7 + 6 * k)
+        state = ESTIMATOR_STATE.slices(s_r=s_r, k=k)
+        self._slice_P_r, self._slice_P_o, self._slice_int = state["P_r"], state["P_o"], state["int_e_f"]
 
         self.arm_state_port = self.DeclareVectorInputPort("arm_state", 2 * n)
         self.desired_port = self.DeclareVectorInputPort("desired_load_state", DESIRED_LOAD_STATE_SIZE)
@@ -209,8 +205,8 @@ class AdaptiveCooperativeController(LeafSystem):
         self.DeclareVectorOutputPort("velocity_error", n, lambda c, o: o.SetFromVector(self._law(c).s_r), law)
         self.DeclareVectorOutputPort("load_velocity_error", 6, lambda c, o: o.SetFromVector(self._law(c).s_o), law)
         self.DeclareVectorOutputPort(
-            "parameter_estimates", s_r + 7,
-            lambda c, o: o.SetFromVector(self.estimator_state(c)[: s_r + 7]),
+            "parameter_estimates", s_r + LOAD_PARAMETER_COUNT,
+            lambda c, o: o.SetFromVector(self.estimator_state(c)[: s_r + LOAD_PARAMETER_COUNT]),
             {state_ticket},
         )
         self.DeclareVectorOutputPort(
@@ -284,7 +280,7 @@ class AdaptiveCooperativeController(LeafSystem):
                 f"at t = {context.get_time():.6f} s (a unit quaternion w, x, y, z is required)"
             )
         if qn != 1.0:
-            desired[3:7] /= qn  # Eval returned a copy
+            desired[QUATERNION] /= qn  # Eval returned a copy
         xc = self.estimator_state(context)
         value.set_value(
             self.law.evaluate(
