@@ -39,7 +39,7 @@ from coop_drake.plant.initial_configuration import (
     solve_initial_configuration,
 )
 from coop_drake.systems.internal_force import AddInternalForceEstimator
-from coop_drake.dynamics.load_regressor import load_parameters
+from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_COUNT, load_parameters
 from coop_drake.config.scenario import Scenario
 from coop_drake.systems.trajectory_source import LoadTrajectorySource
 from coop_drake.systems.wrist_sensor import AddWristWrenchSensor
@@ -354,7 +354,7 @@ def build_simulation(
         "velocity_error": (controller.get_velocity_error_output_port(), "rad/s", _arm_labels(handle, "s")),
         "load_velocity_error": (controller.get_load_velocity_error_output_port(), "m/s | rad/s", twist_labels),
         "parameter_estimates": (controller.get_parameter_estimates_output_port(), "kg, kg·m, kg·m²",
-                                [f"P_r[{j}]" for j in range(s_r)] + [f"P_o[{j}]" for j in range(7)]),
+                                [f"P_r[{j}]" for j in range(s_r)] + [f"P_o[{j}]" for j in range(LOAD_PARAMETER_COUNT)]),
         "measured_wrenches": (wrenches_to_controller, "N | N·m", wrench_labels),
         "internal_force": (estimator.get_internal_force_output_port(), "N | N·m", wrench_labels),
         "object_wrench": (estimator.get_object_wrench_output_port(), "N | N·m", ["fx", "fy", "fz", "tx", "ty", "tz"]),
