@@ -10,7 +10,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
 from coop_drake.plant.arm_model import arm_chain_from_plant
-from coop_drake.dynamics.arm_chain import (ArmChain, ArmSet, inertias_to_parameters,
+from coop_drake.dynamics.arm_chain import (ArmChain, ArmSet, JointType, inertias_to_parameters,
                                   parameters_to_inertias, true_parameters)
 
 MODELS = pathlib.Path(__file__).resolve().parents[1] / "models"
@@ -47,6 +47,19 @@ def test_chain_structure(single):
     assert list(chain.parent) == [-1, 0, 1, 2, 3, 4, 5, 6]
     assert list(chain.q_index) == [0, 1, 2, 3, 4, 5, 6, -1]
     np.testing.assert_allclose(chain.X_WBase, X_BASE[chain.name].GetAsMatrix4(), atol=1e-15)
+
+
+def test_joint_types_are_the_one_enum(single):
+    """ArmChain.joint_type holds JointType codes, read from Drake's joint type names."""
+    plant, mi, chain, _ = single
+    for name, code in zip(chain.joint_names, chain.joint_type):
+        assert JointType(code) is JointType.from_type_name(plant.GetJointByName(name, mi).type_name())
+    assert JointType(chain.joint_type[-1]) is JointType.WELD  # the wrist sensor joint
+    kinds = {JointType(c) for c in chain.joint_type[:-1]}
+    assert kinds == ({JointType.REVOLUTE} if chain.name == "iiwa14" else {JointType.REVOLUTE, JointType.PRISMATIC})
+    assert [int(t) for t in JointType] == [0, 1, 2]
+    with pytest.raises(ValueError, match="unsupported type 'ball' .*revolute, prismatic and weld"):
+        JointType.from_type_name("ball")
 
 
 def test_parameters_match_drake(single):

@@ -45,6 +45,7 @@ costs ``ceil(log2(depth))`` batched matrix products and works for trees.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 from typing import Sequence
 
@@ -57,19 +58,38 @@ __all__ = [
     "ArmChain",
     "ArmSet",
     "ArmSetState",
-    "JOINT_WELD",
-    "JOINT_REVOLUTE",
-    "JOINT_PRISMATIC",
+    "JointType",
     "true_parameters",
     "parameters_to_inertias",
     "inertias_to_parameters",
     "spatial_inertia_matrix",
 ]
 
-JOINT_WELD = 0
-JOINT_REVOLUTE = 1
-JOINT_PRISMATIC = 2
-JOINT_TYPE_CODES = {"weld": JOINT_WELD, "revolute": JOINT_REVOLUTE, "prismatic": JOINT_PRISMATIC}
+
+class JointType(enum.IntEnum):
+    """Kind of a body's inboard joint; the int values are the codes stored in
+    :attr:`ArmChain.joint_type` and compared against inside the compiled kernels of
+    :mod:`coop_drake.dynamics.compiled_chain` (numba treats the members as int constants).
+    """
+
+    WELD = 0
+    REVOLUTE = 1
+    PRISMATIC = 2
+
+    @classmethod
+    def from_type_name(cls, type_name: str) -> "JointType":
+        """The member for a joint type name as Drake spells it (``"weld"``,
+        ``"revolute"``, ``"prismatic"``).
+
+        Raises:
+            ValueError: any other name, listing the supported ones.
+        """
+        try:
+            return cls[type_name.upper()]
+        except KeyError:
+            raise ValueError(
+                f"unsupported type {type_name!r} (only revolute, prismatic and weld joints are "
+                "supported)") from None
 
 
 # --------------------------------------------------------------------------------------
@@ -193,7 +213,7 @@ class ArmChain:
         joint_names: Name of each body's inboard joint.
         parent: ``(b,)`` index of the parent body in this list, ``-1`` for a body whose
             parent is welded to the world (the base).
-        joint_type: ``(b,)`` ``JOINT_WELD`` / ``JOINT_REVOLUTE`` / ``JOINT_PRISMATIC``.
+        joint_type: ``(b,)`` :class:`JointType` codes (int).
         axis: ``(b, 3)`` unit joint axis in the joint's parent frame F (= child frame M);
             zero for welds.
         q_index: ``(b,)`` index, within this arm's generalized coordinates, of the
@@ -355,10 +375,10 @@ class ArmSet:
                 K2 = np.zeros((6, 6))
                 Na = np.zeros((6, 6))
                 P[i, s, 0] = (XF @ XM).ravel()
-                if c.joint_type[bb] == JOINT_REVOLUTE:
+                if c.joint_type[bb] == JointType.REVOLUTE:
                     Ka[:3, :3] = Ka[3:, 3:] = _skew(a)
                     K2[:3, :3] = K2[3:, 3:] = _skew(a) @ _skew(a)
-                elif c.joint_type[bb] == JOINT_PRISMATIC:
+                elif c.joint_type[bb] == JointType.PRISMATIC:
                     Na[3:, :3] = _skew(a)
                 # X(q) = P0 + sin q P1 + (1 - cos q) P2 + q P3, stored with coefficients
                 # [1, sin q, cos q, q].
@@ -369,10 +389,10 @@ class ArmSet:
                 # Motion subspace in the child body frame (about the body origin).
                 R_CM, p_CM = c.X_CM[bb][:3, :3], c.X_CM[bb][:3, 3]
                 aC = R_CM @ a
-                if c.joint_type[bb] == JOINT_REVOLUTE:
+                if c.joint_type[bb] == JointType.REVOLUTE:
                     S_B[i, s, :3, 0] = aC
                     S_B[i, s, 3:, 0] = np.cross(p_CM, aC)
-                elif c.joint_type[bb] == JOINT_PRISMATIC:
+                elif c.joint_type[bb] == JointType.PRISMATIC:
                     S_B[i, s, 3:, 0] = aC
                 for anc in c.ancestors(bb):
                     mask[i, s, anc + 1] = 1.0

@@ -19,7 +19,7 @@ import math
 import numba
 import numpy as np
 
-from coop_drake.dynamics.arm_chain import JOINT_PRISMATIC, JOINT_REVOLUTE
+from coop_drake.dynamics.arm_chain import JointType
 from coop_drake.numerics.checks import finite_vector
 
 __all__ = ["CompiledArmSet", "all_finite", "checked_vector", "fill_forward_kinematics", "forward_kinematics",
@@ -123,7 +123,7 @@ def forward_kinematics(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx):
 
 @_jit
 def fill_forward_kinematics(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, R, p, S, Sdot, V):
-    """:func:`_forward_kinematics` into zeroed arrays."""
+    """:func:`forward_kinematics` into zeroed arrays."""
     k = parent.shape[0]
     RF = np.empty((3, 3))
     RM = np.empty((3, 3))
@@ -149,7 +149,7 @@ def fill_forward_kinematics(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx,
             jt = qidx[i, b]
             qj = q[jt] if jt >= 0 else 0.0
             # X_WM = X_WF X_FM(q): Rodrigues for a revolute joint, a shift for a prismatic one.
-            if jtype[i, b] == JOINT_REVOLUTE:
+            if jtype[i, b] == JointType.REVOLUTE:
                 # R_WM = R_WF (I + sin q [a]× + (1 − cos q)[a]×²); the joint origin stays put.
                 sq, cq = math.sin(qj), math.cos(qj)
                 vq = 1.0 - cq
@@ -166,7 +166,7 @@ def fill_forward_kinematics(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx,
                     RM[r, 2] = x2 + sq * ka2 + vq * kk2
                     pM[r] = pF[r]
             else:
-                d = qj if jtype[i, b] == JOINT_PRISMATIC else 0.0
+                d = qj if jtype[i, b] == JointType.PRISMATIC else 0.0
                 for r in range(3):
                     for c in range(3):
                         RM[r, c] = RF[r, c]
@@ -182,10 +182,10 @@ def fill_forward_kinematics(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx,
             aw0 = RF[0, 0] * a0 + RF[0, 1] * a1 + RF[0, 2] * a2
             aw1 = RF[1, 0] * a0 + RF[1, 1] * a1 + RF[1, 2] * a2
             aw2 = RF[2, 0] * a0 + RF[2, 1] * a1 + RF[2, 2] * a2
-            if jtype[i, b] == JOINT_REVOLUTE:
+            if jtype[i, b] == JointType.REVOLUTE:
                 S[i, b, 0], S[i, b, 1], S[i, b, 2] = aw0, aw1, aw2
                 _cross_into(pM[0], pM[1], pM[2], aw0, aw1, aw2, S[i, b], 3)
-            elif jtype[i, b] == JOINT_PRISMATIC:
+            elif jtype[i, b] == JointType.PRISMATIC:
                 S[i, b, 3], S[i, b, 4], S[i, b, 5] = aw0, aw1, aw2
             # V_b = V_parent + S_b q̇_b;  dS_b/dt = V_b × S_b.
             u = qd[jt] if jt >= 0 else 0.0

@@ -11,7 +11,7 @@ import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, JointIndex
 
-from coop_drake.dynamics.arm_chain import JOINT_TYPE_CODES, JOINT_PRISMATIC, JOINT_REVOLUTE, JOINT_WELD, ArmChain, ArmSet
+from coop_drake.dynamics.arm_chain import ArmChain, ArmSet, JointType
 
 __all__ = ["arm_chain_from_plant", "arm_set_from_plant", "arm_chain_of"]
 
@@ -104,12 +104,10 @@ def arm_chain_from_plant(plant, model_instance, tool_body: str = "tool", context
         body = plant.get_body(BodyIndex(bi))
         names.append(body.name())
         jnames.append(jt.name())
-        tname = jt.type_name()
-        if tname not in JOINT_TYPE_CODES:
-            raise ValueError(
-                f"joint {jt.name()!r} has unsupported type {tname!r} (only revolute, "
-                "prismatic and weld joints are supported)")
-        jtype[k] = JOINT_TYPE_CODES[tname]
+        try:
+            jtype[k] = JointType.from_type_name(jt.type_name())
+        except ValueError as e:
+            raise ValueError(f"joint {jt.name()!r}: {e}") from None
         pb = jt.parent_body()
         X_PF[k] = _pose_to_matrix(jt.frame_on_parent().GetFixedPoseInBodyFrame())
         X_CM[k] = _pose_to_matrix(jt.frame_on_child().GetFixedPoseInBodyFrame())
@@ -120,11 +118,11 @@ def arm_chain_from_plant(plant, model_instance, tool_body: str = "tool", context
             X_PF[k] = X_WP @ X_PF[k]
             if base_name is None:
                 base_name, X_WBase = pb.name(), X_WP
-        if jtype[k] == JOINT_REVOLUTE:
+        if jtype[k] == JointType.REVOLUTE:
             axis[k] = np.asarray(jt.revolute_axis(), dtype=float)
-        elif jtype[k] == JOINT_PRISMATIC:
+        elif jtype[k] == JointType.PRISMATIC:
             axis[k] = np.asarray(jt.translation_axis(), dtype=float)
-        if jtype[k] != JOINT_WELD:
+        if jtype[k] != JointType.WELD:
             qs = np.flatnonzero(sel_q == jt.position_start())
             vs = np.flatnonzero(sel_v == jt.velocity_start())
             if qs.size != 1 or vs.size != 1 or qs[0] != vs[0]:

@@ -32,18 +32,15 @@ import numba
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialAcceleration, SpatialForce
-from pydrake.multibody.tree import PrismaticJoint, RevoluteJoint, WeldJoint
 from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 
+from coop_drake.dynamics.arm_chain import JointType
 from coop_drake.plant.cooperative_plant import CooperativePlant
 
 __all__ = ["WristWrenchSensor", "AddWristWrenchSensor"]
 
 _jit = numba.njit(cache=True)
 
-# Joint kinds along a chain (rows of ``chain_int``).
-_PRISMATIC = 0
-_REVOLUTE = 1
 # Columns of the per-arm tool table (``tool``): R_TJc (9), p_TJc (3), m (1), p_TScm (3), I_Scm_T (9).
 _TOOL_COLUMNS = 25
 
@@ -52,6 +49,7 @@ _TOOL_COLUMNS = 25
 def _chain_kernel(x, chain_rot, chain_axis, chain_int, arm_start, R_out, w_out):
     """Tool orientation R_WT and angular velocity w_WT (world) of each arm from [q; v].
 
+    Row j of chain_int is [JointType code, position index, velocity index in x] of joint j.
     Arm i's chain is its movable joints j = arm_start[i] .. arm_start[i + 1] - 1 from
     the world out, each preceded by the fixed rotation chain_rot[j + i] (every weld
     and frame offset since the previous joint, merged) and followed, after the last
@@ -71,7 +69,7 @@ def _chain_kernel(x, chain_rot, chain_axis, chain_int, arm_start, R_out, w_out):
         w2 = 0.0
         for j in range(arm_start[i], arm_start[i + 1] + 1):
             _right_multiply(R, chain_rot[j + i])
-            if j == arm_start[i + 1] or chain_int[j, 0] != _REVOLUTE:
+            if j == arm_start[i + 1] or chain_int[j, 0] != JointType.REVOLUTE:
                 continue
             a0, a1, a2 = chain_axis[j, 0], chain_axis[j, 1], chain_axis[j, 2]
             q = x[chain_int[j, 1]]
@@ -174,10 +172,12 @@ def _wrench_kernel(x, F, A, chain_rot, chain_axis, chain_int, arm_start, tool, g
 
 
 def _tool_chain(plant, tool, arm_name: str):
-    """Arm's chain from the world to ``tool``: [(fixed R, joint or None)], world first.
+    """Arm's chain from the world to ``tool``: [(fixed R, joint or None, JointType or None)],
+    world first.
 
     Each entry is the fixed rotation accumulated since the previous movable joint and
-    the movable joint that follows it (None for the trailing entry up to the tool).
+    the movable joint that follows it, with its kind (None for the trailing entry up to
+    the tool).
     """
     parent_joint = {}
     for j in plant.GetJointIndices():
@@ -198,18 +198,20 @@ def _tool_chain(plant, tool, arm_name: str):
         R_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame().rotation().matrix()
         R_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().rotation().matrix()
         R = R @ R_PF
-        if isinstance(joint, WeldJoint):
-            R = R @ joint.X_FM().rotation().matrix()
-        elif isinstance(joint, (RevoluteJoint, PrismaticJoint)):
-            entries.append((R, joint))
-            R = np.eye(3)
-        else:
+        try:
+            kind = JointType.from_type_name(joint.type_name())
+        except ValueError:
             raise ValueError(
                 f"arm {arm_name!r}: joint {joint.name()!r} ({joint.type_name()}) between the world and the tool "
                 "is not supported by the wrist sensor (revolute, prismatic and weld joints only)"
-            )
+            ) from None
+        if kind == JointType.WELD:
+            R = R @ joint.X_FM().rotation().matrix()
+        else:
+            entries.append((R, joint, kind))
+            R = np.eye(3)
         R = R @ R_CM.T  # frame M to the child body frame
-    entries.append((R, None))
+    entries.append((R, None, None))
     return entries
 
 
@@ -271,15 +273,14 @@ class WristWrenchSensor(LeafSystem):
             self._body.append(int(tool.index()))
             tool_rows.append(np.concatenate((X_TJc.rotation().matrix().ravel(), X_TJc.translation(), [m], p,
                                              I_cm.ravel())))
-            for R, chain_joint in _tool_chain(plant, tool, handle.arm_names[i]):
+            for R, chain_joint, kind in _tool_chain(plant, tool, handle.arm_names[i]):
                 chain_rot.append(R)
                 if chain_joint is None:
                     continue
-                revolute = isinstance(chain_joint, RevoluteJoint)
+                revolute = kind == JointType.REVOLUTE
                 axis = chain_joint.revolute_axis() if revolute else chain_joint.translation_axis()
                 chain_axis.append(axis)
-                chain_int.append((_REVOLUTE if revolute else _PRISMATIC, chain_joint.position_start(),
-                                  nq + chain_joint.velocity_start()))
+                chain_int.append((int(kind), chain_joint.position_start(), nq + chain_joint.velocity_start()))
             arm_start.append(len(chain_int))
         self._tool = np.array(tool_rows, dtype=float).reshape(self._k, _TOOL_COLUMNS)
         self._chain_rot = np.array(chain_rot, dtype=float).reshape(-1, 3, 3)
