@@ -24,7 +24,7 @@ from coop_drake.dynamics.compiled_chain import CompiledArmSet
 from coop_drake.law.compiled_law import CompiledControlLaw, SingularJacobianError
 from coop_drake.numerics.dense import min_eigenpair as _min_eigenpair
 from coop_drake.law.gains import ControllerGains
-from coop_drake.dynamics.redundancy import cholesky_inverse_kernel
+from coop_drake.numerics.dense import cholesky_inverse_kernel
 from coop_drake.geometry.rotation import rotation_exp
 from coop_drake.law.weighting import WeightingSchedule
 
@@ -181,20 +181,27 @@ def test_bad_inputs_are_named(tmp_path):
         compiled.evaluate(meas, 0.1, desired[:7], P_r, P_o, int_e_f)
 
 
-def test_singular_jacobian_without_damping_is_an_error(tmp_path):
-    """At a singular posture J Jᵀ loses rank; with the damped fallback switched off the
-    compiled law refuses instead of returning a meaningless J⁺."""
+@pytest.mark.parametrize("threshold, damping", [(0.0, 0.0), (0.02, 0.0)], ids=["no_threshold", "zero_damping"])
+def test_singular_jacobian_without_damping_is_the_same_error_from_both_backends(threshold, damping, tmp_path):
+    """At a singular posture J Jᵀ loses rank; with the damped fallback switched off both
+    laws refuse instead of returning a meaningless J⁺: the same SingularJacobianError,
+    with the same message naming the arm (here the second arm, index 1)."""
     rng = np.random.default_rng(2)
-    arm_set = _arm_set(["iiwa14"], tmp_path)
-    gains = _gains(arm_set, rng, dense=False, threshold=0.0, damping=0.0)
-    compiled, _ = _laws(arm_set, gains, rng)
+    arm_set = _arm_set(["gantry7", "iiwa14"], tmp_path)
+    gains = _gains(arm_set, rng, dense=False, threshold=threshold, damping=damping)
+    compiled, reference = _laws(arm_set, gains, rng)
     # iiwa14 at q = 0 is stretched out: joints 1, 3, 5, 7 share one axis, and the
-    # translational rows along that axis vanish, so rank J = 5 < 6 exactly.
-    q = np.zeros(7)
-    J = compiled.measure(q + 0.3, np.zeros(7)).J[0]
-    assert np.linalg.matrix_rank(J) == 6
-    with pytest.raises(SingularJacobianError, match=r"arm 0: .*singularity_threshold"):
-        compiled.measure(q, np.zeros(7))
+    # translational rows along that axis vanish, so rank J < 6 exactly.
+    q = np.concatenate((rng.uniform(-1.0, 1.0, 7), np.zeros(7)))
+    for law in (compiled, reference):
+        J = law.measure(q + 0.3, np.zeros(14)).J[1]
+        assert np.linalg.matrix_rank(J) == 6
+    messages = []
+    for law in (compiled, reference):
+        with pytest.raises(SingularJacobianError, match=r"^arm 1: J J\^T is singular .*singularity_threshold") as info:
+            law.measure(q, np.zeros(14))
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]
 
 
 def test_gains_of_a_different_arm_set_are_refused(tmp_path):
@@ -227,3 +234,4 @@ def test_compiled_regressor_products_equal_the_numpy_reference(tmp_path):
         np.testing.assert_allclose(yts, Y.T @ s, rtol=0, atol=1e-11 * np.abs(yts_ref).max())
     with pytest.raises(ValueError, match="P_hat must be a vector of size"):
         fast.dynamics_products(q, qdot, v, a, P[:-1], s)
+

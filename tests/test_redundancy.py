@@ -3,9 +3,9 @@ import pytest
 
 from coop_drake.dynamics.redundancy import (
     check_jacobian, jacobian_condition, manipulability, nullspace_basis, nullspace_projector,
-    nullspace_projector_dot, pinv_damped, pinv_damped_dot, pinv_right, pinv_right_dot,
-    quadratic_cost, quadratic_cost_gradient, reference_joint_velocity,
-    reference_joint_velocity_and_rate, reference_joint_velocity_dot)
+    null_space_term_and_rate, nullspace_projector_dot, pinv_damped, pinv_damped_dot, pinv_right,
+    pinv_right_dot, quadratic_cost, quadratic_cost_gradient, reference_joint_velocity,
+    reference_joint_velocity_and_rate, reference_joint_velocity_dot, singularity_robust_pinv_and_dot)
 
 rng = np.random.default_rng(2)
 N = 7
@@ -185,6 +185,56 @@ def test_reference_velocity_and_exact_rate():
     vrd2 = reference_joint_velocity_dot(Jp, pinv_right_dot(J, Jd), P, nullspace_projector_dot(J, Jd),
                                         v_o, v_od, mu, g, M_h @ qd)
     np.testing.assert_allclose(vrd2, vrd, atol=1e-12)
+
+
+def test_null_space_term_equals_the_projector_formula_and_its_rate():
+    """P_J g and d/dt(P_J g) without P_J (eq. 33's null-space term) equal P_J g and
+    Ṗ_J g + P_J ġ with P_J, Ṗ_J formed (eq. 22), batched and padded; for any right
+    inverse with its derivative (plain and damped); and the rate is the time derivative."""
+    k, m = 3, 9
+    n_joints = np.array([7, 9, 6])
+    J0, J1, J2 = random_J(m, k)
+    cols = np.arange(m) < n_joints[:, None]
+    J0, J1, J2 = (X * cols[:, None, :] for X in (J0, J1, J2))
+    g0, g1 = rng.normal(size=(2, k, m)) * cols
+
+    def term(t, sigma_threshold, max_damping):
+        J, Jd = J_of_t(t, J0, J1, J2)
+        Jp, Jpd, _, _ = singularity_robust_pinv_and_dot(J, Jd, sigma_threshold, max_damping)
+        return J, Jd, Jp, Jpd, null_space_term_and_rate(J, Jd, Jp, Jpd, g0 + t * g1, g1)
+
+    for sigma_threshold, max_damping in ((0.0, 0.0), (5.0, 0.3)):  # plain J⁺, damped on every arm
+        t = 0.2
+        J, Jd, Jp, Jpd, (P_g, P_g_dot) = term(t, sigma_threshold, max_damping)
+        P = nullspace_projector(J, Jp, n_joints=n_joints)
+        P_dot = nullspace_projector_dot(J, Jd, Jp, Jpd)
+        g = g0 + t * g1
+        np.testing.assert_allclose(P_g, (P @ g[..., None])[..., 0], atol=1e-12)
+        np.testing.assert_allclose(P_g_dot, (P_dot @ g[..., None] + P @ g1[..., None])[..., 0], atol=1e-12)
+        np.testing.assert_allclose(P_g_dot, fd(lambda s: term(s, sigma_threshold, max_damping)[4][0], t),
+                                   atol=1e-7)
+        np.testing.assert_array_equal(P_g[~cols], 0)
+        np.testing.assert_array_equal(P_g_dot[~cols], 0)
+        for i in range(k):  # one arm at a time, unpadded
+            ni = n_joints[i]
+            one = null_space_term_and_rate(J[i, :, :ni], Jd[i, :, :ni], Jp[i, :ni], Jpd[i, :ni], g[i, :ni], g1[i, :ni])
+            np.testing.assert_allclose(one[0], P_g[i, :ni], atol=1e-13)
+            np.testing.assert_allclose(one[1], P_g_dot[i, :ni], atol=1e-13)
+
+
+def test_singular_jacobian_without_damping_is_refused_naming_the_arm():
+    """J_i J_iᵀ singular (a zero row: rank 5) and no damping to fall back on: a
+    SingularJacobianError naming arm i; with damping configured, a finite J⁺."""
+    from coop_drake.errors import SingularJacobianError
+
+    J, Jd, _ = random_J(k=3)
+    J[2, 4] = 0.0
+    for sigma_threshold, max_damping in ((0.0, 0.0), (0.1, 0.0), (0.0, 0.3)):
+        with pytest.raises(SingularJacobianError, match=r"^arm 2: J J\^T is singular"):
+            singularity_robust_pinv_and_dot(J, Jd, sigma_threshold, max_damping)
+    Jp, Jpd, _, damping = singularity_robust_pinv_and_dot(J, Jd, 0.1, 0.3)
+    assert np.all(np.isfinite(Jp)) and np.all(np.isfinite(Jpd))
+    assert damping[2] == pytest.approx(0.09) and damping[0] == damping[1] == 0.0
 
 
 def test_reference_velocity_batched():

@@ -92,6 +92,15 @@ class InputError(RunError):
 class SingularJacobianError(RunError):
     """J_i J_iᵀ (or G Gᵀ) is not positive definite and no damping is configured."""
 
+    @classmethod
+    def for_arm(cls, arm: int) -> "SingularJacobianError":
+        """The error for arm ``arm`` (its index in the stacked order) at a singular
+        posture (assumption A4) with no damping configured, naming the arm and the fix."""
+        return cls(
+            f"arm {arm}: J J^T is singular (the arm is at a singular posture, assumption A4) and "
+            "no damping is configured; set the controller's singularity_threshold and singularity_damping"
+        )
+
 
 class WeightOverflowError(RunError, OverflowError):
     """``w_t`` (or ``w_t**2`` in eq. 46) would overflow float64."""

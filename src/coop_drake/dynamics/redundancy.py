@@ -36,11 +36,10 @@ with exact derivative :func:`pinv_damped_dot`; note that with damping
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from coop_drake.numerics.dense import cholesky_inverse_kernel, eigvalsh, inverse, solve
+from coop_drake.errors import SingularJacobianError
+from coop_drake.numerics.dense import eigvalsh, inverse, positive_definite, solve
 
 
 __all__ = [
@@ -57,9 +56,11 @@ __all__ = [
     "jacobian_condition",
     "quadratic_cost",
     "quadratic_cost_gradient",
+    "null_space_term_and_rate",
     "reference_joint_velocity",
     "reference_joint_velocity_dot",
     "reference_joint_velocity_and_rate",
+    "singularity_robust_pinv_and_dot",
 ]
 
 _I6 = np.eye(6)
@@ -442,20 +443,51 @@ def reference_joint_velocity_dot(Jpinv: np.ndarray, Jpinv_dot: np.ndarray, P: np
     return lin + _mu_col(mu) * null
 
 
+def null_space_term_and_rate(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray, Jpinv_dot: np.ndarray,
+                             grad_H: np.ndarray, grad_H_dot: np.ndarray):
+    """The null-space part ``P_J grad H`` of ``v_r`` (eq. 33, without ``mu``) and its exact
+    time derivative, batched, without forming ``P_J`` or ``dP_J/dt``.
+
+    With ``g = grad H`` and ``gd = d(grad H)/dt`` (``M_h (q - q_c)`` and ``M_h qdot`` for
+    the quadratic ``H`` of eq. 88), ``P_J = I - J^+ J`` (eq. 22) and
+    ``dP_J/dt = -(dJ^+/dt J + J^+ Jdot)``:
+
+        P_J g         = g - J^+ (J g)
+        d/dt(P_J g)   = gd - J^+ (J gd) - dJ^+/dt (J g) - J^+ (Jdot g).
+
+    Any right inverse and its exact derivative may be passed, e.g. the damped ones of
+    :func:`singularity_robust_pinv_and_dot` (then ``P_J`` is ``I - J^+ J`` of that
+    ``J^+``, as in the compiled law).
+
+    Args:
+        J, Jdot: ``(6, n)`` or ``(k, 6, n)`` (zero-padded columns allowed).
+        Jpinv, Jpinv_dot: ``J^+`` and ``dJ^+/dt``, ``(n, 6)`` or ``(k, n, 6)``.
+        grad_H, grad_H_dot: ``(n,)`` or ``(k, n)``.
+
+    Returns:
+        ``(P_J g, d/dt(P_J g))``, each ``(n,)`` or ``(k, n)``.
+    """
+    G = np.stack((np.asarray(grad_H, dtype=float), np.asarray(grad_H_dot, dtype=float)), axis=-1)  # [g, gd]
+    JG = J @ G  # [J g, J gd]
+    X = Jpinv @ np.concatenate((JG, Jdot @ G[..., :1]), axis=-1)  # J^+ [J g, J gd, Jdot g]
+    P_g = G[..., 0] - X[..., 0]  # eq. (22): P_J g
+    P_g_dot = G[..., 1] - X[..., 1] - (Jpinv_dot @ JG[..., :1])[..., 0] - X[..., 2]
+    return P_g, P_g_dot
+
+
 def reference_joint_velocity_and_rate(J: np.ndarray, Jdot: np.ndarray, v_o: np.ndarray,
                                       v_o_dot: np.ndarray, mu, grad_H: np.ndarray,
                                       grad_H_dot: np.ndarray, *, n_joints=None,
                                       validate: bool = False):
     """Fused hot-path evaluation of ``v_r`` (eq. 33/92) and ``dv_r/dt`` (for eq. 42).
 
-    Never forms ``P_J`` or ``dP_J/dt``: with ``g = grad H``, ``gd = d(grad H)/dt``,
+    Never forms ``P_J`` or ``dP_J/dt``: with ``g = grad H``, ``gd = d(grad H)/dt`` and
+    the null-space term of :func:`null_space_term_and_rate`,
 
-        v_r    = J^+ (v_o - mu J g) + mu g                                   (eq. 33)
-        dv_r/dt = dJ^+ (v_o - mu J g) + J^+ (dv_o - mu (Jdot g + J gd)) + mu gd,
+        v_r     = J^+ v_o + mu P_J g                                          (eq. 33)
+        dv_r/dt = dJ^+/dt v_o + J^+ dv_o/dt + mu d/dt(P_J g).
 
-    which equal ``J^+ v_o + mu P_J g`` and its derivative since
-    ``P_J g = g - J^+ J g`` and ``dP_J g = -(dJ^+ J + J^+ Jdot) g``. One batched
-    ``6 x 6`` inverse per call, no Python loops.
+    One batched ``6 x 6`` inverse per call, no Python loops.
 
     Args:
         J, Jdot: ``(6, n)`` or ``(k, 6, n)`` (zero-padded allowed).
@@ -477,20 +509,14 @@ def reference_joint_velocity_and_rate(J: np.ndarray, Jdot: np.ndarray, v_o: np.n
         g = g * m
         gd = gd * m
     J = np.asarray(J, dtype=float)
-    Jt = _T(J)
-    Ainv = inverse(J @ Jt)
-    Jpinv = Jt @ Ainv  # J^T (J J^T)^{-1}
-    JdJt = Jdot @ Jt
-    Jpinv_dot = (_T(Jdot) - Jpinv @ (JdJt + _T(JdJt))) @ Ainv
+    Jdot = np.asarray(Jdot, dtype=float)
+    Jpinv, Jpinv_dot, _ = _pinv_and_dot_core(J, Jdot)
+    P_g, P_g_dot = null_space_term_and_rate(J, Jdot, Jpinv, Jpinv_dot, g, gd)
     mu_c = _mu_col(mu)
-    v_o = np.asarray(v_o, dtype=float)
-    v_o_dot = np.asarray(v_o_dot, dtype=float)
-    Jg = (J @ g[..., None])[..., 0]
-    u = v_o - mu_c * Jg  # v_o - mu J g
-    ud = v_o_dot - mu_c * ((Jdot @ g[..., None])[..., 0] + (J @ gd[..., None])[..., 0])
-    v_r = (Jpinv @ u[..., None])[..., 0] + mu_c * g  # eq. (33)
-    v_r_dot = ((Jpinv_dot @ u[..., None])[..., 0] + (Jpinv @ ud[..., None])[..., 0]
-               + mu_c * gd)
+    v_o = np.asarray(v_o, dtype=float)[..., None]
+    v_o_dot = np.asarray(v_o_dot, dtype=float)[..., None]
+    v_r = (Jpinv @ v_o)[..., 0] + mu_c * P_g  # eq. (33)
+    v_r_dot = (Jpinv_dot @ v_o + Jpinv @ v_o_dot)[..., 0] + mu_c * P_g_dot
     return v_r, v_r_dot, Jpinv, Jpinv_dot
 
 
@@ -514,34 +540,52 @@ def singularity_robust_pinv_and_dot(J: np.ndarray, Jdot: np.ndarray, sigma_thres
     threshold: ``1 / trace(A^{-1}) <= s`` always, so arms with
     ``1 / trace(A^{-1}) >= s0`` skip it.
 
+    An arm whose ``A`` is not positive definite (no Cholesky factor) and is not made so
+    by the damping (none configured: ``sigma_threshold`` or ``max_damping`` zero) is an
+    error, as in the compiled law.
+
     Args:
         J, Jdot: ``(k, 6, n)`` (zero-padded columns allowed).
-        sigma_threshold: ``sigma_min(J)`` below which damping starts (> 0).
+        sigma_threshold: ``sigma_min(J)`` below which damping starts (>= 0; 0: never).
         max_damping: the damping factor reached at ``sigma_min = 0`` (>= 0).
 
     Returns:
         ``(Jpinv, Jpinv_dot, A, damping)``: ``(k, n, 6)``, ``(k, n, 6)``,
         ``(k, 6, 6)`` and the per-arm damping ``d`` (``(k,)``, 0 when off).
+
+    Raises:
+        SingularJacobianError: ``J_i J_i^T`` singular (not positive definite) with no
+            damping to fall back on, naming arm ``i``.
     """
     Jt = _T(J)
     A = J @ Jt
-    Ainv = inverse(A)
+    definite = positive_definite(A)
+    if definite.all():
+        Ainv = inverse(A)
+    else:  # invert only the positive definite ones; the others are damped below or refused
+        Ainv = np.full_like(A, np.nan)
+        Ainv[definite] = inverse(A[definite])
     damping = np.zeros(J.shape[0])
     s0 = sigma_threshold * sigma_threshold
     JdJt = Jdot @ Jt
     Adot = JdJt + _T(JdJt)
-    near = 1.0 / np.trace(Ainv, axis1=-2, axis2=-1) < s0
+    near = ~definite | (1.0 / np.trace(Ainv, axis1=-2, axis2=-1) < s0)
     if near.any():
         damping_rate = np.zeros(J.shape[0])
         for i in np.flatnonzero(near):
             ev, U = np.linalg.eigh(A[i])
             s = ev[0]
-            if s < s0:
+            if s0 > 0.0 and s < s0:  # s0 = 0: damping switched off
                 u = U[:, 0]
                 damping[i] = max_damping ** 2 * (1.0 - s / s0) ** 2
                 damping_rate[i] = -2.0 * max_damping ** 2 * (1.0 - s / s0) / s0 * (u @ Adot[i] @ u)
-                Ainv[i] = np.linalg.inv(A[i] + damping[i] * np.eye(A.shape[-1]))
+                A_damped = A[i] + damping[i] * np.eye(A.shape[-1])
+                if not positive_definite(A_damped):
+                    raise SingularJacobianError.for_arm(int(i))
+                Ainv[i] = np.linalg.inv(A_damped)
                 Adot[i] = Adot[i] + damping_rate[i] * np.eye(A.shape[-1])
+            elif not definite[i]:
+                raise SingularJacobianError.for_arm(int(i))
     Jpinv = Jt @ Ainv
     Jpinv_dot = (_T(Jdot) - Jpinv @ Adot) @ Ainv
     return Jpinv, Jpinv_dot, A, damping

@@ -36,7 +36,8 @@ import numpy as np
 
 from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
 from coop_drake.dynamics.load_regressor import load_regressor
-from coop_drake.dynamics.redundancy import jacobian_condition, singularity_robust_pinv_and_dot
+from coop_drake.dynamics.redundancy import (jacobian_condition, null_space_term_and_rate,
+                                            singularity_robust_pinv_and_dot)
 from coop_drake.geometry.rotation import cross, left_jacobian_inverse_apply, rotation_log_scalar
 
 DESIRED_LOAD_STATE_SIZE = 19
@@ -146,6 +147,10 @@ def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_l
         p_tool_load: (k, 3) load centre of mass in each tool frame.
         R_tool_load: (k, 3, 3) load orientation in each tool frame.
         gains: the :class:`coop_drake.law.gains.ControllerGains`.
+
+    Raises:
+        ValueError: wrong sizes or NaN/Inf in q, q̇.
+        SingularJacobianError: J_i J_iᵀ singular with no damping configured (naming the arm).
     """
     st = arm_set.kinematics(q_stacked, qdot_stacked)
     R_tool, p_tool = st.R_tool, st.p_tool
@@ -162,13 +167,10 @@ def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_l
     )
     qdot = layout.pad(qdot_stacked)
     xdot = J[0] @ qdot[0]  # eq. (15): ẋ = J_1 q̇_1
-    # Null-space term μ P_J ∇H (eqs. 33, 88) and its exact derivative
-    # d/dt(P ∇H) = Ṗ ∇H + P M_h q̇ with Ṗ = −(J̇⁺J + J⁺J̇); P is never formed.
+    # Null-space term μ P_J ∇H (eqs. 33, 88) and its exact derivative, with
+    # ∇H = M_h (q − q_c) and d(∇H)/dt = M_h q̇ (eq. 92); P_J is never formed.
     V = layout.M_h @ np.stack((layout.pad(q_stacked) - layout.q_c, qdot), axis=-1)  # [∇H, M_h q̇]
-    JV = J @ V  # (k, 6, 2)
-    X = J_pinv @ np.concatenate((JV, J_dot @ V[..., :1]), axis=-1)  # J⁺[J∇H, J M_h q̇, J̇∇H]
-    P_gH = V[..., 0] - X[..., 0]
-    d_P_gH = V[..., 1] - X[..., 1] - (J_pinv_dot @ JV[..., :1])[..., 0] - X[..., 2]
+    P_gH, d_P_gH = null_space_term_and_rate(J, J_dot, J_pinv, J_pinv_dot, V[..., 0], V[..., 1])
     mu = gains.mu[:, None]
     G = grasp_matrix(r)
     R_load_i = R_tool @ R_tool_load

@@ -2,8 +2,8 @@
 (and smaller) symmetric matrices that the pseudo-inverses and the grasp matrix need.
 
 Two kinds of function live here: numpy wrappers (:func:`solve`, :func:`inverse`,
-:func:`eigvalsh`) that call numpy's linear-algebra gufuncs without the per-call
-wrapper cost, and compiled kernels (:func:`cholesky_inverse_kernel`,
+:func:`eigvalsh`, :func:`positive_definite`) that call numpy's linear-algebra gufuncs
+without the per-call wrapper cost, and compiled kernels (:func:`cholesky_inverse_kernel`,
 :func:`jacobi_eigen`, :func:`min_eigenpair`) for use inside other kernels.
 """
 
@@ -14,7 +14,8 @@ import math
 import numba
 import numpy as np
 
-__all__ = ["solve", "inverse", "eigvalsh", "cholesky_inverse_kernel", "jacobi_eigen", "min_eigenpair"]
+__all__ = ["solve", "inverse", "eigvalsh", "positive_definite", "cholesky_inverse_kernel", "jacobi_eigen",
+           "min_eigenpair"]
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
@@ -54,6 +55,24 @@ def eigvalsh(A: np.ndarray) -> np.ndarray:
         if math.isfinite(ev.sum()):
             return ev
     return np.linalg.eigvalsh(A)
+
+
+def positive_definite(A: np.ndarray) -> np.ndarray:
+    """Whether each symmetric matrix of the stack ``A`` (..., m, m) is positive definite:
+    has a finite Cholesky factor (numpy's LAPACK one; NaN or infinite entries give
+    False). Returns a bool array of shape ``A.shape[:-2]``."""
+    A = np.asarray(A, dtype=float)
+    try:
+        return np.isfinite(np.linalg.cholesky(A)).all(axis=(-2, -1))
+    except np.linalg.LinAlgError:  # some matrix of the stack is not: find which
+        pass
+    out = np.zeros(A.shape[:-2], dtype=bool)
+    for index in np.ndindex(out.shape):
+        try:
+            out[index] = np.isfinite(np.linalg.cholesky(A[index])).all()
+        except np.linalg.LinAlgError:
+            pass
+    return out
 
 
 @_jit
