@@ -235,3 +235,45 @@ def test_compiled_regressor_products_equal_the_numpy_reference(tmp_path):
     with pytest.raises(ValueError, match="P_hat must be a vector of size"):
         fast.dynamics_products(q, qdot, v, a, P[:-1], s)
 
+
+def test_the_numpy_reference_law_runs_no_compiled_code(tmp_path, monkeypatch):
+    """The numpy backend is an independent reference for the compiled one: measuring,
+    evaluating, the internal-force error and the diagnostics of NumpyControlLaw (plain
+    and damped pseudo-inverses, and the singular-posture error) call no numba function.
+    Every call from Python into a compiled function goes through CPUDispatcher.__call__,
+    which is instrumented here (and seen to catch the compiled law)."""
+    from numba.core.registry import CPUDispatcher
+
+    rng = np.random.default_rng(9)
+    arm_set = _arm_set(["iiwa14", "iiwa6", "gantry7"], tmp_path)
+    laws = [_laws(arm_set, _gains(arm_set, rng, dense=True, threshold=threshold, damping=0.3), rng)
+            for threshold in (0.02, 5.0)]
+    singular_gains = _gains(arm_set, rng, dense=False, threshold=0.0, damping=0.0)
+    _, singular = _laws(arm_set, singular_gains, rng)
+    q, qdot, desired, P_r, P_o, int_e_f = _inputs(arm_set, rng)
+    F_e = rng.normal(0, 10.0, 6 * arm_set.k)
+    called = []
+    original = CPUDispatcher.__call__
+
+    def spy(dispatcher, *args, **kwargs):
+        called.append(dispatcher.py_func.__qualname__)
+        return original(dispatcher, *args, **kwargs)
+
+    monkeypatch.setattr(CPUDispatcher, "__call__", spy)
+    compiled = laws[0][0]
+    compiled.evaluate(compiled.measure(q, qdot), 0.4, desired, P_r, P_o, int_e_f)
+    assert "_measure_kernel" in called and "_law_kernel" in called  # the instrument sees compiled calls
+    called.clear()
+    for _, reference in laws:
+        meas = reference.measure(q, qdot)
+        out = reference.evaluate(meas, 0.4, desired, P_r, P_o, int_e_f)
+        reference.internal_force_error(meas, F_e)
+        for value in (meas.jacobian_condition, meas.load_pose_disagreement, meas.null_space_residual,
+                      out.parameter_rates):
+            assert np.all(np.isfinite(value))
+    assert laws[1][1].measure(q, qdot).damping.min() > 0  # the damped branch ran
+    q_singular = q.copy()
+    q_singular[:7] = 0.0  # iiwa14 stretched out
+    with pytest.raises(SingularJacobianError, match="arm 0"):
+        singular.measure(q_singular, qdot)
+    assert called == []

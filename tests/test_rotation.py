@@ -221,3 +221,47 @@ def test_single_fast_path_validation():
     with pytest.raises(ValueError, match="unit"):
         quaternion_to_rotation_matrix(np.array([1.0, 0, 0, 1e-2]), tol=1e-6)
     quaternion_to_rotation_matrix(np.array([1.0, 0, 0, 1e-2]), tol=1e-3)
+
+
+def _angles_near_zero_and_pi():
+    """Random rotation vectors of every angle in [0, pi], plus angles near 0, near the
+    series switch (0.1) and near pi, in random directions."""
+    special = np.array([0.0, 1e-300, 1e-15, 1e-12, 1e-9, 1e-6, 1e-3, 0.0999, 0.1, 0.1001, 1.0,
+                        np.pi - 1e-3, np.pi - 1e-6, np.pi - 1e-9, np.pi - 1e-12])
+    angles = np.concatenate((rng.uniform(0, np.pi, 200), special))
+    axes = rng.normal(size=(angles.size, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    axes[-3:] = np.eye(3)  # coordinate axes near pi (other Shepperd pivots)
+    return axes * angles[:, None]
+
+
+def test_compiled_rotation_kernels_equal_the_numpy_functions():
+    """The compiled kernels of the compiled law and the numpy functions of the numpy law
+    are separate implementations (neither calls the other); they agree to rounding:
+    Shepperd quaternion, log, J_l^{-1}(phi) u and R(q), at angles near 0 and near pi."""
+    from coop_drake.geometry.rotation import (left_jacobian_inverse_apply_kernel, quaternion_from_rotation_kernel,
+                                              rotation_from_unit_quaternion_kernel, rotation_log_kernel)
+
+    phis = _angles_near_zero_and_pi()
+    Rs = rotation_exp(phis)
+    for phi, R in zip(phis, Rs):
+        q = rotation_matrix_to_quaternion(R, validate=False)
+        np.testing.assert_allclose(quaternion_from_rotation_kernel(R), q, rtol=0, atol=5e-16)
+        log = rotation_log(R, validate=False)
+        np.testing.assert_allclose(log, phi, rtol=0, atol=1e-9 if np.linalg.norm(phi) > 3 else 1e-14)
+        np.testing.assert_allclose(rotation_log_kernel(R), log, rtol=0, atol=1e-15 * max(1.0, np.linalg.norm(log)))
+        out = np.empty((3, 3))
+        rotation_from_unit_quaternion_kernel(*q, out)
+        np.testing.assert_allclose(out, quaternion_to_rotation_matrix(q, validate=False), rtol=0, atol=5e-16)
+        u = rng.normal(size=3)
+        ref = left_jacobian_inverse(phi, validate=False) @ u
+        np.testing.assert_allclose(orientation_error_rate(phi, u, np.zeros(3), validate=False), ref, rtol=0,
+                                   atol=1e-13 * np.abs(ref).max())
+        np.testing.assert_allclose(left_jacobian_inverse_apply_kernel(*phi, *u), ref, rtol=0,
+                                   atol=1e-13 * np.abs(ref).max())
+    # Exactly pi: either sign of the axis; both give back R.
+    for axis in (np.eye(3)[1], np.array([0.0, 0.6, 0.8])):
+        R = AngleAxis(np.pi, axis).rotation()
+        for phi in (np.array(rotation_log_kernel(R)), rotation_log(R)):
+            assert np.linalg.norm(phi) == pytest.approx(np.pi, abs=1e-12)
+            np.testing.assert_allclose(rotation_exp(phi), R, atol=1e-14)

@@ -30,7 +30,7 @@ import numba
 import numpy as np
 
 from coop_drake.numerics.checks import finite_vector
-from coop_drake.geometry.rotation import hat
+from coop_drake.geometry.rotation import cross, hat
 
 __all__ = [
     "load_regressor",
@@ -235,7 +235,9 @@ def load_regressor_kernel(R, omega, v_o, a_o, gravity):
 
 
 def load_regressor_reference(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
-    """Matrix-form (slow) evaluation of :func:`load_regressor`, kept as the test reference.
+    """Matrix-form evaluation of :func:`load_regressor` in numpy (no compiled code): the
+    numpy control law's ``Y_o`` (:mod:`coop_drake.law.reference_law`) and the reference
+    the compiled :func:`load_regressor_kernel` is tested against.
 
     Same arguments, result and errors as :func:`load_regressor` (eq. (18)).
     """
@@ -247,7 +249,7 @@ def load_regressor_reference(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np
     Y = np.zeros((6, 7))
     Y[:3, 0] = a_o[:3] - gravity  # m (a + g_l), eq. (5)
     vw = v_o[3:]
-    x1 = R.T @ (a_o[3:] - 0.5 * np.cross(omega, vw))
+    x1 = R.T @ (a_o[3:] - 0.5 * cross(omega, vw))
     wB = R.T @ omega
     vB = R.T @ vw
     Y[3:, 1:] = R @ (_L(x1) + 0.5 * _skew(wB) @ _L(vB) + 0.5 * _skew(vB) @ _L(wB))

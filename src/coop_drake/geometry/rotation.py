@@ -19,6 +19,12 @@ with leading axes (``(..., 3)``, ``(..., 4)``, ``(..., 3, 3)``), using a fixed
 small number of numpy calls and no Python loops. Validation is done by the
 public functions unless ``validate=False``; the ``*_unchecked`` style hot paths
 are the same functions with ``validate=False``.
+
+Two implementations, kept apart: the numpy functions (the reference, used by the
+numpy control law :mod:`coop_drake.law.reference_law`; they call no compiled code)
+and the compiled ``*_kernel`` functions at the end of the module (Shepperd
+quaternion, log, ``J_l^{-1} u``, ``R(q)``) for the compiled law, tested against the
+numpy ones.
 """
 
 from __future__ import annotations
@@ -162,9 +168,6 @@ def quaternion_to_rotation_matrix(q: np.ndarray, *, normalize: bool = False,
     Raises:
         ValueError: wrong shape, NaN/Inf, or non-unit quaternion.
     """
-    q = np.asarray(q, dtype=float)
-    if q.shape == (4,):  # single quaternion: scalar arithmetic, one numpy call
-        return _quat_to_matrix_single(q.tolist(), normalize, validate, tol)
     if normalize:
         q = quaternion_normalize(q)
     else:
@@ -174,42 +177,18 @@ def quaternion_to_rotation_matrix(q: np.ndarray, *, normalize: bool = False,
             if np.any(np.abs(np.linalg.norm(q, axis=-1) - 1.0) > tol):
                 raise ValueError(f"q is not a unit quaternion (| |q| - 1 | > {tol}); "
                                  "pass normalize=True to normalise")
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    R = np.empty(q.shape[:-1] + (3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - w * z)
-    R[..., 0, 2] = 2 * (x * z + w * y)
-    R[..., 1, 0] = 2 * (x * y + w * z)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - w * x)
-    R[..., 2, 0] = 2 * (x * z - w * y)
-    R[..., 2, 1] = 2 * (y * z + w * x)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
-    return R
+    if q.shape == (4,):  # one quaternion: the same formula on Python floats, one numpy call
+        return np.array(_rotation_entries(*q.tolist())).reshape(3, 3)
+    return np.stack(_rotation_entries(q[..., 0], q[..., 1], q[..., 2], q[..., 3]), axis=-1).reshape(
+        q.shape[:-1] + (3, 3))
 
 
-def _quat_to_matrix_single(q: list, normalize: bool, validate: bool, tol: float) -> np.ndarray:
-    """Scalar-arithmetic :func:`quaternion_to_rotation_matrix` for one ``(w, x, y, z)`` list.
-
-    Same checks (and messages) as the batched path; the formulas are identical, so the
-    entries are bit-identical to it.
-    """
-    w, x, y, z = q
-    if normalize or validate:
-        if not math.isfinite(w + x + y + z) and not all(map(math.isfinite, q)):
-            raise ValueError("q contains NaN or Inf")
-        n = math.sqrt(w * w + x * x + y * y + z * z)
-        if normalize:
-            if n < 1e-12:
-                raise ValueError("q has (near) zero norm; cannot normalise")
-            w, x, y, z = w / n, x / n, y / n, z / n
-        elif abs(n - 1.0) > tol:
-            raise ValueError(f"q is not a unit quaternion (| |q| - 1 | > {tol}); "
-                             "pass normalize=True to normalise")
-    return np.array((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-                     2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-                     2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
-                    ).reshape(3, 3)
+def _rotation_entries(w, x, y, z) -> tuple:
+    """The 9 entries of R(q), row by row, for a unit quaternion (w, x, y, z) given as four
+    floats or four arrays of one shape."""
+    return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
 
 
 def rotation_matrix_to_quaternion(R: np.ndarray, *, validate: bool = True,
@@ -234,8 +213,6 @@ def rotation_matrix_to_quaternion(R: np.ndarray, *, validate: bool = True,
     R = _as_array("R", R, (3, 3))
     if validate:
         _check_rotation("R", R, tol)
-    if R.ndim == 2:
-        return np.array(quaternion_from_rotation_kernel(R))
     return _quat_batched(R)
 
 
@@ -261,74 +238,6 @@ def _quat_batched(R: np.ndarray) -> np.ndarray:
     # normalise and make w >= 0 in one scale
     scale = np.where(q[..., :1] < 0.0, -1.0, 1.0) / np.sqrt(np.sum(q * q, axis=-1, keepdims=True))
     return q * scale
-
-
-@_jit
-def quaternion_from_rotation_kernel(R):
-    """Shepperd's method on one 3x3 rotation (array, no validation); returns (w, x, y, z)
-    with w >= 0. Compiled: also called from the kernels of coop_drake.law.compiled_law."""
-    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
-    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
-    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
-    t0 = 1.0 + r00 + r11 + r22
-    t1 = 1.0 + r00 - r11 - r22
-    t2 = 1.0 - r00 + r11 - r22
-    t3 = 1.0 - r00 - r11 + r22
-    if t0 >= t1 and t0 >= t2 and t0 >= t3:
-        q0, q1, q2, q3 = t0, r21 - r12, r02 - r20, r10 - r01
-    elif t1 >= t2 and t1 >= t3:
-        q0, q1, q2, q3 = r21 - r12, t1, r10 + r01, r02 + r20
-    elif t2 >= t3:
-        q0, q1, q2, q3 = r02 - r20, r10 + r01, t2, r21 + r12
-    else:
-        q0, q1, q2, q3 = r10 - r01, r02 + r20, r21 + r12, t3
-    n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
-    if q0 < 0.0:
-        n = -n
-    return q0 / n, q1 / n, q2 / n, q3 / n
-
-
-@_jit
-def rotation_log_kernel(R):
-    """Rotation vector (x, y, z) of one 3x3 rotation (array, no validation), through its
-    quaternion; compiled (see :func:`quaternion_from_rotation_kernel`)."""
-    w, x, y, z = quaternion_from_rotation_kernel(R)
-    s = math.sqrt(x * x + y * y + z * z)
-    f = 2.0 / max(w, 0.5) if s < 1e-12 else 2.0 * math.atan2(s, w) / s
-    return f * x, f * y, f * z
-
-
-@_jit
-def left_jacobian_inverse_apply_kernel(px, py, pz, ux, uy, uz):
-    """J_l^{-1}(phi) u = u - (phi x u)/2 + c(th) phi x (phi x u) for one rotation vector
-    and one 3-vector given as scalars; returns 3 floats (compiled, no validation)."""
-    th2 = px * px + py * py + pz * pz
-    th = math.sqrt(th2)
-    if th < _SMALL_ANGLE:
-        c = 1.0 / 12 + th2 / 720 + th2 * th2 / 30240 + th2 * th2 * th2 / 1209600
-    else:
-        c = 1.0 / th2 - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
-    cx, cy, cz = py * uz - pz * uy, pz * ux - px * uz, px * uy - py * ux  # phi x u
-    d = px * ux + py * uy + pz * uz
-    # phi x (phi x u) = phi (phi . u) - th^2 u
-    return (ux - 0.5 * cx + c * (px * d - th2 * ux),
-            uy - 0.5 * cy + c * (py * d - th2 * uy),
-            uz - 0.5 * cz + c * (pz * d - th2 * uz))
-
-
-@_jit
-def rotation_from_unit_quaternion_kernel(w, x, y, z, out):
-    """Writes R(q) of a unit quaternion (w, x, y, z) into the 3x3 ``out`` (compiled,
-    no validation or normalisation)."""
-    out[0, 0] = 1 - 2 * (y * y + z * z)
-    out[0, 1] = 2 * (x * y - w * z)
-    out[0, 2] = 2 * (x * z + w * y)
-    out[1, 0] = 2 * (x * y + w * z)
-    out[1, 1] = 1 - 2 * (x * x + z * z)
-    out[1, 2] = 2 * (y * z - w * x)
-    out[2, 0] = 2 * (x * z - w * y)
-    out[2, 1] = 2 * (y * z + w * x)
-    out[2, 2] = 1 - 2 * (x * x + y * y)
 
 
 def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -393,8 +302,6 @@ def rotation_log(R: np.ndarray, *, validate: bool = True, tol: float = 1e-6) -> 
     R = _as_array("R", R, (3, 3))
     if validate:
         _check_rotation("R", R, tol)
-    if R.ndim == 2:
-        return np.array(rotation_log_kernel(R))
     return _quaternion_log(_quat_batched(R))
 
 
@@ -466,10 +373,6 @@ def left_jacobian_inverse(phi: np.ndarray, *, validate: bool = True) -> np.ndarr
         ``(..., 3, 3)``.
     """
     phi = _as_array("phi", phi, (3,)) if validate else np.asarray(phi, dtype=float)
-    if phi.shape == (3,):
-        out = _jl_inverse_single(phi.tolist(), validate)
-        if out is not None:
-            return out
     th = _theta(phi)
     if validate:
         check_finite("phi", phi)
@@ -478,31 +381,6 @@ def left_jacobian_inverse(phi: np.ndarray, *, validate: bool = True) -> np.ndarr
     c = _jl_inverse_coefficient(th)
     K = hat(phi)
     return np.eye(3) - 0.5 * K + c[..., None, None] * (K @ K)
-
-
-def _jl_inverse_single(phi: list, validate: bool):
-    """Scalar-arithmetic ``J_l^{-1}(phi)`` for one rotation vector (one numpy call).
-
-    Mirrors the batched formula ``I - K/2 + c K^2`` entry by entry (``K^2`` written out
-    as the matrix product would form it). Returns None for non-finite ``|phi|`` so that
-    the batched path produces its usual errors / NaNs.
-    """
-    px, py, pz = phi
-    th = math.sqrt(px * px + py * py + pz * pz)
-    if not math.isfinite(th):
-        return None
-    if validate and th >= 2 * math.pi - 1e-9:
-        raise ValueError("phi has norm >= 2*pi; J_l^{-1} is singular there")
-    th2 = th * th
-    if th < _SMALL_ANGLE:
-        c = 1.0 / 12 + th2 / 720 + th2 * th2 / 30240 + th2 * th2 * th2 / 1209600
-    else:
-        c = 1.0 / (th * th) - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
-    hx, hy, hz = 0.5 * px, 0.5 * py, 0.5 * pz
-    return np.array((1.0 + c * (-(pz * pz) - py * py), hz + c * (py * px), c * (pz * px) - hy,
-                     c * (px * py) - hz, 1.0 + c * (-(pz * pz) - px * px), hx + c * (pz * py),
-                     hy + c * (px * pz), c * (py * pz) - hx, 1.0 + c * (-(py * py) - px * px))
-                    ).reshape(3, 3)
 
 
 def orientation_error(R: np.ndarray, R_d: np.ndarray, *, validate: bool = True,
@@ -553,8 +431,6 @@ def orientation_error_rate(phi: np.ndarray, omega: np.ndarray,
         check_finite("phi", phi)
         if np.any(_theta(phi) >= 2 * np.pi - 1e-9):
             raise ValueError("phi has norm >= 2*pi; J_l^{-1} is singular there")
-    if phi.ndim == 1 and u.ndim == 1:
-        return np.array(left_jacobian_inverse_apply_kernel(*phi.tolist(), *u.tolist()))
     # J_l^{-1} u = u - (phi x u)/2 + c (phi (phi . u) - th^2 u), batched.
     th2 = np.sum(phi * phi, axis=-1, keepdims=True)
     c = _jl_inverse_coefficient(np.sqrt(th2[..., 0]))[..., None]
@@ -585,22 +461,79 @@ def orientation_error_and_rate(R: np.ndarray, R_d: np.ndarray, omega: np.ndarray
         omega = _as_array("omega", omega, (3,))
         check_finite("omega", omega)
     E = R @ np.swapaxes(R_d, -1, -2)
-    if E.ndim == 2 and omega.ndim == 1 and omega_d.ndim == 1:
-        phi = rotation_log_kernel(E)
-        u = (omega - E @ omega_d).tolist()
-        return np.array(phi), np.array(left_jacobian_inverse_apply_kernel(*phi, *u))
     phi = _quaternion_log(_quat_batched(E))
     Ewd = (E @ omega_d[..., None])[..., 0]
     return phi, orientation_error_rate(phi, omega, Ewd, validate=False)
 
 
-def rotation_log_scalar(m) -> tuple:
-    """:func:`rotation_log` of one rotation given as nested lists (3x3); returns the
-    rotation vector as a tuple of 3 floats (no validation)."""
-    return rotation_log_kernel(np.array(m, dtype=float))
+# --------------------------------------------------------------------------------------
+# Compiled kernels (scalar arithmetic, no validation) for the compiled control law
+# (coop_drake.law.compiled_law) and the internal-force estimator; independent of the
+# numpy functions above, which are the reference they are tested against.
+# --------------------------------------------------------------------------------------
+@_jit
+def quaternion_from_rotation_kernel(R):
+    """Shepperd's method on one 3x3 rotation (array, no validation); returns (w, x, y, z)
+    with w >= 0. Compiled: also called from the kernels of coop_drake.law.compiled_law."""
+    r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+    r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+    r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
+    t0 = 1.0 + r00 + r11 + r22
+    t1 = 1.0 + r00 - r11 - r22
+    t2 = 1.0 - r00 + r11 - r22
+    t3 = 1.0 - r00 - r11 + r22
+    if t0 >= t1 and t0 >= t2 and t0 >= t3:
+        q0, q1, q2, q3 = t0, r21 - r12, r02 - r20, r10 - r01
+    elif t1 >= t2 and t1 >= t3:
+        q0, q1, q2, q3 = r21 - r12, t1, r10 + r01, r02 + r20
+    elif t2 >= t3:
+        q0, q1, q2, q3 = r02 - r20, r10 + r01, t2, r21 + r12
+    else:
+        q0, q1, q2, q3 = r10 - r01, r02 + r20, r21 + r12, t3
+    n = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2 + q3 * q3)
+    if q0 < 0.0:
+        n = -n
+    return q0 / n, q1 / n, q2 / n, q3 / n
 
 
-def left_jacobian_inverse_apply(phi, u) -> tuple:
-    """``J_l^{-1}(phi) u`` for one rotation vector and one 3-vector (tuples or lists of
-    floats); returns a tuple of 3 floats (no validation)."""
-    return left_jacobian_inverse_apply_kernel(*phi, *u)
+@_jit
+def rotation_log_kernel(R):
+    """Rotation vector (x, y, z) of one 3x3 rotation (array, no validation), through its
+    quaternion; compiled (see :func:`quaternion_from_rotation_kernel`)."""
+    w, x, y, z = quaternion_from_rotation_kernel(R)
+    s = math.sqrt(x * x + y * y + z * z)
+    f = 2.0 / max(w, 0.5) if s < 1e-12 else 2.0 * math.atan2(s, w) / s
+    return f * x, f * y, f * z
+
+
+@_jit
+def left_jacobian_inverse_apply_kernel(px, py, pz, ux, uy, uz):
+    """J_l^{-1}(phi) u = u - (phi x u)/2 + c(th) phi x (phi x u) for one rotation vector
+    and one 3-vector given as scalars; returns 3 floats (compiled, no validation)."""
+    th2 = px * px + py * py + pz * pz
+    th = math.sqrt(th2)
+    if th < _SMALL_ANGLE:
+        c = 1.0 / 12 + th2 / 720 + th2 * th2 / 30240 + th2 * th2 * th2 / 1209600
+    else:
+        c = 1.0 / th2 - (1.0 + math.cos(th)) / (2.0 * th * math.sin(th))
+    cx, cy, cz = py * uz - pz * uy, pz * ux - px * uz, px * uy - py * ux  # phi x u
+    d = px * ux + py * uy + pz * uz
+    # phi x (phi x u) = phi (phi . u) - th^2 u
+    return (ux - 0.5 * cx + c * (px * d - th2 * ux),
+            uy - 0.5 * cy + c * (py * d - th2 * uy),
+            uz - 0.5 * cz + c * (pz * d - th2 * uz))
+
+
+@_jit
+def rotation_from_unit_quaternion_kernel(w, x, y, z, out):
+    """Writes R(q) of a unit quaternion (w, x, y, z) into the 3x3 ``out`` (compiled,
+    no validation or normalisation)."""
+    out[0, 0] = 1 - 2 * (y * y + z * z)
+    out[0, 1] = 2 * (x * y - w * z)
+    out[0, 2] = 2 * (x * z + w * y)
+    out[1, 0] = 2 * (x * y + w * z)
+    out[1, 1] = 1 - 2 * (x * x + z * z)
+    out[1, 2] = 2 * (y * z - w * x)
+    out[2, 0] = 2 * (x * z - w * y)
+    out[2, 1] = 2 * (y * z + w * x)
+    out[2, 2] = 1 - 2 * (x * x + y * y)

@@ -18,7 +18,11 @@ times (see :mod:`coop_drake.systems.controller`), so the first half is computed 
 
 These functions are the reference implementation (:class:`NumpyControlLaw`); the
 controller runs by default their compiled twin, :mod:`coop_drake.law.compiled_law`,
-which the tests hold to these results.
+which the tests hold to these results. To be an independent reference they are built
+only from numpy functions, each tested on its own (:mod:`coop_drake.dynamics.arm_chain`,
+:mod:`coop_drake.dynamics.redundancy`, :func:`coop_drake.dynamics.load_regressor.load_regressor_reference`,
+:mod:`coop_drake.geometry.rotation`, :mod:`coop_drake.geometry.grasp`): nothing on their
+call path runs compiled (numba) code (tests/test_compiled_law.py checks it).
 
 Orientation. The paper writes e = x − x_d for a 6-vector x whose derivative is
 ẋ = [ẋ_p; ω]; no such x exists for rotations. Here the orientation error is the
@@ -35,10 +39,11 @@ import dataclasses
 import numpy as np
 
 from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
-from coop_drake.dynamics.load_regressor import load_regressor
+from coop_drake.dynamics.load_regressor import load_regressor_reference
 from coop_drake.dynamics.redundancy import (jacobian_condition, null_space_term_and_rate,
                                             singularity_robust_pinv_and_dot)
-from coop_drake.geometry.rotation import cross, left_jacobian_inverse_apply, rotation_log_scalar
+from coop_drake.geometry.rotation import (cross, orientation_error_rate, quaternion_to_rotation_matrix,
+                                          rotation_log)
 
 DESIRED_LOAD_STATE_SIZE = 19
 """[p_d (3), quaternion w, x, y, z (4), v_d (3), ω_d (3), a_d (3), α_d (3)]."""
@@ -219,39 +224,22 @@ class ControlLawOutput:
 def load_reference(meas: ArmMeasurement, desired: np.ndarray, gamma: float):
     """e (29), v_o (34) and v̇_o for the load, from the measurement and x_d.
 
-    Written in scalar arithmetic (a few dozen floats; numpy's per-call cost would
-    dominate). With E = R R_dᵀ, φ = log E and Ė = [ω − Eω_d]× E:
-    φ̇ = J_l(φ)⁻¹(ω − Eω_d) and d/dt(Eω_d) = ω × Eω_d + E α_d.
+    With E = R R_dᵀ, φ = log E and Ė = [ω − Eω_d]× E: φ̇ = J_l(φ)⁻¹(ω − Eω_d) and
+    d/dt(Eω_d) = ω × Eω_d + E α_d (see the module docstring).
 
     Returns:
         (e, v_o, v_o_dot), each (6,).
     """
-    d = desired.tolist()
-    w_, x_, y_, z_ = d[3:7]  # R_d from the unit quaternion (w, x, y, z)
-    Rd = (
-        (1 - 2 * (y_ * y_ + z_ * z_), 2 * (x_ * y_ - w_ * z_), 2 * (x_ * z_ + w_ * y_)),
-        (2 * (x_ * y_ + w_ * z_), 1 - 2 * (x_ * x_ + z_ * z_), 2 * (y_ * z_ - w_ * x_)),
-        (2 * (x_ * z_ - w_ * y_), 2 * (y_ * z_ + w_ * x_), 1 - 2 * (x_ * x_ + y_ * y_)),
-    )
-    R = meas.R_load.tolist()
-    E = [[R[i][0] * Rd[j][0] + R[i][1] * Rd[j][1] + R[i][2] * Rd[j][2] for j in range(3)] for i in range(3)]
-    phi = rotation_log_scalar(E)
-    wd, ald = d[10:13], d[16:19]
-    Ewd = [E[i][0] * wd[0] + E[i][1] * wd[1] + E[i][2] * wd[2] for i in range(3)]
-    Eal = [E[i][0] * ald[0] + E[i][1] * ald[1] + E[i][2] * ald[2] for i in range(3)]
-    v0, v1, v2, w0, w1, w2 = meas.xdot.tolist()
-    phi_dot = left_jacobian_inverse_apply(phi, (w0 - Ewd[0], w1 - Ewd[1], w2 - Ewd[2]))
-    p = meas.p_load.tolist()
-    ep = (p[0] - d[0], p[1] - d[1], p[2] - d[2])
-    vd, ad = d[7:10], d[13:16]
-    wxE = (w1 * Ewd[2] - w2 * Ewd[1], w2 * Ewd[0] - w0 * Ewd[2], w0 * Ewd[1] - w1 * Ewd[0])
-    g = gamma
-    e = np.array((*ep, *phi))  # eq. (29)
-    v_o = np.array([vd[i] - g * ep[i] for i in range(3)] + [Ewd[i] - g * phi[i] for i in range(3)])  # eq. (34)
-    v_o_dot = np.array(
-        [ad[0] - g * (v0 - vd[0]), ad[1] - g * (v1 - vd[1]), ad[2] - g * (v2 - vd[2])]
-        + [wxE[i] + Eal[i] - g * phi_dot[i] for i in range(3)]
-    )
+    R_d = quaternion_to_rotation_matrix(desired[3:7], validate=False)
+    E = meas.R_load @ R_d.T
+    phi = rotation_log(E, validate=False)
+    E_w_d, E_alpha_d = E @ desired[10:13], E @ desired[16:19]
+    v, w = meas.xdot[:3], meas.xdot[3:]
+    phi_dot = orientation_error_rate(phi, w, E_w_d, validate=False)
+    e = np.concatenate((meas.p_load - desired[:3], phi))  # eq. (29)
+    v_o = np.concatenate((desired[7:10], E_w_d)) - gamma * e  # eq. (34)
+    v_o_dot = np.concatenate((desired[13:16], cross(w, E_w_d) + E_alpha_d)) - gamma * np.concatenate(
+        (v - desired[7:10], phi_dot))
     return e, v_o, v_o_dot
 
 
@@ -281,7 +269,7 @@ def evaluate_control_law(meas, layout, t, desired, P_r, P_o, int_e_f, gains) -> 
     rho_r = w * s_r  # eq. (36)
     rho_o = w * s_o  # eq. (37)
     Y_r_P, Y_r_T_rho = meas.dynamics.dynamics_products(v_r, a_r, P_r, rho_r)  # eqs. (17), (19)
-    Y_o = load_regressor(meas.R_load, xdot[3:], v_o, a_o, meas.dynamics.arm_set.gravity)  # eq. (18)
+    Y_o = load_regressor_reference(meas.R_load, xdot[3:], v_o, a_o, meas.dynamics.arm_set.gravity)  # eq. (18)
     # eq. (45): τ_f = F_I,d − K_f ∫e_f, with F_I,d carried from the load frame.
     tau_f = internal_force_world(meas.R_load, gains.internal_force_load) - gains.K_f * int_e_f
     # eq. (44): J_eᵀ[G⁺(Y_oP̂_o − K_o s_o) + τ_f]. With J_ei = T_iᵀ J_i, J_eiᵀF = J_iᵀ(T_i F):
