@@ -27,7 +27,7 @@ from coop_drake.law.layout import (ARM_1_LOAD_POSE, ARM_MEASUREMENT_FIELDS, LAW_
                                    MEASUREMENT, PARAMETER_RATE_FIELDS)
 from coop_drake.numerics.dense import min_eigenpair as _min_eigenpair
 from coop_drake.law.gains import ControllerGains
-from coop_drake.dynamics.redundancy import cholesky_inverse_kernel
+from coop_drake.numerics.dense import cholesky_inverse_kernel
 from coop_drake.geometry.rotation import rotation_exp
 from coop_drake.law.weighting import WeightingSchedule
 
@@ -229,20 +229,28 @@ def test_bad_inputs_are_named(tmp_path):
         compiled.evaluate(meas, 0.1, desired[:7], P_r, P_o, int_e_f)
 
 
-def test_singular_jacobian_without_damping_is_an_error(tmp_path):
-    """At a singular posture J Jᵀ loses rank; with the damped fallback switched off the
-    compiled law refuses instead of returning a meaningless J⁺."""
+@pytest.mark.parametrize("threshold, damping", [(0.0, 0.0), (0.02, 0.0), (0.0, 0.3)],
+                         ids=["no_threshold", "zero_damping", "zero_threshold_with_damping"])
+def test_singular_jacobian_without_damping_is_the_same_error_from_both_backends(threshold, damping, tmp_path):
+    """At a singular posture J Jᵀ loses rank; with the damped fallback switched off both
+    laws refuse instead of returning a meaningless J⁺: the same SingularJacobianError,
+    with the same message naming the arm (here the second arm, index 1)."""
     rng = np.random.default_rng(2)
-    arm_set = _arm_set(["iiwa14"], tmp_path)
-    gains = _gains(arm_set, rng, dense=False, threshold=0.0, damping=0.0)
-    compiled, _ = _laws(arm_set, gains, rng)
+    arm_set = _arm_set(["gantry7", "iiwa14"], tmp_path)
+    gains = _gains(arm_set, rng, dense=False, threshold=threshold, damping=damping)
+    compiled, reference = _laws(arm_set, gains, rng)
     # iiwa14 at q = 0 is stretched out: joints 1, 3, 5, 7 share one axis, and the
-    # translational rows along that axis vanish, so rank J = 5 < 6 exactly.
-    q = np.zeros(7)
-    J = compiled.measure(q + 0.3, np.zeros(7)).J[0]
-    assert np.linalg.matrix_rank(J) == 6
-    with pytest.raises(SingularJacobianError, match=r"arm 0: .*singularity_threshold"):
-        compiled.measure(q, np.zeros(7))
+    # translational rows along that axis vanish, so rank J < 6 exactly.
+    q = np.concatenate((rng.uniform(-1.0, 1.0, 7), np.zeros(7)))
+    for law in (compiled, reference):
+        J = law.measure(q + 0.3, np.zeros(14)).J[1]
+        assert np.linalg.matrix_rank(J) == 6
+    messages = []
+    for law in (compiled, reference):
+        with pytest.raises(SingularJacobianError, match=r"^arm 1: J J\^T is singular .*singularity_threshold") as info:
+            law.measure(q, np.zeros(14))
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]
 
 
 def test_gains_of_a_different_arm_set_are_refused(tmp_path):
@@ -275,3 +283,46 @@ def test_compiled_regressor_products_equal_the_numpy_reference(tmp_path):
         np.testing.assert_allclose(yts, Y.T @ s, rtol=0, atol=1e-11 * np.abs(yts_ref).max())
     with pytest.raises(ValueError, match="P_hat must be a vector of size"):
         fast.dynamics_products(q, qdot, v, a, P[:-1], s)
+
+
+def test_the_numpy_reference_law_runs_no_compiled_code(tmp_path, monkeypatch):
+    """The numpy backend is an independent reference for the compiled one: measuring,
+    evaluating, the internal-force error and the diagnostics of NumpyControlLaw (plain
+    and damped pseudo-inverses, and the singular-posture error) call no numba function.
+    Every call from Python into a compiled function goes through CPUDispatcher.__call__,
+    which is instrumented here (and seen to catch the compiled law)."""
+    from numba.core.registry import CPUDispatcher
+
+    rng = np.random.default_rng(9)
+    arm_set = _arm_set(["iiwa14", "iiwa6", "gantry7"], tmp_path)
+    laws = [_laws(arm_set, _gains(arm_set, rng, dense=True, threshold=threshold, damping=0.3), rng)
+            for threshold in (0.02, 5.0)]
+    singular_gains = _gains(arm_set, rng, dense=False, threshold=0.0, damping=0.0)
+    _, singular = _laws(arm_set, singular_gains, rng)
+    q, qdot, desired, P_r, P_o, int_e_f = _inputs(arm_set, rng)
+    F_e = rng.normal(0, 10.0, 6 * arm_set.k)
+    called = []
+    original = CPUDispatcher.__call__
+
+    def spy(dispatcher, *args, **kwargs):
+        called.append(dispatcher.py_func.__qualname__)
+        return original(dispatcher, *args, **kwargs)
+
+    monkeypatch.setattr(CPUDispatcher, "__call__", spy)
+    compiled = laws[0][0]
+    compiled.evaluate(compiled.measure(q, qdot), 0.4, desired, P_r, P_o, int_e_f)
+    assert "_measure_kernel" in called and "_law_kernel" in called  # the instrument sees compiled calls
+    called.clear()
+    for _, reference in laws:
+        meas = reference.measure(q, qdot)
+        out = reference.evaluate(meas, 0.4, desired, P_r, P_o, int_e_f)
+        reference.internal_force_error(meas, F_e)
+        for value in (meas.jacobian_condition, meas.load_pose_disagreement, meas.null_space_residual,
+                      out.parameter_rates):
+            assert np.all(np.isfinite(value))
+    assert laws[1][1].measure(q, qdot).damping.min() > 0  # the damped branch ran
+    q_singular = q.copy()
+    q_singular[:7] = 0.0  # iiwa14 stretched out
+    with pytest.raises(SingularJacobianError, match="arm 0"):
+        singular.measure(q_singular, qdot)
+    assert called == []

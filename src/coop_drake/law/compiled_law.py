@@ -186,7 +186,7 @@ def _measure_kernel(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, qoff, d
                 tr += Ainv[a, a]
         if (not ok) or 1.0 / tr < s0:
             ev, u = min_eigenpair(A[i])
-            if ev < s0:
+            if s0 > 0.0 and ev < s0:  # a zero threshold disables damping (no division by it)
                 f = 1.0 - ev / s0
                 d = max_damping * max_damping * f * f
                 uAu = 0.0
@@ -516,10 +516,7 @@ class CompiledControlLaw:
             q, qdot, A.nbody, A.parent, A.jtype, A.axis, A.X_PF, A.X_MC, A.qidx, A.qoff, A.dofs, A.tool,
             self.p_tool_load, self.R_tool_load, self.q_c, self.M_h, self.mu, self.s0, self.max_damping, buf)
         if status > 0:
-            raise SingularJacobianError(
-                f"arm {status - 1}: J J^T is singular (the arm is at a singular posture, assumption A4) and "
-                "no damping is configured; set the controller's singularity_threshold and singularity_damping"
-            )
+            raise SingularJacobianError.for_arm(status - 1)
         if status < 0:  # G G^T >= k I for finite grasp offsets: only non-finite input gets here
             raise SingularJacobianError("G G^T is not positive definite: the grasp offsets r_i are not finite")
         return CompiledMeasurement(buf, qdot, self.k, self.m, self._B)
