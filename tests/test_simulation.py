@@ -1,6 +1,7 @@
 """The wired diagram, the internal-force estimator, the CLI main job and stopped runs."""
 
 import json
+import re
 
 import numpy as np
 import pytest
@@ -152,6 +153,8 @@ def test_a_diverging_run_stops_with_its_cause_and_keeps_the_log(sim, tmp_path):
     assert isinstance(info.value, CoopDrakeError) and info.value.log is log
     log = run_simulation(sim, 0.3, max_torque=1.0)
     assert log.status.startswith("stopped: torque") and "exceeds the bound 1.0" in log.status
+    # The message names the arm and the joint (not an index into all arms' joints).
+    assert re.search(r"torque -?\d+\.\d on arm '(left|right)', joint 'iiwa_joint_[1-7]' exceeds", log.status), log.status
 
 
 def test_cli_simulate_writes_outputs(tmp_path, capsys):
@@ -162,6 +165,11 @@ def test_cli_simulate_writes_outputs(tmp_path, capsys):
     for key in ("final_position_error_m", "max_orientation_error_deg", "max_internal_force_error_N",
                 "robot_parameter_estimate_norm", "final_null_space_residual", "real_time_factor", "wall_time_s"):
         assert key in summary
+    # Joint speeds against the models' velocity limits, per arm and joint by name.
+    speeds = summary["joint_speed"]
+    assert len(speeds) == 14 and speeds["right/iiwa_joint_4"]["velocity_limit"] == pytest.approx(1.309)
+    assert all(0 <= v["ratio"] < 1 for v in speeds.values()) and summary["joints_over_velocity_limit"] == []
+    assert summary["max_joint_speed_ratio"] == max(v["ratio"] for v in speeds.values())
     data = np.load(out / "log.npz")
     assert data["actuation/values"].shape == (61, 14)  # t = 0, 0.005, ..., 0.3
     assert str(data["load_pose_error/unit"]) == "m | rad"

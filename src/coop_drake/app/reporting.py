@@ -26,7 +26,8 @@ def summarize(log: SimulationLog) -> dict:
 
     Returns:
         A JSON-serialisable dict: tracking errors (final, max, RMS), internal-force
-        error, parameter estimates, null-space residual, torques, timing.
+        error, parameter estimates, null-space residual, torques, timing, and the
+        peak joint speeds against the velocity limits (:func:`joint_speed_summary`).
     """
     e = log["load_pose_error"].values
     ep = _norm3(e[:, :3])
@@ -87,7 +88,43 @@ def summarize(log: SimulationLog) -> dict:
         at_limit = np.abs(tau) >= np.asarray(limits, dtype=float) * (1 - 1e-9)
         out["torque_saturation_fraction"] = float(at_limit.any(axis=1).mean())
         out["torque_saturation_fraction_per_joint"] = [float(x) for x in at_limit.mean(axis=0)]
+    out.update(joint_speed_summary(log))
     return out
+
+
+def joint_speed_summary(log: SimulationLog) -> dict:
+    """Peak joint speeds against the models' velocity limits (empty if the log has no limits).
+
+    From the logged ``arm_state`` ([q; q̇], stacked): per joint ``arm/joint`` its peak
+    |q̇| over the run, its velocity limit and their ratio, and the joints whose peak
+    exceeded the limit.
+
+    Returns:
+        ``{"joint_speed": {name: {"peak_abs_velocity", "velocity_limit", "ratio"}},
+        "max_joint_speed_ratio": float, "max_joint_speed_ratio_joint": name,
+        "joints_over_velocity_limit": [names]}`` (ratio 0 for an unlimited joint), or
+        ``{}`` without ``log.velocity_limits`` and ``log.joint_names``.
+    """
+    limits, names = getattr(log, "velocity_limits", None), getattr(log, "joint_names", None)
+    if limits is None or names is None or "arm_state" not in log.signals:
+        return {}
+    limits = np.asarray(limits, dtype=float)
+    x = log["arm_state"].values
+    n = limits.size
+    if x.shape[0] == 0 or x.shape[1] != 2 * n or len(names) != n:
+        return {}
+    names = list(names)
+    peak = np.abs(x[:, n:]).max(axis=0)
+    finite = np.isfinite(limits) & (limits > 0)
+    ratio = np.where(finite, peak / np.where(finite, limits, 1.0), 0.0)
+    worst = int(np.argmax(ratio))
+    return {
+        "joint_speed": {name: {"peak_abs_velocity": float(p), "velocity_limit": float(lim), "ratio": float(r)}
+                        for name, p, lim, r in zip(names, peak, limits, ratio)},
+        "max_joint_speed_ratio": float(ratio[worst]),
+        "max_joint_speed_ratio_joint": names[worst],
+        "joints_over_velocity_limit": [name for name, p, lim in zip(names, peak, limits) if p > lim],
+    }
 
 
 def _parameter_growth(times: np.ndarray, P: np.ndarray, t_ref: float = 10.0) -> dict:

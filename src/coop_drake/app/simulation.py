@@ -32,6 +32,7 @@ from coop_drake.config.fault_config import FaultConfig
 from coop_drake.errors import RunStopped
 from coop_drake.systems.faults import JointVelocityNoise, WrenchSensorFault, perturbed_grasp_poses
 from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, CooperativePlant, arm_controller_plant
+from coop_drake.plant.joint_limits import describe_stacked_joint, stacked_joint_limits
 from coop_drake.plant.initial_configuration import (
     InitialConfiguration,
     grasp_mismatch,
@@ -74,6 +75,10 @@ class SimulationLog:
             plant clamps the commanded torque (``actuation``) to ±these.
         events: what happened during the run besides the loop itself, e.g.
             ``"t = 0.5000 s: payload mass x1.5 (5 kg -> 7.5 kg)"``.
+        joint_names: (n,) ``arm/joint`` names in the stacked joint order (the
+            arm's name from the scenario, the joint's from the model), None if unknown.
+        velocity_limits: (n,) the models' joint speed limits in the stacked order
+            (rad/s or m/s; inf where unlimited), None if unknown.
     """
 
     signals: dict
@@ -87,6 +92,8 @@ class SimulationLog:
     wall_time: float = 0.0
     effort_limits: np.ndarray | None = None
     events: list = dataclasses.field(default_factory=list)
+    joint_names: list | None = None
+    velocity_limits: np.ndarray | None = None
 
     def __getitem__(self, name: str) -> Signal:
         return self.signals[name]
@@ -127,12 +134,21 @@ class SimulationLog:
         if self.effort_limits is not None:
             data["meta/effort_limits"] = np.asarray(self.effort_limits, dtype=float)
         data["meta/events"] = np.array(list(self.events), dtype=str)
+        if self.joint_names is not None:
+            data["meta/joint_names"] = np.array(list(self.joint_names), dtype=str)
+        if self.velocity_limits is not None:
+            data["meta/velocity_limits"] = np.asarray(self.velocity_limits, dtype=float)
         np.savez_compressed(path, **data)
 
 
 @dataclasses.dataclass
 class CooperativeSimulation:
-    """The built diagram and handles to its parts (from :func:`build_simulation`)."""
+    """The built diagram and handles to its parts (from :func:`build_simulation`).
+
+    ``joint_limits`` lists every arm joint in the stacked order
+    (:class:`~coop_drake.plant.joint_limits.JointLimits`: arm and joint names, the
+    model's position, speed and effort limits); messages name joints from it.
+    """
 
     scenario: Scenario
     diagram: object
@@ -147,6 +163,7 @@ class CooperativeSimulation:
     faults: FaultConfig | None = None
     fault_systems: dict = dataclasses.field(default_factory=dict)
     effort_limits: np.ndarray | None = None
+    joint_limits: list = dataclasses.field(default_factory=list)
 
     def create_simulator(self) -> Simulator:
         """A Simulator with explicit Euler at the plant's step and the initial configuration set.
@@ -270,9 +287,7 @@ def build_simulation(
     grasp_offsets = np.array([X.translation() for X in handle.X_LoadTool])
 
     # True parameters of the simulated system (for the initial error and reports only).
-    load_inertia = handle.load_body.default_spatial_inertia()
-    I_com = load_inertia.Shift(load_inertia.get_com()).CalcRotationalInertia().CopyToFullMatrix3()
-    P_o_true = load_parameters(load_inertia.get_mass(), I_com)
+    P_o_true = true_load_parameters(handle)
 
     chains = [arm_chain_of(p, scenario.arms[i].tool_body) for i, p in enumerate(arm_plants)]
     true_per_arm = [true_parameters(c) for c in chains]
@@ -392,7 +407,15 @@ def build_simulation(
         initial_configuration=initial, loggers=loggers, true_robot_parameters=P_r_true,
         true_load_parameters=P_o_true, signal_info={n: (u, l) for n, (_, u, l) in info.items()},
         faults=faults, fault_systems=fault_systems, effort_limits=stacked_effort_limits(handle),
+        joint_limits=stacked_joint_limits(arm_plants, handle.arm_names),
     )
+
+
+def true_load_parameters(handle: CooperativePlant) -> np.ndarray:
+    """P_o (7,) of the plant's load body (eq. 18): its mass and rotational inertia about its COM."""
+    load_inertia = handle.load_body.default_spatial_inertia()
+    I_com = load_inertia.Shift(load_inertia.get_com()).CalcRotationalInertia().CopyToFullMatrix3()
+    return load_parameters(load_inertia.get_mass(), I_com)
 
 
 def stacked_effort_limits(handle: CooperativePlant) -> np.ndarray:
@@ -433,6 +456,37 @@ def payload_change_action(factor: float):
 
 
 
+def _speed_bound(sim: CooperativeSimulation, max_speed_ratio: float | None) -> np.ndarray | None:
+    """(n,) max_speed_ratio × each joint's velocity limit (None when not asked for)."""
+    if max_speed_ratio is None:
+        return None
+    ratio = float(max_speed_ratio)
+    if not (math.isfinite(ratio) and ratio > 0):
+        raise ValueError(f"max_speed_ratio must be finite and > 0, got {max_speed_ratio}")
+    if len(sim.joint_limits) != sim.handle.n:
+        raise ValueError("max_speed_ratio needs the joint limits of every arm joint (sim.joint_limits)")
+    return ratio * np.array([lim.velocity_limit for lim in sim.joint_limits])
+
+
+def _speed_over_bound(sim: CooperativeSimulation, context, plant_context, bound: np.ndarray, checked: int):
+    """The first joint speed above ``bound`` in the arm_state samples logged since sample
+    ``checked`` or at the current state: (message or "", number of samples checked)."""
+    n = sim.handle.n
+    log = sim.loggers["arm_state"].FindLog(context)
+    times = np.append(log.sample_times()[checked:], context.get_time())
+    speeds = np.abs(np.hstack((log.data()[n:, checked:], sim.handle.arm_velocities(plant_context)[:, None])))
+    over = speeds > bound[:, None]
+    if not over.any():
+        return "", log.num_samples()
+    s = int(np.flatnonzero(over.any(axis=0))[0])
+    candidates = np.flatnonzero(over[:, s])
+    with np.errstate(divide="ignore"):
+        j = int(candidates[np.argmax(speeds[candidates, s] / bound[candidates])])  # the largest excess
+    lim = sim.joint_limits[j]
+    return (f"speed {speeds[j, s]:.4g} {lim.velocity_unit} of {lim.describe()} exceeds "
+            f"{bound[j]:.4g} {lim.velocity_unit} (its limit {lim.velocity_limit:.4g}) at t = {times[s]:.4f} s"), checked
+
+
 def run_simulation(
     sim: CooperativeSimulation,
     duration: float | None = None,
@@ -443,6 +497,7 @@ def run_simulation(
     max_grasp_drift: float = 1e-3,
     actions=(),
     simulator: Simulator | None = None,
+    max_speed_ratio: float | None = None,
 ) -> SimulationLog:
     """Runs a built simulation and returns its log.
 
@@ -467,6 +522,11 @@ def run_simulation(
             automatically.
         simulator: a simulator from ``sim.create_simulator()`` to use (e.g. to
             record a Meshcat replay around the run); a new one if None.
+        max_speed_ratio: if given, also stop when a joint's speed |q̇_j| exceeds
+            this multiple of its model's velocity limit (checked after each chunk
+            on the logged ``arm_state`` samples and the state at the chunk's end;
+            the message names the arm and the joint). None (the default): joint
+            speeds are only reported (:func:`coop_drake.app.reporting.summarize`).
     """
     duration = sim.scenario.duration if duration is None else float(duration)
     if not (math.isfinite(duration) and duration > 0):
@@ -476,6 +536,8 @@ def run_simulation(
     plant = sim.handle.plant
     plant_context = plant.GetMyContextFromRoot(context)
     controller_context = sim.controller.GetMyContextFromRoot(context)
+    speed_bound = _speed_bound(sim, max_speed_ratio)
+    speed_checked = 0  # arm_state samples already checked against speed_bound
     if max_torque is None:
         limits = [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()]
         finite = [l for l in limits if math.isfinite(l)]
@@ -517,12 +579,18 @@ def run_simulation(
             break
         if np.max(np.abs(tau)) > max_torque:
             j = int(np.argmax(np.abs(tau)))
-            status = f"stopped: torque {tau[j]:.1f} on joint {j} exceeds the bound {max_torque:.1f} at t = {t:.4f} s"
+            status = (f"stopped: torque {tau[j]:.1f} on {describe_stacked_joint(sim.joint_limits, j)} "
+                      f"exceeds the bound {max_torque:.1f} at t = {t:.4f} s")
             break
         drift = float(np.max(grasp_mismatch(sim.handle, plant_context)[0]))
         if drift > max_grasp_drift:
             status = f"stopped: closed-chain drift {drift:.3g} m exceeds {max_grasp_drift:.3g} m at t = {t:.4f} s"
             break
+        if speed_bound is not None:
+            over, speed_checked = _speed_over_bound(sim, context, plant_context, speed_bound, speed_checked)
+            if over:
+                status = f"stopped: {over} (max_speed_ratio {max_speed_ratio:g})"
+                break
         if progress is not None:
             progress(t, duration)
     wall = time.perf_counter() - wall0
@@ -536,4 +604,6 @@ def run_simulation(
         true_load_parameters=sim.true_load_parameters, arm_names=list(sim.handle.arm_names),
         dofs=list(sim.handle.num_joints), status=status, end_time=float(context.get_time()), wall_time=wall,
         effort_limits=None if sim.effort_limits is None else np.array(sim.effort_limits), events=events,
+        joint_names=[lim.name for lim in sim.joint_limits] or None,
+        velocity_limits=np.array([lim.velocity_limit for lim in sim.joint_limits]) if sim.joint_limits else None,
     )
