@@ -94,6 +94,8 @@ _PUBLIC = {
     "run_experiment": "coop_drake.app.experiments",
     "run_fault_study": "coop_drake.app.robustness",
     "record_replay": "coop_drake.app.replay",
+    "preflight_check": "coop_drake.app.preflight",
+    "PreflightReport": "coop_drake.app.preflight",
 }
 
 __all__ = sorted(_PUBLIC) + ["__version__"]

@@ -34,6 +34,7 @@ def _cmd_list(args) -> int:
 def _cmd_check(args) -> int:
     from pydrake.systems.framework import DiagramBuilder
 
+    from coop_drake.app.preflight import PREFLIGHT_VIOLATION_EXIT_CODE, preflight_check
     from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts
     from coop_drake.plant.initial_configuration import (
         ORIENTATION_TOLERANCE,
@@ -72,7 +73,20 @@ def _cmd_check(args) -> int:
         f"closed-chain grasp check: max position mismatch {ep.max():.3e} m, "
         f"max orientation mismatch {eo.max():.3e} rad -> {'OK' if ok else 'FAILED'}"
     )
-    return 0 if ok else 1
+    try:
+        report = preflight_check(scenario, handle=handle, initial=config)
+    except (ValueError, RuntimeError) as e:
+        print(f"coop-drake check: pre-flight replay: {e}", file=sys.stderr)
+        return 1
+    print(report.format_table())
+    for message in report.warnings:
+        print(f"WARNING: {message}")
+    if args.json:
+        report.write_json(args.json)
+        print(f"wrote the pre-flight report {args.json}")
+    if not ok:
+        return 1
+    return 0 if report.ok else PREFLIGHT_VIOLATION_EXIT_CODE
 
 
 class _ProgressBar:
@@ -127,19 +141,20 @@ def _cmd_simulate(args) -> int:
     duration = scenario.duration if args.duration is None else args.duration
     print(f"simulating {scenario.name} for {duration:g} s (k = {scenario.num_arms} arms)")
     progress = None if args.quiet else _ProgressBar()
+    speed_stop = {"max_speed_ratio": 1.0} if args.stop_at_speed_limit else {}
     if replay:
         from coop_drake.app.replay import record_replay
 
         try:
             log, meshcat = record_replay(scenario, duration=duration, html=args.html, live=args.meshcat,
-                                         progress=progress)
+                                         progress=progress, **speed_stop)
         except RuntimeError as e:
             print(f"coop-drake simulate: {e}", file=sys.stderr)
             return 1
         if args.html:
             print(f"wrote the 3-D replay {args.html}")
     else:
-        log = run_simulation(sim, duration, progress=progress)
+        log = run_simulation(sim, duration, progress=progress, **speed_stop)
     log.save_npz(out / "log.npz")
     summary = write_summary(log, out / "summary.json")
     plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
@@ -217,10 +232,15 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("list", help="list the shipped scenarios")
     p.set_defaults(func=_cmd_list)
 
-    p = sub.add_parser("check", help="build a scenario, solve its initial configuration, check the grasps")
+    p = sub.add_parser(
+        "check",
+        help="build a scenario, solve its initial configuration, check the grasps, replay the load motion "
+        "kinematically against the joint limits (exit 3 on a violation)",
+    )
     p.add_argument(
         "scenario", nargs="?", default=DEFAULT_SCENARIO, help=f"scenario name or YAML path (default {DEFAULT_SCENARIO})"
     )
+    p.add_argument("--json", default=None, metavar="FILE", help="also write the pre-flight report as JSON to FILE")
     p.set_defaults(func=_cmd_check)
 
     p = sub.add_parser(
@@ -236,6 +256,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--html", default=None, metavar="PATH",
                    help="also record the run with Meshcat and write a self-contained HTML replay to PATH")
     p.add_argument("--meshcat", action="store_true", help="show the run live in Meshcat on localhost")
+    p.add_argument("--stop-at-speed-limit", action="store_true",
+                   help="stop the run (exit 2) when a joint exceeds its velocity limit (default: only report the "
+                        "peak speeds in summary.json)")
     p.set_defaults(func=_cmd_simulate)
 
     from coop_drake.app.experiments import EXPERIMENTS
