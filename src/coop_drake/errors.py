@@ -7,6 +7,8 @@
     │   ├── ScenarioError: a scenario file or object (names the file and the field)
     │   │   ├── TrajectoryConfigError: its ``trajectory:`` section
     │   │   ├── FaultConfigError: its ``faults:`` section
+    │   │   ├── MissingPackageError: a ``package://`` URL names a package that is not
+    │   │   │   available (names the known ones)
     │   │   └── UnreachableGraspError: an arm cannot reach its grasp (names the arm)
     │   ├── GainError: a controller gain has the wrong size, sign or value
     │   ├── ParameterEstimateError: an initial estimate P̂_r(0), P̂_o(0) is malformed
@@ -33,6 +35,7 @@ __all__ = [
     "ScenarioError",
     "TrajectoryConfigError",
     "FaultConfigError",
+    "MissingPackageError",
     "UnreachableGraspError",
     "GainError",
     "ParameterEstimateError",
@@ -63,6 +66,11 @@ class TrajectoryConfigError(ScenarioError):
 
 class FaultConfigError(ScenarioError):
     """The ``faults:`` section (a FaultConfig) is invalid; the message names the field and what is allowed."""
+
+
+class MissingPackageError(ScenarioError):
+    """A ``package://NAME/...`` URL names a package that is not available (not in the
+    scenario's ``packages:`` nor on ``COOP_DRAKE_PACKAGE_PATH``); the message lists the known ones."""
 
 
 class UnreachableGraspError(ScenarioError):
