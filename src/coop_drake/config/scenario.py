@@ -1,9 +1,10 @@
 """Typed scenario description, loaded from YAML.
 
 A scenario names the arms (model file, base pose, grasp pose on the load, a
-nominal joint posture for the inverse kinematics), the load (model file, body,
-initial pose), the time step and gravity. See README.md for the schema and an
-example. Load one with :func:`load_scenario`.
+nominal joint posture for the inverse kinematics, the tool frame), the load
+(model file, body, initial pose), the packages its model URLs refer to, the time
+step and gravity. See README.md for the schema and an example. Load one with
+:func:`load_scenario`; parse its models with :func:`scenario_parser`.
 
 The dataclasses are plain Python dataclasses read with
 :func:`pydrake.common.yaml.yaml_load_typed`; unknown or misspelled keys are
@@ -13,27 +14,36 @@ added to :class:`Scenario` (with defaults) without breaking existing files.
 
 
 
+import contextlib
 import dataclasses
 import difflib
 import math
 import os
 import typing
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from coop_drake.errors import ScenarioError
+from coop_drake.errors import MissingPackageError, ScenarioError
 from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.config.fault_config import FaultConfig, FaultConfigError
-from coop_drake.config.model_files import model_path, scenario_path
+from coop_drake.config.model_files import (
+    check_package_references,
+    environment_packages,
+    make_parser,
+    model_path,
+    scenario_path,
+)
 from coop_drake.config.trajectory_config import TrajectoryConfig
 
 __all__ = [
-    "Pose", "ArmSpec", "LoadSpec", "Scenario", "ScenarioError", "load_scenario", "MAX_TIME_STEP",
-    "MIN_BASE_SEPARATION", "GRASP_MARGIN", "MAX_GRASP_DISTANCE", "load_geometry_bounds",
+    "Pose", "ArmSpec", "LoadSpec", "Scenario", "ScenarioError", "load_scenario", "scenario_parser", "MAX_TIME_STEP",
+    "MIN_BASE_SEPARATION", "GRASP_MARGIN", "MAX_GRASP_DISTANCE", "DEFAULT_TOOL_MASS", "ADDED_TOOL_RADIUS",
+    "load_geometry_bounds", "describe_frames",
 ]
 
 #: Largest accepted simulation time step, in seconds.
@@ -44,6 +54,13 @@ MIN_BASE_SEPARATION = 0.05
 GRASP_MARGIN = 0.02
 #: For a load body without any geometry: largest grasp distance (m) from its COM.
 MAX_GRASP_DISTANCE = 0.5
+#: Default mass (kg) of the tool body added at an arm's ``tool_frame``.
+DEFAULT_TOOL_MASS = 0.05
+#: The added tool body is a uniform solid sphere of this radius (m) centred on the tool
+#: frame origin: rotational inertia 2/5 m r^2 about every axis (8e-6 kg m^2 at 0.05 kg).
+ADDED_TOOL_RADIUS = 0.02
+#: Scenario fields that are set by :func:`load_scenario`, not written in the YAML file.
+_LOADER_FIELDS = ("base_dir",)
 
 
 
@@ -70,14 +87,29 @@ class Pose:
         rpy = RollPitchYaw(np.deg2rad(np.asarray(self.rpy_deg, dtype=float)))
         return RigidTransform(rpy, np.asarray(self.xyz, dtype=float))
 
+    def is_identity(self) -> bool:
+        """True if xyz and rpy_deg are all zero."""
+        return not np.any(np.asarray(self.xyz, dtype=float)) and not np.any(np.asarray(self.rpy_deg, dtype=float))
+
 
 @dataclass
 class ArmSpec:
     """One arm.
 
+    The arm's tool (grasp) frame is the body frame of ``tool_body``, which hangs
+    from the arm through the fixed joint ``sensor_joint`` (the wrist force/torque
+    sensor). A model that has both (the shipped iiwa14.sdf) is used as it is. For
+    a model that has neither (Drake's iiwa14 and Panda files), name the frame to
+    mount the tool on with ``tool_frame``: the library then adds, in every plant
+    it builds from the scenario, a body ``tool_body`` of mass ``tool_mass`` (a
+    solid sphere of radius :data:`ADDED_TOOL_RADIUS` centred on its frame origin)
+    welded by a joint ``sensor_joint`` at ``X_FrameTool = tool_offset``.
+
     Attributes:
         name: unique name; also the arm's model instance name in the plant.
-        model: shipped model file name (see ``coop-drake list``) or a path.
+        model: a model reference: a shipped model file name (see
+            :func:`coop_drake.config.model_files.list_models`), a path (relative:
+            to the scenario file's folder), or ``package://NAME/PATH``.
         base_pose: pose of the arm's base body in the world.
         grasp_pose: pose of the arm's tool frame in the LOAD body frame
             (``X_LoadTool``); the weld constraint holds the tool there.
@@ -85,9 +117,16 @@ class ArmSpec:
             target of the initial inverse kinematics; empty means zeros.
         base_body: body welded to the world; empty means the model's first body.
         tool_body: the body carrying the weld constraint (the grasp frame is its
-            body frame).
+            body frame); with ``tool_frame``, the name of the added body.
         sensor_joint: the fixed joint between the last link and the tool whose
-            reaction is the wrist force/torque measurement.
+            reaction is the wrist force/torque measurement; with
+            ``tool_frame``, the name of the added joint.
+        tool_frame: empty (default): the model has ``tool_body`` and
+            ``sensor_joint``. Otherwise a body or frame name of the model to
+            which the tool body is added.
+        tool_offset: pose of the added tool frame in ``tool_frame``
+            (only with ``tool_frame``).
+        tool_mass: mass (kg, > 0) of the added tool body (only with ``tool_frame``).
     """
 
     name: str = ""
@@ -98,6 +137,20 @@ class ArmSpec:
     base_body: str = ""
     tool_body: str = "tool"
     sensor_joint: str = "wrist_ft_sensor"
+    tool_frame: str = ""
+    tool_offset: Pose = field(default_factory=Pose)
+    tool_mass: float = DEFAULT_TOOL_MASS
+
+    def check_tool(self, where: str) -> None:
+        """Raises ScenarioError for an invalid tool_offset / tool_mass, or for either without tool_frame."""
+        self.tool_offset.check(f"{where}.tool_offset")
+        if not (math.isfinite(self.tool_mass) and self.tool_mass > 0):
+            raise ScenarioError(f"{where}.tool_mass must be a finite mass > 0 kg, got {self.tool_mass}")
+        if not self.tool_frame and (not self.tool_offset.is_identity() or self.tool_mass != DEFAULT_TOOL_MASS):
+            raise ScenarioError(
+                f"{where}: tool_offset and tool_mass describe a tool body added at tool_frame; set tool_frame "
+                "(a body or frame of the model) or remove them"
+            )
 
 
 @dataclass
@@ -105,7 +158,7 @@ class LoadSpec:
     """The load (a single free body).
 
     Attributes:
-        model: shipped model file name or a path.
+        model: a model reference, as :attr:`ArmSpec.model`.
         body: name of the load body; its frame origin must be its centre of mass.
         initial_pose: pose of the load body frame in the world at t = 0.
     """
@@ -133,11 +186,26 @@ class Scenario:
             (:class:`coop_drake.config.trajectory_config.TrajectoryConfig`).
         faults: sensor faults and model errors of the run
             (:class:`coop_drake.systems.faults.FaultConfig`); None (default): none.
+        packages: package name -> folder, for ``package://NAME/...`` model
+            references and the URLs inside the model files; a relative folder
+            is relative to ``base_dir``. They come before (override) the packages
+            found through the environment variable ``COOP_DRAKE_PACKAGE_PATH``
+            (see :meth:`package_folders`).
+        base_dir: the folder that relative model paths and package folders are
+            resolved against. :func:`load_scenario` sets it to the YAML file's
+            folder (it is not a key of the file); empty (a Scenario built in
+            Python): the current directory.
 
-    Validation (:meth:`validate`) also parses the model files: every arm body
-    and the load body must have a finite mass > 0 (read from the file and from
-    the parsed plant; Drake itself silently replaces an invalid inertia by a
-    1 kg default, so its parser warnings are turned into errors too), the load
+    Validation (:meth:`validate`) also resolves the model references (and every
+    ``package://`` URL inside the files) and parses the model files: every arm
+    body and the load body must have a finite mass > 0 (read from the file and
+    from the parsed plant; Drake itself silently replaces an invalid inertia by
+    a 1 kg default, so its parser warnings are turned into errors too), except
+    that an arm body rigidly welded to its parent (or the base body) may be
+    massless (mass 0, e.g. the Panda's ``panda_link8``: its 10 inertial
+    parameters are then zero in the controller's model, and adaptation may move
+    their estimate like any other); each arm's tool frame must exist (see
+    :class:`ArmSpec`); the load
     body frame origin must be its centre of mass, and each grasp point (the
     origin of ``grasp_pose`` in the load frame) must lie on or near the load:
     inside the axis-aligned bounding box (load frame) of the load body's visual
@@ -156,22 +224,59 @@ class Scenario:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     faults: typing.Optional[FaultConfig] = None
+    packages: dict[str, str] = field(default_factory=dict)
+    base_dir: str = ""
 
     @property
     def num_arms(self) -> int:
         return len(self.arms)
 
+    def _label(self) -> str:
+        return f"scenario {self.name!r}" if self.name else "scenario"
+
+    def package_folders(self) -> dict[str, str]:
+        """Package name -> absolute folder for the scenario's ``package://`` URLs.
+
+        The packages found through ``COOP_DRAKE_PACKAGE_PATH``
+        (:func:`coop_drake.config.model_files.environment_packages`), then the
+        scenario's ``packages:`` (relative folders joined to ``base_dir``), which
+        replace an environment package of the same name.
+
+        Raises:
+            MissingPackageError: a ``packages:`` folder does not exist, or a bad
+                ``COOP_DRAKE_PACKAGE_PATH`` entry.
+        """
+        folders = environment_packages()
+        for name, folder in self.packages.items():
+            if not name or "/" in name:
+                raise ScenarioError(f"{self._label()}: packages: a package name must be non-empty without '/', got {name!r}")
+            path = Path(folder).expanduser()
+            if not path.is_absolute():
+                path = Path(self.base_dir or ".") / path
+            if not path.is_dir():
+                raise MissingPackageError(
+                    f"{self._label()}: packages.{name}: folder {folder!r} does not exist (looked for {str(path)!r})"
+                )
+            folders[name] = str(path.resolve())
+        return folders
+
+    def _model_path(self, reference: str, owner: str, missing: str) -> str:
+        """Resolves a model reference with the scenario's packages; errors start with ``owner`` / ``missing``."""
+        with _model_errors(f"{self._label()}: {owner}", f"{self._label()}: {missing}"):
+            return model_path(reference, self.base_dir, self.package_folders())
+
     def arm_model_path(self, i: int) -> str:
-        """Returns the resolved model file path of arm i."""
-        return model_path(self.arms[i].model)
+        """Returns the resolved model file path of arm i (ScenarioError if it does not resolve)."""
+        owner = f"arm {self.arms[i].name!r}"
+        return self._model_path(self.arms[i].model, owner, f"{owner}: model file missing")
 
     def load_model_path(self) -> str:
-        """Returns the resolved model file path of the load."""
-        return model_path(self.load.model)
+        """Returns the resolved model file path of the load (ScenarioError if it does not resolve)."""
+        return self._model_path(self.load.model, "load", "load model file missing")
 
     def validate(self) -> "Scenario":
         """Checks the scenario; raises ScenarioError naming the problem. Returns self."""
-        label = f"scenario {self.name!r}" if self.name else "scenario"
+        label = self._label()
         if not (np.isfinite(self.time_step) and 0.0 < self.time_step <= MAX_TIME_STEP):
             raise ScenarioError(
                 f"{label}: time_step must be in (0, {MAX_TIME_STEP}] s, got {self.time_step}"
@@ -193,12 +298,10 @@ class Scenario:
             where = f"{label}: arm {arm.name!r}"
             arm.base_pose.check(f"{where}.base_pose")
             arm.grasp_pose.check(f"{where}.grasp_pose")
+            arm.check_tool(where)
             if not np.all(np.isfinite(np.asarray(arm.nominal_q, dtype=float))):
                 raise ScenarioError(f"{where}.nominal_q must be finite, got {list(arm.nominal_q)}")
-            try:
-                model_path(arm.model)
-            except FileNotFoundError as e:
-                raise ScenarioError(f"{where}: model file missing: {e}") from None
+            self.arm_model_path(i)
         for i in range(len(self.arms)):
             for j in range(i):
                 d = np.linalg.norm(np.subtract(self.arms[i].base_pose.xyz, self.arms[j].base_pose.xyz))
@@ -210,10 +313,7 @@ class Scenario:
         self.load.initial_pose.check(f"{label}: load.initial_pose")
         if not self.load.body:
             raise ScenarioError(f"{label}: load.body must name the load body")
-        try:
-            model_path(self.load.model)
-        except FileNotFoundError as e:
-            raise ScenarioError(f"{label}: load model file missing: {e}") from None
+        self.load_model_path()
         if self.faults is not None:
             try:
                 self.faults.validate(len(self.arms))
@@ -223,17 +323,30 @@ class Scenario:
         return self
 
     def _check_models(self, label: str) -> None:
-        """Masses of the arm and load bodies, the load's COM, grasp points on the load."""
-        for arm in self.arms:
-            info = _model_info(model_path(arm.model), "")
-            where = f"{label}: arm {arm.name!r} (model {arm.model!r})"
+        """Masses of the arm and load bodies, the arms' tool frames, the load's COM, grasp points on the load."""
+        packages = self.package_folders()
+        for i, arm in enumerate(self.arms):
+            path = self.arm_model_path(i)
+            where = f"{label}: arm {arm.name!r} (model {arm.model!r}, file {path!r})"
+            info = _model_info(path, "", packages, where)
+            base = arm.base_body or info.first_body
             for body, m in info.masses.items():
-                if not (math.isfinite(m) and m > 0):
-                    raise ScenarioError(f"{where}: body {body!r} has mass {m:g} kg; every arm body needs a finite mass > 0")
+                if math.isfinite(m) and m > 0:
+                    continue
+                joint, kind = info.inboard.get(body, ("", ""))
+                if m == 0 and (body == base or kind == "weld"):
+                    continue  # a massless body rigidly welded to its parent: zero parameters
+                if m == 0 and joint:
+                    raise ScenarioError(
+                        f"{where}: body {body!r} has mass 0 kg but moves on joint {joint!r} ({kind}); only a body "
+                        "welded to its parent (a fixed joint) may be massless"
+                    )
+                raise ScenarioError(f"{where}: body {body!r} has mass {m:g} kg; every arm body needs a finite mass > 0")
             if info.warnings:
                 raise ScenarioError(f"{where}: invalid inertia: {info.warnings[0]}")
-        lpath = model_path(self.load.model)
-        info = _model_info(lpath, self.load.body)
+            _check_tool_frame(arm, info, where)
+        lpath = self.load_model_path()
+        info = _model_info(lpath, self.load.body, packages, f"{label}: load (model {self.load.model!r})")
         where = f"{label}: load (model {self.load.model!r}, body {self.load.body!r})"
         if info.error:
             raise ScenarioError(f"{where}: {info.error}")
@@ -264,13 +377,77 @@ class Scenario:
                 )
 
 
+@contextlib.contextmanager
+def _model_errors(where: str, missing: str):
+    """Re-raises a missing file (FileNotFoundError) as ScenarioError after ``missing``, and a
+    MissingPackageError with ``where`` in front (same class: ``coop-drake list`` tells them apart)."""
+    try:
+        yield
+    except FileNotFoundError as e:
+        raise ScenarioError(f"{missing}: {e}") from None
+    except MissingPackageError as e:
+        raise MissingPackageError(f"{where}: {e}") from None
+
+
+def describe_frames(bodies, frames) -> str:
+    """``"bodies: a, b; other frames: c"``: the names a tool_frame may take, for error messages."""
+    others = [f for f in frames if f not in set(bodies)]
+    return f"bodies: {', '.join(bodies) or 'none'}; other frames: {', '.join(others) or 'none'}"
+
+
+def _check_tool_frame(arm: ArmSpec, info: "_ModelInfo", where: str) -> None:
+    """The arm's tool: an existing tool body and sensor joint, or a tool_frame to add them at (see ArmSpec)."""
+    bodies = list(info.masses)
+    if arm.tool_frame:
+        if arm.tool_frame not in info.frames:
+            raise ScenarioError(
+                f"{where}: tool_frame {arm.tool_frame!r} is not a body or frame of the model; "
+                f"{describe_frames(bodies, info.frames)}"
+            )
+        for kind, name, present in (("body", arm.tool_body, bodies), ("joint", arm.sensor_joint, info.joints)):
+            if name in present:
+                raise ScenarioError(
+                    f"{where}: the model already has a {kind} {name!r}, so no tool can be added at tool_frame "
+                    f"{arm.tool_frame!r}: remove tool_frame to use the model's own tool, or rename the added "
+                    f"{kind} with {'tool_body' if kind == 'body' else 'sensor_joint'}"
+                )
+        return
+    hint = (f"give the frame to mount a tool on with tool_frame (and tool_offset); "
+            f"{describe_frames(bodies, info.frames)}")
+    if arm.tool_body not in bodies:
+        raise ScenarioError(f"{where}: the model has no tool body {arm.tool_body!r}: {hint}")
+    if arm.sensor_joint not in info.joints:
+        raise ScenarioError(f"{where}: the model has no sensor joint {arm.sensor_joint!r} (a fixed joint to the tool "
+                            f"body): {hint}")
+
+
 @dataclass
 class _ModelInfo:
+    """What the checks read from a parsed model file.
+
+    Attributes:
+        masses: body name -> mass (kg); a non-positive mass in the file wins
+            over Drake's replacement.
+        warnings: Drake's parser warnings about masses or inertias.
+        com: the named body's centre of mass in its frame (zeros if none).
+        bounds: the named body's geometry bounding box (see load_geometry_bounds).
+        error: why the named body is missing ('' if found or none named).
+        first_body: the model's first body (the default base).
+        inboard: body name -> (joint name, joint type name) of its inboard joint
+            in the model ('quaternion_floating' for a body without one).
+        frames: the names of all frames of the model (body frames included).
+        joints: the names of the model's joints.
+    """
+
     masses: dict
     warnings: list
     com: np.ndarray
     bounds: typing.Optional[tuple]
     error: str = ""
+    first_body: str = ""
+    inboard: dict = field(default_factory=dict)
+    frames: list = field(default_factory=list)
+    joints: list = field(default_factory=list)
 
 
 def _shape_corners(shape) -> typing.Optional[np.ndarray]:
@@ -340,17 +517,22 @@ def _file_masses(path: str) -> dict:
 _MODEL_INFO_CACHE: dict = {}
 
 
-def _model_info(path: str, body_name: str) -> _ModelInfo:
-    """Parses a model file once (cached by path, modification time and body) and reads its facts."""
+def _model_info(path: str, body_name: str, packages: dict, where: str) -> _ModelInfo:
+    """Parses a model file once (cached by path, modification time, body and packages) and reads its facts.
+
+    ``where`` starts the error messages (a package URL in the file that does
+    not resolve, a file Drake cannot parse).
+    """
     import logging
 
-    from pydrake.multibody.parsing import Parser
     from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
     from pydrake.systems.framework import DiagramBuilder
 
-    key = (os.path.abspath(path), os.stat(path).st_mtime_ns, body_name)
+    key = (os.path.abspath(path), os.stat(path).st_mtime_ns, body_name, tuple(sorted(packages.items())))
     if key in _MODEL_INFO_CACHE:
         return _MODEL_INFO_CACHE[key]
+    with _model_errors(where, where):
+        check_package_references(path, packages)
     warnings: list = []
 
     class _Catch(logging.Handler):
@@ -365,18 +547,24 @@ def _model_info(path: str, body_name: str) -> _ModelInfo:
     try:
         plant, scene_graph = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.0)
         try:
-            instances = Parser(plant).AddModels(path)
+            instances = make_parser(plant, packages, auto_renaming=False).AddModels(path)
         except Exception as e:  # noqa: BLE001 - Drake's parser error, reported with the file
-            raise ScenarioError(f"model file {path!r} cannot be parsed: {e}") from None
+            raise ScenarioError(f"{where}: model file {path!r} cannot be parsed: {e}") from None
         plant.Finalize()
     finally:
         drake_logger.removeHandler(handler)
     context = plant.CreateDefaultContext()
-    masses = {}
+    masses, inboard, frames, joints = {}, {}, [], []
     for inst in instances:
         for b in plant.GetBodyIndices(inst):
             bd = plant.get_body(b)
             masses[bd.name()] = float(bd.default_mass())
+        frames += [plant.get_frame(f).name() for f in plant.GetFrameIndices(inst)]
+        for j in plant.GetJointIndices(inst):  # includes the floating joints Finalize adds to free bodies
+            joint = plant.get_joint(j)
+            inboard[joint.child_body().name()] = (joint.name(), joint.type_name())
+            if not joint.is_ephemeral():
+                joints.append(joint.name())
     for name, m in _file_masses(path).items():  # what the file says wins over Drake's replacement
         if name in masses and not (math.isfinite(m) and m > 0):
             masses[name] = m
@@ -388,7 +576,10 @@ def _model_info(path: str, body_name: str) -> _ModelInfo:
             body = plant.GetBodyByName(body_name)
             com = np.array(body.CalcSpatialInertiaInBodyFrame(context).get_com())
             bounds = load_geometry_bounds(plant, scene_graph, body)
-    info = _ModelInfo(masses=masses, warnings=warnings, com=com, bounds=bounds, error=error)
+    first = plant.GetBodyIndices(instances[0]) if instances else []
+    info = _ModelInfo(masses=masses, warnings=warnings, com=com, bounds=bounds, error=error,
+                      first_body=plant.get_body(first[0]).name() if len(first) else "",
+                      inboard=inboard, frames=frames, joints=joints)
     _MODEL_INFO_CACHE[key] = info
     return info
 
@@ -447,6 +638,10 @@ def _check_keys(data, schema, where: str, source: str) -> None:
             raise _wrong_type(source, where, "a mapping (key: value)", data)
         types = _field_types(schema)
         for key, value in data.items():
+            if schema is Scenario and key in _LOADER_FIELDS:
+                raise ScenarioError(
+                    f"{source}: {key!r} is not a key of a scenario file: it is set by the loader (the file's folder)"
+                )
             if key not in types:
                 close = difflib.get_close_matches(str(key), list(types), n=1)
                 hint = f" (did you mean {close[0]!r}?)" if close else ""
@@ -455,6 +650,13 @@ def _check_keys(data, schema, where: str, source: str) -> None:
                     f"{source}: unknown key {key!r} in {where or 'the top level'}{hint}; known keys: {known}"
                 )
             _check_keys(value, types[key], f"{where}.{key}" if where else str(key), source)
+    elif typing.get_origin(schema) is dict:
+        key_type, value_type = typing.get_args(schema)
+        if not isinstance(data, dict):
+            raise _wrong_type(source, where, "a mapping (key: value)", data)
+        for key, value in data.items():
+            _check_scalar(key, key_type, f"{where} key {key!r}", source)
+            _check_keys(value, value_type, f"{where}.{key}", source)
     elif typing.get_origin(schema) is list:
         (item,) = typing.get_args(schema)
         if not isinstance(data, list):
@@ -474,7 +676,9 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
             to a YAML file.
 
     Returns:
-        The validated Scenario; its ``name`` defaults to the file stem.
+        The validated Scenario; its ``name`` defaults to the file stem, its
+        ``base_dir`` is the file's folder (relative model paths and package
+        folders in the file are relative to it).
 
     Raises:
         FileNotFoundError: the scenario file does not exist.
@@ -495,4 +699,18 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         raise ScenarioError(f"{path}: {e}") from None
     if not scenario.name:
         scenario.name = os.path.splitext(os.path.basename(path))[0]
+    scenario.base_dir = os.path.dirname(path)
     return scenario.validate()
+
+
+def scenario_parser(plant, scenario: Scenario, auto_renaming: bool = True):
+    """The Drake ``Parser`` to add a scenario's models to ``plant``.
+
+    Every parser coop_drake creates for a scenario comes from here: its package
+    map holds the scenario's packages (:meth:`Scenario.package_folders`), so the
+    ``package://`` URLs of the model references and of the meshes inside the
+    files resolve the same way in the cooperative plant, the controller's arm
+    plants and the scenario checks. See
+    :func:`coop_drake.config.model_files.make_parser`.
+    """
+    return make_parser(plant, scenario.package_folders(), auto_renaming=auto_renaming)
