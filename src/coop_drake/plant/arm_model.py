@@ -113,6 +113,10 @@ def arm_chain_from_plant(plant, model_instance, tool_body: str = "tool", context
         pb = jt.parent_body()
         X_PF[k] = _pose_to_matrix(jt.frame_on_parent().GetFixedPoseInBodyFrame())
         X_CM[k] = _pose_to_matrix(jt.frame_on_child().GetFixedPoseInBodyFrame())
+        if jtype[k] == JOINT_WELD and not jt.X_FM().IsExactlyIdentity():
+            # A weld's own fixed pose X_FM (parsed model files put it into the parent
+            # frame, leaving X_FM = I; a WeldJoint built in code may not): fold it into X_PF.
+            X_PF[k] = X_PF[k] @ _pose_to_matrix(jt.X_FM())
         if int(pb.index()) in pos:
             parent[k] = pos[int(pb.index())]
         else:

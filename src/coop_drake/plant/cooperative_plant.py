@@ -23,17 +23,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
     MultibodyPlant,
     MultibodyPlantConfig,
 )
-from pydrake.multibody.tree import ModelInstanceIndex
+from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, WeldJoint
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Selector, SelectorParams
 
-from coop_drake.config.scenario import ArmSpec, Scenario, ScenarioError
+from coop_drake.config.scenario import (
+    ADDED_TOOL_RADIUS,
+    ArmSpec,
+    Scenario,
+    ScenarioError,
+    describe_frames,
+    scenario_parser,
+)
 
 __all__ = [
     "CooperativePlant",
@@ -49,12 +55,36 @@ __all__ = [
 MIN_ARM_JOINTS = 6
 
 
+def _attach_tool(plant: MultibodyPlant, instance: ModelInstanceIndex, arm: ArmSpec) -> None:
+    """Adds arm's tool body and its wrist sensor weld at ``arm.tool_frame`` (see ArmSpec).
+
+    The body ``arm.tool_body`` (mass ``arm.tool_mass``, a solid sphere of radius
+    ADDED_TOOL_RADIUS centred on its frame origin) is welded by the joint
+    ``arm.sensor_joint`` at X_FrameTool = ``arm.tool_offset``, so the tool frame
+    pose is X_WFrame X_FrameTool.
+    """
+    if not plant.HasFrameNamed(arm.tool_frame, instance):
+        frames = [plant.get_frame(f).name() for f in plant.GetFrameIndices(instance)]
+        bodies = [plant.get_body(b).name() for b in plant.GetBodyIndices(instance)]
+        raise ScenarioError(
+            f"arm {arm.name!r}: tool_frame {arm.tool_frame!r} is not a body or frame of {arm.model!r}; "
+            f"{describe_frames(bodies, frames)}"
+        )
+    if plant.HasBodyNamed(arm.tool_body, instance) or plant.HasJointNamed(arm.sensor_joint, instance):
+        raise ScenarioError(
+            f"arm {arm.name!r}: {arm.model!r} already has a body {arm.tool_body!r} or a joint {arm.sensor_joint!r}; "
+            "remove tool_frame to use the model's own tool"
+        )
+    frame = plant.GetFrameByName(arm.tool_frame, instance)
+    tool = plant.AddRigidBody(arm.tool_body, instance, SpatialInertia.SolidSphereWithMass(arm.tool_mass, ADDED_TOOL_RADIUS))
+    plant.AddJoint(WeldJoint(arm.sensor_joint, frame, tool.body_frame(), arm.tool_offset.to_rigid_transform()))
+
+
 def _add_arm(plant: MultibodyPlant, scenario: Scenario, i: int) -> ModelInstanceIndex:
-    """Parses arm i into plant, renames its instance, welds its base."""
+    """Parses arm i into plant (with the scenario's packages), renames its instance, adds its tool at
+    ``tool_frame`` if one is named, welds its base."""
     arm = scenario.arms[i]
-    parser = Parser(plant)
-    parser.SetAutoRenaming(True)
-    instances = parser.AddModels(scenario.arm_model_path(i))
+    instances = scenario_parser(plant, scenario).AddModels(scenario.arm_model_path(i))
     if len(instances) != 1:
         raise ScenarioError(f"arm {arm.name!r}: model {arm.model!r} holds {len(instances)} models, need exactly 1")
     instance = instances[0]
@@ -66,6 +96,8 @@ def _add_arm(plant: MultibodyPlant, scenario: Scenario, i: int) -> ModelInstance
         base = plant.GetBodyByName(arm.base_body, instance)
     else:
         base = plant.get_body(body_indices[0])
+    if arm.tool_frame:
+        _attach_tool(plant, instance, arm)
     for name in (arm.tool_body,):
         if not plant.HasBodyNamed(name, instance):
             raise ScenarioError(f"arm {arm.name!r}: no tool body {name!r} in {arm.model!r}")
@@ -96,8 +128,9 @@ def arm_controller_plant(scenario: Scenario, i: int) -> MultibodyPlant:
     weld constraint), with the arm's base welded at the scenario's base pose and
     the scenario's gravity, so world-frame quantities (Jacobians, gravity
     torques) agree with the cooperative plant. The arm's model instance is
-    named after the arm; its tool body/frame is ``scenario.arms[i].tool_body``.
-    Its position order is the stacked order of arm i.
+    named after the arm; its tool body/frame is ``scenario.arms[i].tool_body``
+    (added at ``tool_frame`` exactly as in the cooperative plant, when one is
+    named). Its position order is the stacked order of arm i.
 
     Raises:
         IndexError: i out of range.
@@ -259,9 +292,7 @@ def AddCooperativePlant(builder: DiagramBuilder, scenario: Scenario) -> Cooperat
     plant, scene_graph = AddMultibodyPlant(config, builder)
     arm_instances = [_add_arm(plant, scenario, i) for i in range(scenario.num_arms)]
 
-    parser = Parser(plant)
-    parser.SetAutoRenaming(True)
-    load_instances = parser.AddModels(scenario.load_model_path())
+    load_instances = scenario_parser(plant, scenario).AddModels(scenario.load_model_path())
     if len(load_instances) != 1:
         raise ScenarioError(f"load model {scenario.load.model!r} holds {len(load_instances)} models, need exactly 1")
     load_instance = load_instances[0]
