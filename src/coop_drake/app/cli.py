@@ -19,11 +19,14 @@ __all__ = ["build_parser", "main", "DEFAULT_SCENARIO"]
 
 def _cmd_list(args) -> int:
     from coop_drake.config.scenario import load_scenario
+    from coop_drake.errors import MissingPackageError
 
     for name in list_scenarios():
         try:
             s = load_scenario(name)
             detail = f"k={s.num_arms} arms, load {s.load.model}: {s.description}"
+        except MissingPackageError as e:  # a valid scenario whose model package is not installed here
+            detail = f"UNAVAILABLE (a model package is missing): {e}"
         except Exception as e:  # noqa: BLE001 - list must still show the others
             detail = f"INVALID: {e}"
         mark = " (default)" if name == DEFAULT_SCENARIO else ""
