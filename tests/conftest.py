@@ -3,11 +3,40 @@
 from __future__ import annotations
 
 import os
+import pathlib
 
 import numpy as np
 import pytest
 
 import coop_drake
+
+#: Environment variable the tests read for Drake's ``drake_models`` folder (else
+#: ``../shared/drake_models`` beside the repository, as in the CI clone).
+DRAKE_MODELS_TEST_ENV = "COOP_DRAKE_TEST_DRAKE_MODELS"
+PANDA_URL = "package://drake_models/franka_description/urdf/panda_arm.urdf"
+IIWA_URL = "package://drake_models/iiwa_description/sdf/iiwa14_no_collision.sdf"
+
+
+def drake_models_dir() -> pathlib.Path | None:
+    """Drake's ``drake_models`` package folder (holding its package.xml), or None if absent.
+
+    ``$COOP_DRAKE_TEST_DRAKE_MODELS`` if set, else ``<repository>/../shared/drake_models``.
+    """
+    given = os.environ.get(DRAKE_MODELS_TEST_ENV)
+    folder = pathlib.Path(given) if given else pathlib.Path(__file__).resolve().parents[2] / "shared" / "drake_models"
+    return folder if (folder / "package.xml").is_file() else None
+
+
+@pytest.fixture
+def drake_models(monkeypatch) -> pathlib.Path:
+    """The drake_models folder, put on COOP_DRAKE_PACKAGE_PATH for the test; skips the test if absent."""
+    from coop_drake.config.model_files import PACKAGE_PATH_ENV
+
+    folder = drake_models_dir()
+    if folder is None:
+        pytest.skip(f"Drake's drake_models folder is absent (set {DRAKE_MODELS_TEST_ENV} or clone ../shared beside the repository)")
+    monkeypatch.setenv(PACKAGE_PATH_ENV, str(folder))
+    return folder
 
 
 def pytest_report_header(config):

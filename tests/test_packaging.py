@@ -30,9 +30,23 @@ def test_models_are_package_data():
         assert Path(scenario_path(name + ".yaml")) == p
 
 
-def test_every_scenario_model_resolves():
+def test_every_scenario_model_resolves(monkeypatch):
+    from conftest import drake_models_dir
+
+    from coop_drake.config.model_files import PACKAGE_PATH_ENV
+    from coop_drake.errors import MissingPackageError
+
+    folder = drake_models_dir()  # the scenarios with Drake's models need it
+    if folder is not None:
+        monkeypatch.setenv(PACKAGE_PATH_ENV, str(folder))
+    else:
+        monkeypatch.delenv(PACKAGE_PATH_ENV, raising=False)
     for name in list_scenarios():
-        s = load_scenario(name)
+        try:
+            s = load_scenario(name)
+        except MissingPackageError as e:  # only where drake_models is not available
+            assert folder is None and "unknown package 'drake_models'" in str(e), str(e)
+            continue
         for i in range(s.num_arms):
             assert os.path.isfile(s.arm_model_path(i))
         assert os.path.isfile(s.load_model_path())
@@ -86,7 +100,7 @@ def test_wheel_contains_model_files(tmp_path):
     names = set(zipfile.ZipFile(wheel).namelist())
     for f in ("iiwa14.sdf", "box_load.sdf", "plate_load.sdf", "__init__.py"):
         assert f"coop_drake/models/{f}" in names
-    for s in ("two_iiwa_box", "three_iiwa_plate", "four_iiwa_plate"):
+    for s in ("two_iiwa_box", "three_iiwa_plate", "four_iiwa_plate", "three_panda_plate", "iiwa_panda_mixed"):
         assert f"coop_drake/models/scenarios/{s}.yaml" in names
 
 

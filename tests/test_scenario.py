@@ -1,6 +1,7 @@
 """Scenario schema, loading and validation."""
 
 import dataclasses
+import os
 
 import numpy as np
 import pytest
@@ -252,3 +253,122 @@ def test_coinciding_bases_from_yaml(tmp_path):
     text = GOOD + second.replace("grasp_pose: {xyz: [-0.15, 0, 0]", "grasp_pose: {xyz: [0.15, 0, 0]")
     with pytest.raises(ScenarioError, match=r"bases of arms 'left' and 'right' coincide \(0 m apart, need >= 0.05 m\)"):
         load_scenario(write(tmp_path, text))
+
+
+# --- model references: relative paths, packages (issue 12) ------------------------------------
+
+
+def _own_package(root, name="my_robots"):
+    """A package folder ``root/name`` (package.xml naming ``name``) holding a copy of the shipped iiwa14.sdf."""
+    from coop_drake.config.model_files import model_path
+
+    folder = root / name
+    (folder / "sdf").mkdir(parents=True)
+    (folder / "package.xml").write_text(f'<?xml version="1.0"?>\n<package format="2"><name>{name}</name></package>\n')
+    (folder / "sdf" / "arm.sdf").write_text(open(model_path("iiwa14.sdf")).read())
+    return folder
+
+
+def _with_arm_model(model, extra=""):
+    return extra + GOOD.replace("model: iiwa14.sdf", f"model: {model}")
+
+
+def test_relative_model_paths_are_relative_to_the_yaml_file(tmp_path, monkeypatch):
+    from coop_drake.config.model_files import model_path
+
+    (tmp_path / "robots").mkdir()
+    (tmp_path / "robots" / "arm.sdf").write_text(open(model_path("iiwa14.sdf")).read())
+    (tmp_path / "scenarios").mkdir()
+    (tmp_path / "scenarios" / "my_box.sdf").write_text(open(model_path("box_load.sdf")).read())
+    text = _with_arm_model("../robots/arm.sdf").replace("model: box_load.sdf", "model: my_box.sdf")
+    path = write(tmp_path / "scenarios", text)
+    monkeypatch.chdir(tmp_path / "robots")  # the current directory plays no part
+    s = load_scenario(path)
+    assert s.base_dir == str(tmp_path / "scenarios")
+    assert s.arm_model_path(0) == str((tmp_path / "robots" / "arm.sdf").resolve())
+    assert s.load_model_path() == str((tmp_path / "scenarios" / "my_box.sdf").resolve())
+    with pytest.raises(ScenarioError, match=r"arm 'left': model file missing: model file not found: "
+                                            r"'robots/arm.sdf' \(relative to '.*scenarios'\)"):
+        load_scenario(write(tmp_path / "scenarios", _with_arm_model("robots/arm.sdf"), "t.yaml"))
+
+
+def test_a_python_scenario_resolves_relative_paths_in_the_current_directory(tmp_path, monkeypatch):
+    from coop_drake.config.model_files import model_path
+
+    (tmp_path / "robots").mkdir()
+    (tmp_path / "robots" / "arm.sdf").write_text(open(model_path("iiwa14.sdf")).read())
+    s = Scenario(arms=[ArmSpec(name="a", model="robots/arm.sdf")])
+    monkeypatch.chdir(tmp_path)
+    assert s.validate().arm_model_path(0) == str((tmp_path / "robots" / "arm.sdf").resolve())
+    monkeypatch.chdir(tmp_path / "robots")
+    with pytest.raises(ScenarioError, match="model file missing: model file not found: 'robots/arm.sdf'"):
+        s.validate()
+
+
+def test_packages_mapping_is_relative_to_the_yaml_file(tmp_path, monkeypatch):
+    from coop_drake.config.model_files import PACKAGE_PATH_ENV
+
+    monkeypatch.delenv(PACKAGE_PATH_ENV, raising=False)
+    folder = _own_package(tmp_path / "pkgs")
+    (tmp_path / "scenarios").mkdir()
+    path = write(tmp_path / "scenarios", _with_arm_model("package://my_robots/sdf/arm.sdf",
+                                                         "packages: {my_robots: ../pkgs/my_robots}\n"))
+    monkeypatch.chdir(folder)
+    s = load_scenario(path)
+    assert s.packages == {"my_robots": "../pkgs/my_robots"}
+    assert s.package_folders() == {"my_robots": str(folder.resolve())}
+    assert s.arm_model_path(0) == str((folder / "sdf" / "arm.sdf").resolve())
+
+
+def test_package_path_environment_variable(tmp_path, monkeypatch):
+    from coop_drake.config.model_files import PACKAGE_PATH_ENV, environment_packages
+
+    folder = _own_package(tmp_path / "deep" / "below")
+    other = _own_package(tmp_path / "second", "my_robots")  # the same name later on the path: the first wins
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    monkeypatch.setenv(PACKAGE_PATH_ENV, os.pathsep.join([str(empty), str(tmp_path / "deep"), "", str(other.parent)]))
+    assert environment_packages() == {"my_robots": str(folder.resolve())}  # found by crawling downward
+    s = load_scenario(write(tmp_path, _with_arm_model("package://my_robots/sdf/arm.sdf")))
+    assert s.arm_model_path(0) == str((folder / "sdf" / "arm.sdf").resolve())
+    # A scenario's own `packages:` entry replaces the environment's package of that name.
+    s = load_scenario(write(tmp_path, _with_arm_model("package://my_robots/sdf/arm.sdf",
+                                                      "packages: {my_robots: second/my_robots}\n"), "t.yaml"))
+    assert s.arm_model_path(0) == str((other / "sdf" / "arm.sdf").resolve())
+    monkeypatch.setenv(PACKAGE_PATH_ENV, str(tmp_path / "nowhere"))
+    with pytest.raises(ScenarioError, match=r"COOP_DRAKE_PACKAGE_PATH lists '.*nowhere', which is not a folder"):
+        s.validate()
+
+
+def test_package_errors_name_what_is_known_and_searched(tmp_path, monkeypatch):
+    from coop_drake.config.model_files import PACKAGE_PATH_ENV
+    from coop_drake.errors import MissingPackageError
+
+    monkeypatch.delenv(PACKAGE_PATH_ENV, raising=False)
+    folder = _own_package(tmp_path)
+    head = "packages: {my_robots: my_robots}\n"
+    with pytest.raises(MissingPackageError, match=r"arm 'left': 'package://robots/sdf/arm.sdf': unknown package "
+                                                  r"'robots'; known packages: drake, my_robots"):
+        load_scenario(write(tmp_path, _with_arm_model("package://robots/sdf/arm.sdf", head)))
+    searched = str(folder.resolve() / "arm.sdf")
+    with pytest.raises(ScenarioError, match=r"arm 'left': model file missing: 'package://my_robots/arm.sdf' does not "
+                                            r"resolve: package 'my_robots' is the folder .*, and it has no file "
+                                            rf"'arm.sdf' \(searched '{searched}'\)"):
+        load_scenario(write(tmp_path, _with_arm_model("package://my_robots/arm.sdf", head)))
+    with pytest.raises(MissingPackageError, match=r"packages.my_robots: folder 'nope' does not exist \(looked for '.*nope'\)"):
+        load_scenario(write(tmp_path, _with_arm_model("package://my_robots/sdf/arm.sdf", "packages: {my_robots: nope}\n")))
+    with pytest.raises(ScenarioError, match=r"unsupported URL scheme"):
+        load_scenario(write(tmp_path, _with_arm_model("model://my_robots/sdf/arm.sdf", head)))
+
+
+@pytest.mark.parametrize(
+    "head, match",
+    [
+        ("packages: [my_robots]\n", r"packages must be a mapping \(key: value\), got \['my_robots'\]"),
+        ("packages: {my_robots: [a]}\n", r"packages\.my_robots must be a string"),
+        ("base_dir: /tmp\n", r"'base_dir' is not a key of a scenario file: it is set by the loader"),
+    ],
+)
+def test_packages_and_loader_fields_in_yaml(tmp_path, head, match):
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(write(tmp_path, head + GOOD))
