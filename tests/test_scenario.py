@@ -372,3 +372,16 @@ def test_package_errors_name_what_is_known_and_searched(tmp_path, monkeypatch):
 def test_packages_and_loader_fields_in_yaml(tmp_path, head, match):
     with pytest.raises(ScenarioError, match=match):
         load_scenario(write(tmp_path, head + GOOD))
+
+
+def test_package_urls_in_xml_comments_are_not_checked(tmp_path, monkeypatch):
+    from coop_drake.config.model_files import PACKAGE_PATH_ENV, check_package_references
+
+    monkeypatch.delenv(PACKAGE_PATH_ENV, raising=False)
+    arm = _own_package(tmp_path) / "sdf" / "arm.sdf"
+    text = arm.read_text()
+    arm.write_text(text + "<!-- was package://old_robots/mesh.obj -->\n")
+    check_package_references(str(arm), {})
+    arm.write_text(text + "<!-- a --><uri>package://old_robots/mesh.obj</uri><!-- b -->\n")
+    with pytest.raises(ScenarioError, match=r"arm.sdf' refers to 'package://old_robots/mesh.obj': unknown package 'old_robots'"):
+        check_package_references(str(arm), {})

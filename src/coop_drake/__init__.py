@@ -56,6 +56,7 @@ _PUBLIC = {
     # configuration
     "Scenario": "coop_drake.config.scenario",
     "load_scenario": "coop_drake.config.scenario",
+    "scenario_parser": "coop_drake.config.scenario",
     "list_scenarios": "coop_drake.config.model_files",
     "model_path": "coop_drake.config.model_files",
     "ControllerConfig": "coop_drake.config.controller_config",

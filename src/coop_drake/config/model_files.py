@@ -191,7 +191,9 @@ def environment_packages(environ: typing.Mapping[str, str] | None = None) -> dic
     searched downward for ``package.xml`` files; a package is the folder holding
     one, named by its ``<name>`` element (Drake's ``drake_models`` folder holds
     a package.xml naming ``drake_models``). When a name is found twice, the first
-    folder (in the variable's order) wins. Empty entries are ignored.
+    folder (in the variable's order) wins. Empty entries are ignored. Each
+    folder is searched once per process (a package.xml added below it later
+    is not seen).
 
     Args:
         environ: the environment to read (default ``os.environ``).
@@ -251,6 +253,7 @@ def _resolve_package_url(url: str, packages: typing.Mapping[str, str], referrer:
     return str(path.resolve())
 
 
+_XML_COMMENT = re.compile(r"<!--.*?-->", re.S)
 _PACKAGE_URL_IN_FILE = re.compile(r"package://([^/\s\"'<>]+)/([^\s\"'<>]*)")
 
 
@@ -259,6 +262,7 @@ def check_package_references(path: str, packages: typing.Mapping[str, str]) -> N
 
     Drake would otherwise fail (or, for its remote ``drake_models``, try a
     download) deep inside the parser; this names the file and the URL first.
+    URLs inside XML comments are not checked.
 
     Raises:
         MissingPackageError: a URL names an unknown package.
@@ -268,6 +272,7 @@ def check_package_references(path: str, packages: typing.Mapping[str, str]) -> N
         text = Path(path).read_text(encoding="utf-8", errors="replace")
     except OSError:
         return
+    text = _XML_COMMENT.sub("", text)
     for url in sorted({m.group(0) for m in _PACKAGE_URL_IN_FILE.finditer(text)}):
         _resolve_package_url(url, packages, referrer=path)
 
