@@ -3,6 +3,8 @@
 * ``reference_law`` — the law as plain numpy functions: the reference.
 * ``compiled_law`` — the same law as numba kernels: what the controller runs.
 * ``gains`` — the validated gains (K_r, K_o, Γ⁻¹, K_f, μ, M_h, F_I,d, γ).
+* ``gain_design`` — default damping K_r, K_o from inertia and the plant step, and
+  the explicit-step bound h·λ_max(M⁻¹K) < 2 they meet.
 * ``weighting`` — w_t and λ_t of eqs. (36)–(47).
 
 Imports the layers below it (numerics, geometry, dynamics); no pydrake.

@@ -1,0 +1,188 @@
+"""Default damping gains K_r, K_o of eq. (44) from inertia and the plant step, and their check.
+
+Why a bound. The plant is discrete (step h) and holds the actuation over each step,
+so the damping terms −K_r(q̇ − v_r) and −J_eᵀG⁺K_o(ẋ − v_o) of eq. (44) act
+explicitly: over one step the velocity error of a body with inertia M moves as
+s⁺ = (I − h M⁻¹K) s, which is stable only while h·λ_max(M⁻¹K) < 2
+(:data:`EXPLICIT_STEP_BOUND`). Above it the error grows by a factor |1 − hλ| > 1 per
+step: the joint chatters and the run diverges.
+
+The design (:func:`damping_from_inertia`), for one inertia matrix M (an arm's mass
+matrix at its nominal posture, or the load's 6×6 inertia) and its effort limits:
+
+1. per coordinate j, the inertia its own effort meets in one step while the others
+   are free, I_j = 1 / (M⁻¹)_jj (≤ M_jj; the diagonal M_jj overstates it when two
+   axes are nearly parallel, e.g. joints 1 and 3 of an iiwa with q_2 ≈ 0);
+2. a uniform bandwidth: K_j = I_j · min(c_h / h, ω_v), c_h = :data:`STEP_FRACTION`,
+   ω_v = :data:`VELOCITY_BANDWIDTH`;
+3. the effort limit: K_j · s_nom ≤ f_τ · τ_max,j (s_nom =
+   :data:`NOMINAL_VELOCITY_ERROR`, f_τ = :data:`EFFORT_FRACTION`): a velocity error
+   of s_nom asks for at most that fraction of the joint's effort;
+4. the coupled bound: if h·λ_max(M⁻¹K) > c_h, all K_j are scaled down to meet it
+   (h·K_j/I_j ≤ c_h is necessary, not sufficient, for coupled coordinates).
+
+Why per part is enough. If every arm's K_r,i ≼ (c_h/h) M_i and the load's
+K_o ≼ (c_h/h) M_o, then on the closed chain (velocities N z on the constraint
+manifold, where the K_o term of eq. (44) is the wrench −K_o(ẋ − v_o) on the load,
+since G G⁺ = I) NᵀKN ≼ (c_h/h) NᵀMN: the closed chain meets the bound too, for any
+grasp. The load's share of the arms' inertia is left out: it only adds inertia, so
+the bound holds with margin in the closed chain (and the bandwidth there is lower
+than ω_v). For the load, M_o = diag(m, m, m, I_min, I_min, I_min) with I_min the
+smallest principal moment (:func:`load_inertia_bound`): K_o acts in the world
+frame while the load turns, so the bound must hold at every orientation.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from coop_drake.errors import GainError
+from coop_drake.law.gains import as_matrix
+
+__all__ = [
+    "EXPLICIT_STEP_BOUND",
+    "STEP_FRACTION",
+    "VELOCITY_BANDWIDTH",
+    "NOMINAL_VELOCITY_ERROR",
+    "EFFORT_FRACTION",
+    "damping_from_inertia",
+    "explicit_step_ratio",
+    "load_inertia_bound",
+]
+
+#: h·λ_max(M⁻¹K) must stay below this for the explicit damping to be stable.
+EXPLICIT_STEP_BOUND = 2.0
+#: c_h: the derived gains keep h·λ_max(M⁻¹K) ≤ c_h, well below the bound 2.
+STEP_FRACTION = 0.3
+#: ω_v (1/s): the velocity-error decay rate K_j/I_j the derived gains aim for.
+VELOCITY_BANDWIDTH = 100.0
+#: s_nom (rad/s, m/s prismatic): the velocity error the effort-limit rule is stated at.
+NOMINAL_VELOCITY_ERROR = 0.5
+#: f_τ: a velocity error of s_nom asks for at most this fraction of the effort limit.
+EFFORT_FRACTION = 0.25
+
+
+def _positive(name: str, value, *, upper: float = math.inf) -> float:
+    value = float(value)
+    if not (math.isfinite(value) and 0.0 < value < upper):
+        bound = f" and < {upper:g}" if math.isfinite(upper) else ""
+        raise GainError(f"{name} must be finite, > 0{bound}; got {value}")
+    return value
+
+
+def _inertia_matrix(name: str, mass_matrix) -> tuple[np.ndarray, np.ndarray]:
+    """(M, L): a symmetric positive definite inertia matrix, checked, and its lower Cholesky factor."""
+    M = np.asarray(mass_matrix, dtype=float)
+    if M.ndim != 2 or M.shape[0] != M.shape[1] or M.shape[0] == 0:
+        raise GainError(f"{name}: a square, non-empty inertia matrix is required, got shape {M.shape}")
+    M = as_matrix(name, M, M.shape[0])
+    return M, np.linalg.cholesky(M)
+
+
+def explicit_step_ratio(mass_matrix, damping, time_step: float, *, name: str = "inertia matrix"):
+    """h·λ_max(M⁻¹K): how close explicit damping K on inertia M is to instability (< 2).
+
+    Args:
+        mass_matrix: (n, n) symmetric positive definite M.
+        damping: K as a diagonal (n,) or a symmetric (n, n) matrix, ≥ 0.
+        time_step: h (s).
+        name: how error messages call M.
+
+    Returns:
+        (ratio, joint, per_joint): ratio = h·λ_max(M⁻¹K); joint = the index of the
+        coordinate that moves most in that mode (its eigenvector); per_joint (n,) =
+        h·K_jj·(M⁻¹)_jj, the single-coordinate ratios (each ≤ ratio).
+
+    Raises:
+        GainError: M not symmetric positive definite, K of the wrong size or
+            negative, h not positive.
+    """
+    h = _positive("time_step", time_step)
+    M, L = _inertia_matrix(name, mass_matrix)
+    n = M.shape[0]
+    K = as_matrix("damping", damping, n, definite="psd")
+    # M⁻¹K is similar to L⁻¹ K L⁻ᵀ (symmetric): same eigenvalues, eigenvectors v = L⁻ᵀu.
+    A = np.linalg.solve(L, np.linalg.solve(L, K).T)
+    lam, U = np.linalg.eigh(0.5 * (A + A.T))
+    mode = np.linalg.solve(L.T, U[:, -1])
+    M_inv_diag = np.diag(np.linalg.inv(M))
+    return h * float(lam[-1]), int(np.argmax(np.abs(mode))), h * np.diag(K) * M_inv_diag
+
+
+def damping_from_inertia(
+    mass_matrix,
+    time_step: float,
+    effort_limits=None,
+    *,
+    name: str = "inertia matrix",
+    step_fraction: float = STEP_FRACTION,
+    bandwidth: float = VELOCITY_BANDWIDTH,
+    velocity_error: float = NOMINAL_VELOCITY_ERROR,
+    effort_fraction: float = EFFORT_FRACTION,
+) -> np.ndarray:
+    """The diagonal of a damping gain (K_r or K_o of eq. 44) for inertia M and plant step h.
+
+    K_j = min(I_j · min(c_h/h, ω_v), f_τ · τ_max,j / s_nom) with I_j = 1/(M⁻¹)_jj,
+    then scaled down (all j alike) until h·λ_max(M⁻¹K) ≤ c_h (see the module text).
+    The result meets h·K_j/I_j ≤ c_h and h·K_j/M_jj ≤ c_h for every j, grows in
+    proportion to the inertia while the effort limits do not bind, and never asks
+    for more than f_τ·τ_max,j at a velocity error of s_nom.
+
+    Args:
+        mass_matrix: (n, n) symmetric positive definite inertia matrix (an arm's
+            ``CalcMassMatrix`` at its nominal posture, rotor inertia included; or
+            :func:`load_inertia_bound`).
+        time_step: the plant step h (s).
+        effort_limits: (n,) effort limits τ_max,j > 0 (inf: unlimited), or None.
+        name: how error messages call the inertia matrix (e.g. "arm 'left' mass matrix").
+        step_fraction: c_h, 0 < c_h < 2.
+        bandwidth: ω_v > 0 (1/s).
+        velocity_error: s_nom > 0 (rad/s; m/s prismatic).
+        effort_fraction: f_τ > 0.
+
+    Returns:
+        (n,) the diagonal K_j > 0.
+
+    Raises:
+        GainError: naming what is wrong (M not symmetric positive definite, e.g. a
+            joint that moves no inertia; h, c_h, ω_v, s_nom or f_τ out of range;
+            effort limits of the wrong length, NaN or ≤ 0).
+    """
+    h = _positive("time_step", time_step)
+    c_h = _positive("step_fraction", step_fraction, upper=EXPLICIT_STEP_BOUND)
+    omega = _positive("bandwidth", bandwidth)
+    s_nom = _positive("velocity_error", velocity_error)
+    f_tau = _positive("effort_fraction", effort_fraction)
+    M, _ = _inertia_matrix(name, mass_matrix)
+    n = M.shape[0]
+    inertia = 1.0 / np.diag(np.linalg.inv(M))  # I_j = 1 / (M⁻¹)_jj
+    K = inertia * min(c_h / h, omega)
+    if effort_limits is not None:
+        tau = np.asarray(effort_limits, dtype=float).reshape(-1)
+        if tau.shape != (n,):
+            raise GainError(f"{name}: {n} effort limits are required, got {tau.size}")
+        if np.any(np.isnan(tau)) or np.any(tau <= 0.0):
+            raise GainError(f"{name}: effort limits must be > 0 (inf: unlimited), got {tau}")
+        K = np.minimum(K, f_tau * tau / s_nom)
+    ratio = explicit_step_ratio(M, K, h, name=name)[0]
+    if ratio > c_h:
+        K = K * (c_h / ratio)
+    return K
+
+
+def load_inertia_bound(mass: float, rotational_inertia) -> np.ndarray:
+    """diag(m, m, m, I_min, I_min, I_min): the load's inertia for twists [v; ω], at any orientation.
+
+    K_o of eq. (44) is a world-frame matrix while the load turns; with this isotropic
+    bound (I_min the smallest principal moment about the COM) a K_o designed or
+    checked against it meets the step bound at every orientation.
+
+    Raises:
+        GainError: mass not finite and > 0, inertia not a symmetric positive
+            definite 3×3 matrix.
+    """
+    m = _positive("load mass", mass)
+    I = as_matrix("load rotational inertia", rotational_inertia, 3)
+    return np.diag([m, m, m] + [float(np.linalg.eigvalsh(I)[0])] * 3)
