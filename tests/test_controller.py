@@ -37,6 +37,8 @@ def setup():
     init = solve_initial_configuration(sc)
     X_LT = [a.grasp_pose.to_rigid_transform() for a in sc.arms]
     cfg = ControllerConfig()
+    cfg.joint_damping = [40.0, 40.0, 20.0, 20.0, 8.0, 4.0, 2.0]
+    cfg.load_damping = [60.0, 60.0, 60.0, 6.0, 6.0, 6.0]
     cfg.internal_force = [[12.0, 0, 0, 0, 0, 0], [-12.0, 0, 0, 0, 0, 0]]
     cfg.force_integral_gain = [0.7, 0.5, 0.3, 0.1, 0.2, 0.05]
     cfg.weighting.kind = "exponential"
@@ -119,6 +121,7 @@ def mixed_setup(tmp_path_factory):
     X_LT = [a.grasp_pose.to_rigid_transform() for a in sc.arms]
     cfg = ControllerConfig()
     cfg.joint_damping = [5.0]
+    cfg.load_damping = [60.0, 60.0, 60.0, 6.0, 6.0, 6.0]
     cfg.internal_force = [[12.0, 0, 0, 0, 0, 0], [-12.0, 0, 0, 0, 0, 0]]
     cfg.force_integral_gain = [0.7, 0.5, 0.3, 0.1, 0.2, 0.05]
     cfg.weighting.kind = "exponential"

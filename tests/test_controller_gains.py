@@ -75,8 +75,16 @@ def test_per_joint_expansion():
         per_joint("d", [1, 2, 3], [2, 2])
 
 
+def _make_gains_arguments(**over):
+    """make_gains' arguments besides the config, with derived damping for the empty defaults."""
+    args = dict(dofs=[7, 7], bodies=[8, 8], grasp_offsets_load=R_LOAD, nominal_q=np.zeros(14),
+                derived_joint_damping=np.full(14, 3.0), derived_load_damping=np.full(6, 2.0))
+    args.update(over)
+    return args
+
+
 def test_make_gains_section_errors():
-    base = dict(dofs=[7, 7], bodies=[8, 8], grasp_offsets_load=R_LOAD, nominal_q=np.zeros(14))
+    base = _make_gains_arguments()
     for field, value, match in [
         ("robot_adaptation", [1.0, 2.0], "robot_adaptation"),
         ("load_adaptation", [1.0], "load_adaptation"),
@@ -136,7 +144,7 @@ def _same(a, b) -> bool:
 
 def test_make_gains_puts_each_yaml_key_into_the_field_the_table_names():
     """Changing one YAML key changes exactly the ControllerGains field GAIN_NAMES maps it to."""
-    base = dict(dofs=[7, 7], bodies=[8, 8], grasp_offsets_load=R_LOAD, nominal_q=np.zeros(14))
+    base = _make_gains_arguments()
     other = {
         "gamma": 3.0, "mu": -1.0, "joint_damping": [7.0], "load_damping": [1.0] * 6,
         "robot_adaptation": [1.0, 1.0, 1.0], "load_adaptation": [1.0, 1.0], "force_integral_gain": [0.1],
@@ -170,7 +178,7 @@ def test_make_gains_puts_each_yaml_key_into_the_field_the_table_names():
     ],
 )
 def test_make_gains_errors_name_the_yaml_key(key, value, match):
-    base = dict(dofs=[7, 7], bodies=[8, 8], grasp_offsets_load=R_LOAD, nominal_q=np.zeros(14))
+    base = _make_gains_arguments()
     with pytest.raises(GainError, match=match):
         make_gains(dataclasses.replace(ControllerConfig(), **{key: value}), **base)
 
@@ -180,3 +188,28 @@ def test_readme_gain_table_is_the_mapping():
     start = readme.index("<!-- gain table:")
     table = readme[readme.index("\n", start) + 1: readme.index("\n<!-- end of gain table -->")]
     assert table == controller_config.gain_table_markdown()
+
+
+# --- empty joint_damping / load_damping: the derived defaults; given values override them ---
+
+def test_empty_damping_uses_the_derived_values_and_given_values_override_them():
+    assert ControllerConfig().joint_damping == [] and ControllerConfig().load_damping == []
+    derived = make_gains(ControllerConfig(), **_make_gains_arguments())
+    np.testing.assert_array_equal(np.diag(derived.K_r), np.full(14, 3.0))
+    np.testing.assert_array_equal(np.diag(derived.K_o), np.full(6, 2.0))
+    given = make_gains(ControllerConfig(joint_damping=[7.0], load_damping=[1.0] * 6), **_make_gains_arguments())
+    np.testing.assert_array_equal(given.K_r, 7.0 * np.eye(14))
+    np.testing.assert_array_equal(given.K_o, np.eye(6))
+
+
+@pytest.mark.parametrize("key", ["joint_damping", "load_damping"])
+def test_empty_damping_without_derived_values_is_a_clear_error(key):
+    args = _make_gains_arguments(**{f"derived_{key}": None})
+    field = controller_config.GAINS_FIELD[key]
+    with pytest.raises(GainError, match=rf"controller\.{key} \({field}\) is empty.*derived_{key}="):
+        make_gains(ControllerConfig(), **args)
+
+
+def test_derived_damping_of_the_wrong_size_is_named():
+    with pytest.raises(GainError, match=r"controller\.joint_damping \(K_r\): a diagonal of length 14"):
+        make_gains(ControllerConfig(), **_make_gains_arguments(derived_joint_damping=np.ones(7)))

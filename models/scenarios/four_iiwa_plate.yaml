@@ -31,3 +31,8 @@ arms:
     base_pose: {xyz: [0.000000, 0.700000, 0.0], rpy_deg: [0.0, 0.0, -90.0]}
     grasp_pose: {xyz: [0.000000, 0.250000, 0.0], rpy_deg: [0.0, 90.0, -90.0]}
     nominal_q: [0.0, -0.089, 0.0, -1.216, 0.0, 0.443, 0.0]
+controller:
+  # The fixed damping of the other shipped scenarios (this file's recorded runs use it);
+  # leave these two keys out to derive them from the inertia and the plant step.
+  joint_damping: [40.0, 40.0, 20.0, 20.0, 8.0, 4.0, 2.0]   # K_r diagonal, N m s/rad
+  load_damping: [60.0, 60.0, 60.0, 6.0, 6.0, 6.0]         # K_o diagonal

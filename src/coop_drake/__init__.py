@@ -64,6 +64,7 @@ _PUBLIC = {
     "FaultConfig": "coop_drake.config.fault_config",
     # the law
     "ControllerGains": "coop_drake.law.gains",
+    "damping_from_inertia": "coop_drake.law.gain_design",
     "WeightingSchedule": "coop_drake.law.weighting",
     # trajectories
     "LoadTrajectory": "coop_drake.trajectories.load_trajectory",
@@ -75,6 +76,7 @@ _PUBLIC = {
     "AddCooperativePlant": "coop_drake.plant.cooperative_plant",
     "arm_controller_plant": "coop_drake.plant.cooperative_plant",
     "solve_initial_configuration": "coop_drake.plant.initial_configuration",
+    "nominal_inertia": "coop_drake.plant.damping",
     # systems
     "AdaptiveCooperativeController": "coop_drake.systems.controller",
     "AddAdaptiveCooperativeController": "coop_drake.systems.controller",

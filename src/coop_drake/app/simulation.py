@@ -32,6 +32,7 @@ from coop_drake.config.fault_config import FaultConfig
 from coop_drake.errors import RunStopped
 from coop_drake.systems.faults import JointVelocityNoise, WrenchSensorFault, perturbed_grasp_poses
 from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, CooperativePlant, arm_controller_plant
+from coop_drake.plant.damping import nominal_inertia
 from coop_drake.plant.initial_configuration import (
     InitialConfiguration,
     grasp_mismatch,
@@ -147,6 +148,9 @@ class CooperativeSimulation:
     faults: FaultConfig | None = None
     fault_systems: dict = dataclasses.field(default_factory=dict)
     effort_limits: np.ndarray | None = None
+    #: Where K_r or K_o meets the explicit-step bound h·λ_max(M⁻¹K) ≥ 2 (checked at build
+    #: time, :meth:`~coop_drake.plant.damping.NominalInertia.step_bound_hints`); added to a stop message.
+    gain_hints: list = dataclasses.field(default_factory=list)
 
     def create_simulator(self) -> Simulator:
         """A Simulator with explicit Euler at the plant's step and the initial configuration set.
@@ -282,12 +286,17 @@ def build_simulation(
     controller_grasps = list(handle.X_LoadTool)
     if faults is not None and faults.grasp_offset_error != 0.0:
         controller_grasps = perturbed_grasp_poses(handle.X_LoadTool, faults.grasp_offset_error)
+    # Damping gains: the scenario's, or derived from M_i(nominal_q), the load's inertia and h.
+    inertia = nominal_inertia(arm_plants, handle.arm_names, [nominal[s] for s in handle.q_slices],
+                              scenario.time_step, load_inertia.get_mass(), I_com)
     gains = make_gains(
         config,
         dofs=list(handle.num_joints),
         bodies=[c.b for c in chains],
         grasp_offsets_load=np.array([X.translation() for X in controller_grasps]),
         nominal_q=nominal,
+        derived_joint_damping=None if config.joint_damping else inertia.default_joint_damping(),
+        derived_load_damping=None if config.load_damping else inertia.default_load_damping(),
     )
     controller = AddAdaptiveCooperativeController(
         builder,
@@ -397,6 +406,7 @@ def build_simulation(
         initial_configuration=initial, loggers=loggers, true_robot_parameters=P_r_true,
         true_load_parameters=P_o_true, signal_info={n: (u, l) for n, (_, u, l) in info.items()},
         faults=faults, fault_systems=fault_systems, effort_limits=stacked_effort_limits(handle),
+        gain_hints=inertia.step_bound_hints(gains.K_r, gains.K_o),
     )
 
 
@@ -530,6 +540,8 @@ def run_simulation(
             break
         if progress is not None:
             progress(t, duration)
+    if status != "completed" and sim.gain_hints:
+        status += "; damping beyond the explicit-step bound: " + "; ".join(sim.gain_hints)
     wall = time.perf_counter() - wall0
     signals = {}
     for name, logger in sim.loggers.items():

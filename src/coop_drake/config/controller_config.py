@@ -45,8 +45,8 @@ GAIN_NAMES = (
     GainName("gamma", "gamma", "γ (34)", "1/s", "one value > 0", "float"),
     GainName("mu", "mu", "μ_i (33)", "1/s (per unit M_h)", "one value ≤ 0, all arms", "(k,)"),
     GainName("joint_damping", "K_r", "K_r (44)", "N·m·s/rad (N·s/m prismatic)",
-             "diagonal: 1, n_i (each arm) or n values", "(n, n)"),
-    GainName("load_damping", "K_o", "K_o (44)", "N·s/m ×3, N·m·s/rad ×3", "diagonal: 6 values", "(6, 6)"),
+             "diagonal: 1, n_i (each arm) or n values; empty: derived", "(n, n)"),
+    GainName("load_damping", "K_o", "K_o (44)", "N·s/m ×3, N·m·s/rad ×3", "diagonal: 6 values; empty: derived", "(6, 6)"),
     GainName("robot_adaptation", "adaptation_r", "Γ_r⁻¹ (46)", "kg²/J, (kg·m)²/J, (kg·m²)²/J",
              "3 values [mass, first moment, inertia], each body", "(s_r, s_r) diagonal"),
     GainName("load_adaptation", "adaptation_o", "Γ_o⁻¹ (47)", "kg²/J, (kg·m²)²/J",
@@ -167,8 +167,13 @@ class ControllerConfig:
         gamma: γ > 0 of v_o = ẋ_d − γe (eq. 34), 1/s.
         mu: μ ≤ 0 of the null-space term of v_r (eq. 33), one value for all arms.
         joint_damping: diagonal of K_r (N·m·s/rad), per joint. With a discrete
-            plant of step h the damping acts explicitly: keep h·K_r/I_eff < 2.
-        load_damping: diagonal of K_o (6): [N·s/m ×3, N·m·s/rad ×3].
+            plant of step h the damping acts explicitly: h·λ_max(M_i⁻¹K_r,i) < 2 is
+            needed. Empty (the default): derived from each arm's mass matrix at its
+            nominal posture, its effort limits and h
+            (:func:`coop_drake.law.gain_design.damping_from_inertia`); values given
+            are used as they are.
+        load_damping: diagonal of K_o (6): [N·s/m ×3, N·m·s/rad ×3]. Empty (the
+            default): derived from the load's mass, smallest principal inertia and h.
         robot_adaptation: Γ_r⁻¹ per parameter kind [mass, first moment, inertia]
             (applied to each body's 10 parameters). Zeros freeze P̂_r.
         load_adaptation: Γ_o⁻¹ per kind [mass, inertia]. Zeros freeze P̂_o.
@@ -188,8 +193,8 @@ class ControllerConfig:
 
     gamma: float = 2.0
     mu: float = -2.0
-    joint_damping: list[float] = dataclasses.field(default_factory=lambda: [40.0, 40.0, 20.0, 20.0, 8.0, 4.0, 2.0])
-    load_damping: list[float] = dataclasses.field(default_factory=lambda: [60.0, 60.0, 60.0, 6.0, 6.0, 6.0])
+    joint_damping: list[float] = dataclasses.field(default_factory=list)
+    load_damping: list[float] = dataclasses.field(default_factory=list)
     robot_adaptation: list[float] = dataclasses.field(default_factory=lambda: [0.5, 0.05, 0.005])
     load_adaptation: list[float] = dataclasses.field(default_factory=lambda: [2.0, 0.02])
     force_integral_gain: list[float] = dataclasses.field(default_factory=lambda: [0.5, 0.5, 0.5, 0.0, 0.0, 0.0])
@@ -206,6 +211,17 @@ def _yaml_name(key: str) -> str:
     """How an error message calls a gain: its YAML key, and its code name where that differs."""
     field = GAINS_FIELD[key]
     return f"controller.{key}" if field == key else f"controller.{key} ({field})"
+
+
+def _derived(key: str, values):
+    """The derived default of an empty ``controller.<key>``; a clear error if the caller gave none."""
+    if values is None:
+        raise GainError(
+            f"{_yaml_name(key)} is empty, which means 'derive it from the inertia and the plant step', but no "
+            "derived values were given: give the values in the scenario, or pass make_gains(..., "
+            f"derived_{key}=...) (build_simulation does; see coop_drake.plant.damping.nominal_inertia)"
+        )
+    return values
 
 
 def per_joint(name: str, values, dofs: list[int]) -> np.ndarray:
@@ -236,6 +252,8 @@ def make_gains(
     bodies: list[int],
     grasp_offsets_load: np.ndarray,
     nominal_q: np.ndarray,
+    derived_joint_damping=None,
+    derived_load_damping=None,
 ) -> ControllerGains:
     """Builds the validated :class:`ControllerGains` of a scenario.
 
@@ -250,6 +268,15 @@ def make_gains(
         bodies: b_i (moving bodies, 10 parameters each) per arm.
         grasp_offsets_load: (k, 3) grasp points minus load COM, load frame.
         nominal_q: (n,) stacked nominal postures (default q_c).
+        derived_joint_damping: (n,) the K_r diagonal to use when
+            ``config.joint_damping`` is empty (the derived default; see
+            :meth:`coop_drake.plant.damping.NominalInertia.default_joint_damping`).
+        derived_load_damping: (6,) the K_o diagonal to use when
+            ``config.load_damping`` is empty.
+
+    Raises:
+        GainError: a wrong gain, or an empty ``joint_damping``/``load_damping``
+            without the derived values.
     """
     k = len(dofs)
     ra = np.asarray(config.robot_adaptation, dtype=float)
@@ -275,13 +302,16 @@ def make_gains(
     m_h = per_joint("redundancy_weight", config.redundancy_weight, dofs)
     starts = np.cumsum([0] + list(dofs))
     M_h = [np.diag(m_h[starts[i]: starts[i + 1]]) for i in range(k)]
-    lo = np.asarray(config.load_damping, dtype=float)
+    lo = np.asarray(config.load_damping if config.load_damping else _derived("load_damping", derived_load_damping),
+                    dtype=float)
     if lo.shape != (6,):
         raise GainError(f"controller.load_damping: 6 values are required, got {lo.size}")
+    joint_damping = (per_joint("joint_damping", config.joint_damping, dofs) if config.joint_damping
+                     else _derived("joint_damping", derived_joint_damping))
     by_yaml_key = {
         "gamma": config.gamma,
         "mu": config.mu,
-        "joint_damping": per_joint("joint_damping", config.joint_damping, dofs),
+        "joint_damping": joint_damping,
         "load_damping": lo,
         "robot_adaptation": adaptation_r,
         "load_adaptation": adaptation_o,
