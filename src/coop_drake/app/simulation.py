@@ -33,6 +33,7 @@ from coop_drake.errors import RunStopped
 from coop_drake.systems.faults import JointVelocityNoise, WrenchSensorFault, perturbed_grasp_poses
 from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, CooperativePlant, arm_controller_plant
 from coop_drake.plant.joint_limits import describe_stacked_joint, stacked_joint_limits
+from coop_drake.plant.damping import nominal_inertia
 from coop_drake.plant.initial_configuration import (
     InitialConfiguration,
     grasp_mismatch,
@@ -40,7 +41,7 @@ from coop_drake.plant.initial_configuration import (
     solve_initial_configuration,
 )
 from coop_drake.systems.internal_force import AddInternalForceEstimator
-from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_COUNT, load_parameters
+from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_COUNT, load_inertia_from_parameters, load_parameters
 from coop_drake.config.scenario import Scenario
 from coop_drake.systems.trajectory_source import LoadTrajectorySource
 from coop_drake.systems.wrist_sensor import AddWristWrenchSensor
@@ -164,6 +165,9 @@ class CooperativeSimulation:
     fault_systems: dict = dataclasses.field(default_factory=dict)
     effort_limits: np.ndarray | None = None
     joint_limits: list = dataclasses.field(default_factory=list)
+    #: Where K_r or K_o meets the explicit-step bound h·λ_max(M⁻¹K) ≥ 2 (checked at build
+    #: time, :meth:`~coop_drake.plant.damping.NominalInertia.step_bound_hints`); added to a stop message.
+    gain_hints: list = dataclasses.field(default_factory=list)
 
     def create_simulator(self) -> Simulator:
         """A Simulator with explicit Euler at the plant's step and the initial configuration set.
@@ -297,12 +301,18 @@ def build_simulation(
     controller_grasps = list(handle.X_LoadTool)
     if faults is not None and faults.grasp_offset_error != 0.0:
         controller_grasps = perturbed_grasp_poses(handle.X_LoadTool, faults.grasp_offset_error)
+    # Damping gains: the scenario's, or derived from M_i(nominal_q), the load's inertia and h.
+    load_mass, load_I_com = load_inertia_from_parameters(P_o_true)
+    inertia = nominal_inertia(arm_plants, handle.arm_names, [nominal[s] for s in handle.q_slices],
+                              scenario.time_step, load_mass, load_I_com)
     gains = make_gains(
         config,
         dofs=list(handle.num_joints),
         bodies=[c.b for c in chains],
         grasp_offsets_load=np.array([X.translation() for X in controller_grasps]),
         nominal_q=nominal,
+        derived_joint_damping=None if config.joint_damping else inertia.default_joint_damping(),
+        derived_load_damping=None if config.load_damping else inertia.default_load_damping(),
     )
     controller = AddAdaptiveCooperativeController(
         builder,
@@ -413,6 +423,7 @@ def build_simulation(
         true_load_parameters=P_o_true, signal_info={n: (u, l) for n, (_, u, l) in info.items()},
         faults=faults, fault_systems=fault_systems, effort_limits=stacked_effort_limits(handle),
         joint_limits=stacked_joint_limits(arm_plants, handle.arm_names),
+        gain_hints=inertia.step_bound_hints(gains.K_r, gains.K_o),
     )
 
 
@@ -598,6 +609,8 @@ def run_simulation(
                 break
         if progress is not None:
             progress(t, duration)
+    if status != "completed" and sim.gain_hints:
+        status += "; damping beyond the explicit-step bound: " + "; ".join(sim.gain_hints)
     wall = time.perf_counter() - wall0
     signals = {}
     for name, logger in sim.loggers.items():
