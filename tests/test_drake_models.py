@@ -29,7 +29,7 @@ from coop_drake.config.scenario import (
 from coop_drake.errors import MissingPackageError
 
 REPO = pathlib.Path(__file__).resolve().parents[1]
-NEW_SCENARIOS = ("three_panda_plate", "iiwa_panda_mixed")
+NEW_SCENARIOS = ("three_panda_plate", "iiwa_panda_mixed", "two_drake_iiwa_bar")
 PANDA_TCP = Pose([0.0, 0.0, 0.1034], [0.0, 0.0, -45.0])
 
 

@@ -100,7 +100,8 @@ def test_wheel_contains_model_files(tmp_path):
     names = set(zipfile.ZipFile(wheel).namelist())
     for f in ("iiwa14.sdf", "box_load.sdf", "plate_load.sdf", "__init__.py"):
         assert f"coop_drake/models/{f}" in names
-    for s in ("two_iiwa_box", "three_iiwa_plate", "four_iiwa_plate", "three_panda_plate", "iiwa_panda_mixed"):
+    for s in ("two_iiwa_box", "three_iiwa_plate", "four_iiwa_plate", "three_panda_plate", "iiwa_panda_mixed",
+              "two_drake_iiwa_bar", "two_iiwa_bar"):
         assert f"coop_drake/models/scenarios/{s}.yaml" in names
 
 
