@@ -19,7 +19,7 @@ first, and 6 velocities, angular first) is mapped by name, never assumed.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -34,6 +34,9 @@ from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import ConstantVectorSource, Selector, SelectorParams
 
 from coop_drake.config.scenario import ArmSpec, Scenario, ScenarioError
+from coop_drake.errors import ConfigurationError
+from coop_drake.plant.arm_model import MIN_ARM_JOINTS
+from coop_drake.plant.arm_stack import ArmStack, arm_joints
 
 __all__ = [
     "CooperativePlant",
@@ -44,9 +47,6 @@ __all__ = [
     "AddStackedArmPorts",
     "MIN_ARM_JOINTS",
 ]
-
-#: An arm needs at least this many joints to hold a 6-DOF grasp.
-MIN_ARM_JOINTS = 6
 
 
 def _add_arm(plant: MultibodyPlant, scenario: Scenario, i: int) -> ModelInstanceIndex:
@@ -77,16 +77,10 @@ def _add_arm(plant: MultibodyPlant, scenario: Scenario, i: int) -> ModelInstance
 
 def _arm_joints(plant: MultibodyPlant, instance: ModelInstanceIndex, arm: ArmSpec):
     """Returns the arm's movable joints in position order, checking they are 1-DOF."""
-    joints = [plant.get_joint(j) for j in plant.GetJointIndices(instance)]
-    movable = [j for j in joints if j.num_positions() > 0]
-    for j in movable:
-        if j.num_positions() != 1 or j.num_velocities() != 1:
-            raise ScenarioError(
-                f"arm {arm.name!r}: joint {j.name()!r} has {j.num_positions()} positions; "
-                "only 1-DOF (revolute/prismatic) arm joints are supported"
-            )
-    movable.sort(key=lambda j: j.position_start())
-    return movable
+    try:
+        return arm_joints(plant, instance)
+    except ConfigurationError as err:
+        raise ScenarioError(str(err)) from None
 
 
 def arm_controller_plant(scenario: Scenario, i: int) -> MultibodyPlant:
@@ -120,25 +114,19 @@ def arm_controller_plant(scenario: Scenario, i: int) -> MultibodyPlant:
 
 
 @dataclass
-class CooperativePlant:
+class CooperativePlant(ArmStack):
     """Handle returned by :func:`AddCooperativePlant`.
+
+    An :class:`~coop_drake.plant.arm_stack.ArmStack` — the stacked arm order: ``plant``
+    (the discrete, SAP, finalized MultibodyPlant), ``arm_instances``, ``arm_names`` (the
+    scenario's, also the instances' names), ``num_joints``, ``n``, ``q_slices``, the
+    index maps ``plant_q_indices``, ``plant_v_indices``, ``plant_x_indices``,
+    ``actuation_indices``, and its ``arm_state``, ``set_arm_positions``, ... methods —
+    plus the load and the grasps.
 
     Attributes:
         scenario: the scenario it was built from.
-        plant: the discrete (SAP) MultibodyPlant (finalized).
-        scene_graph: its SceneGraph.
-        arm_instances: arm model instances, in stacked order.
-        arm_names: arm names, in stacked order.
-        num_joints: n_i per arm.
-        n: total number of arm joints, sum n_i.
-        q_slices: arm i's slice into the stacked q (and v, tau): q[q_slices[i]].
-        plant_q_indices: per arm, indices into the plant's position vector, in
-            the arm's joint order (plant_q[plant_q_indices[i]] == q_i).
-        plant_v_indices: same into the plant's velocity vector.
-        plant_x_indices: all arms, indices into the plant state [q_plant; v_plant]
-            giving the stacked arm state [q; v] (2n).
-        actuation_indices: per arm, indices into the plant's full actuation
-            input vector, in the arm's joint order.
+        scene_graph: the plant's SceneGraph.
         load_instance: the load's model instance.
         load_body: the free load body.
         load_q_indices: the load's 7 positions (quaternion w,x,y,z then xyz) in
@@ -153,17 +141,7 @@ class CooperativePlant:
     """
 
     scenario: Scenario
-    plant: MultibodyPlant
     scene_graph: object
-    arm_instances: list
-    arm_names: list[str]
-    num_joints: list[int]
-    n: int
-    q_slices: list[slice]
-    plant_q_indices: list[np.ndarray]
-    plant_v_indices: list[np.ndarray]
-    plant_x_indices: np.ndarray
-    actuation_indices: list[np.ndarray]
     load_instance: object
     load_body: object
     load_q_indices: np.ndarray
@@ -174,50 +152,6 @@ class CooperativePlant:
     X_WBase: list[RigidTransform]
     weld_constraint_ids: list = field(default_factory=list)
 
-    @property
-    def k(self) -> int:
-        """Number of arms."""
-        return len(self.arm_names)
-
-    def arm_state(self, plant_state: np.ndarray) -> np.ndarray:
-        """Returns the stacked arm state [q; v] (2n) from the plant state [q_plant; v_plant]."""
-        plant_state = np.asarray(plant_state)
-        if plant_state.shape != (self.plant.num_multibody_states(),):
-            raise ValueError(
-                f"plant state has shape {plant_state.shape}, expected ({self.plant.num_multibody_states()},)"
-            )
-        return plant_state[self.plant_x_indices]
-
-    def arm_positions(self, plant_context) -> np.ndarray:
-        """Returns the stacked q (n) from a plant context."""
-        return self.plant.GetPositions(plant_context)[np.concatenate(self.plant_q_indices)]
-
-    def arm_velocities(self, plant_context) -> np.ndarray:
-        """Returns the stacked v (n) from a plant context."""
-        return self.plant.GetVelocities(plant_context)[np.concatenate(self.plant_v_indices)]
-
-    def set_arm_positions(self, plant_context, q: np.ndarray) -> None:
-        """Sets the stacked arm positions q (n) in a plant context."""
-        q = self._check(q, self.n, "stacked arm positions q")
-        full = self.plant.GetPositions(plant_context).copy()
-        full[np.concatenate(self.plant_q_indices)] = q
-        self.plant.SetPositions(plant_context, full)
-
-    def set_arm_velocities(self, plant_context, v: np.ndarray) -> None:
-        """Sets the stacked arm velocities v (n) in a plant context."""
-        v = self._check(v, self.n, "stacked arm velocities v")
-        full = self.plant.GetVelocities(plant_context).copy()
-        full[np.concatenate(self.plant_v_indices)] = v
-        self.plant.SetVelocities(plant_context, full)
-
-    def actuation_from_stacked(self, tau: np.ndarray) -> np.ndarray:
-        """Maps stacked arm torques tau (n) to the plant's full actuation vector."""
-        tau = self._check(tau, self.n, "stacked arm torques tau")
-        u = np.zeros(self.plant.num_actuated_dofs())
-        for i, s in enumerate(self.q_slices):
-            u[self.actuation_indices[i]] = tau[s]
-        return u
-
     def load_pose(self, plant_context) -> RigidTransform:
         """Returns the load pose X_WLoad."""
         return self.plant.EvalBodyPoseInWorld(plant_context, self.load_body)
@@ -225,13 +159,6 @@ class CooperativePlant:
     def tool_pose(self, plant_context, i: int) -> RigidTransform:
         """Returns arm i's tool pose X_WTool."""
         return self.plant.EvalBodyPoseInWorld(plant_context, self.tool_bodies[i])
-
-    @staticmethod
-    def _check(x, size, what):
-        x = np.asarray(x, dtype=float)
-        if x.shape != (size,):
-            raise ValueError(f"{what} has shape {x.shape}, expected ({size},)")
-        return x
 
 
 def AddCooperativePlant(builder: DiagramBuilder, scenario: Scenario) -> CooperativePlant:
@@ -285,53 +212,18 @@ def AddCooperativePlant(builder: DiagramBuilder, scenario: Scenario) -> Cooperat
         raise ScenarioError(f"load body {scenario.load.body!r} must be a free body (do not weld it)")
 
     # Map the stacked arm order (the controller plant's order) to the plant's.
-    num_joints, q_slices, plant_q, plant_v, act = [], [], [], [], []
-    start = 0
-    for i, (arm, instance) in enumerate(zip(scenario.arms, arm_instances)):
-        ctrl = arm_controller_plant(scenario, i)  # raises for < 6 joints
-        ctrl_instance = ctrl.GetModelInstanceByName(arm.name)
-        ctrl_joints = _arm_joints(ctrl, ctrl_instance, arm)
-        qi, vi, ai = [], [], []
-        for cj in ctrl_joints:
-            j = plant.GetJointByName(cj.name(), instance)
-            qi.append(j.position_start())
-            vi.append(j.velocity_start())
-            actuators = [
-                plant.get_joint_actuator(a)
-                for a in plant.GetJointActuatorIndices(instance)
-                if plant.get_joint_actuator(a).joint().index() == j.index()
-            ]
-            if len(actuators) != 1:
-                raise ScenarioError(
-                    f"arm {arm.name!r}: joint {j.name()!r} has {len(actuators)} actuators, need exactly 1 "
-                    "(add an <effort> limit in the model)"
-                )
-            ai.append(actuators[0].input_start())
-        n_i = len(qi)
-        num_joints.append(n_i)
-        q_slices.append(slice(start, start + n_i))
-        start += n_i
-        plant_q.append(np.asarray(qi, dtype=int))
-        plant_v.append(np.asarray(vi, dtype=int))
-        act.append(np.asarray(ai, dtype=int))
-    nq = plant.num_positions()
-    plant_x = np.concatenate(plant_q + [nq + idx for idx in plant_v])
+    arm_plants = [arm_controller_plant(scenario, i) for i in range(scenario.num_arms)]  # raises for < 6 joints
+    try:
+        stack = ArmStack.from_plant(plant, arm_instances, arm_plants)
+    except ConfigurationError as err:
+        raise ScenarioError(str(err)) from None
 
     q0 = load_body.floating_positions_start()
     v0 = load_body.floating_velocities_start_in_v()
     return CooperativePlant(
+        **{f.name: getattr(stack, f.name) for f in fields(ArmStack)},
         scenario=scenario,
-        plant=plant,
         scene_graph=scene_graph,
-        arm_instances=arm_instances,
-        arm_names=[a.name for a in scenario.arms],
-        num_joints=num_joints,
-        n=start,
-        q_slices=q_slices,
-        plant_q_indices=plant_q,
-        plant_v_indices=plant_v,
-        plant_x_indices=plant_x,
-        actuation_indices=act,
         load_instance=load_instance,
         load_body=load_body,
         load_q_indices=np.arange(q0, q0 + 7),
@@ -366,9 +258,14 @@ class StackedArmState(Selector):
         arm_state: (2n) [q_1..q_k; qdot_1..qdot_k]. It depends on the plant state
             only (not on time): the controller caches its state-only half on it
             across the two evaluations per plant step.
+
+    Args:
+        handle: the stacked arm order: a :class:`CooperativePlant`, or an
+            :class:`~coop_drake.plant.arm_stack.ArmStack` of any plant
+            (``ArmStack.from_plant(plant, arm_instances, arm_plants)``).
     """
 
-    def __init__(self, handle: CooperativePlant):
+    def __init__(self, handle: ArmStack):
         P = SelectorParams
         params = P()
         params.inputs = [P.InputPortParams(name="plant_state", size=handle.plant.num_multibody_states())]
@@ -414,9 +311,13 @@ class StackedArmActuation(Selector):
         actuation: (n_u) the plant's full actuation vector, n_u =
             ``plant.num_actuated_dofs()``, to be connected to
             ``plant.get_actuation_input_port()``.
+
+    Args:
+        handle: the stacked arm order: a :class:`CooperativePlant` or an
+            :class:`~coop_drake.plant.arm_stack.ArmStack` of any plant.
     """
 
-    def __init__(self, handle: CooperativePlant):
+    def __init__(self, handle: ArmStack):
         P = SelectorParams
         nu = handle.plant.num_actuated_dofs()
         source = np.full(nu, -1, dtype=int)  # stacked index driving each actuation entry
@@ -448,8 +349,10 @@ class StackedArmActuation(Selector):
         return self._actuation_port
 
 
-def AddStackedArmPorts(builder: DiagramBuilder, handle: CooperativePlant):
-    """Adds and wires :class:`StackedArmState` and :class:`StackedArmActuation`.
+def AddStackedArmPorts(builder: DiagramBuilder, handle: ArmStack):
+    """Adds and wires :class:`StackedArmState` and :class:`StackedArmActuation`
+    for ``handle``'s plant: a :class:`CooperativePlant`, or an
+    :class:`~coop_drake.plant.arm_stack.ArmStack` of a plant built in pydrake.
 
     The state selector reads ``plant.get_state_output_port()``; the actuation
     scatterer drives ``plant.get_actuation_input_port()`` (and, if the plant has
