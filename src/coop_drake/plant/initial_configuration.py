@@ -19,7 +19,7 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
-from coop_drake.errors import UnreachableGraspError
+from coop_drake.errors import ConfigurationError, UnreachableGraspError
 from coop_drake.plant.cooperative_plant import CooperativePlant, arm_controller_plant
 from coop_drake.config.scenario import Scenario, ScenarioError
 
@@ -27,6 +27,7 @@ __all__ = [
     "InitialConfiguration",
     "UnreachableGraspError",
     "solve_arm_ik",
+    "solve_tool_ik",
     "solve_initial_configuration",
     "set_initial_configuration",
     "grasp_mismatch",
@@ -36,7 +37,6 @@ __all__ = [
 
 POSITION_TOLERANCE = 1e-6  # m
 ORIENTATION_TOLERANCE = 1e-6  # rad
-
 
 
 @dataclass
@@ -94,6 +94,92 @@ def _newton_refine(plant, context, tool_frame, X_WG, q, lower, upper, iters=20):
     return q, ep, eo
 
 
+def solve_tool_ik(
+    arm_plant,
+    X_WTool: RigidTransform,
+    q_nominal=None,
+    *,
+    tool_body: str = "tool",
+    name: str | None = None,
+    num_restarts: int = 8,
+    seed: int = 0,
+) -> tuple[np.ndarray, float, float]:
+    """Solves an arm's joints so that its tool frame is at X_WTool (any arm plant).
+
+    Drake ``InverseKinematics`` on the arm's own plant (e.g. a controller arm plant
+    from :func:`~coop_drake.plant.arm_model.arm_controller_plants`) with position and
+    orientation constraints, a quadratic cost to the nominal posture and the joint
+    limits, then damped Newton steps on the exact pose error.
+
+    Args:
+        arm_plant: a finalized plant holding the arm alone, its base welded.
+        X_WTool: the required tool pose in the world.
+        q_nominal: (n,) the nominal posture (cost target and first initial guess);
+            zeros if None.
+        tool_body: the name of the tool body in arm_plant.
+        name: the arm's name in messages (default: the model instance's name).
+        num_restarts: extra random initial guesses tried if the nominal one fails
+            (or to find solutions nearer the nominal posture).
+        seed: seed of the restarts.
+
+    Returns:
+        (q, position_error, orientation_error), the solution nearest the nominal
+        posture among those that close the chain.
+
+    Raises:
+        ConfigurationError: q_nominal of the wrong size; no tool body of that name.
+        UnreachableGraspError: naming the arm, if no solution closes the chain
+            within the tolerances and the joint limits.
+    """
+    plant = arm_plant
+    if not plant.HasBodyNamed(tool_body):
+        arm = "" if name is None else f" of arm {name!r}"
+        raise ConfigurationError(f"the arm plant{arm} has no tool body {tool_body!r}")
+    tool_frame = plant.GetBodyByName(tool_body).body_frame()
+    if name is None:
+        name = plant.GetModelInstanceName(tool_frame.model_instance())
+    n = plant.num_positions()
+    q_nom = np.zeros(n) if q_nominal is None else np.asarray(q_nominal, dtype=float)
+    if q_nom.shape != (n,):
+        raise ConfigurationError(f"arm {name!r}: q_nominal has {q_nom.size} entries but the arm has {n} joints")
+    lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
+    context = plant.CreateDefaultContext()
+    rng = np.random.default_rng(seed)
+    guesses = [np.clip(q_nom, lower, upper)]
+    lo_f = np.where(np.isfinite(lower), lower, -np.pi)
+    hi_f = np.where(np.isfinite(upper), upper, np.pi)
+    for _ in range(num_restarts):
+        guesses.append(np.clip(q_nom + 0.5 * rng.uniform(lo_f - q_nom, hi_f - q_nom), lower, upper))
+
+    best, best_err = None, (np.inf, np.inf)
+    for attempt, q_guess in enumerate(guesses):
+        ik = InverseKinematics(plant, context, with_joint_limits=True)
+        qv = ik.q()
+        p = X_WTool.translation()
+        ik.AddPositionConstraint(tool_frame, np.zeros(3), plant.world_frame(), p - 1e-9, p + 1e-9)
+        ik.AddOrientationConstraint(plant.world_frame(), X_WTool.rotation(), tool_frame, RotationMatrix(), 1e-9)
+        ik.prog().AddQuadraticErrorCost(np.eye(n), q_nom, qv)
+        ik.prog().SetInitialGuess(qv, q_guess)
+        result = Solve(ik.prog())
+        q = result.GetSolution(qv)
+        q, ep, eo = _newton_refine(plant, context, tool_frame, X_WTool, q, lower, upper)
+        ok = ep < POSITION_TOLERANCE and eo < ORIENTATION_TOLERANCE
+        if ok:
+            if best is None or np.linalg.norm(q - q_nom) < np.linalg.norm(best - q_nom) - 1e-9:
+                best, best_err = q, (ep, eo)
+            if attempt == 0:
+                break  # the nominal seed succeeded: nearest to the nominal posture
+        elif best is None and (ep, eo) < best_err:
+            best_err = (ep, eo)
+    if best is None:
+        raise UnreachableGraspError(
+            f"arm {name!r}: grasp unreachable: tool frame cannot reach {X_WTool.translation().round(4).tolist()} "
+            f"with the required orientation within the joint limits (best error {best_err[0]:.3g} m, "
+            f"{best_err[1]:.3g} rad after {len(guesses)} attempts)"
+        )
+    return best, best_err[0], best_err[1]
+
+
 def solve_arm_ik(
     scenario: Scenario,
     i: int,
@@ -102,7 +188,8 @@ def solve_arm_ik(
     num_restarts: int = 8,
     seed: int = 0,
 ) -> tuple[np.ndarray, float, float]:
-    """Solves arm i's joints so its tool frame is at X_WGrasp.
+    """Solves arm i's joints so its tool frame is at X_WGrasp (:func:`solve_tool_ik` on
+    the scenario's arm: its controller plant, nominal posture, tool body and name).
 
     Args:
         scenario: the scenario.
@@ -118,6 +205,7 @@ def solve_arm_ik(
         nominal posture among those that close the chain.
 
     Raises:
+        ScenarioError: nominal_q of the wrong size.
         UnreachableGraspError: naming the arm, if no solution closes the chain
             within the tolerances and the joint limits.
     """
@@ -128,43 +216,8 @@ def solve_arm_ik(
     q_nom = np.asarray(arm.nominal_q, dtype=float) if len(arm.nominal_q) else np.zeros(n)
     if q_nom.shape != (n,):
         raise ScenarioError(f"arm {arm.name!r}: nominal_q has {q_nom.size} entries but the arm has {n} joints")
-    lower, upper = plant.GetPositionLowerLimits(), plant.GetPositionUpperLimits()
-    tool_frame = plant.GetBodyByName(arm.tool_body).body_frame()
-    context = plant.CreateDefaultContext()
-    rng = np.random.default_rng(seed)
-    guesses = [np.clip(q_nom, lower, upper)]
-    lo_f = np.where(np.isfinite(lower), lower, -np.pi)
-    hi_f = np.where(np.isfinite(upper), upper, np.pi)
-    for _ in range(num_restarts):
-        guesses.append(np.clip(q_nom + 0.5 * rng.uniform(lo_f - q_nom, hi_f - q_nom), lower, upper))
-
-    best, best_err = None, (np.inf, np.inf)
-    for attempt, q_guess in enumerate(guesses):
-        ik = InverseKinematics(plant, context, with_joint_limits=True)
-        qv = ik.q()
-        p = X_WGrasp.translation()
-        ik.AddPositionConstraint(tool_frame, np.zeros(3), plant.world_frame(), p - 1e-9, p + 1e-9)
-        ik.AddOrientationConstraint(plant.world_frame(), X_WGrasp.rotation(), tool_frame, RotationMatrix(), 1e-9)
-        ik.prog().AddQuadraticErrorCost(np.eye(n), q_nom, qv)
-        ik.prog().SetInitialGuess(qv, q_guess)
-        result = Solve(ik.prog())
-        q = result.GetSolution(qv)
-        q, ep, eo = _newton_refine(plant, context, tool_frame, X_WGrasp, q, lower, upper)
-        ok = ep < POSITION_TOLERANCE and eo < ORIENTATION_TOLERANCE
-        if ok:
-            if best is None or np.linalg.norm(q - q_nom) < np.linalg.norm(best - q_nom) - 1e-9:
-                best, best_err = q, (ep, eo)
-            if attempt == 0:
-                break  # the nominal seed succeeded: nearest to the nominal posture
-        elif best is None and (ep, eo) < best_err:
-            best_err = (ep, eo)
-    if best is None:
-        raise UnreachableGraspError(
-            f"arm {arm.name!r}: grasp unreachable: tool frame cannot reach {X_WGrasp.translation().round(4).tolist()} "
-            f"with the required orientation within the joint limits (best error {best_err[0]:.3g} m, "
-            f"{best_err[1]:.3g} rad after {len(guesses)} attempts)"
-        )
-    return best, best_err[0], best_err[1]
+    return solve_tool_ik(plant, X_WGrasp, q_nom, tool_body=arm.tool_body, name=arm.name,
+                         num_restarts=num_restarts, seed=seed)
 
 
 def solve_initial_configuration(scenario: Scenario, X_WLoad: RigidTransform | None = None) -> InitialConfiguration:
