@@ -1,7 +1,10 @@
 """Wrist force/torque sensing: the wrenches the arms apply on the load (F_e).
 
-Each arm's wrist sensor is the fixed joint (``wrist_ft_sensor``) between its last
-link and its small ``tool`` body; the tool carries the weld constraint to the load.
+Each arm's wrist sensor is a fixed joint (``wrist_ft_sensor`` in the shipped models)
+between its last link and its small tool body; the tool carries the weld constraint
+to the load. Any discrete (SAP) plant with such joints will do: the plant of
+:func:`~coop_drake.plant.cooperative_plant.AddCooperativePlant` or one built directly
+in pydrake (``AddWristWrenchSensor(builder, plant, [(left, "wrist_ft_sensor"), ...])``).
 The plant reports that joint's reaction ``F_TJc_Jc``: the spatial force the last
 link applies on the tool (the joint's child body), at and expressed in the
 joint's child frame Jc. That includes the force needed to carry and accelerate
@@ -32,9 +35,13 @@ import numba
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.multibody.math import SpatialAcceleration, SpatialForce
+from pydrake.multibody.plant import DiscreteContactSolver
+from pydrake.multibody.tree import Joint
 from pydrake.systems.framework import BasicVector, DiagramBuilder, InputPort, LeafSystem, OutputPort
 
 from coop_drake.dynamics.arm_chain import JointType
+from coop_drake.errors import ConfigurationError
+from coop_drake.plant.arm_stack import check_finalized_plant, model_instance
 from coop_drake.plant.cooperative_plant import CooperativePlant
 
 __all__ = ["WristWrenchSensor", "AddWristWrenchSensor"]
@@ -244,34 +251,51 @@ class WristWrenchSensor(LeafSystem):
     Output ports:
         measured_wrenches: (6k) F_e, [f; η] per arm (force first), world frame.
 
+    Any plant. The sensor works on any finalized, discrete MultibodyPlant that uses
+    the SAP solver (the one that computes the reaction forces of weld constraints)
+    and whose arms each end in a fixed (weld) joint between the last link and a
+    tool body that carries the weld constraint to the load: pass the plant and
+    those joints, one per arm in the stacked order. Each tool body is its sensor
+    joint's child.
+
     Args:
-        handle: the cooperative plant handle.
+        plant: the finalized, discrete (SAP) MultibodyPlant; or a
+            :class:`~coop_drake.plant.cooperative_plant.CooperativePlant`, whose
+            plant and ``sensor_joints`` are then used (its tool bodies must be the
+            joints' children).
+        sensor_joints: per arm, its sensor joint: a joint name (unique in the
+            plant), a ``(model instance, joint name)`` pair (the instance as a
+            ``ModelInstanceIndex`` or its name, e.g. ``(left, "wrist_ft_sensor")``)
+            or a joint of the plant. None with a CooperativePlant.
         gravity: gravity vector; the plant's if None.
 
     Raises:
-        ValueError: gravity not a 3-vector; a sensor joint whose child is not the
-            tool; a joint other than revolute, prismatic or weld between the world
-            and a tool (naming the arm and joint).
+        ConfigurationError (a ValueError), naming what is wrong: not a
+            MultibodyPlant, or not finalized; a continuous plant (``time_step() ==
+            0``) or a discrete one not on the SAP solver (the message says what
+            the plant reports); no sensor joints, a joint the plant lacks (listing
+            its fixed joints), an ambiguous name, a joint of another plant, a joint
+            listed twice, a joint that is not fixed (weld); gravity not a 3-vector;
+            a CooperativePlant whose sensor joint's child is not its tool; a joint
+            other than revolute, prismatic or weld between the world and a tool
+            (naming the arm and joint).
     """
 
-    def __init__(self, handle: CooperativePlant, gravity=None):
+    def __init__(self, plant, sensor_joints=None, *, gravity=None):
         super().__init__()
-        plant = handle.plant
-        self._k = handle.k
+        plant, joints = _plant_and_sensor_joints(plant, sensor_joints)
+        self._k = len(joints)
         g = plant.gravity_field().gravity_vector() if gravity is None else np.asarray(gravity, dtype=float)
         if g.shape != (3,):
-            raise ValueError(f"gravity must have 3 entries, got shape {g.shape}")
+            raise ConfigurationError(f"gravity must have 3 entries, got shape {g.shape}")
         self._g = np.array(g, dtype=float)
         nq = plant.num_positions()
         self._joint, self._body, tool_rows = [], [], []
         chain_rot, chain_axis, chain_int, arm_start = [], [], [], [0]
         context = plant.CreateDefaultContext()
-        for i, (joint, tool) in enumerate(zip(handle.sensor_joints, handle.tool_bodies)):
-            if joint.child_body().index() != tool.index():
-                raise ValueError(
-                    f"arm {handle.arm_names[i]!r}: sensor joint {joint.name()!r} must have the tool body "
-                    f"{tool.name()!r} as its child, not {joint.child_body().name()!r}"
-                )
+        for joint in joints:
+            tool = joint.child_body()
+            arm_name = plant.GetModelInstanceName(joint.model_instance())
             X_TJc = joint.frame_on_child().GetFixedPoseInBodyFrame()
             M = tool.CalcSpatialInertiaInBodyFrame(context)
             m = M.get_mass()
@@ -282,7 +306,7 @@ class WristWrenchSensor(LeafSystem):
             self._body.append(int(tool.index()))
             tool_rows.append(np.concatenate((X_TJc.rotation().matrix().ravel(), X_TJc.translation(), [m], p,
                                              I_cm.ravel())))
-            for R, chain_joint, kind in _tool_chain(plant, tool, handle.arm_names[i]):
+            for R, chain_joint, kind in _tool_chain(plant, tool, arm_name):
                 chain_rot.append(R)
                 if chain_joint is None:
                     continue
@@ -346,18 +370,120 @@ class WristWrenchSensor(LeafSystem):
                        self._arm_start, self._tool, self._g, output.get_mutable_value())
 
 
-def AddWristWrenchSensor(builder: DiagramBuilder, handle: CooperativePlant) -> WristWrenchSensor:
-    """Adds a :class:`WristWrenchSensor` for handle's plant and wires its inputs.
+def AddWristWrenchSensor(builder: DiagramBuilder, plant, sensor_joints=None, *, gravity=None) -> WristWrenchSensor:
+    """Adds a :class:`WristWrenchSensor` for ``plant`` and wires its inputs from the plant.
+
+    Args:
+        builder: the diagram builder holding the plant.
+        plant: the finalized, discrete (SAP) MultibodyPlant, or a
+            :class:`~coop_drake.plant.cooperative_plant.CooperativePlant`.
+        sensor_joints: per arm, its sensor joint (see :class:`WristWrenchSensor`);
+            None with a CooperativePlant.
+        gravity: gravity vector; the plant's if None.
 
     Returns:
         The sensor; read F_e (6k) from ``sensor.get_measured_wrenches_output_port()``.
     """
-    plant = handle.plant
-    sensor = builder.AddSystem(WristWrenchSensor(handle))
+    sensor = builder.AddSystem(WristWrenchSensor(plant, sensor_joints, gravity=gravity))
     sensor.set_name("wrist_wrench_sensor")
+    plant = plant.plant if isinstance(plant, CooperativePlant) else plant
     builder.Connect(plant.get_reaction_forces_output_port(), sensor.get_reaction_forces_input_port())
     builder.Connect(
         plant.get_body_spatial_accelerations_output_port(), sensor.get_body_spatial_accelerations_input_port()
     )
     builder.Connect(plant.get_state_output_port(), sensor.get_plant_state_input_port())
     return sensor
+
+
+def _plant_and_sensor_joints(plant, sensor_joints) -> tuple:
+    """(plant, [sensor joint per arm]) from a plant and joint specifications, or from a
+    CooperativePlant (its plant and sensor joints, each checked to hold its tool)."""
+    if isinstance(plant, CooperativePlant):
+        handle = plant
+        if sensor_joints is not None:
+            raise ConfigurationError("with a CooperativePlant, pass no sensor_joints: its own sensor joints are used")
+        for i, (joint, tool) in enumerate(zip(handle.sensor_joints, handle.tool_bodies)):
+            if joint.child_body().index() != tool.index():
+                raise ConfigurationError(
+                    f"arm {handle.arm_names[i]!r}: sensor joint {joint.name()!r} must have the tool body "
+                    f"{tool.name()!r} as its child, not {joint.child_body().name()!r}"
+                )
+        plant, sensor_joints = handle.plant, list(handle.sensor_joints)
+    check_finalized_plant(plant, "WristWrenchSensor")
+    if plant.time_step() == 0.0:
+        raise ConfigurationError(
+            "WristWrenchSensor needs a discrete plant: this one is continuous (plant.time_step() == 0). The sensor "
+            "reads the reaction forces of the weld constraints holding the load, which only a discrete plant on the "
+            "SAP solver computes: build it with MultibodyPlantConfig(time_step=h, discrete_contact_approximation="
+            "'sap')"
+        )
+    if plant.get_discrete_contact_solver() != DiscreteContactSolver.kSap:
+        raise ConfigurationError(
+            f"WristWrenchSensor needs the SAP solver: this plant reports the solver "
+            f"{plant.get_discrete_contact_solver()} (approximation {plant.get_discrete_contact_approximation()}); "
+            "call plant.set_discrete_contact_approximation(DiscreteContactApproximation.kSap) before Finalize()"
+        )
+    single = isinstance(sensor_joints, (str, Joint)) or (
+        isinstance(sensor_joints, tuple) and len(sensor_joints) == 2 and isinstance(sensor_joints[1], str))
+    if sensor_joints is None or single or len(sensor_joints) == 0:
+        raise ConfigurationError(
+            "sensor_joints must be a list of the arms' sensor joints, one per arm (at least one), e.g. "
+            f"[(left, 'wrist_ft_sensor'), (right, 'wrist_ft_sensor')]; got {sensor_joints!r}"
+        )
+    joints = [_sensor_joint(plant, spec, i) for i, spec in enumerate(sensor_joints)]
+    seen = {}
+    for i, joint in enumerate(joints):
+        j = int(joint.index())
+        if j in seen:
+            raise ConfigurationError(f"sensor_joints[{i}] is sensor_joints[{seen[j]}] again ({_scoped(plant, joint)!r})")
+        seen[j] = i
+        if joint.type_name() != "weld":
+            raise ConfigurationError(
+                f"sensor_joints[{i}] {_scoped(plant, joint)!r} is a {joint.type_name()} joint; a wrist sensor joint "
+                "must be a fixed (weld) joint between the arm's last link and its tool body"
+            )
+    return plant, joints
+
+
+def _sensor_joint(plant, spec, i: int):
+    """The joint of plant that ``sensor_joints[i]`` names (a name, an (instance, name) pair or a joint)."""
+    if isinstance(spec, Joint):
+        if spec.GetParentPlant() is not plant:
+            raise ConfigurationError(f"sensor_joints[{i}] ({spec.name()!r}) is a joint of another plant")
+        return spec
+    if isinstance(spec, str):
+        matches = [plant.get_joint(j) for j in plant.GetJointIndices() if plant.get_joint(j).name() == spec]
+        if len(matches) > 1:
+            raise ConfigurationError(
+                f"sensor_joints[{i}]: {len(matches)} joints are named {spec!r} "
+                f"({[_scoped(plant, j) for j in matches]}); name the model instance: (instance, {spec!r})"
+            )
+        if matches:
+            return matches[0]
+        raise ConfigurationError(f"sensor_joints[{i}]: the plant has no joint {spec!r}; {_fixed_joints(plant)}")
+    if isinstance(spec, tuple) and len(spec) == 2 and isinstance(spec[1], str):
+        try:
+            instance = model_instance(plant, spec[0])
+        except ConfigurationError as err:
+            raise ConfigurationError(f"sensor_joints[{i}]: {err}") from None
+        if not plant.HasJointNamed(spec[1], instance):
+            raise ConfigurationError(
+                f"sensor_joints[{i}]: model instance {plant.GetModelInstanceName(instance)!r} has no joint "
+                f"{spec[1]!r}; {_fixed_joints(plant)}"
+            )
+        return plant.GetJointByName(spec[1], instance)
+    raise ConfigurationError(
+        f"sensor_joints[{i}] must be a joint name, a (model instance, joint name) pair or a joint; got {spec!r}"
+    )
+
+
+def _scoped(plant, joint) -> str:
+    """``instance::joint``, Drake's scoped name."""
+    return f"{plant.GetModelInstanceName(joint.model_instance())}::{joint.name()}"
+
+
+def _fixed_joints(plant) -> str:
+    """The plant's fixed (weld) joints, for an error message."""
+    welds = [_scoped(plant, plant.get_joint(j)) for j in plant.GetJointIndices()
+             if plant.get_joint(j).type_name() == "weld"]
+    return f"its fixed joints are {welds}" if welds else "it has no fixed joints"
