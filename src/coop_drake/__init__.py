@@ -75,6 +75,17 @@ _PUBLIC = {
     "AddCooperativePlant": "coop_drake.plant.cooperative_plant",
     "arm_controller_plant": "coop_drake.plant.cooperative_plant",
     "solve_initial_configuration": "coop_drake.plant.initial_configuration",
+    "StackedArmState": "coop_drake.plant.cooperative_plant",
+    "StackedArmActuation": "coop_drake.plant.cooperative_plant",
+    "AddStackedArmPorts": "coop_drake.plant.cooperative_plant",
+    # your own plant (built in pydrake): stacked arm order, controller arm models, IK, parameters
+    "ArmStack": "coop_drake.plant.arm_stack",
+    "arm_controller_plants": "coop_drake.plant.arm_model",
+    "arm_controller_plant_from_model": "coop_drake.plant.arm_model",
+    "arm_chain_of": "coop_drake.plant.arm_model",
+    "solve_tool_ik": "coop_drake.plant.initial_configuration",
+    "true_parameters": "coop_drake.dynamics.arm_chain",
+    "load_parameters": "coop_drake.dynamics.load_regressor",
     # systems
     "AdaptiveCooperativeController": "coop_drake.systems.controller",
     "AddAdaptiveCooperativeController": "coop_drake.systems.controller",
