@@ -15,6 +15,7 @@ import pytest
 from pydrake.math import RigidTransform
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import SpatialInertia
 from pydrake.systems.framework import DiagramBuilder
 
 from coop_drake import (
@@ -150,6 +151,16 @@ def test_sensor_errors_name_what_is_wrong(box_scenario):
     with pytest.raises(ConfigurationError, match=r"sensor_joints\[0\] must be a joint name, a \(model instance, joint "
                                                  r"name\) pair or a joint; got 3"):
         WristWrenchSensor(plant, [3])
+    with pytest.raises(ConfigurationError, match=r"sensor_joints\[1\] 'right::world_welds_to_iiwa_link_0' welds "
+                                                 r"'iiwa_link_0' to the world; a wrist sensor joint joins an arm's"):
+        WristWrenchSensor(plant, [(arms[0], "wrist_ft_sensor"), (arms[1], "world_welds_to_iiwa_link_0")])
+    gripper, gripper_arms, _ = user_plant(box_scenario, finalize=False)
+    finger = gripper.AddRigidBody("finger", gripper_arms[1], SpatialInertia.SolidBoxWithMass(0.1, 0.02, 0.02, 0.02))
+    gripper.WeldFrames(gripper.GetBodyByName("tool", gripper_arms[1]).body_frame(), finger.body_frame())
+    gripper.Finalize()
+    with pytest.raises(ConfigurationError, match=r"sensor_joints\[1\] 'right::wrist_ft_sensor': its tool body 'tool' "
+                                                 r"carries the bodies \['finger'\]; .* the tool must be the last body"):
+        WristWrenchSensor(gripper, [(arms[0], "wrist_ft_sensor"), (arms[1], "wrist_ft_sensor")])
     other, other_arms, _ = user_plant(box_scenario)
     with pytest.raises(ConfigurationError, match=r"sensor_joints\[0\] \('wrist_ft_sensor'\) is a joint of another plant"):
         WristWrenchSensor(plant, [other.GetJointByName("wrist_ft_sensor", other_arms[0])])

@@ -99,7 +99,10 @@ class AdaptiveCooperativeController(LeafSystem):
         arm_plants: one finalized, unconstrained MultibodyPlant per arm holding that
             arm alone with its base welded at its true base pose (the controller's
             kinematic model; its inertias are the TRUE values, used only for
-            :func:`true_parameters`, never by the law).
+            :func:`true_parameters`, never by the law): from
+            :func:`~coop_drake.plant.cooperative_plant.arm_controller_plant` for a
+            scenario, :func:`~coop_drake.plant.arm_model.arm_controller_plants` for
+            a plant built in pydrake.
         grasp_poses: X_LT_i, the pose of each arm's tool frame in the load frame.
         initial_robot_parameters: P̂_r(0), length s_r = Σ 10·b_i.
         initial_load_parameters: P̂_o(0) = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz].

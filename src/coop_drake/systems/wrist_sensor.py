@@ -275,7 +275,8 @@ class WristWrenchSensor(LeafSystem):
             0``) or a discrete one not on the SAP solver (the message says what
             the plant reports); no sensor joints, a joint the plant lacks (listing
             its fixed joints), an ambiguous name, a joint of another plant, a joint
-            listed twice, a joint that is not fixed (weld); gravity not a 3-vector;
+            listed twice, a joint that is not fixed (weld), one that welds a body to
+            the world, a tool body that carries other bodies; gravity not a 3-vector;
             a CooperativePlant whose sensor joint's child is not its tool; a joint
             other than revolute, prismatic or weld between the world and a tool
             (naming the arm and joint).
@@ -441,6 +442,19 @@ def _plant_and_sensor_joints(plant, sensor_joints) -> tuple:
             raise ConfigurationError(
                 f"sensor_joints[{i}] {_scoped(plant, joint)!r} is a {joint.type_name()} joint; a wrist sensor joint "
                 "must be a fixed (weld) joint between the arm's last link and its tool body"
+            )
+        if joint.parent_body().index() == plant.world_body().index():
+            raise ConfigurationError(
+                f"sensor_joints[{i}] {_scoped(plant, joint)!r} welds {joint.child_body().name()!r} to the world; a "
+                "wrist sensor joint joins an arm's last link to its tool body"
+            )
+        outboard = [plant.get_joint(j).child_body().name() for j in plant.GetJointIndices()
+                    if plant.get_joint(j).parent_body().index() == joint.child_body().index()]
+        if outboard:
+            raise ConfigurationError(
+                f"sensor_joints[{i}] {_scoped(plant, joint)!r}: its tool body {joint.child_body().name()!r} carries "
+                f"the bodies {outboard}; the sensor balances the forces on the tool body alone (Newton-Euler), so the "
+                "tool must be the last body of the arm"
             )
     return plant, joints
 
