@@ -6,6 +6,7 @@ differences (in time and along q + t·q̇) for v̇_r and v̇_o — nothing from 
 controller's fast path.
 """
 
+import dataclasses
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform, RotationMatrix
@@ -15,7 +16,7 @@ from coop_drake.dynamics.arm_chain import parameters_to_inertias, true_parameter
 from coop_drake.plant.arm_model import arm_chain_of
 from coop_drake.systems.controller import AdaptiveCooperativeController, InputError
 from coop_drake.config.controller_config import ControllerConfig, make_gains
-from coop_drake.errors import GainError, ParameterEstimateError
+from coop_drake.errors import GainError, ParameterEstimateError, SingularJacobianError
 from coop_drake.plant.cooperative_plant import arm_controller_plant
 from coop_drake.plant.initial_configuration import solve_initial_configuration
 from coop_drake.dynamics.load_regressor import load_dynamics, load_parameters
@@ -270,9 +271,26 @@ def test_nan_inputs_stop_with_the_port_name_and_time(setup):
     c, d = _fixed_context(ctl, init)
     x = np.concatenate((init.q, np.zeros(ctl.n)))
     x[3] = np.nan
+    x[7 + 5] = np.inf  # arm 'right', joint 6
     ctl.get_arm_state_input_port().FixValue(c, x)
-    with pytest.raises(InputError, match="arm_state"):
+    with pytest.raises(InputError, match="arm_state") as info:
         ctl.get_actuation_output_port().Eval(c)
+    assert "q left/iiwa_joint_4, q right/iiwa_joint_6 (entries [3, 12])" in str(info.value)
+
+
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
+def test_singular_posture_error_names_the_arm(setup, backend):
+    """The controller re-raises the law's SingularJacobianError with the arm's name."""
+    sc, plants, chains, init, X_LT, gains, ctl, P_r, P_o, rng = setup
+    undamped = dataclasses.replace(gains, singularity_threshold=0.0, singularity_damping=0.0)
+    ctl0 = AdaptiveCooperativeController(plants, X_LT, P_r, P_o, undamped, backend=backend)
+    c, _ = _fixed_context(ctl0, init)
+    x = np.concatenate((init.q, np.zeros(ctl0.n)))
+    x[0:7] = 0.0  # arm 'left' stretched out: joints 1, 3, 5, 7 and the load COM on one axis, rank J < 6
+    ctl0.get_arm_state_input_port().FixValue(c, x)
+    with pytest.raises(SingularJacobianError, match=r"^arm 0 \('left'\): J J\^T is singular") as info:
+        ctl0.get_actuation_output_port().Eval(c)
+    assert info.value.arm == 0
 
 
 def test_desired_quaternion_is_normalised_or_rejected(setup):

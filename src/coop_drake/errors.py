@@ -100,14 +100,21 @@ class InputError(RunError):
 class SingularJacobianError(RunError):
     """J_i J_iᵀ (or G Gᵀ) is not positive definite and no damping is configured."""
 
+    #: The arm's index in the stacked order (None: not about one arm, e.g. G Gᵀ).
+    arm = None
+
     @classmethod
-    def for_arm(cls, arm: int) -> "SingularJacobianError":
-        """The error for arm ``arm`` (its index in the stacked order) at a singular
-        posture (assumption A4) with no damping configured, naming the arm and the fix."""
-        return cls(
-            f"arm {arm}: J J^T is singular (the arm is at a singular posture, assumption A4) and "
+    def for_arm(cls, arm: int, name: str | None = None) -> "SingularJacobianError":
+        """The error for arm ``arm`` (its index in the stacked order; ``name``, if known, is
+        added) at a singular posture (assumption A4) with no damping configured, naming
+        the arm and the fix."""
+        label = f"arm {arm}" if name is None else f"arm {arm} ({name!r})"
+        error = cls(
+            f"{label}: J J^T is singular (the arm is at a singular posture, assumption A4) and "
             "no damping is configured; set the controller's singularity_threshold and singularity_damping"
         )
+        error.arm = int(arm)
+        return error
 
 
 class WeightOverflowError(RunError, OverflowError):

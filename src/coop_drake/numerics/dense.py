@@ -19,6 +19,13 @@ __all__ = ["solve", "inverse", "eigvalsh", "positive_definite", "cholesky_invers
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
+#: A Cholesky pivot at or below this fraction of the largest diagonal entry counts as
+#: zero: the matrix is numerically singular (for J Jᵀ: σ_min(J) below about 1e-6 σ_max).
+#: Without it, whether an exactly singular J Jᵀ (computed with rounding) is refused
+#: depends on the sign of a rounding error, and the two implementations of the law
+#: could disagree.
+SINGULAR_PIVOT = 1e-12
+
 try:  # The gufuncs behind np.linalg.{solve, inv, eigvalsh}, without the wrapper overhead.
     from numpy.linalg import _umath_linalg as _ulinalg
 
@@ -58,34 +65,40 @@ def eigvalsh(A: np.ndarray) -> np.ndarray:
 
 
 def positive_definite(A: np.ndarray) -> np.ndarray:
-    """Whether each symmetric matrix of the stack ``A`` (..., m, m) is positive definite:
-    has a finite Cholesky factor (numpy's LAPACK one; NaN or infinite entries give
-    False). Returns a bool array of shape ``A.shape[:-2]``."""
+    """Whether each symmetric matrix of the stack ``A`` (..., m, m) is positive definite
+    and not numerically singular: has a finite Cholesky factor (numpy's LAPACK one) whose
+    squared pivots all exceed :data:`SINGULAR_PIVOT` times the matrix's largest diagonal
+    entry — the criterion of :func:`cholesky_inverse_kernel`, so that both laws refuse the
+    same postures. NaN or infinite entries give False. Returns a bool array of shape
+    ``A.shape[:-2]``."""
     A = np.asarray(A, dtype=float)
-    try:
-        return np.isfinite(np.linalg.cholesky(A)).all(axis=(-2, -1))
-    except np.linalg.LinAlgError:  # some matrix of the stack is not: find which
-        pass
     out = np.zeros(A.shape[:-2], dtype=bool)
     for index in np.ndindex(out.shape):
         try:
-            out[index] = np.isfinite(np.linalg.cholesky(A[index])).all()
+            L = np.linalg.cholesky(A[index])
         except np.linalg.LinAlgError:
-            pass
+            continue
+        floor = SINGULAR_PIVOT * np.max(np.diagonal(A[index]))
+        out[index] = bool(np.isfinite(L).all() and np.all(np.diagonal(L) ** 2 > floor))
     return out
 
 
 @_jit
 def cholesky_inverse_kernel(A, out):
     """out = A⁻¹ for a symmetric positive definite A (n x n) by Cholesky; returns False
-    (out undefined) if A is not positive definite or not finite. Compiled."""
+    (out undefined) if A is not positive definite, numerically singular (a pivot at or
+    below :data:`SINGULAR_PIVOT` times the largest diagonal entry) or not finite. Compiled."""
     n = A.shape[0]
+    scale = 0.0
+    for j in range(n):
+        scale = max(scale, A[j, j])
+    floor = SINGULAR_PIVOT * scale
     L = np.zeros((n, n))
     for j in range(n):
         d = A[j, j]
         for c in range(j):
             d -= L[j, c] * L[j, c]
-        if not d > 0.0:  # also catches NaN
+        if not d > floor:  # also catches NaN
             return False
         d = math.sqrt(d)
         L[j, j] = d

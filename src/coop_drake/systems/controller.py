@@ -10,7 +10,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
 
-from coop_drake.errors import GainError, InputError, ParameterEstimateError
+from coop_drake.errors import GainError, InputError, ParameterEstimateError, SingularJacobianError
 from coop_drake.law.layout import ESTIMATOR_STATE, LOAD_PARAMETER_COUNT, LOAD_PARAMETER_NAMES
 from coop_drake.law.reference_law import ArmLayout, NumpyControlLaw
 from coop_drake.systems.cache_entries import object_value_producer
@@ -19,7 +19,7 @@ from coop_drake.law.compiled_law import CompiledControlLaw, quaternion_norm_if_f
 from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
 from coop_drake.plant.arm_model import arm_chain_of
 from coop_drake.law.gains import ControllerGains
-from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_SIZE, QUATERNION
+from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_COMPONENTS, DESIRED_LOAD_STATE_SIZE, QUATERNION
 
 LAW_BACKENDS = ("compiled", "numpy")
 
@@ -139,7 +139,8 @@ class AdaptiveCooperativeController(LeafSystem):
         dofs = [c.n for c in self.arm_set.chains]
         for i, d in enumerate(dofs):
             if d < 6:
-                raise ValueError(f"arm {i} has {d} joints; at least 6 are needed for a 6-D load task")
+                raise ValueError(f"arm {i} ({self.arm_set.chains[i].name!r}) has {d} joints; at least 6 are needed "
+                                 "for a 6-D load task")
         self.k = len(dofs)
         self.n = int(sum(dofs))
         self.num_robot_parameters = int(sum(10 * c.b for c in self.arm_set.chains))
@@ -322,12 +323,24 @@ class AdaptiveCooperativeController(LeafSystem):
         return {"P_r": self._slice_P_r, "P_o": self._slice_P_o, "int_e_f": self._slice_int}
 
     # --- calculations -----------------------------------------------------------------
+    def _input_entry_names(self, port: str) -> list[str]:
+        """Names of the entries of an input port, e.g. ``qdot left/iiwa_joint_4``, ``right fz``."""
+        chains = self.arm_set.chains
+        if port == "arm_state":
+            joints = [f"{c.name}/{joint}" for c in chains for joint in c.position_names]
+            return [f"q {j}" for j in joints] + [f"qdot {j}" for j in joints]
+        if port == "measured_wrenches":
+            return [f"{c.name} {axis}" for c in chains for axis in ("fx", "fy", "fz", "tx", "ty", "tz")]
+        return list(DESIRED_LOAD_STATE_COMPONENTS)
+
     def _fail_if_not_finite(self, context, name: str, x: np.ndarray) -> None:
         if self._check and not all_finite(x):
             bad = np.flatnonzero(~np.isfinite(x))
+            names = self._input_entry_names(name)
             raise InputError(
                 f"AdaptiveCooperativeController: input port '{name}' has NaN/Inf at t = "
-                f"{context.get_time():.6f} s (entries {bad[:8].tolist()})"
+                f"{context.get_time():.6f} s in {', '.join(names[j] for j in bad[:8])}"
+                f"{' …' if bad.size > 8 else ''} (entries {bad[:8].tolist()})"
             )
 
     def _meas(self, context):
@@ -341,7 +354,13 @@ class AdaptiveCooperativeController(LeafSystem):
         x = self._arm_state_port.Eval(context)
         self._fail_if_not_finite(context, "arm_state", x)
         n = self.n
-        value.set_value(self.law.measure(x[:n], x[n:], validate=False))  # sizes fixed by the port
+        try:
+            meas = self.law.measure(x[:n], x[n:], validate=False)  # sizes fixed by the port
+        except SingularJacobianError as e:
+            if e.arm is None:
+                raise
+            raise SingularJacobianError.for_arm(e.arm, self.arm_set.chains[e.arm].name) from None
+        value.set_value(meas)
 
     def _calc_law(self, context, value) -> None:
         self.evaluation_counts["law"] += 1
