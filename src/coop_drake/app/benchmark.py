@@ -96,7 +96,8 @@ def controller_evaluation(sim, repeats: int = 300) -> dict:
         "Jacobians, pseudo-inverses, null space, G+ (state-only half minus kinematics)": measure - kinematics,
         "state-only half (kinematics, Jacobians, pseudo-inverses, null space, G+), with its Python call": measure,
         "robot regressor products (Y_r P_r, Y_r^T rho)": _median_us(
-            lambda: kernels.regressor_products(A.nbody, A.parent, A.qidx, A.pofs, *kin, qd, v, v, P_r, v, A.gravity),
+            lambda: kernels.regressor_products(A.nbody, A.parent, A.qidx, A.pofs, A.joint_params, *kin, qd, v, v,
+                                               P_r, v, A.gravity),
             repeats),
         "load reference (e, v_o, dv_o)": _median_us(
             lambda: law_kernels._load_reference(meas.R_load, meas.p_load, meas.xdot, desired, 1.0), repeats),

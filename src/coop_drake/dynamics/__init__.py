@@ -5,6 +5,8 @@
   their rates, Y_r P̂ and Y_rᵀ s (eq. 17) by a Christoffel-polarised Newton–Euler
   pass. The reference.
 * ``compiled_chain`` — the same kinematics and regressor products as numba kernels.
+* ``robot_parameters`` — the layout of P_r: 10 per body, then armatures I_a,j and
+  viscous frictions b_j of the chosen joints (their columns a_j, v_j of Y_r).
 * ``robot_regressor`` (P4, eq. 17), ``load_regressor`` (P3, P5, eqs. 5–8, 18).
 * ``redundancy`` — J⁺, P_J, N_J and their rates, H_i (eqs. 21–26, 33, 88).
 

@@ -13,6 +13,12 @@ numpy calls on arrays shaped ``(k, slots, ...)``:
 * the full block-diagonal regressor ``Y_r`` of eq. (17) (property P4) for tests and
   identification.
 
+Each arm's block of the parameter vector is laid out by
+:mod:`coop_drake.dynamics.robot_parameters`: the bodies' 10 inertial parameters each,
+then the armatures I_a,j and the viscous frictions b_j of the chosen joints. Those
+add ``I_a,j a_j + b_j v_j`` to joint j's torque (Y_r gets the columns ``a_j`` and
+``v_j``); the Newton–Euler pass below computes the bodies' part.
+
 Method (derived in the docstrings below). Internally spatial vectors are ANGULAR
 FIRST, ``[w; v]`` (Featherstone's Pluecker convention); everything returned to the
 caller follows the package convention (linear first). Body ``b``'s motion transform
@@ -53,6 +59,7 @@ import numpy as np
 
 from coop_drake.numerics.checks import finite_vector
 from coop_drake.geometry.rotation import hat
+from coop_drake.dynamics.robot_parameters import ArmParameterLayout, RobotParameterLayout
 
 __all__ = [
     "ArmChain",
@@ -230,6 +237,14 @@ class ArmChain:
         b: Number of bodies.
         gravity: ``(3,)`` gravity vector of the plant (world frame).
         position_names: Names of the arm's generalized coordinates in order.
+        armature: ``(n,)`` the model's reflected rotor inertia I_a,j of each joint
+            (rotor inertia × gear ratio², in the order of the generalized coordinates;
+            zero where the model declares none).
+        friction: ``(n,)`` the model's viscous joint damping b_j of each joint (joint
+            torque −b_j q̇_j in the plant), same order.
+        armature_joints: the joints (indices into the generalized coordinates,
+            increasing) whose armature is a parameter of P_r (and a column a_j of Y_r).
+        friction_joints: likewise for friction (a column v_j of Y_r).
     """
 
     name: str
@@ -250,7 +265,27 @@ class ArmChain:
     b: int
     gravity: np.ndarray
     position_names: tuple
+    armature: np.ndarray = None
+    friction: np.ndarray = None
+    armature_joints: tuple = ()
+    friction_joints: tuple = ()
 
+    def __post_init__(self):
+        for name in ("armature", "friction"):
+            value = getattr(self, name)
+            value = np.zeros(self.n) if value is None else np.array(value, dtype=float).reshape(-1)
+            if value.shape != (self.n,) or not np.all(np.isfinite(value)):
+                raise ValueError(f"arm {self.name!r}: {name} must be {self.n} finite values (one per joint), "
+                                 f"got {value.tolist()}")
+            object.__setattr__(self, name, value)
+        layout = self.parameter_layout  # checks the joint indices
+        object.__setattr__(self, "armature_joints", layout.armature_joints)
+        object.__setattr__(self, "friction_joints", layout.friction_joints)
+
+    @property
+    def parameter_layout(self) -> ArmParameterLayout:
+        """The arm's block of P_r: its bodies, then its armature and friction joints."""
+        return ArmParameterLayout(self.body_names, self.position_names, self.armature_joints, self.friction_joints)
 
     def ancestors(self, k: int) -> list:
         """Indices of body ``k`` and its ancestors in the arm (excluding the base)."""
@@ -262,8 +297,14 @@ class ArmChain:
 
 
 def true_parameters(chain: ArmChain) -> np.ndarray:
-    """The arm's true inertial parameter vector ``pi`` (size ``10 b``), body order."""
-    return chain.inertia.reshape(-1).copy()
+    """The arm's true parameter vector ``pi`` in the layout ``chain.parameter_layout``
+    (:data:`coop_drake.dynamics.robot_parameters.ARM_PARAMETERS`): the 10 inertial
+    parameters of each body in body order, then the model's armature of each
+    ``armature_joints`` joint, then its friction of each ``friction_joints`` joint."""
+    if not chain.parameter_layout.has_joint_terms:
+        return chain.inertia.reshape(-1).copy()
+    return np.concatenate((chain.inertia.reshape(-1), chain.armature[list(chain.armature_joints)],
+                           chain.friction[list(chain.friction_joints)]))
 
 
 def parameters_to_inertias(pi) -> list:
@@ -323,7 +364,9 @@ class ArmSet:
 
     Stacked joint vectors (``q``, ``qdot``, ``v``, ``a``, ``s``, torques) have size
     ``n = sum(n_i)`` in arm order (``dof_slices[i]``); stacked parameter vectors have
-    size ``sum(10 b_i)`` (``param_slices[i]``), each arm's in its body order.
+    size ``n_params = parameter_layout.size`` (``param_slices[i]``), each arm's block laid
+    out by its :class:`~coop_drake.dynamics.robot_parameters.ArmParameterLayout` (bodies
+    in body order, then armatures, then frictions).
 
     Internally every arm is padded to ``B = max(b_i) + 1`` body slots; slot 0 is the
     world (identity pose, zero inertia), slot ``s >= 1`` is body ``s - 1``.
@@ -342,12 +385,15 @@ class ArmSet:
         self.n_dofs = tuple(c.n for c in chains)
         self.n_bodies = tuple(c.b for c in chains)
         self.n = int(sum(self.n_dofs))
-        self.n_params = int(10 * sum(self.n_bodies))
+        #: The stacked P_r's layout (:mod:`coop_drake.dynamics.robot_parameters`).
+        self.parameter_layout = layout = RobotParameterLayout([c.parameter_layout for c in chains])
+        self.n_params = layout.size
         self.n_max = max(self.n_dofs)
         off = np.concatenate([[0], np.cumsum(self.n_dofs)]).astype(int)
-        poff = 10 * np.concatenate([[0], np.cumsum(self.n_bodies)]).astype(int)
         self.dof_slices = tuple(slice(int(off[i]), int(off[i + 1])) for i in range(k))
-        self.param_slices = tuple(slice(int(poff[i]), int(poff[i + 1])) for i in range(k))
+        self.param_slices = layout.arm_slices
+        #: Where each arm's body parameters start in P_r.
+        body_start = [sl.start + a.slices()["bodies"].start for sl, a in zip(layout.arm_slices, layout.arms)]
         self.B = B = max(self.n_bodies) + 1
         self.gravity = g.copy()
 
@@ -361,7 +407,7 @@ class ArmSet:
         tool = np.zeros(k, dtype=int)
         sel = np.zeros((k, B, self.n_max))
         depth = np.zeros((k, B), dtype=int)
-        pi_idx, tau_idx = [], np.zeros(self.n, dtype=int)
+        pi_idx, body_param_idx, tau_idx = [], [], np.zeros(self.n, dtype=int)
         for i, c in enumerate(chains):
             tool[i] = c.tool + 1
             for bb in range(c.b):
@@ -400,6 +446,7 @@ class ArmSet:
                     qidx[i, s] = off[i] + c.q_index[bb]
                     tau_idx[off[i] + c.q_index[bb]] = i * B + s
                 pi_idx.extend(range((i * B + s) * 10, (i * B + s) * 10 + 10))
+                body_param_idx.extend(range(body_start[i] + 10 * bb, body_start[i] + 10 * bb + 10))
             for anc in c.ancestors(c.tool):
                 if c.q_index[anc] >= 0:
                     sel[i, anc + 1, c.q_index[anc]] = 1.0
@@ -417,9 +464,17 @@ class ArmSet:
         self._sel = sel
         self._pi_idx = np.asarray(pi_idx, dtype=int)
         # Gather map P_hat -> (k, B, 10) slots; unused slots read the trailing zero of _pext.
+        self._body_param_idx = np.asarray(body_param_idx, dtype=int)
         pgather = np.full(k * B * 10, self.n_params, dtype=int)
-        pgather[self._pi_idx] = np.arange(self.n_params)
+        pgather[self._pi_idx] = self._body_param_idx
         self._pgather = pgather
+        # The joint terms: stacked joints with an armature (friction) parameter and its index in P_r.
+        joint_params = layout.joint_parameter_index()
+        self._has_joint_terms = layout.has_joint_terms
+        self._armature_joints = np.flatnonzero(joint_params[0] >= 0)
+        self._armature_params = joint_params[0, self._armature_joints]
+        self._friction_joints = np.flatnonzero(joint_params[1] >= 0)
+        self._friction_params = joint_params[1, self._friction_joints]
         self._pext = np.zeros(self.n_params + 1)
         self._tau_idx = tau_idx
         # Pointer-jumping schedule over flat slot indices (k * B).
@@ -447,7 +502,7 @@ class ArmSet:
 
 
     def true_parameters(self) -> np.ndarray:
-        """Stacked true parameters of all arms, size ``sum(10 b_i)``."""
+        """Stacked true parameters of all arms, size ``n_params`` (see :func:`true_parameters`)."""
         return np.concatenate([true_parameters(c) for c in self.chains])
 
     def split_dofs(self, x) -> list:
@@ -676,11 +731,13 @@ class ArmSetState:
         Args:
             v: ``(n,)`` reference velocity ``v_r``.
             a: ``(n,)`` reference acceleration ``a_r``.
-            P_hat: ``(sum 10 b_i,)`` parameter estimate.
+            P_hat: ``(n_params,)`` parameter estimate (layout ``arm_set.parameter_layout``).
             s: ``(n,)`` vector multiplying ``Y_r^T``.
 
         Returns:
-            ``(Y_r P_hat, Y_r^T s)`` with ``Y_r = Y_r(q, qdot, v, a)`` (eq. (17)).
+            ``(Y_r P_hat, Y_r^T s)`` with ``Y_r = Y_r(q, qdot, v, a)`` (eq. (17)); an
+            armature parameter adds ``I_a,j a_j`` to joint j's torque and has the entry
+            ``a_j s_j`` of ``Y_r^T s``, a friction parameter ``b_j v_j`` and ``v_j s_j``.
         """
         A = self.arm_set
         k, B = A.k, A.B
@@ -695,20 +752,33 @@ class ArmSetState:
         fO = self._XinvT @ f  # world-origin forces X^-T f^B
         F = A._mask2T.dot(fO.reshape(k * B, 6)).reshape(k, B, 6)  # sum over descendants-or-self
         tau = (self.S * F).sum(-1).reshape(-1).take(A._tau_idx)  # tau_j = S_j^T F_j
-        yts = (y[:, :, None, :] @ K).reshape(-1).take(A._pi_idx)  # K_b^T J_b^B s
+        body_yts = (y[:, :, None, :] @ K).reshape(-1).take(A._pi_idx)  # K_b^T J_b^B s
         if not math.isfinite(P_hat.sum()) and not np.isfinite(P_hat).all():
             raise ValueError("P_hat contains NaN or infinite entries")
+        if not A._has_joint_terms:
+            return tau, body_yts
+        a, v, s = A._dbuf[0, :A.n], A._dbuf[1, :A.n], A._dbuf[2, :A.n]  # validated copies of the inputs
+        yts = np.zeros(A.n_params)
+        yts[A._body_param_idx] = body_yts
+        ja, jf = A._armature_joints, A._friction_joints
+        tau[ja] += P_hat[A._armature_params] * a[ja]  # D gains I_a,j on its diagonal
+        tau[jf] += P_hat[A._friction_params] * v[jf]  # viscous friction b_j v_j
+        yts[A._armature_params] = a[ja] * s[ja]
+        yts[A._friction_params] = v[jf] * s[jf]
         return tau, yts
 
     def regressor(self, v, a) -> np.ndarray:
-        """Full block-diagonal regressor ``Y_r(q, qdot, v, a)``, ``(n, sum 10 b_i)``.
+        """Full block-diagonal regressor ``Y_r(q, qdot, v, a)``, ``(n, n_params)``.
 
-        ``Y_r pi = D(q) a + C(q, qdot) v + G_r(q)`` (eqs. (3), (17)), ``C`` the
-        Christoffel factorisation.
+        ``Y_r pi = D(q) a + C(q, qdot) v + G_r(q) + B v`` (eqs. (3), (17)), ``C`` the
+        Christoffel factorisation, ``D`` including the modelled armatures and ``B``
+        the diagonal of the modelled viscous frictions: an armature parameter of
+        joint j has the column ``a_j e_j``, a friction parameter ``v_j e_j``.
         """
         A = self.arm_set
         k, B = A.k, A.B
         K, _ = self._body_quantities(v, a, np.zeros(A.n))
+        a, v = A._dbuf[0, :A.n].copy(), A._dbuf[1, :A.n].copy()  # validated copies
         JB = (self._XinvT.swapaxes(-1, -2) @ self.S.swapaxes(-1, -2)[:, None]) * A._mask[:, :, None, :]
         Yk = np.einsum("kbij,kbip->kjbp", JB, K)  # (k, joint slot, body slot, 10)
         Y = np.zeros((A.n, A.n_params))
@@ -717,7 +787,10 @@ class ArmSetState:
             for bb in range(c.b):
                 if c.q_index[bb] >= 0:
                     rows[c.q_index[bb]] = bb + 1
-            Y[A.dof_slices[i], A.param_slices[i]] = Yk[i][rows][:, 1:c.b + 1].reshape(c.n, -1)
+            start = A.param_slices[i].start + c.parameter_layout.slices()["bodies"].start
+            Y[A.dof_slices[i], start:start + 10 * c.b] = Yk[i][rows][:, 1:c.b + 1].reshape(c.n, -1)
+        Y[A._armature_joints, A._armature_params] = a[A._armature_joints]
+        Y[A._friction_joints, A._friction_params] = v[A._friction_joints]
         return Y
 
     def inverse_dynamics(self, v, a, P) -> np.ndarray:

@@ -195,8 +195,14 @@ def fill_forward_kinematics(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx,
 
 
 @_jit
-def regressor_products(nbody, parent, qidx, pofs, R, p, S, Sdot, V, qd, v, a, P_hat, s, gravity):
+def regressor_products(nbody, parent, qidx, pofs, joint_params, R, p, S, Sdot, V, qd, v, a, P_hat, s, gravity):
     """Y_r(q, q̇, v, a) P̂ and Y_r(q, q̇, v, a)ᵀ s without forming Y_r (eq. 17).
+
+    ``pofs[i]`` is where arm i's body parameters start in P̂ (10 per body);
+    ``joint_params`` (2, n) the index in P̂ of each stacked joint's armature I_a,j
+    (row 0) and viscous friction b_j (row 1), −1 for none
+    (:meth:`coop_drake.dynamics.robot_parameters.RobotParameterLayout.joint_parameter_index`):
+    they add I_a,j a_j + b_j v_j to τ_j, and a_j s_j, v_j s_j to Y_rᵀ s.
 
     The Christoffel-polarised Newton–Euler pass of :mod:`coop_drake.dynamics.arm_chain`, with
     the two velocity fields V^u (from u = q̇, given as V) and V^w (from w = v):
@@ -276,6 +282,15 @@ def regressor_products(nbody, parent, qidx, pofs, R, p, S, Sdot, V, qd, v, a, P_
             if par >= 0:
                 for c in range(6):
                     F[par, c] += F[b, c]
+    for j in range(joint_params.shape[1]):
+        ia = joint_params[0, j]
+        if ia >= 0:  # armature: D gains I_a,j on its diagonal
+            tau[j] += P_hat[ia] * a[j]
+            yts[ia] = a[j] * s[j]
+        ib = joint_params[1, j]
+        if ib >= 0:  # viscous friction b_j v_j
+            tau[j] += P_hat[ib] * v[j]
+            yts[ib] = v[j] * s[j]
     return tau, yts
 
 
@@ -304,7 +319,11 @@ class CompiledArmSet:
         self.qoff = np.array([sl.start for sl in arm_set.dof_slices], dtype=np.int64)
         self.dofs = np.array([c.n for c in chains], dtype=np.int64)
         self.tool = np.array([c.tool for c in chains], dtype=np.int64)
-        self.pofs = np.array([sl.start for sl in arm_set.param_slices], dtype=np.int64)
+        layout = arm_set.parameter_layout
+        #: Where each arm's body parameters start in P_r, and each joint's armature and friction index.
+        self.pofs = np.array([sl.start + a.slices()["bodies"].start for sl, a in zip(layout.arm_slices, layout.arms)],
+                             dtype=np.int64)
+        self.joint_params = np.ascontiguousarray(layout.joint_parameter_index())
         for i, c in enumerate(chains):
             b = c.b
             self.parent[i, :b] = c.parent
@@ -329,12 +348,13 @@ class CompiledArmSet:
         (as :meth:`coop_drake.dynamics.arm_chain.ArmSetState.dynamics_products`).
 
         Args:
-            q, qdot, v, a, s: (n,) stacked; P_hat: (Σ 10 b_i,).
+            q, qdot, v, a, s: (n,) stacked; P_hat: (n_params,), layout ``arm_set.parameter_layout``.
             kinematics: :meth:`kinematics` at (q, q̇), if already at hand.
         """
         R, p, S, Sdot, V = self.kinematics(q, qdot) if kinematics is None else kinematics
         return regressor_products(
-            self.nbody, self.parent, self.qidx, self.pofs, R, p, S, Sdot, V, checked_vector("qdot", qdot, self.n),
+            self.nbody, self.parent, self.qidx, self.pofs, self.joint_params, R, p, S, Sdot, V,
+            checked_vector("qdot", qdot, self.n),
             checked_vector("v", v, self.n), checked_vector("a", a, self.n), checked_vector("P_hat", P_hat, self.n_params),
             checked_vector("s", s, self.n), self.gravity)
 

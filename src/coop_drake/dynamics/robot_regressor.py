@@ -1,4 +1,7 @@
-"""Robot regressor ``Y_r`` of property P4, eq. (17): ``D a + C v + G_r = Y_r P_r``.
+"""Robot regressor ``Y_r`` of property P4, eq. (17): ``D a + C v + G_r + B v = Y_r P_r``.
+
+``P_r`` is laid out by :mod:`coop_drake.dynamics.robot_parameters`: the bodies' inertial
+parameters, then the armatures (in ``D``) and viscous frictions (``B``) of the chosen joints.
 
 Public API:
 
@@ -31,7 +34,7 @@ def robot_regressor(state: ArmSetState, v, a) -> np.ndarray:
         a: ``(n,)`` reference acceleration ``a_r``.
 
     Returns:
-        ``(n, sum 10 b_i)`` regressor.
+        ``(n, s_r)`` regressor (``s_r = state.arm_set.n_params``).
     """
     return state.regressor(v, a)
 
@@ -42,7 +45,7 @@ def regressor_products(state: ArmSetState, v, a, P_hat, s):
 
 
 def robot_dynamics(state: ArmSetState, v, a, P) -> np.ndarray:
-    """``Y_r(q, qdot, v, a) P`` (``= D a + C v + G_r`` when ``P`` is the true ``P_r``)."""
+    """``Y_r(q, qdot, v, a) P`` (``= D a + C v + G_r + B v`` when ``P`` is the true ``P_r``)."""
     return state.inverse_dynamics(v, a, P)
 
 

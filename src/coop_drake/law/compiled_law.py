@@ -23,7 +23,9 @@ Kernels:
   (eqs. 33, 88), the grasp matrix G (9) and G⁺ (16).
 * :func:`_law_kernel` — the time-dependent half: e (29), v_o (34), v_r (33), a_r (42),
   a_o (43), ρ (36)–(37), the regressor products Y_r P̂_r and Y_rᵀρ_r (17) by a
-  Christoffel-polarised Newton–Euler pass, Y_o (18), τ (44)–(45) and (46)–(47).
+  Christoffel-polarised Newton–Euler pass (with the armature and friction columns
+  a_r,j, v_r,j of the joints that have those parameters, see
+  :mod:`coop_drake.dynamics.robot_parameters`), Y_o (18), τ (44)–(45) and (46)–(47).
 
 Each fills one flat buffer whose layout, and the kernels' views of it, are generated
 from :data:`coop_drake.law.layout.MEASUREMENT` and :data:`coop_drake.law.layout.LAW_OUTPUT`
@@ -354,8 +356,8 @@ def _load_reference(R, p, xdot, desired, gamma):
 
 
 @_jit
-def _law_kernel(nbody, parent, qidx, pofs, qoff, dofs, gravity, meas, m, qd, w, lam, desired, P_r, P_o,
-                int_e_f, gamma, K_r, adaptation_r, adaptation_o, K_o, K_f, F_Id_load, out):
+def _law_kernel(nbody, parent, qidx, pofs, joint_params, qoff, dofs, gravity, meas, m, qd, w, lam, desired, P_r,
+                P_o, int_e_f, gamma, K_r, adaptation_r, adaptation_o, K_o, K_f, F_Id_load, out):
     """Fills ``out`` (layout LAW_OUTPUT) from the measurement buffer ``meas`` (layout MEASUREMENT)."""
     k, B = parent.shape
     n = qd.shape[0]
@@ -396,7 +398,7 @@ def _law_kernel(nbody, parent, qidx, pofs, qoff, dofs, gravity, meas, m, qd, w, 
         v_o_out[j] = v_o[j]
         a_o_out[j] = a_o[j]
     Y_r_P, Y_r_T_rho = regressor_products(
-        nbody, parent, qidx, pofs, R, p, S, Sdot, V, qd, v_r, a_r, P_r, rho_r, gravity)  # eqs. (17), (19)
+        nbody, parent, qidx, pofs, joint_params, R, p, S, Sdot, V, qd, v_r, a_r, P_r, rho_r, gravity)  # eqs. (17), (19)
     Y_o = load_regressor_kernel(R_load, xdot[3:], v_o, a_o, gravity)  # eq. (18)
     # eq. (44): J_eᵀ[G⁺(Y_oP̂_o − K_o s_o) + τ_f], τ_f = F_I,d − K_f ∫e_f (45), F_I,d carried
     # from the load frame; J_eiᵀF = J_iᵀ[f; η + r_i × f] (the wrench shifted to the load COM).
@@ -535,9 +537,9 @@ class CompiledControlLaw:
             int_e_f = checked_vector("int_e_f", int_e_f, 6 * self.k)
         out = np.empty(self._law_size)
         _law_kernel(
-            A.nbody, A.parent, A.qidx, A.pofs, A.qoff, A.dofs, A.gravity, meas.buffer, self.m, meas.qdot,
-            float(w), float(lam), desired, P_r, P_o, int_e_f, self._gamma, self._K_r, self._adaptation_r, self._adaptation_o,
-            self._K_o, self._K_f, self._F_Id_load, out)
+            A.nbody, A.parent, A.qidx, A.pofs, A.joint_params, A.qoff, A.dofs, A.gravity, meas.buffer, self.m,
+            meas.qdot, float(w), float(lam), desired, P_r, P_o, int_e_f, self._gamma, self._K_r, self._adaptation_r,
+            self._adaptation_o, self._K_o, self._K_f, self._F_Id_load, out)
         return CompiledLawOutput(out, self._law_slices, w, lam)
 
     def internal_force_error(self, meas: "CompiledMeasurement", F_e, *, validate: bool = True):

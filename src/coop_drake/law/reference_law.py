@@ -237,6 +237,13 @@ def evaluate_control_law(meas, layout, t, desired, P_r, P_o, int_e_f, gains) -> 
         P_r, P_o: current estimates P̂_r (s_r,), P̂_o (7,) (``LOAD_PARAMETER_COUNT``).
         int_e_f: (6k,) ∫e_f.
         gains: the validated gains.
+
+    P̂_r follows ``meas.dynamics.arm_set.parameter_layout``
+    (:mod:`coop_drake.dynamics.robot_parameters`): besides the bodies' inertial
+    parameters it may hold armatures I_a,j and viscous frictions b_j, whose columns
+    a_r,j and v_r,j of Y_r (17) put Î_a,j a_r,j + b̂_j v_r,j into τ (44) and whose rows of
+    Y_rᵀρ_r give their updates (46). The friction column is the Slotine–Li form: with
+    P̂ = P the closed-loop error equation gains the dissipative term B s (s = q̇ − v_r).
     """
     w, lam_t = gains.weighting.weight_and_rate(t)
     e, v_o, v_o_dot = load_reference(meas, desired, gains.gamma)
