@@ -12,6 +12,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, JointIndex
 
 from coop_drake.dynamics.arm_chain import ArmChain, ArmSet, JointType
+from coop_drake.dynamics.robot_parameters import modelled_joints
 
 __all__ = ["arm_chain_from_plant", "arm_set_from_plant", "arm_chain_of"]
 
@@ -20,16 +21,27 @@ def _pose_to_matrix(X) -> np.ndarray:
     return np.asarray(X.GetAsMatrix4(), dtype=float)
 
 
-def arm_chain_from_plant(plant, model_instance, tool_body: str = "tool", context=None) -> ArmChain:
+def arm_chain_from_plant(plant, model_instance, tool_body: str = "tool", context=None, *,
+                         armature: str = "auto", friction: str = "auto") -> ArmChain:
     """Extract one arm from a finalized (double) ``MultibodyPlant``.
+
+    Besides the bodies' inertias it reads, per joint, the reflected rotor inertia of the
+    joint's actuator (``JointActuator.calc_reflected_inertia``: rotor inertia × gear
+    ratio², zero for a joint without an actuator) and the joint's viscous damping
+    (``Joint.GetDampingVector``): Drake adds the first to the diagonal of the mass
+    matrix and applies the second as the torque −b q̇.
 
     Args:
         plant: Finalized ``MultibodyPlant`` containing the arm, its base welded to
             the world.
         model_instance: The arm's ``ModelInstanceIndex``.
         tool_body: Name of the body (in this instance) whose frame is the tool frame.
-        context: Optional plant context to read inertias from (default: the
-            bodies' default spatial inertias).
+        context: Optional plant context to read inertias, reflected inertias and
+            damping from (default: the plant's default values).
+        armature: which joints get an armature parameter in P_r
+            (:func:`coop_drake.dynamics.robot_parameters.modelled_joints`): ``"auto"``
+            (those whose reflected inertia is nonzero), ``"all"`` or ``"none"``.
+        friction: likewise for the viscous friction (``"auto"``: nonzero damping).
 
     Returns:
         The arm description.
@@ -37,7 +49,7 @@ def arm_chain_from_plant(plant, model_instance, tool_body: str = "tool", context
     Raises:
         ValueError: plant not finalized, unsupported joint types, quaternion joints,
             missing tool body, no moving bodies, bodies not forming a tree rooted
-            at the world-welded base.
+            at the world-welded base, an unknown ``armature`` / ``friction`` rule.
     """
     if not plant.is_finalized():
         raise ValueError("arm_chain_from_plant needs a finalized MultibodyPlant")
@@ -111,6 +123,8 @@ def arm_chain_from_plant(plant, model_instance, tool_body: str = "tool", context
         pb = jt.parent_body()
         X_PF[k] = _pose_to_matrix(jt.frame_on_parent().GetFixedPoseInBodyFrame())
         X_CM[k] = _pose_to_matrix(jt.frame_on_child().GetFixedPoseInBodyFrame())
+        if jtype[k] == JointType.WELD:  # a weld holds M at a fixed X_FM (identity from SDF/URDF, not from WeldFrames)
+            X_PF[k] = X_PF[k] @ _pose_to_matrix(jt.X_FM())
         if int(pb.index()) in pos:
             parent[k] = pos[int(pb.index())]
         else:
@@ -142,9 +156,16 @@ def arm_chain_from_plant(plant, model_instance, tool_body: str = "tool", context
     if sorted(qidx[qidx >= 0].tolist()) != list(range(n)):
         raise ValueError("the arm's joints do not cover all its generalized coordinates")
     pnames = [None] * n
+    reflected_inertia, damping = np.zeros(n), np.zeros(n)
+    actuated = {int(plant.get_joint_actuator(a).joint().index()): plant.get_joint_actuator(a)
+                for a in plant.GetJointActuatorIndices(model_instance)}
     for k in range(b):
         if qidx[k] >= 0:
             pnames[qidx[k]] = jnames[k]
+            joint = inboard[order[k]]
+            if int(joint.index()) in actuated:
+                reflected_inertia[qidx[k]] = actuated[int(joint.index())].calc_reflected_inertia(context)
+            damping[qidx[k]] = joint.GetDampingVector(context)[0]
     return ArmChain(
         name=plant.GetModelInstanceName(model_instance),
         body_names=tuple(names),
@@ -164,17 +185,27 @@ def arm_chain_from_plant(plant, model_instance, tool_body: str = "tool", context
         b=b,
         gravity=np.asarray(plant.gravity_field().gravity_vector(), dtype=float).copy(),
         position_names=tuple(pnames),
+        armature=reflected_inertia,
+        friction=damping,
+        armature_joints=modelled_joints(armature, reflected_inertia, "armature"),
+        friction_joints=modelled_joints(friction, damping, "friction"),
     )
 
 
-def arm_set_from_plant(plant, model_instances, tool_body: str = "tool") -> ArmSet:
-    """Convenience: one :class:`ArmChain` per model instance of ``plant``."""
-    return ArmSet([arm_chain_from_plant(plant, mi, tool_body) for mi in model_instances])
+def arm_set_from_plant(plant, model_instances, tool_body: str = "tool", *, armature: str = "auto",
+                       friction: str = "auto") -> ArmSet:
+    """Convenience: one :class:`ArmChain` per model instance of ``plant`` (``armature``,
+    ``friction`` as in :func:`arm_chain_from_plant`, for every arm)."""
+    return ArmSet([arm_chain_from_plant(plant, mi, tool_body, armature=armature, friction=friction)
+                   for mi in model_instances])
 
 
-def arm_chain_of(plant: MultibodyPlant, tool_body: str = "tool") -> ArmChain:
-    """The :class:`ArmChain` of an arm-only controller plant (its one arm model instance)."""
-    return arm_chain_from_plant(plant, _arm_instance(plant), tool_body=tool_body)
+def arm_chain_of(plant: MultibodyPlant, tool_body: str = "tool", *, armature: str = "auto",
+                 friction: str = "auto") -> ArmChain:
+    """The :class:`ArmChain` of an arm-only controller plant (its one arm model instance;
+    ``armature``, ``friction`` as in :func:`arm_chain_from_plant`)."""
+    return arm_chain_from_plant(plant, _arm_instance(plant), tool_body=tool_body, armature=armature,
+                                friction=friction)
 
 
 def _arm_instance(plant: MultibodyPlant):
