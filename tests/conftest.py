@@ -3,11 +3,83 @@
 from __future__ import annotations
 
 import os
+import pathlib
+import re
 
 import numpy as np
 import pytest
 
 import coop_drake
+
+#: Drake's model collection (drake_models) beside the repository clone (/work/shared/drake_models
+#: for a clone at /work/<name>), or where COOP_DRAKE_DRAKE_MODELS points.
+DRAKE_MODELS = pathlib.Path(os.environ.get("COOP_DRAKE_DRAKE_MODELS")
+                            or pathlib.Path(__file__).resolve().parents[2] / "shared" / "drake_models")
+requires_drake_models = pytest.mark.skipif(
+    not DRAKE_MODELS.is_dir(),
+    reason=f"Drake's models (drake_models) are not at {DRAKE_MODELS}; set COOP_DRAKE_DRAKE_MODELS to that folder")
+#: Drake's arms with rotor inertias: model file in drake_models, base body, last link.
+DRAKE_ARMS = {
+    "drake_iiwa": ("iiwa_description/sdf/iiwa14_no_collision.sdf", "iiwa_link_0", "iiwa_link_7"),
+    "drake_panda": ("franka_description/urdf/panda_arm.urdf", "panda_link0", "panda_link8"),
+}
+
+
+def add_drake_arm(plant, name, X_WBase=None):
+    """Adds one of DRAKE_ARMS to ``plant`` (package ``drake_models`` mapped to DRAKE_MODELS), welds
+    its base at ``X_WBase`` and welds a 0.2 kg body ``tool`` to its last link; returns the instance."""
+    from pydrake.math import RigidTransform
+    from pydrake.multibody.parsing import Parser
+    from pydrake.multibody.tree import RotationalInertia, SpatialInertia
+
+    path, base, last = DRAKE_ARMS[name]
+    parser = Parser(plant)
+    packages = parser.package_map()
+    if packages.Contains("drake_models"):
+        packages.Remove("drake_models")
+    packages.Add("drake_models", str(DRAKE_MODELS))
+    instance = parser.AddModels(str(DRAKE_MODELS / path))[0]
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(base, instance), X_WBase or RigidTransform())
+    tool = plant.AddRigidBody("tool", instance, SpatialInertia.MakeFromCentralInertia(
+        0.2, [0.0, 0.01, 0.03], RotationalInertia(2e-4, 2e-4, 1e-4)))
+    plant.WeldFrames(plant.GetFrameByName(last, instance), tool.body_frame(), RigidTransform([0.0, 0.0, 0.06]))
+    return instance
+
+
+def write_model_with_joint_terms(source, path, damping=None, rotor=None) -> str:
+    """Copies a model written for this project (e.g. ``iiwa14.sdf``, ``gantry7.sdf``) adding
+    viscous damping ``{joint: b}`` (``<dynamics><damping>``) and rotor inertias
+    ``{joint: (rotor inertia, gear ratio)}`` (``drake:rotor_inertia``, ``drake:gear_ratio``);
+    returns the new file's path."""
+    from coop_drake.config.model_files import model_path
+
+    text = open(model_path(source), encoding="utf-8").read()
+    for joint, b in (damping or {}).items():
+        start = text.index(f'<joint name="{joint}"')
+        end = text.index("</axis>", start)
+        text = text[:end] + f"<dynamics><damping>{b!r}</damping></dynamics>" + text[end:]
+    for joint, (inertia, ratio) in (rotor or {}).items():
+        match = re.search(f'<joint name="{joint}" type="[a-z]+">', text)
+        text = (text[:match.end()] + f"<drake:rotor_inertia>{inertia!r}</drake:rotor_inertia>"
+                f"<drake:gear_ratio>{ratio!r}</drake:gear_ratio>" + text[match.end():])
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(text)
+    return str(path)
+
+
+#: Joint terms of the test variants of the project's models: damping and (rotor inertia, gear ratio).
+JOINT_TERM_VARIANTS = {
+    "iiwa14_terms": ("iiwa14.sdf", {"iiwa_joint_1": 0.7, "iiwa_joint_2": 1.3, "iiwa_joint_6": 0.2},
+                     {"iiwa_joint_2": (2e-4, 120.0), "iiwa_joint_3": (1e-4, 100.0)}),
+    "gantry7_terms": ("gantry7.sdf", {"gantry_joint_2": 15.0, "gantry_joint_5": 0.4},
+                      {"gantry_joint_1": (1e-3, 50.0), "gantry_joint_5": (5e-5, 160.0)}),
+}
+
+
+def write_joint_term_variant(name, folder) -> str:
+    """Writes the JOINT_TERM_VARIANTS model ``name`` into ``folder``; returns its path."""
+    source, damping, rotor = JOINT_TERM_VARIANTS[name]
+    return write_model_with_joint_terms(source, pathlib.Path(folder) / f"{name}.sdf", damping, rotor)
 
 
 def pytest_report_header(config):

@@ -4,8 +4,9 @@ The numpy functions are themselves tested against Drake and a literal evaluation
 the paper (tests/test_controller.py, test_arm_chain.py, test_robot_regressor.py); here
 the compiled kernels must give the same numbers, to rounding, on arm sets that
 exercise every branch: revolute and prismatic joints, arms of different joint
-counts (padding), one to three arms, damped pseudo-inverses near a singularity, and
-dense (non-diagonal) gain matrices.
+counts (padding), one to three arms, arms with and without armature and friction
+parameters (different parameter counts per arm), damped pseudo-inverses near a
+singularity, and dense (non-diagonal) gain matrices.
 """
 
 import dataclasses
@@ -17,7 +18,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from conftest import write_six_joint_iiwa
+from conftest import JOINT_TERM_VARIANTS, write_joint_term_variant, write_six_joint_iiwa
 from coop_drake.plant.arm_model import arm_chain_from_plant
 from coop_drake.law.reference_law import ArmLayout, NumpyControlLaw
 from coop_drake.dynamics.arm_chain import ArmChain, ArmSet
@@ -32,7 +33,8 @@ from coop_drake.geometry.rotation import rotation_exp
 from coop_drake.law.weighting import WeightingSchedule
 
 MODELS = pathlib.Path(__file__).resolve().parents[1] / "models"
-BASES = {"iiwa14": "iiwa_link_0", "iiwa6": "iiwa_link_0", "gantry7": "gantry_base"}
+BASES = {"iiwa14": "iiwa_link_0", "iiwa6": "iiwa_link_0", "gantry7": "gantry_base", "iiwa14_terms": "iiwa_link_0",
+         "gantry7_terms": "gantry_base"}
 
 #: What both measurements have: the input q̇, arm 1's load pose and the fields of the layout they share.
 MEASUREMENT_FIELDS = ("qdot", *ARM_1_LOAD_POSE, *ARM_MEASUREMENT_FIELDS)
@@ -44,7 +46,12 @@ def _arm_set(names, tmp_path):
     plant = MultibodyPlant(0.0)
     instances = []
     for i, name in enumerate(names):
-        path = write_six_joint_iiwa(tmp_path / "iiwa6.sdf") if name == "iiwa6" else str(MODELS / f"{name}.sdf")
+        if name == "iiwa6":
+            path = write_six_joint_iiwa(tmp_path / "iiwa6.sdf")
+        elif name in JOINT_TERM_VARIANTS:  # damping and rotor inertias on some joints
+            path = write_joint_term_variant(name, tmp_path)
+        else:
+            path = str(MODELS / f"{name}.sdf")
         mi = Parser(plant).AddModels(path)[0]
         plant.RenameModelInstance(mi, f"arm{i}")
         X = RigidTransform(RollPitchYaw(0.1 * i, -0.2, 0.4 + i), [0.5 - 0.6 * i, -0.4 + 0.3 * i, 0.1])
@@ -104,12 +111,15 @@ def _assert_same(a, b, fields, rtol):
         np.testing.assert_allclose(x, y, rtol=0, atol=rtol * scale, err_msg=f)
 
 
-@pytest.mark.parametrize("names", [["iiwa14", "gantry7"], ["iiwa14"], ["iiwa14", "iiwa6", "gantry7"]],
-                         ids=["iiwa+gantry", "one_iiwa", "iiwa+iiwa6+gantry"])
+@pytest.mark.parametrize("names", [["iiwa14", "gantry7"], ["iiwa14"], ["iiwa14", "iiwa6", "gantry7"],
+                                   ["iiwa14_terms", "iiwa6", "gantry7_terms"]],
+                         ids=["iiwa+gantry", "one_iiwa", "iiwa+iiwa6+gantry", "with_armature_and_friction"])
 @pytest.mark.parametrize("dense", [False, True], ids=["diagonal_gains", "dense_gains"])
 def test_compiled_law_equals_the_numpy_reference(names, dense, tmp_path):
     rng = np.random.default_rng(len(names) + 10 * dense)
     arm_set = _arm_set(names, tmp_path)
+    if "iiwa14_terms" in names:  # arms with and without joint terms: 85, 70 and 10 b + 4 parameters
+        assert [c.parameter_layout.has_joint_terms for c in arm_set.chains] == [True, False, True]
     gains = _gains(arm_set, rng, dense=dense)
     compiled, reference = _laws(arm_set, gains, rng)
     for trial in range(10):
@@ -264,11 +274,13 @@ def test_gains_of_a_different_arm_set_are_refused(tmp_path):
         CompiledControlLaw(arm_set, ArmLayout([7, 7], gains.q_c, gains.M_h), np.zeros((1, 3)), np.eye(3)[None], gains)
 
 
-def test_compiled_regressor_products_equal_the_numpy_reference(tmp_path):
+@pytest.mark.parametrize("names", [["iiwa14", "iiwa6", "gantry7"], ["gantry7_terms", "iiwa14", "iiwa14_terms"]],
+                         ids=["bodies_only", "with_armature_and_friction"])
+def test_compiled_regressor_products_equal_the_numpy_reference(names, tmp_path):
     """Y_r P̂ and Y_rᵀ s (eq. 17) of CompiledArmSet against ArmSetState.dynamics_products
     (itself tested against Drake and AutoDiff) and against the full regressor Y_r."""
     rng = np.random.default_rng(6)
-    arm_set = _arm_set(["iiwa14", "iiwa6", "gantry7"], tmp_path)
+    arm_set = _arm_set(names, tmp_path)
     fast = CompiledArmSet(arm_set)
     for _ in range(10):
         q, qdot, v, a, s = rng.normal(size=(5, arm_set.n))

@@ -38,6 +38,8 @@ controller:
   redundancy_weight: [1.0]       # M_h diagonal (88); q_c defaults to nominal_q
   weighting: {kind: capped, lam: 1.0, cap_time: 3.0, blend_time: 1.0}
   initial_estimate: {arm_error: 0.3, load_mass_error: -0.5, load_inertia_error: 0.5}
+  model_armature: auto           # armature I_a,j in P_r for the joints whose model declares a rotor inertia
+  model_friction: auto           # viscous friction b_j in P_r for the joints whose model declares damping
 # Desired load motion relative to the initial pose: a minimum-jerk move, then a hold.
 trajectory:
   kind: point_to_point

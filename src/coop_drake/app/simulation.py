@@ -39,7 +39,7 @@ from coop_drake.plant.initial_configuration import (
     solve_initial_configuration,
 )
 from coop_drake.systems.internal_force import AddInternalForceEstimator
-from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_COUNT, load_parameters
+from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_NAMES, load_parameters
 from coop_drake.config.scenario import Scenario
 from coop_drake.systems.trajectory_source import LoadTrajectorySource
 from coop_drake.systems.wrist_sensor import AddWristWrenchSensor
@@ -274,7 +274,9 @@ def build_simulation(
     I_com = load_inertia.Shift(load_inertia.get_com()).CalcRotationalInertia().CopyToFullMatrix3()
     P_o_true = load_parameters(load_inertia.get_mass(), I_com)
 
-    chains = [arm_chain_of(p, scenario.arms[i].tool_body) for i, p in enumerate(arm_plants)]
+    joint_terms = config.joint_term_rules()  # which joints' armature and friction P_r holds
+    chains = [arm_chain_of(p, scenario.arms[i].tool_body, **joint_terms) for i, p in enumerate(arm_plants)]
+    parameter_layouts = [c.parameter_layout for c in chains]
     true_per_arm = [true_parameters(c) for c in chains]
     P_r_true = np.concatenate(true_per_arm)
     nominal = np.concatenate([np.asarray(a.nominal_q, float) if a.nominal_q else initial.q_arms[i] for i, a in enumerate(scenario.arms)])
@@ -285,7 +287,7 @@ def build_simulation(
     gains = make_gains(
         config,
         dofs=list(handle.num_joints),
-        bodies=[c.b for c in chains],
+        parameter_layouts=parameter_layouts,
         grasp_offsets_load=np.array([X.translation() for X in controller_grasps]),
         nominal_q=nominal,
     )
@@ -293,11 +295,13 @@ def build_simulation(
         builder,
         arm_plants,
         controller_grasps,
-        config.initial_estimate.robot_parameters(true_per_arm),
+        config.initial_estimate.robot_parameters(true_per_arm, parameter_layouts),
         config.initial_estimate.load_parameters(P_o_true),
         gains,
         tool_body=scenario.arms[0].tool_body,
         backend=controller_backend,
+        model_armature=joint_terms["armature"],
+        model_friction=joint_terms["friction"],
     )
     X_WL0 = initial.X_WLoad
     trajectory = scenario.trajectory.build(X_WL0.translation(), X_WL0.rotation().matrix())
@@ -337,7 +341,6 @@ def build_simulation(
     wrench_labels = [f"{a}/{c}" for a in handle.arm_names for c in ("fx", "fy", "fz", "tx", "ty", "tz")]
     pose_labels = ["x", "y", "z", "rx", "ry", "rz"]
     twist_labels = ["vx", "vy", "vz", "wx", "wy", "wz"]
-    s_r = controller.robot_parameter_count()
     info = {
         "arm_state": (arm_state.get_arm_state_output_port(), "rad | rad/s (m, m/s for prismatic joints)",
                       _arm_labels(handle, "q") + _arm_labels(handle, "qdot")),
@@ -353,8 +356,10 @@ def build_simulation(
         "reference_velocity": (controller.get_reference_velocity_output_port(), "rad/s", _arm_labels(handle, "vr")),
         "velocity_error": (controller.get_velocity_error_output_port(), "rad/s", _arm_labels(handle, "s")),
         "load_velocity_error": (controller.get_load_velocity_error_output_port(), "m/s | rad/s", twist_labels),
-        "parameter_estimates": (controller.get_parameter_estimates_output_port(), "kg, kg·m, kg·m²",
-                                [f"P_r[{j}]" for j in range(s_r)] + [f"P_o[{j}]" for j in range(LOAD_PARAMETER_COUNT)]),
+        "parameter_estimates": (controller.get_parameter_estimates_output_port(),
+                                "kg, kg·m, kg·m²; armature kg·m², friction N·m·s (kg, N·s/m prismatic)",
+                                [f"P_r/{label}" for label in controller.robot_parameter_labels(handle.arm_names)]
+                                + [f"P_o/{name}" for name in LOAD_PARAMETER_NAMES]),
         "measured_wrenches": (wrenches_to_controller, "N | N·m", wrench_labels),
         "internal_force": (estimator.get_internal_force_output_port(), "N | N·m", wrench_labels),
         "object_wrench": (estimator.get_object_wrench_output_port(), "N | N·m", ["fx", "fy", "fz", "tx", "ty", "tz"]),

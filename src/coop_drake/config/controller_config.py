@@ -10,9 +10,12 @@ symbol, unit and shape; :func:`make_gains` maps the keys through it and README's
 
 
 import dataclasses
+from typing import Sequence
 
 import numpy as np
 
+from coop_drake.dynamics.robot_parameters import (BODY_PARAMETER_COUNT, JOINT_TERM_RULES, PARAMETER_KINDS,
+                                                  ArmParameterLayout, RobotParameterLayout)
 from coop_drake.law.gains import ControllerGains, GainError
 from coop_drake.law.weighting import WeightingSchedule
 
@@ -40,15 +43,18 @@ class GainName:
 
 
 #: The one table of names: YAML key → ControllerGains field → paper symbol → unit → shape.
-#: n_i joints of arm i, n = Σ n_i, k arms, s_r = Σ 10·b_i robot parameters.
+#: n_i joints of arm i, n = Σ n_i, k arms, s_r = Σ (10·b_i + n_a,i + n_f,i) robot parameters
+#: (b_i bodies, n_a,i armature and n_f,i friction joints; :mod:`coop_drake.dynamics.robot_parameters`).
 GAIN_NAMES = (
     GainName("gamma", "gamma", "γ (34)", "1/s", "one value > 0", "float"),
     GainName("mu", "mu", "μ_i (33)", "1/s (per unit M_h)", "one value ≤ 0, all arms", "(k,)"),
     GainName("joint_damping", "K_r", "K_r (44)", "N·m·s/rad (N·s/m prismatic)",
              "diagonal: 1, n_i (each arm) or n values", "(n, n)"),
     GainName("load_damping", "K_o", "K_o (44)", "N·s/m ×3, N·m·s/rad ×3", "diagonal: 6 values", "(6, 6)"),
-    GainName("robot_adaptation", "adaptation_r", "Γ_r⁻¹ (46)", "kg²/J, (kg·m)²/J, (kg·m²)²/J",
-             "3 values [mass, first moment, inertia], each body", "(s_r, s_r) diagonal"),
+    GainName("robot_adaptation", "adaptation_r", "Γ_r⁻¹ (46)",
+             "kg²/J, (kg·m)²/J, (kg·m²)²/J; armature (kg·m²)²/J, friction (N·m·s)²/J (revolute joints)",
+             "3 values [mass, first moment, inertia], each body, or 5: […, armature, friction] (with 3 "
+             "these take the inertia value)", "(s_r, s_r) diagonal"),
     GainName("load_adaptation", "adaptation_o", "Γ_o⁻¹ (47)", "kg²/J, (kg·m²)²/J",
              "2 values [mass, inertia]", "(7, 7) diagonal"),
     GainName("force_integral_gain", "K_f", "K_f (45)", "1/s", "diagonal: 1, 6 (each arm) or 6k values",
@@ -67,6 +73,11 @@ GAIN_NAMES = (
              "{kind, lam, cap_time, blend_time}", "WeightingSchedule"),
     GainName("initial_estimate", "", "P̂_r(0), P̂_o(0) (46), (47)", "1 (relative errors)",
              "{arm_error, load_mass_error, load_inertia_error}", "not a gain: the controller's initial state"),
+    GainName("model_armature", "", "armatures I_a,j in P_r: columns a_j of Y_r (17)", "—",
+             "auto (joints whose model declares a reflected inertia), all or none; each arm",
+             "not a gain: the layout of P_r"),
+    GainName("model_friction", "", "viscous frictions b_j in P_r: columns v_j of Y_r (17)", "—",
+             "auto (joints whose model declares damping), all or none; each arm", "not a gain: the layout of P_r"),
 )
 
 #: ControllerGains field of each gain's YAML key (the rows of :data:`GAIN_NAMES` that are gains).
@@ -122,11 +133,13 @@ class InitialEstimateConfig:
 
     The estimates start from the true values scaled per body: arm body j gets the
     factor 1 + arm_error·(−1)^j (all 10 parameters of the body, so each estimated
-    body is a physically valid, uniformly scaled copy), the load's mass is scaled
-    by 1 + load_mass_error and its inertia by 1 + load_inertia_error.
+    body is a physically valid, uniformly scaled copy); likewise the armature of the
+    j-th armature joint and the friction of the j-th friction joint get the factor
+    1 + arm_error·(−1)^j (so they stay nonnegative for arm_error ≤ 1); the load's mass
+    is scaled by 1 + load_mass_error and its inertia by 1 + load_inertia_error.
 
     Attributes:
-        arm_error: relative error of every arm body (e.g. 0.3 for ±30 %).
+        arm_error: relative error of every arm body, armature and friction (e.g. 0.3 for ±30 %).
         load_mass_error: relative error of the load mass (e.g. -0.5).
         load_inertia_error: relative error of the load inertia (e.g. 0.5).
     """
@@ -135,13 +148,27 @@ class InitialEstimateConfig:
     load_mass_error: float = -0.5
     load_inertia_error: float = 0.5
 
-    def robot_parameters(self, true_per_arm: list[np.ndarray]) -> np.ndarray:
-        """P̂_r(0) from the true per-arm parameter vectors (10 per body)."""
+    def robot_parameters(self, true_per_arm: list[np.ndarray],
+                         layouts: Sequence[ArmParameterLayout] | None = None) -> np.ndarray:
+        """P̂_r(0) from the true per-arm parameter vectors.
+
+        Args:
+            true_per_arm: each arm's true parameters, in the layout of ``layouts[i]``.
+            layouts: each arm's :class:`~coop_drake.dynamics.robot_parameters.ArmParameterLayout`;
+                default: 10 per body, nothing else.
+        """
         out = []
-        for pi in true_per_arm:
-            b = pi.size // 10
-            signs = np.where(np.arange(b) % 2 == 0, 1.0, -1.0)
-            out.append((pi.reshape(b, 10) * (1.0 + self.arm_error * signs)[:, None]).reshape(-1))
+        for i, pi in enumerate(true_per_arm):
+            pi = np.asarray(pi, dtype=float)
+            if layouts is None or not layouts[i].has_joint_terms:
+                b = pi.size // BODY_PARAMETER_COUNT
+                signs = np.where(np.arange(b) % 2 == 0, 1.0, -1.0)
+                out.append((pi.reshape(b, BODY_PARAMETER_COUNT) * (1.0 + self.arm_error * signs)[:, None]).reshape(-1))
+                continue
+            layout = layouts[i]
+            layout.split(pi)  # checks the size
+            signs = np.where(layout.alternating_index() % 2 == 0, 1.0, -1.0)
+            out.append(pi * (1.0 + self.arm_error * signs))
         return np.concatenate(out)
 
     def load_parameters(self, true_load: np.ndarray) -> np.ndarray:
@@ -170,7 +197,9 @@ class ControllerConfig:
             plant of step h the damping acts explicitly: keep h·K_r/I_eff < 2.
         load_damping: diagonal of K_o (6): [N·s/m ×3, N·m·s/rad ×3].
         robot_adaptation: Γ_r⁻¹ per parameter kind [mass, first moment, inertia]
-            (applied to each body's 10 parameters). Zeros freeze P̂_r.
+            (applied to each body's 10 parameters), or [mass, first moment, inertia,
+            armature, friction] (the last two for each joint's armature and friction
+            parameters; with 3 values they take the inertia value). Zeros freeze P̂_r.
         load_adaptation: Γ_o⁻¹ per kind [mass, inertia]. Zeros freeze P̂_o.
         force_integral_gain: diagonal of K_f (6, per arm; eq. 45) ≥ 0.
         internal_force: F_I,d per arm as [f (3); η (3)] in the LOAD frame; it must
@@ -184,6 +213,12 @@ class ControllerConfig:
         singularity_damping: damping factor reached at σ_min = 0.
         weighting: see :class:`WeightingConfig`.
         initial_estimate: see :class:`InitialEstimateConfig`.
+        model_armature: which joints of each arm get an armature (reflected rotor
+            inertia) parameter I_a,j in P_r: ``auto`` — the joints whose model declares
+            a nonzero one (Drake's ``drake:rotor_inertia`` × ``drake:gear_ratio``²),
+            ``all`` or ``none``.
+        model_friction: likewise for a viscous friction parameter b_j (``auto``: the
+            joints whose model declares damping, ``<dynamics damping=…>``).
     """
 
     gamma: float = 2.0
@@ -200,6 +235,21 @@ class ControllerConfig:
     singularity_damping: float = 0.05
     weighting: WeightingConfig = dataclasses.field(default_factory=WeightingConfig)
     initial_estimate: InitialEstimateConfig = dataclasses.field(default_factory=InitialEstimateConfig)
+    model_armature: str = "auto"
+    model_friction: str = "auto"
+
+    def joint_term_rules(self) -> dict:
+        """``{"armature": model_armature, "friction": model_friction}``, checked (the keyword
+        arguments of :func:`coop_drake.plant.arm_model.arm_chain_of`).
+
+        Raises:
+            GainError: a value other than ``auto``, ``all`` or ``none``, naming the key.
+        """
+        rules = {"armature": self.model_armature, "friction": self.model_friction}
+        for term, rule in rules.items():
+            if rule not in JOINT_TERM_RULES:
+                raise GainError(f"controller.model_{term} must be one of {', '.join(JOINT_TERM_RULES)}; got {rule!r}")
+        return rules
 
 
 def _yaml_name(key: str) -> str:
@@ -233,9 +283,10 @@ def make_gains(
     config: ControllerConfig,
     *,
     dofs: list[int],
-    bodies: list[int],
+    bodies: list[int] | None = None,
     grasp_offsets_load: np.ndarray,
     nominal_q: np.ndarray,
+    parameter_layouts: Sequence[ArmParameterLayout] | None = None,
 ) -> ControllerGains:
     """Builds the validated :class:`ControllerGains` of a scenario.
 
@@ -247,19 +298,30 @@ def make_gains(
     Args:
         config: the scenario's controller section.
         dofs: n_i per arm.
-        bodies: b_i (moving bodies, 10 parameters each) per arm.
+        bodies: b_i (moving bodies, 10 parameters each) per arm, for arms without
+            armature and friction parameters; or give ``parameter_layouts``.
         grasp_offsets_load: (k, 3) grasp points minus load COM, load frame.
         nominal_q: (n,) stacked nominal postures (default q_c).
+        parameter_layouts: each arm's block of P_r
+            (``ArmChain.parameter_layout``), which Γ_r⁻¹ follows.
+
+    Raises:
+        GainError: naming the YAML key that is wrong and why.
     """
     k = len(dofs)
+    layout = _robot_parameter_layout(dofs, bodies, parameter_layouts)
     ra = np.asarray(config.robot_adaptation, dtype=float)
-    if ra.shape != (3,):
-        raise GainError("controller.robot_adaptation: 3 values [mass, first moment, inertia] are required")
+    if ra.shape not in ((3,), (len(PARAMETER_KINDS),)):
+        raise GainError("controller.robot_adaptation: 3 values [mass, first moment, inertia] or 5 [mass, first "
+                        f"moment, inertia, armature, friction] are required, got {ra.size}")
+    if not np.all(np.isfinite(ra)) or np.any(ra < 0.0):
+        raise GainError(f"{_yaml_name('robot_adaptation')} must be positive semi-definite: every value must be "
+                        f"finite and >= 0 (0 freezes those estimates), got {ra.tolist()}")
     la = np.asarray(config.load_adaptation, dtype=float)
     if la.shape != (2,):
         raise GainError("controller.load_adaptation: 2 values [mass, inertia] are required")
-    per_body = np.concatenate(([ra[0]], np.full(3, ra[1]), np.full(6, ra[2])))
-    adaptation_r = np.tile(per_body, int(sum(bodies)))
+    per_kind = ra if ra.size == len(PARAMETER_KINDS) else np.concatenate((ra, [ra[2], ra[2]]))
+    adaptation_r = per_kind[layout.kinds()]  # Γ_r⁻¹ diagonal, one entry per parameter of P_r
     adaptation_o = np.concatenate(([la[0]], np.full(6, la[1])))
     kf = np.asarray(config.force_integral_gain, dtype=float)
     if kf.size not in (1, 6, 6 * k):
@@ -295,8 +357,27 @@ def make_gains(
     }
     return ControllerGains.build(
         dofs=dofs,
-        num_robot_parameters=int(10 * sum(bodies)),
+        num_robot_parameters=layout.size,
         grasp_offsets_load=grasp_offsets_load,
         names={GAINS_FIELD[key]: _yaml_name(key) for key in by_yaml_key},
         **{GAINS_FIELD[key]: value for key, value in by_yaml_key.items()},
     )
+
+
+def _robot_parameter_layout(dofs, bodies, parameter_layouts) -> RobotParameterLayout:
+    """The stacked P_r's layout from the per-arm layouts, or from body counts (bodies only)."""
+    if parameter_layouts is None:
+        if bodies is None:
+            raise GainError("make_gains needs the arms' bodies or parameter_layouts")
+        if len(bodies) != len(dofs):
+            raise GainError(f"make_gains: {len(bodies)} body counts for {len(dofs)} arms")
+        parameter_layouts = [ArmParameterLayout([f"body{j}" for j in range(b)], [f"joint{j}" for j in range(d)])
+                             for b, d in zip(bodies, dofs)]
+    layouts = list(parameter_layouts)
+    if len(layouts) != len(dofs) or any(len(a.joint_names) != d for a, d in zip(layouts, dofs)):
+        raise GainError(f"make_gains: the parameter layouts describe arms of {[len(a.joint_names) for a in layouts]} "
+                        f"joints, the gains are for {list(dofs)}")
+    if bodies is not None and list(bodies) != [a.num_bodies for a in layouts]:
+        raise GainError(f"make_gains: bodies {list(bodies)} disagree with the parameter layouts' "
+                        f"{[a.num_bodies for a in layouts]}")
+    return RobotParameterLayout(layouts)

@@ -72,7 +72,8 @@ class AdaptiveCooperativeController(LeafSystem):
         reference_velocity: (n) v_r (eq. 33).
         velocity_error: (n) q̇ − v_r (eq. 36 without the weight).
         load_velocity_error: (6) ẋ − v_o (eq. 37 without the weight).
-        parameter_estimates: (s_r + 7) [P̂_r; P̂_o].
+        parameter_estimates: (s_r + 7) [P̂_r; P̂_o] (P̂_r's layout:
+            ``arm_set.parameter_layout``, labels :meth:`robot_parameter_labels`).
         internal_force_integral: (6k) ∫e_f (the integral of eq. 45).
         internal_force_error: (6k) e_f = F_I − F_I,d (Section 2.3).
         null_space_residual: (k) ‖P_Ji ∇H_i‖ (Proposition 5).
@@ -101,7 +102,9 @@ class AdaptiveCooperativeController(LeafSystem):
             kinematic model; its inertias are the TRUE values, used only for
             :func:`true_parameters`, never by the law).
         grasp_poses: X_LT_i, the pose of each arm's tool frame in the load frame.
-        initial_robot_parameters: P̂_r(0), length s_r = Σ 10·b_i.
+        initial_robot_parameters: P̂_r(0), length s_r, in the layout
+            ``self.arm_set.parameter_layout`` (:mod:`coop_drake.dynamics.robot_parameters`):
+            per arm 10 per moving body, then the armatures, then the frictions.
         initial_load_parameters: P̂_o(0) = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz].
         gains: validated :class:`ControllerGains` (build it with
             :meth:`ControllerGains.build`, or with :func:`make_gains`).
@@ -111,6 +114,10 @@ class AdaptiveCooperativeController(LeafSystem):
             (:mod:`coop_drake.law.compiled_law`, a few µs per evaluation); ``"numpy"``:
             the reference implementation (:mod:`coop_drake.law.reference_law`), same
             results to rounding, several times slower.
+        model_armature, model_friction: which joints of each arm get an armature
+            I_a,j and a viscous friction b_j parameter in P_r (``"auto"``: those whose
+            arm plant declares a nonzero reflected inertia / damping; ``"all"``;
+            ``"none"``; see :func:`coop_drake.plant.arm_model.arm_chain_from_plant`).
     """
 
     def __init__(
@@ -124,6 +131,8 @@ class AdaptiveCooperativeController(LeafSystem):
         tool_body: str = "tool",
         check_inputs: bool = True,
         backend: str = "compiled",
+        model_armature: str = "auto",
+        model_friction: str = "auto",
     ):
         super().__init__()
         if backend not in LAW_BACKENDS:
@@ -132,20 +141,21 @@ class AdaptiveCooperativeController(LeafSystem):
             raise ValueError("at least one arm is required")
         if len(grasp_poses) != len(arm_plants):
             raise ValueError(f"{len(arm_plants)} arm plants but {len(grasp_poses)} grasp poses")
-        self.arm_set = ArmSet([arm_chain_of(p, tool_body) for p in arm_plants])
+        self.arm_set = ArmSet([arm_chain_of(p, tool_body, armature=model_armature, friction=model_friction)
+                               for p in arm_plants])
         dofs = [c.n for c in self.arm_set.chains]
         for i, d in enumerate(dofs):
             if d < 6:
                 raise ValueError(f"arm {i} has {d} joints; at least 6 are needed for a 6-D load task")
         self.k = len(dofs)
         self.n = int(sum(dofs))
-        self.num_robot_parameters = int(sum(10 * c.b for c in self.arm_set.chains))
+        self.num_robot_parameters = self.arm_set.n_params
         P_r0 = np.asarray(initial_robot_parameters, dtype=float).reshape(-1)
         P_o0 = np.asarray(initial_load_parameters, dtype=float).reshape(-1)
         if P_r0.shape != (self.num_robot_parameters,):
             raise ParameterEstimateError(
-                f"initial_robot_parameters: {self.num_robot_parameters} values (10 per moving body) "
-                f"are required, got {P_r0.size}"
+                f"initial_robot_parameters: {self.num_robot_parameters} values "
+                f"({self.arm_set.parameter_layout.description()}) are required, got {P_r0.size}"
             )
         if P_o0.shape != (LOAD_PARAMETER_COUNT,):
             raise ParameterEstimateError(
@@ -311,8 +321,13 @@ class AdaptiveCooperativeController(LeafSystem):
         return np.concatenate([true_parameters(c) for c in self.arm_set.chains])
 
     def robot_parameter_count(self) -> int:
-        """s_r = Σ 10·b_i."""
+        """s_r = Σ (10·b_i + n_a,i + n_f,i): bodies, armature joints and friction joints."""
         return self.num_robot_parameters
+
+    def robot_parameter_labels(self, arm_names=None) -> tuple:
+        """One label per entry of P̂_r (``<arm>/<body>.m``, ``<arm>/<joint>.armature`` …,
+        :meth:`coop_drake.dynamics.robot_parameters.RobotParameterLayout.labels`)."""
+        return self.arm_set.parameter_layout.labels(arm_names)
 
     def state_slices(self) -> dict:
         """Slices of [P̂_r; P̂_o; ∫e_f] in the controller's continuous state."""
