@@ -201,8 +201,9 @@ def regressor_products(nbody, parent, qidx, pofs, joint_params, R, p, S, Sdot, V
     ``pofs[i]`` is where arm i's body parameters start in P̂ (10 per body);
     ``joint_params`` (2, n) the index in P̂ of each stacked joint's armature I_a,j
     (row 0) and viscous friction b_j (row 1), −1 for none
-    (:meth:`coop_drake.dynamics.robot_parameters.RobotParameterLayout.joint_parameter_index`):
-    they add I_a,j a_j + b_j v_j to τ_j, and a_j s_j, v_j s_j to Y_rᵀ s.
+    (:meth:`coop_drake.dynamics.robot_parameters.RobotParameterLayout.joint_parameter_index`),
+    or (2, 0) if no joint has either: they add I_a,j a_j + b_j v_j to τ_j, and a_j s_j,
+    v_j s_j to Y_rᵀ s.
 
     The Christoffel-polarised Newton–Euler pass of :mod:`coop_drake.dynamics.arm_chain`, with
     the two velocity fields V^u (from u = q̇, given as V) and V^w (from w = v):
@@ -323,7 +324,9 @@ class CompiledArmSet:
         #: Where each arm's body parameters start in P_r, and each joint's armature and friction index.
         self.pofs = np.array([sl.start + a.slices()["bodies"].start for sl, a in zip(layout.arm_slices, layout.arms)],
                              dtype=np.int64)
-        self.joint_params = np.ascontiguousarray(layout.joint_parameter_index())
+        # (2, 0) when no joint has either: the kernels' loop over the joint terms then does nothing.
+        self.joint_params = np.ascontiguousarray(
+            layout.joint_parameter_index() if layout.has_joint_terms else np.zeros((2, 0), dtype=np.int64))
         for i, c in enumerate(chains):
             b = c.b
             self.parent[i, :b] = c.parent
