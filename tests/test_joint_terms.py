@@ -184,6 +184,9 @@ def test_joint_rules_and_the_parameter_layout(tmp_path):
     with pytest.raises(ValueError, match="must have 85 entries \\(10 per body for 8 bodies, 2 armatures, 3 frictions"):
         auto.parameter_layout.split(np.zeros(80))
     assert modelled_joints("auto", [0.0, 2.0, 0.0, 1.0]) == (1, 3)
+    with pytest.raises(ValueError, match="model_friction must be one of auto, all, none; got 'yes'"):
+        AdaptiveCooperativeController([shipped], [RigidTransform()], np.zeros(80), np.zeros(7), None,
+                                      model_friction="yes")
 
 
 def test_arms_with_and_without_joint_terms_in_one_set(tmp_path):

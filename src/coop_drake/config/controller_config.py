@@ -14,8 +14,8 @@ from typing import Sequence
 
 import numpy as np
 
-from coop_drake.dynamics.robot_parameters import (BODY_PARAMETER_COUNT, JOINT_TERM_RULES, PARAMETER_KINDS,
-                                                  ArmParameterLayout, RobotParameterLayout)
+from coop_drake.dynamics.robot_parameters import (BODY_PARAMETER_COUNT, PARAMETER_KINDS, ArmParameterLayout,
+                                                  RobotParameterLayout, checked_joint_term_rule)
 from coop_drake.law.gains import ControllerGains, GainError
 from coop_drake.law.weighting import WeightingSchedule
 
@@ -245,11 +245,11 @@ class ControllerConfig:
         Raises:
             GainError: a value other than ``auto``, ``all`` or ``none``, naming the key.
         """
-        rules = {"armature": self.model_armature, "friction": self.model_friction}
-        for term, rule in rules.items():
-            if rule not in JOINT_TERM_RULES:
-                raise GainError(f"controller.model_{term} must be one of {', '.join(JOINT_TERM_RULES)}; got {rule!r}")
-        return rules
+        try:
+            return {term: checked_joint_term_rule(f"controller.model_{term}", getattr(self, f"model_{term}"))
+                    for term in ("armature", "friction")}
+        except ValueError as err:
+            raise GainError(str(err)) from None
 
 
 def _yaml_name(key: str) -> str:

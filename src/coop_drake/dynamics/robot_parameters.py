@@ -43,6 +43,7 @@ __all__ = [
     "JOINT_TERM_RULES",
     "PARAMETER_KINDS",
     "RobotParameterLayout",
+    "checked_joint_term_rule",
     "modelled_joints",
 ]
 
@@ -68,6 +69,17 @@ ARM_PARAMETERS = BufferLayout("arm_parameters", (
 JOINT_TERM_RULES = ("auto", "all", "none")
 
 
+def checked_joint_term_rule(what: str, rule) -> str:
+    """``rule`` if it is one of :data:`JOINT_TERM_RULES`.
+
+    Raises:
+        ValueError: ``"<what> must be one of auto, all, none; got …"``.
+    """
+    if not isinstance(rule, str) or rule not in JOINT_TERM_RULES:
+        raise ValueError(f"{what} must be one of {', '.join(JOINT_TERM_RULES)}; got {rule!r}")
+    return rule
+
+
 def modelled_joints(rule: str, model_values, what: str = "joint term") -> tuple:
     """The joints (indices into the arm's joint order) that get a parameter under ``rule``.
 
@@ -81,13 +93,10 @@ def modelled_joints(rule: str, model_values, what: str = "joint term") -> tuple:
         ValueError: an unknown rule, naming ``what`` and the allowed rules.
     """
     values = np.asarray(model_values, dtype=float).reshape(-1)
+    rule = checked_joint_term_rule(what, rule)
     if rule == "auto":
         return tuple(int(j) for j in np.flatnonzero(values != 0.0))
-    if rule == "all":
-        return tuple(range(values.size))
-    if rule == "none":
-        return ()
-    raise ValueError(f"{what} must be one of {', '.join(JOINT_TERM_RULES)}; got {rule!r}")
+    return tuple(range(values.size)) if rule == "all" else ()
 
 
 def _joint_indices(name: str, joints, n: int) -> tuple:

@@ -147,7 +147,8 @@ class ControllerGains:
 
         Args:
             dofs: n_i of each arm, in order.
-            num_robot_parameters: s_r, the length of P_r (10 per moving body).
+            num_robot_parameters: s_r, the length of P_r (10 per moving body, plus the armature and
+                friction parameters: :mod:`coop_drake.dynamics.robot_parameters`).
             grasp_offsets_load: (k, 3) r_i in the load frame (contact point minus
                 load centre of mass), used to check G F_I,d = 0.
             internal_force_tol: tolerance of ‖G F_I,d‖ relative to ‖F_I,d‖.

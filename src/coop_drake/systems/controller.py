@@ -17,6 +17,7 @@ from coop_drake.systems.cache_entries import object_value_producer
 from coop_drake.dynamics.compiled_chain import all_finite
 from coop_drake.law.compiled_law import CompiledControlLaw, quaternion_norm_if_finite
 from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
+from coop_drake.dynamics.robot_parameters import checked_joint_term_rule
 from coop_drake.plant.arm_model import arm_chain_of
 from coop_drake.law.gains import ControllerGains
 from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_SIZE, QUATERNION
@@ -141,8 +142,9 @@ class AdaptiveCooperativeController(LeafSystem):
             raise ValueError("at least one arm is required")
         if len(grasp_poses) != len(arm_plants):
             raise ValueError(f"{len(arm_plants)} arm plants but {len(grasp_poses)} grasp poses")
-        self.arm_set = ArmSet([arm_chain_of(p, tool_body, armature=model_armature, friction=model_friction)
-                               for p in arm_plants])
+        rules = {"armature": checked_joint_term_rule("model_armature", model_armature),
+                 "friction": checked_joint_term_rule("model_friction", model_friction)}
+        self.arm_set = ArmSet([arm_chain_of(p, tool_body, **rules) for p in arm_plants])
         dofs = [c.n for c in self.arm_set.chains]
         for i, d in enumerate(dofs):
             if d < 6:
