@@ -392,7 +392,7 @@ class ArmSet:
         off = np.concatenate([[0], np.cumsum(self.n_dofs)]).astype(int)
         self.dof_slices = tuple(slice(int(off[i]), int(off[i + 1])) for i in range(k))
         self.param_slices = layout.arm_slices
-        #: Where each arm's body parameters start in P_r.
+        # Where each arm's body parameters start in P_r.
         body_start = [sl.start + a.slices()["bodies"].start for sl, a in zip(layout.arm_slices, layout.arms)]
         self.B = B = max(self.n_bodies) + 1
         self.gravity = g.copy()
