@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 
-from coop_drake.geometry.rotation import quaternion_to_rotation_matrix, rotation_exp, rotation_log
+from coop_drake.config.trajectory_config import TrajectoryConfig
+from coop_drake.errors import TrajectoryConfigError
+from coop_drake.geometry.rotation import orientation_error, quaternion_to_rotation_matrix, rotation_exp, rotation_log
 from coop_drake.systems.trajectory_source import AddLoadTrajectorySource, DesiredLoadState, LoadTrajectorySource
 from coop_drake.trajectories import load_state_layout as layout
 from coop_drake.trajectories.load_trajectory import STATE_SIZE, Hold, Periodic, PointToPoint, Sequence, quintic
@@ -23,7 +25,9 @@ def make_trajectories():
     seq = Sequence([Hold([0.1, 0.2, 0.3], R0, duration=0.5), p2p,
                     PointToPoint([0.6, -0.1, 0.5], RG, [0.5, 0.0, 0.4], R0, duration=1.0),
                     Periodic([0.5, 0.0, 0.4], R0, 0.1, 1.0, duration=3.0)])
-    return {"p2p": p2p, "circle": circ, "eight": eight, "seq": seq}
+    two_turns = PointToPoint([0.1, 0.2, 0.3], R0, [0.2, 0.2, 0.3], None, duration=2.0,
+                             rotation_vector=[4 * math.pi, 0.0, 0.0])
+    return {"p2p": p2p, "circle": circ, "eight": eight, "seq": seq, "two_turns": two_turns}
 
 
 TRAJ = make_trajectories()
@@ -200,3 +204,86 @@ def test_source_names_its_output():
     s = TRAJ["p2p"](1.3)
     np.testing.assert_array_equal(x_d[:], s.to_vector())
     assert (x_d.position_y, x_d.quaternion_z, x_d.angular_acceleration_x) == (s.p[1], s.quaternion[3], s.alpha[0])
+
+
+def _turned_angle(traj, times, axis):
+    """The angle of R_d(t) R0^T about ``axis`` (a unit vector), unwrapped over ``times``."""
+    e1 = np.cross(axis, [0.3, 0.5, 0.7])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    R_start = traj(times[0]).R
+    angles = []
+    for t in times:
+        u = traj(t).R @ R_start.T @ e1
+        angles.append(math.atan2(u @ e2, u @ e1))
+    return np.unwrap(angles)
+
+
+@pytest.mark.parametrize("degrees", [720.0, 270.0, 180.0, -540.0, 1.0])
+def test_a_rotation_of_any_angle_is_followed_as_given(degrees):
+    """R(s) = exp(s rv) R0 turns by exactly rv: the orientation passes through every angle
+    on the way, ends at exp(rv) R0 with zero orientation error, and the angular velocity
+    integrates to rv (the geodesic between the endpoints would not turn at all for 720 deg)."""
+    axis = np.array([1.0, 0.0, 0.0])
+    rv = math.radians(degrees) * axis
+    cfg = TrajectoryConfig(kind="point_to_point", displacement=[0.0, 0.0, 0.0], rotation_deg=(np.degrees(rv)).tolist(),
+                           move_time=2.0)
+    traj = cfg.build([0.0, 0.0, 1.0], R0)
+    times = np.linspace(0.0, 2.0, 4001)
+    angle = _turned_angle(traj, times, axis)
+    s = np.array([quintic(t / 2.0)[0] for t in times])
+    np.testing.assert_allclose(angle, s * rv[0], atol=1e-9)  # every angle between 0 and rv, in order
+    assert np.all(np.diff(angle) * np.sign(rv[0]) >= -1e-12)
+    assert np.max(np.abs(np.diff(angle))) < 0.01  # no jump: the path passes through every angle
+    R_goal = rotation_exp(rv) @ R0
+    end = traj(2.0)
+    np.testing.assert_allclose(orientation_error(end.R, R_goal), 0.0, atol=1e-12)  # phi at the end
+    np.testing.assert_allclose(traj(5.0).R, R_goal, atol=1e-12)  # the hold keeps it
+    omegas = np.array([traj(t).omega for t in times])
+    dt = times[1] - times[0]
+    turned = dt * (omegas[1:] + omegas[:-1]).sum(axis=0) / 2  # trapezoid rule
+    np.testing.assert_allclose(turned, rv, atol=1e-6 * max(1.0, abs(rv[0])))
+    np.testing.assert_allclose(omegas[:, 1:], 0.0, atol=1e-15)  # about x only, omega = sdot rv
+
+
+def test_two_turns_about_x_would_be_no_turn_as_a_geodesic():
+    traj = TRAJ["two_turns"]
+    geodesic = PointToPoint([0.1, 0.2, 0.3], R0, [0.2, 0.2, 0.3], traj(2.0).R, duration=2.0)
+    assert np.linalg.norm(geodesic.rotation_vector) < 1e-12  # what the old path did
+    np.testing.assert_array_equal(traj.rotation_vector, [4 * math.pi, 0.0, 0.0])
+    assert abs(traj(1.0).omega[0] - quintic(0.5)[1] / 2.0 * 4 * math.pi) < 1e-12
+    # halfway (s = 1/2): one full turn, back at R0
+    np.testing.assert_allclose(traj(1.0).R, R0, atol=1e-12)
+
+
+def test_turns_below_pi_keep_the_geodesic_arithmetic():
+    """Below pi the given rotation vector and the geodesic are the same turn: the output is
+    the geodesic's, bit for bit (the closed-loop golden runs depend on it)."""
+    for rv in ([0.1396, -0.1047, 0.1745], [-1.0, 0.8, 2.0], [0.0, 0.0, 3.1]):
+        RG_rv = rotation_exp(rv) @ R0
+        old = PointToPoint([0, 0, 0], R0, [0.1, 0, 0], RG_rv, duration=1.5)
+        new = PointToPoint([0, 0, 0], R0, [0.1, 0, 0], RG_rv, duration=1.5, rotation_vector=rv)
+        for t in np.linspace(-0.1, 1.6, 23):
+            np.testing.assert_array_equal(new.evaluate_vector(t), old.evaluate_vector(t))
+
+
+def test_rotation_vector_arguments_are_checked():
+    with pytest.raises(ValueError, match="R_goal or rotation_vector"):
+        PointToPoint([0, 0, 0], R0, [1, 0, 0], None, duration=1.0)
+    with pytest.raises(ValueError, match=r"R_goal is not exp\(rotation_vector\) R0"):
+        PointToPoint([0, 0, 0], R0, [1, 0, 0], RG, duration=1.0, rotation_vector=[4.0, 0, 0])
+    with pytest.raises(ValueError, match="rotation_vector"):
+        PointToPoint([0, 0, 0], R0, [1, 0, 0], None, duration=1.0, rotation_vector=[1.0, 0])
+    with pytest.raises(TrajectoryConfigError, match="rotation_deg"):
+        TrajectoryConfig(rotation_deg=[1.0, 2.0]).build([0, 0, 0], R0)
+
+
+def test_a_large_wobble_is_followed_as_given():
+    """The periodic wobble is exp(theta axis) R0 with theta = beta A_w sin(...): any
+    amplitude is followed, e.g. 270 deg (no logarithm on the way)."""
+    cfg = TrajectoryConfig(kind="periodic", amplitude=0.0, period=2.0, cycles=3.0, wobble_deg=270.0,
+                           wobble_axis=[0.0, 0.0, 1.0])
+    traj = cfg.build([0.0, 0.0, 1.0], R0)
+    times = np.linspace(0.0, 6.0, 6001)
+    angle = _turned_angle(traj, times, np.array([0.0, 0.0, 1.0]))
+    assert abs(np.max(np.abs(angle)) - math.radians(270.0)) < 1e-4

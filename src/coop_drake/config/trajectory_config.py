@@ -27,8 +27,12 @@ class TrajectoryConfig:
             ramped in and out, then a hold) or ``"hold"`` (stay at the start).
         start_delay: time held at the initial pose before the motion (s).
         displacement: point_to_point: goal position minus start position (m, world).
-        rotation_deg: point_to_point: goal orientation as a world-frame rotation
-            vector (degrees) applied to the start orientation.
+        rotation_deg: point_to_point: the turn of the load, a world-frame
+            rotation vector (degrees): the goal orientation is exp(rv) R0 and the
+            load gets there along R(s) = exp(s rv) R0, turning by exactly this
+            vector whatever its angle ([720, 0, 0] is two full turns about x,
+            [270, 0, 0] three quarters of a turn; see
+            :class:`~coop_drake.trajectories.load_trajectory.PointToPoint`).
         move_time: point_to_point: duration of the move (s).
         shape: periodic: ``"circle"`` or ``"figure_eight"``.
         amplitude: periodic: radius / half-width (m).
@@ -86,7 +90,7 @@ class TrajectoryConfig:
                 if not self.move_time > 0:
                     raise TrajectoryConfigError(f"trajectory.move_time must be > 0, got {self.move_time}")
                 R_goal = rotation_exp(rv) @ R0
-                segments.append(PointToPoint(p0, R0, p0 + d, R_goal, self.move_time))
+                segments.append(PointToPoint(p0, R0, p0 + d, R_goal, self.move_time, rotation_vector=rv))
                 segments.append(Hold(p0 + d, R_goal))
             elif self.kind == "periodic":
                 if not (self.period > 0 and self.cycles > 0):

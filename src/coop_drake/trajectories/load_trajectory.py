@@ -12,8 +12,9 @@ Trajectories are defined for all ``t``: before ``0`` they hold the initial pose 
 rest, after ``duration`` the final pose at rest. Derivatives are analytic and
 mutually consistent (tested against finite differences).
 
-Classes: :class:`Hold`, :class:`PointToPoint` (quintic / minimum-jerk, geodesic
-rotation), :class:`Periodic` (circle or figure-eight with an orientation wobble,
+Classes: :class:`Hold`, :class:`PointToPoint` (quintic / minimum-jerk; the geodesic
+rotation between two orientations, or a given rotation vector of any angle),
+:class:`Periodic` (circle or figure-eight with an orientation wobble,
 smoothly ramped in and out) and :class:`Sequence` (back-to-back segments).
 :class:`coop_drake.systems.trajectory_source.LoadTrajectorySource` wraps any of them as a
 Drake ``LeafSystem``.
@@ -27,8 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coop_drake.geometry.rotation import (quaternion_multiply, quaternion_to_rotation_matrix,
-                       rotation_log, rotation_matrix_to_quaternion)
+from coop_drake.geometry.rotation import (quaternion_multiply, quaternion_to_rotation_matrix, rotation_exp,
+                                         rotation_log, rotation_matrix_to_quaternion)
 from coop_drake.trajectories.load_state_layout import (ACCELERATION, ANGULAR_ACCELERATION, ANGULAR_VELOCITY,
                                                        DESIRED_LOAD_STATE, DESIRED_LOAD_STATE_SIZE, POSITION,
                                                        QUATERNION, VELOCITY)
@@ -46,6 +47,12 @@ __all__ = [
 
 #: Size of the ``desired_load_state`` vector (19; see ``load_state_layout``).
 STATE_SIZE = DESIRED_LOAD_STATE_SIZE
+#: A given rotation vector and the geodesic one between the same endpoints that differ
+#: by at most this (rad) are the same turn (they differ by rounding only).
+SAME_TURN_TOLERANCE = 1e-9
+#: Largest angle (rad) between ``R_goal`` and ``exp(rotation_vector) R0`` accepted by
+#: :class:`PointToPoint` when both are given.
+GOAL_MISMATCH_TOLERANCE = 1e-6
 
 
 def quintic(tau: float) -> tuple[float, float, float]:
@@ -216,16 +223,36 @@ class PointToPoint(LoadTrajectory):
     With ``s(t) = quintic(t / duration)``:
 
     * ``p(t) = p0 + s (p_goal - p0)``, ``v = sdot (p_goal - p0)``, ``a = sddot (p_goal - p0)``;
-    * ``R(t) = exp(s phi) R0`` with the world-frame ``phi = log(R_goal R0^T)``
-      (geodesic, ``|phi| <= pi``), ``omega = sdot phi``, ``alpha = sddot phi``.
+    * ``R(t) = exp(s phi) R0`` with a world-frame rotation vector ``phi``, so that
+      ``dR/dt = sdot [phi]x R``: ``omega = sdot phi``, ``alpha = sddot phi`` exactly,
+      for any angle ``|phi|``.
+
+    Which ``phi``: without ``rotation_vector``, the geodesic
+    ``phi = log(R_goal R0^T)`` (``|phi| <= pi``, the shortest turn). With
+    ``rotation_vector`` the load turns by exactly that vector, whatever its angle
+    (``[4 pi, 0, 0]``: two full turns about x; ``[1.5 pi, 0, 0]``: three quarters
+    of a turn, not the quarter turn back): the geodesic's own arithmetic is kept
+    when it is that same turn (the two differ by less than
+    :data:`SAME_TURN_TOLERANCE`, i.e. by rounding: any angle below pi), and the
+    given vector is used otherwise.
 
     Args:
         p0, p_goal: ``(3,)`` start and goal positions.
         R0, R_goal: start/goal rotations, ``(3, 3)`` or ``(4,)`` quaternions.
+            ``R_goal`` may be None when ``rotation_vector`` is given
+            (``exp(rotation_vector) R0``); when both are given they must agree
+            to :data:`GOAL_MISMATCH_TOLERANCE`.
         duration: move time ``> 0``.
+        rotation_vector: ``(3,)`` world-frame rotation vector (rad) to turn
+            through; None: the shortest turn from ``R0`` to ``R_goal``.
+
+    Raises:
+        ValueError: a bad argument (named), neither ``R_goal`` nor
+            ``rotation_vector``, or a ``R_goal`` that is not
+            ``exp(rotation_vector) R0``.
     """
 
-    def __init__(self, p0, R0, p_goal, R_goal, duration: float):
+    def __init__(self, p0, R0, p_goal, R_goal, duration: float, *, rotation_vector=None):
         duration = float(duration)
         if not (math.isfinite(duration) and duration > 0):
             raise ValueError(f"duration must be finite and > 0; got {duration}")
@@ -233,10 +260,15 @@ class PointToPoint(LoadTrajectory):
         self._p0 = _as_vec3("p0", p0)
         self._dp = _as_vec3("p_goal", p_goal) - self._p0
         q0 = _as_quaternion("R0", R0)
-        qg = _as_quaternion("R_goal", R_goal)
         R0m = quaternion_to_rotation_matrix(q0)
+        turn = None if rotation_vector is None else _as_vec3("rotation_vector", rotation_vector)
+        if R_goal is None:
+            if turn is None:
+                raise ValueError("R_goal or rotation_vector is required")
+            R_goal = rotation_exp(turn) @ R0m
+        qg = _as_quaternion("R_goal", R_goal)
         Rg = quaternion_to_rotation_matrix(qg)
-        self._phi = rotation_log(Rg @ R0m.T)
+        self._phi = _turn_vector(rotation_log(Rg @ R0m.T), turn, R0m, Rg)
         theta = float(np.linalg.norm(self._phi))
         self._half_theta = 0.5 * theta
         axis = self._phi / theta if theta > 0 else np.zeros(3)
@@ -247,6 +279,11 @@ class PointToPoint(LoadTrajectory):
         # The same numbers as Python floats: _fill runs once per plant step, and scalar
         # arithmetic with one array assignment costs a fraction of six small numpy ops.
         self._scalars = tuple(x.tolist() for x in (self._p0, self._dp, self._m_c, self._m_s, self._phi))
+
+    @property
+    def rotation_vector(self) -> np.ndarray:
+        """``(3,)`` the world-frame rotation vector ``phi`` the move turns through (rad)."""
+        return self._phi.copy()
 
     def _fill(self, t, out):
         T = self.duration
@@ -264,6 +301,21 @@ class PointToPoint(LoadTrajectory):
             dds * d0, dds * d1, dds * d2,
             dds * f0, dds * f1, dds * f2,  # alpha = sddot phi
         )
+
+
+def _turn_vector(geodesic: np.ndarray, turn, R0: np.ndarray, R_goal: np.ndarray) -> np.ndarray:
+    """The rotation vector ``phi`` of :class:`PointToPoint`'s path ``R(s) = exp(s phi) R0``.
+
+    ``geodesic`` (``log(R_goal R0^T)``) when no ``turn`` is given or when it is
+    the same turn to rounding (:data:`SAME_TURN_TOLERANCE`); otherwise ``turn``,
+    after checking that it ends at ``R_goal``.
+    """
+    if turn is None or np.linalg.norm(geodesic - turn) <= SAME_TURN_TOLERANCE:
+        return geodesic
+    mismatch = float(np.linalg.norm(rotation_log(rotation_exp(turn) @ R0 @ R_goal.T)))
+    if mismatch > GOAL_MISMATCH_TOLERANCE:
+        raise ValueError(f"R_goal is not exp(rotation_vector) R0: they are {mismatch:.3g} rad apart")
+    return turn
 
 
 # PointToPoint._fill writes the whole vector in one assignment, so it relies on this order.
