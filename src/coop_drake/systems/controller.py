@@ -17,6 +17,7 @@ from coop_drake.systems.cache_entries import object_value_producer
 from coop_drake.dynamics.compiled_chain import all_finite
 from coop_drake.law.compiled_law import CompiledControlLaw, quaternion_norm_if_finite
 from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
+from coop_drake.dynamics.inertial_parameters import load_parameter_violation, robot_parameter_violations
 from coop_drake.plant.arm_model import arm_chain_of
 from coop_drake.law.gains import ControllerGains
 from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_SIZE, QUATERNION
@@ -101,8 +102,12 @@ class AdaptiveCooperativeController(LeafSystem):
             kinematic model; its inertias are the TRUE values, used only for
             :func:`true_parameters`, never by the law).
         grasp_poses: X_LT_i, the pose of each arm's tool frame in the load frame.
-        initial_robot_parameters: P̂_r(0), length s_r = Σ 10·b_i.
-        initial_load_parameters: P̂_o(0) = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz].
+        initial_robot_parameters: P̂_r(0), length s_r = Σ 10·b_i; every body a
+            rigid body (mass > 0, inertia about its COM positive definite and
+            satisfying the triangle inequality; all zeros for a body that is
+            massless in the model).
+        initial_load_parameters: P̂_o(0) = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz], a
+            rigid body too.
         gains: validated :class:`ControllerGains` (build it with
             :meth:`ControllerGains.build`, or with :func:`make_gains`).
         tool_body: the name of the body that carries the grasp in each arm plant.
@@ -111,6 +116,11 @@ class AdaptiveCooperativeController(LeafSystem):
             (:mod:`coop_drake.law.compiled_law`, a few µs per evaluation); ``"numpy"``:
             the reference implementation (:mod:`coop_drake.law.reference_law`), same
             results to rounding, several times slower.
+
+    Raises:
+        ParameterEstimateError: P̂_r(0) or P̂_o(0) of the wrong size, non-finite, or
+            not physically valid (the message names the arm and body, or the load).
+        GainError: gains built for other arms.
     """
 
     def __init__(
@@ -153,6 +163,7 @@ class AdaptiveCooperativeController(LeafSystem):
                 f"required, got {P_o0.size}")
         if not (np.all(np.isfinite(P_r0)) and np.all(np.isfinite(P_o0))):
             raise ParameterEstimateError("initial parameter estimates contain NaN or Inf")
+        _check_rigid_body_estimates(self.arm_set.chains, P_r0, P_o0)
         if gains.K_r.shape != (self.n, self.n) or gains.mu.shape != (self.k,):
             raise GainError("gains were built for a different number of arms or joints")
         if gains.adaptation_r.shape[0] != self.num_robot_parameters:
@@ -377,6 +388,25 @@ class AdaptiveCooperativeController(LeafSystem):
 
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
         derivatives.get_mutable_vector().SetFromVector(self.state_derivative(context))
+
+
+def _check_rigid_body_estimates(chains, P_r0: np.ndarray, P_o0: np.ndarray) -> None:
+    """Raises ParameterEstimateError naming the first arm body (or the load) whose initial
+    estimate is not a rigid body (:mod:`coop_drake.dynamics.inertial_parameters`); an all-zero
+    body is accepted where the model's body is massless."""
+    start = 0
+    for i, chain in enumerate(chains):
+        block = P_r0[start:start + 10 * chain.b]
+        for j, reason in robot_parameter_violations(block, massless=~np.any(chain.inertia, axis=1)):
+            first = start + 10 * j
+            raise ParameterEstimateError(
+                f"initial_robot_parameters: arm {i} ({chain.name!r}), body {chain.body_names[j]!r} (entries "
+                f"{first}-{first + 9}) is not a physically valid estimate: {reason}"
+            )
+        start += 10 * chain.b
+    reason = load_parameter_violation(P_o0)
+    if reason:
+        raise ParameterEstimateError(f"initial_load_parameters: the load is not a physically valid estimate: {reason}")
 
 
 def AddAdaptiveCooperativeController(builder, *args, **kwargs) -> AdaptiveCooperativeController:
