@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from coop_drake.config.model_files import list_scenarios
-from coop_drake.config.scenario import ArmSpec, LoadSpec, Pose, Scenario, ScenarioError, load_scenario
+from coop_drake.config.scenario import MAX_TIME_STEP, ArmSpec, LoadSpec, Pose, Scenario, ScenarioError, load_scenario
 
 GOOD = """
 name: tiny
@@ -96,14 +96,15 @@ def base(**kw):
     return Scenario(arms=arms, **kw)
 
 
-@pytest.mark.parametrize("dt", [0.0, -1e-3, 0.011, float("nan")])
+@pytest.mark.parametrize("dt", [0.0, -1e-3, 0.0021, 0.005, 0.01, 0.011, float("nan")])
 def test_time_step_range(dt):
-    with pytest.raises(ScenarioError, match="time_step"):
+    with pytest.raises(ScenarioError, match=r"time_step must be in \(0, 0.002\] s"):
         base(time_step=dt).validate()
 
 
 def test_time_step_limits_accepted():
-    base(time_step=0.01).validate()
+    assert MAX_TIME_STEP == 0.002
+    base(time_step=0.002).validate()
     base(time_step=1e-4).validate()
 
 
@@ -173,13 +174,14 @@ def test_duration_must_be_positive(tmp_path, value):
         load_scenario(write(tmp_path, GOOD + f"duration: {value}\n"))
 
 
-@pytest.mark.parametrize("value, ok", [("0.0", False), ("-0.001", False), ("0.0101", False), ("0.01", True)])
+@pytest.mark.parametrize("value, ok", [("0.0", False), ("-0.001", False), ("0.0101", False), ("0.01", False),
+                                       ("0.0025", False), ("0.002", True)])
 def test_time_step_range_from_yaml(tmp_path, value, ok):
     path = write(tmp_path, GOOD.replace("time_step: 0.001", f"time_step: {value}"))
     if ok:
-        assert load_scenario(path).time_step == 0.01
+        assert load_scenario(path).time_step == 0.002
     else:
-        with pytest.raises(ScenarioError, match=r"time_step must be in \(0, 0.01\] s"):
+        with pytest.raises(ScenarioError, match=r"time_step must be in \(0, 0.002\] s"):
             load_scenario(path)
 
 
@@ -385,3 +387,105 @@ def test_package_urls_in_xml_comments_are_not_checked(tmp_path, monkeypatch):
     arm.write_text(text + "<!-- a --><uri>package://old_robots/mesh.obj</uri><!-- b -->\n")
     with pytest.raises(ScenarioError, match=r"arm.sdf' refers to 'package://old_robots/mesh.obj': unknown package 'old_robots'"):
         check_package_references(str(arm), {})
+
+
+# --- no value silently reinterpreted (issue 13) ---------------------------------------------
+
+
+@pytest.mark.parametrize("text", ["", "\n", "# only a comment\n"])
+def test_an_empty_file_is_named(tmp_path, text):
+    path = write(tmp_path, text, name="empty.yaml")
+    with pytest.raises(ScenarioError, match=r"empty.yaml: the file is empty .*'load:' and 'arms:'"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize(
+    "old, new, key, line, first",
+    [
+        ("time_step: 0.001\n", "time_step: 0.001\ntime_step: 0.002\n", "time_step", 4, 3),  # top level
+        ("    nominal_q:", "    model: iiwa14.sdf\n    nominal_q:", "model", 10, 7),  # inside arms[0]
+        ("rpy_deg: [0, 90, 0]}", "rpy_deg: [0, 90, 0], xyz: [0, 0, 0]}", "xyz", 9, 9),  # a flow mapping
+    ],
+)
+def test_a_duplicated_key_is_named_with_its_line(tmp_path, old, new, key, line, first):
+    assert old in GOOD
+    path = write(tmp_path, GOOD.replace(old, new, 1))
+    with pytest.raises(ScenarioError, match=rf"s.yaml: line {line}: duplicate key '{key}' \(first given on line {first}\)"):
+        load_scenario(path)
+
+
+def test_yaml_merge_keys_may_still_be_overridden(tmp_path):
+    text = GOOD.replace("name: tiny\n", "name: tiny\nposes: &p {xyz: [0, 0, 0.95], rpy_deg: [0, 0, 0]}\n")
+    text = text.replace("initial_pose: {xyz: [0, 0, 0.95], rpy_deg: [0, 0, 0]}", "initial_pose: {<<: *p, xyz: [0, 0, 0.9]}")
+    with pytest.raises(ScenarioError, match="unknown key 'poses'"):  # merging itself is fine; 'poses' is not a key
+        load_scenario(write(tmp_path, text))
+
+
+@pytest.mark.parametrize(
+    "load, missing",
+    [(None, "'load:'"), ("load:\n", "'load.model'"), ("load: {body: load}\n", "'load.model'")],
+)
+def test_the_load_is_required_in_a_file(tmp_path, load, missing):
+    line = "load: {model: box_load.sdf, body: load, initial_pose: {xyz: [0, 0, 0.95], rpy_deg: [0, 0, 0]}}\n"
+    assert line in GOOD
+    path = write(tmp_path, GOOD.replace(line, load or ""))
+    with pytest.raises(ScenarioError, match=rf"s.yaml: {missing} is required: a scenario file names its load's model"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize(
+    "nominal_q, match",
+    [
+        ("[0, -0.09, 0, -2.5, 0, 0.44, 0]",
+         r"arm 'left'.nominal_q\[3\] = -2.5 rad for joint 'iiwa_joint_4' is outside the joint's limits \[-2.0944, 2.0944\] rad"),
+        ("[3.0, -0.09, 0, -1.2, 0, 0.44, 0]",
+         r"arm 'left'.nominal_q\[0\] = 3 rad for joint 'iiwa_joint_1' is outside the joint's limits \[-2.9671, 2.9671\] rad"),
+        ("[0, -0.09, 0, -1.2, 0, 0.44]", r"arm 'left'.nominal_q has 6 entries but the arm .* has 7 joints: iiwa_joint_1, "),
+    ],
+)
+def test_nominal_q_is_checked_against_the_joint_limits(tmp_path, nominal_q, match):
+    path = write(tmp_path, GOOD.replace("[0, -0.09, 0, -1.2, 0, 0.44, 0]", nominal_q))
+    with pytest.raises(ScenarioError, match=match):
+        load_scenario(path)
+    arms = [ArmSpec(name="a", base_pose=Pose([-0.6, 0, 0]), nominal_q=[0.0, 0.0, 0.0, 2.1, 0.0, 0.0, 0.0]),
+            ArmSpec(name="b", base_pose=Pose([0.6, 0, 0]))]
+    with pytest.raises(ScenarioError, match=r"arm 'a'.nominal_q\[3\] = 2.1 rad for joint 'iiwa_joint_4'"):
+        base(arms=arms).validate()  # a Scenario built in Python too
+    arms[0].nominal_q[3] = 2.0944  # on the limit: accepted
+    base(arms=arms).validate()
+
+
+def test_the_checked_joint_order_is_the_arm_plants():
+    """The config layer reads the limits from its own parse of the model (base floating):
+    the same joints, in the same order and with the same limits as the arm's plant."""
+    from coop_drake.config.scenario import _model_info
+    from coop_drake.plant.cooperative_plant import arm_controller_plant
+    from coop_drake.plant.joint_limits import arm_joint_limits
+
+    sc = load_scenario("two_iiwa_box")
+    info = _model_info(sc.arm_model_path(0), "", sc.package_folders(), "test")
+    limits = arm_joint_limits(arm_controller_plant(sc, 0), sc.arms[0].name)
+    assert [p[:3] for p in info.positions] == [(lim.joint, lim.position_lower, lim.position_upper) for lim in limits]
+
+
+@pytest.mark.parametrize(
+    "estimate, match",
+    [
+        ("{arm_error: 5.0}", r"controller.initial_estimate.arm_error must be in \(-1, 1\), got 5: .* -4 for every "
+                             r"odd-numbered body"),
+        ("{arm_error: -1.0}", r"controller.initial_estimate.arm_error must be in \(-1, 1\), got -1: .* 0 for every "
+                              r"even-numbered body"),
+        ("{load_mass_error: -1.0}", r"controller.initial_estimate.load_mass_error must be > -1, got -1"),
+        ("{load_inertia_error: -1.5}", r"controller.initial_estimate.load_inertia_error must be > -1, got -1.5"),
+    ],
+)
+def test_initial_estimate_range_is_checked_on_load(tmp_path, estimate, match):
+    path = write(tmp_path, GOOD + f"controller: {{initial_estimate: {estimate}}}\n")
+    with pytest.raises(ScenarioError, match=r"scenario 'tiny': " + match):
+        load_scenario(path)
+
+
+def test_initial_estimate_inside_the_range_loads(tmp_path):
+    path = write(tmp_path, GOOD + "controller: {initial_estimate: {arm_error: 0.99, load_mass_error: -0.99, "
+                                  "load_inertia_error: -0.99}}\n")
+    assert load_scenario(path).controller.initial_estimate.arm_error == 0.99

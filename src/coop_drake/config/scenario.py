@@ -28,7 +28,7 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from coop_drake.errors import MissingPackageError, ScenarioError
+from coop_drake.errors import MissingPackageError, ParameterEstimateError, ScenarioError
 from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.config.fault_config import FaultConfig, FaultConfigError
 from coop_drake.config.model_files import (
@@ -46,8 +46,12 @@ __all__ = [
     "load_geometry_bounds", "describe_frames",
 ]
 
-#: Largest accepted simulation time step, in seconds.
-MAX_TIME_STEP = 0.01
+#: Largest accepted simulation time step, in seconds: what the closed chain tolerates.
+#: Measured on two_iiwa_box over 1 s (largest tool/grasp mismatch, the run stops at
+#: 1 mm): 2.7 µm at 1 ms, 11 µm at 2 ms (~h^2); beyond, the drift grows faster than h^2
+#: (40 µm at 2.5 ms, 0.33 mm at 3 ms, 1.5 mm at 4 ms) and at 5 and 10 ms the run diverges
+#: within 0.06 s. See README.md (Scenario files) for the full runs.
+MAX_TIME_STEP = 0.002
 #: Two arm bases closer than this (m) are taken to coincide.
 MIN_BASE_SEPARATION = 0.05
 #: A grasp point may lie this far (m, per axis) outside the load geometry's bounding box.
@@ -177,7 +181,7 @@ class Scenario:
         description: free text.
         arms: the k >= 1 arms, in the stacked order used everywhere.
         load: the load.
-        time_step: discrete plant time step (s), in (0, 0.01].
+        time_step: discrete plant time step (s), in (0, :data:`MAX_TIME_STEP`] = (0, 0.002].
         gravity: gravity vector in the world (m/s^2).
         duration: default length of a simulation run (s), > 0.
         controller: gains, weighting and initial estimate of the adaptive
@@ -314,6 +318,10 @@ class Scenario:
         if not self.load.body:
             raise ScenarioError(f"{label}: load.body must name the load body")
         self.load_model_path()
+        try:
+            self.controller.initial_estimate.check()
+        except ParameterEstimateError as e:
+            raise ScenarioError(f"{label}: {e}") from None
         if self.faults is not None:
             try:
                 self.faults.validate(len(self.arms))
@@ -345,6 +353,7 @@ class Scenario:
             if info.warnings:
                 raise ScenarioError(f"{where}: invalid inertia: {info.warnings[0]}")
             _check_tool_frame(arm, info, where)
+            _check_nominal_q(arm, info, f"{label}: arm {arm.name!r}")
         lpath = self.load_model_path()
         info = _model_info(lpath, self.load.body, packages, f"{label}: load (model {self.load.model!r})")
         where = f"{label}: load (model {self.load.model!r}, body {self.load.body!r})"
@@ -421,6 +430,22 @@ def _check_tool_frame(arm: ArmSpec, info: "_ModelInfo", where: str) -> None:
                             f"body): {hint}")
 
 
+def _check_nominal_q(arm: ArmSpec, info: "_ModelInfo", where: str) -> None:
+    """The arm's nominal_q (if given): one entry per joint of the model, each within its joint's limits."""
+    if not arm.nominal_q:
+        return
+    if len(arm.nominal_q) != len(info.positions):
+        names = ", ".join(name for name, *_ in info.positions)
+        raise ScenarioError(f"{where}.nominal_q has {len(arm.nominal_q)} entries but the arm (model {arm.model!r}) has "
+                            f"{len(info.positions)} joints: {names}")
+    for j, (q, (joint, lower, upper, unit)) in enumerate(zip(arm.nominal_q, info.positions)):
+        if not lower <= q <= upper:
+            raise ScenarioError(
+                f"{where}.nominal_q[{j}] = {q:g} {unit} for joint {joint!r} is outside the joint's limits "
+                f"[{lower:g}, {upper:g}] {unit} (model {arm.model!r})"
+            )
+
+
 @dataclass
 class _ModelInfo:
     """What the checks read from a parsed model file.
@@ -437,6 +462,10 @@ class _ModelInfo:
             in the model ('quaternion_floating' for a body without one).
         frames: the names of all frames of the model (body frames included).
         joints: the names of the model's joints.
+        positions: the model's 1-DOF joints in the order of their positions (the
+            arm's joint order: a base welded to the world instead of floating, as
+            in the plants built from the scenario, leaves it unchanged), each as
+            (joint name, lower limit, upper limit, unit 'rad' or 'm').
     """
 
     masses: dict
@@ -448,6 +477,7 @@ class _ModelInfo:
     inboard: dict = field(default_factory=dict)
     frames: list = field(default_factory=list)
     joints: list = field(default_factory=list)
+    positions: list = field(default_factory=list)
 
 
 def _shape_corners(shape) -> typing.Optional[np.ndarray]:
@@ -554,7 +584,7 @@ def _model_info(path: str, body_name: str, packages: dict, where: str) -> _Model
     finally:
         drake_logger.removeHandler(handler)
     context = plant.CreateDefaultContext()
-    masses, inboard, frames, joints = {}, {}, [], []
+    masses, inboard, frames, joints, positions = {}, {}, [], [], []
     for inst in instances:
         for b in plant.GetBodyIndices(inst):
             bd = plant.get_body(b)
@@ -565,6 +595,10 @@ def _model_info(path: str, body_name: str, packages: dict, where: str) -> _Model
             inboard[joint.child_body().name()] = (joint.name(), joint.type_name())
             if not joint.is_ephemeral():
                 joints.append(joint.name())
+            if joint.num_positions() == 1:
+                positions.append((joint.position_start(), joint.name(), float(joint.position_lower_limits()[0]),
+                                  float(joint.position_upper_limits()[0]),
+                                  "m" if joint.type_name() == "prismatic" else "rad"))
     for name, m in _file_masses(path).items():  # what the file says wins over Drake's replacement
         if name in masses and not (math.isfinite(m) and m > 0):
             masses[name] = m
@@ -579,7 +613,8 @@ def _model_info(path: str, body_name: str, packages: dict, where: str) -> _Model
     first = plant.GetBodyIndices(instances[0]) if instances else []
     info = _ModelInfo(masses=masses, warnings=warnings, com=com, bounds=bounds, error=error,
                       first_body=plant.get_body(first[0]).name() if len(first) else "",
-                      inboard=inboard, frames=frames, joints=joints)
+                      inboard=inboard, frames=frames, joints=joints,
+                      positions=[entry[1:] for entry in sorted(positions)])
     _MODEL_INFO_CACHE[key] = info
     return info
 
@@ -668,6 +703,47 @@ def _check_keys(data, schema, where: str, source: str) -> None:
         _check_scalar(data, schema, where, source)
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's SafeLoader, except that a mapping with a repeated key is an error.
+
+    SafeLoader silently keeps the last value of a repeated key (and so would
+    Drake's ``yaml_load_typed``). Keys brought in by a merge (``<<: *anchor``) may
+    be overridden as YAML intends; only keys written twice in one mapping fail, with
+    a ScenarioError naming the key and both lines (the caller adds the file).
+    """
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    hash(key)
+                except TypeError:  # an unhashable key: SafeLoader reports it
+                    continue
+                line = key_node.start_mark.line + 1
+                if key in seen:
+                    raise ScenarioError(
+                        f"line {line}: duplicate key {key!r} (first given on line {seen[key]}); each key may appear "
+                        "only once in a mapping (YAML would silently keep the last value)"
+                    )
+                seen[key] = line
+        return super().construct_mapping(node, deep=deep)
+
+
+def _check_required_keys(raw: dict, source: str) -> None:
+    """A scenario file must describe its load: ``load:`` with a ``model:`` (no default box)."""
+    load = raw.get("load")
+    if not isinstance(load, dict) or "model" not in load:
+        missing = "'load:'" if "load" not in raw else "'load.model'"
+        raise ScenarioError(
+            f"{source}: {missing} is required: a scenario file names its load's model, e.g. "
+            "load: {model: box_load.sdf, body: load, initial_pose: {xyz: [0, 0, 0.95], rpy_deg: [0, 0, 0]}}"
+        )
+
+
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     """Loads and validates a scenario.
 
@@ -689,10 +765,16 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     with open(path, encoding="utf-8") as f:
         text = f.read()
     try:
-        raw = yaml.safe_load(text)
+        raw = yaml.load(text, Loader=_UniqueKeyLoader)
+    except ScenarioError as e:  # a duplicate key
+        raise ScenarioError(f"{path}: {e}") from None
     except yaml.YAMLError as e:
         raise ScenarioError(f"{path}: not valid YAML: {e}") from None
+    if raw is None:
+        raise ScenarioError(f"{path}: the file is empty (no YAML mapping in it); a scenario needs at least "
+                            f"'load:' and 'arms:' (see README.md, Scenario files)")
     _check_keys(raw, Scenario, "", path)
+    _check_required_keys(raw, path)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except (RuntimeError, ValueError, TypeError, AssertionError) as e:
