@@ -489,3 +489,24 @@ def test_initial_estimate_inside_the_range_loads(tmp_path):
     path = write(tmp_path, GOOD + "controller: {initial_estimate: {arm_error: 0.99, load_mass_error: -0.99, "
                                   "load_inertia_error: -0.99}}\n")
     assert load_scenario(path).controller.initial_estimate.arm_error == 0.99
+
+
+@pytest.mark.parametrize("time_step, tolerated", [(MAX_TIME_STEP, True), (2 * MAX_TIME_STEP, False)])
+def test_the_largest_time_step_is_what_the_closed_chain_tolerates(time_step, tolerated, monkeypatch):
+    """two_iiwa_box over 1 s: at MAX_TIME_STEP the arms' load poses stay within 20 µm of each
+    other (measured 11 µm; the run stops at 1 mm); at twice that step the closed chain drifts
+    past the 1 mm stop bound (measured 1.5 mm at 0.88 s), which is why it is refused."""
+    import math
+
+    import coop_drake.config.scenario as scenario_module
+    from coop_drake.app.simulation import build_simulation, run_simulation
+
+    sc = load_scenario("two_iiwa_box")
+    sc.time_step = time_step
+    monkeypatch.setattr(scenario_module, "MAX_TIME_STEP", 0.01)  # the plant validates again: allow the larger step
+    log = run_simulation(build_simulation(sc), 1.0, max_grasp_drift=math.inf)
+    drift = float(np.max(log["load_pose_disagreement"].values[:, 0]))
+    if tolerated:
+        assert log.status == "completed" and drift < 2e-5, (log.status, drift)
+    else:
+        assert drift > 1e-3, drift

@@ -8,8 +8,11 @@ step and gravity. See README.md for the schema and an example. Load one with
 
 The dataclasses are plain Python dataclasses read with
 :func:`pydrake.common.yaml.yaml_load_typed`; unknown or misspelled keys are
-rejected with a message that names the key and where it is. New fields can be
-added to :class:`Scenario` (with defaults) without breaking existing files.
+rejected with a message that names the key and where it is, and so are a key
+given twice in one mapping (named with both lines), an empty file and a file
+without ``load:`` and its ``model:`` (a file never gets a default load). New
+fields can be added to :class:`Scenario` (with defaults) without breaking
+existing files.
 """
 
 
@@ -210,7 +213,9 @@ class Scenario:
     parameters are then zero in the controller's model, and adaptation may move
     their estimate like any other); each arm's tool frame must exist (see
     :class:`ArmSpec`); the load
-    body frame origin must be its centre of mass, and each grasp point (the
+    body frame origin must be its centre of mass; each arm's ``nominal_q``, if
+    given, has one entry per joint of the model, each within the joint's
+    position limits; and each grasp point (the
     origin of ``grasp_pose`` in the load frame) must lie on or near the load:
     inside the axis-aligned bounding box (load frame) of the load body's visual
     and collision geometry enlarged by :data:`GRASP_MARGIN` (0.02 m) on every
@@ -758,8 +763,9 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
 
     Raises:
         FileNotFoundError: the scenario file does not exist.
-        ScenarioError: unknown key, wrong type or invalid value (the message
-            names the key and the file).
+        ScenarioError: unknown or duplicated key, wrong type, invalid value,
+            empty file or no ``load:`` with a ``model:`` (the message names the
+            key and the file).
     """
     path = scenario_path(name_or_path)
     with open(path, encoding="utf-8") as f:
