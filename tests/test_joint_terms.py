@@ -27,6 +27,7 @@ from coop_drake.config.controller_config import ControllerConfig, InitialEstimat
 from coop_drake.config.model_files import model_path
 from coop_drake.dynamics.arm_chain import ArmChain, ArmSet, true_parameters
 from coop_drake.dynamics.compiled_chain import CompiledArmSet
+from coop_drake.dynamics.load_regressor import load_parameters
 from coop_drake.dynamics.robot_parameters import ARM_PARAMETERS, ArmParameterLayout, modelled_joints
 from coop_drake.errors import GainError
 from coop_drake.plant.arm_model import arm_chain_from_plant, arm_chain_of
@@ -299,7 +300,9 @@ def test_controller_with_true_parameters_gives_drakes_inverse_dynamics(backend, 
                        grasp_offsets_load=np.array([X.translation() for X in X_LT]), nominal_q=q + 0.1)
     P_r = np.concatenate([true_parameters(c) for c in chains])
     P_o, int_e_f = np.zeros(7), np.zeros(18)
-    ctl = AdaptiveCooperativeController(plants, X_LT, P_r, P_o, gains, backend=backend)
+    # The controller accepts only a physically valid P̂_o(0); P̂_o = 0 (no load term) is set in its state below.
+    P_o_valid = load_parameters(1.0, np.diag([0.01, 0.02, 0.03]))
+    ctl = AdaptiveCooperativeController(plants, X_LT, P_r, P_o_valid, gains, backend=backend)
     assert ctl.robot_parameter_count() == P_r.size == 10 * sum(c.b for c in chains) + 11
     np.testing.assert_array_equal(ctl.true_robot_parameters(), P_r)
     assert ctl.robot_parameter_labels(["a", "b", "c"])[10 * chains[0].b] == "a/iiwa_joint_1.armature"
@@ -309,6 +312,7 @@ def test_controller_with_true_parameters_gives_drakes_inverse_dynamics(backend, 
     v_r = ctl.law.evaluate(ctl.law.measure(q, np.zeros(n)), t, desired, P_r, P_o, int_e_f).v_r.copy()  # no q̇ in v_r
     context = ctl.CreateDefaultContext()
     context.SetTime(t)
+    context.SetContinuousState(np.concatenate((P_r, P_o, int_e_f)))
     ctl.get_arm_state_input_port().FixValue(context, np.concatenate((q, v_r)))
     ctl.get_desired_load_state_input_port().FixValue(context, desired)
     ctl.get_measured_wrenches_input_port().FixValue(context, np.zeros(18))
@@ -327,13 +331,15 @@ def test_controller_with_true_parameters_gives_drakes_inverse_dynamics(backend, 
     reference = np.concatenate(reference)
     assert np.abs(tau - reference).max() <= RELATIVE * np.abs(reference).max()
     # Without the armature and friction parameters the torque misses I_a a_r + B q̇.
-    plain = AdaptiveCooperativeController(plants, X_LT, np.concatenate([c.inertia.reshape(-1) for c in chains]), P_o,
+    P_r_bodies = np.concatenate([c.inertia.reshape(-1) for c in chains])
+    plain = AdaptiveCooperativeController(plants, X_LT, P_r_bodies, P_o_valid,
                                           make_gains(_config(), dofs=dofs, bodies=[c.b for c in chains],
                                                      grasp_offsets_load=np.array([X.translation() for X in X_LT]),
                                                      nominal_q=q + 0.1),
                                           backend=backend, model_armature="none", model_friction="none")
     plain_context = plain.CreateDefaultContext()
     plain_context.SetTime(t)
+    plain_context.SetContinuousState(np.concatenate((P_r_bodies, P_o, int_e_f)))
     for port, value in ((plain.get_arm_state_input_port(), np.concatenate((q, v_r))),
                         (plain.get_desired_load_state_input_port(), desired),
                         (plain.get_measured_wrenches_input_port(), np.zeros(18))):

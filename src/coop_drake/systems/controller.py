@@ -18,6 +18,7 @@ from coop_drake.dynamics.compiled_chain import all_finite
 from coop_drake.law.compiled_law import CompiledControlLaw, quaternion_norm_if_finite
 from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
 from coop_drake.dynamics.robot_parameters import checked_joint_term_rule
+from coop_drake.dynamics.inertial_parameters import load_parameter_violation, robot_parameter_violations
 from coop_drake.plant.arm_model import arm_chain_of
 from coop_drake.law.gains import ControllerGains
 from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_COMPONENTS, DESIRED_LOAD_STATE_SIZE, QUATERNION
@@ -108,8 +109,11 @@ class AdaptiveCooperativeController(LeafSystem):
         grasp_poses: X_LT_i, the pose of each arm's tool frame in the load frame.
         initial_robot_parameters: P̂_r(0), length s_r, in the layout
             ``self.arm_set.parameter_layout`` (:mod:`coop_drake.dynamics.robot_parameters`):
-            per arm 10 per moving body, then the armatures, then the frictions.
-        initial_load_parameters: P̂_o(0) = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz].
+            per arm 10 per moving body (each a rigid body: mass > 0, inertia about its COM
+            positive definite and satisfying the triangle inequality; all zeros for a body
+            that is massless in the model), then the armatures, then the frictions.
+        initial_load_parameters: P̂_o(0) = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz], a
+            rigid body too.
         gains: validated :class:`ControllerGains` (build it with
             :meth:`ControllerGains.build`, or with :func:`make_gains`).
         tool_body: the name of the body that carries the grasp in each arm plant.
@@ -122,6 +126,11 @@ class AdaptiveCooperativeController(LeafSystem):
             I_a,j and a viscous friction b_j parameter in P_r (``"auto"``: those whose
             arm plant declares a nonzero reflected inertia / damping; ``"all"``;
             ``"none"``; see :func:`coop_drake.plant.arm_model.arm_chain_from_plant`).
+
+    Raises:
+        ParameterEstimateError: P̂_r(0) or P̂_o(0) of the wrong size, non-finite, or
+            not physically valid (the message names the arm and body, or the load).
+        GainError: gains built for other arms.
     """
 
     def __init__(
@@ -169,6 +178,7 @@ class AdaptiveCooperativeController(LeafSystem):
                 f"required, got {P_o0.size}")
         if not (np.all(np.isfinite(P_r0)) and np.all(np.isfinite(P_o0))):
             raise ParameterEstimateError("initial parameter estimates contain NaN or Inf")
+        _check_rigid_body_estimates(self.arm_set.chains, P_r0, P_o0)
         if gains.K_r.shape != (self.n, self.n) or gains.mu.shape != (self.k,):
             raise GainError("gains were built for a different number of arms or joints")
         if gains.adaptation_r.shape[0] != self.num_robot_parameters:
@@ -416,6 +426,25 @@ class AdaptiveCooperativeController(LeafSystem):
 
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
         derivatives.get_mutable_vector().SetFromVector(self.state_derivative(context))
+
+
+def _check_rigid_body_estimates(chains, P_r0: np.ndarray, P_o0: np.ndarray) -> None:
+    """Raises ParameterEstimateError naming the first arm body (or the load) whose initial
+    estimate is not a rigid body (:mod:`coop_drake.dynamics.inertial_parameters`); an all-zero
+    body is accepted where the model's body is massless."""
+    start = 0
+    for i, chain in enumerate(chains):
+        block = P_r0[start:start + 10 * chain.b]
+        for j, reason in robot_parameter_violations(block, massless=~np.any(chain.inertia, axis=1)):
+            first = start + 10 * j
+            raise ParameterEstimateError(
+                f"initial_robot_parameters: arm {i} ({chain.name!r}), body {chain.body_names[j]!r} (entries "
+                f"{first}-{first + 9}) is not a physically valid estimate: {reason}"
+            )
+        start += chain.parameter_layout.size  # the bodies, then armatures and frictions
+    reason = load_parameter_violation(P_o0)
+    if reason:
+        raise ParameterEstimateError(f"initial_load_parameters: the load is not a physically valid estimate: {reason}")
 
 
 def AddAdaptiveCooperativeController(builder, *args, **kwargs) -> AdaptiveCooperativeController:
