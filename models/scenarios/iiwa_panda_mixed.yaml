@@ -40,8 +40,9 @@ duration: 6.0
 controller:
   gamma: 2.0
   mu: -2.0
-  joint_damping: [40.0, 40.0, 20.0, 20.0, 8.0, 4.0, 2.0]
-  load_damping: [60.0, 60.0, 60.0, 6.0, 6.0, 6.0]
+  # joint_damping, load_damping not given: derived from each arm's mass matrix at its
+  # nominal posture (rotor inertia included), the load's inertia and the plant step
+  # (README, "Default damping gains").
   robot_adaptation: [0.5, 0.05, 0.005]
   load_adaptation: [2.0, 0.02]
   force_integral_gain: [0.5, 0.5, 0.5, 0.0, 0.0, 0.0]
