@@ -24,6 +24,7 @@ from coop_drake.plant.drake_reference import autodiff_regressor, drake_dynamics
 from coop_drake.config.scenario import load_scenario
 from coop_drake.trajectories.load_trajectory import PointToPoint
 from coop_drake.geometry.rotation import rotation_exp
+from coop_drake.law.weighting import WeightingSchedule
 
 
 def _omega(r):
@@ -142,36 +143,24 @@ def mixed_setup(tmp_path_factory):
     return sc, plants, chains, Init, X_LT, gains, ctl, P_r, P_o, rng
 
 
-@pytest.mark.parametrize("backend", ["compiled", "numpy"])
-@pytest.mark.parametrize("arms", ["setup", "mixed_setup"])
-def test_torque_and_state_derivatives_match_the_paper(arms, backend, request):
-    sc, plants, chains, init, X_LT, gains, _, P_r, P_o, _ = request.getfixturevalue(arms)
-    ctl = AdaptiveCooperativeController(plants, X_LT, P_r, P_o, gains, backend=backend)
-    assert ctl.backend == backend
-    rng = np.random.default_rng(11)
-    n, k = ctl.n, ctl.k
-    R0 = init.X_WLoad.rotation().matrix()
-    p0 = init.X_WLoad.translation()
-    traj = PointToPoint(p0, R0, p0 + [0.05, -0.03, 0.04], rotation_exp(np.array([0.1, -0.2, 0.15])) @ R0, 2.0)
-    t = 0.7
-    q = init.q + rng.normal(0, 0.01, n)  # the closed chain need not hold for the law itself
-    qdot = rng.normal(0, 0.2, n)
-    F_e = rng.normal(0, 5.0, 6 * k)
-    int_e_f = rng.normal(0, 1.0, 6 * k)
+def _literal_weight(schedule, t):
+    """w_t written out from its definition (eq. 36; the capped blend of law/weighting.py), not the schedule's code:
+    e^{λt} until t1, then log w = λ(t1 + τ − τ²/(2 t_blend)) on the blend, then the constant λ(t1 + t_blend/2)."""
+    lam, t1, tb = schedule.lam, schedule.t1, schedule.t_blend
+    if t <= t1:
+        return np.exp(lam * t)
+    tau = min(t - t1, tb)
+    return np.exp(lam * (t1 + tau - tau * tau / (2.0 * tb)))
 
-    context = ctl.CreateDefaultContext()
-    context.SetTime(t)
-    ctl.get_arm_state_input_port().FixValue(context, np.concatenate((q, qdot)))
-    ctl.get_desired_load_state_input_port().FixValue(context, traj.evaluate_vector(t))
-    ctl.get_measured_wrenches_input_port().FixValue(context, F_e)
-    s_r = ctl.robot_parameter_count()
-    x = context.get_mutable_continuous_state_vector()
-    x.SetFromVector(np.concatenate((P_r, P_o, int_e_f)))
-    tau = ctl.get_actuation_output_port().Eval(context)
-    deriv = ctl.EvalTimeDerivatives(context).get_vector().CopyToVector()
 
-    ref = Reference(plants, X_LT, gains, traj)
-    w, lam = np.exp(0.8 * t), 0.8
+def _literal_rate(schedule, t, h=1e-6):
+    """λ_t = ẇ/w by a central difference of the literal w_t (replaces λ in eqs. 42–43)."""
+    return (_literal_weight(schedule, t + h) - _literal_weight(schedule, t - h)) / (2 * h * _literal_weight(schedule, t))
+
+
+def _literal_law(ref, plants, chains, gains, P_r, P_o, t, q, qdot, F_e, int_e_f, w, lam_t):
+    """The paper's law (29)–(47) evaluated literally with the weight w and the rate lam_t in a_r, a_o (42)–(43)."""
+    k = len(plants)
     v_r, v_o, e = ref.v_r(t, q)
     # Exact derivatives by central differences along (t, q + t q̇).
     h = 1e-5
@@ -181,8 +170,8 @@ def test_torque_and_state_derivatives_match_the_paper(arms, backend, request):
     v_o_dot = (vop - vom) / (2 * h)
     X_WL, _, J_e0, J0 = ref.arm(0, q, qdot)
     xdot = J0 @ qdot[: ref.dofs[0]]  # eq. (15) from arm 1
-    a_r = v_r_dot + lam * (v_r - qdot)  # eq. (42)
-    a_o = v_o_dot + lam * (v_o - xdot)  # eq. (43)
+    a_r = v_r_dot + lam_t * (v_r - qdot)  # eq. (42)
+    a_o = v_o_dot + lam_t * (v_o - xdot)  # eq. (43)
     s = qdot - v_r
     s_o = xdot - v_o
     rho, rho_o = w * s, w * s_o  # eqs. (36), (37)
@@ -213,21 +202,82 @@ def test_torque_and_state_derivatives_match_the_paper(arms, backend, request):
     F_Id = np.concatenate([np.concatenate((R @ f[:3], R @ f[3:])) for f in gains.internal_force_load])
     tau_f = F_Id - gains.K_f * int_e_f  # eq. (45)
     F_arm = G_pinv @ (load_dynamics(R, xdot[3:], v_o, a_o, P_o) - gains.K_o @ s_o) + tau_f
-    tau_ref = YP - gains.K_r @ s + np.concatenate([Jes[i].T @ F_arm[6 * i: 6 * i + 6] for i in range(k)])  # (44)
+    tau = YP - gains.K_r @ s + np.concatenate([Jes[i].T @ F_arm[6 * i: 6 * i + 6] for i in range(k)])  # (44)
     P_r_dot = -gains.adaptation_r @ YT_rho * w  # eq. (46)
     P_o_dot = -gains.adaptation_o @ (Y_o.T @ rho_o) * w  # eq. (47)
     e_f = F_e - G_pinv @ (G @ F_e) - F_Id
+    return {"v_r": v_r, "e": e, "s": s, "s_o": s_o, "tau": tau, "P_r_dot": P_r_dot, "P_o_dot": P_o_dot, "e_f": e_f}
 
-    np.testing.assert_allclose(ctl.get_load_pose_error_output_port().Eval(context), e, atol=1e-12)
-    np.testing.assert_allclose(ctl.get_reference_velocity_output_port().Eval(context), v_r, atol=1e-10)
-    np.testing.assert_allclose(ctl.get_velocity_error_output_port().Eval(context), s, atol=1e-10)
-    np.testing.assert_allclose(ctl.get_load_velocity_error_output_port().Eval(context), s_o, atol=1e-10)
-    np.testing.assert_allclose(tau, tau_ref, rtol=1e-6, atol=1e-6 * np.abs(tau_ref).max())
-    np.testing.assert_allclose(deriv[:s_r], P_r_dot, rtol=1e-6, atol=1e-6 * np.abs(P_r_dot).max())
-    np.testing.assert_allclose(deriv[s_r: s_r + 7], P_o_dot, rtol=1e-6, atol=1e-6 * np.abs(P_o_dot).max())
-    np.testing.assert_allclose(deriv[s_r + 7:], e_f, atol=1e-9)
-    np.testing.assert_allclose(ctl.get_internal_force_error_output_port().Eval(context), e_f, atol=1e-9)
-    np.testing.assert_allclose(ctl.get_weight_output_port().Eval(context), [w, lam], rtol=1e-14)
+
+#: (weighting, t): the exact exponential; the capped weighting (t1 = 0.5 s, t_blend = 1 s) in its blend,
+#: where λ_t = 0.8·(1 − 0.2) = 0.64 ≠ λ, and after the cap, where λ_t = 0 ≠ λ = 0.8.
+LITERAL_CASES = {
+    "exponential": (WeightingSchedule("exponential", 0.8), 0.7),
+    "capped_blend": (WeightingSchedule("capped", 0.8, t1=0.5, t_blend=1.0), 0.7),
+    "capped_after_cap": (WeightingSchedule("capped", 0.8, t1=0.5, t_blend=1.0), 1.9),
+}
+
+
+def _controller_and_reference(arms, backend, case, request):
+    """The controller's outputs and the literal law (λ_t and constant λ) at one fixed input."""
+    sc, plants, chains, init, X_LT, gains, _, P_r, P_o, _ = request.getfixturevalue(arms)
+    schedule, t = LITERAL_CASES[case]
+    gains = dataclasses.replace(gains, weighting=schedule)
+    ctl = AdaptiveCooperativeController(plants, X_LT, P_r, P_o, gains, backend=backend)
+    assert ctl.backend == backend
+    rng = np.random.default_rng(11)
+    n, k = ctl.n, ctl.k
+    R0 = init.X_WLoad.rotation().matrix()
+    p0 = init.X_WLoad.translation()
+    traj = PointToPoint(p0, R0, p0 + [0.05, -0.03, 0.04], rotation_exp(np.array([0.1, -0.2, 0.15])) @ R0, 2.0)
+    q = init.q + rng.normal(0, 0.01, n)  # the closed chain need not hold for the law itself
+    qdot = rng.normal(0, 0.2, n)
+    F_e = rng.normal(0, 5.0, 6 * k)
+    int_e_f = rng.normal(0, 1.0, 6 * k)
+
+    context = ctl.CreateDefaultContext()
+    context.SetTime(t)
+    ctl.get_arm_state_input_port().FixValue(context, np.concatenate((q, qdot)))
+    ctl.get_desired_load_state_input_port().FixValue(context, traj.evaluate_vector(t))
+    ctl.get_measured_wrenches_input_port().FixValue(context, F_e)
+    x = context.get_mutable_continuous_state_vector()
+    x.SetFromVector(np.concatenate((P_r, P_o, int_e_f)))
+
+    ref = Reference(plants, X_LT, gains, traj)
+    w, lam_t = _literal_weight(schedule, t), _literal_rate(schedule, t)
+    args = (ref, plants, chains, gains, P_r, P_o, t, q, qdot, F_e, int_e_f)
+    literal = _literal_law(*args, w, lam_t)
+    constant_lam = _literal_law(*args, w, schedule.lam) if case != "exponential" else None
+    return ctl, context, ref, gains, q, P_r, P_o, w, lam_t, literal, constant_lam
+
+
+def _assert_matches(ctl, context, out):
+    """The controller's torque (44) and state derivative (46)–(47), (60) agree with ``out`` to the test tolerances."""
+    s_r = ctl.robot_parameter_count()
+    tau = ctl.get_actuation_output_port().Eval(context)
+    deriv = ctl.EvalTimeDerivatives(context).get_vector().CopyToVector()
+    np.testing.assert_allclose(tau, out["tau"], rtol=1e-6, atol=1e-6 * np.abs(out["tau"]).max())
+    np.testing.assert_allclose(deriv[:s_r], out["P_r_dot"], rtol=1e-6, atol=1e-6 * np.abs(out["P_r_dot"]).max())
+    np.testing.assert_allclose(deriv[s_r: s_r + 7], out["P_o_dot"], rtol=1e-6, atol=1e-6 * np.abs(out["P_o_dot"]).max())
+    np.testing.assert_allclose(deriv[s_r + 7:], out["e_f"], atol=1e-9)
+
+
+@pytest.mark.parametrize("case", list(LITERAL_CASES))
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
+@pytest.mark.parametrize("arms", ["setup", "mixed_setup"])
+def test_torque_and_state_derivatives_match_the_paper(arms, backend, case, request):
+    ctl, context, ref, gains, q, P_r, P_o, w, lam_t, literal, _ = _controller_and_reference(arms, backend, case, request)
+    k = ctl.k
+    schedule, t = LITERAL_CASES[case]
+    expected_rate = {"exponential": 0.8, "capped_blend": 0.64, "capped_after_cap": 0.0}[case]
+    assert lam_t == pytest.approx(expected_rate, abs=1e-8)
+    np.testing.assert_allclose(ctl.get_load_pose_error_output_port().Eval(context), literal["e"], atol=1e-12)
+    np.testing.assert_allclose(ctl.get_reference_velocity_output_port().Eval(context), literal["v_r"], atol=1e-10)
+    np.testing.assert_allclose(ctl.get_velocity_error_output_port().Eval(context), literal["s"], atol=1e-10)
+    np.testing.assert_allclose(ctl.get_load_velocity_error_output_port().Eval(context), literal["s_o"], atol=1e-10)
+    _assert_matches(ctl, context, literal)
+    np.testing.assert_allclose(ctl.get_internal_force_error_output_port().Eval(context), literal["e_f"], atol=1e-9)
+    np.testing.assert_allclose(ctl.get_weight_output_port().Eval(context), [w, expected_rate], rtol=1e-14)
     np.testing.assert_allclose(ctl.get_parameter_estimates_output_port().Eval(context), np.concatenate((P_r, P_o)))
     # Proposition 5's residual ‖P_J ∇H‖ per arm.
     for i in range(k):
@@ -236,6 +286,24 @@ def test_torque_and_state_derivatives_match_the_paper(arms, backend, request):
         sl = slice(ref.cuts[i], ref.cuts[i + 1])
         gH = gains.M_h[i] @ (q[sl] - gains.q_c[sl])
         assert ctl.get_null_space_residual_output_port().Eval(context)[i] == pytest.approx(np.linalg.norm(P @ gH), rel=1e-9)
+
+
+@pytest.mark.parametrize("case", ["capped_blend", "capped_after_cap"])
+@pytest.mark.parametrize("backend", ["compiled", "numpy"])
+def test_literal_test_tells_the_rate_lambda_t_from_the_constant_lambda(backend, case, request):
+    """The mutation check of the literal test, without editing the source: where λ_t ≠ λ, the law
+    written with the constant λ in a_r, a_o (eqs. 42–43) differs from the controller by far more than
+    the literal test's tolerance, while the λ_t = ẇ/w version agrees with it to that tolerance."""
+    ctl, context, _, _, _, _, _, _, _, literal, constant_lam = _controller_and_reference("setup", backend, case, request)
+    _assert_matches(ctl, context, literal)
+    s_r = ctl.robot_parameter_count()
+    tau = ctl.get_actuation_output_port().Eval(context)
+    deriv = ctl.EvalTimeDerivatives(context).get_vector().CopyToVector()
+    with pytest.raises(AssertionError):
+        _assert_matches(ctl, context, constant_lam)
+    for got, key in ((tau, "tau"), (deriv[:s_r], "P_r_dot"), (deriv[s_r: s_r + 7], "P_o_dot")):
+        tolerance = 1e-6 * np.abs(literal[key]).max()  # the atol of _assert_matches
+        assert np.abs(got - constant_lam[key]).max() > 1e3 * tolerance, key
 
 
 def test_actuation_has_no_feedthrough_from_the_wrench_sensor(setup):
