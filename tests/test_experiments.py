@@ -53,6 +53,13 @@ def test_claims_theorem_1(claims):
     assert m["largest_relative_increase_between_samples"] <= 1e-2
     assert m["V_end"] < m["V0"]
     assert V["holds"] is True
+    # V is almost all parameter term: the kinetic and parameter parts are reported separately
+    assert m["kinetic_part"]["max"] < 1e-2 * m["parameter_part"]["initial"]
+    assert m["allowed_rise_over_max_kinetic"] > 1.0
+    # eq. (59) as an equality: ΔV = −∫ρᵀKρ to 0.8 % of the dissipation (measured at 3 s)
+    eq59 = _claim(res, "two_iiwa_box", "theorem_1_eq59")
+    assert eq59["measured"]["residual_over_dissipation"] < 0.02
+    assert eq59["measured"]["delta_V"] < 0 and eq59["holds"] is True
     B = _claim(res, "two_iiwa_box", "theorem_1_bounded_estimates")
     assert B["measured"]["max_parameter_term_over_2V0"] <= 1.0 + 1e-6
 
@@ -63,12 +70,49 @@ def test_claims_corollary_1_and_theorem_2(claims):
     for sig in ("velocity_error", "load_velocity_error"):
         assert cor[sig]["envelope_constant"] <= 1.5
         assert cor[sig]["fitted_rate_per_s"] >= cor[sig]["lambda_per_s"]
+        # windowed rates beside the fitted one (the fit is driven by the first second)
+        assert set(cor[sig]["windowed_rates_per_s"]) == {"0-1_s", "1-2_s", "2-3_s", "1-3_s"}
+        assert cor[sig]["windowed_rates_per_s"]["0-1_s"] > cor[sig]["windowed_rates_per_s"]["1-3_s"]
     t2 = _claim(res, "two_iiwa_box", "theorem_2")["measured"]
     assert t2["max_second_half_N"] < 0.5 * t2["max_first_half_N"]
+    # t = 0 has no measured grasp force (e_f = −F_I,d, 10 N); the maxima after it are smaller
+    assert t2["first_measured_wrench_t_s"] == pytest.approx(0.005)
+    assert t2["max_N"] == pytest.approx(10.0, rel=1e-3) and t2["max_after_first_wrench_N"] < 0.7 * t2["max_N"]
+    assert t2["force_error_final_N"] < 0.1 * t2["force_error_max_after_first_wrench_N"]
     assert _claim(res, "two_iiwa_box", "internal_forces_internal")["measured"]["max_relative_residual"] < 1e-9
     # Only 0.5 s of hold at 3 s: the null-space residual has fallen but not yet under 1e-3.
     p5 = _claim(res, "two_iiwa_box", "proposition_5")["measured"]
     assert max(p5["null_space_residual_end"]) < 0.5 * max(p5["null_space_residual_start"])
+    # eq. (91) on the null-space part of ΔH: it falls; the range-space part is what rises
+    ns = _claim(res, "two_iiwa_box", "proposition_5_V_i_null_space")
+    assert ns["holds"] is True and max(ns["measured"]["null_space_change"]) < 0
+    assert max(ns["measured"]["range_space_change"]) > 0
+    for split in ns["measured"]["sum_over_delta_H"]:
+        assert split == pytest.approx(1.0, abs=0.1)
+
+
+def test_claims_theorem_2_under_disturbances(claims):
+    _, res = claims
+    t2d = _claim(res, "two_iiwa_box", "theorem_2_disturbed")
+    runs = {(r["disturbance"], r["K_f"]): r for r in t2d["measured"]["runs"]}
+    assert set(runs) == {(d, k) for d in ("squeeze", "load_wrench") for k in ("K_f > 0", "K_f = 0")}
+    assert all(r["status"] == "completed" for r in runs.values())
+    # the squeeze raises e_f; the integral of K_f pulls it back (measured at 3 s: 4.5 N against 10.5 N)
+    for kf in ("K_f > 0", "K_f = 0"):
+        assert runs[("squeeze", kf)]["force_error_max_after_N"] > 5 * runs[("squeeze", kf)]["force_error_before_N"]
+    assert runs[("squeeze", "K_f > 0")]["force_error_final_N"] < 0.6 * runs[("squeeze", "K_f = 0")]["force_error_final_N"]
+    assert t2d["holds"] is True
+
+
+def test_claims_boundedness_and_assumptions(claims):
+    _, res = claims
+    for cid in ("proposition_1", "proposition_2", "proposition_3"):
+        c = _claim(res, "two_iiwa_box", cid)
+        assert c["holds"] is True and 0 < c["measured"]["max_fraction_of_model_limit"] < 1
+    a1 = _claim(res, "two_iiwa_box", "assumption_A1")["measured"]
+    assert a1["max_position_disagreement_m"] < 1e-4 and a1["max_orientation_disagreement_rad"] < 1e-4
+    a4 = _claim(res, "two_iiwa_box", "assumption_A4")
+    assert a4["holds"] is True and max(a4["measured"]["max_condition_number"]) < 100
 
 
 def test_ablations_table(tmp_path):
@@ -122,3 +166,4 @@ def test_self_motion_keeps_the_load_still(tmp_path):
         assert arm["H_largest_relative_increase"] <= 1e-6
         assert arm["null_space_residual_end"] < 0.1 * arm["null_space_residual_start"]
         assert arm["joint_displacement_rad"] > 0.01
+

@@ -19,6 +19,7 @@ import numpy as np
 
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
+    first_measured_wrench_index,
     modified_config,
     markdown_table,
     orientation_error,
@@ -49,7 +50,8 @@ COLUMNS = [
     ("final_position_error_mm", "final ‖e_p‖ (mm)"),
     ("rms_orientation_error_deg", "RMS ‖e_o‖ (°)"),
     ("final_orientation_error_deg", "final ‖e_o‖ (°)"),
-    ("max_internal_force_error_N", "max ‖e_f‖ (N)"),
+    ("max_internal_force_error_N", "max ‖e_f‖ after t = 0 (N)"),
+    ("final_internal_force_error_N", "final ‖e_f‖ (N)"),
     ("max_torque_norm_Nm", "max ‖τ‖ (N·m)"),
     ("final_null_space_residual", "final ‖P_J∇H‖"),
     ("status", "status"),
@@ -70,7 +72,9 @@ def metrics(log) -> dict:
         "final_position_error_mm": float(1e3 * ep[-1]),
         "rms_orientation_error_deg": float(np.degrees(np.sqrt(np.mean(eo**2)))),
         "final_orientation_error_deg": float(np.degrees(eo[-1])),
-        "max_internal_force_error_N": float(np.linalg.norm(ef.reshape(-1, k, 6)[:, :, :3], axis=2).max()),
+        # from the first sample after the plant's first step: at t = 0 no grasp force is measured yet
+        "max_internal_force_error_N": float(np.linalg.norm(ef[first_measured_wrench_index(log):].reshape(-1, k, 6)[:, :, :3],
+                                                           axis=2).max()),
         "final_internal_force_error_N": float(np.linalg.norm(ef[-1].reshape(k, 6)[:, :3], axis=1).max()),
         "max_torque_norm_Nm": float(np.linalg.norm(tau, axis=1).max()),
         "final_null_space_residual": float(log["null_space_residual"].values[-1].max()),

@@ -22,6 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.app.experiments.common import (
+    applied_wrench_action,
+    cumulative_integral,
+    dissipated_energy,
+    first_measured_wrench_index,
     internal_force_bound,
     internal_force_residual,
     largest_relative_increase,
@@ -29,13 +33,16 @@ from coop_drake.app.experiments.common import (
     orientation_error,
     position_error,
     pyplot,
+    redundancy_cost_rate_parts,
     redundancy_costs,
+    modified_config,
     save_figure,
     simulate,
     write_json,
     markdown_table,
 )
 from coop_drake.app.reporting import fitted_decay_rate
+from coop_drake.app.simulation import stacked_effort_limits
 from coop_drake.config.scenario import load_scenario
 
 DEFAULT_SCENARIOS = ("two_iiwa_box", "three_iiwa_plate")
@@ -43,6 +50,18 @@ DEFAULT_SCENARIOS = ("two_iiwa_box", "three_iiwa_plate")
 #: Theorem 1 is declared to hold when V never rises by more than this fraction between two
 #: log samples (5 ms) — an O(h) allowance for the explicit, discrete-time loop.
 V_RELATIVE_INCREASE_TOLERANCE = 1e-2
+#: Eq. (59) as an equality: |ΔV + ∫(ρ_rᵀK_rρ_r + ρ_oᵀK_oρ_o)dt| must stay below this fraction of the
+#: dissipated energy ∫ρᵀKρ (trapezoid rule on 5 ms samples; the plant's O(h) stepping).
+EQ59_RESIDUAL_LIMIT = 0.05
+#: Corollary 1: decay rates are also fitted on these windows (s), clipped to the growth phase.
+DECAY_WINDOWS = ((0.0, 1.0), (1.0, 2.0), (2.0, 3.0), (1.0, 3.0))
+#: Theorem 2 under disturbance: the squeeze pushes each arm's last link towards the load centre
+#: with this force (N); the unmodelled load wrench is this force (N, world) and torque (N·m, world).
+SQUEEZE_FORCE_N = 10.0
+LOAD_DISTURBANCE_FORCE_N = (0.0, 5.0, 0.0)
+LOAD_DISTURBANCE_TORQUE_NM = (0.0, 0.0, 0.3)
+#: A1 (all arms see the same load pose): the largest disagreement allowed (m, rad).
+POSE_AGREEMENT_LIMITS = (1e-3, 1e-3)
 #: Corollary 1: the envelope C·e^{−λ(t − t_peak)} must hold with C ≤ this.
 ENVELOPE_CONSTANT_LIMIT = 1.5
 #: Proposition 5: ‖P_J∇H‖ at the end of the hold below this (rad) and below
@@ -66,9 +85,12 @@ def _corollary_1(log, lam: float, t_grow_end: float) -> dict:
         p = int(np.argmax(x))
         C = float(np.max(x[p:] * np.exp(lam * (t[p:] - t[p]))) / x[p]) if x[p] > 0 else math.nan
         rate = fitted_decay_rate(t, x, t[p], t[-1])
+        windows = {f"{a:g}-{b:g}_s": fitted_decay_rate(t, x, a, min(b, t[-1])) for a, b in DECAY_WINDOWS
+                   if min(b, t[-1]) - a >= 0.5}
         out[name] = {
             "signal": label, "measured": True, "t_peak_s": float(t[p]), "peak": float(x[p]),
-            "window_end_s": float(t[-1]), "fitted_rate_per_s": rate, "lambda_per_s": lam,
+            "window_end_s": float(t[-1]), "fitted_rate_per_s": rate, "windowed_rates_per_s": windows,
+            "lambda_per_s": lam,
             "envelope_constant": C, "final": float(x[-1]),
         }
     return out
@@ -98,7 +120,31 @@ def analyse(sim, log) -> dict:
         "holds": bool(inc <= V_RELATIVE_INCREASE_TOLERANCE and V[-1] <= V[0]),
         "departure": ("V̇ ≤ 0 is a continuous-time statement. Here the plant is stepped by SAP at h = 1 ms, "
                       "P̂ and ∫e_f by explicit Euler, and the torque is held over each step, so V can rise "
-                      "by O(h) between samples; the measured rise is reported against a 1 % allowance."),
+                      "by O(h) between samples; the measured rise is reported against a 1 % allowance. "
+                      "V is mostly its parameter part (see the kinetic and parameter parts), so this check "
+                      "mostly tests that P̃ᵀΓP̃ does not grow; eq. (59) as an equality is the next claim."),
+    })
+    kinetic = L["arm_kinetic"] + L["load_kinetic"]
+    parameter = L["robot_parameter"] + L["load_parameter"]
+    D = dissipated_energy(sim, log)
+    dV = float(V[-1] - V[0])
+    eq59_residual = abs(dV + float(D[-1])) / float(D[-1]) if D[-1] > 0 else math.nan
+    claims[-1]["measured"].update({
+        "kinetic_part": {"initial": float(kinetic[0]), "max": float(kinetic.max()), "final": float(kinetic[-1])},
+        "parameter_part": {"initial": float(parameter[0]), "final": float(parameter[-1])},
+        "allowed_rise_over_max_kinetic": float(V_RELATIVE_INCREASE_TOLERANCE * V.max() / max(kinetic.max(), 1e-300)),
+        "allowed_rise_over_dissipation": float(V_RELATIVE_INCREASE_TOLERANCE * V.max() / D[-1]) if D[-1] > 0 else None,
+    })
+    claims.append({
+        "id": "theorem_1_eq59", "claim": "V(t) − V(0) = −∫(ρ_rᵀK_rρ_r + ρ_oᵀK_oρ_o)dt (eq. 59 integrated)",
+        "measured": {"delta_V": dV, "minus_dissipation": -float(D[-1]),
+                     "residual_over_dissipation": eq59_residual,
+                     "kinetic_change": float(kinetic[-1] - kinetic[0]),
+                     "parameter_change": float(parameter[-1] - parameter[0]),
+                     "tolerance": EQ59_RESIDUAL_LIMIT},
+        "holds": bool(eq59_residual <= EQ59_RESIDUAL_LIMIT),
+        "departure": ("∫ρᵀKρ is integrated by the trapezoid rule on the 5 ms log; the residual also holds the "
+                      "plant's O(h) stepping and the joint friction not in V̇ (the arms' own damping)."),
     })
     claims.append({
         "id": "theorem_1_bounded_estimates", "claim": "P̂_r, P̂_o ∈ L∞ (Theorem 1): P̃ᵀΓP̃ ≤ 2V(0)",
@@ -130,15 +176,24 @@ def analyse(sim, log) -> dict:
     B = internal_force_bound(sim, log)
     t = log["internal_force_error"].times
     half = t >= 0.5 * t[-1]
+    j0 = first_measured_wrench_index(log)
+    measured = t >= t[j0]
     resid = internal_force_residual(sim, log, stride=5)
+    ef = _force_error_norms(log)
     claims.append({
         "id": "theorem_2", "claim": "e_f + K_f∫e_f is bounded (Theorem 2, eq. 60)",
         "measured": {"max_N": float(B.max()), "final_N": [float(x) for x in B[-1]],
                      "max_second_half_N": float(B[half].max()), "max_first_half_N": float(B[~half].max()),
+                     "first_measured_wrench_t_s": float(t[j0]),
+                     "max_after_first_wrench_N": float(B[measured].max()),
+                     "max_first_half_after_first_wrench_N": float(B[measured & ~half].max()),
+                     "force_error_max_after_first_wrench_N": float(ef[measured].max()),
+                     "force_error_final_N": float(ef[-1].max()),
                      "integral": "reconstructed by trapezoidal integration of the logged e_f (5 ms)"},
-        "holds": bool(np.isfinite(B).all() and B[half].max() <= B[~half].max()),
+        "holds": bool(np.isfinite(B).all() and B[half].max() <= B[measured & ~half].max()),
         "departure": ("On a finite horizon 'bounded' is read as 'not growing': the second half's maximum "
-                      "must not exceed the first half's."),
+                      "must not exceed the first half's, both taken after the first measured wrench (at t = 0 "
+                      "no wrench is measured yet and e_f = −F_I,d). No disturbance here: see theorem_2_disturbed."),
     })
     claims.append({
         "id": "internal_forces_internal", "claim": "F_I = (I − G⁺G)F_e is internal: G F_I = 0 (eq. 16)",
@@ -173,20 +228,37 @@ def analyse(sim, log) -> dict:
             "departure": ("Judged on ‖P_J∇H‖ (end < 1e-3 and < 0.2× the hold's start); V_i is the next claim."),
         })
         rel_change = [(float(Hh[-1, i]) - float(Hh[0, i])) / max(float(Hh[0, i]), 1e-12) for i in range(H.shape[1])]
+        null_rate, range_rate = redundancy_cost_rate_parts(sim, log)
+        null_change = cumulative_integral(th, null_rate[in_hold])[-1]
+        range_change = cumulative_integral(th, range_rate[in_hold])[-1]
         claims.append({
             "id": "proposition_5_V_i", "claim": "in the hold V_i = H_i(q_i) of eq. (90) is non-increasing (eq. 91)",
             "measured": {"H_start": [float(x) for x in Hh[0]], "H_end": [float(x) for x in Hh[-1]],
                          "net_relative_change": rel_change,
                          "H_largest_relative_increase_between_samples": [float(x) for x in incs]},
             "holds": bool(all(c <= 1e-6 for c in rel_change)),
+            "departure": ("Judged on all of ΔH_i; its null-space and range-space parts are the next claim."),
+        })
+        claims.append({
+            "id": "proposition_5_V_i_null_space",
+            "claim": "in the hold the null-space part of ΔH_i, ∫∇H_iᵀP_Jq̇_i dt, is ≤ 0 (eq. 91 for the self-motion)",
+            "measured": {"null_space_change": [float(x) for x in null_change],
+                         "range_space_change": [float(x) for x in range_change],
+                         "sum_over_delta_H": [float((a + b) / (Hh[-1, i] - Hh[0, i])) if Hh[-1, i] != Hh[0, i] else None
+                                              for i, (a, b) in enumerate(zip(null_change, range_change))]},
+            "holds": bool(np.all(null_change <= 0)),
             "departure": ("Eq. (89) is the self-motion with x = x_d exactly; in the closed loop q̇ = v_r + (q̇ − v_r) "
-                          "and v_o = −γe ≠ 0, so V̇_i = μ‖P_J∇H‖² + ∇Hᵀ(J⁺v_o + q̇ − v_r): H_i may rise by "
-                          "these perturbation terms (reported as the largest relative increase)."),
+                          "and v_o = −γe ≠ 0, so Ḣ_i = ∇Hᵀq̇ also has the range-space part ∇HᵀJ⁺Jq̇ (the load "
+                          "correction J⁺v_o), which eq. (91) does not cover; the two parts are integrated by the "
+                          "trapezoid rule on the 5 ms log (sum_over_delta_H ≈ 1 checks the split)."),
         })
     else:
         claims.append({"id": "proposition_5", "claim": "in the hold ‖P_J∇H‖ → 0 (Proposition 5)",
                        "measured": {"hold_start_s": t_hold}, "holds": None,
                        "departure": "not measured: the horizon ends before the hold"})
+
+    # --- Propositions 1–3, assumptions A1 and A4 ------------------------------------------
+    claims += _boundedness_claims(sim, log)
 
     # --- e → 0 ---------------------------------------------------------------------------
     te, ep = position_error(log)
@@ -203,6 +275,134 @@ def analyse(sim, log) -> dict:
     res["claims"] = claims
     res["_series"] = {"lyapunov": L, "internal_force_bound": B, "H": H, "t_hold": t_hold}
     return res
+
+
+def _force_error_norms(log) -> np.ndarray:
+    """(N, k) ‖force part of e_f,i‖ per arm (N)."""
+    ef = log["internal_force_error"].values
+    k = ef.shape[1] // 6
+    return np.linalg.norm(ef.reshape(-1, k, 6)[:, :, :3], axis=2)
+
+
+def _joint_limits(sim) -> dict:
+    """The stacked position and velocity limits of the arms' models and the actuator effort limits."""
+    from coop_drake.plant.cooperative_plant import arm_controller_plant
+
+    plants = [arm_controller_plant(sim.scenario, i) for i in range(sim.handle.k)]
+    return {"q_lower": np.concatenate([p.GetPositionLowerLimits() for p in plants]),
+            "q_upper": np.concatenate([p.GetPositionUpperLimits() for p in plants]),
+            "qdot": np.concatenate([p.GetVelocityUpperLimits() for p in plants]),
+            "tau": stacked_effort_limits(sim.handle)}
+
+
+def _boundedness_claims(sim, log) -> list[dict]:
+    """Propositions 1–3 (q, q̇, τ bounded) against the models' limits, A1 (the arms agree on the load
+    pose) and A4 (J_i of full rank: cond J_i finite) along the run."""
+    n = sim.handle.n
+    x = log["arm_state"].values
+    q, qdot = x[:, :n], x[:, n:]
+    tau = log["actuation"].values
+    lim = _joint_limits(sim)
+    half = log["arm_state"].times >= 0.5 * log.end_time
+    # the fraction of each joint's range used (1 = at a limit); nan-free where a limit is infinite
+    centre = 0.5 * (lim["q_lower"] + lim["q_upper"])
+    half_range = 0.5 * (lim["q_upper"] - lim["q_lower"])
+    q_ratio = float(np.max(np.abs(q - centre) / half_range)) if np.all(np.isfinite(half_range)) else math.nan
+    qdot_ratio = float(np.max(np.abs(qdot) / lim["qdot"]))
+    tau_ratio = float(np.max(np.abs(tau) / lim["tau"]))
+    out = []
+    for cid, label, values, ratio, unit in (
+            ("proposition_1", "q ∈ L∞ (Proposition 1)", q, q_ratio, "rad"),
+            ("proposition_2", "q̇ ∈ L∞ (Proposition 2)", qdot, qdot_ratio, "rad/s"),
+            ("proposition_3", "τ ∈ L∞ (Proposition 3)", tau, tau_ratio, "N·m")):
+        first, second = float(np.abs(values[~half]).max()), float(np.abs(values[half]).max())
+        out.append({
+            "id": cid, "claim": label,
+            "measured": {f"max_abs_{unit}": float(np.abs(values).max()), "max_abs_first_half": first,
+                         "max_abs_second_half": second, "max_fraction_of_model_limit": ratio},
+            "holds": bool(np.isfinite(values).all() and ratio <= 1.0),
+            "departure": ("On a finite horizon 'bounded' is read as: finite and within the models' limits (the "
+                          "fraction of the joint range, velocity limit, effort limit used); the halves' maxima "
+                          "are reported (τ is largest when the load decelerates, not growing)."),
+        })
+    dis = log["load_pose_disagreement"].values
+    out.append({
+        "id": "assumption_A1", "claim": "A1: every arm's kinematics gives the same load pose",
+        "measured": {"max_position_disagreement_m": float(dis[:, 0].max()),
+                     "max_orientation_disagreement_rad": float(dis[:, 1].max()),
+                     "limits": list(POSE_AGREEMENT_LIMITS)},
+        "holds": bool(dis[:, 0].max() <= POSE_AGREEMENT_LIMITS[0] and dis[:, 1].max() <= POSE_AGREEMENT_LIMITS[1]),
+        "departure": "The welds of the simulated grasps are stiff, not rigid: the arms disagree by the weld's give.",
+    })
+    cond = log["jacobian_condition"].values
+    out.append({
+        "id": "assumption_A4", "claim": "A4: J_i has full row rank along the run (cond J_i finite)",
+        "measured": {"max_condition_number": [float(c) for c in cond.max(axis=0)],
+                     "max_singularity_damping": float(log["singularity_damping"].values.max())},
+        "holds": bool(np.isfinite(cond).all() and log["singularity_damping"].values.max() == 0.0),
+        "departure": "Also requires that the damped fallback of J⁺ (singularity_threshold) never engaged.",
+    })
+    return out
+
+
+def _squeeze(sim, plant_context):
+    """Each arm's last link pushed towards the load's centre by SQUEEZE_FORCE_N (a constant squeeze)."""
+    h = sim.handle
+    centre = h.load_pose(plant_context).translation()
+    out = []
+    for joint, tool in zip(h.sensor_joints, h.tool_bodies):
+        link = joint.parent_body()
+        towards = centre - h.plant.EvalBodyPoseInWorld(plant_context, tool).translation()
+        out.append((link, np.zeros(3), np.zeros(3), SQUEEZE_FORCE_N * towards / np.linalg.norm(towards)))
+    return out
+
+
+def _load_wrench(sim, plant_context):
+    """An unmodelled constant wrench on the load at its body origin."""
+    return [(sim.handle.load_body, np.zeros(3), np.array(LOAD_DISTURBANCE_TORQUE_NM), np.array(LOAD_DISTURBANCE_FORCE_N))]
+
+
+DISTURBANCES = {"squeeze": (_squeeze, f"a {SQUEEZE_FORCE_N:g} N squeeze on each arm's last link"),
+                "load_wrench": (_load_wrench, f"an unmodelled wrench on the load ({LOAD_DISTURBANCE_FORCE_N} N, "
+                                              f"{LOAD_DISTURBANCE_TORQUE_NM} N·m)")}
+
+
+def disturbed_theorem_2(scenario, duration: float) -> dict:
+    """Theorem 2 under constant disturbances from half the horizon on, with K_f > 0 against K_f = 0.
+
+    For each disturbance of :data:`DISTURBANCES` and each K_f (the scenario's and 0), one run; measured
+    after the disturbance: max and final ‖force part of e_f‖ per arm and max ‖e_f + K_f∫e_f‖.
+    """
+    from coop_drake.app.experiments.common import simulate
+
+    sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
+    t_d = 0.5 * duration
+    rows = []
+    for name, (wrenches, label) in DISTURBANCES.items():
+        for kf_label, changes in (("K_f > 0", {}), ("K_f = 0", {"force_integral_gain": [0.0]})):
+            sim0, log = simulate(sc, duration, config=modified_config(sc.controller, **changes),
+                                 actions=[(t_d, applied_wrench_action(wrenches))])
+            t = log["internal_force_error"].times
+            after = t >= t_d
+            ef = _force_error_norms(log)
+            B = internal_force_bound(sim0, log)
+            ep = position_error(log)[1]
+            rows.append({"disturbance": name, "description": label, "K_f": kf_label, "status": log.status,
+                         "disturbance_time_s": t_d, "force_error_before_N": float(ef[~after][-1].max()),
+                         "force_error_max_after_N": float(ef[after].max()),
+                         "force_error_final_N": float(ef[-1].max()),
+                         "bound_max_after_N": float(B[after].max()),
+                         "final_position_error_mm": float(1e3 * ep[-1])})
+    by = {(r["disturbance"], r["K_f"]): r for r in rows}
+    holds = all(np.isfinite(r["bound_max_after_N"]) and r["status"] == "completed" for r in rows)
+    squeeze_rejected = by[("squeeze", "K_f > 0")]["force_error_final_N"] < by[("squeeze", "K_f = 0")]["force_error_final_N"]
+    return {"id": "theorem_2_disturbed",
+            "claim": "under a constant squeeze / load wrench, e_f + K_f∫e_f stays bounded and K_f > 0 reduces the "
+                     "squeeze's e_f (Theorem 2, eqs. 45, 60)",
+            "measured": {"runs": rows, "squeeze_final_force_error_lower_with_K_f": bool(squeeze_rejected)},
+            "holds": bool(holds and squeeze_rejected),
+            "departure": ("The paper has no disturbance; the disturbances are constant forces on the plant's "
+                          "applied_spatial_force input from half the horizon on, unknown to the controller.")}
 
 
 def _plot(sim, log, res, folder: Path) -> list[Path]:
@@ -257,7 +457,8 @@ def _plot(sim, log, res, folder: Path) -> list[Path]:
     return paths
 
 
-def run(output, *, duration: float | None = None, scenario: str | None = None, scenarios=None) -> dict:
+def run(output, *, duration: float | None = None, scenario: str | None = None, scenarios=None,
+        disturbances: bool = True) -> dict:
     """Runs the ``claims`` experiment and writes ``results.json``, ``claims.md`` and figures.
 
     Args:
@@ -265,6 +466,8 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, s
         duration: simulated time per scenario (s); default each scenario's own.
         scenario: a single scenario name or path instead of the default pair.
         scenarios: a list of scenarios (overrides ``scenario``).
+        disturbances: also run Theorem 2 under the disturbances of :data:`DISTURBANCES`, with K_f > 0
+            and K_f = 0 (four more runs per scenario; :func:`disturbed_theorem_2`).
 
     Returns:
         The results dict (as written to ``results.json``).
@@ -280,6 +483,9 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, s
         T = sc.duration if duration is None else float(duration)
         sim, log = simulate(sc, T)
         res = analyse(sim, log)
+        if disturbances:
+            res["claims"].insert(next(j for j, c in enumerate(res["claims"]) if c["id"] == "theorem_2") + 1,
+                                 disturbed_theorem_2(sc, T))
         figures += _plot(sim, log, res, folder)
         res.pop("_series")
         results["runs"].append(res)
@@ -297,17 +503,32 @@ def _headline(c: dict) -> str:
     m = c["measured"]
     i = c["id"]
     if i == "theorem_1_V":
-        return f"largest rise between samples {m['largest_relative_increase_between_samples']:.2e}; V_end/V0 = {m['V_end_over_V0']:.3g}"
+        return (f"largest rise between samples {m['largest_relative_increase_between_samples']:.2e}; "
+                f"V_end/V0 = {m['V_end_over_V0']:.3g}; V0 = {m['V0']:.3g} = kinetic {m['kinetic_part']['initial']:.2e} "
+                f"+ parameter {m['parameter_part']['initial']:.3g}; max kinetic {m['kinetic_part']['max']:.2e}; "
+                f"the 1 % allowance is {m['allowed_rise_over_max_kinetic']:.3g}× the max kinetic part")
+    if i == "theorem_1_eq59":
+        return (f"ΔV = {m['delta_V']:.4g} vs −∫ρᵀKρ = {m['minus_dissipation']:.4g}: residual "
+                f"{100 * m['residual_over_dissipation']:.2g} % of the dissipation (ΔV kinetic {m['kinetic_change']:.2e}, "
+                f"parameter {m['parameter_change']:.3g})")
     if i == "theorem_1_bounded_estimates":
         return f"max P̃ᵀΓP̃ / 2V(0) = {m['max_parameter_term_over_2V0']:.4f}"
     if i == "corollary_1":
         parts = []
         for v in m.values():
             if v.get("measured"):
-                parts.append(f"{v['signal']}: rate {v['fitted_rate_per_s']:.2f}/s (λ = {v['lambda_per_s']:g}), C = {v['envelope_constant']:.2f}")
+                win = ", ".join(f"[{k[:-2].replace('-', ', ')}] {r:.2f}" for k, r in v["windowed_rates_per_s"].items())
+                parts.append(f"{v['signal']}: rate {v['fitted_rate_per_s']:.2f}/s (λ = {v['lambda_per_s']:g}), "
+                             f"C = {v['envelope_constant']:.2f}; windows {win}")
         return "; ".join(parts) or "not measured"
     if i == "theorem_2":
-        return f"max {m['max_N']:.3g} N (first half {m['max_first_half_N']:.3g}, second half {m['max_second_half_N']:.3g})"
+        return (f"after the first wrench (t = {m['first_measured_wrench_t_s']:.3g} s): max {m['max_after_first_wrench_N']:.3g} N "
+                f"(first half {m['max_first_half_after_first_wrench_N']:.3g}, second half {m['max_second_half_N']:.3g}); "
+                f"‖e_f‖ max {m['force_error_max_after_first_wrench_N']:.3g} N, final {m['force_error_final_N']:.3g} N "
+                f"(t = 0 sample, before any wrench: {m['max_N']:.3g} N)")
+    if i == "theorem_2_disturbed":
+        return "; ".join(f"{r['disturbance']}, {r['K_f']}: ‖e_f‖ max {r['force_error_max_after_N']:.3g} N, "
+                         f"final {r['force_error_final_N']:.3g} N" for r in m["runs"])
     if i == "internal_forces_internal":
         return f"max ‖G F_I‖/‖F_e‖ = {m['max_relative_residual']:.1e}"
     if i == "proposition_5":
@@ -318,6 +539,19 @@ def _headline(c: dict) -> str:
     if i == "proposition_5_V_i":
         return ("net change of H_i over the hold: " + ", ".join(f"{c:+.1e}" for c in m["net_relative_change"])
                 + f"; largest rise between samples {max(m['H_largest_relative_increase_between_samples']):.1e}")
+    if i == "proposition_5_V_i_null_space":
+        return ("null-space part of ΔH_i: " + ", ".join(f"{c:+.1e}" for c in m["null_space_change"])
+                + "; range-space part: " + ", ".join(f"{c:+.1e}" for c in m["range_space_change"]))
+    if i in ("proposition_1", "proposition_2", "proposition_3"):
+        key = next(k for k in m if k.startswith("max_abs_") and k not in ("max_abs_first_half", "max_abs_second_half"))
+        return (f"max {m[key]:.3g} {key[8:]} ({100 * m['max_fraction_of_model_limit']:.0f} % of the model's limit); "
+                f"first half {m['max_abs_first_half']:.3g}, second half {m['max_abs_second_half']:.3g}")
+    if i == "assumption_A1":
+        return (f"max disagreement {m['max_position_disagreement_m']:.2e} m, "
+                f"{m['max_orientation_disagreement_rad']:.2e} rad")
+    if i == "assumption_A4":
+        return (f"max cond J_i " + ", ".join(f"{c:.3g}" for c in m["max_condition_number"])
+                + f"; damping engaged: {'yes' if m['max_singularity_damping'] > 0 else 'no'}")
     if i == "tracking":
         return f"final {m['final_position_error_m'] * 1e3:.3f} mm, {m['final_orientation_error_deg']:.4f}°"
     return ""

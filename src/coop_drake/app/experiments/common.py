@@ -45,6 +45,10 @@ __all__ = [
     "internal_force_bound",
     "internal_force_residual",
     "redundancy_costs",
+    "redundancy_cost_rate_parts",
+    "dissipated_energy",
+    "first_measured_wrench_index",
+    "applied_wrench_action",
     "load_regressor_norms",
     "position_error",
     "orientation_error",
@@ -230,6 +234,89 @@ def redundancy_costs(sim: CooperativeSimulation, log: SimulationLog) -> np.ndarr
         e = q[:, sl] - g.q_c[sl]
         out[:, i] = 0.5 * np.einsum("ti,ij,tj->t", e, g.M_h[i], e)
     return out
+
+
+def dissipated_energy(sim: CooperativeSimulation, log: SimulationLog) -> np.ndarray:
+    """(N,) ∫_0^t (ρ_rᵀK_rρ_r + ρ_oᵀK_oρ_o) dt, the right side of eq. (59) integrated (trapezoid rule
+    on the logged ρ_r = w(q̇ − v_r), ρ_o = w(ẋ − v_o) of eqs. 36–37): V(t) − V(0) = −this, if eq. (59) holds."""
+    g = sim.controller.gains
+    w = log["weight"].values[:, :1]
+    rho_r = w * log["velocity_error"].values
+    rho_o = w * log["load_velocity_error"].values
+    rate = np.einsum("ti,ij,tj->t", rho_r, g.K_r, rho_r) + np.einsum("ti,ij,tj->t", rho_o, g.K_o, rho_o)
+    return cumulative_integral(log["velocity_error"].times, rate)
+
+
+def redundancy_cost_rate_parts(sim: CooperativeSimulation, log: SimulationLog) -> tuple[np.ndarray, np.ndarray]:
+    """(N, k) null-space and range-space parts of Ḣ_i = ∇H_iᵀq̇_i (eqs. 88, 91), per arm.
+
+    q̇_i = P_J q̇_i + J⁺J q̇_i with P_J = I − J⁺J (eq. 33): the null-space part ∇H_iᵀP_Jq̇_i is what
+    eq. (91) bounds (it is μ‖P_J∇H_i‖² for the self-motion of eq. 89); the range-space part
+    ∇H_iᵀJ⁺Jq̇_i is the load's motion seen by H_i. J is the arm's tool Jacobian of Drake's
+    controller plant at the logged q (its null space is that of J_i of eq. 21: T_i is invertible).
+    """
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    from coop_drake.plant.cooperative_plant import arm_controller_plant
+
+    g = sim.controller.gains
+    n = sim.handle.n
+    x = log["arm_state"].values
+    q, qdot = x[:, :n], x[:, n:]
+    null = np.zeros((q.shape[0], sim.handle.k))
+    rng = np.zeros_like(null)
+    for i, sl in enumerate(sim.handle.q_slices):
+        plant = arm_controller_plant(sim.scenario, i)
+        context = plant.CreateDefaultContext()
+        tool = plant.GetFrameByName("tool")
+        for j in range(q.shape[0]):
+            plant.SetPositions(context, q[j, sl])
+            J = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, tool, [0, 0, 0],
+                                                  plant.world_frame(), plant.world_frame())
+            grad = g.M_h[i] @ (q[j, sl] - g.q_c[sl])  # ∇H_i of eq. (88)
+            range_motion = np.linalg.pinv(J) @ (J @ qdot[j, sl])
+            rng[j, i] = grad @ range_motion
+            null[j, i] = grad @ (qdot[j, sl] - range_motion)
+    return null, rng
+
+
+def first_measured_wrench_index(log: SimulationLog) -> int:
+    """Index of the first log sample after the plant's first step: the wrist sensors report the weld
+    reaction forces of the last step, so at t = 0 they show no grasp force (only the tool's weight)
+    and e_f = −F_I,d; 0 if the log has no later sample."""
+    later = np.flatnonzero(log["measured_wrenches"].times > 0)
+    return int(later[0]) if later.size else 0
+
+
+def applied_wrench_action(wrenches):
+    """A :func:`run_simulation` action that applies constant, unmodelled spatial forces from then on.
+
+    Args:
+        wrenches: a callable ``(sim, plant_context) -> [(body, p_BoBq_B, torque_W, force_W), ...]``
+            (evaluated once, when the action runs): the body, the point of application in its frame
+            and the torque and force in world axes (the controller is not told). They are fixed on
+            the plant's ``applied_spatial_force`` input.
+    """
+
+    def action(sim: CooperativeSimulation, root_context) -> str:
+        from pydrake.multibody.math import SpatialForce
+        from pydrake.multibody.plant import ExternallyAppliedSpatialForce
+
+        plant = sim.handle.plant
+        plant_context = plant.GetMyMutableContextFromRoot(root_context)
+        applied = wrenches(sim, plant_context)
+        forces = []
+        for body, point, torque, force in applied:
+            f = ExternallyAppliedSpatialForce()
+            f.body_index = body.index()
+            f.p_BoBq_B = np.asarray(point, float)
+            f.F_Bq_W = SpatialForce(np.asarray(torque, float), np.asarray(force, float))
+            forces.append(f)
+        plant.get_applied_spatial_force_input_port().FixValue(plant_context, forces)
+        return "applied " + ", ".join(f"{np.linalg.norm(f):.3g} N, {np.linalg.norm(m):.3g} N·m on {b.name()}"
+                                      for b, _, m, f in applied)
+
+    return action
 
 
 def load_regressor_norms(sim: CooperativeSimulation, log: SimulationLog, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
