@@ -29,7 +29,7 @@ def test_bad_name_duration_and_option_are_clear_errors(tmp_path):
     assert main(["experiment", "self_motion", "--duration", "0", "--output", str(tmp_path)]) == 1
     with pytest.raises(SystemExit):
         main(["experiment", "nope"])
-    assert set(EXPERIMENTS) == {"claims", "ablations", "weighting", "payload_change", "self_motion"}
+    assert set(EXPERIMENTS) == {"claims", "ablations", "weighting", "payload_change", "self_motion", "excitation"}
 
 
 @pytest.fixture(scope="module")
@@ -167,3 +167,17 @@ def test_self_motion_keeps_the_load_still(tmp_path):
         assert arm["null_space_residual_end"] < 0.1 * arm["null_space_residual_start"]
         assert arm["joint_displacement_rad"] > 0.01
 
+
+def test_excitation_reports_the_base_parameter_count(tmp_path):
+    res = run_experiment("excitation", tmp_path, duration=4.0)
+    runs = {r["trajectory"]: r for r in res["runs"]}
+    assert list(runs) == ["point_to_point", "multisine"]
+    for r in runs.values():
+        assert r["status"] == "completed"
+        # Y_r of a serial chain has dependent columns: the rank is below the parameter count
+        assert 0 < r["well_excited_count"] <= r["base_parameter_count"] < r["parameter_count"]
+        sv = r["singular_values_over_max"]
+        assert sv[0] == 1.0 and all(a >= b for a, b in zip(sv, sv[1:]))
+    # the multisine excites more combinations than the single move (measured at 4 s: 95 against 88 of 103)
+    assert runs["multisine"]["well_excited_count"] > runs["point_to_point"]["well_excited_count"]
+    assert (tmp_path / "excitation.png").exists() and "| multisine |" in (tmp_path / "excitation.md").read_text()

@@ -9,7 +9,7 @@ from coop_drake.errors import TrajectoryConfigError
 from coop_drake.geometry.rotation import orientation_error, quaternion_to_rotation_matrix, rotation_exp, rotation_log
 from coop_drake.systems.trajectory_source import AddLoadTrajectorySource, DesiredLoadState, LoadTrajectorySource
 from coop_drake.trajectories import load_state_layout as layout
-from coop_drake.trajectories.load_trajectory import STATE_SIZE, Hold, Periodic, PointToPoint, Sequence, quintic
+from coop_drake.trajectories.load_trajectory import STATE_SIZE, Hold, Multisine, Periodic, PointToPoint, Sequence, quintic
 
 R0 = rotation_exp([0.2, -0.4, 0.3])
 RG = rotation_exp([-1.0, 0.8, 2.0])
@@ -27,7 +27,10 @@ def make_trajectories():
                     Periodic([0.5, 0.0, 0.4], R0, 0.1, 1.0, duration=3.0)])
     two_turns = PointToPoint([0.1, 0.2, 0.3], R0, [0.2, 0.2, 0.3], None, duration=2.0,
                              rotation_vector=[4 * math.pi, 0.0, 0.0])
-    return {"p2p": p2p, "circle": circ, "eight": eight, "seq": seq, "two_turns": two_turns}
+    # large rotations (0.5–0.7 rad) so the composed Rx Ry Rz terms of ω and α matter
+    multisine = Multisine([0.1, 0.2, 0.3], R0, [0.03, 0.05, 0.02], [0.5, 0.7, 0.6], 2.0,
+                          [[1, 5], [2, 7], [3], [1, 4], [2, 6], [3, 5]], ramp_time=1.0, duration=5.0)
+    return {"p2p": p2p, "circle": circ, "eight": eight, "seq": seq, "two_turns": two_turns, "multisine": multisine}
 
 
 TRAJ = make_trajectories()
@@ -287,3 +290,32 @@ def test_a_large_wobble_is_followed_as_given():
     times = np.linspace(0.0, 6.0, 6001)
     angle = _turned_angle(traj, times, np.array([0.0, 0.0, 1.0]))
     assert abs(np.max(np.abs(angle)) - math.radians(270.0)) < 1e-4
+
+
+def test_multisine_starts_and_ends_at_rest_and_moves_all_six_coordinates():
+    ms = TRAJ["multisine"]
+    for t in (-1.0, 0.0, 5.0, 7.0):
+        s = ms(t)
+        assert_at_rest(s)
+        np.testing.assert_allclose(s.p, [0.1, 0.2, 0.3], atol=1e-15)
+        np.testing.assert_allclose(s.R, R0, atol=1e-15)
+    samples = np.array([np.concatenate((ms(t).p, rotation_log(ms(t).R @ R0.T))) for t in np.linspace(1.0, 4.0, 61)])
+    assert np.all(samples.std(axis=0) > 1e-3)  # every coordinate moves
+    assert np.all(np.abs(samples[:, :3] - [0.1, 0.2, 0.3]).max(axis=0) <= np.array([0.03, 0.05, 0.02]) * (1 + 1e-12))
+
+
+def test_multisine_from_the_config_and_its_errors():
+    cfg = TrajectoryConfig(kind="multisine", period=2.0, cycles=3.0, start_delay=0.5)
+    assert cfg.motion_time() == 6.5
+    traj = cfg.build(np.zeros(3), np.eye(3))
+    assert_at_rest(traj(0.5))
+    assert_at_rest(traj(6.5))
+    assert np.linalg.norm(traj(3.0).v) > 0
+    with pytest.raises(TrajectoryConfigError, match=r"harmonics\[2\] must be a non-empty list of positive integers"):
+        TrajectoryConfig(kind="multisine", excitation_harmonics=[[1], [2], [0.5], [1], [1], [1]]).build(np.zeros(3), np.eye(3))
+    with pytest.raises(TrajectoryConfigError, match="one list per coordinate"):
+        TrajectoryConfig(kind="multisine", excitation_harmonics=[[1]]).build(np.zeros(3), np.eye(3))
+    with pytest.raises(TrajectoryConfigError, match="amplitudes must be >= 0"):
+        TrajectoryConfig(kind="multisine", excitation_amplitude=[0.1, -0.1, 0]).build(np.zeros(3), np.eye(3))
+    with pytest.raises(TrajectoryConfigError, match="period and cycles must be > 0"):
+        TrajectoryConfig(kind="multisine", cycles=0.0).build(np.zeros(3), np.eye(3))

@@ -8,9 +8,9 @@ import numpy as np
 
 from coop_drake.errors import TrajectoryConfigError
 from coop_drake.geometry.rotation import rotation_exp
-from coop_drake.trajectories.load_trajectory import Hold, LoadTrajectory, Periodic, PointToPoint, Sequence
+from coop_drake.trajectories.load_trajectory import Hold, LoadTrajectory, Multisine, Periodic, PointToPoint, Sequence
 
-TRAJECTORY_KINDS = ("point_to_point", "periodic", "hold")
+TRAJECTORY_KINDS = ("point_to_point", "periodic", "hold", "multisine")
 
 
 
@@ -24,7 +24,11 @@ class TrajectoryConfig:
     Attributes:
         kind: ``"point_to_point"`` (minimum-jerk move, then a hold),
             ``"periodic"`` (circle or figure-eight with an orientation wobble,
-            ramped in and out, then a hold) or ``"hold"`` (stay at the start).
+            ramped in and out, then a hold), ``"hold"`` (stay at the start) or
+            ``"multisine"`` (a sum of sines in all six load coordinates, ramped in and
+            out over one ``period``, ``cycles`` periods long, then a hold: persistent
+            excitation for the parameter estimates; see
+            :class:`~coop_drake.trajectories.load_trajectory.Multisine`).
         start_delay: time held at the initial pose before the motion (s).
         displacement: point_to_point: goal position minus start position (m, world).
         rotation_deg: point_to_point: the turn of the load, a world-frame
@@ -42,6 +46,10 @@ class TrajectoryConfig:
         wobble_deg: periodic: amplitude of the orientation wobble (degrees).
         wobble_axis: periodic: world axis of the wobble.
         wobble_period: periodic: period of the wobble (s); 0 means ``period``.
+        excitation_amplitude: multisine: amplitude of x, y, z (m, world).
+        excitation_rotation_deg: multisine: amplitude of the rotations about world x, y, z (degrees).
+        excitation_harmonics: multisine: six lists of positive integers, the harmonics of
+            1/``period`` in x, y, z and the three rotations.
     """
 
     kind: str = "point_to_point"
@@ -57,12 +65,16 @@ class TrajectoryConfig:
     wobble_deg: float = 8.0
     wobble_axis: list[float] = dataclasses.field(default_factory=lambda: [1.0, 0.0, 0.0])
     wobble_period: float = 0.0
+    excitation_amplitude: list[float] = dataclasses.field(default_factory=lambda: [0.03, 0.03, 0.03])
+    excitation_rotation_deg: list[float] = dataclasses.field(default_factory=lambda: [6.0, 6.0, 6.0])
+    excitation_harmonics: list[list[int]] = dataclasses.field(
+        default_factory=lambda: [[1, 5], [2, 7], [3, 8], [1, 4], [2, 6], [3, 5]])
 
     def motion_time(self) -> float:
         """Duration of the motion, from the start of the run to the final hold (s)."""
         if self.kind == "point_to_point":
             return self.start_delay + self.move_time
-        if self.kind == "periodic":
+        if self.kind in ("periodic", "multisine"):
             return self.start_delay + self.cycles * self.period
         return self.start_delay
 
@@ -108,6 +120,15 @@ class TrajectoryConfig:
                         duration=self.cycles * self.period,
                     )
                 )
+                segments.append(Hold(p0, R0))
+            elif self.kind == "multisine":
+                if not (self.period > 0 and self.cycles > 0):
+                    raise TrajectoryConfigError("trajectory.period and cycles must be > 0")
+                duration = self.cycles * self.period
+                segments.append(Multisine(
+                    p0, R0, self.excitation_amplitude, np.radians(np.asarray(self.excitation_rotation_deg, dtype=float)),
+                    self.period, self.excitation_harmonics, ramp_time=min(self.period, 0.5 * duration),
+                    duration=duration))
                 segments.append(Hold(p0, R0))
         except TrajectoryConfigError:
             raise

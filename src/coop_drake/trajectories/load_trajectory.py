@@ -15,7 +15,8 @@ mutually consistent (tested against finite differences).
 Classes: :class:`Hold`, :class:`PointToPoint` (quintic / minimum-jerk; the geodesic
 rotation between two orientations, or a given rotation vector of any angle),
 :class:`Periodic` (circle or figure-eight with an orientation wobble,
-smoothly ramped in and out) and :class:`Sequence` (back-to-back segments).
+smoothly ramped in and out), :class:`Multisine` (a sum of sines in all six load
+coordinates, for persistent excitation) and :class:`Sequence` (back-to-back segments).
 :class:`coop_drake.systems.trajectory_source.LoadTrajectorySource` wraps any of them as a
 Drake ``LeafSystem``.
 """
@@ -41,6 +42,7 @@ __all__ = [
     "Hold",
     "PointToPoint",
     "Periodic",
+    "Multisine",
     "Sequence",
     "quintic",
 ]
@@ -439,6 +441,106 @@ class Periodic(LoadTrajectory):
         out[QUATERNION] = math.cos(0.5 * th) * self._m_c + math.sin(0.5 * th) * self._m_s
         out[ANGULAR_VELOCITY] = dth * self._axis  # omega = thetadot axis
         out[ANGULAR_ACCELERATION] = ddth * self._axis  # alpha = thetaddot axis
+
+
+def _ramp_in_out(t: float, ramp_time: float, duration: float) -> tuple[float, float, float]:
+    """``beta, beta', beta''``: quintic up on [0, T_r], 1, quintic down on [D − T_r, D], 0 outside."""
+    if t <= 0.0 or t >= duration:
+        return 0.0, 0.0, 0.0
+    if t < ramp_time:
+        b, db, ddb = quintic(t / ramp_time)
+        return b, db / ramp_time, ddb / (ramp_time * ramp_time)
+    if t > duration - ramp_time:
+        b, db, ddb = quintic((duration - t) / ramp_time)
+        return b, -db / ramp_time, ddb / (ramp_time * ramp_time)
+    return 1.0, 0.0, 0.0
+
+
+class Multisine(LoadTrajectory):
+    """A sum of sines in all six load coordinates, ramped in and out: a persistently exciting motion.
+
+    Exact formula, with ``Om = 2 pi / period`` and for each coordinate ``j`` (x, y, z, then the
+    rotations about world x, y, z) its harmonics ``h_jm`` (positive integers):
+
+    * ``c_j(t) = A_j / M_j sum_m (h_j1 / h_jm) sin(h_jm Om t + pi m^2 / M_j)`` (amplitudes falling
+      like ``1 / h`` so that the accelerations of the high harmonics stay moderate; Schroeder
+      phases ``pi m^2 / M_j`` keep the peaks low); ``|c_j| <= A_j``;
+    * ramp ``beta``: quintic up on ``[0, T_r]`` and down on ``[D - T_r, D]``, 0 outside;
+      ``x_j = beta c_j`` with ``x_j' = beta' c_j + beta c_j'`` and
+      ``x_j'' = beta'' c_j + 2 beta' c_j' + beta c_j''``;
+    * ``p = p0 + x_{0:3}``; ``R = Rx(x_3) Ry(x_4) Rz(x_5) R0`` (rotations about the WORLD axes,
+      composed left to right), so ``omega = x_3' e_x + x_4' Rx e_y + x_5' Rx Ry e_z`` and
+      ``alpha = x_3'' e_x + x_4'' Rx e_y + x_4' (x_3' e_x) x Rx e_y + x_5'' Rx Ry e_z
+      + x_5' (x_3' e_x + x_4' Rx e_y) x Rx Ry e_z``.
+
+    Args:
+        p0: ``(3,)`` start (and end) position.
+        R0: start (and end) rotation, ``(3, 3)`` or ``(4,)``.
+        position_amplitudes: ``A_0..A_2`` (m, ``>= 0``).
+        rotation_amplitudes: ``A_3..A_5`` (rad, ``>= 0``).
+        period: ``> 0``, the fundamental's period (s).
+        harmonics: six lists of positive integers, one per coordinate.
+        ramp_time: ``T_r > 0``.
+        duration: ``D >= 2 T_r`` (finite).
+    """
+
+    def __init__(self, p0, R0, position_amplitudes, rotation_amplitudes, period: float, harmonics, *,
+                 ramp_time: float, duration: float):
+        amplitudes = np.concatenate((_as_vec3("position_amplitudes", position_amplitudes),
+                                     _as_vec3("rotation_amplitudes", rotation_amplitudes)))
+        if np.any(amplitudes < 0):
+            raise ValueError(f"multisine amplitudes must be >= 0; got {amplitudes.tolist()}")
+        for name, val in (("period", period), ("ramp_time", ramp_time), ("duration", duration)):
+            if not (math.isfinite(val) and val > 0):
+                raise ValueError(f"{name} must be finite and > 0; got {val}")
+        if duration < 2 * ramp_time:
+            raise ValueError(f"duration must be >= 2 * ramp_time = {2 * ramp_time}; got {duration}")
+        if len(harmonics) != 6:
+            raise ValueError(f"harmonics needs one list per coordinate (6); got {len(harmonics)}")
+        self._terms = []  # per coordinate: (amplitudes, angular frequencies, phases)
+        Om = 2 * math.pi / period
+        for j, h in enumerate(harmonics):
+            h = np.asarray(h, dtype=float).reshape(-1)
+            if h.size == 0 or np.any(h <= 0) or np.any(h != np.round(h)):
+                raise ValueError(f"harmonics[{j}] must be a non-empty list of positive integers; got {h.tolist()}")
+            M = h.size
+            m = np.arange(1, M + 1)
+            self._terms.append((amplitudes[j] / M * h[0] / h, h * Om, math.pi * m * m / M))
+        self.duration = float(duration)
+        self._Tr = float(ramp_time)
+        self._p0 = _as_vec3("p0", p0)
+        self._q0 = _as_quaternion("R0", R0)
+
+    def _coordinates(self, t):
+        """(6, 3): x_j, x_j', x_j'' of the six coordinates."""
+        b, db, ddb = _ramp_in_out(t, self._Tr, self.duration)
+        out = np.zeros((6, 3))
+        if b == 0.0 and db == 0.0 and ddb == 0.0:
+            return out
+        for j, (a, w, phi) in enumerate(self._terms):
+            s, c = np.sin(w * t + phi), np.cos(w * t + phi)
+            f, df, ddf = float(a @ s), float((a * w) @ c), float(-(a * w * w) @ s)
+            out[j] = (b * f, db * f + b * df, ddb * f + 2 * db * df + b * ddf)
+        return out
+
+    def _fill(self, t, out):
+        x = self._coordinates(t)
+        out[POSITION] = self._p0 + x[:3, 0]
+        out[VELOCITY] = x[:3, 1]
+        out[ACCELERATION] = x[:3, 2]
+        th, dth, ddth = x[3:, 0], x[3:, 1], x[3:, 2]
+        axes = np.eye(3)
+        quats = [np.concatenate(([math.cos(0.5 * th[i])], math.sin(0.5 * th[i]) * axes[i])) for i in range(3)]
+        q = quaternion_multiply(quaternion_multiply(quaternion_multiply(quats[0], quats[1]), quats[2]), self._q0)
+        out[QUATERNION] = q
+        Rx = rotation_exp(th[0] * axes[0])
+        Rxy = Rx @ rotation_exp(th[1] * axes[1])
+        u_y, u_z = Rx @ axes[1], Rxy @ axes[2]  # the second and third world rotation axes, as turned
+        w_x = dth[0] * axes[0]
+        w_xy = w_x + dth[1] * u_y
+        out[ANGULAR_VELOCITY] = w_xy + dth[2] * u_z
+        out[ANGULAR_ACCELERATION] = (ddth[0] * axes[0] + ddth[1] * u_y + dth[1] * np.cross(w_x, u_y)
+                                     + ddth[2] * u_z + dth[2] * np.cross(w_xy, u_z))
 
 
 class Sequence(LoadTrajectory):

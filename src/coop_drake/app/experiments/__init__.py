@@ -4,13 +4,16 @@ Each experiment is a module with a ``run(output, *, duration=None, scenario=None
 function that simulates, writes PNG figures and a ``results.json`` into
 ``output`` and returns the results dict:
 
-* ``claims`` — Theorem 1 (eqs. 54–59), Corollary 1, Theorem 2 (eq. 60, 16),
-  Proposition 5 (eqs. 88–91) and e → 0, measured;
+* ``claims`` — Theorem 1 (eqs. 54–59, also eq. 59 as an equality), Corollary 1, Theorem 2
+  (eq. 60, 16; also under disturbances), Proposition 5 (eqs. 88–91), Propositions 1–3,
+  assumptions A1 and A4, and e → 0, measured;
 * ``ablations`` — the adaptive law against five variants with one part removed;
 * ``weighting`` — the exact w_t = e^{λt} against the capped weighting over a long horizon;
 * ``payload_change`` — the load mass changes by +50 % during a hold; re-adaptation;
 * ``self_motion`` — the load held still while the arms move on their self-motion
-  manifolds to the minimiser of H_i (eq. 88; the paper's Figure 1).
+  manifolds to the minimiser of H_i (eq. 88; the paper's Figure 1);
+* ``excitation`` — the rank of the stacked regressor of eqs. (17)–(18) along a run and the
+  error of the identifiable parameter combinations, point-to-point against multisine.
 
 Use :func:`run_experiment` (also ``coop-drake experiment NAME``).
 """
@@ -21,7 +24,7 @@ import importlib
 
 from coop_drake.app.experiments.common import ExperimentError
 
-EXPERIMENTS = ("claims", "ablations", "weighting", "payload_change", "self_motion")
+EXPERIMENTS = ("claims", "ablations", "weighting", "payload_change", "self_motion", "excitation")
 
 __all__ = ["EXPERIMENTS", "ExperimentError", "run_experiment"]
 

@@ -4,13 +4,18 @@ For each scenario (default ``two_iiwa_box`` and ``three_iiwa_plate``) one run of
 the adaptive law (44)–(47) is measured against:
 
 * Theorem 1 — V of eq. (54) is non-increasing (V̇ = −ρ_rᵀK_rρ_r − ρ_oᵀK_oρ_o,
-  eq. 59) and P̂_r, P̂_o stay bounded (P̃ᵀΓP̃ ≤ 2V(0)).
+  eq. 59; its kinetic and parameter parts shown), eq. (59) integrated as an equality
+  (the residual as a fraction of the dissipated energy) and P̂_r, P̂_o stay bounded
+  (P̃ᵀΓP̃ ≤ 2V(0)).
 * Corollary 1 — ‖q̇ − v_r‖ = ‖ρ_r‖e^{−λt} and ‖ẋ − v_o‖ = ‖ρ_o‖e^{−λt} decay at the
-  rate λ while w_t = e^{λt} grows (fitted rate and envelope constant).
-* Theorem 2 — e_f + K_f∫e_f stays bounded (eq. 60) and F_I is internal, G F_I = 0
-  (eq. 16).
+  rate λ while w_t = e^{λt} grows (fitted rate, windowed rates and envelope constant).
+* Theorem 2 — e_f + K_f∫e_f stays bounded (eq. 60; maxima after the first measured
+  wrench), also under a squeeze and an unmodelled load wrench with K_f > 0 and K_f = 0,
+  and F_I is internal, G F_I = 0 (eq. 16).
 * Proposition 5 — during the hold, ‖P_J∇H‖ → 0 and V_i = H_i(q_i) of eqs. (88),
-  (90) is non-increasing (eq. 91), so q_i → q_i*.
+  (90) is non-increasing (eq. 91), also its null-space part alone, so q_i → q_i*.
+* Propositions 1–3 — q, q̇, τ bounded (within the models' limits); assumptions A1
+  (the arms agree on the load pose) and A4 (J_i of full rank).
 * the load pose error e of eq. (29) → 0.
 """
 
