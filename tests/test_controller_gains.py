@@ -128,7 +128,8 @@ def test_gain_names_cover_every_yaml_key_and_every_gains_field_once():
     assert [r.yaml_key for r in rows] == [f.name for f in dataclasses.fields(ControllerConfig)]
     fields = [r.gains_field for r in rows if r.gains_field]
     assert sorted(fields) == sorted(f.name for f in dataclasses.fields(ControllerGains))
-    assert [r.yaml_key for r in rows if not r.gains_field] == ["initial_estimate", "model_armature", "model_friction"]
+    assert [r.yaml_key for r in rows if not r.gains_field] == ["initial_estimate", "model_armature", "model_friction",
+                                                                   "kind", "baseline"]
     assert controller_config.GAINS_FIELD["joint_damping"] == "K_r"
     for r in rows:
         assert r.symbol and r.unit and r.yaml_form and r.gains_shape, r

@@ -29,7 +29,7 @@ def test_bad_name_duration_and_option_are_clear_errors(tmp_path):
     assert main(["experiment", "self_motion", "--duration", "0", "--output", str(tmp_path)]) == 1
     with pytest.raises(SystemExit):
         main(["experiment", "nope"])
-    assert set(EXPERIMENTS) == {"claims", "ablations", "weighting", "payload_change", "self_motion"}
+    assert set(EXPERIMENTS) == {"claims", "ablations", "weighting", "payload_change", "self_motion", "baselines"}
 
 
 @pytest.fixture(scope="module")

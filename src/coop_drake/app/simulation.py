@@ -26,6 +26,7 @@ from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
 from coop_drake.dynamics.arm_chain import true_parameters
 from coop_drake.plant.arm_model import arm_chain_of
+from coop_drake.systems.baseline_controllers import add_baseline_controller
 from coop_drake.systems.controller import AddAdaptiveCooperativeController, AdaptiveCooperativeController
 from coop_drake.config.controller_config import ControllerConfig, make_gains
 from coop_drake.config.fault_config import FaultConfig
@@ -249,7 +250,10 @@ def build_simulation(
 
     Args:
         scenario: the scenario (validated).
-        controller_config: overrides ``scenario.controller`` (ablations use this).
+        controller_config: overrides ``scenario.controller`` (ablations use this). Its
+            ``kind`` picks the controller: the adaptive law or one of the baselines of
+            :mod:`coop_drake.systems.baseline_controllers` (same ports, same logged
+            signals; ``computed_torque_integral`` gets the gains with Γ⁻¹ = 0).
         log_period: sampling period of the loggers (s).
         meshcat: a ``pydrake.geometry.Meshcat`` to visualise on (None: no
             visualisation, the default; it costs time at every publish).
@@ -275,6 +279,10 @@ def build_simulation(
         The :class:`CooperativeSimulation`.
     """
     config = scenario.controller if controller_config is None else controller_config
+    kind = config.check_kind()
+    if kind == "computed_torque_integral":  # the law with Γ⁻¹ = 0: P̂ stays nominal
+        config = dataclasses.replace(config, robot_adaptation=[0.0] * len(config.robot_adaptation),
+                                     load_adaptation=[0.0, 0.0])
     if faults is None:
         faults = getattr(scenario, "faults", None)
     if faults is not None:
@@ -316,19 +324,21 @@ def build_simulation(
         derived_joint_damping=None if config.joint_damping else inertia.default_joint_damping(),
         derived_load_damping=None if config.load_damping else inertia.default_load_damping(),
     )
-    controller = AddAdaptiveCooperativeController(
-        builder,
+    controller_args = (
         arm_plants,
         controller_grasps,
         config.initial_estimate.robot_parameters(true_per_arm, parameter_layouts, arm_names=list(handle.arm_names),
                                                  body_names=[c.body_names for c in chains]),
         config.initial_estimate.load_parameters(P_o_true),
         gains,
-        tool_body=scenario.arms[0].tool_body,
-        backend=controller_backend,
-        model_armature=joint_terms["armature"],
-        model_friction=joint_terms["friction"],
     )
+    controller_kwargs = dict(tool_body=scenario.arms[0].tool_body, backend=controller_backend,
+                             model_armature=joint_terms["armature"], model_friction=joint_terms["friction"])
+    if kind == "adaptive":
+        controller = AddAdaptiveCooperativeController(builder, *controller_args, **controller_kwargs)
+    else:
+        controller = add_baseline_controller(builder, kind, config.baseline, controller_args, controller_kwargs,
+                                             inertia, np.concatenate(initial.q_arms))
     X_WL0 = initial.X_WLoad
     trajectory = scenario.trajectory.build(X_WL0.translation(), X_WL0.rotation().matrix())
     source = builder.AddSystem(LoadTrajectorySource(trajectory))

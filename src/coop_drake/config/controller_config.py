@@ -19,6 +19,7 @@ from coop_drake.dynamics.inertial_parameters import load_parameter_violation, ro
 from coop_drake.dynamics.robot_parameters import (BODY_PARAMETER_COUNT, PARAMETER_KINDS, ArmParameterLayout,
                                                   RobotParameterLayout, checked_joint_term_rule)
 from coop_drake.errors import ParameterEstimateError
+from coop_drake.law.baseline_laws import CONTROLLER_KINDS
 from coop_drake.law.gains import ControllerGains, GainError
 from coop_drake.law.weighting import WeightingSchedule
 
@@ -81,6 +82,12 @@ GAIN_NAMES = (
              "not a gain: the layout of P_r"),
     GainName("model_friction", "", "viscous frictions b_j in P_r: columns v_j of Y_r (17)", "—",
              "auto (joints whose model declares damping), all or none; each arm", "not a gain: the layout of P_r"),
+    GainName("kind", "", "which controller: the law (44)–(47) or a baseline", "—",
+             "adaptive (default), pd_gravity, computed_torque_integral or cartesian_impedance",
+             "not a gain: selects the controller system"),
+    GainName("baseline", "", "the baselines' gains (not the paper's)", "rad/s, 1/s, 1/s², N/m, N·m/rad, …",
+             "{joint_frequency, ik_gain, integral_gain, cartesian_stiffness, cartesian_damping, null_stiffness}",
+             "not a gain of the law: BaselineConfig"),
 )
 
 #: ControllerGains field of each gain's YAML key (the rows of :data:`GAIN_NAMES` that are gains).
@@ -260,6 +267,54 @@ class InitialEstimateConfig:
 
 
 @dataclasses.dataclass
+class BaselineConfig:
+    """Gains of the non-adaptive baselines (``controller.kind`` other than ``adaptive``;
+    :mod:`coop_drake.systems.baseline_controllers`). All use the nominal parameters,
+    i.e. ``initial_estimate``. How the defaults were tuned: docs/results.md, "Baselines".
+
+    Attributes:
+        joint_frequency: PD (``pd_gravity``): ω (rad/s); per joint
+            K_p = ω² M_jj and K_d = 2ω M_jj with M_jj the diagonal of the arm's mass
+            matrix at its nominal posture (critically damped joint by joint).
+        ik_gain: PD: k_ik (1/s) of the resolved-rate IK that gives q_d.
+        integral_gain: ``computed_torque_integral``: K_I (1/s²) of v_o = ẋ_d − γe − K_I ∫e.
+        cartesian_stiffness: ``cartesian_impedance``: [N/m, N·m/rad] of each tool's spring.
+        cartesian_damping: [N·s/m, N·m·s/rad] of each tool's damper.
+        null_stiffness: impedance: the null-space posture spring (N·m/rad) toward q_c;
+            its damper is ``joint_damping`` (K_r, the scenario's or derived).
+    """
+
+    joint_frequency: float = 30.0
+    ik_gain: float = 20.0
+    integral_gain: float = 4.0
+    cartesian_stiffness: list[float] = dataclasses.field(default_factory=lambda: [24000.0, 1200.0])
+    cartesian_damping: list[float] = dataclasses.field(default_factory=lambda: [700.0, 28.0])
+    null_stiffness: float = 10.0
+
+    def check(self) -> None:
+        """Raises GainError naming the ``controller.baseline.<key>`` that is not finite and
+        positive (or ≥ 0 where 0 is allowed) or has the wrong number of values."""
+        for key in ("joint_frequency", "ik_gain"):
+            value = getattr(self, key)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise GainError(f"controller.baseline.{key} must be a finite number > 0, got {value!r}")
+        for key in ("integral_gain", "null_stiffness"):
+            value = getattr(self, key)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise GainError(f"controller.baseline.{key} must be a finite number >= 0, got {value!r}")
+        for key in ("cartesian_stiffness", "cartesian_damping"):
+            v = np.asarray(getattr(self, key), dtype=float).reshape(-1)
+            if v.shape != (2,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
+                raise GainError(f"controller.baseline.{key} must be 2 finite values > 0 [translation, rotation], "
+                                f"got {getattr(self, key)!r}")
+
+    def cartesian_gains(self) -> tuple[np.ndarray, np.ndarray]:
+        """(K_x, D_x) diagonals (6,) each: [translation ×3, rotation ×3]."""
+        K, D = (np.repeat(np.asarray(v, dtype=float), 3) for v in (self.cartesian_stiffness, self.cartesian_damping))
+        return K, D
+
+
+@dataclasses.dataclass
 class ControllerConfig:
     """Gains of the adaptive law (44)–(47) and of the redundancy cost (88).
 
@@ -302,6 +357,10 @@ class ControllerConfig:
             ``all`` or ``none``.
         model_friction: likewise for a viscous friction parameter b_j (``auto``: the
             joints whose model declares damping, ``<dynamics damping=…>``).
+        kind: which controller the closed loop uses: ``adaptive`` (the default, the
+            paper's law) or a baseline, ``pd_gravity``, ``computed_torque_integral`` or
+            ``cartesian_impedance`` (:data:`coop_drake.law.baseline_laws.CONTROLLER_KINDS`).
+        baseline: the baselines' own gains (:class:`BaselineConfig`).
     """
 
     gamma: float = 2.0
@@ -320,6 +379,20 @@ class ControllerConfig:
     initial_estimate: InitialEstimateConfig = dataclasses.field(default_factory=InitialEstimateConfig)
     model_armature: str = "auto"
     model_friction: str = "auto"
+    kind: str = "adaptive"
+    baseline: BaselineConfig = dataclasses.field(default_factory=BaselineConfig)
+
+    def check_kind(self) -> str:
+        """``kind``, checked; with a baseline also its gains (:meth:`BaselineConfig.check`).
+
+        Raises:
+            GainError: ``controller.kind`` is not one of :data:`CONTROLLER_KINDS`, naming them.
+        """
+        if self.kind not in CONTROLLER_KINDS:
+            raise GainError(f"controller.kind must be one of {', '.join(CONTROLLER_KINDS)}; got {self.kind!r}")
+        if self.kind != "adaptive":
+            self.baseline.check()
+        return self.kind
 
     def joint_term_rules(self) -> dict:
         """``{"armature": model_armature, "friction": model_friction}``, checked (the keyword

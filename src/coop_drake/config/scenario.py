@@ -31,7 +31,7 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from coop_drake.errors import MissingPackageError, ParameterEstimateError, ScenarioError
+from coop_drake.errors import GainError, MissingPackageError, ParameterEstimateError, ScenarioError
 from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.config.fault_config import FaultConfig, FaultConfigError
 from coop_drake.config.model_files import (
@@ -326,6 +326,10 @@ class Scenario:
         try:
             self.controller.initial_estimate.check()
         except ParameterEstimateError as e:
+            raise ScenarioError(f"{label}: {e}") from None
+        try:
+            self.controller.check_kind()
+        except GainError as e:
             raise ScenarioError(f"{label}: {e}") from None
         if self.faults is not None:
             try:

@@ -126,6 +126,9 @@ class AdaptiveCooperativeController(LeafSystem):
             I_a,j and a viscous friction b_j parameter in P_r (``"auto"``: those whose
             arm plant declares a nonzero reflected inertia / damping; ``"all"``;
             ``"none"``; see :func:`coop_drake.plant.arm_model.arm_chain_from_plant`).
+        extra_state: initial values of a subclass's own continuous state, appended after
+            ∫e_f (the baselines of :mod:`coop_drake.systems.baseline_controllers`; a
+            subclass then overrides :meth:`state_derivative`). None: no extra state.
 
     Raises:
         ParameterEstimateError: P̂_r(0) or P̂_o(0) of the wrong size, non-finite, or
@@ -146,6 +149,7 @@ class AdaptiveCooperativeController(LeafSystem):
         backend: str = "compiled",
         model_armature: str = "auto",
         model_friction: str = "auto",
+        extra_state=None,
     ):
         super().__init__()
         if backend not in LAW_BACKENDS:
@@ -203,7 +207,7 @@ class AdaptiveCooperativeController(LeafSystem):
         self._arm_state_port = self.DeclareVectorInputPort("arm_state", 2 * n)
         self._desired_load_state_port = self.DeclareVectorInputPort("desired_load_state", DESIRED_LOAD_STATE_SIZE)
         self._measured_wrenches_port = self.DeclareVectorInputPort("measured_wrenches", 6 * k)
-        x0 = np.concatenate((P_r0, P_o0, np.zeros(6 * k)))
+        x0 = np.concatenate((P_r0, P_o0, np.zeros(6 * k), np.asarray(() if extra_state is None else extra_state, float)))
         self.DeclareContinuousState(BasicVector(x0))
         state_ticket = self.xc_ticket()
 
@@ -365,7 +369,7 @@ class AdaptiveCooperativeController(LeafSystem):
             bad = np.flatnonzero(~np.isfinite(x))
             names = self._input_entry_names(name)
             raise InputError(
-                f"AdaptiveCooperativeController: input port '{name}' has NaN/Inf at t = "
+                f"{type(self).__name__}: input port '{name}' has NaN/Inf at t = "
                 f"{context.get_time():.6f} s in {', '.join(names[j] for j in bad[:8])}"
                 f"{' …' if bad.size > 8 else ''} (entries {bad[:8].tolist()})"
             )
@@ -391,17 +395,7 @@ class AdaptiveCooperativeController(LeafSystem):
 
     def _calc_law(self, context, value) -> None:
         self.evaluation_counts["law"] += 1
-        desired = self._desired_load_state_port.Eval(context)
-        qn = quaternion_norm_if_finite(desired) if self._check else 1.0
-        if not math.isfinite(qn):
-            self._fail_if_not_finite(context, "desired_load_state", desired)
-        if abs(qn - 1.0) > 1e-3:
-            raise InputError(
-                f"AdaptiveCooperativeController: desired_load_state quaternion has norm {qn:.6f} "
-                f"at t = {context.get_time():.6f} s (a unit quaternion w, x, y, z is required)"
-            )
-        if qn != 1.0:
-            desired[QUATERNION] /= qn  # Eval returned a copy
+        desired = self._checked_desired(context)
         xc = self.estimator_state(context)
         value.set_value(
             self.law.evaluate(
@@ -409,6 +403,22 @@ class AdaptiveCooperativeController(LeafSystem):
                 xc[self._slice_P_r], xc[self._slice_P_o], xc[self._slice_int], validate=False,
             )
         )
+
+    def _checked_desired(self, context) -> np.ndarray:
+        """``desired_load_state`` at ``context``, its quaternion normalised; InputError on NaN/Inf
+        or a quaternion norm off by more than 1e-3."""
+        desired = self._desired_load_state_port.Eval(context)
+        qn = quaternion_norm_if_finite(desired) if self._check else 1.0
+        if not math.isfinite(qn):
+            self._fail_if_not_finite(context, "desired_load_state", desired)
+        if abs(qn - 1.0) > 1e-3:
+            raise InputError(
+                f"{type(self).__name__}: desired_load_state quaternion has norm {qn:.6f} "
+                f"at t = {context.get_time():.6f} s (a unit quaternion w, x, y, z is required)"
+            )
+        if qn != 1.0:
+            desired[QUATERNION] /= qn  # Eval returned a copy
+        return desired
 
     def _calc_force(self, context, value) -> None:
         F_e = self._measured_wrenches_port.Eval(context)

@@ -10,7 +10,9 @@ function that simulates, writes PNG figures and a ``results.json`` into
 * ``weighting`` — the exact w_t = e^{λt} against the capped weighting over a long horizon;
 * ``payload_change`` — the load mass changes by +50 % during a hold; re-adaptation;
 * ``self_motion`` — the load held still while the arms move on their self-motion
-  manifolds to the minimiser of H_i (eq. 88; the paper's Figure 1).
+  manifolds to the minimiser of H_i (eq. 88; the paper's Figure 1);
+* ``baselines`` — the adaptive law against joint PD + gravity, computed torque with
+  integral action and Cartesian impedance, with wrong parameters and a payload change.
 
 Use :func:`run_experiment` (also ``coop-drake experiment NAME``).
 """
@@ -21,7 +23,7 @@ import importlib
 
 from coop_drake.app.experiments.common import ExperimentError
 
-EXPERIMENTS = ("claims", "ablations", "weighting", "payload_change", "self_motion")
+EXPERIMENTS = ("claims", "ablations", "weighting", "payload_change", "self_motion", "baselines")
 
 __all__ = ["EXPERIMENTS", "ExperimentError", "run_experiment"]
 
