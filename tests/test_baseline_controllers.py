@@ -162,3 +162,22 @@ def test_baselines_experiment_full(tmp_path):
     res = run_experiment("baselines", tmp_path)
     assert len(res["rows"]) == len(CONTROLLER_KINDS) * 2 * 2
     assert all(r["status"] == "completed" for r in res["rows"])
+
+
+def test_default_kind_builds_the_adaptive_controller_and_baselines_check_their_inputs(hold_run):
+    sim = build_simulation(load_scenario("two_iiwa_box"))
+    assert type(sim.controller) is AdaptiveCooperativeController
+    kind, bsim, _ = hold_run
+    ctl = bsim.controller
+    context = ctl.CreateDefaultContext()
+    x = np.zeros(2 * bsim.handle.n)
+    x[3] = np.nan
+    ctl.get_arm_state_input_port().FixValue(context, x)
+    d = np.zeros(19)
+    d[3] = 1.0
+    ctl.get_desired_load_state_input_port().FixValue(context, d)
+    ctl.get_measured_wrenches_input_port().FixValue(context, np.zeros(6 * bsim.handle.k))
+    from coop_drake.errors import InputError
+
+    with pytest.raises(InputError, match=f"{type(ctl).__name__}: input port 'arm_state' has NaN/Inf"):
+        ctl.get_actuation_output_port().Eval(context)
