@@ -14,6 +14,8 @@ function that simulates, writes PNG figures and a ``results.json`` into
   manifolds to the minimiser of H_i (eq. 88; the paper's Figure 1);
 * ``excitation`` — the rank of the stacked regressor of eqs. (17)–(18) along a run and the
   error of the identifiable parameter combinations, point-to-point against multisine.
+* ``baselines`` — the adaptive law against joint PD + gravity, computed torque with
+  integral action and Cartesian impedance, with wrong parameters and a payload change.
 
 Use :func:`run_experiment` (also ``coop-drake experiment NAME``).
 """
@@ -24,7 +26,7 @@ import importlib
 
 from coop_drake.app.experiments.common import ExperimentError
 
-EXPERIMENTS = ("claims", "ablations", "weighting", "payload_change", "self_motion", "excitation")
+EXPERIMENTS = ("claims", "ablations", "weighting", "payload_change", "self_motion", "excitation", "baselines")
 
 __all__ = ["EXPERIMENTS", "ExperimentError", "run_experiment"]
 
