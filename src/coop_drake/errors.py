@@ -13,13 +13,16 @@
     │   ├── GainError: a controller gain has the wrong size, sign or value
     │   ├── ParameterEstimateError: an initial estimate P̂_r(0), P̂_o(0) is malformed
     │   └── ExperimentError: an experiment asked for by a bad name or arguments
-    └── RunError (also a RuntimeError): a failure while the closed loop runs
-        ├── InputError: a system's input port carried NaN/Inf or an invalid value
-        ├── SingularJacobianError: J_i J_iᵀ (or G Gᵀ) singular and no damping set
-        │   (the same type from the compiled and the numpy law)
-        ├── WeightOverflowError (also an OverflowError): w_t² of eq. (46) would overflow
-        └── RunStopped: a run stopped early (raised by ``SimulationLog.raise_if_stopped``;
-            carries the log, which keeps everything recorded up to the stop)
+    ├── RunError (also a RuntimeError): a failure while the closed loop runs
+    │   ├── InputError: a system's input port carried NaN/Inf or an invalid value
+    │   ├── SingularJacobianError: J_i J_iᵀ (or G Gᵀ) singular and no damping set
+    │   │   (the same type from the compiled and the numpy law)
+    │   ├── WeightOverflowError (also an OverflowError): w_t² of eq. (46) would overflow
+    │   └── RunStopped: a run stopped early (raised by ``SimulationLog.raise_if_stopped``;
+    │       carries the log, which keeps everything recorded up to the stop)
+    └── OutputError (also an OSError): an output location cannot be written (it is a
+        file, below a file, not writable, on a read-only file system, too little free
+        space, locked by another run, or a write failed); names the path
 
 ``except coop_drake.CoopDrakeError`` catches all of them; the built-in bases keep
 ``except ValueError`` / ``except RuntimeError`` working as before. Plain ``ValueError``
@@ -45,6 +48,7 @@ __all__ = [
     "SingularJacobianError",
     "WeightOverflowError",
     "RunStopped",
+    "OutputError",
 ]
 
 
@@ -125,3 +129,14 @@ class RunStopped(RunError):
     def __init__(self, message: str, log=None):
         super().__init__(message)
         self.log = log
+
+
+class OutputError(CoopDrakeError, OSError):
+    """An output file or folder cannot be written; the message names the path and why.
+
+    Raised before a run when the location is unusable (a file where a folder is
+    needed, a path below a file, no write permission, a read-only file system, too
+    little free space, a folder locked by another run) and when a write fails
+    (e.g. the disk filled up); ``coop-drake`` exits 3 on it.
+    """
+
