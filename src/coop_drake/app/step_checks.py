@@ -1,0 +1,207 @@
+"""The divergence checks of every plant step, run as the Drake ``Simulator``'s monitor.
+
+:class:`StepMonitor` is installed with ``Simulator.set_monitor``; Drake calls it at
+the end of ``Initialize()`` and of every step, with the context at the step's end
+time t. It reads only values the next step computes anyway, at that same context
+(Drake caches them, so the next step reuses them): the commanded torque τ(t) (the
+controller's ``actuation`` output), the plant's state [q; v] and the controller's
+state [P̂; ∫e_f], and the tool and load poses of the plant's position kinematics.
+It stops the run (``EventStatus.ReachedTermination``) on the first of:
+
+* a non-finite entry of the plant state, the controller state or τ;
+* |τ_j| above ``max_torque`` (the largest excess is named);
+* a joint speed |q̇_j| above its bound (when a speed bound is given);
+* a closed-chain drift ‖p_tool,i − X_WL p_grasp,i‖ above ``max_grasp_drift`` (the arm
+  with the largest drift is named);
+* a stop signal recorded by a :class:`~coop_drake.app.interrupts.StopSignals`.
+
+The message (:attr:`StepMonitor.violation`) names the exact step time and the arm
+and joint (or the arm, or the controller state entry). The controller's arithmetic
+is not touched: the checks only read its output.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from pydrake.systems.framework import EventStatus
+
+from coop_drake.plant.joint_limits import describe_stacked_joint
+
+OK, NONFINITE_PLANT_STATE, NONFINITE_CONTROLLER_STATE, NONFINITE_TORQUE, TORQUE_BOUND, GRASP_DRIFT, SPEED_BOUND = range(7)
+
+
+@numba.njit(cache=True, nogil=True)
+def first_violation(x, xc, tau, max_torque, tool_in_load, grasp_in_load, max_drift, v_index, speed_bound):
+    """The first bound a step violates: ``(code, index, value)``, ``(OK, -1, 0.0)`` if none.
+
+    Checked in this order: non-finite x, xc, τ; |τ_j| > ``max_torque`` (index: the
+    largest |τ_j|); drift ‖p_tool,i − p_grasp,i‖ > ``max_drift`` (index: the arm
+    with the largest drift, value: its drift); |q̇_j| > ``speed_bound[j]`` (index:
+    the joint with the largest speed / bound).
+
+    Args:
+        x: the plant state [q; v]; xc: the controller state; tau: the commanded torque.
+        tool_in_load, grasp_in_load: (k, 3) each arm's tool origin and its grasp
+            point, both in the load frame.
+        v_index: (n,) positions of the stacked arm joint speeds in ``x``;
+        speed_bound: (n,) bound on each |q̇_j| (empty: speeds are not checked).
+    """
+    for i in range(x.size):
+        if not np.isfinite(x[i]):
+            return NONFINITE_PLANT_STATE, i, x[i]
+    for i in range(xc.size):
+        if not np.isfinite(xc[i]):
+            return NONFINITE_CONTROLLER_STATE, i, xc[i]
+    worst, largest = -1, max_torque
+    for i in range(tau.size):
+        a = abs(tau[i])
+        if not np.isfinite(a):
+            return NONFINITE_TORQUE, i, tau[i]
+        if a > largest:
+            worst, largest = i, a
+    if worst >= 0:
+        return TORQUE_BOUND, worst, tau[worst]
+    worst, largest = -1, max_drift * max_drift
+    for i in range(tool_in_load.shape[0]):
+        d2 = 0.0
+        for c in range(3):
+            d = tool_in_load[i, c] - grasp_in_load[i, c]
+            d2 += d * d
+        if not d2 <= largest:  # NaN drift counts as exceeding
+            worst, largest = i, d2
+    if worst >= 0:
+        return GRASP_DRIFT, worst, np.sqrt(largest)
+    worst, ratio = -1, 1.0
+    for j in range(speed_bound.size):
+        s = abs(x[v_index[j]])
+        if s > speed_bound[j]:
+            r = s / speed_bound[j] if speed_bound[j] > 0 else np.inf
+            if worst < 0 or r > ratio:
+                worst, ratio = j, r
+    if worst >= 0:
+        return SPEED_BOUND, worst, abs(x[v_index[worst]])
+    return OK, -1, 0.0
+
+
+def time_digits(time_step: float) -> int:
+    """Decimals that show every step time of a plant with this step (at least 4)."""
+    return max(4, int(math.ceil(-math.log10(time_step) - 1e-9)) + 1) if time_step > 0 else 4
+
+
+class StepMonitor:
+    """A ``Simulator`` monitor that checks every step (see the module docstring).
+
+    Args:
+        sim: the :class:`~coop_drake.app.simulation.CooperativeSimulation`.
+        root_context: the simulator's context (the monitor's sub-contexts are taken from it once).
+        max_torque: bound on any |τ_j| (inf: none).
+        max_grasp_drift: bound on each arm's tool/grasp position mismatch (m).
+        speed_bound: (n,) bound on each stacked |q̇_j|, or None.
+        max_speed_ratio: the ratio ``speed_bound`` came from (for the message).
+        stop: a :class:`~coop_drake.app.interrupts.StopSignals` whose ``received`` ends the run, or None.
+
+    Attributes:
+        violation: the message of the bound that stopped the run, or None.
+        interrupted: the signal number that stopped the run, or None.
+        stop_time: the step time at which the run was stopped, or None.
+        calls: how many times Drake called the monitor.
+    """
+
+    def __init__(self, sim, root_context, *, max_torque: float, max_grasp_drift: float,
+                 speed_bound: np.ndarray | None = None, max_speed_ratio: float | None = None, stop=None):
+        h = sim.handle
+        self._sim = sim
+        self._diagram = sim.diagram
+        self._plant = h.plant
+        self._plant_context = h.plant.GetMyContextFromRoot(root_context)
+        self._controller = sim.controller
+        self._controller_context = sim.controller.GetMyContextFromRoot(root_context)
+        self._actuation = sim.controller.get_actuation_output_port()
+        self._max_torque = float(max_torque)
+        self._max_grasp_drift = float(max_grasp_drift)
+        self._load_frame = h.load_body.body_frame()
+        self._tool_frames = [b.body_frame() for b in h.tool_bodies]
+        self._grasp_in_load = np.array([X.translation() for X in h.X_LoadTool], dtype=float).reshape(-1, 3)
+        self._tool_in_load = np.zeros_like(self._grasp_in_load)
+        self._origin = np.zeros((3, 1))
+        nq = h.plant.num_positions()
+        self._nq = nq
+        self._v_index = (nq + np.concatenate(h.plant_v_indices)).astype(np.int64)
+        self._speed_bound = np.zeros(0) if speed_bound is None else np.asarray(speed_bound, dtype=float)
+        self._max_speed_ratio = max_speed_ratio
+        self._digits = time_digits(sim.scenario.time_step)
+        self._stop = stop
+        self.violation: str | None = None
+        self.interrupted: int | None = None
+        self.stop_time: float | None = None
+        self.calls = 0
+
+    def __call__(self, root_context):
+        """Drake's monitor callback: None (go on) or ``EventStatus.ReachedTermination``."""
+        self.calls += 1
+        stop = self._stop
+        if stop is not None and stop.received is not None:
+            self.interrupted = stop.received
+            self.stop_time = root_context.get_time()
+            return EventStatus.ReachedTermination(self._diagram, "stop signal")
+        plant, context = self._plant, self._plant_context
+        x = plant.GetPositionsAndVelocities(context)
+        xc = self._controller_context.get_continuous_state_vector().CopyToVector()
+        tau = self._actuation.Eval(self._controller_context)
+        tools, origin, load_frame = self._tool_in_load, self._origin, self._load_frame
+        for i, frame in enumerate(self._tool_frames):  # the position kinematics the next step uses
+            tools[i] = plant.CalcPointsPositions(context, frame, origin, load_frame)[:, 0]
+        code, index, value = first_violation(x, xc, tau, self._max_torque, tools, self._grasp_in_load,
+                                             self._max_grasp_drift, self._v_index, self._speed_bound)
+        if code == OK:
+            return None
+        self.violation = self._message(code, index, value, root_context.get_time())
+        self.stop_time = root_context.get_time()
+        return EventStatus.ReachedTermination(self._diagram, self.violation)
+
+    def _at(self, t: float) -> str:
+        return f"at t = {t:.{self._digits}f} s"
+
+    def _joint(self, j: int) -> str:
+        return describe_stacked_joint(self._sim.joint_limits, j)
+
+    def _plant_state_entry(self, i: int) -> str:
+        """``q of arm 'left', joint 'iiwa_joint_2'`` or ``the load's v[3]`` for plant state entry i."""
+        h = self._sim.handle
+        part, k = ("q", i) if i < self._nq else ("v", i - self._nq)
+        indices = h.plant_q_indices if part == "q" else h.plant_v_indices
+        start = 0
+        for arm_indices in indices:
+            hits = np.flatnonzero(np.asarray(arm_indices) == k)
+            if hits.size:
+                return f"{part} of {self._joint(start + int(hits[0]))}"
+            start += len(arm_indices)
+        return f"the load's {part}[{k}] (plant {part} index {k})"
+
+    def _controller_state_entry(self, i: int) -> str:
+        for name, s in self._controller.state_slices().items():
+            if s.start <= i < s.stop:
+                label = {"P_r": "P̂_r", "P_o": "P̂_o", "int_e_f": "∫e_f"}.get(name, name)
+                return f"{label}[{i - s.start}]"
+        return f"entry {i}"
+
+    def _message(self, code: int, j: int, value: float, t: float) -> str:
+        if code == NONFINITE_PLANT_STATE:
+            return f"non-finite plant state ({self._plant_state_entry(j)} = {value}) {self._at(t)}"
+        if code == NONFINITE_CONTROLLER_STATE:
+            return f"non-finite controller state ({self._controller_state_entry(j)} = {value}) {self._at(t)}"
+        if code == NONFINITE_TORQUE:
+            return f"non-finite torque {value} on {self._joint(j)} {self._at(t)}"
+        if code == TORQUE_BOUND:
+            return f"torque {value:.1f} on {self._joint(j)} exceeds the bound {self._max_torque:.1f} {self._at(t)}"
+        if code == GRASP_DRIFT:
+            name = self._sim.handle.arm_names[j]
+            return (f"closed-chain drift {value:.3g} m of arm {name!r} exceeds {self._max_grasp_drift:.3g} m "
+                    f"{self._at(t)}")
+        lim = self._sim.joint_limits[j]
+        return (f"speed {value:.4g} {lim.velocity_unit} of {lim.describe()} exceeds {self._speed_bound[j]:.4g} "
+                f"{lim.velocity_unit} (its limit {lim.velocity_limit:.4g}) {self._at(t)} "
+                f"(max_speed_ratio {self._max_speed_ratio:g})")
