@@ -53,6 +53,7 @@ __version__ = "0.2.0"
 _PUBLIC = {
     # errors
     "CoopDrakeError": "coop_drake.errors",
+    "OutputError": "coop_drake.errors",
     # configuration
     "Scenario": "coop_drake.config.scenario",
     "load_scenario": "coop_drake.config.scenario",
@@ -88,6 +89,7 @@ _PUBLIC = {
     # application
     "CooperativeSimulation": "coop_drake.app.simulation",
     "SimulationLog": "coop_drake.app.simulation",
+    "load_log": "coop_drake.app.simulation",
     "build_simulation": "coop_drake.app.simulation",
     "run_simulation": "coop_drake.app.simulation",
     "summarize": "coop_drake.app.reporting",

@@ -8,7 +8,14 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.app.output import atomic_write, atomic_write_text
 from coop_drake.app.simulation import SimulationLog
+
+#: Plots of a longer log show every k-th sample (at most this many per curve).
+MAX_PLOT_SAMPLES = 10_000
+#: The signals :func:`write_plots` draws.
+PLOTTED_SIGNALS = ("load_pose_error", "velocity_error", "load_velocity_error", "parameter_estimates",
+                   "internal_force", "internal_force_error", "actuation")
 
 
 def _norm3(x: np.ndarray) -> np.ndarray:
@@ -21,36 +28,58 @@ def _per_arm_norms(values: np.ndarray, part: slice) -> np.ndarray:
     return np.linalg.norm(values.reshape(-1, k, 6)[:, :, part], axis=2)
 
 
+def _per_row(signal, reduce) -> np.ndarray:
+    """``reduce(values)`` applied to the signal's rows block by block (one block in
+    memory; bounded blocks of a streamed log), concatenated: for per-sample figures
+    of wide signals without holding the whole signal in memory."""
+    parts = [reduce(values) for _, values in signal.blocks()]
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
+def _first_last_rows(signal) -> tuple[np.ndarray, np.ndarray]:
+    """The first and the last sample of a signal (read from its ends only)."""
+    return np.array(signal.values[0]), np.array(signal.values[-1])
+
+
 def summarize(log: SimulationLog) -> dict:
     """The run's key numbers (SI units; angles also in degrees).
+
+    A streamed log (memory-mapped signals) is read block by block: the wide
+    signals are reduced to per-sample figures as they are read, so a long run is
+    summarised in bounded memory, with the same numbers as from memory.
 
     Returns:
         A JSON-serialisable dict: tracking errors (final, max, RMS), internal-force
         error, parameter estimates, null-space residual, torques, timing, and the
         peak joint speeds against the velocity limits (:func:`joint_speed_summary`).
     """
-    e = log["load_pose_error"].values
-    ep = _norm3(e[:, :3])
-    eo = _norm3(e[:, 3:])
-    ef = log["internal_force_error"].values
-    P = log["parameter_estimates"].values
-    s_r = log.true_robot_parameters.size
-    P_r, P_o = P[:, :s_r], P[:, s_r:]
-    tau = log["actuation"].values
-    nsr = log["null_space_residual"].values
-    cond = log["jacobian_condition"].values
-    rel = lambda est, true: float(np.linalg.norm(est - true) / np.linalg.norm(true))  # noqa: E731
-    empty = e.shape[0] == 0
+    pose_error = log["load_pose_error"]
+    samples = int(pose_error.values.shape[0])
     out = {
         "scenario": log.scenario_name,
         "status": log.status,
         "simulated_time_s": log.end_time,
         "wall_time_s": log.wall_time,
         "real_time_factor": log.real_time_factor,
-        "samples": int(e.shape[0]),
+        "samples": samples,
     }
-    if empty:
+    if samples == 0:
         return out
+    ep = _per_row(pose_error, lambda e: _norm3(e[:, :3]))
+    eo = _per_row(pose_error, lambda e: _norm3(e[:, 3:]))
+    force_error = log["internal_force_error"]
+    ef_force = _per_row(force_error, lambda ef: _per_arm_norms(ef, slice(0, 3)))
+    ef_moment = _per_row(force_error, lambda ef: _per_arm_norms(ef, slice(3, 6)))
+    s_r = log.true_robot_parameters.size
+    estimates = log["parameter_estimates"]
+    norm_P_r = _per_row(estimates, lambda P: np.linalg.norm(P[:, :s_r], axis=1))
+    norm_P_o = _per_row(estimates, lambda P: np.linalg.norm(P[:, s_r:], axis=1))
+    P_first, P_last = _first_last_rows(estimates)
+    tau = log["actuation"]
+    max_abs_torque = float(_per_row(tau, lambda t: np.abs(t).max(axis=1)).max())
+    max_torque_jump = _max_row_jump(tau) if samples > 1 else 0.0
+    cond = log["jacobian_condition"]
+    rel = lambda est, true: float(np.linalg.norm(est - true) / np.linalg.norm(true))  # noqa: E731
     out.update(
         {
             "final_position_error_m": float(ep[-1]),
@@ -59,37 +88,53 @@ def summarize(log: SimulationLog) -> dict:
             "final_orientation_error_deg": float(np.degrees(eo[-1])),
             "max_orientation_error_deg": float(np.degrees(eo.max())),
             "rms_orientation_error_deg": float(np.degrees(np.sqrt(np.mean(eo**2)))),
-            "max_internal_force_error_N": float(_per_arm_norms(ef, slice(0, 3)).max()),
-            "max_internal_moment_error_Nm": float(_per_arm_norms(ef, slice(3, 6)).max()),
-            "final_internal_force_error_N": float(_per_arm_norms(ef[-1:], slice(0, 3)).max()),
-            "robot_parameter_estimate_norm": {"initial": float(np.linalg.norm(P_r[0])), "final": float(np.linalg.norm(P_r[-1])),
-                                              "max": float(np.linalg.norm(P_r, axis=1).max())},
-            "load_parameter_estimate_norm": {"initial": float(np.linalg.norm(P_o[0])), "final": float(np.linalg.norm(P_o[-1])),
-                                             "max": float(np.linalg.norm(P_o, axis=1).max())},
-            "robot_parameter_relative_error": {"initial": rel(P_r[0], log.true_robot_parameters),
-                                               "final": rel(P_r[-1], log.true_robot_parameters)},
-            "load_mass": {"true": float(log.true_load_parameters[0]), "initial_estimate": float(P_o[0, 0]),
-                          "final_estimate": float(P_o[-1, 0])},
-            "final_null_space_residual": [float(x) for x in nsr[-1]],
-            "max_abs_torque": float(np.abs(tau).max()),
-            "max_jacobian_condition": float(cond.max()),
-            "max_load_pose_disagreement_m": float(log["load_pose_disagreement"].values[:, 0].max())
+            "max_internal_force_error_N": float(ef_force.max()),
+            "max_internal_moment_error_Nm": float(ef_moment.max()),
+            "final_internal_force_error_N": float(ef_force[-1:].max()),
+            "robot_parameter_estimate_norm": {"initial": float(np.linalg.norm(P_first[:s_r])),
+                                              "final": float(np.linalg.norm(P_last[:s_r])),
+                                              "max": float(norm_P_r.max())},
+            "load_parameter_estimate_norm": {"initial": float(np.linalg.norm(P_first[s_r:])),
+                                             "final": float(np.linalg.norm(P_last[s_r:])),
+                                             "max": float(norm_P_o.max())},
+            "robot_parameter_relative_error": {"initial": rel(P_first[:s_r], log.true_robot_parameters),
+                                               "final": rel(P_last[:s_r], log.true_robot_parameters)},
+            "load_mass": {"true": float(log.true_load_parameters[0]), "initial_estimate": float(P_first[s_r]),
+                          "final_estimate": float(P_last[s_r])},
+            "final_null_space_residual": [float(x) for x in _first_last_rows(log["null_space_residual"])[1]],
+            "max_abs_torque": max_abs_torque,
+            "max_jacobian_condition": float(_per_row(cond, lambda c: c.max(axis=1)).max()),
+            "max_load_pose_disagreement_m": float(_per_row(log["load_pose_disagreement"], lambda d: d[:, 0]).max())
             if "load_pose_disagreement" in log.signals else 0.0,
-            "singularity_fallback_active_fraction": float(np.mean(log["singularity_damping"].values.max(axis=1) > 0))
+            "singularity_fallback_active_fraction": float(np.mean(
+                _per_row(log["singularity_damping"], lambda d: d.max(axis=1)) > 0))
             if "singularity_damping" in log.signals else 0.0,
-            "max_torque_jump": float(np.abs(np.diff(tau, axis=0)).max()) if tau.shape[0] > 1 else 0.0,
-            "parameter_estimate_growth": _parameter_growth(log["parameter_estimates"].times, P),
+            "max_torque_jump": max_torque_jump,
+            "parameter_estimate_growth": _parameter_growth(estimates.times, estimates.values),
         }
     )
     limits = getattr(log, "effort_limits", None)
-    if limits is not None and np.size(limits) == tau.shape[1]:
+    if limits is not None and np.size(limits) == tau.values.shape[1]:
         # The plant clamps |τ_j| to its effort limit: a sample is saturated when any
         # commanded |τ_j| reaches its limit (to 1e-9 relative).
-        at_limit = np.abs(tau) >= np.asarray(limits, dtype=float) * (1 - 1e-9)
+        threshold = np.asarray(limits, dtype=float) * (1 - 1e-9)
+        at_limit = _per_row(tau, lambda t: np.abs(t) >= threshold)
         out["torque_saturation_fraction"] = float(at_limit.any(axis=1).mean())
         out["torque_saturation_fraction_per_joint"] = [float(x) for x in at_limit.mean(axis=0)]
     out.update(joint_speed_summary(log))
     return out
+
+
+def _max_row_jump(signal) -> float:
+    """max |x[k+1] − x[k]| over samples and columns, block by block (across block ends too)."""
+    largest, previous = 0.0, None
+    for _, block in signal.blocks():
+        if previous is not None:
+            block = np.vstack((previous, block))
+        if block.shape[0] > 1:
+            largest = max(largest, float(np.abs(np.diff(block, axis=0)).max()))
+        previous = block[-1:]
+    return largest
 
 
 def joint_speed_summary(log: SimulationLog) -> dict:
@@ -109,12 +154,12 @@ def joint_speed_summary(log: SimulationLog) -> dict:
     if limits is None or names is None or "arm_state" not in log.signals:
         return {}
     limits = np.asarray(limits, dtype=float)
-    x = log["arm_state"].values
+    state = log["arm_state"]
     n = limits.size
-    if x.shape[0] == 0 or x.shape[1] != 2 * n or len(names) != n:
+    if state.values.shape[0] == 0 or state.values.shape[1] != 2 * n or len(names) != n:
         return {}
     names = list(names)
-    peak = np.abs(x[:, n:]).max(axis=0)
+    peak = np.max([np.abs(x[:, n:]).max(axis=0) for _, x in state.blocks()], axis=0)
     finite = np.isfinite(limits) & (limits > 0)
     ratio = np.where(finite, peak / np.where(finite, limits, 1.0), 0.0)
     worst = int(np.argmax(ratio))
@@ -128,20 +173,49 @@ def joint_speed_summary(log: SimulationLog) -> dict:
 
 
 def _parameter_growth(times: np.ndarray, P: np.ndarray, t_ref: float = 10.0) -> dict:
-    """Relative change of ‖P̂‖ from the reference time (10 s, or half the run if shorter) to the end."""
+    """Relative change of ‖P̂‖ from the reference time (10 s, or half the run if shorter) to the end
+    (reads two rows of ``P``, which may be memory-mapped)."""
     t_ref = min(t_ref, 0.5 * float(times[-1]))
     j = int(np.searchsorted(times, t_ref))
     j = min(j, len(times) - 1)
-    n_ref, n_end = float(np.linalg.norm(P[j])), float(np.linalg.norm(P[-1]))
+    n_ref, n_end = float(np.linalg.norm(np.asarray(P[j]))), float(np.linalg.norm(np.asarray(P[-1])))
     return {"reference_time_s": float(times[j]), "norm_at_reference": n_ref, "norm_final": n_end,
             "relative_change": (n_end - n_ref) / n_ref if n_ref > 0 else math.nan}
 
 
 def write_summary(log: SimulationLog, path) -> dict:
-    """Writes :func:`summarize` as JSON to ``path`` and returns it."""
+    """Writes :func:`summarize` as JSON to ``path`` (atomically: after a failure the
+    previous file is intact) and returns it.
+
+    Raises:
+        OutputError: the file could not be written.
+    """
     summary = summarize(log)
-    Path(path).write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
+    atomic_write_text(path, json.dumps(summary, indent=2, allow_nan=True) + "\n")
     return summary
+
+
+def release_freed_memory() -> None:
+    """Collects garbage (a closed matplotlib figure is a reference cycle) and returns the
+    memory freed to the operating system (glibc's ``malloc_trim``; nothing elsewhere),
+    so that a long run's post-processing does not keep each figure's peak resident."""
+    import gc
+
+    global _MALLOC_TRIM
+    gc.collect()
+    if _MALLOC_TRIM is None:
+        import ctypes
+        import ctypes.util
+
+        try:
+            _MALLOC_TRIM = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _MALLOC_TRIM = False
+    if _MALLOC_TRIM:
+        _MALLOC_TRIM(0)
+
+
+_MALLOC_TRIM = None
 
 
 def write_plots(log: SimulationLog, folder, lam: float | None = None) -> list[Path]:
@@ -149,7 +223,13 @@ def write_plots(log: SimulationLog, folder, lam: float | None = None) -> list[Pa
 
     Plots: tracking errors on a log scale (with the e^{−λt} envelope of
     Corollary 1 when ``lam`` is given), parameter estimates, internal forces
-    against the desired ones, joint torques.
+    against the desired ones, joint torques. A log of more than
+    :data:`MAX_PLOT_SAMPLES` samples is plotted from every k-th sample
+    (:meth:`~coop_drake.app.simulation.SimulationLog.decimated`). Each file is
+    written atomically (after a failure the previous file is intact).
+
+    Raises:
+        OutputError: a file could not be written.
     """
     import matplotlib
 
@@ -158,6 +238,17 @@ def write_plots(log: SimulationLog, folder, lam: float | None = None) -> list[Pa
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
+    log = log.decimated(MAX_PLOT_SAMPLES, PLOTTED_SIGNALS)
+
+    def save(fig, name: str) -> None:
+        paths.append(folder / name)
+        try:
+            with atomic_write(paths[-1]) as f:
+                fig.savefig(f, format="png", dpi=110)
+        finally:
+            plt.close(fig)
+            release_freed_memory()  # Agg's buffers of a figure: ~25 MB that glibc would keep
+
     paths = []
     e = log["load_pose_error"]
     if e.values.shape[0] == 0:
@@ -184,9 +275,7 @@ def write_plots(log: SimulationLog, folder, lam: float | None = None) -> list[Pa
     ax[1].legend()
     ax[1].grid(True, which="both", alpha=0.3)
     fig.suptitle(f"{log.scenario_name}: tracking (eqs. 29, 36–37)")
-    paths.append(folder / "tracking_error.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save(fig, "tracking_error.png")
 
     P = log["parameter_estimates"]
     s_r = log.true_robot_parameters.size
@@ -202,9 +291,7 @@ def write_plots(log: SimulationLog, folder, lam: float | None = None) -> list[Pa
     ax[1].legend()
     ax[1].grid(True, alpha=0.3)
     fig.suptitle("parameter estimates (eqs. 46–47)")
-    paths.append(folder / "parameter_estimates.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save(fig, "parameter_estimates.png")
 
     FI = log["internal_force"]
     ef = log["internal_force_error"]
@@ -220,9 +307,7 @@ def write_plots(log: SimulationLog, folder, lam: float | None = None) -> list[Pa
     ax[0, 0].legend(ncol=3, fontsize=8)
     ax[-1, 0].set_xlabel("t (s)")
     fig.suptitle("internal forces F_I = (I − G⁺G)F_e and desired (eq. 16)")
-    paths.append(folder / "internal_forces.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save(fig, "internal_forces.png")
 
     tau = log["actuation"]
     fig, ax = plt.subplots(figsize=(8, 4))
@@ -231,9 +316,7 @@ def write_plots(log: SimulationLog, folder, lam: float | None = None) -> list[Pa
     ax.set_ylabel("τ (N·m)")
     ax.grid(True, alpha=0.3)
     ax.set_title("joint torques (eq. 44)")
-    paths.append(folder / "joint_torques.png")
-    fig.savefig(paths[-1], dpi=110)
-    plt.close(fig)
+    save(fig, "joint_torques.png")
     return paths
 
 

@@ -14,9 +14,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import time
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -24,12 +26,23 @@ from pydrake.systems.analysis import Simulator, SimulatorConfig, ApplySimulatorC
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
+from coop_drake.app.interrupts import StopSignals, signal_name
+from coop_drake.app.log_stream import (
+    STREAM_FOLDER_NAME,
+    LogStreamWriter,
+    is_log_stream,
+    read_log_stream,
+    row_blocks,
+    write_npz,
+)
+from coop_drake.app.output import atomic_write, describe_os_error
+from coop_drake.app.step_checks import StepMonitor, time_digits
 from coop_drake.dynamics.arm_chain import true_parameters
 from coop_drake.plant.arm_model import arm_chain_of
 from coop_drake.systems.controller import AddAdaptiveCooperativeController, AdaptiveCooperativeController
 from coop_drake.config.controller_config import ControllerConfig, make_gains
 from coop_drake.config.fault_config import FaultConfig
-from coop_drake.errors import RunStopped
+from coop_drake.errors import OutputError, RunStopped
 from coop_drake.systems.faults import JointVelocityNoise, WrenchSensorFault, perturbed_grasp_poses
 from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, CooperativePlant, arm_controller_plant
 from coop_drake.plant.joint_limits import describe_stacked_joint, stacked_joint_limits
@@ -50,12 +63,28 @@ DEFAULT_LOG_PERIOD = 0.005
 
 @dataclasses.dataclass
 class Signal:
-    """One logged signal: sample times (N,), values (N, width), unit and column labels."""
+    """One logged signal: sample times (N,), values (N, width), unit and column labels.
+
+    For a log read from a stream (:func:`load_log`, ``run_simulation(..., stream=...)``)
+    ``values`` is a read-only ``np.memmap`` of the stream file: it is read from disk
+    as it is used. :meth:`blocks` reads it in bounded blocks of rows.
+    """
 
     times: np.ndarray
     values: np.ndarray
     unit: str
     labels: list[str]
+
+    def blocks(self, rows: int | None = None):
+        """Yields ``(times, values)`` in consecutive blocks of rows: the whole signal at
+        once when it is in memory (unless ``rows`` is given), blocks of
+        :data:`~coop_drake.app.log_stream.BLOCK_BYTES` read from the file when it
+        is a memory-mapped stream."""
+        first = 0
+        for block in row_blocks(self.values, rows):
+            m = block.shape[0]
+            yield self.times[first:first + m], block
+            first += m
 
 
 @dataclasses.dataclass
@@ -67,7 +96,10 @@ class SimulationLog:
         scenario_name: the scenario's name.
         true_robot_parameters, true_load_parameters: P_r, P_o of the simulated plant.
         arm_names, dofs: arm names and n_i.
-        status: ``"completed"`` or ``"stopped: <reason>"``.
+        status: ``"completed"``, ``"stopped: <reason>"`` (a divergence check or an
+            error inside the diagram), ``"interrupted at t = … s (SIGINT)"`` (a stop
+            signal), or, for a streamed log whose run has not finished (still going,
+            or killed), ``"unfinished: …"``.
         end_time: simulated time reached (s).
         wall_time: wall-clock time of the run (s).
         effort_limits: (n,) the plant's actuator effort limits in the stacked
@@ -79,6 +111,8 @@ class SimulationLog:
             arm's name from the scenario, the joint's from the model), None if unknown.
         velocity_limits: (n,) the models' joint speed limits in the stacked order
             (rad/s or m/s; inf where unlimited), None if unknown.
+        interrupt_signal: ``"SIGINT"``, ``"SIGTERM"`` or ``"SIGHUP"`` for a run a stop
+            signal ended, else None.
     """
 
     signals: dict
@@ -94,6 +128,7 @@ class SimulationLog:
     events: list = dataclasses.field(default_factory=list)
     joint_names: list | None = None
     velocity_limits: np.ndarray | None = None
+    interrupt_signal: str | None = None
 
     def __getitem__(self, name: str) -> Signal:
         return self.signals[name]
@@ -102,6 +137,11 @@ class SimulationLog:
     def stopped(self) -> bool:
         """True if the run ended before its duration (see ``status``)."""
         return self.status != "completed"
+
+    @property
+    def interrupted(self) -> bool:
+        """True if a stop signal (SIGINT, SIGTERM, SIGHUP) ended the run."""
+        return self.interrupt_signal is not None
 
     def raise_if_stopped(self) -> "SimulationLog":
         """Returns the log of a completed run; raises :class:`~coop_drake.errors.RunStopped`
@@ -115,30 +155,160 @@ class SimulationLog:
         """Simulated seconds per wall-clock second."""
         return self.end_time / self.wall_time if self.wall_time > 0 else math.nan
 
+    @property
+    def num_samples(self) -> int:
+        """Samples per signal (every signal shares the sample times)."""
+        return int(next(iter(self.signals.values())).times.shape[0]) if self.signals else 0
+
+    @property
+    def last_sample_time(self) -> float:
+        """The time of the last sample (NaN for an empty log)."""
+        return float(next(iter(self.signals.values())).times[-1]) if self.num_samples else math.nan
+
+    def metadata(self) -> dict:
+        """The ``meta/...`` entries of ``log.npz`` (and of a stream's header), as arrays."""
+        data = {
+            "scenario": np.array(self.scenario_name),
+            "status": np.array(self.status),
+            "end_time": np.array(self.end_time),
+            "wall_time": np.array(self.wall_time),
+            "arm_names": np.array(self.arm_names),
+            "dofs": np.array(self.dofs),
+            "true_robot_parameters": np.asarray(self.true_robot_parameters, dtype=float),
+            "true_load_parameters": np.asarray(self.true_load_parameters, dtype=float),
+        }
+        if self.effort_limits is not None:
+            data["effort_limits"] = np.asarray(self.effort_limits, dtype=float)
+        data["events"] = np.array(list(self.events), dtype=str)
+        if self.joint_names is not None:
+            data["joint_names"] = np.array(list(self.joint_names), dtype=str)
+        if self.velocity_limits is not None:
+            data["velocity_limits"] = np.asarray(self.velocity_limits, dtype=float)
+        if self.interrupt_signal is not None:
+            data["interrupt_signal"] = np.array(self.interrupt_signal)
+        return data
+
     def save_npz(self, path) -> None:
-        """Writes every signal as ``<name>/t``, ``<name>/values`` plus units, labels and metadata."""
+        """Writes every signal as ``<name>/t``, ``<name>/values`` plus units, labels and metadata.
+
+        ``path`` (``.npz`` is appended if missing, as numpy does) is written
+        atomically (:func:`coop_drake.app.output.atomic_write`): after a failure,
+        e.g. a full disk, the previous file is intact. A streamed log is copied
+        block by block (it is never read into memory whole). ``path`` may also be
+        a binary file object.
+
+        Raises:
+            OutputError: the file could not be written.
+        """
         data = {}
         for name, s in self.signals.items():
             data[f"{name}/t"] = s.times
             data[f"{name}/values"] = s.values
             data[f"{name}/unit"] = np.array(s.unit)
             data[f"{name}/labels"] = np.array(s.labels)
-        data["meta/scenario"] = np.array(self.scenario_name)
-        data["meta/status"] = np.array(self.status)
-        data["meta/end_time"] = np.array(self.end_time)
-        data["meta/wall_time"] = np.array(self.wall_time)
-        data["meta/arm_names"] = np.array(self.arm_names)
-        data["meta/dofs"] = np.array(self.dofs)
-        data["meta/true_robot_parameters"] = self.true_robot_parameters
-        data["meta/true_load_parameters"] = self.true_load_parameters
-        if self.effort_limits is not None:
-            data["meta/effort_limits"] = np.asarray(self.effort_limits, dtype=float)
-        data["meta/events"] = np.array(list(self.events), dtype=str)
-        if self.joint_names is not None:
-            data["meta/joint_names"] = np.array(list(self.joint_names), dtype=str)
-        if self.velocity_limits is not None:
-            data["meta/velocity_limits"] = np.asarray(self.velocity_limits, dtype=float)
-        np.savez_compressed(path, **data)
+        data.update({f"meta/{k}": v for k, v in self.metadata().items()})
+        if hasattr(path, "write"):
+            write_npz(path, data)
+            return
+        path = str(path) if str(path).endswith(".npz") else f"{path}.npz"
+        with atomic_write(path) as f:
+            write_npz(f, data)
+
+    def decimated(self, max_samples: int, names=None) -> "SimulationLog":
+        """This log with its signals (those in ``names``, default all) thinned to at
+        most ``max_samples`` samples (every k-th sample, the last one always kept) and
+        held in memory; the log itself when it has no more samples than that (e.g. for
+        plots of a long run)."""
+        n = self.num_samples
+        if n <= max_samples:
+            return self
+        stride = int(math.ceil(n / max_samples))
+        keep = np.unique(np.append(np.arange(0, n, stride), n - 1))
+        signals = {}
+        for name, s in self.signals.items():
+            if names is not None and name not in names:
+                continue
+            values = np.empty((keep.size, *s.values.shape[1:]), dtype=s.values.dtype)
+            first, filled = 0, 0
+            for _, block in s.blocks():
+                m = block.shape[0]
+                inside = keep[(keep >= first) & (keep < first + m)] - first
+                values[filled:filled + inside.size] = block[inside]
+                first, filled = first + m, filled + inside.size
+            signals[name] = Signal(times=np.asarray(s.times)[keep], values=values, unit=s.unit, labels=s.labels)
+        return dataclasses.replace(self, signals=signals)
+
+
+def load_log(path) -> SimulationLog:
+    """Reads a run's log: a ``log.npz``, a streamed log folder (finished or not, e.g.
+    of a run that was killed), or an output folder holding either.
+
+    In an output folder the newer of ``log.npz`` and ``log.stream`` is read (a run
+    that is going, or was killed, has only its stream, or a stream newer than an
+    earlier run's ``log.npz``). A streamed log's signals are read-only memory maps
+    (read from disk as used). For a run that has not finished, ``status`` is
+    ``"unfinished: …"`` and ``end_time`` is the time of its last sample.
+
+    Raises:
+        FileNotFoundError: no log at ``path``.
+    """
+    p = Path(path)
+    if p.is_dir():
+        if is_log_stream(p):
+            return _log_from_stream(p)
+        npz, stream = p / "log.npz", p / STREAM_FOLDER_NAME
+        stream_ok = is_log_stream(stream)
+        if npz.is_file() and not (stream_ok and (stream / "header.json").stat().st_mtime > npz.stat().st_mtime):
+            return _log_from_npz(npz)
+        if stream_ok:
+            return _log_from_stream(stream)
+        raise FileNotFoundError(f"{p} holds no log (neither log.npz nor a streamed log {STREAM_FOLDER_NAME}/)")
+    if p.is_file():
+        return _log_from_npz(p)
+    raise FileNotFoundError(f"no log at {p}")
+
+
+def _log_from_npz(path) -> SimulationLog:
+    with np.load(path) as data:
+        keys = set(data.files)
+        meta = {k[len("meta/"):]: data[k] for k in keys if k.startswith("meta/")}
+        names = [k[: -len("/values")] for k in data.files if k.endswith("/values") and not k.startswith("meta/")]
+        signals = {n: Signal(times=data[f"{n}/t"], values=data[f"{n}/values"], unit=str(data[f"{n}/unit"]),
+                             labels=[str(x) for x in data[f"{n}/labels"]]) for n in names}
+    return _log_with_meta(signals, {k: (v.tolist() if v.ndim else v.item()) for k, v in meta.items()})
+
+
+def _log_from_stream(folder) -> SimulationLog:
+    stream = read_log_stream(folder)
+    times = stream["times"]
+    signals = {n: Signal(times=times, values=v, unit=u, labels=labels) for n, (v, u, labels) in stream["signals"].items()}
+    meta = dict(stream["meta"])
+    status = stream["status"]
+    meta.update(status=status["status"], end_time=status["end_time"], wall_time=status["wall_time"],
+                events=status.get("events", []), interrupt_signal=status.get("interrupt_signal"))
+    if not status.get("finished", False):
+        last = float(times[-1]) if times.size else 0.0
+        meta.update(status=f"unfinished: the log ends at t = {last:.4f} s (the run is still going, or was killed)",
+                    end_time=last)
+    return _log_with_meta(signals, meta)
+
+
+def _log_with_meta(signals: dict, meta: dict) -> SimulationLog:
+    """A SimulationLog from signals and the metadata of an npz or a stream header."""
+    def optional_array(key):
+        return None if meta.get(key) is None else np.asarray(meta[key], dtype=float)
+
+    return SimulationLog(
+        signals=signals, scenario_name=str(meta.get("scenario", "")),
+        true_robot_parameters=np.asarray(meta.get("true_robot_parameters", []), dtype=float),
+        true_load_parameters=np.asarray(meta.get("true_load_parameters", []), dtype=float),
+        arm_names=[str(a) for a in meta.get("arm_names", [])], dofs=[int(d) for d in meta.get("dofs", [])],
+        status=str(meta.get("status", "completed")), end_time=float(meta.get("end_time", 0.0)),
+        wall_time=float(meta.get("wall_time", 0.0)), effort_limits=optional_array("effort_limits"),
+        events=[str(e) for e in meta.get("events", [])],
+        joint_names=None if meta.get("joint_names") is None else [str(j) for j in meta["joint_names"]],
+        velocity_limits=optional_array("velocity_limits"), interrupt_signal=meta.get("interrupt_signal"),
+    )
 
 
 @dataclasses.dataclass
@@ -164,6 +334,7 @@ class CooperativeSimulation:
     fault_systems: dict = dataclasses.field(default_factory=dict)
     effort_limits: np.ndarray | None = None
     joint_limits: list = dataclasses.field(default_factory=list)
+    log_period: float = DEFAULT_LOG_PERIOD
 
     def create_simulator(self) -> Simulator:
         """A Simulator with explicit Euler at the plant's step and the initial configuration set.
@@ -412,7 +583,7 @@ def build_simulation(
         initial_configuration=initial, loggers=loggers, true_robot_parameters=P_r_true,
         true_load_parameters=P_o_true, signal_info={n: (u, l) for n, (_, u, l) in info.items()},
         faults=faults, fault_systems=fault_systems, effort_limits=stacked_effort_limits(handle),
-        joint_limits=stacked_joint_limits(arm_plants, handle.arm_names),
+        joint_limits=stacked_joint_limits(arm_plants, handle.arm_names), log_period=log_period,
     )
 
 
@@ -473,23 +644,110 @@ def _speed_bound(sim: CooperativeSimulation, max_speed_ratio: float | None) -> n
     return ratio * np.array([lim.velocity_limit for lim in sim.joint_limits])
 
 
-def _speed_over_bound(sim: CooperativeSimulation, context, plant_context, bound: np.ndarray, checked: int):
-    """The first joint speed above ``bound`` in the arm_state samples logged since sample
-    ``checked`` or at the current state: (message or "", number of samples checked)."""
-    n = sim.handle.n
-    log = sim.loggers["arm_state"].FindLog(context)
-    times = np.append(log.sample_times()[checked:], context.get_time())
-    speeds = np.abs(np.hstack((log.data()[n:, checked:], sim.handle.arm_velocities(plant_context)[:, None])))
-    over = speeds > bound[:, None]
-    if not over.any():
-        return "", log.num_samples()
-    s = int(np.flatnonzero(over.any(axis=0))[0])
-    candidates = np.flatnonzero(over[:, s])
-    with np.errstate(divide="ignore"):
-        j = int(candidates[np.argmax(speeds[candidates, s] / bound[candidates])])  # the largest excess
-    lim = sim.joint_limits[j]
-    return (f"speed {speeds[j, s]:.4g} {lim.velocity_unit} of {lim.describe()} exceeds "
-            f"{bound[j]:.4g} {lim.velocity_unit} (its limit {lim.velocity_limit:.4g}) at t = {times[s]:.4f} s"), checked
+def _positive_seconds(name: str, value) -> float:
+    """``value`` as a finite number of seconds > 0, or a ValueError naming ``name``."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number of seconds, got {value!r}") from None
+    if not (math.isfinite(x) and x > 0):
+        raise ValueError(f"{name} must be finite and > 0 s, got {value!r}")
+    return x
+
+
+def default_max_torque(sim: CooperativeSimulation) -> float:
+    """The default torque bound of :func:`run_simulation`: 5× the largest finite effort limit (inf if none)."""
+    plant = sim.handle.plant
+    limits = [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()]
+    finite = [l for l in limits if math.isfinite(l)]
+    return 5.0 * max(finite) if finite else math.inf
+
+
+def logged_columns(sim: CooperativeSimulation) -> int:
+    """Values per log sample: every logged signal's width (the shared sink's input size)."""
+    return sum(logger.rows.stop - logger.rows.start for logger in sim.loggers.values())
+
+
+def estimated_log_bytes(sim: CooperativeSimulation, duration: float) -> int:
+    """Bytes of a run's streamed log: 8 × (columns + 1) per sample, one sample per log period."""
+    samples = int(math.ceil(duration / sim.log_period)) + 2
+    return 8 * (logged_columns(sim) + 1) * samples
+
+
+def _simulation_log(sim: CooperativeSimulation, signals: dict, **fields) -> SimulationLog:
+    """The SimulationLog of ``sim`` with these signals and run fields (status, times, events, ...)."""
+    return SimulationLog(
+        signals=signals, scenario_name=sim.scenario.name, true_robot_parameters=sim.true_robot_parameters,
+        true_load_parameters=sim.true_load_parameters, arm_names=list(sim.handle.arm_names),
+        dofs=list(sim.handle.num_joints),
+        effort_limits=None if sim.effort_limits is None else np.array(sim.effort_limits),
+        joint_names=[lim.name for lim in sim.joint_limits] or None,
+        velocity_limits=np.array([lim.velocity_limit for lim in sim.joint_limits]) if sim.joint_limits else None,
+        **fields,
+    )
+
+
+class _LogDrain:
+    """Moves the shared sink's samples to a :class:`~coop_drake.app.log_stream.LogStreamWriter`
+    and clears the sink (so memory stays flat), or keeps them in the sink (no stream)."""
+
+    def __init__(self, sim: CooperativeSimulation, context, stream, duration: float):
+        self.sink = next(iter(sim.loggers.values())).sink
+        self.root_context = context
+        self.sink_context = self.sink.GetMyContextFromRoot(context)
+        self.writer = None
+        self._last_streamed = -math.inf
+        if stream is not None:
+            columns = {name: (logger.rows.start, logger.rows.stop - logger.rows.start, *sim.signal_info[name])
+                       for name, logger in sim.loggers.items()}
+            meta = {k: v for k, v in _simulation_log(sim, {}).metadata().items()
+                    if k not in ("status", "end_time", "wall_time", "events")}
+            meta.update(duration=duration, log_period=sim.log_period)
+            try:
+                self.writer = LogStreamWriter(stream, columns, meta)
+            except OSError as err:
+                raise OutputError(f"cannot start the streamed log in {stream}: {describe_os_error(err)}") from None
+
+    def drain(self) -> None:
+        """Streams the samples logged since the last drain (no-op without a stream)."""
+        if self.writer is None:
+            return
+        log = self.sink.FindMutableLog(self.root_context)
+        if log.num_samples() == 0:
+            return
+        times = np.array(log.sample_times())
+        data = np.array(log.data().T)  # (N, columns), a copy: Clear() frees the sink's storage
+        log.Clear()
+        self.writer.append(times, data)
+        self._last_streamed = float(times[-1])
+
+    def last_time(self) -> float:
+        """The time of the last sample logged (-inf before the first)."""
+        log = self.sink.FindLog(self.root_context)
+        if log.num_samples():
+            return float(log.sample_times()[-1])
+        return self._last_streamed
+
+    def record_final_sample(self, t: float) -> None:
+        """Logs one more sample at ``t`` (the time a run stopped) if the last one is earlier;
+        skipped if a signal cannot be evaluated there (e.g. after NaN reached the controller)."""
+        if t > self.last_time() + 1e-12:
+            try:
+                self.sink.ForcedPublish(self.sink_context)
+            except Exception:  # noqa: BLE001 - the log up to here is what matters
+                pass
+
+    def signals(self, sim: CooperativeSimulation) -> dict:
+        """Every signal, from the sink (in memory) or from the stream (memory-mapped)."""
+        if self.writer is not None:
+            return _log_from_stream(self.writer.folder).signals
+        log = self.sink.FindLog(self.root_context)
+        times, data = np.array(log.sample_times()), np.array(log.data())
+        out = {}
+        for name, logger in sim.loggers.items():
+            unit, labels = sim.signal_info[name]
+            out[name] = Signal(times=times.copy(), values=np.array(data[logger.rows].T), unit=unit, labels=labels)
+        return out
 
 
 def run_simulation(
@@ -503,20 +761,32 @@ def run_simulation(
     actions=(),
     simulator: Simulator | None = None,
     max_speed_ratio: float | None = None,
+    stream=None,
+    handle_signals: bool = True,
 ) -> SimulationLog:
     """Runs a built simulation and returns its log.
 
-    The run advances in chunks of ``chunk`` seconds; after each chunk it checks
-    for divergence (non-finite state, |τ| above ``max_torque``, closed-chain drift
-    above ``max_grasp_drift``). A divergence, or an error raised inside the
-    diagram (e.g. NaN on a controller input, w_t overflow), stops the run with
-    ``status = "stopped: <reason at time t>"``; the log up to then is returned.
+    Every plant step is checked for divergence (:class:`~coop_drake.app.step_checks.StepMonitor`,
+    the simulator's monitor): a non-finite plant state, controller state or torque,
+    |τ_j| above ``max_torque``, closed-chain drift above ``max_grasp_drift``, and,
+    with ``max_speed_ratio``, a joint speed above that multiple of its limit. A
+    violation, or an error raised inside the diagram (e.g. NaN on a controller
+    input, w_t overflow), stops the run at that step with
+    ``status = "stopped: <reason> at t = <step time> s"``; the log up to then is
+    returned (plus one sample at the stop time when it can be evaluated).
+
+    While the run goes, SIGINT, SIGTERM and SIGHUP only set a flag (see
+    :class:`~coop_drake.app.interrupts.StopSignals`); the run stops at the next
+    plant step with ``status = "interrupted at t = … s (SIGINT)"`` and
+    ``log.interrupt_signal = "SIGINT"``, and the previous signal handlers are
+    restored before returning.
 
     Args:
         sim: from :func:`build_simulation`.
-        duration: simulated time (s); default ``sim.scenario.duration``.
+        duration: simulated time (s); default ``sim.scenario.duration``. Finite and > 0.
         progress: ``progress(t, duration)`` called after each chunk.
-        chunk: check interval (s).
+        chunk: simulated time (s) between progress reports and stream writes
+            (the checks run at every step regardless). Finite and > 0.
         max_torque: bound on any |τ_j| (default: 5× the largest effort limit).
         max_grasp_drift: bound on the tool/grasp mismatch (m).
         actions: ``(t, action)`` pairs; ``action(sim, root_context)`` is called
@@ -526,30 +796,35 @@ def run_simulation(
             ``log.events``. A payload change of ``sim.faults`` is added here
             automatically.
         simulator: a simulator from ``sim.create_simulator()`` to use (e.g. to
-            record a Meshcat replay around the run); a new one if None.
+            record a Meshcat replay around the run); a new one if None. A monitor
+            it already has is called after the checks of each step.
         max_speed_ratio: if given, also stop when a joint's speed |q̇_j| exceeds
-            this multiple of its model's velocity limit (checked after each chunk
-            on the logged ``arm_state`` samples and the state at the chunk's end;
-            the message names the arm and the joint). None (the default): joint
-            speeds are only reported (:func:`coop_drake.app.reporting.summarize`).
+            this multiple of its model's velocity limit (the message names the arm
+            and the joint). None (the default): joint speeds are only reported
+            (:func:`coop_drake.app.reporting.summarize`).
+        stream: a folder to stream the log into as the run goes
+            (:mod:`coop_drake.app.log_stream`: readable at any moment, even after
+            SIGKILL, up to the last chunk); the logger is emptied after each chunk
+            so memory stays flat, and the returned log's signals are memory maps
+            of the stream. None (the default): the log is kept in memory.
+        handle_signals: False leaves the process's signal handlers alone.
+
+    Raises:
+        ValueError: ``duration`` or ``chunk`` is not finite and > 0 (named), or a
+            bad ``max_speed_ratio``.
+        OutputError: the stream could not be written (the run stops there; the
+            error's ``log`` is the log streamed so far).
     """
-    duration = sim.scenario.duration if duration is None else float(duration)
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be > 0, got {duration}")
+    duration = sim.scenario.duration if duration is None else duration
+    duration = _positive_seconds("duration", duration)
+    chunk = _positive_seconds("chunk", chunk)
     simulator = sim.create_simulator() if simulator is None else simulator
     context = simulator.get_mutable_context()
-    plant = sim.handle.plant
-    plant_context = plant.GetMyContextFromRoot(context)
-    controller_context = sim.controller.GetMyContextFromRoot(context)
     speed_bound = _speed_bound(sim, max_speed_ratio)
-    speed_checked = 0  # arm_state samples already checked against speed_bound
     if max_torque is None:
-        limits = [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()]
-        finite = [l for l in limits if math.isfinite(l)]
-        max_torque = 5.0 * max(finite) if finite else math.inf
+        max_torque = default_max_torque(sim)
     status = "completed"
     wall0 = time.perf_counter()
-    simulator.Initialize()
     actions = list(actions)
     if sim.faults is not None and sim.faults.has_payload_change:
         actions.append((sim.faults.payload_change_time, payload_change_action(sim.faults.payload_mass_factor)))
@@ -558,57 +833,79 @@ def run_simulation(
     steps = max(1, int(math.ceil(duration / chunk - 1e-9)))
     stops = sorted({duration if i == steps - 1 else (i + 1) * chunk for i in range(steps)}
                    | {ta for ta, _ in pending if 0.0 <= ta < duration})
-    t = 0.0
-    for t_next in stops:
-        while pending and pending[0][0] <= t + 1e-12:
-            note = pending.pop(0)[1](sim, context)
-            if isinstance(note, str):
-                events.append(f"t = {context.get_time():.4f} s: {note}")
-        try:
-            simulator.AdvanceTo(t_next)
-        except Exception as err:  # the log so far is still returned
-            status = f"stopped: {type(err).__name__} at t = {context.get_time():.4f} s: {err}"
-            break
-        t = context.get_time()
-        x = plant.GetPositionsAndVelocities(plant_context)
-        if not np.isfinite(x).all():
-            status = f"stopped: non-finite plant state at t = {t:.4f} s"
-            break
-        xc = sim.controller.estimator_state(controller_context)
-        if not np.isfinite(xc).all():
-            status = f"stopped: non-finite controller state (P̂ or ∫e_f) at t = {t:.4f} s"
-            break
-        tau = sim.controller.get_actuation_output_port().Eval(controller_context)
-        if not np.isfinite(tau).all():
-            status = f"stopped: non-finite torque at t = {t:.4f} s"
-            break
-        if np.max(np.abs(tau)) > max_torque:
-            j = int(np.argmax(np.abs(tau)))
-            status = (f"stopped: torque {tau[j]:.1f} on {describe_stacked_joint(sim.joint_limits, j)} "
-                      f"exceeds the bound {max_torque:.1f} at t = {t:.4f} s")
-            break
-        drift = float(np.max(grasp_mismatch(sim.handle, plant_context)[0]))
-        if drift > max_grasp_drift:
-            status = f"stopped: closed-chain drift {drift:.3g} m exceeds {max_grasp_drift:.3g} m at t = {t:.4f} s"
-            break
-        if speed_bound is not None:
-            over, speed_checked = _speed_over_bound(sim, context, plant_context, speed_bound, speed_checked)
-            if over:
-                status = f"stopped: {over} (max_speed_ratio {max_speed_ratio:g})"
-                break
-        if progress is not None:
-            progress(t, duration)
+    digits = time_digits(sim.scenario.time_step)
+    drain = _LogDrain(sim, context, stream, duration)
+    signals = StopSignals() if handle_signals else None
+    monitor = StepMonitor(sim, context, max_torque=max_torque, max_grasp_drift=max_grasp_drift,
+                          speed_bound=speed_bound, max_speed_ratio=max_speed_ratio, stop=signals)
+    monitor_stop = False
+    previous_monitor = simulator.get_monitor()
+    if previous_monitor is None:
+        simulator.set_monitor(monitor)
+    else:
+        simulator.set_monitor(lambda root: monitor(root) or previous_monitor(root))
+    output_error = None
+
+    def ended() -> str | None:
+        if monitor.interrupted is not None:
+            return f"interrupted at t = {monitor.stop_time:.{digits}f} s ({signal_name(monitor.interrupted)})"
+        if monitor.violation is not None:
+            return f"stopped: {monitor.violation}"
+        return None
+
+    try:
+        with signals if signals is not None else contextlib.nullcontext():
+            simulator.Initialize()  # calls the monitor at t = 0 (a termination there is only recorded)
+            for t_next in stops:
+                reason = ended()
+                if reason is not None:
+                    status, monitor_stop = reason, True
+                    break
+                while pending and pending[0][0] <= context.get_time() + 1e-12:
+                    note = pending.pop(0)[1](sim, context)
+                    if isinstance(note, str):
+                        events.append(f"t = {context.get_time():.4f} s: {note}")
+                try:
+                    simulator.AdvanceTo(t_next)
+                except Exception as err:  # the log so far is still returned
+                    status = f"stopped: {type(err).__name__} at t = {context.get_time():.{digits}f} s: {err}"
+                    break
+                reason = ended()
+                if reason is not None:
+                    status, monitor_stop = reason, True
+                    break
+                drain.drain()
+                if drain.writer is not None:
+                    drain.writer.write_status("running", context.get_time(), time.perf_counter() - wall0, events)
+                if progress is not None:
+                    progress(context.get_time(), duration)
+            if monitor_stop:
+                drain.record_final_sample(context.get_time())
+            drain.drain()
+    except OSError as err:  # the stream could not be written (e.g. the disk is full)
+        output_error = err if isinstance(err, OutputError) else OutputError(
+            f"cannot write the streamed log in {drain.writer.folder}: {describe_os_error(err)}")
+        status = f"stopped: output error at t = {context.get_time():.{digits}f} s: {output_error}"
+    finally:
+        simulator.clear_monitor()
+        if previous_monitor is not None:
+            simulator.set_monitor(previous_monitor)
     wall = time.perf_counter() - wall0
-    signals = {}
-    for name, logger in sim.loggers.items():
-        log = logger.FindLog(context)
-        unit, labels = sim.signal_info[name]
-        signals[name] = Signal(times=np.array(log.sample_times()), values=np.array(log.data()).T, unit=unit, labels=labels)
-    return SimulationLog(
-        signals=signals, scenario_name=sim.scenario.name, true_robot_parameters=sim.true_robot_parameters,
-        true_load_parameters=sim.true_load_parameters, arm_names=list(sim.handle.arm_names),
-        dofs=list(sim.handle.num_joints), status=status, end_time=float(context.get_time()), wall_time=wall,
-        effort_limits=None if sim.effort_limits is None else np.array(sim.effort_limits), events=events,
-        joint_names=[lim.name for lim in sim.joint_limits] or None,
-        velocity_limits=np.array([lim.velocity_limit for lim in sim.joint_limits]) if sim.joint_limits else None,
-    )
+    interrupt = signal_name(monitor.interrupted) if monitor.interrupted is not None else None
+    if drain.writer is not None:
+        try:
+            drain.writer.close()
+            drain.writer.write_status(status, context.get_time(), wall, events, finished=True,
+                                      interrupt_signal=interrupt)
+        except OSError as err:
+            if output_error is None:
+                output_error = OutputError(
+                    f"cannot finish the streamed log in {drain.writer.folder}: {describe_os_error(err)}")
+    log = _simulation_log(sim, drain.signals(sim), status=status, end_time=float(context.get_time()), wall_time=wall,
+                          events=events, interrupt_signal=interrupt)
+    if output_error is not None:
+        output_error.log = log
+        raise output_error
+    if signals is not None:
+        signals.pass_on()  # a command that chains runs may stop here (CommandSignals)
+    return log
