@@ -3,18 +3,42 @@
 Subcommands are registered in :func:`build_parser`; each is a function
 ``_cmd_NAME(args) -> int`` (the exit status). To add one, add a subparser there
 with ``set_defaults(func=...)``.
+
+Every subcommand exits with the statuses of :mod:`coop_drake.app.exit_codes`:
+0 completed, 1 bad input (a usage error too: :class:`ArgumentParser` replaces
+argparse's 2), 2 stopped by a divergence check, 3 output error, 128 + the signal
+for SIGINT/SIGTERM/SIGHUP (130/143/129), each reported in one line without a
+traceback (:func:`main`).
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
+from coop_drake.app import exit_codes
 from coop_drake.config.model_files import list_scenarios
 
 DEFAULT_SCENARIO = "two_iiwa_box"
 
-__all__ = ["build_parser", "main", "DEFAULT_SCENARIO"]
+__all__ = ["build_parser", "main", "DEFAULT_SCENARIO", "ArgumentParser"]
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser with a usage error exiting 1 (bad input) instead of 2, which
+    ``coop-drake`` keeps for a run stopped by a divergence check."""
+
+    def error(self, message: str):
+        self.print_usage(sys.stderr)
+        self.exit(exit_codes.BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _bad_seconds(name: str, value) -> str | None:
+    """A message if ``value`` (a parsed option) is not a finite number of seconds > 0, else None."""
+    if value is None or (math.isfinite(value) and value > 0):
+        return None
+    return f"{name} must be a finite number of seconds > 0, got {value}"
 
 
 def _cmd_list(args) -> int:
@@ -31,10 +55,14 @@ def _cmd_list(args) -> int:
             detail = f"INVALID: {e}"
         mark = " (default)" if name == DEFAULT_SCENARIO else ""
         print(f"{name}{mark}: {detail}")
-    return 0
+    return exit_codes.COMPLETED
 
 
 def _cmd_check(args) -> int:
+    from coop_drake.app.output import check_output_file
+
+    if args.json:
+        check_output_file(args.json, "--json file")  # an OutputError: exit 3 (main)
     from pydrake.systems.framework import DiagramBuilder
 
     from coop_drake.app.preflight import PREFLIGHT_VIOLATION_EXIT_CODE, preflight_check
@@ -59,7 +87,7 @@ def _cmd_check(args) -> int:
         config = solve_initial_configuration(scenario)
     except (FileNotFoundError, ValueError, RuntimeError) as e:
         print(f"coop-drake check: {e}", file=sys.stderr)
-        return 1
+        return exit_codes.BAD_INPUT
     context = diagram.CreateDefaultContext()
     plant_context = handle.plant.GetMyMutableContextFromRoot(context)
     set_initial_configuration(handle, plant_context, config)
@@ -80,7 +108,7 @@ def _cmd_check(args) -> int:
         report = preflight_check(scenario, handle=handle, initial=config)
     except (ValueError, RuntimeError) as e:
         print(f"coop-drake check: pre-flight replay: {e}", file=sys.stderr)
-        return 1
+        return exit_codes.BAD_INPUT
     print(report.format_table())
     for message in report.warnings:
         print(f"WARNING: {message}")
@@ -88,8 +116,8 @@ def _cmd_check(args) -> int:
         report.write_json(args.json)
         print(f"wrote the pre-flight report {args.json}")
     if not ok:
-        return 1
-    return 0 if report.ok else PREFLIGHT_VIOLATION_EXIT_CODE
+        return exit_codes.BAD_INPUT
+    return exit_codes.COMPLETED if report.ok else PREFLIGHT_VIOLATION_EXIT_CODE
 
 
 class _ProgressBar:
@@ -120,77 +148,149 @@ class _ProgressBar:
             self._stream.write(line + "\n")
             self._last_percent = percent
         self._stream.flush()
+        self._open_line = self._tty and frac < 1.0
+
+    def end_line(self) -> None:
+        """Ends the bar's line on a terminal (before a message after a run that ended early)."""
+        if getattr(self, "_open_line", False):
+            self._stream.write("\n")
+            self._stream.flush()
+            self._open_line = False
+
+
+#: What ``coop-drake simulate`` writes into its output folder besides the plots.
+SIMULATE_FILES = ("log.npz", "summary.json")
+#: The plots of :func:`coop_drake.app.reporting.write_plots`.
+PLOT_FILES = ("tracking_error.png", "parameter_estimates.png", "internal_forces.png", "joint_torques.png")
+#: Bytes reserved for the plots and summary when checking free space.
+PLOTS_BYTES = 4 * 2**20
 
 
 def _cmd_simulate(args) -> int:
     import json
+    import shutil
     from pathlib import Path
 
-    from coop_drake.app.reporting import write_plots, write_summary
-    from coop_drake.config.scenario import load_scenario
-    from coop_drake.app.simulation import build_simulation, run_simulation
+    from coop_drake.app.log_stream import STREAM_FOLDER_NAME
+    from coop_drake.app.output import check_free_space, check_output_file, prepare_output_folder
 
-    try:
-        scenario = load_scenario(args.scenario)
-        if args.duration is not None and not args.duration > 0:
-            raise ValueError(f"--duration must be > 0 s, got {args.duration}")
-        replay = bool(getattr(args, "html", None) or getattr(args, "meshcat", False))
-        sim = None if replay else build_simulation(scenario)
-    except (FileNotFoundError, ValueError, RuntimeError) as e:
-        print(f"coop-drake simulate: {e}", file=sys.stderr)
-        return 1
+    bad = _bad_seconds("--duration", args.duration)
+    if bad:
+        print(f"coop-drake simulate: {bad}", file=sys.stderr)
+        return exit_codes.BAD_INPUT
     out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    duration = scenario.duration if args.duration is None else args.duration
-    print(f"simulating {scenario.name} for {duration:g} s (k = {scenario.num_arms} arms)")
-    progress = None if args.quiet else _ProgressBar()
-    speed_stop = {"max_speed_ratio": 1.0} if args.stop_at_speed_limit else {}
-    if replay:
-        from coop_drake.app.replay import record_replay
-
-        try:
-            log, meshcat = record_replay(scenario, duration=duration, html=args.html, live=args.meshcat,
-                                         progress=progress, **speed_stop)
-        except RuntimeError as e:
-            print(f"coop-drake simulate: {e}", file=sys.stderr)
-            return 1
+    # The output location is checked (and locked) before anything is imported, built or run.
+    folder = prepare_output_folder(out, files=SIMULATE_FILES + PLOT_FILES, folders=(STREAM_FOLDER_NAME,))
+    with folder:
         if args.html:
-            print(f"wrote the 3-D replay {args.html}")
-    else:
-        log = run_simulation(sim, duration, progress=progress, **speed_stop)
-    log.save_npz(out / "log.npz")
-    summary = write_summary(log, out / "summary.json")
-    plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
-    print(json.dumps({k: summary[k] for k in summary if not isinstance(summary[k], (dict, list))}, indent=1))
-    print(f"wrote {out / 'log.npz'}, {out / 'summary.json'} and {len(plots)} plots in {out}")
-    if replay and args.meshcat:
+            check_output_file(args.html, "--html file")
+        from coop_drake.app.reporting import write_plots, write_summary
+        from coop_drake.app.simulation import build_simulation, estimated_log_bytes, run_simulation
+        from coop_drake.config.scenario import load_scenario
+
+        stream = out / STREAM_FOLDER_NAME
         try:
-            input(f"Meshcat replay at {meshcat.web_url()} — press Enter to quit ")
-        except EOFError:
-            pass
-    if log.status != "completed":
-        print(f"coop-drake simulate: run {log.status}", file=sys.stderr)
-        return 2
-    return 0
+            scenario = load_scenario(args.scenario)
+            replay = bool(getattr(args, "html", None) or getattr(args, "meshcat", False))
+            sim = None if replay else build_simulation(scenario)
+        except (FileNotFoundError, ValueError, RuntimeError) as e:
+            print(f"coop-drake simulate: {e}", file=sys.stderr)
+            return exit_codes.BAD_INPUT
+        duration = scenario.duration if args.duration is None else args.duration
+
+        def before_run(s) -> None:
+            """Refuses the run when its outputs would not fit; removes the previous run's outputs."""
+            check_free_space(out, 2 * estimated_log_bytes(s, duration) + PLOTS_BYTES)
+            for name in SIMULATE_FILES + PLOT_FILES:
+                (out / name).unlink(missing_ok=True)
+
+        print(f"simulating {scenario.name} for {duration:g} s (k = {scenario.num_arms} arms)")
+        progress = None if args.quiet else _ProgressBar()
+        run_options = {"stream": stream}
+        if args.stop_at_speed_limit:
+            run_options["max_speed_ratio"] = 1.0
+        try:
+            if replay:
+                from coop_drake.app.replay import record_replay
+
+                try:
+                    log, meshcat = record_replay(scenario, duration=duration, html=args.html, live=args.meshcat,
+                                                 progress=progress, before_run=before_run, **run_options)
+                except RuntimeError as e:
+                    print(f"coop-drake simulate: {e}", file=sys.stderr)
+                    return exit_codes.BAD_INPUT
+                if args.html:
+                    print(f"wrote the 3-D replay {args.html}")
+            else:
+                before_run(sim)
+                log = run_simulation(sim, duration, progress=progress, **run_options)
+        finally:
+            if progress is not None:
+                progress.end_line()
+        summary = write_summary(log, out / "summary.json")
+        plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
+        log.save_npz(out / "log.npz")
+        shutil.rmtree(stream, ignore_errors=True)  # log.npz holds it all now
+        if log.interrupted:
+            print(f"coop-drake simulate: run {log.status}; the log up to then is in {out / 'log.npz'} "
+                  f"(summary.json and {len(plots)} plots beside it)", file=sys.stderr)
+            return exit_codes.interrupted(_signal_number(log.interrupt_signal))
+        print(json.dumps({k: summary[k] for k in summary if not isinstance(summary[k], (dict, list))}, indent=1))
+        print(f"wrote {out / 'log.npz'}, {out / 'summary.json'} and {len(plots)} plots in {out}")
+        if replay and args.meshcat:
+            try:
+                input(f"Meshcat replay at {meshcat.web_url()} — press Enter to quit ")
+            except EOFError:
+                pass
+        if log.status != "completed":
+            print(f"coop-drake simulate: run {log.status}", file=sys.stderr)
+            return exit_codes.STOPPED
+        return exit_codes.COMPLETED
+
+
+def _signal_number(name: str) -> int:
+    import signal
+
+    return int(signal.Signals[name])
+
+
+def _run_in_output_folder(command: str, args, run, bad_input: tuple):
+    """The frame of a command that writes into ``args.output``: ``--duration`` checked
+    (exit 1), the folder checked and locked (an OutputError: exit 3, see :func:`main`),
+    then ``run()``, whose ``bad_input`` exceptions are reported in one line (exit 1).
+
+    Returns:
+        ``(exit status, run()'s result or None)``.
+    """
+    from coop_drake.app.output import prepare_output_folder
+
+    bad = _bad_seconds("--duration", args.duration)
+    if bad:
+        print(f"coop-drake {command}: {bad}", file=sys.stderr)
+        return exit_codes.BAD_INPUT, None
+    with prepare_output_folder(args.output):
+        try:
+            return exit_codes.COMPLETED, run()
+        except bad_input as e:
+            print(f"coop-drake {command}: {e}", file=sys.stderr)
+            return exit_codes.BAD_INPUT, None
 
 
 def _cmd_experiment(args) -> int:
     from coop_drake.app.experiments import ExperimentError, run_experiment
     from coop_drake.config.scenario import ScenarioError
 
-    if args.duration is not None and not args.duration > 0:
-        print(f"coop-drake experiment: --duration must be > 0 s, got {args.duration}", file=sys.stderr)
-        return 1
-    try:
-        results = run_experiment(args.name, args.output, duration=args.duration, scenario=args.scenario)
-    except (ExperimentError, ScenarioError, FileNotFoundError) as e:
-        print(f"coop-drake experiment: {e}", file=sys.stderr)
-        return 1
+    status, results = _run_in_output_folder(
+        "experiment", args,
+        lambda: run_experiment(args.name, args.output, duration=args.duration, scenario=args.scenario),
+        (ExperimentError, ScenarioError, FileNotFoundError))
+    if results is None:
+        return status
     table = results.get("table_markdown")
     if table:
         print(table)
     print(f"wrote results.json and {len(results.get('figures', []))} figure(s) in {args.output}")
-    return 0
+    return exit_codes.COMPLETED
 
 
 def _cmd_faults(args) -> int:
@@ -198,16 +298,13 @@ def _cmd_faults(args) -> int:
 
     from coop_drake.app.robustness import run_fault_study
 
-    if not args.duration > 0:
-        print(f"coop-drake faults: --duration must be > 0 s, got {args.duration}", file=sys.stderr)
-        return 1
-    try:
-        result = run_fault_study(args.scenario, duration=args.duration, output=args.output)
-    except (FileNotFoundError, ValueError) as e:
-        print(f"coop-drake faults: {e}", file=sys.stderr)
-        return 1
+    status, result = _run_in_output_folder(
+        "faults", args, lambda: run_fault_study(args.scenario, duration=args.duration, output=args.output),
+        (FileNotFoundError, ValueError))
+    if result is None:
+        return status
     print(json.dumps(result, indent=1, default=str))
-    return 0
+    return exit_codes.COMPLETED
 
 
 def _cmd_bench(args) -> int:
@@ -215,17 +312,18 @@ def _cmd_bench(args) -> int:
 
     from coop_drake.app.benchmark import run_benchmark
 
-    if not (args.duration > 0 and args.repeats > 0 and args.loop_repeats > 0):
-        print("coop-drake bench: --duration, --repeats and --loop-repeats must be > 0", file=sys.stderr)
-        return 1
+    if _bad_seconds("--duration", args.duration) or not (args.repeats > 0 and args.loop_repeats > 0):
+        print("coop-drake bench: --duration must be finite and > 0 s, --repeats and --loop-repeats > 0",
+              file=sys.stderr)
+        return exit_codes.BAD_INPUT
     print(json.dumps(run_benchmark(duration=args.duration, repeats=args.repeats, loop_repeats=args.loop_repeats),
                      indent=1))
-    return 0
+    return exit_codes.COMPLETED
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Returns the argument parser with one subparser per subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = ArgumentParser(
         prog="coop-drake",
         description="Adaptive control of redundant multiple robots in cooperative motion (Drake).",
     )
@@ -238,7 +336,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "check",
         help="build a scenario, solve its initial configuration, check the grasps, replay the load motion "
-        "kinematically against the joint limits (exit 3 on a violation)",
+        "kinematically against the joint limits (exit 2 on a violation)",
     )
     p.add_argument(
         "scenario", nargs="?", default=DEFAULT_SCENARIO, help=f"scenario name or YAML path (default {DEFAULT_SCENARIO})"
@@ -288,12 +386,55 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _fresh_line() -> str:
+    """A newline on a terminal (a progress bar may be on the current line), else nothing."""
+    return "\n" if getattr(sys.stderr, "isatty", lambda: False)() else ""
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``coop-drake`` console script; returns the exit status."""
+    """Entry point of the ``coop-drake`` console script; returns the exit status.
+
+    A usage error raises ``SystemExit(1)`` (argparse's ``--help``: ``SystemExit(0)``).
+    While the subcommand runs, SIGINT, SIGTERM and SIGHUP are handled
+    (:class:`~coop_drake.app.interrupts.CommandSignals`): a run in progress stops
+    at its next step and ``simulate`` still writes its outputs; the command then
+    prints one line and returns 128 + the signal number. An
+    :class:`~coop_drake.errors.OutputError` (the output location is unusable, or
+    a write failed) prints one line and returns 3.
+    """
+    import signal
+
+    from coop_drake.app.interrupts import CommandSignals, signal_name
+    from coop_drake.errors import OutputError
+
     args = build_parser().parse_args(argv)
     if getattr(args, "command", None) == "experiment" and args.output is None:
         args.output = f"out/experiments/{args.name}"
-    return int(args.func(args))
+    name = f"coop-drake {args.command}"
+    signals = CommandSignals(keep_run_logs=args.command == "simulate")
+    try:
+        with signals:
+            status = int(args.func(args))
+        if signals.received is not None and status != exit_codes.interrupted(signals.received):
+            # a signal that came too late to stop a run (e.g. while it wrote its outputs)
+            print(f"{name}: interrupted ({signals.received_name})", file=sys.stderr)
+            return exit_codes.interrupted(signals.received)
+        return status
+    except KeyboardInterrupt:  # raised by the CommandSignals handler (or a Ctrl-C before it was installed)
+        signum = signals.received if signals.received is not None else signal.SIGINT
+        print(f"{_fresh_line()}{name}: interrupted ({signal_name(signum)})", file=sys.stderr)
+        return exit_codes.interrupted(signum)
+    except OutputError as e:
+        kept = getattr(e, "log", None)
+        where = (f"; the log streamed up to t = {kept.last_sample_time:.4f} s is kept"
+                 if kept is not None and kept.num_samples else "")
+        print(f"{name}: output error: {e}{where}", file=sys.stderr)
+        return exit_codes.OUTPUT_ERROR
+    except Exception:
+        if signals.received is not None:  # a signal cut an operation short: report the signal, not the symptom
+            print(f"{_fresh_line()}{name}: interrupted ({signals.received_name})", file=sys.stderr)
+            return exit_codes.interrupted(signals.received)
+        raise
 
 
 if __name__ == "__main__":

@@ -51,6 +51,8 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.app import exit_codes
+from coop_drake.app.output import atomic_write_text
 from coop_drake.app.simulation import true_load_parameters
 from coop_drake.config.controller_config import make_gains
 from coop_drake.config.scenario import Scenario
@@ -87,9 +89,10 @@ REPLAY_STEP_MULTIPLE = 5
 #: σ_min(J_i) threshold when the controller's ``singularity_threshold`` is 0 (off):
 #: the controller's default threshold.
 DEFAULT_SIGMA_MIN_THRESHOLD = 0.02
-#: Exit status of ``coop-drake check`` when the replay violates a limit (1 stays the
-#: build / grasp-check failure; 2 is argparse's usage error).
-PREFLIGHT_VIOLATION_EXIT_CODE = 3
+#: Exit status of ``coop-drake check`` when the replay violates a limit: 2, as for a run
+#: stopped by a divergence check (1 stays the build / grasp-check failure; see
+#: :mod:`coop_drake.app.exit_codes`).
+PREFLIGHT_VIOLATION_EXIT_CODE = exit_codes.STOPPED
 
 
 def sigma_min_threshold(singularity_threshold: float) -> float:
@@ -260,8 +263,9 @@ class PreflightReport:
         )
 
     def write_json(self, path) -> None:
-        """Writes :meth:`to_dict` to ``path`` (unlimited values as ``Infinity``, as Python's json does)."""
-        Path(path).write_text(json.dumps(self.to_dict(), indent=2, allow_nan=True) + "\n")
+        """Writes :meth:`to_dict` to ``path`` (unlimited values as ``Infinity``, as Python's json does),
+        atomically (:func:`coop_drake.app.output.atomic_write`)."""
+        atomic_write_text(path, json.dumps(self.to_dict(), indent=2, allow_nan=True) + "\n")
 
     @classmethod
     def read_json(cls, path) -> "PreflightReport":

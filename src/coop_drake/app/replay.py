@@ -11,7 +11,8 @@ that no script is loaded over http(s)).
 from __future__ import annotations
 
 import re
-from pathlib import Path
+
+from coop_drake.app.output import atomic_write_text, check_output_file
 
 _REMOTE_SCRIPT = re.compile(r"<script[^>]*\bsrc\s*=\s*['\"]?\s*(https?:)?//", re.IGNORECASE)
 
@@ -22,7 +23,7 @@ def html_is_self_contained(html: str) -> bool:
 
 
 def record_replay(scenario, *, duration: float | None = None, html=None, live: bool = False, progress=None,
-                  meshcat=None, **run_kwargs):
+                  meshcat=None, before_run=None, **run_kwargs):
     """Runs a scenario with Meshcat and optionally writes the HTML replay.
 
     Args:
@@ -33,6 +34,8 @@ def record_replay(scenario, *, duration: float | None = None, html=None, live: b
             lives as long as the returned Meshcat object).
         progress: forwarded to :func:`coop_drake.app.simulation.run_simulation`.
         meshcat: an existing ``pydrake.geometry.Meshcat`` (default: a new one on localhost).
+        before_run: ``before_run(sim)`` called with the built simulation before it runs
+            (e.g. the command line's free-space check).
         **run_kwargs: forwarded to :func:`coop_drake.app.simulation.run_simulation`.
 
     Returns:
@@ -40,6 +43,8 @@ def record_replay(scenario, *, duration: float | None = None, html=None, live: b
 
     Raises:
         RuntimeError: the written HTML would load a script from the network.
+        OutputError: the HTML file could not be written (it is written atomically:
+            a previous file stays intact).
     """
     from pydrake.geometry import Meshcat
 
@@ -50,6 +55,8 @@ def record_replay(scenario, *, duration: float | None = None, html=None, live: b
     if live:
         print(f"Meshcat live view: {meshcat.web_url()}")
     sim = build_simulation(scenario, meshcat=meshcat)
+    if before_run is not None:
+        before_run(sim)
     simulator = sim.create_simulator()
     meshcat.StartRecording()
     log = run_simulation(sim, duration, progress=progress, simulator=simulator, **run_kwargs)
@@ -59,9 +66,8 @@ def record_replay(scenario, *, duration: float | None = None, html=None, live: b
         text = meshcat.StaticHtml()
         if not html_is_self_contained(text):
             raise RuntimeError("Meshcat's StaticHtml loads a script over the network; refusing to write it")
-        path = Path(html)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(text, encoding="utf-8")
+        path = check_output_file(html, "HTML replay")
+        atomic_write_text(path, text)
     return log, meshcat
 
 

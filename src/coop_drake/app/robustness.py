@@ -41,6 +41,7 @@ from coop_drake.config.fault_config import FaultConfig
 from coop_drake.app.reporting import summarize
 from coop_drake.geometry.rotation import orientation_error, quaternion_to_rotation_matrix
 from coop_drake.config.scenario import Scenario, load_scenario
+from coop_drake.app.output import atomic_write, atomic_write_text
 from coop_drake.app.simulation import SimulationLog, build_simulation, run_simulation
 
 __all__ = ["BOUNDS", "default_faults", "true_errors", "scenario_with_effort_limit", "run_fault_study"]
@@ -183,8 +184,11 @@ def _plot(results: dict, curves: dict, path: Path, title: str) -> None:
         a.grid(True, which="both", alpha=0.3)
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    try:
+        with atomic_write(path) as f:
+            fig.savefig(f, format="png", dpi=110)
+    finally:
+        plt.close(fig)
 
 
 def run_fault_study(
@@ -253,6 +257,6 @@ def run_fault_study(
     if output is not None:
         out = Path(output)
         out.mkdir(parents=True, exist_ok=True)
-        (out / "fault_study.json").write_text(json.dumps(study, indent=2, allow_nan=True) + "\n")
+        atomic_write_text(out / "fault_study.json", json.dumps(study, indent=2, allow_nan=True) + "\n")
         _plot(results, curves, out / "fault_study.png", f"{base.name}: true errors under faults ({duration:g} s)")
     return study

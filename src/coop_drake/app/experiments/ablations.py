@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.app.output import atomic_write_text
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
     modified_config,
@@ -104,7 +105,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, v
         logs[key] = log
         rows.append({"variant": key, "label": label, "changes": changes, **metrics(log)})
     table = markdown_table(rows, COLUMNS)
-    (folder / "ablations.md").write_text(table)
+    atomic_write_text(folder / "ablations.md", table)
 
     plt = pyplot()
     fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)

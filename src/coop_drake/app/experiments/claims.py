@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.app.output import atomic_write_text
 from coop_drake.app.experiments.common import (
     internal_force_bound,
     internal_force_residual,
@@ -289,7 +290,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, s
     results["figures"] = [p.name for p in figures]
     results["table_markdown"] = markdown_table(rows, [("scenario", "scenario"), ("claim", "claim"),
                                                       ("figure", "measured"), ("holds", "holds")])
-    (folder / "claims.md").write_text(results["table_markdown"])
+    atomic_write_text(folder / "claims.md", results["table_markdown"])
     return write_json(folder / "results.json", results)
 
 

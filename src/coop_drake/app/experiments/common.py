@@ -28,6 +28,7 @@ from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.geometry.grasp import grasp_matrix
 from coop_drake.dynamics.load_regressor import load_matrices, load_regressor
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
+from coop_drake.app.output import atomic_write, atomic_write_text
 from coop_drake.app.simulation import CooperativeSimulation, SimulationLog, build_simulation, run_simulation
 
 #: The default scenario of the experiments (as the CLI's).
@@ -305,9 +306,9 @@ def _jsonable(x):
 
 
 def write_json(path, data: dict) -> dict:
-    """Writes ``data`` as strict JSON (NaN → null, ±inf → "inf"); returns the converted dict."""
+    """Writes ``data`` as strict JSON (NaN → null, ±inf → "inf"), atomically; returns the converted dict."""
     clean = _jsonable(data)
-    Path(path).write_text(json.dumps(clean, indent=2) + "\n")
+    atomic_write_text(path, json.dumps(clean, indent=2) + "\n")
     return clean
 
 
@@ -322,8 +323,11 @@ def pyplot():
 
 
 def save_figure(fig, path, dpi: int = 80) -> Path:
-    """Saves and closes a figure (small PNGs: the docs keep each ≤ 200 KB)."""
+    """Saves (atomically) and closes a figure (small PNGs: the docs keep each ≤ 200 KB)."""
     path = Path(path)
-    fig.savefig(path, dpi=dpi)
-    pyplot().close(fig)
+    try:
+        with atomic_write(path) as f:
+            fig.savefig(f, format=path.suffix.lstrip(".") or "png", dpi=dpi)
+    finally:
+        pyplot().close(fig)
     return path

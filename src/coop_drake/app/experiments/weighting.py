@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.app.output import atomic_write_text
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
     ExperimentError,
@@ -133,7 +134,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, l
                                   ("max_stiffness_index", "max h‖Γ_o⁻¹‖w²‖Y_o‖²"),
                                   ("schedule_max_time_s", "schedule refuses at (s)"),
                                   ("final_position_error_mm", "final ‖e_p‖ (mm)")])
-    (folder / "weighting.md").write_text(table)
+    atomic_write_text(folder / "weighting.md", table)
     results = {"experiment": "weighting", "scenario": sc.name, "duration_s": T, "time_step_s": h, "lam": lam,
                "rows": rows, "table_markdown": table, "figures": [fig_path.name]}
     return write_json(folder / "results.json", results)

@@ -1,0 +1,23 @@
+"""The exit status of every ``coop-drake`` subcommand (also listed in README.md, "Reliability").
+
+====  =====================================================================
+0     completed
+1     bad input: a command-line usage error, a bad scenario or argument
+2     stopped by a divergence check (``simulate``; ``check``: a limit is
+      violated by the kinematic replay)
+3     output error: the output location cannot be used, or a write failed
+129   interrupted by SIGHUP (128 + 1)
+130   interrupted by SIGINT (128 + 2, Ctrl-C)
+143   interrupted by SIGTERM (128 + 15)
+====  =====================================================================
+"""
+
+COMPLETED = 0
+BAD_INPUT = 1
+STOPPED = 2
+OUTPUT_ERROR = 3
+
+
+def interrupted(signum: int) -> int:
+    """The exit status of a command a stop signal ended: 128 + its number, as a shell reports it."""
+    return 128 + int(signum)
