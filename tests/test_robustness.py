@@ -2,6 +2,7 @@
 
 import copy
 import json
+import re
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ from coop_drake.app.reporting import summarize
 from coop_drake.app.robustness import BOUNDS, run_fault_study, true_errors
 from coop_drake.config.scenario import load_scenario
 from coop_drake.app.simulation import build_simulation, run_simulation
+from coop_drake.plant.initial_configuration import grasp_mismatch
 
 
 @pytest.fixture(scope="module")
@@ -64,11 +66,31 @@ def box():
 
 
 def test_closed_chain_drift_bound_stops_the_run(box, tmp_path):
+    """The drift is checked at every plant step: the run stops at the first step whose
+    tool/grasp mismatch exceeds the bound, naming the arm, with the drift of that step."""
     sim = build_simulation(box)
     log = run_simulation(sim, 0.3, max_grasp_drift=1e-7)  # the SAP welds drift by ~2e-6 m under load
-    assert log.status.startswith("stopped: closed-chain drift") and "exceeds 1e-07 m at t = 0.1000 s" in log.status
-    assert log.end_time == pytest.approx(0.1)
-    assert log["load_pose_error"].values.shape[0] == 21
+    m = re.fullmatch(r"stopped: closed-chain drift (\S+) m of arm '(left|right)' exceeds 1e-07 m at t = (\S+) s",
+                     log.status)
+    assert m, log.status
+    t_stop = float(m.group(3))
+    assert log.end_time == pytest.approx(t_stop, abs=1e-12) and t_stop < 0.1  # before the first 0.1 s chunk ends
+    # An independent run to the same step, measured with grasp_mismatch: the same drift on the same arm,
+    # and no earlier step over the bound.
+    reference = build_simulation(box)
+    simulator = reference.create_simulator()
+    plant_context = reference.handle.plant.GetMyContextFromRoot(simulator.get_context())
+    simulator.Initialize()
+    step = box.time_step
+    for k in range(1, int(round(t_stop / step)) + 1):
+        simulator.AdvanceTo(k * step)
+        drift = grasp_mismatch(reference.handle, plant_context)[0]
+        assert (drift.max() > 1e-7) == (k * step >= t_stop - 1e-12), (k, drift)
+    arm = reference.handle.arm_names.index(m.group(2))
+    assert float(m.group(1)) == pytest.approx(drift[arm], rel=5e-3) and drift[arm] == drift.max()
+    # the log holds every 5 ms sample up to the stop and one sample at the stop time
+    assert log["load_pose_error"].times[-1] == pytest.approx(t_stop, abs=1e-12)
+    assert log["load_pose_error"].values.shape[0] == int(t_stop // 0.005) + 1 + (t_stop % 0.005 > 1e-9)
     log.save_npz(tmp_path / "log.npz")
     assert str(np.load(tmp_path / "log.npz")["meta/status"]).startswith("stopped: closed-chain drift")
 
