@@ -173,13 +173,14 @@ def _cmd_simulate(args) -> int:
 
     from coop_drake.app.log_stream import STREAM_FOLDER_NAME
     from coop_drake.app.output import check_free_space, check_output_file, prepare_output_folder
+    from coop_drake.errors import OutputError
 
     bad = _bad_seconds("--duration", args.duration)
     if bad:
         print(f"coop-drake simulate: {bad}", file=sys.stderr)
         return exit_codes.BAD_INPUT
     out = Path(args.output)
-    # The output location is checked (and locked) before anything is imported, built or run.
+    # The output location is checked (and locked) before anything is built or run.
     folder = prepare_output_folder(out, files=SIMULATE_FILES + PLOT_FILES, folders=(STREAM_FOLDER_NAME,))
     with folder:
         if args.html:
@@ -227,9 +228,12 @@ def _cmd_simulate(args) -> int:
         finally:
             if progress is not None:
                 progress.end_line()
-        summary = write_summary(log, out / "summary.json")
-        plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
-        log.save_npz(out / "log.npz")
+        try:
+            summary = write_summary(log, out / "summary.json")
+            plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
+            log.save_npz(out / "log.npz")
+        except OutputError as e:
+            raise OutputError(f"{e}; the run's streamed log {stream} is kept (coop_drake.load_log reads it)") from e
         shutil.rmtree(stream, ignore_errors=True)  # log.npz holds it all now
         if log.interrupted:
             print(f"coop-drake simulate: run {log.status}; the log up to then is in {out / 'log.npz'} "
