@@ -27,7 +27,7 @@ import yaml
 from coop_drake.app import exit_codes
 from coop_drake.app.cli import main
 from coop_drake.app.interrupts import STOP_SIGNALS
-from coop_drake.app.log_stream import STREAM_FOLDER_NAME
+from coop_drake.app.log_stream import STREAM_FOLDER_NAME, LogStreamWriter, read_log_stream
 from coop_drake.app.output import LOCK_FILE_NAME, atomic_write, prepare_output_folder
 from coop_drake.app.reporting import summarize
 from coop_drake.app.simulation import Signal, SimulationLog, build_simulation, load_log, run_simulation
@@ -142,6 +142,28 @@ def test_sigkill_leaves_a_readable_streamed_log(signalled_runs):
     for name, s in log.signals.items():
         assert s.values.shape[0] == times.size and np.isfinite(s.values).all(), name
     assert summarize(log)["samples"] == times.size  # a killed run's log still summarises
+
+
+def test_a_stream_killed_in_the_middle_of_a_write_reads_back_its_complete_blocks(tmp_path):
+    """Killed between a block's data and its header update, or in the middle of the data:
+    numpy ignores the unannounced bytes and read_log_stream trims every file to the rows
+    all of them announce."""
+    columns = {"a": (0, 3, "m", ["x", "y", "z"]), "b": (3, 2, "s", ["p", "q"])}
+    writer = LogStreamWriter(tmp_path, columns, {"scenario": "synthetic"})
+    rng = np.random.default_rng(0)
+    data = rng.normal(size=(30, 5))
+    writer.append(np.arange(20) * 0.005, data[:20])
+    writer._files["a"].append(data[20:30, :3])  # a whole block written, its header not yet updated
+    with open(tmp_path / "b.npy", "ab") as f:
+        f.write(data[20, 3:].tobytes()[:11])  # half a row: the write was cut
+    assert np.load(tmp_path / "a.npy").shape == (20, 3) and np.load(tmp_path / "b.npy").shape == (20, 2)
+    stream = read_log_stream(tmp_path)
+    assert stream["status"]["finished"] is False and stream["times"].shape == (20,)
+    np.testing.assert_array_equal(stream["signals"]["a"][0], data[:20, :3])
+    np.testing.assert_array_equal(stream["signals"]["b"][0], data[:20, 3:])
+    writer._files["a"].commit()  # one file a block ahead of the others: all are trimmed to 20 rows
+    assert np.load(tmp_path / "a.npy").shape == (30, 3)
+    assert load_log(tmp_path)["a"].values.shape == (20, 3)
 
 
 def test_a_second_run_into_a_folder_in_use_is_refused(signalled_runs):
