@@ -45,10 +45,9 @@ from coop_drake.config.fault_config import FaultConfig
 from coop_drake.errors import OutputError, RunStopped
 from coop_drake.systems.faults import JointVelocityNoise, WrenchSensorFault, perturbed_grasp_poses
 from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, CooperativePlant, arm_controller_plant
-from coop_drake.plant.joint_limits import describe_stacked_joint, stacked_joint_limits
+from coop_drake.plant.joint_limits import stacked_joint_limits
 from coop_drake.plant.initial_configuration import (
     InitialConfiguration,
-    grasp_mismatch,
     set_initial_configuration,
     solve_initial_configuration,
 )
