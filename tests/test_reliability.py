@@ -432,6 +432,33 @@ def test_a_torque_bound_crossed_between_two_old_checks_is_caught_at_its_step():
     np.testing.assert_allclose(log["actuation"].values[-1], reference["actuation"].values[first], rtol=1e-12)
 
 
+def test_the_step_monitor_reads_the_state_of_the_current_step(box):
+    """The monitor reads [q; v] and [P̂; ∫e_f] through views of the context's storage: after
+    every step they are the values Drake reports, and the checks see each step's time."""
+    from coop_drake.app.step_checks import StepMonitor
+
+    sim = build_simulation(box)
+    simulator = sim.create_simulator()
+    context = simulator.get_context()
+    monitor = StepMonitor(sim, context, max_torque=np.inf, max_grasp_drift=1.0)
+    assert monitor._x is not None and monitor._xc is not None  # the copy-free path is the one in use
+    plant_context = sim.handle.plant.GetMyContextFromRoot(context)
+    controller_context = sim.controller.GetMyContextFromRoot(context)
+    seen = []
+
+    def check(root):
+        seen.append(root.get_time())
+        np.testing.assert_array_equal(monitor._x, sim.handle.plant.GetPositionsAndVelocities(plant_context))
+        np.testing.assert_array_equal(monitor._xc, controller_context.get_continuous_state_vector().CopyToVector())
+        return monitor(root)
+
+    simulator.set_monitor(check)
+    simulator.Initialize()
+    simulator.AdvanceTo(0.02)
+    assert seen == pytest.approx(np.arange(21) * box.time_step, abs=1e-12) and monitor.violation is None
+    assert monitor.calls == 21
+
+
 def _fast_scenario(tmp_path) -> Path:
     """The default scenario with its move squeezed into 0.4 s: joints exceed their speed limits."""
     data = yaml.safe_load(open(scenario_path("two_iiwa_box"), encoding="utf-8"))

@@ -86,6 +86,19 @@ def first_violation(x, xc, tau, max_torque, tool_in_load, grasp_in_load, max_dri
     return OK, -1, 0.0
 
 
+def _state_view(vector, values: np.ndarray):
+    """A read-only numpy view of a context's ``BasicVector`` (``vector.value()``) if it holds
+    exactly ``values`` (the state the checks read), else None (the state is then copied
+    out at each step)."""
+    value = getattr(vector, "value", None)
+    if value is None:
+        return None
+    view = value()
+    if view.shape != values.shape or not np.array_equal(view, values, equal_nan=True):
+        return None
+    return view
+
+
 def time_digits(time_step: float) -> int:
     """Decimals that show every step time of a plant with this step (at least 4)."""
     return max(4, int(math.ceil(-math.log10(time_step) - 1e-9)) + 1) if time_step > 0 else 4
@@ -132,6 +145,13 @@ class StepMonitor:
         self._v_index = (nq + np.concatenate(h.plant_v_indices)).astype(np.int64)
         self._speed_bound = np.zeros(0) if speed_bound is None else np.asarray(speed_bound, dtype=float)
         self._max_speed_ratio = max_speed_ratio
+        # Read-only views of the plant's [q; v] and the controller's [P̂; ∫e_f] in the
+        # context's own storage (Drake updates it in place): no copy, no call per step.
+        # Where the layout differs, the values are copied out at each step instead.
+        self._x = _state_view(self._plant_context.get_discrete_state_vector(),
+                              h.plant.GetPositionsAndVelocities(self._plant_context))
+        self._xc = _state_view(self._controller_context.get_continuous_state_vector(),
+                               self._controller_context.get_continuous_state_vector().CopyToVector())
         self._digits = time_digits(sim.scenario.time_step)
         self._stop = stop
         self.violation: str | None = None
@@ -148,8 +168,8 @@ class StepMonitor:
             self.stop_time = root_context.get_time()
             return EventStatus.ReachedTermination(self._diagram, "stop signal")
         plant, context = self._plant, self._plant_context
-        x = plant.GetPositionsAndVelocities(context)
-        xc = self._controller_context.get_continuous_state_vector().CopyToVector()
+        x = self._x if self._x is not None else plant.GetPositionsAndVelocities(context)
+        xc = self._xc if self._xc is not None else self._controller_context.get_continuous_state_vector().CopyToVector()
         tau = self._actuation.Eval(self._controller_context)
         tools, origin, load_frame = self._tool_in_load, self._origin, self._load_frame
         for i, frame in enumerate(self._tool_frames):  # the position kinematics the next step uses
