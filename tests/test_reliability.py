@@ -485,7 +485,8 @@ def test_exit_codes_are_the_same_from_every_subcommand(tmp_path, capsys, box):
     sim = build_simulation(box)
     for kwargs, name in ((dict(duration=np.inf), "duration"), (dict(duration=0.0), "duration"),
                          (dict(duration=0.1, chunk=0.0), "chunk"), (dict(duration=0.1, chunk=np.nan), "chunk"),
-                         (dict(duration="x"), "duration")):
+                         (dict(duration="x"), "duration"), (dict(duration=0.1, max_torque=np.nan), "max_torque"),
+                         (dict(duration=0.1, max_grasp_drift=0.0), "max_grasp_drift")):
         with pytest.raises(ValueError, match=f"^{name} must be"):
             run_simulation(sim, **kwargs)
     # 2: stopped by a divergence check (the log is still written)

@@ -787,7 +787,7 @@ def run_simulation(
         chunk: simulated time (s) between progress reports and stream writes
             (the checks run at every step regardless). Finite and > 0.
         max_torque: bound on any |τ_j| (default: 5× the largest effort limit).
-        max_grasp_drift: bound on the tool/grasp mismatch (m).
+        max_grasp_drift: bound on the tool/grasp mismatch (m); ``math.inf`` skips the check.
         actions: ``(t, action)`` pairs; ``action(sim, root_context)`` is called
             once when the run reaches time t (the run stops exactly there),
             e.g. to change the load's mass in the plant context mid-run
@@ -809,8 +809,8 @@ def run_simulation(
         handle_signals: False leaves the process's signal handlers alone.
 
     Raises:
-        ValueError: ``duration`` or ``chunk`` is not finite and > 0 (named), or a
-            bad ``max_speed_ratio``.
+        ValueError: ``duration`` or ``chunk`` is not finite and > 0, ``max_torque`` or
+            ``max_grasp_drift`` is not > 0, or a bad ``max_speed_ratio`` (each named).
         OutputError: the stream could not be written (the run stops there; the
             error's ``log`` is the log streamed so far).
     """
@@ -822,6 +822,9 @@ def run_simulation(
     speed_bound = _speed_bound(sim, max_speed_ratio)
     if max_torque is None:
         max_torque = default_max_torque(sim)
+    for name, bound in (("max_torque", max_torque), ("max_grasp_drift", max_grasp_drift)):
+        if not float(bound) > 0:
+            raise ValueError(f"{name} must be > 0 (inf: no bound), got {bound}")
     status = "completed"
     wall0 = time.perf_counter()
     actions = list(actions)

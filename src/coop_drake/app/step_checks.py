@@ -111,7 +111,8 @@ class StepMonitor:
         sim: the :class:`~coop_drake.app.simulation.CooperativeSimulation`.
         root_context: the simulator's context (the monitor's sub-contexts are taken from it once).
         max_torque: bound on any |τ_j| (inf: none).
-        max_grasp_drift: bound on each arm's tool/grasp position mismatch (m).
+        max_grasp_drift: bound on each arm's tool/grasp position mismatch (m); inf skips
+            the check (and the position kinematics it evaluates at each step).
         speed_bound: (n,) bound on each stacked |q̇_j|, or None.
         max_speed_ratio: the ratio ``speed_bound`` came from (for the message).
         stop: a :class:`~coop_drake.app.interrupts.StopSignals` whose ``received`` ends the run, or None.
@@ -136,8 +137,11 @@ class StepMonitor:
         self._max_torque = float(max_torque)
         self._max_grasp_drift = float(max_grasp_drift)
         self._load_frame = h.load_body.body_frame()
-        self._tool_frames = [b.body_frame() for b in h.tool_bodies]
-        self._grasp_in_load = np.array([X.translation() for X in h.X_LoadTool], dtype=float).reshape(-1, 3)
+        # An infinite max_grasp_drift skips the drift check and its kinematics (~15 µs a step).
+        checked_arms = range(h.k) if math.isfinite(self._max_grasp_drift) else range(0)
+        self._tool_frames = [h.tool_bodies[i].body_frame() for i in checked_arms]
+        self._grasp_in_load = np.array([h.X_LoadTool[i].translation() for i in checked_arms],
+                                       dtype=float).reshape(-1, 3)
         self._tool_in_load = np.zeros_like(self._grasp_in_load)
         self._origin = np.zeros((3, 1))
         nq = h.plant.num_positions()
