@@ -787,7 +787,9 @@ def run_simulation(
         chunk: simulated time (s) between progress reports and stream writes
             (the checks run at every step regardless). Finite and > 0.
         max_torque: bound on any |τ_j| (default: 5× the largest effort limit).
-        max_grasp_drift: bound on the tool/grasp mismatch (m); ``math.inf`` skips the check.
+        max_grasp_drift: bound on the tool/grasp mismatch (m); ``math.inf`` skips the check
+            (and the position kinematics it evaluates at each step, about a third of
+            the checks' cost).
         actions: ``(t, action)`` pairs; ``action(sim, root_context)`` is called
             once when the run reaches time t (the run stops exactly there),
             e.g. to change the load's mass in the plant context mid-run

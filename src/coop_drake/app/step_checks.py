@@ -18,6 +18,12 @@ It stops the run (``EventStatus.ReachedTermination``) on the first of:
 The message (:attr:`StepMonitor.violation`) names the exact step time and the arm
 and joint (or the arm, or the controller state entry). The controller's arithmetic
 is not touched: the checks only read its output.
+
+Cost (2-core test machine): 7–13 µs per call timed alone, +25–35 µs per step in a
+whole run (cold caches in the middle of Drake's step; ~13 µs of it is the position
+kinematics of the drift check, skipped when ``max_grasp_drift`` is infinite). The
+torque evaluation is not extra work: Drake reuses it for the next step (the law is
+still evaluated twice per step).
 """
 
 from __future__ import annotations
