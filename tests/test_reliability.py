@@ -501,19 +501,28 @@ def test_exit_codes_are_the_same_from_every_subcommand(tmp_path, capsys, box):
 
 @pytest.mark.slow
 def test_memory_stays_flat_over_a_long_streamed_run(tmp_path):
-    """A 120 s `simulate` streams its log: its resident memory grows by < 50 MB after start-up."""
+    """A 120 s `simulate` streams its log: its resident memory grows by < 50 MB after start-up
+    while it simulates (measured: ~0.1 MB). Writing the summary, plots and log.npz afterwards
+    needs a bounded extra, mostly matplotlib's (~60 MB for a run of any length; the
+    code before the streamed log held every sample, +171 MB at 120 s)."""
     out = tmp_path / "long"
     proc = _start_simulate(out, "120")
-    samples = []
+    simulating, afterwards = [], []
     try:
         _wait_for_progress(proc, out, 1.0)
         while proc.poll() is None:
             status = Path(f"/proc/{proc.pid}/status").read_text()
-            samples.append(int(re.search(r"VmRSS:\s+(\d+) kB", status).group(1)) / 1024)
+            rss = int(re.search(r"VmRSS:\s+(\d+) kB", status).group(1)) / 1024
+            if afterwards or _streamed_time(out) >= 120.0 - 1e-9:  # (the stream is removed at the very end)
+                afterwards.append(rss)
+            else:
+                simulating.append(rss)
             time.sleep(0.5)
-    except (OSError, AttributeError):
+    except (OSError, AttributeError):  # the process ended between two samples
         pass
     finally:
         stdout, stderr = proc.communicate(timeout=600)
     assert proc.returncode == 0, stderr
-    assert max(samples) - samples[0] < 50.0, (samples[0], max(samples))
+    assert len(simulating) > 20
+    assert max(simulating) - simulating[0] < 50.0, (simulating[0], max(simulating))
+    assert max(simulating + afterwards) - simulating[0] < 120.0, (simulating[0], max(afterwards))
