@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.app.output import atomic_write_text
 from coop_drake.app.experiments.common import (
     applied_wrench_action,
     cumulative_integral,
@@ -500,7 +501,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, s
     results["figures"] = [p.name for p in figures]
     results["table_markdown"] = markdown_table(rows, [("scenario", "scenario"), ("claim", "claim"),
                                                       ("figure", "measured"), ("holds", "holds")])
-    (folder / "claims.md").write_text(results["table_markdown"])
+    atomic_write_text(folder / "claims.md", results["table_markdown"])
     return write_json(folder / "results.json", results)
 
 
