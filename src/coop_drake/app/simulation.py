@@ -922,7 +922,8 @@ def run_simulation(
         if previous_monitor is not None:
             simulator.set_monitor(previous_monitor)
     wall = time.perf_counter() - wall0
-    if status.startswith("stopped") and sim.gain_hints:
+    if status.startswith(("stopped: torque", "stopped: non-finite", "stopped: InputError")) and sim.gain_hints:
+        # a divergence (torque, NaN) that an explicit-step instability of the damping explains
         status += "; damping beyond the explicit-step bound: " + "; ".join(sim.gain_hints)
     interrupt = signal_name(monitor.interrupted) if monitor.interrupted is not None else None
     if drain.writer is not None:
