@@ -401,15 +401,7 @@ class Periodic(LoadTrajectory):
         self._m_s = M[:, 1:] @ self._axis
 
     def _ramp(self, t):
-        Tr = self._Tr
-        if t < Tr:
-            b, db, ddb = quintic(t / Tr)
-            return b, db / Tr, ddb / (Tr * Tr)
-        D = self.duration
-        if t > D - Tr:
-            b, db, ddb = quintic((D - t) / Tr)
-            return b, -db / Tr, ddb / (Tr * Tr)
-        return 1.0, 0.0, 0.0
+        return _ramp_in_out(t, self._Tr, self.duration)
 
     def _fill(self, t, out):
         b, db, ddb = self._ramp(t)
