@@ -222,6 +222,12 @@ def test_a_folder_without_write_permission_exits_3(tmp_path):
     cache = Path(tempfile.mkdtemp(prefix="coop-drake-numba-", dir="/tmp"))
     cache.chmod(0o777)  # the package's own numba cache is root's: give the user one (nothing is compiled)
     env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    probe = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", CLI[0], "-c",
+                            "import coop_drake.app.cli"], capture_output=True, text=True, timeout=120, cwd="/", env=env)
+    if probe.returncode != 0:  # e.g. the clone sits in a folder only root may enter (mktemp -d is 0700)
+        shutil.rmtree(folder, ignore_errors=True)
+        shutil.rmtree(cache, ignore_errors=True)
+        pytest.skip(f"the unprivileged user cannot import the installed package here: {probe.stderr.strip()[-200:]}")
     try:
         folder.chmod(0o755)  # root's: others may enter but not write
         result = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", *CLI, "simulate",
