@@ -214,6 +214,24 @@ def test_output_location_errors_exit_3_before_anything_runs(tmp_path, capsys):
     assert main(["faults", "--output", str(a_file / "x")]) == exit_codes.OUTPUT_ERROR
 
 
+def test_a_bad_output_location_is_refused_before_drake_or_numba_is_imported(tmp_path):
+    """The command line and the output check import neither pydrake nor numba (seconds
+    of start-up): a mistyped --output is refused at once."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder")
+    probe = (
+        "import sys\n"
+        "from coop_drake.app.cli import main\n"
+        f"status = main(['simulate', '--quiet', '--output', {str(a_file)!r}])\n"
+        "heavy = sorted(m for m in ('pydrake', 'numba', 'matplotlib') if m in sys.modules)\n"
+        "print(status, ','.join(heavy) or '-')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == [str(exit_codes.OUTPUT_ERROR), "-"], done.stdout
+    assert "exists and is a file" in done.stderr
+
+
 def test_a_folder_without_write_permission_exits_3(tmp_path):
     """Run as an unprivileged user (root ignores permissions); skipped without setpriv or root."""
     if os.geteuid() != 0 or shutil.which("setpriv") is None:
@@ -508,19 +526,20 @@ def test_exit_codes_are_the_same_from_every_subcommand(tmp_path, capsys, box):
 
 @pytest.mark.slow
 def test_memory_stays_flat_over_a_long_streamed_run(tmp_path):
-    """A 120 s `simulate` streams its log: its resident memory grows by < 50 MB after start-up
-    while it simulates (measured: ~0.1 MB). Writing the summary, plots and log.npz afterwards
-    needs a bounded extra, mostly matplotlib's (~60 MB for a run of any length; the
-    code before the streamed log held every sample, +171 MB at 120 s)."""
+    """A 600 s `simulate` (issue #13's figure) streams its log: its resident memory grows by
+    < 50 MB after start-up, while it simulates (measured: ~0.1 MB) and including the summary,
+    plots and log.npz written afterwards (measured: ~25 MB at 30 s). Start-up includes
+    matplotlib (~40 MB, imported before the run so a broken install fails before it); the
+    code before the streamed log held every sample, +171 MB at 120 s."""
     out = tmp_path / "long"
-    proc = _start_simulate(out, "120")
+    proc = _start_simulate(out, "600")
     simulating, afterwards = [], []
     try:
         _wait_for_progress(proc, out, 1.0)
         while proc.poll() is None:
             status = Path(f"/proc/{proc.pid}/status").read_text()
             rss = int(re.search(r"VmRSS:\s+(\d+) kB", status).group(1)) / 1024
-            if afterwards or _streamed_time(out) >= 120.0 - 1e-9:  # (the stream is removed at the very end)
+            if afterwards or _streamed_time(out) >= 600.0 - 1e-9:  # (the stream is removed at the very end)
                 afterwards.append(rss)
             else:
                 simulating.append(rss)
@@ -528,8 +547,9 @@ def test_memory_stays_flat_over_a_long_streamed_run(tmp_path):
     except (OSError, AttributeError):  # the process ended between two samples
         pass
     finally:
-        stdout, stderr = proc.communicate(timeout=600)
+        stdout, stderr = proc.communicate(timeout=1800)
     assert proc.returncode == 0, stderr
     assert len(simulating) > 20
     assert max(simulating) - simulating[0] < 50.0, (simulating[0], max(simulating))
-    assert max(simulating + afterwards) - simulating[0] < 120.0, (simulating[0], max(afterwards))
+    assert afterwards, "no sample after the simulation: the post-processing was not measured"
+    assert max(simulating + afterwards) - simulating[0] < 50.0, (simulating[0], max(afterwards))

@@ -166,6 +166,27 @@ PLOT_FILES = ("tracking_error.png", "parameter_estimates.png", "internal_forces.
 PLOTS_BYTES = 4 * 2**20
 
 
+def _load_plotting_library() -> None:
+    """Imports matplotlib with its non-interactive Agg backend before a run starts.
+
+    A missing or broken matplotlib then fails before a long simulation instead of
+    after it, and the library's fixed resident memory (about 40 MB, measured) is
+    part of start-up: what the run itself adds is its log, which is streamed to disk.
+
+    Raises:
+        OutputError: matplotlib cannot be imported (the plots could not be written).
+    """
+    from coop_drake.errors import OutputError
+
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401 - the figures are made with pyplot
+    except ImportError as e:
+        raise OutputError(f"the plots need matplotlib, which cannot be imported: {e}") from e
+
+
 def _cmd_simulate(args) -> int:
     import json
     import shutil
@@ -185,6 +206,7 @@ def _cmd_simulate(args) -> int:
     with folder:
         if args.html:
             check_output_file(args.html, "--html file")
+        _load_plotting_library()
         from coop_drake.app.reporting import write_plots, write_summary
         from coop_drake.app.simulation import build_simulation, estimated_log_bytes, run_simulation
         from coop_drake.config.scenario import load_scenario

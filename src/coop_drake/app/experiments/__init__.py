@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import importlib
 
-from coop_drake.app.experiments.common import ExperimentError
+from coop_drake.errors import ExperimentError
 
 EXPERIMENTS = ("claims", "ablations", "weighting", "payload_change", "self_motion", "excitation", "baselines")
 
