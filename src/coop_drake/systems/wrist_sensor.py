@@ -31,6 +31,8 @@ Newton-Euler algebra for all k arms.
 
 from __future__ import annotations
 
+import typing
+
 import numba
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -44,7 +46,7 @@ from coop_drake.errors import ConfigurationError
 from coop_drake.plant.arm_stack import check_finalized_plant, model_instance
 from coop_drake.plant.cooperative_plant import CooperativePlant
 
-__all__ = ["WristWrenchSensor", "AddWristWrenchSensor"]
+__all__ = ["WristWrenchSensor", "AddWristWrenchSensor", "SensorChainTables", "sensor_chain_tables", "wrenches_on_load"]
 
 _jit = numba.njit(cache=True)
 
@@ -222,6 +224,69 @@ def _tool_chain(plant, tool, arm_name: str):
     return entries
 
 
+class SensorChainTables(typing.NamedTuple):
+    """The constant tables of :func:`wrenches_on_load` for k arms (see :func:`sensor_chain_tables`)."""
+
+    tool: np.ndarray        # (k, 25): R_TJc, p_TJc, tool mass, p_TScm, I_Scm_T per arm
+    chain_rot: np.ndarray   # fixed rotations of the joint chains
+    chain_axis: np.ndarray  # (joints, 3) joint axes
+    chain_int: np.ndarray   # (joints, 3) [JointType, position index, velocity index] in the state vector
+    arm_start: np.ndarray   # (k + 1,) first joint of each arm
+
+
+def sensor_chain_tables(arms) -> SensorChainTables:
+    """The tables of :func:`wrenches_on_load` for arms given as ``(plant, sensor joint,
+    position offset, velocity offset)``: a joint's position (velocity) is entry
+    ``position offset + joint.position_start()`` (``velocity offset +
+    joint.velocity_start()``) of the state vector the kernel reads. One plant for all
+    arms: ``(plant, joint, 0, plant.num_positions())`` (the plant state [q; v]); one
+    arm plant per arm: offsets into the stacked arm state [q_1 … q_k; q̇_1 … q̇_k].
+    Each tool body is its sensor joint's child; its inertia is the plant's default.
+    """
+    tool_rows, chain_rot, chain_axis, chain_int, arm_start = [], [], [], [], [0]
+    contexts = {}
+    for plant, joint, q_offset, v_offset in arms:
+        context = contexts.setdefault(id(plant), plant.CreateDefaultContext())
+        tool = joint.child_body()
+        arm_name = plant.GetModelInstanceName(joint.model_instance())
+        X_TJc = joint.frame_on_child().GetFixedPoseInBodyFrame()
+        M = tool.CalcSpatialInertiaInBodyFrame(context)
+        m = M.get_mass()
+        p = M.get_com()
+        I_To = M.CalcRotationalInertia().CopyToFullMatrix3()
+        I_cm = I_To - m * (np.dot(p, p) * np.eye(3) - np.outer(p, p))  # about the COM, tool frame
+        tool_rows.append(np.concatenate((X_TJc.rotation().matrix().ravel(), X_TJc.translation(), [m], p,
+                                         I_cm.ravel())))
+        for R, chain_joint, kind in _tool_chain(plant, tool, arm_name):
+            chain_rot.append(R)
+            if chain_joint is None:
+                continue
+            revolute = kind == JointType.REVOLUTE
+            axis = chain_joint.revolute_axis() if revolute else chain_joint.translation_axis()
+            chain_axis.append(axis)
+            chain_int.append((int(kind), q_offset + chain_joint.position_start(),
+                              v_offset + chain_joint.velocity_start()))
+        arm_start.append(len(chain_int))
+    k = len(tool_rows)
+    return SensorChainTables(
+        tool=np.array(tool_rows, dtype=float).reshape(k, _TOOL_COLUMNS),
+        chain_rot=np.array(chain_rot, dtype=float).reshape(-1, 3, 3),
+        chain_axis=np.array(chain_axis, dtype=float).reshape(-1, 3),
+        chain_int=np.array(chain_int, dtype=np.int64).reshape(-1, 3),
+        arm_start=np.array(arm_start, dtype=np.int64),
+    )
+
+
+def wrenches_on_load(x, F, A, tables: SensorChainTables, g, out) -> None:
+    """F_e (6k, force first, world frame, at each tool origin) into ``out``: from the state
+    vector ``x`` the tables index, the sensor joints' reactions ``F`` (k, 6: [torque;
+    force] the last link applies on the tool, at and in the sensor joint's child frame
+    Jc) and the tools' spatial accelerations ``A`` (k, 6: [α; a_To], world; zeros
+    remove the tool's weight and velocity terms only). See the module docstring."""
+    _wrench_kernel(x, F, A, tables.chain_rot, tables.chain_axis, tables.chain_int, tables.arm_start, tables.tool,
+                   g, out)
+
+
 class WristWrenchSensor(LeafSystem):
     """Measures F_e = [F_e1; ...; F_ek] (eqs. 2 and 4) from the plant's reaction forces.
 
@@ -290,37 +355,10 @@ class WristWrenchSensor(LeafSystem):
         if g.shape != (3,):
             raise ConfigurationError(f"gravity must have 3 entries, got shape {g.shape}")
         self._g = np.array(g, dtype=float)
+        self._joint = [int(joint.index()) for joint in joints]
+        self._body = [int(joint.child_body().index()) for joint in joints]
         nq = plant.num_positions()
-        self._joint, self._body, tool_rows = [], [], []
-        chain_rot, chain_axis, chain_int, arm_start = [], [], [], [0]
-        context = plant.CreateDefaultContext()
-        for joint in joints:
-            tool = joint.child_body()
-            arm_name = plant.GetModelInstanceName(joint.model_instance())
-            X_TJc = joint.frame_on_child().GetFixedPoseInBodyFrame()
-            M = tool.CalcSpatialInertiaInBodyFrame(context)
-            m = M.get_mass()
-            p = M.get_com()
-            I_To = M.CalcRotationalInertia().CopyToFullMatrix3()
-            I_cm = I_To - m * (np.dot(p, p) * np.eye(3) - np.outer(p, p))  # about the COM, tool frame
-            self._joint.append(int(joint.index()))
-            self._body.append(int(tool.index()))
-            tool_rows.append(np.concatenate((X_TJc.rotation().matrix().ravel(), X_TJc.translation(), [m], p,
-                                             I_cm.ravel())))
-            for R, chain_joint, kind in _tool_chain(plant, tool, arm_name):
-                chain_rot.append(R)
-                if chain_joint is None:
-                    continue
-                revolute = kind == JointType.REVOLUTE
-                axis = chain_joint.revolute_axis() if revolute else chain_joint.translation_axis()
-                chain_axis.append(axis)
-                chain_int.append((int(kind), chain_joint.position_start(), nq + chain_joint.velocity_start()))
-            arm_start.append(len(chain_int))
-        self._tool = np.array(tool_rows, dtype=float).reshape(self._k, _TOOL_COLUMNS)
-        self._chain_rot = np.array(chain_rot, dtype=float).reshape(-1, 3, 3)
-        self._chain_axis = np.array(chain_axis, dtype=float).reshape(-1, 3)
-        self._chain_int = np.array(chain_int, dtype=np.int64).reshape(-1, 3)
-        self._arm_start = np.array(arm_start, dtype=np.int64)
+        self._tables = sensor_chain_tables([(plant, joint, 0, nq) for joint in joints])
         self._nx = plant.num_multibody_states()
         self._reactions = self.DeclareAbstractInputPort("reaction_forces", AbstractValue.Make([SpatialForce()]))
         self._accelerations = self.DeclareAbstractInputPort(
@@ -357,7 +395,8 @@ class WristWrenchSensor(LeafSystem):
             raise ValueError(f"plant state has shape {x.shape}, expected ({self._nx},)")
         R = np.empty((self._k, 3, 3))
         w = np.empty((self._k, 3))
-        _chain_kernel(x, self._chain_rot, self._chain_axis, self._chain_int, self._arm_start, R, w)
+        t = self._tables
+        _chain_kernel(x, t.chain_rot, t.chain_axis, t.chain_int, t.arm_start, R, w)
         return R, w
 
     def _calc(self, context, output: BasicVector):
@@ -367,8 +406,7 @@ class WristWrenchSensor(LeafSystem):
         for i, (j, b) in enumerate(zip(self._joint, self._body)):
             F[i] = F_all[j].get_coeffs()  # [torque; force] at Jc, in Jc
             A[i] = A_all[b].get_coeffs()  # [alpha; a_To], world
-        _wrench_kernel(self._state.Eval(context), F, A, self._chain_rot, self._chain_axis, self._chain_int,
-                       self._arm_start, self._tool, self._g, output.get_mutable_value())
+        wrenches_on_load(self._state.Eval(context), F, A, self._tables, self._g, output.get_mutable_value())
 
 
 def AddWristWrenchSensor(builder: DiagramBuilder, plant, sensor_joints=None, *, gravity=None) -> WristWrenchSensor:
