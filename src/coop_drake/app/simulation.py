@@ -407,63 +407,33 @@ def _arm_labels(handle: CooperativePlant, prefix: str) -> list[str]:
     return [f"{name}/{prefix}{j + 1}" for name, n in zip(handle.arm_names, handle.num_joints) for j in range(n)]
 
 
-def build_simulation(
-    scenario: Scenario,
-    *,
-    controller_config: ControllerConfig | None = None,
-    log_period: float = DEFAULT_LOG_PERIOD,
-    meshcat=None,
-    faults: FaultConfig | None = None,
-    controller_backend: str = "compiled",
-) -> CooperativeSimulation:
-    """Builds the closed-loop diagram of a scenario.
+@dataclasses.dataclass
+class ScenarioController:
+    """The controller of a scenario and what it was built from (:func:`add_scenario_controller`)."""
 
-    Args:
-        scenario: the scenario (validated).
-        controller_config: overrides ``scenario.controller`` (ablations use this). Its
-            ``kind`` picks the controller: the adaptive law or one of the baselines of
-            :mod:`coop_drake.systems.baseline_controllers` (same ports, same logged
-            signals; ``computed_torque_integral`` gets the gains with Γ⁻¹ = 0).
-        log_period: sampling period of the loggers (s).
-        meshcat: a ``pydrake.geometry.Meshcat`` to visualise on (None: no
-            visualisation, the default; it costs time at every publish).
-        faults: sensor faults and model errors (:class:`coop_drake.config.fault_config.FaultConfig`);
-            None uses ``scenario.faults`` (None there too: today's fault-free
-            diagram exactly). With faults: a :class:`~coop_drake.systems.faults.WrenchSensorFault`
-            between the wrist sensor and the controller and/or a
-            :class:`~coop_drake.systems.faults.JointVelocityNoise` between the arm state and
-            the controller (inserted only when their noise/bias is nonzero); the
-            controller is built with the grasp offsets scaled by
-            ``1 + grasp_offset_error`` while the plant keeps the true grasps; a
-            payload change is applied by :func:`run_simulation`. The
-            :class:`~coop_drake.systems.internal_force.InternalForceEstimator` always sees
-            the TRUE wrenches and grasp offsets. Extra logged signals with faults:
-            ``true_wrenches`` (the sensor before the fault), ``true_internal_force_error``
-            (estimator, true F_e and r_i), and ``measured_arm_state`` (with
-            velocity noise); ``measured_wrenches`` is what the controller sees.
-        controller_backend: the controller's implementation of the law:
-            ``"compiled"`` (numba kernels, the default) or ``"numpy"`` (the
-            reference; same results to rounding, several times slower).
+    controller: AdaptiveCooperativeController
+    arm_plants: list
+    initial: InitialConfiguration
+    gains: object
+    inertia: object
+    grasp_offsets: np.ndarray
+    true_robot_parameters: np.ndarray
+    true_load_parameters: np.ndarray
 
-    Returns:
-        The :class:`CooperativeSimulation`.
-    """
-    config = scenario.controller if controller_config is None else controller_config
+
+def add_scenario_controller(builder, scenario: Scenario, handle: CooperativePlant, config: ControllerConfig,
+                            faults: FaultConfig | None = None,
+                            controller_backend: str = "compiled") -> ScenarioController:
+    """Adds the controller of ``config`` (its ``kind``: the adaptive law or a baseline, see
+    :func:`build_simulation`) for the plant ``handle`` of ``scenario`` to ``builder``, unconnected: the arm plants, the
+    initial configuration, the gains (derived damping where not given) and the initial
+    estimates exactly as a simulation of the scenario builds them (``coop-drake control``
+    builds the same controller against LCM)."""
     kind = config.check_kind()
     if kind == "computed_torque_integral":  # the law with Γ⁻¹ = 0: P̂ stays nominal
         config = dataclasses.replace(config, robot_adaptation=[0.0] * len(config.robot_adaptation),
                                      load_adaptation=[0.0, 0.0])
-    if faults is None:
-        faults = getattr(scenario, "faults", None)
-    if faults is not None:
-        faults.validate(scenario.num_arms)
-    builder = DiagramBuilder()
-    handle = AddCooperativePlant(builder, scenario)
-    plant = handle.plant
     k = handle.k
-    arm_state, arm_actuation = AddStackedArmPorts(builder, handle)
-    sensor = AddWristWrenchSensor(builder, handle)
-
     arm_plants = [arm_controller_plant(scenario, i) for i in range(k)]
     initial = solve_initial_configuration(scenario)
     grasp_offsets = np.array([X.translation() for X in handle.X_LoadTool])
@@ -509,6 +479,69 @@ def build_simulation(
     else:
         controller = add_baseline_controller(builder, kind, config.baseline, controller_args, controller_kwargs,
                                              inertia, np.concatenate(initial.q_arms))
+    return ScenarioController(controller=controller, arm_plants=arm_plants, initial=initial, gains=gains,
+                              inertia=inertia, grasp_offsets=grasp_offsets, true_robot_parameters=P_r_true,
+                              true_load_parameters=P_o_true)
+
+
+def build_simulation(
+    scenario: Scenario,
+    *,
+    controller_config: ControllerConfig | None = None,
+    log_period: float = DEFAULT_LOG_PERIOD,
+    meshcat=None,
+    faults: FaultConfig | None = None,
+    controller_backend: str = "compiled",
+) -> CooperativeSimulation:
+    """Builds the closed-loop diagram of a scenario.
+
+    Args:
+        scenario: the scenario (validated).
+        controller_config: overrides ``scenario.controller`` (ablations use this). Its
+            ``kind`` picks the controller: the adaptive law or one of the baselines of
+            :mod:`coop_drake.systems.baseline_controllers` (same ports, same logged
+            signals; ``computed_torque_integral`` gets the gains with Γ⁻¹ = 0).
+        log_period: sampling period of the loggers (s).
+        meshcat: a ``pydrake.geometry.Meshcat`` to visualise on (None: no
+            visualisation, the default; it costs time at every publish).
+        faults: sensor faults and model errors (:class:`coop_drake.config.fault_config.FaultConfig`);
+            None uses ``scenario.faults`` (None there too: today's fault-free
+            diagram exactly). With faults: a :class:`~coop_drake.systems.faults.WrenchSensorFault`
+            between the wrist sensor and the controller and/or a
+            :class:`~coop_drake.systems.faults.JointVelocityNoise` between the arm state and
+            the controller (inserted only when their noise/bias is nonzero); the
+            controller is built with the grasp offsets scaled by
+            ``1 + grasp_offset_error`` while the plant keeps the true grasps; a
+            payload change is applied by :func:`run_simulation`. The
+            :class:`~coop_drake.systems.internal_force.InternalForceEstimator` always sees
+            the TRUE wrenches and grasp offsets. Extra logged signals with faults:
+            ``true_wrenches`` (the sensor before the fault), ``true_internal_force_error``
+            (estimator, true F_e and r_i), and ``measured_arm_state`` (with
+            velocity noise); ``measured_wrenches`` is what the controller sees.
+        controller_backend: the controller's implementation of the law:
+            ``"compiled"`` (numba kernels, the default) or ``"numpy"`` (the
+            reference; same results to rounding, several times slower).
+
+    Returns:
+        The :class:`CooperativeSimulation`.
+    """
+    config = scenario.controller if controller_config is None else controller_config
+    config.check_kind()
+    if faults is None:
+        faults = getattr(scenario, "faults", None)
+    if faults is not None:
+        faults.validate(scenario.num_arms)
+    builder = DiagramBuilder()
+    handle = AddCooperativePlant(builder, scenario)
+    plant = handle.plant
+    k = handle.k
+    arm_state, arm_actuation = AddStackedArmPorts(builder, handle)
+    sensor = AddWristWrenchSensor(builder, handle)
+
+    parts = add_scenario_controller(builder, scenario, handle, config, faults, controller_backend)
+    controller, arm_plants, initial, gains, inertia = (parts.controller, parts.arm_plants, parts.initial,
+                                                       parts.gains, parts.inertia)
+    grasp_offsets, P_r_true, P_o_true = parts.grasp_offsets, parts.true_robot_parameters, parts.true_load_parameters
     X_WL0 = initial.X_WLoad
     trajectory = scenario.trajectory.build(X_WL0.translation(), X_WL0.rotation().matrix())
     source = builder.AddSystem(LoadTrajectorySource(trajectory))

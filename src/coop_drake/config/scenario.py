@@ -34,6 +34,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from coop_drake.errors import GainError, MissingPackageError, ParameterEstimateError, ScenarioError
 from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.config.fault_config import FaultConfig, FaultConfigError
+from coop_drake.config.hardware_config import HardwareConfig
 from coop_drake.config.model_files import (
     check_package_references,
     environment_packages,
@@ -193,6 +194,9 @@ class Scenario:
             (:class:`coop_drake.config.trajectory_config.TrajectoryConfig`).
         faults: sensor faults and model errors of the run
             (:class:`coop_drake.config.fault_config.FaultConfig`); None (default): none.
+        hardware: the LCM interface of ``coop-drake hardware-sim`` / ``control``
+            (:class:`coop_drake.config.hardware_config.HardwareConfig`); None
+            (default): its defaults (:meth:`hardware_config`).
         packages: package name -> folder, for ``package://NAME/...`` model
             references and the URLs inside the model files; a relative folder
             is relative to ``base_dir``. They come before (override) the packages
@@ -233,6 +237,7 @@ class Scenario:
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
     faults: typing.Optional[FaultConfig] = None
+    hardware: typing.Optional[HardwareConfig] = None
     packages: dict[str, str] = field(default_factory=dict)
     base_dir: str = ""
 
@@ -336,8 +341,17 @@ class Scenario:
                 self.faults.validate(len(self.arms))
             except FaultConfigError as e:
                 raise ScenarioError(f"{label}: {e}") from None
+        self.hardware_config()
         self._check_models(label)
         return self
+
+    def hardware_config(self) -> HardwareConfig:
+        """The validated ``hardware:`` section, or its defaults when the file has none."""
+        config = self.hardware if self.hardware is not None else HardwareConfig()
+        try:
+            return config.validate([a.name for a in self.arms], self.time_step)
+        except ScenarioError as e:
+            raise ScenarioError(f"{self._label()}: {e}") from None
 
     def _check_models(self, label: str) -> None:
         """Masses of the arm and load bodies, the arms' tool frames, the load's COM, grasp points on the load."""
