@@ -387,6 +387,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loop-repeats", type=int, default=3,
                    help="closed-loop and plant-only runs, alternated (the fastest of each is compared)")
     p.set_defaults(func=_cmd_bench)
+
+    from coop_drake.app.hardware.commands import add_hardware_parsers
+
+    add_hardware_parsers(sub)  # hardware-sim, control: the controller on the robots' LCM wire
     return parser
 
 

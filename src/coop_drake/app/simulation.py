@@ -717,8 +717,13 @@ def _positive_seconds(name: str, value) -> float:
 def default_max_torque(sim: CooperativeSimulation) -> float:
     """The default torque bound of :func:`run_simulation`: 5× the largest finite effort limit (inf if none)."""
     plant = sim.handle.plant
-    limits = [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()]
-    finite = [l for l in limits if math.isfinite(l)]
+    return default_max_torque_of_limits([plant.get_joint_actuator(i).effort_limit()
+                                         for i in plant.GetJointActuatorIndices()])
+
+
+def default_max_torque_of_limits(effort_limits) -> float:
+    """5× the largest finite effort limit of ``effort_limits`` (inf if none): the default torque bound."""
+    finite = [l for l in effort_limits if math.isfinite(l)]
     return 5.0 * max(finite) if finite else math.inf
 
 

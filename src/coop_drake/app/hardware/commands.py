@@ -1,0 +1,71 @@
+"""The ``hardware-sim`` and ``control`` subcommands of ``coop-drake``."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+from coop_drake.app import exit_codes
+
+
+def _common(p) -> None:
+    p.add_argument("scenario", help="scenario name or YAML path")
+    p.add_argument("--lcm-url", default=None,
+                   help="LCM URL (default: the scenario's hardware.lcm_url, else LCM's default)")
+    p.add_argument("--channel-prefix", default=None, help="put in front of every channel (default: the scenario's)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="stop after this many seconds of (simulated / control) time (default: run until SIGINT)")
+
+
+def add_hardware_parsers(sub) -> None:
+    """Adds ``hardware-sim`` and ``control`` to the subparsers ``sub``."""
+    p = sub.add_parser("hardware-sim", help="simulate the arms in real time behind their LCM drivers "
+                                            "(iiwa / Panda torque mode, wrist F/T); run until SIGINT")
+    _common(p)
+    p.add_argument("--realtime-rate", type=float, default=1.0,
+                   help="simulated seconds per wall-clock second (default 1: real time; < 1 on a loaded machine)")
+    p.set_defaults(func=_cmd_hardware_sim)
+    p = sub.add_parser("control", help="run the adaptive controller against the arms' LCM drivers "
+                                       "(real or `hardware-sim`); print its timing")
+    _common(p)
+    p.add_argument("--output", default=None, help="folder for log.npz and timing.json (default: none written)")
+    p.set_defaults(func=_cmd_control)
+
+
+def _load(args):
+    from coop_drake.config.scenario import load_scenario
+    from coop_drake.errors import ConfigurationError
+
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        print(f"coop-drake {args.command}: --duration must be a finite number of seconds > 0, got {args.duration}",
+              file=sys.stderr)
+        return None
+    try:
+        return load_scenario(args.scenario)
+    except (FileNotFoundError, ConfigurationError) as e:
+        print(f"coop-drake {args.command}: {e}", file=sys.stderr)
+        return None
+
+
+def _cmd_hardware_sim(args) -> int:
+    from coop_drake.app.hardware.hardware_sim import build_hardware_sim, run_hardware_sim
+
+    scenario = _load(args)
+    if scenario is None:
+        return exit_codes.BAD_INPUT
+    hw = build_hardware_sim(scenario, lcm_url=args.lcm_url, channel_prefix=args.channel_prefix)
+    if not (math.isfinite(args.realtime_rate) and args.realtime_rate > 0):
+        print(f"coop-drake hardware-sim: --realtime-rate must be finite and > 0, got {args.realtime_rate}",
+              file=sys.stderr)
+        return exit_codes.BAD_INPUT
+    return run_hardware_sim(hw, args.duration, realtime_rate=args.realtime_rate)
+
+
+def _cmd_control(args) -> int:
+    from coop_drake.app.hardware.control import build_control, run_control
+
+    scenario = _load(args)
+    if scenario is None:
+        return exit_codes.BAD_INPUT
+    loop = build_control(scenario, lcm_url=args.lcm_url, channel_prefix=args.channel_prefix)
+    return run_control(loop, args.duration, output=args.output)

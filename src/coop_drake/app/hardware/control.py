@@ -1,0 +1,452 @@
+"""``coop-drake control SCENARIO``: the adaptive controller against the robots' LCM wire.
+
+The controller is the same :class:`~coop_drake.systems.controller.AdaptiveCooperativeController`
+a simulation builds (:func:`~coop_drake.app.simulation.add_scenario_controller`), in a
+diagram with the trajectory source::
+
+    <arm>_status ──▶ ArmStatusStack ──arm_state──▶ controller ──actuation──▶ (loop) ──▶ IiwaCommandSender /
+    <arm>_force_torque ──▶ WorldFrameWrenches ──measured_wrenches──▶ controller        PandaCommandSender ──▶ LCM
+    LoadTrajectorySource ──desired_load_state──▶ controller
+
+Event-driven loop (no Simulator): it waits on LCM; when every arm's status and every
+wrist sensor's message of one timestamp t has arrived (a complete set), it sets the
+context's time to t − t_first and the set as the inputs, evaluates the actuation,
+checks it, publishes the torque commands, and then takes the controller's continuous
+state [P̂; ∫e_f] one explicit-Euler step (as the simulator's integrator does) over the
+measured period to the next set: x_c ← x_c + (t_next − t)·ẋ_c(t).
+
+Safety: it refuses to start (exit 2) without a complete set of fresh status within
+``hardware.startup_timeout``; until then it holds the arms that did report with a
+gravity-compensating torque (the arm plants' ``CalcGravityGeneralizedForces``). It
+stops commanding (exit 2, the reason printed) on a channel without a new message for
+``hardware.status_timeout`` (dropped) or whose timestamp does not advance (stale), a
+NaN/Inf or a wrong size in a message, a torque above ``max_torque`` or a joint speed above
+``max_speed_ratio`` × its limit (:func:`coop_drake.app.step_checks.first_violation`, the
+simulation's bounds), or an error of the controller. SIGINT/SIGTERM/SIGHUP end it
+cleanly (exit 128 + signal). Its log (``log.npz``, a
+:class:`~coop_drake.app.simulation.SimulationLog`) and ``timing.json`` go to ``--output``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import gc
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+from drake import lcmt_force_torque
+from pydrake.common.value import AbstractValue
+from pydrake.manipulation import IiwaCommandSender, IiwaControlMode, PandaCommandSender, PandaControlMode
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.lcm import LcmPublisherSystem
+
+from coop_drake.app import exit_codes
+from coop_drake.app.hardware.timing import LoopTiming
+from coop_drake.app.hardware.wire import describe_channels, make_lcm, scenario_channels
+from coop_drake.app.interrupts import StopSignals, signal_name
+from coop_drake.app.output import atomic_write_text
+from coop_drake.app.simulation import (
+    Signal,
+    SimulationLog,
+    add_scenario_controller,
+    default_max_torque_of_limits,
+    stacked_effort_limits,
+)
+from coop_drake.app.step_checks import NONFINITE_CONTROLLER_STATE, NONFINITE_TORQUE, OK, TORQUE_BOUND, first_violation
+from coop_drake.config.scenario import Scenario
+from coop_drake.errors import CoopDrakeError, RunError
+from coop_drake.plant.cooperative_plant import AddCooperativePlant
+from coop_drake.plant.joint_limits import describe_stacked_joint, stacked_joint_limits
+from coop_drake.systems.lcm_interfaces import (
+    COMMAND_MESSAGES,
+    FORCE_TORQUE_FIELDS,
+    STATUS_FIELDS,
+    STATUS_MESSAGES,
+    ArmStatusStack,
+    WorldFrameWrenches,
+)
+from coop_drake.systems.trajectory_source import LoadTrajectorySource
+
+
+@dataclasses.dataclass
+class ControlLoop:
+    """The control diagram, its context and its LCM ends (from :func:`build_control`)."""
+
+    scenario: Scenario
+    diagram: object
+    context: object
+    controller: object
+    channels: list
+    config: object
+    lcm: object
+    period: float
+    status_inputs: list
+    force_torque_inputs: list
+    command_senders: list
+    arm_plants: list
+    joint_limits: list
+    max_torque: float
+    speed_bound: np.ndarray
+    true_robot_parameters: np.ndarray
+    true_load_parameters: np.ndarray
+    effort_limits: np.ndarray
+
+
+class _CommandSender:
+    """One arm's torque command path: Drake's command sender and an LCM publisher that
+    publishes when forced, in a small diagram of their own (torque fixed per cycle)."""
+
+    def __init__(self, driver: str, n: int, channel: str, lcm):
+        builder = DiagramBuilder()
+        if driver == "iiwa":
+            sender = builder.AddSystem(IiwaCommandSender(n, IiwaControlMode.kTorqueOnly))
+        else:
+            sender = builder.AddSystem(PandaCommandSender(n, PandaControlMode.kTorque))
+        pub = builder.AddSystem(LcmPublisherSystem.Make(channel, COMMAND_MESSAGES[driver], lcm, use_cpp_serializer=True))
+        builder.Connect(sender.get_output_port(0), pub.get_input_port(0))
+        builder.ExportInput(sender.get_torque_input_port(), "torque")
+        self.diagram = builder.Build()
+        self.context = self.diagram.CreateDefaultContext()
+        self._torque = self.diagram.get_input_port(0).FixValue(self.context, np.zeros(n))
+        self._pub = pub
+        self._pub_context = pub.GetMyContextFromRoot(self.context)
+
+    def send(self, t: float, tau: np.ndarray) -> None:
+        """Publishes ``tau`` with the timestamp t (s)."""
+        self.context.SetTime(t)
+        self._torque.GetMutableData().set_value(tau)
+        self._pub.ForcedPublish(self._pub_context)
+
+
+def build_control(scenario: Scenario, *, lcm_url: str | None = None, channel_prefix: str | None = None) -> ControlLoop:
+    """The control diagram of ``scenario`` (see the module docstring) and its LCM ends."""
+    config, channels = scenario_channels(scenario, channel_prefix)
+    lcm = make_lcm(config, lcm_url)
+    model = DiagramBuilder()  # the model of the system (grasps, the load's nominal inertia); never simulated
+    handle = AddCooperativePlant(model, scenario)
+    builder = DiagramBuilder()
+    config_c = scenario.controller
+    parts = add_scenario_controller(builder, scenario, handle, config_c)
+    controller = parts.controller
+    names = list(handle.arm_names)
+    dofs = list(handle.num_joints)
+    status = builder.AddSystem(ArmStatusStack(names, [c.driver for c in channels], dofs))
+    wrenches = builder.AddSystem(WorldFrameWrenches(parts.arm_plants, [a.sensor_joint for a in scenario.arms],
+                                                    scenario.gravity))
+    X_WL0 = parts.initial.X_WLoad
+    source = builder.AddSystem(LoadTrajectorySource(scenario.trajectory.build(X_WL0.translation(),
+                                                                               X_WL0.rotation().matrix())))
+    builder.Connect(status.get_arm_state_output_port(), controller.get_arm_state_input_port())
+    builder.Connect(status.get_arm_state_output_port(), wrenches.get_arm_state_input_port())
+    builder.Connect(wrenches.get_measured_wrenches_output_port(), controller.get_measured_wrenches_input_port())
+    builder.Connect(source.get_desired_load_state_output_port(), controller.get_desired_load_state_input_port())
+    status_ports = [builder.ExportInput(status.get_status_input_port(i), f"{n}_status") for i, n in enumerate(names)]
+    ft_ports = [builder.ExportInput(wrenches.get_force_torque_input_port(i), f"{n}_force_torque")
+                for i, n in enumerate(names)]
+    diagram = builder.Build()
+    diagram.set_name(f"control_{scenario.name}")
+    context = diagram.CreateDefaultContext()
+    status_inputs = [diagram.get_input_port(p).FixValue(context, AbstractValue.Make(STATUS_MESSAGES[c.driver]()))
+                     for p, c in zip(status_ports, channels)]
+    ft_inputs = [diagram.get_input_port(p).FixValue(context, AbstractValue.Make(lcmt_force_torque()))
+                 for p in ft_ports]
+    limits = stacked_joint_limits(parts.arm_plants, names)
+    effort = stacked_effort_limits(handle)
+    max_torque = config.max_torque or default_max_torque_of_limits(effort)
+    speed_bound = config.max_speed_ratio * np.array([lim.velocity_limit for lim in limits])
+    senders = [_CommandSender(c.driver, n, c.command, lcm) for c, n in zip(channels, dofs)]
+    _warm_up(diagram, controller, [diagram.get_input_port(p) for p in status_ports + ft_ports], channels,
+             parts.initial.q_arms)
+    return ControlLoop(
+        scenario=scenario, diagram=diagram, context=context, controller=controller, channels=channels, config=config,
+        lcm=lcm, period=config.period(scenario.time_step), status_inputs=status_inputs, force_torque_inputs=ft_inputs,
+        command_senders=senders, arm_plants=parts.arm_plants, joint_limits=limits, max_torque=max_torque,
+        speed_bound=speed_bound, true_robot_parameters=parts.true_robot_parameters,
+        true_load_parameters=parts.true_load_parameters, effort_limits=effort)
+
+
+def _warm_up(diagram, controller, inputs, channels, q_arms) -> None:
+    """Evaluates the controller once at the initial configuration (at rest, no wrench) on a
+    context of its own, so that the first cycle does not compile or load the law's kernels."""
+    context = diagram.CreateDefaultContext()
+    for port, c, q in zip(inputs, channels, q_arms):
+        msg = STATUS_MESSAGES[c.driver]()
+        q_field, v_field = STATUS_FIELDS[c.driver]
+        setattr(msg, q_field, [float(x) for x in q])
+        setattr(msg, v_field, [0.0] * len(q))
+        port.FixValue(context, AbstractValue.Make(msg))
+    for port in inputs[len(channels):]:
+        port.FixValue(context, AbstractValue.Make(lcmt_force_torque()))
+    ctl_context = controller.GetMyContextFromRoot(context)
+    controller.get_actuation_output_port().Eval(ctl_context)
+    controller.EvalTimeDerivatives(ctl_context)
+
+
+class _Wire:
+    """The messages of the current cycle and each channel's arrival bookkeeping."""
+
+    def __init__(self, loop: ControlLoop):
+        self.loop = loop
+        k = len(loop.channels)
+        self.k = k
+        self.slots = [c.status for c in loop.channels] + [c.force_torque for c in loop.channels]
+        self.types = [STATUS_MESSAGES[c.driver] for c in loop.channels] + [None] * k
+        self.last_any = [math.nan] * (2 * k)  # wall time of the last message
+        self.last_new = [math.nan] * (2 * k)  # wall time of the last message with an advancing timestamp
+        self.last_stamp = [-1] * (2 * k)
+        self.pending: dict = {}
+        self.complete = None  # (stamp, messages, arrival) of a complete set not yet used
+        self.error: str | None = None
+        self.first_seen = [None] * (2 * k)
+
+    def handler(self, slot: int, message_type):
+        def handle(data: bytes) -> None:
+            now = time.perf_counter()
+            try:
+                msg = message_type.decode(data)
+            except Exception as err:  # noqa: BLE001 - a malformed message stops the loop with its reason
+                self.error = f"malformed message on {self.slots[slot]}: {err}"
+                return
+            stamp = int(msg.utime if slot < self.k else msg.timestamp)
+            self.last_any[slot] = now
+            if self.first_seen[slot] is None:
+                self.first_seen[slot] = msg
+            if stamp <= self.last_stamp[slot]:
+                return
+            self.last_stamp[slot] = stamp
+            self.last_new[slot] = now
+            entry = self.pending.setdefault(stamp, {})
+            entry[slot] = msg
+            if len(entry) == 2 * self.k:
+                self.complete = (stamp, entry, now)
+                for s in [s for s in self.pending if s <= stamp]:
+                    del self.pending[s]
+        return handle
+
+
+def _message_problem(msg, driver: str | None, n: int, channel: str, loop: ControlLoop, first_joint: int) -> str | None:
+    """Why a message cannot be used (wrong size, NaN/Inf), naming the channel, field and joint; None if fine."""
+    if driver is None:
+        values = [getattr(msg, f) for f in FORCE_TORQUE_FIELDS]
+        bad = [f for f, v in zip(FORCE_TORQUE_FIELDS, values) if not math.isfinite(v)]
+        return f"{bad[0]} = {getattr(msg, bad[0])} in {channel} (lcmt_force_torque)" if bad else None
+    for field in STATUS_FIELDS[driver]:
+        values = np.asarray(getattr(msg, field), dtype=float)
+        if values.shape != (n,):
+            return f"{channel}: {field} has {values.size} entries, the arm has {n} joints"
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            j = int(bad[0])
+            return (f"{field}[{j}] = {values[j]} ({describe_stacked_joint(loop.joint_limits, first_joint + j)}) "
+                    f"in {channel}")
+    return None
+
+
+def gravity_hold_torques(arm_plant, contexts: dict, q) -> np.ndarray:
+    """The torque that holds an arm still against gravity at q: −(gravity generalized forces)
+    of the controller's arm plant (the arm alone, without the load)."""
+    context = contexts.setdefault(id(arm_plant), arm_plant.CreateDefaultContext())
+    arm_plant.SetPositions(context, np.asarray(q, dtype=float))
+    return -arm_plant.CalcGravityGeneralizedForces(context)
+
+
+def run_control(loop: ControlLoop, duration: float | None = None, *, output: str | None = None,
+                out=sys.stdout, err=sys.stderr, progress_period: float = 1.0) -> int:
+    """Runs the control loop until a stop signal, ``duration`` seconds of control time, or a
+    safety stop (see the module docstring). Writes ``log.npz`` and ``timing.json`` to
+    ``output`` (if given). Returns the exit status (0, 2 stopped by a check, 128 + signal)."""
+    cfg, lcm, ch = loop.config, loop.lcm, loop.channels
+    k = len(ch)
+    wire = _Wire(loop)
+    for slot in range(2 * k):
+        lcm.Subscribe(wire.slots[slot], wire.handler(slot, wire.types[slot] or lcmt_force_torque))
+    ctl, diagram, context = loop.controller, loop.diagram, loop.context
+    ctl_context = ctl.GetMyMutableContextFromRoot(context)
+    actuation = ctl.get_actuation_output_port()
+    pose_error = ctl.get_load_pose_error_output_port()
+    arm_state_port = ctl.get_arm_state_input_port()
+    wrench_port = ctl.get_measured_wrenches_input_port()
+    xc_vector = ctl_context.get_mutable_continuous_state_vector()
+    dofs = [p.num_positions() for p in loop.arm_plants]
+    starts = np.cumsum([0] + dofs)
+    n = int(starts[-1])
+    v_index = np.arange(n, 2 * n, dtype=np.int64)
+    empty = np.zeros((0, 3))
+    timing = LoopTiming(loop.period)
+    rows = {"t": [], "arm_state": [], "actuation": [], "load_pose_error": [], "measured_wrenches": []}
+    gravity_contexts: dict = {}
+    print(f"coop-drake control: {loop.scenario.name}, {k} arms on {lcm.get_lcm_url()}\n{describe_channels(ch)}\n"
+          f"waiting up to {cfg.startup_timeout:g} s for status (holding gravity compensation meanwhile)",
+          file=out, flush=True)
+    reason, status = None, exit_codes.COMPLETED
+    t0_stamp = None
+    t_prev, xdot_prev = None, None
+    next_progress = 0.0
+    held = [None] * k
+    start_wall = time.perf_counter()
+    gc_was_enabled = gc.isenabled()
+    signals = StopSignals()
+    try:
+        with signals:
+            gc.disable()  # no collector pauses inside the 1 kHz loop (collected when it ends)
+            while signals.received is None:
+                lcm.HandleSubscriptions(max(1, min(10, int(cfg.status_timeout * 1e3 / 4))))
+                now = time.perf_counter()
+                if wire.error is not None:
+                    raise RunError(wire.error)
+                if t0_stamp is None and wire.complete is None:  # starting: hold the arms that reported
+                    for i in range(k):
+                        msg = wire.first_seen[i]
+                        if msg is not None and wire.last_any[i] != held[i]:
+                            held[i] = wire.last_any[i]
+                            q = np.asarray(getattr(msg, STATUS_FIELDS[ch[i].driver][0]), dtype=float)
+                            if q.shape == (dofs[i],) and np.all(np.isfinite(q)):
+                                loop.command_senders[i].send(msg.utime * 1e-6,
+                                                             gravity_hold_torques(loop.arm_plants[i], gravity_contexts, q))
+                    if now - start_wall > cfg.startup_timeout:
+                        missing = [s for i, s in enumerate(wire.slots) if math.isnan(wire.last_any[i])]
+                        stale = [s for i, s in enumerate(wire.slots) if not math.isnan(wire.last_any[i])]
+                        raise RunError(
+                            f"refusing to start: no complete set of fresh status within {cfg.startup_timeout:g} s; "
+                            + (f"nothing received on {', '.join(missing)}" if missing else
+                               f"messages on {', '.join(stale)} but never one timestamp on every channel")
+                            + " (is the hardware or `coop-drake hardware-sim` running, on the same LCM URL and "
+                              "channels?)")
+                    # keep waiting for a complete set
+                if wire.complete is not None:
+                    stamp, msgs, arrival = wire.complete
+                    wire.complete = None
+                    for slot in range(2 * k):
+                        i = slot % k
+                        problem = _message_problem(msgs[slot], ch[i].driver if slot < k else None, dofs[i],
+                                                   wire.slots[slot], loop, int(starts[i]))
+                        if problem is not None:
+                            raise RunError(f"bad message: {problem}")
+                    if t0_stamp is None:
+                        t0_stamp = stamp
+                        print(f"first complete status set at timestamp {stamp * 1e-6:.6f} s: control starts",
+                              file=out, flush=True)
+                    t = (stamp - t0_stamp) * 1e-6
+                    if t_prev is not None:  # explicit Euler over the measured period
+                        xc_vector.SetFromVector(xc_vector.CopyToVector() + (t - t_prev) * xdot_prev)
+                    context.SetTime(t)
+                    for i in range(k):
+                        loop.status_inputs[i].GetMutableData().set_value(msgs[i])
+                        loop.force_torque_inputs[i].GetMutableData().set_value(msgs[k + i])
+                    try:
+                        x = arm_state_port.Eval(ctl_context)
+                        tau = actuation.Eval(ctl_context)
+                    except CoopDrakeError as e:
+                        raise RunError(f"controller error at t = {t:.4f} s: {e}") from None
+                    xc = xc_vector.CopyToVector()
+                    code, j, value = first_violation(x, xc, tau, loop.max_torque, empty, empty, math.inf, v_index,
+                                                     loop.speed_bound)
+                    if code != OK:
+                        raise RunError(_violation_message(loop, code, j, value, t))
+                    for i, sender in enumerate(loop.command_senders):
+                        sender.send(stamp * 1e-6, tau[starts[i]:starts[i + 1]])
+                    done = time.perf_counter()
+                    timing.record(stamp, arrival, done)
+                    try:
+                        xdot_prev = ctl.EvalTimeDerivatives(ctl_context).CopyToVector()
+                        F = wrench_port.Eval(ctl_context)
+                    except CoopDrakeError as e:
+                        raise RunError(f"controller error at t = {t:.4f} s: {e}") from None
+                    t_prev = t
+                    rows["t"].append(t)
+                    rows["arm_state"].append(x)
+                    rows["actuation"].append(tau.copy())
+                    e = pose_error.Eval(ctl_context).copy()
+                    rows["load_pose_error"].append(e)
+                    rows["measured_wrenches"].append(F)
+                    if t >= next_progress:
+                        print(f"t = {t:.3f} s: position error {1e3 * np.linalg.norm(e[:3]):.3f} mm, orientation error "
+                              f"{np.degrees(np.linalg.norm(e[3:])):.3f} deg; {timing.short()}", file=out, flush=True)
+                        next_progress += progress_period
+                    if duration is not None and t >= duration - 1e-9:
+                        break
+                if t0_stamp is not None:
+                    dead = _silent_channel(wire, now, cfg.status_timeout)
+                    if dead is not None:
+                        raise RunError(dead)
+            if signals.received is not None:
+                status = exit_codes.interrupted(signals.received)
+                reason = f"interrupted ({signal_name(signals.received)})"
+    except RunError as stop:
+        reason = str(stop)
+        status = exit_codes.STOPPED
+        print(f"coop-drake control: stopped commanding: {reason}", file=err, flush=True)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
+    report = timing.report()
+    report.update(status=reason or "completed", control_time=rows["t"][-1] if rows["t"] else 0.0)
+    print(f"coop-drake control: {reason or 'completed'}; {timing.summary()}", file=out, flush=True)
+    print("timing " + json.dumps(report), file=out, flush=True)
+    if output:
+        _write_outputs(loop, rows, report, output, reason or "completed", time.perf_counter() - start_wall)
+    return status
+
+
+def _silent_channel(wire: _Wire, now: float, timeout: float) -> str | None:
+    """The stop message for a channel without a new message for ``timeout`` s (None if all are fresh)."""
+    silent = [i for i in range(2 * wire.k) if now - wire.last_new[i] > timeout]
+    if not silent:
+        return None
+    if len(silent) == 2 * wire.k and all(now - wire.last_any[i] <= timeout for i in silent):
+        stamp = wire.last_stamp[0] * 1e-6
+        return (f"status is stale: messages arrive but no timestamp has advanced for {timeout:g} s (frozen at "
+                f"{stamp:.6f} s: the hardware stopped or is braked)")
+    i = silent[0]
+    if now - wire.last_any[i] <= timeout:
+        return (f"stale status on {wire.slots[i]}: its timestamp has not advanced for {timeout:g} s (stuck at "
+                f"{wire.last_stamp[i] * 1e-6:.6f} s)")
+    others = "" if len(silent) == 2 * wire.k else " while the other channels go on"
+    return f"channel {wire.slots[i]} dropped: no message for {now - wire.last_any[i]:.3f} s (timeout {timeout:g} s){others}"
+
+
+def _violation_message(loop: ControlLoop, code: int, j: int, value: float, t: float) -> str:
+    at = f"at t = {t:.4f} s"
+    if code == NONFINITE_CONTROLLER_STATE:
+        return f"non-finite controller state (entry {j} = {value}) {at}"
+    if code == NONFINITE_TORQUE:
+        return f"non-finite torque {value} on {describe_stacked_joint(loop.joint_limits, j)} {at}"
+    if code == TORQUE_BOUND:
+        return (f"torque {value:.1f} on {describe_stacked_joint(loop.joint_limits, j)} exceeds the bound "
+                f"{loop.max_torque:.1f} {at}")
+    lim = loop.joint_limits[j]
+    return (f"speed {value:.4g} {lim.velocity_unit} of {lim.describe()} exceeds {loop.speed_bound[j]:.4g} "
+            f"{lim.velocity_unit} ({loop.config.max_speed_ratio:g} × its limit {lim.velocity_limit:.4g}) {at}")
+
+
+def _write_outputs(loop: ControlLoop, rows: dict, report: dict, output: str, status: str, wall: float) -> None:
+    """``log.npz`` (the cycles' signals) and ``timing.json`` in ``output``."""
+    os.makedirs(output, exist_ok=True)
+    times = np.array(rows["t"], dtype=float)
+    names = [lim.name for lim in loop.joint_limits]
+    arms = [c.arm for c in loop.channels]
+    width = {"arm_state": 2 * len(names), "actuation": len(names), "load_pose_error": 6,
+             "measured_wrenches": 6 * len(arms)}
+    labels = {
+        "arm_state": [f"{j}/q" for j in names] + [f"{j}/qdot" for j in names],
+        "actuation": [f"{j}/tau" for j in names],
+        "load_pose_error": ["x", "y", "z", "rx", "ry", "rz"],
+        "measured_wrenches": [f"{a}/{c}" for a in arms for c in ("fx", "fy", "fz", "tx", "ty", "tz")],
+    }
+    units = {"arm_state": "rad | rad/s", "actuation": "N·m", "load_pose_error": "m | rad",
+             "measured_wrenches": "N | N·m"}
+    signals = {name: Signal(times=times, values=np.array(rows[name], dtype=float).reshape(-1, width[name]),
+                            unit=units[name], labels=labels[name]) for name in width}
+    log = SimulationLog(signals=signals, scenario_name=loop.scenario.name,
+                        true_robot_parameters=loop.true_robot_parameters,
+                        true_load_parameters=loop.true_load_parameters, arm_names=arms, dofs=[
+                            p.num_positions() for p in loop.arm_plants],
+                        status=status, end_time=float(times[-1]) if times.size else 0.0, wall_time=wall,
+                        effort_limits=loop.effort_limits, joint_names=names,
+                        velocity_limits=np.array([lim.velocity_limit for lim in loop.joint_limits]))
+    log.save_npz(os.path.join(output, "log.npz"))
+    atomic_write_text(os.path.join(output, "timing.json"), json.dumps(report, indent=1))

@@ -1,0 +1,202 @@
+"""``coop-drake hardware-sim SCENARIO``: the cooperative plant in real time, speaking only LCM.
+
+Per arm, as its driver would (Drake's ``IiwaCommandReceiver`` / ``IiwaStatusSender`` in
+torque-only mode for an iiwa, the ``Panda`` twins in torque mode for a Panda):
+it receives ``lcmt_iiwa_command`` / ``lcmt_panda_command`` and applies the commanded
+torque as the joint torque, and publishes ``lcmt_iiwa_status`` / ``lcmt_panda_status``
+and the wrist wrench as ``lcmt_force_torque`` in the sensor frame
+(:class:`~coop_drake.systems.lcm_interfaces.SensorFrameWrenches`) every status period.
+
+Timing. The plant is stepped by Drake's ``Simulator`` one step at a time against the
+wall clock (step n ends at wall time t_0 + n·h): after a step it publishes, then handles
+LCM until the step's deadline and copies the commands received into the subscribers'
+state (their forced update events; the subscribers' own events would apply a command
+one step later), so a command that answers a status within the step is applied in
+the next step, as the single-process simulation does, and a later one a step later
+(counted as a late step). Brakes: the plant does not move until every arm has been commanded, and
+stops again (status keeps coming, with a frozen timestamp) when an arm's commands stop
+for ``hardware.command_timeout``; it resumes when they come back.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+
+from drake import lcmt_force_torque
+from pydrake.manipulation import (
+    IiwaCommandReceiver,
+    IiwaControlMode,
+    IiwaStatusSender,
+    PandaCommandReceiver,
+    PandaControlMode,
+    PandaStatusSender,
+)
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
+from pydrake.systems.primitives import Demultiplexer, Multiplexer
+
+from coop_drake.app import exit_codes
+from coop_drake.app.hardware.wire import describe_channels, make_lcm, scenario_channels, wait_until
+from coop_drake.app.interrupts import StopSignals, signal_name
+from coop_drake.config.scenario import Scenario
+from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts
+from coop_drake.plant.initial_configuration import set_initial_configuration, solve_initial_configuration
+from coop_drake.systems.lcm_interfaces import COMMAND_MESSAGES, STATUS_MESSAGES, ForceTorqueSender, SensorFrameWrenches
+
+
+@dataclasses.dataclass
+class HardwareSim:
+    """The simulated hardware's diagram and its LCM ends (from :func:`build_hardware_sim`)."""
+
+    scenario: Scenario
+    diagram: object
+    handle: object
+    channels: list
+    config: object
+    lcm: object
+    period: float
+    publishers: list
+    subscribers: list
+    command_counts: list
+    command_wall: list
+
+
+def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None,
+                       channel_prefix: str | None = None) -> HardwareSim:
+    """The plant of ``scenario`` with, per arm, a command subscriber and receiver, a status
+    sender and publisher and a wrist F/T publisher (see the module docstring)."""
+    config, channels = scenario_channels(scenario, channel_prefix)
+    lcm = make_lcm(config, lcm_url)
+    period = config.period(scenario.time_step)
+    builder = DiagramBuilder()
+    handle = AddCooperativePlant(builder, scenario)
+    arm_state, arm_actuation = AddStackedArmPorts(builder, handle)
+    dofs = list(handle.num_joints)
+    split = builder.AddSystem(Demultiplexer(dofs + dofs))
+    builder.Connect(arm_state.get_arm_state_output_port(), split.get_input_port(0))
+    torques = builder.AddSystem(Multiplexer(dofs))
+    builder.Connect(torques.get_output_port(0), arm_actuation.get_arm_torques_input_port())
+    k = len(dofs)
+    publishers, subscribers, counts, walls = [], [], [0] * k, [math.nan] * k
+    for i, (ch, n) in enumerate(zip(channels, dofs)):
+        q, v = split.get_output_port(i), split.get_output_port(k + i)
+        sub = builder.AddSystem(LcmSubscriberSystem.Make(ch.command, COMMAND_MESSAGES[ch.driver], lcm,
+                                                         use_cpp_serializer=True))
+        subscribers.append(sub)
+        if ch.driver == "iiwa":
+            receiver = builder.AddSystem(IiwaCommandReceiver(n, IiwaControlMode.kTorqueOnly))
+            sender = builder.AddSystem(IiwaStatusSender(n))
+            builder.Connect(q, sender.get_position_commanded_input_port())  # torque-only: no position command
+            builder.Connect(v, sender.get_velocity_estimated_input_port())
+        else:
+            receiver = builder.AddSystem(PandaCommandReceiver(n, PandaControlMode.kTorque))
+            sender = builder.AddSystem(PandaStatusSender(n))
+            builder.Connect(v, sender.get_velocity_measured_input_port())
+        builder.Connect(sub.get_output_port(0), receiver.get_message_input_port())
+        builder.Connect(q, receiver.get_position_measured_input_port())
+        torque = receiver.get_commanded_torque_output_port()
+        builder.Connect(torque, torques.get_input_port(i))
+        builder.Connect(q, sender.get_position_measured_input_port())
+        builder.Connect(torque, sender.get_torque_commanded_input_port())
+        builder.Connect(torque, sender.get_torque_measured_input_port())
+        pub = builder.AddSystem(LcmPublisherSystem.Make(ch.status, STATUS_MESSAGES[ch.driver], lcm, publish_period=period,
+                                                        use_cpp_serializer=True))
+        builder.Connect(sender.get_output_port(0), pub.get_input_port(0))
+        publishers.append(pub)
+
+        def note(_, i=i):  # bookkeeping of the command arrivals (the subscriber system keeps the message)
+            counts[i] += 1
+            walls[i] = time.perf_counter()
+
+        lcm.Subscribe(ch.command, note)
+    wrenches = builder.AddSystem(SensorFrameWrenches(handle))
+    builder.Connect(handle.plant.get_reaction_forces_output_port(), wrenches.get_reaction_forces_input_port())
+    ft = builder.AddSystem(ForceTorqueSender(handle.arm_names))
+    builder.Connect(wrenches.get_sensor_wrenches_output_port(), ft.get_sensor_wrenches_input_port())
+    for i, ch in enumerate(channels):
+        pub = builder.AddSystem(LcmPublisherSystem.Make(ch.force_torque, lcmt_force_torque, lcm, publish_period=period))
+        builder.Connect(ft.get_force_torque_output_port(i), pub.get_input_port(0))
+        publishers.append(pub)
+    diagram = builder.Build()
+    diagram.set_name(f"hardware_sim_{scenario.name}")
+    return HardwareSim(scenario=scenario, diagram=diagram, handle=handle, channels=channels, config=config, lcm=lcm,
+                       period=period, publishers=publishers, subscribers=subscribers, command_counts=counts, command_wall=walls)
+
+
+def run_hardware_sim(hw: HardwareSim, duration: float | None = None, *, realtime_rate: float = 1.0,
+                     out=sys.stdout) -> int:
+    """Runs the simulated hardware until SIGINT/SIGTERM/SIGHUP (or ``duration`` simulated
+    seconds); prints what happens (brakes, a summary) to ``out``. ``realtime_rate`` < 1
+    runs slower than real time (simulated seconds per wall second; the status period
+    and the command timeout stay wall-clock). Returns the exit status: 0 after
+    ``duration``, 128 + the signal's number after a stop signal."""
+    if not (math.isfinite(realtime_rate) and realtime_rate > 0):
+        raise ValueError(f"realtime_rate must be finite and > 0, got {realtime_rate}")
+    scenario, lcm = hw.scenario, hw.lcm
+    h = scenario.time_step
+    simulator = Simulator(hw.diagram)
+    context = simulator.get_mutable_context()
+    plant_context = hw.handle.plant.GetMyMutableContextFromRoot(context)
+    set_initial_configuration(hw.handle, plant_context, solve_initial_configuration(scenario))
+    simulator.Initialize()
+    pub_contexts = [p.GetMyContextFromRoot(context) for p in hw.publishers]
+    subscribers = [(s, s.GetMyMutableContextFromRoot(context)) for s in hw.subscribers]
+    timeout = hw.config.command_timeout
+    names = [c.command for c in hw.channels]
+    print(f"coop-drake hardware-sim: {scenario.name}, {hw.handle.k} arms, plant step {h * 1e3:g} ms, status every "
+          f"{hw.period * 1e3:g} ms on {lcm.get_lcm_url()}\n{describe_channels(hw.channels)}\n"
+          "brakes on until every arm is commanded", file=out, flush=True)
+    steps = late = brake_events = 0
+    seen = list(hw.command_counts)
+    braked, ever_moved = True, False
+    status = exit_codes.COMPLETED
+    with StopSignals() as signals:
+        next_publish = time.perf_counter()
+        while signals.received is None:
+            t = context.get_time()
+            if duration is not None and t >= duration - 1e-12:
+                break
+            if braked:
+                now = time.perf_counter()
+                if now >= next_publish:  # status with the frozen timestamp, at the status rate
+                    for p, c in zip(hw.publishers, pub_contexts):
+                        p.ForcedPublish(c)
+                    next_publish = now + hw.period / realtime_rate
+                wait_until(min(next_publish, time.perf_counter() + 1e-3), lcm)
+                now = time.perf_counter()
+                fresh = [now - w <= timeout for w in hw.command_wall]
+                if all(fresh):
+                    braked = False
+                    print(f"t = {t:.4f} s: every arm commanded, {'resuming' if ever_moved else 'starting'}",
+                          file=out, flush=True)
+                    ever_moved = True
+                    wall_ref, t_ref = time.perf_counter(), t
+                    seen = list(hw.command_counts)
+                continue
+            for sub, sub_context in subscribers:  # the commands handled so far, into this step (not the next)
+                sub.ExecuteForcedEvents(sub_context)
+            simulator.AdvanceTo(t + h)
+            steps += 1
+            wait_until(wall_ref + (context.get_time() - t_ref) / realtime_rate, lcm)
+            now = time.perf_counter()
+            counts = hw.command_counts
+            if any(c == s for c, s in zip(counts, seen)):
+                late += 1
+            seen = list(counts)
+            stale = [names[i] for i, w in enumerate(hw.command_wall) if now - w > timeout]
+            if stale:
+                braked = True
+                brake_events += 1
+                next_publish = now
+                print(f"t = {context.get_time():.4f} s: no command on {', '.join(stale)} for {timeout:g} s: brakes on "
+                      "(status goes on with a frozen timestamp)", file=out, flush=True)
+        if signals.received is not None:
+            status = exit_codes.interrupted(signals.received)
+    how = f"interrupted ({signal_name(signals.received)})" if signals.received is not None else "completed"
+    print(f"coop-drake hardware-sim: {how} at t = {context.get_time():.4f} s: {steps} plant steps, {late} without a new "
+          f"command from every arm (late), brakes engaged {brake_events} time(s) after the start", file=out, flush=True)
+    return status
