@@ -71,6 +71,9 @@ class HardwareConfig:
             any channel after which ``control`` stops commanding.
         command_timeout: wall-clock seconds without a command on an arm after which the
             simulated hardware engages its brakes (stops stepping) until commands resume.
+        command_window: wall-clock seconds the simulated hardware waits, past a step's
+            real-time deadline, for the commands answering its last status (when the
+            machine cannot keep real time); 0: none (a late command is applied a step later).
         max_torque: bound on any commanded |τ_j| (N·m); 0: 5× the largest effort limit,
             as in simulation.
         max_speed_ratio: ``control`` stops when a measured joint speed exceeds this
@@ -84,6 +87,7 @@ class HardwareConfig:
     startup_timeout: float = 10.0
     status_timeout: float = 0.25
     command_timeout: float = 0.25
+    command_window: float = 0.2
     max_torque: float = 0.0
     max_speed_ratio: float = 1.0
     arms: dict[str, ArmHardwareConfig] = dataclasses.field(default_factory=dict)
@@ -94,7 +98,7 @@ class HardwareConfig:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise ScenarioError(f"hardware.{name} must be finite and > 0, got {value}")
-        for name in ("status_period", "max_torque"):
+        for name in ("status_period", "max_torque", "command_window"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ScenarioError(f"hardware.{name} must be finite and >= 0 (0: the default), got {value}")

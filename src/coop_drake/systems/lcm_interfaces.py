@@ -280,6 +280,6 @@ class ForceTorqueSender(LeafSystem):
     def _message(self, context, i: int):
         w = self._input.Eval(context)[6 * i:6 * i + 6]
         m = lcmt_force_torque()
-        m.timestamp = int(round(context.get_time() * 1e6))
+        m.timestamp = int(context.get_time() * 1e6)  # truncated, as Drake's status senders set utime
         m.fx, m.fy, m.fz, m.tx, m.ty, m.tz = (float(c) for c in w)
         return m

@@ -10,10 +10,13 @@ diagram with the trajectory source::
 
 Event-driven loop (no Simulator): it waits on LCM; when every arm's status and every
 wrist sensor's message of one timestamp t has arrived (a complete set), it sets the
-context's time to t − t_first and the set as the inputs, evaluates the actuation,
-checks it, publishes the torque commands, and then takes the controller's continuous
-state [P̂; ∫e_f] one explicit-Euler step (as the simulator's integrator does) over the
-measured period to the next set: x_c ← x_c + (t_next − t)·ẋ_c(t).
+set as the inputs, takes the controller's continuous state [P̂; ∫e_f] one explicit-Euler
+step over the measured period from the previous set's time t_p (the step Drake's
+simulator takes after a plant step: x_c ← x_c + (t − t_p)·f(t_p, x_c, new measurement)),
+sets the time to t (t − t_first of the status timestamps), evaluates the actuation,
+checks it and publishes the torque commands. The state-only half of the law is
+computed once for both evaluations (the controller caches it on ``arm_state``), so the
+loop reproduces the single-process simulation's arithmetic whenever no cycle is late.
 
 Safety: it refuses to start (exit 2) without a complete set of fresh status within
 ``hardware.startup_timeout``; until then it holds the arms that did report with a
@@ -284,7 +287,7 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
           file=out, flush=True)
     reason, status = None, exit_codes.COMPLETED
     t0_stamp = None
-    t_prev, xdot_prev = None, None
+    t_prev = None
     next_progress = 0.0
     held = [None] * k
     start_wall = time.perf_counter()
@@ -331,13 +334,15 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                         print(f"first complete status set at timestamp {stamp * 1e-6:.6f} s: control starts",
                               file=out, flush=True)
                     t = (stamp - t0_stamp) * 1e-6
-                    if t_prev is not None:  # explicit Euler over the measured period
-                        xc_vector.SetFromVector(xc_vector.CopyToVector() + (t - t_prev) * xdot_prev)
-                    context.SetTime(t)
                     for i in range(k):
                         loop.status_inputs[i].GetMutableData().set_value(msgs[i])
                         loop.force_torque_inputs[i].GetMutableData().set_value(msgs[k + i])
                     try:
+                        if t_prev is not None:  # explicit Euler over the measured period, as the simulator steps
+                            context.SetTime(t_prev)  # x_c(t) = x_c(t_prev) + (t - t_prev) f(t_prev, x_c, new measurement)
+                            xdot = ctl.EvalTimeDerivatives(ctl_context).CopyToVector()
+                            xc_vector.SetFromVector(xc_vector.CopyToVector() + (t - t_prev) * xdot)
+                        context.SetTime(t)
                         x = arm_state_port.Eval(ctl_context)
                         tau = actuation.Eval(ctl_context)
                     except CoopDrakeError as e:
@@ -352,7 +357,6 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                     done = time.perf_counter()
                     timing.record(stamp, arrival, done)
                     try:
-                        xdot_prev = ctl.EvalTimeDerivatives(ctl_context).CopyToVector()
                         F = wrench_port.Eval(ctl_context)
                     except CoopDrakeError as e:
                         raise RunError(f"controller error at t = {t:.4f} s: {e}") from None

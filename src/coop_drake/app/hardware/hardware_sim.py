@@ -11,9 +11,13 @@ Timing. The plant is stepped by Drake's ``Simulator`` one step at a time against
 wall clock (step n ends at wall time t_0 + n·h): after a step it publishes, then handles
 LCM until the step's deadline and copies the commands received into the subscribers'
 state (their forced update events; the subscribers' own events would apply a command
-one step later), so a command that answers a status within the step is applied in
-the next step, as the single-process simulation does, and a later one a step later
-(counted as a late step). Brakes: the plant does not move until every arm has been commanded, and
+one step later), so a command that answers a status (its timestamp is the status's) within the step is
+applied in the next step, as the single-process simulation does, and a later one a step later
+(counted as a late step). When the machine cannot keep real time (the step and its
+publishing take longer than h, or the answer comes after the deadline), it waits for
+the commands answering its status up to ``hardware.command_window`` past the
+deadline, falling behind real time instead of applying every command a step late (the
+summary reports the real-time factor). Brakes: the plant does not move until every arm has been commanded, and
 stops again (status keeps coming, with a frozen timestamp) when an arm's commands stop
 for ``hardware.command_timeout``; it resumes when they come back.
 """
@@ -61,8 +65,8 @@ class HardwareSim:
     period: float
     publishers: list
     subscribers: list
-    command_counts: list
-    command_wall: list
+    command_stamps: list  # per arm, the timestamp (µs) of its latest command
+    command_wall: list  # per arm, the wall time its latest command arrived
 
 
 def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None,
@@ -81,7 +85,7 @@ def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None,
     torques = builder.AddSystem(Multiplexer(dofs))
     builder.Connect(torques.get_output_port(0), arm_actuation.get_arm_torques_input_port())
     k = len(dofs)
-    publishers, subscribers, counts, walls = [], [], [0] * k, [math.nan] * k
+    publishers, subscribers, stamps, walls = [], [], [-1] * k, [math.nan] * k
     for i, (ch, n) in enumerate(zip(channels, dofs)):
         q, v = split.get_output_port(i), split.get_output_port(k + i)
         sub = builder.AddSystem(LcmSubscriberSystem.Make(ch.command, COMMAND_MESSAGES[ch.driver], lcm,
@@ -108,9 +112,12 @@ def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None,
         builder.Connect(sender.get_output_port(0), pub.get_input_port(0))
         publishers.append(pub)
 
-        def note(_, i=i):  # bookkeeping of the command arrivals (the subscriber system keeps the message)
-            counts[i] += 1
-            walls[i] = time.perf_counter()
+        def note(data, i=i, message_type=COMMAND_MESSAGES[ch.driver]):  # bookkeeping of the command arrivals
+            walls[i] = time.perf_counter()  # (the subscriber system keeps the message itself)
+            try:
+                stamps[i] = message_type.decode(data).utime
+            except Exception:  # noqa: BLE001 - a malformed command counts as none (the receiver rejects it too)
+                pass
 
         lcm.Subscribe(ch.command, note)
     wrenches = builder.AddSystem(SensorFrameWrenches(handle))
@@ -124,7 +131,7 @@ def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None,
     diagram = builder.Build()
     diagram.set_name(f"hardware_sim_{scenario.name}")
     return HardwareSim(scenario=scenario, diagram=diagram, handle=handle, channels=channels, config=config, lcm=lcm,
-                       period=period, publishers=publishers, subscribers=subscribers, command_counts=counts, command_wall=walls)
+                       period=period, publishers=publishers, subscribers=subscribers, command_stamps=stamps, command_wall=walls)
 
 
 def run_hardware_sim(hw: HardwareSim, duration: float | None = None, *, realtime_rate: float = 1.0,
@@ -146,12 +153,13 @@ def run_hardware_sim(hw: HardwareSim, duration: float | None = None, *, realtime
     pub_contexts = [p.GetMyContextFromRoot(context) for p in hw.publishers]
     subscribers = [(s, s.GetMyMutableContextFromRoot(context)) for s in hw.subscribers]
     timeout = hw.config.command_timeout
+    window = hw.config.command_window
     names = [c.command for c in hw.channels]
     print(f"coop-drake hardware-sim: {scenario.name}, {hw.handle.k} arms, plant step {h * 1e3:g} ms, status every "
           f"{hw.period * 1e3:g} ms on {lcm.get_lcm_url()}\n{describe_channels(hw.channels)}\n"
           "brakes on until every arm is commanded", file=out, flush=True)
     steps = late = brake_events = 0
-    seen = list(hw.command_counts)
+    moved_time = moving_wall = 0.0
     braked, ever_moved = True, False
     status = exit_codes.COMPLETED
     with StopSignals() as signals:
@@ -175,18 +183,24 @@ def run_hardware_sim(hw: HardwareSim, duration: float | None = None, *, realtime
                           file=out, flush=True)
                     ever_moved = True
                     wall_ref, t_ref = time.perf_counter(), t
-                    seen = list(hw.command_counts)
                 continue
             for sub, sub_context in subscribers:  # the commands handled so far, into this step (not the next)
                 sub.ExecuteForcedEvents(sub_context)
-            simulator.AdvanceTo(t + h)
+            step_wall = time.perf_counter()
             steps += 1
-            wait_until(wall_ref + (context.get_time() - t_ref) / realtime_rate, lcm)
+            simulator.AdvanceTo(steps * h)  # on the grid of the plant's and publishers' periodic events (k·h)
+            deadline = wall_ref + (context.get_time() - t_ref) / realtime_rate
+            window_end = max(deadline, time.perf_counter() + window)
+            answer = int(context.get_time() * 1e6) - 1  # a command stamped with this status's time (±1 µs)
+            wait_until(deadline, lcm)
+            while (any(c < answer for c in hw.command_stamps)  # behind real time: wait for the answer
+                   and time.perf_counter() < window_end):
+                wait_until(min(window_end, time.perf_counter() + 2e-4), lcm)
             now = time.perf_counter()
-            counts = hw.command_counts
-            if any(c == s for c, s in zip(counts, seen)):
+            moving_wall += now - step_wall
+            moved_time += h
+            if any(c < answer for c in hw.command_stamps):
                 late += 1
-            seen = list(counts)
             stale = [names[i] for i, w in enumerate(hw.command_wall) if now - w > timeout]
             if stale:
                 braked = True
@@ -197,6 +211,7 @@ def run_hardware_sim(hw: HardwareSim, duration: float | None = None, *, realtime
         if signals.received is not None:
             status = exit_codes.interrupted(signals.received)
     how = f"interrupted ({signal_name(signals.received)})" if signals.received is not None else "completed"
-    print(f"coop-drake hardware-sim: {how} at t = {context.get_time():.4f} s: {steps} plant steps, {late} without a new "
-          f"command from every arm (late), brakes engaged {brake_events} time(s) after the start", file=out, flush=True)
+    print(f"coop-drake hardware-sim: {how} at t = {context.get_time():.4f} s: {steps} plant steps, {late} applied a command older "
+          f"than the last status (late), brakes engaged {brake_events} time(s) after the start; real-time factor "
+          f"{moved_time / max(moving_wall, 1e-9):.3f} while moving", file=out, flush=True)
     return status
