@@ -401,14 +401,10 @@ def _silent_channel(wire: _Wire, now: float, timeout: float) -> str | None:
     silent = [i for i in range(2 * wire.k) if now - wire.last_new[i] > timeout]
     if not silent:
         return None
-    if len(silent) == 2 * wire.k and all(now - wire.last_any[i] <= timeout for i in silent):
-        stamp = wire.last_stamp[0] * 1e-6
-        return (f"status is stale: messages arrive but no timestamp has advanced for {timeout:g} s (frozen at "
-                f"{stamp:.6f} s: the hardware stopped or is braked)")
     i = silent[0]
     if now - wire.last_any[i] <= timeout:
-        return (f"stale status on {wire.slots[i]}: its timestamp has not advanced for {timeout:g} s (stuck at "
-                f"{wire.last_stamp[i] * 1e-6:.6f} s)")
+        return (f"stale status on {wire.slots[i]}: messages arrive but their timestamp has not advanced for "
+                f"{timeout:g} s (stuck at {wire.last_stamp[i] * 1e-6:.6f} s: the hardware stopped or is braked)")
     others = "" if len(silent) == 2 * wire.k else " while the other channels go on"
     return f"channel {wire.slots[i]} dropped: no message for {now - wire.last_any[i]:.3f} s (timeout {timeout:g} s){others}"
 

@@ -1,0 +1,303 @@
+"""The controller on the robots' LCM wire (``coop-drake hardware-sim`` / ``control``).
+
+Real processes on real loopback LCM (UDP multicast, ttl=0): each test has its own
+port and channel prefix, so runs cannot cross. The safety tests play the hardware in
+the test process (a real publisher of status and F/T messages) against a real
+``control`` subprocess.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status
+from pydrake.lcm import DrakeLcm
+
+from coop_drake.app import exit_codes
+from coop_drake.app.simulation import build_simulation, run_simulation
+from coop_drake.config.scenario import load_scenario
+from coop_drake.plant.cooperative_plant import arm_controller_plant
+from coop_drake.plant.initial_configuration import solve_initial_configuration
+
+CLI = [sys.executable, "-m", "coop_drake.app.cli"]
+_PORTS = itertools.count(7800 + (os.getpid() % 500) * 2)
+#: The loopback run may differ from the single-process simulation only where a cycle is
+#: late (a command applied a step later) or by the tool-inertia term the F/T message
+#: cannot carry: load position error within 0.05 mm + 2 %, orientation within 0.01°.
+POSITION_TOLERANCE_M, POSITION_TOLERANCE_REL, ANGLE_TOLERANCE_DEG = 5e-5, 0.02, 0.01
+
+
+def _url() -> str:
+    return f"udpm://239.255.76.67:{next(_PORTS)}?ttl=0"
+
+
+class _Process:
+    """A coop-drake subprocess in its own session; its output lines are collected as they come."""
+
+    def __init__(self, *args):
+        self.proc = subprocess.Popen([*CLI, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     start_new_session=True)
+        self.out: list[str] = []
+        self.err: list[str] = []
+        self._threads = [threading.Thread(target=self._read, args=(s, lines), daemon=True)
+                         for s, lines in ((self.proc.stdout, self.out), (self.proc.stderr, self.err))]
+        for t in self._threads:
+            t.start()
+
+    @staticmethod
+    def _read(stream, lines):
+        for line in stream:
+            lines.append(line.rstrip("\n"))
+
+    def wait_for(self, text: str, timeout: float = 240.0) -> str:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for line in list(self.out):
+                if text in line:
+                    return line
+            if self.proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        raise AssertionError(f"{text!r} not seen; stdout: {self.out[-20:]}, stderr: {self.err[-20:]}")
+
+    def interrupt(self) -> None:
+        os.killpg(self.proc.pid, signal.SIGINT)
+
+    def finish(self, timeout: float = 120.0) -> int:
+        try:
+            code = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            raise
+        for t in self._threads:
+            t.join(5)
+        return code
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGKILL)
+            self.proc.wait(30)
+
+
+def _error_at(path: Path, t: float) -> np.ndarray:
+    with np.load(path) as d:
+        times, values = d["load_pose_error/t"], d["load_pose_error/values"]
+    return values[int(np.argmin(np.abs(times - t)))]
+
+
+def _loopback_run(scenario_name: str, t_check: float, tmp_path: Path):
+    """hardware-sim and control as two real subprocesses; control interrupted once past
+    t_check, then the hardware; returns the control's log folder and both exit codes."""
+    url, prefix = _url(), f"T{os.getpid()}_{scenario_name}_"
+    hw = _Process("hardware-sim", scenario_name, "--lcm-url", url, "--channel-prefix", prefix)
+    out = tmp_path / "control"
+    ctl = _Process("control", scenario_name, "--lcm-url", url, "--channel-prefix", prefix, "--output", str(out))
+    try:
+        ctl.wait_for(f"t = {t_check:.3f} s")
+        ctl.interrupt()
+        ctl_code = ctl.finish()
+        hw.wait_for("brakes on (status goes on")  # the hardware saw the commands stop
+        hw.interrupt()
+        hw_code = hw.finish()
+    finally:
+        ctl.kill()
+        hw.kill()
+    return out, ctl, hw, ctl_code, hw_code
+
+
+def _check_tracks_like_simulation(scenario, out: Path, t_check: float) -> None:
+    log = run_simulation(build_simulation(scenario, log_period=0.001), duration=t_check, handle_signals=False)
+    e_sim = log["load_pose_error"].values[-1]
+    e_lcm = _error_at(out / "log.npz", t_check)
+    dp = np.linalg.norm(e_lcm[:3] - e_sim[:3])
+    assert dp <= POSITION_TOLERANCE_M + POSITION_TOLERANCE_REL * np.linalg.norm(e_sim[:3]), (e_lcm, e_sim)
+    assert np.degrees(np.linalg.norm(e_lcm[3:] - e_sim[3:])) <= ANGLE_TOLERANCE_DEG, (e_lcm, e_sim)
+
+
+def _check_clean_exits(ctl, hw, ctl_code, hw_code, out: Path) -> None:
+    assert ctl_code == exit_codes.interrupted(signal.SIGINT), (ctl.out[-5:], ctl.err[-5:])
+    assert hw_code == exit_codes.interrupted(signal.SIGINT), (hw.out[-5:], hw.err[-5:])
+    assert not any("Traceback" in line for line in ctl.err + hw.err), ctl.err + hw.err
+    assert any("coop-drake control: interrupted (SIGINT)" in line for line in ctl.out)
+    assert any("coop-drake hardware-sim: interrupted (SIGINT)" in line for line in hw.out)
+    timing = [line for line in ctl.out if line.startswith("timing ")]
+    assert timing and '"latency_us"' in timing[0] and '"missed_cycles"' in timing[0]
+    assert (out / "timing.json").is_file() and (out / "log.npz").is_file()
+
+
+def test_two_iiwa_box_over_loopback_lcm_tracks_like_the_simulation(tmp_path):
+    t_check = 3.0
+    out, ctl, hw, ctl_code, hw_code = _loopback_run("two_iiwa_box", t_check, tmp_path)
+    _check_clean_exits(ctl, hw, ctl_code, hw_code, out)
+    _check_tracks_like_simulation(load_scenario("two_iiwa_box"), out, t_check)
+
+
+def test_mixed_iiwa_and_panda_over_loopback_lcm(tmp_path, drake_models):
+    t_check = 1.5
+    out, ctl, hw, ctl_code, hw_code = _loopback_run("iiwa_panda_mixed", t_check, tmp_path)
+    _check_clean_exits(ctl, hw, ctl_code, hw_code, out)
+    assert any("panda (panda): command T" in line and "PANDA_COMMAND_panda" in line for line in hw.out)
+    _check_tracks_like_simulation(load_scenario("iiwa_panda_mixed"), out, t_check)
+
+
+# --- safety, against a hardware played by the test --------------------------------------
+
+class _FakeHardware:
+    """Publishes two_iiwa_box's status (at its initial configuration, at rest) and zero F/T
+    at about 1 kHz on real LCM; ``fault`` changes what it sends from a given cycle on."""
+
+    def __init__(self, url: str, prefix: str):
+        sc = load_scenario("two_iiwa_box")
+        self.q = solve_initial_configuration(sc).q_arms
+        self.lcm = DrakeLcm(url)
+        self.prefix = prefix
+        self.arms = [a.name for a in sc.arms]
+        self.commands: list[tuple[float, str, lcmt_iiwa_command]] = []
+        for arm in self.arms:
+            self.lcm.Subscribe(f"{prefix}IIWA_COMMAND_{arm}", lambda data, arm=arm: self.commands.append(
+                (time.monotonic(), arm, lcmt_iiwa_command.decode(data))))
+        self.fault_at: int | None = None
+        self.fault = None
+        self.send_force_torque = True
+        self.cycle = 0
+        self.fault_time: float | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def __enter__(self):
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join(10)
+
+    def _status(self, i: int, utime: int) -> lcmt_iiwa_status:
+        m = lcmt_iiwa_status()
+        m.utime, m.num_joints = utime, 7
+        m.joint_position_measured = [float(x) for x in self.q[i]]
+        for f in ("joint_velocity_estimated", "joint_position_commanded", "joint_position_ipo", "joint_torque_measured",
+                  "joint_torque_commanded", "joint_torque_external"):
+            setattr(m, f, [0.0] * 7)
+        return m
+
+    def _run(self):
+        while not self._stop.is_set():
+            utime = 1000 * self.cycle
+            faulty = self.fault_at is not None and self.cycle >= self.fault_at
+            if faulty and self.fault_time is None:
+                self.fault_time = time.monotonic()
+            for i, arm in enumerate(self.arms):
+                status, ft = self._status(i, utime), lcmt_force_torque()
+                ft.timestamp = utime
+                if faulty:
+                    status, ft = self.fault(i, status, ft)
+                if status is not None:
+                    self.lcm.Publish(f"{self.prefix}IIWA_STATUS_{arm}", status.encode())
+                if ft is not None and self.send_force_torque:
+                    self.lcm.Publish(f"{self.prefix}FORCE_TORQUE_{arm}", ft.encode())
+            self.lcm.HandleSubscriptions(0)
+            self.cycle += 1
+            time.sleep(0.001)
+
+
+def _control_against_fake(tmp_path, fault, *, fault_after_commands: int = 200, send_force_torque: bool = True,
+                          timeout: float = 240.0):
+    url, prefix = _url(), f"S{os.getpid()}_{tmp_path.name[-12:]}_"
+    with _FakeHardware(url, prefix) as hw:
+        hw.send_force_torque = send_force_torque
+        ctl = _Process("control", "two_iiwa_box", "--lcm-url", url, "--channel-prefix", prefix)
+        try:
+            end = time.monotonic() + timeout
+            while fault is not None and len(hw.commands) < fault_after_commands and time.monotonic() < end:
+                assert ctl.proc.poll() is None, (ctl.out, ctl.err)
+                time.sleep(0.05)
+            if fault is not None:
+                hw.fault, hw.fault_at = fault, hw.cycle + 1
+            code = ctl.finish(timeout)
+        finally:
+            ctl.kill()
+        time.sleep(0.5)  # any command still on its way
+    return ctl, code, hw
+
+
+def _stop_message(ctl) -> str:
+    lines = [line for line in ctl.err if "stopped commanding" in line]
+    assert lines, (ctl.out[-10:], ctl.err[-10:])
+    return lines[0]
+
+
+def _no_command_after_the_fault(hw, grace: float) -> None:
+    assert hw.fault_time is not None
+    late = [c for c in hw.commands if c[0] > hw.fault_time + grace]
+    assert not late, f"{len(late)} commands after the fault"
+
+
+def test_nan_in_a_status_message_stops_commanding_with_the_joint_named(tmp_path):
+    def nan_velocity(i, status, ft):
+        if i == 0:
+            v = list(status.joint_velocity_estimated)
+            v[3] = math.nan
+            status.joint_velocity_estimated = v
+        return status, ft
+
+    ctl, code, hw = _control_against_fake(tmp_path, nan_velocity)
+    assert code == exit_codes.STOPPED
+    message = _stop_message(ctl)
+    assert "joint_velocity_estimated[3] = nan" in message and "iiwa_joint_4" in message and "IIWA_STATUS_left" in message
+    _no_command_after_the_fault(hw, grace=0.05)
+
+
+def test_a_dropped_channel_stops_commanding_naming_the_channel(tmp_path):
+    def drop_right_force_torque(i, status, ft):
+        return status, (None if i == 1 else ft)
+
+    ctl, code, hw = _control_against_fake(tmp_path, drop_right_force_torque)
+    assert code == exit_codes.STOPPED
+    message = _stop_message(ctl)
+    assert "FORCE_TORQUE_right dropped" in message and "while the other channels go on" in message
+    _no_command_after_the_fault(hw, grace=0.05)
+
+
+def test_stale_status_stops_commanding(tmp_path):
+    frozen = {}
+
+    def freeze(i, status, ft):
+        stamp = frozen.setdefault("utime", status.utime)
+        status.utime, ft.timestamp = stamp, stamp
+        return status, ft
+
+    ctl, code, hw = _control_against_fake(tmp_path, freeze)
+    assert code == exit_codes.STOPPED
+    message = _stop_message(ctl)
+    assert "stale status on" in message and "timestamp has not advanced for 0.25 s" in message
+    _no_command_after_the_fault(hw, grace=0.05)
+
+
+def test_refuses_to_start_without_fresh_status_and_holds_gravity_meanwhile(tmp_path):
+    ctl, code, hw = _control_against_fake(tmp_path, None, send_force_torque=False)
+    assert code == exit_codes.STOPPED
+    message = _stop_message(ctl)
+    assert "refusing to start" in message and "FORCE_TORQUE_left" in message and "FORCE_TORQUE_right" in message
+    assert "IIWA_STATUS" not in message.split("nothing received on")[1]
+    # until then each arm that reported got the torque holding it against gravity (the arm alone)
+    sc = load_scenario("two_iiwa_box")
+    for i, arm in enumerate(hw.arms):
+        plant = arm_controller_plant(sc, i)
+        context = plant.CreateDefaultContext()
+        plant.SetPositions(context, hw.q[i])
+        expected = -plant.CalcGravityGeneralizedForces(context)
+        sent = [c for c in hw.commands if c[1] == arm]
+        assert sent, f"no command for arm {arm}"
+        assert sent[-1][2].num_joints == 0  # torque-only mode
+        np.testing.assert_allclose(sent[-1][2].joint_torque, expected, rtol=1e-9, atol=1e-9)
