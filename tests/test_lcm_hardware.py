@@ -99,9 +99,11 @@ def _loopback_run(scenario_name: str, t_check: float, tmp_path: Path):
     """hardware-sim and control as two real subprocesses; control interrupted once past
     t_check, then the hardware; returns the control's log folder and both exit codes."""
     url, prefix = _url(), f"T{os.getpid()}_{scenario_name}_"
-    hw = _Process("hardware-sim", scenario_name, "--lcm-url", url, "--channel-prefix", prefix)
+    # generous timeouts: the shared test machine may stall a process for a few 0.1 s
+    hw = _Process("hardware-sim", scenario_name, "--lcm-url", url, "--channel-prefix", prefix, "--command-timeout", "2")
     out = tmp_path / "control"
-    ctl = _Process("control", scenario_name, "--lcm-url", url, "--channel-prefix", prefix, "--output", str(out))
+    ctl = _Process("control", scenario_name, "--lcm-url", url, "--channel-prefix", prefix, "--output", str(out),
+                   "--status-timeout", "2")
     try:
         ctl.wait_for(f"t = {t_check:.3f} s")
         ctl.interrupt()
@@ -143,7 +145,7 @@ def test_two_iiwa_box_over_loopback_lcm_tracks_like_the_simulation(tmp_path):
 
 
 def test_mixed_iiwa_and_panda_over_loopback_lcm(tmp_path, drake_models):
-    t_check = 1.5
+    t_check = 2.0
     out, ctl, hw, ctl_code, hw_code = _loopback_run("iiwa_panda_mixed", t_check, tmp_path)
     _check_clean_exits(ctl, hw, ctl_code, hw_code, out)
     assert any("panda (panda): command T" in line and "PANDA_COMMAND_panda" in line for line in hw.out)

@@ -6,6 +6,7 @@ import math
 import sys
 
 from coop_drake.app import exit_codes
+from coop_drake.errors import ConfigurationError
 
 
 def _common(p) -> None:
@@ -24,17 +25,21 @@ def add_hardware_parsers(sub) -> None:
     _common(p)
     p.add_argument("--realtime-rate", type=float, default=1.0,
                    help="simulated seconds per wall-clock second (default 1: real time; < 1 on a loaded machine)")
+    p.add_argument("--command-timeout", type=float, default=None,
+                   help="brakes after this many wall-clock seconds without a command (default: the scenario's)")
     p.set_defaults(func=_cmd_hardware_sim)
     p = sub.add_parser("control", help="run the adaptive controller against the arms' LCM drivers "
                                        "(real or `hardware-sim`); print its timing")
     _common(p)
     p.add_argument("--output", default=None, help="folder for log.npz and timing.json (default: none written)")
+    p.add_argument("--status-timeout", type=float, default=None,
+                   help="stop commanding after this many wall-clock seconds without new status (default: the "
+                        "scenario's)")
     p.set_defaults(func=_cmd_control)
 
 
 def _load(args):
     from coop_drake.config.scenario import load_scenario
-    from coop_drake.errors import ConfigurationError
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         print(f"coop-drake {args.command}: --duration must be a finite number of seconds > 0, got {args.duration}",
@@ -53,7 +58,12 @@ def _cmd_hardware_sim(args) -> int:
     scenario = _load(args)
     if scenario is None:
         return exit_codes.BAD_INPUT
-    hw = build_hardware_sim(scenario, lcm_url=args.lcm_url, channel_prefix=args.channel_prefix)
+    try:
+        hw = build_hardware_sim(scenario, lcm_url=args.lcm_url, channel_prefix=args.channel_prefix,
+                                command_timeout=args.command_timeout)
+    except ConfigurationError as e:
+        print(f"coop-drake hardware-sim: {e}", file=sys.stderr)
+        return exit_codes.BAD_INPUT
     if not (math.isfinite(args.realtime_rate) and args.realtime_rate > 0):
         print(f"coop-drake hardware-sim: --realtime-rate must be finite and > 0, got {args.realtime_rate}",
               file=sys.stderr)
@@ -67,5 +77,10 @@ def _cmd_control(args) -> int:
     scenario = _load(args)
     if scenario is None:
         return exit_codes.BAD_INPUT
-    loop = build_control(scenario, lcm_url=args.lcm_url, channel_prefix=args.channel_prefix)
+    try:
+        loop = build_control(scenario, lcm_url=args.lcm_url, channel_prefix=args.channel_prefix,
+                             status_timeout=args.status_timeout)
+    except ConfigurationError as e:
+        print(f"coop-drake control: {e}", file=sys.stderr)
+        return exit_codes.BAD_INPUT
     return run_control(loop, args.duration, output=args.output)

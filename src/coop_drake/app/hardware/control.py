@@ -125,9 +125,11 @@ class _CommandSender:
         self._pub.ForcedPublish(self._pub_context)
 
 
-def build_control(scenario: Scenario, *, lcm_url: str | None = None, channel_prefix: str | None = None) -> ControlLoop:
-    """The control diagram of ``scenario`` (see the module docstring) and its LCM ends."""
-    config, channels = scenario_channels(scenario, channel_prefix)
+def build_control(scenario: Scenario, *, lcm_url: str | None = None, channel_prefix: str | None = None,
+                  status_timeout: float | None = None) -> ControlLoop:
+    """The control diagram of ``scenario`` (see the module docstring) and its LCM ends;
+    ``channel_prefix`` and ``status_timeout`` replace the scenario's if given."""
+    config, channels = scenario_channels(scenario, channel_prefix, status_timeout=status_timeout)
     lcm = make_lcm(config, lcm_url)
     model = DiagramBuilder()  # the model of the system (grasps, the load's nominal inertia); never simulated
     handle = AddCooperativePlant(model, scenario)

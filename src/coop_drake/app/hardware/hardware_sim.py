@@ -69,11 +69,12 @@ class HardwareSim:
     command_wall: list  # per arm, the wall time its latest command arrived
 
 
-def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None,
-                       channel_prefix: str | None = None) -> HardwareSim:
+def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None, channel_prefix: str | None = None,
+                       command_timeout: float | None = None) -> HardwareSim:
     """The plant of ``scenario`` with, per arm, a command subscriber and receiver, a status
-    sender and publisher and a wrist F/T publisher (see the module docstring)."""
-    config, channels = scenario_channels(scenario, channel_prefix)
+    sender and publisher and a wrist F/T publisher (see the module docstring);
+    ``channel_prefix`` and ``command_timeout`` replace the scenario's if given."""
+    config, channels = scenario_channels(scenario, channel_prefix, command_timeout=command_timeout)
     lcm = make_lcm(config, lcm_url)
     period = config.period(scenario.time_step)
     builder = DiagramBuilder()

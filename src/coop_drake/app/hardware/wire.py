@@ -3,6 +3,7 @@ subscription that records each message's arrival time."""
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 from pydrake.lcm import DrakeLcm
@@ -11,14 +12,15 @@ from coop_drake.config.hardware_config import ArmChannels, HardwareConfig
 from coop_drake.config.scenario import Scenario
 
 
-def scenario_channels(scenario: Scenario, channel_prefix: str | None = None) -> tuple[HardwareConfig, list[ArmChannels]]:
-    """The scenario's hardware section (``channel_prefix`` replacing its own if given) and
-    each arm's driver and channels, in the stacked order."""
+def scenario_channels(scenario: Scenario, channel_prefix: str | None = None,
+                      **overrides) -> tuple[HardwareConfig, list[ArmChannels]]:
+    """The scenario's hardware section (``channel_prefix`` and the ``overrides`` that are not
+    None replacing its own fields, validated again) and each arm's driver and channels, in
+    the stacked order."""
     config = scenario.hardware_config()
-    if channel_prefix is not None:
-        import dataclasses
-
-        config = dataclasses.replace(config, channel_prefix=channel_prefix)
+    changes = {k: v for k, v in dict(overrides, channel_prefix=channel_prefix).items() if v is not None}
+    if changes:
+        config = dataclasses.replace(config, **changes).validate([a.name for a in scenario.arms], scenario.time_step)
     channels = config.arm_channels([a.name for a in scenario.arms], [a.model for a in scenario.arms])
     return config, channels
 
