@@ -211,8 +211,10 @@ def closed_loop(sim, duration: float, repeats: int = 3) -> dict:
     }
 
 
-def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=(1, 2, 3, 4), loop_repeats: int = 3) -> dict:
-    """All figures of the performance issue in one JSON-serialisable dict."""
+def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=(1, 2, 3, 4), loop_repeats: int = 3,
+                  lcm: bool = False) -> dict:
+    """All figures of the performance issue in one JSON-serialisable dict (with ``lcm``, also
+    a loopback run of ``hardware-sim`` and ``control``: ``lcm_loopback``)."""
     from coop_drake.app.simulation import build_simulation
 
     sims = {k: build_simulation(_scenario_with_arms(k)) for k in arms}
@@ -243,4 +245,8 @@ def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=(1, 2, 3, 4), 
             "state-only half (cached on arm_state) once."
         ),
     }
+    if lcm:
+        from coop_drake.app.hardware.bench import lcm_loopback_benchmarks
+
+        result["lcm_loopback"] = lcm_loopback_benchmarks(duration=max(duration, 3.0))
     return result

@@ -35,6 +35,8 @@ def add_hardware_parsers(sub) -> None:
     p.add_argument("--status-timeout", type=float, default=None,
                    help="stop commanding after this many wall-clock seconds without new status (default: the "
                         "scenario's)")
+    p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+                   help="run the loop with SCHED_FIFO priority N (1-99) where permitted (default 0: normal scheduling)")
     p.set_defaults(func=_cmd_control)
 
 
@@ -83,4 +85,4 @@ def _cmd_control(args) -> int:
     except ConfigurationError as e:
         print(f"coop-drake control: {e}", file=sys.stderr)
         return exit_codes.BAD_INPUT
-    return run_control(loop, args.duration, output=args.output)
+    return run_control(loop, args.duration, output=args.output, realtime_priority=args.realtime_priority)

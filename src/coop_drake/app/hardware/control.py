@@ -237,15 +237,19 @@ def _message_problem(msg, driver: str | None, n: int, channel: str, loop: Contro
     """Why a message cannot be used (wrong size, NaN/Inf), naming the channel, field and joint; None if fine."""
     if driver is None:
         values = [getattr(msg, f) for f in FORCE_TORQUE_FIELDS]
+        if math.isfinite(sum(values)):  # the fast path of every cycle
+            return None
         bad = [f for f, v in zip(FORCE_TORQUE_FIELDS, values) if not math.isfinite(v)]
         return f"{bad[0]} = {getattr(msg, bad[0])} in {channel} (lcmt_force_torque)" if bad else None
     for field in STATUS_FIELDS[driver]:
-        values = np.asarray(getattr(msg, field), dtype=float)
-        if values.shape != (n,):
-            return f"{channel}: {field} has {values.size} entries, the arm has {n} joints"
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.size:
-            j = int(bad[0])
+        values = getattr(msg, field)
+        if len(values) != n:
+            return f"{channel}: {field} has {len(values)} entries, the arm has {n} joints"
+        if math.isfinite(sum(values)):
+            continue
+        bad = [j for j, v in enumerate(values) if not math.isfinite(v)]
+        if bad:
+            j = bad[0]
             return (f"{field}[{j}] = {values[j]} ({describe_stacked_joint(loop.joint_limits, first_joint + j)}) "
                     f"in {channel}")
     return None
@@ -260,11 +264,21 @@ def gravity_hold_torques(arm_plant, contexts: dict, q) -> np.ndarray:
 
 
 def run_control(loop: ControlLoop, duration: float | None = None, *, output: str | None = None,
-                out=sys.stdout, err=sys.stderr, progress_period: float = 1.0) -> int:
+                out=sys.stdout, err=sys.stderr, progress_period: float = 1.0, realtime_priority: int = 0) -> int:
     """Runs the control loop until a stop signal, ``duration`` seconds of control time, or a
     safety stop (see the module docstring). Writes ``log.npz`` and ``timing.json`` to
-    ``output`` (if given). Returns the exit status (0, 2 stopped by a check, 128 + signal)."""
+    ``output`` (if given). ``realtime_priority`` > 0 asks for that SCHED_FIFO priority for the
+    process (as libfranka does for its 1 kHz loop; a warning, and normal scheduling, where
+    it is not permitted). Returns the exit status (0, 2 stopped by a check, 128 + signal)."""
     cfg, lcm, ch = loop.config, loop.lcm, loop.channels
+    scheduling = "normal"
+    if realtime_priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(realtime_priority)))
+            scheduling = f"SCHED_FIFO {int(realtime_priority)}"
+        except (AttributeError, OSError) as e:
+            print(f"coop-drake control: warning: SCHED_FIFO priority {realtime_priority} not granted ({e}); "
+                  "running with normal scheduling", file=err, flush=True)
     k = len(ch)
     wire = _Wire(loop)
     for slot in range(2 * k):
@@ -325,6 +339,7 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                 if wire.complete is not None:
                     stamp, msgs, arrival = wire.complete
                     wire.complete = None
+                    t_start = time.perf_counter()
                     for slot in range(2 * k):
                         i = slot % k
                         problem = _message_problem(msgs[slot], ch[i].driver if slot < k else None, dofs[i],
@@ -336,6 +351,7 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                         print(f"first complete status set at timestamp {stamp * 1e-6:.6f} s: control starts",
                               file=out, flush=True)
                     t = (stamp - t0_stamp) * 1e-6
+                    t_checked = time.perf_counter()
                     for i in range(k):
                         loop.status_inputs[i].GetMutableData().set_value(msgs[i])
                         loop.force_torque_inputs[i].GetMutableData().set_value(msgs[k + i])
@@ -344,9 +360,11 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                             context.SetTime(t_prev)  # x_c(t) = x_c(t_prev) + (t - t_prev) f(t_prev, x_c, new measurement)
                             xdot = ctl.EvalTimeDerivatives(ctl_context).CopyToVector()
                             xc_vector.SetFromVector(xc_vector.CopyToVector() + (t - t_prev) * xdot)
+                        t_euler = time.perf_counter()
                         context.SetTime(t)
                         x = arm_state_port.Eval(ctl_context)
                         tau = actuation.Eval(ctl_context)
+                        t_law = time.perf_counter()
                     except CoopDrakeError as e:
                         raise RunError(f"controller error at t = {t:.4f} s: {e}") from None
                     xc = xc_vector.CopyToVector()
@@ -354,10 +372,11 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                                                      loop.speed_bound)
                     if code != OK:
                         raise RunError(_violation_message(loop, code, j, value, t))
+                    t_bounds = time.perf_counter()
                     for i, sender in enumerate(loop.command_senders):
                         sender.send(stamp * 1e-6, tau[starts[i]:starts[i + 1]])
                     done = time.perf_counter()
-                    timing.record(stamp, arrival, done)
+                    timing.record(stamp, arrival, done, (t_start, t_checked, t_euler, t_law, t_bounds))
                     try:
                         F = wrench_port.Eval(ctl_context)
                     except CoopDrakeError as e:
@@ -390,7 +409,7 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
         if gc_was_enabled:
             gc.enable()
     report = timing.report()
-    report.update(status=reason or "completed", control_time=rows["t"][-1] if rows["t"] else 0.0)
+    report.update(scheduling=scheduling, status=reason or "completed", control_time=rows["t"][-1] if rows["t"] else 0.0)
     print(f"coop-drake control: {reason or 'completed'}; {timing.summary()}", file=out, flush=True)
     print("timing " + json.dumps(report), file=out, flush=True)
     if output:

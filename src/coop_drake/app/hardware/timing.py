@@ -15,16 +15,24 @@ class LoopTiming:
     periods, counted in periods).
     """
 
+    #: The stages of a cycle between the arrival and the publish (``stages_us`` of the report).
+    STAGES = ("wait for the loop", "message checks", "inputs and Euler step", "actuation", "bounds", "publish")
+
     def __init__(self, period: float):
         self.period = float(period)
         self.stamps: list = []
         self.arrivals: list = []
         self.published: list = []
+        self.marks: list = []
 
-    def record(self, stamp: int, arrival: float, published: float) -> None:
+    def record(self, stamp: int, arrival: float, published: float, marks=()) -> None:
+        """One cycle: its status timestamp (µs), the set's arrival, the last publish's end and,
+        optionally, the wall times at the ends of the stages before the publish."""
         self.stamps.append(stamp)
         self.arrivals.append(arrival)
         self.published.append(published)
+        if marks:
+            self.marks.append((arrival, *marks, published))
 
     def _latency_us(self) -> np.ndarray:
         return 1e6 * (np.array(self.published) - np.array(self.arrivals))
@@ -37,12 +45,17 @@ class LoopTiming:
 
     def report(self) -> dict:
         """``cycles``, ``missed_cycles``, ``status_period_ms``, ``loop_period_ms`` (mean, p50,
-        p99, max of the arrival intervals), ``latency_us`` (p50, p99, max)."""
+        p99, max of the arrival intervals), ``latency_us`` (p50, p99, max) and ``stages_us``
+        (p50, p99 of each stage of :data:`STAGES`)."""
         lat = self._latency_us()
         out = {"cycles": len(self.stamps), "missed_cycles": self.missed_cycles(), "status_period_ms": 1e3 * self.period}
         if lat.size:
             out["latency_us"] = {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
                                  "max": float(lat.max())}
+        if self.marks:
+            m = np.diff(np.array(self.marks), axis=1) * 1e6
+            out["stages_us"] = {name: {"p50": float(np.percentile(m[:, j], 50)), "p99": float(np.percentile(m[:, j], 99))}
+                                for j, name in enumerate(self.STAGES)}
         if len(self.arrivals) > 1:
             d = 1e3 * np.diff(np.array(self.arrivals))
             out["loop_period_ms"] = {"mean": float(d.mean()), "p50": float(np.percentile(d, 50)),
