@@ -40,7 +40,9 @@ def add_hardware_parsers(sub) -> None:
     p.set_defaults(func=_cmd_control)
 
 
-def _load(args):
+def _build(args, build, **options):
+    """``build(scenario, lcm_url=…, channel_prefix=…, **options)`` for the command's scenario, or
+    None after printing why (a bad --duration, scenario or option)."""
     from coop_drake.config.scenario import load_scenario
 
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
@@ -48,7 +50,8 @@ def _load(args):
               file=sys.stderr)
         return None
     try:
-        return load_scenario(args.scenario)
+        return build(load_scenario(args.scenario), lcm_url=args.lcm_url, channel_prefix=args.channel_prefix,
+                     **options)
     except (FileNotFoundError, ConfigurationError) as e:
         print(f"coop-drake {args.command}: {e}", file=sys.stderr)
         return None
@@ -57,18 +60,12 @@ def _load(args):
 def _cmd_hardware_sim(args) -> int:
     from coop_drake.app.hardware.hardware_sim import build_hardware_sim, run_hardware_sim
 
-    scenario = _load(args)
-    if scenario is None:
-        return exit_codes.BAD_INPUT
-    try:
-        hw = build_hardware_sim(scenario, lcm_url=args.lcm_url, channel_prefix=args.channel_prefix,
-                                command_timeout=args.command_timeout)
-    except ConfigurationError as e:
-        print(f"coop-drake hardware-sim: {e}", file=sys.stderr)
-        return exit_codes.BAD_INPUT
     if not (math.isfinite(args.realtime_rate) and args.realtime_rate > 0):
         print(f"coop-drake hardware-sim: --realtime-rate must be finite and > 0, got {args.realtime_rate}",
               file=sys.stderr)
+        return exit_codes.BAD_INPUT
+    hw = _build(args, build_hardware_sim, command_timeout=args.command_timeout)
+    if hw is None:
         return exit_codes.BAD_INPUT
     return run_hardware_sim(hw, args.duration, realtime_rate=args.realtime_rate)
 
@@ -76,13 +73,7 @@ def _cmd_hardware_sim(args) -> int:
 def _cmd_control(args) -> int:
     from coop_drake.app.hardware.control import build_control, run_control
 
-    scenario = _load(args)
-    if scenario is None:
-        return exit_codes.BAD_INPUT
-    try:
-        loop = build_control(scenario, lcm_url=args.lcm_url, channel_prefix=args.channel_prefix,
-                             status_timeout=args.status_timeout)
-    except ConfigurationError as e:
-        print(f"coop-drake control: {e}", file=sys.stderr)
+    loop = _build(args, build_control, status_timeout=args.status_timeout)
+    if loop is None:
         return exit_codes.BAD_INPUT
     return run_control(loop, args.duration, output=args.output, realtime_priority=args.realtime_priority)
