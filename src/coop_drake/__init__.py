@@ -112,6 +112,12 @@ _PUBLIC = {
     "record_replay": "coop_drake.app.replay",
     "preflight_check": "coop_drake.app.preflight",
     "PreflightReport": "coop_drake.app.preflight",
+    # the robots' LCM wire (coop-drake hardware-sim / control)
+    "build_hardware_sim": "coop_drake.app.hardware.hardware_sim",
+    "run_hardware_sim": "coop_drake.app.hardware.hardware_sim",
+    "build_control": "coop_drake.app.hardware.control",
+    "run_control": "coop_drake.app.hardware.control",
+    "HardwareConfig": "coop_drake.config.hardware_config",
 }
 
 __all__ = sorted(_PUBLIC) + ["__version__"]

@@ -53,6 +53,7 @@ from coop_drake.app.hardware.wire import describe_channels, make_lcm, scenario_c
 from coop_drake.app.interrupts import StopSignals, signal_name
 from coop_drake.app.output import atomic_write_text
 from coop_drake.app.simulation import (
+    DEFAULT_LOG_PERIOD,
     Signal,
     SimulationLog,
     add_scenario_controller,
@@ -264,10 +265,12 @@ def gravity_hold_torques(arm_plant, contexts: dict, q) -> np.ndarray:
 
 
 def run_control(loop: ControlLoop, duration: float | None = None, *, output: str | None = None,
-                out=sys.stdout, err=sys.stderr, progress_period: float = 1.0, realtime_priority: int = 0) -> int:
+                out=sys.stdout, err=sys.stderr, progress_period: float = 1.0, realtime_priority: int = 0,
+                log_period: float = DEFAULT_LOG_PERIOD) -> int:
     """Runs the control loop until a stop signal, ``duration`` seconds of control time, or a
     safety stop (see the module docstring). Writes ``log.npz`` and ``timing.json`` to
-    ``output`` (if given). ``realtime_priority`` > 0 asks for that SCHED_FIFO priority for the
+    ``output`` (if given; one sample of the signals every ``log_period`` s of control time,
+    the timing of every cycle). ``realtime_priority`` > 0 asks for that SCHED_FIFO priority for the
     process (as libfranka does for its 1 kHz loop; a warning, and normal scheduling, where
     it is not permitted). Returns the exit status (0, 2 stopped by a check, 128 + signal)."""
     cfg, lcm, ch = loop.config, loop.lcm, loop.channels
@@ -304,7 +307,7 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
     reason, status = None, exit_codes.COMPLETED
     t0_stamp = None
     t_prev = None
-    next_progress = 0.0
+    next_progress = next_log = 0.0
     held = [None] * k
     start_wall = time.perf_counter()
     gc_was_enabled = gc.isenabled()
@@ -377,18 +380,19 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                         sender.send(stamp * 1e-6, tau[starts[i]:starts[i + 1]])
                     done = time.perf_counter()
                     timing.record(stamp, arrival, done, (t_start, t_checked, t_euler, t_law, t_bounds))
-                    try:
-                        F = wrench_port.Eval(ctl_context)
-                    except CoopDrakeError as e:
-                        raise RunError(f"controller error at t = {t:.4f} s: {e}") from None
                     t_prev = t
-                    rows["t"].append(t)
-                    rows["arm_state"].append(x)
-                    rows["actuation"].append(tau.copy())
-                    e = pose_error.Eval(ctl_context).copy()
-                    rows["load_pose_error"].append(e)
-                    rows["measured_wrenches"].append(F)
+                    if t >= next_log - 1e-9:  # a sample every log period, as a simulation logs
+                        next_log += log_period
+                        try:
+                            F = wrench_port.Eval(ctl_context)
+                        except CoopDrakeError as err:
+                            raise RunError(f"controller error at t = {t:.4f} s: {err}") from None
+                        e = pose_error.Eval(ctl_context).copy()
+                        for name, value in (("t", t), ("arm_state", x), ("actuation", tau.copy()),
+                                            ("load_pose_error", e), ("measured_wrenches", F)):
+                            rows[name].append(value)
                     if t >= next_progress:
+                        e = pose_error.Eval(ctl_context)
                         print(f"t = {t:.3f} s: position error {1e3 * np.linalg.norm(e[:3]):.3f} mm, orientation error "
                               f"{np.degrees(np.linalg.norm(e[3:])):.3f} deg; {timing.short()}", file=out, flush=True)
                         next_progress += progress_period
