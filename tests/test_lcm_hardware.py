@@ -303,3 +303,18 @@ def test_refuses_to_start_without_fresh_status_and_holds_gravity_meanwhile(tmp_p
         assert sent, f"no command for arm {arm}"
         assert sent[-1][2].num_joints == 0  # torque-only mode
         np.testing.assert_allclose(sent[-1][2].joint_torque, expected, rtol=1e-9, atol=1e-9)
+
+
+def test_a_joint_speed_beyond_its_limit_stops_commanding(tmp_path):
+    def fast_joint(i, status, ft):
+        if i == 1:
+            v = list(status.joint_velocity_estimated)
+            v[0] = 5.0  # iiwa_joint_1's limit is 1.48 rad/s
+            status.joint_velocity_estimated = v
+        return status, ft
+
+    ctl, code, hw = _control_against_fake(tmp_path, fast_joint)
+    assert code == exit_codes.STOPPED
+    message = _stop_message(ctl)
+    assert "speed 5 rad/s of arm 'right', joint 'iiwa_joint_1' exceeds" in message and "its limit 1.484" in message
+    _no_command_after_the_fault(hw, grace=0.05)
