@@ -207,7 +207,7 @@ class _Wire:
         self.pending: dict = {}
         self.complete = None  # (stamp, messages, arrival) of a complete set not yet used
         self.error: str | None = None
-        self.first_seen = [None] * (2 * k)
+        self.latest = [None] * (2 * k)  # the last message decoded on each channel
 
     def handler(self, slot: int, message_type):
         def handle(data: bytes) -> None:
@@ -219,14 +219,15 @@ class _Wire:
                 return
             stamp = int(msg.utime if slot < self.k else msg.timestamp)
             self.last_any[slot] = now
-            if self.first_seen[slot] is None:
-                self.first_seen[slot] = msg
+            self.latest[slot] = msg
             if stamp <= self.last_stamp[slot]:
                 return
             self.last_stamp[slot] = stamp
             self.last_new[slot] = now
             entry = self.pending.setdefault(stamp, {})
             entry[slot] = msg
+            if len(self.pending) > 1000:  # timestamps that never complete a set (a silent channel): forget them
+                del self.pending[min(self.pending)]
             if len(entry) == 2 * self.k:
                 self.complete = (stamp, entry, now)
                 for s in [s for s in self.pending if s <= stamp]:
@@ -322,7 +323,7 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                     raise RunError(wire.error)
                 if t0_stamp is None and wire.complete is None:  # starting: hold the arms that reported
                     for i in range(k):
-                        msg = wire.first_seen[i]
+                        msg = wire.latest[i]
                         if msg is not None and wire.last_any[i] != held[i]:
                             held[i] = wire.last_any[i]
                             q = np.asarray(getattr(msg, STATUS_FIELDS[ch[i].driver][0]), dtype=float)
