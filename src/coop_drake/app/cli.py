@@ -159,8 +159,8 @@ class _ProgressBar:
 
 
 #: What ``coop-drake simulate`` writes into its output folder besides the plots.
-SIMULATE_FILES = ("log.npz", "summary.json")
-#: The plots of :func:`coop_drake.app.reporting.write_plots`.
+SIMULATE_FILES = ("log.npz", "summary.json", "log.csv")  # log.csv with --csv only
+#: The plots of :func:`coop_drake.app.reporting.write_plots` (:data:`coop_drake.app.plots.FIGURES`).
 PLOT_FILES = ("tracking_error.png", "parameter_estimates.png", "internal_forces.png", "joint_torques.png")
 #: Bytes reserved for the plots and summary when checking free space.
 PLOTS_BYTES = 4 * 2**20
@@ -232,6 +232,10 @@ def _cmd_simulate(args) -> int:
             summary = write_summary(log, out / "summary.json")
             plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
             log.save_npz(out / "log.npz")
+            if args.csv:  # the tidy table (coop_drake.app.log_table)
+                from coop_drake.app.log_table import write_csv
+
+                write_csv(log, out / "log.csv")
         except OutputError as e:
             raise OutputError(f"{e}; the run's streamed log {stream} is kept (coop_drake.load_log reads it)") from e
         shutil.rmtree(stream, ignore_errors=True)  # log.npz holds it all now
@@ -325,12 +329,28 @@ def _cmd_bench(args) -> int:
     return exit_codes.COMPLETED
 
 
+def _cmd_plot(args) -> int:
+    from coop_drake.app.redraw import redraw_plots
+
+    try:
+        log, paths = redraw_plots(args.run_dir, args.output, csv=args.csv)
+    except FileNotFoundError as e:
+        print(f"coop-drake plot: {e}", file=sys.stderr)
+        return exit_codes.BAD_INPUT
+    print(f"{log.scenario_name}: {log.num_samples} samples to t = {log.last_sample_time:.4f} s ({log.status}); "
+          f"wrote {len(paths)} file(s) in {paths[0].parent if paths else args.output}")
+    return exit_codes.COMPLETED
+
+
 def build_parser() -> argparse.ArgumentParser:
     """Returns the argument parser with one subparser per subcommand."""
     parser = ArgumentParser(
         prog="coop-drake",
         description="Adaptive control of redundant multiple robots in cooperative motion (Drake).",
     )
+    from coop_drake import __version__
+
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
@@ -364,7 +384,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stop-at-speed-limit", action="store_true",
                    help="stop the run (exit 2) when a joint exceeds its velocity limit (default: only report the "
                         "peak speeds in summary.json)")
+    p.add_argument("--csv", action="store_true", help="also write log.csv: the log as one tidy table "
+                   "(time, signal, component, value, unit)")
     p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("plot", help="redraw every standard figure from a saved run's log (finished, interrupted "
+                       "or still streaming)")
+    p.add_argument("run_dir", metavar="RUN_DIR", help="a simulate output folder, a log.npz or a log.stream folder")
+    p.add_argument("--output", default=None, help="folder for the figures (default: the run's folder)")
+    p.add_argument("--csv", action="store_true", help="also write log.csv (the tidy table)")
+    p.set_defaults(func=_cmd_plot)
 
     from coop_drake.app.experiments import EXPERIMENTS
 

@@ -16,6 +16,8 @@ MAX_PLOT_SAMPLES = 10_000
 #: The signals :func:`write_plots` draws.
 PLOTTED_SIGNALS = ("load_pose_error", "velocity_error", "load_velocity_error", "parameter_estimates",
                    "internal_force", "internal_force_error", "actuation")
+#: Resolution of the written PNG plots (dots per inch; figures are 9 in wide).
+PLOT_DPI = 100
 
 
 def _norm3(x: np.ndarray) -> np.ndarray:
@@ -219,104 +221,38 @@ _MALLOC_TRIM = None
 
 
 def write_plots(log: SimulationLog, folder, lam: float | None = None) -> list[Path]:
-    """Writes the standard PNG plots into ``folder`` and returns their paths.
+    """Writes the standard PNG plots of :mod:`coop_drake.app.plots` into ``folder`` and
+    returns their paths.
 
-    Plots: tracking errors on a log scale (with the e^{−λt} envelope of
-    Corollary 1 when ``lam`` is given), parameter estimates, internal forces
-    against the desired ones, joint torques. A log of more than
+    Plots (:data:`coop_drake.app.plots.FIGURES`): tracking errors on log axes (with
+    the e^{−λt} envelope of Corollary 1 when ``lam`` is given), the parameter
+    estimates' relative errors, internal forces and moments against the desired
+    ones, joint torques per arm with their effort limits. A log of more than
     :data:`MAX_PLOT_SAMPLES` samples is plotted from every k-th sample
-    (:meth:`~coop_drake.app.simulation.SimulationLog.decimated`). Each file is
-    written atomically (after a failure the previous file is intact).
+    (:meth:`~coop_drake.app.simulation.SimulationLog.decimated`). The figures are
+    drawn one at a time, each written atomically (after a failure the previous file
+    is intact); no matplotlib backend is selected (pyplot is not used).
 
     Raises:
         OutputError: a file could not be written.
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from coop_drake.app.plots import FIGURES, tracking_error_figure
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     log = log.decimated(MAX_PLOT_SAMPLES, PLOTTED_SIGNALS)
-
-    def save(fig, name: str) -> None:
+    paths = []
+    if log["load_pose_error"].values.shape[0] == 0:
+        return paths
+    for name, draw in FIGURES.items():
+        fig = draw(log, lam) if draw is tracking_error_figure else draw(log)
         paths.append(folder / name)
         try:
             with atomic_write(paths[-1]) as f:
-                fig.savefig(f, format="png", dpi=110)
+                fig.savefig(f, format="png", dpi=PLOT_DPI)
         finally:
-            plt.close(fig)
+            del fig
             release_freed_memory()  # Agg's buffers of a figure: ~25 MB that glibc would keep
-
-    paths = []
-    e = log["load_pose_error"]
-    if e.values.shape[0] == 0:
-        return paths
-    tiny = 1e-12
-
-    fig, ax = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
-    ax[0].semilogy(e.times, _norm3(e.values[:, :3]) + tiny, label="‖p − p_d‖ (m)")
-    ax[0].semilogy(e.times, _norm3(e.values[:, 3:]) + tiny, label="‖log(R R_dᵀ)‖ (rad)")
-    ax[0].set_ylabel("load pose error")
-    ax[0].legend()
-    ax[0].grid(True, which="both", alpha=0.3)
-    s = log["velocity_error"]
-    so = log["load_velocity_error"]
-    ns = np.linalg.norm(s.values, axis=1) + tiny
-    ax[1].semilogy(s.times, ns, label="‖q̇ − v_r‖")
-    ax[1].semilogy(so.times, np.linalg.norm(so.values, axis=1) + tiny, label="‖ẋ − v_o‖")
-    if lam:  # Corollary 1: an envelope of rate λ from the peak of ‖q̇ − v_r‖
-        p = int(np.argmax(ns))
-        tp = s.times[p:]
-        ax[1].semilogy(tp, ns[p] * np.exp(-lam * (tp - tp[0])), "k--", label=f"peak · e^(−{lam:g} (t − t_peak))")
-    ax[1].set_xlabel("t (s)")
-    ax[1].set_ylabel("velocity errors")
-    ax[1].legend()
-    ax[1].grid(True, which="both", alpha=0.3)
-    fig.suptitle(f"{log.scenario_name}: tracking (eqs. 29, 36–37)")
-    save(fig, "tracking_error.png")
-
-    P = log["parameter_estimates"]
-    s_r = log.true_robot_parameters.size
-    fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    rel = np.linalg.norm(P.values[:, :s_r] - log.true_robot_parameters, axis=1) / np.linalg.norm(log.true_robot_parameters)
-    ax[0].plot(P.times, rel)
-    ax[0].set_ylabel("‖P̂_r − P_r‖ / ‖P_r‖")
-    ax[0].grid(True, alpha=0.3)
-    ax[1].plot(P.times, P.values[:, s_r], label="m̂ (kg)")
-    ax[1].axhline(log.true_load_parameters[0], color="k", ls="--", label="true mass")
-    ax[1].set_ylabel("load mass")
-    ax[1].set_xlabel("t (s)")
-    ax[1].legend()
-    ax[1].grid(True, alpha=0.3)
-    fig.suptitle("parameter estimates (eqs. 46–47)")
-    save(fig, "parameter_estimates.png")
-
-    FI = log["internal_force"]
-    ef = log["internal_force_error"]
-    k = FI.values.shape[1] // 6
-    fig, ax = plt.subplots(k, 1, figsize=(8, 2.6 * k), sharex=True, squeeze=False)
-    for i in range(k):
-        for c, name in enumerate(("x", "y", "z")):
-            line, = ax[i, 0].plot(FI.times, FI.values[:, 6 * i + c], label=f"F_I f{name}")
-            desired = FI.values[:, 6 * i + c] - ef.values[:, 6 * i + c]
-            ax[i, 0].plot(ef.times, desired, "--", color=line.get_color(), label=f"F_I,d f{name}")
-        ax[i, 0].set_ylabel(f"{log.arm_names[i]} (N)")
-        ax[i, 0].grid(True, alpha=0.3)
-    ax[0, 0].legend(ncol=3, fontsize=8)
-    ax[-1, 0].set_xlabel("t (s)")
-    fig.suptitle("internal forces F_I = (I − G⁺G)F_e and desired (eq. 16)")
-    save(fig, "internal_forces.png")
-
-    tau = log["actuation"]
-    fig, ax = plt.subplots(figsize=(8, 4))
-    ax.plot(tau.times, tau.values, lw=0.8)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("τ (N·m)")
-    ax.grid(True, alpha=0.3)
-    ax.set_title("joint torques (eq. 44)")
-    save(fig, "joint_torques.png")
     return paths
 
 

@@ -215,6 +215,14 @@ class SimulationLog:
         with atomic_write(path) as f:
             write_npz(f, data)
 
+    def to_pandas(self, signals=None):
+        """The log as one tidy ``pandas.DataFrame`` (columns time, signal, component,
+        value, unit): see :func:`coop_drake.app.log_table.log_to_pandas` (pandas is
+        the optional extra ``coop_drake[data]``, imported only here)."""
+        from coop_drake.app.log_table import log_to_pandas
+
+        return log_to_pandas(self, signals)
+
     def decimated(self, max_samples: int, names=None) -> "SimulationLog":
         """This log with its signals (those in ``names``, default all) thinned to at
         most ``max_samples`` samples (every k-th sample, the last one always kept) and

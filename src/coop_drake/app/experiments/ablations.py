@@ -25,7 +25,6 @@ from coop_drake.app.experiments.common import (
     markdown_table,
     orientation_error,
     position_error,
-    pyplot,
     save_figure,
     simulate,
     write_json,
@@ -82,6 +81,61 @@ def metrics(log) -> dict:
     }
 
 
+#: How each variant is drawn: the adaptive law as a wide pale band underneath, the
+#: variants on top in dash patterns, so that a variant equal to it (K_f = 0 and μ = 0
+#: barely change the tracking) does not hide it.
+_VARIANT_STYLES = {
+    "adaptive": {"color": "0.55", "lw": 4.0, "alpha": 0.6, "zorder": 1},
+    "frozen": {"color": "C1", "lw": 1.2},
+    "exact": {"color": "C2", "lw": 1.2},
+    "lambda_0": {"color": "C3", "lw": 1.2},
+    "no_force_feedback": {"color": "C0", "lw": 1.4, "ls": (0, (6, 3))},
+    "no_redundancy": {"color": "C4", "lw": 1.4, "ls": (0, (1.5, 1.5))},
+}
+
+
+def ablation_figure(scenario_name: str, duration: float, motion_time: float, logs: dict):
+    """The ablations figure (a matplotlib ``Figure``, no pyplot): ‖p − p_d‖ (m), ‖e_o‖ (°)
+    and max_i ‖P_J∇H_i‖ (rad) of each variant on log axes starting at their first
+    nonzero decade, the end of the load's motion marked and named in the legend.
+
+    Args:
+        scenario_name, duration: for the title.
+        motion_time: when the load's motion ends (s): the dotted vertical line.
+        logs: variant key (of :data:`VARIANTS`) -> its run's log, drawn in this order.
+    """
+    from matplotlib.lines import Line2D
+
+    from coop_drake.app.plots import finish_log_axis, new_figure, positive_or_nan
+
+    fig, ax = new_figure(3, sharex=True, height_per_row=2.4)
+    ax = ax[:, 0]
+    curves = ([], [], [])
+    for key, log in logs.items():
+        style = _VARIANT_STYLES.get(key, {})
+        t, ep = position_error(log)
+        _, eo = orientation_error(log)
+        residual = log["null_space_residual"]
+        for a, c, (times, y) in zip(ax, curves, ((t, ep), (t, np.degrees(eo)),
+                                                 (residual.times, residual.values.max(axis=1)))):
+            a.semilogy(times, positive_or_nan(y), **style)
+            c.append(y)
+    ax[0].set_ylabel("‖p − p_d‖ (m)")
+    ax[1].set_ylabel("‖e_o‖ (°)")
+    ax[2].set_ylabel("max_i ‖P_J∇H_i‖ (rad)")
+    ax[2].set_xlabel("t (s)")
+    for a, c in zip(ax, curves):
+        finish_log_axis(a, *c)
+        a.axvline(motion_time, color="k", ls=":", lw=0.8)
+    handles = [Line2D([], [], label=VARIANTS[key][0], **{k: v for k, v in _VARIANT_STYLES.get(key, {}).items()
+                                                          if k != "zorder"})
+               for key in logs]
+    handles.append(Line2D([], [], color="k", ls=":", lw=0.8, label=f"end of the load's motion (t = {motion_time:g} s)"))
+    fig.legend(handles=handles, loc="outside lower center", ncol=2, fontsize=8)
+    fig.suptitle(f"{scenario_name}: ablations ({duration:g} s)")
+    return fig
+
+
 def run(output, *, duration: float | None = None, scenario: str | None = None, variants=None) -> dict:
     """Runs every variant on one scenario and writes ``results.json``, ``ablations.md``, ``ablations.png``.
 
@@ -111,25 +165,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, v
     table = markdown_table(rows, COLUMNS)
     atomic_write_text(folder / "ablations.md", table)
 
-    plt = pyplot()
-    fig, ax = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
-    for key in keys:
-        log = logs[key]
-        t, ep = position_error(log)
-        _, eo = orientation_error(log)
-        ax[0].semilogy(t, ep + 1e-9, label=VARIANTS[key][0])
-        ax[1].semilogy(t, np.degrees(eo) + 1e-9)
-        ax[2].semilogy(log["null_space_residual"].times, log["null_space_residual"].values.max(axis=1) + 1e-12)
-    ax[0].set_ylabel("‖p − p_d‖ (m)")
-    ax[1].set_ylabel("‖e_o‖ (°)")
-    ax[2].set_ylabel("max_i ‖P_J∇H_i‖")
-    ax[2].set_xlabel("t (s)")
-    ax[0].legend(fontsize=7, ncol=2)
-    for a in ax:
-        a.grid(True, which="both", alpha=0.3)
-        a.axvline(sc.trajectory.motion_time(), color="k", ls=":", lw=0.8)
-    fig.suptitle(f"{sc.name}: ablations ({T:g} s)")
-    fig.tight_layout()
+    fig = ablation_figure(sc.name, T, sc.trajectory.motion_time(), logs)
     fig_path = save_figure(fig, folder / "ablations.png")
     results = {"experiment": "ablations", "scenario": sc.name, "duration_s": T, "rows": rows,
                "table_markdown": table, "figures": [fig_path.name]}

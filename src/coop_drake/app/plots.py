@@ -1,0 +1,283 @@
+"""The standard figures of a run, as matplotlib ``Figure`` objects built from a
+:class:`~coop_drake.app.simulation.SimulationLog` alone (a live run's or one read
+back with :func:`~coop_drake.app.simulation.load_log`).
+
+Each figure is made with :class:`matplotlib.figure.Figure` directly (no pyplot,
+no backend switched), so it can be saved to a file, shown inline in a notebook
+(``display(fig)``) or inspected by a test:
+
+* :func:`tracking_error_figure` — load position and orientation errors (eq. 29)
+  and the velocity errors q̇ − v_r, ẋ − v_o (eqs. 36–37 without w_t), on log
+  axes that start at the first decade holding a nonzero sample, with the
+  e^{−λt} envelope of Corollary 1.
+* :func:`parameter_error_figure` — the relative error of the estimates P̂_r, P̂_o
+  (eqs. 46–47) to the true parameters, grouped by kind (mass, first moment,
+  rotational inertia, armature, friction), one panel per arm plus the load.
+* :func:`internal_wrench_figure` — internal forces and moments F_I = (I − G⁺G)F_e
+  against the desired ones (eq. 16), one row per arm.
+* :func:`joint_torque_figure` — the commanded torques (eq. 44), one panel per arm,
+  joints named in the legend, their effort limits dashed.
+
+:data:`FIGURES` maps each PNG file name of ``coop-drake simulate`` to its function;
+:func:`standard_figures` builds them all.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from matplotlib.lines import Line2D
+
+#: A log axis spans at most this many decades below its largest sample.
+MAX_LOG_DECADES = 6
+#: Figure width (inches) of every standard figure.
+FIGURE_WIDTH = 9.0
+
+
+def new_figure(rows: int, cols: int = 1, height_per_row: float = 2.4, **subplots):
+    """A constrained-layout ``Figure`` (no pyplot), :data:`FIGURE_WIDTH` wide, and its
+    (rows, cols) array of axes (``subplots`` forwarded, e.g. ``sharex=True``)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(FIGURE_WIDTH, max(3.0, height_per_row * rows + 0.8)), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False, **subplots)
+    return fig, axes
+
+
+def positive_or_nan(x: np.ndarray) -> np.ndarray:
+    """``x`` with its non-positive samples replaced by NaN (not drawn on a log axis)."""
+    x = np.asarray(x, dtype=float)
+    return np.where(x > 0, x, np.nan)
+
+
+def log_axis_floor(*series, max_decades: int = MAX_LOG_DECADES) -> float | None:
+    """The lower limit of a log axis showing ``series``: the decade of their smallest
+    positive finite sample, but at most ``max_decades`` decades below the decade of
+    their largest one (an exact-zero start, e.g. the pose error at t = 0, is skipped;
+    one tiny sample does not squeeze the rest). None if no sample is positive."""
+    values = np.concatenate([np.ravel(np.asarray(s, dtype=float)) for s in series]) if series else np.zeros(0)
+    values = values[np.isfinite(values) & (values > 0)]
+    if values.size == 0:
+        return None
+    low = math.floor(math.log10(values.min()))
+    high = math.floor(math.log10(values.max()))
+    return 10.0 ** max(low, high - max_decades)
+
+
+def finish_log_axis(ax, *series) -> None:
+    """Starts a log axis at :func:`log_axis_floor` of the curves drawn on it; adds the grid."""
+    floor = log_axis_floor(*series)
+    if floor is not None:
+        ax.set_ylim(bottom=floor)
+    ax.grid(True, which="both", alpha=0.3)
+
+
+def initial_weight_rate(log) -> float | None:
+    """λ of the run's weighting (the logged λ_t at t = 0, eqs. 36, 42), None if not logged or 0."""
+    if "weight" not in log.signals or log["weight"].values.shape[0] == 0:
+        return None
+    lam = float(log["weight"].values[0, 1])
+    return lam if math.isfinite(lam) and lam > 0 else None
+
+
+def tracking_error_figure(log, lam: float | None = None):
+    """Tracking errors on log axes (eqs. 29, 36–37), three panels sharing t.
+
+    Panels: ‖p − p_d‖ (m); ‖log(R R_dᵀ)‖ (rad); ‖q̇ − v_r‖ (rad/s) with the
+    load's linear ‖v − v_o‖ (m/s) and angular ‖ω − ω_o‖ (rad/s) velocity errors
+    and, when ``lam`` is given, the envelope ``peak · e^{−λ(t − t_peak)}`` of
+    Corollary 1 from the peak of ‖q̇ − v_r‖. Exact zeros are not drawn; each axis
+    starts at :func:`log_axis_floor` of its curves.
+    """
+    e = log["load_pose_error"]
+    s, so = log["velocity_error"], log["load_velocity_error"]
+    fig, ax = new_figure(3, sharex=True)
+    ax = ax[:, 0]
+    ep = np.linalg.norm(e.values[:, :3], axis=1)
+    eo = np.linalg.norm(e.values[:, 3:6], axis=1)
+    ax[0].semilogy(e.times, positive_or_nan(ep), label="‖p − p_d‖")
+    ax[0].set_ylabel("position error (m)")
+    ax[1].semilogy(e.times, positive_or_nan(eo), color="C1", label="‖log(R R_dᵀ)‖")
+    ax[1].set_ylabel("orientation error (rad)")
+    ns = np.linalg.norm(s.values, axis=1)
+    nv = np.linalg.norm(so.values[:, :3], axis=1)
+    nw = np.linalg.norm(so.values[:, 3:6], axis=1)
+    ax[2].semilogy(s.times, positive_or_nan(ns), label="‖q̇ − v_r‖ (rad/s)")
+    ax[2].semilogy(so.times, positive_or_nan(nv), label="‖v − v_o‖ (m/s)")
+    ax[2].semilogy(so.times, positive_or_nan(nw), label="‖ω − ω_o‖ (rad/s)")
+    if lam and ns.size and np.isfinite(ns).any() and np.nanmax(ns) > 0:  # Corollary 1
+        p = int(np.nanargmax(ns))
+        tp = s.times[p:]
+        ax[2].semilogy(tp, ns[p] * np.exp(-lam * (tp - tp[0])), "k--", lw=1,
+                       label=f"peak · e^(−{lam:g} (t − t_peak)) (rad/s)")
+    ax[2].set_ylabel("velocity errors (rad/s, m/s)")
+    ax[2].set_xlabel("t (s)")
+    for a, curves in zip(ax, ((ep,), (eo,), (ns, nv, nw))):
+        finish_log_axis(a, *curves)
+        a.legend(loc="best", fontsize=8)
+    fig.suptitle(f"{log.scenario_name}: tracking errors (eqs. 29, 36–37)")
+    return fig
+
+
+#: Parameter kinds, from the last part of a parameter label (``left/iiwa_link_3.Ixy``).
+_KIND_OF_SUFFIX = {"m": "mass", "hx": "first moment", "hy": "first moment", "hz": "first moment",
+                   "armature": "armature", "friction": "friction"}
+#: The kinds in the order they are drawn; the rest are rotational inertia.
+PARAMETER_KINDS = ("mass", "first moment", "rotational inertia", "armature", "friction")
+_KIND_STYLES = ("-", "--", ":", "-.", (0, (5, 1, 1, 1)))
+
+
+def parameter_groups(log) -> dict:
+    """The entries of ``parameter_estimates`` grouped by owner and kind, from the
+    signal's labels (``P_r/<arm>/<body>.<m|hx|…>``, ``P_r/<arm>/<joint>.armature``,
+    ``P_o/<m|Ixx|…>``).
+
+    Returns:
+        ``{owner: {kind: column indices}}`` with owner an arm name or ``"load"``,
+        kinds in the order of :data:`PARAMETER_KINDS` and the columns as int arrays.
+    """
+    labels = log["parameter_estimates"].labels
+    groups: dict = {}
+    for j, label in enumerate(labels):
+        head, _, rest = label.partition("/")
+        if head == "P_o":
+            owner, suffix = "load", rest
+        else:
+            owner, _, entry = rest.partition("/")
+            suffix = entry.rsplit(".", 1)[-1]
+        kind = _KIND_OF_SUFFIX.get(suffix, "rotational inertia")
+        groups.setdefault(owner, {}).setdefault(kind, []).append(j)
+    return {owner: {kind: np.array(kinds[kind]) for kind in PARAMETER_KINDS if kind in kinds}
+            for owner, kinds in groups.items()}
+
+
+def parameter_relative_errors(log) -> dict:
+    """Per group of :func:`parameter_groups`, ‖P̂_g(t) − P_g‖ / ‖P_g‖ (N,) in percent.
+
+    A group whose true parameters are all zero has no relative error and is left out.
+
+    Returns:
+        ``{owner: {kind: (N,) array}}``.
+    """
+    P = log["parameter_estimates"].values
+    true = np.concatenate((np.asarray(log.true_robot_parameters, float), np.asarray(log.true_load_parameters, float)))
+    out = {}
+    for owner, kinds in parameter_groups(log).items():
+        for kind, cols in kinds.items():
+            scale = np.linalg.norm(true[cols])
+            if scale > 0:
+                out.setdefault(owner, {})[kind] = 100.0 * np.linalg.norm(P[:, cols] - true[cols], axis=1) / scale
+    return out
+
+
+def parameter_error_figure(log):
+    """Relative error of the parameter estimates to the true values (eqs. 46–47), in %.
+
+    One panel per arm (its robot parameters P̂_r,i by kind: mass, first moment,
+    rotational inertia, armature, friction) and one for the load (P̂_o: mass,
+    rotational inertia about the COM), linear axes from 0, sharing t.
+    """
+    errors = parameter_relative_errors(log)
+    owners = [a for a in log.arm_names if a in errors] + (["load"] if "load" in errors else [])
+    P = log["parameter_estimates"]
+    fig, ax = new_figure(max(1, len(owners)), sharex=True, height_per_row=2.0)
+    ax = ax[:, 0]
+    for a, owner in zip(ax, owners):
+        for kind, err in errors[owner].items():
+            style = PARAMETER_KINDS.index(kind)  # colour, dashes and width: equal curves stay visible
+            a.plot(P.times, err, color=f"C{style}", ls=_KIND_STYLES[style], lw=2.4 - 0.4 * style, label=kind)
+        a.set_ylabel(f"{owner}\nrel. error (%)")
+        a.set_ylim(bottom=0.0)
+        a.grid(True, alpha=0.3)
+        a.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8)
+    ax[-1].set_xlabel("t (s)")
+    fig.suptitle("parameter estimates: ‖P̂_g − P_g‖ / ‖P_g‖ per group (eqs. 46–47)")
+    return fig
+
+
+_AXES = ("x", "y", "z")
+
+
+def internal_wrench_figure(log):
+    """Internal forces (N) and moments (N·m) F_I = (I − G⁺G)F_e of each arm, solid,
+    against the desired ones F_I,d = F_I − e_f, dashed in the same colour (eq. 16):
+    one row per arm, forces on the left, moments on the right; one legend below
+    (the x, y, z colours and the two line styles)."""
+    FI, ef = log["internal_force"], log["internal_force_error"]
+    k = FI.values.shape[1] // 6
+    fig, ax = new_figure(k, 2, sharex=True, height_per_row=2.1)
+    for i in range(k):
+        for col, (offset, name, unit) in enumerate(((0, "force", "N"), (3, "moment", "N·m"))):
+            a = ax[i, col]
+            for c in range(3):
+                j = 6 * i + offset + c
+                a.plot(FI.times, FI.values[:, j], lw=1, color=f"C{c}")
+                a.plot(ef.times, FI.values[:, j] - ef.values[:, j], "--", lw=1, color=f"C{c}")
+            a.set_ylabel(f"{log.arm_names[i]}: {name} ({unit})")
+            a.grid(True, alpha=0.3)
+    for col in range(2):
+        ax[-1, col].set_xlabel("t (s)")
+    handles = [Line2D([], [], color=f"C{c}", label=f"{axis} component") for c, axis in enumerate(_AXES)]
+    handles += [Line2D([], [], color="k", lw=1, label="F_I (measured)"),
+                Line2D([], [], color="k", lw=1, ls="--", label="F_I,d (desired)")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8)
+    fig.suptitle("internal forces (left) and moments (right): F_I = (I − G⁺G)F_e and desired F_I,d (eq. 16)")
+    return fig
+
+
+def _arm_columns(log) -> list[slice]:
+    """The stacked joint columns of each arm (from ``log.dofs``)."""
+    starts = np.concatenate(([0], np.cumsum(log.dofs)))
+    return [slice(int(a), int(b)) for a, b in zip(starts[:-1], starts[1:])]
+
+
+def joint_torque_figure(log):
+    """Commanded joint torques τ (eq. 44), one panel per arm: each joint in its own
+    colour, named in the legend, and its effort limits ±τ_max dashed in that colour
+    (where the model limits it; the plant clamps τ there)."""
+    tau = log["actuation"]
+    names = list(log.joint_names) if log.joint_names is not None else list(tau.labels)
+    limits = None if log.effort_limits is None else np.asarray(log.effort_limits, dtype=float)
+    if limits is not None and limits.size != tau.values.shape[1]:
+        limits = None
+    columns = _arm_columns(log)
+    fig, ax = new_figure(len(columns), sharex=True, height_per_row=2.3)
+    ax = ax[:, 0]
+    for a, arm, cols in zip(ax, log.arm_names, columns):
+        limited = False
+        for c, j in enumerate(range(cols.start, cols.stop)):
+            color = f"C{c % 10}"
+            a.plot(tau.times, tau.values[:, j], lw=1, color=color, label=names[j].split("/", 1)[-1])
+            if limits is not None and math.isfinite(limits[j]):
+                a.axhline(limits[j], color=color, ls="--", lw=0.7)
+                a.axhline(-limits[j], color=color, ls="--", lw=0.7)
+                limited = True
+        if limited:
+            a.plot([], [], "k--", lw=0.7, label="effort limit ±τ_max")
+        a.set_ylabel(f"{arm}: τ (N·m)")
+        a.grid(True, alpha=0.3)
+        a.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8)
+    ax[-1].set_xlabel("t (s)")
+    fig.suptitle(f"{log.scenario_name}: joint torques (eq. 44; N for prismatic joints)")
+    return fig
+
+
+#: PNG file name -> the function drawing it (``lam`` is passed to the tracking figure only).
+FIGURES = {
+    "tracking_error.png": tracking_error_figure,
+    "parameter_estimates.png": parameter_error_figure,
+    "internal_forces.png": internal_wrench_figure,
+    "joint_torques.png": joint_torque_figure,
+}
+
+
+def standard_figures(log, lam: float | None = None) -> dict:
+    """Every figure of :data:`FIGURES` for ``log`` (empty for a log without samples).
+
+    Returns:
+        ``{file name: matplotlib Figure}``.
+    """
+    if log["load_pose_error"].values.shape[0] == 0:
+        return {}
+    return {name: (draw(log, lam) if draw is tracking_error_figure else draw(log)) for name, draw in FIGURES.items()}

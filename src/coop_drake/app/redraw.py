@@ -1,0 +1,51 @@
+"""``coop-drake plot RUN_DIR``: every standard figure redrawn from a saved log.
+
+The log is read with :func:`coop_drake.app.simulation.load_log`: a finished run's
+``log.npz``, an interrupted run's (its ``log.npz`` holds everything up to the stop),
+or the streamed ``log.stream/`` of a run that is still going or was killed. So the
+figures never depend on a live run.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from coop_drake.app.output import prepare_output_folder
+from coop_drake.app.plots import FIGURES, initial_weight_rate
+from coop_drake.app.reporting import write_plots
+from coop_drake.app.simulation import load_log
+
+
+def redraw_plots(run_dir, output=None, *, csv: bool = False) -> tuple:
+    """Redraws the PNG plots of :data:`coop_drake.app.plots.FIGURES` from the log in ``run_dir``.
+
+    Args:
+        run_dir: a ``coop-drake simulate`` output folder, a ``log.npz`` or a
+            ``log.stream`` folder.
+        output: the folder to write into (default: ``run_dir``, or the folder of a
+            ``log.npz`` or ``log.stream`` given as ``run_dir``). The folder is not
+            locked: a run may still be streaming into it; each file is written
+            atomically.
+        csv: also write the tidy table ``log.csv`` (:func:`coop_drake.app.log_table.write_csv`).
+
+    Returns:
+        ``(log, written paths)``; λ of the tracking figure's envelope is the
+        logged λ_t at t = 0 (:func:`coop_drake.app.plots.initial_weight_rate`).
+
+    Raises:
+        FileNotFoundError: no log at ``run_dir``.
+        OutputError: the output folder cannot be used or a file not be written.
+    """
+    from coop_drake.app.log_stream import STREAM_FOLDER_NAME
+
+    source = Path(run_dir)
+    log = load_log(source)
+    if output is None:
+        output = source if source.is_dir() and source.name != STREAM_FOLDER_NAME else source.parent
+    with prepare_output_folder(output, files=tuple(FIGURES) + (("log.csv",) if csv else ()), lock=False):
+        paths = write_plots(log, output, lam=initial_weight_rate(log))
+        if csv:
+            from coop_drake.app.log_table import write_csv
+
+            paths.append(write_csv(log, Path(output) / "log.csv"))
+    return log, paths
