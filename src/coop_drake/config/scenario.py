@@ -34,6 +34,14 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from coop_drake.errors import GainError, MissingPackageError, ParameterEstimateError, ScenarioError
 from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.config.fault_config import FaultConfig, FaultConfigError
+from coop_drake.config.pose_schema import (
+    PROJECT_POSE_KEYS,
+    TRANSFORM_POSE_KEYS,
+    AngleAxis,
+    Identity,
+    Rpy,
+    rotation_rpy_deg,
+)
 from coop_drake.config.model_files import (
     check_package_references,
     environment_packages,
@@ -77,26 +85,69 @@ class Pose:
 
     The rotation is ``R = Rz(yaw) Ry(pitch) Rx(roll)`` with ``rpy_deg = [roll,
     pitch, yaw]`` (Drake's and URDF's convention).
+
+    A pose may instead be written in the form of Drake's
+    ``pydrake.common.schema.Transform``: ``translation`` (m) and ``rotation``
+    (``!Rpy {deg: [...]}``, ``!AngleAxis {angle_deg: θ, axis: [...]}`` or
+    ``!Identity {}``; see :mod:`coop_drake.config.pose_schema`). :meth:`check`
+    turns that form into ``xyz`` and ``rpy_deg`` (and clears ``translation`` and
+    ``rotation``); one pose may not mix the two forms.
     """
 
     xyz: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     rpy_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    translation: typing.Optional[list[float]] = None
+    rotation: typing.Union[None, Rpy, AngleAxis, Identity] = None
 
     def check(self, where: str) -> None:
-        """Raises ScenarioError unless xyz and rpy_deg are finite 3-vectors."""
+        """Raises ScenarioError unless xyz and rpy_deg are finite 3-vectors (after
+        :meth:`resolve_transform_form`)."""
+        self.resolve_transform_form(where)
         for key in ("xyz", "rpy_deg"):
             value = getattr(self, key)
             if len(value) != 3 or not np.all(np.isfinite(np.asarray(value, dtype=float))):
                 raise ScenarioError(f"{where}.{key} must be 3 finite numbers, got {list(value)}")
 
+    def resolve_transform_form(self, where: str = "pose") -> "Pose":
+        """Moves a ``schema.Transform``-form pose (``translation``, ``rotation``) into
+        ``xyz`` and ``rpy_deg``; nothing to do for a pose in the project's form.
+
+        Raises:
+            ScenarioError: the pose mixes both forms (``xyz``/``rpy_deg`` not zero
+                beside ``translation``/``rotation``), or a bad ``translation`` or ``rotation``.
+        """
+        if self.translation is None and self.rotation is None:
+            return self
+        if np.any(np.asarray(self.xyz, dtype=float)) or np.any(np.asarray(self.rpy_deg, dtype=float)):
+            raise ScenarioError(_mixed_pose_message(where))
+        if self.translation is not None:
+            value = list(self.translation)
+            if len(value) != 3 or not np.all(np.isfinite(np.asarray(value, dtype=float))):
+                raise ScenarioError(f"{where}.translation must be 3 finite numbers, got {value}")
+            self.xyz = [float(x) for x in value]
+        if self.rotation is not None:
+            try:
+                self.rpy_deg = rotation_rpy_deg(self.rotation, where)
+            except ValueError as e:
+                raise ScenarioError(str(e)) from None
+        self.translation, self.rotation = None, None
+        return self
+
     def to_rigid_transform(self) -> RigidTransform:
         """Returns the pose as a Drake RigidTransform."""
+        self.resolve_transform_form()
         rpy = RollPitchYaw(np.deg2rad(np.asarray(self.rpy_deg, dtype=float)))
         return RigidTransform(rpy, np.asarray(self.xyz, dtype=float))
 
     def is_identity(self) -> bool:
         """True if xyz and rpy_deg are all zero."""
+        self.resolve_transform_form()
         return not np.any(np.asarray(self.xyz, dtype=float)) and not np.any(np.asarray(self.rpy_deg, dtype=float))
+
+
+def _mixed_pose_message(where: str) -> str:
+    return (f"{where} mixes two pose forms: give either xyz and rpy_deg, or Drake's schema.Transform "
+            f"translation and rotation (e.g. rotation: !Rpy {{deg: [0, 0, 90]}}), not keys of both")
 
 
 @dataclass
@@ -670,16 +721,18 @@ def _check_scalar(data, schema, where: str, source: str) -> None:
 
 def _check_keys(data, schema, where: str, source: str) -> None:
     """Walks raw YAML data against the dataclass schema; rejects unknown keys and wrong types."""
-    if typing.get_origin(schema) is typing.Union:  # Optional[X]
+    if typing.get_origin(schema) is typing.Union:  # Optional[X], or a tagged choice of dataclasses
         args = [a for a in typing.get_args(schema) if a is not type(None)]
         if data is None:
             return
-        schema = args[0]
+        schema = args[0] if len(args) == 1 else _tagged_choice(data, args, where, source)
     if dataclasses.is_dataclass(schema):
         if data is None:
             return
         if not isinstance(data, dict):
             raise _wrong_type(source, where, "a mapping (key: value)", data)
+        if schema is Pose and set(data) & set(PROJECT_POSE_KEYS) and set(data) & set(TRANSFORM_POSE_KEYS):
+            raise ScenarioError(f"{source}: {_mixed_pose_message(where or 'the pose')}")
         types = _field_types(schema)
         for key, value in data.items():
             if schema is Scenario and key in _LOADER_FIELDS:
@@ -712,6 +765,23 @@ def _check_keys(data, schema, where: str, source: str) -> None:
         _check_scalar(data, schema, where, source)
 
 
+def _tagged_choice(data, choices, where: str, source: str):
+    """The dataclass of ``choices`` that the YAML tag of ``data`` names (``!Rpy`` -> ``Rpy``)."""
+    tag = getattr(data, "yaml_tag", None)
+    names = {f"!{c.__name__}": c for c in choices}
+    if tag in names:
+        return names[tag]
+    got = f"the tag {tag}" if tag else "no tag"
+    raise ScenarioError(f"{source}: {where} needs one of the tags {', '.join(names)} (Drake's schema.Rotation), "
+                        f"e.g. {where.rsplit('.', 1)[-1]}: !Rpy {{deg: [0, 0, 90]}}; got {got}")
+
+
+class _TaggedMapping(dict):
+    """A YAML mapping written with a local tag (``!Rpy {deg: [...]}``): the dict and its ``yaml_tag``."""
+
+    yaml_tag = None
+
+
 class _UniqueKeyLoader(yaml.SafeLoader):
     """PyYAML's SafeLoader, except that a mapping with a repeated key is an error.
 
@@ -740,6 +810,21 @@ class _UniqueKeyLoader(yaml.SafeLoader):
                     )
                 seen[key] = line
         return super().construct_mapping(node, deep=deep)
+
+    def construct_tagged(self, tag_suffix: str, node):
+        """A node with a local tag (``!Rpy``): a mapping kept with its tag (checked by the schema walk)."""
+        if isinstance(node, yaml.MappingNode):
+            data = _TaggedMapping(self.construct_mapping(node, deep=True))
+        elif isinstance(node, yaml.ScalarNode) and node.value == "":  # ``!Identity`` alone
+            data = _TaggedMapping()
+        else:
+            raise ScenarioError(f"line {node.start_mark.line + 1}: the tag !{tag_suffix} must be followed by a "
+                                "mapping, e.g. !Rpy {deg: [0, 0, 90]}")
+        data.yaml_tag = f"!{tag_suffix}"
+        return data
+
+
+_UniqueKeyLoader.add_multi_constructor("!", _UniqueKeyLoader.construct_tagged)
 
 
 def _check_required_keys(raw: dict, source: str) -> None:
