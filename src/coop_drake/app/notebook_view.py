@@ -46,12 +46,12 @@ def inline_replay(replay, height: int = 480):
         height: the view's height in pixels (its width is the notebook's).
 
     Returns:
-        ``IPython.display.HTML`` holding an ``<iframe srcdoc="…">`` with the page
+        ``IPython.display.HTML`` holding a ``<div>`` with an ``<iframe srcdoc="…">`` of the page
         (HTML-escaped); display it, or leave it as a cell's last value.
     """
     from IPython.display import HTML
 
     text = replay if isinstance(replay, str) and replay.lstrip().startswith("<") else \
         Path(replay).read_text(encoding="utf-8")
-    return HTML(f'<iframe srcdoc="{html.escape(text, quote=True)}" width="100%" height="{int(height)}" '
-                'style="border: none" title="Meshcat replay"></iframe>')
+    return HTML(f'<div class="coop-drake-replay"><iframe srcdoc="{html.escape(text, quote=True)}" width="100%" '
+                f'height="{int(height)}" style="border: none" title="Meshcat replay"></iframe></div>')

@@ -410,11 +410,15 @@ def pyplot():
 
 
 def save_figure(fig, path, dpi: int = 80) -> Path:
-    """Saves (atomically) and closes a figure (small PNGs: the docs keep each ≤ 200 KB)."""
+    """Saves (atomically) and closes a figure (small PNGs: the docs keep each ≤ 200 KB).
+
+    A figure made without pyplot (``matplotlib.figure.Figure``) has nothing to close:
+    pyplot is then not imported (no backend is switched, e.g. in a notebook)."""
     path = Path(path)
     try:
         with atomic_write(path) as f:
             fig.savefig(f, format=path.suffix.lstrip(".") or "png", dpi=dpi)
     finally:
-        pyplot().close(fig)
+        if getattr(fig.canvas, "manager", None) is not None:  # a pyplot figure
+            pyplot().close(fig)
     return path
