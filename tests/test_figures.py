@@ -59,7 +59,7 @@ def test_tracking_error_figure(box_log):
     assert _legend_texts(ax[0].get_legend()) == ["‖p − p_d‖"]
     assert _legend_texts(ax[1].get_legend()) == ["‖log(R R_dᵀ)‖"]
     assert _legend_texts(ax[2].get_legend()) == ["‖q̇ − v_r‖ (rad/s)", "‖v − v_o‖ (m/s)", "‖ω − ω_o‖ (rad/s)",
-                                                 f"peak · e^(−{lam:g} (t − t_peak)) (rad/s)"]
+                                                 f"peak · e^(−λ (t − t_peak)), λ = {lam:g} 1/s"]
     e = box_log["load_pose_error"].values
     ep = np.linalg.norm(e[:, :3], axis=1)
     line = ax[0].get_lines()[0]

@@ -110,7 +110,7 @@ def tracking_error_figure(log, lam: float | None = None):
         p = int(np.nanargmax(ns))
         tp = s.times[p:]
         ax[2].semilogy(tp, ns[p] * np.exp(-lam * (tp - tp[0])), "k--", lw=1,
-                       label=f"peak · e^(−{lam:g} (t − t_peak)) (rad/s)")
+                       label=f"peak · e^(−λ (t − t_peak)), λ = {lam:g} 1/s")
     ax[2].set_ylabel("velocity errors (rad/s, m/s)")
     ax[2].set_xlabel("t (s)")
     for a, curves in zip(ax, ((ep,), (eo,), (ns, nv, nw))):
