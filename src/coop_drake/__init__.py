@@ -107,6 +107,10 @@ _PUBLIC = {
     "run_simulation": "coop_drake.app.simulation",
     "summarize": "coop_drake.app.reporting",
     "write_plots": "coop_drake.app.reporting",
+    # the workbench: figures as objects, redrawn from a saved log, the log as a table
+    "standard_figures": "coop_drake.app.plots",
+    "redraw_plots": "coop_drake.app.redraw",
+    "write_csv": "coop_drake.app.log_table",
     "run_experiment": "coop_drake.app.experiments",
     "run_fault_study": "coop_drake.app.robustness",
     "record_replay": "coop_drake.app.replay",

@@ -348,9 +348,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="coop-drake",
         description="Adaptive control of redundant multiple robots in cooperative motion (Drake).",
     )
-    from coop_drake import __version__
+    from importlib.metadata import version  # the installed version: coop_drake.__version__ (pyproject)
 
-    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {version('coop_drake')}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 
