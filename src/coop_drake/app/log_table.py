@@ -77,8 +77,10 @@ def _selected(log, signals) -> list[str]:
 
 
 def _tidy_blocks(log, signals=None):
-    """Yields ``(times, signal name, components, values, units)`` per block of rows:
-    ``times`` (m·w,), ``components`` and ``units`` (w,) tiled by the caller's need."""
+    """Yields, per block of m rows of each selected signal of width w, ``(times, name,
+    labels, values, units)``: ``times`` and ``values`` (m·w,) in row-major order (each
+    sample's components together), ``labels`` and ``units`` the signal's w column
+    labels and units (the row r of the block is component ``r % w``)."""
     for name in _selected(log, signals):
         s = log[name]
         labels = list(s.labels)
