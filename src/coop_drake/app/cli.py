@@ -164,6 +164,8 @@ SIMULATE_FILES = ("log.npz", "summary.json", "log.csv")  # log.csv with --csv on
 PLOT_FILES = ("tracking_error.png", "parameter_estimates.png", "internal_forces.png", "joint_torques.png")
 #: Bytes reserved for the plots and summary when checking free space.
 PLOTS_BYTES = 4 * 2**20
+#: Bytes of log.csv per logged value (a row of the tidy table; measured ~71, with a margin).
+CSV_BYTES_PER_VALUE = 90
 
 
 def _cmd_simulate(args) -> int:
@@ -201,7 +203,8 @@ def _cmd_simulate(args) -> int:
 
         def before_run(s) -> None:
             """Refuses the run when its outputs would not fit; removes the previous run's outputs."""
-            check_free_space(out, 2 * estimated_log_bytes(s, duration) + PLOTS_BYTES)
+            csv_bytes = CSV_BYTES_PER_VALUE * estimated_log_bytes(s, duration) // 8 if args.csv else 0
+            check_free_space(out, 2 * estimated_log_bytes(s, duration) + PLOTS_BYTES + csv_bytes)
             for name in SIMULATE_FILES + PLOT_FILES:
                 (out / name).unlink(missing_ok=True)
 
