@@ -12,12 +12,16 @@
     │   │   └── UnreachableGraspError: an arm cannot reach its grasp (names the arm)
     │   ├── GainError: a controller gain has the wrong size, sign or value
     │   ├── ParameterEstimateError: an initial estimate P̂_r(0), P̂_o(0) is malformed
-    │   └── ExperimentError: an experiment asked for by a bad name or arguments
+    │   ├── ExperimentError: an experiment asked for by a bad name or arguments
+    │   └── SweepError: a sweep or tune spec (an axis path, a value, a trial's scenario), or
+    │       a Dask scheduler that cannot be reached
     ├── RunError (also a RuntimeError): a failure while the closed loop runs
     │   ├── InputError: a system's input port carried NaN/Inf or an invalid value
     │   ├── SingularJacobianError: J_i J_iᵀ (or G Gᵀ) singular and no damping set
     │   │   (the same type from the compiled and the numpy law)
     │   ├── WeightOverflowError (also an OverflowError): w_t² of eq. (46) would overflow
+    │   ├── BudgetExceededError: a sweep trial ran past its wall-clock budget (raised by its
+    │   │   simulator monitor, ends the run at that step)
     │   └── RunStopped: a run stopped early (raised by ``SimulationLog.raise_if_stopped``;
     │       carries the log, which keeps everything recorded up to the stop)
     └── OutputError (also an OSError): an output location cannot be written (it is a
@@ -43,10 +47,12 @@ __all__ = [
     "GainError",
     "ParameterEstimateError",
     "ExperimentError",
+    "SweepError",
     "RunError",
     "InputError",
     "SingularJacobianError",
     "WeightOverflowError",
+    "BudgetExceededError",
     "RunStopped",
     "OutputError",
 ]
@@ -93,6 +99,11 @@ class ExperimentError(ConfigurationError):
     """An experiment was asked for with a bad name or bad arguments."""
 
 
+class SweepError(ConfigurationError):
+    """A sweep or tune spec is invalid (names the spec, the axis path and the trials), or
+    the Dask scheduler it is to run on cannot be reached; found before any trial runs."""
+
+
 class RunError(CoopDrakeError, RuntimeError):
     """A failure while the closed loop runs."""
 
@@ -123,6 +134,11 @@ class SingularJacobianError(RunError):
 
 class WeightOverflowError(RunError, OverflowError):
     """``w_t`` (or ``w_t**2`` in eq. 46) would overflow float64."""
+
+
+class BudgetExceededError(RunError):
+    """A sweep trial ran past its wall-clock budget; raised at a plant step by the trial's
+    simulator monitor, it ends the run there (the log up to that step is kept)."""
 
 
 class RunStopped(RunError):

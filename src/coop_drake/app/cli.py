@@ -387,6 +387,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loop-repeats", type=int, default=3,
                    help="closed-loop and plant-only runs, alternated (the fastest of each is compared)")
     p.set_defaults(func=_cmd_bench)
+
+    from coop_drake.app.sweeps.commands import add_sweep_commands  # sweep, tune (extra coop_drake[sweep])
+
+    add_sweep_commands(sub)
     return parser
 
 

@@ -46,7 +46,7 @@ from coop_drake.config.trajectory_config import TrajectoryConfig
 __all__ = [
     "Pose", "ArmSpec", "LoadSpec", "Scenario", "ScenarioError", "load_scenario", "scenario_parser", "MAX_TIME_STEP",
     "MIN_BASE_SEPARATION", "GRASP_MARGIN", "MAX_GRASP_DISTANCE", "DEFAULT_TOOL_MASS", "ADDED_TOOL_RADIUS",
-    "load_geometry_bounds", "describe_frames",
+    "load_geometry_bounds", "describe_frames", "scenario_from_yaml", "load_yaml_unique_keys",
 ]
 
 #: Largest accepted simulation time step, in seconds: what the closed chain tolerates.
@@ -774,24 +774,48 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     path = scenario_path(name_or_path)
     with open(path, encoding="utf-8") as f:
         text = f.read()
+    return scenario_from_yaml(text, path, os.path.dirname(path), os.path.splitext(os.path.basename(path))[0])
+
+
+def load_yaml_unique_keys(text: str, source: str):
+    """Parses YAML text (PyYAML's safe loader) refusing a key given twice in one mapping.
+
+    Raises:
+        ScenarioError: a duplicate key (both lines named) or invalid YAML, after ``source``.
+    """
     try:
-        raw = yaml.load(text, Loader=_UniqueKeyLoader)
+        return yaml.load(text, Loader=_UniqueKeyLoader)
     except ScenarioError as e:  # a duplicate key
-        raise ScenarioError(f"{path}: {e}") from None
+        raise ScenarioError(f"{source}: {e}") from None
     except yaml.YAMLError as e:
-        raise ScenarioError(f"{path}: not valid YAML: {e}") from None
+        raise ScenarioError(f"{source}: not valid YAML: {e}") from None
+
+
+def scenario_from_yaml(text: str, source: str, base_dir: str = "", default_name: str = "") -> Scenario:
+    """Parses and validates the YAML text of a scenario, as :func:`load_scenario` does a file.
+
+    Args:
+        text: the scenario's YAML.
+        source: what the text is (a file path, a trial): the errors start with it.
+        base_dir: the folder relative model paths and package folders are resolved against.
+        default_name: the name when the text gives none.
+
+    Raises:
+        ScenarioError: as :func:`load_scenario`.
+    """
+    raw = load_yaml_unique_keys(text, source)
     if raw is None:
-        raise ScenarioError(f"{path}: the file is empty (no YAML mapping in it); a scenario needs at least "
+        raise ScenarioError(f"{source}: the file is empty (no YAML mapping in it); a scenario needs at least "
                             f"'load:' and 'arms:' (see README.md, Scenario files)")
-    _check_keys(raw, Scenario, "", path)
-    _check_required_keys(raw, path)
+    _check_keys(raw, Scenario, "", source)
+    _check_required_keys(raw, source)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)
     except (RuntimeError, ValueError, TypeError, AssertionError) as e:
-        raise ScenarioError(f"{path}: {e}") from None
+        raise ScenarioError(f"{source}: {e}") from None
     if not scenario.name:
-        scenario.name = os.path.splitext(os.path.basename(path))[0]
-    scenario.base_dir = os.path.dirname(path)
+        scenario.name = default_name
+    scenario.base_dir = base_dir
     return scenario.validate()
 
 

@@ -1,0 +1,244 @@
+"""The sweep engine: a Dask client, warm workers, the results table and resume.
+
+* :func:`dask_client` connects to a scheduler (``--scheduler ADDRESS``: a clear
+  :class:`~coop_drake.errors.SweepError` within the connect timeout when it cannot be
+  reached) or starts the default ``LocalCluster`` of worker processes with one thread
+  each; both follow the same code path afterwards.
+* :class:`WarmTrialRunners` is a Dask worker plugin: each worker, when it joins, starts
+  its trial process and warms the compiled kernels once
+  (:func:`~coop_drake.app.sweeps.runner.warm_runner`), not once per trial.
+* :class:`ResultsTable` is ``DIR/results.parquet`` and ``DIR/results.csv``, both
+  rewritten atomically (:func:`~coop_drake.app.output.atomic_write`) after every
+  finished trial, so a sweep killed with SIGKILL loses only the trials in flight;
+  a trial already in the table (same key: hash of its resolved scenario and the
+  package version) is not run again.
+* :class:`TrialEngine` submits trials and records their results: per trial
+  ``DIR/trials/<key16>/`` holds ``scenario.yaml`` (the resolved scenario: ``coop-drake
+  simulate`` runs it), ``summary.json`` and the requested log and plots.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import base64
+import contextlib
+import json
+import logging
+import os
+import sys
+import uuid
+from pathlib import Path
+
+import distributed
+import pandas as pd
+from distributed import WorkerPlugin
+
+from coop_drake.app.output import atomic_write, atomic_write_text
+from coop_drake.app.sweeps.runner import close_runners, execute_trial, hard_limit_s, warm_runner
+from coop_drake.app.sweeps.spec import Trial
+from coop_drake.app.sweeps.trial import flat_metrics
+from coop_drake.errors import SweepError
+
+__all__ = ["dask_client", "WarmTrialRunners", "ResultsTable", "TrialEngine", "RESULTS_PARQUET", "RESULTS_CSV",
+           "TRIALS_FOLDER", "DEFAULT_CONNECT_TIMEOUT_S", "trial_folder", "ProgressBar"]
+
+RESULTS_PARQUET = "results.parquet"
+RESULTS_CSV = "results.csv"
+TRIALS_FOLDER = "trials"
+#: How long ``--scheduler`` may take to answer (s).
+DEFAULT_CONNECT_TIMEOUT_S = 5.0
+#: How long a reached scheduler may take to have a worker (s).
+DEFAULT_WORKER_WAIT_S = 60.0
+
+
+@contextlib.contextmanager
+def dask_client(scheduler: str | None = None, workers: int | None = None,
+                connect_timeout: float = DEFAULT_CONNECT_TIMEOUT_S, worker_wait: float = DEFAULT_WORKER_WAIT_S):
+    """A Dask client: to ``scheduler`` (an address like ``tcp://host:8786``), or to a new
+    ``LocalCluster`` of ``workers`` processes (default: the number of cores), one thread
+    each. Closed (and the local cluster shut down) on exit.
+
+    Raises:
+        SweepError: the scheduler cannot be reached within ``connect_timeout`` seconds,
+            or has no worker after ``worker_wait`` seconds.
+    """
+    import dask
+
+    if scheduler:
+        try:
+            with dask.config.set({"distributed.comm.timeouts.connect": f"{connect_timeout}s"}):
+                client = distributed.Client(scheduler, timeout=connect_timeout, set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as e:
+            raise SweepError(f"cannot reach the Dask scheduler at {scheduler!r} within {connect_timeout:g} s: {e}. "
+                             "Start one with `dask scheduler` (and workers with `dask worker ADDRESS`), or leave "
+                             "out --scheduler to run on a local cluster") from None
+        try:
+            try:
+                client.wait_for_workers(1, timeout=worker_wait)
+            except (TimeoutError, asyncio.TimeoutError):
+                raise SweepError(f"the Dask scheduler at {scheduler!r} has no worker after {worker_wait:g} s; "
+                                 "start one with `dask worker " + scheduler + "`") from None
+            yield client
+        finally:
+            client.close()
+        return
+    n = workers or os.cpu_count() or 1
+    with distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  silence_logs=logging.ERROR) as cluster:
+        with distributed.Client(cluster, set_as_default=False) as client:
+            yield client
+
+
+class WarmTrialRunners(WorkerPlugin):
+    """Dask worker plugin: at a worker's start, warm its trial process with a short run of
+    ``request``'s scenario; at its end, stop the trial processes."""
+
+    name = "coop-drake-warm-trial-runners"
+
+    def __init__(self, request: dict):
+        self.request = request
+
+    async def setup(self, worker):
+        await asyncio.get_running_loop().run_in_executor(None, warm_runner, self.request)
+
+    def teardown(self, worker):
+        close_runners()
+
+
+def trial_folder(output: Path, key: str) -> Path:
+    """The folder of a trial's files."""
+    return Path(output) / TRIALS_FOLDER / key[:16]
+
+
+def _cell(value):
+    """A table cell: a list value as JSON text, anything else as it is."""
+    return json.dumps(value) if isinstance(value, (list, tuple, dict)) else value
+
+
+class ResultsTable:
+    """``results.parquet`` + ``results.csv`` of an output folder, one row per finished trial."""
+
+    def __init__(self, folder):
+        self.folder = Path(folder)
+        self.rows: list[dict] = []
+        path = self.folder / RESULTS_PARQUET
+        if path.is_file():
+            self.rows = pd.read_parquet(path).to_dict("records")
+        self.by_key = {row["key"]: row for row in self.rows}
+
+    def add(self, row: dict) -> None:
+        """Appends a row (a trial key seen before replaces its row) and rewrites both files."""
+        if row["key"] in self.by_key:
+            self.rows = [r for r in self.rows if r["key"] != row["key"]]
+        self.rows.append(row)
+        self.by_key[row["key"]] = row
+        self.write()
+
+    def frame(self) -> pd.DataFrame:
+        return pd.DataFrame(self.rows)
+
+    def write(self) -> None:
+        """Writes both files atomically (a reader sees the previous table or the new one)."""
+        frame = self.frame()
+        with atomic_write(self.folder / RESULTS_PARQUET, "wb") as f:
+            frame.to_parquet(f, index=False)
+        with atomic_write(self.folder / RESULTS_CSV, "w", encoding="utf-8", newline="") as f:
+            frame.to_csv(f, index=False)
+
+
+class ProgressBar:
+    """A progress bar on stderr (tqdm) over the trials of a run."""
+
+    def __init__(self, total: int, done: int, enabled: bool, what: str):
+        from tqdm import tqdm
+
+        self._bar = tqdm(total=total, initial=done, disable=not enabled, file=sys.stderr, unit="trial", desc=what,
+                         dynamic_ncols=True)
+
+    def update(self, status: str) -> None:
+        self._bar.set_postfix_str(status[:40], refresh=False)
+        self._bar.update(1)
+
+    def close(self) -> None:
+        self._bar.close()
+
+
+class TrialEngine:
+    """Submits trials to a Dask client and records each result in the output folder.
+
+    Args:
+        client: from :func:`dask_client`.
+        output: the (locked) output folder.
+        timeout_s: each trial's wall-clock budget; its trial process is killed at
+            :func:`~coop_drake.app.sweeps.runner.hard_limit_s` of it.
+        outputs: per-trial files besides summary.json (``log``, ``plots``).
+    """
+
+    def __init__(self, client, output, timeout_s: float, outputs=()):
+        self.client = client
+        self.output = Path(output)
+        self.timeout_s = float(timeout_s)
+        self.outputs = list(outputs)
+        self.table = ResultsTable(self.output)
+        self._warmed = False
+
+    def request(self, trial: Trial) -> dict:
+        return {"scenario_yaml": trial.scenario_yaml, "timeout_s": self.timeout_s, "outputs": self.outputs,
+                "label": f"trial {trial.index}"}
+
+    def warm(self, trial: Trial) -> None:
+        """Registers :class:`WarmTrialRunners` (every worker warms its trial process, now and
+        when it joins later) with ``trial``'s scenario; returns when the current workers are warm."""
+        if not self._warmed:
+            self.client.register_plugin(WarmTrialRunners(self.request(trial)), name=WarmTrialRunners.name)
+            self._warmed = True
+
+    def submit(self, trial: Trial):
+        """The Dask future of one trial (its answer: :func:`~coop_drake.app.sweeps.trial.run_trial`'s dict)."""
+        self.warm(trial)
+        return self.client.submit(execute_trial, self.request(trial), hard_limit_s(self.timeout_s), pure=False,
+                                  key=f"coop-drake-trial-{trial.index}-{trial.key[:12]}-{uuid.uuid4().hex[:8]}")
+
+    @staticmethod
+    def answer(future) -> dict:
+        """A finished future's answer; a task that Dask could not run becomes an ``error`` status."""
+        try:
+            return future.result()
+        except Exception as e:  # noqa: BLE001 - e.g. KilledWorker: recorded, the sweep goes on
+            return {"status": f"error: {type(e).__name__}: {e}", "summary": None, "trial_wall_s": float("nan"),
+                    "files": {}}
+
+    def record(self, trial: Trial, answer: dict, extra: dict | None = None) -> dict:
+        """Writes the trial's folder, then its row in the results table; returns the row."""
+        folder = trial_folder(self.output, trial.key)
+        folder.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(folder / "scenario.yaml", trial.scenario_yaml)
+        summary = answer["summary"] if answer["summary"] is not None else {"status": answer["status"]}
+        atomic_write_text(folder / "summary.json", json.dumps(summary, indent=2, allow_nan=True) + "\n")
+        for name, data in answer.get("files", {}).items():
+            with atomic_write(folder / name, "wb") as f:
+                f.write(base64.b64decode(data))
+        row = {"trial": trial.index, "key": trial.key, "seed": trial.seed}
+        row.update({path: _cell(value) for path, value in trial.values.items()})
+        row.update(extra or {})
+        row["status"] = answer["status"]
+        row["trial_wall_s"] = float(answer["trial_wall_s"])
+        if answer["summary"] is not None:
+            row.update({k: v for k, v in flat_metrics(answer["summary"]).items() if k not in row})
+        self.table.add(row)
+        return row
+
+    def run(self, trials: list[Trial], progress: bool = True, what: str = "sweep") -> list[dict]:
+        """Runs the trials not yet in the table; returns the rows of all ``trials``."""
+        pending = [t for t in trials if t.key not in self.table.by_key]
+        bar = ProgressBar(len(trials), len(trials) - len(pending), progress, what)
+        try:
+            if pending:
+                futures = {self.submit(t): t for t in pending}
+                for future in distributed.as_completed(futures, loop=self.client.loop):
+                    trial = futures[future]
+                    row = self.record(trial, self.answer(future))
+                    bar.update(f"trial {trial.index}: {row['status']}")
+        finally:
+            bar.close()
+        return [self.table.by_key[t.key] for t in trials if t.key in self.table.by_key]

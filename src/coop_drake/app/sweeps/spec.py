@@ -1,0 +1,459 @@
+"""Sweep and tune specs: a base scenario, axes over its fields, and the trials they make.
+
+A spec is a YAML file (README.md, "Sweeps and tuning", has the schema)::
+
+    scenario: two_iiwa_box          # a shipped scenario name or a path (relative to the spec)
+    duration: 3.0                   # simulated time of each trial (default: the scenario's)
+    set: {controller.weighting.cap_time: 2.0}     # fixed changes to every trial
+    axes:                           # path: values (sweep)
+      controller.gamma: [1.0, 2.0, 4.0]                       # a list
+      controller.mu: {grid: [-4.0, -1.0], num: 4}             # evenly spaced (log: true: geometric)
+      faults.grasp_offset_error: {uniform: [-0.1, 0.1], num: 5, seed: 3}   # random draws
+    combine: product                # or zip (axes of one length, taken side by side)
+    seeds: [0, 1, 2]                # or repeats: 3 (seeds 0, 1, 2); written to faults.seed
+    timeout_s: 600                  # per-trial wall-clock budget
+    outputs: [log, plots]           # per-trial files besides summary.json
+    plot: {metric: rms_position_error_m, x: controller.gamma, y: controller.mu}
+    tune: {...}                     # coop-drake tune (see TuneSettings)
+
+:func:`load_spec` checks everything that can be checked before a trial runs: unknown
+keys, axis paths (:func:`~coop_drake.app.sweeps.paths.parse_path`: the nearest valid
+names), value types, and the scenario of every trial (each failing trial listed).
+Each :class:`Trial` carries its resolved scenario as YAML text, self-contained (model
+paths relative to the spec's scenario made absolute), and a key: a hash of that text
+and the package version, which is what a resumed sweep looks up.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import hashlib
+import itertools
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from coop_drake.app.sweeps.paths import FieldPath, check_value, parse_path, set_path
+from coop_drake.config.model_files import PACKAGE_URL_SCHEME, list_models
+from coop_drake.config.scenario import Scenario, load_scenario, load_yaml_unique_keys, scenario_from_yaml
+from coop_drake.errors import ScenarioError, SweepError
+
+__all__ = ["Trial", "Axis", "TuneParameter", "TuneSettings", "SweepSpec", "load_spec", "package_version",
+           "scenario_yaml", "SPEC_KEYS", "DEFAULT_TIMEOUT_S", "DEFAULT_SEED_PATH", "TRIAL_OUTPUTS",
+           "list_specs", "spec_path"]
+
+#: The keys of a spec file.
+SPEC_KEYS = ("scenario", "duration", "set", "axes", "combine", "seeds", "repeats", "seed_path", "timeout_s",
+             "outputs", "plot", "tune", "description")
+#: Per-trial wall-clock budget (s) when a spec gives none.
+DEFAULT_TIMEOUT_S = 900.0
+#: Where a trial's seed is written.
+DEFAULT_SEED_PATH = "faults.seed"
+#: Per-trial files a spec may ask for besides summary.json.
+TRIAL_OUTPUTS = ("log", "plots")
+_TUNE_KEYS = ("metric", "direction", "parameters", "constraints", "seed")
+_CONSTRAINT_KEYS = ("completed", "no_torque_saturation", "below")
+_SPECS_PACKAGE = "coop_drake.models.sweeps"
+
+
+def package_version() -> str:
+    """The installed coop_drake version (part of every trial key)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("coop_drake")
+    except PackageNotFoundError:  # pragma: no cover - a source tree that is not installed
+        return "unknown"
+
+
+def list_specs() -> list[str]:
+    """Names of the shipped example specs (``coop-drake sweep NAME``)."""
+    from importlib import resources
+
+    root = Path(os.fspath(resources.files(_SPECS_PACKAGE)))
+    return sorted(p.stem for p in root.glob("*.yaml"))
+
+
+def spec_path(name_or_path) -> Path:
+    """A spec file: a path, or the name of a shipped spec (:func:`list_specs`).
+
+    Raises:
+        FileNotFoundError: neither (the shipped names are listed).
+    """
+    from importlib import resources
+
+    p = Path(name_or_path)
+    if p.is_file():
+        return p.resolve()
+    root = Path(os.fspath(resources.files(_SPECS_PACKAGE)))
+    shipped = root / (p.name if p.suffix == ".yaml" else f"{p.name}.yaml")
+    if p.parent == Path(".") and shipped.is_file():
+        return shipped
+    raise FileNotFoundError(f"spec file not found: {name_or_path!r} (shipped specs: {', '.join(list_specs())})")
+
+
+@dataclasses.dataclass
+class Axis:
+    """One swept field: its path and the values it takes."""
+
+    path: FieldPath
+    values: list
+
+
+@dataclasses.dataclass
+class Trial:
+    """One run of a sweep.
+
+    Attributes:
+        index: position in the spec's order (0, 1, ...).
+        values: axis path text -> the value of this trial.
+        seed: the trial's seed (None: the spec repeats nothing).
+        scenario_yaml: the resolved scenario, self-contained YAML (:func:`scenario_yaml`).
+        key: hash of ``scenario_yaml`` and the package version (resume looks it up).
+    """
+
+    index: int
+    values: dict
+    seed: int | None
+    scenario_yaml: str
+    key: str
+
+
+@dataclasses.dataclass
+class TuneParameter:
+    """A searched field: a range ``[low, high]`` (``log``: sampled in log scale; an integer
+    field gets integers) or a list of ``choices``."""
+
+    path: FieldPath
+    low: float | None = None
+    high: float | None = None
+    log: bool = False
+    choices: list | None = None
+
+
+@dataclasses.dataclass
+class TuneSettings:
+    """The ``tune:`` section.
+
+    Attributes:
+        metric: the summary.json metric to optimise (a dotted key for a nested one:
+            ``load_mass.final_estimate``).
+        direction: ``minimize`` or ``maximize``.
+        parameters: the searched fields.
+        completed: constraint: the run completed (not stopped, not timed out).
+        no_torque_saturation: constraint: ``torque_saturation_fraction`` is 0.
+        below: constraints ``metric <= bound``.
+        seed: the TPE sampler's seed.
+    """
+
+    metric: str
+    direction: str
+    parameters: list
+    completed: bool = True
+    no_torque_saturation: bool = False
+    below: dict = dataclasses.field(default_factory=dict)
+    seed: int = 0
+
+
+def _unknown_keys(data: dict, known, where: str) -> None:
+    for key in data:
+        if key not in known:
+            close = difflib.get_close_matches(str(key), list(known), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise SweepError(f"{where}: unknown key {key!r}{hint}; known keys: {', '.join(known)}")
+
+
+def _number(value, where: str, integer: bool = False):
+    ok = isinstance(value, int) if integer else isinstance(value, (int, float))
+    if isinstance(value, bool) or not ok or not math.isfinite(value):
+        raise SweepError(f"{where} must be {'an integer' if integer else 'a finite number'}, got {value!r}")
+    return value
+
+
+def _pair(value, where: str) -> tuple[float, float]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise SweepError(f"{where} must be [low, high], got {value!r}")
+    lo, hi = (_number(v, where) for v in value)
+    if not lo <= hi:
+        raise SweepError(f"{where}: low {lo} is above high {hi}")
+    return float(lo), float(hi)
+
+
+def _axis_values(path: FieldPath, form, where: str) -> list:
+    """The values of an axis written as a list, ``{values}``, ``{grid, num, log}`` or
+    ``{uniform | log_uniform, num, seed}``, each checked against the field's type."""
+    if isinstance(form, dict) and set(form) <= {"values"} and "values" in form:
+        form = form["values"]
+    if isinstance(form, list):
+        values = form
+    elif isinstance(form, dict):
+        kinds = [k for k in ("grid", "uniform", "log_uniform") if k in form]
+        if len(kinds) != 1:
+            raise SweepError(f"{where}: give a list of values, or one of 'values', 'grid', 'uniform', "
+                             f"'log_uniform', got the keys {sorted(form)}")
+        kind = kinds[0]
+        _unknown_keys(form, (kind, "num", "log") if kind == "grid" else (kind, "num", "seed"), where)
+        lo, hi = _pair(form[kind], f"{where}.{kind}")
+        num = _number(form.get("num"), f"{where}.num", integer=True)
+        if num < 1:
+            raise SweepError(f"{where}.num must be >= 1, got {num}")
+        log = kind == "log_uniform" or bool(form.get("log", False))
+        if log and lo <= 0:
+            raise SweepError(f"{where}: a log-spaced range needs low > 0, got {lo}")
+        if kind == "grid":
+            values = (np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)).tolist()
+        else:
+            rng = np.random.default_rng(_number(form.get("seed", 0), f"{where}.seed", integer=True))
+            draws = rng.uniform(np.log(lo), np.log(hi), num) if log else rng.uniform(lo, hi, num)
+            values = (np.exp(draws) if log else draws).tolist()
+    else:
+        raise SweepError(f"{where}: give the axis's values as a list or a mapping, got {form!r}")
+    if not values:
+        raise SweepError(f"{where}: the axis has no values")
+    return [check_value(path, v, f"{where}: ") for v in values]
+
+
+def _portable(scenario: Scenario) -> Scenario:
+    """The scenario with model paths and package folders relative to its file made absolute
+    (shipped model names and ``package://`` URLs stay as they are), so that its YAML text
+    means the same wherever it is loaded."""
+    base = scenario.base_dir or "."
+    shipped = set(list_models())
+
+    def absolute(reference: str) -> str:
+        if reference.startswith(PACKAGE_URL_SCHEME) or os.path.isabs(reference):
+            return reference
+        candidate = os.path.join(base, reference)
+        if os.sep in reference or os.path.exists(candidate) or reference not in shipped:
+            return os.path.abspath(candidate)
+        return reference
+
+    out = copy.deepcopy(scenario)
+    for arm in out.arms:
+        arm.model = absolute(arm.model)
+    out.load.model = absolute(out.load.model)
+    out.packages = {name: os.path.abspath(os.path.join(base, os.path.expanduser(folder)))
+                    for name, folder in out.packages.items()}
+    out.base_dir = ""
+    return out
+
+
+def scenario_yaml(scenario: Scenario) -> str:
+    """The scenario as YAML text that :func:`~coop_drake.config.scenario.scenario_from_yaml`
+    reads back to an equal scenario (every field written; floats round-trip exactly)."""
+    data = dataclasses.asdict(scenario)
+    data.pop("base_dir", None)
+    return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=120)
+
+
+def _trial_key(text: str) -> str:
+    return hashlib.sha256(f"coop_drake {package_version()}\n{text}".encode()).hexdigest()
+
+
+@dataclasses.dataclass
+class SweepSpec:
+    """A loaded spec (:func:`load_spec`); :meth:`trials` expands it."""
+
+    source: str
+    scenario_ref: str
+    base: Scenario
+    duration: float | None
+    fixed: list
+    axes: list
+    combine: str
+    seeds: list | None
+    seed_path: FieldPath
+    timeout_s: float
+    outputs: list
+    plot: dict
+    tune: TuneSettings | None
+    description: str = ""
+
+    @property
+    def name(self) -> str:
+        return Path(self.source).stem
+
+    def resolve(self, values: dict, seed: int | None, where: str = "") -> str:
+        """The YAML text of the base scenario with the fixed changes, ``values`` (FieldPath
+        -> value), the seed and the duration written in.
+
+        Raises:
+            SweepError: a value of the wrong type or an index the scenario does not have.
+        """
+        scenario = copy.deepcopy(self.base)
+        for path, value in list(self.fixed) + list(values.items()):
+            set_path(scenario, path, value, where)
+        if seed is not None:
+            set_path(scenario, self.seed_path, seed, where)
+        if self.duration is not None:
+            scenario.duration = float(self.duration)
+        return scenario_yaml(scenario)
+
+    def make_trial(self, index: int, values: dict, seed: int | None) -> tuple[Trial | None, str | None]:
+        """One trial, validated: ``(trial, None)``, or ``(None, why it is invalid)``."""
+        shown = ", ".join(f"{p} = {v!r}" for p, v in values.items())
+        label = f"trial {index} ({shown}{', ' if shown and seed is not None else ''}" \
+                f"{f'seed {seed}' if seed is not None else ''})"
+        try:
+            text = self.resolve(values, seed)
+            scenario_from_yaml(text, label)
+        except (SweepError, ScenarioError) as e:
+            message = str(e)
+            return None, message if message.startswith(label) else f"{label}: {message}"
+        return Trial(index, {str(p): v for p, v in values.items()}, seed, text, _trial_key(text)), None
+
+    def points(self) -> list[dict]:
+        """The axis points in order (FieldPath -> value): the product of the axes, or
+        their values side by side (``combine: zip``); one empty point without axes."""
+        if not self.axes:
+            return [{}]
+        columns = [[(a.path, v) for v in a.values] for a in self.axes]
+        rows = itertools.product(*columns) if self.combine == "product" else zip(*columns)
+        return [dict(row) for row in rows]
+
+    def trials(self) -> list[Trial]:
+        """Every trial, each validated before any runs.
+
+        Raises:
+            SweepError: one or more trials are invalid; the message lists each (with why).
+        """
+        trials, problems = [], []
+        for point in self.points():
+            for seed in self.seeds if self.seeds is not None else [None]:
+                trial, problem = self.make_trial(len(trials) + len(problems), point, seed)
+                if problem is None:
+                    trials.append(trial)
+                else:
+                    problems.append(problem)
+        if problems:
+            listed = "\n  ".join(problems[:50]) + (f"\n  ... and {len(problems) - 50} more" if len(problems) > 50 else "")
+            raise SweepError(f"{self.source}: {len(problems)} of {len(trials) + len(problems)} trials are invalid, "
+                             f"nothing was run:\n  {listed}")
+        return trials
+
+
+def _load_tune(data, where: str) -> TuneSettings:
+    if not isinstance(data, dict):
+        raise SweepError(f"{where} must be a mapping with {', '.join(_TUNE_KEYS)}")
+    _unknown_keys(data, _TUNE_KEYS, where)
+    metric = data.get("metric")
+    if not isinstance(metric, str) or not metric:
+        raise SweepError(f"{where}.metric must name a summary.json metric, e.g. rms_position_error_m")
+    direction = data.get("direction", "minimize")
+    if direction not in ("minimize", "maximize"):
+        raise SweepError(f"{where}.direction must be 'minimize' or 'maximize', got {direction!r}")
+    params = data.get("parameters")
+    if not isinstance(params, dict) or not params:
+        raise SweepError(f"{where}.parameters must map field paths to {{low, high[, log]}} or {{choices}}")
+    parameters = []
+    for text, form in params.items():
+        pwhere = f"{where}.parameters.{text}"
+        path = parse_path(text, where)
+        if not isinstance(form, dict):
+            raise SweepError(f"{pwhere} must be {{low: .., high: .., log: false}} or {{choices: [...]}}")
+        if "choices" in form:
+            _unknown_keys(form, ("choices",), pwhere)
+            if not isinstance(form["choices"], list) or not form["choices"]:
+                raise SweepError(f"{pwhere}.choices must be a non-empty list")
+            parameters.append(TuneParameter(path, choices=[check_value(path, v, f"{pwhere}: ") for v in form["choices"]]))
+            continue
+        _unknown_keys(form, ("low", "high", "log"), pwhere)
+        lo, hi = _pair([form.get("low"), form.get("high")], f"{pwhere} [low, high]")
+        check_value(path, int(lo) if path.leaf is int else lo, f"{pwhere}: ")
+        log = bool(form.get("log", False))
+        if log and lo <= 0:
+            raise SweepError(f"{pwhere}: log: true needs low > 0, got {lo}")
+        parameters.append(TuneParameter(path, lo, hi, log))
+    constraints = data.get("constraints", {}) or {}
+    if not isinstance(constraints, dict):
+        raise SweepError(f"{where}.constraints must be a mapping with {', '.join(_CONSTRAINT_KEYS)}")
+    _unknown_keys(constraints, _CONSTRAINT_KEYS, f"{where}.constraints")
+    below = constraints.get("below", {}) or {}
+    if not isinstance(below, dict):
+        raise SweepError(f"{where}.constraints.below must map metric names to upper bounds")
+    for name, bound in below.items():
+        _number(bound, f"{where}.constraints.below.{name}")
+    return TuneSettings(metric, direction, parameters, bool(constraints.get("completed", True)),
+                        bool(constraints.get("no_torque_saturation", False)),
+                        {str(k): float(v) for k, v in below.items()},
+                        _number(data.get("seed", 0), f"{where}.seed", integer=True))
+
+
+def load_spec(name_or_path) -> SweepSpec:
+    """Reads and checks a spec file (see the module docstring); the trials are checked by
+    :meth:`SweepSpec.trials`.
+
+    Raises:
+        FileNotFoundError: the spec or its scenario does not exist.
+        SweepError: an unknown key, a bad axis path or value (named, with the nearest
+            valid field names), or an invalid base scenario.
+    """
+    path = spec_path(name_or_path)
+    source = str(path)
+    try:
+        data = load_yaml_unique_keys(path.read_text(encoding="utf-8"), source)
+    except ScenarioError as e:
+        raise SweepError(str(e)) from None
+    if not isinstance(data, dict):
+        raise SweepError(f"{source}: a spec is a YAML mapping with the keys {', '.join(SPEC_KEYS)}")
+    _unknown_keys(data, SPEC_KEYS, source)
+    ref = data.get("scenario")
+    if not isinstance(ref, str) or not ref:
+        raise SweepError(f"{source}: 'scenario' must name the base scenario (a shipped name or a YAML path)")
+    local = path.parent / ref
+    try:
+        base = _portable(load_scenario(str(local) if local.is_file() else ref))
+    except ScenarioError as e:
+        raise SweepError(f"{source}: the base scenario {ref!r} is invalid: {e}") from None
+    duration = data.get("duration")
+    if duration is not None and not (_number(duration, f"{source}: duration") > 0):
+        raise SweepError(f"{source}: duration must be > 0 s, got {duration}")
+    fixed_data = data.get("set", {}) or {}
+    if not isinstance(fixed_data, dict):
+        raise SweepError(f"{source}: 'set' must map field paths to values")
+    fixed = [(p, check_value(p, v, f"{source}: set: ")) for p, v in
+             ((parse_path(t, f"{source}: set"), v) for t, v in fixed_data.items())]
+    axes_data = data.get("axes", {}) or {}
+    if not isinstance(axes_data, dict):
+        raise SweepError(f"{source}: 'axes' must map field paths to their values")
+    axes = [Axis(p, _axis_values(p, form, f"{source}: axes.{text}"))
+            for text, form in axes_data.items() for p in [parse_path(text, f"{source}: axes")]]
+    combine = data.get("combine", "product")
+    if combine not in ("product", "zip"):
+        raise SweepError(f"{source}: combine must be 'product' or 'zip', got {combine!r}")
+    if combine == "zip" and len({len(a.values) for a in axes}) > 1:
+        lengths = ", ".join(f"{a.path}: {len(a.values)}" for a in axes)
+        raise SweepError(f"{source}: combine: zip needs axes of one length, got {lengths}")
+    if "seeds" in data and "repeats" in data:
+        raise SweepError(f"{source}: give 'seeds' or 'repeats', not both")
+    seeds = None
+    if "seeds" in data:
+        if not isinstance(data["seeds"], list) or not data["seeds"]:
+            raise SweepError(f"{source}: seeds must be a non-empty list of integers")
+        seeds = [_number(s, f"{source}: seeds entry", integer=True) for s in data["seeds"]]
+    elif "repeats" in data:
+        n = _number(data["repeats"], f"{source}: repeats", integer=True)
+        if n < 1:
+            raise SweepError(f"{source}: repeats must be >= 1, got {n}")
+        seeds = list(range(n))
+    seed_path = parse_path(data.get("seed_path", DEFAULT_SEED_PATH), f"{source}: seed_path")
+    if seed_path.leaf is not int:
+        raise SweepError(f"{source}: seed_path {seed_path} must name an integer field")
+    timeout = _number(data.get("timeout_s", DEFAULT_TIMEOUT_S), f"{source}: timeout_s")
+    if not timeout > 0:
+        raise SweepError(f"{source}: timeout_s must be > 0, got {timeout}")
+    outputs = data.get("outputs", []) or []
+    if not isinstance(outputs, list) or any(o not in TRIAL_OUTPUTS for o in outputs):
+        raise SweepError(f"{source}: outputs must be a list of {', '.join(TRIAL_OUTPUTS)}, got {outputs!r}")
+    plot = data.get("plot", {}) or {}
+    if not isinstance(plot, dict):
+        raise SweepError(f"{source}: plot must be a mapping with metric, x, y")
+    _unknown_keys(plot, ("metric", "x", "y"), f"{source}: plot")
+    tune = _load_tune(data["tune"], f"{source}: tune") if "tune" in data else None
+    return SweepSpec(source, ref, base, None if duration is None else float(duration), fixed, axes, combine, seeds,
+                     seed_path, float(timeout), list(outputs), dict(plot), tune, str(data.get("description", "")))

@@ -1,0 +1,168 @@
+"""Gain tuning: Optuna's TPE sampler over a spec's ``tune.parameters``, trials on the sweep engine.
+
+:func:`run_tune` minimises (or maximises) one summary.json metric subject to the
+spec's constraints (Optuna's constrained TPE: a trial is feasible when every
+constraint value is <= 0):
+
+* ``completed``: 0 if the run completed, 1 if it stopped, timed out or failed;
+* ``no_torque_saturation``: ``torque_saturation_fraction`` (0: never saturated);
+* ``below: {metric: bound}``: ``metric - bound``.
+
+As many trials as the engine has worker threads are in flight at once (ask and tell).
+The study lives in the output folder (``study.journal``, Optuna's journal file: each
+change appended, so a killed tune loses only the trials in flight); running the same
+command again loads it and runs the trials still missing up to ``--trials`` (a trial
+left running by a killed tune is marked failed). Every evaluated trial is also a row
+of the results table (same key, so an already evaluated scenario is not run again).
+The best feasible trial's scenario is written to ``best_scenario.yaml``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import distributed
+import optuna
+
+from coop_drake.app.output import atomic_write_text
+from coop_drake.app.sweeps.engine import ProgressBar, TrialEngine
+from coop_drake.app.sweeps.spec import SweepSpec, TuneSettings
+from coop_drake.errors import SweepError
+
+__all__ = ["run_tune", "constraint_values", "STUDY_FILE", "BEST_SCENARIO_FILE", "suggest"]
+
+STUDY_FILE = "study.journal"
+BEST_SCENARIO_FILE = "best_scenario.yaml"
+_CONSTRAINTS_ATTR = "constraints"
+
+
+def constraint_values(settings: TuneSettings, row: dict) -> list[float]:
+    """The constraint values (<= 0: satisfied) of a finished trial's results row."""
+    values = []
+    if settings.completed:
+        values.append(0.0 if row["status"] == "completed" else 1.0)
+    if settings.no_torque_saturation:
+        values.append(float(row.get("torque_saturation_fraction", 1.0)))
+    for metric, bound in settings.below.items():
+        value = row.get(metric, math.nan)
+        values.append(float(value) - bound if value is not None and math.isfinite(float(value)) else 1.0)
+    return values
+
+
+def _constraints(trial) -> list[float]:
+    return trial.user_attrs.get(_CONSTRAINTS_ATTR, [1.0])
+
+
+def suggest(trial, settings: TuneSettings) -> dict:
+    """Optuna's values for the spec's parameters (FieldPath -> value)."""
+    values = {}
+    for p in settings.parameters:
+        name = str(p.path)
+        if p.choices is not None:
+            values[p.path] = trial.suggest_categorical(name, p.choices)
+        elif p.path.leaf is int:
+            values[p.path] = trial.suggest_int(name, int(p.low), int(p.high), log=p.log)
+        else:
+            values[p.path] = trial.suggest_float(name, p.low, p.high, log=p.log)
+    return values
+
+
+def _feasible(trial) -> bool:
+    return trial.state == optuna.trial.TrialState.COMPLETE and all(c <= 0 for c in _constraints(trial))
+
+
+def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = True) -> dict:
+    """Runs (or resumes) the study of ``spec`` until it has ``n_trials`` finished trials.
+
+    Returns:
+        ``{"trials": finished, "feasible": count, "best": {"trial", "value", "params"} or None,
+        "best_scenario": path or None}``.
+
+    Raises:
+        SweepError: the spec has no ``tune:`` section, or its metric is not a scalar
+            summary metric of a completed trial.
+    """
+    settings = spec.tune
+    if settings is None:
+        raise SweepError(f"{spec.source}: no 'tune:' section (metric, parameters, constraints)")
+    output = Path(output)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(output / STUDY_FILE)))
+    sampler = optuna.samplers.TPESampler(seed=settings.seed, constraints_func=_constraints)
+    study = optuna.create_study(study_name=spec.name, storage=storage, sampler=sampler,
+                                direction=settings.direction, load_if_exists=True)
+    for stale in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        study.tell(stale.number, state=optuna.trial.TrialState.FAIL)  # left by a killed tune
+    engine = TrialEngine(client, output, spec.timeout_s, spec.outputs)
+    slots = max(1, sum(client.nthreads().values()))
+    finished = len(study.get_trials(deepcopy=False))
+    in_flight: dict = {}
+    queue = distributed.as_completed(loop=client.loop)
+    bar = ProgressBar(n_trials, finished, progress, "tune")
+
+    def ask() -> None:
+        nonlocal finished
+        trial = study.ask()
+        values = suggest(trial, settings)
+        made, problem = spec.make_trial(trial.number, values, spec.seeds[0] if spec.seeds else None)
+        if made is None:
+            trial.set_user_attr("error", problem)
+            study.tell(trial, state=optuna.trial.TrialState.FAIL)
+            finished += 1
+            bar.update(f"trial {trial.number}: invalid")
+            return
+        trial.set_user_attr("key", made.key)
+        if made.key in engine.table.by_key:  # evaluated before: no need to run it again
+            tell(trial, made, engine.table.by_key[made.key])
+            return
+        future = engine.submit(made)
+        in_flight[future] = (trial, made)
+        queue.add(future)
+
+    def tell(trial, made, row) -> None:
+        nonlocal finished
+        value = row.get(settings.metric)
+        trial.set_user_attr(_CONSTRAINTS_ATTR, constraint_values(settings, row))
+        trial.set_user_attr("status", row["status"])
+        if value is None or not math.isfinite(float(value)):
+            study.tell(trial, state=optuna.trial.TrialState.FAIL)
+        else:
+            study.tell(trial, float(value))
+        finished += 1
+        bar.update(f"trial {trial.number}: {row['status']}")
+
+    try:
+        while finished + len(in_flight) < n_trials and len(in_flight) < slots:
+            ask()
+        while in_flight:
+            future = next(queue)
+            trial, made = in_flight.pop(future)
+            row = engine.record(made, engine.answer(future), {"optuna_trial": trial.number})
+            tell(trial, made, row)
+            while finished + len(in_flight) < n_trials and len(in_flight) < slots:
+                ask()
+    finally:
+        bar.close()
+    return _best(spec, study, output)
+
+
+def _best(spec: SweepSpec, study, output: Path) -> dict:
+    """The best feasible trial; its scenario written to :data:`BEST_SCENARIO_FILE`."""
+    trials = study.get_trials(deepcopy=False)
+    feasible = [t for t in trials if _feasible(t)]
+    result = {"trials": len(trials), "feasible": len(feasible), "best": None, "best_scenario": None}
+    if not feasible:
+        return result
+    sign = 1.0 if spec.tune.direction == "minimize" else -1.0
+    best = min(feasible, key=lambda t: (sign * t.value, t.number))
+    values = {p.path: best.params[str(p.path)] for p in spec.tune.parameters}
+    text = spec.resolve(values, spec.seeds[0] if spec.seeds else None)
+    header = (f"# best trial {best.number} of the study {spec.name!r} ({spec.source}):\n"
+              f"# {spec.tune.metric} = {best.value!r} ({spec.tune.direction}), parameters "
+              f"{json.dumps(best.params)}\n")
+    path = output / BEST_SCENARIO_FILE
+    atomic_write_text(path, header + text)
+    result.update(best={"trial": best.number, "value": best.value, "params": best.params}, best_scenario=str(path))
+    return result
