@@ -35,11 +35,8 @@ def _fail(command: str, message: str) -> int:
 
 
 def _prepare(command: str, args):
-    """(spec, trials or None, exit status or None): the extra present, the spec and its trials valid."""
-    missing = missing_sweep_modules()
-    if missing:
-        return None, None, _fail(command, f"needs the optional dependencies {', '.join(missing)}: "
-                                          "pip install 'coop_drake[sweep]'")
+    """(spec, trials or None, exit status or None): the spec and its trials valid (checked
+    first: that needs no optional dependency), then the extra present."""
     from coop_drake.app.sweeps.spec import load_spec
     from coop_drake.errors import SweepError
 
@@ -48,6 +45,10 @@ def _prepare(command: str, args):
         trials = spec.trials() if command == "sweep" else None
     except (SweepError, FileNotFoundError) as e:
         return None, None, _fail(command, str(e))
+    missing = missing_sweep_modules()
+    if missing and not getattr(args, "dry_run", False):
+        return None, None, _fail(command, f"needs the optional dependencies {', '.join(missing)}: "
+                                          "pip install 'coop_drake[sweep]'")
     if args.workers is not None and args.workers < 1:
         return None, None, _fail(command, f"--workers must be >= 1, got {args.workers}")
     if args.output is None:

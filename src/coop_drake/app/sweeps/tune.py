@@ -90,7 +90,11 @@ def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = Tr
     output = Path(output)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(output / STUDY_FILE)))
-    sampler = optuna.samplers.TPESampler(seed=settings.seed, constraints_func=_constraints)
+    # A resumed study's sampler starts from another seed (the spec's + the trials so far):
+    # with the same one it would draw its first random points again.
+    previous = [s for s in optuna.get_all_study_summaries(storage) if s.study_name == spec.name]
+    start = previous[0].n_trials if previous else 0
+    sampler = optuna.samplers.TPESampler(seed=settings.seed + start, constraints_func=_constraints)
     study = optuna.create_study(study_name=spec.name, storage=storage, sampler=sampler,
                                 direction=settings.direction, load_if_exists=True)
     for stale in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
