@@ -168,6 +168,14 @@ def _unknown_keys(data: dict, known, where: str) -> None:
             raise SweepError(f"{where}: unknown key {key!r}{hint}; known keys: {', '.join(known)}")
 
 
+def _mapping(data, known, where: str, what: str) -> dict:
+    """``data`` checked to be a mapping (``what`` it should hold) with only ``known`` keys."""
+    if not isinstance(data, dict):
+        raise SweepError(f"{where} must be {what} with the keys {', '.join(known)}")
+    _unknown_keys(data, known, where)
+    return data
+
+
 def _number(value, where: str, integer: bool = False):
     ok = isinstance(value, int) if integer else isinstance(value, (int, float))
     if isinstance(value, bool) or not ok or not math.isfinite(value):
@@ -338,9 +346,7 @@ class SweepSpec:
 
 
 def _load_tune(data, where: str) -> TuneSettings:
-    if not isinstance(data, dict):
-        raise SweepError(f"{where} must be a mapping with {', '.join(_TUNE_KEYS)}")
-    _unknown_keys(data, _TUNE_KEYS, where)
+    _mapping(data, _TUNE_KEYS, where, "a mapping")
     metric = data.get("metric")
     if not isinstance(metric, str) or not metric:
         raise SweepError(f"{where}.metric must name a summary.json metric, e.g. rms_position_error_m")
@@ -369,10 +375,7 @@ def _load_tune(data, where: str) -> TuneSettings:
         if log and lo <= 0:
             raise SweepError(f"{pwhere}: log: true needs low > 0, got {lo}")
         parameters.append(TuneParameter(path, lo, hi, log))
-    constraints = data.get("constraints", {}) or {}
-    if not isinstance(constraints, dict):
-        raise SweepError(f"{where}.constraints must be a mapping with {', '.join(_CONSTRAINT_KEYS)}")
-    _unknown_keys(constraints, _CONSTRAINT_KEYS, f"{where}.constraints")
+    constraints = _mapping(data.get("constraints", {}) or {}, _CONSTRAINT_KEYS, f"{where}.constraints", "a mapping")
     below = constraints.get("below", {}) or {}
     if not isinstance(below, dict):
         raise SweepError(f"{where}.constraints.below must map metric names to upper bounds")
@@ -399,9 +402,7 @@ def load_spec(name_or_path) -> SweepSpec:
         data = load_yaml_unique_keys(path.read_text(encoding="utf-8"), source)
     except ScenarioError as e:
         raise SweepError(str(e)) from None
-    if not isinstance(data, dict):
-        raise SweepError(f"{source}: a spec is a YAML mapping with the keys {', '.join(SPEC_KEYS)}")
-    _unknown_keys(data, SPEC_KEYS, source)
+    _mapping(data, SPEC_KEYS, source, "a YAML mapping (a sweep spec)")
     ref = data.get("scenario")
     if not isinstance(ref, str) or not ref:
         raise SweepError(f"{source}: 'scenario' must name the base scenario (a shipped name or a YAML path)")
@@ -450,10 +451,7 @@ def load_spec(name_or_path) -> SweepSpec:
     outputs = data.get("outputs", []) or []
     if not isinstance(outputs, list) or any(o not in TRIAL_OUTPUTS for o in outputs):
         raise SweepError(f"{source}: outputs must be a list of {', '.join(TRIAL_OUTPUTS)}, got {outputs!r}")
-    plot = data.get("plot", {}) or {}
-    if not isinstance(plot, dict):
-        raise SweepError(f"{source}: plot must be a mapping with metric, x, y")
-    _unknown_keys(plot, ("metric", "x", "y"), f"{source}: plot")
+    plot = _mapping(data.get("plot", {}) or {}, ("metric", "x", "y"), f"{source}: plot", "a mapping")
     tune = _load_tune(data["tune"], f"{source}: tune") if "tune" in data else None
     return SweepSpec(source, ref, base, None if duration is None else float(duration), fixed, axes, combine, seeds,
                      seed_path, float(timeout), list(outputs), dict(plot), tune, str(data.get("description", "")))
