@@ -67,19 +67,23 @@ def _one(spec_file: str, workers: int) -> dict:
     }
 
 
-def sweep_throughput(trials: int = 16, duration: float = 3.0, workers=(1, 2)) -> dict:
-    """Runs the benchmark sweep on local clusters of each size in ``workers`` (see the module
-    docstring); returns one JSON-serialisable dict."""
+def sweep_throughput(trials: int = 16, duration: float = 3.0, workers=(1, 2), rounds: int = 2) -> dict:
+    """Runs the benchmark sweep on local clusters of each size in ``workers``, alternated
+    ``rounds`` times (the load of a shared machine changes over minutes: each size's
+    fastest round is compared); returns one JSON-serialisable dict (see the module docstring)."""
     with tempfile.TemporaryDirectory(prefix="coop-drake-bench-spec-") as folder:
         spec_file = os.path.join(folder, "bench.yaml")
         with open(spec_file, "w", encoding="utf-8") as f:
             f.write(bench_spec_text(trials, duration))
-        runs = [_one(spec_file, n) for n in workers]
+        runs = [dict(_one(spec_file, n), round=r) for r in range(rounds) for n in workers]
+    best = {}
+    for run in runs:
+        if run["workers"] not in best or run["trials_per_minute"] > best[run["workers"]]["trials_per_minute"]:
+            best[run["workers"]] = run
     out = {"cores": os.cpu_count(), "load_average_1_5_15min": list(os.getloadavg()), "trial_duration_s": duration,
-           "runs": runs}
-    by_workers = {r["workers"]: r for r in runs}
-    if 1 in by_workers and 2 in by_workers:
-        out["speedup_2_over_1"] = by_workers[2]["trials_per_minute"] / by_workers[1]["trials_per_minute"]
-        one = by_workers[1]
+           "runs": runs, "best_trials_per_minute": {str(n): r["trials_per_minute"] for n, r in best.items()}}
+    if 1 in best and 2 in best:
+        out["speedup_2_over_1"] = best[2]["trials_per_minute"] / best[1]["trials_per_minute"]
+        one = best[1]
         out["per_trial_overhead_beyond_simulation_s"] = one["trials_wall_s"] / one["trials"] - one["simulation_s"]
     return out
