@@ -275,3 +275,14 @@ def test_sweeps_notebook_executes(tmp_path, monkeypatch):
     assert not [o for o in outputs if o.get("output_type") == "error"]
     assert len([o for o in outputs if "image/png" in o.get("data", {})]) >= 2  # the heat map and the scatter
     assert (tmp_path / "results.parquet").is_file()
+
+
+def test_sweep_benchmark_reports_throughput_and_overhead():
+    from coop_drake.app.sweeps.bench import sweep_throughput
+
+    result = sweep_throughput(trials=2, duration=0.05, workers=(1, 2), rounds=1)
+    assert [r["workers"] for r in result["runs"]] == [1, 2]
+    for run in result["runs"]:
+        assert run["trials"] == run["completed"] == 2
+        assert run["trials_per_minute"] > 0 and run["simulation_s"] > 0 and run["in_runner_overhead_s"] > 0
+    assert result["speedup_2_over_1"] > 0 and "per_trial_overhead_beyond_simulation_s" in result
