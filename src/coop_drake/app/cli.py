@@ -447,6 +447,10 @@ def build_parser() -> argparse.ArgumentParser:
     from coop_drake.app.hardware.commands import add_hardware_parsers
 
     add_hardware_parsers(sub)  # hardware-sim, control: the controller on the robots' LCM wire
+
+    from coop_drake.app.sweeps.commands import add_sweep_commands  # sweep, tune (extra coop_drake[sweep])
+
+    add_sweep_commands(sub)
     return parser
 
 
