@@ -31,7 +31,7 @@ Newton-Euler algebra for all k arms.
 
 from __future__ import annotations
 
-import typing
+import dataclasses
 
 import numba
 import numpy as np
@@ -224,7 +224,8 @@ def _tool_chain(plant, tool, arm_name: str):
     return entries
 
 
-class SensorChainTables(typing.NamedTuple):
+@dataclasses.dataclass(frozen=True)
+class SensorChainTables:
     """The constant tables of :func:`wrenches_on_load` for k arms (see :func:`sensor_chain_tables`)."""
 
     tool: np.ndarray        # (k, 25): R_TJc, p_TJc, tool mass, p_TScm, I_Scm_T per arm
