@@ -40,6 +40,7 @@ import yaml
 
 from coop_drake.app.sweeps.paths import FieldPath, check_value, parse_path, set_path
 from coop_drake.config.model_files import PACKAGE_URL_SCHEME, list_models
+from coop_drake.config.pose_schema import PROJECT_POSE_KEYS, TRANSFORM_POSE_KEYS
 from coop_drake.config.scenario import Scenario, load_scenario, load_yaml_unique_keys, scenario_from_yaml
 from coop_drake.errors import ScenarioError, SweepError
 
@@ -254,9 +255,23 @@ def _portable(scenario: Scenario) -> Scenario:
 def scenario_yaml(scenario: Scenario) -> str:
     """The scenario as YAML text that :func:`~coop_drake.config.scenario.scenario_from_yaml`
     reads back to an equal scenario (every field written; floats round-trip exactly)."""
-    data = dataclasses.asdict(scenario)
+    data = _without_unused_pose_form(dataclasses.asdict(scenario))
     data.pop("base_dir", None)
     return yaml.safe_dump(data, sort_keys=False, default_flow_style=None, width=120)
+
+
+def _without_unused_pose_form(data):
+    """``data`` (from ``dataclasses.asdict``) with each pose written in one form: a loaded
+    pose holds ``xyz``/``rpy_deg`` and ``translation: None, rotation: None`` (the
+    ``schema.Transform`` form, already resolved), and a file may not mix the two."""
+    if isinstance(data, list):
+        return [_without_unused_pose_form(x) for x in data]
+    if not isinstance(data, dict):
+        return data
+    unused = ()
+    if set(PROJECT_POSE_KEYS) <= set(data) and all(data.get(k) is None for k in TRANSFORM_POSE_KEYS):
+        unused = TRANSFORM_POSE_KEYS
+    return {k: _without_unused_pose_form(v) for k, v in data.items() if k not in unused}
 
 
 def _trial_key(text: str) -> str:
