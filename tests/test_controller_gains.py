@@ -151,7 +151,7 @@ def test_make_gains_puts_each_yaml_key_into_the_field_the_table_names():
         "robot_adaptation": [1.0, 1.0, 1.0], "load_adaptation": [1.0, 1.0], "force_integral_gain": [0.1],
         "internal_force": [[5.0, 0, 0, 0, 0, 0], [-5.0, 0, 0, 0, 0, 0]], "redundancy_weight": [2.0],
         "redundancy_center": [0.1], "singularity_threshold": 0.01, "singularity_damping": 0.1,
-        "weighting": WeightingConfig(lam=0.5),
+        "weighting": WeightingConfig(lam=0.5), "robust_adaptation": controller_config.RobustAdaptationConfig(sigma=1.0),
     }
     assert set(other) == set(controller_config.GAINS_FIELD)
     reference = make_gains(ControllerConfig(), **base)

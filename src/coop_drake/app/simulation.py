@@ -493,6 +493,7 @@ def build_simulation(
         nominal_q=nominal,
         derived_joint_damping=None if config.joint_damping else inertia.default_joint_damping(),
         derived_load_damping=None if config.load_damping else inertia.default_load_damping(),
+        integration_step=scenario.time_step,  # the Euler step of create_simulator (robust_adaptation)
     )
     controller_args = (
         arm_plants,

@@ -19,6 +19,7 @@ from coop_drake.dynamics.inertial_parameters import load_parameter_violation, ro
 from coop_drake.dynamics.robot_parameters import (BODY_PARAMETER_COUNT, PARAMETER_KINDS, ArmParameterLayout,
                                                   RobotParameterLayout, checked_joint_term_rule)
 from coop_drake.errors import ParameterEstimateError
+from coop_drake.law.adaptation_modifications import AdaptationModifications
 from coop_drake.law.baseline_laws import CONTROLLER_KINDS
 from coop_drake.law.gains import ControllerGains, GainError
 from coop_drake.law.weighting import WeightingSchedule
@@ -88,6 +89,11 @@ GAIN_NAMES = (
     GainName("baseline", "", "the baselines' gains (not the paper's)", "rad/s, 1/s, 1/s², N/m, N·m/rad, …",
              "{joint_frequency, ik_gain, integral_gain, cartesian_stiffness, cartesian_damping, null_stiffness}",
              "not a gain of the law: BaselineConfig"),
+    GainName("robust_adaptation", "modifications",
+             "NOT in the paper: σ-modification, dead zone on ρ, projection of P̂ (46)–(47)",
+             "σ: 1/s per unit of Γ⁻¹; dead zone: as ρ; margin, zone: 1; step: s",
+             "{sigma, dead_zone, dead_zone_width, projection, projection_margin, projection_zone, "
+             "projection_step}; default: all off", "AdaptationModifications"),
 )
 
 #: ControllerGains field of each gain's YAML key (the rows of :data:`GAIN_NAMES` that are gains).
@@ -267,6 +273,44 @@ class InitialEstimateConfig:
 
 
 @dataclasses.dataclass
+class RobustAdaptationConfig:
+    """Robustness modifications of the update laws (46)–(47) that the paper does NOT have;
+    all off by default (README, "Robust adaptation (beyond the paper)";
+    :mod:`coop_drake.law.adaptation_modifications`).
+
+    Attributes:
+        sigma: σ ≥ 0: Ṗ̂ gains −σΓ⁻¹(P̂ − P̂(0)); 0: off.
+        dead_zone: δ_ρ ≥ 0: no Y-driven adaptation while ‖ρ‖ = w_t‖[q̇ − v_r; ẋ − v_o]‖ ≤ δ_ρ.
+        dead_zone_width: ≥ 0, a C¹ ramp from δ_ρ to δ_ρ + width (0: a hard switch).
+        projection: keep each body's, the load's, and the armature and friction
+            estimates physically consistent (pseudo-inertia positive definite, with a margin).
+        projection_margin: ε ∈ (0, 1), the margin relative to the initial estimate.
+        projection_zone: δ > 0, ε + δ ≤ 1: the zone where the outward rate fades out.
+        projection_step: the largest integration step (s); 0: the plant's time step.
+    """
+
+    sigma: float = 0.0
+    dead_zone: float = 0.0
+    dead_zone_width: float = 0.0
+    projection: bool = False
+    projection_margin: float = 0.05
+    projection_zone: float = 0.25
+    projection_step: float = 0.0
+
+    def settings(self, integration_step=None) -> AdaptationModifications:
+        """The validated :class:`AdaptationModifications`; ``integration_step`` (s) is used
+        when ``projection_step`` is 0.
+
+        Raises:
+            GainError: naming ``controller.robust_adaptation.<key>`` and what is allowed.
+        """
+        fields = dataclasses.asdict(self)
+        if self.projection and fields["projection_step"] == 0 and integration_step is not None:
+            fields["projection_step"] = float(integration_step)
+        return AdaptationModifications.build(name="controller.robust_adaptation", **fields)
+
+
+@dataclasses.dataclass
 class BaselineConfig:
     """Gains of the non-adaptive baselines (``controller.kind`` other than ``adaptive``;
     :mod:`coop_drake.systems.baseline_controllers`). All use the nominal parameters,
@@ -361,6 +405,8 @@ class ControllerConfig:
             paper's law) or a baseline, ``pd_gravity``, ``computed_torque_integral`` or
             ``cartesian_impedance`` (:data:`coop_drake.law.baseline_laws.CONTROLLER_KINDS`).
         baseline: the baselines' own gains (:class:`BaselineConfig`).
+        robust_adaptation: modifications of (46)–(47) beyond the paper, off by default
+            (:class:`RobustAdaptationConfig`).
     """
 
     gamma: float = 2.0
@@ -381,6 +427,7 @@ class ControllerConfig:
     model_friction: str = "auto"
     kind: str = "adaptive"
     baseline: BaselineConfig = dataclasses.field(default_factory=BaselineConfig)
+    robust_adaptation: RobustAdaptationConfig = dataclasses.field(default_factory=RobustAdaptationConfig)
 
     def check_kind(self) -> str:
         """``kind``, checked; with a baseline also its gains (:meth:`BaselineConfig.check`).
@@ -456,6 +503,7 @@ def make_gains(
     derived_joint_damping=None,
     derived_load_damping=None,
     parameter_layouts: Sequence[ArmParameterLayout] | None = None,
+    integration_step: float | None = None,
 ) -> ControllerGains:
     """Builds the validated :class:`ControllerGains` of a scenario.
 
@@ -478,6 +526,9 @@ def make_gains(
             ``config.load_damping`` is empty.
         parameter_layouts: each arm's block of P_r
             (``ArmChain.parameter_layout``), which Γ_r⁻¹ follows.
+        integration_step: the simulator's largest step (s), for the projection's step
+            guard when ``robust_adaptation.projection_step`` is 0 (build_simulation
+            gives the plant step).
 
     Raises:
         GainError: naming the YAML key that is wrong and why (also an empty
@@ -532,6 +583,7 @@ def make_gains(
         "weighting": config.weighting.schedule(),
         "singularity_threshold": config.singularity_threshold,
         "singularity_damping": config.singularity_damping,
+        "robust_adaptation": config.robust_adaptation.settings(integration_step),
     }
     return ControllerGains.build(
         dofs=dofs,

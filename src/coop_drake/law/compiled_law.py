@@ -50,6 +50,7 @@ from coop_drake.dynamics.load_regressor import load_regressor_kernel
 from coop_drake.numerics.dense import cholesky_inverse_kernel, jacobi_eigen, min_eigenpair
 from coop_drake.geometry.rotation import (left_jacobian_inverse_apply_kernel, rotation_from_unit_quaternion_kernel,
                                  rotation_log_kernel)
+from coop_drake.law.adaptation_modifications import adaptation_modifier
 from coop_drake.law.layout import (ARM_1_LOAD_POSE, DESIRED_LOAD_STATE, DESIRED_LOAD_STATE_SIZE, LAW_OUTPUT,
                                    LOAD_PARAMETER_COUNT, MEASUREMENT, PARAMETER_RATE_FIELDS)
 
@@ -462,9 +463,10 @@ class CompiledControlLaw:
         layout: their :class:`coop_drake.law.reference_law.ArmLayout` (with M_h of eq. 88).
         p_tool_load, R_tool_load: (k, 3), (k, 3, 3) load COM and orientation in each tool frame.
         gains: the validated :class:`coop_drake.law.gains.ControllerGains`.
+        initial_estimates: (P̂_r(0), P̂_o(0)), needed when ``gains.modifications`` is on.
     """
 
-    def __init__(self, arm_set, layout, p_tool_load, R_tool_load, gains):
+    def __init__(self, arm_set, layout, p_tool_load, R_tool_load, gains, initial_estimates=None):
         self.arms = A = CompiledArmSet(arm_set)
         k = A.k
         self.k, self.n, self.m = k, A.n, layout.m
@@ -495,6 +497,8 @@ class CompiledControlLaw:
         # [P̂_r rate; P̂_o rate] are adjacent: the state derivative without a copy.
         self._law_slices["parameter_rates"] = LAW_OUTPUT.span(PARAMETER_RATE_FIELDS[0], PARAMETER_RATE_FIELDS[-1],
                                                               **law_dims)
+        #: The bound robustness modifications of (46)–(47), or None (the paper's law).
+        self.modifier = adaptation_modifier(gains, arm_set.parameter_layout, initial_estimates)
 
     def measure(self, q, qdot, *, validate: bool = True) -> "CompiledMeasurement":
         """The state-only half (see :func:`coop_drake.law.reference_law.measure_arms`).
@@ -540,6 +544,10 @@ class CompiledControlLaw:
             A.nbody, A.parent, A.qidx, A.pofs, A.joint_params, A.qoff, A.dofs, A.gravity, meas.buffer, self.m,
             meas.qdot, float(w), float(lam), desired, P_r, P_o, int_e_f, self._gamma, self._K_r, self._adaptation_r,
             self._adaptation_o, self._K_o, self._K_f, self._F_Id_load, out)
+        if self.modifier is not None:  # beyond the paper (off by default): modifies Ṗ̂ in the buffer
+            sl = self._law_slices
+            self.modifier.apply_compiled(np.concatenate((P_r, P_o)), out[sl["parameter_rates"]], out[sl["s_r"]],
+                                         out[sl["s_o"]], w)
         return CompiledLawOutput(out, self._law_slices, w, lam)
 
     def internal_force_error(self, meas: "CompiledMeasurement", F_e, *, validate: bool = True):

@@ -13,6 +13,7 @@ import numpy as np
 
 from coop_drake.errors import GainError
 from coop_drake.geometry.grasp import grasp_matrix
+from coop_drake.law.adaptation_modifications import AdaptationModifications
 from coop_drake.law.weighting import WeightingSchedule
 
 #: How :meth:`ControllerGains.build` names each field in its error messages unless
@@ -32,6 +33,7 @@ DEFAULT_FIELD_NAMES = {
     "weighting": "weighting",
     "singularity_threshold": "singularity_threshold",
     "singularity_damping": "singularity_damping",
+    "modifications": "robust_adaptation",
 }
 
 
@@ -105,6 +107,9 @@ class ControllerGains:
             when assumption A4 fails; see
             :func:`coop_drake.dynamics.redundancy.singularity_robust_pinv_and_dot`); 0 disables it.
         singularity_damping: the damping factor reached at σ_min = 0.
+        modifications: robustness modifications of (46)–(47) that the paper does not
+            have (σ-modification, dead zone on ρ, projection;
+            :mod:`coop_drake.law.adaptation_modifications`); the default is all off.
     """
 
     gamma: float
@@ -120,6 +125,7 @@ class ControllerGains:
     weighting: WeightingSchedule
     singularity_threshold: float = 0.0
     singularity_damping: float = 0.0
+    modifications: AdaptationModifications = AdaptationModifications()
 
     @staticmethod
     def build(
@@ -142,6 +148,7 @@ class ControllerGains:
         singularity_damping: float = 0.05,
         internal_force_tol: float = 1e-9,
         names: dict | None = None,
+        modifications: AdaptationModifications | None = None,
     ) -> "ControllerGains":
         """Checks every gain and returns the validated set.
 
@@ -152,6 +159,7 @@ class ControllerGains:
             grasp_offsets_load: (k, 3) r_i in the load frame (contact point minus
                 load centre of mass), used to check G F_I,d = 0.
             internal_force_tol: tolerance of ‖G F_I,d‖ relative to ‖F_I,d‖.
+            modifications: validated :class:`AdaptationModifications` (None: all off).
             names: field name -> how error messages call it (default
                 :data:`DEFAULT_FIELD_NAMES`; fields not given keep their default).
             Other arguments: see the class attributes; matrices may be given as a
@@ -215,9 +223,16 @@ class ControllerGains:
         for field, val in (("singularity_threshold", singularity_threshold), ("singularity_damping", singularity_damping)):
             if not (np.isfinite(val) and val >= 0.0):
                 raise GainError(f"{name[field]} must be >= 0, got {val}")
+        modifications = AdaptationModifications() if modifications is None else modifications
+        if not isinstance(modifications, AdaptationModifications):
+            raise GainError(f"{name['modifications']} must be an AdaptationModifications")
+        if modifications.enabled and (np.any(adaptation_r - np.diag(np.diag(adaptation_r)))
+                                      or np.any(adaptation_o - np.diag(np.diag(adaptation_o)))):
+            raise GainError(f"{name['modifications']} needs diagonal adaptation gains "
+                            f"({name['adaptation_r']}, {name['adaptation_o']})")
         return ControllerGains(
             gamma=gamma, mu=mu, K_r=K_r, K_o=K_o, adaptation_r=adaptation_r,
             adaptation_o=adaptation_o, K_f=K_f, internal_force_load=F_Id, q_c=q_c, M_h=M_h,
             weighting=weighting, singularity_threshold=float(singularity_threshold),
-            singularity_damping=float(singularity_damping),
+            singularity_damping=float(singularity_damping), modifications=modifications,
         )

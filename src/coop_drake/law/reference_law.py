@@ -39,6 +39,7 @@ import dataclasses
 import numpy as np
 
 from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
+from coop_drake.law.adaptation_modifications import adaptation_modifier
 from coop_drake.dynamics.load_regressor import load_regressor_reference
 from coop_drake.dynamics.redundancy import (jacobian_condition, null_space_term_and_rate,
                                             singularity_robust_pinv_and_dot)
@@ -308,12 +309,16 @@ class NumpyControlLaw:
         layout: their :class:`ArmLayout`.
         p_tool_load, R_tool_load: (k, 3), (k, 3, 3) load COM and orientation in each tool frame.
         gains: the validated :class:`coop_drake.law.gains.ControllerGains`.
+        initial_estimates: (P̂_r(0), P̂_o(0)), needed when ``gains.modifications`` is on
+            (:func:`adaptation_modifier`).
     """
 
-    def __init__(self, arm_set, layout, p_tool_load, R_tool_load, gains):
+    def __init__(self, arm_set, layout, p_tool_load, R_tool_load, gains, initial_estimates=None):
         self.arm_set, self.layout, self.gains = arm_set, layout, gains
         self.p_tool_load = np.asarray(p_tool_load, dtype=float)
         self.R_tool_load = np.asarray(R_tool_load, dtype=float)
+        #: The bound robustness modifications of (46)–(47), or None (the paper's law).
+        self.modifier = adaptation_modifier(gains, arm_set.parameter_layout, initial_estimates)
 
     def measure(self, q, qdot, *, validate: bool = True) -> ArmMeasurement:
         """The state-only half at the measured (q, q̇) (stacked, (n,) each); this
@@ -322,8 +327,13 @@ class NumpyControlLaw:
 
     def evaluate(self, meas: ArmMeasurement, t: float, desired, P_r, P_o, int_e_f, *,
                  validate: bool = True) -> ControlLawOutput:
-        """The time-dependent half at time t (see :func:`evaluate_control_law`)."""
-        return evaluate_control_law(meas, self.layout, t, desired, P_r, P_o, int_e_f, self.gains)
+        """The time-dependent half at time t (see :func:`evaluate_control_law`), with the
+        robustness modifications of ``gains.modifications`` applied to Ṗ̂ when they are on."""
+        out = evaluate_control_law(meas, self.layout, t, desired, P_r, P_o, int_e_f, self.gains)
+        if self.modifier is not None:
+            rates = self.modifier.apply_numpy(np.concatenate((P_r, P_o)), out.parameter_rates, out.s_r, out.s_o, out.w)
+            out.P_r_dot, out.P_o_dot = rates[:out.P_r_dot.size], rates[out.P_r_dot.size:]
+        return out
 
     def internal_force_error(self, meas: ArmMeasurement, F_e, *, validate: bool = True):
         """(F_I, e_f) of the measured wrenches F_e (see :func:`internal_force_error`)."""

@@ -195,7 +195,8 @@ class AdaptiveCooperativeController(LeafSystem):
         self.grasp_offsets_load = np.array([X.translation() for X in grasp_poses])  # r_i in the load frame
         law_class = CompiledControlLaw if backend == "compiled" else NumpyControlLaw
         #: The law's implementation (``measure`` and ``evaluate``), see ``backend``.
-        self.law = law_class(self.arm_set, self.layout, self._p_tool_load, self._R_tool_load, gains)
+        self.law = law_class(self.arm_set, self.layout, self._p_tool_load, self._R_tool_load, gains,
+                             initial_estimates=(P_r0, P_o0))  # P̂(0), for gains.modifications
         self.backend = backend
         self._check = bool(check_inputs)
         #: How often each half of the law was computed (for benchmarks and tests).
