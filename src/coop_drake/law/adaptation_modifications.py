@@ -223,8 +223,8 @@ def modify_rates_numpy(mod: "AdaptationModifier", P, rates, s_r, s_o, w) -> np.n
         sf, sz = mod.scalar_floor, mod.scalar_zone
         c = np.where(sz > 0.0, np.clip((sf + sz - x) / np.where(sz > 0.0, sz, 1.0), 0.0, 1.0),
                      (x <= sf).astype(float))
-        xd = np.where(xd < 0.0, xd * (1.0 - c), xd)  # Γ⁻¹-metric projection of one coordinate
-        out[j] = xd * _step_scale_numpy(x - sf, xd, s.projection_step) / mod.scalar_scale
+        keep = np.where(xd < 0.0, 1.0 - c, 1.0)  # Γ⁻¹-metric projection of one coordinate
+        out[j] *= keep * _step_scale_numpy(x - sf, keep * xd, s.projection_step)
     out[mod.frozen_index] = 0.0
     return out
 
@@ -326,9 +326,8 @@ def modify_rates_kernel(P, P0, rates, s_r, s_o, w, gain, sigma, dead_zone, dead_
             c = min(1.0, max(0.0, (sf + sz - x) / sz))
         else:
             c = 1.0 if x <= sf else 0.0
-        if xd < 0.0:
-            xd *= 1.0 - c
-        rates[j] = xd * _step_scale_kernel(x - sf, xd, step) / scalar_scale[g]
+        keep = 1.0 - c if xd < 0.0 else 1.0
+        rates[j] *= keep * _step_scale_kernel(x - sf, keep * xd, step)
     for j in frozen_index:
         rates[j] = 0.0
 

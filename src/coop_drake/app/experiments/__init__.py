@@ -16,6 +16,9 @@ function that simulates, writes PNG figures and a ``results.json`` into
   error of the identifiable parameter combinations, point-to-point against multisine.
 * ``baselines`` — the adaptive law against joint PD + gravity, computed torque with
   integral action and Cartesian impedance, with wrong parameters and a payload change.
+* ``robust_adaptation`` — the paper's update laws against σ-modification, a dead zone on ρ
+  and projection onto physically consistent estimates (none of them in the paper), under
+  q̇ noise, a wrist-sensor bias and a payload change.
 
 Use :func:`run_experiment` (also ``coop-drake experiment NAME``).
 """
@@ -26,7 +29,8 @@ import importlib
 
 from coop_drake.app.experiments.common import ExperimentError
 
-EXPERIMENTS = ("claims", "ablations", "weighting", "payload_change", "self_motion", "excitation", "baselines")
+EXPERIMENTS = ("claims", "ablations", "weighting", "payload_change", "self_motion", "excitation", "baselines",
+               "robust_adaptation")
 
 __all__ = ["EXPERIMENTS", "ExperimentError", "run_experiment"]
 
