@@ -11,6 +11,7 @@ symbol, unit and shape; :func:`make_gains` maps the keys through it and README's
 
 import dataclasses
 import math
+import typing
 from typing import Sequence
 
 import numpy as np
@@ -272,42 +273,36 @@ class InitialEstimateConfig:
         return est
 
 
-@dataclasses.dataclass
-class RobustAdaptationConfig:
-    """Robustness modifications of the update laws (46)–(47) that the paper does NOT have;
-    all off by default (README, "Robust adaptation (beyond the paper)";
-    :mod:`coop_drake.law.adaptation_modifications`).
+def _robust_adaptation_settings(self, integration_step=None) -> AdaptationModifications:
+    """The validated :class:`AdaptationModifications`; ``integration_step`` (s) is used when
+    ``projection_step`` is 0.
 
-    Attributes:
-        sigma: σ ≥ 0: Ṗ̂ gains −σΓ⁻¹(P̂ − P̂(0)); 0: off.
-        dead_zone: δ_ρ ≥ 0: no Y-driven adaptation while ‖ρ‖ = w_t‖[q̇ − v_r; ẋ − v_o]‖ ≤ δ_ρ.
-        dead_zone_width: ≥ 0, a C¹ ramp from δ_ρ to δ_ρ + width (0: a hard switch).
-        projection: keep each body's, the load's, and the armature and friction
-            estimates physically consistent (pseudo-inertia positive definite, with a margin).
-        projection_margin: ε ∈ (0, 1), the margin relative to the initial estimate.
-        projection_zone: δ > 0, ε + δ ≤ 1: the zone where the outward rate fades out.
-        projection_step: the largest integration step (s); 0: the plant's time step.
+    Raises:
+        GainError: naming ``controller.robust_adaptation.<key>`` and what is allowed.
     """
+    fields = dataclasses.asdict(self)
+    if self.projection and fields["projection_step"] == 0 and integration_step is not None:
+        fields["projection_step"] = float(integration_step)
+    return AdaptationModifications.build(name="controller.robust_adaptation", **fields)
 
-    sigma: float = 0.0
-    dead_zone: float = 0.0
-    dead_zone_width: float = 0.0
-    projection: bool = False
-    projection_margin: float = 0.05
-    projection_zone: float = 0.25
-    projection_step: float = 0.0
 
-    def settings(self, integration_step=None) -> AdaptationModifications:
-        """The validated :class:`AdaptationModifications`; ``integration_step`` (s) is used
-        when ``projection_step`` is 0.
+_MODIFICATION_TYPES = typing.get_type_hints(AdaptationModifications)
+#: The ``controller.robust_adaptation`` section: the fields of
+#: :class:`~coop_drake.law.adaptation_modifications.AdaptationModifications` (same names,
+#: types and defaults), as a mutable dataclass the YAML loader fills.
+RobustAdaptationConfig = dataclasses.make_dataclass(
+    "RobustAdaptationConfig",
+    [(f.name, _MODIFICATION_TYPES[f.name], dataclasses.field(default=f.default))
+     for f in dataclasses.fields(AdaptationModifications)],
+    namespace={"__module__": __name__, "settings": _robust_adaptation_settings, "__doc__": (
+        """Robustness modifications of the update laws (46)–(47) that the paper does NOT have;
+all off by default (README, "Robust adaptation (beyond the paper)").
 
-        Raises:
-            GainError: naming ``controller.robust_adaptation.<key>`` and what is allowed.
-        """
-        fields = dataclasses.asdict(self)
-        if self.projection and fields["projection_step"] == 0 and integration_step is not None:
-            fields["projection_step"] = float(integration_step)
-        return AdaptationModifications.build(name="controller.robust_adaptation", **fields)
+Its fields are those of :class:`coop_drake.law.adaptation_modifications.AdaptationModifications`
+(sigma, dead_zone, dead_zone_width, projection, projection_margin, projection_zone,
+projection_step); ``projection_step`` 0 means the plant's time step (:meth:`settings`).
+""")},
+)
 
 
 @dataclasses.dataclass

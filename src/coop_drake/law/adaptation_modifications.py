@@ -176,8 +176,8 @@ class AdaptationModifications:
 # --------------------------------------------------------------------------------------
 
 
-def dead_zone_factor(norm_rho: float, threshold: float, width: float) -> float:
-    """f(‖ρ‖): 0 up to ``threshold``, 1 from ``threshold + width``, a C¹ smoothstep between."""
+def dead_zone_factor(norm_rho, threshold, width):
+    """f(‖ρ‖): 0 up to ``threshold``, 1 from ``threshold + width``, a C¹ smoothstep between (floats)."""
     if norm_rho <= threshold:
         return 0.0
     if norm_rho >= threshold + width:
@@ -242,14 +242,8 @@ def _step_scale_numpy(distance, mu, h) -> np.ndarray:
 # --------------------------------------------------------------------------------------
 
 
-@_jit
-def _dead_zone_factor_kernel(norm_rho, threshold, width):
-    if norm_rho <= threshold:
-        return 0.0
-    if norm_rho >= threshold + width:
-        return 1.0
-    x = (norm_rho - threshold) / width
-    return x * x * (3.0 - 2.0 * x)
+#: :func:`dead_zone_factor` compiled (the numpy path calls the Python function itself).
+_dead_zone_factor_kernel = _jit(dead_zone_factor)
 
 
 @_jit
