@@ -21,7 +21,7 @@ def _check(results, names, duration):
         assert row["status"] == "completed", name
         assert row["simulated_s"] == pytest.approx(duration, abs=0.01)
     for name in names:
-        if VARIANTS[name].get("projection"):
+        if VARIANTS[name].get("projection") and "projection_step" not in VARIANTS[name]:
             # Projection: every logged sample physical, and never below the margin.
             assert rows[name]["physical_percent"] == 100.0
             assert rows[name]["first_nonphysical_s"] is None

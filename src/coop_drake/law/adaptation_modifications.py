@@ -30,11 +30,11 @@ friction a ≥ ε a(0) (a ≥ 0 when a(0) = 0). λ = λ_min(J̃(π̂)) is concav
   P̃ᵀ∇λ ≤ 0 where the correction acts, so the correction only makes V̇ of eq. (54) more
   negative: Theorem 1's argument is unchanged.
 * a step guard for the explicit Euler step h that integrates P̂ (the plant step,
-  README "Performance"): with μ = λ_min(J̃(Ṗ̂)) < 0, Weyl's inequality gives
-  λ_min(J̃(π̂ + αhṖ̂)) ≥ λ + αhμ; the body's rate is scaled by
-  α = min(1, (1 − KEEP)(λ − ε)/(−hμ)), so one step keeps at least KEEP of the distance
-  λ − ε, whatever the gain: the estimate never leaves the set (also for any step
-  shorter than h). α < 1 only when a single step would eat half the margin.
+  README "Performance"): with A = J̃(π̂) − ε·1 ≻ 0 written A = W⁻ᵀW⁻¹ and
+  μ = λ_min(WᵀJ̃(Ṗ̂)W), A + αhJ̃(Ṗ̂) ⪰ (1 + αhμ)A; the body's rate is scaled by
+  α = min(1, (1 − KEEP)/(−hμ)) when μ < 0, so one step keeps J̃ − ε·1 ⪰ KEEP·A ≻ 0,
+  whatever the gain: the estimate never leaves the set (also for any step shorter
+  than h). α < 1 only when a single step would take away half of A in some direction.
 
 A body whose initial estimate is all zero (massless in the model) has no pseudo-inertia
 to keep positive: under projection its rate is zero (it stays massless).
@@ -55,7 +55,7 @@ import numpy as np
 
 from coop_drake.dynamics.robot_parameters import BODY_PARAMETER_COUNT
 from coop_drake.errors import GainError, ParameterEstimateError
-from coop_drake.numerics.dense import jacobi_eigen, min_eigenpair
+from coop_drake.numerics.dense import jacobi_eigen
 
 __all__ = [
     "KEEP",
@@ -72,8 +72,10 @@ __all__ = [
 
 _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
-#: The fraction of the distance λ − ε to the margin that one Euler step must keep.
+#: The fraction of J̃ − ε·1 (in the matrix order) that one Euler step must keep.
 KEEP = 0.5
+#: The smallest λ_i − ε the step guard divides by (only reached by an estimate already on the margin).
+TINY = 1e-30
 
 
 def body_pseudo_inertia_basis() -> np.ndarray:
@@ -212,8 +214,11 @@ def modify_rates_numpy(mod: "AdaptationModifier", P, rates, s_r, s_o, w) -> np.n
     act = (lam_dot < 0.0) & (c > 0.0) & (den > 0.0)
     coef = np.where(act, c * lam_dot / np.where(den > 0.0, den, 1.0), 0.0)
     rate = rate - coef[:, None] * gain * grad
-    mu = np.linalg.eigvalsh(np.einsum("gi,gijk->gjk", rate, E))[:, 0]
-    alpha = _step_scale_numpy(lam - floor, mu, s.projection_step)
+    # Step guard: with A = J̃ − ε1 = W⁻ᵀW⁻¹ (W = V diag((λ_i − ε)^-½)), A + αhM ⪰ (1 + αhμ)A for
+    # μ = λ_min(WᵀMW), M = J̃(Ṗ̂).
+    W = vec / np.sqrt(np.maximum(ev - floor, TINY))[:, None, :]
+    N = np.einsum("gji,gjk,gkl->gil", W, np.einsum("gi,gijk->gjk", rate, E), W)
+    alpha = _step_scale_numpy(1.0, np.linalg.eigvalsh(N)[:, 0], s.projection_step)
     rate = rate * alpha[:, None]
     out[idx[valid]] = rate[valid]
     # Scalar groups (armatures, frictions): x = a / scale ≥ floor.
@@ -276,6 +281,7 @@ def modify_rates_kernel(P, P0, rates, s_r, s_o, w, gain, sigma, dead_zone, dead_
     top = margin + zone
     Jt = np.empty((4, 4))
     M = np.empty((4, 4))
+    N = np.empty((4, 4))
     grad = np.empty(group_index.shape[1])
     for g in range(group_index.shape[0]):
         idx = group_index[g]
@@ -284,7 +290,13 @@ def modify_rates_kernel(P, P0, rates, s_r, s_o, w, gain, sigma, dead_zone, dead_
         for i in range(idx.shape[0]):
             if idx[i] < total:
                 Jt += P[idx[i]] * E[i]
-        lam, u = min_eigenpair(Jt)
+        ev, V = jacobi_eigen(Jt)
+        best = 0
+        for a in range(1, 4):
+            if ev[a] < ev[best]:
+                best = a
+        lam = ev[best]
+        u = V[:, best]
         lam_dot = 0.0
         den = 0.0
         for i in range(idx.shape[0]):
@@ -306,8 +318,19 @@ def modify_rates_kernel(P, P0, rates, s_r, s_o, w, gain, sigma, dead_zone, dead_
         for i in range(idx.shape[0]):
             if idx[i] < total:
                 M += rates[idx[i]] * E[i]
-        ev, _ = jacobi_eigen(M)
-        alpha = _step_scale_kernel(lam - margin, ev.min(), step)
+        for b in range(4):  # W = V diag((λ_b − ε)^-½), N = WᵀMW (see modify_rates_numpy)
+            scale = 1.0 / math.sqrt(max(ev[b] - margin, TINY))
+            for a in range(4):
+                V[a, b] *= scale
+        for a in range(4):
+            for b in range(4):
+                x = 0.0
+                for c in range(4):
+                    for d in range(4):
+                        x += V[c, a] * M[c, d] * V[d, b]
+                N[a, b] = x
+        ev_N, _ = jacobi_eigen(N)
+        alpha = _step_scale_kernel(1.0, ev_N.min(), step)
         for i in range(idx.shape[0]):
             if idx[i] < total:
                 rates[idx[i]] *= alpha

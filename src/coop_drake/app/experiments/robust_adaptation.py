@@ -52,6 +52,9 @@ VARIANTS = {
     "sigma": {"sigma": 0.5},
     "dead_zone": {"dead_zone": 3.0, "dead_zone_width": 1.0},
     "all_three": {"projection": True, "sigma": 0.5, "dead_zone": 3.0, "dead_zone_width": 1.0},
+    # The continuous-time projection alone: a step bound 10⁶ × below the real 1 ms step, so the
+    # step guard never acts (shows why it is needed under explicit Euler).
+    "projection_without_step_guard": {"projection": True, "projection_step": 1e-9},
 }
 
 __all__ = ["VARIANTS", "estimates_physical", "relative_pseudo_inertia_margins", "run"]
