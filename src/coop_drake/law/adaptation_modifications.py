@@ -289,35 +289,59 @@ def modify_rates_kernel(P, P0, rates, s_r, s_o, w, gain, sigma, dead_zone, dead_
         Jt[:, :] = 0.0
         for i in range(idx.shape[0]):
             if idx[i] < total:
-                Jt += P[idx[i]] * E[i]
-        ev, V = jacobi_eigen(Jt)
-        best = 0
-        for a in range(1, 4):
-            if ev[a] < ev[best]:
-                best = a
-        lam = ev[best]
-        u = V[:, best]
-        lam_dot = 0.0
-        den = 0.0
-        for i in range(idx.shape[0]):
-            x = 0.0
-            for a in range(4):
-                for b in range(4):
-                    x += u[a] * E[i, a, b] * u[b]
-            grad[i] = x
-            if idx[i] < total:
-                lam_dot += x * rates[idx[i]]
-                den += gain[idx[i]] * x * x
-        c = min(1.0, max(0.0, (top - lam) / zone))
-        if lam_dot < 0.0 and c > 0.0 and den > 0.0:
-            coef = c * lam_dot / den
+                for a in range(4):
+                    for b in range(4):
+                        Jt[a, b] += P[idx[i]] * E[i, a, b]
+        # Gershgorin: lower ≤ λ_min(J̃). Where it shows λ ≥ ε + δ (c = 0) the eigen-solve is skipped.
+        lower = np.inf
+        for a in range(4):
+            x = Jt[a, a]
+            for b in range(4):
+                if b != a:
+                    x -= abs(Jt[a, b])
+            lower = min(lower, x)
+        solved = lower < top
+        if solved:
+            ev, V = jacobi_eigen(Jt)
+            best = 0
+            for a in range(1, 4):
+                if ev[a] < ev[best]:
+                    best = a
+            lam = ev[best]
+            lower = lam
+            u = V[:, best]
+            lam_dot = 0.0
+            den = 0.0
             for i in range(idx.shape[0]):
+                x = 0.0
+                for a in range(4):
+                    for b in range(4):
+                        x += u[a] * E[i, a, b] * u[b]
+                grad[i] = x
                 if idx[i] < total:
-                    rates[idx[i]] -= coef * gain[idx[i]] * grad[i]
+                    lam_dot += x * rates[idx[i]]
+                    den += gain[idx[i]] * x * x
+            c = min(1.0, max(0.0, (top - lam) / zone))
+            if lam_dot < 0.0 and c > 0.0 and den > 0.0:
+                coef = c * lam_dot / den
+                for i in range(idx.shape[0]):
+                    if idx[i] < total:
+                        rates[idx[i]] -= coef * gain[idx[i]] * grad[i]
         M[:, :] = 0.0
         for i in range(idx.shape[0]):
             if idx[i] < total:
-                M += rates[idx[i]] * E[i]
+                for a in range(4):
+                    for b in range(4):
+                        M[a, b] += rates[idx[i]] * E[i, a, b]
+        # ‖WᵀMW‖₂ ≤ ‖M‖_F / (λ_min − ε): where h times that is ≤ 1 − KEEP, α = 1 without solving.
+        fro = 0.0
+        for a in range(4):
+            for b in range(4):
+                fro += M[a, b] * M[a, b]
+        if lower > margin and step * math.sqrt(fro) <= (1.0 - KEEP) * (lower - margin):
+            continue
+        if not solved:
+            ev, V = jacobi_eigen(Jt)
         for b in range(4):  # W = V diag((λ_b − ε)^-½), N = WᵀMW (see modify_rates_numpy)
             scale = 1.0 / math.sqrt(max(ev[b] - margin, TINY))
             for a in range(4):
