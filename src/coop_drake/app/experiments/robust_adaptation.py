@@ -12,8 +12,9 @@ Measured per variant, from the log (one sample per 5 ms):
 
 * parameter drift ‖P̂(t) − P̂(0)‖ and the distance ‖P̂(t) − P‖ to the true values
   (P the TRUE parameters, the load's after the change), raw entries (kg, kg·m, kg·m²);
-* tracking: RMS of the TRUE load position error during the hold, its value at the
-  end, the largest error after the payload change, the final orientation error;
+* tracking: RMS of the TRUE load position error over the run and during the hold
+  (from 1 s after the move), its largest value before and after the payload change, its
+  value at the end, the final orientation error; the RMS internal-force error in the hold;
 * the fraction of logged samples whose estimates are all physical (every arm body
   and the load a rigid body, :mod:`coop_drake.dynamics.inertial_parameters`; armatures
   and frictions ≥ 0), the first time one is not, and the smallest
@@ -125,6 +126,8 @@ def _run_variant(sc, name: str, settings: dict, duration: float, faults: FaultCo
         "final_drift": float(drift[-1]), "max_drift": float(drift.max()),
         "final_distance_to_true": float(distance[-1]), "initial_distance_to_true": float(distance[0]),
         "load_mass_estimate_final_kg": float(P.values[-1, s_r]), "load_mass_true_final_kg": float(true_t[-1, s_r]),
+        "rms_position_error_mm": float(1e3 * np.sqrt(np.mean(ep ** 2))),
+        "max_position_error_before_change_mm": float(1e3 * ep[~after].max()),
         "hold_rms_position_error_mm": float(1e3 * np.sqrt(np.mean(ep[hold] ** 2))) if hold.any() else None,
         "final_position_error_mm": float(1e3 * ep[-1]),
         "max_position_error_after_change_mm": float(1e3 * ep[after].max()) if after.any() else None,
@@ -182,6 +185,8 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, v
     columns = [("variant", "variant"), ("physical_percent", "physical samples (%)"),
                ("min_relative_pseudo_inertia", "min λ_min(J̃)"), ("final_drift", "‖P̂(T) − P̂(0)‖"),
                ("final_distance_to_true", "‖P̂(T) − P‖"), ("load_mass_estimate_final_kg", "m̂_load(T) (kg)"),
+               ("rms_position_error_mm", "RMS ‖e_p‖ (mm)"),
+               ("max_position_error_before_change_mm", "max ‖e_p‖ before change (mm)"),
                ("hold_rms_position_error_mm", "hold RMS ‖e_p‖ (mm)"), ("final_position_error_mm", "final ‖e_p‖ (mm)"),
                ("max_position_error_after_change_mm", "max ‖e_p‖ after change (mm)"),
                ("hold_rms_internal_force_error_N", "hold RMS ‖e_f‖ (N)")]
