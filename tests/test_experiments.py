@@ -30,7 +30,7 @@ def test_bad_name_duration_and_option_are_clear_errors(tmp_path):
     with pytest.raises(SystemExit):
         main(["experiment", "nope"])
     assert set(EXPERIMENTS) == {"claims", "ablations", "weighting", "payload_change", "self_motion", "excitation",
-                                "baselines"}
+                                "baselines", "robust_adaptation"}
 
 
 @pytest.fixture(scope="module")
