@@ -259,6 +259,17 @@ def _step_scale_kernel(distance, mu, h):
 
 
 @_jit
+def _combine_kernel(values, idx, E, out):
+    """out = Σ_i values[idx_i] E_i over the entries with idx_i < len(values) (J̃ of a group)."""
+    out[:, :] = 0.0
+    for i in range(idx.shape[0]):
+        if idx[i] < values.shape[0]:
+            for a in range(4):
+                for b in range(4):
+                    out[a, b] += values[idx[i]] * E[i, a, b]
+
+
+@_jit
 def modify_rates_kernel(P, P0, rates, s_r, s_o, w, gain, sigma, dead_zone, dead_zone_width, projection, margin,
                         zone, step, group_index, group_basis, scalar_index, scalar_scale, scalar_floor, scalar_zone,
                         frozen_index):
@@ -286,12 +297,7 @@ def modify_rates_kernel(P, P0, rates, s_r, s_o, w, gain, sigma, dead_zone, dead_
     for g in range(group_index.shape[0]):
         idx = group_index[g]
         E = group_basis[g]
-        Jt[:, :] = 0.0
-        for i in range(idx.shape[0]):
-            if idx[i] < total:
-                for a in range(4):
-                    for b in range(4):
-                        Jt[a, b] += P[idx[i]] * E[i, a, b]
+        _combine_kernel(P, idx, E, Jt)
         # Gershgorin: lower ≤ λ_min(J̃). Where it shows λ ≥ ε + δ (c = 0) the eigen-solve is skipped.
         lower = np.inf
         for a in range(4):
@@ -327,12 +333,7 @@ def modify_rates_kernel(P, P0, rates, s_r, s_o, w, gain, sigma, dead_zone, dead_
                 for i in range(idx.shape[0]):
                     if idx[i] < total:
                         rates[idx[i]] -= coef * gain[idx[i]] * grad[i]
-        M[:, :] = 0.0
-        for i in range(idx.shape[0]):
-            if idx[i] < total:
-                for a in range(4):
-                    for b in range(4):
-                        M[a, b] += rates[idx[i]] * E[i, a, b]
+        _combine_kernel(rates, idx, E, M)
         # ‖WᵀMW‖₂ ≤ ‖M‖_F / (λ_min − ε): where h times that is ≤ 1 − KEEP, α = 1 without solving.
         fro = 0.0
         for a in range(4):
