@@ -68,6 +68,9 @@ _PUBLIC = {
     "ControllerGains": "coop_drake.law.gains",
     "damping_from_inertia": "coop_drake.law.gain_design",
     "WeightingSchedule": "coop_drake.law.weighting",
+    # robustness modifications of (46)-(47) beyond the paper (off by default)
+    "AdaptationModifications": "coop_drake.law.adaptation_modifications",
+    "RobustAdaptationConfig": "coop_drake.config.controller_config",
     # trajectories
     "LoadTrajectory": "coop_drake.trajectories.load_trajectory",
     "PointToPoint": "coop_drake.trajectories.load_trajectory",
