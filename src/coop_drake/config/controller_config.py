@@ -11,6 +11,7 @@ symbol, unit and shape; :func:`make_gains` maps the keys through it and README's
 
 import dataclasses
 import math
+import typing
 from typing import Sequence
 
 import numpy as np
@@ -19,6 +20,7 @@ from coop_drake.dynamics.inertial_parameters import load_parameter_violation, ro
 from coop_drake.dynamics.robot_parameters import (BODY_PARAMETER_COUNT, PARAMETER_KINDS, ArmParameterLayout,
                                                   RobotParameterLayout, checked_joint_term_rule)
 from coop_drake.errors import ParameterEstimateError
+from coop_drake.law.adaptation_modifications import AdaptationModifications
 from coop_drake.law.baseline_laws import CONTROLLER_KINDS
 from coop_drake.law.gains import ControllerGains, GainError
 from coop_drake.law.weighting import WeightingSchedule
@@ -88,6 +90,11 @@ GAIN_NAMES = (
     GainName("baseline", "", "the baselines' gains (not the paper's)", "rad/s, 1/s, 1/s², N/m, N·m/rad, …",
              "{joint_frequency, ik_gain, integral_gain, cartesian_stiffness, cartesian_damping, null_stiffness}",
              "not a gain of the law: BaselineConfig"),
+    GainName("robust_adaptation", "modifications",
+             "NOT in the paper: σ-modification, dead zone on ρ, projection of P̂ (46)–(47)",
+             "σ: 1/s per unit of Γ⁻¹; dead zone: as ρ; margin, zone: 1; step: s",
+             "{sigma, dead_zone, dead_zone_width, projection, projection_margin, projection_zone, "
+             "projection_step}; default: all off", "AdaptationModifications"),
 )
 
 #: ControllerGains field of each gain's YAML key (the rows of :data:`GAIN_NAMES` that are gains).
@@ -266,6 +273,38 @@ class InitialEstimateConfig:
         return est
 
 
+def _robust_adaptation_settings(self, integration_step=None) -> AdaptationModifications:
+    """The validated :class:`AdaptationModifications`; ``integration_step`` (s) is used when
+    ``projection_step`` is 0.
+
+    Raises:
+        GainError: naming ``controller.robust_adaptation.<key>`` and what is allowed.
+    """
+    fields = dataclasses.asdict(self)
+    if self.projection and fields["projection_step"] == 0 and integration_step is not None:
+        fields["projection_step"] = float(integration_step)
+    return AdaptationModifications.build(name="controller.robust_adaptation", **fields)
+
+
+_MODIFICATION_TYPES = typing.get_type_hints(AdaptationModifications)
+#: The ``controller.robust_adaptation`` section: the fields of
+#: :class:`~coop_drake.law.adaptation_modifications.AdaptationModifications` (same names,
+#: types and defaults), as a mutable dataclass the YAML loader fills.
+RobustAdaptationConfig = dataclasses.make_dataclass(
+    "RobustAdaptationConfig",
+    [(f.name, _MODIFICATION_TYPES[f.name], dataclasses.field(default=f.default))
+     for f in dataclasses.fields(AdaptationModifications)],
+    namespace={"__module__": __name__, "settings": _robust_adaptation_settings, "__doc__": (
+        """Robustness modifications of the update laws (46)–(47) that the paper does NOT have;
+all off by default (README, "Robust adaptation (beyond the paper)").
+
+Its fields are those of :class:`coop_drake.law.adaptation_modifications.AdaptationModifications`
+(sigma, dead_zone, dead_zone_width, projection, projection_margin, projection_zone,
+projection_step); ``projection_step`` 0 means the plant's time step (:meth:`settings`).
+""")},
+)
+
+
 @dataclasses.dataclass
 class BaselineConfig:
     """Gains of the non-adaptive baselines (``controller.kind`` other than ``adaptive``;
@@ -361,6 +400,8 @@ class ControllerConfig:
             paper's law) or a baseline, ``pd_gravity``, ``computed_torque_integral`` or
             ``cartesian_impedance`` (:data:`coop_drake.law.baseline_laws.CONTROLLER_KINDS`).
         baseline: the baselines' own gains (:class:`BaselineConfig`).
+        robust_adaptation: modifications of (46)–(47) beyond the paper, off by default
+            (:class:`RobustAdaptationConfig`).
     """
 
     gamma: float = 2.0
@@ -381,6 +422,7 @@ class ControllerConfig:
     model_friction: str = "auto"
     kind: str = "adaptive"
     baseline: BaselineConfig = dataclasses.field(default_factory=BaselineConfig)
+    robust_adaptation: RobustAdaptationConfig = dataclasses.field(default_factory=RobustAdaptationConfig)
 
     def check_kind(self) -> str:
         """``kind``, checked; with a baseline also its gains (:meth:`BaselineConfig.check`).
@@ -456,6 +498,7 @@ def make_gains(
     derived_joint_damping=None,
     derived_load_damping=None,
     parameter_layouts: Sequence[ArmParameterLayout] | None = None,
+    integration_step: float | None = None,
 ) -> ControllerGains:
     """Builds the validated :class:`ControllerGains` of a scenario.
 
@@ -478,6 +521,9 @@ def make_gains(
             ``config.load_damping`` is empty.
         parameter_layouts: each arm's block of P_r
             (``ArmChain.parameter_layout``), which Γ_r⁻¹ follows.
+        integration_step: the simulator's largest step (s), for the projection's step
+            guard when ``robust_adaptation.projection_step`` is 0 (build_simulation
+            gives the plant step).
 
     Raises:
         GainError: naming the YAML key that is wrong and why (also an empty
@@ -532,6 +578,7 @@ def make_gains(
         "weighting": config.weighting.schedule(),
         "singularity_threshold": config.singularity_threshold,
         "singularity_damping": config.singularity_damping,
+        "robust_adaptation": config.robust_adaptation.settings(integration_step),
     }
     return ControllerGains.build(
         dofs=dofs,
