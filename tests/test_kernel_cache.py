@@ -1,58 +1,118 @@
-"""numba's cache of the package's kernels is dropped when any kernel source changes
-(coop_drake.numerics.kernel_cache): a kernel inlining another module's kernel must not
-keep the old callee."""
+"""numba's cache of the package's kernels (coop_drake.numerics.kernel_cache): kept in a
+per-user folder keyed by the kernel sources (a kernel inlining another module's kernel
+never keeps an old callee; nothing is written into the installed package), announced on
+stderr while it compiles, and a user's own kernels are left to numba's defaults."""
 
 from __future__ import annotations
 
+import os
 import pathlib
+import subprocess
+import sys
+import textwrap
+import time
 
 from coop_drake.numerics import kernel_cache
-from coop_drake.numerics.kernel_cache import KERNEL_FOLDERS, STAMP_NAME, ensure_fresh_kernel_cache
+from coop_drake.numerics.kernel_cache import (
+    CACHE_ENV_VAR,
+    KEEP_DAYS,
+    KERNEL_FOLDERS,
+    kernel_cache_folder,
+    kernel_cache_root,
+    kernel_source_digest,
+)
+
+PACKAGE = pathlib.Path(kernel_cache.__file__).resolve().parents[1]
 
 
 def _fake_package(root: pathlib.Path) -> pathlib.Path:
     for folder in KERNEL_FOLDERS:
-        (root / folder / "__pycache__").mkdir(parents=True)
+        (root / folder).mkdir(parents=True)
         (root / folder / "mod.py").write_text(f"# {folder}\n")
-        (root / folder / "__pycache__" / "mod.kernel-1.py311.nbi").write_bytes(b"index")
-        (root / folder / "__pycache__" / "mod.kernel-1.py311.1.nbc").write_bytes(b"code")
-        (root / folder / "__pycache__" / "mod.cpython-311.pyc").write_bytes(b"pyc")
     (root / "app").mkdir()
-    (root / "app" / "cli.py").write_text("# not a kernel folder\n")
+    (root / "app" / "cli.py").write_text("# not a kernel module\n")
+    (root / "app" / "step_checks.py").write_text("# a kernel module outside the kernel folders\n")
     return root
 
 
-def test_stale_kernel_caches_are_removed_once_and_only_numba_files(tmp_path):
+def test_the_cache_folder_follows_every_kernel_source_and_nothing_else(tmp_path):
     pkg = _fake_package(tmp_path / "pkg")
-    removed = ensure_fresh_kernel_cache(pkg)
-    assert len(removed) == 2 * len(KERNEL_FOLDERS)  # no stamp yet: sources unknown
-    for folder in KERNEL_FOLDERS:
-        cache = pkg / folder / "__pycache__"
-        assert (cache / STAMP_NAME).read_text().strip() == kernel_cache.kernel_source_digest(pkg)
-        assert (cache / "mod.cpython-311.pyc").exists()  # Python's own cache is untouched
-    (pkg / "law" / "__pycache__" / "mod.kernel-1.py311.nbi").write_bytes(b"index")  # numba caches again
-    assert ensure_fresh_kernel_cache(pkg) == []  # same sources: the cache is kept
+    env = {CACHE_ENV_VAR: str(tmp_path / "cache")}
+    first = kernel_cache_folder(pkg, env)
+    assert first.parent == tmp_path / "cache" and first.name == f"kernels-{kernel_source_digest(pkg)[:20]}"
+    assert first.is_dir()
+    assert kernel_cache_folder(pkg, env) == first  # same sources: the same cache
     (pkg / "app" / "cli.py").write_text("# edited\n")
-    assert ensure_fresh_kernel_cache(pkg) == []  # not a kernel folder
+    assert kernel_cache_folder(pkg, env) == first  # not a kernel module
     (pkg / "numerics" / "mod.py").write_text("# edited callee\n")
-    removed = ensure_fresh_kernel_cache(pkg)
-    assert removed == [pkg / "law" / "__pycache__" / "mod.kernel-1.py311.nbi"]  # the caller's cache goes too
+    second = kernel_cache_folder(pkg, env)
+    assert second != first  # every caller of the edited callee compiles afresh
+    (pkg / "app" / "step_checks.py").write_text("# edited\n")
+    assert kernel_cache_folder(pkg, env) not in (first, second)
+    assert first.is_dir()  # recently used folders of other sources are kept (another install may use them)
 
 
-def test_a_new_cache_folder_is_stamped_before_numba_writes(tmp_path):
-    pkg = tmp_path / "pkg"
-    for folder in KERNEL_FOLDERS:
-        (pkg / folder).mkdir(parents=True)
-        (pkg / folder / "mod.py").write_text("x = 1\n")
-    assert ensure_fresh_kernel_cache(pkg) == []
-    (pkg / "dynamics" / "__pycache__" / "mod.kernel-1.py311.nbi").write_bytes(b"index")
-    assert ensure_fresh_kernel_cache(pkg) == []  # written after the stamp: current
+def test_folders_of_other_sources_unused_for_long_are_deleted(tmp_path):
+    pkg = _fake_package(tmp_path / "pkg")
+    root = tmp_path / "cache"
+    old, recent = root / "kernels-old", root / "kernels-recent"
+    for folder in (old, recent):
+        folder.mkdir(parents=True)
+        (folder / "last_used").write_text("0\n")
+    long_ago = time.time() - (KEEP_DAYS + 1) * 86400
+    os.utime(old / "last_used", (long_ago, long_ago))
+    current = kernel_cache_folder(pkg, {CACHE_ENV_VAR: str(root)})
+    assert not old.exists() and recent.is_dir() and current.is_dir()
 
 
-def test_the_installed_package_is_stamped_with_its_sources():
-    package = pathlib.Path(kernel_cache.__file__).resolve().parents[1]
-    digest = kernel_cache.kernel_source_digest(package)
-    for folder in KERNEL_FOLDERS:
-        stamp = package / folder / "__pycache__" / STAMP_NAME
-        if stamp.exists():  # absent only where the package folder is read-only
-            assert stamp.read_text().strip() == digest
+def test_the_cache_root_is_the_users_cache_folder(tmp_path):
+    assert kernel_cache_root({CACHE_ENV_VAR: str(tmp_path / "x")}) == tmp_path / "x"
+    assert kernel_cache_root({"XDG_CACHE_HOME": str(tmp_path)}) == tmp_path / "coop_drake"
+    home = pathlib.Path(os.path.expanduser("~"))
+    assert kernel_cache_root({}) == home / ".cache" / "coop_drake"
+    # A location that cannot be written (here: below a file) falls back to the temporary directory.
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    folder = kernel_cache_folder(_fake_package(tmp_path / "pkg"), {CACHE_ENV_VAR: str(blocker / "cache")})
+    assert folder is not None and folder.is_dir() and not str(folder).startswith(str(blocker))
+
+
+def _python(code: str, env: dict, cwd) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-c", textwrap.dedent(code)], capture_output=True, text=True,
+                          env={**os.environ, **env}, cwd=cwd, timeout=300)
+
+
+def test_a_fresh_cache_compiles_once_with_a_line_on_stderr_and_writes_nothing_into_the_package(tmp_path):
+    cache = tmp_path / "cache"
+    code = """
+        import numpy as np
+        from coop_drake.dynamics.compiled_chain import all_finite
+        print(all_finite(np.zeros(3)), all_finite.stats.cache_path)
+    """
+    before = {p: p.stat().st_mtime for p in PACKAGE.rglob("*.nb[ic]")}
+    first = _python(code, {CACHE_ENV_VAR: str(cache)}, tmp_path)
+    assert first.returncode == 0, first.stderr
+    assert "coop_drake: compiling the numba kernels" in first.stderr and str(cache) in first.stderr
+    value, path = first.stdout.split()
+    assert value == "True" and pathlib.Path(path).parent.parent == cache
+    assert list(pathlib.Path(path).glob("compiled_chain.all_finite-*.nbi"))  # numba's cache, in the user folder
+    second = _python(code, {CACHE_ENV_VAR: str(cache)}, tmp_path)
+    assert second.returncode == 0 and second.stdout == first.stdout
+    assert "compiling" not in second.stderr  # loaded from the cache: no compile, no line
+    assert {p: p.stat().st_mtime for p in PACKAGE.rglob("*.nb[ic]")} == before  # nothing new in the package
+
+
+def test_a_users_own_kernel_keeps_numbas_default_cache(tmp_path):
+    (tmp_path / "user_kernel.py").write_text(textwrap.dedent("""
+        import coop_drake.numerics  # installs the package's locator first
+        import numba
+
+        @numba.njit(cache=True)
+        def twice(x):
+            return 2 * x
+    """))
+    out = _python("import user_kernel; print(user_kernel.twice(2), user_kernel.twice.stats.cache_path)",
+                  {CACHE_ENV_VAR: str(tmp_path / "cache"), "PYTHONPATH": str(tmp_path)}, tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["4", str(tmp_path / "__pycache__")]
+    assert "compiling the numba kernels" not in out.stderr  # not one of the package's kernels

@@ -219,9 +219,11 @@ def test_a_folder_without_write_permission_exits_3(tmp_path):
     if os.geteuid() != 0 or shutil.which("setpriv") is None:
         pytest.skip("needs root and setpriv to run the command as an unprivileged user")
     folder = Path(tempfile.mkdtemp(prefix="coop-drake-readonly-", dir="/tmp"))
-    cache = Path(tempfile.mkdtemp(prefix="coop-drake-numba-", dir="/tmp"))
-    cache.chmod(0o777)  # the package's own numba cache is root's: give the user one (nothing is compiled)
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    cache = Path(tempfile.mkdtemp(prefix="coop-drake-home-", dir="/tmp"))
+    cache.chmod(0o777)  # the user's own home: the kernel cache goes to its ~/.cache/coop_drake
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "COOP_DRAKE_CACHE_DIR",
+                                                            "XDG_CACHE_HOME")}
+    env["HOME"] = str(cache)  # no NUMBA_CACHE_DIR needed
     probe = subprocess.run(["setpriv", "--reuid=65534", "--regid=65534", "--clear-groups", CLI[0], "-c",
                             "import coop_drake.app.cli"], capture_output=True, text=True, timeout=120, cwd="/", env=env)
     if probe.returncode != 0:  # e.g. the clone sits in a folder only root may enter (mktemp -d is 0700)

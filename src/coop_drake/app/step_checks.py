@@ -2,10 +2,11 @@
 
 :class:`StepMonitor` is installed with ``Simulator.set_monitor``; Drake calls it at
 the end of ``Initialize()`` and of every step, with the context at the step's end
-time t. It reads only values the next step computes anyway, at that same context
-(Drake caches them, so the next step reuses them): the commanded torque τ(t) (the
-controller's ``actuation`` output), the plant's state [q; v] and the controller's
-state [P̂; ∫e_f], and the tool and load poses of the plant's position kinematics.
+time t. It reads the commanded torque τ(t) (the controller's ``actuation`` output, which the
+next step computes anyway at that same context: Drake caches it, so the next step
+reuses it), the plant's state [q; v] and the controller's state [P̂; ∫e_f]; the
+tool and load positions of the drift check are computed from [q] in the same
+compiled call.
 It stops the run (``EventStatus.ReachedTermination``) on the first of:
 
 * a non-finite entry of the plant state, the controller state or τ;
@@ -19,11 +20,10 @@ The message (:attr:`StepMonitor.violation`) names the exact step time and the ar
 and joint (or the arm, or the controller state entry). The controller's arithmetic
 is not touched: the checks only read its output.
 
-Cost (2-core test machine): 7–13 µs per call timed alone, +25–35 µs per step in a
-whole run (cold caches in the middle of Drake's step; ~13 µs of it is the position
-kinematics of the drift check, skipped when ``max_grasp_drift`` is infinite). The
-torque evaluation is not extra work: Drake reuses it for the next step (the law is
-still evaluated twice per step).
+All the checks, the drift's forward kinematics included, are one compiled call
+(:func:`first_violation`) on views of the context's storage; the Python callback
+around it is the rest of the cost (see README, Performance). The torque evaluation
+is not extra work: Drake reuses it for the next step.
 """
 
 from __future__ import annotations
@@ -34,24 +34,36 @@ import numba
 import numpy as np
 from pydrake.systems.framework import EventStatus
 
+from coop_drake.dynamics.compiled_chain import CompiledArmSet, fill_forward_kinematics
 from coop_drake.plant.joint_limits import describe_stacked_joint
 
 OK, NONFINITE_PLANT_STATE, NONFINITE_CONTROLLER_STATE, NONFINITE_TORQUE, TORQUE_BOUND, GRASP_DRIFT, SPEED_BOUND = range(7)
 
 
-@numba.njit(cache=True, nogil=True)
-def first_violation(x, xc, tau, max_torque, tool_in_load, grasp_in_load, max_drift, v_index, speed_bound):
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def first_violation(x, xc, tau, max_torque, max_drift, arm_q, load_q, grasp_in_load, nbody, parent, jtype, axis,
+                    X_PF, X_MC, qidx, tool, v_index, speed_bound):
     """The first bound a step violates: ``(code, index, value)``, ``(OK, -1, 0.0)`` if none.
 
     Checked in this order: non-finite x, xc, τ; |τ_j| > ``max_torque`` (index: the
-    largest |τ_j|); drift ‖p_tool,i − p_grasp,i‖ > ``max_drift`` (index: the arm
+    largest |τ_j|); drift ‖p_tool,i − X_WL p_grasp,i‖ > ``max_drift`` (index: the arm
     with the largest drift, value: its drift); |q̇_j| > ``speed_bound[j]`` (index:
     the joint with the largest speed / bound).
 
+    The drift is computed here from the plant's positions: the arms' tool origins by
+    the compiled forward kinematics of the arm models
+    (:func:`coop_drake.dynamics.compiled_chain.fill_forward_kinematics`, the same
+    kinematics as the plant's arms), the load pose from its free-body quaternion and
+    position.
+
     Args:
         x: the plant state [q; v]; xc: the controller state; tau: the commanded torque.
-        tool_in_load, grasp_in_load: (k, 3) each arm's tool origin and its grasp
-            point, both in the load frame.
+        arm_q: (n,) positions of the stacked arm joints in ``x``.
+        load_q: where the load's [quaternion w, x, y, z; position] starts in ``x``.
+        grasp_in_load: (k, 3) each arm's grasp point in the load frame; (0, 3): the
+            drift is not checked.
+        nbody … tool: the arms' kinematic description
+            (:class:`coop_drake.dynamics.compiled_chain.CompiledArmSet`).
         v_index: (n,) positions of the stacked arm joint speeds in ``x``;
         speed_bound: (n,) bound on each |q̇_j| (empty: speeds are not checked).
     """
@@ -70,16 +82,38 @@ def first_violation(x, xc, tau, max_torque, tool_in_load, grasp_in_load, max_dri
             worst, largest = i, a
     if worst >= 0:
         return TORQUE_BOUND, worst, tau[worst]
-    worst, largest = -1, max_drift * max_drift
-    for i in range(tool_in_load.shape[0]):
-        d2 = 0.0
-        for c in range(3):
-            d = tool_in_load[i, c] - grasp_in_load[i, c]
-            d2 += d * d
-        if not d2 <= largest:  # NaN drift counts as exceeding
-            worst, largest = i, d2
-    if worst >= 0:
-        return GRASP_DRIFT, worst, np.sqrt(largest)
+    k = grasp_in_load.shape[0]
+    if k > 0:
+        n = arm_q.size
+        q = np.empty(n)
+        for j in range(n):
+            q[j] = x[arm_q[j]]
+        B = parent.shape[1]
+        R = np.zeros((k, B, 3, 3))
+        p = np.zeros((k, B, 3))
+        S = np.zeros((k, B, 6))
+        Sdot = np.zeros((k, B, 6))
+        V = np.zeros((k, B, 6))
+        fill_forward_kinematics(q, np.zeros(n), nbody, parent, jtype, axis, X_PF, X_MC, qidx, R, p, S, Sdot, V)
+        qw, qx, qy, qz = x[load_q], x[load_q + 1], x[load_q + 2], x[load_q + 3]
+        norm = np.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+        qw, qx, qy, qz = qw / norm, qx / norm, qy / norm, qz / norm
+        R_WL = np.array([
+            [1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy - qw * qz), 2 * (qx * qz + qw * qy)],
+            [2 * (qx * qy + qw * qz), 1 - 2 * (qx * qx + qz * qz), 2 * (qy * qz - qw * qx)],
+            [2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy)]])
+        worst, largest = -1, max_drift * max_drift
+        for i in range(k):
+            d2 = 0.0
+            for r in range(3):
+                grasp = x[load_q + 4 + r] + R_WL[r, 0] * grasp_in_load[i, 0] + R_WL[r, 1] * grasp_in_load[i, 1] \
+                    + R_WL[r, 2] * grasp_in_load[i, 2]
+                d = p[i, tool[i], r] - grasp
+                d2 += d * d
+            if not d2 <= largest:  # NaN drift counts as exceeding
+                worst, largest = i, d2
+        if worst >= 0:
+            return GRASP_DRIFT, worst, np.sqrt(largest)
     worst, ratio = -1, 1.0
     for j in range(speed_bound.size):
         s = abs(x[v_index[j]])
@@ -142,14 +176,17 @@ class StepMonitor:
         self._actuation = sim.controller.get_actuation_output_port()
         self._max_torque = float(max_torque)
         self._max_grasp_drift = float(max_grasp_drift)
-        self._load_frame = h.load_body.body_frame()
-        # An infinite max_grasp_drift skips the drift check and its kinematics (~15 µs a step).
+        # An infinite max_grasp_drift skips the drift check and its kinematics.
         checked_arms = range(h.k) if math.isfinite(self._max_grasp_drift) else range(0)
-        self._tool_frames = [h.tool_bodies[i].body_frame() for i in checked_arms]
         self._grasp_in_load = np.array([h.X_LoadTool[i].translation() for i in checked_arms],
                                        dtype=float).reshape(-1, 3)
-        self._tool_in_load = np.zeros_like(self._grasp_in_load)
-        self._origin = np.zeros((3, 1))
+        # The arms' kinematics for the drift: the controller's arm models (the plant's arms
+        # at their true base poses), compiled; the stacked arm joints' and the load's
+        # places in the plant state.
+        arms = CompiledArmSet(sim.controller.arm_set)
+        self._arm_q = np.concatenate(h.plant_q_indices).astype(np.int64)
+        self._load_q = int(h.load_q_indices[0])
+        self._kinematics = (arms.nbody, arms.parent, arms.jtype, arms.axis, arms.X_PF, arms.X_MC, arms.qidx, arms.tool)
         nq = h.plant.num_positions()
         self._nq = nq
         self._v_index = (nq + np.concatenate(h.plant_v_indices)).astype(np.int64)
@@ -181,11 +218,9 @@ class StepMonitor:
         x = self._x if self._x is not None else plant.GetPositionsAndVelocities(context)
         xc = self._xc if self._xc is not None else self._controller_context.get_continuous_state_vector().CopyToVector()
         tau = self._actuation.Eval(self._controller_context)
-        tools, origin, load_frame = self._tool_in_load, self._origin, self._load_frame
-        for i, frame in enumerate(self._tool_frames):  # the position kinematics the next step uses
-            tools[i] = plant.CalcPointsPositions(context, frame, origin, load_frame)[:, 0]
-        code, index, value = first_violation(x, xc, tau, self._max_torque, tools, self._grasp_in_load,
-                                             self._max_grasp_drift, self._v_index, self._speed_bound)
+        code, index, value = first_violation(x, xc, tau, self._max_torque, self._max_grasp_drift, self._arm_q,
+                                             self._load_q, self._grasp_in_load, *self._kinematics, self._v_index,
+                                             self._speed_bound)
         if code == OK:
             return None
         self.violation = self._message(code, index, value, root_context.get_time())

@@ -1,9 +1,10 @@
 """Numerics: argument checks and small dense linear algebra (6 x 6 and below).
 
-The lowest layer: imports numpy and numba only. Importing it first makes sure numba's
-cache of the package's kernels matches their sources (:mod:`.kernel_cache`).
+The lowest layer: imports numpy and numba only. Importing it first puts numba's cache
+of the package's kernels in the per-user cache folder, keyed by their sources
+(:mod:`.kernel_cache`), before any kernel is defined.
 """
 
-from coop_drake.numerics.kernel_cache import ensure_fresh_kernel_cache as _ensure_fresh_kernel_cache
+from coop_drake.numerics.kernel_cache import install as _install_kernel_cache
 
-_ensure_fresh_kernel_cache()
+_install_kernel_cache()

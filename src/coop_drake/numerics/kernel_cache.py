@@ -1,73 +1,191 @@
-"""Keeps numba's on-disk cache of the package's compiled kernels consistent with the source.
+"""Where numba keeps the package's compiled kernels, and how a stale cache is never used.
 
-numba (``cache=True``) stores each kernel's machine code in the ``__pycache__`` folder
-beside its module and decides whether it is stale from that one module file. A kernel
-that inlines a kernel of ANOTHER module (the law calls the Cholesky inverse of
-:mod:`coop_drake.numerics.dense`, the forward kinematics of
+numba (``cache=True``) stores a kernel's machine code in the ``__pycache__`` folder beside
+its module by default and decides whether it is stale from that one module file. Two
+problems follow: a kernel that inlines a kernel of ANOTHER module (the law calls the
+Cholesky inverse of :mod:`coop_drake.numerics.dense`, the forward kinematics of
 :mod:`coop_drake.dynamics.compiled_chain`, the generated layout views …) keeps the old
-callee after that other file changes: silently wrong results after an edit or an
-upgrade that leaves the cache folders behind.
+callee after that other file changes; and the cache files are left inside
+site-packages (``pip uninstall`` leaves them behind; a user who cannot write there
+gets no cache at all).
 
-:func:`ensure_fresh_kernel_cache` therefore stamps each kernel folder's ``__pycache__``
-with a digest of the sources of all kernel folders and deletes numba's cache files
-(``*.nbi``, ``*.nbc``) there when the digest differs, before any kernel is loaded (it
-runs when :mod:`coop_drake.numerics` is imported, which every kernel module does
-first). The price is one recompilation (about 20 s) after any change to those files.
-Where the package folder is read-only numba keeps its cache elsewhere (its user-wide
-cache folder or ``NUMBA_CACHE_DIR``); that location is not managed here.
+So the package's kernels are cached in a per-user folder instead,
+:func:`kernel_cache_folder`::
+
+    $COOP_DRAKE_CACHE_DIR/kernels-<digest>      if COOP_DRAKE_CACHE_DIR is set
+    $XDG_CACHE_HOME/coop_drake/kernels-<digest>  else, if XDG_CACHE_HOME is set
+    ~/.cache/coop_drake/kernels-<digest>         else
+
+where ``<digest>`` is a SHA-256 over the sources of every module that defines or
+feeds a kernel (:func:`kernel_source_digest`): any edit or upgrade of those files
+compiles into a new folder, so a stale cache is never loaded. Folders of other
+digests not used for :data:`KEEP_DAYS` days are deleted (two installed versions can
+share the user's cache). Where that location cannot be written, a folder in the
+system's temporary directory is used (``coop_drake-<uid>``).
+
+:func:`install` (run when :mod:`coop_drake.numerics` is imported, which every kernel
+module does first) puts a cache locator for the package's own source files in front of
+numba's (only this package's kernels are affected, not a user's) and prints one line on
+stderr when a kernel of the package starts compiling (the first run after an install
+or upgrade; numba emits no such event for a kernel loaded from the cache).
 """
 
 from __future__ import annotations
 
 import hashlib
+import os
 import pathlib
+import shutil
+import sys
+import tempfile
+import time
 
-__all__ = ["KERNEL_FOLDERS", "STAMP_NAME", "kernel_source_digest", "ensure_fresh_kernel_cache"]
+__all__ = ["CACHE_ENV_VAR", "KERNEL_FOLDERS", "KERNEL_FILES", "KEEP_DAYS", "kernel_source_digest",
+           "kernel_cache_root", "kernel_cache_folder", "install"]
 
+#: The environment variable that overrides the cache location (a folder; created if needed).
+CACHE_ENV_VAR = "COOP_DRAKE_CACHE_DIR"
 #: The package folders whose modules define or feed compiled kernels.
 KERNEL_FOLDERS = ("numerics", "geometry", "dynamics", "trajectories", "law", "systems")
-#: The stamp file written into each kernel folder's ``__pycache__``.
-STAMP_NAME = "coop_drake_kernel_sources.sha256"
+#: Kernel modules outside those folders.
+KERNEL_FILES = ("app/step_checks.py",)
+#: Cache folders of other sources than the current ones are deleted after this many days unused.
+KEEP_DAYS = 30
+_STAMP = "last_used"
 
 _PACKAGE = pathlib.Path(__file__).resolve().parents[1]
 
 
 def kernel_source_digest(package: pathlib.Path = _PACKAGE) -> str:
-    """SHA-256 over the relative paths and contents of every ``.py`` file in the kernel folders."""
+    """SHA-256 over the relative paths and contents of every ``.py`` file in the kernel
+    folders and of the kernel files."""
     digest = hashlib.sha256()
-    for folder in KERNEL_FOLDERS:
-        for path in sorted((package / folder).rglob("*.py")):
-            if "__pycache__" in path.parts:
-                continue
-            digest.update(path.relative_to(package).as_posix().encode())
-            digest.update(b"\0")
-            digest.update(path.read_bytes())
-            digest.update(b"\0")
+    paths = [p for folder in KERNEL_FOLDERS for p in sorted((package / folder).rglob("*.py"))]
+    paths += [package / f for f in KERNEL_FILES if (package / f).is_file()]
+    for path in paths:
+        if "__pycache__" in path.parts:
+            continue
+        digest.update(path.relative_to(package).as_posix().encode())
+        digest.update(b"\0")
+        digest.update(path.read_bytes())
+        digest.update(b"\0")
     return digest.hexdigest()
 
 
-def ensure_fresh_kernel_cache(package: pathlib.Path = _PACKAGE) -> list[pathlib.Path]:
-    """Deletes numba cache files compiled from other sources than the current ones.
+def kernel_cache_root(environ=None) -> pathlib.Path:
+    """The user's cache folder of the package (see the module docstring), not created."""
+    environ = os.environ if environ is None else environ
+    if environ.get(CACHE_ENV_VAR):
+        return pathlib.Path(environ[CACHE_ENV_VAR]).expanduser()
+    base = environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return pathlib.Path(base) / "coop_drake"
 
-    Returns the deleted files. Folders that cannot be written are left alone (numba
-    does not cache there either).
-    """
-    digest = kernel_source_digest(package)
-    removed = []
-    for folder in KERNEL_FOLDERS:
-        cache = package / folder / "__pycache__"
-        stamp = cache / STAMP_NAME
-        try:
-            if stamp.read_text(encoding="ascii").strip() == digest:
-                continue
-        except (OSError, UnicodeDecodeError):
-            pass
-        try:
-            cache.mkdir(exist_ok=True)  # stamped before numba writes anything into it
-            for path in list(cache.glob("*.nbi")) + list(cache.glob("*.nbc")):
-                path.unlink()
-                removed.append(path)
-            stamp.write_text(digest + "\n", encoding="ascii")
-        except OSError:  # read-only install: numba caches elsewhere
+
+def _writable_folder(path: pathlib.Path) -> bool:
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=path).close()
+        return True
+    except OSError:
+        return False
+
+
+def kernel_cache_folder(package: pathlib.Path = _PACKAGE, environ=None) -> pathlib.Path | None:
+    """The folder the kernels of these sources are cached in (created), or None if neither
+    the user's cache folder nor the temporary directory can be written (numba then
+    uses its own default)."""
+    name = f"kernels-{kernel_source_digest(package)[:20]}"
+    uid = os.getuid() if hasattr(os, "getuid") else os.getpid()
+    for root in (kernel_cache_root(environ), pathlib.Path(tempfile.gettempdir()) / f"coop_drake-{uid}"):
+        folder = root / name
+        if _writable_folder(folder):
+            _mark_used_and_prune(folder)
+            return folder
+    return None
+
+
+def _mark_used_and_prune(folder: pathlib.Path) -> None:
+    """Stamps ``folder`` as used now and deletes its siblings of other sources unused for KEEP_DAYS."""
+    try:
+        (folder / _STAMP).write_text(f"{time.time():.0f}\n", encoding="ascii")
+    except OSError:
+        pass
+    limit = time.time() - KEEP_DAYS * 86400.0
+    for other in folder.parent.glob("kernels-*"):
+        if other == folder or not other.is_dir():
             continue
-    return removed
+        stamp = other / _STAMP
+        try:
+            used = stamp.stat().st_mtime if stamp.exists() else other.stat().st_mtime
+        except OSError:
+            continue
+        if used < limit:
+            shutil.rmtree(other, ignore_errors=True)
+
+
+_installed: dict = {}
+
+
+def install(package: pathlib.Path = _PACKAGE, environ=None) -> pathlib.Path | None:
+    """Caches the package's kernels in :func:`kernel_cache_folder` and announces their
+    compilation on stderr (once per process). Returns the folder (None: numba's default).
+    Idempotent."""
+    if "folder" in _installed:
+        return _installed["folder"]
+    folder = kernel_cache_folder(package, environ)
+    _installed["folder"] = folder
+    from numba.core import caching, event
+
+    if folder is not None and hasattr(caching, "CacheImpl") and hasattr(caching, "_SourceFileBackedLocatorMixin"):
+        caching.CacheImpl._locator_classes.insert(0, _package_locator(caching, package, folder))
+    event.register("numba:compile", _compile_notice(event.Listener, package, folder))
+    return folder
+
+
+def _package_locator(caching, package: pathlib.Path, folder: pathlib.Path):
+    """A numba cache locator for the source files under ``package``: their cache goes to
+    ``folder/<subpackage>`` (numba's content hash of each file still guards its entries)."""
+    package_str = str(package) + os.sep
+
+    class PackageCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):
+        def __init__(self, py_func, py_file):
+            self._py_file = py_file
+            self._lineno = py_func.__code__.co_firstlineno
+            relative = os.path.relpath(os.path.dirname(os.path.abspath(py_file)), package)
+            self._cache_path = str(folder / relative.replace(os.sep, "."))
+
+        def get_cache_path(self):
+            return self._cache_path
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if not os.path.abspath(py_file).startswith(package_str):
+                return None  # not one of the package's kernels: numba's own locators
+            return super().from_function(py_func, py_file)
+
+    return PackageCacheLocator
+
+
+def _compile_notice(listener_base, package: pathlib.Path, folder):
+    """A numba event listener: one line on stderr when the first of the package's kernels
+    starts compiling (numba raises no compile event for a kernel loaded from its cache)."""
+    package_str = str(package) + os.sep
+    where = f"cached in {folder}" if folder is not None else "numba's default cache"
+
+    class CompileNotice(listener_base):
+        announced = False
+
+        def on_start(self, ev):
+            if self.announced:
+                return
+            code = getattr(getattr(ev.data.get("dispatcher"), "py_func", None), "__code__", None)
+            if code is None or not os.path.abspath(code.co_filename).startswith(package_str):
+                return
+            self.announced = True
+            print(f"coop_drake: compiling the numba kernels (once after an install or upgrade, about 20 s; "
+                  f"{where})", file=sys.stderr, flush=True)
+
+        def on_end(self, ev):
+            pass
+
+    return CompileNotice()
