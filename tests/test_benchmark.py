@@ -2,13 +2,14 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from coop_drake.app.benchmark import run_benchmark
 
 
 def test_benchmark_reports_every_figure_and_the_evaluation_structure():
-    r = run_benchmark(duration=0.05, repeats=3, arms=(1, 2), loop_repeats=2)
+    r = run_benchmark(duration=0.05, repeats=3, arms=(1, 2), loop_repeats=2, compile_overhead=False)
     json.dumps(r)  # one JSON object
     assert r["controller_evaluation_us"] > 0
     assert set(r["controller_evaluation_us_by_arms"]) == {"1", "2"}
@@ -25,3 +26,36 @@ def test_benchmark_reports_every_figure_and_the_evaluation_structure():
     assert per_step["measurement"] == pytest.approx(1.0, abs=0.05)
     assert per_step["law"] == pytest.approx(2.0, abs=0.1)
     assert "explicit_euler" in r["integrator"]
+    # Round two: the p99 of a full controller step, the checks' and the log's cost, the first run.
+    assert r["controller_step_p99_us"] >= r["controller_evaluation_us"]
+    assert set(r["controller_step_p99_us_by_arms"]) == {"1", "2"}
+    assert r["eight_over_two_arms"] is None and r["closed_loop_four_iiwa_plate"] is None  # not asked for
+    assert set(r["step_checks"]) == {"us_per_step", "us_per_step_of_medians", "fraction_of_closed_loop_step"}
+    logging = r["logging"]
+    assert logging["columns"] > 0 and logging["log_period_s"] == 0.005
+    # 8 bytes per value and per sample time, 200 samples per simulated second (plus the stream's headers)
+    assert logging["bytes_per_simulated_s"] >= 8 * (logging["columns"] + 1) * 200 * 0.9
+    assert r["first_run"] is None
+
+
+def test_ring_scenarios_have_the_arms_asked_for_on_four_iiwa_plates_circle():
+    from coop_drake.app.benchmark import ring_scenario
+    from coop_drake.config.scenario import load_scenario
+
+    shipped = load_scenario("four_iiwa_plate")
+    ring = ring_scenario(4)
+    for a, b in zip(shipped.arms, ring.arms):  # the same poses (yaw -90 deg is 270 deg)
+        for pa, pb in ((a.base_pose, b.base_pose), (a.grasp_pose, b.grasp_pose)):
+            np.testing.assert_allclose(pa.to_rigid_transform().GetAsMatrix4(), pb.to_rigid_transform().GetAsMatrix4(),
+                                       atol=1e-12)
+    eight = ring_scenario(8)
+    assert eight.num_arms == 8 and len({a.name for a in eight.arms}) == 8
+
+
+@pytest.mark.slow
+def test_the_first_run_compiles_with_a_notice_and_the_second_does_not():
+    from coop_drake.app.benchmark import first_run_compile_overhead
+
+    r = first_run_compile_overhead(duration=0.05)
+    assert r["exit_codes"] == [0, 0] and r["compile_notice_on_stderr"]
+    assert r["compile_overhead_s"] == r["first_run_s"] - r["second_run_s"]

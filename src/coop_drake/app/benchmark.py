@@ -8,28 +8,69 @@ anywhere (see ``benchmarks/bench_controller.py`` and ``coop-drake bench``).
 from __future__ import annotations
 
 import copy
+import math
+import os
+import pathlib
 import statistics
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
 
+#: The scenario of each arm count; 5 to 8 arms are :func:`ring_scenario` (four_iiwa_plate's ring).
 SCENARIOS_BY_ARMS = {1: "two_iiwa_box", 2: "two_iiwa_box", 3: "three_iiwa_plate", 4: "four_iiwa_plate"}
+ARM_COUNTS = (1, 2, 3, 4, 5, 6, 7, 8)
+
+
+def _timings_us(fn, repeats: int, warmup: int = 20) -> np.ndarray:
+    """The wall time of each of ``repeats`` calls of ``fn`` (µs), after ``warmup`` calls."""
+    for _ in range(warmup):
+        fn()
+    samples = np.empty(repeats)
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        samples[i] = time.perf_counter() - t0
+    return 1e6 * samples
 
 
 def _median_us(fn, repeats: int, warmup: int = 20) -> float:
-    for _ in range(warmup):
-        fn()
-    samples = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        samples.append(time.perf_counter() - t0)
-    return 1e6 * statistics.median(samples)
+    return float(np.median(_timings_us(fn, repeats, warmup)))
+
+
+def ring_scenario(k: int):
+    """``k`` iiwa14 on four_iiwa_plate's circle (bases at radius 0.70 m facing the 4 kg
+    plate's centre, each grasping the rim), at angles 2πi/k; for k = 4 the shipped
+    scenario's geometry."""
+    import yaml
+
+    from coop_drake.config.scenario import load_scenario, scenario_path
+
+    data = yaml.safe_load(pathlib.Path(scenario_path("four_iiwa_plate")).read_text(encoding="utf-8"))
+    template = data["arms"][0]
+    arms = []
+    for i in range(k):
+        theta = 2.0 * math.pi * i / k
+        c, s = math.cos(theta), math.sin(theta)
+        arm = copy.deepcopy(template)
+        arm["name"] = f"arm_{i + 1}"
+        arm["base_pose"] = {"xyz": [-0.70 * c, -0.70 * s, 0.0], "rpy_deg": [0.0, 0.0, math.degrees(theta)]}
+        arm["grasp_pose"] = {"xyz": [-0.25 * c, -0.25 * s, 0.0], "rpy_deg": [0.0, 90.0, math.degrees(theta)]}
+        arms.append(arm)
+    data.update(name=f"ring_{k}_iiwa_plate", description=f"{k} iiwa14 around the 4 kg plate", arms=arms)
+    with tempfile.TemporaryDirectory() as folder:
+        path = pathlib.Path(folder) / f"ring_{k}_iiwa_plate.yaml"
+        path.write_text(yaml.safe_dump(data), encoding="utf-8")
+        return load_scenario(path)
 
 
 def _scenario_with_arms(k: int):
     from coop_drake.config.scenario import load_scenario
 
+    if k not in SCENARIOS_BY_ARMS:
+        return ring_scenario(k)
     sc = load_scenario(SCENARIOS_BY_ARMS[k])
     if k == 1:  # one arm of the default scenario holding the box alone
         sc = copy.deepcopy(sc)
@@ -80,7 +121,8 @@ def controller_evaluation(sim, repeats: int = 300) -> dict:
     kin = (meas.R_bodies, meas.p_bodies, meas.S, meas.Sdot, meas.V)
     v = rng.normal(0, 0.1, n)
     law = ctl.law
-    evaluation = _median_us(full, repeats)
+    step_samples = _timings_us(full, repeats)
+    evaluation = float(np.median(step_samples))
     ctl.law = NumpyControlLaw(ctl.arm_set, ctl.layout, ctl._p_tool_load, ctl._R_tool_load, ctl.gains)
     try:
         reference = _median_us(full, repeats)
@@ -105,7 +147,8 @@ def controller_evaluation(sim, repeats: int = 300) -> dict:
         "the rest: Drake framework (ports, cache entries, LeafSystem callbacks), input checks, e_f (eq. 16)": (
             evaluation - measure - evaluate),
     }
-    return {"controller_evaluation_us": evaluation, "numpy_reference_us": reference, "stages_us": stages}
+    return {"controller_evaluation_us": evaluation, "numpy_reference_us": reference, "stages_us": stages,
+            "step_p99_us": float(np.percentile(step_samples, 99)), "samples": int(step_samples.size)}
 
 
 def drake_dynamics_reference_us(sim, repeats: int = 300) -> float:
@@ -211,8 +254,94 @@ def closed_loop(sim, duration: float, repeats: int = 3) -> dict:
     }
 
 
-def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=(1, 2, 3, 4), loop_repeats: int = 3) -> dict:
-    """All figures of the performance issue in one JSON-serialisable dict."""
+def step_check_cost(sim, duration: float, repeats: int = 3) -> dict:
+    """Wall time per plant step of the divergence checks (:class:`~coop_drake.app.step_checks.StepMonitor`,
+    default bounds): the closed loop stepped by a bare ``Simulator`` with and without the
+    monitor, alternated ``repeats`` times (fresh diagrams); fastest and median differences."""
+    from coop_drake.app.simulation import build_simulation, default_max_torque
+    from coop_drake.app.step_checks import StepMonitor
+
+    def run(checked: bool) -> float:
+        s = build_simulation(sim.scenario)
+        simulator = s.create_simulator()
+        if checked:
+            simulator.set_monitor(StepMonitor(s, simulator.get_mutable_context(), max_torque=default_max_torque(s),
+                                              max_grasp_drift=1e-3))
+        simulator.Initialize()
+        t0 = time.perf_counter()
+        simulator.AdvanceTo(duration)
+        return time.perf_counter() - t0
+
+    run(True)  # warm-up
+    with_checks, without = [], []
+    for _ in range(max(1, int(repeats))):
+        without.append(run(False))
+        with_checks.append(run(True))
+    steps = round(duration / sim.scenario.time_step)
+    return {
+        "us_per_step": 1e6 * (min(with_checks) - min(without)) / steps,
+        "us_per_step_of_medians": 1e6 * (statistics.median(with_checks) - statistics.median(without)) / steps,
+        "fraction_of_closed_loop_step": (min(with_checks) - min(without)) / min(with_checks),
+    }
+
+
+def logging_cost(sim, duration: float, repeats: int = 3) -> dict:
+    """Wall time and bytes of the log per simulated second: ``run_simulation`` streaming its
+    log (as ``coop-drake simulate`` does, every signal at the log period) against the same
+    run whose loggers sample only at the start and the end (log period = duration),
+    alternated ``repeats`` times."""
+    from coop_drake.app.simulation import build_simulation, logged_columns, run_simulation
+
+    logged, unlogged, size = [], [], 0
+    with tempfile.TemporaryDirectory() as folder:
+        for i in range(max(1, int(repeats))):
+            unlogged.append(run_simulation(build_simulation(sim.scenario, log_period=duration), duration,
+                                           handle_signals=False).wall_time)
+            stream = pathlib.Path(folder) / f"run{i}"
+            logged.append(run_simulation(build_simulation(sim.scenario, log_period=sim.log_period), duration,
+                                         stream=stream, handle_signals=False).wall_time)
+            size = sum(p.stat().st_size for p in stream.rglob("*") if p.is_file())
+    return {
+        "log_period_s": sim.log_period,
+        "columns": logged_columns(sim),
+        "wall_s_per_simulated_s": (min(logged) - min(unlogged)) / duration,
+        "wall_s_per_simulated_s_of_medians": (statistics.median(logged) - statistics.median(unlogged)) / duration,
+        "fraction_of_run": (min(logged) - min(unlogged)) / min(logged),
+        "bytes_per_simulated_s": size / duration,
+    }
+
+
+def first_run_compile_overhead(scenario: str = "two_iiwa_box", duration: float = 0.5) -> dict:
+    """The wall time of ``coop-drake simulate <scenario> --duration <duration>`` with an empty
+    kernel cache (a fresh ``COOP_DRAKE_CACHE_DIR``, as after an install) and again with the
+    cache it filled; the first-run overhead is their difference. Whether the first run
+    announced its compilation on stderr is reported too."""
+    from coop_drake.numerics.kernel_cache import CACHE_ENV_VAR
+
+    runs = []
+    with tempfile.TemporaryDirectory() as folder:
+        env = {**os.environ, CACHE_ENV_VAR: str(pathlib.Path(folder) / "cache")}
+        for i in range(2):
+            command = [sys.executable, "-m", "coop_drake.app.cli", "simulate", scenario, "--duration", str(duration),
+                       "--quiet", "--output", str(pathlib.Path(folder) / f"out{i}")]
+            t0 = time.perf_counter()
+            result = subprocess.run(command, capture_output=True, text=True, env=env, timeout=900)
+            runs.append((time.perf_counter() - t0, result))
+    (first, r1), (second, r2) = runs
+    return {
+        "first_run_s": first,
+        "second_run_s": second,
+        "compile_overhead_s": first - second,
+        "compile_notice_on_stderr": "compiling the numba kernels" in r1.stderr,
+        "exit_codes": [r1.returncode, r2.returncode],
+    }
+
+
+def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=ARM_COUNTS, loop_repeats: int = 3,
+                  compile_overhead: bool = True) -> dict:
+    """All figures of the performance issues in one JSON-serialisable dict (keys: README,
+    Performance). ``compile_overhead`` False skips the two subprocess runs with a fresh
+    kernel cache (about 30 s)."""
     from coop_drake.app.simulation import build_simulation
 
     sims = {k: build_simulation(_scenario_with_arms(k)) for k in arms}
@@ -229,11 +358,19 @@ def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=(1, 2, 3, 4), 
         "controller_evaluation_us_by_arms": {str(k): v["controller_evaluation_us"] for k, v in evals.items()},
         "four_over_two_arms": (evals[4]["controller_evaluation_us"] / evals[2]["controller_evaluation_us"])
         if 4 in evals and 2 in evals else None,
+        "eight_over_two_arms": (evals[8]["controller_evaluation_us"] / evals[2]["controller_evaluation_us"])
+        if 8 in evals and 2 in evals else None,
+        "controller_step_p99_us": evals[2]["step_p99_us"] if 2 in evals else None,
+        "controller_step_p99_us_by_arms": {str(k): v["step_p99_us"] for k, v in evals.items()},
         "regressor_per_arm_us": reg["compiled"],
         "regressor_per_arm_numpy_reference_us": reg["numpy"],
         "drake_mass_bias_gravity_us": ref,
         "regressor_over_drake_dynamics": reg["compiled"] / ref,
         "closed_loop": closed_loop(base, duration, loop_repeats),
+        "closed_loop_four_iiwa_plate": closed_loop(sims[4], duration, loop_repeats) if 4 in sims else None,
+        "step_checks": step_check_cost(base, duration, loop_repeats),
+        "logging": logging_cost(base, duration, loop_repeats),
+        "first_run": first_run_compile_overhead() if compile_overhead else None,
         "integrator": "explicit_euler at max_step_size = plant time step",
         "integrator_why": (
             "the plant is discrete (SAP, needed for the weld constraints) and steps itself; the controller's "

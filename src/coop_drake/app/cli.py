@@ -320,8 +320,8 @@ def _cmd_bench(args) -> int:
         print("coop-drake bench: --duration must be finite and > 0 s, --repeats and --loop-repeats > 0",
               file=sys.stderr)
         return exit_codes.BAD_INPUT
-    print(json.dumps(run_benchmark(duration=args.duration, repeats=args.repeats, loop_repeats=args.loop_repeats),
-                     indent=1))
+    print(json.dumps(run_benchmark(duration=args.duration, repeats=args.repeats, loop_repeats=args.loop_repeats,
+                                   compile_overhead=not args.skip_first_run), indent=1))
     return exit_codes.COMPLETED
 
 
@@ -386,6 +386,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=300, help="repetitions of each timed call")
     p.add_argument("--loop-repeats", type=int, default=3,
                    help="closed-loop and plant-only runs, alternated (the fastest of each is compared)")
+    p.add_argument("--skip-first-run", action="store_true",
+                   help="skip the two `simulate` runs with a fresh kernel cache (first-run compile overhead)")
     p.set_defaults(func=_cmd_bench)
     return parser
 
