@@ -30,7 +30,11 @@ def test_benchmark_reports_every_figure_and_the_evaluation_structure():
     assert r["controller_step_p99_us"] >= r["controller_evaluation_us"]
     assert set(r["controller_step_p99_us_by_arms"]) == {"1", "2"}
     assert r["eight_over_two_arms"] is None and r["closed_loop_four_iiwa_plate"] is None  # not asked for
-    assert set(r["step_checks"]) == {"us_per_step", "us_per_step_of_medians", "fraction_of_closed_loop_step"}
+    checks = r["step_checks"]
+    assert set(checks) == {"us_per_step_inside_the_monitor", "us_per_step_inside_the_monitor_p99", "us_per_step",
+                           "us_per_step_of_medians"}
+    assert 0 < checks["us_per_step_inside_the_monitor"] <= checks["us_per_step_inside_the_monitor_p99"]
+    assert loop["plant_replaying_closed_loop_torques_wall_s"] > 0 and loop["closed_loop_over_plant_replaying_its_torques"] > 0
     logging = r["logging"]
     assert logging["columns"] > 0 and logging["log_period_s"] == 0.005
     # 8 bytes per value and per sample time, 200 samples per simulated second (plus the stream's headers)

@@ -189,20 +189,29 @@ def regressor_per_arm_us(sim, repeats: int = 300) -> dict:
     }
 
 
-def _plant_only_wall(sim, duration: float) -> float:
-    """Wall time of the scenario's plant alone, driven by a constant (zero) torque source."""
+def _plant_only_wall(sim, duration: float, torques=None) -> float:
+    """Wall time of the scenario's plant alone, driven by a constant (zero) torque source,
+    or, with ``torques = (times, values (N, n))``, by those stacked arm torques held over
+    each step (a zero-order hold: the closed loop's own torques replayed open loop)."""
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
     from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
+    from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+    from pydrake.trajectories import PiecewisePolynomial
 
-    from coop_drake.plant.cooperative_plant import AddCooperativePlant
+    from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts
     from coop_drake.plant.initial_configuration import set_initial_configuration
 
     builder = DiagramBuilder()
     handle = AddCooperativePlant(builder, sim.scenario)
     plant = handle.plant
-    u = builder.AddSystem(ConstantVectorSource(np.zeros(plant.num_actuated_dofs())))
-    builder.Connect(u.get_output_port(), plant.get_actuation_input_port())
+    if torques is None:
+        u = builder.AddSystem(ConstantVectorSource(np.zeros(plant.num_actuated_dofs())))
+        builder.Connect(u.get_output_port(), plant.get_actuation_input_port())
+    else:
+        times, values = torques
+        _, arm_torques = AddStackedArmPorts(builder, handle)
+        u = builder.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, np.asarray(values).T)))
+        builder.Connect(u.get_output_port(), arm_torques.get_arm_torques_input_port())
     diagram = builder.Build()
     simulator = Simulator(diagram)
     ApplySimulatorConfig(SimulatorConfig(integration_scheme="explicit_euler", max_step_size=sim.scenario.time_step,
@@ -215,18 +224,33 @@ def _plant_only_wall(sim, duration: float) -> float:
     return time.perf_counter() - t0
 
 
+def _closed_loop_torques(sim, duration: float):
+    """(times, τ (N, n)) of the closed loop at every plant step (a run logged at the plant step)."""
+    from coop_drake.app.simulation import build_simulation, run_simulation
+
+    log = run_simulation(build_simulation(sim.scenario, log_period=sim.scenario.time_step), duration,
+                         handle_signals=False)
+    signal = log["actuation"]
+    times = np.append(signal.times, signal.times[-1] + sim.scenario.time_step)
+    return times, np.vstack((signal.values, signal.values[-1:]))
+
+
 def closed_loop(sim, duration: float, repeats: int = 3) -> dict:
     """Wall time of the full closed loop and of the same plant driven by constant torques.
 
     The two are run alternately ``repeats`` times (a fresh diagram each time, after one
     short warm-up run), so that a slow spell of the shared machine hits both; the
     headline ratio is that of the fastest runs (the least disturbed ones), the ratio of
-    the medians is reported beside it.
+    the medians is reported beside it. A third run of the plant alone replays the
+    closed loop's own torques (recorded at every step, held over each step): the same
+    plant work as in the closed loop (SAP iterates more on a loaded grasp than on arms
+    given zero torque), so the ratio to it is the cost of everything but the plant.
     """
     from coop_drake.app.simulation import build_simulation, run_simulation
 
     run_simulation(build_simulation(sim.scenario), min(duration, 0.05))  # warm-up
-    closed, plant, evals, status = [], [], None, None
+    torques = _closed_loop_torques(sim, duration)
+    closed, plant, replay, evals, status = [], [], [], None, None
     for i in range(max(1, int(repeats))):
         s = sim if i == 0 else build_simulation(sim.scenario)
         counts0 = dict(s.controller.evaluation_counts)
@@ -237,6 +261,7 @@ def closed_loop(sim, duration: float, repeats: int = 3) -> dict:
             steps = round(log.end_time / s.scenario.time_step)
             evals = {k: (s.controller.evaluation_counts[k] - counts0[k]) / steps for k in counts0}
         plant.append(_plant_only_wall(s, duration))
+        replay.append(_plant_only_wall(s, duration, torques))
     best_closed, best_plant = min(closed), min(plant)
     return {
         "duration_s": duration,
@@ -247,6 +272,9 @@ def closed_loop(sim, duration: float, repeats: int = 3) -> dict:
         "closed_loop_over_plant_only_of_medians": statistics.median(closed) / statistics.median(plant),
         "closed_loop_wall_s_all": closed,
         "plant_only_wall_s_all": plant,
+        "plant_replaying_closed_loop_torques_wall_s": min(replay),
+        "closed_loop_over_plant_replaying_its_torques": best_closed / min(replay),
+        "closed_loop_over_plant_replaying_its_torques_of_medians": statistics.median(closed) / statistics.median(replay),
         "closed_loop_real_time_factor": duration / best_closed,
         "plant_only_real_time_factor": duration / best_plant,
         "status": status,
@@ -256,57 +284,84 @@ def closed_loop(sim, duration: float, repeats: int = 3) -> dict:
 
 def step_check_cost(sim, duration: float, repeats: int = 3) -> dict:
     """Wall time per plant step of the divergence checks (:class:`~coop_drake.app.step_checks.StepMonitor`,
-    default bounds): the closed loop stepped by a bare ``Simulator`` with and without the
-    monitor, alternated ``repeats`` times (fresh diagrams); fastest and median differences."""
+    default bounds): the time inside the monitor's call at each step of a real run
+    (median and p99; its torque evaluation excluded, the next step needs it anyway), and
+    the difference of whole runs stepped by a bare ``Simulator`` with and without the
+    monitor, alternated ``repeats`` times (fresh diagrams; fastest and median)."""
     from coop_drake.app.simulation import build_simulation, default_max_torque
     from coop_drake.app.step_checks import StepMonitor
+
+    inside = []
 
     def run(checked: bool) -> float:
         s = build_simulation(sim.scenario)
         simulator = s.create_simulator()
         if checked:
-            simulator.set_monitor(StepMonitor(s, simulator.get_mutable_context(), max_torque=default_max_torque(s),
-                                              max_grasp_drift=1e-3))
+            monitor = StepMonitor(s, simulator.get_mutable_context(), max_torque=default_max_torque(s),
+                                  max_grasp_drift=1e-3)
+            actuation = s.controller.get_actuation_output_port()
+            controller_context = s.controller.GetMyContextFromRoot(simulator.get_context())
+
+            def timed(root):
+                actuation.Eval(controller_context)  # the torque the next step uses: not the checks' cost
+                t0 = time.perf_counter()
+                status = monitor(root)
+                inside.append(time.perf_counter() - t0)
+                return status
+
+            simulator.set_monitor(timed)
         simulator.Initialize()
         t0 = time.perf_counter()
         simulator.AdvanceTo(duration)
         return time.perf_counter() - t0
 
     run(True)  # warm-up
+    inside.clear()
     with_checks, without = [], []
     for _ in range(max(1, int(repeats))):
         without.append(run(False))
         with_checks.append(run(True))
     steps = round(duration / sim.scenario.time_step)
     return {
+        "us_per_step_inside_the_monitor": 1e6 * float(np.median(inside)),
+        "us_per_step_inside_the_monitor_p99": 1e6 * float(np.percentile(inside, 99)),
         "us_per_step": 1e6 * (min(with_checks) - min(without)) / steps,
         "us_per_step_of_medians": 1e6 * (statistics.median(with_checks) - statistics.median(without)) / steps,
-        "fraction_of_closed_loop_step": (min(with_checks) - min(without)) / min(with_checks),
     }
 
 
 def logging_cost(sim, duration: float, repeats: int = 3) -> dict:
-    """Wall time and bytes of the log per simulated second: ``run_simulation`` streaming its
-    log (as ``coop-drake simulate`` does, every signal at the log period) against the same
-    run whose loggers sample only at the start and the end (log period = duration),
-    alternated ``repeats`` times."""
+    """Wall time and bytes of the log per simulated second, every signal at the log period:
+    ``run_simulation`` keeping the log in memory (the library's default) and streaming it
+    to a folder (as ``coop-drake simulate`` does), each against the same run whose loggers
+    sample only at the start and the end (log period = duration); the three are
+    alternated ``repeats`` times (fastest and medians compared)."""
     from coop_drake.app.simulation import build_simulation, logged_columns, run_simulation
 
-    logged, unlogged, size = [], [], 0
+    def wall(log_period: float, stream=None) -> float:
+        return run_simulation(build_simulation(sim.scenario, log_period=log_period), duration, stream=stream,
+                              handle_signals=False).wall_time
+
+    unlogged, in_memory, streamed, size = [], [], [], 0
     with tempfile.TemporaryDirectory() as folder:
         for i in range(max(1, int(repeats))):
-            unlogged.append(run_simulation(build_simulation(sim.scenario, log_period=duration), duration,
-                                           handle_signals=False).wall_time)
+            unlogged.append(wall(duration))
+            in_memory.append(wall(sim.log_period))
             stream = pathlib.Path(folder) / f"run{i}"
-            logged.append(run_simulation(build_simulation(sim.scenario, log_period=sim.log_period), duration,
-                                         stream=stream, handle_signals=False).wall_time)
+            streamed.append(wall(sim.log_period, stream))
             size = sum(p.stat().st_size for p in stream.rglob("*") if p.is_file())
+
+    def per_simulated_second(runs: list, of) -> float:
+        return (of(runs) - of(unlogged)) / duration
+
     return {
         "log_period_s": sim.log_period,
         "columns": logged_columns(sim),
-        "wall_s_per_simulated_s": (min(logged) - min(unlogged)) / duration,
-        "wall_s_per_simulated_s_of_medians": (statistics.median(logged) - statistics.median(unlogged)) / duration,
-        "fraction_of_run": (min(logged) - min(unlogged)) / min(logged),
+        "wall_s_per_simulated_s": per_simulated_second(in_memory, min),
+        "wall_s_per_simulated_s_of_medians": per_simulated_second(in_memory, statistics.median),
+        "streamed_wall_s_per_simulated_s": per_simulated_second(streamed, min),
+        "streamed_wall_s_per_simulated_s_of_medians": per_simulated_second(streamed, statistics.median),
+        "fraction_of_streamed_run": (min(streamed) - min(unlogged)) / min(streamed),
         "bytes_per_simulated_s": size / duration,
     }
 
@@ -369,6 +424,7 @@ def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=ARM_COUNTS, lo
         "closed_loop": closed_loop(base, duration, loop_repeats),
         "closed_loop_four_iiwa_plate": closed_loop(sims[4], duration, loop_repeats) if 4 in sims else None,
         "step_checks": step_check_cost(base, duration, loop_repeats),
+        "machine_load_average_1_min": os.getloadavg()[0],
         "logging": logging_cost(base, duration, loop_repeats),
         "first_run": first_run_compile_overhead() if compile_overhead else None,
         "integrator": "explicit_euler at max_step_size = plant time step",

@@ -37,8 +37,11 @@ reference count update: a kernel that reads a few entries of a layout without
 dimensions can use the constant :meth:`BufferLayout.offsets_tuple` instead).
 
 Numba's cache and layouts. A kernel compiled with ``cache=True`` stores its machine
-code, with the views function's offsets inside it, in ``__pycache__`` beside the
-kernel's source file, and numba re-uses it for as long as THAT file is unchanged
+code, with the views function's offsets inside it, in numba's cache folder
+(``__pycache__`` beside the kernel's source file by default; the package's own kernels
+go to a per-user folder named after a digest of every kernel source,
+:mod:`coop_drake.numerics.kernel_cache`, so an edited layout there never meets an old
+cache), and numba re-uses it for as long as THAT file is unchanged
 (numba 0.68 compares a hash of its contents; older versions its modification time and
 size, so touching it is not enough): editing a layout description in another file
 does not make the cache stale. After editing a layout, delete the
