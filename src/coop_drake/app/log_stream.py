@@ -169,13 +169,14 @@ class LogStreamWriter:
         self.samples += len(times)
 
     def write_status(self, status: str, end_time: float, wall_time: float, events, finished: bool = False,
-                     interrupt_signal: str | None = None) -> None:
-        """Replaces ``status.json`` atomically."""
+                     interrupt_signal: str | None = None, durable: bool = True) -> None:
+        """Replaces ``status.json`` atomically (``durable=False``: without an fsync, see
+        :func:`coop_drake.app.output.atomic_write`; for the status of a running log)."""
         atomic_write_text(self.folder / STATUS_FILE, json.dumps({
             "status": status, "end_time": float(end_time), "wall_time": float(wall_time), "events": list(events),
             "samples": int(getattr(self, "samples", 0)), "finished": bool(finished),
             "interrupt_signal": interrupt_signal,
-        }, indent=1) + "\n")
+        }, indent=1) + "\n", durable=durable)
 
     def close(self) -> None:
         """Closes every file (committed and fsync'ed)."""

@@ -199,8 +199,13 @@ def check_free_space(folder, needed_bytes: int) -> None:
 
 
 @contextlib.contextmanager
-def atomic_write(path, mode: str = "wb", **open_kwargs):
+def atomic_write(path, mode: str = "wb", *, durable: bool = True, **open_kwargs):
     """A file object to write ``path`` atomically (see the module docstring).
+
+    ``durable=False`` skips the fsync before the rename: the replace is still atomic
+    for every reader and survives the writer being killed (SIGKILL), but not an OS
+    crash or power loss (for files rewritten often, e.g. a running log's status: an
+    fsync costs milliseconds).
 
     Example::
 
@@ -220,7 +225,8 @@ def atomic_write(path, mode: str = "wb", **open_kwargs):
         with os.fdopen(fd, mode, **open_kwargs) as f:
             yield f
             f.flush()
-            os.fsync(f.fileno())
+            if durable:
+                os.fsync(f.fileno())
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; outputs are ordinary files
         os.replace(tmp, target)
     except BaseException as err:
@@ -231,7 +237,7 @@ def atomic_write(path, mode: str = "wb", **open_kwargs):
         raise
 
 
-def atomic_write_text(path, text: str) -> None:
-    """Writes ``text`` (UTF-8) to ``path`` with :func:`atomic_write`."""
-    with atomic_write(path, "w", encoding="utf-8") as f:
+def atomic_write_text(path, text: str, *, durable: bool = True) -> None:
+    """Writes ``text`` (UTF-8) to ``path`` with :func:`atomic_write` (``durable``: see there)."""
+    with atomic_write(path, "w", durable=durable, encoding="utf-8") as f:
         f.write(text)

@@ -907,7 +907,9 @@ def run_simulation(
                     break
                 drain.drain()
                 if drain.writer is not None:
-                    drain.writer.write_status("running", context.get_time(), time.perf_counter() - wall0, events)
+                    # atomic, not fsync'ed (an fsync per chunk was ~10 % of a run); the final status is
+                    drain.writer.write_status("running", context.get_time(), time.perf_counter() - wall0, events,
+                                              durable=False)
                 if progress is not None:
                     progress(context.get_time(), duration)
             if monitor_stop:
