@@ -28,11 +28,13 @@ def _one_arm(monitor: StepMonitor, arm: int) -> tuple:
     return tuple(a[arm:arm + 1] for a in monitor._kinematics)
 
 
-@pytest.mark.parametrize("name", ["two_iiwa_box", "three_iiwa_plate"])
-def test_the_compiled_drift_is_the_plants_drift_at_every_step(name):
+@pytest.mark.parametrize("name", ["two_iiwa_box", "three_iiwa_plate", "iiwa_panda_mixed"])
+def test_the_compiled_drift_is_the_plants_drift_at_every_step(name, request):
     """The drift of each arm from the compiled forward kinematics of [q] equals the one Drake's
     position kinematics give (grasp_mismatch: X_WT_i vs X_WL X_LT_i), step after step, while the
-    SAP welds drift by µm."""
+    SAP welds drift by µm (also for Drake's iiwa and Panda models with added tool frames)."""
+    if name == "iiwa_panda_mixed":
+        request.getfixturevalue("drake_models")  # skips with its reason where Drake's models are absent
     sim = build_simulation(load_scenario(name))
     simulator = sim.create_simulator()
     context = simulator.get_mutable_context()
