@@ -425,7 +425,7 @@ def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=ARM_COUNTS, lo
         "closed_loop_four_iiwa_plate": closed_loop(sims[4], duration, loop_repeats) if 4 in sims else None,
         "step_checks": step_check_cost(base, duration, loop_repeats),
         "machine_load_average_1_min": os.getloadavg()[0],
-        "logging": logging_cost(base, duration, loop_repeats),
+        "logging": logging_cost(base, duration, max(5, 2 * loop_repeats)),  # a small difference: more runs
         "first_run": first_run_compile_overhead() if compile_overhead else None,
         "integrator": "explicit_euler at max_step_size = plant time step",
         "integrator_why": (
