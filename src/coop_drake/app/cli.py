@@ -350,7 +350,7 @@ def _cmd_bench(args) -> int:
               file=sys.stderr)
         return exit_codes.BAD_INPUT
     print(json.dumps(run_benchmark(duration=args.duration, repeats=args.repeats, loop_repeats=args.loop_repeats,
-                                   lcm=args.lcm), indent=1))
+                                   compile_overhead=not args.skip_first_run, lcm=args.lcm), indent=1))
     return exit_codes.COMPLETED
 
 
@@ -442,6 +442,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="closed-loop and plant-only runs, alternated (the fastest of each is compared)")
     p.add_argument("--lcm", action="store_true",
                    help="also run hardware-sim and control on loopback LCM and report the loop's timing")
+    p.add_argument("--skip-first-run", action="store_true",
+                   help="skip the two `simulate` runs with a fresh kernel cache (first-run compile overhead)")
     p.set_defaults(func=_cmd_bench)
 
     from coop_drake.app.hardware.commands import add_hardware_parsers
