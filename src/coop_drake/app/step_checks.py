@@ -126,6 +126,27 @@ def first_violation(x, xc, tau, max_torque, max_drift, arm_q, load_q, grasp_in_l
     return OK, -1, 0.0
 
 
+def arm_kinematics(arm_set) -> tuple:
+    """The kinematic arguments (``nbody`` … ``tool``) of :func:`first_violation` for the
+    arms of an ``ArmSet`` (e.g. a controller's ``arm_set``)."""
+    arms = CompiledArmSet(arm_set)
+    return (arms.nbody, arms.parent, arms.jtype, arms.axis, arms.X_PF, arms.X_MC, arms.qidx, arms.tool)
+
+
+_NO_ARM_JOINTS = np.zeros(0, dtype=np.int64)
+_NO_GRASPS = np.zeros((0, 3))
+
+
+def first_violation_without_drift(x, xc, tau, max_torque, kinematics, v_index, speed_bound):
+    """:func:`first_violation` without the closed-chain drift check, for a state ``x``
+    that holds no load pose (e.g. the arms' measured state on the LCM wire):
+    non-finite x, xc, τ; the torque bound; the speed bounds. ``kinematics``:
+    :func:`arm_kinematics` of the arms (only its types matter here: the same compiled
+    specialisation as the simulation's checks)."""
+    return first_violation(x, xc, tau, max_torque, math.inf, _NO_ARM_JOINTS, 0, _NO_GRASPS, *kinematics, v_index,
+                           speed_bound)
+
+
 def _state_view(vector, values: np.ndarray):
     """A read-only numpy view of a context's ``BasicVector`` (``vector.value()``) if it holds
     exactly ``values`` (the state the checks read), else None (the state is then copied
@@ -183,10 +204,9 @@ class StepMonitor:
         # The arms' kinematics for the drift: the controller's arm models (the plant's arms
         # at their true base poses), compiled; the stacked arm joints' and the load's
         # places in the plant state.
-        arms = CompiledArmSet(sim.controller.arm_set)
         self._arm_q = np.concatenate(h.plant_q_indices).astype(np.int64)
         self._load_q = int(h.load_q_indices[0])
-        self._kinematics = (arms.nbody, arms.parent, arms.jtype, arms.axis, arms.X_PF, arms.X_MC, arms.qidx, arms.tool)
+        self._kinematics = arm_kinematics(sim.controller.arm_set)
         nq = h.plant.num_positions()
         self._nq = nq
         self._v_index = (nq + np.concatenate(h.plant_v_indices)).astype(np.int64)

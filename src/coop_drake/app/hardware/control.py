@@ -60,7 +60,14 @@ from coop_drake.app.simulation import (
     default_max_torque_of_limits,
     stacked_effort_limits,
 )
-from coop_drake.app.step_checks import NONFINITE_CONTROLLER_STATE, NONFINITE_TORQUE, OK, TORQUE_BOUND, first_violation
+from coop_drake.app.step_checks import (
+    NONFINITE_CONTROLLER_STATE,
+    NONFINITE_TORQUE,
+    OK,
+    TORQUE_BOUND,
+    arm_kinematics,
+    first_violation_without_drift,
+)
 from coop_drake.config.scenario import Scenario
 from coop_drake.errors import CoopDrakeError, RunError
 from coop_drake.plant.cooperative_plant import AddCooperativePlant
@@ -298,7 +305,7 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
     starts = np.cumsum([0] + dofs)
     n = int(starts[-1])
     v_index = np.arange(n, 2 * n, dtype=np.int64)
-    empty = np.zeros((0, 3))
+    kinematics = arm_kinematics(ctl.arm_set)  # (the drift is not checked: no load pose on the wire)
     timing = LoopTiming(loop.period)
     rows = {"t": [], "arm_state": [], "actuation": [], "load_pose_error": [], "measured_wrenches": []}
     gravity_contexts: dict = {}
@@ -372,8 +379,8 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                     except CoopDrakeError as e:
                         raise RunError(f"controller error at t = {t:.4f} s: {e}") from None
                     xc = xc_vector.CopyToVector()
-                    code, j, value = first_violation(x, xc, tau, loop.max_torque, empty, empty, math.inf, v_index,
-                                                     loop.speed_bound)
+                    code, j, value = first_violation_without_drift(x, xc, tau, loop.max_torque, kinematics, v_index,
+                                                                   loop.speed_bound)
                     if code != OK:
                         raise RunError(_violation_message(loop, code, j, value, t))
                     t_bounds = time.perf_counter()
