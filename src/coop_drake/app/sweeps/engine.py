@@ -29,9 +29,14 @@ import sys
 import uuid
 from pathlib import Path
 
-import distributed
-import pandas as pd
-from distributed import WorkerPlugin
+try:  # the extra coop_drake[sweep]; without it this module still imports (its API is documented), and
+    # the sweep commands say which of the extra's packages are missing before they would be used
+    import distributed
+    import pandas as pd
+    from distributed import WorkerPlugin
+except ImportError:  # pragma: no cover - exercised where the extra is not installed
+    distributed = pd = None
+    WorkerPlugin = object
 
 from coop_drake.app.output import atomic_write, atomic_write_text
 from coop_drake.app.sweeps.runner import close_runners, execute_trial, hard_limit_s, warm_runner
@@ -134,7 +139,8 @@ class ResultsTable:
         self.by_key[row["key"]] = row
         self.write()
 
-    def frame(self) -> pd.DataFrame:
+    def frame(self):
+        """The table as a ``pandas.DataFrame``."""
         return pd.DataFrame(self.rows)
 
     def write(self) -> None:

@@ -23,8 +23,11 @@ import json
 import math
 from pathlib import Path
 
-import distributed
-import optuna
+try:  # the extra coop_drake[sweep]; without it this module still imports (its API is documented)
+    import distributed
+    import optuna
+except ImportError:  # pragma: no cover - exercised where the extra is not installed
+    distributed = optuna = None
 
 from coop_drake.app.output import atomic_write_text
 from coop_drake.app.sweeps.engine import ProgressBar, TrialEngine
