@@ -48,6 +48,7 @@ from coop_drake.dynamics.compiled_chain import (CompiledArmSet, _add_force_cross
 from coop_drake.geometry.grasp import grasp_matrix_and_pinv_kernel, internal_force_kernel, wrenches_to_world_kernel
 from coop_drake.dynamics.load_regressor import load_regressor_kernel
 from coop_drake.numerics.dense import cholesky_inverse_kernel, jacobi_eigen, min_eigenpair
+from coop_drake.numerics.kernel_cache import compile_kernels
 from coop_drake.geometry.rotation import (left_jacobian_inverse_apply_kernel, rotation_from_unit_quaternion_kernel,
                                  rotation_log_kernel)
 from coop_drake.law.adaptation_modifications import adaptation_modifier
@@ -411,7 +412,8 @@ def _law_kernel(nbody, parent, qidx, pofs, joint_params, qoff, dofs, gravity, me
         for c in range(6):
             x -= K_o[a, c] * s_o[c]
         Fo[a] = x
-    tau[:] = Y_r_P
+    for j in range(n):  # an element loop: an array-to-array slice assignment compiles numba's shape-mismatch message (~2 s)
+        tau[j] = Y_r_P[j]
     F_Id = np.empty(6 * k)
     wrenches_to_world_kernel(R_load, F_Id_load, F_Id)
     Fi = np.empty(6)
@@ -662,3 +664,25 @@ def quaternion_norm_if_finite(desired):
     return math.sqrt(desired[q] ** 2 + desired[q + 1] ** 2 + desired[q + 2] ** 2 + desired[q + 3] ** 2)
 
 
+
+
+# --------------------------------------------------------------------------------------
+# The one specialisation of each kernel, compiled at import (see
+# coop_drake.numerics.kernel_cache.compile_kernels): the argument types the methods above pass.
+# --------------------------------------------------------------------------------------
+
+_f8, _i8 = numba.types.float64, numba.types.int64
+_F1, _F2, _F3, _F4 = _f8[::1], _f8[:, ::1], _f8[:, :, ::1], _f8[:, :, :, ::1]
+_I1, _I2 = _i8[::1], _i8[:, ::1]
+_ADAPTATION = numba.types.Tuple((_F1, _F2))
+#: Kernel name → (dispatcher, signature).
+KERNEL_SIGNATURES = {
+    "_measure_kernel": (_measure_kernel, (_F1, _F1, _I1, _I2, _I2, _F3, _F4, _F4, _I2, _I1, _I1, _I1, _F2, _F3, _F1,
+                                          _F3, _F1, _f8, _f8, _F1)),
+    "_law_kernel": (_law_kernel, (_I1, _I2, _I2, _I1, _I2, _I1, _I1, _F1, _F1, _i8, _F1, _f8, _f8, _F1, _F1, _F1,
+                                  _F1, _f8, _ADAPTATION, _ADAPTATION, _ADAPTATION, _F2, _F1, _F2, _F1)),
+    "_internal_force_kernel": (_internal_force_kernel, (_F1, _i8, _i8, _i8, _F1, _F2)),
+    "_diagnostics_kernel": (_diagnostics_kernel, (_F1, _i8, _i8, _i8)),
+    "quaternion_norm_if_finite": (quaternion_norm_if_finite, (_F1,)),
+}
+compile_kernels(__name__, KERNEL_SIGNATURES, background=("_law_kernel",))

@@ -36,12 +36,13 @@ import hashlib
 import os
 import pathlib
 import shutil
+import subprocess
 import sys
 import tempfile
 import time
 
 __all__ = ["CACHE_ENV_VAR", "KERNEL_FOLDERS", "KERNEL_FILES", "KEEP_DAYS", "kernel_source_digest",
-           "kernel_cache_root", "kernel_cache_folder", "install"]
+           "kernel_cache_root", "kernel_cache_folder", "install", "CHILD_ENV_VAR", "compile_kernels"]
 
 #: The environment variable that overrides the cache location (a folder; created if needed).
 CACHE_ENV_VAR = "COOP_DRAKE_CACHE_DIR"
@@ -189,3 +190,72 @@ def _compile_notice(listener_base, package: pathlib.Path, folder):
             pass
 
     return CompileNotice()
+
+
+#: Set in the child process :func:`compile_kernels` starts: ``"<module>:<kernel>,<kernel>"``,
+#: the kernels that child compiles (nothing else is compiled at import there).
+CHILD_ENV_VAR = "COOP_DRAKE_COMPILE_ONLY"
+#: How long a module waits for its child compiling kernels before compiling them itself (s).
+CHILD_TIMEOUT_S = 900.0
+_PACKAGE_PARENT = str(_PACKAGE.parent)
+
+
+def compile_kernels(module: str, signatures: dict, background: tuple = ()) -> None:
+    """Compiles (or loads from the cache) each kernel of ``module`` in ``signatures``
+    (kernel name → (dispatcher, numba signature)), so each has exactly that one
+    specialisation, made now rather than at its first call.
+
+    On the first import after an install or upgrade (no ``<module>.compiled`` stamp in the
+    cache folder yet), the kernels named in ``background`` are compiled in a child Python
+    process that fills the shared cache while this one compiles the others; this process
+    then waits for the child and loads them from the cache (on a 2-core machine the two
+    largest kernels of the law compile side by side). The machine code is the same either
+    way: the same sources, signatures and compiler options. If the child fails, they are
+    compiled here. In the child itself (:data:`CHILD_ENV_VAR` set), only the kernels it was
+    started for are compiled."""
+    only = os.environ.get(CHILD_ENV_VAR)
+    if only is not None:
+        child_module, _, names = only.partition(":")
+        if child_module == module:
+            for name in names.split(","):
+                dispatcher, signature = signatures[name]
+                dispatcher.compile(signature)
+        return
+    folder = _installed.get("folder")
+    stamp = None if folder is None else folder / f"{module}.compiled"
+    child = _start_compile_child(module, background) if background and stamp and not stamp.exists() else None
+    try:
+        for name, (dispatcher, signature) in signatures.items():
+            if child is None or name not in background:
+                dispatcher.compile(signature)
+        if child is not None:
+            try:
+                child.wait(timeout=CHILD_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                child.kill()
+                child.wait()
+            child = None
+            for name in background:  # loaded from the cache the child filled (compiled here if it failed)
+                dispatcher, signature = signatures[name]
+                dispatcher.compile(signature)
+    finally:
+        if child is not None:  # interrupted while the child compiles
+            child.kill()
+            child.wait()
+    if stamp is not None:
+        try:
+            stamp.touch()
+        except OSError:
+            pass
+
+
+def _start_compile_child(module: str, names) -> "subprocess.Popen | None":
+    """A child Python process importing ``module`` and compiling the kernels ``names`` into the
+    cache, or None if it cannot be started."""
+    env = {**os.environ, CHILD_ENV_VAR: f"{module}:{','.join(names)}"}
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (_PACKAGE_PARENT, env.get("PYTHONPATH")) if p)
+    try:
+        return subprocess.Popen([sys.executable, "-c", f"import {module}"], env=env, stdin=subprocess.DEVNULL,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    except OSError:
+        return None
