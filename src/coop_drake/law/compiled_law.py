@@ -296,7 +296,13 @@ def _diagnostics_kernel(buf, k, m, B):
     for i in range(k):
         out[i] = residual[i]
         ev, _ = jacobi_eigen(A[i])
-        lo, hi = ev.min(), ev.max()
+        lo = hi = ev[0]  # ev.min(), ev.max() (NaN if any is NaN) as a loop: no library overloads to compile
+        for c in range(1, ev.shape[0]):
+            v = ev[c]
+            if v < lo or v != v:
+                lo = v
+            if v > hi or v != v:
+                hi = v
         out[k + i] = math.sqrt(hi / lo) if lo > 0.0 else np.inf
         out[2 * k + i] = damping[i]
     dp = 0.0

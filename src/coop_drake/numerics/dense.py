@@ -144,7 +144,9 @@ def jacobi_eigen(A):
     cyclic Jacobi rotations to full precision."""
     n = A.shape[0]
     a = A.copy()
-    V = np.eye(n)
+    V = np.zeros((n, n))  # the identity (np.eye would compile one more library overload)
+    for i in range(n):
+        V[i, i] = 1.0
     for _sweep in range(50):
         off = 0.0
         scale = 0.0
