@@ -10,7 +10,7 @@ import subprocess
 import sys
 import textwrap
 
-from coop_drake.numerics.kernel_cache import CACHE_ENV_VAR, CHILD_ENV_VAR
+from coop_drake.numerics.kernel_cache import CACHE_ENV_VAR, CHILD_CHOICE_ENV_VAR, CHILD_ENV_VAR
 
 
 def test_a_closed_loop_uses_only_the_declared_signature_of_each_law_kernel():
@@ -48,7 +48,7 @@ _FAKE_KERNELS = textwrap.dedent("""
 
 def test_background_kernels_are_compiled_by_a_child_into_the_cache(tmp_path):
     (tmp_path / "fake_kernels.py").write_text(_FAKE_KERNELS)
-    env = {**os.environ, CACHE_ENV_VAR: str(tmp_path / "cache"),
+    env = {**os.environ, CACHE_ENV_VAR: str(tmp_path / "cache"), CHILD_CHOICE_ENV_VAR: "1",
            "PYTHONPATH": os.pathsep.join(p for p in (str(tmp_path), os.environ.get("PYTHONPATH")) if p)}
     env.pop(CHILD_ENV_VAR, None)
 
@@ -64,3 +64,19 @@ def test_background_kernels_are_compiled_by_a_child_into_the_cache(tmp_path):
     assert len(stamps) == 1
     second = run()  # stamped: no child, both from the cache
     assert second == {"add_one": ["1", "1", "4.0"], "twice": ["1", "1", "6.0"]}
+
+
+def test_without_a_child_every_kernel_is_compiled_here(tmp_path):
+    (tmp_path / "fake_kernels.py").write_text(_FAKE_KERNELS)
+    env = {**os.environ, CACHE_ENV_VAR: str(tmp_path / "cache"), CHILD_CHOICE_ENV_VAR: "0",
+           "PYTHONPATH": os.pathsep.join(p for p in (str(tmp_path), os.environ.get("PYTHONPATH")) if p)}
+    env.pop(CHILD_ENV_VAR, None)
+    out = subprocess.run([sys.executable, "-c", "import fake_kernels"], env=env, cwd=tmp_path,
+                         capture_output=True, text=True, timeout=300, check=True).stdout
+    assert sorted(out.splitlines()) == ["add_one 1 0 4.0", "twice 1 0 6.0"]  # no cache hit: nobody else compiled
+
+
+def test_idle_cores_is_a_count_of_this_machine():
+    from coop_drake.numerics.kernel_cache import idle_cores
+
+    assert 0.0 <= idle_cores(0.05) <= (os.cpu_count() or 1) + 1e-9

@@ -42,7 +42,8 @@ import tempfile
 import time
 
 __all__ = ["CACHE_ENV_VAR", "KERNEL_FOLDERS", "KERNEL_FILES", "KEEP_DAYS", "kernel_source_digest",
-           "kernel_cache_root", "kernel_cache_folder", "install", "CHILD_ENV_VAR", "compile_kernels"]
+           "kernel_cache_root", "kernel_cache_folder", "install", "CHILD_ENV_VAR", "CHILD_CHOICE_ENV_VAR", "MIN_IDLE_CORES", "compile_kernels",
+           "idle_cores"]
 
 #: The environment variable that overrides the cache location (a folder; created if needed).
 CACHE_ENV_VAR = "COOP_DRAKE_CACHE_DIR"
@@ -195,6 +196,12 @@ def _compile_notice(listener_base, package: pathlib.Path, folder):
 #: Set in the child process :func:`compile_kernels` starts: ``"<module>:<kernel>,<kernel>"``,
 #: the kernels that child compiles (nothing else is compiled at import there).
 CHILD_ENV_VAR = "COOP_DRAKE_COMPILE_ONLY"
+#: ``1``: always compile the background kernels in a child on a fresh cache, ``0``: never;
+#: unset: when :data:`MIN_IDLE_CORES` cores are idle.
+CHILD_CHOICE_ENV_VAR = "COOP_DRAKE_COMPILE_IN_CHILD"
+#: A child compiles kernels only if at least this many cores are idle (else it would only
+#: take turns with this process on a busy machine, and cost its start-up on top).
+MIN_IDLE_CORES = 1.5
 #: How long a module waits for its child compiling kernels before compiling them itself (s).
 CHILD_TIMEOUT_S = 900.0
 _PACKAGE_PARENT = str(_PACKAGE.parent)
@@ -209,7 +216,8 @@ def compile_kernels(module: str, signatures: dict, background: tuple = ()) -> No
     cache folder yet), the kernels named in ``background`` are compiled in a child Python
     process that fills the shared cache while this one compiles the others; this process
     then waits for the child and loads them from the cache (on a 2-core machine the two
-    largest kernels of the law compile side by side). The machine code is the same either
+    largest kernels of the law compile side by side), provided :data:`MIN_IDLE_CORES`
+    cores are idle (:func:`idle_cores`; :data:`CHILD_CHOICE_ENV_VAR` overrides). The machine code is the same either
     way: the same sources, signatures and compiler options. If the child fails, they are
     compiled here. In the child itself (:data:`CHILD_ENV_VAR` set), only the kernels it was
     started for are compiled."""
@@ -223,7 +231,10 @@ def compile_kernels(module: str, signatures: dict, background: tuple = ()) -> No
         return
     folder = _installed.get("folder")
     stamp = None if folder is None else folder / f"{module}.compiled"
-    child = _start_compile_child(module, background) if background and stamp and not stamp.exists() else None
+    fresh = bool(background) and stamp is not None and not stamp.exists()
+    choice = os.environ.get(CHILD_CHOICE_ENV_VAR, "")
+    wanted = choice == "1" or (choice != "0" and fresh and idle_cores() >= MIN_IDLE_CORES)
+    child = _start_compile_child(module, background) if fresh and wanted else None
     try:
         for name, (dispatcher, signature) in signatures.items():
             if child is None or name not in background:
@@ -259,3 +270,26 @@ def _start_compile_child(module: str, names) -> "subprocess.Popen | None":
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError:
         return None
+
+
+def idle_cores(window_s: float = 0.1) -> float:
+    """How many cores were idle during the next ``window_s`` seconds (Linux ``/proc/stat``),
+    else ``os.cpu_count()`` minus the 1-minute load average, else 0."""
+    def sample():
+        with open("/proc/stat", encoding="ascii") as f:
+            fields = [float(x) for x in f.readline().split()[1:]]
+        return fields[3] + fields[4], sum(fields)  # idle + iowait, all
+
+    cores = os.cpu_count() or 1
+    try:
+        idle0, total0 = sample()
+        time.sleep(window_s)
+        idle1, total1 = sample()
+        if total1 > total0:
+            return cores * (idle1 - idle0) / (total1 - total0)
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return max(0.0, cores - os.getloadavg()[0])
+    except (OSError, AttributeError):
+        return 0.0
