@@ -80,3 +80,11 @@ def test_idle_cores_is_a_count_of_this_machine():
     from coop_drake.numerics.kernel_cache import idle_cores
 
     assert 0.0 <= idle_cores(0.05) <= (os.cpu_count() or 1) + 1e-9
+
+
+def test_with_numba_jit_disabled_the_law_module_still_imports(tmp_path):
+    env = {**os.environ, "NUMBA_DISABLE_JIT": "1", CACHE_ENV_VAR: str(tmp_path / "cache")}
+    out = subprocess.run([sys.executable, "-c", "import coop_drake.law.compiled_law as m; "
+                          "print(callable(m._law_kernel) and not hasattr(m._law_kernel, 'compile'))"],
+                         env=env, capture_output=True, text=True, timeout=300, check=True).stdout
+    assert out.strip() == "True"

@@ -221,6 +221,8 @@ def compile_kernels(module: str, signatures: dict, background: tuple = ()) -> No
     way: the same sources, signatures and compiler options. If the child fails, they are
     compiled here. In the child itself (:data:`CHILD_ENV_VAR` set), only the kernels it was
     started for are compiled."""
+    signatures = {name: entry for name, entry in signatures.items() if hasattr(entry[0], "compile")}
+    background = tuple(name for name in background if name in signatures)  # NUMBA_DISABLE_JIT: plain functions
     only = os.environ.get(CHILD_ENV_VAR)
     if only is not None:
         child_module, _, names = only.partition(":")
