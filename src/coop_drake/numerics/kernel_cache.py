@@ -184,7 +184,7 @@ def _compile_notice(listener_base, package: pathlib.Path, folder):
             if code is None or not os.path.abspath(code.co_filename).startswith(package_str):
                 return
             self.announced = True
-            print(f"coop_drake: compiling the numba kernels (once after an install or upgrade, about 20 s; "
+            print(f"coop_drake: compiling the numba kernels (once after an install or upgrade, 10–25 s here; "
                   f"{where})", file=sys.stderr, flush=True)
 
         def on_end(self, ev):
