@@ -67,7 +67,7 @@ def _one(spec_file: str, workers: int) -> dict:
     }
 
 
-def sweep_throughput(trials: int = 16, duration: float = 3.0, workers=(1, 2), rounds: int = 2) -> dict:
+def sweep_throughput(trials: int = 16, duration: float = 3.0, workers=(1, 2), rounds: int = 3) -> dict:
     """Runs the benchmark sweep on local clusters of each size in ``workers``, alternated
     ``rounds`` times (the load of a shared machine changes over minutes: each size's
     fastest round is compared); returns one JSON-serialisable dict (see the module docstring)."""
