@@ -20,6 +20,7 @@ from coop_drake.law.adaptation_modifications import (KEEP, AdaptationModificatio
                                                      adaptation_modifier, body_pseudo_inertia_basis,
                                                      dead_zone_factor, pseudo_inertia)
 from coop_drake.law.gains import ControllerGains
+from test_scenario import GOOD as GOOD_SCENARIO
 
 # --- a synthetic P̂ layout: two arms, one with armatures/frictions and a massless body ---------------
 
@@ -165,17 +166,8 @@ def test_modifications_need_diagonal_adaptation_gains_and_initial_estimates(prob
         AdaptationModifier(mods, np.diag(gain_r), np.diag(gain_o), P_r0[:-1], P_o0, layout)
 
 
-SCENARIO = """
-name: tiny
-time_step: 0.001
-load: {model: box_load.sdf, body: load, initial_pose: {xyz: [0, 0, 0.95], rpy_deg: [0, 0, 0]}}
-arms:
-  - name: left
-    model: iiwa14.sdf
-    base_pose: {xyz: [-0.6, 0, 0], rpy_deg: [0, 0, 0]}
-    grasp_pose: {xyz: [-0.15, 0, 0], rpy_deg: [0, 90, 0]}
-    nominal_q: [0, -0.09, 0, -1.2, 0, 0.44, 0]
-controller:
+# test_scenario's minimal valid scenario with a robust_adaptation section
+SCENARIO = GOOD_SCENARIO + """controller:
   robust_adaptation: ROBUST
 """
 
