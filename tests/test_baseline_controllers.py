@@ -52,7 +52,7 @@ def test_ports_and_sizes_match_the_adaptive_controller(hold_run):
     assert ctl.get_actuation_output_port().size() == n
     assert ctl.get_actuation_output_port().get_name() == "actuation"
     names = [ctl.get_output_port(i).get_name() for i in range(ctl.num_output_ports())]
-    assert names == list(OUTPUTS)
+    assert names == list(OUTPUTS) + ["logged_signals"]  # every output but actuation again, for loggers
     for name in OUTPUTS:
         port = getattr(ctl, f"get_{name}_output_port")()
         assert port.get_name() == name

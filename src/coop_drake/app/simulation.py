@@ -629,16 +629,8 @@ def build_simulation(
             info["measured_arm_state"] = (arm_state_to_controller, info["arm_state"][1], info["arm_state"][2])
     # One sink for all signals (a C++ Multiplexer in front): the same samples as one
     # sink per signal, but one periodic event instead of ~20 to schedule every step.
-    mux = builder.AddSystem(Multiplexer([port.size() for port, _, _ in info.values()]))
-    mux.set_name("logged_signals")
-    for i, (port, _, _) in enumerate(info.values()):
-        builder.Connect(port, mux.get_input_port(i))
-    sink = LogVectorOutput(mux.get_output_port(), builder, log_period)
-    sink.set_name("log")
-    loggers, start = {}, 0
-    for name, (port, _, _) in info.items():
-        loggers[name] = SignalLogger(sink, start, port.size())
-        start += port.size()
+    sink, rows = _log_sink(builder, controller, {name: port for name, (port, _, _) in info.items()}, log_period)
+    loggers = {name: SignalLogger(sink, r.start, r.stop - r.start) for name, r in rows.items()}
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 
@@ -653,6 +645,38 @@ def build_simulation(
         joint_limits=stacked_joint_limits(arm_plants, handle.arm_names), log_period=log_period,
         gain_hints=inertia.step_bound_hints(gains.K_r, gains.K_o),
     )
+
+
+def _log_sink(builder, controller, ports: dict, log_period: float):
+    """The shared ``VectorLogSink`` of :func:`build_simulation` behind one ``Multiplexer``, and
+    each signal's rows in it: ``{name: slice}``.
+
+    The controller's outputs among ``ports`` (all but ``actuation``) reach the Multiplexer
+    through its one ``logged_signals`` port (the same values: one Python call per sample
+    instead of one per signal), placed where the first of them is; every other port is
+    wired as it is.
+    """
+    in_controller = controller.logged_signal_rows()
+    inputs, offsets, rows, start = [], {}, {}, 0
+    for name, port in ports.items():
+        if port.get_system() is controller and port.get_name() in in_controller:
+            if controller not in offsets:
+                inputs.append(controller.get_logged_signals_output_port())
+                offsets[controller] = start
+                start += inputs[-1].size()
+            r = in_controller[port.get_name()]
+            rows[name] = slice(offsets[controller] + r.start, offsets[controller] + r.stop)
+            continue
+        inputs.append(port)
+        rows[name] = slice(start, start + port.size())
+        start += port.size()
+    mux = builder.AddSystem(Multiplexer([port.size() for port in inputs]))
+    mux.set_name("logged_signals")
+    for i, port in enumerate(inputs):
+        builder.Connect(port, mux.get_input_port(i))
+    sink = LogVectorOutput(mux.get_output_port(), builder, log_period)
+    sink.set_name("log")
+    return sink, rows
 
 
 def true_load_parameters(handle: CooperativePlant) -> np.ndarray:

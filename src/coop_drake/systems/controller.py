@@ -53,6 +53,7 @@ class AdaptiveCooperativeController(LeafSystem):
         - load_pose_disagreement
         - singularity_damping
         - weight
+        - logged_signals
 
     Each port has one getter named after it, ``get_<name>_input_port()`` /
     ``get_<name>_output_port()`` (``get_arm_state_input_port()``,
@@ -85,6 +86,9 @@ class AdaptiveCooperativeController(LeafSystem):
         singularity_damping: (k) damping of J_i⁺ in use (0 away from singular
             postures; see ``ControllerGains.singularity_threshold``).
         weight: (2) [w_t, λ_t = ẇ_t / w_t].
+        logged_signals: every output above but ``actuation``, stacked in the order
+            listed (rows of each: :meth:`logged_signal_rows`), the same values: one
+            port (one Python call per sample) for loggers.
 
     State (continuous): [P̂_r (s_r); P̂_o (7); ∫e_f (6k)] with derivatives (46),
     (47) and e_f.
@@ -232,44 +236,42 @@ class AdaptiveCooperativeController(LeafSystem):
             object_value_producer(self._calc_force),
             {self._measurement_cache.ticket(), self.input_port_ticket(self._measured_wrenches_port.get_index())},
         )
-        law = {self._law_cache.ticket()}
-        meas = {self._measurement_cache.ticket()}
-        output = self.DeclareVectorOutputPort
-        self._actuation_port = output("actuation", n, lambda c, o: o.SetFromVector(self._law(c).tau), law)
-        self._load_pose_error_port = output("load_pose_error", 6, lambda c, o: o.SetFromVector(self._law(c).e), law)
-        self._reference_velocity_port = output(
-            "reference_velocity", n, lambda c, o: o.SetFromVector(self._law(c).v_r), law)
-        self._velocity_error_port = output("velocity_error", n, lambda c, o: o.SetFromVector(self._law(c).s_r), law)
-        self._load_velocity_error_port = output(
-            "load_velocity_error", 6, lambda c, o: o.SetFromVector(self._law(c).s_o), law)
-        self._parameter_estimates_port = output(
-            "parameter_estimates", s_r + LOAD_PARAMETER_COUNT,
-            lambda c, o: o.SetFromVector(self.estimator_state(c)[: s_r + LOAD_PARAMETER_COUNT]),
-            {state_ticket},
+        self._actuation_port = self.DeclareVectorOutputPort(
+            "actuation", n, lambda c, o: o.SetFromVector(self._law(c).tau), {self._law_cache.ticket()})
+        # The other outputs, each read from one of four sources; the same table makes their
+        # named ports and ``logged_signals`` (all of them in one port, for loggers).
+        self._signal_sources = {
+            "law": (self._law, self._law_cache.ticket()),
+            "measurement": (self._meas, self._measurement_cache.ticket()),
+            "force": (self._force_cache.Eval, self._force_cache.ticket()),
+            "state": (self.estimator_state, state_ticket),
+        }
+        p_hat = slice(0, s_r + LOAD_PARAMETER_COUNT)
+        signals = (  # (output port, size, source, its value from the source's value)
+            ("load_pose_error", 6, "law", lambda law: law.e),
+            ("reference_velocity", n, "law", lambda law: law.v_r),
+            ("velocity_error", n, "law", lambda law: law.s_r),
+            ("load_velocity_error", 6, "law", lambda law: law.s_o),
+            ("parameter_estimates", s_r + LOAD_PARAMETER_COUNT, "state", lambda xc: xc[p_hat]),
+            ("internal_force_integral", 6 * k, "state", lambda xc: xc[self._slice_int]),
+            ("internal_force_error", 6 * k, "force", lambda force: force[1]),
+            ("null_space_residual", k, "measurement", lambda meas: meas.null_space_residual),
+            ("jacobian_condition", k, "measurement", lambda meas: meas.jacobian_condition),
+            ("load_pose_disagreement", 2, "measurement", lambda meas: meas.load_pose_disagreement),
+            ("singularity_damping", k, "measurement", lambda meas: meas.damping),
+            ("weight", 2, "law", lambda law: (law.w, law.rate)),
         )
-        self._internal_force_integral_port = output(
-            "internal_force_integral", 6 * k, lambda c, o: o.SetFromVector(self.estimator_state(c)[self._slice_int]),
-            {state_ticket},
-        )
-        self._internal_force_error_port = output(
-            "internal_force_error", 6 * k, lambda c, o: o.SetFromVector(self._force_cache.Eval(c)[1]),
-            {self._force_cache.ticket()},
-        )
-        self._null_space_residual_port = output(
-            "null_space_residual", k, lambda c, o: o.SetFromVector(self._meas(c).null_space_residual), meas
-        )
-        self._jacobian_condition_port = output(
-            "jacobian_condition", k, lambda c, o: o.SetFromVector(self._meas(c).jacobian_condition), meas
-        )
-        self._load_pose_disagreement_port = output(
-            "load_pose_disagreement", 2, lambda c, o: o.SetFromVector(self._meas(c).load_pose_disagreement), meas
-        )
-        self._singularity_damping_port = output(
-            "singularity_damping", k, lambda c, o: o.SetFromVector(self._meas(c).damping), meas
-        )
-        self._weight_port = output(
-            "weight", 2, lambda c, o: o.SetFromVector([self._law(c).w, self._law(c).rate]), law
-        )
+        self._logged_layout, rows = [], 0
+        for name, size, source, value in signals:
+            read, ticket = self._signal_sources[source]
+            port = self.DeclareVectorOutputPort(
+                name, size, lambda c, o, read=read, value=value: o.SetFromVector(value(read(c))), {ticket})
+            setattr(self, f"_{name}_port", port)
+            self._logged_layout.append((name, slice(rows, rows + size), source, value))
+            rows += size
+        self._logged_signals_port = self.DeclareVectorOutputPort(
+            "logged_signals", rows, self._calc_logged_signals,
+            {ticket for _, ticket in self._signal_sources.values()})
 
     # --- ports: one getter per port, named get_<port name>_<input|output>_port ----------
     def get_arm_state_input_port(self) -> InputPort:
@@ -335,6 +337,14 @@ class AdaptiveCooperativeController(LeafSystem):
     def get_weight_output_port(self) -> OutputPort:
         """``weight`` (2): [w_t, λ_t]."""
         return self._weight_port
+
+    def get_logged_signals_output_port(self) -> OutputPort:
+        """``logged_signals``: every output but ``actuation``, stacked (rows: :meth:`logged_signal_rows`)."""
+        return self._logged_signals_port
+
+    def logged_signal_rows(self) -> dict:
+        """{output port name: its rows in ``logged_signals``}, in the port's order."""
+        return {name: rows for name, rows, _, _ in self._logged_layout}
 
     # --- parameters -------------------------------------------------------------------
     def true_robot_parameters(self) -> np.ndarray:
@@ -434,6 +444,13 @@ class AdaptiveCooperativeController(LeafSystem):
         """d/dt [P̂_r; P̂_o; ∫e_f] = [(46); (47); e_f] at ``context``."""
         e_f = self._force_cache.Eval(context)[1]
         return np.concatenate((self._law(context).parameter_rates, e_f))
+
+    def _calc_logged_signals(self, context, output) -> None:
+        """``logged_signals``: each source evaluated once, each output's value copied to its rows."""
+        sources = {source: read(context) for source, (read, _) in self._signal_sources.items()}
+        out = output.get_mutable_value()
+        for _, rows, source, value in self._logged_layout:
+            out[rows] = value(sources[source])
 
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
         derivatives.get_mutable_vector().SetFromVector(self.state_derivative(context))
