@@ -432,9 +432,14 @@ class AdaptiveCooperativeController(LeafSystem):
         return desired
 
     def _calc_force(self, context, value) -> None:
+        value.set_value(self._internal_force(context))
+
+    def _internal_force(self, context) -> tuple:
+        """(F_I, e_f) (eq. 16) at ``context``, computed (the cache entry behind
+        ``internal_force_error`` holds the same values)."""
         F_e = self._measured_wrenches_port.Eval(context)
         self._fail_if_not_finite(context, "measured_wrenches", F_e)
-        value.set_value(self.law.internal_force_error(self._meas(context), F_e, validate=False))
+        return self.law.internal_force_error(self._meas(context), F_e, validate=False)
 
     def estimator_state(self, context) -> np.ndarray:
         """[P̂_r; P̂_o; ∫e_f], the controller's continuous state, at ``context``."""
@@ -442,7 +447,7 @@ class AdaptiveCooperativeController(LeafSystem):
 
     def state_derivative(self, context) -> np.ndarray:
         """d/dt [P̂_r; P̂_o; ∫e_f] = [(46); (47); e_f] at ``context``."""
-        e_f = self._force_cache.Eval(context)[1]
+        e_f = self._internal_force(context)[1]  # once per step: no cache entry in between
         return np.concatenate((self._law(context).parameter_rates, e_f))
 
     def _calc_logged_signals(self, context, output) -> None:
