@@ -1,6 +1,7 @@
-"""The controller's ``logged_signals`` port and the log wiring of build_simulation: the one
-port carries exactly the values of the named output ports, and every logged signal's rows
-in the shared sink are that signal's port values, bit for bit."""
+"""The controller's faster signal paths agree bit for bit with the ports they stand for: the
+``logged_signals`` port with the named output ports, every logged signal's rows in the
+shared sink with that signal's port, and the state derivative's e_f (computed without the
+cache entry) with ``internal_force_error``."""
 
 import numpy as np
 import pytest
@@ -87,3 +88,23 @@ def _ports_by_name(sim):
     yield from zip(others, direct)
     for name in in_controller:
         yield name, getattr(ctl, f"get_{name}_output_port")()
+
+
+@pytest.mark.parametrize("kind", ["adaptive", "computed_torque_integral", "pd_gravity"])
+def test_state_derivative_holds_the_internal_force_error_and_the_update_laws(kind):
+    sim = _sim(kind)
+    ctl = sim.controller
+    sl = ctl.state_slices()
+    simulator = sim.create_simulator()
+    context = ctl.GetMyContextFromRoot(simulator.get_context())
+    for t in (0.0, 0.011, 0.047, 0.2):
+        simulator.AdvanceTo(t)
+        derivative = ctl.EvalTimeDerivatives(context).CopyToVector()
+        e_f = ctl.get_internal_force_error_output_port().Eval(context)
+        assert np.any(e_f != 0.0)
+        np.testing.assert_array_equal(derivative[sl["int_e_f"]], e_f, err_msg=f"{kind} at t = {t}")
+        np.testing.assert_array_equal(derivative, ctl.state_derivative(context))
+        if kind == "adaptive":
+            rates = ctl._law(context).parameter_rates
+            np.testing.assert_array_equal(derivative[: sl["P_o"].stop], rates)
+            assert np.any(rates != 0.0)
