@@ -188,4 +188,4 @@ def test_readme_lists_the_controllers_ports(systems):
         assert [p for p, _ in listed] == [p for k, p in declared if k == kind], f"README controller {kind}s"
         for port_name, written in listed:
             check_size("README: controller", declared[(kind, port_name)], written, symbols)
-    assert len(readme["outputs"]) == 13
+    assert len(readme["outputs"]) == 14  # 13 signals and logged_signals (all of them but actuation)

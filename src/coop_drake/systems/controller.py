@@ -86,9 +86,9 @@ class AdaptiveCooperativeController(LeafSystem):
         singularity_damping: (k) damping of J_i⁺ in use (0 away from singular
             postures; see ``ControllerGains.singularity_threshold``).
         weight: (2) [w_t, λ_t = ẇ_t / w_t].
-        logged_signals: every output above but ``actuation``, stacked in the order
-            listed (rows of each: :meth:`logged_signal_rows`), the same values: one
-            port (one Python call per sample) for loggers.
+        logged_signals: (2n + s_r + 15k + 23) every output above but ``actuation``,
+            stacked in the order listed (rows of each: :meth:`logged_signal_rows`), the
+            same values: one port (one Python call per sample) for loggers.
 
     State (continuous): [P̂_r (s_r); P̂_o (7); ∫e_f (6k)] with derivatives (46),
     (47) and e_f.
