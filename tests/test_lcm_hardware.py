@@ -317,3 +317,95 @@ def test_a_joint_speed_beyond_its_limit_stops_commanding(tmp_path):
     message = _stop_message(ctl)
     assert "speed 5 rad/s of arm 'right', joint 'iiwa_joint_1' exceeds" in message and "its limit 1.484" in message
     _no_command_after_the_fault(hw, grace=0.05)
+
+
+def _kernel_specialisations() -> dict:
+    """Each numba kernel of the package and its number of compiled (or loaded) signatures."""
+    import numba
+
+    counts = {}
+    for name, module in list(sys.modules.items()):
+        if name.startswith("coop_drake"):
+            for attr, value in vars(module).items():
+                if isinstance(value, numba.core.registry.CPUDispatcher):
+                    counts[f"{name}.{attr}"] = len(value.signatures)
+    return counts
+
+
+def _status_set(loop, q_arms, i: int):
+    """Status and F/T messages of cycle i: the arms near their initial configuration, moving slowly."""
+    from coop_drake.systems.lcm_interfaces import STATUS_FIELDS, STATUS_MESSAGES
+
+    statuses, wrenches = [], []
+    for c, q in zip(loop.channels, q_arms):
+        msg = STATUS_MESSAGES[c.driver]()
+        q_field, v_field = STATUS_FIELDS[c.driver]
+        setattr(msg, q_field, [float(x) + 1e-4 * i for x in q])
+        setattr(msg, v_field, [0.1] * len(q))
+        statuses.append(msg)
+        ft = lcmt_force_torque()
+        ft.fx, ft.fy, ft.fz, ft.tx, ft.ty, ft.tz = 1.0 * i, -2.0, 30.0, 0.1, 0.2 * i, -0.3
+        wrenches.append(ft)
+    return statuses, wrenches
+
+
+def test_control_cycle_equals_the_adapter_systems_diagram_and_compiles_nothing():
+    """The loop's cycle (the controller's inputs set from the messages directly) gives τ and
+    [P̂; ∫e_f] bit for bit equal to the same controller wired to ArmStatusStack,
+    WorldFrameWrenches and LoadTrajectorySource in a diagram; and after build_control
+    (its warm-up) no cycle compiles or loads a kernel."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.framework import DiagramBuilder
+
+    from coop_drake.app.hardware.control import build_control
+    from coop_drake.app.simulation import add_scenario_controller
+    from coop_drake.plant.cooperative_plant import AddCooperativePlant
+    from coop_drake.systems.lcm_interfaces import ArmStatusStack, WorldFrameWrenches
+    from coop_drake.systems.trajectory_source import LoadTrajectorySource
+
+    sc = load_scenario("two_iiwa_box")
+    loop = build_control(sc, lcm_url=_url())
+    q_arms = solve_initial_configuration(sc).q_arms
+    before = _kernel_specialisations()
+
+    builder = DiagramBuilder()
+    handle = AddCooperativePlant(DiagramBuilder(), sc)
+    parts = add_scenario_controller(builder, sc, handle, sc.controller)
+    ctl = parts.controller
+    names, dofs = list(handle.arm_names), list(handle.num_joints)
+    stack = builder.AddSystem(ArmStatusStack(names, [c.driver for c in loop.channels], dofs))
+    world = builder.AddSystem(WorldFrameWrenches(parts.arm_plants, [a.sensor_joint for a in sc.arms], sc.gravity))
+    X = parts.initial.X_WLoad
+    source = builder.AddSystem(LoadTrajectorySource(sc.trajectory.build(X.translation(), X.rotation().matrix())))
+    builder.Connect(stack.get_arm_state_output_port(), ctl.get_arm_state_input_port())
+    builder.Connect(stack.get_arm_state_output_port(), world.get_arm_state_input_port())
+    builder.Connect(world.get_measured_wrenches_output_port(), ctl.get_measured_wrenches_input_port())
+    builder.Connect(source.get_desired_load_state_output_port(), ctl.get_desired_load_state_input_port())
+    status_ports = [builder.ExportInput(stack.get_status_input_port(i), f"s{i}") for i in range(len(names))]
+    ft_ports = [builder.ExportInput(world.get_force_torque_input_port(i), f"f{i}") for i in range(len(names))]
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    ctl_context = ctl.GetMyMutableContextFromRoot(context)
+    xc = ctl_context.get_mutable_continuous_state_vector()
+    xc0 = xc.CopyToVector()
+
+    t_prev = None
+    for i in range(6):
+        t = 1e-3 * i
+        statuses, wrenches = _status_set(loop, q_arms, i)
+        x, xc_loop, tau, _ = loop.step(statuses, wrenches, t_prev, t)
+        for port, msg in zip(status_ports + ft_ports, statuses + wrenches):
+            diagram.get_input_port(port).FixValue(context, AbstractValue.Make(msg))
+        if t_prev is not None:
+            context.SetTime(t_prev)
+            xdot = ctl.EvalTimeDerivatives(ctl_context).get_vector().CopyToVector()
+            xc.SetFromVector(xc.CopyToVector() + (t - t_prev) * xdot)
+        context.SetTime(t)
+        np.testing.assert_array_equal(tau, ctl.get_actuation_output_port().Eval(ctl_context))
+        np.testing.assert_array_equal(xc_loop, xc.CopyToVector())
+        np.testing.assert_array_equal(x, stack.get_arm_state_output_port().Eval(stack.GetMyContextFromRoot(context)))
+        assert loop.first_violation(x, xc_loop, tau)[0] == 0
+        t_prev = t
+    assert np.max(np.abs(xc_loop - xc0)) > 1e-6  # the estimator moved: the comparison is not of the initial state
+    after = {name: count for name, count in _kernel_specialisations().items() if name in before}
+    assert after == before, {name: (before[name], after[name]) for name in after if after[name] != before[name]}

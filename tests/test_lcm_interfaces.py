@@ -15,7 +15,14 @@ from coop_drake.config.model_files import scenario_path
 from coop_drake.config.scenario import load_scenario
 from coop_drake.errors import ConfigurationError, ScenarioError
 from coop_drake.plant.cooperative_plant import arm_controller_plant
-from coop_drake.systems.lcm_interfaces import ArmStatusStack, ForceTorqueSender, SensorFrameWrenches, WorldFrameWrenches
+from coop_drake.systems.lcm_interfaces import (
+    COMMAND_MESSAGES,
+    ArmStatusStack,
+    ForceTorqueSender,
+    SensorFrameWrenches,
+    TorqueCommandEncoder,
+    WorldFrameWrenches,
+)
 from coop_drake.systems.wrist_sensor import wrenches_on_load
 
 
@@ -86,6 +93,46 @@ def test_arm_status_stack_stacks_iiwa_and_panda_messages():
         stack.get_arm_state_output_port().Eval(c)
     with pytest.raises(ConfigurationError, match="driver must be one of"):
         ArmStatusStack(["a"], ["ur5"], [6])
+
+
+@pytest.mark.parametrize("driver", ["iiwa", "panda"])
+def test_torque_command_encoder_writes_the_bytes_of_drakes_command_sender(driver):
+    """Drake's sender (torque-only / torque mode) into an LcmPublisherSystem on in-memory LCM,
+    against the encoder, at times whose µs truncation matters and torques of every sign."""
+    from pydrake.lcm import DrakeLcm
+    from pydrake.manipulation import IiwaCommandSender, IiwaControlMode, PandaCommandSender, PandaControlMode
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.lcm import LcmPublisherSystem
+
+    n = 7
+    lcm = DrakeLcm("memq://")
+    received = []
+    lcm.Subscribe("CMD", received.append)
+    builder = DiagramBuilder()  # (the C++ message does not cross into Python: sender and publisher in a diagram)
+    if driver == "iiwa":
+        sender = builder.AddSystem(IiwaCommandSender(n, IiwaControlMode.kTorqueOnly))
+    else:
+        sender = builder.AddSystem(PandaCommandSender(n, PandaControlMode.kTorque))
+    publisher = builder.AddSystem(LcmPublisherSystem.Make("CMD", COMMAND_MESSAGES[driver], lcm, use_cpp_serializer=True))
+    builder.Connect(sender.get_output_port(0), publisher.get_input_port())
+    builder.ExportInput(sender.get_torque_input_port(), "torque")
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    encoder = TorqueCommandEncoder(driver, n)
+    rng = np.random.default_rng(3)
+    for t in (0.0, 0.001, 1.2345678, 2.0000009999, 17.3):
+        tau = rng.normal(scale=50.0, size=n)
+        context.SetTime(t)
+        diagram.get_input_port(0).FixValue(context, tau)
+        publisher.ForcedPublish(publisher.GetMyContextFromRoot(context))
+        lcm.HandleSubscriptions(0)
+        assert received[-1] == encoder.encode(t, tau), t
+        assert received[-1] == encoder.encode(t, list(tau)), t
+    assert len(received) == 5
+    with pytest.raises(ValueError, match="6 torques for an arm of 7 joints"):
+        encoder.encode(0.0, np.zeros(6))
+    with pytest.raises(ConfigurationError, match="driver must be one of"):
+        TorqueCommandEncoder("ur5", 6)
 
 
 def test_hardware_defaults_follow_drakes_drivers():

@@ -15,6 +15,8 @@ twins). These adapt the rest:
   :class:`~coop_drake.systems.wrist_sensor.WristWrenchSensor`, on the controller's arm
   plants. The tool's acceleration is not on the wire: its weight and velocity terms
   are removed, its inertial force m·a (a small tool's: 0.05 kg × a) is not.
+* :class:`TorqueCommandEncoder` — a torque command as the bytes Drake's
+  ``IiwaCommandSender`` / ``PandaCommandSender`` publish (the control loop's fast path).
 * :class:`SensorFrameWrenches` and :class:`ForceTorqueSender` (the simulated hardware)
   — the plant's sensor-joint reactions → per arm a ``lcmt_force_torque`` message in the
   sensor frame.
@@ -37,6 +39,7 @@ from coop_drake.plant.cooperative_plant import CooperativePlant
 from coop_drake.systems.wrist_sensor import sensor_chain_tables, wrenches_on_load
 
 __all__ = ["ArmStatusStack", "WorldFrameWrenches", "SensorFrameWrenches", "ForceTorqueSender",
+           "TorqueCommandEncoder", "stack_arm_state",
            "STATUS_MESSAGES", "COMMAND_MESSAGES", "STATUS_FIELDS", "FORCE_TORQUE_FIELDS"]
 
 #: Driver -> its status / command message type.
@@ -91,7 +94,6 @@ class ArmStatusStack(LeafSystem):
         self._names = list(arm_names)
         self._dofs = [int(d) for d in dofs]
         self._n = sum(self._dofs)
-        self._starts = np.cumsum([0] + self._dofs)[:-1]
         self._ports = [self.DeclareAbstractInputPort(f"{name}_status", AbstractValue.Make(STATUS_MESSAGES[d]()))
                        for name, d in zip(self._names, self._drivers)]
         self._arm_state_port = self.DeclareVectorOutputPort(
@@ -106,19 +108,30 @@ class ArmStatusStack(LeafSystem):
         return self._arm_state_port
 
     def _calc(self, context, output) -> None:
-        x = output.get_mutable_value()
-        n = self._n
-        for i, port in enumerate(self._ports):
-            msg = port.Eval(context)
-            q_field, v_field = STATUS_FIELDS[self._drivers[i]]
-            q, v = getattr(msg, q_field), getattr(msg, v_field)
-            d, s = self._dofs[i], self._starts[i]
-            if len(q) != d or len(v) != d:
-                raise ConfigurationError(
-                    f"arm {self._names[i]!r}: status message has {len(q)} positions and {len(v)} velocities, the arm "
-                    f"has {d} joints")
-            x[s:s + d] = q
-            x[n + s:n + s + d] = v
+        stack_arm_state([port.Eval(context) for port in self._ports], self._drivers, self._dofs, self._names,
+                        output.get_mutable_value())
+
+
+def stack_arm_state(messages, drivers, dofs, arm_names, out) -> None:
+    """Writes [q_1 … q_k; q̇_1 … q̇_k] of the arms' status ``messages`` (one per arm, of the
+    arm's driver: see :data:`STATUS_FIELDS`) into ``out`` (2n); the stacking of
+    :class:`ArmStatusStack`, used as well by the control loop on the messages it receives.
+
+    Raises:
+        ConfigurationError: a message whose positions or velocities are not the arm's
+            joint count (naming the arm).
+    """
+    n = len(out) // 2
+    s = 0
+    for msg, driver, d, name in zip(messages, drivers, dofs, arm_names):
+        q_field, v_field = STATUS_FIELDS[driver]
+        q, v = getattr(msg, q_field), getattr(msg, v_field)
+        if len(q) != d or len(v) != d:
+            raise ConfigurationError(
+                f"arm {name!r}: status message has {len(q)} positions and {len(v)} velocities, the arm has {d} joints")
+        out[s:s + d] = q
+        out[n + s:n + s + d] = v
+        s += d
 
 
 class WorldFrameWrenches(LeafSystem):
@@ -189,12 +202,55 @@ class WorldFrameWrenches(LeafSystem):
         return self._measured_wrenches_port
 
     def _calc(self, context, output) -> None:
+        self.wrenches_from_messages(self._arm_state_port.Eval(context), [port.Eval(context) for port in self._ports],
+                                    output.get_mutable_value())
+
+    def wrenches_from_messages(self, arm_state, messages, out) -> None:
+        """Writes F_e (6k, world frame) into ``out`` from ``arm_state`` (2n) and one
+        ``lcmt_force_torque`` per arm: this system's output, as a function (the control
+        loop calls it on the messages it receives, without a Drake port in between)."""
         F = self._F
-        for i, port in enumerate(self._ports):
-            m = port.Eval(context)
+        for i, m in enumerate(messages):
             F[i] = (m.tx, m.ty, m.tz, m.fx, m.fy, m.fz)  # Drake's SpatialForce order: torque first
-        x = np.ascontiguousarray(self._arm_state_port.Eval(context), dtype=float)
-        wrenches_on_load(x, F, self._A, self._tables, self._g, output.get_mutable_value())
+        wrenches_on_load(np.ascontiguousarray(arm_state, dtype=float), F, self._A, self._tables, self._g, out)
+
+
+class TorqueCommandEncoder:
+    """One arm's torque command as the bytes Drake's command sender publishes.
+
+    ``IiwaCommandSender`` in ``kTorqueOnly`` mode and ``PandaCommandSender`` in ``kTorque``
+    mode (what :class:`~pydrake.systems.lcm.LcmPublisherSystem` would publish after them):
+    ``utime`` = the time in µs, truncated; no positions; the n torques; for the Panda
+    ``control_mode_expected = CONTROL_MODE_TORQUE``. The control loop publishes these bytes
+    itself (``DrakeLcm.Publish``), without a two-system diagram per arm and cycle; the
+    tests check them byte for byte against Drake's senders.
+
+    Args:
+        driver: ``"iiwa"`` or ``"panda"``.
+        n: the arm's joint count.
+    """
+
+    def __init__(self, driver: str, n: int):
+        if driver not in COMMAND_MESSAGES:
+            raise ConfigurationError(f"driver must be one of {sorted(COMMAND_MESSAGES)}, got {driver!r}")
+        self.driver = driver
+        self.n = int(n)
+        msg = COMMAND_MESSAGES[driver]()
+        if driver == "iiwa":
+            msg.num_joints, msg.joint_position, msg.num_torques = 0, [], self.n
+        else:
+            msg.num_joint_position, msg.joint_position, msg.num_joint_velocity, msg.joint_velocity = 0, [], 0, []
+            msg.num_joint_torque = self.n
+            msg.control_mode_expected = lcmt_panda_status.CONTROL_MODE_TORQUE
+        self._msg = msg
+
+    def encode(self, t: float, tau) -> bytes:
+        """The command message with timestamp ``t`` (s) and torques ``tau`` (n), encoded."""
+        if len(tau) != self.n:
+            raise ValueError(f"{len(tau)} torques for an arm of {self.n} joints")
+        self._msg.utime = int(t * 1e6)
+        self._msg.joint_torque = tau.tolist() if isinstance(tau, np.ndarray) else [float(x) for x in tau]
+        return self._msg.encode()
 
 
 class SensorFrameWrenches(LeafSystem):

@@ -19,7 +19,7 @@ LATENCY_GOAL_P99_US = 300.0
 
 
 def lcm_loopback_benchmark(scenario: str = "two_iiwa_box", duration: float = 3.0, port: int | None = None,
-                           realtime_priority: int = 0) -> dict:
+                           realtime_priority: int = 0, busy_wait: bool = False) -> dict:
     """Runs the two processes for ``duration`` s of control time on loopback LCM (a port of
     its own; the control with ``--realtime-priority``) and returns the control's timing
     report, the hardware's summary line (real-time factor, late steps) and whether the p99
@@ -34,7 +34,7 @@ def lcm_loopback_benchmark(scenario: str = "two_iiwa_box", duration: float = 3.0
                               text=True, start_new_session=True)
         try:
             ctl = subprocess.run([*cli, "control", *common, "--duration", str(duration), "--output", str(out),
-                                  "--realtime-priority", str(realtime_priority)],
+                                  "--realtime-priority", str(realtime_priority), *(["--busy-wait"] if busy_wait else [])],
                                  capture_output=True, text=True, timeout=600 + 60 * duration)
         finally:
             time.sleep(0.1)

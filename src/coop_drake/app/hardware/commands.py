@@ -37,6 +37,8 @@ def add_hardware_parsers(sub) -> None:
                         "scenario's)")
     p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
                    help="run the loop with SCHED_FIFO priority N (1-99) where permitted (default 0: normal scheduling)")
+    p.add_argument("--busy-wait", action="store_true",
+                   help="poll LCM without blocking between cycles (keeps one core busy; lower, steadier latency)")
     p.set_defaults(func=_cmd_control)
 
 
@@ -76,4 +78,5 @@ def _cmd_control(args) -> int:
     loop = _build(args, build_control, status_timeout=args.status_timeout)
     if loop is None:
         return exit_codes.BAD_INPUT
-    return run_control(loop, args.duration, output=args.output, realtime_priority=args.realtime_priority)
+    return run_control(loop, args.duration, output=args.output, realtime_priority=args.realtime_priority,
+                       busy_wait=args.busy_wait)

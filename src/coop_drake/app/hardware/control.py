@@ -1,22 +1,31 @@
 """``coop-drake control SCENARIO``: the adaptive controller against the robots' LCM wire.
 
 The controller is the same :class:`~coop_drake.systems.controller.AdaptiveCooperativeController`
-a simulation builds (:func:`~coop_drake.app.simulation.add_scenario_controller`), in a
-diagram with the trajectory source::
+a simulation builds (:func:`~coop_drake.app.simulation.add_scenario_controller`); the loop
+sets its three inputs itself each cycle (fixed input values), with the functions of the
+LCM adapters of :mod:`coop_drake.systems.lcm_interfaces`, and publishes the command bytes
+Drake's senders would::
 
-    <arm>_status ──▶ ArmStatusStack ──arm_state──▶ controller ──actuation──▶ (loop) ──▶ IiwaCommandSender /
-    <arm>_force_torque ──▶ WorldFrameWrenches ──measured_wrenches──▶ controller        PandaCommandSender ──▶ LCM
-    LoadTrajectorySource ──desired_load_state──▶ controller
+    <arm>_status ──stack_arm_state──────────────────────▶ arm_state ─────────┐
+    <arm>_force_torque ──WorldFrameWrenches.wrenches_from_messages──▶ measured_wrenches ─▶ controller
+    trajectory.evaluate_vector(t) ──────────────────────▶ desired_load_state ┘      │ actuation
+    LCM ◀── TorqueCommandEncoder (IiwaCommandSender / PandaCommandSender bytes) ◀──┘
+
+(No Python systems between the messages and the controller: each costs a callback and a
+cache entry per cycle. :class:`~coop_drake.systems.lcm_interfaces.ArmStatusStack` and
+:class:`~coop_drake.systems.lcm_interfaces.WorldFrameWrenches` are the same conversions
+as systems, for a diagram of one's own.)
 
 Event-driven loop (no Simulator): it waits on LCM; when every arm's status and every
 wrist sensor's message of one timestamp t has arrived (a complete set), it sets the
 set as the inputs, takes the controller's continuous state [P̂; ∫e_f] one explicit-Euler
 step over the measured period from the previous set's time t_p (the step Drake's
-simulator takes after a plant step: x_c ← x_c + (t − t_p)·f(t_p, x_c, new measurement)),
-sets the time to t (t − t_first of the status timestamps), evaluates the actuation,
-checks it and publishes the torque commands. The state-only half of the law is
-computed once for both evaluations (the controller caches it on ``arm_state``), so the
-loop reproduces the single-process simulation's arithmetic whenever no cycle is late.
+simulator takes after a plant step: x_c ← x_c + (t − t_p)·f(t_p, x_c, new measurement),
+with the desired state at t_p that the previous cycle computed), sets the time to t
+(t − t_first of the status timestamps) and the desired state at t, evaluates the
+actuation, checks it and publishes the torque commands. The state-only half of the law
+is computed once for both evaluations (the controller caches it on ``arm_state``), so
+the loop reproduces the single-process simulation's arithmetic whenever no cycle is late.
 
 Safety: it refuses to start (exit 2) without a complete set of fresh status within
 ``hardware.startup_timeout``; until then it holds the arms that did report with a
@@ -42,10 +51,7 @@ import time
 
 import numpy as np
 from drake import lcmt_force_torque
-from pydrake.common.value import AbstractValue
-from pydrake.manipulation import IiwaCommandSender, IiwaControlMode, PandaCommandSender, PandaControlMode
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.lcm import LcmPublisherSystem
 
 from coop_drake.app import exit_codes
 from coop_drake.app.hardware.timing import LoopTiming
@@ -73,19 +79,24 @@ from coop_drake.errors import CoopDrakeError, RunError
 from coop_drake.plant.cooperative_plant import AddCooperativePlant
 from coop_drake.plant.joint_limits import describe_stacked_joint, stacked_joint_limits
 from coop_drake.systems.lcm_interfaces import (
-    COMMAND_MESSAGES,
     FORCE_TORQUE_FIELDS,
     STATUS_FIELDS,
     STATUS_MESSAGES,
-    ArmStatusStack,
+    TorqueCommandEncoder,
     WorldFrameWrenches,
+    stack_arm_state,
 )
-from coop_drake.systems.trajectory_source import LoadTrajectorySource
+from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_SIZE
 
 
 @dataclasses.dataclass
 class ControlLoop:
-    """The control diagram, its context and its LCM ends (from :func:`build_control`)."""
+    """The controller, its context and its LCM ends (from :func:`build_control`).
+
+    ``diagram`` holds the controller alone with its three inputs exported and fixed
+    (``arm_state_input``, ``measured_wrenches_input``, ``desired_load_state_input``);
+    :meth:`set_measurement`, :meth:`set_desired` and :meth:`publish` are the cycle's
+    steps between the wire and the controller (see the module docstring)."""
 
     scenario: Scenario
     diagram: object
@@ -95,9 +106,12 @@ class ControlLoop:
     config: object
     lcm: object
     period: float
-    status_inputs: list
-    force_torque_inputs: list
-    command_senders: list
+    arm_state_input: object
+    measured_wrenches_input: object
+    desired_load_state_input: object
+    wrench_converter: WorldFrameWrenches
+    trajectory: object
+    encoders: list
     arm_plants: list
     joint_limits: list
     max_torque: float
@@ -106,97 +120,128 @@ class ControlLoop:
     true_load_parameters: np.ndarray
     effort_limits: np.ndarray
 
+    def __post_init__(self):
+        self.arm_names = [c.arm for c in self.channels]
+        self.drivers = [c.driver for c in self.channels]
+        self.dofs = [p.num_positions() for p in self.arm_plants]
+        self.starts = np.cumsum([0] + self.dofs)
+        n, k = int(self.starts[-1]), len(self.channels)
+        self._arm_state = np.zeros(2 * n)
+        self._wrenches = np.zeros(6 * k)
+        self._desired, self._desired_prev = np.empty(DESIRED_LOAD_STATE_SIZE), np.empty(DESIRED_LOAD_STATE_SIZE)
+        self._controller_context = self.controller.GetMyMutableContextFromRoot(self.context)
+        self._xc = self._controller_context.get_mutable_continuous_state_vector()
+        self._actuation = self.controller.get_actuation_output_port()
+        self._kinematics = arm_kinematics(self.controller.arm_set)  # (the drift is not checked: no load pose on the wire)
+        self._v_index = np.arange(n, 2 * n, dtype=np.int64)
 
-class _CommandSender:
-    """One arm's torque command path: Drake's command sender and an LCM publisher that
-    publishes when forced, in a small diagram of their own (torque fixed per cycle)."""
+    def first_violation(self, x, xc, tau) -> tuple:
+        """(code, index, value) of the first bound ``x``, ``xc``, ``tau`` break, the simulation's
+        per-step checks without the drift (:func:`~coop_drake.app.step_checks.first_violation_without_drift`)."""
+        return first_violation_without_drift(x, xc, tau, self.max_torque, self._kinematics, self._v_index,
+                                             self.speed_bound)
 
-    def __init__(self, driver: str, n: int, channel: str, lcm):
-        builder = DiagramBuilder()
-        if driver == "iiwa":
-            sender = builder.AddSystem(IiwaCommandSender(n, IiwaControlMode.kTorqueOnly))
-        else:
-            sender = builder.AddSystem(PandaCommandSender(n, PandaControlMode.kTorque))
-        pub = builder.AddSystem(LcmPublisherSystem.Make(channel, COMMAND_MESSAGES[driver], lcm, use_cpp_serializer=True))
-        builder.Connect(sender.get_output_port(0), pub.get_input_port(0))
-        builder.ExportInput(sender.get_torque_input_port(), "torque")
-        self.diagram = builder.Build()
-        self.context = self.diagram.CreateDefaultContext()
-        self._torque = self.diagram.get_input_port(0).FixValue(self.context, np.zeros(n))
-        self._pub = pub
-        self._pub_context = pub.GetMyContextFromRoot(self.context)
+    def set_measurement(self, statuses, force_torques) -> np.ndarray:
+        """Sets the controller's ``arm_state`` and ``measured_wrenches`` from one status and
+        one ``lcmt_force_torque`` message per arm (:func:`stack_arm_state`,
+        :meth:`WorldFrameWrenches.wrenches_from_messages`); returns ``arm_state``."""
+        stack_arm_state(statuses, self.drivers, self.dofs, self.arm_names, self._arm_state)
+        self.wrench_converter.wrenches_from_messages(self._arm_state, force_torques, self._wrenches)
+        self.arm_state_input.GetMutableData().get_mutable_value().SetFromVector(self._arm_state)
+        self.measured_wrenches_input.GetMutableData().get_mutable_value().SetFromVector(self._wrenches)
+        return self._arm_state
 
-    def send(self, t: float, tau: np.ndarray) -> None:
-        """Publishes ``tau`` with the timestamp t (s)."""
+    def step(self, statuses, force_torques, t_prev: float | None, t: float) -> tuple:
+        """One cycle's computation on a complete set of messages of time ``t`` (s of control
+        time; ``t_prev`` the previous cycle's, None for the first): sets the measurement,
+        takes [P̂; ∫e_f] one explicit-Euler step from ``t_prev`` to ``t`` with the derivative
+        at (t_prev, the new measurement, x_d(t_prev)) — the step Drake's simulator takes
+        after a plant step — then evaluates the actuation at (t, x_d(t)). Returns
+        (arm_state, [P̂; ∫e_f], τ, the wall time the Euler step ended); arm_state is a
+        buffer the next cycle overwrites."""
+        x = self.set_measurement(statuses, force_torques)
+        if t_prev is not None:  # x_c(t) = x_c(t_prev) + (t - t_prev) f(t_prev, x_c, new measurement)
+            self.context.SetTime(t_prev)
+            self.set_desired(self._desired_prev)  # x_d(t_prev), computed by the previous cycle
+            xdot = self.controller.EvalTimeDerivatives(self._controller_context).get_vector().CopyToVector()
+            self._xc.SetFromVector(self._xc.CopyToVector() + (t - t_prev) * xdot)
+        t_euler = time.perf_counter()
         self.context.SetTime(t)
-        self._torque.GetMutableData().set_value(tau)
-        self._pub.ForcedPublish(self._pub_context)
+        self.set_desired(self.trajectory.evaluate_vector(t, self._desired))
+        tau = self._actuation.Eval(self._controller_context)
+        self._desired, self._desired_prev = self._desired_prev, self._desired
+        return x, self._xc.CopyToVector(), tau, t_euler
+
+    def set_desired(self, desired: np.ndarray) -> None:
+        """Sets the controller's ``desired_load_state`` (19)."""
+        self.desired_load_state_input.GetMutableData().get_mutable_value().SetFromVector(desired)
+
+    def publish(self, i: int, t: float, tau) -> None:
+        """Publishes arm i's torque command ``tau`` with the timestamp t (s)."""
+        self.lcm.Publish(self.channels[i].command, self.encoders[i].encode(t, tau))
 
 
 def build_control(scenario: Scenario, *, lcm_url: str | None = None, channel_prefix: str | None = None,
                   status_timeout: float | None = None) -> ControlLoop:
-    """The control diagram of ``scenario`` (see the module docstring) and its LCM ends;
-    ``channel_prefix`` and ``status_timeout`` replace the scenario's if given."""
+    """The controller of ``scenario`` (the one a simulation builds), its inputs fixed for the
+    loop to set (see the module docstring) and its LCM ends; ``channel_prefix`` and
+    ``status_timeout`` replace the scenario's if given."""
     config, channels = scenario_channels(scenario, channel_prefix, status_timeout=status_timeout)
     lcm = make_lcm(config, lcm_url)
     model = DiagramBuilder()  # the model of the system (grasps, the load's nominal inertia); never simulated
     handle = AddCooperativePlant(model, scenario)
     builder = DiagramBuilder()
-    config_c = scenario.controller
-    parts = add_scenario_controller(builder, scenario, handle, config_c)
+    parts = add_scenario_controller(builder, scenario, handle, scenario.controller)
     controller = parts.controller
     names = list(handle.arm_names)
     dofs = list(handle.num_joints)
-    status = builder.AddSystem(ArmStatusStack(names, [c.driver for c in channels], dofs))
-    wrenches = builder.AddSystem(WorldFrameWrenches(parts.arm_plants, [a.sensor_joint for a in scenario.arms],
-                                                    scenario.gravity))
-    X_WL0 = parts.initial.X_WLoad
-    source = builder.AddSystem(LoadTrajectorySource(scenario.trajectory.build(X_WL0.translation(),
-                                                                               X_WL0.rotation().matrix())))
-    builder.Connect(status.get_arm_state_output_port(), controller.get_arm_state_input_port())
-    builder.Connect(status.get_arm_state_output_port(), wrenches.get_arm_state_input_port())
-    builder.Connect(wrenches.get_measured_wrenches_output_port(), controller.get_measured_wrenches_input_port())
-    builder.Connect(source.get_desired_load_state_output_port(), controller.get_desired_load_state_input_port())
-    status_ports = [builder.ExportInput(status.get_status_input_port(i), f"{n}_status") for i, n in enumerate(names)]
-    ft_ports = [builder.ExportInput(wrenches.get_force_torque_input_port(i), f"{n}_force_torque")
-                for i, n in enumerate(names)]
+    inputs = [builder.ExportInput(port, port.get_name()) for port in (
+        controller.get_arm_state_input_port(), controller.get_measured_wrenches_input_port(),
+        controller.get_desired_load_state_input_port())]
     diagram = builder.Build()
     diagram.set_name(f"control_{scenario.name}")
     context = diagram.CreateDefaultContext()
-    status_inputs = [diagram.get_input_port(p).FixValue(context, AbstractValue.Make(STATUS_MESSAGES[c.driver]()))
-                     for p, c in zip(status_ports, channels)]
-    ft_inputs = [diagram.get_input_port(p).FixValue(context, AbstractValue.Make(lcmt_force_torque()))
-                 for p in ft_ports]
+    fixed = [diagram.get_input_port(i).FixValue(context, np.zeros(diagram.get_input_port(i).size())) for i in inputs]
+    X_WL0 = parts.initial.X_WLoad
+    trajectory = scenario.trajectory.build(X_WL0.translation(), X_WL0.rotation().matrix())
+    wrenches = WorldFrameWrenches(parts.arm_plants, [a.sensor_joint for a in scenario.arms], scenario.gravity)
     limits = stacked_joint_limits(parts.arm_plants, names)
     effort = stacked_effort_limits(handle)
     max_torque = config.max_torque or default_max_torque_of_limits(effort)
     speed_bound = config.max_speed_ratio * np.array([lim.velocity_limit for lim in limits])
-    senders = [_CommandSender(c.driver, n, c.command, lcm) for c, n in zip(channels, dofs)]
-    _warm_up(diagram, controller, [diagram.get_input_port(p) for p in status_ports + ft_ports], channels,
-             parts.initial.q_arms)
-    return ControlLoop(
+    loop = ControlLoop(
         scenario=scenario, diagram=diagram, context=context, controller=controller, channels=channels, config=config,
-        lcm=lcm, period=config.period(scenario.time_step), status_inputs=status_inputs, force_torque_inputs=ft_inputs,
-        command_senders=senders, arm_plants=parts.arm_plants, joint_limits=limits, max_torque=max_torque,
-        speed_bound=speed_bound, true_robot_parameters=parts.true_robot_parameters,
-        true_load_parameters=parts.true_load_parameters, effort_limits=effort)
+        lcm=lcm, period=config.period(scenario.time_step), arm_state_input=fixed[0], measured_wrenches_input=fixed[1],
+        desired_load_state_input=fixed[2], wrench_converter=wrenches, trajectory=trajectory,
+        encoders=[TorqueCommandEncoder(c.driver, n) for c, n in zip(channels, dofs)], arm_plants=parts.arm_plants,
+        joint_limits=limits, max_torque=max_torque, speed_bound=speed_bound,
+        true_robot_parameters=parts.true_robot_parameters, true_load_parameters=parts.true_load_parameters,
+        effort_limits=effort)
+    _warm_up(loop, parts.initial.q_arms)
+    return loop
 
 
-def _warm_up(diagram, controller, inputs, channels, q_arms) -> None:
-    """Evaluates the controller once at the initial configuration (at rest, no wrench) on a
-    context of its own, so that the first cycle does not compile or load the law's kernels."""
-    context = diagram.CreateDefaultContext()
-    for port, c, q in zip(inputs, channels, q_arms):
+def _warm_up(loop: ControlLoop, q_arms) -> None:
+    """Runs every step of a cycle once at the initial configuration (at rest, no wrench; the
+    controller on a context of its own), so that the first cycle neither compiles nor loads
+    a kernel: the message conversions, the law and the checks."""
+    statuses = []
+    for c, q in zip(loop.channels, q_arms):
         msg = STATUS_MESSAGES[c.driver]()
         q_field, v_field = STATUS_FIELDS[c.driver]
         setattr(msg, q_field, [float(x) for x in q])
         setattr(msg, v_field, [0.0] * len(q))
-        port.FixValue(context, AbstractValue.Make(msg))
-    for port in inputs[len(channels):]:
-        port.FixValue(context, AbstractValue.Make(lcmt_force_torque()))
-    ctl_context = controller.GetMyContextFromRoot(context)
-    controller.get_actuation_output_port().Eval(ctl_context)
-    controller.EvalTimeDerivatives(ctl_context)
+        statuses.append(msg)
+    x = loop.set_measurement(statuses, [lcmt_force_torque() for _ in q_arms]).copy()  # (the first cycle overwrites)
+    context = loop.diagram.CreateDefaultContext()
+    for i, value in enumerate((x, np.zeros(6 * len(q_arms)), loop.trajectory.evaluate_vector(0.0))):
+        loop.diagram.get_input_port(i).FixValue(context, value)
+    ctl_context = loop.controller.GetMyContextFromRoot(context)
+    tau = loop.controller.get_actuation_output_port().Eval(ctl_context)
+    loop.controller.EvalTimeDerivatives(ctl_context)
+    loop.first_violation(x, ctl_context.get_continuous_state_vector().CopyToVector(), tau)
+    for encoder in loop.encoders:
+        encoder.encode(0.0, tau[:encoder.n])
 
 
 class _Wire:
@@ -274,13 +319,16 @@ def gravity_hold_torques(arm_plant, contexts: dict, q) -> np.ndarray:
 
 def run_control(loop: ControlLoop, duration: float | None = None, *, output: str | None = None,
                 out=sys.stdout, err=sys.stderr, progress_period: float = 1.0, realtime_priority: int = 0,
-                log_period: float = DEFAULT_LOG_PERIOD) -> int:
+                log_period: float = DEFAULT_LOG_PERIOD, busy_wait: bool = False) -> int:
     """Runs the control loop until a stop signal, ``duration`` seconds of control time, or a
     safety stop (see the module docstring). Writes ``log.npz`` and ``timing.json`` to
     ``output`` (if given; one sample of the signals every ``log_period`` s of control time,
     the timing of every cycle). ``realtime_priority`` > 0 asks for that SCHED_FIFO priority for the
     process (as libfranka does for its 1 kHz loop; a warning, and normal scheduling, where
-    it is not permitted). Returns the exit status (0, 2 stopped by a check, 128 + signal)."""
+    it is not permitted). ``busy_wait``: poll LCM without blocking (the process keeps its core
+    busy between cycles, so the cycle runs on a warm CPU; see README "The controller on the
+    LCM wire" for what it buys here). Returns the exit status (0, 2 stopped by a check,
+    128 + signal)."""
     cfg, lcm, ch = loop.config, loop.lcm, loop.channels
     scheduling = "normal"
     if realtime_priority > 0:
@@ -294,18 +342,12 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
     wire = _Wire(loop)
     for slot in range(2 * k):
         lcm.Subscribe(wire.slots[slot], wire.handler(slot, wire.types[slot] or lcmt_force_torque))
-    ctl, diagram, context = loop.controller, loop.diagram, loop.context
-    ctl_context = ctl.GetMyMutableContextFromRoot(context)
-    actuation = ctl.get_actuation_output_port()
+    ctl = loop.controller
+    ctl_context = ctl.GetMyMutableContextFromRoot(loop.context)
     pose_error = ctl.get_load_pose_error_output_port()
-    arm_state_port = ctl.get_arm_state_input_port()
     wrench_port = ctl.get_measured_wrenches_input_port()
-    xc_vector = ctl_context.get_mutable_continuous_state_vector()
-    dofs = [p.num_positions() for p in loop.arm_plants]
-    starts = np.cumsum([0] + dofs)
-    n = int(starts[-1])
-    v_index = np.arange(n, 2 * n, dtype=np.int64)
-    kinematics = arm_kinematics(ctl.arm_set)  # (the drift is not checked: no load pose on the wire)
+    dofs, starts = loop.dofs, loop.starts
+    wait_ms = 0 if busy_wait else max(1, min(10, int(cfg.status_timeout * 1e3 / 4)))
     timing = LoopTiming(loop.period)
     rows = {"t": [], "arm_state": [], "actuation": [], "load_pose_error": [], "measured_wrenches": []}
     gravity_contexts: dict = {}
@@ -324,7 +366,7 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
         with signals:
             gc.disable()  # no collector pauses inside the 1 kHz loop (collected when it ends)
             while signals.received is None:
-                lcm.HandleSubscriptions(max(1, min(10, int(cfg.status_timeout * 1e3 / 4))))
+                lcm.HandleSubscriptions(wait_ms)
                 now = time.perf_counter()
                 if wire.error is not None:
                     raise RunError(wire.error)
@@ -335,8 +377,8 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                             held[i] = wire.last_any[i]
                             q = np.asarray(getattr(msg, STATUS_FIELDS[ch[i].driver][0]), dtype=float)
                             if q.shape == (dofs[i],) and np.all(np.isfinite(q)):
-                                loop.command_senders[i].send(msg.utime * 1e-6,
-                                                             gravity_hold_torques(loop.arm_plants[i], gravity_contexts, q))
+                                loop.publish(i, msg.utime * 1e-6,
+                                             gravity_hold_torques(loop.arm_plants[i], gravity_contexts, q))
                     if now - start_wall > cfg.startup_timeout:
                         missing = [s for i, s in enumerate(wire.slots) if math.isnan(wire.last_any[i])]
                         stale = [s for i, s in enumerate(wire.slots) if not math.isnan(wire.last_any[i])]
@@ -363,29 +405,18 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                               file=out, flush=True)
                     t = (stamp - t0_stamp) * 1e-6
                     t_checked = time.perf_counter()
-                    for i in range(k):
-                        loop.status_inputs[i].GetMutableData().set_value(msgs[i])
-                        loop.force_torque_inputs[i].GetMutableData().set_value(msgs[k + i])
                     try:
-                        if t_prev is not None:  # explicit Euler over the measured period, as the simulator steps
-                            context.SetTime(t_prev)  # x_c(t) = x_c(t_prev) + (t - t_prev) f(t_prev, x_c, new measurement)
-                            xdot = ctl.EvalTimeDerivatives(ctl_context).CopyToVector()
-                            xc_vector.SetFromVector(xc_vector.CopyToVector() + (t - t_prev) * xdot)
-                        t_euler = time.perf_counter()
-                        context.SetTime(t)
-                        x = arm_state_port.Eval(ctl_context)
-                        tau = actuation.Eval(ctl_context)
+                        x, xc, tau, t_euler = loop.step([msgs[i] for i in range(k)], [msgs[k + i] for i in range(k)],
+                                                        t_prev, t)
                         t_law = time.perf_counter()
                     except CoopDrakeError as e:
                         raise RunError(f"controller error at t = {t:.4f} s: {e}") from None
-                    xc = xc_vector.CopyToVector()
-                    code, j, value = first_violation_without_drift(x, xc, tau, loop.max_torque, kinematics, v_index,
-                                                                   loop.speed_bound)
+                    code, j, value = loop.first_violation(x, xc, tau)
                     if code != OK:
                         raise RunError(_violation_message(loop, code, j, value, t))
                     t_bounds = time.perf_counter()
-                    for i, sender in enumerate(loop.command_senders):
-                        sender.send(stamp * 1e-6, tau[starts[i]:starts[i + 1]])
+                    for i in range(k):
+                        loop.publish(i, stamp * 1e-6, tau[starts[i]:starts[i + 1]])
                     done = time.perf_counter()
                     timing.record(stamp, arrival, done, (t_start, t_checked, t_euler, t_law, t_bounds))
                     t_prev = t
@@ -396,7 +427,7 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                         except CoopDrakeError as err:
                             raise RunError(f"controller error at t = {t:.4f} s: {err}") from None
                         e = pose_error.Eval(ctl_context).copy()
-                        for name, value in (("t", t), ("arm_state", x), ("actuation", tau.copy()),
+                        for name, value in (("t", t), ("arm_state", x.copy()), ("actuation", tau.copy()),
                                             ("load_pose_error", e), ("measured_wrenches", F)):
                             rows[name].append(value)
                     if t >= next_progress:
