@@ -94,15 +94,16 @@ def _error_at(path: Path, t: float) -> np.ndarray:
     return values[int(np.argmin(np.abs(times - t)))]
 
 
-def _loopback_run(scenario_name: str, t_check: float, tmp_path: Path):
-    """hardware-sim and control as two real subprocesses; control interrupted once past
-    t_check, then the hardware; returns the control's log folder and both exit codes."""
+def _loopback_run(scenario_name: str, t_check: float, tmp_path: Path, *control_options):
+    """hardware-sim and control (with ``control_options``) as two real subprocesses; control
+    interrupted once past t_check, then the hardware; returns the control's log folder and
+    both exit codes."""
     url, prefix = _url(), f"T{os.getpid()}_{scenario_name}_"
     # generous timeouts: the shared test machine may stall a process for a few 0.1 s
     hw = _Process("hardware-sim", scenario_name, "--lcm-url", url, "--channel-prefix", prefix, "--command-timeout", "2")
     out = tmp_path / "control"
     ctl = _Process("control", scenario_name, "--lcm-url", url, "--channel-prefix", prefix, "--output", str(out),
-                   "--status-timeout", "2")
+                   "--status-timeout", "2", *control_options)
     try:
         ctl.wait_for(f"t = {t_check:.3f} s")
         ctl.interrupt()
@@ -145,8 +146,9 @@ def test_two_iiwa_box_over_loopback_lcm_tracks_like_the_simulation(tmp_path):
 
 def test_mixed_iiwa_and_panda_over_loopback_lcm(tmp_path, drake_models):
     t_check = 2.0
-    out, ctl, hw, ctl_code, hw_code = _loopback_run("iiwa_panda_mixed", t_check, tmp_path)
+    out, ctl, hw, ctl_code, hw_code = _loopback_run("iiwa_panda_mixed", t_check, tmp_path, "--busy-wait")
     _check_clean_exits(ctl, hw, ctl_code, hw_code, out)
+    assert '"busy_wait": true' in (out / "timing.json").read_text()  # (this run polls LCM between cycles)
     assert any("panda (panda): command T" in line and "PANDA_COMMAND_panda" in line for line in hw.out)
     _check_tracks_like_simulation(load_scenario("iiwa_panda_mixed"), out, t_check)
 

@@ -59,7 +59,10 @@ def lcm_loopback_benchmark(scenario: str = "two_iiwa_box", duration: float = 3.0
 
 
 def lcm_loopback_benchmarks(duration: float = 3.0) -> dict:
-    """:func:`lcm_loopback_benchmark` with normal scheduling and, side by side, with the
-    control loop at SCHED_FIFO priority 50 (where the machine grants it)."""
+    """:func:`lcm_loopback_benchmark` side by side: the control loop blocking on LCM between
+    cycles (``normal``), at SCHED_FIFO priority 50 (where the machine grants it), and polling
+    without blocking (``busy_wait``: its core stays busy, so a cycle starts on a running,
+    warm CPU instead of one woken from idle)."""
     return {"normal": lcm_loopback_benchmark(duration=duration),
-            "sched_fifo_50": lcm_loopback_benchmark(duration=duration, realtime_priority=50)}
+            "sched_fifo_50": lcm_loopback_benchmark(duration=duration, realtime_priority=50),
+            "busy_wait": lcm_loopback_benchmark(duration=duration, busy_wait=True)}

@@ -452,7 +452,7 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
         if gc_was_enabled:
             gc.enable()
     report = timing.report()
-    report.update(scheduling=scheduling, status=reason or "completed", control_time=rows["t"][-1] if rows["t"] else 0.0)
+    report.update(scheduling=scheduling, busy_wait=bool(busy_wait), status=reason or "completed", control_time=rows["t"][-1] if rows["t"] else 0.0)
     print(f"coop-drake control: {reason or 'completed'}; {timing.summary()}", file=out, flush=True)
     print("timing " + json.dumps(report), file=out, flush=True)
     if output:

@@ -196,7 +196,7 @@ def run_hardware_sim(hw: HardwareSim, duration: float | None = None, *, realtime
             wait_until(deadline, lcm)
             while (any(c < answer for c in hw.command_stamps)  # behind real time: wait for the answer
                    and time.perf_counter() < window_end):
-                wait_until(min(window_end, time.perf_counter() + 2e-4), lcm)
+                lcm.HandleSubscriptions(1)  # blocks until a message (the answer) or 1 ms: no polling meanwhile
             now = time.perf_counter()
             moving_wall += now - step_wall
             moved_time += h
