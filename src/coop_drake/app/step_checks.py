@@ -266,27 +266,38 @@ class StepMonitor:
             start += len(arm_indices)
         return f"the load's {part}[{k}] (plant {part} index {k})"
 
-    def _controller_state_entry(self, i: int) -> str:
-        for name, s in self._controller.state_slices().items():
-            if s.start <= i < s.stop:
-                label = {"P_r": "P̂_r", "P_o": "P̂_o", "int_e_f": "∫e_f"}.get(name, name)
-                return f"{label}[{i - s.start}]"
-        return f"entry {i}"
-
     def _message(self, code: int, j: int, value: float, t: float) -> str:
         if code == NONFINITE_PLANT_STATE:
             return f"non-finite plant state ({self._plant_state_entry(j)} = {value}) {self._at(t)}"
-        if code == NONFINITE_CONTROLLER_STATE:
-            return f"non-finite controller state ({self._controller_state_entry(j)} = {value}) {self._at(t)}"
-        if code == NONFINITE_TORQUE:
-            return f"non-finite torque {value} on {self._joint(j)} {self._at(t)}"
-        if code == TORQUE_BOUND:
-            return f"torque {value:.1f} on {self._joint(j)} exceeds the bound {self._max_torque:.1f} {self._at(t)}"
         if code == GRASP_DRIFT:
             name = self._sim.handle.arm_names[j]
             return (f"closed-chain drift {value:.3g} m of arm {name!r} exceeds {self._max_grasp_drift:.3g} m "
                     f"{self._at(t)}")
-        lim = self._sim.joint_limits[j]
-        return (f"speed {value:.4g} {lim.velocity_unit} of {lim.describe()} exceeds {self._speed_bound[j]:.4g} "
-                f"{lim.velocity_unit} (its limit {lim.velocity_limit:.4g}) {self._at(t)} "
-                f"(max_speed_ratio {self._max_speed_ratio:g})")
+        return violation_message(code, j, value, self._at(t), self._controller, self._sim.joint_limits,
+                                 self._max_torque, self._speed_bound, self._max_speed_ratio)
+
+
+def controller_state_entry(controller, i: int) -> str:
+    """``P̂_r[3]``, ``P̂_o[0]`` or ``∫e_f[5]``: the name of entry i of the controller's state."""
+    for name, s in controller.state_slices().items():
+        if s.start <= i < s.stop:
+            label = {"P_r": "P̂_r", "P_o": "P̂_o", "int_e_f": "∫e_f"}.get(name, name)
+            return f"{label}[{i - s.start}]"
+    return f"entry {i}"
+
+
+def violation_message(code: int, j: int, value: float, at: str, controller, joint_limits, max_torque: float,
+                      speed_bound, max_speed_ratio) -> str:
+    """The words of a failed check of :func:`first_violation` about the controller's state, the
+    torque or a joint's speed (the simulation's step monitor and the LCM control loop say
+    the same): ``j`` and ``value`` as :func:`first_violation` returns them, ``at`` the time
+    (``"at t = 1.2340 s"``), ``joint_limits`` the stacked joints' limits (their names)."""
+    if code == NONFINITE_CONTROLLER_STATE:
+        return f"non-finite controller state ({controller_state_entry(controller, j)} = {value}) {at}"
+    if code == NONFINITE_TORQUE:
+        return f"non-finite torque {value} on {describe_stacked_joint(joint_limits, j)} {at}"
+    if code == TORQUE_BOUND:
+        return f"torque {value:.1f} on {describe_stacked_joint(joint_limits, j)} exceeds the bound {max_torque:.1f} {at}"
+    lim = joint_limits[j]
+    return (f"speed {value:.4g} {lim.velocity_unit} of {lim.describe()} exceeds {speed_bound[j]:.4g} "
+            f"{lim.velocity_unit} (its limit {lim.velocity_limit:.4g}) {at} (max_speed_ratio {max_speed_ratio:g})")

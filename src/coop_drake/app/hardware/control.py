@@ -66,14 +66,7 @@ from coop_drake.app.simulation import (
     default_max_torque_of_limits,
     stacked_effort_limits,
 )
-from coop_drake.app.step_checks import (
-    NONFINITE_CONTROLLER_STATE,
-    NONFINITE_TORQUE,
-    OK,
-    TORQUE_BOUND,
-    arm_kinematics,
-    first_violation_without_drift,
-)
+from coop_drake.app.step_checks import OK, arm_kinematics, first_violation_without_drift, violation_message
 from coop_drake.config.scenario import Scenario
 from coop_drake.errors import CoopDrakeError, RunError
 from coop_drake.plant.cooperative_plant import AddCooperativePlant
@@ -413,7 +406,8 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                         raise RunError(f"controller error at t = {t:.4f} s: {e}") from None
                     code, j, value = loop.first_violation(x, xc, tau)
                     if code != OK:
-                        raise RunError(_violation_message(loop, code, j, value, t))
+                        raise RunError(violation_message(code, j, value, f"at t = {t:.4f} s", ctl, loop.joint_limits,
+                                                        loop.max_torque, loop.speed_bound, cfg.max_speed_ratio))
                     t_bounds = time.perf_counter()
                     for i in range(k):
                         loop.publish(i, stamp * 1e-6, tau[starts[i]:starts[i + 1]])
@@ -471,20 +465,6 @@ def _silent_channel(wire: _Wire, now: float, timeout: float) -> str | None:
                 f"{timeout:g} s (stuck at {wire.last_stamp[i] * 1e-6:.6f} s: the hardware stopped or is braked)")
     others = "" if len(silent) == 2 * wire.k else " while the other channels go on"
     return f"channel {wire.slots[i]} dropped: no message for {now - wire.last_any[i]:.3f} s (timeout {timeout:g} s){others}"
-
-
-def _violation_message(loop: ControlLoop, code: int, j: int, value: float, t: float) -> str:
-    at = f"at t = {t:.4f} s"
-    if code == NONFINITE_CONTROLLER_STATE:
-        return f"non-finite controller state (entry {j} = {value}) {at}"
-    if code == NONFINITE_TORQUE:
-        return f"non-finite torque {value} on {describe_stacked_joint(loop.joint_limits, j)} {at}"
-    if code == TORQUE_BOUND:
-        return (f"torque {value:.1f} on {describe_stacked_joint(loop.joint_limits, j)} exceeds the bound "
-                f"{loop.max_torque:.1f} {at}")
-    lim = loop.joint_limits[j]
-    return (f"speed {value:.4g} {lim.velocity_unit} of {lim.describe()} exceeds {loop.speed_bound[j]:.4g} "
-            f"{lim.velocity_unit} ({loop.config.max_speed_ratio:g} × its limit {lim.velocity_limit:.4g}) {at}")
 
 
 def _write_outputs(loop: ControlLoop, rows: dict, report: dict, output: str, status: str, wall: float) -> None:
