@@ -125,6 +125,13 @@ _PUBLIC = {
     "build_control": "coop_drake.app.hardware.control",
     "run_control": "coop_drake.app.hardware.control",
     "HardwareConfig": "coop_drake.config.hardware_config",
+    # sweeps and gain tuning on Dask (coop-drake sweep / tune; the engine needs the `sweep` extra)
+    "load_spec": "coop_drake.app.sweeps.spec",
+    "SweepSpec": "coop_drake.app.sweeps.spec",
+    "dask_client": "coop_drake.app.sweeps.engine",
+    "TrialEngine": "coop_drake.app.sweeps.engine",
+    "run_tune": "coop_drake.app.sweeps.tune",
+    "write_sweep_plots": "coop_drake.app.sweeps.plots",
 }
 
 __all__ = sorted(_PUBLIC) + ["__version__"]
