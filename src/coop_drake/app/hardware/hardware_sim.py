@@ -17,7 +17,9 @@ applied in the next step, as the single-process simulation does, and a later one
 publishing take longer than h, or the answer comes after the deadline), it waits for
 the commands answering its status up to ``hardware.command_window`` past the
 deadline, falling behind real time instead of applying every command a step late (the
-summary reports the real-time factor). Brakes: the plant does not move until every arm has been commanded, and
+summary reports the real-time factor); it blocks on LCM meanwhile (woken by the answer),
+so that it does not compete, polling, with the controller computing that answer on a
+machine that runs both. Brakes: the plant does not move until every arm has been commanded, and
 stops again (status keeps coming, with a frozen timestamp) when an arm's commands stop
 for ``hardware.command_timeout``; it resumes when they come back.
 """
