@@ -182,3 +182,31 @@ def test_excitation_reports_the_base_parameter_count(tmp_path):
     # the multisine excites more combinations than the single move (measured at 4 s: 95 against 88 of 103)
     assert runs["multisine"]["well_excited_count"] > runs["point_to_point"]["well_excited_count"]
     assert (tmp_path / "excitation.png").exists() and "| multisine |" in (tmp_path / "excitation.md").read_text()
+
+
+def test_experiment_figures_need_no_pyplot_and_draw_no_floor(tmp_path):
+    """An experiment draws its figure without pyplot (a notebook's backend is left alone) and
+    its log axes start at the decade of the smallest positive sample (exact zeros are not
+    drawn, no + 1e-9 floor is added to the data)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from coop_drake.app.experiments import run_experiment; "
+            f"run_experiment('self_motion', {str(tmp_path)!r}, duration=0.5); "
+            "print('pyplot imported' if 'matplotlib.pyplot' in sys.modules else 'no pyplot')")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.strip().splitlines()[-1] == "no pyplot"
+    assert (tmp_path / "self_motion.png").stat().st_size > 10_000
+
+    from coop_drake.app.plots import finish_log_axes, positive_or_nan
+    from coop_drake.app.experiments.common import figure
+
+    fig, ax = figure(1, 2, figsize=(6, 3))
+    ax[0].semilogy([0.0, 1.0, 2.0, 3.0], positive_or_nan([0.0, 3e-7, 2e-3, 0.5]))
+    ax[1].plot([0.0, 1.0], [0.0, 1.0])  # a linear axis is left as it is
+    limits = ax[1].get_ylim()
+    finish_log_axes(fig)
+    assert ax[0].get_ylim()[0] == pytest.approx(1e-7)
+    assert ax[1].get_ylim() == limits
+    assert np.isnan(ax[0].get_lines()[0].get_ydata()[0])

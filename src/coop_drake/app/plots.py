@@ -73,6 +73,13 @@ def finish_log_axis(ax, *series) -> None:
     ax.grid(True, which="both", alpha=0.3)
 
 
+def finish_log_axes(fig) -> None:
+    """:func:`finish_log_axis` on every log-scaled y axis of ``fig``, from the curves drawn on it."""
+    for ax in fig.axes:
+        if ax.get_yscale() == "log":
+            finish_log_axis(ax, *[line.get_ydata() for line in ax.get_lines()])
+
+
 def initial_weight_rate(log) -> float | None:
     """λ of the run's weighting (the logged λ_t at t = 0, eqs. 36, 42), None if not logged or 0."""
     if "weight" not in log.signals or log["weight"].values.shape[0] == 0:

@@ -22,12 +22,13 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.app.experiments.ablations import metrics
+from coop_drake.app.plots import finish_log_axes, positive_or_nan
 from coop_drake.app.experiments.common import (
     ExperimentError,
     markdown_table,
     modified_config,
     position_error,
-    pyplot,
+    figure,
     save_figure,
     simulate,
     write_json,
@@ -116,13 +117,12 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, s
     table = markdown_table(rows, COLUMNS)
     (folder / "baselines.md").write_text(table)
 
-    plt = pyplot()
     panels = [(n, c) for n in dict.fromkeys(r["scenario"] for r in rows) for c in conds]
-    fig, axes = plt.subplots(len(panels), 1, figsize=(9, 2.6 * len(panels) + 0.6), sharex=False, squeeze=False)
+    fig, axes = figure(len(panels), 1, figsize=(9, 2.6 * len(panels) + 0.6), sharex=False, squeeze=False)
     for ax, (name, cond) in zip(axes[:, 0], panels):
         for kind in kinds:
             t, ep = curves[(name, cond, kind)]
-            ax.semilogy(t, ep + 1e-9, label=LABELS[kind])
+            ax.semilogy(t, positive_or_nan(ep), label=LABELS[kind])
         change = next(r["change_time_s"] for r in rows if r["scenario"] == name and r["condition"] == cond)
         if change is not None:
             ax.axvline(change, color="r", ls=":", lw=0.8)
@@ -131,6 +131,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, s
         ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].legend(fontsize=7, ncol=2)
     axes[-1, 0].set_xlabel("t (s)")
+    finish_log_axes(fig)
     fig.tight_layout()
     fig_path = save_figure(fig, folder / "baselines.png")
     results = {"experiment": "baselines", "scenarios": names, "conditions": conds, "controllers": kinds,

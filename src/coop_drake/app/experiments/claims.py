@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.app.output import atomic_write_text
+from coop_drake.app.plots import finish_log_axes, positive_or_nan
 from coop_drake.app.experiments.common import (
     applied_wrench_action,
     cumulative_integral,
@@ -38,7 +39,7 @@ from coop_drake.app.experiments.common import (
     lyapunov_function,
     orientation_error,
     position_error,
-    pyplot,
+    figure,
     redundancy_cost_rate_parts,
     redundancy_costs,
     modified_config,
@@ -412,16 +413,15 @@ def disturbed_theorem_2(scenario, duration: float) -> dict:
 
 
 def _plot(sim, log, res, folder: Path) -> list[Path]:
-    plt = pyplot()
     s = res["_series"]
     L = s["lyapunov"]
     name = sim.scenario.name
     paths = []
-    fig, ax = plt.subplots(2, 2, figsize=(10, 6.5))
+    fig, ax = figure(2, 2, figsize=(10, 6.5))
     a = ax[0, 0]
     for key, lab in (("V", "V (eq. 54)"), ("arm_kinetic", "½ρ_rᵀDρ_r"), ("load_kinetic", "½ρ_oᵀMρ_o"),
                      ("robot_parameter", "½P̃_rᵀΓ_rP̃_r"), ("load_parameter", "½P̃_oᵀΓ_oP̃_o")):
-        a.semilogy(L["t"], L[key] + 1e-12, lw=2 if key == "V" else 1, label=lab)
+        a.semilogy(L["t"], positive_or_nan(L[key]), lw=2 if key == "V" else 1, label=lab)
     a.set_title("Theorem 1: V non-increasing")
     a.legend(fontsize=7)
     a.set_xlabel("t (s)")
@@ -429,7 +429,7 @@ def _plot(sim, log, res, folder: Path) -> list[Path]:
     lam = sim.controller.gains.weighting.lam
     for sig, lab in (("velocity_error", "‖q̇ − v_r‖ (rad/s)"), ("load_velocity_error", "‖ẋ − v_o‖")):
         x = np.linalg.norm(log[sig].values, axis=1)
-        a.semilogy(log[sig].times, x + 1e-12, label=lab)
+        a.semilogy(log[sig].times, positive_or_nan(x), label=lab)
     c = next(c for c in res["claims"] if c["id"] == "corollary_1")["measured"]["velocity_error"]
     if c.get("measured"):
         tt = log["velocity_error"].times
@@ -448,16 +448,17 @@ def _plot(sim, log, res, folder: Path) -> list[Path]:
     a = ax[1, 1]
     nsr = log["null_space_residual"]
     for i in range(nsr.values.shape[1]):
-        a.semilogy(nsr.times, nsr.values[:, i] + 1e-12, label=f"‖P_J∇H‖ {log.arm_names[i]}")
+        a.semilogy(nsr.times, positive_or_nan(nsr.values[:, i]), label=f"‖P_J∇H‖ {log.arm_names[i]}")
     a.axvline(s["t_hold"], color="k", ls=":", label="hold starts")
     te, ep = position_error(log)
-    a.semilogy(te, ep + 1e-12, "k", lw=1, label="‖p − p_d‖ (m)")
+    a.semilogy(te, positive_or_nan(ep), "k", lw=1, label="‖p − p_d‖ (m)")
     a.set_title("Proposition 5 and e → 0")
     a.legend(fontsize=7)
     a.set_xlabel("t (s)")
     for a in ax.flat:
         a.grid(True, which="both", alpha=0.3)
     fig.suptitle(f"{name}: the paper's claims")
+    finish_log_axes(fig)
     fig.tight_layout()
     paths.append(save_figure(fig, folder / f"claims_{name}.png"))
     return paths
@@ -556,7 +557,7 @@ def _headline(c: dict) -> str:
         return (f"max disagreement {m['max_position_disagreement_m']:.2e} m, "
                 f"{m['max_orientation_disagreement_rad']:.2e} rad")
     if i == "assumption_A4":
-        return (f"max cond J_i " + ", ".join(f"{c:.3g}" for c in m["max_condition_number"])
+        return ("max cond J_i " + ", ".join(f"{c:.3g}" for c in m["max_condition_number"])
                 + f"; damping engaged: {'yes' if m['max_singularity_damping'] > 0 else 'no'}")
     if i == "tracking":
         return f"final {m['final_position_error_m'] * 1e3:.3f} mm, {m['final_orientation_error_deg']:.4f}°"

@@ -400,13 +400,24 @@ def write_json(path, data: dict) -> dict:
 
 
 def pyplot():
-    """matplotlib.pyplot on the non-interactive Agg backend."""
+    """matplotlib.pyplot on the non-interactive Agg backend (the experiments' own figures do
+    not use it: see :func:`figure`)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def figure(rows: int, cols: int, figsize, **subplots):
+    """A ``matplotlib.figure.Figure`` of ``figsize`` and its axes, as ``plt.subplots(rows, cols,
+    ...)`` returns them, without pyplot (no backend is selected or switched: a notebook
+    keeps its own; :func:`save_figure` writes it)."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(rows, cols, **subplots)
 
 
 def save_figure(fig, path, dpi: int = 80) -> Path:

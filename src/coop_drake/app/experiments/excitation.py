@@ -17,11 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.app.plots import finish_log_axes, positive_or_nan
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
     markdown_table,
     position_error,
-    pyplot,
+    figure,
     save_figure,
     simulate,
     write_json,
@@ -120,12 +121,11 @@ def run(output, *, duration: float | None = None, scenario: str | None = None) -
         sc.trajectory.kind = kind
         sim, log = simulate(sc, T)
         runs.append(analyse(sim, log))
-    plt = pyplot()
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, ax = figure(1, 2, figsize=(10, 3.8))
     for r in runs:
         s = r["_series"]
-        ax[0].semilogy(s["t"], s["excited"] + 1e-16, label=f"{r['trajectory']}: {r['well_excited_count']} well-excited")
-        ax[0].semilogy(s["t"], s["rest"] + 1e-16, "--", label=f"{r['trajectory']}: the other {r['parameter_count'] - r['well_excited_count']}")
+        ax[0].semilogy(s["t"], positive_or_nan(s["excited"]), label=f"{r['trajectory']}: {r['well_excited_count']} well-excited")
+        ax[0].semilogy(s["t"], positive_or_nan(s["rest"]), "--", label=f"{r['trajectory']}: the other {r['parameter_count'] - r['well_excited_count']}")
         ax[1].semilogy(r["singular_values_over_max"], ".-", label=f"{r['trajectory']} (rank {r['base_parameter_count']})")
     ax[0].set_title("‖u_kᵀ(P̂ − P)‖ (scaled) of the combinations")
     ax[0].set_xlabel("t (s)")
@@ -135,6 +135,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None) -
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=7)
+    finish_log_axes(fig)
     fig.tight_layout()
     fig_path = save_figure(fig, folder / "excitation.png")
     for r in runs:

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.app.plots import finish_log_axes, positive_or_nan
 from coop_drake.app.experiments.common import (
     ExperimentError,
     hold_scenario,
@@ -23,7 +24,7 @@ from coop_drake.app.experiments.common import (
     modified_config,
     orientation_error,
     position_error,
-    pyplot,
+    figure,
     save_figure,
     simulate,
     write_json,
@@ -136,9 +137,8 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, c
                      "after": float(9.81 * record.get("mass_after", np.nan))},
         "V_after_change_largest_relative_increase": float(np.max(np.diff(L["V"][jump]) / L["V"][jump][:-1])) if jump.size > 2 else None,
     }
-    plt = pyplot()
-    fig, ax = plt.subplots(3, 1, figsize=(8, 7.5), sharex=True)
-    ax[0].semilogy(t, ep + 1e-9, label="‖p − p_d‖")
+    fig, ax = figure(3, 1, figsize=(8, 7.5), sharex=True)
+    ax[0].semilogy(t, positive_or_nan(ep), label="‖p − p_d‖")
     ax[0].axhline(threshold, color="g", ls="--", lw=0.8, label=f"recovery threshold {1e3 * threshold:.2g} mm")
     ax[0].set_ylabel("position error (m)")
     ax[1].plot(P.times, P.values[:, nr], label="m̂ (eq. 47)")
@@ -154,6 +154,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, c
         a.legend(fontsize=7)
     rtxt = "never" if rec is None else f"{rec:.2f} s"
     fig.suptitle(f"{sc.name}: load mass {mass_change:+.0%} at t = {tc:g} s; recovery {rtxt}")
+    finish_log_axes(fig)
     fig.tight_layout()
     results["figures"] = [save_figure(fig, folder / "payload_change.png").name]
     return write_json(folder / "results.json", results)

@@ -29,7 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.experiments.common import (ExperimentError, markdown_table, modified_config, pyplot,
+from coop_drake.app.plots import finish_log_axes, positive_or_nan
+from coop_drake.app.experiments.common import (ExperimentError, markdown_table, modified_config, figure,
                                                save_figure, write_json)
 from coop_drake.app.robustness import true_errors
 from coop_drake.app.simulation import build_simulation, run_simulation
@@ -199,10 +200,9 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, v
                               "after": rows[0]["load_mass_true_final_kg"]},
         "variants": rows, "table_markdown": markdown_table(rows, columns),
     }
-    plt = pyplot()
-    fig, ax = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    fig, ax = figure(3, 1, figsize=(8, 8), sharex=True)
     for name, c in curves.items():
-        ax[0].semilogy(c["t_err"], 1e3 * c["position_error"] + 1e-6, lw=0.8, label=name)
+        ax[0].semilogy(c["t_err"], positive_or_nan(1e3 * c["position_error"]), lw=0.8, label=name)
         ax[1].plot(c["t"], c["drift"], lw=0.8, label=name)
         ax[2].plot(c["t"], c["margin"], lw=0.8, label=name)
     ax[0].set_ylabel("true ‖e_p‖ (mm)")
@@ -216,6 +216,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, v
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=7, ncol=3)
     fig.suptitle(f"{sc.name}: q̇ noise {joint_velocity_noise:g} rad/s, F/T bias, load mass ×{mass_factor:g} at {tc:g} s")
+    finish_log_axes(fig)
     fig.tight_layout()
     results["figures"] = [save_figure(fig, folder / "robust_adaptation.png").name]
     return write_json(folder / "results.json", results)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.app.plots import finish_log_axes, positive_or_nan
 from coop_drake.app.experiments.common import (
     ExperimentError,
     hold_scenario,
@@ -22,7 +23,7 @@ from coop_drake.app.experiments.common import (
     modified_config,
     orientation_error,
     position_error,
-    pyplot,
+    figure,
     redundancy_costs,
     save_figure,
     simulate,
@@ -85,21 +86,20 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, o
         "max_load_orientation_error_deg": float(np.degrees(eo.max())),
         "final_load_position_error_mm": float(1e3 * ep[-1]),
     }
-    plt = pyplot()
-    fig, ax = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    fig, ax = figure(2, 2, figsize=(10, 6.5), sharex=True)
     tq = log["arm_state"].times
     for i, sl in enumerate(sim.handle.q_slices):
         for j in range(sl.stop - sl.start):
             ax[0, 0].plot(tq, q[:, sl][:, j] - q[0, sl][j], lw=1, ls="-" if i == 0 else "--",
                           label=f"{log.arm_names[i]} q{j + 1}" if i == 0 else None)
         ax[0, 1].plot(tq, H[:, i], label=f"H_{i + 1} = V_{i + 1} ({log.arm_names[i]})")
-        ax[1, 1].semilogy(tq, nsr[:, i] + 1e-12, label=f"‖P_J∇H‖ {log.arm_names[i]}")
+        ax[1, 1].semilogy(tq, positive_or_nan(nsr[:, i]), label=f"‖P_J∇H‖ {log.arm_names[i]}")
     ax[0, 0].set_ylabel("q(t) − q(0) (rad); dashed: arm 2")
     ax[0, 0].legend(fontsize=6, ncol=2)
     ax[0, 1].set_ylabel("H_i (eq. 88/90)")
     ax[0, 1].legend(fontsize=7)
-    ax[1, 0].semilogy(t, ep + 1e-12, label="‖p − p_d‖ (m)")
-    ax[1, 0].semilogy(t, eo + 1e-12, label="‖e_o‖ (rad)")
+    ax[1, 0].semilogy(t, positive_or_nan(ep), label="‖p − p_d‖ (m)")
+    ax[1, 0].semilogy(t, positive_or_nan(eo), label="‖e_o‖ (rad)")
     ax[1, 0].set_ylabel("load pose error")
     ax[1, 0].legend(fontsize=7)
     ax[1, 1].legend(fontsize=7)
@@ -108,6 +108,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, o
     for a in ax.flat:
         a.grid(True, which="both", alpha=0.3)
     fig.suptitle(f"{sc.name}: self-motion to the minimiser of H_i, load held (q_c = q(0) + {offset:g} rad on joints {[j + 1 for j in joints]})")
+    finish_log_axes(fig)
     fig.tight_layout()
     results["figures"] = [save_figure(fig, folder / "self_motion.png").name]
     return write_json(folder / "results.json", results)

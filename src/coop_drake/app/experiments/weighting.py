@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.app.output import atomic_write_text
+from coop_drake.app.plots import finish_log_axes, positive_or_nan
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
     ExperimentError,
@@ -27,7 +28,7 @@ from coop_drake.app.experiments.common import (
     modified_config,
     orientation_error,
     position_error,
-    pyplot,
+    figure,
     save_figure,
     simulate,
     write_json,
@@ -104,12 +105,11 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, l
         })
         series[kind] = (log, tw, w, ty, index, t, ep)
 
-    plt = pyplot()
-    fig, ax = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    fig, ax = figure(2, 2, figsize=(10, 6.5), sharex=True)
     for kind, (log, tw, w, ty, index, t, ep) in series.items():
         ax[0, 0].semilogy(tw, w, label=kind)
-        ax[0, 1].semilogy(ty, index + 1e-16, label=kind)
-        ax[1, 0].semilogy(t, ep + 1e-9, label=kind)
+        ax[0, 1].semilogy(ty, positive_or_nan(index), label=kind)
+        ax[1, 0].semilogy(t, positive_or_nan(ep), label=kind)
         P = log["parameter_estimates"]
         nr = log.true_robot_parameters.size
         ax[1, 1].plot(P.times, P.values[:, nr], label=f"{kind}: m̂")
@@ -127,6 +127,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, l
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=7)
     fig.suptitle(f"{sc.name}: w_t = e^(λt) vs capped (λ = {lam:g}, h = {h * 1e3:g} ms); red: stop of a diverged run")
+    finish_log_axes(fig)
     fig.tight_layout()
     fig_path = save_figure(fig, folder / "weighting.png")
     table = markdown_table(rows, [("kind", "weighting"), ("status", "status"), ("stop_time_s", "stop (s)"),
