@@ -38,7 +38,8 @@ def add_hardware_parsers(sub) -> None:
     p.add_argument("--realtime-priority", type=int, default=0, metavar="N",
                    help="run the loop with SCHED_FIFO priority N (1-99) where permitted (default 0: normal scheduling)")
     p.add_argument("--busy-wait", action="store_true",
-                   help="poll LCM without blocking between cycles (keeps one core busy; lower, steadier latency)")
+                   help="poll LCM without blocking between cycles (keeps one core busy; lower, steadier latency; "
+                        "with --realtime-priority it can starve other processes on its core)")
     p.set_defaults(func=_cmd_control)
 
 

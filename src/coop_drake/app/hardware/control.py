@@ -331,6 +331,11 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
         except (AttributeError, OSError) as e:
             print(f"coop-drake control: warning: SCHED_FIFO priority {realtime_priority} not granted ({e}); "
                   "running with normal scheduling", file=err, flush=True)
+    if busy_wait and scheduling != "normal":
+        print("coop-drake control: warning: --busy-wait at SCHED_FIFO priority never yields its core: any process "
+              "the kernel places on that core (the simulated hardware, LCM's other end) gets only the real-time "
+              "throttling's 5 % (seen here: hardware-sim at a real-time factor of 0.005); give the loop a core of its "
+              "own or use one of the two", file=err, flush=True)
     k = len(ch)
     wire = _Wire(loop)
     for slot in range(2 * k):
