@@ -210,3 +210,25 @@ def test_experiment_figures_need_no_pyplot_and_draw_no_floor(tmp_path):
     assert ax[0].get_ylim()[0] == pytest.approx(1e-7)
     assert ax[1].get_ylim() == limits
     assert np.isnan(ax[0].get_lines()[0].get_ydata()[0])
+
+
+def test_eq59_residual_on_three_iiwa_plate_is_a_first_order_discretisation_error():
+    """Eq. (59) integrated, V(t) − V(0) = −∫(ρ_rᵀK_rρ_r + ρ_oᵀK_oρ_o)dt, fails on three_iiwa_plate
+    at h = 1 ms (docs/results.md §1); halving the plant step (and the Euler step of P̂, ∫e_f)
+    shrinks the residual by about half, as an O(h) error of the discrete loop does (measured
+    over 2 s: 9.9 % → 3.9 % → 1.7 % at 1, 0.5, 0.25 ms)."""
+    from coop_drake.app.experiments.common import dissipated_energy, lyapunov_function
+    from coop_drake.app.simulation import build_simulation, run_simulation
+    from coop_drake.config.scenario import load_scenario
+
+    residuals = []
+    for h in (1e-3, 5e-4):
+        sc = load_scenario("three_iiwa_plate")
+        sc.time_step = h
+        sim = build_simulation(sc)
+        log = run_simulation(sim, 2.0, handle_signals=False)
+        assert log.status == "completed"
+        V, D = lyapunov_function(sim, log)["V"], dissipated_energy(sim, log)
+        residuals.append(abs(V[-1] - V[0] + D[-1]) / D[-1])
+    assert residuals[0] > 0.05  # the departure is real at the shipped step
+    assert residuals[1] < 0.6 * residuals[0]  # and first order in h

@@ -150,8 +150,10 @@ def analyse(sim, log) -> dict:
                      "parameter_change": float(parameter[-1] - parameter[0]),
                      "tolerance": EQ59_RESIDUAL_LIMIT},
         "holds": bool(eq59_residual <= EQ59_RESIDUAL_LIMIT),
-        "departure": ("∫ρᵀKρ is integrated by the trapezoid rule on the 5 ms log; the residual also holds the "
-                      "plant's O(h) stepping and the joint friction not in V̇ (the arms' own damping)."),
+        "departure": ("∫ρᵀKρ is integrated by the trapezoid rule on the 5 ms log; the residual is the discrete "
+                      "loop's O(h) error (on three_iiwa_plate over 2 s: 9.9 %, 3.9 %, 1.7 % at h = 1, 0.5, "
+                      "0.25 ms), plus the term ρ_oᵀG K_f∫e_f w_t the proof drops (not zero when K_f weights "
+                      "forces and moments differently; small here)."),
     })
     claims.append({
         "id": "theorem_1_bounded_estimates", "claim": "P̂_r, P̂_o ∈ L∞ (Theorem 1): P̃ᵀΓP̃ ≤ 2V(0)",
