@@ -215,11 +215,11 @@ class _FakeHardware:
 
 
 def _control_against_fake(tmp_path, fault, *, fault_after_commands: int = 200, send_force_torque: bool = True,
-                          timeout: float = 240.0):
+                          timeout: float = 240.0, control_options=()):
     url, prefix = _url(), f"S{os.getpid()}_{tmp_path.name[-12:]}_"
     with _FakeHardware(url, prefix) as hw:
         hw.send_force_torque = send_force_torque
-        ctl = _Process("control", "two_iiwa_box", "--lcm-url", url, "--channel-prefix", prefix)
+        ctl = _Process("control", "two_iiwa_box", "--lcm-url", url, "--channel-prefix", prefix, *control_options)
         try:
             end = time.monotonic() + timeout
             while fault is not None and len(hw.commands) < fault_after_commands and time.monotonic() < end:
@@ -265,7 +265,8 @@ def test_a_dropped_channel_stops_commanding_naming_the_channel(tmp_path):
     def drop_right_force_torque(i, status, ft):
         return status, (None if i == 1 else ft)
 
-    ctl, code, hw = _control_against_fake(tmp_path, drop_right_force_torque)
+    # (polling LCM instead of blocking: the silence is detected all the same)
+    ctl, code, hw = _control_against_fake(tmp_path, drop_right_force_torque, control_options=("--busy-wait",))
     assert code == exit_codes.STOPPED
     message = _stop_message(ctl)
     assert "FORCE_TORQUE_right dropped" in message and "while the other channels go on" in message
