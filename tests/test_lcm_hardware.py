@@ -337,15 +337,11 @@ def _kernel_specialisations() -> dict:
 
 def _status_set(loop, q_arms, i: int):
     """Status and F/T messages of cycle i: the arms near their initial configuration, moving slowly."""
-    from coop_drake.systems.lcm_interfaces import STATUS_FIELDS, STATUS_MESSAGES
+    from coop_drake.systems.lcm_interfaces import status_message
 
     statuses, wrenches = [], []
     for c, q in zip(loop.channels, q_arms):
-        msg = STATUS_MESSAGES[c.driver]()
-        q_field, v_field = STATUS_FIELDS[c.driver]
-        setattr(msg, q_field, [float(x) + 1e-4 * i for x in q])
-        setattr(msg, v_field, [0.1] * len(q))
-        statuses.append(msg)
+        statuses.append(status_message(c.driver, np.asarray(q) + 1e-4 * i, [0.1] * len(q)))
         ft = lcmt_force_torque()
         ft.fx, ft.fy, ft.fz, ft.tx, ft.ty, ft.tz = 1.0 * i, -2.0, 30.0, 0.1, 0.2 * i, -0.3
         wrenches.append(ft)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from drake import lcmt_force_torque, lcmt_iiwa_status, lcmt_panda_status
+from drake import lcmt_iiwa_status, lcmt_panda_status
 from pydrake.common.value import AbstractValue
 
 from coop_drake.app.simulation import build_simulation
@@ -17,11 +17,13 @@ from coop_drake.errors import ConfigurationError, ScenarioError
 from coop_drake.plant.cooperative_plant import arm_controller_plant
 from coop_drake.systems.lcm_interfaces import (
     COMMAND_MESSAGES,
+    STATUS_FIELDS,
     ArmStatusStack,
     ForceTorqueSender,
     SensorFrameWrenches,
     TorqueCommandEncoder,
     WorldFrameWrenches,
+    status_message,
 )
 from coop_drake.systems.wrist_sensor import wrenches_on_load
 
@@ -87,6 +89,10 @@ def test_arm_status_stack_stacks_iiwa_and_panda_messages():
     stack.get_status_input_port(0).FixValue(c, AbstractValue.Make(s1))
     stack.get_status_input_port(1).FixValue(c, AbstractValue.Make(s2))
     np.testing.assert_array_equal(stack.get_arm_state_output_port().Eval(c), [1, 2, 3, 4, 5, 10, 20, 30, 40, 50])
+    for i, (driver, msg) in enumerate((("iiwa", s1), ("panda", s2))):  # status_message writes the same fields
+        q_field, v_field = STATUS_FIELDS[driver]
+        made = status_message(driver, getattr(msg, q_field), getattr(msg, v_field))
+        assert type(made) is type(msg) and made.encode() == msg.encode()
     s2.joint_position = [3.0, 4.0]
     stack.get_status_input_port(1).FixValue(c, AbstractValue.Make(s2))
     with pytest.raises(ConfigurationError, match="arm 'b': status message has 2 positions and 3 velocities, the arm has 3"):

@@ -657,15 +657,16 @@ def _log_sink(builder, controller, ports: dict, log_period: float):
     wired as it is.
     """
     in_controller = controller.logged_signal_rows()
-    inputs, offsets, rows, start = [], {}, {}, 0
+    inputs, rows, start = [], {}, 0
+    controller_start = None  # where logged_signals begins in the Multiplexer's output
     for name, port in ports.items():
         if port.get_system() is controller and port.get_name() in in_controller:
-            if controller not in offsets:
+            if controller_start is None:
                 inputs.append(controller.get_logged_signals_output_port())
-                offsets[controller] = start
+                controller_start = start
                 start += inputs[-1].size()
             r = in_controller[port.get_name()]
-            rows[name] = slice(offsets[controller] + r.start, offsets[controller] + r.stop)
+            rows[name] = slice(controller_start + r.start, controller_start + r.stop)
             continue
         inputs.append(port)
         rows[name] = slice(start, start + port.size())

@@ -39,7 +39,7 @@ from coop_drake.plant.cooperative_plant import CooperativePlant
 from coop_drake.systems.wrist_sensor import sensor_chain_tables, wrenches_on_load
 
 __all__ = ["ArmStatusStack", "WorldFrameWrenches", "SensorFrameWrenches", "ForceTorqueSender",
-           "TorqueCommandEncoder", "stack_arm_state",
+           "TorqueCommandEncoder", "stack_arm_state", "status_message",
            "STATUS_MESSAGES", "COMMAND_MESSAGES", "STATUS_FIELDS", "FORCE_TORQUE_FIELDS"]
 
 #: Driver -> its status / command message type.
@@ -132,6 +132,17 @@ def stack_arm_state(messages, drivers, dofs, arm_names, out) -> None:
         out[s:s + d] = q
         out[n + s:n + s + d] = v
         s += d
+
+
+def status_message(driver: str, q, v):
+    """A status message of ``driver`` (see :data:`STATUS_MESSAGES`) holding the positions ``q``
+    and velocities ``v`` in the fields :func:`stack_arm_state` reads (:data:`STATUS_FIELDS`);
+    its other fields are the message type's defaults."""
+    msg = STATUS_MESSAGES[driver]()
+    q_field, v_field = STATUS_FIELDS[driver]
+    setattr(msg, q_field, [float(x) for x in q])
+    setattr(msg, v_field, [float(x) for x in v])
+    return msg
 
 
 class WorldFrameWrenches(LeafSystem):

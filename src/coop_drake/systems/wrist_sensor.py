@@ -358,8 +358,7 @@ class WristWrenchSensor(LeafSystem):
         self._g = np.array(g, dtype=float)
         self._joint = [int(joint.index()) for joint in joints]
         self._body = [int(joint.child_body().index()) for joint in joints]
-        self._rows = tuple(zip(range(self._k), self._joint, self._body))
-        self._F, self._A = np.empty((self._k, 6)), np.empty((self._k, 6))
+        self._F, self._A = np.empty((self._k, 6)), np.empty((self._k, 6))  # scratch rows of _calc
         nq = plant.num_positions()
         self._tables = sensor_chain_tables([(plant, joint, 0, nq) for joint in joints])
         self._nx = plant.num_multibody_states()
@@ -406,12 +405,10 @@ class WristWrenchSensor(LeafSystem):
         F_all = self._reactions.Eval(context)
         A_all = self._accelerations.Eval(context)
         F, A = self._F, self._A  # scratch rows, read by the kernel before _calc returns
-        for i, j, b in self._rows:
+        for i, (j, b) in enumerate(zip(self._joint, self._body)):
             F[i] = F_all[j].get_coeffs()  # [torque; force] at Jc, in Jc
             A[i] = A_all[b].get_coeffs()  # [alpha; a_To], world
-        t = self._tables
-        _wrench_kernel(self._state.Eval(context), F, A, t.chain_rot, t.chain_axis, t.chain_int, t.arm_start, t.tool,
-                       self._g, output.get_mutable_value())
+        wrenches_on_load(self._state.Eval(context), F, A, self._tables, self._g, output.get_mutable_value())
 
 
 def AddWristWrenchSensor(builder: DiagramBuilder, plant, sensor_joints=None, *, gravity=None) -> WristWrenchSensor:

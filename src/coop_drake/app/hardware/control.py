@@ -78,6 +78,7 @@ from coop_drake.systems.lcm_interfaces import (
     TorqueCommandEncoder,
     WorldFrameWrenches,
     stack_arm_state,
+    status_message,
 )
 from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_SIZE
 
@@ -104,7 +105,6 @@ class ControlLoop:
     desired_load_state_input: object
     wrench_converter: WorldFrameWrenches
     trajectory: object
-    encoders: list
     arm_plants: list
     joint_limits: list
     max_torque: float
@@ -118,6 +118,7 @@ class ControlLoop:
         self.drivers = [c.driver for c in self.channels]
         self.dofs = [p.num_positions() for p in self.arm_plants]
         self.starts = np.cumsum([0] + self.dofs)
+        self.encoders = [TorqueCommandEncoder(d, n) for d, n in zip(self.drivers, self.dofs)]
         n, k = int(self.starts[-1]), len(self.channels)
         self._arm_state = np.zeros(2 * n)
         self._wrenches = np.zeros(6 * k)
@@ -187,7 +188,6 @@ def build_control(scenario: Scenario, *, lcm_url: str | None = None, channel_pre
     parts = add_scenario_controller(builder, scenario, handle, scenario.controller)
     controller = parts.controller
     names = list(handle.arm_names)
-    dofs = list(handle.num_joints)
     inputs = [builder.ExportInput(port, port.get_name()) for port in (
         controller.get_arm_state_input_port(), controller.get_measured_wrenches_input_port(),
         controller.get_desired_load_state_input_port())]
@@ -205,8 +205,7 @@ def build_control(scenario: Scenario, *, lcm_url: str | None = None, channel_pre
     loop = ControlLoop(
         scenario=scenario, diagram=diagram, context=context, controller=controller, channels=channels, config=config,
         lcm=lcm, period=config.period(scenario.time_step), arm_state_input=fixed[0], measured_wrenches_input=fixed[1],
-        desired_load_state_input=fixed[2], wrench_converter=wrenches, trajectory=trajectory,
-        encoders=[TorqueCommandEncoder(c.driver, n) for c, n in zip(channels, dofs)], arm_plants=parts.arm_plants,
+        desired_load_state_input=fixed[2], wrench_converter=wrenches, trajectory=trajectory, arm_plants=parts.arm_plants,
         joint_limits=limits, max_torque=max_torque, speed_bound=speed_bound,
         true_robot_parameters=parts.true_robot_parameters, true_load_parameters=parts.true_load_parameters,
         effort_limits=effort)
@@ -218,13 +217,7 @@ def _warm_up(loop: ControlLoop, q_arms) -> None:
     """Runs every step of a cycle once at the initial configuration (at rest, no wrench; the
     controller on a context of its own), so that the first cycle neither compiles nor loads
     a kernel: the message conversions, the law and the checks."""
-    statuses = []
-    for c, q in zip(loop.channels, q_arms):
-        msg = STATUS_MESSAGES[c.driver]()
-        q_field, v_field = STATUS_FIELDS[c.driver]
-        setattr(msg, q_field, [float(x) for x in q])
-        setattr(msg, v_field, [0.0] * len(q))
-        statuses.append(msg)
+    statuses = [status_message(driver, q, np.zeros(len(q))) for driver, q in zip(loop.drivers, q_arms)]
     x = loop.set_measurement(statuses, [lcmt_force_torque() for _ in q_arms]).copy()  # (the first cycle overwrites)
     context = loop.diagram.CreateDefaultContext()
     for i, value in enumerate((x, np.zeros(6 * len(q_arms)), loop.trajectory.evaluate_vector(0.0))):
@@ -477,7 +470,7 @@ def _write_outputs(loop: ControlLoop, rows: dict, report: dict, output: str, sta
     os.makedirs(output, exist_ok=True)
     times = np.array(rows["t"], dtype=float)
     names = [lim.name for lim in loop.joint_limits]
-    arms = [c.arm for c in loop.channels]
+    arms = loop.arm_names
     width = {"arm_state": 2 * len(names), "actuation": len(names), "load_pose_error": 6,
              "measured_wrenches": 6 * len(arms)}
     labels = {
@@ -492,8 +485,7 @@ def _write_outputs(loop: ControlLoop, rows: dict, report: dict, output: str, sta
                             unit=units[name], labels=labels[name]) for name in width}
     log = SimulationLog(signals=signals, scenario_name=loop.scenario.name,
                         true_robot_parameters=loop.true_robot_parameters,
-                        true_load_parameters=loop.true_load_parameters, arm_names=arms, dofs=[
-                            p.num_positions() for p in loop.arm_plants],
+                        true_load_parameters=loop.true_load_parameters, arm_names=arms, dofs=list(loop.dofs),
                         status=status, end_time=float(times[-1]) if times.size else 0.0, wall_time=wall,
                         effort_limits=loop.effort_limits, joint_names=names,
                         velocity_limits=np.array([lim.velocity_limit for lim in loop.joint_limits]))
