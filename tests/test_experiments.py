@@ -199,8 +199,7 @@ def test_experiment_figures_need_no_pyplot_and_draw_no_floor(tmp_path):
     assert done.stdout.strip().splitlines()[-1] == "no pyplot"
     assert (tmp_path / "self_motion.png").stat().st_size > 10_000
 
-    from coop_drake.app.plots import finish_log_axes, positive_or_nan
-    from coop_drake.app.experiments.common import figure
+    from coop_drake.app.plots import figure, finish_log_axes, positive_or_nan
 
     fig, ax = figure(1, 2, figsize=(6, 3))
     ax[0].semilogy([0.0, 1.0, 2.0, 3.0], positive_or_nan([0.0, 3e-7, 2e-3, 0.5]))

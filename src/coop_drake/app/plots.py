@@ -45,6 +45,16 @@ def new_figure(rows: int, cols: int = 1, height_per_row: float = 2.4, **subplots
     return fig, axes
 
 
+def figure(rows: int, cols: int, figsize, **subplots):
+    """A ``Figure`` of ``figsize`` (no pyplot) and its axes as ``plt.subplots(rows, cols, ...)``
+    returns them (squeezed unless ``squeeze=False``): for figures of their own size
+    (the experiments', the fault study's); :func:`new_figure` for the standard width."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(rows, cols, **subplots)
+
+
 def positive_or_nan(x: np.ndarray) -> np.ndarray:
     """``x`` with its non-positive samples replaced by NaN (not drawn on a log axis)."""
     x = np.asarray(x, dtype=float)

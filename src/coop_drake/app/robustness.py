@@ -42,6 +42,7 @@ from coop_drake.app.reporting import summarize
 from coop_drake.geometry.rotation import orientation_error, quaternion_to_rotation_matrix
 from coop_drake.config.scenario import Scenario, load_scenario
 from coop_drake.app.output import atomic_write, atomic_write_text
+from coop_drake.app.plots import figure, finish_log_axes, positive_or_nan
 from coop_drake.app.simulation import SimulationLog, build_simulation, run_simulation
 
 __all__ = ["BOUNDS", "default_faults", "true_errors", "scenario_with_effort_limit", "run_fault_study"]
@@ -162,15 +163,10 @@ def _evaluate(log: SimulationLog) -> dict:
 
 
 def _plot(results: dict, curves: dict, path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(3, 1, figsize=(9, 9), sharex=True)
+    fig, ax = figure(3, 1, figsize=(9, 9), sharex=True)  # no pyplot: a notebook's backend is left alone
     for name, err in curves.items():
-        ax[0].semilogy(err["times"], err["position"] + 1e-9, label=name, lw=1)
-        ax[1].semilogy(err["times"], np.degrees(err["orientation"]) + 1e-9, lw=1)
+        ax[0].semilogy(err["times"], positive_or_nan(err["position"]), label=name, lw=1)
+        ax[1].semilogy(err["times"], positive_or_nan(np.degrees(err["orientation"])), lw=1)
         ax[2].plot(err["times"], err["internal_force"], lw=1)
     ax[0].axhline(BOUNDS["position_m"], color="k", ls="--", lw=0.8, label="bound")
     ax[1].axhline(BOUNDS["orientation_deg"], color="k", ls="--", lw=0.8)
@@ -183,12 +179,10 @@ def _plot(results: dict, curves: dict, path: Path, title: str) -> None:
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
     fig.suptitle(title)
+    finish_log_axes(fig)  # (the bound lines drawn count: they stay in view)
     fig.tight_layout()
-    try:
-        with atomic_write(path) as f:
-            fig.savefig(f, format="png", dpi=110)
-    finally:
-        plt.close(fig)
+    with atomic_write(path) as f:
+        fig.savefig(f, format="png", dpi=110)
 
 
 def run_fault_study(

@@ -22,14 +22,13 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.app.experiments.ablations import metrics
-from coop_drake.app.plots import finish_log_axes, positive_or_nan
+from coop_drake.app.plots import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     ExperimentError,
     markdown_table,
     modified_config,
     position_error,
-    figure,
-    save_figure,
+    save_experiment_figure,
     simulate,
     write_json,
 )
@@ -131,9 +130,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, s
         ax.grid(True, which="both", alpha=0.3)
     axes[0, 0].legend(fontsize=7, ncol=2)
     axes[-1, 0].set_xlabel("t (s)")
-    finish_log_axes(fig)
-    fig.tight_layout()
-    fig_path = save_figure(fig, folder / "baselines.png")
+    fig_path = save_experiment_figure(fig, folder / "baselines.png")
     results = {"experiment": "baselines", "scenarios": names, "conditions": conds, "controllers": kinds,
                "payload_factor": PAYLOAD_FACTOR, "change_fraction": CHANGE_FRACTION, "rows": rows,
                "table_markdown": table, "figures": [fig_path.name]}

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.app.output import atomic_write_text
-from coop_drake.app.plots import finish_log_axes, positive_or_nan
+from coop_drake.app.plots import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     applied_wrench_action,
     cumulative_integral,
@@ -39,11 +39,10 @@ from coop_drake.app.experiments.common import (
     lyapunov_function,
     orientation_error,
     position_error,
-    figure,
     redundancy_cost_rate_parts,
     redundancy_costs,
     modified_config,
-    save_figure,
+    save_experiment_figure,
     simulate,
     write_json,
     markdown_table,
@@ -460,9 +459,7 @@ def _plot(sim, log, res, folder: Path) -> list[Path]:
     for a in ax.flat:
         a.grid(True, which="both", alpha=0.3)
     fig.suptitle(f"{name}: the paper's claims")
-    finish_log_axes(fig)
-    fig.tight_layout()
-    paths.append(save_figure(fig, folder / f"claims_{name}.png"))
+    paths.append(save_experiment_figure(fig, folder / f"claims_{name}.png"))
     return paths
 
 

@@ -29,6 +29,7 @@ from coop_drake.geometry.grasp import grasp_matrix
 from coop_drake.dynamics.load_regressor import load_matrices, load_regressor
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
 from coop_drake.app.output import atomic_write, atomic_write_text
+from coop_drake.app.plots import finish_log_axes
 from coop_drake.app.simulation import CooperativeSimulation, SimulationLog, build_simulation, run_simulation
 
 #: The default scenario of the experiments (as the CLI's).
@@ -56,6 +57,7 @@ __all__ = [
     "markdown_table",
     "write_json",
     "pyplot",
+    "save_experiment_figure",
     "save_figure",
 ]
 
@@ -401,7 +403,7 @@ def write_json(path, data: dict) -> dict:
 
 def pyplot():
     """matplotlib.pyplot on the non-interactive Agg backend (the experiments' own figures do
-    not use it: see :func:`figure`)."""
+    not use it: see :func:`coop_drake.app.plots.figure`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -410,14 +412,13 @@ def pyplot():
     return plt
 
 
-def figure(rows: int, cols: int, figsize, **subplots):
-    """A ``matplotlib.figure.Figure`` of ``figsize`` and its axes, as ``plt.subplots(rows, cols,
-    ...)`` returns them, without pyplot (no backend is selected or switched: a notebook
-    keeps its own; :func:`save_figure` writes it)."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=figsize)
-    return fig, fig.subplots(rows, cols, **subplots)
+def save_experiment_figure(fig, path) -> Path:
+    """Finishes an experiment's figure as all of them are (each log axis from the decade of its
+    smallest positive sample: :func:`coop_drake.app.plots.finish_log_axes`; tight layout) and
+    saves it (:func:`save_figure`)."""
+    finish_log_axes(fig)
+    fig.tight_layout()
+    return save_figure(fig, path)
 
 
 def save_figure(fig, path, dpi: int = 80) -> Path:

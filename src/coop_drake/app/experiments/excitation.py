@@ -17,13 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.plots import finish_log_axes, positive_or_nan
+from coop_drake.app.plots import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
     markdown_table,
     position_error,
-    figure,
-    save_figure,
+    save_experiment_figure,
     simulate,
     write_json,
 )
@@ -135,9 +134,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None) -
     for a in ax:
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=7)
-    finish_log_axes(fig)
-    fig.tight_layout()
-    fig_path = save_figure(fig, folder / "excitation.png")
+    fig_path = save_experiment_figure(fig, folder / "excitation.png")
     for r in runs:
         r.pop("_series")
     rows = [{"trajectory": r["trajectory"], "p": r["parameter_count"], "rank": r["base_parameter_count"],

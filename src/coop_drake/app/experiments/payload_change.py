@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.plots import finish_log_axes, positive_or_nan
+from coop_drake.app.plots import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     ExperimentError,
     hold_scenario,
@@ -24,8 +24,7 @@ from coop_drake.app.experiments.common import (
     modified_config,
     orientation_error,
     position_error,
-    figure,
-    save_figure,
+    save_experiment_figure,
     simulate,
     write_json,
 )
@@ -154,7 +153,5 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, c
         a.legend(fontsize=7)
     rtxt = "never" if rec is None else f"{rec:.2f} s"
     fig.suptitle(f"{sc.name}: load mass {mass_change:+.0%} at t = {tc:g} s; recovery {rtxt}")
-    finish_log_axes(fig)
-    fig.tight_layout()
-    results["figures"] = [save_figure(fig, folder / "payload_change.png").name]
+    results["figures"] = [save_experiment_figure(fig, folder / "payload_change.png").name]
     return write_json(folder / "results.json", results)

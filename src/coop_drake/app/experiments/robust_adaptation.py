@@ -29,9 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.plots import finish_log_axes, positive_or_nan
-from coop_drake.app.experiments.common import (ExperimentError, markdown_table, modified_config, figure,
-                                               save_figure, write_json)
+from coop_drake.app.plots import figure, positive_or_nan
+from coop_drake.app.experiments.common import (ExperimentError, markdown_table, modified_config,
+                                               save_experiment_figure, write_json)
 from coop_drake.app.robustness import true_errors
 from coop_drake.app.simulation import build_simulation, run_simulation
 from coop_drake.config.fault_config import FaultConfig
@@ -216,7 +216,5 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, v
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=7, ncol=3)
     fig.suptitle(f"{sc.name}: q̇ noise {joint_velocity_noise:g} rad/s, F/T bias, load mass ×{mass_factor:g} at {tc:g} s")
-    finish_log_axes(fig)
-    fig.tight_layout()
-    results["figures"] = [save_figure(fig, folder / "robust_adaptation.png").name]
+    results["figures"] = [save_experiment_figure(fig, folder / "robust_adaptation.png").name]
     return write_json(folder / "results.json", results)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.plots import finish_log_axes, positive_or_nan
+from coop_drake.app.plots import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     ExperimentError,
     hold_scenario,
@@ -23,9 +23,8 @@ from coop_drake.app.experiments.common import (
     modified_config,
     orientation_error,
     position_error,
-    figure,
     redundancy_costs,
-    save_figure,
+    save_experiment_figure,
     simulate,
     write_json,
 )
@@ -108,7 +107,5 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, o
     for a in ax.flat:
         a.grid(True, which="both", alpha=0.3)
     fig.suptitle(f"{sc.name}: self-motion to the minimiser of H_i, load held (q_c = q(0) + {offset:g} rad on joints {[j + 1 for j in joints]})")
-    finish_log_axes(fig)
-    fig.tight_layout()
-    results["figures"] = [save_figure(fig, folder / "self_motion.png").name]
+    results["figures"] = [save_experiment_figure(fig, folder / "self_motion.png").name]
     return write_json(folder / "results.json", results)

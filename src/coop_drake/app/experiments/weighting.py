@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.app.output import atomic_write_text
-from coop_drake.app.plots import finish_log_axes, positive_or_nan
+from coop_drake.app.plots import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
     ExperimentError,
@@ -28,8 +28,7 @@ from coop_drake.app.experiments.common import (
     modified_config,
     orientation_error,
     position_error,
-    figure,
-    save_figure,
+    save_experiment_figure,
     simulate,
     write_json,
     markdown_table,
@@ -127,9 +126,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, l
         a.grid(True, which="both", alpha=0.3)
         a.legend(fontsize=7)
     fig.suptitle(f"{sc.name}: w_t = e^(λt) vs capped (λ = {lam:g}, h = {h * 1e3:g} ms); red: stop of a diverged run")
-    finish_log_axes(fig)
-    fig.tight_layout()
-    fig_path = save_figure(fig, folder / "weighting.png")
+    fig_path = save_experiment_figure(fig, folder / "weighting.png")
     table = markdown_table(rows, [("kind", "weighting"), ("status", "status"), ("stop_time_s", "stop (s)"),
                                   ("w_max_reached", "max w_t"), ("max_effective_load_mass_gain", "max Γ_o⁻¹w_t² (mass)"),
                                   ("max_stiffness_index", "max h‖Γ_o⁻¹‖w²‖Y_o‖²"),
