@@ -246,19 +246,30 @@ def _no_command_after_the_fault(hw, grace: float) -> None:
     assert not late, f"{len(late)} commands after the fault"
 
 
-def test_nan_in_a_status_message_stops_commanding_with_the_joint_named(tmp_path):
-    def nan_velocity(i, status, ft):
-        if i == 0:
-            v = list(status.joint_velocity_estimated)
-            v[3] = math.nan
-            status.joint_velocity_estimated = v
-        return status, ft
-
-    ctl, code, hw = _control_against_fake(tmp_path, nan_velocity)
+def _stopped_by(tmp_path, fault, **options) -> str:
+    """``control`` against the fake hardware with ``fault``: it must stop (exit 2) and command
+    nothing 50 ms after the fault; returns its stop message."""
+    ctl, code, hw = _control_against_fake(tmp_path, fault, **options)
     assert code == exit_codes.STOPPED
     message = _stop_message(ctl)
-    assert "joint_velocity_estimated[3] = nan" in message and "iiwa_joint_4" in message and "IIWA_STATUS_left" in message
     _no_command_after_the_fault(hw, grace=0.05)
+    return message
+
+
+def _velocity_fault(arm: int, joint: int, value: float):
+    """A fault that sets joint ``joint``'s velocity in arm ``arm``'s status to ``value``."""
+    def fault(i, status, ft):
+        if i == arm:
+            v = list(status.joint_velocity_estimated)
+            v[joint] = value
+            status.joint_velocity_estimated = v
+        return status, ft
+    return fault
+
+
+def test_nan_in_a_status_message_stops_commanding_with_the_joint_named(tmp_path):
+    message = _stopped_by(tmp_path, _velocity_fault(0, 3, math.nan))
+    assert "joint_velocity_estimated[3] = nan" in message and "iiwa_joint_4" in message and "IIWA_STATUS_left" in message
 
 
 def test_a_dropped_channel_stops_commanding_naming_the_channel(tmp_path):
@@ -266,11 +277,8 @@ def test_a_dropped_channel_stops_commanding_naming_the_channel(tmp_path):
         return status, (None if i == 1 else ft)
 
     # (polling LCM instead of blocking: the silence is detected all the same)
-    ctl, code, hw = _control_against_fake(tmp_path, drop_right_force_torque, control_options=("--busy-wait",))
-    assert code == exit_codes.STOPPED
-    message = _stop_message(ctl)
+    message = _stopped_by(tmp_path, drop_right_force_torque, control_options=("--busy-wait",))
     assert "FORCE_TORQUE_right dropped" in message and "while the other channels go on" in message
-    _no_command_after_the_fault(hw, grace=0.05)
 
 
 def test_stale_status_stops_commanding(tmp_path):
@@ -281,11 +289,8 @@ def test_stale_status_stops_commanding(tmp_path):
         status.utime, ft.timestamp = stamp, stamp
         return status, ft
 
-    ctl, code, hw = _control_against_fake(tmp_path, freeze)
-    assert code == exit_codes.STOPPED
-    message = _stop_message(ctl)
+    message = _stopped_by(tmp_path, freeze)
     assert "stale status on" in message and "timestamp has not advanced for 0.25 s" in message
-    _no_command_after_the_fault(hw, grace=0.05)
 
 
 def test_refuses_to_start_without_fresh_status_and_holds_gravity_meanwhile(tmp_path):
@@ -308,18 +313,8 @@ def test_refuses_to_start_without_fresh_status_and_holds_gravity_meanwhile(tmp_p
 
 
 def test_a_joint_speed_beyond_its_limit_stops_commanding(tmp_path):
-    def fast_joint(i, status, ft):
-        if i == 1:
-            v = list(status.joint_velocity_estimated)
-            v[0] = 5.0  # iiwa_joint_1's limit is 1.48 rad/s
-            status.joint_velocity_estimated = v
-        return status, ft
-
-    ctl, code, hw = _control_against_fake(tmp_path, fast_joint)
-    assert code == exit_codes.STOPPED
-    message = _stop_message(ctl)
+    message = _stopped_by(tmp_path, _velocity_fault(1, 0, 5.0))  # iiwa_joint_1's limit is 1.48 rad/s
     assert "speed 5 rad/s of arm 'right', joint 'iiwa_joint_1' exceeds" in message and "its limit 1.484" in message
-    _no_command_after_the_fault(hw, grace=0.05)
 
 
 def _kernel_specialisations() -> dict:
