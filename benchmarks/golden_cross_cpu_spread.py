@@ -73,6 +73,7 @@ def run_target(target: str, folder: pathlib.Path) -> pathlib.Path:
     cache = folder / f"cache-{label}"
     cache.mkdir()
     env["COOP_DRAKE_CACHE_DIR"] = str(cache)
+    env["COOP_DRAKE_PRECOMPILED"] = "0"  # compiled here, not the kernels compiled at install
     out = folder / f"{label}.npz"
     subprocess.run([sys.executable, "-c", _DUMP.format(tests=str(TESTS)), str(out)], env=env, check=True)
     return out

@@ -61,9 +61,13 @@ def test_ring_scenarios_have_the_arms_asked_for_on_four_iiwa_plates_circle():
 
 
 @pytest.mark.slow
-def test_the_first_run_compiles_with_a_notice_and_the_second_does_not():
+def test_a_first_run_without_the_kernels_of_the_install_compiles_with_a_notice():
     from coop_drake.app.benchmark import first_run_compile_overhead
+    from coop_drake.numerics.kernel_cache import SHIPPED_FOLDER
 
     r = first_run_compile_overhead(duration=0.05)
-    assert r["exit_codes"] == [0, 0] and r["compile_notice_on_stderr"]
+    assert r["exit_codes"] == [0, 0, 0] and r["compile_at_first_use_notice_on_stderr"]
+    # the package carries kernels compiled at install (an installed wheel): the first run compiles nothing
+    assert r["compile_notice_on_stderr"] == (not SHIPPED_FOLDER.is_dir())
     assert r["compile_overhead_s"] == r["first_run_s"] - r["second_run_s"]
+    assert r["compile_at_first_use_overhead_s"] == r["compile_at_first_use_s"] - r["second_run_s"]

@@ -13,11 +13,19 @@ import sys
 import textwrap
 import time
 
+import pytest
+
 from coop_drake.numerics import kernel_cache
 from coop_drake.numerics.kernel_cache import (
     CACHE_ENV_VAR,
     KEEP_DAYS,
     KERNEL_FOLDERS,
+    KERNEL_MODULES,
+    PRECOMPILED_ENV_VAR,
+    SHIPPED_FOLDER,
+    precompile,
+    seed_from_shipped,
+    target_machine,
     kernel_cache_folder,
     kernel_cache_root,
     kernel_source_digest,
@@ -32,7 +40,6 @@ def _fake_package(root: pathlib.Path) -> pathlib.Path:
         (root / folder / "mod.py").write_text(f"# {folder}\n")
     (root / "app").mkdir()
     (root / "app" / "cli.py").write_text("# not a kernel module\n")
-    (root / "app" / "step_checks.py").write_text("# a kernel module outside the kernel folders\n")
     return root
 
 
@@ -48,8 +55,6 @@ def test_the_cache_folder_follows_every_kernel_source_and_nothing_else(tmp_path)
     (pkg / "numerics" / "mod.py").write_text("# edited callee\n")
     second = kernel_cache_folder(pkg, env)
     assert second != first  # every caller of the edited callee compiles afresh
-    (pkg / "app" / "step_checks.py").write_text("# edited\n")
-    assert kernel_cache_folder(pkg, env) not in (first, second)
     assert first.is_dir()  # recently used folders of other sources are kept (another install may use them)
 
 
@@ -95,7 +100,8 @@ def test_a_fresh_cache_compiles_once_with_a_line_on_stderr_and_writes_nothing_in
         print("compiled" if compiled > 0.0 else "loaded")
     """
     before = {p: p.stat().st_mtime for p in PACKAGE.rglob("*.nb[ic]")}
-    first = _python(code, {CACHE_ENV_VAR: str(cache)}, tmp_path)
+    env = {CACHE_ENV_VAR: str(cache), PRECOMPILED_ENV_VAR: "0"}  # not the kernels compiled at install
+    first = _python(code, env, tmp_path)
     assert first.returncode == 0, first.stderr
     assert "coop_drake: compiling the numba kernels" in first.stderr and str(cache) in first.stderr
     # at exit: one line with the measured compile time
@@ -104,7 +110,7 @@ def test_a_fresh_cache_compiles_once_with_a_line_on_stderr_and_writes_nothing_in
     assert how == "compiled"
     assert value == "True" and pathlib.Path(path).parent.parent == cache
     assert list(pathlib.Path(path).glob("compiled_chain.all_finite-*.nbi"))  # numba's cache, in the user folder
-    second = _python(code, {CACHE_ENV_VAR: str(cache)}, tmp_path)
+    second = _python(code, env, tmp_path)
     assert second.returncode == 0 and second.stdout == first.stdout.replace("compiled", "loaded")
     assert "compil" not in second.stderr  # loaded from the cache: no compile, no line, no compile time
     assert {p: p.stat().st_mtime for p in PACKAGE.rglob("*.nb[ic]")} == before  # nothing new in the package
@@ -165,3 +171,87 @@ def test_two_processes_on_an_empty_cache_compile_a_module_once(tmp_path):
     misses, values = zip(*(out.split() for out, _ in answers))
     assert values == ("14.0", "14.0")
     assert sorted(misses) == ["0", "1"], answers
+
+
+def test_every_kernel_module_is_listed_and_in_a_math_layer_without_pydrake(tmp_path):
+    """The modules that compile kernels at import are exactly KERNEL_MODULES, all in the kernel
+    folders, and importing them all loads no pydrake (so setup.py can compile them at install,
+    where Drake need not be installed yet)."""
+    callers = sorted(
+        ".".join(("coop_drake", *path.relative_to(PACKAGE).with_suffix("").parts))
+        for path in PACKAGE.rglob("*.py")
+        if "__pycache__" not in path.parts and path.name != "kernel_cache.py"
+        and re.search(r"^compile_kernels\(", path.read_text(encoding="utf-8"), re.MULTILINE))
+    assert callers == sorted(KERNEL_MODULES)
+    assert all(m.split(".")[1] in KERNEL_FOLDERS for m in KERNEL_MODULES)
+    code = f"""
+        import importlib, sys
+        for m in {KERNEL_MODULES!r}: importlib.import_module(m)
+        print(sorted(m for m in sys.modules if m.split(".")[0] in ("pydrake", "matplotlib", "pandas")))
+    """
+    out = _python(code, {CACHE_ENV_VAR: str(tmp_path / "cache")}, tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "[]"
+
+
+def _shipped(root: pathlib.Path, target: str, name: str = "kernels-abc") -> pathlib.Path:
+    folder = root / name
+    (folder / "law").mkdir(parents=True)
+    (folder / "law" / "kernel.nbi").write_text("index")
+    (folder / "coop_drake.law.compiled_law.compiled").write_text("")
+    (folder / "target").write_text(target)
+    return folder
+
+
+def test_kernels_compiled_at_install_seed_an_empty_cache_only_for_their_own_target(tmp_path):
+    shipped = tmp_path / "shipped"
+    _shipped(shipped, target_machine())
+    user = tmp_path / "user" / "kernels-abc"
+    user.mkdir(parents=True)
+    assert seed_from_shipped(user, shipped, {PRECOMPILED_ENV_VAR: "0"}) == 0  # turned off
+    assert not any(user.iterdir())
+    assert seed_from_shipped(user, shipped, {}) == 2
+    assert (user / "law" / "kernel.nbi").read_text() == "index" and not (user / "target").exists()
+    (user / "law" / "kernel.nbi").write_text("recompiled here")
+    assert seed_from_shipped(user, shipped, {}) == 0  # once: what the cache holds since is kept
+    assert (user / "law" / "kernel.nbi").read_text() == "recompiled here"
+    other = tmp_path / "other"
+    _shipped(other, target_machine().replace("target", "target of another CPU"))
+    fresh = tmp_path / "user2" / "kernels-abc"
+    fresh.mkdir(parents=True)
+    assert seed_from_shipped(fresh, other, {}) == 0 and not any(fresh.iterdir())  # of no use here
+    assert seed_from_shipped(tmp_path / "user3" / "kernels-xyz", shipped, {}) == 0  # other sources
+
+
+def test_kernels_precompiled_into_a_folder_load_in_a_fresh_process_without_compiling(tmp_path):
+    """precompile() (what setup.py runs at install) in a fresh process, its folder copied into
+    an empty cache elsewhere (as the first run does from the installed package): the kernel
+    loads, nothing compiles, no compile line."""
+    folder = precompile(tmp_path / "shipped", modules=("coop_drake.dynamics.compiled_chain",))
+    assert folder.parent == tmp_path / "shipped" and (folder / "target").is_file()
+    assert not list(folder.glob("*.lock")) and not (folder / "last_used").exists()
+    code = f"""
+        import pathlib
+        import numpy as np
+        from coop_drake.numerics import kernel_cache
+        user = kernel_cache.install()
+        print(kernel_cache.seed_from_shipped(user, pathlib.Path({str(tmp_path / "shipped")!r}), {{}}))
+        from coop_drake.dynamics.compiled_chain import all_finite
+        print(all_finite(np.zeros(3)), kernel_cache.compile_seconds())
+    """
+    out = _python(code, {CACHE_ENV_VAR: str(tmp_path / "user"), PRECOMPILED_ENV_VAR: "0"}, tmp_path)
+    assert out.returncode == 0, out.stderr
+    copied, result = out.stdout.strip().splitlines()
+    assert int(copied) > 0 and result == "True 0.0"
+    assert "compil" not in out.stderr
+
+
+def test_the_installed_package_carries_its_kernels_compiled_at_install():
+    """pip install (setup.py's build step) compiled the kernels for the machine it ran on into
+    the package; skipped for a source tree or an editable install, which have none."""
+    if "site-packages" not in PACKAGE.parts and "dist-packages" not in PACKAGE.parts:
+        pytest.skip(f"coop_drake is not an installed package here ({PACKAGE})")
+    folder = SHIPPED_FOLDER / f"kernels-{kernel_source_digest()[:20]}"
+    assert (folder / "target").is_file(), f"no kernels compiled at install in {SHIPPED_FOLDER}"
+    assert (folder / "target").read_text() == target_machine(), "compiled at install for another target"
+    assert sorted(p.name for p in folder.glob("*.compiled")) == sorted(f"{m}.compiled" for m in KERNEL_MODULES)

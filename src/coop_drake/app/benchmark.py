@@ -368,27 +368,34 @@ def logging_cost(sim, duration: float, repeats: int = 3) -> dict:
 
 def first_run_compile_overhead(scenario: str = "two_iiwa_box", duration: float = 0.5) -> dict:
     """The wall time of ``coop-drake simulate <scenario> --duration <duration>`` with an empty
-    kernel cache (a fresh ``COOP_DRAKE_CACHE_DIR``, as after an install) and again with the
-    cache it filled; the first-run overhead is their difference. Whether the first run
-    announced its compilation on stderr is reported too."""
-    from coop_drake.numerics.kernel_cache import CACHE_ENV_VAR
+    kernel cache (a fresh ``COOP_DRAKE_CACHE_DIR``, as after an install), then again with the
+    cache it filled; the first-run overhead is their difference. The first run takes the
+    kernels compiled at install when the package carries them
+    (:func:`coop_drake.numerics.kernel_cache.seed_from_shipped`); one more run on another
+    empty cache with ``COOP_DRAKE_PRECOMPILED=0`` measures what compiling them at first use
+    would cost (``compile_at_first_use_s``). Whether each announced a compile on stderr is
+    reported too."""
+    from coop_drake.numerics.kernel_cache import CACHE_ENV_VAR, PRECOMPILED_ENV_VAR
 
     runs = []
     with tempfile.TemporaryDirectory() as folder:
-        env = {**os.environ, CACHE_ENV_VAR: str(pathlib.Path(folder) / "cache")}
-        for i in range(2):
+        for i, (cache, precompiled) in enumerate((("cache", "1"), ("cache", "1"), ("cache_unseeded", "0"))):
+            env = {**os.environ, CACHE_ENV_VAR: str(pathlib.Path(folder) / cache), PRECOMPILED_ENV_VAR: precompiled}
             command = [sys.executable, "-m", "coop_drake.app.cli", "simulate", scenario, "--duration", str(duration),
                        "--quiet", "--output", str(pathlib.Path(folder) / f"out{i}")]
             t0 = time.perf_counter()
             result = subprocess.run(command, capture_output=True, text=True, env=env, timeout=900)
             runs.append((time.perf_counter() - t0, result))
-    (first, r1), (second, r2) = runs
+    (first, r1), (second, r2), (compiling, r3) = runs
     return {
         "first_run_s": first,
         "second_run_s": second,
         "compile_overhead_s": first - second,
         "compile_notice_on_stderr": "compiling the numba kernels" in r1.stderr,
-        "exit_codes": [r1.returncode, r2.returncode],
+        "compile_at_first_use_s": compiling,
+        "compile_at_first_use_overhead_s": compiling - second,
+        "compile_at_first_use_notice_on_stderr": "compiling the numba kernels" in r3.stderr,
+        "exit_codes": [r1.returncode, r2.returncode, r3.returncode],
     }
 
 

@@ -28,11 +28,17 @@ import numba
 import numpy as np
 
 from coop_drake.numerics.checks import check_finite
-from coop_drake.geometry.rotation import hat
+from coop_drake.geometry.rotation import hat, rotation_from_unit_quaternion_kernel
 
 from coop_drake.numerics.dense import cholesky_inverse_kernel, solve
+from coop_drake.numerics.kernel_cache import compile_kernels
+from coop_drake.numerics.kernel_types import F1, F2
 
 __all__ = [
+    "decompose_wrenches_kernel",
+    "QUATERNION_OK",
+    "QUATERNION_NOT_FINITE",
+    "QUATERNION_ZERO",
     "grasp_matrix_and_pinv_kernel",
     "internal_force_kernel",
     "wrenches_to_world_kernel",
@@ -394,3 +400,40 @@ def internal_force_kernel(G, G_pinv, F_e, F_Id, F_o, F_I, e_f):
             x -= G_pinv[j, a] * F_o[a]
         F_I[j] = x
         e_f[j] = x - F_Id[j]
+
+
+#: The statuses :func:`decompose_wrenches_kernel` returns.
+QUATERNION_OK, QUATERNION_NOT_FINITE, QUATERNION_ZERO = 0, 1, 2
+
+
+@numba.njit(cache=True)
+def decompose_wrenches_kernel(F_e, x, r_load, F_Id_load, F_I, F_o, e_f):
+    """F_o = G F_e (13), F_I = (I − G⁺G) F_e (16), e_f = F_I − R F_I,d.
+
+    G (eq. 9) has the offsets r_i = R r_i,load rotated with the load, R from the
+    normalised quaternion x[0:4]. Writes F_I, F_o, e_f and returns a QUATERNION_*
+    status (the outputs are not written unless it is QUATERNION_OK).
+    """
+    w, qx, qy, qz = x[0], x[1], x[2], x[3]
+    if not (math.isfinite(w) and math.isfinite(qx) and math.isfinite(qy) and math.isfinite(qz)):
+        return QUATERNION_NOT_FINITE
+    n = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
+    if n < 1e-12:
+        return QUATERNION_ZERO
+    R = np.empty((3, 3))
+    rotation_from_unit_quaternion_kernel(w / n, qx / n, qy / n, qz / n, R)
+    k = r_load.shape[0]
+    r = np.empty((k, 3))
+    for i in range(k):
+        for a in range(3):
+            r[i, a] = R[a, 0] * r_load[i, 0] + R[a, 1] * r_load[i, 1] + R[a, 2] * r_load[i, 2]
+    G = np.empty((6, 6 * k))
+    G_pinv = np.empty((6 * k, 6))
+    grasp_matrix_and_pinv_kernel(r, G, G_pinv)  # G G^T >= k I: positive definite for finite r
+    F_Id = np.empty(6 * k)
+    wrenches_to_world_kernel(R, F_Id_load, F_Id)
+    internal_force_kernel(G, G_pinv, F_e, F_Id, F_o, F_I, e_f)
+    return QUATERNION_OK
+
+
+compile_kernels(__name__, {"decompose_wrenches_kernel": (decompose_wrenches_kernel, (F1, F1, F2, F2, F1, F1, F1))})

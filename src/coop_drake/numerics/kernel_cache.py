@@ -23,6 +23,17 @@ digests not used for :data:`KEEP_DAYS` days are deleted (two installed versions 
 share the user's cache). Where that location cannot be written, a folder in the
 system's temporary directory is used (``coop_drake-<uid>``).
 
+``pip install`` compiles the kernels once, for the machine it runs on: ``setup.py``'s
+build step runs :func:`precompile` into the built package (:data:`SHIPPED_FOLDER`,
+``coop_drake/_kernels/kernels-<digest>``, marked with the :func:`target_machine` it was
+compiled for). :func:`install` then copies that folder into the user's empty cache folder
+(:func:`seed_from_shipped`) if this process's target is the same, so that the first run
+loads the kernels instead of compiling them; for another target (another CPU, another
+``NUMBA_CPU_NAME``, another numba) they compile at first use, as without it. numba
+checks each cached kernel against its source file's contents (the package's cache locator hashes the
+file, not its modification time), so the installed copy of the same sources
+finds them valid.
+
 :func:`install` (run when :mod:`coop_drake.numerics` is imported, which every kernel
 module does first) puts a cache locator for the package's own source files in front of
 numba's (only this package's kernels are affected, not a user's) and prints one line on
@@ -39,6 +50,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import functools
 import hashlib
 import os
 import pathlib
@@ -53,16 +65,22 @@ try:
 except ImportError:  # not POSIX: no compile lock
     fcntl = None
 
-__all__ = ["CACHE_ENV_VAR", "KERNEL_FOLDERS", "KERNEL_FILES", "KEEP_DAYS", "kernel_source_digest",
+__all__ = ["CACHE_ENV_VAR", "KERNEL_FOLDERS", "KERNEL_FILES", "KERNEL_MODULES", "KEEP_DAYS", "SHIPPED_FOLDER", "PRECOMPILED_ENV_VAR",
+           "target_machine", "seed_from_shipped", "precompile", "kernel_source_digest",
            "kernel_cache_root", "kernel_cache_folder", "install", "CHILD_ENV_VAR", "CHILD_CHOICE_ENV_VAR", "MIN_IDLE_CORES", "compile_kernels",
            "idle_cores", "compile_seconds", "claim_compile_seconds", "report_compile_time"]
 
 #: The environment variable that overrides the cache location (a folder; created if needed).
 CACHE_ENV_VAR = "COOP_DRAKE_CACHE_DIR"
-#: The package folders whose modules define or feed compiled kernels.
-KERNEL_FOLDERS = ("numerics", "geometry", "dynamics", "trajectories", "law", "systems")
-#: Kernel modules outside those folders.
-KERNEL_FILES = ("app/step_checks.py",)
+#: The package folders whose modules define or feed compiled kernels (the math layers:
+#: no pydrake, so the kernels can be compiled where Drake is not installed, e.g. at install).
+KERNEL_FOLDERS = ("numerics", "geometry", "dynamics", "trajectories", "law")
+#: Kernel modules outside those folders (none: a kernel belongs in a math layer).
+KERNEL_FILES = ()
+#: The modules that compile kernels at import (:func:`compile_kernels`): importing them all
+#: compiles (or loads) every kernel the package runs (:func:`precompile`).
+KERNEL_MODULES = ("coop_drake.dynamics.compiled_chain", "coop_drake.geometry.grasp", "coop_drake.dynamics.wrist_wrench",
+                  "coop_drake.dynamics.step_violation", "coop_drake.law.compiled_law")
 #: Cache folders of other sources than the current ones are deleted after this many days unused.
 KEEP_DAYS = 30
 _STAMP = "last_used"
@@ -148,6 +166,8 @@ def install(package: pathlib.Path = _PACKAGE, environ=None) -> pathlib.Path | No
         return _installed["folder"]
     folder = kernel_cache_folder(package, environ)
     _installed["folder"] = folder
+    if folder is not None:
+        _installed["seeded"] = seed_from_shipped(folder, package / SHIPPED_FOLDER_NAME, environ)
     from numba.core import caching, event
 
     if folder is not None and hasattr(caching, "CacheImpl") and hasattr(caching, "_SourceFileBackedLocatorMixin"):
@@ -172,6 +192,11 @@ def _package_locator(caching, package: pathlib.Path, folder: pathlib.Path):
         def get_cache_path(self):
             return self._cache_path
 
+        def get_source_stamp(self):
+            # The file's contents, not its mtime (numba before 0.63 used (mtime, size)): kernels
+            # compiled at install stay valid for the installed copy of the same sources.
+            return _source_hash(self._py_file)
+
         @classmethod
         def from_function(cls, py_func, py_file):
             if not os.path.abspath(py_file).startswith(package_str):
@@ -179,6 +204,95 @@ def _package_locator(caching, package: pathlib.Path, folder: pathlib.Path):
             return super().from_function(py_func, py_file)
 
     return PackageCacheLocator
+
+
+@functools.lru_cache(maxsize=None)
+def _source_hash(path: str) -> str:
+    with open(path, "rb") as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+#: Where a built package keeps the kernels compiled at install (:func:`precompile`, run by
+#: ``setup.py``'s build step): ``<package>/_kernels/kernels-<digest>``.
+SHIPPED_FOLDER_NAME = "_kernels"
+SHIPPED_FOLDER = _PACKAGE / SHIPPED_FOLDER_NAME
+#: ``0``: never copy the kernels compiled at install into the user's cache (they are then
+#: compiled at first use, as without them).
+PRECOMPILED_ENV_VAR = "COOP_DRAKE_PRECOMPILED"
+_TARGET_FILE = "target"  # in a precompiled folder: the target_machine() it was compiled for
+_SEEDED = "seeded"  # in a user's cache folder: the precompiled kernels were copied in
+
+
+def target_machine() -> str:
+    """What numba's machine code (and so its cache) depends on here: numba's version,
+    Python's, and numba's target (triple, CPU name, CPU features: ``NUMBA_CPU_NAME``
+    changes them). Kernels compiled under one description are of no use under another."""
+    import numba
+    from numba.core.registry import cpu_target
+
+    magic = tuple(cpu_target.target_context.codegen().magic_tuple())
+    return f"numba {numba.__version__}\npython {sys.version_info[0]}.{sys.version_info[1]}\ntarget {magic!r}\n"
+
+
+def seed_from_shipped(folder: pathlib.Path, shipped_root: pathlib.Path = SHIPPED_FOLDER, environ=None) -> int:
+    """Copies the kernels compiled at install (``shipped_root/<folder's name>``) into the
+    user's cache ``folder`` once, if they were compiled for this :func:`target_machine`
+    and :data:`PRECOMPILED_ENV_VAR` is not ``0``; files already in ``folder`` are kept.
+    Returns how many files were copied (0: nothing to seed, already seeded, another
+    target, or turned off)."""
+    environ = os.environ if environ is None else environ
+    source = pathlib.Path(shipped_root) / folder.name
+    if environ.get(PRECOMPILED_ENV_VAR) == "0" or (folder / _SEEDED).exists() or not (source / _TARGET_FILE).is_file():
+        return 0
+    try:
+        if (source / _TARGET_FILE).read_text(encoding="utf-8") != target_machine():
+            return 0
+        copied = 0
+        # numba's files first, the ``<module>.compiled`` stamps last: a process that sees a
+        # stamp finds every kernel of its module in place
+        for path in sorted(source.rglob("*"), key=lambda path: (path.parent == source, str(path))):
+            if not path.is_file() or path.name == _TARGET_FILE:
+                continue
+            destination = folder / path.relative_to(source)
+            if destination.exists():
+                continue
+            destination.parent.mkdir(parents=True, exist_ok=True)
+            partial = destination.with_name(f".{destination.name}.{os.getpid()}.partial")
+            shutil.copyfile(path, partial)
+            os.replace(partial, destination)  # a reader sees the whole file or none
+            copied += 1
+        (folder / _SEEDED).write_text(f"{source}\n", encoding="utf-8")
+        return copied
+    except OSError:
+        return 0  # the kernels then compile at first use
+
+
+def precompile(root, modules=KERNEL_MODULES) -> pathlib.Path:
+    """Compiles every kernel of the package (imports ``modules``) in a fresh Python process
+    into ``root/kernels-<digest>`` and marks that folder with the :func:`target_machine` it
+    was compiled for: what ``setup.py``'s build step ships in the package
+    (:data:`SHIPPED_FOLDER`), or an image builder's ``python -m coop_drake.numerics.precompile
+    DIR``. Returns the folder. Raises RuntimeError (with the child's last lines) if it fails."""
+    root = pathlib.Path(root).resolve()
+    env = {k: v for k, v in os.environ.items() if k != CHILD_ENV_VAR}
+    env.update({CACHE_ENV_VAR: str(root), PRECOMPILED_ENV_VAR: "0"})
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (_PACKAGE_PARENT, env.get("PYTHONPATH")) if p)
+    code = ("import importlib, pathlib, sys\n"
+            "from coop_drake.numerics import kernel_cache as k\n"
+            "for m in sys.argv[1:]: importlib.import_module(m)\n"
+            "folder = k.install()\n"
+            "(folder / 'target').write_text(k.target_machine(), encoding='utf-8')\n"
+            "print(folder)\n")
+    run = subprocess.run([sys.executable, "-c", code, *modules], env=env, stdin=subprocess.DEVNULL,
+                         capture_output=True, text=True, timeout=CHILD_TIMEOUT_S)
+    lines = run.stdout.strip().splitlines()
+    if run.returncode != 0 or not lines:
+        tail = "\n".join((run.stderr or run.stdout).strip().splitlines()[-8:])
+        raise RuntimeError(f"compiling the kernels into {root} failed (exit {run.returncode}):\n{tail}")
+    folder = pathlib.Path(lines[-1])
+    for leftover in [*folder.glob("*.lock"), folder / _STAMP]:
+        leftover.unlink(missing_ok=True)
+    return folder
 
 
 class _Clock:

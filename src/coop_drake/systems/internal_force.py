@@ -1,6 +1,6 @@
 """Internal-force estimation (Section 2.3, eqs. 13 and 16) as a Drake LeafSystem.
 
-The decomposition runs in one compiled kernel (:func:`_decompose_kernel`) built from
+The decomposition runs in one compiled kernel (:func:`coop_drake.geometry.grasp.decompose_wrenches_kernel`) built from
 the compiled grasp kernels of :mod:`coop_drake.geometry.grasp` (the same ones the compiled law
 uses); the numpy versions (:func:`coop_drake.geometry.grasp.grasp_matrix`,
 :func:`~coop_drake.geometry.grasp.grasp_pinv`) spend their time in per-call overhead at this
@@ -9,53 +9,14 @@ size (6 x 6k).
 
 from __future__ import annotations
 
-import math
-
-import numba
 import numpy as np
 from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
 
 from coop_drake.systems.cache_entries import object_value_producer
-from coop_drake.geometry.grasp import grasp_matrix_and_pinv_kernel, internal_force_kernel, wrenches_to_world_kernel
-from coop_drake.geometry.rotation import rotation_from_unit_quaternion_kernel
-from coop_drake.numerics.kernel_cache import compile_kernels
-from coop_drake.numerics.kernel_types import F1, F2
+from coop_drake.geometry.grasp import QUATERNION_NOT_FINITE, QUATERNION_ZERO, decompose_wrenches_kernel
 
 FREE_BODY_STATE_SIZE = 13
 """Drake's free-body state: [q_w, q_x, q_y, q_z, x, y, z, ω (3), v (3)], world frame."""
-
-_QUATERNION_OK, _QUATERNION_NOT_FINITE, _QUATERNION_ZERO = 0, 1, 2
-
-
-@numba.njit(cache=True)
-def _decompose_kernel(F_e, x, r_load, F_Id_load, F_I, F_o, e_f):
-    """F_o = G F_e (13), F_I = (I − G⁺G) F_e (16), e_f = F_I − R F_I,d.
-
-    G (eq. 9) has the offsets r_i = R r_i,load rotated with the load, R from the
-    normalised quaternion x[0:4]. Writes F_I, F_o, e_f and returns a _QUATERNION_*
-    status (the outputs are not written unless it is _QUATERNION_OK).
-    """
-    w, qx, qy, qz = x[0], x[1], x[2], x[3]
-    if not (math.isfinite(w) and math.isfinite(qx) and math.isfinite(qy) and math.isfinite(qz)):
-        return _QUATERNION_NOT_FINITE
-    n = math.sqrt(w * w + qx * qx + qy * qy + qz * qz)
-    if n < 1e-12:
-        return _QUATERNION_ZERO
-    R = np.empty((3, 3))
-    rotation_from_unit_quaternion_kernel(w / n, qx / n, qy / n, qz / n, R)
-    k = r_load.shape[0]
-    r = np.empty((k, 3))
-    for i in range(k):
-        for a in range(3):
-            r[i, a] = R[a, 0] * r_load[i, 0] + R[a, 1] * r_load[i, 1] + R[a, 2] * r_load[i, 2]
-    G = np.empty((6, 6 * k))
-    G_pinv = np.empty((6 * k, 6))
-    grasp_matrix_and_pinv_kernel(r, G, G_pinv)  # G G^T >= k I: positive definite for finite r
-    F_Id = np.empty(6 * k)
-    wrenches_to_world_kernel(R, F_Id_load, F_Id)
-    internal_force_kernel(G, G_pinv, F_e, F_Id, F_o, F_I, e_f)
-    return _QUATERNION_OK
-
 
 class InternalForceEstimator(LeafSystem):
     """Splits the measured wrenches into motion and internal parts.
@@ -155,10 +116,10 @@ class InternalForceEstimator(LeafSystem):
         F_I, F_o, e_f = np.empty(6 * self.k), np.empty(6), np.empty(6 * self.k)
         x = self._load_state_port.Eval(context)
         F_e = self._measured_wrenches_port.Eval(context)
-        status = _decompose_kernel(F_e, x, self._r_load, self._F_Id_load, F_I, F_o, e_f)
-        if status == _QUATERNION_NOT_FINITE:
+        status = decompose_wrenches_kernel(F_e, x, self._r_load, self._F_Id_load, F_I, F_o, e_f)
+        if status == QUATERNION_NOT_FINITE:
             raise ValueError(f"internal force estimator: load_state quaternion {x[0:4]} contains NaN or Inf")
-        if status == _QUATERNION_ZERO:
+        if status == QUATERNION_ZERO:
             raise ValueError(f"internal force estimator: load_state quaternion {x[0:4]} has (near) zero norm")
         value.set_value((F_I, F_o, e_f))
 
@@ -168,8 +129,3 @@ def AddInternalForceEstimator(builder, grasp_offsets_load, desired_internal_forc
     est = builder.AddSystem(InternalForceEstimator(grasp_offsets_load, desired_internal_force_load))
     est.set_name("internal_force_estimator")
     return est
-
-
-# The one specialisation of the kernel, compiled at import (not at the first step of a run):
-# the argument types InternalForceEstimator passes.
-compile_kernels(__name__, {"_decompose_kernel": (_decompose_kernel, (F1, F1, F2, F2, F1, F1, F1))})
