@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from coop_drake.geometry.grasp import grasp_matrix
-from coop_drake.app.reporting import summarize
+from coop_drake.app.output.reporting import summarize
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
 from coop_drake.config.scenario import load_scenario
 from coop_drake.app.simulation import build_simulation, run_simulation

@@ -10,7 +10,7 @@ import time
 import numba
 import numpy as np
 
-from coop_drake.app.reporting import summarize
+from coop_drake.app.output.reporting import summarize
 from coop_drake.app.simulation import build_simulation, run_simulation
 from coop_drake.config.scenario import load_scenario
 from coop_drake.dynamics.compiled_chain import all_finite

@@ -191,7 +191,7 @@ def test_payload_change_figure_steps_the_true_mass_at_the_change():
     (it stepped at the end of the run before); the wrist-force curve starts at the first
     sample with a measured wrench (the t = 0 sample holds only the tools' weight)."""
     from coop_drake.app.experiments.payload_change import measure, payload_change_figure
-    from coop_drake.app.plots import finish_log_axes
+    from coop_drake.app.output.figures import finish_log_axes
 
     res, series = measure(duration=1.0, change_time=0.4)
     fig = payload_change_figure(res, series)
@@ -288,7 +288,7 @@ def test_experiment_figures_need_no_pyplot_and_draw_no_floor(tmp_path):
     assert done.stdout.strip().splitlines()[-1] == "no pyplot"
     assert (tmp_path / "self_motion.png").stat().st_size > 10_000
 
-    from coop_drake.app.plots import figure, finish_log_axes, positive_or_nan
+    from coop_drake.app.output.figures import figure, finish_log_axes, positive_or_nan
 
     fig, ax = figure(1, 2, figsize=(6, 3))
     ax[0].semilogy([0.0, 1.0, 2.0, 3.0], positive_or_nan([0.0, 3e-7, 2e-3, 0.5]))

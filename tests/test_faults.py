@@ -179,7 +179,7 @@ def test_plant_clamps_torque_at_the_effort_limit():
 
 
 def test_summary_reports_saturation(box, tmp_path):
-    from coop_drake.app.reporting import summarize
+    from coop_drake.app.output.reporting import summarize
     from coop_drake.app.robustness import scenario_with_effort_limit
 
     sc = scenario_with_effort_limit(box, 0, "iiwa_joint_6", 2.5, tmp_path)

@@ -18,7 +18,7 @@ from coop_drake.app.preflight import (
     preflight_check,
     sigma_min_threshold,
 )
-from coop_drake.app.reporting import summarize
+from coop_drake.app.output.reporting import summarize
 from coop_drake.app.simulation import build_simulation, run_simulation
 from coop_drake.config.model_files import scenario_path
 from coop_drake.config.scenario import load_scenario

@@ -69,7 +69,7 @@ def test_replay_animation_loops(replay):
 
 
 def test_inline_view_embeds_the_replay(replay):
-    from coop_drake.app.notebook_view import inline_replay
+    from coop_drake.app.output.notebook_view import inline_replay
 
     view = inline_replay(replay[1], height=420)
     markup = view.data

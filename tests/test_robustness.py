@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from coop_drake.app.reporting import summarize
+from coop_drake.app.output.reporting import summarize
 from coop_drake.app.robustness import BOUNDS, run_fault_study, true_errors
 from coop_drake.config.scenario import load_scenario
 from coop_drake.app.simulation import build_simulation, run_simulation

@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from coop_drake.app.reporting import measured_maximum, summarize
+from coop_drake.app.output.reporting import measured_maximum, summarize
 from coop_drake.app.simulation import build_simulation, load_log, run_simulation
 
 

@@ -83,7 +83,7 @@ def _description(name: str) -> str:
 
 
 def _cmd_check(args) -> int:
-    from coop_drake.app.output import check_output_file
+    from coop_drake.app.output.files import check_output_file
 
     bad = _bad_seconds("--duration", args.duration)
     if bad:
@@ -189,7 +189,7 @@ class _ProgressBar:
 
 #: What ``coop-drake simulate`` writes into its output folder besides the plots.
 SIMULATE_FILES = ("log.npz", "summary.json", "log.csv")  # log.csv with --csv only
-#: The plots of :func:`coop_drake.app.reporting.write_plots` (:data:`coop_drake.app.plots.FIGURES`).
+#: The plots of :func:`coop_drake.app.output.reporting.write_plots` (:data:`coop_drake.app.output.figures.FIGURES`).
 PLOT_FILES = ("tracking_error.png", "parameter_estimates.png", "internal_forces.png", "joint_torques.png")
 #: Bytes reserved for the plots and summary when checking free space.
 PLOTS_BYTES = 4 * 2**20
@@ -223,8 +223,8 @@ def _cmd_simulate(args) -> int:
     import shutil
     from pathlib import Path
 
-    from coop_drake.app.log_stream import STREAM_FOLDER_NAME
-    from coop_drake.app.output import check_free_space, check_output_file, prepare_output_folder
+    from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME
+    from coop_drake.app.output.files import check_free_space, check_output_file, prepare_output_folder
     from coop_drake.errors import OutputError
 
     bad = _bad_seconds("--duration", args.duration)
@@ -239,7 +239,7 @@ def _cmd_simulate(args) -> int:
             check_output_file(args.html, "--html file")
         _load_plotting_library()
         from coop_drake.app.preflight import preflight_entries, require_preflight
-        from coop_drake.app.reporting import write_plots, write_summary
+        from coop_drake.app.output.reporting import write_plots, write_summary
         from coop_drake.app.simulation import build_simulation, estimated_log_bytes, run_simulation
         from coop_drake.errors import PreflightRefused
         from coop_drake.config.scenario import load_scenario
@@ -301,8 +301,8 @@ def _cmd_simulate(args) -> int:
             summary = write_summary(log, out / "summary.json", preflight)
             plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
             log.save_npz(out / "log.npz")
-            if args.csv:  # the tidy table (coop_drake.app.log_table)
-                from coop_drake.app.log_table import write_csv
+            if args.csv:  # the tidy table (coop_drake.app.output.log_table)
+                from coop_drake.app.output.log_table import write_csv
 
                 write_csv(log, out / "log.csv")
         except OutputError as e:
@@ -339,7 +339,7 @@ def _run_in_output_folder(command: str, args, run, bad_input: tuple):
     Returns:
         ``(exit status, run()'s result or None)``.
     """
-    from coop_drake.app.output import prepare_output_folder
+    from coop_drake.app.output.files import prepare_output_folder
 
     bad = _bad_seconds("--duration", args.duration)
     if bad:
@@ -399,7 +399,7 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    from coop_drake.app.redraw import redraw_plots
+    from coop_drake.app.output.redraw import redraw_plots
 
     try:
         log, paths = redraw_plots(args.run_dir, args.output, csv=args.csv)

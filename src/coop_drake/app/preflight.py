@@ -52,8 +52,8 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.app import exit_codes
-from coop_drake.app.output import atomic_write_text
-from coop_drake.app.simulation import ScenarioGains, scenario_gains, true_load_parameters
+from coop_drake.app.output.files import atomic_write_text
+from coop_drake.app.scenario_controller import ScenarioGains, scenario_gains, true_load_parameters
 from coop_drake.config.scenario import Scenario
 from coop_drake.dynamics.arm_chain import ArmSet
 from coop_drake.dynamics.load_regressor import load_regressor
@@ -518,7 +518,7 @@ def preflight_of_simulation(sim, duration: float | None = None) -> tuple[Preflig
     import time
 
     t0 = time.perf_counter()
-    report = preflight_check(sim.scenario, handle=sim.handle, initial=sim.initial_configuration, design=sim.design,
+    report = preflight_check(sim.scenario, handle=sim.cooperative_plant, initial=sim.initial_configuration, design=sim.design,
                              duration=preflight_span(sim.scenario, duration))
     return report, time.perf_counter() - t0
 

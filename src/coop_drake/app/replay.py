@@ -22,7 +22,7 @@ import struct
 
 import numpy as np
 
-from coop_drake.app.output import atomic_write_text, check_output_file
+from coop_drake.app.output.files import atomic_write_text, check_output_file
 
 _REMOTE_SCRIPT = re.compile(r"<script[^>]*\bsrc\s*=\s*['\"]?\s*(https?:)?//", re.IGNORECASE)
 
@@ -45,10 +45,10 @@ FRAME_FILL = 0.8
 def scene_points(sim, context) -> np.ndarray:
     """(m, 3) world positions of the origins of every arm body and the load body in ``context``
     (the diagram's root context; an arm's base included)."""
-    plant = sim.handle.plant
+    plant = sim.cooperative_plant.plant
     plant_context = plant.GetMyContextFromRoot(context)
-    bodies = [plant.get_body(b) for inst in sim.handle.arm_instances for b in plant.GetBodyIndices(inst)]
-    bodies.append(sim.handle.load_body)
+    bodies = [plant.get_body(b) for inst in sim.cooperative_plant.arm_instances for b in plant.GetBodyIndices(inst)]
+    bodies.append(sim.cooperative_plant.load_body)
     return np.array([plant.EvalBodyPoseInWorld(plant_context, b).translation() for b in bodies])
 
 

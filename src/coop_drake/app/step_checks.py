@@ -164,7 +164,7 @@ class StepMonitor:
 
     def __init__(self, sim, root_context, *, torque_bound, max_grasp_drift: float,
                  speed_bound: np.ndarray | None = None, max_speed_ratio: float | None = None, stop=None):
-        h = sim.handle
+        h = sim.cooperative_plant
         self._sim = sim
         self._diagram = sim.diagram
         self._plant = h.plant
@@ -238,7 +238,7 @@ class StepMonitor:
 
     def _plant_state_entry(self, i: int) -> str:
         """``q of arm 'left', joint 'iiwa_joint_2'`` or ``the load's v[3]`` for plant state entry i."""
-        h = self._sim.handle
+        h = self._sim.cooperative_plant
         part, k = ("q", i) if i < self._nq else ("v", i - self._nq)
         indices = h.plant_q_indices if part == "q" else h.plant_v_indices
         start = 0
@@ -253,7 +253,7 @@ class StepMonitor:
         if code == NONFINITE_PLANT_STATE:
             return f"non-finite plant state ({self._plant_state_entry(j)} = {value}) {self._at(t)}"
         if code == GRASP_DRIFT:
-            name = self._sim.handle.arm_names[j]
+            name = self._sim.cooperative_plant.arm_names[j]
             return (f"closed-chain drift {value:.3g} m of arm {name!r} exceeds {self._max_grasp_drift:.3g} m "
                     f"{self._at(t)}")
         return violation_message(code, j, value, self._at(t), self._controller, self._sim.joint_limits,

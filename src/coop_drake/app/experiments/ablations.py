@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output import atomic_write_text
+from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
     modified_config,
@@ -28,7 +28,7 @@ from coop_drake.app.experiments.common import (
     simulate,
     write_json,
 )
-from coop_drake.app.reporting import measured_maximum
+from coop_drake.app.output.reporting import measured_maximum
 from coop_drake.config.scenario import load_scenario
 
 VARIANTS = {
@@ -105,7 +105,7 @@ def ablation_figure(scenario_name: str, duration: float, motion_time: float, log
     """
     from matplotlib.lines import Line2D
 
-    from coop_drake.app.plots import finish_log_axis, new_figure, positive_or_nan
+    from coop_drake.app.output.figures import finish_log_axis, new_figure, positive_or_nan
 
     fig, ax = new_figure(3, sharex=True, height_per_row=2.4)
     ax = ax[:, 0]

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output import atomic_write_text
-from coop_drake.app.plots import figure, positive_or_nan
+from coop_drake.app.output.files import atomic_write_text
+from coop_drake.app.output.figures import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     applied_wrench_action,
     cumulative_integral,
@@ -46,8 +46,8 @@ from coop_drake.app.experiments.common import (
     write_json,
     markdown_table,
 )
-from coop_drake.app.reporting import fitted_decay_rate, measured_maximum
-from coop_drake.app.simulation import stacked_effort_limits
+from coop_drake.app.output.reporting import fitted_decay_rate, measured_maximum
+from coop_drake.app.scenario_controller import stacked_effort_limits
 from coop_drake.config.scenario import load_scenario
 
 DEFAULT_SCENARIOS = ("two_iiwa_box", "three_iiwa_plate")
@@ -218,19 +218,19 @@ def analyse(sim, log) -> dict:
         start, end = nsr.values[in_hold][0], nsr.values[in_hold][-1]
         Hh = H[in_hold]
         incs = [largest_relative_increase(Hh[:, i], floor=1e-9)[0] for i in range(H.shape[1])]
-        n = sim.handle.n
+        n = sim.cooperative_plant.n
         q = log["arm_state"].values[:, :n]
         qdot = log["arm_state"].values[:, n:]
         th = nsr.times[in_hold]
         last = nsr.times >= max(t_hold, th[-1] - 0.25)
-        drift = [float(np.linalg.norm(q[last][-1, sl] - q[last][0, sl])) for sl in sim.handle.q_slices]
+        drift = [float(np.linalg.norm(q[last][-1, sl] - q[last][0, sl])) for sl in sim.cooperative_plant.q_slices]
         claims.append({
             "id": "proposition_5", "claim": "in the hold ‖P_J∇H_i‖ → 0 and q_i → q_i* (Proposition 5)",
             "measured": {"hold_start_s": t_hold, "null_space_residual_start": [float(x) for x in start],
                          "null_space_residual_end": [float(x) for x in end],
                          "H_start": [float(x) for x in Hh[0]], "H_end": [float(x) for x in Hh[-1]],
                          "joint_motion_last_0.25s_rad": drift,
-                         "final_joint_speed_rad_s": [float(np.linalg.norm(qdot[-1, sl])) for sl in sim.handle.q_slices]},
+                         "final_joint_speed_rad_s": [float(np.linalg.norm(qdot[-1, sl])) for sl in sim.cooperative_plant.q_slices]},
             "holds": bool(np.all(end < NULL_SPACE_FINAL_LIMIT) and np.all(end < NULL_SPACE_RATIO * np.maximum(start, 1e-3))),
             "departure": ("Judged on ‖P_J∇H‖ (end < 1e-3 and < 0.2× the hold's start); V_i is the next claim."),
         })
@@ -296,18 +296,18 @@ def _joint_limits(sim) -> dict:
     """The stacked position and velocity limits of the arms' models and the actuator effort limits."""
     from coop_drake.plant.cooperative_plant import arm_controller_plant
 
-    plants = [arm_controller_plant(sim.scenario, i) for i in range(sim.handle.k)]
+    plants = [arm_controller_plant(sim.scenario, i) for i in range(sim.cooperative_plant.k)]
     return {"q_lower": np.concatenate([p.GetPositionLowerLimits() for p in plants]),
             "q_upper": np.concatenate([p.GetPositionUpperLimits() for p in plants]),
             "qdot": np.concatenate([p.GetVelocityUpperLimits() for p in plants]),
-            "tau": stacked_effort_limits(sim.handle)}
+            "tau": stacked_effort_limits(sim.cooperative_plant)}
 
 
 def _boundedness_claims(sim, log) -> list[dict]:
     """Propositions 1–3 (q, q̇, τ bounded) against the models' limits, A1 (the arms agree on the load
     pose) and A4 (J_i of full rank: cond J_i finite) along the run, from its first sample with a
     measured wrench (as every maximum of a run: the τ at t = 0 is computed from no grasp force)."""
-    n = sim.handle.n
+    n = sim.cooperative_plant.n
     m = log.first_measured_sample()  # every maximum from the first sample with a measured wrench
     x = log["arm_state"].values[m:]
     q, qdot = x[:, :n], x[:, n:]
@@ -358,7 +358,7 @@ def _boundedness_claims(sim, log) -> list[dict]:
 
 def _squeeze(sim, plant_context):
     """Each arm's last link pushed towards the load's centre by SQUEEZE_FORCE_N (a constant squeeze)."""
-    h = sim.handle
+    h = sim.cooperative_plant
     centre = h.load_pose(plant_context).translation()
     out = []
     for joint, tool in zip(h.sensor_joints, h.tool_bodies):
@@ -370,7 +370,7 @@ def _squeeze(sim, plant_context):
 
 def _load_wrench(sim, plant_context):
     """An unmodelled constant wrench on the load at its body origin."""
-    return [(sim.handle.load_body, np.zeros(3), np.array(LOAD_DISTURBANCE_TORQUE_NM), np.array(LOAD_DISTURBANCE_FORCE_N))]
+    return [(sim.cooperative_plant.load_body, np.zeros(3), np.array(LOAD_DISTURBANCE_TORQUE_NM), np.array(LOAD_DISTURBANCE_FORCE_N))]
 
 
 DISTURBANCES = {"squeeze": (_squeeze, f"a {SQUEEZE_FORCE_N:g} N squeeze on each arm's last link"),

@@ -28,8 +28,8 @@ from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.geometry.grasp import grasp_matrix
 from coop_drake.dynamics.load_regressor import load_matrices, load_regressor
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
-from coop_drake.app.output import atomic_write, atomic_write_text
-from coop_drake.app.plots import finish_log_axes
+from coop_drake.app.output.files import atomic_write, atomic_write_text
+from coop_drake.app.output.figures import finish_log_axes
 from coop_drake.app.simulation import CooperativeSimulation, SimulationLog, build_simulation, run_simulation
 
 #: The default scenario of the experiments (as the CLI's).
@@ -155,9 +155,9 @@ def lyapunov_function(sim: CooperativeSimulation, log: SimulationLog, *, true_lo
     Pt_o = P[:, nr:] - P_o_true
 
     scenario = sim.scenario
-    plants = [arm_controller_plant(scenario, i) for i in range(sim.handle.k)]
+    plants = [arm_controller_plant(scenario, i) for i in range(sim.cooperative_plant.k)]
     contexts = [p.CreateDefaultContext() for p in plants]
-    slices = sim.handle.q_slices
+    slices = sim.cooperative_plant.q_slices
     rho_r = w[:, None] * s_r
     rho_o = w[:, None] * s_o
     arm_kin = np.zeros(t.size)
@@ -208,7 +208,7 @@ def internal_force_bound(sim: CooperativeSimulation, log: SimulationLog) -> np.n
     ef = log["internal_force_error"]
     integral = cumulative_integral(ef.times, ef.values)
     combo = ef.values + sim.controller.gains.K_f * integral
-    k = sim.handle.k
+    k = sim.cooperative_plant.k
     return np.linalg.norm(combo.reshape(-1, k, 6), axis=2)
 
 
@@ -217,7 +217,7 @@ def internal_force_residual(sim: CooperativeSimulation, log: SimulationLog, stri
     FI = log["internal_force"].values
     Fe = log["measured_wrenches"].values
     ls = log["load_state"].values
-    r_load = np.array([X.translation() for X in sim.handle.X_LoadTool])
+    r_load = np.array([X.translation() for X in sim.cooperative_plant.X_LoadTool])
     worst = 0.0
     for j in range(0, FI.shape[0], stride):
         R = quaternion_to_rotation_matrix(ls[j, :4], normalize=True)
@@ -229,10 +229,10 @@ def internal_force_residual(sim: CooperativeSimulation, log: SimulationLog, stri
 def redundancy_costs(sim: CooperativeSimulation, log: SimulationLog) -> np.ndarray:
     """(N, k) H_i(q_i) = ½(q_i − q_ci)ᵀ M_hi (q_i − q_ci) of eq. (88) (= V_i of eq. 90)."""
     g = sim.controller.gains
-    n = sim.handle.n
+    n = sim.cooperative_plant.n
     q = log["arm_state"].values[:, :n]
-    out = np.zeros((q.shape[0], sim.handle.k))
-    for i, sl in enumerate(sim.handle.q_slices):
+    out = np.zeros((q.shape[0], sim.cooperative_plant.k))
+    for i, sl in enumerate(sim.cooperative_plant.q_slices):
         e = q[:, sl] - g.q_c[sl]
         out[:, i] = 0.5 * np.einsum("ti,ij,tj->t", e, g.M_h[i], e)
     return out
@@ -262,12 +262,12 @@ def redundancy_cost_rate_parts(sim: CooperativeSimulation, log: SimulationLog) -
     from coop_drake.plant.cooperative_plant import arm_controller_plant
 
     g = sim.controller.gains
-    n = sim.handle.n
+    n = sim.cooperative_plant.n
     x = log["arm_state"].values
     q, qdot = x[:, :n], x[:, n:]
-    null = np.zeros((q.shape[0], sim.handle.k))
+    null = np.zeros((q.shape[0], sim.cooperative_plant.k))
     rng = np.zeros_like(null)
-    for i, sl in enumerate(sim.handle.q_slices):
+    for i, sl in enumerate(sim.cooperative_plant.q_slices):
         plant = arm_controller_plant(sim.scenario, i)
         context = plant.CreateDefaultContext()
         tool = plant.GetFrameByName("tool")
@@ -296,7 +296,7 @@ def applied_wrench_action(wrenches):
         from pydrake.multibody.math import SpatialForce
         from pydrake.multibody.plant import ExternallyAppliedSpatialForce
 
-        plant = sim.handle.plant
+        plant = sim.cooperative_plant.plant
         plant_context = plant.GetMyMutableContextFromRoot(root_context)
         applied = wrenches(sim, plant_context)
         forces = []
@@ -394,7 +394,7 @@ def write_json(path, data: dict) -> dict:
 
 def pyplot():
     """matplotlib.pyplot on the non-interactive Agg backend (the experiments' own figures do
-    not use it: see :func:`coop_drake.app.plots.figure`)."""
+    not use it: see :func:`coop_drake.app.output.figures.figure`)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -405,7 +405,7 @@ def pyplot():
 
 def save_experiment_figure(fig, path) -> Path:
     """Finishes an experiment's figure as all of them are (each log axis from the decade of its
-    smallest positive sample: :func:`coop_drake.app.plots.finish_log_axes`; tight layout) and
+    smallest positive sample: :func:`coop_drake.app.output.figures.finish_log_axes`; tight layout) and
     saves it (:func:`save_figure`)."""
     finish_log_axes(fig)
     fig.tight_layout()

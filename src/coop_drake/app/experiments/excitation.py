@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.plots import figure, positive_or_nan
+from coop_drake.app.output.figures import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
     markdown_table,
@@ -26,7 +26,7 @@ from coop_drake.app.experiments.common import (
     simulate,
     write_json,
 )
-from coop_drake.app.reporting import measured_maximum
+from coop_drake.app.output.reporting import measured_maximum
 from coop_drake.config.scenario import load_scenario
 from coop_drake.dynamics.load_regressor import load_regressor
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
@@ -47,7 +47,7 @@ def identification_regressor(sim, log, stride: int = STRIDE) -> tuple[np.ndarray
     Row block j is blockdiag(Y_r(q, q̇, q̇, q̈), Y_o(R, ω, ẋ, ẍ)) at the log sample j·stride, with
     q̈ and ẍ from central differences of the logged q̇ and load twist.
     """
-    n = sim.handle.n
+    n = sim.cooperative_plant.n
     x = log["arm_state"].values
     t = log["arm_state"].times
     q, qdot = x[:, :n], x[:, n:]

@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.plots import figure, positive_or_nan
+from coop_drake.app.output.figures import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     ExperimentError,
     hold_scenario,
@@ -49,8 +49,8 @@ def mass_change_action(factor: float, record: dict):
     from pydrake.multibody.tree import SpatialInertia
 
     def action(sim, root_context):
-        plant_context = sim.handle.plant.GetMyMutableContextFromRoot(root_context)
-        body = sim.handle.load_body
+        plant_context = sim.cooperative_plant.plant.GetMyMutableContextFromRoot(root_context)
+        body = sim.cooperative_plant.load_body
         M = body.CalcSpatialInertiaInBodyFrame(plant_context)
         new = SpatialInertia(M.get_mass() * factor, M.get_com(), M.get_unit_inertia())
         body.SetSpatialInertiaInBodyFrame(plant_context, new)
@@ -130,7 +130,7 @@ def measure(*, duration: float | None = None, scenario: str | None = None, chang
     P = log["parameter_estimates"]
     nr = log.true_robot_parameters.size
     Fe = log["measured_wrenches"]
-    k = sim.handle.k
+    k = sim.cooperative_plant.k
     fz = Fe.values.reshape(-1, k, 6)[:, :, 2].sum(axis=1)
     P_o_after = record.get("P_o_after", log.true_load_parameters)
     L = lyapunov_function(sim, log, true_load_parameters=lambda ti: P_o_after if ti >= tc else log.true_load_parameters)

@@ -17,7 +17,7 @@ import numpy as np
 
 from matplotlib.lines import Line2D
 
-from coop_drake.app.plots import arm_style, figure, positive_or_nan
+from coop_drake.app.output.figures import arm_style, figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     ExperimentError,
     hold_scenario,
@@ -30,7 +30,7 @@ from coop_drake.app.experiments.common import (
     simulate,
     write_json,
 )
-from coop_drake.app.reporting import measured_maximum
+from coop_drake.app.output.reporting import measured_maximum
 from coop_drake.plant.initial_configuration import solve_initial_configuration
 
 DEFAULT_DURATION = 8.0
@@ -83,14 +83,14 @@ def measure(*, duration: float | None = None, scenario: str | None = None, offse
     H = redundancy_costs(sim, log)
     t, ep = position_error(log)
     _, eo = orientation_error(log)
-    n = sim.handle.n
+    n = sim.cooperative_plant.n
     q = log["arm_state"].values[:, :n]
     nsr = log["null_space_residual"].values
     # each arm's joints as its model names them (``arm/joint`` in the log)
     model_names = [[name.split("/", 1)[-1] for name in log.joint_names[sl]] if log.joint_names else
-                   [f"joint {j}" for j in range(sl.stop - sl.start)] for sl in sim.handle.q_slices]
+                   [f"joint {j}" for j in range(sl.stop - sl.start)] for sl in sim.cooperative_plant.q_slices]
     arms = []
-    for i, sl in enumerate(sim.handle.q_slices):
+    for i, sl in enumerate(sim.cooperative_plant.q_slices):
         inc, _ = largest_relative_increase(H[:, i], floor=1e-9)
         arms.append({
             "arm": log.arm_names[i], "H_start": float(H[0, i]), "H_end": float(H[-1, i]),
@@ -110,7 +110,7 @@ def measure(*, duration: float | None = None, scenario: str | None = None, offse
         "final_load_position_error_mm": float(1e3 * ep[-1]),
     }
     series = {"t": log["arm_state"].times, "arm_names": list(log.arm_names),
-              "q_change": [q[:, sl] - q[0, sl] for sl in sim.handle.q_slices], "joint_labels": model_names,
+              "q_change": [q[:, sl] - q[0, sl] for sl in sim.cooperative_plant.q_slices], "joint_labels": model_names,
               "H": H, "null_space_residual": nsr, "position_error": ep, "orientation_error": eo}
     return results, series
 

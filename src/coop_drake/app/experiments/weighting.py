@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output import atomic_write_text
-from coop_drake.app.plots import figure, positive_or_nan
+from coop_drake.app.output.files import atomic_write_text
+from coop_drake.app.output.figures import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
     ExperimentError,

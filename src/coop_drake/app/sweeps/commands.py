@@ -66,7 +66,7 @@ def _cmd_sweep(args) -> int:
     spec, trials, status = _prepare("sweep", args)
     if status is not None:
         return status
-    from coop_drake.app.output import atomic_write_text, prepare_output_folder
+    from coop_drake.app.output.files import atomic_write_text, prepare_output_folder
     from coop_drake.app.sweeps.engine import ResultsTable, TrialEngine
     from coop_drake.errors import SweepError
 
@@ -108,7 +108,7 @@ def _cmd_tune(args) -> int:
         return _fail("tune", f"--trials must be >= 1, got {args.trials}")
     if spec.tune is None:
         return _fail("tune", f"{spec.source}: no 'tune:' section (metric, parameters, constraints)")
-    from coop_drake.app.output import prepare_output_folder
+    from coop_drake.app.output.files import prepare_output_folder
     from coop_drake.app.sweeps.tune import run_tune
     from coop_drake.errors import SweepError
 

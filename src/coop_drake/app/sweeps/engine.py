@@ -38,7 +38,7 @@ except ImportError:  # pragma: no cover - exercised where the extra is not insta
     distributed = pd = None
     WorkerPlugin = object
 
-from coop_drake.app.output import atomic_write, atomic_write_text
+from coop_drake.app.output.files import atomic_write, atomic_write_text
 from coop_drake.app.sweeps.runner import close_runners, execute_trial, hard_limit_s, warm_runner
 from coop_drake.app.sweeps.spec import Trial
 from coop_drake.app.sweeps.trial import flat_metrics

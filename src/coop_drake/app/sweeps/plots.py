@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output import atomic_write
+from coop_drake.app.output.files import atomic_write
 from coop_drake.errors import SweepError
 
 __all__ = ["DEFAULT_METRIC", "plot_choice", "heatmap_figure", "scatter_figure", "write_sweep_plots"]

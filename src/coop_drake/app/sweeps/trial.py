@@ -8,7 +8,7 @@ checks it with the pre-flight replay of ``coop-drake simulate``
 exceeds a joint's position, speed or effort limit is not run; its status is
 ``refused by the pre-flight: trial N: …`` naming arm, joint, limit and time, and its
 summary holds the ``preflight`` report), runs it (:func:`~coop_drake.app.simulation.run_simulation`, with its per-step
-divergence checks) and summarises it (:func:`~coop_drake.app.reporting.summarize`).
+divergence checks) and summarises it (:func:`~coop_drake.app.output.reporting.summarize`).
 
 The wall-clock budget is checked at every plant step by a simulator monitor
 (:class:`WallClockBudget`): past it, the run ends at that step, keeps what it logged,
@@ -97,7 +97,7 @@ def run_trial(request: dict) -> dict:
         ``refused by the pre-flight: ...`` or ``error: <message>`` (the scenario could not be built, e.g. an unreachable grasp).
     """
     from coop_drake.app.preflight import preflight_entries, require_preflight
-    from coop_drake.app.reporting import summarize
+    from coop_drake.app.output.reporting import summarize
     from coop_drake.app.simulation import build_simulation, run_simulation
     from coop_drake.config.scenario import scenario_from_yaml
 
@@ -134,7 +134,7 @@ def _trial_files(log, scenario, outputs) -> dict:
     """The requested per-trial files as base64 text (they travel back to the sweep's process)."""
     if not outputs:
         return {}
-    from coop_drake.app.reporting import write_plots
+    from coop_drake.app.output.reporting import write_plots
 
     with tempfile.TemporaryDirectory(prefix="coop-drake-trial-") as folder:
         paths = []

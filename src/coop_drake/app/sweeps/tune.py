@@ -29,7 +29,7 @@ try:  # the extra coop_drake[sweep]; without it this module still imports (its A
 except ImportError:  # pragma: no cover - exercised where the extra is not installed
     distributed = optuna = None
 
-from coop_drake.app.output import atomic_write_text
+from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.sweeps.engine import ProgressBar, TrialEngine
 from coop_drake.app.sweeps.spec import SweepSpec, TuneSettings
 from coop_drake.errors import SweepError

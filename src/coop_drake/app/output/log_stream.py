@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output import atomic_write_text
+from coop_drake.app.output.files import atomic_write_text
 
 #: The ``format`` entry of a stream's ``header.json``.
 STREAM_FORMAT = "coop_drake.log_stream/1"

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output import atomic_write
+from coop_drake.app.output.files import atomic_write
 
 #: The columns of the tidy table, in order.
 TIDY_COLUMNS = ("time", "signal", "component", "value", "unit")

@@ -10,14 +10,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from coop_drake.app.output import prepare_output_folder
-from coop_drake.app.plots import FIGURES, initial_weight_rate
-from coop_drake.app.reporting import write_plots
-from coop_drake.app.simulation import load_log
+from coop_drake.app.output.files import prepare_output_folder
+from coop_drake.app.output.figures import FIGURES, initial_weight_rate
+from coop_drake.app.output.reporting import write_plots
+from coop_drake.app.output.log import load_log
 
 
 def redraw_plots(run_dir, output=None, *, csv: bool = False) -> tuple:
-    """Redraws the PNG plots of :data:`coop_drake.app.plots.FIGURES` from the log in ``run_dir``.
+    """Redraws the PNG plots of :data:`coop_drake.app.output.figures.FIGURES` from the log in ``run_dir``.
 
     Args:
         run_dir: a ``coop-drake simulate`` output folder, a ``log.npz`` or a
@@ -26,17 +26,17 @@ def redraw_plots(run_dir, output=None, *, csv: bool = False) -> tuple:
             ``log.npz`` or ``log.stream`` given as ``run_dir``). The folder is not
             locked: a run may still be streaming into it; each file is written
             atomically.
-        csv: also write the tidy table ``log.csv`` (:func:`coop_drake.app.log_table.write_csv`).
+        csv: also write the tidy table ``log.csv`` (:func:`coop_drake.app.output.log_table.write_csv`).
 
     Returns:
         ``(log, written paths)``; λ of the tracking figure's envelope is the
-        logged λ_t at t = 0 (:func:`coop_drake.app.plots.initial_weight_rate`).
+        logged λ_t at t = 0 (:func:`coop_drake.app.output.figures.initial_weight_rate`).
 
     Raises:
         FileNotFoundError: no log at ``run_dir``.
         OutputError: the output folder cannot be used or a file not be written.
     """
-    from coop_drake.app.log_stream import STREAM_FOLDER_NAME
+    from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME
 
     source = Path(run_dir)
     log = load_log(source)
@@ -45,7 +45,7 @@ def redraw_plots(run_dir, output=None, *, csv: bool = False) -> tuple:
     with prepare_output_folder(output, files=tuple(FIGURES) + (("log.csv",) if csv else ()), lock=False):
         paths = write_plots(log, output, lam=initial_weight_rate(log))
         if csv:
-            from coop_drake.app.log_table import write_csv
+            from coop_drake.app.output.log_table import write_csv
 
             paths.append(write_csv(log, Path(output) / "log.csv"))
     return log, paths

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output import atomic_write, atomic_write_text
-from coop_drake.app.simulation import SimulationLog
+from coop_drake.app.output.files import atomic_write, atomic_write_text
+from coop_drake.app.output.log import SimulationLog
 
 #: Plots of a longer log show every k-th sample (at most this many per curve).
 MAX_PLOT_SAMPLES = 10_000
@@ -253,10 +253,10 @@ _MALLOC_TRIM = None
 
 
 def write_plots(log: SimulationLog, folder, lam: float | None = None) -> list[Path]:
-    """Writes the standard PNG plots of :mod:`coop_drake.app.plots` into ``folder`` and
+    """Writes the standard PNG plots of :mod:`coop_drake.app.output.figures` into ``folder`` and
     returns their paths.
 
-    Plots (:data:`coop_drake.app.plots.FIGURES`): tracking errors on log axes (with
+    Plots (:data:`coop_drake.app.output.figures.FIGURES`): tracking errors on log axes (with
     the e^{−λt} envelope of Corollary 1 when ``lam`` is given), the parameter
     estimates' relative errors, internal forces and moments against the desired
     ones, joint torques per arm with their effort limits. A log of more than
@@ -268,7 +268,7 @@ def write_plots(log: SimulationLog, folder, lam: float | None = None) -> list[Pa
     Raises:
         OutputError: a file could not be written.
     """
-    from coop_drake.app.plots import FIGURES, tracking_error_figure
+    from coop_drake.app.output.figures import FIGURES, tracking_error_figure
 
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,181 @@
+"""What a simulation logs: each signal's port, unit and column labels
+(:func:`logged_signal_catalogue`), and the one shared log sink that records them all
+(:func:`AddSignalLoggers`, :class:`SignalLogger`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from pydrake.systems.primitives import LogVectorOutput, Multiplexer
+
+from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_NAMES
+
+#: The sampling period of the loggers (s) unless a caller gives another.
+DEFAULT_LOG_PERIOD = 0.005
+
+
+class LoggedSignal(NamedTuple):
+    """One logged signal of a diagram: the output port it reads, its unit and its column labels."""
+
+    port: object
+    unit: str
+    labels: list
+
+
+def arm_joint_labels(arm_names, num_joints, prefix: str) -> list[str]:
+    """``arm/<prefix><j>`` for every joint j = 1 … n_i of every arm, in the stacked order."""
+    return [f"{name}/{prefix}{j + 1}" for name, n in zip(arm_names, num_joints) for j in range(n)]
+
+
+def logged_signal_catalogue(arm_names, num_joints, *, controller, arm_state_port, load_state_port,
+                            desired_load_state_port, measured_wrenches_port, estimator,
+                            true_wrenches_port=None, measured_arm_state_port=None) -> dict:
+    """Every signal a simulation logs, ``{name: LoggedSignal}``, in the order of the log.
+
+    ``measured_wrenches_port`` is what the controller sees (after a wrench fault, if any).
+    With faults, ``true_wrenches_port`` (the sensor before the fault) adds ``true_wrenches``
+    and the estimator's ``true_internal_force_error``; ``measured_arm_state_port`` (after a
+    velocity noise) adds ``measured_arm_state``.
+    """
+    arm_names = list(arm_names)
+    wrench_labels = [f"{a}/{c}" for a in arm_names for c in ("fx", "fy", "fz", "tx", "ty", "tz")]
+    pose_labels = ["x", "y", "z", "rx", "ry", "rz"]
+    twist_labels = ["vx", "vy", "vz", "wx", "wy", "wz"]
+
+    def arm_labels(prefix: str) -> list[str]:
+        return arm_joint_labels(arm_names, num_joints, prefix)
+
+    catalogue = {
+        "arm_state": LoggedSignal(arm_state_port, "rad | rad/s (m, m/s for prismatic joints)",
+                                  arm_labels("q") + arm_labels("qdot")),
+        "actuation": LoggedSignal(controller.get_actuation_output_port(), "N·m (N for prismatic joints)",
+                                  arm_labels("tau")),
+        "load_state": LoggedSignal(load_state_port, "quaternion | m | rad/s | m/s",
+                                   ["qw", "qx", "qy", "qz", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz"]),
+        "desired_load_state": LoggedSignal(desired_load_state_port, "m | quaternion | m/s | rad/s | m/s² | rad/s²",
+                                           ["x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy",
+                                            "wz", "ax", "ay", "az", "alx", "aly", "alz"]),
+        "load_pose_error": LoggedSignal(controller.get_load_pose_error_output_port(), "m | rad", pose_labels),
+        "reference_velocity": LoggedSignal(controller.get_reference_velocity_output_port(), "rad/s",
+                                           arm_labels("vr")),
+        "velocity_error": LoggedSignal(controller.get_velocity_error_output_port(), "rad/s", arm_labels("s")),
+        "load_velocity_error": LoggedSignal(controller.get_load_velocity_error_output_port(), "m/s | rad/s",
+                                            twist_labels),
+        "parameter_estimates": LoggedSignal(
+            controller.get_parameter_estimates_output_port(),
+            "kg, kg·m, kg·m²; armature kg·m², friction N·m·s (kg, N·s/m prismatic)",
+            [f"P_r/{label}" for label in controller.robot_parameter_labels(arm_names)]
+            + [f"P_o/{name}" for name in LOAD_PARAMETER_NAMES]),
+        "measured_wrenches": LoggedSignal(measured_wrenches_port, "N | N·m", wrench_labels),
+        "internal_force": LoggedSignal(estimator.get_internal_force_output_port(), "N | N·m", wrench_labels),
+        "object_wrench": LoggedSignal(estimator.get_object_wrench_output_port(), "N | N·m",
+                                      ["fx", "fy", "fz", "tx", "ty", "tz"]),
+        "internal_force_error": LoggedSignal(controller.get_internal_force_error_output_port(), "N | N·m",
+                                             wrench_labels),
+        "internal_force_integral": LoggedSignal(controller.get_internal_force_integral_output_port(),
+                                                "N·s | N·m·s", wrench_labels),
+        "null_space_residual": LoggedSignal(controller.get_null_space_residual_output_port(), "rad", arm_names),
+        "jacobian_condition": LoggedSignal(controller.get_jacobian_condition_output_port(), "1", arm_names),
+        "singularity_damping": LoggedSignal(controller.get_singularity_damping_output_port(), "1", arm_names),
+        "load_pose_disagreement": LoggedSignal(controller.get_load_pose_disagreement_output_port(), "m | rad",
+                                               ["position", "angle"]),
+        "weight": LoggedSignal(controller.get_weight_output_port(), "1 | 1/s", ["w", "lambda_t"]),
+    }
+    if true_wrenches_port is not None:
+        catalogue["true_wrenches"] = LoggedSignal(true_wrenches_port, "N | N·m", wrench_labels)
+        catalogue["true_internal_force_error"] = LoggedSignal(estimator.get_internal_force_error_output_port(),
+                                                              "N | N·m", wrench_labels)
+    if measured_arm_state_port is not None:
+        arm_state = catalogue["arm_state"]
+        catalogue["measured_arm_state"] = LoggedSignal(measured_arm_state_port, arm_state.unit, arm_state.labels)
+    return catalogue
+
+
+class SignalLogger:
+    """One logged signal's rows of the shared ``VectorLogSink`` of :func:`AddSignalLoggers`.
+
+    ``FindLog(context)`` works as ``VectorLogSink.FindLog``: the returned log has
+    ``sample_times()`` (N,) and ``data()`` (width, N), this signal's rows only.
+
+    Attributes:
+        sink: the shared ``VectorLogSink``.
+        rows: this signal's rows in the sink's data.
+    """
+
+    def __init__(self, sink, start: int, size: int):
+        self.sink = sink
+        self.rows = slice(start, start + size)
+
+    def FindLog(self, context) -> "SignalLog":
+        """This signal's samples in the log held by the root ``context``."""
+        return SignalLog(self.sink.FindLog(context), self.rows)
+
+
+class SignalLog:
+    """A view of some rows of a ``VectorLog`` (see :class:`SignalLogger`)."""
+
+    def __init__(self, log, rows: slice):
+        self._log = log
+        self._rows = rows
+
+    def sample_times(self) -> np.ndarray:
+        """The sample times (N,)."""
+        return self._log.sample_times()
+
+    def data(self) -> np.ndarray:
+        """The samples (width, N)."""
+        return self._log.data()[self._rows]
+
+    def num_samples(self) -> int:
+        """N."""
+        return self._log.num_samples()
+
+
+def AddSignalLoggers(builder, controller, catalogue: dict, log_period: float) -> dict:
+    """Logs every signal of ``catalogue`` every ``log_period`` s into one shared sink;
+    returns ``{name: SignalLogger}``.
+
+    One sink for all signals (a C++ Multiplexer in front): the same samples as one
+    sink per signal, but one periodic event instead of ~20 to schedule every step.
+    The controller's outputs among them (all but ``actuation``) reach the Multiplexer
+    through its one ``logged_signals`` port (the same values: one Python call per sample
+    instead of one per signal), placed where the first of them is; every other port is
+    wired as it is.
+    """
+    in_controller = controller.logged_signal_rows()
+    inputs, rows, start = [], {}, 0
+    controller_start = None  # where logged_signals begins in the Multiplexer's output
+    for name, signal in catalogue.items():
+        port = signal.port
+        if port.get_system() is controller and port.get_name() in in_controller:
+            if controller_start is None:
+                inputs.append(controller.get_logged_signals_output_port())
+                controller_start = start
+                start += inputs[-1].size()
+            r = in_controller[port.get_name()]
+            rows[name] = slice(controller_start + r.start, controller_start + r.stop)
+            continue
+        inputs.append(port)
+        rows[name] = slice(start, start + port.size())
+        start += port.size()
+    mux = builder.AddSystem(Multiplexer([port.size() for port in inputs]))
+    mux.set_name("logged_signals")
+    for i, port in enumerate(inputs):
+        builder.Connect(port, mux.get_input_port(i))
+    sink = LogVectorOutput(mux.get_output_port(), builder, log_period)
+    sink.set_name("log")
+    return {name: SignalLogger(sink, r.start, r.stop - r.start) for name, r in rows.items()}
+
+
+def logged_columns(sim) -> int:
+    """Values per log sample: every logged signal's width (the shared sink's input size)."""
+    return sum(logger.rows.stop - logger.rows.start for logger in sim.loggers.values())
+
+
+def estimated_log_bytes(sim, duration: float) -> int:
+    """Bytes of a run's streamed log: 8 × (columns + 1) per sample, one sample per log period."""
+    samples = int(math.ceil(duration / sim.log_period)) + 2
+    return 8 * (logged_columns(sim) + 1) * samples
