@@ -24,7 +24,7 @@ def test_api_reference_builds_without_warnings(tmp_path):
 
     for name in ("load_log", "SimulationLog", "run_simulation", "write_plots"):
         assert name in coop_drake.__all__ and name in index
-    plots = (tmp_path / "coop_drake" / "app" / "plots.html").read_text(encoding="utf-8")
+    plots = (tmp_path / "coop_drake" / "app" / "output" / "figures.html").read_text(encoding="utf-8")
     for function in ("tracking_error_figure", "parameter_error_figure", "internal_wrench_figure",
                      "joint_torque_figure"):
         assert f'id="{function}"' in plots

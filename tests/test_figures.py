@@ -221,7 +221,7 @@ def test_figures_stay_legible_with_four_arms(four_arm_log):
 
 
 def test_write_plots_switches_no_backend(box_log, tmp_path):
-    from coop_drake.app.output.reporting import write_plots
+    from coop_drake.app.output.figures import write_plots
 
     before = matplotlib.get_backend()
     paths = write_plots(box_log, tmp_path, lam=1.0)

@@ -109,7 +109,7 @@ _PUBLIC = {
     "build_simulation": "coop_drake.app.simulation",
     "run_simulation": "coop_drake.app.run_loop",
     "summarize": "coop_drake.app.output.reporting",
-    "write_plots": "coop_drake.app.output.reporting",
+    "write_plots": "coop_drake.app.output.figures",
     # the workbench: figures as objects, redrawn from a saved log, the log as a table
     "standard_figures": "coop_drake.app.output.figures",
     "redraw_plots": "coop_drake.app.output.redraw",

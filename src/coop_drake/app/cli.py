@@ -189,8 +189,6 @@ class _ProgressBar:
 
 #: What ``coop-drake simulate`` writes into its output folder besides the plots.
 SIMULATE_FILES = ("log.npz", "summary.json", "log.csv")  # log.csv with --csv only
-#: The plots of :func:`coop_drake.app.output.reporting.write_plots` (:data:`coop_drake.app.output.figures.FIGURES`).
-PLOT_FILES = ("tracking_error.png", "parameter_estimates.png", "internal_forces.png", "joint_torques.png")
 #: Bytes reserved for the plots and summary when checking free space.
 PLOTS_BYTES = 4 * 2**20
 #: Bytes of log.csv per logged value (a row of the tidy table; measured ~71, with a margin).
@@ -224,6 +222,7 @@ def _cmd_simulate(args) -> int:
     from pathlib import Path
 
     from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME
+    from coop_drake.app.output.figures import FIGURES  # the plots' file names (no matplotlib imported)
     from coop_drake.app.output.files import check_free_space, check_output_file, prepare_output_folder
     from coop_drake.errors import OutputError
 
@@ -233,13 +232,14 @@ def _cmd_simulate(args) -> int:
         return exit_codes.BAD_INPUT
     out = Path(args.output)
     # The output location is checked (and locked) before anything is built or run.
-    folder = prepare_output_folder(out, files=SIMULATE_FILES + PLOT_FILES, folders=(STREAM_FOLDER_NAME,))
+    folder = prepare_output_folder(out, files=SIMULATE_FILES + tuple(FIGURES), folders=(STREAM_FOLDER_NAME,))
     with folder:
         if args.html:
             check_output_file(args.html, "--html file")
         _load_plotting_library()
         from coop_drake.app.preflight import preflight_entries, require_preflight
-        from coop_drake.app.output.reporting import write_plots, write_summary
+        from coop_drake.app.output.figures import write_plots
+        from coop_drake.app.output.reporting import write_summary
         from coop_drake.app.simulation import build_simulation, estimated_log_bytes, run_simulation
         from coop_drake.errors import PreflightRefused
         from coop_drake.config.scenario import load_scenario
@@ -267,7 +267,7 @@ def _cmd_simulate(args) -> int:
                 preflight.update(preflight_entries(report, seconds))
                 for message in report.warnings:  # only σ_min warnings are left: a limit refuses the run
                     print(f"coop-drake simulate: pre-flight warning: {message}", file=sys.stderr)
-            for name in SIMULATE_FILES + PLOT_FILES:
+            for name in SIMULATE_FILES + tuple(FIGURES):
                 (out / name).unlink(missing_ok=True)
 
         print(f"simulating {scenario.name} for {duration:g} s (k = {scenario.num_arms} arms)")

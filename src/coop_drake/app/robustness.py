@@ -41,8 +41,8 @@ from coop_drake.config.fault_config import FaultConfig
 from coop_drake.app.output.reporting import summarize
 from coop_drake.geometry.rotation import orientation_error, quaternion_to_rotation_matrix
 from coop_drake.config.scenario import Scenario, load_scenario
-from coop_drake.app.output.files import atomic_write, atomic_write_text
-from coop_drake.app.output.figures import figure, finish_log_axes, positive_or_nan
+from coop_drake.app.output.files import atomic_write_text
+from coop_drake.app.output.figures import figure, finish_log_axes, positive_or_nan, save_figure
 from coop_drake.app.simulation import SimulationLog, build_simulation, run_simulation
 
 __all__ = ["BOUNDS", "default_faults", "true_errors", "scenario_with_effort_limit", "run_fault_study"]
@@ -181,8 +181,7 @@ def _plot(results: dict, curves: dict, path: Path, title: str) -> None:
     fig.suptitle(title)
     finish_log_axes(fig)  # (the bound lines drawn count: they stay in view)
     fig.tight_layout()
-    with atomic_write(path) as f:
-        fig.savefig(f, format="png", dpi=110)
+    save_figure(fig, path)
 
 
 def run_fault_study(

@@ -24,10 +24,10 @@ from coop_drake.app.experiments.common import (
     markdown_table,
     orientation_error,
     position_error,
-    save_figure,
     simulate,
     write_json,
 )
+from coop_drake.app.output.figures import save_figure
 from coop_drake.app.output.reporting import measured_maximum
 from coop_drake.config.scenario import load_scenario
 
@@ -105,9 +105,9 @@ def ablation_figure(scenario_name: str, duration: float, motion_time: float, log
     """
     from matplotlib.lines import Line2D
 
-    from coop_drake.app.output.figures import finish_log_axis, new_figure, positive_or_nan
+    from coop_drake.app.output.figures import figure, finish_log_axis, positive_or_nan
 
-    fig, ax = new_figure(3, sharex=True, height_per_row=2.4)
+    fig, ax = figure(3, sharex=True, height_per_row=2.4, squeeze=False)
     ax = ax[:, 0]
     curves = ([], [], [])
     for key, log in logs.items():

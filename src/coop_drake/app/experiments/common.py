@@ -28,8 +28,8 @@ from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.geometry.grasp import grasp_matrix
 from coop_drake.dynamics.load_regressor import load_matrices, load_regressor
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
-from coop_drake.app.output.files import atomic_write, atomic_write_text
-from coop_drake.app.output.figures import finish_log_axes
+from coop_drake.app.output.files import atomic_write_text
+from coop_drake.app.output.figures import finish_log_axes, save_figure
 from coop_drake.app.simulation import CooperativeSimulation, SimulationLog, build_simulation, run_simulation
 
 #: The default scenario of the experiments (as the CLI's).
@@ -55,9 +55,7 @@ __all__ = [
     "orientation_error",
     "markdown_table",
     "write_json",
-    "pyplot",
     "save_experiment_figure",
-    "save_figure",
 ]
 
 
@@ -392,36 +390,10 @@ def write_json(path, data: dict) -> dict:
     return clean
 
 
-def pyplot():
-    """matplotlib.pyplot on the non-interactive Agg backend (the experiments' own figures do
-    not use it: see :func:`coop_drake.app.output.figures.figure`)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def save_experiment_figure(fig, path) -> Path:
     """Finishes an experiment's figure as all of them are (each log axis from the decade of its
     smallest positive sample: :func:`coop_drake.app.output.figures.finish_log_axes`; tight layout) and
-    saves it (:func:`save_figure`)."""
+    saves it (:func:`coop_drake.app.output.figures.save_figure`)."""
     finish_log_axes(fig)
     fig.tight_layout()
     return save_figure(fig, path)
-
-
-def save_figure(fig, path, dpi: int = 80) -> Path:
-    """Saves (atomically) and closes a figure (small PNGs: the docs keep each ≤ 200 KB).
-
-    A figure made without pyplot (``matplotlib.figure.Figure``) has nothing to close:
-    pyplot is then not imported (no backend is switched, e.g. in a notebook)."""
-    path = Path(path)
-    try:
-        with atomic_write(path) as f:
-            fig.savefig(f, format=path.suffix.lstrip(".") or "png", dpi=dpi)
-    finally:
-        if getattr(fig.canvas, "manager", None) is not None:  # a pyplot figure
-            pyplot().close(fig)
-    return path

@@ -20,41 +20,97 @@ no backend switched), so it can be saved to a file, shown inline in a notebook
   an axis scaled to them, joints named in the legend with their peak |τ|/τ_max, an
   effort limit dashed once a joint comes within reach of it.
 
-:data:`FIGURES` maps each PNG file name of ``coop-drake simulate`` to its function;
+:data:`FIGURES` maps each PNG file name of ``coop-drake simulate`` to its figure (the function
+drawing it and the signals it reads);
 :func:`standard_figures` builds them all.
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
-from matplotlib.lines import Line2D
+from coop_drake.app.output.files import atomic_write
 
 #: A log axis spans at most this many decades below its largest sample.
 MAX_LOG_DECADES = 6
 #: Figure width (inches) of every standard figure.
 FIGURE_WIDTH = 9.0
+#: The resolution of every figure the package saves (dots per inch): ``coop-drake simulate``'s
+#: figures (9 in wide: 900 pixels) have always been written at it.
+FIGURE_DPI = 100
+#: Plots of a longer log show every k-th sample (at most this many per curve).
+MAX_PLOT_SAMPLES = 10_000
 
 
-def new_figure(rows: int, cols: int = 1, height_per_row: float = 2.4, **subplots):
-    """A constrained-layout ``Figure`` (no pyplot), :data:`FIGURE_WIDTH` wide, and its
-    (rows, cols) array of axes (``subplots`` forwarded, e.g. ``sharex=True``)."""
+def figure(rows: int = 1, cols: int = 1, *, figsize=None, height_per_row: float = 2.4, **subplots):
+    """A ``Figure`` (no pyplot, no backend switched) and its axes as ``plt.subplots(rows, cols,
+    ...)`` returns them (squeezed unless ``squeeze=False``; ``subplots`` forwarded, e.g.
+    ``sharex=True``): the one figure constructor of the package.
+
+    Without ``figsize``: a figure of a run (:data:`FIGURES`), :data:`FIGURE_WIDTH` wide,
+    ``height_per_row`` per row, laid out by matplotlib's constrained layout. With
+    ``figsize`` (the experiments', the fault study's, the sweeps' own sizes): that size,
+    laid out by its maker (``fig.tight_layout()``) before :func:`save_figure`.
+    """
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(FIGURE_WIDTH, max(3.0, height_per_row * rows + 0.8)), layout="constrained")
-    axes = fig.subplots(rows, cols, squeeze=False, **subplots)
-    return fig, axes
-
-
-def figure(rows: int, cols: int, figsize, **subplots):
-    """A ``Figure`` of ``figsize`` (no pyplot) and its axes as ``plt.subplots(rows, cols, ...)``
-    returns them (squeezed unless ``squeeze=False``): for figures of their own size
-    (the experiments', the fault study's); :func:`new_figure` for the standard width."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=figsize)
+    if figsize is None:
+        fig = Figure(figsize=(FIGURE_WIDTH, max(3.0, height_per_row * rows + 0.8)), layout="constrained")
+    else:
+        fig = Figure(figsize=figsize)
     return fig, fig.subplots(rows, cols, **subplots)
+
+
+def release_freed_memory() -> None:
+    """Collects garbage (the Agg canvas of a saved figure is a reference cycle) and returns the
+    memory freed to the operating system (glibc's ``malloc_trim``; nothing elsewhere), so that
+    a long run's post-processing does not keep each figure's peak resident (~25 MB of Agg
+    buffers that glibc would otherwise keep). :func:`save_figure` calls it after each figure."""
+    import gc
+
+    global _MALLOC_TRIM
+    gc.collect()
+    if _MALLOC_TRIM is None:
+        import ctypes
+        import ctypes.util
+
+        try:
+            _MALLOC_TRIM = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+        except (OSError, AttributeError):
+            _MALLOC_TRIM = False
+    if _MALLOC_TRIM:
+        _MALLOC_TRIM(0)
+
+
+_MALLOC_TRIM = None
+
+
+def save_figure(fig, path) -> Path:
+    """Writes ``fig`` to ``path`` at :data:`FIGURE_DPI` (the format from the suffix, PNG without
+    one), atomically (:func:`~coop_drake.app.output.files.atomic_write`: after a failure the
+    previous file is intact), then closes it if pyplot made it and releases the memory its
+    drawing took (:func:`release_freed_memory`): the one save function of the package.
+
+    A figure made without pyplot (:func:`figure`) has nothing to close: pyplot is then not
+    imported (no backend is switched, e.g. in a notebook).
+
+    Raises:
+        OutputError: the file could not be written.
+    """
+    path = Path(path)
+    try:
+        with atomic_write(path) as f:
+            fig.savefig(f, format=path.suffix.lstrip(".") or "png", dpi=FIGURE_DPI)
+    finally:
+        if getattr(fig.canvas, "manager", None) is not None:  # a pyplot figure
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
+        release_freed_memory()
+    return path
 
 
 def positive_or_nan(x: np.ndarray) -> np.ndarray:
@@ -113,7 +169,7 @@ def tracking_error_figure(log, lam: float | None = None):
     """
     e = log["load_pose_error"]
     s, so = log["velocity_error"], log["load_velocity_error"]
-    fig, ax = new_figure(3, sharex=True)
+    fig, ax = figure(3, sharex=True, squeeze=False)
     ax = ax[:, 0]
     ep = np.linalg.norm(e.values[:, :3], axis=1)
     eo = np.linalg.norm(e.values[:, 3:6], axis=1)
@@ -218,11 +274,13 @@ def parameter_error_figure(log):
     * the load (P̂_o, eq. 47: mass, rotational inertia about the COM): the relative
       error in %, on a linear axis from 0.
     """
+    from matplotlib.lines import Line2D
+
     errors = parameter_relative_errors(log)
     arms = [a for a in log.arm_names if a in errors]
     P = log["parameter_estimates"]
     panels = (["arms"] if arms else []) + (["load"] if "load" in errors else [])
-    fig, ax = new_figure(max(1, len(panels)), sharex=True, height_per_row=2.6)
+    fig, ax = figure(max(1, len(panels)), sharex=True, height_per_row=2.6, squeeze=False)
     ax = ax[:, 0]
     kinds_drawn = []
     for a, panel in zip(ax, panels):
@@ -265,10 +323,12 @@ def internal_wrench_figure(log):
     (the x, y, z colours and the two line styles). The measured ones start at the first sample
     with a measured wrist wrench (:meth:`~coop_drake.app.simulation.SimulationLog.first_measured_sample`:
     at t = 0 the sensors have no grasp force yet, and F_I would jump from 0)."""
+    from matplotlib.lines import Line2D
+
     FI, ef = log["internal_force"], log["internal_force_error"]
     k = FI.values.shape[1] // 6
     m = log.first_measured_sample()
-    fig, ax = new_figure(k, 2, sharex=True, height_per_row=2.1)
+    fig, ax = figure(k, 2, sharex=True, height_per_row=2.1, squeeze=False)
     for i in range(k):
         for col, (offset, name, unit) in enumerate(((0, "force", "N"), (3, "moment", "N·m"))):
             a = ax[i, col]
@@ -315,7 +375,7 @@ def joint_torque_figure(log):
     if limits is not None and limits.size != tau.values.shape[1]:
         limits = None
     columns = _arm_columns(log)
-    fig, ax = new_figure(len(columns), sharex=True, height_per_row=2.3)
+    fig, ax = figure(len(columns), sharex=True, height_per_row=2.3, squeeze=False)
     ax = ax[:, 0]
     values = tau.values
     measured = values[log.first_measured_sample():]  # the peaks, as every maximum of a run
@@ -343,13 +403,28 @@ def joint_torque_figure(log):
     return fig
 
 
-#: PNG file name -> the function drawing it (``lam`` is passed to the tracking figure only).
+class StandardFigure(NamedTuple):
+    """One figure of a run: the function drawing it and the signals of the log it reads."""
+
+    draw: object
+    signals: tuple
+
+
+#: PNG file name -> the figure of a run written under it (``lam`` is passed to the tracking
+#: figure only): the one list of the figure files of ``coop-drake simulate`` and ``plot``.
 FIGURES = {
-    "tracking_error.png": tracking_error_figure,
-    "parameter_estimates.png": parameter_error_figure,
-    "internal_forces.png": internal_wrench_figure,
-    "joint_torques.png": joint_torque_figure,
+    "tracking_error.png": StandardFigure(tracking_error_figure,
+                                         ("load_pose_error", "velocity_error", "load_velocity_error")),
+    "parameter_estimates.png": StandardFigure(parameter_error_figure, ("parameter_estimates",)),
+    "internal_forces.png": StandardFigure(internal_wrench_figure, ("internal_force", "internal_force_error")),
+    "joint_torques.png": StandardFigure(joint_torque_figure, ("actuation",)),
 }
+#: The signals the figures of :data:`FIGURES` read (in their order).
+PLOTTED_SIGNALS = tuple(dict.fromkeys(name for f in FIGURES.values() for name in f.signals))
+
+
+def _draw(entry: StandardFigure, log, lam: float | None):
+    return entry.draw(log, lam) if entry.draw is tracking_error_figure else entry.draw(log)
 
 
 def standard_figures(log, lam: float | None = None) -> dict:
@@ -360,4 +435,29 @@ def standard_figures(log, lam: float | None = None) -> dict:
     """
     if log["load_pose_error"].values.shape[0] == 0:
         return {}
-    return {name: (draw(log, lam) if draw is tracking_error_figure else draw(log)) for name, draw in FIGURES.items()}
+    return {name: _draw(entry, log, lam) for name, entry in FIGURES.items()}
+
+
+def write_plots(log, folder, lam: float | None = None) -> list[Path]:
+    """Writes the figures of :data:`FIGURES` of ``log`` into ``folder`` and returns their paths.
+
+    Plots: tracking errors on log axes (with the e^{−λt} envelope of Corollary 1 when
+    ``lam`` is given), the parameter estimates' relative errors, internal forces and
+    moments against the desired ones, joint torques per arm with their effort limits. A
+    log of more than :data:`MAX_PLOT_SAMPLES` samples is plotted from every k-th sample
+    (:meth:`~coop_drake.app.output.log.SimulationLog.decimated`). The figures are drawn one
+    at a time, each saved by :func:`save_figure` (atomically; the previous file is intact
+    after a failure); no matplotlib backend is selected (pyplot is not used).
+
+    Raises:
+        OutputError: a file could not be written.
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    log = log.decimated(MAX_PLOT_SAMPLES, PLOTTED_SIGNALS)
+    paths = []
+    if log["load_pose_error"].values.shape[0] == 0:
+        return paths
+    for name, entry in FIGURES.items():
+        paths.append(save_figure(_draw(entry, log, lam), folder / name))
+    return paths

@@ -1,4 +1,5 @@
-"""Summary numbers and PNG plots of a :class:`coop_drake.app.simulation.SimulationLog`."""
+"""The summary numbers of a :class:`~coop_drake.app.output.log.SimulationLog` (``summary.json``); its
+figures are :mod:`coop_drake.app.output.figures`."""
 
 from __future__ import annotations
 
@@ -10,15 +11,6 @@ import numpy as np
 
 from coop_drake.app.output.files import atomic_write, atomic_write_text
 from coop_drake.app.output.log import SimulationLog
-
-#: Plots of a longer log show every k-th sample (at most this many per curve).
-MAX_PLOT_SAMPLES = 10_000
-#: The signals :func:`write_plots` draws.
-PLOTTED_SIGNALS = ("load_pose_error", "velocity_error", "load_velocity_error", "parameter_estimates",
-                   "internal_force", "internal_force_error", "actuation")
-#: Resolution of the written PNG plots (dots per inch; figures are 9 in wide).
-PLOT_DPI = 100
-
 
 def _norm3(x: np.ndarray) -> np.ndarray:
     return np.linalg.norm(x, axis=1)
@@ -227,65 +219,6 @@ def write_summary(log: SimulationLog, path, extra: dict | None = None) -> dict:
     summary.update(extra or {})
     atomic_write_text(path, json.dumps(summary, indent=2, allow_nan=True) + "\n")
     return summary
-
-
-def release_freed_memory() -> None:
-    """Collects garbage (a closed matplotlib figure is a reference cycle) and returns the
-    memory freed to the operating system (glibc's ``malloc_trim``; nothing elsewhere),
-    so that a long run's post-processing does not keep each figure's peak resident."""
-    import gc
-
-    global _MALLOC_TRIM
-    gc.collect()
-    if _MALLOC_TRIM is None:
-        import ctypes
-        import ctypes.util
-
-        try:
-            _MALLOC_TRIM = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
-        except (OSError, AttributeError):
-            _MALLOC_TRIM = False
-    if _MALLOC_TRIM:
-        _MALLOC_TRIM(0)
-
-
-_MALLOC_TRIM = None
-
-
-def write_plots(log: SimulationLog, folder, lam: float | None = None) -> list[Path]:
-    """Writes the standard PNG plots of :mod:`coop_drake.app.output.figures` into ``folder`` and
-    returns their paths.
-
-    Plots (:data:`coop_drake.app.output.figures.FIGURES`): tracking errors on log axes (with
-    the e^{−λt} envelope of Corollary 1 when ``lam`` is given), the parameter
-    estimates' relative errors, internal forces and moments against the desired
-    ones, joint torques per arm with their effort limits. A log of more than
-    :data:`MAX_PLOT_SAMPLES` samples is plotted from every k-th sample
-    (:meth:`~coop_drake.app.simulation.SimulationLog.decimated`). The figures are
-    drawn one at a time, each written atomically (after a failure the previous file
-    is intact); no matplotlib backend is selected (pyplot is not used).
-
-    Raises:
-        OutputError: a file could not be written.
-    """
-    from coop_drake.app.output.figures import FIGURES, tracking_error_figure
-
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    log = log.decimated(MAX_PLOT_SAMPLES, PLOTTED_SIGNALS)
-    paths = []
-    if log["load_pose_error"].values.shape[0] == 0:
-        return paths
-    for name, draw in FIGURES.items():
-        fig = draw(log, lam) if draw is tracking_error_figure else draw(log)
-        paths.append(folder / name)
-        try:
-            with atomic_write(paths[-1]) as f:
-                fig.savefig(f, format="png", dpi=PLOT_DPI)
-        finally:
-            del fig
-            release_freed_memory()  # Agg's buffers of a figure: ~25 MB that glibc would keep
-    return paths
 
 
 def fitted_decay_rate(times: np.ndarray, values: np.ndarray, t0: float, t1: float) -> float:

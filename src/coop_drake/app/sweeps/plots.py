@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output.files import atomic_write
+from coop_drake.app.output.figures import figure, save_figure
 from coop_drake.errors import SweepError
 
 __all__ = ["DEFAULT_METRIC", "plot_choice", "heatmap_figure", "scatter_figure", "write_sweep_plots"]
@@ -45,15 +45,13 @@ def _numeric(frame, column):
 def heatmap_figure(frame, metric: str, x: str, y: str):
     """A heat map of the mean of ``metric`` over the (x, y) grid (means over the other axes
     and the seeds; cells whose trials did not complete are blank)."""
-    import matplotlib.pyplot as plt
-
     done = frame[frame["status"] == "completed"].copy()
     done[metric] = _numeric(done, metric)
     grid = done.pivot_table(index=y, columns=x, values=metric, aggfunc="mean")
     xs = sorted(frame[x].unique())
     ys = sorted(frame[y].unique())
     grid = grid.reindex(index=ys, columns=xs)
-    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    fig, ax = figure(figsize=(6.4, 4.8))
     image = ax.imshow(grid.to_numpy(dtype=float), origin="lower", aspect="auto", cmap="viridis")
     ax.set_xticks(range(len(xs)), [f"{v:.3g}" if isinstance(v, float) else str(v) for v in xs], rotation=45)
     ax.set_yticks(range(len(ys)), [f"{v:.3g}" if isinstance(v, float) else str(v) for v in ys])
@@ -67,9 +65,7 @@ def heatmap_figure(frame, metric: str, x: str, y: str):
 
 def scatter_figure(frame, metric: str, x: str):
     """``metric`` of every trial against axis ``x``, coloured by status."""
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    fig, ax = figure(figsize=(6.4, 4.0))
     kinds = frame["status"].astype(str).str.split(":").str[0]
     for kind in sorted(kinds.unique()):
         part = frame[kinds == kind]
@@ -92,20 +88,11 @@ def write_sweep_plots(frame, axes: list[str], folder, plot: dict | None = None) 
     Raises:
         SweepError: a plotted column is missing (:func:`plot_choice`).
     """
-    import matplotlib
-
-    matplotlib.use("Agg", force=False)
-    import matplotlib.pyplot as plt
-
     metric, x, y = plot_choice(frame, axes, plot)
     figures = [("sweep_scatter.png", scatter_figure(frame, metric, x))]
     if y is not None:
         figures.insert(0, ("sweep_heatmap.png", heatmap_figure(frame, metric, x, y)))
     written = []
     for name, fig in figures:
-        path = Path(folder) / name
-        with atomic_write(path, "wb") as f:
-            fig.savefig(f, format="png", dpi=110)
-        plt.close(fig)
-        written.append(path)
+        written.append(save_figure(fig, Path(folder) / name))
     return written

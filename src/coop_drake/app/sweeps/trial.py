@@ -134,7 +134,7 @@ def _trial_files(log, scenario, outputs) -> dict:
     """The requested per-trial files as base64 text (they travel back to the sweep's process)."""
     if not outputs:
         return {}
-    from coop_drake.app.output.reporting import write_plots
+    from coop_drake.app.output.figures import write_plots
 
     with tempfile.TemporaryDirectory(prefix="coop-drake-trial-") as folder:
         paths = []
