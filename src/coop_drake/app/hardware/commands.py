@@ -18,7 +18,7 @@ def _common(p) -> None:
                    help="stop after this many seconds of (simulated / control) time (default: run until SIGINT)")
 
 
-def add_hardware_parsers(sub) -> None:
+def add_parsers(sub) -> None:
     """Adds ``hardware-sim`` and ``control`` to the subparsers ``sub``."""
     p = sub.add_parser("hardware-sim", help="simulate the arms in real time behind their LCM drivers "
                                             "(iiwa / Panda torque mode, wrist F/T); run until SIGINT")

@@ -5,11 +5,10 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output.files import atomic_write, atomic_write_text
+from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.output.log import SimulationLog
 
 def _norm3(x: np.ndarray) -> np.ndarray:

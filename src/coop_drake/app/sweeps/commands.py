@@ -1,5 +1,5 @@
 """The ``coop-drake sweep`` and ``coop-drake tune`` subcommands (registered by
-:func:`add_sweep_commands` from :func:`coop_drake.app.cli.build_parser`).
+:func:`add_parsers` from :func:`coop_drake.app.cli.build_parser`).
 
 Exit statuses (:mod:`coop_drake.app.exit_codes`): 0 every trial recorded (whatever
 its status: a stopped or timed-out trial is a result), 1 bad input (the spec, a
@@ -18,7 +18,7 @@ from pathlib import Path
 
 from coop_drake.app import exit_codes
 
-__all__ = ["add_sweep_commands", "SWEEP_EXTRA_MODULES", "missing_sweep_modules"]
+__all__ = ["add_parsers", "SWEEP_EXTRA_MODULES", "missing_sweep_modules"]
 
 #: The modules of the optional extra ``coop_drake[sweep]``.
 SWEEP_EXTRA_MODULES = ("dask", "distributed", "pandas", "pyarrow", "tqdm", "optuna")
@@ -138,7 +138,7 @@ def _engine_options(p) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def add_sweep_commands(sub) -> None:
+def add_parsers(sub) -> None:
     """Adds the ``sweep`` and ``tune`` subparsers to ``coop-drake``'s subparsers."""
     p = sub.add_parser("sweep", help="run a parameter sweep on Dask; results.parquet/.csv, resumable "
                                      "(needs the extra coop_drake[sweep])")

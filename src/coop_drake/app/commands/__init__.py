@@ -1,0 +1,28 @@
+"""The subcommands of ``coop-drake`` (:mod:`coop_drake.app.cli`), registered all in one way.
+
+Every command module exposes ``add_parsers(subparsers)``, which adds its subcommands to
+``subparsers`` and sets each one's handler with ``set_defaults(func=handler)``; a handler
+takes the parsed arguments and returns the exit status
+(:mod:`coop_drake.app.exit_codes`). :data:`coop_drake.app.cli.COMMAND_MODULES` lists the
+modules in the order of ``coop-drake --help``:
+
+* :mod:`~coop_drake.app.commands.scenarios` — ``list``, ``check``;
+* :mod:`~coop_drake.app.commands.simulate` — ``simulate``, ``plot``;
+* :mod:`~coop_drake.app.commands.studies` — ``experiment``, ``faults``, ``bench``;
+* :mod:`coop_drake.app.hardware.commands` — ``hardware-sim``, ``control``;
+* :mod:`coop_drake.app.sweeps.commands` — ``sweep``, ``tune``.
+
+To add a command: write its handler and its ``add_parsers`` (or add it to one of these),
+and list a new module in ``COMMAND_MODULES``.
+"""
+
+from __future__ import annotations
+
+import math
+
+
+def bad_seconds(name: str, value) -> str | None:
+    """A message if ``value`` (a parsed option) is not a finite number of seconds > 0, else None."""
+    if value is None or (math.isfinite(value) and value > 0):
+        return None
+    return f"{name} must be a finite number of seconds > 0, got {value}"
