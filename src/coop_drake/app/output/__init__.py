@@ -17,7 +17,7 @@ The names of :mod:`~coop_drake.app.output.files` are importable from here too
 (``from coop_drake.app.output import atomic_write``: this package was that module).
 """
 
-from coop_drake.app.output.files import (
+from coop_drake.app.output.files import (  # noqa: F401 - re-exported
     FREE_SPACE_MARGIN,
     LOCK_FILE_NAME,
     OutputFolder,
@@ -29,5 +29,3 @@ from coop_drake.app.output.files import (
     prepare_output_folder,
 )
 
-__all__ = ["FREE_SPACE_MARGIN", "LOCK_FILE_NAME", "OutputFolder", "atomic_write", "atomic_write_text",
-           "check_free_space", "check_output_file", "describe_os_error", "prepare_output_folder"]
