@@ -153,9 +153,7 @@ def controller_evaluation(sim, repeats: int = 300) -> dict:
 
 def drake_dynamics_reference_us(sim, repeats: int = 300) -> float:
     """One CalcMassMatrix + CalcBiasTerm + CalcGravityGeneralizedForces on one arm plant."""
-    from coop_drake.plant.cooperative_plant import arm_controller_plant
-
-    plant = arm_controller_plant(sim.scenario, 0)
+    plant = sim.cooperative_plant.arm_plants[0]
     ctx = plant.CreateDefaultContext()
     q = np.linspace(0.1, 0.7, plant.num_positions())
     qd = np.linspace(-0.3, 0.3, plant.num_velocities())

@@ -19,7 +19,7 @@ from coop_drake.config.scenario import Scenario
 from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
 from coop_drake.dynamics.load_regressor import load_inertia_from_parameters, load_parameters
 from coop_drake.plant.arm_model import arm_chain_of
-from coop_drake.plant.cooperative_plant import CooperativePlant, arm_controller_plant
+from coop_drake.plant.cooperative_plant import CooperativePlant
 from coop_drake.plant.damping import closed_chain_inertia, nominal_inertia
 from coop_drake.plant.initial_configuration import InitialConfiguration, solve_initial_configuration
 from coop_drake.systems.baseline_controllers import add_baseline_controller
@@ -83,13 +83,15 @@ def scenario_gains(scenario: Scenario, cooperative_plant: CooperativePlant, conf
         GainError: a bad gain (naming its YAML key).
     """
     config = scenario.controller if config is None else config
-    arm_plants = [arm_controller_plant(scenario, i) for i in range(cooperative_plant.k)]
-    initial = solve_initial_configuration(scenario) if initial is None else initial
+    arms = cooperative_plant.description.arms
+    arm_plants = cooperative_plant.arm_plants
+    initial = solve_initial_configuration(cooperative_plant.description, arm_plants=arm_plants) \
+        if initial is None else initial
     P_o_true = true_load_parameters(cooperative_plant)  # the true load (for the load's inertia here)
     joint_terms = config.joint_term_rules()  # which joints' armature and friction P_r holds
-    chains = [arm_chain_of(p, scenario.arms[i].tool_body, **joint_terms) for i, p in enumerate(arm_plants)]
-    nominal = np.concatenate([np.asarray(a.nominal_q, float) if a.nominal_q else initial.q_arms[i]
-                              for i, a in enumerate(scenario.arms)])
+    chains = [arm_chain_of(p, arm.tool_body, **joint_terms) for arm, p in zip(arms, arm_plants)]
+    nominal = np.concatenate([arm.nominal_q if len(arm.nominal_q) else initial.q_arms[i]
+                              for i, arm in enumerate(arms)])
     # The controller's grasp poses: the true ones, or the perturbed ones of a grasp offset fault.
     controller_grasps = list(cooperative_plant.X_LoadTool)
     if faults is not None and faults.grasp_offset_error != 0.0:
@@ -97,7 +99,7 @@ def scenario_gains(scenario: Scenario, cooperative_plant: CooperativePlant, conf
     # Damping gains: the scenario's, or derived from M_i(nominal_q), the load's inertia and h.
     load_mass, load_I_com = load_inertia_from_parameters(P_o_true)
     inertia = nominal_inertia(arm_plants, cooperative_plant.arm_names, [nominal[s] for s in cooperative_plant.q_slices],
-                              scenario.time_step, load_mass, load_I_com)
+                              cooperative_plant.description.time_step, load_mass, load_I_com)
     # The closed chain at the initial configuration: what the gains' step bound is checked on.
     R_WL = initial.X_WLoad.rotation().matrix()
     inertia = dataclasses.replace(inertia, closed_chain=closed_chain_inertia(
@@ -110,7 +112,7 @@ def scenario_gains(scenario: Scenario, cooperative_plant: CooperativePlant, conf
         nominal_q=nominal,
         derived_joint_damping=None if config.joint_damping else inertia.default_joint_damping(),
         derived_load_damping=None if config.load_damping else inertia.default_load_damping(),
-        integration_step=scenario.time_step,  # the Euler step of create_simulator (robust_adaptation)
+        integration_step=cooperative_plant.description.time_step,  # the Euler step of create_simulator (robust_adaptation)
     )
     return ScenarioGains(arm_plants=arm_plants, chains=chains, joint_terms=joint_terms, initial=initial,
                          nominal_q=nominal, controller_grasps=controller_grasps, inertia=inertia, gains=gains,
@@ -169,7 +171,7 @@ def add_scenario_controller(builder, scenario: Scenario, cooperative_plant: Coop
         gains,
     )
     joint_terms = design.joint_terms
-    controller_kwargs = dict(tool_body=scenario.arms[0].tool_body, backend=controller_backend,
+    controller_kwargs = dict(tool_body=cooperative_plant.description.arms[0].tool_body, backend=controller_backend,
                              model_armature=joint_terms["armature"], model_friction=joint_terms["friction"])
     if kind == "adaptive":
         controller = AddAdaptiveCooperativeController(builder, *controller_args, **controller_kwargs)

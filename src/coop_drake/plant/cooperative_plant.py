@@ -32,14 +32,8 @@ from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, WeldJoint
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import ConstantVectorSource, Selector, SelectorParams
 
-from coop_drake.config.scenario import (
-    ADDED_TOOL_RADIUS,
-    ArmSpec,
-    Scenario,
-    ScenarioError,
-    describe_frames,
-    scenario_parser,
-)
+from coop_drake.config.plant_description import ArmDescription, PlantDescription, describe_plant
+from coop_drake.config.scenario import ADDED_TOOL_RADIUS, Scenario, ScenarioError, describe_frames
 from coop_drake.errors import ConfigurationError
 from coop_drake.plant.arm_model import MIN_ARM_JOINTS
 from coop_drake.plant.arm_stack import ArmStack, arm_joints
@@ -55,12 +49,12 @@ __all__ = [
 ]
 
 
-def _attach_tool(plant: MultibodyPlant, instance: ModelInstanceIndex, arm: ArmSpec) -> None:
-    """Adds arm's tool body and its wrist sensor weld at ``arm.tool_frame`` (see ArmSpec).
+def _attach_tool(plant: MultibodyPlant, instance: ModelInstanceIndex, arm: ArmDescription) -> None:
+    """Adds arm's tool body and its wrist sensor weld at ``arm.tool_frame`` (see ``ArmSpec``).
 
     The body ``arm.tool_body`` (mass ``arm.tool_mass``, a solid sphere of radius
     ADDED_TOOL_RADIUS centred on its frame origin) is welded by the joint
-    ``arm.sensor_joint`` at X_FrameTool = ``arm.tool_offset``, so the tool frame
+    ``arm.sensor_joint`` at ``arm.X_FrameTool``, so the tool frame
     pose is X_WFrame X_FrameTool.
     """
     if not plant.HasFrameNamed(arm.tool_frame, instance):
@@ -77,14 +71,13 @@ def _attach_tool(plant: MultibodyPlant, instance: ModelInstanceIndex, arm: ArmSp
         )
     frame = plant.GetFrameByName(arm.tool_frame, instance)
     tool = plant.AddRigidBody(arm.tool_body, instance, SpatialInertia.SolidSphereWithMass(arm.tool_mass, ADDED_TOOL_RADIUS))
-    plant.AddJoint(WeldJoint(arm.sensor_joint, frame, tool.body_frame(), arm.tool_offset.to_rigid_transform()))
+    plant.AddJoint(WeldJoint(arm.sensor_joint, frame, tool.body_frame(), arm.X_FrameTool))
 
 
-def _add_arm(plant: MultibodyPlant, scenario: Scenario, i: int) -> ModelInstanceIndex:
-    """Parses arm i into plant (with the scenario's packages), renames its instance, adds its tool at
-    ``tool_frame`` if one is named, welds its base."""
-    arm = scenario.arms[i]
-    instances = scenario_parser(plant, scenario).AddModels(scenario.arm_model_path(i))
+def _add_arm(plant: MultibodyPlant, parser, arm: ArmDescription) -> ModelInstanceIndex:
+    """Parses the arm into plant (``parser``: one with the scenario's packages), renames its
+    instance, adds its tool at ``tool_frame`` if one is named, welds its base."""
+    instances = parser.AddModels(arm.model_file)
     if len(instances) != 1:
         raise ScenarioError(f"arm {arm.name!r}: model {arm.model!r} holds {len(instances)} models, need exactly 1")
     instance = instances[0]
@@ -103,11 +96,11 @@ def _add_arm(plant: MultibodyPlant, scenario: Scenario, i: int) -> ModelInstance
             raise ScenarioError(f"arm {arm.name!r}: no tool body {name!r} in {arm.model!r}")
     if not plant.HasJointNamed(arm.sensor_joint, instance):
         raise ScenarioError(f"arm {arm.name!r}: no sensor joint {arm.sensor_joint!r} in {arm.model!r}")
-    plant.WeldFrames(plant.world_frame(), base.body_frame(), arm.base_pose.to_rigid_transform())
+    plant.WeldFrames(plant.world_frame(), base.body_frame(), arm.X_WBase)
     return instance
 
 
-def _arm_joints(plant: MultibodyPlant, instance: ModelInstanceIndex, arm: ArmSpec):
+def _arm_joints(plant: MultibodyPlant, instance: ModelInstanceIndex):
     """Returns the arm's movable joints in position order, checking they are 1-DOF."""
     try:
         return arm_joints(plant, instance)
@@ -115,7 +108,7 @@ def _arm_joints(plant: MultibodyPlant, instance: ModelInstanceIndex, arm: ArmSpe
         raise ScenarioError(str(err)) from None
 
 
-def arm_controller_plant(scenario: Scenario, i: int) -> MultibodyPlant:
+def arm_controller_plant(scenario: Scenario | PlantDescription, i: int) -> MultibodyPlant:
     """Returns the controller's model of arm i: the arm alone, base welded.
 
     A finalized CONTINUOUS (time_step = 0) plant, unconstrained (no load, no
@@ -126,23 +119,30 @@ def arm_controller_plant(scenario: Scenario, i: int) -> MultibodyPlant:
     (added at ``tool_frame`` exactly as in the cooperative plant, when one is
     named). Its position order is the stacked order of arm i.
 
+    Args:
+        scenario: the scenario (its model references resolved here, not validated), or its
+            :class:`~coop_drake.config.plant_description.PlantDescription`.
+        i: the arm's index.
+
     Raises:
         IndexError: i out of range.
         ScenarioError: model problems, or fewer than 6 joints (naming the arm).
     """
-    if not 0 <= i < scenario.num_arms:
-        raise IndexError(f"arm index {i} out of range for a scenario with {scenario.num_arms} arms")
+    description = describe_plant(scenario, validate=False)
+    if not 0 <= i < description.num_arms:
+        raise IndexError(f"arm index {i} out of range for a scenario with {description.num_arms} arms")
+    arm = description.arms[i]
     plant = MultibodyPlant(time_step=0.0)
-    instance = _add_arm(plant, scenario, i)
-    plant.mutable_gravity_field().set_gravity_vector(np.asarray(scenario.gravity, dtype=float))
+    instance = _add_arm(plant, description.parser(plant), arm)
+    plant.mutable_gravity_field().set_gravity_vector(description.gravity)
     plant.Finalize()
     n = plant.num_positions()
     if n < MIN_ARM_JOINTS:
         raise ScenarioError(
-            f"arm {scenario.arms[i].name!r} ({scenario.arms[i].model}) has {n} joints; "
+            f"arm {arm.name!r} ({arm.model}) has {n} joints; "
             f"at least {MIN_ARM_JOINTS} are needed to hold a rigid grasp"
         )
-    _arm_joints(plant, instance, scenario.arms[i])
+    _arm_joints(plant, instance)
     return plant
 
 
@@ -158,7 +158,11 @@ class CooperativePlant(ArmStack):
     plus the load and the grasps.
 
     Attributes:
-        scenario: the scenario it was built from.
+        scenario: the scenario it was built from (None when built from a description).
+        description: the :class:`~coop_drake.config.plant_description.PlantDescription`
+            it was built from.
+        arm_plants: per arm, the controller's model of the arm (:func:`arm_controller_plant`),
+            built once here; the controller assembly and the initial inverse kinematics use them.
         scene_graph: the plant's SceneGraph.
         load_instance: the load's model instance.
         load_body: the free load body.
@@ -173,7 +177,9 @@ class CooperativePlant(ArmStack):
         weld_constraint_ids: per arm, the weld constraint id.
     """
 
-    scenario: Scenario
+    scenario: Scenario | None
+    description: PlantDescription
+    arm_plants: list
     scene_graph: object
     load_instance: object
     load_body: object
@@ -194,7 +200,7 @@ class CooperativePlant(ArmStack):
         return self.plant.EvalBodyPoseInWorld(plant_context, self.tool_bodies[i])
 
 
-def AddCooperativePlant(builder: DiagramBuilder, scenario: Scenario) -> CooperativePlant:
+def AddCooperativePlant(builder: DiagramBuilder, scenario: Scenario | PlantDescription) -> CooperativePlant:
     """Adds the cooperative plant and its SceneGraph to builder.
 
     A discrete MultibodyPlant (SAP, ``scenario.time_step``) with the k arms of
@@ -204,7 +210,8 @@ def AddCooperativePlant(builder: DiagramBuilder, scenario: Scenario) -> Cooperat
 
     Args:
         builder: the diagram builder.
-        scenario: a scenario (validated here).
+        scenario: a scenario (validated and described here, once:
+            :func:`~coop_drake.config.plant_description.describe_plant`), or its description.
 
     Returns:
         The :class:`CooperativePlant` handle.
@@ -214,36 +221,34 @@ def AddCooperativePlant(builder: DiagramBuilder, scenario: Scenario) -> Cooperat
             joints, an arm with < 6 joints or with unactuated joints (naming
             the arm), a load body that is not free.
     """
-    scenario.validate()
-    config = MultibodyPlantConfig(time_step=scenario.time_step, discrete_contact_approximation="sap")
+    description = describe_plant(scenario)
+    config = MultibodyPlantConfig(time_step=description.time_step, discrete_contact_approximation="sap")
     plant, scene_graph = AddMultibodyPlant(config, builder)
-    arm_instances = [_add_arm(plant, scenario, i) for i in range(scenario.num_arms)]
+    parser = description.parser(plant)
+    arm_instances = [_add_arm(plant, parser, arm) for arm in description.arms]
 
-    load_instances = scenario_parser(plant, scenario).AddModels(scenario.load_model_path())
+    load_instances = parser.AddModels(description.load_model_file)
     if len(load_instances) != 1:
-        raise ScenarioError(f"load model {scenario.load.model!r} holds {len(load_instances)} models, need exactly 1")
+        raise ScenarioError(f"load model {description.load_model!r} holds {len(load_instances)} models, need exactly 1")
     load_instance = load_instances[0]
-    if not plant.HasBodyNamed(scenario.load.body, load_instance):
-        raise ScenarioError(f"load model {scenario.load.model!r} has no body {scenario.load.body!r}")
-    load_body = plant.GetBodyByName(scenario.load.body, load_instance)
-    plant.mutable_gravity_field().set_gravity_vector(np.asarray(scenario.gravity, dtype=float))
+    if not plant.HasBodyNamed(description.load_body, load_instance):
+        raise ScenarioError(f"load model {description.load_model!r} has no body {description.load_body!r}")
+    load_body = plant.GetBodyByName(description.load_body, load_instance)
+    plant.mutable_gravity_field().set_gravity_vector(description.gravity)
 
-    tool_bodies, sensor_joints, X_LoadTool, X_WBase, constraint_ids = [], [], [], [], []
-    for arm, instance in zip(scenario.arms, arm_instances):
+    tool_bodies, sensor_joints, constraint_ids = [], [], []
+    for arm, instance in zip(description.arms, arm_instances):
         tool = plant.GetBodyByName(arm.tool_body, instance)
-        X = arm.grasp_pose.to_rigid_transform()
-        constraint_ids.append(plant.AddWeldConstraint(tool, RigidTransform(), load_body, X))
+        constraint_ids.append(plant.AddWeldConstraint(tool, RigidTransform(), load_body, arm.X_LoadTool))
         tool_bodies.append(tool)
         sensor_joints.append(plant.GetJointByName(arm.sensor_joint, instance))
-        X_LoadTool.append(X)
-        X_WBase.append(arm.base_pose.to_rigid_transform())
     plant.Finalize()
 
     if not load_body.is_floating_base_body():
-        raise ScenarioError(f"load body {scenario.load.body!r} must be a free body (do not weld it)")
+        raise ScenarioError(f"load body {description.load_body!r} must be a free body (do not weld it)")
 
     # Map the stacked arm order (the controller plant's order) to the plant's.
-    arm_plants = [arm_controller_plant(scenario, i) for i in range(scenario.num_arms)]  # raises for < 6 joints
+    arm_plants = [arm_controller_plant(description, i) for i in range(description.num_arms)]  # raises for < 6 joints
     try:
         stack = ArmStack.from_plant(plant, arm_instances, arm_plants)
     except ConfigurationError as err:
@@ -253,7 +258,9 @@ def AddCooperativePlant(builder: DiagramBuilder, scenario: Scenario) -> Cooperat
     v0 = load_body.floating_velocities_start_in_v()
     return CooperativePlant(
         **{f.name: getattr(stack, f.name) for f in fields(ArmStack)},
-        scenario=scenario,
+        scenario=None if isinstance(scenario, PlantDescription) else scenario,
+        description=description,
+        arm_plants=arm_plants,
         scene_graph=scene_graph,
         load_instance=load_instance,
         load_body=load_body,
@@ -261,8 +268,8 @@ def AddCooperativePlant(builder: DiagramBuilder, scenario: Scenario) -> Cooperat
         load_v_indices=np.arange(v0, v0 + 6),
         tool_bodies=tool_bodies,
         sensor_joints=sensor_joints,
-        X_LoadTool=X_LoadTool,
-        X_WBase=X_WBase,
+        X_LoadTool=[arm.X_LoadTool for arm in description.arms],
+        X_WBase=[arm.X_WBase for arm in description.arms],
         weld_constraint_ids=constraint_ids,
     )
 

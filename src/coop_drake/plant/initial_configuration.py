@@ -21,6 +21,7 @@ from pydrake.solvers import Solve
 
 from coop_drake.errors import ConfigurationError, UnreachableGraspError
 from coop_drake.plant.cooperative_plant import CooperativePlant, arm_controller_plant
+from coop_drake.config.plant_description import PlantDescription, describe_plant
 from coop_drake.config.scenario import Scenario, ScenarioError
 
 __all__ = [
@@ -181,7 +182,7 @@ def solve_tool_ik(
 
 
 def solve_arm_ik(
-    scenario: Scenario,
+    scenario: Scenario | PlantDescription,
     i: int,
     X_WGrasp: RigidTransform,
     plant=None,
@@ -192,7 +193,7 @@ def solve_arm_ik(
     the scenario's arm: its controller plant, nominal posture, tool body and name).
 
     Args:
-        scenario: the scenario.
+        scenario: the scenario, or its :class:`~coop_drake.config.plant_description.PlantDescription`.
         i: arm index.
         X_WGrasp: the required tool pose in the world.
         plant: arm i's controller plant (built if None).
@@ -209,33 +210,38 @@ def solve_arm_ik(
         UnreachableGraspError: naming the arm, if no solution closes the chain
             within the tolerances and the joint limits.
     """
-    arm = scenario.arms[i]
+    description = describe_plant(scenario, validate=False)
+    arm = description.arms[i]
     if plant is None:
-        plant = arm_controller_plant(scenario, i)
+        plant = arm_controller_plant(description, i)
     n = plant.num_positions()
-    q_nom = np.asarray(arm.nominal_q, dtype=float) if len(arm.nominal_q) else np.zeros(n)
+    q_nom = arm.nominal_q if len(arm.nominal_q) else np.zeros(n)
     if q_nom.shape != (n,):
         raise ScenarioError(f"arm {arm.name!r}: nominal_q has {q_nom.size} entries but the arm has {n} joints")
     return solve_tool_ik(plant, X_WGrasp, q_nom, tool_body=arm.tool_body, name=arm.name,
                          num_restarts=num_restarts, seed=seed)
 
 
-def solve_initial_configuration(scenario: Scenario, X_WLoad: RigidTransform | None = None) -> InitialConfiguration:
+def solve_initial_configuration(scenario: Scenario | PlantDescription, X_WLoad: RigidTransform | None = None,
+                                arm_plants=None) -> InitialConfiguration:
     """Solves every arm's joints so each tool frame coincides with its grasp frame.
 
     Args:
-        scenario: the scenario.
+        scenario: the scenario, or its :class:`~coop_drake.config.plant_description.PlantDescription`.
         X_WLoad: load pose; the scenario's ``load.initial_pose`` if None.
+        arm_plants: per arm, its controller plant (built if None; a
+            :class:`~coop_drake.plant.cooperative_plant.CooperativePlant` holds them).
 
     Raises:
         UnreachableGraspError: naming the first arm that cannot reach its grasp.
     """
+    description = describe_plant(scenario, validate=False)
     if X_WLoad is None:
-        X_WLoad = scenario.load.initial_pose.to_rigid_transform()
+        X_WLoad = description.X_WLoad
     q_arms, ep, eo = [], [], []
-    for i, arm in enumerate(scenario.arms):
-        X_WG = X_WLoad @ arm.grasp_pose.to_rigid_transform()
-        q, e_p, e_o = solve_arm_ik(scenario, i, X_WG)
+    for i, arm in enumerate(description.arms):
+        X_WG = X_WLoad @ arm.X_LoadTool
+        q, e_p, e_o = solve_arm_ik(description, i, X_WG, plant=None if arm_plants is None else arm_plants[i])
         q_arms.append(q)
         ep.append(e_p)
         eo.append(e_o)

@@ -294,9 +294,7 @@ def _force_error_norms(log) -> np.ndarray:
 
 def _joint_limits(sim) -> dict:
     """The stacked position and velocity limits of the arms' models and the actuator effort limits."""
-    from coop_drake.plant.cooperative_plant import arm_controller_plant
-
-    plants = [arm_controller_plant(sim.scenario, i) for i in range(sim.cooperative_plant.k)]
+    plants = sim.cooperative_plant.arm_plants
     return {"q_lower": np.concatenate([p.GetPositionLowerLimits() for p in plants]),
             "q_upper": np.concatenate([p.GetPositionUpperLimits() for p in plants]),
             "qdot": np.concatenate([p.GetVelocityUpperLimits() for p in plants]),

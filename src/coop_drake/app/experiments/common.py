@@ -127,8 +127,6 @@ def lyapunov_function(sim: CooperativeSimulation, log: SimulationLog, *, true_lo
     Raises:
         ExperimentError: an adaptation gain is zero (Γ infinite: V is not defined).
     """
-    from coop_drake.plant.cooperative_plant import arm_controller_plant
-
     g = sim.controller.gains
     if np.any(np.diag(g.adaptation_r) <= 0) or np.any(np.diag(g.adaptation_o) <= 0):
         raise ExperimentError("V of eq. (54) needs positive definite adaptation gains (Γ = gain⁻¹)")
@@ -153,7 +151,7 @@ def lyapunov_function(sim: CooperativeSimulation, log: SimulationLog, *, true_lo
     Pt_o = P[:, nr:] - P_o_true
 
     scenario = sim.scenario
-    plants = [arm_controller_plant(scenario, i) for i in range(sim.cooperative_plant.k)]
+    plants = sim.cooperative_plant.arm_plants
     contexts = [p.CreateDefaultContext() for p in plants]
     slices = sim.cooperative_plant.q_slices
     rho_r = w[:, None] * s_r
@@ -257,8 +255,6 @@ def redundancy_cost_rate_parts(sim: CooperativeSimulation, log: SimulationLog) -
     """
     from pydrake.multibody.tree import JacobianWrtVariable
 
-    from coop_drake.plant.cooperative_plant import arm_controller_plant
-
     g = sim.controller.gains
     n = sim.cooperative_plant.n
     x = log["arm_state"].values
@@ -266,9 +262,9 @@ def redundancy_cost_rate_parts(sim: CooperativeSimulation, log: SimulationLog) -
     null = np.zeros((q.shape[0], sim.cooperative_plant.k))
     rng = np.zeros_like(null)
     for i, sl in enumerate(sim.cooperative_plant.q_slices):
-        plant = arm_controller_plant(sim.scenario, i)
+        plant = sim.cooperative_plant.arm_plants[i]
         context = plant.CreateDefaultContext()
-        tool = plant.GetFrameByName("tool")
+        tool = plant.GetFrameByName(sim.cooperative_plant.description.arms[i].tool_body)
         for j in range(q.shape[0]):
             plant.SetPositions(context, q[j, sl])
             J = plant.CalcJacobianSpatialVelocity(context, JacobianWrtVariable.kV, tool, [0, 0, 0],

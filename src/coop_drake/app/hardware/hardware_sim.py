@@ -151,7 +151,8 @@ def run_hardware_sim(hw: HardwareSim, duration: float | None = None, *, realtime
     simulator = Simulator(hw.diagram)
     context = simulator.get_mutable_context()
     plant_context = hw.handle.plant.GetMyMutableContextFromRoot(context)
-    set_initial_configuration(hw.handle, plant_context, solve_initial_configuration(scenario))
+    set_initial_configuration(hw.handle, plant_context, solve_initial_configuration(
+        hw.handle.description, arm_plants=hw.handle.arm_plants))
     simulator.Initialize()
     pub_contexts = [p.GetMyContextFromRoot(context) for p in hw.publishers]
     subscribers = [(s, s.GetMyMutableContextFromRoot(context)) for s in hw.subscribers]
