@@ -458,7 +458,7 @@ def test_nominal_q_is_checked_against_the_joint_limits(tmp_path, nominal_q, matc
 def test_the_checked_joint_order_is_the_arm_plants():
     """The config layer reads the limits from its own parse of the model (base floating):
     the same joints, in the same order and with the same limits as the arm's plant."""
-    from coop_drake.config.scenario import _model_info
+    from coop_drake.config.model_checks import _model_info
     from coop_drake.plant.cooperative_plant import arm_controller_plant
     from coop_drake.plant.joint_limits import arm_joint_limits
 

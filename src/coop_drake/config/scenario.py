@@ -17,7 +17,6 @@ existing files.
 
 
 
-import contextlib
 import dataclasses
 import difflib
 import math
@@ -27,7 +26,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
@@ -43,14 +41,12 @@ from coop_drake.config.pose_schema import (
     Rpy,
     rotation_rpy_deg,
 )
-from coop_drake.config.model_files import (
-    check_package_references,
-    environment_packages,
-    make_parser,
-    model_path,
-    scenario_path,
-)
+from coop_drake.config.model_checks import (GRASP_MARGIN, MAX_GRASP_DISTANCE, model_errors, check_scenario_models,
+                                            describe_frames, load_geometry_bounds)
+from coop_drake.config.model_files import environment_packages, make_parser, model_path, scenario_path
 from coop_drake.config.trajectory_config import TrajectoryConfig
+from coop_drake.config.yaml_loading import (check_scalar, field_types, tagged_choice, wrong_type,
+                                            load_yaml_unique_keys)
 
 __all__ = [
     "Pose", "ArmSpec", "LoadSpec", "Scenario", "ScenarioError", "load_scenario", "scenario_parser", "MAX_TIME_STEP",
@@ -66,10 +62,6 @@ __all__ = [
 MAX_TIME_STEP = 0.002
 #: Two arm bases closer than this (m) are taken to coincide.
 MIN_BASE_SEPARATION = 0.05
-#: A grasp point may lie this far (m, per axis) outside the load geometry's bounding box.
-GRASP_MARGIN = 0.02
-#: For a load body without any geometry: largest grasp distance (m) from its COM.
-MAX_GRASP_DISTANCE = 0.5
 #: Default mass (kg) of the tool body added at an arm's ``tool_frame``.
 DEFAULT_TOOL_MASS = 0.05
 #: The added tool body is a uniform solid sphere of this radius (m) centred on the tool
@@ -334,7 +326,7 @@ class Scenario:
 
     def _model_path(self, reference: str, owner: str, missing: str) -> str:
         """Resolves a model reference with the scenario's packages; errors start with ``owner`` / ``missing``."""
-        with _model_errors(f"{self._label()}: {owner}", f"{self._label()}: {missing}"):
+        with model_errors(f"{self._label()}: {owner}", f"{self._label()}: {missing}"):
             return model_path(reference, self.base_dir, self.package_folders())
 
     def arm_model_path(self, i: int) -> str:
@@ -412,333 +404,9 @@ class Scenario:
             raise ScenarioError(f"{self._label()}: {e}") from None
 
     def _check_models(self, label: str) -> None:
-        """Masses of the arm and load bodies, the arms' tool frames, the load's COM, grasp points on the load."""
-        packages = self.package_folders()
-        for i, arm in enumerate(self.arms):
-            path = self.arm_model_path(i)
-            where = f"{label}: arm {arm.name!r} (model {arm.model!r}, file {path!r})"
-            info = _model_info(path, "", packages, where)
-            base = arm.base_body or info.first_body
-            for body, m in info.masses.items():
-                if math.isfinite(m) and m > 0:
-                    continue
-                joint, kind = info.inboard.get(body, ("", ""))
-                if m == 0 and (body == base or kind == "weld"):
-                    continue  # a massless body rigidly welded to its parent: zero parameters
-                if m == 0 and joint:
-                    raise ScenarioError(
-                        f"{where}: body {body!r} has mass 0 kg but moves on joint {joint!r} ({kind}); only a body "
-                        "welded to its parent (a fixed joint) may be massless"
-                    )
-                raise ScenarioError(f"{where}: body {body!r} has mass {m:g} kg; every arm body needs a finite mass > 0")
-            if info.warnings:
-                raise ScenarioError(f"{where}: invalid inertia: {info.warnings[0]}")
-            _check_tool_frame(arm, info, where)
-            _check_nominal_q(arm, info, f"{label}: arm {arm.name!r}")
-        lpath = self.load_model_path()
-        info = _model_info(lpath, self.load.body, packages, f"{label}: load (model {self.load.model!r})")
-        where = f"{label}: load (model {self.load.model!r}, body {self.load.body!r})"
-        if info.error:
-            raise ScenarioError(f"{where}: {info.error}")
-        m = info.masses.get(self.load.body, math.nan)
-        if not (math.isfinite(m) and m > 0):
-            raise ScenarioError(f"{where}: mass is {m:g} kg; the load needs a finite mass > 0")
-        if info.warnings:
-            raise ScenarioError(f"{where}: invalid inertia: {info.warnings[0]}")
-        if np.linalg.norm(info.com) > 1e-6:
-            raise ScenarioError(
-                f"{where}: the body frame origin must be the centre of mass; the COM is at "
-                f"{np.round(info.com, 6).tolist()} m in the body frame"
-            )
-        for arm in self.arms:
-            p = np.asarray(arm.grasp_pose.xyz, dtype=float)
-            if info.bounds is not None:
-                lo, hi = info.bounds[0] - GRASP_MARGIN, info.bounds[1] + GRASP_MARGIN
-                if np.any(p < lo) or np.any(p > hi):
-                    raise ScenarioError(
-                        f"{label}: arm {arm.name!r}: grasp_pose.xyz {p.tolist()} is off the load: a grasp point must lie "
-                        f"within the load geometry's bounding box enlarged by {GRASP_MARGIN} m, "
-                        f"x in [{lo[0]:.3f}, {hi[0]:.3f}], y in [{lo[1]:.3f}, {hi[1]:.3f}], z in [{lo[2]:.3f}, {hi[2]:.3f}] m (load frame)"
-                    )
-            elif np.linalg.norm(p) > MAX_GRASP_DISTANCE:
-                raise ScenarioError(
-                    f"{label}: arm {arm.name!r}: grasp_pose.xyz {p.tolist()} is {np.linalg.norm(p):.3f} m from the load's "
-                    f"centre of mass; a load without geometry allows at most {MAX_GRASP_DISTANCE} m"
-                )
-
-
-@contextlib.contextmanager
-def _model_errors(where: str, missing: str):
-    """Re-raises a missing file (FileNotFoundError) as ScenarioError after ``missing``, and a
-    MissingPackageError with ``where`` in front (same class: ``coop-drake list`` tells them apart)."""
-    try:
-        yield
-    except FileNotFoundError as e:
-        raise ScenarioError(f"{missing}: {e}") from None
-    except MissingPackageError as e:
-        raise MissingPackageError(f"{where}: {e}", package=e.package) from None
-
-
-def describe_frames(bodies, frames) -> str:
-    """``"bodies: a, b; other frames: c"``: the names a tool_frame may take, for error messages."""
-    others = [f for f in frames if f not in set(bodies)]
-    return f"bodies: {', '.join(bodies) or 'none'}; other frames: {', '.join(others) or 'none'}"
-
-
-def _check_tool_frame(arm: ArmSpec, info: "_ModelInfo", where: str) -> None:
-    """The arm's tool: an existing tool body and sensor joint, or a tool_frame to add them at (see ArmSpec)."""
-    bodies = list(info.masses)
-    if arm.tool_frame:
-        if arm.tool_frame not in info.frames:
-            raise ScenarioError(
-                f"{where}: tool_frame {arm.tool_frame!r} is not a body or frame of the model; "
-                f"{describe_frames(bodies, info.frames)}"
-            )
-        for kind, name, present in (("body", arm.tool_body, bodies), ("joint", arm.sensor_joint, info.joints)):
-            if name in present:
-                raise ScenarioError(
-                    f"{where}: the model already has a {kind} {name!r}, so no tool can be added at tool_frame "
-                    f"{arm.tool_frame!r}: remove tool_frame to use the model's own tool, or rename the added "
-                    f"{kind} with {'tool_body' if kind == 'body' else 'sensor_joint'}"
-                )
-        return
-    hint = (f"give the frame to mount a tool on with tool_frame (and tool_offset); "
-            f"{describe_frames(bodies, info.frames)}")
-    if arm.tool_body not in bodies:
-        raise ScenarioError(f"{where}: the model has no tool body {arm.tool_body!r}: {hint}")
-    if arm.sensor_joint not in info.joints:
-        raise ScenarioError(f"{where}: the model has no sensor joint {arm.sensor_joint!r} (a fixed joint to the tool "
-                            f"body): {hint}")
-
-
-def _check_nominal_q(arm: ArmSpec, info: "_ModelInfo", where: str) -> None:
-    """The arm's nominal_q (if given): one entry per joint of the model, each within its joint's limits."""
-    if not arm.nominal_q:
-        return
-    if len(arm.nominal_q) != len(info.positions):
-        names = ", ".join(name for name, *_ in info.positions)
-        raise ScenarioError(f"{where}.nominal_q has {len(arm.nominal_q)} entries but the arm (model {arm.model!r}) has "
-                            f"{len(info.positions)} joints: {names}")
-    for j, (q, (joint, lower, upper, unit)) in enumerate(zip(arm.nominal_q, info.positions)):
-        if not lower <= q <= upper:
-            raise ScenarioError(
-                f"{where}.nominal_q[{j}] = {q:g} {unit} for joint {joint!r} is outside the joint's limits "
-                f"[{lower:g}, {upper:g}] {unit} (model {arm.model!r})"
-            )
-
-
-@dataclass
-class _ModelInfo:
-    """What the checks read from a parsed model file.
-
-    Attributes:
-        masses: body name -> mass (kg); a non-positive mass in the file wins
-            over Drake's replacement.
-        warnings: Drake's parser warnings about masses or inertias.
-        com: the named body's centre of mass in its frame (zeros if none).
-        bounds: the named body's geometry bounding box (see load_geometry_bounds).
-        error: why the named body is missing ('' if found or none named).
-        first_body: the model's first body (the default base).
-        inboard: body name -> (joint name, joint type name) of its inboard joint
-            in the model ('quaternion_floating' for a body without one).
-        frames: the names of all frames of the model (body frames included).
-        joints: the names of the model's joints.
-        positions: the model's 1-DOF joints in the order of their positions (the
-            arm's joint order: a base welded to the world instead of floating, as
-            in the plants built from the scenario, leaves it unchanged), each as
-            (joint name, lower limit, upper limit, unit 'rad' or 'm').
-    """
-
-    masses: dict
-    warnings: list
-    com: np.ndarray
-    bounds: typing.Optional[tuple]
-    error: str = ""
-    first_body: str = ""
-    inboard: dict = field(default_factory=dict)
-    frames: list = field(default_factory=list)
-    joints: list = field(default_factory=list)
-    positions: list = field(default_factory=list)
-
-
-def _shape_corners(shape) -> typing.Optional[np.ndarray]:
-    """Corners (or vertices) of a shape's bounding volume in its geometry frame; None if unknown."""
-    from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
-
-    if isinstance(shape, Box):
-        h = np.array([shape.width(), shape.depth(), shape.height()]) / 2
-    elif isinstance(shape, Cylinder):
-        h = np.array([shape.radius(), shape.radius(), shape.length() / 2])
-    elif isinstance(shape, Sphere):
-        h = np.full(3, shape.radius())
-    elif isinstance(shape, Ellipsoid):
-        h = np.array([shape.a(), shape.b(), shape.c()])
-    elif isinstance(shape, Capsule):
-        h = np.array([shape.radius(), shape.radius(), shape.length() / 2 + shape.radius()])
-    elif isinstance(shape, (Mesh, Convex)):
-        try:
-            hull = shape.GetConvexHull()
-            return np.array([hull.vertex(i) for i in range(hull.num_vertices())])
-        except Exception:  # noqa: BLE001 - unreadable mesh: no bound from it
-            return None
-    else:
-        return None
-    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
-    return signs * h
-
-
-def load_geometry_bounds(plant, scene_graph, body) -> typing.Optional[tuple]:
-    """(lo, hi) of the axis-aligned bounding box, in the body frame, of a body's visual and
-    collision geometry; None if it has none (or none of a known shape)."""
-    inspector = scene_graph.model_inspector()
-    points = []
-    for gid in list(plant.GetVisualGeometriesForBody(body)) + list(plant.GetCollisionGeometriesForBody(body)):
-        corners = _shape_corners(inspector.GetShape(gid))
-        if corners is None:
-            continue
-        X = inspector.GetPoseInFrame(gid)
-        points.append(corners @ X.rotation().matrix().T + X.translation())
-    if not points:
-        return None
-    pts = np.vstack(points)
-    return pts.min(axis=0), pts.max(axis=0)
-
-
-def _file_masses(path: str) -> dict:
-    """Link masses as written in an SDF/URDF file (so a negative mass is seen before Drake replaces it)."""
-    import xml.etree.ElementTree as ET
-
-    try:
-        root = ET.parse(path).getroot()
-    except (ET.ParseError, OSError):
-        return {}
-    out = {}
-    for link in root.iter("link"):
-        mass = link.find("inertial/mass")
-        if mass is None:
-            continue
-        text = mass.get("value") if mass.get("value") is not None else mass.text
-        try:
-            out[link.get("name", "?")] = float(text)
-        except (TypeError, ValueError):
-            out[link.get("name", "?")] = math.nan
-    return out
-
-
-_MODEL_INFO_CACHE: dict = {}
-
-
-def _model_info(path: str, body_name: str, packages: dict, where: str) -> _ModelInfo:
-    """Parses a model file once (cached by path, modification time, body and packages) and reads its facts.
-
-    ``where`` starts the error messages (a package URL in the file that does
-    not resolve, a file Drake cannot parse).
-    """
-    import logging
-
-    from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
-    from pydrake.systems.framework import DiagramBuilder
-
-    key = (os.path.abspath(path), os.stat(path).st_mtime_ns, body_name, tuple(sorted(packages.items())))
-    if key in _MODEL_INFO_CACHE:
-        return _MODEL_INFO_CACHE[key]
-    with _model_errors(where, where):
-        check_package_references(path, packages)
-    warnings: list = []
-
-    class _Catch(logging.Handler):
-        def emit(self, record):
-            msg = record.getMessage()
-            if "inertia" in msg or "mass" in msg:
-                warnings.append(msg.strip())
-
-    handler = _Catch(level=logging.WARNING)
-    drake_logger = logging.getLogger("drake")
-    drake_logger.addHandler(handler)
-    try:
-        plant, scene_graph = AddMultibodyPlantSceneGraph(DiagramBuilder(), 0.0)
-        parser = make_parser(plant, packages, auto_renaming=False)  # MissingPackageError: Drake has no package map
-        try:
-            instances = parser.AddModels(path)
-        except Exception as e:  # noqa: BLE001 - Drake's parser error, reported with the file
-            raise ScenarioError(f"{where}: model file {path!r} cannot be parsed: {e}") from None
-        plant.Finalize()
-    finally:
-        drake_logger.removeHandler(handler)
-    context = plant.CreateDefaultContext()
-    masses, inboard, frames, joints, positions = {}, {}, [], [], []
-    for inst in instances:
-        for b in plant.GetBodyIndices(inst):
-            bd = plant.get_body(b)
-            masses[bd.name()] = float(bd.default_mass())
-        frames += [plant.get_frame(f).name() for f in plant.GetFrameIndices(inst)]
-        for j in plant.GetJointIndices(inst):  # includes the floating joints Finalize adds to free bodies
-            joint = plant.get_joint(j)
-            inboard[joint.child_body().name()] = (joint.name(), joint.type_name())
-            if not joint.is_ephemeral():
-                joints.append(joint.name())
-            if joint.num_positions() == 1:
-                positions.append((joint.position_start(), joint.name(), float(joint.position_lower_limits()[0]),
-                                  float(joint.position_upper_limits()[0]),
-                                  "m" if joint.type_name() == "prismatic" else "rad"))
-    for name, m in _file_masses(path).items():  # what the file says wins over Drake's replacement
-        if name in masses and not (math.isfinite(m) and m > 0):
-            masses[name] = m
-    com, bounds, error = np.zeros(3), None, ""
-    if body_name:
-        if not any(plant.HasBodyNamed(body_name, inst) for inst in instances):
-            error = f"the model has no body {body_name!r}"
-        else:
-            body = plant.GetBodyByName(body_name)
-            com = np.array(body.CalcSpatialInertiaInBodyFrame(context).get_com())
-            bounds = load_geometry_bounds(plant, scene_graph, body)
-    first = plant.GetBodyIndices(instances[0]) if instances else []
-    info = _ModelInfo(masses=masses, warnings=warnings, com=com, bounds=bounds, error=error,
-                      first_body=plant.get_body(first[0]).name() if len(first) else "",
-                      inboard=inboard, frames=frames, joints=joints,
-                      positions=[entry[1:] for entry in sorted(positions)])
-    _MODEL_INFO_CACHE[key] = info
-    return info
-
-
-def _field_types(cls) -> dict[str, typing.Any]:
-    hints = typing.get_type_hints(cls)
-    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
-
-
-def _type_name(value) -> str:
-    return {dict: "a mapping", list: "a list", str: "a string", bool: "a boolean", int: "an integer",
-            float: "a number", type(None): "empty (null)"}.get(type(value), type(value).__name__)
-
-
-def _wrong_type(source: str, where: str, expected: str, value) -> ScenarioError:
-    shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:57] + "..."
-    return ScenarioError(f"{source}: {where or 'the top level'} must be {expected}, got {shown} ({_type_name(value)})")
-
-
-def _check_scalar(data, schema, where: str, source: str) -> None:
-    """Rejects a value that Drake's loader would not convert to ``schema``, with a readable message."""
-    if schema is float:
-        if isinstance(data, bool) or isinstance(data, (list, dict)) or data is None:
-            raise _wrong_type(source, where, "a number", data)
-        if isinstance(data, str):  # YAML 1.1 reads 1e-3 as a string; Drake converts it
-            try:
-                float(data)
-            except ValueError:
-                raise _wrong_type(source, where, "a number", data) from None
-    elif schema is int:
-        ok = isinstance(data, int) and not isinstance(data, bool)
-        if isinstance(data, str):
-            try:
-                int(data)
-                ok = True
-            except ValueError:
-                ok = False
-        if not ok:
-            raise _wrong_type(source, where, "an integer", data)
-    elif schema is str:
-        if isinstance(data, (list, dict)) or data is None:
-            raise _wrong_type(source, where, "a string", data)
+        """Masses of the arm and load bodies, the arms' tool frames, the load's COM, grasp points on the load
+        (:func:`coop_drake.config.model_checks.check_scenario_models`)."""
+        check_scenario_models(self, label)
 
 
 def _check_keys(data, schema, where: str, source: str) -> None:
@@ -747,15 +415,15 @@ def _check_keys(data, schema, where: str, source: str) -> None:
         args = [a for a in typing.get_args(schema) if a is not type(None)]
         if data is None:
             return
-        schema = args[0] if len(args) == 1 else _tagged_choice(data, args, where, source)
+        schema = args[0] if len(args) == 1 else tagged_choice(data, args, where, source)
     if dataclasses.is_dataclass(schema):
         if data is None:
             return
         if not isinstance(data, dict):
-            raise _wrong_type(source, where, "a mapping (key: value)", data)
+            raise wrong_type(source, where, "a mapping (key: value)", data)
         if schema is Pose and set(data) & set(PROJECT_POSE_KEYS) and set(data) & set(TRANSFORM_POSE_KEYS):
             raise ScenarioError(f"{source}: {_mixed_pose_message(where or 'the pose')}")
-        types = _field_types(schema)
+        types = field_types(schema)
         for key, value in data.items():
             if schema is Scenario and key in _LOADER_FIELDS:
                 raise ScenarioError(
@@ -772,81 +440,19 @@ def _check_keys(data, schema, where: str, source: str) -> None:
     elif typing.get_origin(schema) is dict:
         key_type, value_type = typing.get_args(schema)
         if not isinstance(data, dict):
-            raise _wrong_type(source, where, "a mapping (key: value)", data)
+            raise wrong_type(source, where, "a mapping (key: value)", data)
         for key, value in data.items():
-            _check_scalar(key, key_type, f"{where} key {key!r}", source)
+            check_scalar(key, key_type, f"{where} key {key!r}", source)
             _check_keys(value, value_type, f"{where}.{key}", source)
     elif typing.get_origin(schema) is list:
         (item,) = typing.get_args(schema)
         if not isinstance(data, list):
             inner = {float: "numbers", int: "integers", str: "strings"}.get(item, "entries")
-            raise _wrong_type(source, where, f"a list of {inner}", data)
+            raise wrong_type(source, where, f"a list of {inner}", data)
         for i, value in enumerate(data):
             _check_keys(value, item, f"{where}[{i}]", source)
     else:
-        _check_scalar(data, schema, where, source)
-
-
-def _tagged_choice(data, choices, where: str, source: str):
-    """The dataclass of ``choices`` that the YAML tag of ``data`` names (``!Rpy`` -> ``Rpy``)."""
-    tag = getattr(data, "yaml_tag", None)
-    names = {f"!{c.__name__}": c for c in choices}
-    if tag in names:
-        return names[tag]
-    got = f"the tag {tag}" if tag else "no tag"
-    raise ScenarioError(f"{source}: {where} needs one of the tags {', '.join(names)} (Drake's schema.Rotation), "
-                        f"e.g. {where.rsplit('.', 1)[-1]}: !Rpy {{deg: [0, 0, 90]}}; got {got}")
-
-
-class _TaggedMapping(dict):
-    """A YAML mapping written with a local tag (``!Rpy {deg: [...]}``): the dict and its ``yaml_tag``."""
-
-    yaml_tag = None
-
-
-class _UniqueKeyLoader(yaml.SafeLoader):
-    """PyYAML's SafeLoader, except that a mapping with a repeated key is an error.
-
-    SafeLoader silently keeps the last value of a repeated key (and so would
-    Drake's ``yaml_load_typed``). Keys brought in by a merge (``<<: *anchor``) may
-    be overridden as YAML intends; only keys written twice in one mapping fail, with
-    a ScenarioError naming the key and both lines (the caller adds the file).
-    """
-
-    def construct_mapping(self, node, deep=False):
-        if isinstance(node, yaml.MappingNode):
-            seen = {}
-            for key_node, _ in node.value:
-                if key_node.tag == "tag:yaml.org,2002:merge":
-                    continue
-                key = self.construct_object(key_node, deep=True)
-                try:
-                    hash(key)
-                except TypeError:  # an unhashable key: SafeLoader reports it
-                    continue
-                line = key_node.start_mark.line + 1
-                if key in seen:
-                    raise ScenarioError(
-                        f"line {line}: duplicate key {key!r} (first given on line {seen[key]}); each key may appear "
-                        "only once in a mapping (YAML would silently keep the last value)"
-                    )
-                seen[key] = line
-        return super().construct_mapping(node, deep=deep)
-
-    def construct_tagged(self, tag_suffix: str, node):
-        """A node with a local tag (``!Rpy``): a mapping kept with its tag (checked by the schema walk)."""
-        if isinstance(node, yaml.MappingNode):
-            data = _TaggedMapping(self.construct_mapping(node, deep=True))
-        elif isinstance(node, yaml.ScalarNode) and node.value == "":  # ``!Identity`` alone
-            data = _TaggedMapping()
-        else:
-            raise ScenarioError(f"line {node.start_mark.line + 1}: the tag !{tag_suffix} must be followed by a "
-                                "mapping, e.g. !Rpy {deg: [0, 0, 90]}")
-        data.yaml_tag = f"!{tag_suffix}"
-        return data
-
-
-_UniqueKeyLoader.add_multi_constructor("!", _UniqueKeyLoader.construct_tagged)
+        check_scalar(data, schema, where, source)
 
 
 def _check_required_keys(raw: dict, source: str) -> None:
@@ -882,20 +488,6 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     with open(path, encoding="utf-8") as f:
         text = f.read()
     return scenario_from_yaml(text, path, os.path.dirname(path), os.path.splitext(os.path.basename(path))[0])
-
-
-def load_yaml_unique_keys(text: str, source: str):
-    """Parses YAML text (PyYAML's safe loader) refusing a key given twice in one mapping.
-
-    Raises:
-        ScenarioError: a duplicate key (both lines named) or invalid YAML, after ``source``.
-    """
-    try:
-        return yaml.load(text, Loader=_UniqueKeyLoader)
-    except ScenarioError as e:  # a duplicate key
-        raise ScenarioError(f"{source}: {e}") from None
-    except yaml.YAMLError as e:
-        raise ScenarioError(f"{source}: not valid YAML: {e}") from None
 
 
 def scenario_from_yaml(text: str, source: str, base_dir: str = "", default_name: str = "") -> Scenario:

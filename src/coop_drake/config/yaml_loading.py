@@ -1,0 +1,131 @@
+"""Reading a scenario's YAML: a loader that refuses repeated keys, and the type checks of the schema walk.
+
+:func:`load_yaml_unique_keys` parses the text (PyYAML's safe loader, local tags such as
+``!Rpy`` kept with their mapping); the helpers below turn a value that Drake's
+``yaml_load_typed`` would not convert into a message naming the key, what it must be
+and what it is (:func:`coop_drake.config.scenario.scenario_from_yaml` walks the schema
+with them).
+"""
+
+import dataclasses
+import typing
+
+import yaml
+
+from coop_drake.errors import ScenarioError
+
+
+def field_types(cls) -> dict[str, typing.Any]:
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+
+
+def type_name(value) -> str:
+    return {dict: "a mapping", list: "a list", str: "a string", bool: "a boolean", int: "an integer",
+            float: "a number", type(None): "empty (null)"}.get(type(value), type(value).__name__)
+
+
+def wrong_type(source: str, where: str, expected: str, value) -> ScenarioError:
+    shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:57] + "..."
+    return ScenarioError(f"{source}: {where or 'the top level'} must be {expected}, got {shown} ({type_name(value)})")
+
+
+def check_scalar(data, schema, where: str, source: str) -> None:
+    """Rejects a value that Drake's loader would not convert to ``schema``, with a readable message."""
+    if schema is float:
+        if isinstance(data, bool) or isinstance(data, (list, dict)) or data is None:
+            raise wrong_type(source, where, "a number", data)
+        if isinstance(data, str):  # YAML 1.1 reads 1e-3 as a string; Drake converts it
+            try:
+                float(data)
+            except ValueError:
+                raise wrong_type(source, where, "a number", data) from None
+    elif schema is int:
+        ok = isinstance(data, int) and not isinstance(data, bool)
+        if isinstance(data, str):
+            try:
+                int(data)
+                ok = True
+            except ValueError:
+                ok = False
+        if not ok:
+            raise wrong_type(source, where, "an integer", data)
+    elif schema is str:
+        if isinstance(data, (list, dict)) or data is None:
+            raise wrong_type(source, where, "a string", data)
+
+
+def tagged_choice(data, choices, where: str, source: str):
+    """The dataclass of ``choices`` that the YAML tag of ``data`` names (``!Rpy`` -> ``Rpy``)."""
+    tag = getattr(data, "yaml_tag", None)
+    names = {f"!{c.__name__}": c for c in choices}
+    if tag in names:
+        return names[tag]
+    got = f"the tag {tag}" if tag else "no tag"
+    raise ScenarioError(f"{source}: {where} needs one of the tags {', '.join(names)} (Drake's schema.Rotation), "
+                        f"e.g. {where.rsplit('.', 1)[-1]}: !Rpy {{deg: [0, 0, 90]}}; got {got}")
+
+
+class _TaggedMapping(dict):
+    """A YAML mapping written with a local tag (``!Rpy {deg: [...]}``): the dict and its ``yaml_tag``."""
+
+    yaml_tag = None
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """PyYAML's SafeLoader, except that a mapping with a repeated key is an error.
+
+    SafeLoader silently keeps the last value of a repeated key (and so would
+    Drake's ``yaml_load_typed``). Keys brought in by a merge (``<<: *anchor``) may
+    be overridden as YAML intends; only keys written twice in one mapping fail, with
+    a ScenarioError naming the key and both lines (the caller adds the file).
+    """
+
+    def construct_mapping(self, node, deep=False):
+        if isinstance(node, yaml.MappingNode):
+            seen = {}
+            for key_node, _ in node.value:
+                if key_node.tag == "tag:yaml.org,2002:merge":
+                    continue
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    hash(key)
+                except TypeError:  # an unhashable key: SafeLoader reports it
+                    continue
+                line = key_node.start_mark.line + 1
+                if key in seen:
+                    raise ScenarioError(
+                        f"line {line}: duplicate key {key!r} (first given on line {seen[key]}); each key may appear "
+                        "only once in a mapping (YAML would silently keep the last value)"
+                    )
+                seen[key] = line
+        return super().construct_mapping(node, deep=deep)
+
+    def construct_tagged(self, tag_suffix: str, node):
+        """A node with a local tag (``!Rpy``): a mapping kept with its tag (checked by the schema walk)."""
+        if isinstance(node, yaml.MappingNode):
+            data = _TaggedMapping(self.construct_mapping(node, deep=True))
+        elif isinstance(node, yaml.ScalarNode) and node.value == "":  # ``!Identity`` alone
+            data = _TaggedMapping()
+        else:
+            raise ScenarioError(f"line {node.start_mark.line + 1}: the tag !{tag_suffix} must be followed by a "
+                                "mapping, e.g. !Rpy {deg: [0, 0, 90]}")
+        data.yaml_tag = f"!{tag_suffix}"
+        return data
+
+
+_UniqueKeyLoader.add_multi_constructor("!", _UniqueKeyLoader.construct_tagged)
+
+
+def load_yaml_unique_keys(text: str, source: str):
+    """Parses YAML text (PyYAML's safe loader) refusing a key given twice in one mapping.
+
+    Raises:
+        ScenarioError: a duplicate key (both lines named) or invalid YAML, after ``source``.
+    """
+    try:
+        return yaml.load(text, Loader=_UniqueKeyLoader)
+    except ScenarioError as e:  # a duplicate key
+        raise ScenarioError(f"{source}: {e}") from None
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{source}: not valid YAML: {e}") from None
