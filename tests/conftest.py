@@ -14,6 +14,16 @@ import coop_drake
 #: Environment variable the tests read for Drake's ``drake_models`` folder (else
 #: ``../shared/drake_models`` beside the repository, as in the CI clone).
 DRAKE_MODELS_TEST_ENV = "COOP_DRAKE_TEST_DRAKE_MODELS"
+
+
+def law_engines() -> dict:
+    """The two implementations of the adaptive law a test injects into the controller
+    (``engine=``): the compiled kernels and the numpy reference (the oracle)."""
+    from coop_drake.law.compiled_law import CompiledControlLaw
+    from coop_drake.law.reference_law import NumpyControlLaw
+
+    return {"compiled": CompiledControlLaw, "numpy": NumpyControlLaw}
+
 PANDA_URL = "package://drake_models/franka_description/urdf/panda_arm.urdf"
 IIWA_URL = "package://drake_models/iiwa_description/sdf/iiwa14_no_collision.sdf"
 

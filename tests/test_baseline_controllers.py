@@ -1,5 +1,6 @@
-"""The non-adaptive baselines (coop_drake.systems.baseline_controllers, coop_drake.law.baseline_laws):
-ports and sizes, a short closed loop per baseline holding the load, the scenario key, the experiment."""
+"""The non-adaptive baselines (coop_drake.law.controller_kinds, coop_drake.law.baseline_laws,
+coop_drake.systems.baseline_controllers): ports and sizes, a short closed loop per baseline holding
+the load, the scenario key and the registry, the experiment."""
 
 import json
 
@@ -12,16 +13,11 @@ from coop_drake.config.scenario import load_scenario
 from coop_drake.errors import GainError, ScenarioError
 from coop_drake.geometry.rotation import rotation_exp
 from coop_drake.law import baseline_laws as bl
-from coop_drake.law.baseline_laws import CONTROLLER_KINDS
-from coop_drake.systems.baseline_controllers import (CartesianImpedanceController, ComputedTorqueIntegralController,
-                                                     JointPdGravityController)
+from coop_drake.law.controller_kinds import CONTROLLER_KINDS, AdaptiveLaw, ControllerLaw, controller_kind
+from coop_drake.systems.baseline_controllers import ComputedTorqueIntegralController
 from coop_drake.systems.controller import AdaptiveCooperativeController
 
-BASELINES = {
-    "pd_gravity": JointPdGravityController,
-    "computed_torque_integral": ComputedTorqueIntegralController,
-    "cartesian_impedance": CartesianImpedanceController,
-}
+BASELINES = [kind for kind in CONTROLLER_KINDS if kind != "adaptive"]
 OUTPUTS = ("actuation", "load_pose_error", "reference_velocity", "velocity_error", "load_velocity_error",
            "parameter_estimates", "internal_force_integral", "internal_force_error", "null_space_residual",
            "jacobian_condition", "load_pose_disagreement", "singularity_damping", "weight")
@@ -44,7 +40,8 @@ def hold_run(request):
 def test_ports_and_sizes_match_the_adaptive_controller(hold_run):
     kind, sim, _ = hold_run
     ctl = sim.controller
-    assert type(ctl) is BASELINES[kind] and isinstance(ctl, AdaptiveCooperativeController)
+    assert type(ctl) is AdaptiveCooperativeController and type(ctl.controller_law) is CONTROLLER_KINDS[kind]
+    assert ctl.get_name() == f"{kind}_controller"
     n, k = sim.handle.n, sim.handle.k
     assert ctl.get_arm_state_input_port().size() == 2 * n
     assert ctl.get_desired_load_state_input_port().size() == 19
@@ -94,14 +91,14 @@ def test_scenario_kind_is_validated_with_a_clear_error():
     with pytest.raises(ScenarioError, match="controller.baseline.joint_frequency must be a finite number > 0"):
         sc.validate()
     assert load_scenario("two_iiwa_box").controller.kind == "adaptive"
-    assert CONTROLLER_KINDS[0] == "adaptive"
+    assert list(CONTROLLER_KINDS)[0] == "adaptive"
 
 
 def test_computed_torque_integral_freezes_the_estimates_and_integrates_e():
     sim = build_simulation(_hold("computed_torque_integral"))
     ctl = sim.controller
     assert not np.any(ctl.gains.adaptation_r) and not np.any(ctl.gains.adaptation_o)
-    assert ctl.integral_gain == load_scenario("two_iiwa_box").controller.baseline.integral_gain
+    assert ctl.controller_law.integral_gain == load_scenario("two_iiwa_box").controller.baseline.integral_gain
     from coop_drake.plant.cooperative_plant import arm_controller_plant
 
     x0 = ctl.estimator_state(ctl.CreateDefaultContext())
@@ -181,3 +178,49 @@ def test_default_kind_builds_the_adaptive_controller_and_baselines_check_their_i
 
     with pytest.raises(InputError, match=f"{type(ctl).__name__}: input port 'arm_state' has NaN/Inf"):
         ctl.get_actuation_output_port().Eval(context)
+
+
+def test_the_registry_maps_each_kind_to_its_law_and_names_the_registered_kinds_on_a_bad_one():
+    """One registry: every entry is a ControllerLaw subclass under its own ``kind``; an unknown
+    name is refused naming the field, the value and the registered kinds."""
+    assert list(CONTROLLER_KINDS) == ["adaptive", "pd_gravity", "computed_torque_integral", "cartesian_impedance"]
+    for kind, law in CONTROLLER_KINDS.items():
+        assert issubclass(law, ControllerLaw) and law.kind == kind and law.label
+        assert controller_kind(kind) is law
+    with pytest.raises(GainError, match=r"^trial 3: controller\.kind must be one of adaptive, pd_gravity, "
+                                        r"computed_torque_integral, cartesian_impedance; got 'lqr'$"):
+        controller_kind("lqr", "trial 3: controller.kind")
+    with pytest.raises(GainError, match=r"got \['adaptive'\]"):  # a list from YAML: not a name
+        controller_kind(["adaptive"])
+
+
+def test_the_adaptive_system_holds_the_adaptive_law_by_default():
+    sim = build_simulation(load_scenario("two_iiwa_box"))
+    assert type(sim.controller.controller_law) is AdaptiveLaw
+    assert sim.controller.get_name() == "adaptive_cooperative_controller"
+
+
+def test_a_new_kind_is_one_class_and_one_registry_entry(monkeypatch):
+    """The design notes' example kind (docs/design.md, "Controller kinds"), executed as written and
+    registered: the scenario accepts it, build_simulation builds the controller system holding it,
+    and its torque is the law's τ = g(q; P̂_r(0)) − K_r q̇ at the state of the run's context."""
+    import pathlib
+
+    text = (pathlib.Path(__file__).resolve().parents[1] / "docs" / "design.md").read_text()
+    start = text.index("# src/coop_drake/law/controller_kinds/gravity_hold.py")
+    namespace: dict = {}
+    exec(compile(text[start:text.index("```", start)], "design.md", "exec"), namespace)
+    law_class = namespace["GravityHoldLaw"]
+    monkeypatch.setitem(CONTROLLER_KINDS, law_class.kind, law_class)
+    sc = _hold("gravity_hold")
+    sc.validate()
+    sim = build_simulation(sc)
+    ctl = sim.controller
+    assert type(ctl.controller_law) is law_class and ctl.get_name() == "gravity_hold_controller"
+    log = run_simulation(sim, 0.05)
+    assert log.status == "completed"
+    context = ctl.GetMyContextFromRoot(sim.diagram.CreateDefaultContext())
+    x = ctl.get_arm_state_input_port().Eval(context)
+    q, qdot = x[:sim.handle.n], x[sim.handle.n:]
+    tau = ctl.get_actuation_output_port().Eval(context)
+    np.testing.assert_array_equal(tau, ctl.controller_law.nominal_gravity(q) - np.diag(ctl.gains.K_r) * qdot)

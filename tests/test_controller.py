@@ -12,6 +12,7 @@ import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia, UnitInertia
 
+from conftest import law_engines
 from coop_drake.dynamics.arm_chain import parameters_to_inertias, true_parameters
 from coop_drake.plant.arm_model import arm_chain_of
 from coop_drake.systems.controller import AdaptiveCooperativeController, InputError
@@ -223,8 +224,8 @@ def _controller_and_reference(arms, backend, case, request):
     sc, plants, chains, init, X_LT, gains, _, P_r, P_o, _ = request.getfixturevalue(arms)
     schedule, t = LITERAL_CASES[case]
     gains = dataclasses.replace(gains, weighting=schedule)
-    ctl = AdaptiveCooperativeController(plants, X_LT, P_r, P_o, gains, backend=backend)
-    assert ctl.backend == backend
+    ctl = AdaptiveCooperativeController(plants, X_LT, P_r, P_o, gains, engine=law_engines()[backend])
+    assert type(ctl.law) is law_engines()[backend]
     rng = np.random.default_rng(11)
     n, k = ctl.n, ctl.k
     R0 = init.X_WLoad.rotation().matrix()
@@ -351,7 +352,7 @@ def test_singular_posture_error_names_the_arm(setup, backend):
     """The controller re-raises the law's SingularJacobianError with the arm's name."""
     sc, plants, chains, init, X_LT, gains, ctl, P_r, P_o, rng = setup
     undamped = dataclasses.replace(gains, singularity_threshold=0.0, singularity_damping=0.0)
-    ctl0 = AdaptiveCooperativeController(plants, X_LT, P_r, P_o, undamped, backend=backend)
+    ctl0 = AdaptiveCooperativeController(plants, X_LT, P_r, P_o, undamped, engine=law_engines()[backend])
     c, _ = _fixed_context(ctl0, init)
     x = np.concatenate((init.q, np.zeros(ctl0.n)))
     x[0:7] = 0.0  # arm 'left' stretched out: joints 1, 3, 5, 7 and the load COM on one axis, rank J < 6
@@ -385,5 +386,3 @@ def test_construction_errors(setup):
         AdaptiveCooperativeController(plants, X_LT[:1], P_r, P_o, gains)
     with pytest.raises(GainError, match="different number of arms"):
         AdaptiveCooperativeController(plants[:1], X_LT[:1], P_r[: P_r.size // 2], P_o, gains)
-    with pytest.raises(ValueError, match="backend must be one of"):
-        AdaptiveCooperativeController(plants, X_LT, P_r, P_o, gains, backend="fortran")

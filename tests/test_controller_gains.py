@@ -117,7 +117,7 @@ def test_unknown_controller_key_in_yaml_is_named(tmp_path):
     with pytest.raises(ScenarioError, match="move_tme"):
         load_scenario(bad)
     bad.write_text(text.replace("duration: 6.0", "duration: -1.0"))
-    with pytest.raises(ScenarioError, match="duration must be > 0"):
+    with pytest.raises(ScenarioError, match="duration must be a finite number of seconds > 0"):
         load_scenario(bad)
 
 
@@ -214,3 +214,87 @@ def test_empty_damping_without_derived_values_is_a_clear_error(key):
 def test_derived_damping_of_the_wrong_size_is_named():
     with pytest.raises(GainError, match=r"controller\.joint_damping \(K_r\): a diagonal of length 14"):
         make_gains(ControllerConfig(), **_make_gains_arguments(derived_joint_damping=np.ones(7)))
+
+
+# --- each name and default written once: the field metadata, the registry, one constant each ---
+
+def test_the_gain_table_is_read_from_the_controller_config_fields():
+    """GAIN_NAMES is the metadata of the ControllerConfig fields (nothing written twice); the
+    ``kind`` row lists the registered kinds, the ``baseline`` and ``robust_adaptation`` rows their
+    sections' fields."""
+    from coop_drake.law.controller_kinds import CONTROLLER_KINDS
+
+    for field, row in zip(dataclasses.fields(ControllerConfig), controller_config.GAIN_NAMES):
+        assert row == controller_config.GainName(yaml_key=field.name, **field.metadata["gain_name"])
+    rows = {row.yaml_key: row for row in controller_config.GAIN_NAMES}
+    assert all(kind in rows["kind"].yaml_form for kind in CONTROLLER_KINDS)
+    for key, section in (("baseline", controller_config.BaselineConfig),
+                         ("robust_adaptation", controller_config.RobustAdaptationConfig)):
+        assert rows[key].yaml_form.startswith("{" + ", ".join(f.name for f in dataclasses.fields(section)) + "}")
+
+
+def test_error_names_of_the_gains_are_the_fields_metadata():
+    """DEFAULT_FIELD_NAMES (messages of ControllerGains.build called directly) has one entry per
+    ControllerGains field, read from the fields."""
+    from coop_drake.law.gains import DEFAULT_FIELD_NAMES
+
+    assert list(DEFAULT_FIELD_NAMES) == [f.name for f in dataclasses.fields(ControllerGains)]
+    assert DEFAULT_FIELD_NAMES["K_r"] == "K_r" and DEFAULT_FIELD_NAMES["modifications"] == "robust_adaptation"
+
+
+def test_robust_adaptation_config_is_a_plain_dataclass_with_the_modifications_fields_and_defaults():
+    from coop_drake.law.adaptation_modifications import AdaptationModifications
+
+    config = controller_config.RobustAdaptationConfig
+    assert dataclasses.is_dataclass(config) and config.__module__ == "coop_drake.config.controller_config"
+    ours = [(f.name, f.type, f.default) for f in dataclasses.fields(config)]
+    theirs = [(f.name, f.type, f.default) for f in dataclasses.fields(AdaptationModifications)]
+    assert [(n, d) for n, _, d in ours] == [(n, d) for n, _, d in theirs]
+    assert [t if isinstance(t, str) else t.__name__ for _, t, _ in ours] == \
+        [t if isinstance(t, str) else t.__name__ for _, t, _ in theirs]
+    assert config().settings() == AdaptationModifications()  # all off
+
+
+def test_the_singular_posture_defaults_are_one_constant():
+    from coop_drake.law import gains
+
+    build = ControllerGains.build.__kwdefaults__
+    assert build["singularity_threshold"] == ControllerConfig().singularity_threshold == gains.DEFAULT_SINGULARITY_THRESHOLD
+    assert build["singularity_damping"] == ControllerConfig().singularity_damping == gains.DEFAULT_SINGULARITY_DAMPING
+
+
+def test_the_default_scenario_is_written_once_in_src():
+    """``"two_iiwa_box"`` as a default is the one constant DEFAULT_SCENARIO (config.model_files);
+    the CLI, the experiments and the fault study import it."""
+    import inspect
+
+    from coop_drake.app import cli, robustness
+    from coop_drake.app.experiments import common
+    from coop_drake.config.model_files import DEFAULT_SCENARIO
+
+    src = pathlib.Path(controller_config.__file__).resolve().parents[1]
+    quoted = [str(p.relative_to(src)) for p in src.rglob("*.py") if '"two_iiwa_box"' in p.read_text()]
+    assert quoted == ["config/model_files.py"]
+    assert cli.DEFAULT_SCENARIO is common.DEFAULT_SCENARIO is DEFAULT_SCENARIO
+    assert inspect.signature(robustness.run_fault_study).parameters["scenario_name"].default is DEFAULT_SCENARIO
+
+
+def test_the_log_period_of_the_experiments_is_the_simulations():
+    import inspect
+
+    from coop_drake.app.experiments import common
+    from coop_drake.app.simulation import DEFAULT_LOG_PERIOD, build_simulation
+
+    assert inspect.signature(common.simulate).parameters["log_period"].default == DEFAULT_LOG_PERIOD
+    assert inspect.signature(build_simulation).parameters["log_period"].default == DEFAULT_LOG_PERIOD
+
+
+def test_a_run_duration_is_checked_in_one_place():
+    """Scenario.run_duration: the scenario's duration unless one is given, checked by the one
+    check (numerics.checks.positive_seconds) that the scenario, the run, the experiments, the
+    pre-flight and the CLI share."""
+    sc = load_scenario("two_iiwa_box")
+    assert sc.run_duration() == sc.duration == 6.0 and sc.run_duration(0.5) == 0.5
+    for bad in (0.0, -1.0, float("nan"), float("inf"), "abc"):
+        with pytest.raises(ValueError, match=rf"^duration must be a finite number of seconds > 0, got {bad!r}$"):
+            sc.run_duration(bad)

@@ -22,7 +22,7 @@ def _claim(results, scenario, cid):
 def test_bad_name_duration_and_option_are_clear_errors(tmp_path):
     with pytest.raises(ExperimentError, match="unknown experiment 'nope'.*claims"):
         run_experiment("nope", tmp_path)
-    with pytest.raises(ExperimentError, match="duration must be > 0"):
+    with pytest.raises(ExperimentError, match=r"^duration must be a finite number of seconds > 0, got -1.0$"):
         run_experiment("claims", tmp_path, duration=-1.0)
     with pytest.raises(ExperimentError, match="no option"):
         run_experiment("ablations", tmp_path, duration=1.0, bogus=3)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from coop_drake.app.simulation import build_simulation
-from coop_drake.config.controller_config import ARM_ERROR_RANGE, InitialEstimateConfig
+from coop_drake.config.initial_estimate import ARM_ERROR_RANGE, InitialEstimateConfig
 from coop_drake.config.scenario import load_scenario
 from coop_drake.dynamics.arm_chain import inertias_to_parameters, true_parameters
 from coop_drake.dynamics.inertial_parameters import (body_parameter_violation, load_parameter_violation,

@@ -21,7 +21,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import MultibodyForces
 
-from conftest import (DRAKE_ARMS, JOINT_TERM_VARIANTS, add_drake_arm, requires_drake_models,
+from conftest import (DRAKE_ARMS, law_engines, JOINT_TERM_VARIANTS, add_drake_arm, requires_drake_models,
                       write_joint_term_variant)
 from coop_drake.config.controller_config import ControllerConfig, InitialEstimateConfig, make_gains
 from coop_drake.config.model_files import model_path
@@ -302,7 +302,7 @@ def test_controller_with_true_parameters_gives_drakes_inverse_dynamics(backend, 
     P_o, int_e_f = np.zeros(7), np.zeros(18)
     # The controller accepts only a physically valid P̂_o(0); P̂_o = 0 (no load term) is set in its state below.
     P_o_valid = load_parameters(1.0, np.diag([0.01, 0.02, 0.03]))
-    ctl = AdaptiveCooperativeController(plants, X_LT, P_r, P_o_valid, gains, backend=backend)
+    ctl = AdaptiveCooperativeController(plants, X_LT, P_r, P_o_valid, gains, engine=law_engines()[backend])
     assert ctl.robot_parameter_count() == P_r.size == 10 * sum(c.b for c in chains) + 11
     np.testing.assert_array_equal(ctl.true_robot_parameters(), P_r)
     assert ctl.robot_parameter_labels(["a", "b", "c"])[10 * chains[0].b] == "a/iiwa_joint_1.armature"
@@ -336,7 +336,7 @@ def test_controller_with_true_parameters_gives_drakes_inverse_dynamics(backend, 
                                           make_gains(_config(), dofs=dofs, bodies=[c.b for c in chains],
                                                      grasp_offsets_load=np.array([X.translation() for X in X_LT]),
                                                      nominal_q=q + 0.1),
-                                          backend=backend, model_armature="none", model_friction="none")
+                                          engine=law_engines()[backend], model_armature="none", model_friction="none")
     plain_context = plain.CreateDefaultContext()
     plain_context.SetTime(t)
     plain_context.SetContinuousState(np.concatenate((P_r_bodies, P_o, int_e_f)))

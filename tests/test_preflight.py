@@ -138,9 +138,9 @@ def test_joint_limits_come_from_the_model():
 
 def test_bad_replay_arguments_are_named():
     scenario = load_scenario("two_iiwa_box")
-    with pytest.raises(ValueError, match="pre-flight step must be > 0"):
+    with pytest.raises(ValueError, match=r"^pre-flight step must be a finite number of seconds > 0, got 0.0$"):
         preflight_check(scenario, step=0.0)
-    with pytest.raises(ValueError, match="pre-flight duration must be > 0"):
+    with pytest.raises(ValueError, match=r"^pre-flight duration must be a finite number of seconds > 0, got nan$"):
         preflight_check(scenario, duration=math.nan)
 
 

@@ -168,9 +168,9 @@ def test_exponent_floats_still_load(tmp_path):
     assert load_scenario(write(tmp_path, GOOD.replace("time_step: 0.001", "time_step: 1e-3"))).time_step == 1e-3
 
 
-@pytest.mark.parametrize("value", ["0", "-1.0"])
-def test_duration_must_be_positive(tmp_path, value):
-    with pytest.raises(ScenarioError, match=rf"duration must be > 0 s, got {float(value)}"):
+@pytest.mark.parametrize("value, shown", [("0", "0.0"), ("-1.0", "-1.0"), (".nan", "nan"), (".inf", "inf")])
+def test_duration_must_be_positive(tmp_path, value, shown):
+    with pytest.raises(ScenarioError, match=rf"duration must be a finite number of seconds > 0, got {shown}$"):
         load_scenario(write(tmp_path, GOOD + f"duration: {value}\n"))
 
 

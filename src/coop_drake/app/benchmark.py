@@ -19,8 +19,10 @@ import time
 
 import numpy as np
 
+from coop_drake.config.model_files import DEFAULT_SCENARIO
+
 #: The scenario of each arm count; 5 to 8 arms are :func:`ring_scenario` (four_iiwa_plate's ring).
-SCENARIOS_BY_ARMS = {1: "two_iiwa_box", 2: "two_iiwa_box", 3: "three_iiwa_plate", 4: "four_iiwa_plate"}
+SCENARIOS_BY_ARMS = {1: DEFAULT_SCENARIO, 2: DEFAULT_SCENARIO, 3: "three_iiwa_plate", 4: "four_iiwa_plate"}
 ARM_COUNTS = (1, 2, 3, 4, 5, 6, 7, 8)
 
 
@@ -114,7 +116,7 @@ def controller_evaluation(sim, repeats: int = 300) -> dict:
     desired = ctl.get_desired_load_state_input_port().Eval(c).copy()
     sl = ctl.state_slices()
     P_r, P_o, int_e_f = xc[sl["P_r"]], xc[sl["P_o"]], xc[sl["int_e_f"]]
-    compiled = ctl.law if ctl.backend == "compiled" else CompiledControlLaw(
+    compiled = ctl.law if isinstance(ctl.law, CompiledControlLaw) else CompiledControlLaw(
         ctl.arm_set, ctl.layout, ctl._p_tool_load, ctl._R_tool_load, ctl.gains)
     A = compiled.arms
     meas = compiled.measure(q, qd)
@@ -366,7 +368,7 @@ def logging_cost(sim, duration: float, repeats: int = 3) -> dict:
     }
 
 
-def first_run_compile_overhead(scenario: str = "two_iiwa_box", duration: float = 0.5) -> dict:
+def first_run_compile_overhead(scenario: str = DEFAULT_SCENARIO, duration: float = 0.5) -> dict:
     """The wall time of ``coop-drake simulate <scenario> --duration <duration>`` with an empty
     kernel cache (a fresh ``COOP_DRAKE_CACHE_DIR``, as after an install), then again with the
     cache it filled; the first-run overhead is their difference. The first run takes the
@@ -399,13 +401,20 @@ def first_run_compile_overhead(scenario: str = "two_iiwa_box", duration: float =
     }
 
 
-def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=ARM_COUNTS, loop_repeats: int = 3,
+#: Simulated time of the benchmark's closed-loop runs (s), unless told otherwise.
+BENCHMARK_DURATION = 2.0
+
+
+def run_benchmark(duration: float | None = None, repeats: int = 300, arms=ARM_COUNTS, loop_repeats: int = 3,
                   compile_overhead: bool = True, lcm: bool = False) -> dict:
     """All figures of the performance issues in one JSON-serialisable dict (keys: docs/performance.md,
     Performance). ``compile_overhead`` False skips the two subprocess runs with a fresh
     kernel cache (about 30 s); with ``lcm``, also a loopback run of ``hardware-sim`` and
-    ``control`` (``lcm_loopback``)."""
+    ``control`` (``lcm_loopback``). ``duration``: the closed-loop runs' simulated time (s),
+    default :data:`BENCHMARK_DURATION`."""
     from coop_drake.app.simulation import build_simulation
+
+    duration = BENCHMARK_DURATION if duration is None else duration
 
     sims = {k: build_simulation(_scenario_with_arms(k)) for k in arms}
     base = sims.get(2) or next(iter(sims.values()))
@@ -445,7 +454,7 @@ def run_benchmark(duration: float = 2.0, repeats: int = 300, arms=ARM_COUNTS, lo
         ),
     }
     if lcm:
-        from coop_drake.app.hardware.bench import lcm_loopback_benchmarks
+        from coop_drake.app.hardware.bench import LOOPBACK_DURATION, lcm_loopback_benchmarks
 
-        result["lcm_loopback"] = lcm_loopback_benchmarks(duration=max(duration, 3.0))
+        result["lcm_loopback"] = lcm_loopback_benchmarks(duration=max(duration, LOOPBACK_DURATION))
     return result

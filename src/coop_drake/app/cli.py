@@ -15,13 +15,11 @@ traceback (:func:`main`).
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 
 from coop_drake.app import exit_codes
-from coop_drake.config.model_files import list_scenarios
+from coop_drake.config.model_files import DEFAULT_SCENARIO, list_scenarios
 
-DEFAULT_SCENARIO = "two_iiwa_box"
 
 __all__ = ["build_parser", "main", "DEFAULT_SCENARIO", "ArgumentParser"]
 
@@ -37,9 +35,15 @@ class ArgumentParser(argparse.ArgumentParser):
 
 def _bad_seconds(name: str, value) -> str | None:
     """A message if ``value`` (a parsed option) is not a finite number of seconds > 0, else None."""
-    if value is None or (math.isfinite(value) and value > 0):
+    from coop_drake.numerics.checks import positive_seconds
+
+    if value is None:
         return None
-    return f"{name} must be a finite number of seconds > 0, got {value}"
+    try:
+        positive_seconds(name, value)
+    except ValueError as e:
+        return str(e)
+    return None
 
 
 def _cmd_list(args) -> int:
@@ -253,7 +257,7 @@ def _cmd_simulate(args) -> int:
         except (FileNotFoundError, ValueError, RuntimeError) as e:
             print(f"coop-drake simulate: {e}", file=sys.stderr)
             return exit_codes.BAD_INPUT
-        duration = scenario.duration if args.duration is None else args.duration
+        duration = scenario.run_duration(args.duration)
 
         preflight = preflight_entries(reason="--no-check")
 
@@ -479,12 +483,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("faults", help="run the fault study (sensor noise, saturation, payload, grasp error)")
     p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help=f"scenario (default {DEFAULT_SCENARIO})")
-    p.add_argument("--duration", type=float, default=3.0, help="simulated time of each run in s")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time of each run in s (default: the study's, robustness.FAULT_STUDY_DURATION)")
     p.add_argument("--output", default="out/faults", help="output folder (default: out/faults)")
     p.set_defaults(func=_cmd_faults)
 
     p = sub.add_parser("bench", help="benchmark the controller and the closed loop; print one JSON object")
-    p.add_argument("--duration", type=float, default=2.0, help="simulated time of the closed-loop runs in s")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time of the closed-loop runs in s (default: benchmark.BENCHMARK_DURATION)")
     p.add_argument("--repeats", type=int, default=300, help="repetitions of each timed call")
     p.add_argument("--loop-repeats", type=int, default=3,
                    help="closed-loop and plant-only runs, alternated (the fastest of each is compared)")

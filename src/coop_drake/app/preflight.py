@@ -52,6 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.app import exit_codes
+from coop_drake.numerics.checks import positive_seconds
 from coop_drake.app.output import atomic_write_text
 from coop_drake.app.simulation import ScenarioGains, scenario_gains, true_load_parameters
 from coop_drake.config.scenario import Scenario
@@ -353,11 +354,11 @@ def preflight_check(
         RunError: the replay produced a non-finite joint speed.
     """
     step = REPLAY_STEP_MULTIPLE * scenario.time_step if step is None else float(step)
-    duration = scenario.duration if duration is None else float(duration)
-    if not (math.isfinite(step) and step > 0):
-        raise ValueError(f"pre-flight step must be > 0 s, got {step}")
-    if not (math.isfinite(duration) and duration > 0):
-        raise ValueError(f"pre-flight duration must be > 0 s, got {duration}")
+    step = positive_seconds("pre-flight step", step)
+    try:
+        duration = scenario.run_duration(duration)
+    except ValueError as e:
+        raise ValueError(f"pre-flight {e}") from None
     if handle is None:
         from pydrake.systems.framework import DiagramBuilder
 
@@ -502,7 +503,7 @@ def preflight_span(scenario: Scenario, duration: float | None = None) -> float:
     pose error decay (−γe, eq. 34), the torques are those of holding, and the self-motion
     (μ P_J∇H, eq. 33) only moves the joints towards q_c; so a long run costs no more to
     check than its motion."""
-    duration = scenario.duration if duration is None else float(duration)
+    duration = scenario.run_duration(duration)
     return min(duration, scenario.trajectory.motion_time() + PREFLIGHT_HOLD_S)
 
 

@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.config.model_files import DEFAULT_SCENARIO
 from coop_drake.config.fault_config import FaultConfig
 from coop_drake.app.reporting import summarize
 from coop_drake.geometry.rotation import orientation_error, quaternion_to_rotation_matrix
@@ -185,9 +186,13 @@ def _plot(results: dict, curves: dict, path: Path, title: str) -> None:
         fig.savefig(f, format="png", dpi=110)
 
 
+#: Simulated time of each run of the fault study (s), unless told otherwise.
+FAULT_STUDY_DURATION = 3.0
+
+
 def run_fault_study(
-    scenario_name: str = "two_iiwa_box",
-    duration: float = 3.0,
+    scenario_name: str = DEFAULT_SCENARIO,
+    duration: float | None = None,
     output=None,
     *,
     runs: list[str] | None = None,
@@ -197,7 +202,7 @@ def run_fault_study(
 
     Args:
         scenario_name: a shipped scenario name or a YAML path.
-        duration: simulated time per run (s).
+        duration: simulated time per run (s); default :data:`FAULT_STUDY_DURATION`.
         output: a folder; if given, writes ``fault_study.json`` and ``fault_study.png``.
         runs: names from :func:`default_faults` to run (default: all); the
             fault-free run is always included (the ratios need it).
@@ -210,6 +215,7 @@ def run_fault_study(
         torque saturation fraction.
     """
     base = load_scenario(scenario_name)
+    duration = FAULT_STUDY_DURATION if duration is None else duration
     faults = default_faults(duration)
     names = list(faults) if runs is None else ["fault_free"] + [r for r in runs if r != "fault_free"]
     for r in names:

@@ -39,7 +39,8 @@ from coop_drake.app.output import atomic_write, describe_os_error
 from coop_drake.app.step_checks import TORQUE_BOUND, StepMonitor, TorqueBound, time_digits
 from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
 from coop_drake.plant.arm_model import arm_chain_of
-from coop_drake.systems.baseline_controllers import add_baseline_controller
+from coop_drake.law.controller_kinds import controller_kind
+from coop_drake.numerics.checks import positive_seconds
 from coop_drake.systems.controller import AddAdaptiveCooperativeController, AdaptiveCooperativeController
 from coop_drake.config.controller_config import ControllerConfig, make_gains
 from coop_drake.config.fault_config import FaultConfig
@@ -561,15 +562,14 @@ class ScenarioController:
 
 
 def add_scenario_controller(builder, scenario: Scenario, handle: CooperativePlant, config: ControllerConfig,
-                            faults: FaultConfig | None = None,
-                            controller_backend: str = "compiled") -> ScenarioController:
+                            faults: FaultConfig | None = None) -> ScenarioController:
     """Adds the controller of ``config`` (its ``kind``: the adaptive law or a baseline, see
     :func:`build_simulation`) for the plant ``handle`` of ``scenario`` to ``builder``, unconnected: the arm plants, the
     initial configuration, the gains (:func:`scenario_gains`: derived damping where not given) and the initial
     estimates exactly as a simulation of the scenario builds them (``coop-drake control``
     builds the same controller against LCM)."""
-    kind = config.check_kind()
-    if kind == "computed_torque_integral":  # the law with Γ⁻¹ = 0: P̂ stays nominal
+    law_class = controller_kind(config.check_kind())
+    if law_class.zero_adaptation_gains:  # P̂ stays nominal
         config = dataclasses.replace(config, robot_adaptation=[0.0] * len(config.robot_adaptation),
                                      load_adaptation=[0.0, 0.0])
     design = scenario_gains(scenario, handle, config, faults)
@@ -589,13 +589,11 @@ def add_scenario_controller(builder, scenario: Scenario, handle: CooperativePlan
         gains,
     )
     joint_terms = design.joint_terms
-    controller_kwargs = dict(tool_body=scenario.arms[0].tool_body, backend=controller_backend,
+    controller_kwargs = dict(tool_body=scenario.arms[0].tool_body,
                              model_armature=joint_terms["armature"], model_friction=joint_terms["friction"])
-    if kind == "adaptive":
-        controller = AddAdaptiveCooperativeController(builder, *controller_args, **controller_kwargs)
-    else:
-        controller = add_baseline_controller(builder, kind, config.baseline, controller_args, controller_kwargs,
-                                             design.inertia, np.concatenate(initial.q_arms))
+    law = law_class.from_scenario(config.baseline, gains=gains, mass_matrices=design.inertia.mass_matrices,
+                                  initial_posture=np.concatenate(initial.q_arms))
+    controller = AddAdaptiveCooperativeController(builder, *controller_args, law=law, **controller_kwargs)
     return ScenarioController(controller=controller, arm_plants=arm_plants, initial=initial, gains=gains,
                               inertia=design.inertia, grasp_offsets=grasp_offsets, true_robot_parameters=P_r_true,
                               true_load_parameters=P_o_true, design=design)
@@ -608,16 +606,16 @@ def build_simulation(
     log_period: float = DEFAULT_LOG_PERIOD,
     meshcat=None,
     faults: FaultConfig | None = None,
-    controller_backend: str = "compiled",
 ) -> CooperativeSimulation:
     """Builds the closed-loop diagram of a scenario.
 
     Args:
         scenario: the scenario (validated).
         controller_config: overrides ``scenario.controller`` (ablations use this). Its
-            ``kind`` picks the controller: the adaptive law or one of the baselines of
-            :mod:`coop_drake.systems.baseline_controllers` (same ports, same logged
-            signals; ``computed_torque_integral`` gets the gains with Γ⁻¹ = 0).
+            ``kind`` picks the controller's law: the adaptive law or one of the baselines
+            registered in :mod:`coop_drake.law.controller_kinds` (same ports, same logged
+            signals; a kind with ``zero_adaptation_gains``, ``computed_torque_integral``,
+            gets the gains with Γ⁻¹ = 0).
         log_period: sampling period of the loggers (s).
         meshcat: a ``pydrake.geometry.Meshcat`` to visualise on (None: no
             visualisation, the default; it costs time at every publish).
@@ -635,9 +633,6 @@ def build_simulation(
             ``true_wrenches`` (the sensor before the fault), ``true_internal_force_error``
             (estimator, true F_e and r_i), and ``measured_arm_state`` (with
             velocity noise); ``measured_wrenches`` is what the controller sees.
-        controller_backend: the controller's implementation of the law:
-            ``"compiled"`` (numba kernels, the default) or ``"numpy"`` (the
-            reference; same results to rounding, several times slower).
 
     Returns:
         The :class:`CooperativeSimulation`.
@@ -655,7 +650,7 @@ def build_simulation(
     arm_state, arm_actuation = AddStackedArmPorts(builder, handle)
     sensor = AddWristWrenchSensor(builder, handle)
 
-    parts = add_scenario_controller(builder, scenario, handle, config, faults, controller_backend)
+    parts = add_scenario_controller(builder, scenario, handle, config, faults)
     controller, arm_plants, initial, gains, inertia = (parts.controller, parts.arm_plants, parts.initial,
                                                        parts.gains, parts.inertia)
     grasp_offsets, P_r_true, P_o_true = parts.grasp_offsets, parts.true_robot_parameters, parts.true_load_parameters
@@ -845,17 +840,6 @@ def _speed_bound(sim: CooperativeSimulation, max_speed_ratio: float | None) -> n
     return ratio * np.array([lim.velocity_limit for lim in sim.joint_limits])
 
 
-def _positive_seconds(name: str, value) -> float:
-    """``value`` as a finite number of seconds > 0, or a ValueError naming ``name``."""
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number of seconds, got {value!r}") from None
-    if not (math.isfinite(x) and x > 0):
-        raise ValueError(f"{name} must be finite and > 0 s, got {value!r}")
-    return x
-
-
 def default_torque_bound(sim: CooperativeSimulation) -> TorqueBound:
     """The default torque stop of :func:`run_simulation`: :data:`~coop_drake.app.step_checks.TORQUE_STOP_FACTOR`
     × each joint's own effort limit (:meth:`~coop_drake.app.step_checks.TorqueBound.per_joint`)."""
@@ -1042,9 +1026,8 @@ def run_simulation(
         OutputError: the stream could not be written (the run stops there; the
             error's ``log`` is the log streamed so far).
     """
-    duration = sim.scenario.duration if duration is None else duration
-    duration = _positive_seconds("duration", duration)
-    chunk = _positive_seconds("chunk", chunk)
+    duration = sim.scenario.run_duration(duration)
+    chunk = positive_seconds("chunk", chunk)
     simulator = sim.create_simulator() if simulator is None else simulator
     context = simulator.get_mutable_context()
     speed_bound = _speed_bound(sim, max_speed_ratio)

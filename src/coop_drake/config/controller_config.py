@@ -1,29 +1,35 @@
-"""The scenario's ``controller:`` section: gains, weighting and the initial estimate.
+"""The scenario's ``controller:`` section: gains, weighting, the initial estimate, the controller kind.
 
 These dataclasses are read from YAML by ``yaml_load_typed`` (unknown keys fail) and
 turned into a validated :class:`coop_drake.law.gains.ControllerGains` by
 :func:`make_gains`. The YAML keys are not the code's names (``joint_damping`` is
-``K_r``): :data:`GAIN_NAMES` is the one table between them, with each gain's paper
-symbol, unit and shape; :func:`make_gains` maps the keys through it and docs/scenarios.md's
+``K_r``): each :class:`ControllerConfig` field carries, as its metadata, the
+``ControllerGains`` field it becomes, its paper symbol, unit and shape (written there
+once, with its default); :data:`GAIN_NAMES` is read from them, :func:`make_gains` maps
+the keys through it, its error messages name the keys from it, and docs/scenarios.md's
 "Gain names" table is :func:`gain_table_markdown` (checked by a test).
 """
 
 
 import dataclasses
-import math
-import typing
 from typing import Sequence
 
 import numpy as np
 
-from coop_drake.dynamics.inertial_parameters import load_parameter_violation, robot_parameter_violations
-from coop_drake.dynamics.robot_parameters import (BODY_PARAMETER_COUNT, PARAMETER_KINDS, ArmParameterLayout,
-                                                  RobotParameterLayout, checked_joint_term_rule)
-from coop_drake.errors import ParameterEstimateError
+from coop_drake.config.baseline_config import BaselineConfig
+from coop_drake.config.initial_estimate import InitialEstimateConfig
+from coop_drake.dynamics.robot_parameters import (PARAMETER_KINDS, ArmParameterLayout, RobotParameterLayout,
+                                                  checked_joint_term_rule)
 from coop_drake.law.adaptation_modifications import AdaptationModifications
-from coop_drake.law.baseline_laws import CONTROLLER_KINDS
-from coop_drake.law.gains import ControllerGains, GainError
+from coop_drake.law.controller_kinds import CONTROLLER_KINDS, DEFAULT_CONTROLLER_KIND, controller_kind
+from coop_drake.law.gains import (DEFAULT_SINGULARITY_DAMPING, DEFAULT_SINGULARITY_THRESHOLD, ControllerGains,
+                                  GainError)
 from coop_drake.law.weighting import WeightingSchedule
+
+__all__ = [
+    "GainName", "GAIN_NAMES", "GAINS_FIELD", "gain_table_markdown", "WeightingConfig", "RobustAdaptationConfig",
+    "ControllerConfig", "InitialEstimateConfig", "BaselineConfig", "per_joint", "make_gains",
+]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,69 +54,15 @@ class GainName:
     gains_shape: str
 
 
-#: The one table of names: YAML key → ControllerGains field → paper symbol → unit → shape.
-#: n_i joints of arm i, n = Σ n_i, k arms, s_r = Σ (10·b_i + n_a,i + n_f,i) robot parameters
-#: (b_i bodies, n_a,i armature and n_f,i friction joints; :mod:`coop_drake.dynamics.robot_parameters`).
-GAIN_NAMES = (
-    GainName("gamma", "gamma", "γ (34)", "1/s", "one value > 0", "float"),
-    GainName("mu", "mu", "μ_i (33)", "1/s (per unit M_h)", "one value ≤ 0, all arms", "(k,)"),
-    GainName("joint_damping", "K_r", "K_r (44)", "N·m·s/rad (N·s/m prismatic)",
-             "diagonal: 1, n_i (each arm) or n values; empty: derived", "(n, n)"),
-    GainName("load_damping", "K_o", "K_o (44)", "N·s/m ×3, N·m·s/rad ×3", "diagonal: 6 values; empty: derived", "(6, 6)"),
-    GainName("robot_adaptation", "adaptation_r", "Γ_r⁻¹ (46)",
-             "kg²/J, (kg·m)²/J, (kg·m²)²/J; armature (kg·m²)²/J, friction (N·m·s)²/J (revolute joints)",
-             "3 values [mass, first moment, inertia], each body, or 5: […, armature, friction] (with 3 "
-             "these take the inertia value)", "(s_r, s_r) diagonal"),
-    GainName("load_adaptation", "adaptation_o", "Γ_o⁻¹ (47)", "kg²/J, (kg·m²)²/J",
-             "2 values [mass, inertia]", "(7, 7) diagonal"),
-    GainName("force_integral_gain", "K_f", "K_f (45)", "1/s", "diagonal: 1, 6 (each arm) or 6k values",
-             "(6k,) the diagonal"),
-    GainName("internal_force", "internal_force_load", "F_I,d (45), load frame", "N, N·m",
-             "k rows [f (3); η (3)]; empty: zero", "(k, 6)"),
-    GainName("redundancy_weight", "M_h", "M_h (88)", "1", "diagonals: 1, n_i (each arm) or n values",
-             "k matrices (n_i, n_i)"),
-    GainName("redundancy_center", "q_c", "q_c (88)", "rad (m prismatic)",
-             "1, n_i (each arm) or n values; empty: nominal_q", "(n,)"),
-    GainName("singularity_threshold", "singularity_threshold", "σ_min(J_i) below which J_i⁺ is damped (A4)",
-             "as σ(J_i)", "one value ≥ 0; 0: off", "float"),
-    GainName("singularity_damping", "singularity_damping", "damping of J_i⁺ at σ_min = 0 (A4)", "as σ(J_i)",
-             "one value ≥ 0", "float"),
-    GainName("weighting", "weighting", "w_t, λ (36)", "λ 1/s; times s",
-             "{kind, lam, cap_time, blend_time}", "WeightingSchedule"),
-    GainName("initial_estimate", "", "P̂_r(0), P̂_o(0) (46), (47)", "1 (relative errors)",
-             "{arm_error, load_mass_error, load_inertia_error}", "not a gain: the controller's initial state"),
-    GainName("model_armature", "", "armatures I_a,j in P_r: columns a_j of Y_r (17)", "—",
-             "auto (joints whose model declares a reflected inertia), all or none; each arm",
-             "not a gain: the layout of P_r"),
-    GainName("model_friction", "", "viscous frictions b_j in P_r: columns v_j of Y_r (17)", "—",
-             "auto (joints whose model declares damping), all or none; each arm", "not a gain: the layout of P_r"),
-    GainName("kind", "", "which controller: the law (44)–(47) or a baseline", "—",
-             "adaptive (default), pd_gravity, computed_torque_integral or cartesian_impedance",
-             "not a gain: selects the controller system"),
-    GainName("baseline", "", "the baselines' gains (not the paper's)", "rad/s, 1/s, 1/s², N/m, N·m/rad, …",
-             "{joint_frequency, ik_gain, integral_gain, cartesian_stiffness, cartesian_damping, null_stiffness}",
-             "not a gain of the law: BaselineConfig"),
-    GainName("robust_adaptation", "modifications",
-             "NOT in the paper: σ-modification, dead zone on ρ, projection of P̂ (46)–(47)",
-             "σ: 1/s per unit of Γ⁻¹; dead zone: as ρ; margin, zone: 1; step: s",
-             "{sigma, dead_zone, dead_zone_width, projection, projection_margin, projection_zone, "
-             "projection_step}; default: all off", "AdaptationModifications"),
-)
-
-#: ControllerGains field of each gain's YAML key (the rows of :data:`GAIN_NAMES` that are gains).
-GAINS_FIELD = {row.yaml_key: row.gains_field for row in GAIN_NAMES if row.gains_field}
-
-
-def gain_table_markdown() -> str:
-    """:data:`GAIN_NAMES` as the Markdown table docs/scenarios.md shows under "Gain names"."""
-    lines = [
-        "| YAML key (`controller:`) | `ControllerGains` field | paper | unit | YAML value | in `ControllerGains` |",
-        "|---|---|---|---|---|---|",
-    ]
-    for row in GAIN_NAMES:
-        field = f"`{row.gains_field}`" if row.gains_field else "—"
-        lines.append(f"| `{row.yaml_key}` | {field} | {row.symbol} | {row.unit} | {row.yaml_form} | {row.gains_shape} |")
-    return "\n".join(lines)
+def _key(default=dataclasses.MISSING, *, factory=dataclasses.MISSING, gains_field: str = "", symbol: str, unit: str,
+         yaml_form: str, gains_shape: str):
+    """A :class:`ControllerConfig` field: its default (``default``, or ``factory`` for a list or a
+    section) and, as metadata, the rest of its :class:`GainName` row."""
+    metadata = {"gain_name": dict(gains_field=gains_field, symbol=symbol, unit=unit, yaml_form=yaml_form,
+                                  gains_shape=gains_shape)}
+    if factory is not dataclasses.MISSING:
+        return dataclasses.field(default_factory=factory, metadata=metadata)
+    return dataclasses.field(default=default, metadata=metadata)
 
 
 @dataclasses.dataclass
@@ -144,223 +96,61 @@ class WeightingConfig:
         raise GainError(f"controller.weighting.kind must be 'exponential' or 'capped', got {self.kind!r}")
 
 
-#: The open interval of ``initial_estimate.arm_error``: each arm body's factor
-#: 1 ± arm_error must stay positive (an arm has >= 6 moving bodies, so both signs occur).
-ARM_ERROR_RANGE = (-1.0, 1.0)
-#: ``load_mass_error`` and ``load_inertia_error`` must be above this (factor 1 + error > 0).
-LOAD_ERROR_LOWER_BOUND = -1.0
+#: The modifications' defaults: all off (the law is the paper's).
+_ALL_OFF = AdaptationModifications()
 
 
 @dataclasses.dataclass
-class InitialEstimateConfig:
-    """How wrong the controller's initial parameter estimates are.
+class RobustAdaptationConfig:
+    """Robustness modifications of the update laws (46)–(47) that the paper does NOT have;
+    all off by default (docs/design.md, "Robust adaptation (beyond the paper)").
 
-    The estimates start from the true values scaled per body: arm body j gets the
-    factor 1 + arm_error·(−1)^j (all 10 parameters of the body, so each estimated
-    body is a uniformly scaled copy: mass, COM and inertia stay those of a rigid
-    body as long as the factor is positive); likewise the armature of the j-th
-    armature joint and the friction of the j-th friction joint get the factor
-    1 + arm_error·(−1)^j; the load's mass is scaled by
-    1 + load_mass_error and its inertia by 1 + load_inertia_error.
-
-    Allowed values (:meth:`check`): −1 < arm_error < 1 (a factor ≤ 0 would make a
-    body's mass and inertia zero or negative), load_mass_error > −1 and
-    load_inertia_error > −1. :meth:`robot_parameters` and :meth:`load_parameters`
-    also check that every estimated body is physically valid (mass > 0, inertia
-    about the COM positive definite and satisfying the triangle inequality,
-    :mod:`coop_drake.dynamics.inertial_parameters`).
+    The fields are those of :class:`coop_drake.law.adaptation_modifications.AdaptationModifications`
+    (what each does is documented there), with its defaults; a test checks the names and types
+    are the same.
 
     Attributes:
-        arm_error: relative error of every arm body, armature and friction (e.g. 0.3 for ±30 %).
-        load_mass_error: relative error of the load mass (e.g. -0.5).
-        load_inertia_error: relative error of the load inertia (e.g. 0.5).
+        sigma: σ-modification rate (1/s per unit of Γ⁻¹); 0: off.
+        dead_zone: dead zone on ρ (as ρ); 0: off.
+        dead_zone_width: the width over which the dead zone blends in (as ρ).
+        projection: project P̂ onto physically valid bodies.
+        projection_margin, projection_zone: the projection's margin and zone (fractions).
+        projection_step: the projection's step guard (s); 0 means the plant's time step
+            (:meth:`settings`).
     """
 
-    arm_error: float = 0.3
-    load_mass_error: float = -0.5
-    load_inertia_error: float = 0.5
+    sigma: float = _ALL_OFF.sigma
+    dead_zone: float = _ALL_OFF.dead_zone
+    dead_zone_width: float = _ALL_OFF.dead_zone_width
+    projection: bool = _ALL_OFF.projection
+    projection_margin: float = _ALL_OFF.projection_margin
+    projection_zone: float = _ALL_OFF.projection_zone
+    projection_step: float = _ALL_OFF.projection_step
 
-    def check(self) -> None:
-        """Raises ParameterEstimateError, naming the field and its allowed range, for a
-        value that cannot give physically valid estimates (see the class docstring)."""
-        lo, hi = ARM_ERROR_RANGE
-        if not math.isfinite(self.arm_error):
-            raise ParameterEstimateError(
-                f"controller.initial_estimate.arm_error must be a finite number in ({lo:g}, {hi:g}), got {self.arm_error}")
-        if not lo < self.arm_error < hi:
-            raise ParameterEstimateError(
-                f"controller.initial_estimate.arm_error must be in ({lo:g}, {hi:g}), got {self.arm_error:g}: arm body j "
-                f"is scaled by 1 + arm_error·(−1)^j, which would be {1 - abs(self.arm_error):g} for every "
-                f"{'odd' if self.arm_error > 0 else 'even'}-numbered body of every arm (its mass and inertia ≤ 0)"
-            )
-        for name in ("load_mass_error", "load_inertia_error"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value > LOAD_ERROR_LOWER_BOUND):
-                what = "mass" if name == "load_mass_error" else "inertia"
-                raise ParameterEstimateError(
-                    f"controller.initial_estimate.{name} must be > {LOAD_ERROR_LOWER_BOUND:g}, got {value:g}: the load's "
-                    f"{what} is scaled by 1 + {name} = {1 + value:g}, and a rigid body's {what} must stay positive"
-                )
-
-    def arm_factors(self, bodies: int) -> np.ndarray:
-        """The (bodies,) factors 1 + arm_error·(−1)^j of an arm's bodies j = 0, 1, …"""
-        signs = np.where(np.arange(bodies) % 2 == 0, 1.0, -1.0)
-        return 1.0 + self.arm_error * signs
-
-    def robot_parameters(self, true_per_arm: list[np.ndarray], layouts: Sequence[ArmParameterLayout] | None = None,
-                         arm_names=None, body_names=None) -> np.ndarray:
-        """P̂_r(0) from the true per-arm parameter vectors.
-
-        Args:
-            true_per_arm: each arm's true parameters, in the layout of ``layouts[i]``.
-            layouts: each arm's :class:`~coop_drake.dynamics.robot_parameters.ArmParameterLayout`;
-                default: 10 per body, nothing else.
-            arm_names: the arms' names, for messages (default ``arm 0``, …).
-            body_names: per arm, its bodies' names, for messages (default ``body j``).
+    def settings(self, integration_step=None) -> AdaptationModifications:
+        """The validated :class:`AdaptationModifications`; ``integration_step`` (s) is used when
+        ``projection_step`` is 0.
 
         Raises:
-            ParameterEstimateError: an estimated body is not a rigid body (mass ≤ 0,
-                inertia not positive definite or violating the triangle inequality);
-                the message names the arm, the body, its factor and the allowed range
-                of ``controller.initial_estimate.arm_error``.
+            GainError: naming ``controller.robust_adaptation.<key>`` and what is allowed.
         """
-        out = []
-        for i, pi in enumerate(true_per_arm):
-            pi = np.asarray(pi, dtype=float)
-            if layouts is None or not layouts[i].has_joint_terms:
-                b = pi.size // BODY_PARAMETER_COUNT
-                estimate = (pi.reshape(b, BODY_PARAMETER_COUNT) * self.arm_factors(b)[:, None]).reshape(-1)
-            else:
-                layout = layouts[i]
-                layout.split(pi)  # checks the size
-                b = layout.num_bodies
-                signs = np.where(layout.alternating_index() % 2 == 0, 1.0, -1.0)
-                estimate = pi * (1.0 + self.arm_error * signs)
-            factors = self.arm_factors(b)
-            bodies = slice(0, b * BODY_PARAMETER_COUNT)
-            massless = ~np.any(pi[bodies].reshape(b, BODY_PARAMETER_COUNT), axis=1)
-            for j, reason in robot_parameter_violations(estimate[bodies], massless=massless):
-                arm = f"arm {arm_names[i]!r}" if arm_names is not None else f"arm {i}"
-                body = f"body {body_names[i][j]!r} (body {j})" if body_names is not None else f"body {j}"
-                if factors[j] > 0:  # a positive factor keeps a valid body valid: the model's own is not
-                    raise ParameterEstimateError(f"{arm}, {body}: the model's inertial parameters are not a rigid "
-                                                 f"body's: {reason}")
-                lo, hi = ARM_ERROR_RANGE
-                raise ParameterEstimateError(
-                    f"controller.initial_estimate.arm_error = {self.arm_error:g} gives {arm}, {body} the factor "
-                    f"{factors[j]:g} and a physically invalid estimate: {reason}; allowed: {lo:g} < arm_error < {hi:g}"
-                )
-            out.append(estimate)
-        return np.concatenate(out)
-
-    def load_parameters(self, true_load: np.ndarray) -> np.ndarray:
-        """P̂_o(0) from the true [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz].
-
-        Raises:
-            ParameterEstimateError: the estimate is not a rigid body; the message
-                names the field (load_mass_error or load_inertia_error) and its range.
-        """
-        est = np.array(true_load, dtype=float)
-        est[0] *= 1.0 + self.load_mass_error
-        est[1:] *= 1.0 + self.load_inertia_error
-        reason = load_parameter_violation(est)
-        if reason:
-            name = "load_mass_error" if not est[0] > 0 else "load_inertia_error"
-            raise ParameterEstimateError(
-                f"controller.initial_estimate.{name} = {getattr(self, name):g} gives the load a physically invalid "
-                f"estimate: {reason}; allowed: {name} > {LOAD_ERROR_LOWER_BOUND:g}"
-            )
-        return est
-
-
-def _robust_adaptation_settings(self, integration_step=None) -> AdaptationModifications:
-    """The validated :class:`AdaptationModifications`; ``integration_step`` (s) is used when
-    ``projection_step`` is 0.
-
-    Raises:
-        GainError: naming ``controller.robust_adaptation.<key>`` and what is allowed.
-    """
-    fields = dataclasses.asdict(self)
-    if self.projection and fields["projection_step"] == 0 and integration_step is not None:
-        fields["projection_step"] = float(integration_step)
-    return AdaptationModifications.build(name="controller.robust_adaptation", **fields)
-
-
-_MODIFICATION_TYPES = typing.get_type_hints(AdaptationModifications)
-#: The ``controller.robust_adaptation`` section: the fields of
-#: :class:`~coop_drake.law.adaptation_modifications.AdaptationModifications` (same names,
-#: types and defaults), as a mutable dataclass the YAML loader fills.
-RobustAdaptationConfig = dataclasses.make_dataclass(
-    "RobustAdaptationConfig",
-    [(f.name, _MODIFICATION_TYPES[f.name], dataclasses.field(default=f.default))
-     for f in dataclasses.fields(AdaptationModifications)],
-    namespace={"__module__": __name__, "settings": _robust_adaptation_settings, "__doc__": (
-        """Robustness modifications of the update laws (46)–(47) that the paper does NOT have;
-all off by default (docs/design.md, "Robust adaptation (beyond the paper)").
-
-Its fields are those of :class:`coop_drake.law.adaptation_modifications.AdaptationModifications`
-(sigma, dead_zone, dead_zone_width, projection, projection_margin, projection_zone,
-projection_step); ``projection_step`` 0 means the plant's time step (:meth:`settings`).
-""")},
-)
-
-
-@dataclasses.dataclass
-class BaselineConfig:
-    """Gains of the non-adaptive baselines (``controller.kind`` other than ``adaptive``;
-    :mod:`coop_drake.systems.baseline_controllers`). All use the nominal parameters,
-    i.e. ``initial_estimate``. How the defaults were tuned: docs/results.md, "Baselines".
-
-    Attributes:
-        joint_frequency: PD (``pd_gravity``): ω (rad/s); per joint
-            K_p = ω² M_jj and K_d = 2ω M_jj with M_jj the diagonal of the arm's mass
-            matrix at its nominal posture (critically damped joint by joint).
-        ik_gain: PD: k_ik (1/s) of the resolved-rate IK that gives q_d.
-        integral_gain: ``computed_torque_integral``: K_I (1/s²) of v_o = ẋ_d − γe − K_I ∫e.
-        cartesian_stiffness: ``cartesian_impedance``: [N/m, N·m/rad] of each tool's spring.
-        cartesian_damping: [N·s/m, N·m·s/rad] of each tool's damper.
-        null_stiffness: impedance: the null-space posture spring (N·m/rad) toward q_c;
-            its damper is ``joint_damping`` (K_r, the scenario's or derived).
-    """
-
-    joint_frequency: float = 30.0
-    ik_gain: float = 20.0
-    integral_gain: float = 4.0
-    cartesian_stiffness: list[float] = dataclasses.field(default_factory=lambda: [24000.0, 1200.0])
-    cartesian_damping: list[float] = dataclasses.field(default_factory=lambda: [700.0, 28.0])
-    null_stiffness: float = 10.0
-
-    def check(self) -> None:
-        """Raises GainError naming the ``controller.baseline.<key>`` that is not finite and
-        positive (or ≥ 0 where 0 is allowed) or has the wrong number of values."""
-        for key in ("joint_frequency", "ik_gain"):
-            value = getattr(self, key)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise GainError(f"controller.baseline.{key} must be a finite number > 0, got {value!r}")
-        for key in ("integral_gain", "null_stiffness"):
-            value = getattr(self, key)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise GainError(f"controller.baseline.{key} must be a finite number >= 0, got {value!r}")
-        for key in ("cartesian_stiffness", "cartesian_damping"):
-            v = np.asarray(getattr(self, key), dtype=float).reshape(-1)
-            if v.shape != (2,) or not np.all(np.isfinite(v)) or np.any(v <= 0):
-                raise GainError(f"controller.baseline.{key} must be 2 finite values > 0 [translation, rotation], "
-                                f"got {getattr(self, key)!r}")
-
-    def cartesian_gains(self) -> tuple[np.ndarray, np.ndarray]:
-        """(K_x, D_x) diagonals (6,) each: [translation ×3, rotation ×3]."""
-        K, D = (np.repeat(np.asarray(v, dtype=float), 3) for v in (self.cartesian_stiffness, self.cartesian_damping))
-        return K, D
+        fields = dataclasses.asdict(self)
+        if self.projection and fields["projection_step"] == 0 and integration_step is not None:
+            fields["projection_step"] = float(integration_step)
+        return AdaptationModifications.build(name="controller.robust_adaptation", **fields)
 
 
 @dataclasses.dataclass
 class ControllerConfig:
-    """Gains of the adaptive law (44)–(47) and of the redundancy cost (88).
+    """Gains of the adaptive law (44)–(47) and of the redundancy cost (88), and the controller kind.
 
     Diagonal gains are lists; a per-joint list has either n_i entries (applied to
     every arm, when all arms have n_i joints) or n = Σ n_i entries (all arms).
-    :data:`GAIN_NAMES` maps each field to its ``ControllerGains`` name, paper symbol,
-    unit and shape.
+    Each field's ``ControllerGains`` name, paper symbol, unit and shape are its
+    metadata (:data:`GAIN_NAMES`, docs/scenarios.md "Gain names"); in the shapes, n_i is
+    arm i's joints, n = Σ n_i, k the arms, s_r = Σ (10·b_i + n_a,i + n_f,i) the robot
+    parameters (b_i bodies, n_a,i armature and n_f,i friction joints;
+    :mod:`coop_drake.dynamics.robot_parameters`).
 
     Attributes:
         gamma: γ > 0 of v_o = ẋ_d − γe (eq. 34), 1/s.
@@ -389,7 +179,7 @@ class ControllerConfig:
             assumption A4); 0 disables the fallback.
         singularity_damping: damping factor reached at σ_min = 0.
         weighting: see :class:`WeightingConfig`.
-        initial_estimate: see :class:`InitialEstimateConfig`.
+        initial_estimate: see :class:`~coop_drake.config.initial_estimate.InitialEstimateConfig`.
         model_armature: which joints of each arm get an armature (reflected rotor
             inertia) parameter I_a,j in P_r: ``auto`` — the joints whose model declares
             a nonzero one (Drake's ``drake:rotor_inertia`` × ``drake:gear_ratio``²),
@@ -397,42 +187,91 @@ class ControllerConfig:
         model_friction: likewise for a viscous friction parameter b_j (``auto``: the
             joints whose model declares damping, ``<dynamics damping=…>``).
         kind: which controller the closed loop uses: ``adaptive`` (the default, the
-            paper's law) or a baseline, ``pd_gravity``, ``computed_torque_integral`` or
-            ``cartesian_impedance`` (:data:`coop_drake.law.baseline_laws.CONTROLLER_KINDS`).
-        baseline: the baselines' own gains (:class:`BaselineConfig`).
+            paper's law) or a baseline, one of the registered kinds
+            (:data:`coop_drake.law.controller_kinds.CONTROLLER_KINDS`).
+        baseline: the baselines' own gains (:class:`~coop_drake.config.baseline_config.BaselineConfig`).
         robust_adaptation: modifications of (46)–(47) beyond the paper, off by default
             (:class:`RobustAdaptationConfig`).
     """
 
-    gamma: float = 2.0
-    mu: float = -2.0
-    joint_damping: list[float] = dataclasses.field(default_factory=list)
-    load_damping: list[float] = dataclasses.field(default_factory=list)
-    robot_adaptation: list[float] = dataclasses.field(default_factory=lambda: [0.5, 0.05, 0.005])
-    load_adaptation: list[float] = dataclasses.field(default_factory=lambda: [2.0, 0.02])
-    force_integral_gain: list[float] = dataclasses.field(default_factory=lambda: [0.5, 0.5, 0.5, 0.0, 0.0, 0.0])
-    internal_force: list[list[float]] = dataclasses.field(default_factory=list)
-    redundancy_weight: list[float] = dataclasses.field(default_factory=lambda: [1.0])
-    redundancy_center: list[float] = dataclasses.field(default_factory=list)
-    singularity_threshold: float = 0.02
-    singularity_damping: float = 0.05
-    weighting: WeightingConfig = dataclasses.field(default_factory=WeightingConfig)
-    initial_estimate: InitialEstimateConfig = dataclasses.field(default_factory=InitialEstimateConfig)
-    model_armature: str = "auto"
-    model_friction: str = "auto"
-    kind: str = "adaptive"
-    baseline: BaselineConfig = dataclasses.field(default_factory=BaselineConfig)
-    robust_adaptation: RobustAdaptationConfig = dataclasses.field(default_factory=RobustAdaptationConfig)
+    gamma: float = _key(2.0, gains_field="gamma", symbol="γ (34)", unit="1/s", yaml_form="one value > 0",
+                        gains_shape="float")
+    mu: float = _key(-2.0, gains_field="mu", symbol="μ_i (33)", unit="1/s (per unit M_h)",
+                     yaml_form="one value ≤ 0, all arms", gains_shape="(k,)")
+    joint_damping: list[float] = _key(
+        factory=list, gains_field="K_r", symbol="K_r (44)", unit="N·m·s/rad (N·s/m prismatic)",
+        yaml_form="diagonal: 1, n_i (each arm) or n values; empty: derived", gains_shape="(n, n)")
+    load_damping: list[float] = _key(
+        factory=list, gains_field="K_o", symbol="K_o (44)", unit="N·s/m ×3, N·m·s/rad ×3",
+        yaml_form="diagonal: 6 values; empty: derived", gains_shape="(6, 6)")
+    robot_adaptation: list[float] = _key(
+        factory=lambda: [0.5, 0.05, 0.005], gains_field="adaptation_r", symbol="Γ_r⁻¹ (46)",
+        unit="kg²/J, (kg·m)²/J, (kg·m²)²/J; armature (kg·m²)²/J, friction (N·m·s)²/J (revolute joints)",
+        yaml_form="3 values [mass, first moment, inertia], each body, or 5: […, armature, friction] (with 3 "
+                  "these take the inertia value)", gains_shape="(s_r, s_r) diagonal")
+    load_adaptation: list[float] = _key(
+        factory=lambda: [2.0, 0.02], gains_field="adaptation_o", symbol="Γ_o⁻¹ (47)", unit="kg²/J, (kg·m²)²/J",
+        yaml_form="2 values [mass, inertia]", gains_shape="(7, 7) diagonal")
+    force_integral_gain: list[float] = _key(
+        factory=lambda: [0.5, 0.5, 0.5, 0.0, 0.0, 0.0], gains_field="K_f", symbol="K_f (45)", unit="1/s",
+        yaml_form="diagonal: 1, 6 (each arm) or 6k values", gains_shape="(6k,) the diagonal")
+    internal_force: list[list[float]] = _key(
+        factory=list, gains_field="internal_force_load", symbol="F_I,d (45), load frame", unit="N, N·m",
+        yaml_form="k rows [f (3); η (3)]; empty: zero", gains_shape="(k, 6)")
+    redundancy_weight: list[float] = _key(
+        factory=lambda: [1.0], gains_field="M_h", symbol="M_h (88)", unit="1",
+        yaml_form="diagonals: 1, n_i (each arm) or n values", gains_shape="k matrices (n_i, n_i)")
+    redundancy_center: list[float] = _key(
+        factory=list, gains_field="q_c", symbol="q_c (88)", unit="rad (m prismatic)",
+        yaml_form="1, n_i (each arm) or n values; empty: nominal_q", gains_shape="(n,)")
+    singularity_threshold: float = _key(
+        DEFAULT_SINGULARITY_THRESHOLD, gains_field="singularity_threshold",
+        symbol="σ_min(J_i) below which J_i⁺ is damped (A4)", unit="as σ(J_i)", yaml_form="one value ≥ 0; 0: off",
+        gains_shape="float")
+    singularity_damping: float = _key(
+        DEFAULT_SINGULARITY_DAMPING, gains_field="singularity_damping", symbol="damping of J_i⁺ at σ_min = 0 (A4)",
+        unit="as σ(J_i)", yaml_form="one value ≥ 0", gains_shape="float")
+    weighting: WeightingConfig = _key(
+        factory=WeightingConfig, gains_field="weighting", symbol="w_t, λ (36)", unit="λ 1/s; times s",
+        yaml_form="{kind, lam, cap_time, blend_time}", gains_shape="WeightingSchedule")
+    initial_estimate: InitialEstimateConfig = _key(
+        factory=InitialEstimateConfig, symbol="P̂_r(0), P̂_o(0) (46), (47)", unit="1 (relative errors)",
+        yaml_form="{arm_error, load_mass_error, load_inertia_error}",
+        gains_shape="not a gain: the controller's initial state")
+    model_armature: str = _key(
+        "auto", symbol="armatures I_a,j in P_r: columns a_j of Y_r (17)", unit="—",
+        yaml_form="auto (joints whose model declares a reflected inertia), all or none; each arm",
+        gains_shape="not a gain: the layout of P_r")
+    model_friction: str = _key(
+        "auto", symbol="viscous frictions b_j in P_r: columns v_j of Y_r (17)", unit="—",
+        yaml_form="auto (joints whose model declares damping), all or none; each arm",
+        gains_shape="not a gain: the layout of P_r")
+    kind: str = _key(
+        DEFAULT_CONTROLLER_KIND, symbol="which controller: the law (44)–(47) or a baseline", unit="—",
+        yaml_form=", ".join(f"{name} (default)" if name == DEFAULT_CONTROLLER_KIND else name
+                            for name in list(CONTROLLER_KINDS)[:-1]) + " or " + list(CONTROLLER_KINDS)[-1],
+        gains_shape="not a gain: selects the controller's law")
+    baseline: BaselineConfig = _key(
+        factory=BaselineConfig, symbol="the baselines' gains (not the paper's)",
+        unit="rad/s, 1/s, 1/s², N/m, N·m/rad, …",
+        yaml_form="{" + ", ".join(f.name for f in dataclasses.fields(BaselineConfig)) + "}",
+        gains_shape="not a gain of the law: BaselineConfig")
+    robust_adaptation: RobustAdaptationConfig = _key(
+        factory=RobustAdaptationConfig, gains_field="modifications",
+        symbol="NOT in the paper: σ-modification, dead zone on ρ, projection of P̂ (46)–(47)",
+        unit="σ: 1/s per unit of Γ⁻¹; dead zone: as ρ; margin, zone: 1; step: s",
+        yaml_form="{" + ", ".join(f.name for f in dataclasses.fields(RobustAdaptationConfig)) + "}; default: all off",
+        gains_shape="AdaptationModifications")
 
     def check_kind(self) -> str:
-        """``kind``, checked; with a baseline also its gains (:meth:`BaselineConfig.check`).
+        """``kind``, checked; with a kind that uses them, also the baseline gains
+        (:meth:`~coop_drake.config.baseline_config.BaselineConfig.check`).
 
         Raises:
-            GainError: ``controller.kind`` is not one of :data:`CONTROLLER_KINDS`, naming them.
+            GainError: ``controller.kind`` is not a registered kind, naming the field, the value
+                and the registered kinds (:func:`coop_drake.law.controller_kinds.controller_kind`).
         """
-        if self.kind not in CONTROLLER_KINDS:
-            raise GainError(f"controller.kind must be one of {', '.join(CONTROLLER_KINDS)}; got {self.kind!r}")
-        if self.kind != "adaptive":
+        if controller_kind(self.kind, "controller.kind").uses_baseline_gains:
             self.baseline.check()
         return self.kind
 
@@ -448,6 +287,26 @@ class ControllerConfig:
                     for term in ("armature", "friction")}
         except ValueError as err:
             raise GainError(str(err)) from None
+
+
+#: The one table of names: YAML key → ControllerGains field → paper symbol → unit → shape, read from
+#: the metadata of the :class:`ControllerConfig` fields (in their order).
+GAIN_NAMES = tuple(GainName(yaml_key=f.name, **f.metadata["gain_name"]) for f in dataclasses.fields(ControllerConfig))
+
+#: ControllerGains field of each gain's YAML key (the rows of :data:`GAIN_NAMES` that are gains).
+GAINS_FIELD = {row.yaml_key: row.gains_field for row in GAIN_NAMES if row.gains_field}
+
+
+def gain_table_markdown() -> str:
+    """:data:`GAIN_NAMES` as the Markdown table docs/scenarios.md shows under "Gain names"."""
+    lines = [
+        "| YAML key (`controller:`) | `ControllerGains` field | paper | unit | YAML value | in `ControllerGains` |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in GAIN_NAMES:
+        field = f"`{row.gains_field}`" if row.gains_field else "—"
+        lines.append(f"| `{row.yaml_key}` | {field} | {row.symbol} | {row.unit} | {row.yaml_form} | {row.gains_shape} |")
+    return "\n".join(lines)
 
 
 def _yaml_name(key: str) -> str:

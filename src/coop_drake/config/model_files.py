@@ -70,6 +70,8 @@ _ROS_CRAWL_STOP_MARKERS = ("AMENT_IGNORE", "CATKIN_IGNORE", "COLCON_IGNORE")
 _LOG = logging.getLogger("coop_drake")
 
 _MODELS_PACKAGE = "coop_drake.models"
+#: The shipped scenario a command or an experiment runs when given none (the README's main command).
+DEFAULT_SCENARIO = "two_iiwa_box"
 _SCENARIOS_PACKAGE = "coop_drake.models.scenarios"
 _MODEL_SUFFIXES = (".sdf", ".urdf", ".xml")
 

@@ -29,6 +29,7 @@ import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
+from coop_drake.numerics.checks import positive_seconds
 from coop_drake.errors import GainError, MissingPackageError, ParameterEstimateError, ScenarioError
 from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.config.fault_config import FaultConfig, FaultConfigError
@@ -345,8 +346,10 @@ class Scenario:
             raise ScenarioError(
                 f"{label}: time_step must be in (0, {MAX_TIME_STEP}] s, got {self.time_step}"
             )
-        if not (np.isfinite(self.duration) and self.duration > 0.0):
-            raise ScenarioError(f"{label}: duration must be > 0 s, got {self.duration}")
+        try:
+            self.run_duration()
+        except ValueError as e:
+            raise ScenarioError(f"{label}: {e}") from None
         if len(self.gravity) != 3 or not np.all(np.isfinite(self.gravity)):
             raise ScenarioError(f"{label}: gravity must be 3 finite numbers, got {list(self.gravity)}")
         if len(self.arms) < 1:
@@ -394,6 +397,15 @@ class Scenario:
         self.hardware_config()
         self._check_models(label)
         return self
+
+    def run_duration(self, duration=None) -> float:
+        """How long a run of the scenario lasts (s): ``duration`` if given, else the scenario's
+        ``duration``; checked (the one check of a duration: finite and > 0).
+
+        Raises:
+            ValueError: ``duration must be a finite number of seconds > 0, got …``.
+        """
+        return positive_seconds("duration", self.duration if duration is None else duration)
 
     def hardware_config(self) -> HardwareConfig:
         """The validated ``hardware:`` section, or its defaults when the file has none."""

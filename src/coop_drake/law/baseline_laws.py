@@ -1,5 +1,5 @@
-"""The math of the non-adaptive baseline controllers (no pydrake; see
-:mod:`coop_drake.systems.baseline_controllers` for the Drake systems).
+"""The math of the non-adaptive baseline controllers (no pydrake; the laws that use it are
+controller kinds of :mod:`coop_drake.law.controller_kinds`, run by the controller system).
 
 Three laws a practitioner would use instead of the adaptive law of Zribi, Ahmad & Luo
 (1996), all with the NOMINAL parameters (the adaptive controller's initial estimate):
@@ -28,10 +28,6 @@ from coop_drake.geometry.grasp import skew
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix, rotation_log
 from coop_drake.trajectories.load_state_layout import (ACCELERATION, ANGULAR_ACCELERATION, ANGULAR_VELOCITY,
                                                        POSITION, QUATERNION, VELOCITY)
-
-#: The controller kinds ``controller.kind`` selects (the first is the default).
-CONTROLLER_KINDS = ("adaptive", "pd_gravity", "computed_torque_integral", "cartesian_impedance")
-
 
 @dataclasses.dataclass
 class BaselineLawOutput:

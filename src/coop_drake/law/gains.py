@@ -16,25 +16,16 @@ from coop_drake.geometry.grasp import grasp_matrix
 from coop_drake.law.adaptation_modifications import AdaptationModifications
 from coop_drake.law.weighting import WeightingSchedule
 
-#: How :meth:`ControllerGains.build` names each field in its error messages unless
-#: told otherwise (``names=``; :func:`coop_drake.config.controller_config.make_gains`
-#: passes the scenario's YAML keys).
-DEFAULT_FIELD_NAMES = {
-    "gamma": "gamma",
-    "mu": "mu",
-    "K_r": "K_r",
-    "K_o": "K_o",
-    "adaptation_r": "adaptation gain Gamma_r^-1",
-    "adaptation_o": "adaptation gain Gamma_o^-1",
-    "K_f": "K_f",
-    "internal_force_load": "desired internal force F_Id",
-    "q_c": "q_c",
-    "M_h": "M_h",
-    "weighting": "weighting",
-    "singularity_threshold": "singularity_threshold",
-    "singularity_damping": "singularity_damping",
-    "modifications": "robust_adaptation",
-}
+#: The defaults of the singular-posture fallback (assumption A4): the threshold on σ_min(J_i)
+#: and the damping reached at σ_min = 0 (also the scenario's, ``controller.singularity_*``).
+DEFAULT_SINGULARITY_THRESHOLD = 0.02
+DEFAULT_SINGULARITY_DAMPING = 0.05
+
+
+def _called(text: str) -> dict:
+    """The metadata of a :class:`ControllerGains` field that error messages call ``text``
+    (unless :meth:`ControllerGains.build` is told otherwise)."""
+    return {"called": text}
 
 
 def _finite(name: str, x: np.ndarray) -> np.ndarray:
@@ -116,16 +107,18 @@ class ControllerGains:
     mu: np.ndarray
     K_r: np.ndarray
     K_o: np.ndarray
-    adaptation_r: np.ndarray
-    adaptation_o: np.ndarray
+    adaptation_r: np.ndarray = dataclasses.field(metadata=_called("adaptation gain Gamma_r^-1"))
+    adaptation_o: np.ndarray = dataclasses.field(metadata=_called("adaptation gain Gamma_o^-1"))
     K_f: np.ndarray
-    internal_force_load: np.ndarray
+    internal_force_load: np.ndarray = dataclasses.field(metadata=_called("desired internal force F_Id"))
     q_c: np.ndarray
     M_h: tuple
     weighting: WeightingSchedule
     singularity_threshold: float = 0.0
     singularity_damping: float = 0.0
-    modifications: AdaptationModifications = AdaptationModifications()
+    modifications: AdaptationModifications = dataclasses.field(default=AdaptationModifications(),
+                                                               metadata=_called("robust_adaptation"))
+
 
     @staticmethod
     def build(
@@ -144,8 +137,8 @@ class ControllerGains:
         q_c,
         M_h,
         weighting: WeightingSchedule,
-        singularity_threshold: float = 0.02,
-        singularity_damping: float = 0.05,
+        singularity_threshold: float = DEFAULT_SINGULARITY_THRESHOLD,
+        singularity_damping: float = DEFAULT_SINGULARITY_DAMPING,
         internal_force_tol: float = 1e-9,
         names: dict | None = None,
         modifications: AdaptationModifications | None = None,
@@ -236,3 +229,9 @@ class ControllerGains:
             weighting=weighting, singularity_threshold=float(singularity_threshold),
             singularity_damping=float(singularity_damping), modifications=modifications,
         )
+
+
+#: How :meth:`ControllerGains.build` names each field in its error messages unless told
+#: otherwise (``names=``; :func:`coop_drake.config.controller_config.make_gains` passes the
+#: scenario's YAML keys): the field's name, or what its metadata calls it.
+DEFAULT_FIELD_NAMES = {f.name: f.metadata.get("called", f.name) for f in dataclasses.fields(ControllerGains)}

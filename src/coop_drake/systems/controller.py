@@ -12,7 +12,7 @@ from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, Output
 
 from coop_drake.errors import GainError, InputError, ParameterEstimateError, SingularJacobianError
 from coop_drake.law.layout import ESTIMATOR_STATE, LOAD_PARAMETER_COUNT, LOAD_PARAMETER_NAMES
-from coop_drake.law.reference_law import ArmLayout, NumpyControlLaw
+from coop_drake.law.reference_law import ArmLayout
 from coop_drake.systems.cache_entries import object_value_producer
 from coop_drake.dynamics.compiled_chain import all_finite
 from coop_drake.law.compiled_law import CompiledControlLaw, quaternion_norm_if_finite
@@ -20,10 +20,10 @@ from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
 from coop_drake.dynamics.robot_parameters import checked_joint_term_rule
 from coop_drake.dynamics.inertial_parameters import load_parameter_violation, robot_parameter_violations
 from coop_drake.plant.arm_model import arm_chain_of
+from coop_drake.law.controller_kinds import AdaptiveLaw, ControllerLaw, LawSetup
 from coop_drake.law.gains import ControllerGains
 from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_COMPONENTS, DESIRED_LOAD_STATE_SIZE, QUATERNION
 
-LAW_BACKENDS = ("compiled", "numpy")
 
 
 class AdaptiveCooperativeController(LeafSystem):
@@ -31,6 +31,8 @@ class AdaptiveCooperativeController(LeafSystem):
 
     Implements eqs. (29)–(47) of Zribi, Ahmad & Luo (1996): torque (44) with the
     force term (45), and the parameter update laws (46)–(47) as continuous state.
+    Given another ``law`` (a controller kind of :mod:`coop_drake.law.controller_kinds`:
+    the baselines), the same system runs that law instead, with the same ports.
 
     .. pydrake_system::
 
@@ -91,7 +93,7 @@ class AdaptiveCooperativeController(LeafSystem):
             same values: one port (one Python call per sample) for loggers.
 
     State (continuous): [P̂_r (s_r); P̂_o (7); ∫e_f (6k)] with derivatives (46),
-    (47) and e_f.
+    (47) and e_f; then another ``law``'s own state, if it has one.
 
     Evaluation and caching. The law is split in two cache entries: the kinematic
     half (Jacobians, pseudo-inverses, null-space terms, grasp matrix) depends on
@@ -122,17 +124,22 @@ class AdaptiveCooperativeController(LeafSystem):
             :meth:`ControllerGains.build`, or with :func:`make_gains`).
         tool_body: the name of the body that carries the grasp in each arm plant.
         check_inputs: stop with :class:`InputError` on NaN/Inf inputs.
-        backend: ``"compiled"`` (default): the law as numba kernels
-            (:mod:`coop_drake.law.compiled_law`, a few µs per evaluation); ``"numpy"``:
-            the reference implementation (:mod:`coop_drake.law.reference_law`), same
-            results to rounding, several times slower.
+        engine: the class of the adaptive law's implementation that computes ``measure`` and
+            ``evaluate`` (``self.law``), called as ``engine(arm_set, layout, p_tool_load,
+            R_tool_load, gains, initial_estimates=(P̂_r(0), P̂_o(0)))``. None (default): the
+            numba kernels, :class:`~coop_drake.law.compiled_law.CompiledControlLaw` (a few µs
+            per evaluation). Tests pass the numpy reference,
+            :class:`~coop_drake.law.reference_law.NumpyControlLaw` (the oracle: same results
+            to rounding, several times slower); it is not a user option.
         model_armature, model_friction: which joints of each arm get an armature
             I_a,j and a viscous friction b_j parameter in P_r (``"auto"``: those whose
             arm plant declares a nonzero reflected inertia / damping; ``"all"``;
             ``"none"``; see :func:`coop_drake.plant.arm_model.arm_chain_from_plant`).
-        extra_state: initial values of a subclass's own continuous state, appended after
-            ∫e_f (the baselines of :mod:`coop_drake.systems.baseline_controllers`; a
-            subclass then overrides :meth:`state_derivative`). None: no extra state.
+        law: the controller kind the system runs, a
+            :class:`~coop_drake.law.controller_kinds.ControllerLaw` (its own continuous state,
+            if any, follows ∫e_f); None (default): :class:`~coop_drake.law.controller_kinds.AdaptiveLaw`,
+            the paper's law. The system calls it through one interface: ``evaluate`` for the
+            outputs, ``state_rate`` for the state derivative.
 
     Raises:
         ParameterEstimateError: P̂_r(0) or P̂_o(0) of the wrong size, non-finite, or
@@ -150,14 +157,12 @@ class AdaptiveCooperativeController(LeafSystem):
         *,
         tool_body: str = "tool",
         check_inputs: bool = True,
-        backend: str = "compiled",
+        engine: type | None = None,
         model_armature: str = "auto",
         model_friction: str = "auto",
-        extra_state=None,
+        law: ControllerLaw | None = None,
     ):
         super().__init__()
-        if backend not in LAW_BACKENDS:
-            raise ValueError(f"backend must be one of {LAW_BACKENDS}, got {backend!r}")
         if len(arm_plants) == 0:
             raise ValueError("at least one arm is required")
         if len(grasp_poses) != len(arm_plants):
@@ -197,22 +202,29 @@ class AdaptiveCooperativeController(LeafSystem):
         self._p_tool_load = np.array([X.translation() for X in X_TL])
         self._R_tool_load = np.array([X.rotation().matrix() for X in X_TL])
         self.grasp_offsets_load = np.array([X.translation() for X in grasp_poses])  # r_i in the load frame
-        law_class = CompiledControlLaw if backend == "compiled" else NumpyControlLaw
-        #: The law's implementation (``measure`` and ``evaluate``), see ``backend``.
-        self.law = law_class(self.arm_set, self.layout, self._p_tool_load, self._R_tool_load, gains,
-                             initial_estimates=(P_r0, P_o0))  # P̂(0), for gains.modifications
-        self.backend = backend
+        #: The adaptive law's implementation (``measure`` and ``evaluate``), see ``engine``.
+        self.law = (CompiledControlLaw if engine is None else engine)(
+            self.arm_set, self.layout, self._p_tool_load, self._R_tool_load, gains,
+            initial_estimates=(P_r0, P_o0))  # P̂(0), for gains.modifications
         self._check = bool(check_inputs)
         #: How often each half of the law was computed (for benchmarks and tests).
         self.evaluation_counts = {"measurement": 0, "law": 0}
         k, n, s_r = self.k, self.n, self.num_robot_parameters
         state = ESTIMATOR_STATE.slices(s_r=s_r, k=k)
         self._slice_P_r, self._slice_P_o, self._slice_int = state["P_r"], state["P_o"], state["int_e_f"]
+        #: The controller kind this system runs (:mod:`coop_drake.law.controller_kinds`).
+        self.controller_law = AdaptiveLaw() if law is None else law
+        own_state = np.asarray(self.controller_law.initial_own_state(), float).reshape(-1)
+        self.controller_law.bind(LawSetup(
+            arm_set=self.arm_set, gains=gains, grasp_offsets_load=self.grasp_offsets_load,
+            R_tool_load=self._R_tool_load, initial_robot_parameters=P_r0, initial_load_parameters=P_o0,
+            P_r=self._slice_P_r, P_o=self._slice_P_o, int_e_f=self._slice_int,
+            own_state=slice(self._slice_int.stop, self._slice_int.stop + own_state.size)))
 
         self._arm_state_port = self.DeclareVectorInputPort("arm_state", 2 * n)
         self._desired_load_state_port = self.DeclareVectorInputPort("desired_load_state", DESIRED_LOAD_STATE_SIZE)
         self._measured_wrenches_port = self.DeclareVectorInputPort("measured_wrenches", 6 * k)
-        x0 = np.concatenate((P_r0, P_o0, np.zeros(6 * k), np.asarray(() if extra_state is None else extra_state, float)))
+        x0 = np.concatenate((P_r0, P_o0, np.zeros(6 * k), own_state))
         self.DeclareContinuousState(BasicVector(x0))
         state_ticket = self.xc_ticket()
 
@@ -405,15 +417,17 @@ class AdaptiveCooperativeController(LeafSystem):
         value.set_value(meas)
 
     def _calc_law(self, context, value) -> None:
+        """The law cache entry: the kind's ``evaluate`` on this context."""
         self.evaluation_counts["law"] += 1
         desired = self._checked_desired(context)
-        xc = self.estimator_state(context)
-        value.set_value(
-            self.law.evaluate(
-                self._meas(context), context.get_time(), desired,
-                xc[self._slice_P_r], xc[self._slice_P_o], xc[self._slice_int], validate=False,
-            )
-        )
+        value.set_value(self.controller_law.evaluate(
+            self.law, self._meas(context), context.get_time(), desired, self.estimator_state(context),
+            lambda: self._joint_state(context)))
+
+    def _joint_state(self, context) -> tuple:
+        """(q, q̇) of ``arm_state``."""
+        x = self._arm_state_port.Eval(context)
+        return x[:self.n], x[self.n:]
 
     def _checked_desired(self, context) -> np.ndarray:
         """``desired_load_state`` at ``context``, its quaternion normalised; InputError on NaN/Inf
@@ -442,13 +456,13 @@ class AdaptiveCooperativeController(LeafSystem):
         return self.law.internal_force_error(self._meas(context), F_e, validate=False)
 
     def estimator_state(self, context) -> np.ndarray:
-        """[P̂_r; P̂_o; ∫e_f], the controller's continuous state, at ``context``."""
+        """[P̂_r; P̂_o; ∫e_f; the kind's own state], the controller's continuous state, at ``context``."""
         return context.get_continuous_state_vector().CopyToVector()
 
     def state_derivative(self, context) -> np.ndarray:
-        """d/dt [P̂_r; P̂_o; ∫e_f] = [(46); (47); e_f] at ``context``."""
+        """d/dt [P̂_r; P̂_o; ∫e_f; own state] at ``context`` (the adaptive law: [(46); (47); e_f])."""
         e_f = self._internal_force(context)[1]  # once per step: no cache entry in between
-        return np.concatenate((self._law(context).parameter_rates, e_f))
+        return self.controller_law.state_rate(self._law(context), e_f)
 
     def _calc_logged_signals(self, context, output) -> None:
         """``logged_signals``: each source evaluated once, each output's value copied to its rows."""
@@ -481,11 +495,14 @@ def _check_rigid_body_estimates(chains, P_r0: np.ndarray, P_o0: np.ndarray) -> N
 
 
 def AddAdaptiveCooperativeController(builder, *args, **kwargs) -> AdaptiveCooperativeController:
-    """Adds an :class:`AdaptiveCooperativeController` to ``builder`` and returns it.
+    """Adds an :class:`AdaptiveCooperativeController` to ``builder`` and returns it, named
+    after its law's kind (``adaptive_cooperative_controller`` for the paper's law,
+    ``<kind>_controller`` for another ``law=``).
 
     The ports are not connected; see :func:`coop_drake.app.simulation.build_simulation`
     for the full wiring.
     """
     controller = builder.AddSystem(AdaptiveCooperativeController(*args, **kwargs))
-    controller.set_name("adaptive_cooperative_controller")
+    law = controller.controller_law
+    controller.set_name(law.system_name or f"{law.kind}_controller")
     return controller

@@ -28,6 +28,7 @@ from __future__ import annotations
 import importlib
 
 from coop_drake.errors import ExperimentError
+from coop_drake.numerics.checks import positive_seconds
 
 EXPERIMENTS = ("claims", "ablations", "weighting", "payload_change", "self_motion", "excitation", "baselines",
                "robust_adaptation")
@@ -55,11 +56,9 @@ def run_experiment(name: str, output, duration: float | None = None, scenario: s
         raise ExperimentError(f"unknown experiment {name!r}; choose one of: {', '.join(EXPERIMENTS)}")
     if duration is not None:
         try:
-            duration = float(duration)
-        except (TypeError, ValueError):
-            raise ExperimentError(f"duration must be a number of seconds, got {duration!r}") from None
-        if not (duration > 0 and duration < float("inf")):
-            raise ExperimentError(f"duration must be > 0 s, got {duration}")
+            duration = positive_seconds("duration", duration)
+        except ValueError as e:
+            raise ExperimentError(str(e)) from None
     module = importlib.import_module(f"coop_drake.app.experiments.{name}")
     import inspect
 

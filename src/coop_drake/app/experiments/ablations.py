@@ -149,7 +149,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, v
     folder = Path(output)
     folder.mkdir(parents=True, exist_ok=True)
     sc = load_scenario(scenario or DEFAULT_SCENARIO)
-    T = sc.duration if duration is None else float(duration)
+    T = sc.run_duration(duration)
     keys = list(variants) if variants else list(VARIANTS)
     bad = [v for v in keys if v not in VARIANTS]
     if bad:

@@ -1,6 +1,6 @@
 """Experiment ``baselines``: the adaptive law against what a practitioner would use instead.
 
-Each controller of :data:`coop_drake.law.baseline_laws.CONTROLLER_KINDS` (``controller.kind``)
+Each controller of :data:`coop_drake.law.controller_kinds.CONTROLLER_KINDS` (``controller.kind``)
 runs the shipped scenarios under two conditions:
 
 * ``parameter_error`` — the scenario as shipped: its trajectory and its wrong initial
@@ -8,7 +8,7 @@ runs the shipped scenarios under two conditions:
 * ``payload_change`` — the same, and the load's mass and inertia × 1.5 at
   ``change_time`` (``faults.payload_change_time``; the controllers are not told).
 
-The baselines (:mod:`coop_drake.systems.baseline_controllers`): joint PD + nominal
+The baselines (:mod:`coop_drake.law.controller_kinds`): joint PD + nominal
 gravity on an IK of the load path, the law without adaptation plus ∫e in v_o, and
 per-arm Cartesian impedance with nominal gravity and the feed-forward squeeze. Writes
 ``baselines.md`` (the table), ``baselines.png`` (‖e_p‖ of every run) and ``results.json``.
@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.config.model_files import DEFAULT_SCENARIO
 from coop_drake.app.experiments.ablations import metrics
 from coop_drake.app.plots import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
@@ -35,19 +36,15 @@ from coop_drake.app.experiments.common import (
 from coop_drake.app.reporting import measured_maximum
 from coop_drake.config.fault_config import FaultConfig
 from coop_drake.config.scenario import load_scenario
-from coop_drake.law.baseline_laws import CONTROLLER_KINDS
+from coop_drake.law.controller_kinds import CONTROLLER_KINDS
 
-DEFAULT_SCENARIOS = ("two_iiwa_box", "three_iiwa_plate")
+DEFAULT_SCENARIOS = (DEFAULT_SCENARIO, "three_iiwa_plate")
 CONDITIONS = ("parameter_error", "payload_change")
 #: The payload change: mass × PAYLOAD_FACTOR at CHANGE_FRACTION of the duration (after the move).
 PAYLOAD_FACTOR = 1.5
 CHANGE_FRACTION = 0.6
-LABELS = {
-    "adaptive": "adaptive law (44)–(47)",
-    "pd_gravity": "joint PD + nominal gravity (IK)",
-    "computed_torque_integral": "computed torque, nominal, + ∫e",
-    "cartesian_impedance": "Cartesian impedance + squeeze",
-}
+#: Each kind's label in the table and the figure (the law class's ``label``).
+LABELS = {kind: law.label for kind, law in CONTROLLER_KINDS.items()}
 
 COLUMNS = [
     ("scenario", "scenario"),
@@ -102,7 +99,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, s
     rows, curves = [], {}
     for name in names:
         base = load_scenario(name)
-        T = base.duration if duration is None else float(duration)
+        T = base.run_duration(duration)
         for cond in conds:
             sc = copy.deepcopy(base)
             tc = None

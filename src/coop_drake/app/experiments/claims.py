@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.config.model_files import DEFAULT_SCENARIO
 from coop_drake.app.output import atomic_write_text
 from coop_drake.app.plots import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
@@ -50,7 +51,7 @@ from coop_drake.app.reporting import fitted_decay_rate, measured_maximum
 from coop_drake.app.simulation import stacked_effort_limits
 from coop_drake.config.scenario import load_scenario
 
-DEFAULT_SCENARIOS = ("two_iiwa_box", "three_iiwa_plate")
+DEFAULT_SCENARIOS = (DEFAULT_SCENARIO, "three_iiwa_plate")
 
 #: Theorem 1 is declared to hold when V never rises by more than this fraction between two
 #: log samples (5 ms) — an O(h) allowance for the explicit, discrete-time loop.
@@ -490,7 +491,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, s
     rows = []
     for nm in names:
         sc = load_scenario(nm)
-        T = sc.duration if duration is None else float(duration)
+        T = sc.run_duration(duration)
         sim, log = simulate(sc, T)
         res = analyse(sim, log)
         if disturbances:

@@ -30,10 +30,10 @@ from coop_drake.dynamics.load_regressor import load_matrices, load_regressor
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
 from coop_drake.app.output import atomic_write, atomic_write_text
 from coop_drake.app.plots import finish_log_axes
-from coop_drake.app.simulation import CooperativeSimulation, SimulationLog, build_simulation, run_simulation
+from coop_drake.app.simulation import (DEFAULT_LOG_PERIOD, CooperativeSimulation, SimulationLog, build_simulation,
+                                       run_simulation)
+from coop_drake.config.model_files import DEFAULT_SCENARIO  # the experiments' default scenario, as the CLI's
 
-#: The default scenario of the experiments (as the CLI's).
-DEFAULT_SCENARIO = "two_iiwa_box"
 
 __all__ = [
     "DEFAULT_SCENARIO",
@@ -95,7 +95,7 @@ def modified_config(config: ControllerConfig, **changes) -> ControllerConfig:
     return out
 
 
-def simulate(scenario, duration: float, *, config: ControllerConfig | None = None, actions=(), log_period: float = 0.005,
+def simulate(scenario, duration: float, *, config: ControllerConfig | None = None, actions=(), log_period: float = DEFAULT_LOG_PERIOD,
              **run_kwargs) -> tuple[CooperativeSimulation, SimulationLog]:
     """Builds and runs one closed loop; returns ``(sim, log)`` (a stopped run keeps its log)."""
     sim = build_simulation(scenario, controller_config=config, log_period=log_period)

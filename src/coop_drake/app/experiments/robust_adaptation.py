@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.config.model_files import DEFAULT_SCENARIO
 from coop_drake.app.plots import figure, positive_or_nan
 from coop_drake.app.experiments.common import (ExperimentError, markdown_table, modified_config,
                                                save_experiment_figure, write_json)
@@ -39,7 +40,6 @@ from coop_drake.config.fault_config import FaultConfig
 from coop_drake.dynamics.inertial_parameters import load_parameter_violation, robot_parameter_violations
 from coop_drake.law.adaptation_modifications import AdaptationModifications, AdaptationModifier
 
-DEFAULT_SCENARIO = "two_iiwa_box"
 DEFAULT_DURATION = 60.0
 #: q̇ noise (rad/s) and wrist-sensor bias [f (N); η (N·m)] on arm 0: the fault study's values.
 JOINT_VELOCITY_NOISE = 0.02

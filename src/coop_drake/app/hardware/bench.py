@@ -14,11 +14,15 @@ import tempfile
 import time
 from pathlib import Path
 
+from coop_drake.config.model_files import DEFAULT_SCENARIO
+
 #: The goal of the issue: a 1 kHz FCI loop leaves ≤ 300 µs from status to command.
 LATENCY_GOAL_P99_US = 300.0
+#: Control time of a loopback run (s), unless told otherwise (and the least the benchmark runs).
+LOOPBACK_DURATION = 3.0
 
 
-def lcm_loopback_benchmark(scenario: str = "two_iiwa_box", duration: float = 3.0, port: int | None = None,
+def lcm_loopback_benchmark(scenario: str = DEFAULT_SCENARIO, duration: float = LOOPBACK_DURATION, port: int | None = None,
                            realtime_priority: int = 0, busy_wait: bool = False) -> dict:
     """Runs the two processes for ``duration`` s of control time on loopback LCM (a port of
     its own; the control with ``--realtime-priority``) and returns the control's timing
@@ -58,7 +62,7 @@ def lcm_loopback_benchmark(scenario: str = "two_iiwa_box", duration: float = 3.0
     }
 
 
-def lcm_loopback_benchmarks(duration: float = 3.0) -> dict:
+def lcm_loopback_benchmarks(duration: float = LOOPBACK_DURATION) -> dict:
     """:func:`lcm_loopback_benchmark` side by side: the control loop blocking on LCM between
     cycles (``normal``), at SCHED_FIFO priority 50 (where the machine grants it), and polling
     without blocking (``busy_wait``: its core stays busy, so a cycle starts on a running,

@@ -47,10 +47,13 @@ def _build(args, build, **options):
     """``build(scenario, lcm_url=…, channel_prefix=…, **options)`` for the command's scenario, or
     None after printing why (a bad --duration, scenario or option)."""
     from coop_drake.config.scenario import load_scenario
+    from coop_drake.numerics.checks import positive_seconds
 
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        print(f"coop-drake {args.command}: --duration must be a finite number of seconds > 0, got {args.duration}",
-              file=sys.stderr)
+    try:
+        if args.duration is not None:
+            positive_seconds("--duration", args.duration)
+    except ValueError as e:
+        print(f"coop-drake {args.command}: {e}", file=sys.stderr)
         return None
     try:
         return build(load_scenario(args.scenario), lcm_url=args.lcm_url, channel_prefix=args.channel_prefix,

@@ -427,8 +427,12 @@ def load_spec(name_or_path) -> SweepSpec:
     except ScenarioError as e:
         raise SweepError(f"{source}: the base scenario {ref!r} is invalid: {e}") from None
     duration = data.get("duration")
-    if duration is not None and not (_number(duration, f"{source}: duration") > 0):
-        raise SweepError(f"{source}: duration must be > 0 s, got {duration}")
+    if duration is not None:
+        duration = _number(duration, f"{source}: duration")
+        try:
+            base.run_duration(duration)
+        except ValueError as e:
+            raise SweepError(f"{source}: {e}") from None
     fixed_data = data.get("set", {}) or {}
     if not isinstance(fixed_data, dict):
         raise SweepError(f"{source}: 'set' must map field paths to values")
