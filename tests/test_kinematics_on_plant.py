@@ -22,7 +22,7 @@ def chain(request):
     sim = build_simulation(sc)
     if backend == "numpy":  # the reference implementation of the same law
         ctl = sim.controller
-        sim.controller.law = NumpyControlLaw(ctl.arm_set, ctl.layout, ctl._p_tool_load, ctl._R_tool_load, ctl.gains)
+        sim.controller.law = ctl.make_engine(NumpyControlLaw)
     builder = DiagramBuilder()
     handle = AddCooperativePlant(builder, sc)
     diagram = builder.Build()

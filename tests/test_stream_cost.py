@@ -10,7 +10,7 @@ import os
 
 import pytest
 
-from coop_drake.app import log_stream
+from coop_drake.app.output import log_stream
 from coop_drake.app.simulation import build_simulation, load_log, run_simulation
 from coop_drake.config.scenario import load_scenario
 

@@ -116,8 +116,7 @@ def controller_evaluation(sim, repeats: int = 300) -> dict:
     desired = ctl.get_desired_load_state_input_port().Eval(c).copy()
     sl = ctl.state_slices()
     P_r, P_o, int_e_f = xc[sl["P_r"]], xc[sl["P_o"]], xc[sl["int_e_f"]]
-    compiled = ctl.law if isinstance(ctl.law, CompiledControlLaw) else CompiledControlLaw(
-        ctl.arm_set, ctl.layout, ctl._p_tool_load, ctl._R_tool_load, ctl.gains)
+    compiled = ctl.law if isinstance(ctl.law, CompiledControlLaw) else ctl.make_engine(CompiledControlLaw)
     A = compiled.arms
     meas = compiled.measure(q, qd)
     kin = (meas.R_bodies, meas.p_bodies, meas.S, meas.Sdot, meas.V)
@@ -125,7 +124,7 @@ def controller_evaluation(sim, repeats: int = 300) -> dict:
     law = ctl.law
     step_samples = _timings_us(full, repeats)
     evaluation = float(np.median(step_samples))
-    ctl.law = NumpyControlLaw(ctl.arm_set, ctl.layout, ctl._p_tool_load, ctl._R_tool_load, ctl.gains)
+    ctl.law = ctl.make_engine(NumpyControlLaw)
     try:
         reference = _median_us(full, repeats)
     finally:

@@ -202,10 +202,10 @@ class AdaptiveCooperativeController(LeafSystem):
         self._p_tool_load = np.array([X.translation() for X in X_TL])
         self._R_tool_load = np.array([X.rotation().matrix() for X in X_TL])
         self.grasp_offsets_load = np.array([X.translation() for X in grasp_poses])  # r_i in the load frame
-        #: The adaptive law's implementation (``measure`` and ``evaluate``), see ``engine``.
-        self.law = (CompiledControlLaw if engine is None else engine)(
-            self.arm_set, self.layout, self._p_tool_load, self._R_tool_load, gains,
-            initial_estimates=(P_r0, P_o0))  # P̂(0), for gains.modifications
+        self._initial_estimates = (P_r0, P_o0)  # P̂(0), for gains.modifications
+        #: The adaptive law's implementation (``measure`` and ``evaluate``), see ``engine``; a test
+        #: may replace it by another :meth:`make_engine` before the first evaluation.
+        self.law = self.make_engine(CompiledControlLaw if engine is None else engine)
         self._check = bool(check_inputs)
         #: How often each half of the law was computed (for benchmarks and tests).
         self.evaluation_counts = {"measurement": 0, "law": 0}
@@ -415,6 +415,14 @@ class AdaptiveCooperativeController(LeafSystem):
                 raise
             raise SingularJacobianError.for_arm(e.arm, self.arm_set.chains[e.arm].name) from None
         value.set_value(meas)
+
+    def make_engine(self, engine: type):
+        """An implementation of the adaptive law for this controller: ``engine`` (a class,
+        :class:`~coop_drake.law.compiled_law.CompiledControlLaw` or the numpy reference
+        :class:`~coop_drake.law.reference_law.NumpyControlLaw`) built with the controller's
+        arms, layout, grasps, gains and P̂(0)."""
+        return engine(self.arm_set, self.layout, self._p_tool_load, self._R_tool_load, self.gains,
+                      initial_estimates=self._initial_estimates)
 
     def _calc_law(self, context, value) -> None:
         """The law cache entry: the kind's ``evaluate`` on this context."""

@@ -28,7 +28,6 @@ from __future__ import annotations
 import importlib
 
 from coop_drake.errors import ExperimentError
-from coop_drake.numerics.checks import positive_seconds
 
 EXPERIMENTS = ("claims", "ablations", "weighting", "payload_change", "self_motion", "excitation", "baselines",
                "robust_adaptation")
@@ -55,6 +54,8 @@ def run_experiment(name: str, output, duration: float | None = None, scenario: s
     if name not in EXPERIMENTS:
         raise ExperimentError(f"unknown experiment {name!r}; choose one of: {', '.join(EXPERIMENTS)}")
     if duration is not None:
+        from coop_drake.numerics.checks import positive_seconds  # here: numerics imports numba (the CLI lists EXPERIMENTS)
+
         try:
             duration = positive_seconds("duration", duration)
         except ValueError as e:

@@ -18,7 +18,7 @@ def _common(p) -> None:
                    help="stop after this many seconds of (simulated / control) time (default: run until SIGINT)")
 
 
-def add_hardware_parsers(sub) -> None:
+def add_parsers(sub) -> None:
     """Adds ``hardware-sim`` and ``control`` to the subparsers ``sub``."""
     p = sub.add_parser("hardware-sim", help="simulate the arms in real time behind their LCM drivers "
                                             "(iiwa / Panda torque mode, wrist F/T); run until SIGINT")
@@ -46,14 +46,12 @@ def add_hardware_parsers(sub) -> None:
 def _build(args, build, **options):
     """``build(scenario, lcm_url=…, channel_prefix=…, **options)`` for the command's scenario, or
     None after printing why (a bad --duration, scenario or option)."""
+    from coop_drake.app.commands import bad_seconds
     from coop_drake.config.scenario import load_scenario
-    from coop_drake.numerics.checks import positive_seconds
 
-    try:
-        if args.duration is not None:
-            positive_seconds("--duration", args.duration)
-    except ValueError as e:
-        print(f"coop-drake {args.command}: {e}", file=sys.stderr)
+    bad = bad_seconds("--duration", args.duration)
+    if bad:
+        print(f"coop-drake {args.command}: {bad}", file=sys.stderr)
         return None
     try:
         return build(load_scenario(args.scenario), lcm_url=args.lcm_url, channel_prefix=args.channel_prefix,

@@ -1,5 +1,5 @@
 """The ``coop-drake sweep`` and ``coop-drake tune`` subcommands (registered by
-:func:`add_sweep_commands` from :func:`coop_drake.app.cli.build_parser`).
+:func:`add_parsers` from :func:`coop_drake.app.cli.build_parser`).
 
 Exit statuses (:mod:`coop_drake.app.exit_codes`): 0 every trial recorded (whatever
 its status: a stopped or timed-out trial is a result), 1 bad input (the spec, a
@@ -18,7 +18,7 @@ from pathlib import Path
 
 from coop_drake.app import exit_codes
 
-__all__ = ["add_sweep_commands", "SWEEP_EXTRA_MODULES", "missing_sweep_modules"]
+__all__ = ["add_parsers", "SWEEP_EXTRA_MODULES", "missing_sweep_modules"]
 
 #: The modules of the optional extra ``coop_drake[sweep]``.
 SWEEP_EXTRA_MODULES = ("dask", "distributed", "pandas", "pyarrow", "tqdm", "optuna")
@@ -66,7 +66,7 @@ def _cmd_sweep(args) -> int:
     spec, trials, status = _prepare("sweep", args)
     if status is not None:
         return status
-    from coop_drake.app.output import atomic_write_text, prepare_output_folder
+    from coop_drake.app.output.files import atomic_write_text, prepare_output_folder
     from coop_drake.app.sweeps.engine import ResultsTable, TrialEngine
     from coop_drake.errors import SweepError
 
@@ -108,7 +108,7 @@ def _cmd_tune(args) -> int:
         return _fail("tune", f"--trials must be >= 1, got {args.trials}")
     if spec.tune is None:
         return _fail("tune", f"{spec.source}: no 'tune:' section (metric, parameters, constraints)")
-    from coop_drake.app.output import prepare_output_folder
+    from coop_drake.app.output.files import prepare_output_folder
     from coop_drake.app.sweeps.tune import run_tune
     from coop_drake.errors import SweepError
 
@@ -138,7 +138,7 @@ def _engine_options(p) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def add_sweep_commands(sub) -> None:
+def add_parsers(sub) -> None:
     """Adds the ``sweep`` and ``tune`` subparsers to ``coop-drake``'s subparsers."""
     p = sub.add_parser("sweep", help="run a parameter sweep on Dask; results.parquet/.csv, resumable "
                                      "(needs the extra coop_drake[sweep])")
