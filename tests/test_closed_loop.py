@@ -10,6 +10,8 @@ import math
 import numpy as np
 import pytest
 
+from conftest import law_engines
+
 from coop_drake.geometry.grasp import grasp_matrix
 from coop_drake.app.output.reporting import summarize
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
@@ -180,9 +182,9 @@ def test_compiled_and_numpy_controllers_give_the_same_closed_loop():
     largest value; the stiff weld constraints amplify rounding in the forces)."""
     sc = load_scenario("two_iiwa_box")
     logs = {}
-    for backend in ("compiled", "numpy"):
-        sim = build_simulation(sc, controller_backend=backend)
-        assert sim.controller.backend == backend
+    for backend, engine in law_engines().items():
+        sim = build_simulation(sc)
+        sim.controller.law = sim.controller.make_engine(engine)  # the engine injected by the test
         logs[backend] = run_simulation(sim, 0.5)
         assert logs[backend].status == "completed"
     a, b = logs["compiled"], logs["numpy"]

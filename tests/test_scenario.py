@@ -168,9 +168,9 @@ def test_exponent_floats_still_load(tmp_path):
     assert load_scenario(write(tmp_path, GOOD.replace("time_step: 0.001", "time_step: 1e-3"))).time_step == 1e-3
 
 
-@pytest.mark.parametrize("value", ["0", "-1.0"])
-def test_duration_must_be_positive(tmp_path, value):
-    with pytest.raises(ScenarioError, match=rf"duration must be > 0 s, got {float(value)}"):
+@pytest.mark.parametrize("value, shown", [("0", "0.0"), ("-1.0", "-1.0"), (".nan", "nan"), (".inf", "inf")])
+def test_duration_must_be_positive(tmp_path, value, shown):
+    with pytest.raises(ScenarioError, match=rf"duration must be a finite number of seconds > 0, got {shown}$"):
         load_scenario(write(tmp_path, GOOD + f"duration: {value}\n"))
 
 
@@ -458,7 +458,7 @@ def test_nominal_q_is_checked_against_the_joint_limits(tmp_path, nominal_q, matc
 def test_the_checked_joint_order_is_the_arm_plants():
     """The config layer reads the limits from its own parse of the model (base floating):
     the same joints, in the same order and with the same limits as the arm's plant."""
-    from coop_drake.config.scenario import _model_info
+    from coop_drake.config.model_checks import _model_info
     from coop_drake.plant.cooperative_plant import arm_controller_plant
     from coop_drake.plant.joint_limits import arm_joint_limits
 

@@ -20,8 +20,7 @@ import importlib
 import sys
 
 from coop_drake.app import exit_codes
-
-DEFAULT_SCENARIO = "two_iiwa_box"
+from coop_drake.config.model_files import DEFAULT_SCENARIO
 
 #: The command modules, in the order of ``coop-drake --help``; each exposes ``add_parsers(subparsers)``.
 COMMAND_MODULES = (

@@ -21,6 +21,7 @@ from coop_drake.app.output.log_stream import LogStreamWriter
 from coop_drake.app.scenario_controller import stacked_effort_limits
 from coop_drake.app.step_checks import TORQUE_BOUND, StepMonitor, TorqueBound, time_digits
 from coop_drake.errors import OutputError
+from coop_drake.numerics.checks import positive_seconds
 from coop_drake.numerics.kernel_cache import claim_compile_seconds, compile_seconds
 
 if TYPE_CHECKING:
@@ -176,9 +177,8 @@ def run_simulation(
         OutputError: the stream could not be written (the run stops there; the
             error's ``log`` is the log streamed so far).
     """
-    duration = sim.scenario.duration if duration is None else duration
-    duration = _positive_seconds("duration", duration)
-    chunk = _positive_seconds("chunk", chunk)
+    duration = sim.scenario.run_duration(duration)
+    chunk = positive_seconds("chunk", chunk)
     simulator = sim.create_simulator() if simulator is None else simulator
     context = simulator.get_mutable_context()
     speed_bound = _speed_bound(sim, max_speed_ratio)
@@ -332,17 +332,6 @@ def _speed_bound(sim: CooperativeSimulation, max_speed_ratio: float | None) -> n
     if len(sim.joint_limits) != sim.cooperative_plant.n:
         raise ValueError("max_speed_ratio needs the joint limits of every arm joint (sim.joint_limits)")
     return ratio * np.array([lim.velocity_limit for lim in sim.joint_limits])
-
-
-def _positive_seconds(name: str, value) -> float:
-    """``value`` as a finite number of seconds > 0, or a ValueError naming ``name``."""
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number of seconds, got {value!r}") from None
-    if not (math.isfinite(x) and x > 0):
-        raise ValueError(f"{name} must be finite and > 0 s, got {value!r}")
-    return x
 
 
 def default_torque_bound(sim: CooperativeSimulation) -> TorqueBound:

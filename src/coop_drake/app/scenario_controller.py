@@ -18,19 +18,20 @@ from coop_drake.config.fault_config import FaultConfig
 from coop_drake.config.scenario import Scenario
 from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
 from coop_drake.dynamics.load_regressor import load_inertia_from_parameters, load_parameters
+from coop_drake.law.controller_kinds import controller_kind
 from coop_drake.plant.arm_model import arm_chain_of
 from coop_drake.plant.cooperative_plant import CooperativePlant
 from coop_drake.plant.damping import closed_chain_inertia, nominal_inertia
 from coop_drake.plant.initial_configuration import InitialConfiguration, solve_initial_configuration
-from coop_drake.systems.baseline_controllers import add_baseline_controller
 from coop_drake.systems.controller import AddAdaptiveCooperativeController, AdaptiveCooperativeController
 from coop_drake.systems.faults import perturbed_grasp_poses
 
 
 def law_config_of_kind(config: ControllerConfig, kind: str) -> ControllerConfig:
     """The controller configuration the law of controller ``kind`` is built from: ``config``
-    itself, except for ``computed_torque_integral``, the law with Γ⁻¹ = 0 (P̂ stays nominal)."""
-    if kind == "computed_torque_integral":
+    itself, except for a kind with ``zero_adaptation_gains`` (``computed_torque_integral``,
+    the law with Γ⁻¹ = 0: P̂ stays nominal)."""
+    if controller_kind(kind).zero_adaptation_gains:
         return dataclasses.replace(config, robot_adaptation=[0.0] * len(config.robot_adaptation),
                                    load_adaptation=[0.0, 0.0])
     return config
@@ -145,8 +146,7 @@ class ScenarioController:
 
 
 def add_scenario_controller(builder, scenario: Scenario, cooperative_plant: CooperativePlant, config: ControllerConfig,
-                            faults: FaultConfig | None = None,
-                            controller_backend: str = "compiled") -> ScenarioController:
+                            faults: FaultConfig | None = None) -> ScenarioController:
     """Adds the controller of ``config`` (its ``kind``: the adaptive law or a baseline, see
     :func:`build_simulation`) for the plant ``cooperative_plant`` of ``scenario`` to ``builder``, unconnected: the arm plants, the
     initial configuration, the gains (:func:`scenario_gains`: derived damping where not given) and the initial
@@ -171,13 +171,11 @@ def add_scenario_controller(builder, scenario: Scenario, cooperative_plant: Coop
         gains,
     )
     joint_terms = design.joint_terms
-    controller_kwargs = dict(tool_body=cooperative_plant.description.arms[0].tool_body, backend=controller_backend,
+    controller_kwargs = dict(tool_body=cooperative_plant.description.arms[0].tool_body,
                              model_armature=joint_terms["armature"], model_friction=joint_terms["friction"])
-    if kind == "adaptive":
-        controller = AddAdaptiveCooperativeController(builder, *controller_args, **controller_kwargs)
-    else:
-        controller = add_baseline_controller(builder, kind, config.baseline, controller_args, controller_kwargs,
-                                             design.inertia, np.concatenate(initial.q_arms))
+    law = controller_kind(kind).from_scenario(config.baseline, gains=gains, mass_matrices=design.inertia.mass_matrices,
+                                              initial_posture=np.concatenate(initial.q_arms))
+    controller = AddAdaptiveCooperativeController(builder, *controller_args, law=law, **controller_kwargs)
     return ScenarioController(controller=controller, arm_plants=arm_plants, initial=initial, gains=gains,
                               inertia=design.inertia, grasp_offsets=grasp_offsets, true_robot_parameters=P_r_true,
                               true_load_parameters=P_o_true, design=design)

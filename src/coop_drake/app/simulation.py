@@ -144,16 +144,16 @@ def build_simulation(
     log_period: float = DEFAULT_LOG_PERIOD,
     meshcat=None,
     faults: FaultConfig | None = None,
-    controller_backend: str = "compiled",
 ) -> CooperativeSimulation:
     """Builds the closed-loop diagram of a scenario.
 
     Args:
         scenario: the scenario (validated).
         controller_config: overrides ``scenario.controller`` (ablations use this). Its
-            ``kind`` picks the controller: the adaptive law or one of the baselines of
-            :mod:`coop_drake.systems.baseline_controllers` (same ports, same logged
-            signals; ``computed_torque_integral`` gets the gains with Γ⁻¹ = 0).
+            ``kind`` picks the controller's law: the adaptive law or one of the baselines
+            registered in :mod:`coop_drake.law.controller_kinds` (same ports, same logged
+            signals; a kind with ``zero_adaptation_gains``, ``computed_torque_integral``,
+            gets the gains with Γ⁻¹ = 0).
         log_period: sampling period of the loggers (s).
         meshcat: a ``pydrake.geometry.Meshcat`` to visualise on (None: no
             visualisation, the default; it costs time at every publish).
@@ -171,9 +171,6 @@ def build_simulation(
             ``true_wrenches`` (the sensor before the fault), ``true_internal_force_error``
             (estimator, true F_e and r_i), and ``measured_arm_state`` (with
             velocity noise); ``measured_wrenches`` is what the controller sees.
-        controller_backend: the controller's implementation of the law:
-            ``"compiled"`` (numba kernels, the default) or ``"numpy"`` (the
-            reference; same results to rounding, several times slower).
 
     Returns:
         The :class:`CooperativeSimulation`.
@@ -189,7 +186,7 @@ def build_simulation(
     cooperative_plant = AddCooperativePlant(builder, scenario)
     arm_state, arm_actuation = AddStackedArmPorts(builder, cooperative_plant)
     sensor = AddWristWrenchSensor(builder, cooperative_plant)
-    assembled = add_scenario_controller(builder, scenario, cooperative_plant, config, faults, controller_backend)
+    assembled = add_scenario_controller(builder, scenario, cooperative_plant, config, faults)
     controller = assembled.controller
     X_WL0 = assembled.initial.X_WLoad
     source = AddLoadTrajectorySource(builder, scenario.trajectory.build(X_WL0.translation(),

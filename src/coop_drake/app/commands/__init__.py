@@ -18,11 +18,17 @@ and list a new module in ``COMMAND_MODULES``.
 
 from __future__ import annotations
 
-import math
-
 
 def bad_seconds(name: str, value) -> str | None:
-    """A message if ``value`` (a parsed option) is not a finite number of seconds > 0, else None."""
-    if value is None or (math.isfinite(value) and value > 0):
+    """A message if ``value`` (a parsed option) is not a finite number of seconds > 0, else None
+    (the one check of :func:`~coop_drake.numerics.checks.positive_seconds`; imported only for a
+    given value, as importing :mod:`coop_drake.numerics` imports numba)."""
+    if value is None:
         return None
-    return f"{name} must be a finite number of seconds > 0, got {value}"
+    from coop_drake.numerics.checks import positive_seconds
+
+    try:
+        positive_seconds(name, value)
+    except ValueError as e:
+        return str(e)
+    return None

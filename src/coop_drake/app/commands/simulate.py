@@ -147,7 +147,7 @@ def _cmd_simulate(args) -> int:
         except (FileNotFoundError, ValueError, RuntimeError) as e:
             print(f"coop-drake simulate: {e}", file=sys.stderr)
             return exit_codes.BAD_INPUT
-        duration = scenario.duration if args.duration is None else args.duration
+        duration = scenario.run_duration(args.duration)
 
         preflight = preflight_entries(reason="--no-check")
 

@@ -22,12 +22,14 @@ def add_parsers(subparsers) -> None:
 
     p = subparsers.add_parser("faults", help="run the fault study (sensor noise, saturation, payload, grasp error)")
     p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help=f"scenario (default {DEFAULT_SCENARIO})")
-    p.add_argument("--duration", type=float, default=3.0, help="simulated time of each run in s")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time of each run in s (default: the study's, robustness.FAULT_STUDY_DURATION)")
     p.add_argument("--output", default="out/faults", help="output folder (default: out/faults)")
     p.set_defaults(func=_cmd_faults)
 
     p = subparsers.add_parser("bench", help="benchmark the controller and the closed loop; print one JSON object")
-    p.add_argument("--duration", type=float, default=2.0, help="simulated time of the closed-loop runs in s")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time of the closed-loop runs in s (default: benchmark.BENCHMARK_DURATION)")
     p.add_argument("--repeats", type=int, default=300, help="repetitions of each timed call")
     p.add_argument("--loop-repeats", type=int, default=3,
                    help="closed-loop and plant-only runs, alternated (the fastest of each is compared)")

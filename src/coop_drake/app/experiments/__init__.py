@@ -54,12 +54,12 @@ def run_experiment(name: str, output, duration: float | None = None, scenario: s
     if name not in EXPERIMENTS:
         raise ExperimentError(f"unknown experiment {name!r}; choose one of: {', '.join(EXPERIMENTS)}")
     if duration is not None:
+        from coop_drake.numerics.checks import positive_seconds  # here: numerics imports numba (the CLI lists EXPERIMENTS)
+
         try:
-            duration = float(duration)
-        except (TypeError, ValueError):
-            raise ExperimentError(f"duration must be a number of seconds, got {duration!r}") from None
-        if not (duration > 0 and duration < float("inf")):
-            raise ExperimentError(f"duration must be > 0 s, got {duration}")
+            duration = positive_seconds("duration", duration)
+        except ValueError as e:
+            raise ExperimentError(str(e)) from None
     module = importlib.import_module(f"coop_drake.app.experiments.{name}")
     import inspect
 

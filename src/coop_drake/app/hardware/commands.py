@@ -46,11 +46,12 @@ def add_parsers(sub) -> None:
 def _build(args, build, **options):
     """``build(scenario, lcm_url=…, channel_prefix=…, **options)`` for the command's scenario, or
     None after printing why (a bad --duration, scenario or option)."""
+    from coop_drake.app.commands import bad_seconds
     from coop_drake.config.scenario import load_scenario
 
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        print(f"coop-drake {args.command}: --duration must be a finite number of seconds > 0, got {args.duration}",
-              file=sys.stderr)
+    bad = bad_seconds("--duration", args.duration)
+    if bad:
+        print(f"coop-drake {args.command}: {bad}", file=sys.stderr)
         return None
     try:
         return build(load_scenario(args.scenario), lcm_url=args.lcm_url, channel_prefix=args.channel_prefix,
