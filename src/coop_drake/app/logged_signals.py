@@ -11,86 +11,48 @@ from typing import NamedTuple
 import numpy as np
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
-from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_NAMES
+from coop_drake.law.signals import SIGNALS, SignalDimensions
 
 #: The sampling period of the loggers (s) unless a caller gives another.
 DEFAULT_LOG_PERIOD = 0.005
 
 
 class LoggedSignal(NamedTuple):
-    """One logged signal of a diagram: the output port it reads, its unit and its column labels."""
+    """One logged signal of a diagram: the output port it reads, its unit (the one-line
+    form the log keeps) and its column labels (from :data:`coop_drake.law.signals.SIGNALS`)."""
 
     port: object
     unit: str
     labels: list
 
 
-def arm_joint_labels(arm_names, num_joints, prefix: str) -> list[str]:
-    """``arm/<prefix><j>`` for every joint j = 1 … n_i of every arm, in the stacked order."""
-    return [f"{name}/{prefix}{j + 1}" for name, n in zip(arm_names, num_joints) for j in range(n)]
-
-
 def logged_signal_catalogue(arm_names, num_joints, *, controller, arm_state_port, load_state_port,
                             desired_load_state_port, measured_wrenches_port, estimator,
                             true_wrenches_port=None, measured_arm_state_port=None) -> dict:
-    """Every signal a simulation logs, ``{name: LoggedSignal}``, in the order of the log.
+    """Every signal a simulation logs, ``{name: LoggedSignal}``, in the order of the log:
+    the rows of :data:`coop_drake.law.signals.SIGNALS` (units, labels), each read from its
+    port (the controller's outputs by name).
 
     ``measured_wrenches_port`` is what the controller sees (after a wrench fault, if any).
     With faults, ``true_wrenches_port`` (the sensor before the fault) adds ``true_wrenches``
     and the estimator's ``true_internal_force_error``; ``measured_arm_state_port`` (after a
     velocity noise) adds ``measured_arm_state``.
     """
-    arm_names = list(arm_names)
-    wrench_labels = [f"{a}/{c}" for a in arm_names for c in ("fx", "fy", "fz", "tx", "ty", "tz")]
-    pose_labels = ["x", "y", "z", "rx", "ry", "rz"]
-    twist_labels = ["vx", "vy", "vz", "wx", "wy", "wz"]
-
-    def arm_labels(prefix: str) -> list[str]:
-        return arm_joint_labels(arm_names, num_joints, prefix)
-
-    catalogue = {
-        "arm_state": LoggedSignal(arm_state_port, "rad | rad/s (m, m/s for prismatic joints)",
-                                  arm_labels("q") + arm_labels("qdot")),
-        "actuation": LoggedSignal(controller.get_actuation_output_port(), "N·m (N for prismatic joints)",
-                                  arm_labels("tau")),
-        "load_state": LoggedSignal(load_state_port, "quaternion | m | rad/s | m/s",
-                                   ["qw", "qx", "qy", "qz", "x", "y", "z", "wx", "wy", "wz", "vx", "vy", "vz"]),
-        "desired_load_state": LoggedSignal(desired_load_state_port, "m | quaternion | m/s | rad/s | m/s² | rad/s²",
-                                           ["x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy",
-                                            "wz", "ax", "ay", "az", "alx", "aly", "alz"]),
-        "load_pose_error": LoggedSignal(controller.get_load_pose_error_output_port(), "m | rad", pose_labels),
-        "reference_velocity": LoggedSignal(controller.get_reference_velocity_output_port(), "rad/s",
-                                           arm_labels("vr")),
-        "velocity_error": LoggedSignal(controller.get_velocity_error_output_port(), "rad/s", arm_labels("s")),
-        "load_velocity_error": LoggedSignal(controller.get_load_velocity_error_output_port(), "m/s | rad/s",
-                                            twist_labels),
-        "parameter_estimates": LoggedSignal(
-            controller.get_parameter_estimates_output_port(),
-            "kg, kg·m, kg·m²; armature kg·m², friction N·m·s (kg, N·s/m prismatic)",
-            [f"P_r/{label}" for label in controller.robot_parameter_labels(arm_names)]
-            + [f"P_o/{name}" for name in LOAD_PARAMETER_NAMES]),
-        "measured_wrenches": LoggedSignal(measured_wrenches_port, "N | N·m", wrench_labels),
-        "internal_force": LoggedSignal(estimator.get_internal_force_output_port(), "N | N·m", wrench_labels),
-        "object_wrench": LoggedSignal(estimator.get_object_wrench_output_port(), "N | N·m",
-                                      ["fx", "fy", "fz", "tx", "ty", "tz"]),
-        "internal_force_error": LoggedSignal(controller.get_internal_force_error_output_port(), "N | N·m",
-                                             wrench_labels),
-        "internal_force_integral": LoggedSignal(controller.get_internal_force_integral_output_port(),
-                                                "N·s | N·m·s", wrench_labels),
-        "null_space_residual": LoggedSignal(controller.get_null_space_residual_output_port(), "rad", arm_names),
-        "jacobian_condition": LoggedSignal(controller.get_jacobian_condition_output_port(), "1", arm_names),
-        "singularity_damping": LoggedSignal(controller.get_singularity_damping_output_port(), "1", arm_names),
-        "load_pose_disagreement": LoggedSignal(controller.get_load_pose_disagreement_output_port(), "m | rad",
-                                               ["position", "angle"]),
-        "weight": LoggedSignal(controller.get_weight_output_port(), "1 | 1/s", ["w", "lambda_t"]),
+    dims = SignalDimensions(tuple(arm_names), tuple(num_joints), tuple(controller.robot_parameter_labels(arm_names)))
+    ports = {
+        "arm_state": arm_state_port, "load_state": load_state_port, "desired_load_state": desired_load_state_port,
+        "measured_wrenches": measured_wrenches_port, "internal_force": estimator.get_internal_force_output_port(),
+        "object_wrench": estimator.get_object_wrench_output_port(), "true_wrenches": true_wrenches_port,
+        "true_internal_force_error": None if true_wrenches_port is None
+        else estimator.get_internal_force_error_output_port(),
+        "measured_arm_state": measured_arm_state_port,
     }
-    if true_wrenches_port is not None:
-        catalogue["true_wrenches"] = LoggedSignal(true_wrenches_port, "N | N·m", wrench_labels)
-        catalogue["true_internal_force_error"] = LoggedSignal(estimator.get_internal_force_error_output_port(),
-                                                              "N | N·m", wrench_labels)
-    if measured_arm_state_port is not None:
-        arm_state = catalogue["arm_state"]
-        catalogue["measured_arm_state"] = LoggedSignal(measured_arm_state_port, arm_state.unit, arm_state.labels)
+    catalogue = {}
+    for spec in SIGNALS:
+        port = controller.GetOutputPort(spec.name) if spec.in_controller else ports[spec.name]
+        if port is None and spec.optional:
+            continue
+        catalogue[spec.name] = LoggedSignal(port, spec.unit, spec.labels(dims))
     return catalogue
 
 

@@ -47,6 +47,7 @@ class BaselineLawOutput:
         parameter_rates: (s_r + 7,) zeros (nothing adapts).
         state_rate: derivative of the baseline's own state (PD: q̇_d; empty otherwise).
         w, rate: the weight and its rate, 1 and 0 (no weighting).
+        rho_r: (n,) w_t s_r, from the fields above (the ``weighted_velocity_error`` output).
     """
 
     tau: np.ndarray
@@ -58,6 +59,11 @@ class BaselineLawOutput:
     state_rate: np.ndarray
     w: float = 1.0
     rate: float = 0.0
+
+    @property
+    def rho_r(self) -> np.ndarray:
+        """(n,) ρ_r = w_t s_r (eq. 36's form; w_t = 1: the velocity error itself)."""
+        return self.w * self.s_r
 
 
 def desired_load_twist(desired: np.ndarray) -> np.ndarray:

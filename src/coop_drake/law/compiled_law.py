@@ -379,7 +379,7 @@ def _law_kernel(nbody, parent, qidx, pofs, joint_params, qoff, dofs, gravity, me
     result = _law_views(out, n, P_r.shape[0])
     tau, P_r_dot, P_o_dot = result.tau, result.P_r_dot, result.P_o_dot
     e_out, v_o_out, a_o_out = result.e, result.v_o, result.a_o
-    v_r, a_r, s_r, s_o = result.v_r, result.a_r, result.s_r, result.s_o
+    v_r, a_r, s_r, s_o, rho_r = result.v_r, result.a_r, result.s_r, result.s_o, result.rho_r
     e, v_o, v_o_dot = _load_reference(R_load, p_load, xdot, desired, gamma)
     # eq. (33): v_r = J⁺ v_o + μ P_J ∇H, and its exact derivative.
     v_r_dot = np.empty(n)
@@ -392,7 +392,6 @@ def _law_kernel(nbody, parent, qidx, pofs, joint_params, qoff, dofs, gravity, me
                 y += J_pinv_dot[i, j, c] * v_o[c] + J_pinv[i, j, c] * v_o_dot[c]
             v_r[qoff[i] + j] = x
             v_r_dot[qoff[i] + j] = y
-    rho_r = np.empty(n)
     for j in range(n):
         s_r[j] = qd[j] - v_r[j]
         a_r[j] = v_r_dot[j] - lam * s_r[j]  # eq. (42): v̇_r + λ(v_r − q̇)

@@ -93,6 +93,7 @@ LAW_OUTPUT = BufferLayout("law_output", (
     ("v_r", ("n",), "joint reference velocity (eq. 33)"),
     ("a_r", ("n",), "joint reference acceleration (eq. 42)"),
     ("s_r", ("n",), "q̇ − v_r (eq. 36 without the weight)"),
+    ("rho_r", ("n",), "ρ_r = w_t (q̇ − v_r) (eq. 36)"),
     ("s_o", (6,), "ẋ − v_o (eq. 37 without the weight)"),
 ), dimensions=("n", "s_r"))
 """One evaluation of the time-dependent half: :func:`coop_drake.law.reference_law.evaluate_control_law`

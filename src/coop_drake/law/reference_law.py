@@ -273,7 +273,7 @@ def evaluate_control_law(meas, layout, t, desired, P_r, P_o, int_e_f, gains) -> 
     P_o_dot = (gains.adaptation_o @ (Y_o.T @ rho_o)) * (-w)  # eq. (47)
     return ControlLawOutput(
         tau=tau, P_r_dot=P_r_dot, P_o_dot=P_o_dot, e=e, v_o=v_o, a_o=a_o, v_r=v_r, a_r=a_r,
-        s_r=s_r, s_o=s_o, w=w, rate=lam_t,
+        s_r=s_r, rho_r=rho_r, s_o=s_o, w=w, rate=lam_t,
     )
 
 

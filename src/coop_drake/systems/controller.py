@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -13,6 +13,7 @@ from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, Output
 from coop_drake.errors import GainError, InputError, ParameterEstimateError, SingularJacobianError
 from coop_drake.law.layout import ESTIMATOR_STATE, LOAD_PARAMETER_COUNT, LOAD_PARAMETER_NAMES
 from coop_drake.law.reference_law import ArmLayout, NumpyControlLaw
+from coop_drake.law.signals import SignalDimensions, controller_signals, port_list_lines
 from coop_drake.systems.cache_entries import object_value_producer
 from coop_drake.dynamics.compiled_chain import all_finite
 from coop_drake.law.compiled_law import CompiledControlLaw, quaternion_norm_if_finite
@@ -24,6 +25,22 @@ from coop_drake.law.gains import ControllerGains
 from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_COMPONENTS, DESIRED_LOAD_STATE_SIZE, QUATERNION
 
 LAW_BACKENDS = ("compiled", "numpy")
+
+
+class InternalForceEstimate(NamedTuple):
+    """(F_I, e_f) (eq. 16): the internal force and its error, each (6k,)."""
+
+    F_I: np.ndarray
+    e_f: np.ndarray
+
+
+def _field_reader(field: tuple):
+    """The value of an output from its source's value: the attribute ``field[0]``, or the
+    attributes of ``field`` stacked (``("w", "rate")``: [w_t, λ_t])."""
+    if len(field) == 1:
+        name = field[0]
+        return lambda source: getattr(source, name)
+    return lambda source: np.hstack([getattr(source, name) for name in field])
 
 
 class AdaptiveCooperativeController(LeafSystem):
@@ -40,24 +57,10 @@ class AdaptiveCooperativeController(LeafSystem):
         - desired_load_state
         - measured_wrenches
         output_ports:
-        - actuation
-        - load_pose_error
-        - reference_velocity
-        - velocity_error
-        - load_velocity_error
-        - parameter_estimates
-        - internal_force_integral
-        - internal_force_error
-        - null_space_residual
-        - jacobian_condition
-        - load_pose_disagreement
-        - singularity_damping
-        - weight
-        - logged_signals
+{pydrake_output_ports}
 
     Each port has one getter named after it, ``get_<name>_input_port()`` /
-    ``get_<name>_output_port()`` (``get_arm_state_input_port()``,
-    ``get_actuation_output_port()``, …).
+    ``get_<name>_output_port()``: {getters}.
 
     Input ports:
         arm_state: (2n) stacked [q_1 … q_k; q̇_1 … q̇_k], arms in construction order.
@@ -69,26 +72,11 @@ class AdaptiveCooperativeController(LeafSystem):
         measured_wrenches: (6k) F_e per arm, [f; η] that the arm applies ON the
             load, at its grasp point, in the world frame (eqs. 2, 4).
 
-    Output ports:
-        actuation: (n) joint torques τ (eq. 44), stacked.
-        load_pose_error: (6) e = [p − p_d; log(R R_dᵀ)] (eq. 29).
-        reference_velocity: (n) v_r (eq. 33).
-        velocity_error: (n) q̇ − v_r (eq. 36 without the weight).
-        load_velocity_error: (6) ẋ − v_o (eq. 37 without the weight).
-        parameter_estimates: (s_r + 7) [P̂_r; P̂_o] (P̂_r's layout:
-            ``arm_set.parameter_layout``, labels :meth:`robot_parameter_labels`).
-        internal_force_integral: (6k) ∫e_f (the integral of eq. 45).
-        internal_force_error: (6k) e_f = F_I − F_I,d (Section 2.3).
-        null_space_residual: (k) ‖P_Ji ∇H_i‖ (Proposition 5).
-        jacobian_condition: (k) condition number of J_i (assumption A4).
-        load_pose_disagreement: (2) [m, rad] largest distance between the load
-            poses the arms' kinematics give and arm 1's (zero for rigid grasps, A1).
-        singularity_damping: (k) damping of J_i⁺ in use (0 away from singular
-            postures; see ``ControllerGains.singularity_threshold``).
-        weight: (2) [w_t, λ_t = ẇ_t / w_t].
-        logged_signals: (2n + s_r + 15k + 23) every output above but ``actuation``,
-            stacked in the order listed (rows of each: :meth:`logged_signal_rows`), the
-            same values: one port (one Python call per sample) for loggers.
+    Output ports ({table}, whose rows also give the
+    ``logged_signals`` rows of each: :meth:`logged_signal_rows`; the same values in one
+    port, one Python call per sample, for loggers):
+
+{output_ports}
 
     State (continuous): [P̂_r (s_r); P̂_o (7); ∫e_f (6k)] with derivatives (46),
     (47) and e_f.
@@ -236,39 +224,27 @@ class AdaptiveCooperativeController(LeafSystem):
             object_value_producer(self._calc_force),
             {self._measurement_cache.ticket(), self.input_port_ticket(self._measured_wrenches_port.get_index())},
         )
-        self._actuation_port = self.DeclareVectorOutputPort(
-            "actuation", n, lambda c, o: o.SetFromVector(self._law(c).tau), {self._law_cache.ticket()})
-        # The other outputs, each read from one of four sources; the same table makes their
-        # named ports and ``logged_signals`` (all of them in one port, for loggers).
+        # Every output is a row of the signal table (coop_drake.law.signals), read from one of
+        # four sources; the same rows make the named ports and ``logged_signals`` (all of them
+        # but ``actuation`` in one port, for loggers).
         self._signal_sources = {
             "law": (self._law, self._law_cache.ticket()),
             "measurement": (self._meas, self._measurement_cache.ticket()),
-            "force": (self._force_cache.Eval, self._force_cache.ticket()),
-            "state": (self.estimator_state, state_ticket),
+            "force": (self._force_estimate, self._force_cache.ticket()),
+            "state": (self._state_views, state_ticket),
         }
-        p_hat = slice(0, s_r + LOAD_PARAMETER_COUNT)
-        signals = (  # (output port, size, source, its value from the source's value)
-            ("load_pose_error", 6, "law", lambda law: law.e),
-            ("reference_velocity", n, "law", lambda law: law.v_r),
-            ("velocity_error", n, "law", lambda law: law.s_r),
-            ("load_velocity_error", 6, "law", lambda law: law.s_o),
-            ("parameter_estimates", s_r + LOAD_PARAMETER_COUNT, "state", lambda xc: xc[p_hat]),
-            ("internal_force_integral", 6 * k, "state", lambda xc: xc[self._slice_int]),
-            ("internal_force_error", 6 * k, "force", lambda force: force[1]),
-            ("null_space_residual", k, "measurement", lambda meas: meas.null_space_residual),
-            ("jacobian_condition", k, "measurement", lambda meas: meas.jacobian_condition),
-            ("load_pose_disagreement", 2, "measurement", lambda meas: meas.load_pose_disagreement),
-            ("singularity_damping", k, "measurement", lambda meas: meas.damping),
-            ("weight", 2, "law", lambda law: (law.w, law.rate)),
-        )
-        self._logged_layout, rows = [], 0
-        for name, size, source, value in signals:
-            read, ticket = self._signal_sources[source]
-            port = self.DeclareVectorOutputPort(
-                name, size, lambda c, o, read=read, value=value: o.SetFromVector(value(read(c))), {ticket})
-            setattr(self, f"_{name}_port", port)
-            self._logged_layout.append((name, slice(rows, rows + size), source, value))
-            rows += size
+        dims = SignalDimensions(tuple(c.name for c in self.arm_set.chains), tuple(dofs),
+                                tuple(self.robot_parameter_labels()))
+        self._logged_layout, self._output_ports, rows = [], {}, 0
+        for spec in controller_signals():
+            read, ticket = self._signal_sources[spec.source]
+            size, value = spec.size(dims), _field_reader(spec.field)
+            self._output_ports[spec.name] = self.DeclareVectorOutputPort(
+                spec.name, size, lambda c, o, read=read, value=value: o.SetFromVector(value(read(c))), {ticket})
+            if spec.bundled:
+                self._logged_layout.append((spec.name, slice(rows, rows + size), spec.source, value))
+                rows += size
+        self._actuation_port = self._output_ports["actuation"]
         self._logged_signals_port = self.DeclareVectorOutputPort(
             "logged_signals", rows, self._calc_logged_signals,
             {ticket for _, ticket in self._signal_sources.values()})
@@ -286,57 +262,7 @@ class AdaptiveCooperativeController(LeafSystem):
         """``measured_wrenches`` (6k): F_e per arm (eqs. 2, 4)."""
         return self._measured_wrenches_port
 
-    def get_actuation_output_port(self) -> OutputPort:
-        """``actuation`` (n): joint torques τ (eq. 44)."""
-        return self._actuation_port
-
-    def get_load_pose_error_output_port(self) -> OutputPort:
-        """``load_pose_error`` (6): e (eq. 29)."""
-        return self._load_pose_error_port
-
-    def get_reference_velocity_output_port(self) -> OutputPort:
-        """``reference_velocity`` (n): v_r (eq. 33)."""
-        return self._reference_velocity_port
-
-    def get_velocity_error_output_port(self) -> OutputPort:
-        """``velocity_error`` (n): q̇ − v_r."""
-        return self._velocity_error_port
-
-    def get_load_velocity_error_output_port(self) -> OutputPort:
-        """``load_velocity_error`` (6): ẋ − v_o."""
-        return self._load_velocity_error_port
-
-    def get_parameter_estimates_output_port(self) -> OutputPort:
-        """``parameter_estimates`` (s_r + 7): [P̂_r; P̂_o]."""
-        return self._parameter_estimates_port
-
-    def get_internal_force_integral_output_port(self) -> OutputPort:
-        """``internal_force_integral`` (6k): ∫e_f (eq. 45)."""
-        return self._internal_force_integral_port
-
-    def get_internal_force_error_output_port(self) -> OutputPort:
-        """``internal_force_error`` (6k): e_f = F_I − F_I,d."""
-        return self._internal_force_error_port
-
-    def get_null_space_residual_output_port(self) -> OutputPort:
-        """``null_space_residual`` (k): ‖P_Ji ∇H_i‖ (Proposition 5)."""
-        return self._null_space_residual_port
-
-    def get_jacobian_condition_output_port(self) -> OutputPort:
-        """``jacobian_condition`` (k): condition number of each J_i."""
-        return self._jacobian_condition_port
-
-    def get_load_pose_disagreement_output_port(self) -> OutputPort:
-        """``load_pose_disagreement`` (2): [m, rad] between the arms' load poses."""
-        return self._load_pose_disagreement_port
-
-    def get_singularity_damping_output_port(self) -> OutputPort:
-        """``singularity_damping`` (k): damping of each J_i⁺ in use."""
-        return self._singularity_damping_port
-
-    def get_weight_output_port(self) -> OutputPort:
-        """``weight`` (2): [w_t, λ_t]."""
-        return self._weight_port
+    # get_<name>_output_port() of each output of the signal table: generated below the class.
 
     def get_logged_signals_output_port(self) -> OutputPort:
         """``logged_signals``: every output but ``actuation``, stacked (rows: :meth:`logged_signal_rows`)."""
@@ -441,6 +367,15 @@ class AdaptiveCooperativeController(LeafSystem):
         self._fail_if_not_finite(context, "measured_wrenches", F_e)
         return self.law.internal_force_error(self._meas(context), F_e, validate=False)
 
+    def _state_views(self, context):
+        """The estimator state [P̂_r; P̂_o; ∫e_f] at ``context`` as named views (layout ESTIMATOR_STATE)."""
+        xc = self.estimator_state(context)
+        return ESTIMATOR_STATE.views(xc[:self._slice_int.stop], s_r=self.num_robot_parameters, k=self.k)
+
+    def _force_estimate(self, context) -> "InternalForceEstimate":
+        """(F_I, e_f) of the cache entry behind ``internal_force_error``, named."""
+        return InternalForceEstimate(*self._force_cache.Eval(context))
+
     def estimator_state(self, context) -> np.ndarray:
         """[P̂_r; P̂_o; ∫e_f], the controller's continuous state, at ``context``."""
         return context.get_continuous_state_vector().CopyToVector()
@@ -459,6 +394,37 @@ class AdaptiveCooperativeController(LeafSystem):
 
     def DoCalcTimeDerivatives(self, context, derivatives) -> None:
         derivatives.get_mutable_vector().SetFromVector(self.state_derivative(context))
+
+
+def _output_getter(name: str, size, description: str):
+    def getter(self) -> OutputPort:
+        return self._output_ports[name]
+
+    getter.__name__ = getter.__qualname__ = f"get_{name}_output_port"
+    getter.__doc__ = f"``{name}`` ({size}): {description}."
+    return getter
+
+
+def _generate_output_getters(cls) -> None:
+    """``get_<name>_output_port()`` for each controller output of the signal table
+    (:func:`coop_drake.law.signals.controller_signals`), and the class docstring's port lists."""
+    specs = controller_signals()
+    for spec in specs:
+        getter = _output_getter(spec.name, spec.size, spec.description)
+        getter.__qualname__ = f"{cls.__name__}.{getter.__name__}"
+        setattr(cls, getter.__name__, getter)
+    names = [s.name for s in specs] + ["logged_signals"]
+    cls.__doc__ = (cls.__doc__
+                   .replace("{pydrake_output_ports}", "\n".join(f"        - {n}" for n in names))
+                   .replace("{getters}", ", ".join(f"``get_{n}_input_port()``" for n in
+                                                  ("arm_state", "desired_load_state", "measured_wrenches"))
+                            + ", " + ", ".join(f"``get_{n}_output_port()``" for n in names))
+                   .replace("{table}", "the rows of :data:`coop_drake.law.signals.SIGNALS` whose source is the "
+                                       "controller")
+                   .replace("{output_ports}", "\n".join(port_list_lines("        "))))
+
+
+_generate_output_getters(AdaptiveCooperativeController)
 
 
 def _check_rigid_body_estimates(chains, P_r0: np.ndarray, P_o0: np.ndarray) -> None:
