@@ -121,6 +121,9 @@ def _check_tracks_like_simulation(scenario, out: Path, t_check: float) -> None:
     log = run_simulation(build_simulation(scenario, log_period=0.001), duration=t_check, handle_signals=False)
     e_sim = log["load_pose_error"].values[-1]
     e_lcm = _error_at(out / "log.npz", t_check)
+    hardware = load_log(out / "log.npz")
+    for name, s in hardware.signals.items():  # both logs' units and labels are the signal table's
+        assert (s.unit, s.labels) == (log[name].unit, log[name].labels), name
     dp = np.linalg.norm(e_lcm[:3] - e_sim[:3])
     assert dp <= POSITION_TOLERANCE_M + POSITION_TOLERANCE_REL * np.linalg.norm(e_sim[:3]), (e_lcm, e_sim)
     assert np.degrees(np.linalg.norm(e_lcm[3:] - e_sim[3:])) <= ANGLE_TOLERANCE_DEG, (e_lcm, e_sim)

@@ -12,6 +12,7 @@ from pydrake.systems.framework import InputPort, OutputPort, PortDataType
 
 from coop_drake.app.simulation import build_simulation
 from coop_drake.config.fault_config import FaultConfig
+from coop_drake.law.signals import controller_signals, logged_signals_size
 
 GUIDE = pathlib.Path(__file__).resolve().parents[1] / "docs" / "guide.md"
 GETTER = re.compile(r"^get_(\w+)_(input|output)_port$")
@@ -188,4 +189,7 @@ def test_guide_lists_the_controllers_ports(systems):
         assert [p for p, _ in listed] == [p for k, p in declared if k == kind], f"docs/guide.md controller {kind}s"
         for port_name, written in listed:
             check_size("docs/guide.md: controller", declared[(kind, port_name)], written, symbols)
-    assert len(readme["outputs"]) == 14  # 13 signals and logged_signals (all of them but actuation)
+    # the list is the signal table's: its controller outputs, then logged_signals with its size rule
+    table = [(s.name, str(s.size)) for s in controller_signals()] + [("logged_signals", str(logged_signals_size()))]
+    assert [(p, size.replace(" ", "")) for p, size in readme["outputs"]] == [(p, size.replace(" ", ""))
+                                                                            for p, size in table]

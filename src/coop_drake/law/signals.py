@@ -34,7 +34,7 @@ from typing import Callable, NamedTuple
 
 from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_NAMES
 
-__all__ = ["CONTROLLER_SOURCES", "SIGNALS", "SignalDimensions", "SignalSize", "SignalSpec", "UnitParts",
+__all__ = ["CONTROLLER_SOURCES", "PARAMETER_KINDS", "SIGNALS", "SignalDimensions", "SignalSize", "SignalSpec", "UnitParts",
            "component_units", "controller_signals", "logged_signals_size", "parameter_kind", "signal",
            "port_list_lines"]
 
@@ -126,6 +126,8 @@ _PARAMETER_KINDS = {"m": ("mass", "kg"), "hx": ("first moment", "kg·m"), "hy": 
                     "hz": ("first moment", "kg·m"), "armature": ("armature", "kg·m²"),
                     "friction": ("friction", "N·m·s")}
 _ROTATIONAL_INERTIA = ("rotational inertia", "kg·m²")
+#: The parameter kinds, in the order the figures draw them.
+PARAMETER_KINDS = ("mass", "first moment", "rotational inertia", "armature", "friction")
 
 
 def parameter_kind(label: str) -> tuple[str, str]:

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from typing import NamedTuple, Sequence
+from collections import namedtuple
+from typing import Sequence
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -27,11 +28,7 @@ from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_COMPONE
 LAW_BACKENDS = ("compiled", "numpy")
 
 
-class InternalForceEstimate(NamedTuple):
-    """(F_I, e_f) (eq. 16): the internal force and its error, each (6k,)."""
-
-    F_I: np.ndarray
-    e_f: np.ndarray
+_InternalForceEstimate = namedtuple("_InternalForceEstimate", ("F_I", "e_f"))  # (6k,) each (eq. 16)
 
 
 def _field_reader(field: tuple):
@@ -72,11 +69,13 @@ class AdaptiveCooperativeController(LeafSystem):
         measured_wrenches: (6k) F_e per arm, [f; η] that the arm applies ON the
             load, at its grasp point, in the world frame (eqs. 2, 4).
 
-    Output ports ({table}, whose rows also give the
-    ``logged_signals`` rows of each: :meth:`logged_signal_rows`; the same values in one
-    port, one Python call per sample, for loggers):
-
+    Output ports:
 {output_ports}
+
+    The outputs are {table} (:func:`coop_drake.law.signals.controller_signals`: sizes,
+    units, labels and this list); ``logged_signals`` holds the same values as the others
+    in one port (one Python call per sample) for loggers, rows of each:
+    :meth:`logged_signal_rows`.
 
     State (continuous): [P̂_r (s_r); P̂_o (7); ∫e_f (6k)] with derivatives (46),
     (47) and e_f.
@@ -372,9 +371,9 @@ class AdaptiveCooperativeController(LeafSystem):
         xc = self.estimator_state(context)
         return ESTIMATOR_STATE.views(xc[:self._slice_int.stop], s_r=self.num_robot_parameters, k=self.k)
 
-    def _force_estimate(self, context) -> "InternalForceEstimate":
+    def _force_estimate(self, context) -> "_InternalForceEstimate":
         """(F_I, e_f) of the cache entry behind ``internal_force_error``, named."""
-        return InternalForceEstimate(*self._force_cache.Eval(context))
+        return _InternalForceEstimate(*self._force_cache.Eval(context))
 
     def estimator_state(self, context) -> np.ndarray:
         """[P̂_r; P̂_o; ∫e_f], the controller's continuous state, at ``context``."""

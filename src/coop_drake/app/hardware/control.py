@@ -65,6 +65,7 @@ from coop_drake.app.scenario_controller import add_scenario_controller, stacked_
 from coop_drake.app.step_checks import OK, TorqueBound, arm_kinematics, first_violation_without_drift, violation_message
 from coop_drake.config.scenario import Scenario
 from coop_drake.errors import CoopDrakeError, RunError
+from coop_drake.law.signals import SignalDimensions, signal
 from coop_drake.plant.cooperative_plant import AddCooperativePlant
 from coop_drake.plant.joint_limits import describe_stacked_joint, stacked_joint_limits
 from coop_drake.systems.lcm_interfaces import (
@@ -77,6 +78,10 @@ from coop_drake.systems.lcm_interfaces import (
     status_message,
 )
 from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_SIZE
+
+#: The signals of the loop's ``log.npz``: rows of :data:`coop_drake.law.signals.SIGNALS`
+#: (the same units and labels as a simulation's log).
+HARDWARE_LOGGED_SIGNALS = ("arm_state", "actuation", "load_pose_error", "measured_wrenches")
 
 
 @dataclasses.dataclass
@@ -336,7 +341,7 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
     dofs, starts = loop.dofs, loop.starts
     wait_ms = 0 if busy_wait else max(1, min(10, int(cfg.status_timeout * 1e3 / 4)))
     timing = LoopTiming(loop.period)
-    rows = {"t": [], "arm_state": [], "actuation": [], "load_pose_error": [], "measured_wrenches": []}
+    rows = {"t": [], **{name: [] for name in HARDWARE_LOGGED_SIGNALS}}
     gravity_contexts: dict = {}
     print(f"coop-drake control: {loop.scenario.name}, {k} arms on {lcm.get_lcm_url()}\n{describe_channels(ch)}\n"
           f"waiting up to {cfg.startup_timeout:g} s for status (holding gravity compensation meanwhile)",
@@ -467,18 +472,12 @@ def _write_outputs(loop: ControlLoop, rows: dict, report: dict, output: str, sta
     times = np.array(rows["t"], dtype=float)
     names = [lim.name for lim in loop.joint_limits]
     arms = loop.arm_names
-    width = {"arm_state": 2 * len(names), "actuation": len(names), "load_pose_error": 6,
-             "measured_wrenches": 6 * len(arms)}
-    labels = {
-        "arm_state": [f"{j}/q" for j in names] + [f"{j}/qdot" for j in names],
-        "actuation": [f"{j}/tau" for j in names],
-        "load_pose_error": ["x", "y", "z", "rx", "ry", "rz"],
-        "measured_wrenches": [f"{a}/{c}" for a in arms for c in ("fx", "fy", "fz", "tx", "ty", "tz")],
-    }
-    units = {"arm_state": "rad | rad/s", "actuation": "N·m", "load_pose_error": "m | rad",
-             "measured_wrenches": "N | N·m"}
-    signals = {name: Signal(times=times, values=np.array(rows[name], dtype=float).reshape(-1, width[name]),
-                            unit=units[name], labels=labels[name]) for name in width}
+    dims = SignalDimensions(tuple(arms), tuple(loop.dofs))
+    signals = {}
+    for name in HARDWARE_LOGGED_SIGNALS:  # units and labels: the signal table's, as a simulation logs them
+        spec = signal(name)
+        signals[name] = Signal(times=times, values=np.array(rows[name], dtype=float).reshape(-1, spec.size(dims)),
+                               unit=spec.unit, labels=spec.labels(dims))
     log = SimulationLog(signals=signals, scenario_name=loop.scenario.name,
                         true_robot_parameters=loop.true_robot_parameters,
                         true_load_parameters=loop.true_load_parameters, arm_names=arms, dofs=list(loop.dofs),

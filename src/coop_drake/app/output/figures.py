@@ -33,6 +33,7 @@ from typing import NamedTuple
 
 import numpy as np
 from coop_drake.app.output.files import atomic_write
+from coop_drake.law.signals import PARAMETER_KINDS, parameter_kind  # noqa: F401 (PARAMETER_KINDS: the order drawn)
 
 #: A log axis spans at most this many decades below its largest sample.
 MAX_LOG_DECADES = 6
@@ -197,11 +198,6 @@ def tracking_error_figure(log, lam: float | None = None):
     return fig
 
 
-#: Parameter kinds, from the last part of a parameter label (``left/iiwa_link_3.Ixy``).
-_KIND_OF_SUFFIX = {"m": "mass", "hx": "first moment", "hy": "first moment", "hz": "first moment",
-                   "armature": "armature", "friction": "friction"}
-#: The kinds in the order they are drawn; the rest are rotational inertia.
-PARAMETER_KINDS = ("mass", "first moment", "rotational inertia", "armature", "friction")
 
 
 def parameter_groups(log) -> dict:
@@ -217,12 +213,8 @@ def parameter_groups(log) -> dict:
     groups: dict = {}
     for j, label in enumerate(labels):
         head, _, rest = label.partition("/")
-        if head == "P_o":
-            owner, suffix = "load", rest
-        else:
-            owner, _, entry = rest.partition("/")
-            suffix = entry.rsplit(".", 1)[-1]
-        kind = _KIND_OF_SUFFIX.get(suffix, "rotational inertia")
+        owner = "load" if head == "P_o" else rest.partition("/")[0]
+        kind = parameter_kind(label)[0]
         groups.setdefault(owner, {}).setdefault(kind, []).append(j)
     return {owner: {kind: np.array(kinds[kind]) for kind in PARAMETER_KINDS if kind in kinds}
             for owner, kinds in groups.items()}

@@ -23,49 +23,21 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.app.output.files import atomic_write
+from coop_drake.law.signals import component_units as table_component_units
 
 #: The columns of the tidy table, in order.
 TIDY_COLUMNS = ("time", "signal", "component", "value", "unit")
 
-#: Column counts of the " | "-separated parts of a signal's unit, for signals whose
-#: parts are not simply a repeated pattern (see :func:`component_units`).
-_UNIT_PART_WIDTHS = {
-    "load_state": (4, 3, 3, 3),
-    "desired_load_state": (3, 4, 3, 3, 3, 3),
-}
-#: Units of the parameter entries, from the last part of their label (``….m``, ``….hx``, …).
-_PARAMETER_UNITS = {"m": "kg", "hx": "kg·m", "hy": "kg·m", "hz": "kg·m", "armature": "kg·m²",
-                    "friction": "N·m·s"}
-
-
 def component_units(name: str, signal) -> list[str]:
-    """The unit of each column of a logged signal.
-
-    A signal's ``unit`` lists the units of consecutive groups of columns separated
-    by ``" | "`` (``"m | rad"``: 3 positions then 3 angles). The groups are: the
-    widths in :data:`_UNIT_PART_WIDTHS` for the load states; two halves for
-    ``[q; q̇]`` (``rad | rad/s``); otherwise equal groups repeated along the columns
-    (``N | N·m`` of a 6k wrench vector: 3 forces, 3 moments, per arm). The
-    parameter estimates' units come from each entry's label (kg, kg·m, kg·m²,
-    armature kg·m², friction N·m·s; the units of revolute joints). A single-part
-    unit applies to every column.
-    """
-    width = signal.values.shape[1] if signal.values.ndim == 2 else 1
-    if name == "parameter_estimates":
-        return [_PARAMETER_UNITS.get(label.rsplit(".", 1)[-1].rsplit("/", 1)[-1], "kg·m²")
-                for label in signal.labels]
-    parts = [p.strip() for p in signal.unit.split(" | ")]
-    if len(parts) == 1:
+    """The unit of each column of a logged signal: from the signal table
+    (:func:`coop_drake.law.signals.component_units`: each signal's units per component,
+    the parameter estimates' from their labels); a signal the table does not know (a
+    log of another version) gets its one ``unit`` for every column."""
+    units = table_component_units(name, signal.labels)
+    if units is None:
+        width = signal.values.shape[1] if signal.values.ndim == 2 else 1
         return [signal.unit] * width
-    widths = _UNIT_PART_WIDTHS.get(name)
-    if widths is not None and sum(widths) == width:
-        return [unit for unit, w in zip(parts, widths) for _ in range(w)]
-    if name.endswith("arm_state") and len(parts) == 2 and width % 2 == 0:
-        return [parts[0]] * (width // 2) + [parts[1]] * (width // 2)
-    group = 3 if width % (3 * len(parts)) == 0 else 1
-    if width % (group * len(parts)) == 0:
-        return [parts[(c // group) % len(parts)] for c in range(width)]
-    return [signal.unit] * width
+    return units
 
 
 def _selected(log, signals) -> list[str]:
