@@ -13,6 +13,7 @@ from coop_drake.errors import GainError, ScenarioError
 from coop_drake.geometry.rotation import rotation_exp
 from coop_drake.law import baseline_laws as bl
 from coop_drake.law.baseline_laws import CONTROLLER_KINDS
+from coop_drake.law.signals import controller_signals
 from coop_drake.systems.baseline_controllers import (CartesianImpedanceController, ComputedTorqueIntegralController,
                                                      JointPdGravityController)
 from coop_drake.systems.controller import AdaptiveCooperativeController
@@ -22,9 +23,7 @@ BASELINES = {
     "computed_torque_integral": ComputedTorqueIntegralController,
     "cartesian_impedance": CartesianImpedanceController,
 }
-OUTPUTS = ("actuation", "load_pose_error", "reference_velocity", "velocity_error", "load_velocity_error",
-           "parameter_estimates", "internal_force_integral", "internal_force_error", "null_space_residual",
-           "jacobian_condition", "load_pose_disagreement", "singularity_damping", "weight")
+OUTPUTS = tuple(s.name for s in controller_signals())  # the adaptive controller's, from the signal table
 
 
 def _hold(kind):

@@ -32,8 +32,6 @@ import dataclasses
 import textwrap
 from typing import Callable, NamedTuple
 
-from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_NAMES
-
 __all__ = ["CONTROLLER_SOURCES", "PARAMETER_KINDS", "SIGNALS", "SignalDimensions", "SignalSize", "SignalSpec", "UnitParts",
            "component_units", "controller_signals", "logged_signals_size", "parameter_kind", "signal",
            "port_list_lines"]
@@ -212,6 +210,10 @@ def _per_arm(d: SignalDimensions) -> list:
 
 
 def _parameter_labels(d: SignalDimensions) -> list:
+    # imported here: the load regressor's module compiles numba kernels, and the log's
+    # readers (log_table, figures) import this table without needing numba
+    from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_NAMES
+
     return [f"P_r/{label}" for label in d.robot_parameter_labels] + [f"P_o/{name}" for name in LOAD_PARAMETER_NAMES]
 
 

@@ -2,7 +2,7 @@
 
 Each baseline is a subclass of
 :class:`~coop_drake.systems.controller.AdaptiveCooperativeController`: the same input
-ports (``arm_state``, ``desired_load_state``, ``measured_wrenches``), the same 13
+ports (``arm_state``, ``desired_load_state``, ``measured_wrenches``), the same
 output ports with the same typed getters (``get_actuation_output_port()`` …), the same
 input checks, and the same state-only half of the law (Jacobians, pseudo-inverses,
 grasp matrix: the compiled ``measure``). What differs is the torque (the math is in
@@ -17,6 +17,7 @@ reference_velocity           the joint velocity tracked (PD: q̇_d of the IK;
                              impedance: J_e⁺ of the desired tool twists;
                              computed torque: v_r of eq. 33)
 velocity_error               q̇ − reference_velocity
+weighted_velocity_error      w_t · velocity_error (eq. 36's ρ_r with weight)
 load_velocity_error          ẋ − ẋ_d (computed torque: ẋ − v_o)
 parameter_estimates          the nominal P̂ (constant: nothing adapts)
 internal_force_integral      ∫e_f (integrated but used only by computed torque)
