@@ -85,7 +85,7 @@ def controller_evaluation(sim, repeats: int = 300) -> dict:
     one context, both halves of the law recomputed) with the compiled law and with the
     numpy reference, and the compiled law's stages."""
     from coop_drake.dynamics import compiled_chain as kernels
-    from coop_drake.law import compiled_law as law_kernels
+    from coop_drake.law import law_kernels
     from coop_drake.law.compiled_law import CompiledControlLaw
     from coop_drake.law.reference_law import NumpyControlLaw
 

@@ -1,9 +1,12 @@
 """Dynamics: arm chains, their kinematics, the regressors and redundancy resolution.
 
-* ``arm_chain`` — the plain-array description of an arm (:class:`ArmChain`) and the
-  batched numpy engine (:class:`ArmSet`): forward kinematics, point Jacobians and
-  their rates, Y_r P̂ and Y_rᵀ s (eq. 17) by a Christoffel-polarised Newton–Euler
-  pass. The reference.
+* ``arm_chain`` — the plain-array description of an arm (:class:`ArmChain`) and of a
+  batch of k arms (:class:`ArmSet`).
+* ``arm_set_state`` — the batched numpy engine at one state (:class:`ArmSetState`):
+  forward kinematics, point Jacobians and their rates, Y_r P̂ and Y_rᵀ s (eq. 17) by a
+  Christoffel-polarised Newton–Euler pass. The reference.
+* ``spatial_algebra`` — Pluecker transforms, spatial inertia and the engine's constant
+  tensors.
 * ``compiled_chain`` — the same kinematics and regressor products as numba kernels.
 * ``robot_parameters`` — the layout of P_r: 10 per body, then armatures I_a,j and
   viscous frictions b_j of the chosen joints (their columns a_j, v_j of Y_r).

@@ -6,7 +6,7 @@ parameters, then the armatures (in ``D``) and viscous frictions (``B``) of the c
 Public API:
 
 * :func:`robot_regressor` / :func:`regressor_products` / :func:`robot_dynamics` --
-  thin wrappers over the batched engine :class:`coop_drake.dynamics.arm_chain.ArmSetState`
+  thin wrappers over the batched engine :class:`coop_drake.dynamics.arm_set_state.ArmSetState`
   (fast path used by the controller, eqs. (44), (46)).
 Drake's own dynamics and the AutoDiff regressor, the exact references these are tested
 against, are in :mod:`coop_drake.plant.drake_reference`.
@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from coop_drake.dynamics.arm_chain import ArmSetState
+from coop_drake.dynamics.arm_set_state import ArmSetState
 
 __all__ = [
     "robot_regressor",

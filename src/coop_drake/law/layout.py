@@ -20,15 +20,22 @@ the compiled kernels' views of their flat buffers and the attributes of
   trajectories, :mod:`coop_drake.trajectories.load_state_layout`).
 
 Editing a description changes buffers that cached numba kernels read: see
-:mod:`coop_drake.numerics.buffer_layout` on clearing numba's cache (the compiled law
-checks at import that its cache matches these descriptions).
+:mod:`coop_drake.numerics.buffer_layout` on clearing numba's cache (each module of the
+compiled law's kernels checks at import that its cache matches these descriptions:
+:func:`check_cached_layouts`).
 """
 
 from __future__ import annotations
 
+import pathlib
+from typing import TYPE_CHECKING
+
 from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_COUNT, LOAD_PARAMETER_NAMES
 from coop_drake.numerics.buffer_layout import BufferLayout
 from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE, DESIRED_LOAD_STATE_SIZE
+
+if TYPE_CHECKING:
+    from numba.core.registry import CPUDispatcher
 
 __all__ = [
     "MEASUREMENT",
@@ -38,6 +45,8 @@ __all__ = [
     "LAW_OUTPUT",
     "PARAMETER_RATE_FIELDS",
     "ESTIMATOR_STATE",
+    "LAYOUT_FINGERPRINTS",
+    "check_cached_layouts",
     "LOAD_PARAMETER_COUNT",
     "LOAD_PARAMETER_NAMES",
     "DESIRED_LOAD_STATE",
@@ -72,7 +81,7 @@ _CHAIN_KINEMATICS = (  # of coop_drake.dynamics.compiled_chain.fill_forward_kine
 
 MEASUREMENT = BufferLayout("measurement", _ARM_MEASUREMENT + _CHAIN_KINEMATICS, dimensions=("k", "m", "B"))
 """The state-only half of the law: :func:`coop_drake.law.reference_law.measure_arms`, and
-the buffer of :func:`coop_drake.law.compiled_law._measure_kernel` (which also keeps the
+the buffer of :func:`coop_drake.law.measurement_kernels._measure_kernel` (which also keeps the
 arms' kinematics for the regressor products)."""
 
 #: The fields of MEASUREMENT that the reference law's ArmMeasurement also has.
@@ -96,7 +105,7 @@ LAW_OUTPUT = BufferLayout("law_output", (
     ("s_o", (6,), "ẋ − v_o (eq. 37 without the weight)"),
 ), dimensions=("n", "s_r"))
 """One evaluation of the time-dependent half: :func:`coop_drake.law.reference_law.evaluate_control_law`
-and the buffer of :func:`coop_drake.law.compiled_law._law_kernel`. Its dimension ``s_r`` is the
+and the buffer of :func:`coop_drake.law.law_kernels._law_kernel`. Its dimension ``s_r`` is the
 number of robot parameters (P_r ∈ R^{s_r}); its field ``s_r`` is the joint velocity error."""
 
 #: [Ṗ_r; Ṗ_o] (eqs. 46–47), adjacent in LAW_OUTPUT: ``parameter_rates`` is their span.
@@ -112,3 +121,22 @@ ESTIMATOR_STATE = BufferLayout("estimator_state", (
 if len(PARAMETER_RATE_FIELDS) != 2 or any(len(LAW_OUTPUT.shape_of(n)) != 1 for n in LAW_OUTPUT.names):
     raise ImportError("LAW_OUTPUT must hold vectors only, with P_r_dot and P_o_dot adjacent "
                       "(CompiledLawOutput slices it, the controller reads [P_r_dot; P_o_dot] as one slice)")
+
+#: The layouts the law's kernels read, as numba freezes them into the cache of each kernel module.
+LAYOUT_FINGERPRINTS = (MEASUREMENT.fingerprint(), LAW_OUTPUT.fingerprint(), DESIRED_LOAD_STATE.fingerprint())
+
+
+def check_cached_layouts(cached_fingerprints: CPUDispatcher, module_file: str) -> None:
+    """Raises ImportError if the kernels of ``module_file`` were compiled for other layouts.
+
+    ``cached_fingerprints`` is a kernel of that module returning :data:`LAYOUT_FINGERPRINTS`:
+    numba freezes the global into the kernel, so a cached copy returns the layouts of the
+    time it was compiled, like the module's kernels' offsets; the module calls this at import.
+    """
+    if cached_fingerprints() == LAYOUT_FINGERPRINTS:
+        return
+    stem = pathlib.Path(module_file).stem
+    raise ImportError(
+        f"numba's cache of {module_file} was compiled for other data layouts than coop_drake.law.layout and "
+        f"coop_drake.trajectories.load_state_layout describe now: delete the files {stem}.*.nbi and "
+        f"{stem}.*.nbc in {cached_fingerprints.stats.cache_path} and import again")
