@@ -34,12 +34,12 @@ from pydrake.math import RigidTransform, RollPitchYaw  # noqa: E402
 from pydrake.multibody.parsing import Parser  # noqa: E402
 from pydrake.multibody.plant import MultibodyPlant  # noqa: E402
 
-from coop_drake.plant.arm_model import arm_chain_from_plant  # noqa: E402
-from coop_drake.dynamics.arm_chain import ArmChain, ArmSet  # noqa: E402
-from coop_drake.dynamics.compiled_chain import CompiledArmSet  # noqa: E402
-from coop_drake.plant.drake_reference import autodiff_regressor  # noqa: E402
-from coop_drake.geometry import grasp, rotation  # noqa: E402
 from coop_drake.dynamics import load_regressor, redundancy  # noqa: E402
+from coop_drake.dynamics.arm_chain import ArmSet  # noqa: E402
+from coop_drake.dynamics.compiled_chain import CompiledArmSet  # noqa: E402
+from coop_drake.geometry import grasp, rotation  # noqa: E402
+from coop_drake.plant.arm_model import arm_chain_from_plant  # noqa: E402
+from coop_drake.plant.drake_reference import autodiff_regressor  # noqa: E402
 
 BASES = {"iiwa14": "iiwa_link_0", "gantry7": "gantry_base"}
 

@@ -244,8 +244,8 @@ def holding_torques(handle, q, F_squeeze=None):
     """
     from pydrake.multibody.tree import JacobianWrtVariable
 
-    from coop_drake.plant.cooperative_plant import arm_controller_plant
     from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
+    from coop_drake.plant.cooperative_plant import arm_controller_plant
 
     scenario = handle.scenario
     g = np.asarray(scenario.gravity, dtype=float)

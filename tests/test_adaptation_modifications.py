@@ -10,17 +10,22 @@ import dataclasses
 
 import numpy as np
 import pytest
+from test_scenario import GOOD as GOOD_SCENARIO
 
 from coop_drake.config.controller_config import ControllerConfig, RobustAdaptationConfig, make_gains
 from coop_drake.config.scenario import load_scenario
 from coop_drake.dynamics.inertial_parameters import body_parameter_violation, load_parameter_violation
 from coop_drake.dynamics.robot_parameters import ArmParameterLayout, RobotParameterLayout
 from coop_drake.errors import GainError, ParameterEstimateError, ScenarioError
-from coop_drake.law.adaptation_modifications import (KEEP, AdaptationModifications, AdaptationModifier,
-                                                     adaptation_modifier, body_pseudo_inertia_basis,
-                                                     dead_zone_factor, pseudo_inertia)
+from coop_drake.law.adaptation_modifications import (
+    AdaptationModifications,
+    AdaptationModifier,
+    adaptation_modifier,
+    body_pseudo_inertia_basis,
+    dead_zone_factor,
+    pseudo_inertia,
+)
 from coop_drake.law.gains import ControllerGains
-from test_scenario import GOOD as GOOD_SCENARIO
 
 # --- a synthetic P̂ layout: two arms, one with armatures/frictions and a massless body ---------------
 
@@ -238,6 +243,7 @@ def test_numpy_and_numba_agree_on_every_branch(problem):
 
 def test_the_compiled_law_and_the_reference_agree_with_all_modifications_on(tmp_path):
     from test_compiled_law import _arm_set, _gains, _inputs
+
     from coop_drake.geometry.rotation import rotation_exp
     from coop_drake.law.compiled_law import CompiledControlLaw
     from coop_drake.law.reference_law import ArmLayout, NumpyControlLaw

@@ -9,9 +9,14 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import JacobianWrtVariable
 
+from coop_drake.dynamics.arm_chain import (
+    ArmSet,
+    JointType,
+    inertias_to_parameters,
+    parameters_to_inertias,
+    true_parameters,
+)
 from coop_drake.plant.arm_model import arm_chain_from_plant
-from coop_drake.dynamics.arm_chain import (ArmChain, ArmSet, JointType, inertias_to_parameters,
-                                  parameters_to_inertias, true_parameters)
 
 MODELS = pathlib.Path(__file__).resolve().parents[1] / "models"
 BASES = {"iiwa14": "iiwa_link_0", "gantry7": "gantry_base"}

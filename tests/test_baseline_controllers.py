@@ -13,8 +13,11 @@ from coop_drake.errors import GainError, ScenarioError
 from coop_drake.geometry.rotation import rotation_exp
 from coop_drake.law import baseline_laws as bl
 from coop_drake.law.baseline_laws import CONTROLLER_KINDS
-from coop_drake.systems.baseline_controllers import (CartesianImpedanceController, ComputedTorqueIntegralController,
-                                                     JointPdGravityController)
+from coop_drake.systems.baseline_controllers import (
+    CartesianImpedanceController,
+    ComputedTorqueIntegralController,
+    JointPdGravityController,
+)
 from coop_drake.systems.controller import AdaptiveCooperativeController
 
 BASELINES = {

@@ -14,23 +14,29 @@ import pathlib
 
 import numpy as np
 import pytest
+from conftest import JOINT_TERM_VARIANTS, write_joint_term_variant, write_six_joint_iiwa
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from conftest import JOINT_TERM_VARIANTS, write_joint_term_variant, write_six_joint_iiwa
-from coop_drake.plant.arm_model import arm_chain_from_plant
-from coop_drake.law.reference_law import ArmLayout, NumpyControlLaw
-from coop_drake.dynamics.arm_chain import ArmChain, ArmSet
+from coop_drake.dynamics.arm_chain import ArmSet
 from coop_drake.dynamics.compiled_chain import CompiledArmSet
-from coop_drake.law.compiled_law import CompiledControlLaw, SingularJacobianError
-from coop_drake.law.layout import (ARM_1_LOAD_POSE, ARM_MEASUREMENT_FIELDS, LAW_OUTPUT, LOAD_PARAMETER_COUNT,
-                                   MEASUREMENT, PARAMETER_RATE_FIELDS)
-from coop_drake.numerics.dense import min_eigenpair as _min_eigenpair
-from coop_drake.law.gains import ControllerGains
-from coop_drake.numerics.dense import cholesky_inverse_kernel
 from coop_drake.geometry.rotation import rotation_exp
+from coop_drake.law.compiled_law import CompiledControlLaw, SingularJacobianError
+from coop_drake.law.gains import ControllerGains
+from coop_drake.law.layout import (
+    ARM_1_LOAD_POSE,
+    ARM_MEASUREMENT_FIELDS,
+    LAW_OUTPUT,
+    LOAD_PARAMETER_COUNT,
+    MEASUREMENT,
+    PARAMETER_RATE_FIELDS,
+)
+from coop_drake.law.reference_law import ArmLayout, NumpyControlLaw
 from coop_drake.law.weighting import WeightingSchedule
+from coop_drake.numerics.dense import cholesky_inverse_kernel
+from coop_drake.numerics.dense import min_eigenpair as _min_eigenpair
+from coop_drake.plant.arm_model import arm_chain_from_plant
 
 pytestmark = pytest.mark.numerics  # the compiled law against its numpy reference: run again on generic-CPU kernels by .ci/run
 

@@ -8,8 +8,8 @@ import pytest
 
 from coop_drake.config import controller_config
 from coop_drake.config.controller_config import ControllerConfig, WeightingConfig, make_gains, per_joint
-from coop_drake.law.gains import ControllerGains, GainError, as_matrix
 from coop_drake.config.scenario import ScenarioError, load_scenario
+from coop_drake.law.gains import ControllerGains, GainError, as_matrix
 from coop_drake.law.weighting import WeightingSchedule
 
 R_LOAD = np.array([[-0.15, 0.0, 0.0], [0.15, 0.0, 0.0]])

@@ -8,6 +8,8 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
 
+from coop_drake.config.model_files import model_path
+from coop_drake.config.scenario import ArmSpec, Pose, ScenarioError, load_scenario
 from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, arm_controller_plant
 from coop_drake.plant.initial_configuration import (
     UnreachableGraspError,
@@ -15,8 +17,6 @@ from coop_drake.plant.initial_configuration import (
     set_initial_configuration,
     solve_initial_configuration,
 )
-from coop_drake.config.model_files import model_path
-from coop_drake.config.scenario import ArmSpec, Pose, ScenarioError, load_scenario
 
 
 def build(scenario):

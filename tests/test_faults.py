@@ -9,11 +9,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
+from coop_drake.app.simulation import build_simulation, payload_change_action, run_simulation
 from coop_drake.config.fault_config import FaultConfig, FaultConfigError
-from coop_drake.systems.faults import JointVelocityNoise, WrenchSensorFault, perturbed_grasp_poses
 from coop_drake.config.model_files import model_path
 from coop_drake.config.scenario import load_scenario
-from coop_drake.app.simulation import build_simulation, payload_change_action, run_simulation
+from coop_drake.systems.faults import JointVelocityNoise, WrenchSensorFault, perturbed_grasp_poses
 
 H = 1e-3
 

@@ -2,9 +2,18 @@ import numpy as np
 import pytest
 
 from coop_drake.geometry.grasp import (
-    decompose_wrenches, grasp_block, grasp_blocks, grasp_gram, grasp_matrix, grasp_pinv,
-    grasp_pinv_from_offsets, internal_force_projector, is_internal, project_internal_force,
-    skew)
+    decompose_wrenches,
+    grasp_block,
+    grasp_blocks,
+    grasp_gram,
+    grasp_matrix,
+    grasp_pinv,
+    grasp_pinv_from_offsets,
+    internal_force_projector,
+    is_internal,
+    project_internal_force,
+    skew,
+)
 
 RANDOM_SEED = 1  # each test draws from its own stream of it (conftest._own_random_stream)
 rng = np.random.default_rng(RANDOM_SEED)
@@ -131,9 +140,9 @@ def test_compiled_grasp_kernels_match_the_numpy_functions():
     """grasp_matrix_and_pinv_kernel, wrenches_to_world_kernel and internal_force_kernel
     (used by the compiled law and the estimator) against grasp_matrix, grasp_pinv and
     eqs. (13), (16) written with them."""
-    from coop_drake.law.reference_law import internal_force_world
     from coop_drake.geometry.grasp import grasp_matrix_and_pinv_kernel, internal_force_kernel, wrenches_to_world_kernel
     from coop_drake.geometry.rotation import rotation_exp
+    from coop_drake.law.reference_law import internal_force_world
 
     rng = np.random.default_rng(12)
     for k in (1, 2, 4):

@@ -14,8 +14,11 @@ from coop_drake.app.simulation import build_simulation
 from coop_drake.config.controller_config import ARM_ERROR_RANGE, InitialEstimateConfig
 from coop_drake.config.scenario import load_scenario
 from coop_drake.dynamics.arm_chain import inertias_to_parameters, true_parameters
-from coop_drake.dynamics.inertial_parameters import (body_parameter_violation, load_parameter_violation,
-                                                     robot_parameter_violations)
+from coop_drake.dynamics.inertial_parameters import (
+    body_parameter_violation,
+    load_parameter_violation,
+    robot_parameter_violations,
+)
 from coop_drake.dynamics.load_regressor import load_parameters
 from coop_drake.errors import ParameterEstimateError
 from coop_drake.plant.arm_model import arm_chain_of

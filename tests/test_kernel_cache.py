@@ -23,12 +23,12 @@ from coop_drake.numerics.kernel_cache import (
     KERNEL_MODULES,
     PRECOMPILED_ENV_VAR,
     SHIPPED_FOLDER,
-    precompile,
-    seed_from_shipped,
-    target_machine,
     kernel_cache_folder,
     kernel_cache_root,
     kernel_source_digest,
+    precompile,
+    seed_from_shipped,
+    target_machine,
 )
 
 PACKAGE = pathlib.Path(kernel_cache.__file__).resolve().parents[1]

@@ -5,13 +5,13 @@ import pytest
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.framework import DiagramBuilder
 
+from coop_drake.app.simulation import build_simulation
+from coop_drake.config.scenario import load_scenario
+from coop_drake.dynamics.redundancy import nullspace_basis, nullspace_projector, pinv_right
+from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
 from coop_drake.law.reference_law import NumpyControlLaw
 from coop_drake.plant.cooperative_plant import AddCooperativePlant
-from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
 from coop_drake.plant.initial_configuration import set_initial_configuration, solve_initial_configuration
-from coop_drake.dynamics.redundancy import nullspace_basis, nullspace_projector, pinv_right
-from coop_drake.config.scenario import load_scenario
-from coop_drake.app.simulation import build_simulation
 
 
 @pytest.fixture(scope="module", params=[("two_iiwa_box", "compiled"), ("three_iiwa_plate", "compiled"),

@@ -3,8 +3,13 @@
 import numpy as np
 import pytest
 
-from coop_drake.dynamics.load_regressor import (load_dynamics, load_inertia_from_parameters,
-                                       load_matrices, load_parameters, load_regressor)
+from coop_drake.dynamics.load_regressor import (
+    load_dynamics,
+    load_inertia_from_parameters,
+    load_matrices,
+    load_parameters,
+    load_regressor,
+)
 
 GRAVITY = np.array([0.0, 0.0, -9.81])
 

@@ -108,7 +108,6 @@ def test_every_subpackage_is_installed():
     import importlib
     import pathlib
 
-    import coop_drake
 
     root = pathlib.Path(__file__).resolve().parents[1]
     src = root / "src" / "coop_drake"

@@ -255,7 +255,8 @@ def test_simulate_records_the_preflight_it_ran(tmp_path):
 
 
 def test_a_sweep_trial_refused_by_the_preflight_is_a_result_naming_the_trial(tmp_path):
-    from coop_drake.app.sweeps.trial import REFUSED as TRIAL_REFUSED, run_trial
+    from coop_drake.app.sweeps.trial import REFUSED as TRIAL_REFUSED
+    from coop_drake.app.sweeps.trial import run_trial
 
     answer = run_trial({"scenario_yaml": _fast_path(tmp_path).read_text(), "label": "trial 7", "duration": 0.5})
     assert answer["status"].startswith(f"{TRIAL_REFUSED}: trial 7: the kinematic replay of the desired load motion")

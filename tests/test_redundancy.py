@@ -2,10 +2,24 @@ import numpy as np
 import pytest
 
 from coop_drake.dynamics.redundancy import (
-    check_jacobian, jacobian_condition, manipulability, nullspace_basis, nullspace_projector,
-    null_space_term_and_rate, nullspace_projector_dot, pinv_damped, pinv_damped_dot, pinv_right,
-    pinv_right_dot, quadratic_cost, quadratic_cost_gradient, reference_joint_velocity,
-    reference_joint_velocity_and_rate, reference_joint_velocity_dot, singularity_robust_pinv_and_dot)
+    check_jacobian,
+    jacobian_condition,
+    manipulability,
+    null_space_term_and_rate,
+    nullspace_basis,
+    nullspace_projector,
+    nullspace_projector_dot,
+    pinv_damped,
+    pinv_damped_dot,
+    pinv_right,
+    pinv_right_dot,
+    quadratic_cost,
+    quadratic_cost_gradient,
+    reference_joint_velocity,
+    reference_joint_velocity_and_rate,
+    reference_joint_velocity_dot,
+    singularity_robust_pinv_and_dot,
+)
 
 RANDOM_SEED = 2  # each test draws from its own stream of it (conftest._own_random_stream)
 rng = np.random.default_rng(RANDOM_SEED)

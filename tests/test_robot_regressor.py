@@ -8,9 +8,9 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-from coop_drake.plant.arm_model import arm_chain_from_plant
-from coop_drake.dynamics.arm_chain import ArmChain, ArmSet, true_parameters
+from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
 from coop_drake.dynamics.robot_regressor import regressor_products, robot_dynamics, robot_regressor
+from coop_drake.plant.arm_model import arm_chain_from_plant
 from coop_drake.plant.drake_reference import autodiff_regressor, drake_dynamics
 
 MODELS = pathlib.Path(__file__).resolve().parents[1] / "models"

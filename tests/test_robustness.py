@@ -9,8 +9,8 @@ import pytest
 
 from coop_drake.app.reporting import summarize
 from coop_drake.app.robustness import BOUNDS, run_fault_study, true_errors
-from coop_drake.config.scenario import load_scenario
 from coop_drake.app.simulation import build_simulation, run_simulation
+from coop_drake.config.scenario import load_scenario
 from coop_drake.plant.initial_configuration import grasp_mismatch
 
 

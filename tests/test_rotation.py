@@ -4,9 +4,18 @@ from pydrake.common.eigen_geometry import AngleAxis, Quaternion
 from pydrake.math import RotationMatrix
 
 from coop_drake.geometry.rotation import (
-    hat, left_jacobian, left_jacobian_inverse, orientation_error, orientation_error_and_rate,
-    orientation_error_rate, quaternion_multiply, quaternion_to_rotation_matrix,
-    rotation_exp, rotation_log, rotation_matrix_to_quaternion)
+    hat,
+    left_jacobian,
+    left_jacobian_inverse,
+    orientation_error,
+    orientation_error_and_rate,
+    orientation_error_rate,
+    quaternion_multiply,
+    quaternion_to_rotation_matrix,
+    rotation_exp,
+    rotation_log,
+    rotation_matrix_to_quaternion,
+)
 
 RANDOM_SEED = 0  # each test draws from its own stream of it (conftest._own_random_stream)
 rng = np.random.default_rng(RANDOM_SEED)
@@ -240,8 +249,12 @@ def test_compiled_rotation_kernels_equal_the_numpy_functions():
     """The compiled kernels of the compiled law and the numpy functions of the numpy law
     are separate implementations (neither calls the other); they agree to rounding:
     Shepperd quaternion, log, J_l^{-1}(phi) u and R(q), at angles near 0 and near pi."""
-    from coop_drake.geometry.rotation import (left_jacobian_inverse_apply_kernel, quaternion_from_rotation_kernel,
-                                              rotation_from_unit_quaternion_kernel, rotation_log_kernel)
+    from coop_drake.geometry.rotation import (
+        left_jacobian_inverse_apply_kernel,
+        quaternion_from_rotation_kernel,
+        rotation_from_unit_quaternion_kernel,
+        rotation_log_kernel,
+    )
 
     phis = _angles_near_zero_and_pi()
     Rs = rotation_exp(phis)

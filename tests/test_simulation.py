@@ -6,15 +6,14 @@ import re
 import numpy as np
 import pytest
 
-from coop_drake.errors import CoopDrakeError, RunStopped
-
 from coop_drake.app.cli import main
-from coop_drake.geometry.grasp import grasp_matrix
-from coop_drake.systems.internal_force import InternalForceEstimator
-from coop_drake.geometry.rotation import quaternion_to_rotation_matrix, rotation_exp, rotation_matrix_to_quaternion
-from coop_drake.config.scenario import load_scenario
 from coop_drake.app.simulation import build_simulation, run_simulation
+from coop_drake.config.scenario import load_scenario
 from coop_drake.config.trajectory_config import TrajectoryConfig, TrajectoryConfigError
+from coop_drake.errors import CoopDrakeError, RunStopped
+from coop_drake.geometry.grasp import grasp_matrix
+from coop_drake.geometry.rotation import rotation_exp, rotation_matrix_to_quaternion
+from coop_drake.systems.internal_force import InternalForceEstimator
 
 
 def test_internal_force_estimator_splits_wrenches():

@@ -9,7 +9,15 @@ from coop_drake.errors import TrajectoryConfigError
 from coop_drake.geometry.rotation import orientation_error, quaternion_to_rotation_matrix, rotation_exp, rotation_log
 from coop_drake.systems.trajectory_source import AddLoadTrajectorySource, DesiredLoadState, LoadTrajectorySource
 from coop_drake.trajectories import load_state_layout as layout
-from coop_drake.trajectories.load_trajectory import STATE_SIZE, Hold, Multisine, Periodic, PointToPoint, Sequence, quintic
+from coop_drake.trajectories.load_trajectory import (
+    STATE_SIZE,
+    Hold,
+    Multisine,
+    Periodic,
+    PointToPoint,
+    Sequence,
+    quintic,
+)
 
 R0 = rotation_exp([0.2, -0.4, 0.3])
 RG = rotation_exp([-1.0, 0.8, 2.0])

@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
+from conftest import build_held_diagram
 from pydrake.systems.analysis import Simulator
 
+from coop_drake.config.scenario import load_scenario
 from coop_drake.geometry.grasp import decompose_wrenches, grasp_matrix
 from coop_drake.plant.initial_configuration import set_initial_configuration
-from coop_drake.config.scenario import load_scenario
-from conftest import build_held_diagram
 
 T_SIM = 1.0
 
@@ -177,8 +177,8 @@ def test_tool_kinematics_with_prismatic_joints(box_scenario):
 
     from pydrake.systems.framework import DiagramBuilder
 
-    from coop_drake.plant.cooperative_plant import AddCooperativePlant
     from coop_drake.config.model_files import model_path
+    from coop_drake.plant.cooperative_plant import AddCooperativePlant
     from coop_drake.systems.wrist_sensor import WristWrenchSensor
 
     try:

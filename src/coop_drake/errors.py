@@ -137,7 +137,7 @@ class SingularJacobianError(RunError):
     arm = None
 
     @classmethod
-    def for_arm(cls, arm: int, name: str | None = None) -> "SingularJacobianError":
+    def for_arm(cls, arm: int, name: str | None = None) -> SingularJacobianError:
         """The error for arm ``arm`` (its index in the stacked order; ``name``, if known, is
         added) at a singular posture (assumption A4) with no damping configured, naming
         the arm and the fix."""

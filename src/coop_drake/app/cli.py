@@ -61,7 +61,7 @@ def _cmd_list(args) -> int:
                     detail = f"NEEDS package {e.package!r}, which is not on this machine: {_description(name)}"
                 else:
                     detail = f"UNAVAILABLE: {e}"
-            except Exception as e:  # noqa: BLE001 - list must still show the others
+            except Exception as e:
                 detail = f"INVALID: {e}"
             mark = " (default)" if name == DEFAULT_SCENARIO else ""
             print(f"{name}{mark}: {detail}")
@@ -95,6 +95,7 @@ def _cmd_check(args) -> int:
     from pydrake.systems.framework import DiagramBuilder
 
     from coop_drake.app.preflight import PREFLIGHT_VIOLATION_EXIT_CODE, preflight_check
+    from coop_drake.config.scenario import load_scenario
     from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts
     from coop_drake.plant.initial_configuration import (
         ORIENTATION_TOLERANCE,
@@ -103,7 +104,6 @@ def _cmd_check(args) -> int:
         set_initial_configuration,
         solve_initial_configuration,
     )
-    from coop_drake.config.scenario import load_scenario
     from coop_drake.systems.wrist_sensor import AddWristWrenchSensor
 
     try:
@@ -213,7 +213,7 @@ def _load_plotting_library() -> None:
         import matplotlib
 
         matplotlib.use("Agg")
-        import matplotlib.pyplot  # noqa: F401 - the figures are made with pyplot
+        import matplotlib.pyplot
     except ImportError as e:
         raise OutputError(f"the plots need matplotlib, which cannot be imported: {e}") from e
 
@@ -241,8 +241,8 @@ def _cmd_simulate(args) -> int:
         from coop_drake.app.preflight import preflight_entries, require_preflight
         from coop_drake.app.reporting import write_plots, write_summary
         from coop_drake.app.simulation import build_simulation, estimated_log_bytes, run_simulation
-        from coop_drake.errors import PreflightRefused
         from coop_drake.config.scenario import load_scenario
+        from coop_drake.errors import PreflightRefused
         from coop_drake.numerics.kernel_cache import report_compile_time
 
         stream = out / STREAM_FOLDER_NAME

@@ -264,7 +264,7 @@ class PreflightReport:
         }
 
     @classmethod
-    def from_dict(cls, data: dict) -> "PreflightReport":
+    def from_dict(cls, data: dict) -> PreflightReport:
         """The report of :meth:`to_dict` (derived entries are recomputed, not read)."""
         fields = {f.name for f in dataclasses.fields(JointPreflight)}
         return cls(
@@ -280,7 +280,7 @@ class PreflightReport:
         atomic_write_text(path, json.dumps(self.to_dict(), indent=2, allow_nan=True) + "\n")
 
     @classmethod
-    def read_json(cls, path) -> "PreflightReport":
+    def read_json(cls, path) -> PreflightReport:
         """Reads a report written by :meth:`write_json`."""
         return cls.from_dict(json.loads(Path(path).read_text()))
 

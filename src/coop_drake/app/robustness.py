@@ -37,13 +37,13 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.config.fault_config import FaultConfig
-from coop_drake.app.reporting import summarize
-from coop_drake.geometry.rotation import orientation_error, quaternion_to_rotation_matrix
-from coop_drake.config.scenario import Scenario, load_scenario
 from coop_drake.app.output import atomic_write, atomic_write_text
 from coop_drake.app.plots import figure, finish_log_axes, positive_or_nan
+from coop_drake.app.reporting import summarize
 from coop_drake.app.simulation import SimulationLog, build_simulation, run_simulation
+from coop_drake.config.fault_config import FaultConfig
+from coop_drake.config.scenario import Scenario, load_scenario
+from coop_drake.geometry.rotation import orientation_error, quaternion_to_rotation_matrix
 
 __all__ = ["BOUNDS", "default_faults", "true_errors", "scenario_with_effort_limit", "run_fault_study"]
 

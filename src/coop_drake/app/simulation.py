@@ -18,11 +18,11 @@ import contextlib
 import dataclasses
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
-from pydrake.systems.analysis import Simulator, SimulatorConfig, ApplySimulatorConfig
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput, Multiplexer
 
@@ -37,26 +37,31 @@ from coop_drake.app.log_stream import (
 )
 from coop_drake.app.output import atomic_write, describe_os_error
 from coop_drake.app.step_checks import TORQUE_BOUND, StepMonitor, TorqueBound, time_digits
-from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
-from coop_drake.plant.arm_model import arm_chain_of
-from coop_drake.systems.baseline_controllers import add_baseline_controller
-from coop_drake.systems.controller import AddAdaptiveCooperativeController, AdaptiveCooperativeController
 from coop_drake.config.controller_config import ControllerConfig, make_gains
 from coop_drake.config.fault_config import FaultConfig
+from coop_drake.config.scenario import Scenario
+from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
+from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_NAMES, load_inertia_from_parameters, load_parameters
 from coop_drake.errors import OutputError, RunStopped
-from coop_drake.systems.faults import JointVelocityNoise, WrenchSensorFault, perturbed_grasp_poses
-from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, CooperativePlant, arm_controller_plant
-from coop_drake.plant.joint_limits import stacked_joint_limits
+from coop_drake.numerics.kernel_cache import claim_compile_seconds, compile_seconds
+from coop_drake.plant.arm_model import arm_chain_of
+from coop_drake.plant.cooperative_plant import (
+    AddCooperativePlant,
+    AddStackedArmPorts,
+    CooperativePlant,
+    arm_controller_plant,
+)
 from coop_drake.plant.damping import closed_chain_inertia, nominal_inertia
 from coop_drake.plant.initial_configuration import (
     InitialConfiguration,
     set_initial_configuration,
     solve_initial_configuration,
 )
+from coop_drake.plant.joint_limits import stacked_joint_limits
+from coop_drake.systems.baseline_controllers import add_baseline_controller
+from coop_drake.systems.controller import AdaptiveCooperativeController, AddAdaptiveCooperativeController
+from coop_drake.systems.faults import JointVelocityNoise, WrenchSensorFault, perturbed_grasp_poses
 from coop_drake.systems.internal_force import AddInternalForceEstimator
-from coop_drake.numerics.kernel_cache import claim_compile_seconds, compile_seconds
-from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_NAMES, load_inertia_from_parameters, load_parameters
-from coop_drake.config.scenario import Scenario
 from coop_drake.systems.trajectory_source import LoadTrajectorySource
 from coop_drake.systems.wrist_sensor import AddWristWrenchSensor
 
@@ -156,7 +161,7 @@ class SimulationLog:
         """True if a stop signal (SIGINT, SIGTERM, SIGHUP) ended the run."""
         return self.interrupt_signal is not None
 
-    def raise_if_stopped(self) -> "SimulationLog":
+    def raise_if_stopped(self) -> SimulationLog:
         """Returns the log of a completed run; raises :class:`~coop_drake.errors.RunStopped`
         (carrying this log, with everything recorded up to the stop) otherwise."""
         if self.stopped:
@@ -257,7 +262,7 @@ class SimulationLog:
 
         return log_to_pandas(self, signals)
 
-    def decimated(self, max_samples: int, names=None) -> "SimulationLog":
+    def decimated(self, max_samples: int, names=None) -> SimulationLog:
         """This log with its signals (those in ``names``, default all) thinned to at
         most ``max_samples`` samples (every k-th sample, the last one always kept) and
         held in memory; the log itself when it has no more samples than that (e.g. for
@@ -425,7 +430,7 @@ class SignalLogger:
         self.sink = sink
         self.rows = slice(start, start + size)
 
-    def FindLog(self, context) -> "SignalLog":
+    def FindLog(self, context) -> SignalLog:
         """This signal's samples in the log held by the root ``context``."""
         return SignalLog(self.sink.FindLog(context), self.rows)
 
@@ -953,7 +958,7 @@ class _LogDrain:
         if t > self.last_time() + 1e-12:
             try:
                 self.sink.ForcedPublish(self.sink_context)
-            except Exception:  # noqa: BLE001 - the log up to here is what matters
+            except Exception:
                 pass
 
     def signals(self, sim: CooperativeSimulation) -> dict:

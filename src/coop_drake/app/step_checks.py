@@ -37,8 +37,15 @@ import numpy as np
 from pydrake.systems.framework import EventStatus
 
 from coop_drake.dynamics.compiled_chain import CompiledArmSet
-from coop_drake.dynamics.step_violation import (GRASP_DRIFT, NONFINITE_CONTROLLER_STATE, NONFINITE_PLANT_STATE,
-                                                NONFINITE_TORQUE, OK, SPEED_BOUND, TORQUE_BOUND, first_violation)  # noqa: F401 (re-exported)
+from coop_drake.dynamics.step_violation import (
+    GRASP_DRIFT,
+    NONFINITE_CONTROLLER_STATE,
+    NONFINITE_PLANT_STATE,
+    NONFINITE_TORQUE,
+    OK,
+    TORQUE_BOUND,
+    first_violation,
+)
 from coop_drake.plant.joint_limits import describe_stacked_joint
 
 #: The default torque stop: a joint's commanded |τ_j| above this many times its own effort
@@ -65,7 +72,7 @@ class TorqueBound:
     fallback: float = math.inf
 
     @classmethod
-    def per_joint(cls, effort_limits, factor: float = TORQUE_STOP_FACTOR) -> "TorqueBound":
+    def per_joint(cls, effort_limits, factor: float = TORQUE_STOP_FACTOR) -> TorqueBound:
         """``factor`` × each joint's own effort limit. A joint without one (inf, or not
         positive) gets ``factor`` × the largest finite effort limit of all joints (the
         scale of the robots' actuators), so that a divergence there still stops the run;
@@ -77,7 +84,7 @@ class TorqueBound:
         return cls(values=values, factor=float(factor), effort_limits=limits, fallback=fallback)
 
     @classmethod
-    def of(cls, effort_limits, max_torque: float | None = None) -> "TorqueBound":
+    def of(cls, effort_limits, max_torque: float | None = None) -> TorqueBound:
         """The torque stop of a run on joints with these ``effort_limits``: one bound
         ``max_torque`` on every joint when it is given (:meth:`uniform`), else the default
         :meth:`per_joint` one (the simulation's ``run_simulation(max_torque=...)`` and the LCM
@@ -87,7 +94,7 @@ class TorqueBound:
         return cls.uniform(max_torque, len(effort_limits))
 
     @classmethod
-    def uniform(cls, max_torque: float, n: int) -> "TorqueBound":
+    def uniform(cls, max_torque: float, n: int) -> TorqueBound:
         """One bound ``max_torque`` on every |τ_j| (``run_simulation(max_torque=...)``)."""
         return cls(values=np.full(int(n), float(max_torque)))
 

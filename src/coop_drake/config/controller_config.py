@@ -12,13 +12,18 @@ symbol, unit and shape; :func:`make_gains` maps the keys through it and docs/sce
 import dataclasses
 import math
 import typing
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from coop_drake.dynamics.inertial_parameters import load_parameter_violation, robot_parameter_violations
-from coop_drake.dynamics.robot_parameters import (BODY_PARAMETER_COUNT, PARAMETER_KINDS, ArmParameterLayout,
-                                                  RobotParameterLayout, checked_joint_term_rule)
+from coop_drake.dynamics.robot_parameters import (
+    BODY_PARAMETER_COUNT,
+    PARAMETER_KINDS,
+    ArmParameterLayout,
+    RobotParameterLayout,
+    checked_joint_term_rule,
+)
 from coop_drake.errors import ParameterEstimateError
 from coop_drake.law.adaptation_modifications import AdaptationModifications
 from coop_drake.law.baseline_laws import CONTROLLER_KINDS

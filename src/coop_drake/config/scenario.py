@@ -31,10 +31,16 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from coop_drake.errors import GainError, MissingPackageError, ParameterEstimateError, ScenarioError
 from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.config.fault_config import FaultConfig, FaultConfigError
 from coop_drake.config.hardware_config import HardwareConfig
+from coop_drake.config.model_files import (
+    check_package_references,
+    environment_packages,
+    make_parser,
+    model_path,
+    scenario_path,
+)
 from coop_drake.config.pose_schema import (
     PROJECT_POSE_KEYS,
     TRANSFORM_POSE_KEYS,
@@ -43,14 +49,8 @@ from coop_drake.config.pose_schema import (
     Rpy,
     rotation_rpy_deg,
 )
-from coop_drake.config.model_files import (
-    check_package_references,
-    environment_packages,
-    make_parser,
-    model_path,
-    scenario_path,
-)
 from coop_drake.config.trajectory_config import TrajectoryConfig
+from coop_drake.errors import GainError, MissingPackageError, ParameterEstimateError, ScenarioError
 
 __all__ = [
     "Pose", "ArmSpec", "LoadSpec", "Scenario", "ScenarioError", "load_scenario", "scenario_parser", "MAX_TIME_STEP",
@@ -97,8 +97,8 @@ class Pose:
 
     xyz: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     rpy_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    translation: typing.Optional[list[float]] = None
-    rotation: typing.Union[None, Rpy, AngleAxis, Identity] = None
+    translation: list[float] | None = None
+    rotation: None | Rpy | AngleAxis | Identity = None
 
     def check(self, where: str) -> None:
         """Raises ScenarioError unless xyz and rpy_deg are finite 3-vectors (after
@@ -289,8 +289,8 @@ class Scenario:
     duration: float = 6.0
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
-    faults: typing.Optional[FaultConfig] = None
-    hardware: typing.Optional[HardwareConfig] = None
+    faults: FaultConfig | None = None
+    hardware: HardwareConfig | None = None
     packages: dict[str, str] = field(default_factory=dict)
     base_dir: str = ""
 
@@ -552,7 +552,7 @@ class _ModelInfo:
     masses: dict
     warnings: list
     com: np.ndarray
-    bounds: typing.Optional[tuple]
+    bounds: tuple | None
     error: str = ""
     first_body: str = ""
     inboard: dict = field(default_factory=dict)
@@ -561,7 +561,7 @@ class _ModelInfo:
     positions: list = field(default_factory=list)
 
 
-def _shape_corners(shape) -> typing.Optional[np.ndarray]:
+def _shape_corners(shape) -> np.ndarray | None:
     """Corners (or vertices) of a shape's bounding volume in its geometry frame; None if unknown."""
     from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
 
@@ -579,7 +579,7 @@ def _shape_corners(shape) -> typing.Optional[np.ndarray]:
         try:
             hull = shape.GetConvexHull()
             return np.array([hull.vertex(i) for i in range(hull.num_vertices())])
-        except Exception:  # noqa: BLE001 - unreadable mesh: no bound from it
+        except Exception:
             return None
     else:
         return None
@@ -587,7 +587,7 @@ def _shape_corners(shape) -> typing.Optional[np.ndarray]:
     return signs * h
 
 
-def load_geometry_bounds(plant, scene_graph, body) -> typing.Optional[tuple]:
+def load_geometry_bounds(plant, scene_graph, body) -> tuple | None:
     """(lo, hi) of the axis-aligned bounding box, in the body frame, of a body's visual and
     collision geometry; None if it has none (or none of a known shape)."""
     inspector = scene_graph.model_inspector()
@@ -660,7 +660,7 @@ def _model_info(path: str, body_name: str, packages: dict, where: str) -> _Model
         parser = make_parser(plant, packages, auto_renaming=False)  # MissingPackageError: Drake has no package map
         try:
             instances = parser.AddModels(path)
-        except Exception as e:  # noqa: BLE001 - Drake's parser error, reported with the file
+        except Exception as e:
             raise ScenarioError(f"{where}: model file {path!r} cannot be parsed: {e}") from None
         plant.Finalize()
     finally:

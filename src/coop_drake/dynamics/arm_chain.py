@@ -56,7 +56,7 @@ class JointType(enum.IntEnum):
     PRISMATIC = 2
 
     @classmethod
-    def from_type_name(cls, type_name: str) -> "JointType":
+    def from_type_name(cls, type_name: str) -> JointType:
         """The member for a joint type name as Drake spells it (``"weld"``,
         ``"revolute"``, ``"prismatic"``).
 
@@ -378,7 +378,7 @@ class ArmSet:
         """Split a stacked joint-space vector into per-arm pieces."""
         return [x[sl] for sl in self.dof_slices]
 
-    def kinematics(self, q, qdot) -> "ArmSetState":
+    def kinematics(self, q, qdot) -> ArmSetState:
         """Evaluate all state-dependent quantities at ``(q, qdot)``.
 
         Args:

@@ -29,8 +29,8 @@ import math
 import numba
 import numpy as np
 
-from coop_drake.numerics.checks import finite_vector
 from coop_drake.geometry.rotation import cross, hat
+from coop_drake.numerics.checks import finite_vector
 
 __all__ = [
     "LOAD_PARAMETER_NAMES",

@@ -41,7 +41,6 @@ import numpy as np
 from coop_drake.errors import SingularJacobianError
 from coop_drake.numerics.dense import eigvalsh, inverse, positive_definite, solve
 
-
 __all__ = [
     "check_jacobian",
     "pinv_right",

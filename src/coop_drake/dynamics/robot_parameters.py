@@ -29,7 +29,7 @@ declares a nonzero value, ``all`` — every joint, ``none`` — no joint.
 from __future__ import annotations
 
 import dataclasses
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

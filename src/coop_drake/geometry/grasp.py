@@ -27,9 +27,8 @@ import math
 import numba
 import numpy as np
 
-from coop_drake.numerics.checks import check_finite
 from coop_drake.geometry.rotation import hat, rotation_from_unit_quaternion_kernel
-
+from coop_drake.numerics.checks import check_finite
 from coop_drake.numerics.dense import cholesky_inverse_kernel, solve
 from coop_drake.numerics.kernel_cache import compile_kernels
 from coop_drake.numerics.kernel_types import F1, F2

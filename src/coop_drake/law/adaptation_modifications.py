@@ -147,7 +147,7 @@ class AdaptationModifications:
 
     @staticmethod
     def build(*, sigma=0.0, dead_zone=0.0, dead_zone_width=0.0, projection=False, projection_margin=0.05,
-              projection_zone=0.25, projection_step=0.0, name: str = "robust_adaptation") -> "AdaptationModifications":
+              projection_zone=0.25, projection_step=0.0, name: str = "robust_adaptation") -> AdaptationModifications:
         """The validated settings.
 
         Raises:
@@ -188,7 +188,7 @@ def dead_zone_factor(norm_rho, threshold, width):
     return x * x * (3.0 - 2.0 * x)
 
 
-def modify_rates_numpy(mod: "AdaptationModifier", P, rates, s_r, s_o, w) -> np.ndarray:
+def modify_rates_numpy(mod: AdaptationModifier, P, rates, s_r, s_o, w) -> np.ndarray:
     """The modified [Ṗ̂_r; Ṗ̂_o] (a new array) at P = [P̂_r; P̂_o] from the paper's ``rates``
     (eqs. 46–47), s_r = q̇ − v_r, s_o = ẋ − v_o and w = w_t; numpy only."""
     s = mod.settings

@@ -26,8 +26,14 @@ import numpy as np
 
 from coop_drake.geometry.grasp import skew
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix, rotation_log
-from coop_drake.trajectories.load_state_layout import (ACCELERATION, ANGULAR_ACCELERATION, ANGULAR_VELOCITY,
-                                                       POSITION, QUATERNION, VELOCITY)
+from coop_drake.trajectories.load_state_layout import (
+    ACCELERATION,
+    ANGULAR_ACCELERATION,
+    ANGULAR_VELOCITY,
+    POSITION,
+    QUATERNION,
+    VELOCITY,
+)
 
 #: The controller kinds ``controller.kind`` selects (the first is the default).
 CONTROLLER_KINDS = ("adaptive", "pd_gravity", "computed_torque_integral", "cartesian_impedance")

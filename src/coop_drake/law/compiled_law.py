@@ -111,7 +111,7 @@ class CompiledControlLaw:
         #: The bound robustness modifications of (46)–(47), or None (the paper's law).
         self.modifier = adaptation_modifier(gains, arm_set.parameter_layout, initial_estimates)
 
-    def measure(self, q, qdot, *, validate: bool = True) -> "CompiledMeasurement":
+    def measure(self, q, qdot, *, validate: bool = True) -> CompiledMeasurement:
         """The state-only half (see :func:`coop_drake.law.reference_law.measure_arms`).
 
         Args:
@@ -138,8 +138,8 @@ class CompiledControlLaw:
             raise SingularJacobianError("G G^T is not positive definite: the grasp offsets r_i are not finite")
         return CompiledMeasurement(buf, qdot, self.k, self.m, self._B)
 
-    def evaluate(self, meas: "CompiledMeasurement", t: float, desired, P_r, P_o, int_e_f, *,
-                 validate: bool = True) -> "CompiledLawOutput":
+    def evaluate(self, meas: CompiledMeasurement, t: float, desired, P_r, P_o, int_e_f, *,
+                 validate: bool = True) -> CompiledLawOutput:
         """The time-dependent half (see :func:`coop_drake.law.reference_law.evaluate_control_law`);
         ``validate`` as in :meth:`measure`."""
         A = self.arms
@@ -161,7 +161,7 @@ class CompiledControlLaw:
                                          out[sl["s_o"]], w)
         return CompiledLawOutput(out, self._law_slices, w, lam)
 
-    def internal_force_error(self, meas: "CompiledMeasurement", F_e, *, validate: bool = True):
+    def internal_force_error(self, meas: CompiledMeasurement, F_e, *, validate: bool = True):
         """F_I = (I − G⁺G)F_e (eq. 16) and e_f = F_I − F_I,d, both (6k,)
         (see :func:`coop_drake.law.reference_law.internal_force_error`); ``validate`` as in
         :meth:`measure`."""

@@ -38,17 +38,27 @@ import dataclasses
 
 import numpy as np
 
-from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
-from coop_drake.law.adaptation_modifications import adaptation_modifier
 from coop_drake.dynamics.load_regressor import load_regressor_reference
-from coop_drake.dynamics.redundancy import (jacobian_condition, null_space_term_and_rate,
-                                            singularity_robust_pinv_and_dot)
-from coop_drake.geometry.rotation import (cross, orientation_error_rate, quaternion_to_rotation_matrix,
-                                          rotation_log)
-from coop_drake.law.layout import ARM_1_LOAD_POSE, ARM_MEASUREMENT_FIELDS, LAW_OUTPUT, MEASUREMENT, PARAMETER_RATE_FIELDS
-from coop_drake.law.layout import DESIRED_LOAD_STATE_SIZE  # noqa: F401 (defined here before; kept importable)
-from coop_drake.trajectories.load_state_layout import (ACCELERATION, ANGULAR_ACCELERATION, ANGULAR_VELOCITY, POSITION,
-                                                       QUATERNION, VELOCITY)
+from coop_drake.dynamics.redundancy import jacobian_condition, null_space_term_and_rate, singularity_robust_pinv_and_dot
+from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
+from coop_drake.geometry.rotation import cross, orientation_error_rate, quaternion_to_rotation_matrix, rotation_log
+from coop_drake.law.adaptation_modifications import adaptation_modifier
+from coop_drake.law.layout import (
+    ARM_1_LOAD_POSE,
+    ARM_MEASUREMENT_FIELDS,
+    DESIRED_LOAD_STATE_SIZE,  # noqa: F401 (defined here before; kept importable)
+    LAW_OUTPUT,
+    MEASUREMENT,
+    PARAMETER_RATE_FIELDS,
+)
+from coop_drake.trajectories.load_state_layout import (
+    ACCELERATION,
+    ANGULAR_ACCELERATION,
+    ANGULAR_VELOCITY,
+    POSITION,
+    QUATERNION,
+    VELOCITY,
+)
 
 
 class ArmLayout:

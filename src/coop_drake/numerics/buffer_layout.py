@@ -61,7 +61,7 @@ import keyword
 import math
 import operator
 import zlib
-from typing import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 
 import numba
 import numpy as np

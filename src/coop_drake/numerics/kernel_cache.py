@@ -206,7 +206,7 @@ def _package_locator(caching, package: pathlib.Path, folder: pathlib.Path):
     return PackageCacheLocator
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _source_hash(path: str) -> str:
     with open(path, "rb") as f:
         return hashlib.sha256(f.read()).hexdigest()
@@ -469,7 +469,7 @@ def _compile_lock(folder, module: str, stamp):
         yield  # closing the file releases the lock
 
 
-def _start_compile_child(module: str, names) -> "subprocess.Popen | None":
+def _start_compile_child(module: str, names) -> subprocess.Popen | None:
     """A child Python process importing ``module`` and compiling the kernels ``names`` into the
     cache, or None if it cannot be started."""
     env = {**os.environ, CHILD_ENV_VAR: f"{module}:{','.join(names)}"}

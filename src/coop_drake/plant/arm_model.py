@@ -14,7 +14,7 @@ from it, the result checked against it).
 from __future__ import annotations
 
 import os
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -23,9 +23,9 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, JointIndex
 
 from coop_drake.dynamics.arm_chain import ArmChain, ArmSet, JointType
+from coop_drake.dynamics.robot_parameters import modelled_joints
 from coop_drake.errors import ConfigurationError
 from coop_drake.plant.arm_stack import arm_joints, check_finalized_plant, model_instance
-from coop_drake.dynamics.robot_parameters import modelled_joints
 
 __all__ = [
     "arm_chain_from_plant",
@@ -92,7 +92,6 @@ def arm_chain_from_plant(plant, model_instance, tool_body: str = "tool", context
         raise ValueError("the model instance has no bodies that move relative to the world")
     inboard = {}
     for ji in range(plant.num_joints()):
-        from pydrake.multibody.tree import JointIndex
 
         jt = plant.get_joint(JointIndex(ji))
         c = int(jt.child_body().index())

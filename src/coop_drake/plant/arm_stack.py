@@ -13,8 +13,8 @@ library's :class:`~coop_drake.plant.cooperative_plant.CooperativePlant` (which i
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
@@ -105,7 +105,7 @@ class ArmStack:
     actuation_indices: list[np.ndarray]
 
     @classmethod
-    def from_plant(cls, plant: MultibodyPlant, arm_instances: Sequence, arm_plants: Sequence | None = None) -> "ArmStack":
+    def from_plant(cls, plant: MultibodyPlant, arm_instances: Sequence, arm_plants: Sequence | None = None) -> ArmStack:
         """The stacked order of the arms ``arm_instances`` of ``plant``.
 
         Arm i's joints are its model instance's movable joints, each with exactly one

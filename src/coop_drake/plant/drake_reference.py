@@ -16,13 +16,12 @@ c(q, qdot - v)]`` with ``c(q, qdot) = C(q, qdot) qdot`` Drake's bias term, so th
 from __future__ import annotations
 
 import numpy as np
-
 from pydrake.multibody.plant import MultibodyPlant_
 from pydrake.multibody.tree import MultibodyForces_
 
 from coop_drake.dynamics.arm_chain import true_parameters
-from coop_drake.plant.arm_model import arm_chain_from_plant
 from coop_drake.numerics.checks import finite_vector
+from coop_drake.plant.arm_model import arm_chain_from_plant
 
 __all__ = ["drake_dynamics", "autodiff_regressor"]
 

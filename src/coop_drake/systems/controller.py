@@ -3,24 +3,24 @@
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
 
+from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
+from coop_drake.dynamics.compiled_chain import all_finite
+from coop_drake.dynamics.inertial_parameters import load_parameter_violation, robot_parameter_violations
+from coop_drake.dynamics.robot_parameters import checked_joint_term_rule
 from coop_drake.errors import GainError, InputError, ParameterEstimateError, SingularJacobianError
+from coop_drake.law.compiled_law import CompiledControlLaw, quaternion_norm_if_finite
+from coop_drake.law.gains import ControllerGains
 from coop_drake.law.layout import ESTIMATOR_STATE, LOAD_PARAMETER_COUNT, LOAD_PARAMETER_NAMES
 from coop_drake.law.reference_law import ArmLayout, NumpyControlLaw
-from coop_drake.systems.cache_entries import object_value_producer
-from coop_drake.dynamics.compiled_chain import all_finite
-from coop_drake.law.compiled_law import CompiledControlLaw, quaternion_norm_if_finite
-from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
-from coop_drake.dynamics.robot_parameters import checked_joint_term_rule
-from coop_drake.dynamics.inertial_parameters import load_parameter_violation, robot_parameter_violations
 from coop_drake.plant.arm_model import arm_chain_of
-from coop_drake.law.gains import ControllerGains
+from coop_drake.systems.cache_entries import object_value_producer
 from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_COMPONENTS, DESIRED_LOAD_STATE_SIZE, QUATERNION
 
 LAW_BACKENDS = ("compiled", "numpy")

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
 
-from coop_drake.systems.cache_entries import object_value_producer
 from coop_drake.geometry.grasp import QUATERNION_NOT_FINITE, QUATERNION_ZERO, decompose_wrenches_kernel
+from coop_drake.systems.cache_entries import object_value_producer
 
 FREE_BODY_STATE_SIZE = 13
 """Drake's free-body state: [q_w, q_x, q_y, q_z, x, y, z, ω (3), v (3)], world frame."""

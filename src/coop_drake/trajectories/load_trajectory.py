@@ -29,11 +29,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from coop_drake.geometry.rotation import (quaternion_multiply, quaternion_to_rotation_matrix, rotation_exp,
-                                         rotation_log, rotation_matrix_to_quaternion)
-from coop_drake.trajectories.load_state_layout import (ACCELERATION, ANGULAR_ACCELERATION, ANGULAR_VELOCITY,
-                                                       DESIRED_LOAD_STATE, DESIRED_LOAD_STATE_SIZE, POSITION,
-                                                       QUATERNION, VELOCITY)
+from coop_drake.geometry.rotation import (
+    quaternion_multiply,
+    quaternion_to_rotation_matrix,
+    rotation_exp,
+    rotation_log,
+    rotation_matrix_to_quaternion,
+)
+from coop_drake.trajectories.load_state_layout import (
+    ACCELERATION,
+    ANGULAR_ACCELERATION,
+    ANGULAR_VELOCITY,
+    DESIRED_LOAD_STATE,
+    DESIRED_LOAD_STATE_SIZE,
+    POSITION,
+    QUATERNION,
+    VELOCITY,
+)
 
 __all__ = [
     "STATE_SIZE",

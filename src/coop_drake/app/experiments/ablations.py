@@ -17,17 +17,17 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output import atomic_write_text
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
-    modified_config,
     markdown_table,
+    modified_config,
     orientation_error,
     position_error,
     save_figure,
     simulate,
     write_json,
 )
+from coop_drake.app.output import atomic_write_text
 from coop_drake.app.reporting import measured_maximum
 from coop_drake.config.scenario import load_scenario
 

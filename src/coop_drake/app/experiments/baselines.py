@@ -22,7 +22,6 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.app.experiments.ablations import metrics
-from coop_drake.app.plots import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     ExperimentError,
     markdown_table,
@@ -32,6 +31,7 @@ from coop_drake.app.experiments.common import (
     simulate,
     write_json,
 )
+from coop_drake.app.plots import figure, positive_or_nan
 from coop_drake.app.reporting import measured_maximum
 from coop_drake.config.fault_config import FaultConfig
 from coop_drake.config.scenario import load_scenario

@@ -23,14 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.errors import ExperimentError
-from coop_drake.config.controller_config import ControllerConfig
-from coop_drake.geometry.grasp import grasp_matrix
-from coop_drake.dynamics.load_regressor import load_matrices, load_regressor
-from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
 from coop_drake.app.output import atomic_write, atomic_write_text
 from coop_drake.app.plots import finish_log_axes
 from coop_drake.app.simulation import CooperativeSimulation, SimulationLog, build_simulation, run_simulation
+from coop_drake.config.controller_config import ControllerConfig
+from coop_drake.dynamics.load_regressor import load_matrices, load_regressor
+from coop_drake.errors import ExperimentError
+from coop_drake.geometry.grasp import grasp_matrix
+from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
 
 #: The default scenario of the experiments (as the CLI's).
 DEFAULT_SCENARIO = "two_iiwa_box"

@@ -252,7 +252,7 @@ class _Wire:
             now = time.perf_counter()
             try:
                 msg = message_type.decode(data)
-            except Exception as err:  # noqa: BLE001 - a malformed message stops the loop with its reason
+            except Exception as err:
                 self.error = f"malformed message on {self.slots[slot]}: {err}"
                 return
             stamp = int(msg.utime if slot < self.k else msg.timestamp)

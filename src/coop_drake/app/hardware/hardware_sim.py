@@ -119,7 +119,7 @@ def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None, channe
             walls[i] = time.perf_counter()  # (the subscriber system keeps the message itself)
             try:
                 stamps[i] = message_type.decode(data).utime
-            except Exception:  # noqa: BLE001 - a malformed command counts as none (the receiver rejects it too)
+            except Exception:
                 pass
 
         lcm.Subscribe(ch.command, note)

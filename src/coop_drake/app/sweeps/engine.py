@@ -80,7 +80,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
         try:
             try:
                 client.wait_for_workers(1, timeout=worker_wait)
-            except (TimeoutError, asyncio.TimeoutError):
+            except TimeoutError:
                 raise SweepError(f"the Dask scheduler at {scheduler!r} has no worker after {worker_wait:g} s; "
                                  "start one with `dask worker " + scheduler + "`") from None
             yield client
@@ -210,7 +210,7 @@ class TrialEngine:
         """A finished future's answer; a task that Dask could not run becomes an ``error`` status."""
         try:
             return future.result()
-        except Exception as e:  # noqa: BLE001 - e.g. KilledWorker: recorded, the sweep goes on
+        except Exception as e:
             return {"status": f"error: {type(e).__name__}: {e}", "summary": None, "trial_wall_s": float("nan"),
                     "files": {}}
 

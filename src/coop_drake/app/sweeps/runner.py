@@ -178,7 +178,7 @@ def _serve() -> None:
             if request.get("sleep_s"):  # blocks in C (for the hard-limit check of the tests)
                 time.sleep(float(request["sleep_s"]))
             answer = run_trial(request)
-        except Exception as e:  # noqa: BLE001 - a bug in a trial must not end the runner
+        except Exception as e:
             answer = _failed(f"error: {type(e).__name__}: {e}", t0)
         answers.write(json.dumps(answer) + "\n")
         answers.flush()
