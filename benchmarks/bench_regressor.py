@@ -192,11 +192,11 @@ def main():
         Pk = rng.normal(size=ak.n_params)
 
         def fk():
-            ak.kinematics(qk, uk).dynamics_products(vk, ack, Pk, sk)
+            ak.kinematics(qk, uk).dynamics_products(vk, ack, Pk, sk)  # noqa: B023 (timed within this iteration)
 
         ck = CompiledArmSet(ak)
         multi[str(k)] = median_us(fk, 200, 20)
-        multi_c[str(k)] = median_us(lambda: ck.dynamics_products(qk, uk, vk, ack, Pk, sk), 200, 20)
+        multi_c[str(k)] = median_us(lambda: ck.dynamics_products(qk, uk, vk, ack, Pk, sk), 200, 20)  # noqa: B023 (timed now)
     out["compiled_us_by_arms"] = multi_c
     out["numpy_us_by_arms"] = multi
     per, tot = kernels(rng)

@@ -35,7 +35,10 @@ def drake_models(monkeypatch) -> pathlib.Path:
 
     folder = drake_models_dir()
     if folder is None:
-        pytest.skip(f"Drake's drake_models folder is absent (set {DRAKE_MODELS_TEST_ENV} or clone ../shared beside the repository)")
+        pytest.skip(
+            f"Drake's drake_models folder is absent (set {DRAKE_MODELS_TEST_ENV} or clone ../shared "
+            "beside the repository)"
+        )
     monkeypatch.setenv(PACKAGE_PATH_ENV, str(folder))
     return folder
 
@@ -194,7 +197,8 @@ def write_five_dof_arm(path) -> str:
 <sdf version="1.9"><model name="five_dof">
 {chr(10).join(links)}
 {chr(10).join(joints)}
-<joint name="wrist_ft_sensor" type="fixed"><pose relative_to="l5">0 0 0.2 0 0 0</pose><parent>l5</parent><child>tool</child></joint>
+<joint name="wrist_ft_sensor" type="fixed"><pose relative_to="l5">0 0 0.2 0 0 0</pose>
+  <parent>l5</parent><child>tool</child></joint>
 <link name="tool"><pose relative_to="wrist_ft_sensor"/>
   <inertial><mass>0.1</mass><inertia><ixx>1e-4</ixx><iyy>1e-4</iyy><izz>1e-4</izz><ixy>0</ixy><ixz>0</ixz><iyz>0</iyz></inertia></inertial></link>
 </model></sdf>
@@ -259,7 +263,8 @@ def holding_torques(handle, q, F_squeeze=None):
         c = cp.CreateDefaultContext()
         cp.SetPositions(c, q[handle.q_slices[i]])
         tool = cp.GetBodyByName(scenario.arms[i].tool_body).body_frame()
-        J = cp.CalcJacobianSpatialVelocity(c, JacobianWrtVariable.kV, tool, np.zeros(3), cp.world_frame(), cp.world_frame())
+        J = cp.CalcJacobianSpatialVelocity(c, JacobianWrtVariable.kV, tool, np.zeros(3), cp.world_frame(),
+                                           cp.world_frame())
         Js.append(np.vstack([J[3:], J[:3]]))
         taus_g.append(cp.CalcGravityGeneralizedForces(c))
         r.append(tool.CalcPoseInWorld(c).translation() - X_WL.translation())
@@ -342,4 +347,5 @@ def build_held_diagram(scenario, tau=None, F_squeeze=None, kp=100.0, kd=20.0):
         builder.Connect(state.get_arm_state_output_port(), source.get_input_port())
     builder.Connect(source.get_output_port(), actuation.get_arm_torques_input_port())
     diagram = builder.Build()
-    return dict(diagram=diagram, handle=handle, sensor=sensor, state=state, config=config, tau=tau, F_e_cmd=F_e_cmd, G=G)
+    return dict(diagram=diagram, handle=handle, sensor=sensor, state=state, config=config, tau=tau, F_e_cmd=F_e_cmd,
+                G=G)

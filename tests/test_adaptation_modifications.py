@@ -221,7 +221,7 @@ def test_numpy_and_numba_agree_on_every_branch(problem):
                     projection_margin=0.1, projection_zone=0.3)
     s_r_len = 5
     hits = {"zone": 0, "guard": 0, "dead": 0, "ramp": 0}
-    for trial in range(300):
+    for _trial in range(300):
         # Estimates anywhere from well inside to the edge of the set: P0 shrunk per body by a random factor.
         P = _shrunk(mod, rng, 0.11, 1.3)
         if mod.estimate_margins(P)["groups"].min() <= mod.settings.projection_margin:
@@ -389,5 +389,7 @@ def test_dead_zone_stops_adaptation_inside_it_and_ramps_smoothly(problem, backen
         assert f[0] == pytest.approx(dead_zone_factor(norm, 1.0, 0.5), abs=1e-13)
     factors = np.array(factors)
     assert np.all(factors[norms <= 1.0] == 0.0) and np.all(factors[norms >= 1.5] == 1.0)
-    assert np.all(np.diff(factors) >= 0) and np.max(np.diff(factors)) <= 1.5 * 0.025 / 0.5 + 1e-12  # slope ≤ 3/(2 width): no jump
+    assert (
+        np.all(np.diff(factors) >= 0) and np.max(np.diff(factors)) <= 1.5 * 0.025 / 0.5 + 1e-12
+    )  # slope ≤ 3/(2 width): no jump
     assert dead_zone_factor(1.2, 1.0, 0.0) == 1.0 and dead_zone_factor(1.0, 1.0, 0.0) == 0.0  # hard switch

@@ -129,9 +129,9 @@ def test_jacobian_dot_finite_difference(single):
         p_W = st.p_tool + rng.normal(size=(1, 3)) * 0.2
         r_T = st.R_tool[0].T @ (p_W[0] - st.p_tool[0])  # point fixed in the tool
 
-        def J_at(t):
-            s = arms.kinematics(q + t * u, u)
-            return s.point_jacobian((s.p_tool[0] + s.R_tool[0] @ r_T)[None])[0]
+        def J_at(t):  # called within this iteration only
+            s = arms.kinematics(q + t * u, u)  # noqa: B023
+            return s.point_jacobian((s.p_tool[0] + s.R_tool[0] @ r_T)[None])[0]  # noqa: B023
 
         Jfd = (J_at(h) - J_at(-h)) / (2 * h)
         Jdot = st.point_jacobian_dot(p_W)[0]
@@ -208,7 +208,9 @@ def test_unsupported_joints():
     sdf_ball = """<?xml version="1.0"?>
 <sdf version="1.9"><model name="m">
   <link name="base"><inertial><mass>1</mass></inertial></link>
-  <link name="l1"><inertial><mass>1</mass><inertia><ixx>0.1</ixx><iyy>0.1</iyy><izz>0.1</izz></inertia></inertial></link>
+  <link name="l1">
+    <inertial><mass>1</mass><inertia><ixx>0.1</ixx><iyy>0.1</iyy><izz>0.1</izz></inertia></inertial>
+  </link>
   <joint name="j1" type="ball"><parent>base</parent><child>l1</child></joint>
 </model></sdf>"""
     plant = MultibodyPlant(0.0)
@@ -220,7 +222,9 @@ def test_unsupported_joints():
     # Free (quaternion) body: positions != velocities.
     sdf_free = """<?xml version="1.0"?>
 <sdf version="1.9"><model name="f">
-  <link name="l1"><inertial><mass>1</mass><inertia><ixx>0.1</ixx><iyy>0.1</iyy><izz>0.1</izz></inertia></inertial></link>
+  <link name="l1">
+    <inertial><mass>1</mass><inertia><ixx>0.1</ixx><iyy>0.1</iyy><izz>0.1</izz></inertia></inertial>
+  </link>
 </model></sdf>"""
     plant = MultibodyPlant(0.0)
     mi = Parser(plant).AddModelsFromString(sdf_free, "sdf")[0]

@@ -38,7 +38,10 @@ def test_benchmark_reports_every_figure_and_the_evaluation_structure():
     # the median and the p99 of the same samples (ordered whatever the load)
     assert 0 < checks["us_per_step_inside_the_monitor"] <= checks["us_per_step_inside_the_monitor_p99"]
     assert all(np.isfinite(checks[key]) for key in checks)  # (the other two are differences of timings: any sign)
-    assert loop["plant_replaying_closed_loop_torques_wall_s"] > 0 and loop["closed_loop_over_plant_replaying_its_torques"] > 0
+    assert (
+        loop["plant_replaying_closed_loop_torques_wall_s"] > 0
+        and loop["closed_loop_over_plant_replaying_its_torques"] > 0
+    )
     logging = r["logging"]
     assert logging["columns"] > 0 and logging["log_period_s"] == 0.005
     # 8 bytes per value and per sample time, 200 samples per simulated second (plus the stream's headers)

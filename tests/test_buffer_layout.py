@@ -167,7 +167,7 @@ def test_unknown_field_is_named():
     with pytest.raises(ValueError, match="'R' comes before 'J'"):
         LAYOUT.span("J", "R", k=1, m=1, B=1)
     with pytest.raises(AttributeError):
-        LAYOUT.views(LAYOUT.zeros(k=1, m=1, B=1), k=1, m=1, B=1).Jdot
+        _ = LAYOUT.views(LAYOUT.zeros(k=1, m=1, B=1), k=1, m=1, B=1).Jdot
 
 
 def test_bad_buffers_are_refused():

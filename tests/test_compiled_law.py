@@ -38,7 +38,9 @@ from coop_drake.numerics.dense import cholesky_inverse_kernel
 from coop_drake.numerics.dense import min_eigenpair as _min_eigenpair
 from coop_drake.plant.arm_model import arm_chain_from_plant
 
-pytestmark = pytest.mark.numerics  # the compiled law against its numpy reference: run again on generic-CPU kernels by .ci/run
+pytestmark = (
+    pytest.mark.numerics
+)  # the compiled law against its numpy reference: run again on generic-CPU kernels by .ci/run
 
 MODELS = pathlib.Path(__file__).resolve().parents[1] / "models"
 BASES = {"iiwa14": "iiwa_link_0", "iiwa6": "iiwa_link_0", "gantry7": "gantry_base", "iiwa14_terms": "iiwa_link_0",
@@ -130,7 +132,7 @@ def test_compiled_law_equals_the_numpy_reference(names, dense, tmp_path):
         assert [c.parameter_layout.has_joint_terms for c in arm_set.chains] == [True, False, True]
     gains = _gains(arm_set, rng, dense=dense)
     compiled, reference = _laws(arm_set, gains, rng)
-    for trial in range(10):
+    for _trial in range(10):
         q, qdot, desired, P_r, P_o, int_e_f = _inputs(arm_set, rng)
         mc, mn = compiled.measure(q, qdot), reference.measure(q, qdot)
         _assert_same(mc, mn, MEASUREMENT_FIELDS, 1e-11)
@@ -209,9 +211,9 @@ def test_results_are_views_of_one_buffer_laid_out_by_the_description(tmp_path):
     assert tuple(f.name for f in dataclasses.fields(on)) == LAW_FIELDS
     np.testing.assert_array_equal(on.parameter_rates, np.concatenate((on.P_r_dot, on.P_o_dot)))
     with pytest.raises(AttributeError, match="CompiledMeasurement has no attribute 'Jdot'"):
-        meas.Jdot
+        _ = meas.Jdot
     with pytest.raises(AttributeError, match="CompiledLawOutput has no attribute 'tau_dot'"):
-        out.tau_dot
+        _ = out.tau_dot
 
 
 def test_small_dense_kernels():

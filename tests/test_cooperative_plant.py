@@ -67,7 +67,11 @@ def test_state_and_actuation_maps(box_scenario):
     for i, inst in enumerate(h.arm_instances):
         for j in range(7):
             joint = p.GetJointByName(f"iiwa_joint_{j + 1}", inst)
-            (a,) = [p.get_joint_actuator(k) for k in p.GetJointActuatorIndices(inst) if p.get_joint_actuator(k).joint().index() == joint.index()]
+            (a,) = [
+                p.get_joint_actuator(k)
+                for k in p.GetJointActuatorIndices(inst)
+                if p.get_joint_actuator(k).joint().index() == joint.index()
+            ]
             assert u[a.input_start()] == q[h.q_slices[i]][j]
 
 

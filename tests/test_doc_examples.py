@@ -231,10 +231,14 @@ def test_the_documented_defaults_are_the_codes():
     controller = dataclasses.asdict(ControllerConfig())
     assert set(shown["controller"]) == set(controller), f"{example.id}: the controller keys shown"
     for key, value in shown["controller"].items():
-        assert _same(value, controller[key]), f"{example.id}: controller.{key}: shown {value!r}, default {controller[key]!r}"
+        assert _same(value, controller[key]), (
+            f"{example.id}: controller.{key}: shown {value!r}, default {controller[key]!r}"
+        )
     trajectory = dataclasses.asdict(TrajectoryConfig())
     for key, value in shown["trajectory"].items():
-        assert _same(value, trajectory[key]), f"{example.id}: trajectory.{key}: shown {value!r}, default {trajectory[key]!r}"
+        assert _same(value, trajectory[key]), (
+            f"{example.id}: trajectory.{key}: shown {value!r}, default {trajectory[key]!r}"
+        )
     assert shown["duration"] == Scenario.__dataclass_fields__["duration"].default
 
 

@@ -131,7 +131,8 @@ def test_shipped_tool_is_used_unchanged():
     [
         (dict(tool_frame="iiwa_link_9"), r"tool_frame 'iiwa_link_9' is not a body or frame of the model; bodies: "
                                          r"iiwa_link_0, .*iiwa_link_7, tool; other frames: .*iiwa_joint_7"),
-        (dict(tool_body="tool"), r"already has a body 'tool'.*remove tool_frame .*or rename the added body with tool_body"),
+        (dict(tool_body="tool"),
+         r"already has a body 'tool'.*remove tool_frame .*or rename the added body with tool_body"),
         (dict(sensor_joint="wrist_ft_sensor"), r"already has a joint 'wrist_ft_sensor'"),
         (dict(tool_mass=0.0), r"arm 'a'\.tool_mass must be a finite mass > 0 kg, got 0.0"),
         (dict(tool_mass=float("nan")), r"tool_mass must be a finite mass > 0 kg"),
@@ -150,8 +151,11 @@ def test_model_without_tool_asks_for_a_tool_frame(tmp_path, five_dof_arm):
     path = tmp_path / "bare.sdf"
     path.write_text(bare)
     s = Scenario(arms=[ArmSpec(name="a", model=str(path), base_pose=Pose([-0.6, 0, 0]))])
-    with pytest.raises(ScenarioError, match=r"arm 'a' .*bare.sdf.*: the model has no tool body 'tool': give the frame "
-                                            r"to mount a tool on with tool_frame \(and tool_offset\); bodies: l0, l1, l2"):
+    with pytest.raises(
+        ScenarioError,
+        match=r"arm 'a' .*bare.sdf.*: the model has no tool body 'tool': give the frame "
+        r"to mount a tool on with tool_frame \(and tool_offset\); bodies: l0, l1, l2",
+    ):
         s.validate()
 
 
@@ -170,21 +174,28 @@ def _edited_iiwa(tmp_path, name, *edits) -> str:
     return str(path)
 
 
-LINK7_INERTIA = "<inertia><ixx>0.001</ixx><ixy>0</ixy><ixz>0</ixz><iyy>0.001</iyy><iyz>0</iyz><izz>0.001</izz></inertia>"
-TOOL_INERTIA = "<inertia><ixx>0.0002</ixx><ixy>0</ixy><ixz>0</ixz><iyy>0.0002</iyy><iyz>0</iyz><izz>0.0001</izz></inertia>"
+LINK7_INERTIA = (
+    "<inertia><ixx>0.001</ixx><ixy>0</ixy><ixz>0</ixz><iyy>0.001</iyy><iyz>0</iyz><izz>0.001</izz></inertia>"
+)
+TOOL_INERTIA = (
+    "<inertia><ixx>0.0002</ixx><ixy>0</ixy><ixz>0</ixz><iyy>0.0002</iyy><iyz>0</iyz><izz>0.0001</izz></inertia>"
+)
 ZERO_INERTIA = "<inertia><ixx>0</ixx><ixy>0</ixy><ixz>0</ixz><iyy>0</iyy><iyz>0</iyz><izz>0</izz></inertia>"
 
 
 def test_massless_welded_body_is_accepted_with_zero_parameters(tmp_path):
-    path = _edited_iiwa(tmp_path, "massless_tool.sdf", ("<mass>0.3</mass>", "<mass>0</mass>"), (TOOL_INERTIA, ZERO_INERTIA))
+    path = _edited_iiwa(tmp_path, "massless_tool.sdf", ("<mass>0.3</mass>", "<mass>0</mass>"),
+                        (TOOL_INERTIA, ZERO_INERTIA))
     s = Scenario(arms=[ArmSpec(name="a", model=path, base_pose=Pose([-0.6, 0, 0]))]).validate()
     _, _, _, chain = _plant_with(s)
     assert np.all(chain.inertia[chain.tool] == 0.0) and np.all(chain.inertia[: chain.tool, 0] > 0)
 
 
 def test_massless_body_on_a_movable_joint_is_refused(tmp_path):
-    path = _edited_iiwa(tmp_path, "massless_link7.sdf", ("<mass>1.2</mass>", "<mass>0</mass>"), (LINK7_INERTIA, ZERO_INERTIA))
-    with pytest.raises(ScenarioError, match=r"arm 'a' \(model .*massless_link7.sdf.*\): body 'iiwa_link_7' has mass 0 kg "
+    path = _edited_iiwa(tmp_path, "massless_link7.sdf", ("<mass>1.2</mass>", "<mass>0</mass>"),
+                        (LINK7_INERTIA, ZERO_INERTIA))
+    with pytest.raises(ScenarioError,
+                       match=r"arm 'a' \(model .*massless_link7.sdf.*\): body 'iiwa_link_7' has mass 0 kg "
                                             r"but moves on joint 'iiwa_joint_7' \(revolute\); only a body welded"):
         Scenario(arms=[ArmSpec(name="a", model=path, base_pose=Pose([-0.6, 0, 0]))]).validate()
 
@@ -220,7 +231,9 @@ def test_drake_model_files_load_unchanged(drake_models):
     assert len(masses) == 9 and masses["panda_link8"] == 0.0 and masses["panda_link1"] == 2.74
     assert plant.GetJointByName("panda_joint8").type_name() == "weld"
     reflected = [plant.get_joint_actuator(a).default_reflected_inertia() for a in plant.GetJointActuatorIndices(iiwa)]
-    assert reflected[0] == pytest.approx(0.0001321 * 160**2)  # declared in the file (model_armature: auto puts it in P_r)
+    assert reflected[0] == pytest.approx(
+        0.0001321 * 160**2
+    )  # declared in the file (model_armature: auto puts it in P_r)
     assert not plant.HasBodyNamed("tool")
 
 
@@ -256,7 +269,8 @@ def test_mesh_url_of_a_missing_package_is_named(no_drake_models):
     if folder is None:
         pytest.skip("Drake's drake_models folder is absent")
     path = folder / "franka_description" / "urdf" / "panda_arm.urdf"
-    with pytest.raises(MissingPackageError, match=r"panda_arm.urdf' refers to 'package://drake_models/franka_description/"
+    with pytest.raises(MissingPackageError,
+                       match=r"panda_arm.urdf' refers to 'package://drake_models/franka_description/"
                                                   r"meshes/visual/link0.gltf': package 'drake_models' is not on this "
                                                   r"machine"):
         _panda_scenario(model=str(path)).validate()

@@ -190,7 +190,9 @@ def test_list_names_what_a_scenario_needs_and_how_to_give_it(no_drake_models, ca
     out = capsys.readouterr().out.splitlines()
     lines = {line.split(":")[0].split(" ")[0]: line for line in out[:-1]}
     for name in DRAKE_SCENARIOS:
-        assert lines[name].startswith(f"{name}: NEEDS package 'drake_models', which is not on this machine: "), lines[name]
+        assert lines[name].startswith(f"{name}: NEEDS package 'drake_models', which is not on this machine: "), lines[
+            name
+        ]
     assert lines["two_iiwa_box"].startswith("two_iiwa_box (default): k=2 arms, load box_load.sdf: ")
     assert out[-1] == (f"{', '.join(DRAKE_SCENARIOS)}: to run, {HOW_TO}; or, online, let Drake download it: the "
                        "first check or simulate does")

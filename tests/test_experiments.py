@@ -103,7 +103,8 @@ def test_claims_theorem_2_under_disturbances(claims):
     # the squeeze raises e_f; the integral of K_f pulls it back (measured at 3 s: 4.5 N against 10.5 N)
     for kf in ("K_f > 0", "K_f = 0"):
         assert runs[("squeeze", kf)]["force_error_max_after_N"] > 5 * runs[("squeeze", kf)]["force_error_before_N"]
-    assert runs[("squeeze", "K_f > 0")]["force_error_final_N"] < 0.6 * runs[("squeeze", "K_f = 0")]["force_error_final_N"]
+    assert runs[("squeeze", "K_f > 0")]["force_error_final_N"] < 0.6 * runs[("squeeze",
+                                                                             "K_f = 0")]["force_error_final_N"]
     assert t2d["holds"] is True
 
 
@@ -137,8 +138,9 @@ def test_weighting_exact_law_stiffens_capped_holds(tmp_path):
 
     "Stiffens" is the stiffness index h‖Γ_o⁻¹‖w_t²‖Y_o‖² growing like w_t²: it is compared
     where both loops still track (at 90 % of the exponential run, 1.98 s), against the
-    capped run's plateau scaled by (w_t / w_max)² (= 2.53 with the per-joint torque stop, 3.52 before it; measured ratio 0.989 on host,
-    generic, haswell and nehalem kernels alike, znver3). The largest index of the
+    capped run's plateau scaled by (w_t / w_max)² (= 2.53 with the per-joint torque stop,
+    3.52 before it; measured ratio 0.989 on host, generic, haswell and nehalem kernels
+    alike, znver3). The largest index of the
     diverging run (1758 here) is not compared with a fixed multiple of the plateau: it is
     sampled every 20 ms on a trace that grows by more than that factor per sample at the
     stop, so it moves with the stop's sample (an older "> 10 × plateau" failed on two
@@ -183,7 +185,8 @@ def _drawn(line) -> tuple[np.ndarray, np.ndarray]:
     """The vertices matplotlib draws for ``line`` (its step style applied)."""
     from matplotlib.cbook import STEP_LOOKUP_MAP
 
-    return STEP_LOOKUP_MAP[line.get_drawstyle()](np.asarray(line.get_xdata(), float), np.asarray(line.get_ydata(), float))
+    return STEP_LOOKUP_MAP[line.get_drawstyle()](np.asarray(line.get_xdata(), float),
+                                                 np.asarray(line.get_ydata(), float))
 
 
 def test_payload_change_figure_steps_the_true_mass_at_the_change():

@@ -73,7 +73,8 @@ def test_joint_velocity_noise_only_on_qdot():
 
 
 def test_fault_config_yaml_and_validation():
-    cfg = yaml_load_typed(schema=FaultConfig, data="wrench_noise_std: [1.0, 0.1]\nfaulty_arms: [1]\ngrasp_offset_error: 0.2\n")
+    cfg = yaml_load_typed(schema=FaultConfig,
+                          data="wrench_noise_std: [1.0, 0.1]\nfaulty_arms: [1]\ngrasp_offset_error: 0.2\n")
     assert cfg.wrench_noise_std == [1.0, 0.1] and cfg.faulty_arms == [1] and cfg.validate(2) is cfg
     assert cfg.has_wrench_fault and not cfg.has_payload_change and cfg.arms(2) == [1]
     for bad, match in [
@@ -150,7 +151,8 @@ def test_payload_change_action_scales_the_load(box):
     pc = sim.handle.plant.GetMyContextFromRoot(simulator.get_context())
     M = sim.handle.load_body.CalcSpatialInertiaInBodyFrame(pc)
     assert M.get_mass() == pytest.approx(7.5)
-    np.testing.assert_allclose(M.CalcRotationalInertia().get_moments(), 1.5 * np.array([0.026041667, 0.046875, 0.054166667]), rtol=1e-9)
+    np.testing.assert_allclose(M.CalcRotationalInertia().get_moments(),
+                               1.5 * np.array([0.026041667, 0.046875, 0.054166667]), rtol=1e-9)
     with pytest.raises(ValueError, match="factor"):
         payload_change_action(-1.0)
 

@@ -93,10 +93,12 @@ def test_arm_error_bound_is_where_a_body_factor_reaches_zero(two_arms):
         assert robot_parameter_violations(est) == []
         InitialEstimateConfig(arm_error=arm_error).check()
     # The case: arm_error 5 scales iiwa_link_2 (6.35 kg) by 1 - 5 = -4.
-    with pytest.raises(ParameterEstimateError,
-                       match=r"controller.initial_estimate.arm_error = 5 gives arm 'left', body 'iiwa_link_2' \(body 1\) "
-                             r"the factor -4 and a physically invalid estimate: its mass -25.4 kg is not positive; "
-                             r"allowed: -1 < arm_error < 1"):
+    with pytest.raises(
+        ParameterEstimateError,
+        match=r"controller.initial_estimate.arm_error = 5 gives arm 'left', body 'iiwa_link_2' \(body 1\) "
+        r"the factor -4 and a physically invalid estimate: its mass -25.4 kg is not positive; "
+        r"allowed: -1 < arm_error < 1",
+    ):
         InitialEstimateConfig(arm_error=5.0).robot_parameters(true, **names)
     with pytest.raises(ParameterEstimateError, match=r"arm 'left', body 'iiwa_link_1' \(body 0\) the factor 0"):
         InitialEstimateConfig(arm_error=-1.0).robot_parameters(true, **names)
@@ -120,7 +122,8 @@ def test_arm_error_keeps_the_estimates_bit_for_bit(two_arms):
 @pytest.mark.parametrize(
     "mass_error, inertia_error, match",
     [
-        (-1.0, 0.0, r"load_mass_error = -1 gives the load a physically invalid estimate: its mass 0 kg is not positive; "
+        (-1.0, 0.0,
+         r"load_mass_error = -1 gives the load a physically invalid estimate: its mass 0 kg is not positive; "
                     r"allowed: load_mass_error > -1"),
         (-2.0, 0.0, r"load_mass_error = -2 .* mass -5 kg"),
         (0.0, -1.0, r"load_inertia_error = -1 gives the load a physically invalid estimate: its rotational inertia "

@@ -283,7 +283,9 @@ def _velocity_fault(arm: int, joint: int, value: float):
 
 def test_nan_in_a_status_message_stops_commanding_with_the_joint_named(tmp_path):
     message = _stopped_by(tmp_path, _velocity_fault(0, 3, math.nan))
-    assert "joint_velocity_estimated[3] = nan" in message and "iiwa_joint_4" in message and "IIWA_STATUS_left" in message
+    assert (
+        "joint_velocity_estimated[3] = nan" in message and "iiwa_joint_4" in message and "IIWA_STATUS_left" in message
+    )
 
 
 def test_a_dropped_channel_stops_commanding_naming_the_channel(tmp_path):

@@ -89,13 +89,14 @@ def test_arm_status_stack_stacks_iiwa_and_panda_messages():
     stack.get_status_input_port(0).FixValue(c, AbstractValue.Make(s1))
     stack.get_status_input_port(1).FixValue(c, AbstractValue.Make(s2))
     np.testing.assert_array_equal(stack.get_arm_state_output_port().Eval(c), [1, 2, 3, 4, 5, 10, 20, 30, 40, 50])
-    for i, (driver, msg) in enumerate((("iiwa", s1), ("panda", s2))):  # status_message writes the same fields
+    for driver, msg in (("iiwa", s1), ("panda", s2)):  # status_message writes the same fields
         q_field, v_field = STATUS_FIELDS[driver]
         made = status_message(driver, getattr(msg, q_field), getattr(msg, v_field))
         assert type(made) is type(msg) and made.encode() == msg.encode()
     s2.joint_position = [3.0, 4.0]
     stack.get_status_input_port(1).FixValue(c, AbstractValue.Make(s2))
-    with pytest.raises(ConfigurationError, match="arm 'b': status message has 2 positions and 3 velocities, the arm has 3"):
+    with pytest.raises(ConfigurationError,
+                       match="arm 'b': status message has 2 positions and 3 velocities, the arm has 3"):
         stack.get_arm_state_output_port().Eval(c)
     with pytest.raises(ConfigurationError, match="driver must be one of"):
         ArmStatusStack(["a"], ["ur5"], [6])
@@ -119,7 +120,8 @@ def test_torque_command_encoder_writes_the_bytes_of_drakes_command_sender(driver
         sender = builder.AddSystem(IiwaCommandSender(n, IiwaControlMode.kTorqueOnly))
     else:
         sender = builder.AddSystem(PandaCommandSender(n, PandaControlMode.kTorque))
-    publisher = builder.AddSystem(LcmPublisherSystem.Make("CMD", COMMAND_MESSAGES[driver], lcm, use_cpp_serializer=True))
+    publisher = builder.AddSystem(LcmPublisherSystem.Make("CMD", COMMAND_MESSAGES[driver], lcm,
+                                                          use_cpp_serializer=True))
     builder.Connect(sender.get_output_port(0), publisher.get_input_port())
     builder.ExportInput(sender.get_torque_input_port(), "torque")
     diagram = builder.Build()

@@ -25,9 +25,11 @@ def test_notebook_executes(name, tmp_path, monkeypatch):
     shutil.copy(NOTEBOOKS / name, tmp_path / name)
     nb = nbformat.read(tmp_path / name, as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}).execute()
-    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.get("output_type") == "error"]
+    errors = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs",
+                                                                          []) if o.get("output_type") == "error"]
     assert not errors
-    images = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if "image/png" in o.get("data", {})]
+    images = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs",
+                                                                          []) if "image/png" in o.get("data", {})]
     assert images, f"{name} displayed no figure"
     output = tmp_path / f"{Path(name).stem}_output"
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted([name, output.name])  # nothing else written

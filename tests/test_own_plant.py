@@ -162,7 +162,8 @@ def test_sensor_errors_name_what_is_wrong(box_scenario):
                                                  r"carries the bodies \['finger'\]; .* the tool must be the last body"):
         WristWrenchSensor(gripper, [(arms[0], "wrist_ft_sensor"), (arms[1], "wrist_ft_sensor")])
     other, other_arms, _ = user_plant(box_scenario)
-    with pytest.raises(ConfigurationError, match=r"sensor_joints\[0\] \('wrist_ft_sensor'\) is a joint of another plant"):
+    with pytest.raises(ConfigurationError,
+                       match=r"sensor_joints\[0\] \('wrist_ft_sensor'\) is a joint of another plant"):
         WristWrenchSensor(plant, [other.GetJointByName("wrist_ft_sensor", other_arms[0])])
     with pytest.raises(ConfigurationError, match=r"gravity must have 3 entries, got shape \(2,\)"):
         WristWrenchSensor(plant, [(arms[0], "wrist_ft_sensor")], gravity=[0.0, 0.0])
@@ -172,7 +173,8 @@ def test_sensor_errors_name_what_is_wrong(box_scenario):
     with pytest.raises(ConfigurationError, match=r"needs a finalized MultibodyPlant: call plant.Finalize\(\) first"):
         WristWrenchSensor(unfinished, [("left", "wrist_ft_sensor")])
     continuous, _, _ = user_plant(box_scenario, time_step=0.0)
-    with pytest.raises(ConfigurationError, match=r"needs a discrete plant: this one is continuous \(plant.time_step\(\) "
+    with pytest.raises(ConfigurationError,
+                       match=r"needs a discrete plant: this one is continuous \(plant.time_step\(\) "
                                                  r"== 0\).*weld constraints.*SAP solver"):
         WristWrenchSensor(continuous, [("left", "wrist_ft_sensor")])
     tamsi, _, _ = user_plant(box_scenario, approximation="tamsi", welds=False)  # TAMSI refuses weld constraints

@@ -38,7 +38,8 @@ def test_transform_form_gives_the_same_pose(tmp_path, written):
 
 def test_transform_form_identity_and_translation_only(tmp_path):
     text = "initial_pose: {xyz: [0.0, 0.0, 0.95], rpy_deg: [0.0, 0.0, 0.0]}"
-    mine = load_scenario(_write(tmp_path, text, "initial_pose: {translation: [0.0, 0.0, 0.95], rotation: !Identity {}}"))
+    mine = load_scenario(_write(tmp_path, text,
+                                "initial_pose: {translation: [0.0, 0.0, 0.95], rotation: !Identity {}}"))
     assert mine.load.initial_pose.xyz == [0.0, 0.0, 0.95] and mine.load.initial_pose.rpy_deg == [0.0, 0.0, 0.0]
     mine = load_scenario(_write(tmp_path, text, "initial_pose: {translation: [0.0, 0.0, 0.95]}"))
     assert mine.load.initial_pose.xyz == [0.0, 0.0, 0.95]

@@ -75,7 +75,7 @@ def test_derivatives_vs_finite_differences():
         for lam in [0.0, 0.3]:
             np.testing.assert_allclose(
                 pinv_damped_dot(J, Jd, lam, validate=True),
-                fd(lambda s: pinv_damped(J_of_t(s, J0, J1, J2)[0], lam), t), atol=1e-7)
+                fd(lambda s: pinv_damped(J_of_t(s, J0, J1, J2)[0], lam), t), atol=1e-7)  # noqa: B023 (called now)
 
 
 def test_damped():
@@ -226,7 +226,7 @@ def test_null_space_term_equals_the_projector_formula_and_its_rate():
         g = g0 + t * g1
         np.testing.assert_allclose(P_g, (P @ g[..., None])[..., 0], atol=1e-12)
         np.testing.assert_allclose(P_g_dot, (P_dot @ g[..., None] + P @ g1[..., None])[..., 0], atol=1e-12)
-        np.testing.assert_allclose(P_g_dot, fd(lambda s: term(s, sigma_threshold, max_damping)[4][0], t),
+        np.testing.assert_allclose(P_g_dot, fd(lambda s: term(s, sigma_threshold, max_damping)[4][0], t),  # noqa: B023
                                    atol=1e-7)
         np.testing.assert_array_equal(P_g[~cols], 0)
         np.testing.assert_array_equal(P_g_dot[~cols], 0)

@@ -194,7 +194,8 @@ def test_output_location_errors_exit_3_before_anything_runs(tmp_path, capsys, mo
     calls = []
     for module, name in ((scenario_module, "load_scenario"), (simulation_module, "build_simulation")):
         real = getattr(module, name)
-        monkeypatch.setattr(module, name, lambda *a, _real=real, _name=name, **k: (calls.append(_name), _real(*a, **k))[1])
+        monkeypatch.setattr(module, name, lambda *a, _real=real, _name=name,
+                            **k: (calls.append(_name), _real(*a, **k))[1])
     a_file = tmp_path / "a_file"
     a_file.write_text("not a folder")
     npz_folder = tmp_path / "npz_is_a_folder"
@@ -461,7 +462,8 @@ def test_a_torque_bound_crossed_between_two_old_checks_is_caught_at_its_step():
     log = run_simulation(build_simulation(scenario), 0.5, max_torque=bound)
     m = re.fullmatch(r"stopped: torque (-?\d+\.\d) on arm '(\w+)', joint '(iiwa_joint_\d)' exceeds the bound "
                      r"(\d+\.\d) at t = (\d+\.\d{4}) s"
-                     r"(?:; its command .*)?(?:; the damping may be the cause.*)?", log.status)  # + the gain hint, if any
+                     r"(?:; its command .*)?(?:; the damping may be the cause.*)?",
+                     log.status)  # + the gain hint, if any
     assert m, log.status
     assert float(m.group(5)) == pytest.approx(t[first], abs=1e-9) and log.end_time == pytest.approx(t[first])
     j = int(np.argmax(np.abs(reference["actuation"].values[first])))

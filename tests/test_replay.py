@@ -6,7 +6,8 @@ from coop_drake.app.replay import html_is_self_contained, replay_commands, repla
 
 def test_simulate_writes_a_self_contained_html_replay(tmp_path):
     html = tmp_path / "replay.html"
-    assert main(["simulate", "--duration", "0.2", "--quiet", "--output", str(tmp_path / "out"), "--html", str(html)]) == 0
+    assert main(["simulate", "--duration", "0.2", "--quiet", "--output", str(tmp_path / "out"), "--html",
+                 str(html)]) == 0
     text = html.read_text(encoding="utf-8")
     assert html_is_self_contained(text)
     paths = replay_scene_paths(text)

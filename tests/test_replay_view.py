@@ -73,7 +73,9 @@ def test_inline_view_embeds_the_replay(replay):
 
     view = inline_replay(replay[1], height=420)
     markup = view.data
-    assert markup.startswith('<div class="coop-drake-replay"><iframe') and 'height="420"' in markup and "srcdoc=" in markup
+    assert (
+        markup.startswith('<div class="coop-drake-replay"><iframe') and 'height="420"' in markup and "srcdoc=" in markup
+    )
     srcdoc = markup.split('srcdoc="', 1)[1].split('" width=', 1)[0]
     assert '"' not in srcdoc  # escaped: the document stays inside the attribute
     assert html_module.unescape(srcdoc) == replay[1]

@@ -85,7 +85,7 @@ def _G_D_C(arms, pi, q, u):
 def test_coriolis_mass_gravity_consistency(arm):
     plant, ctx, chain, arms = arm
     pi = true_parameters(chain)
-    for q, u, v, a in states(13, n=20):
+    for q, u, _v, _a in states(13, n=20):
         G, D, C = _G_D_C(arms, pi, q, u)
         plant.SetPositions(ctx, q)
         plant.SetVelocities(ctx, u)
@@ -102,7 +102,7 @@ def test_Ddot_minus_2C_is_skew(arm):
     plant, ctx, chain, arms = arm
     pi = true_parameters(chain)
     h = 1e-6
-    for q, u, v, a in states(14, n=20):
+    for q, u, _v, _a in states(14, n=20):
         _, _, C = _G_D_C(arms, pi, q, u)
         plant.SetPositions(ctx, q + h * u)
         Dp = plant.CalcMassMatrix(ctx)

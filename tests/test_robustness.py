@@ -125,7 +125,8 @@ def test_sixty_second_run_with_the_capped_weighting(box):
     s_r = log.true_robot_parameters.size
     err = P - np.concatenate((log.true_robot_parameters, log.true_load_parameters))
     Gr, Go = np.linalg.inv(g.adaptation_r), np.linalg.inv(g.adaptation_o)
-    W = np.einsum("ti,ij,tj->t", err[:, :s_r], Gr, err[:, :s_r]) + np.einsum("ti,ij,tj->t", err[:, s_r:], Go, err[:, s_r:])
+    W = np.einsum("ti,ij,tj->t", err[:, :s_r], Gr, err[:, :s_r]) + np.einsum("ti,ij,tj->t", err[:, s_r:], Go,
+                                                                             err[:, s_r:])
     assert np.all(np.diff(W) <= 1e-9 * W[0] + 1e-9)  # Theorem 1, sample to sample
     assert s["max_torque_jump"] < 2.0  # N·m between 5 ms samples (the fault-free 1 s run: ~0.5)
     err = true_errors(log)

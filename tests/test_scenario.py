@@ -110,12 +110,14 @@ def test_time_step_limits_accepted():
 
 def test_duplicate_names():
     with pytest.raises(ScenarioError, match="duplicate arm name 'a'"):
-        base(arms=[ArmSpec(name="a", base_pose=Pose([0, 0, 0])), ArmSpec(name="a", base_pose=Pose([1, 0, 0]))]).validate()
+        base(arms=[ArmSpec(name="a", base_pose=Pose([0, 0, 0])),
+                   ArmSpec(name="a", base_pose=Pose([1, 0, 0]))]).validate()
 
 
 def test_coinciding_bases():
     with pytest.raises(ScenarioError, match="bases of arms 'a' and 'b' coincide"):
-        base(arms=[ArmSpec(name="a", base_pose=Pose([0, 0, 0])), ArmSpec(name="b", base_pose=Pose([0, 0.01, 0]))]).validate()
+        base(arms=[ArmSpec(name="a", base_pose=Pose([0, 0, 0])),
+                   ArmSpec(name="b", base_pose=Pose([0, 0.01, 0]))]).validate()
 
 
 def test_no_arms():
@@ -125,7 +127,8 @@ def test_no_arms():
 
 def test_missing_model_file(tmp_path):
     with pytest.raises(ScenarioError, match="arm 'b'.*model file missing.*nope.sdf"):
-        base(arms=[ArmSpec(name="a", base_pose=Pose([0, 0, 0])), ArmSpec(name="b", model="nope.sdf", base_pose=Pose([1, 0, 0]))]).validate()
+        base(arms=[ArmSpec(name="a", base_pose=Pose([0, 0, 0])),
+                   ArmSpec(name="b", model="nope.sdf", base_pose=Pose([1, 0, 0]))]).validate()
     with pytest.raises(ScenarioError, match="load model file missing"):
         base(load=LoadSpec(model=str(tmp_path / "missing.sdf"))).validate()
 
@@ -151,8 +154,10 @@ def test_scenario_is_extensible():
     [
         ("time_step: 0.001", "time_step: fast", r"time_step must be a number, got 'fast' \(a string\)"),
         ("[-0.15, 0, 0]", "[-0.15, zero, 0]", r"arms\[0\]\.grasp_pose\.xyz\[1\] must be a number, got 'zero'"),
-        ("    model: iiwa14.sdf", "    model: [iiwa14.sdf]", r"arms\[0\]\.model must be a string, got \['iiwa14.sdf'\]"),
-        ("nominal_q: [0, -0.09, 0, -1.2, 0, 0.44, 0]", "nominal_q: 0.5", r"arms\[0\]\.nominal_q must be a list of numbers"),
+        ("    model: iiwa14.sdf", "    model: [iiwa14.sdf]",
+         r"arms\[0\]\.model must be a string, got \['iiwa14.sdf'\]"),
+        ("nominal_q: [0, -0.09, 0, -1.2, 0, 0.44, 0]", "nominal_q: 0.5",
+         r"arms\[0\]\.nominal_q must be a list of numbers"),
         ("load: {", "load: 3\nx: {", r"load must be a mapping \(key: value\), got 3"),
     ],
 )
@@ -205,14 +210,18 @@ def test_load_mass_must_be_positive(tmp_path, mass):
     # Drake's parser replaces an invalid inertia by a 1 kg default (with a warning): the
     # check reads the file and the parsed plant.
     p = _with_mass(tmp_path, "box_load.sdf", "<mass>5.0</mass>", f"<mass>{mass}</mass>")
-    with pytest.raises(ScenarioError, match=rf"load \(model .*, body 'load'\): mass is {float(mass):g} kg; the load needs a finite mass > 0"):
+    with pytest.raises(
+        ScenarioError,
+        match=rf"load \(model .*, body 'load'\): mass is {float(mass):g} kg; the load needs a finite mass > 0",
+    ):
         base(load=LoadSpec(model=p)).validate()
 
 
 def test_arm_body_mass_must_be_positive(tmp_path):
     p = _with_mass(tmp_path, "iiwa14.sdf", "<mass>6.35</mass>", "<mass>-6.35</mass>")
     arms = [ArmSpec(name="a", base_pose=Pose([-0.6, 0, 0])), ArmSpec(name="b", model=p, base_pose=Pose([0.6, 0, 0]))]
-    with pytest.raises(ScenarioError, match=r"arm 'b' .*body 'iiwa_link_2' has mass -6.35 kg; every arm body needs a finite mass > 0"):
+    with pytest.raises(ScenarioError,
+                       match=r"arm 'b' .*body 'iiwa_link_2' has mass -6.35 kg; every arm body needs a finite mass > 0"):
         base(arms=arms).validate()
 
 
@@ -224,15 +233,20 @@ def test_load_com_must_be_the_frame_origin(tmp_path):
 
 @pytest.mark.parametrize(
     "xyz, ok",
-    [([-0.15, 0, 0], True), ([-0.169, 0.05, 0], True), ([-0.2, 0, 0], False), ([0, 0.13, 0], False), ([0, 0, -0.1], False)],
+    [([-0.15, 0, 0], True), ([-0.169, 0.05, 0], True), ([-0.2, 0, 0], False), ([0, 0.13, 0], False),
+     ([0, 0, -0.1], False)],
 )
 def test_grasp_point_must_lie_on_the_load(xyz, ok):
     # box_load: 0.30 x 0.20 x 0.15 m, so the allowed box is +-0.17, +-0.12, +-0.095 m.
-    arms = [ArmSpec(name="a", base_pose=Pose([-0.6, 0, 0]), grasp_pose=Pose(xyz)), ArmSpec(name="b", base_pose=Pose([0.6, 0, 0]))]
+    arms = [ArmSpec(name="a", base_pose=Pose([-0.6, 0, 0]), grasp_pose=Pose(xyz)),
+            ArmSpec(name="b", base_pose=Pose([0.6, 0, 0]))]
     if ok:
         base(arms=arms).validate()
     else:
-        with pytest.raises(ScenarioError, match=r"arm 'a': grasp_pose.xyz .* is off the load.*enlarged by 0.02 m.*x in \[-0.170, 0.170\]"):
+        with pytest.raises(
+            ScenarioError,
+            match=r"arm 'a': grasp_pose.xyz .* is off the load.*enlarged by 0.02 m.*x in \[-0.170, 0.170\]",
+        ):
             base(arms=arms).validate()
 
 
@@ -243,10 +257,12 @@ def test_grasp_without_load_geometry_uses_the_com_distance(tmp_path):
     start, end = text.index("<visual"), text.index("</visual>") + len("</visual>")
     p = tmp_path / "bare.sdf"
     p.write_text(text[:start] + text[end:])
-    arms = [ArmSpec(name="a", base_pose=Pose([-0.6, 0, 0]), grasp_pose=Pose([0.4, 0, 0])), ArmSpec(name="b", base_pose=Pose([0.6, 0, 0]))]
+    arms = [ArmSpec(name="a", base_pose=Pose([-0.6, 0, 0]), grasp_pose=Pose([0.4, 0, 0])),
+            ArmSpec(name="b", base_pose=Pose([0.6, 0, 0]))]
     base(load=LoadSpec(model=str(p)), arms=arms).validate()
     arms[0].grasp_pose = Pose([0.6, 0, 0])
-    with pytest.raises(ScenarioError, match="0.600 m from the load's centre of mass; a load without geometry allows at most 0.5 m"):
+    with pytest.raises(ScenarioError,
+                       match="0.600 m from the load's centre of mass; a load without geometry allows at most 0.5 m"):
         base(load=LoadSpec(model=str(p)), arms=arms).validate()
 
 
@@ -357,8 +373,10 @@ def test_package_errors_name_what_is_known_and_searched(tmp_path, monkeypatch):
                                             r"resolve: package 'my_robots' is the folder .*, and it has no file "
                                             rf"'arm.sdf' \(searched '{searched}'\)"):
         load_scenario(write(tmp_path, _with_arm_model("package://my_robots/arm.sdf", head)))
-    with pytest.raises(MissingPackageError, match=r"packages.my_robots: folder 'nope' does not exist \(looked for '.*nope'\)"):
-        load_scenario(write(tmp_path, _with_arm_model("package://my_robots/sdf/arm.sdf", "packages: {my_robots: nope}\n")))
+    with pytest.raises(MissingPackageError,
+                       match=r"packages.my_robots: folder 'nope' does not exist \(looked for '.*nope'\)"):
+        load_scenario(write(tmp_path,
+                            _with_arm_model("package://my_robots/sdf/arm.sdf", "packages: {my_robots: nope}\n")))
     with pytest.raises(ScenarioError, match=r"unsupported URL scheme"):
         load_scenario(write(tmp_path, _with_arm_model("model://my_robots/sdf/arm.sdf", head)))
 
@@ -385,7 +403,8 @@ def test_package_urls_in_xml_comments_are_not_checked(tmp_path, monkeypatch):
     arm.write_text(text + "<!-- was package://old_robots/mesh.obj -->\n")
     check_package_references(str(arm), {})
     arm.write_text(text + "<!-- a --><uri>package://old_robots/mesh.obj</uri><!-- b -->\n")
-    with pytest.raises(ScenarioError, match=r"arm.sdf' refers to 'package://old_robots/mesh.obj': unknown package 'old_robots'"):
+    with pytest.raises(ScenarioError,
+                       match=r"arm.sdf' refers to 'package://old_robots/mesh.obj': unknown package 'old_robots'"):
         check_package_references(str(arm), {})
 
 
@@ -410,13 +429,15 @@ def test_an_empty_file_is_named(tmp_path, text):
 def test_a_duplicated_key_is_named_with_its_line(tmp_path, old, new, key, line, first):
     assert old in GOOD
     path = write(tmp_path, GOOD.replace(old, new, 1))
-    with pytest.raises(ScenarioError, match=rf"s.yaml: line {line}: duplicate key '{key}' \(first given on line {first}\)"):
+    with pytest.raises(ScenarioError,
+                       match=rf"s.yaml: line {line}: duplicate key '{key}' \(first given on line {first}\)"):
         load_scenario(path)
 
 
 def test_yaml_merge_keys_may_still_be_overridden(tmp_path):
     text = GOOD.replace("name: tiny\n", "name: tiny\nposes: &p {xyz: [0, 0, 0.95], rpy_deg: [0, 0, 0]}\n")
-    text = text.replace("initial_pose: {xyz: [0, 0, 0.95], rpy_deg: [0, 0, 0]}", "initial_pose: {<<: *p, xyz: [0, 0, 0.9]}")
+    text = text.replace("initial_pose: {xyz: [0, 0, 0.95], rpy_deg: [0, 0, 0]}",
+                        "initial_pose: {<<: *p, xyz: [0, 0, 0.9]}")
     with pytest.raises(ScenarioError, match="unknown key 'poses'"):  # merging itself is fine; 'poses' is not a key
         load_scenario(write(tmp_path, text))
 
@@ -436,11 +457,20 @@ def test_the_load_is_required_in_a_file(tmp_path, load, missing):
 @pytest.mark.parametrize(
     "nominal_q, match",
     [
-        ("[0, -0.09, 0, -2.5, 0, 0.44, 0]",
-         r"arm 'left'.nominal_q\[3\] = -2.5 rad for joint 'iiwa_joint_4' is outside the joint's limits \[-2.0944, 2.0944\] rad"),
-        ("[3.0, -0.09, 0, -1.2, 0, 0.44, 0]",
-         r"arm 'left'.nominal_q\[0\] = 3 rad for joint 'iiwa_joint_1' is outside the joint's limits \[-2.9671, 2.9671\] rad"),
-        ("[0, -0.09, 0, -1.2, 0, 0.44]", r"arm 'left'.nominal_q has 6 entries but the arm .* has 7 joints: iiwa_joint_1, "),
+        (
+            "[0, -0.09, 0, -2.5, 0, 0.44, 0]",
+            r"arm 'left'.nominal_q\[3\] = -2.5 rad for joint 'iiwa_joint_4' is outside the joint's limits "
+            r"\[-2.0944, 2.0944\] rad",
+        ),
+        (
+            "[3.0, -0.09, 0, -1.2, 0, 0.44, 0]",
+            r"arm 'left'.nominal_q\[0\] = 3 rad for joint 'iiwa_joint_1' is outside the joint's limits "
+            r"\[-2.9671, 2.9671\] rad",
+        ),
+        (
+            "[0, -0.09, 0, -1.2, 0, 0.44]",
+            r"arm 'left'.nominal_q has 6 entries but the arm .* has 7 joints: iiwa_joint_1, ",
+        ),
     ],
 )
 def test_nominal_q_is_checked_against_the_joint_limits(tmp_path, nominal_q, match):

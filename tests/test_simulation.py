@@ -25,7 +25,8 @@ def test_internal_force_estimator_splits_wrenches():
     R = rotation_exp(np.array([0.3, -0.2, 0.5]))
     F_e = rng.normal(0, 10, 18)
     est.get_measured_wrenches_input_port().FixValue(c, F_e)
-    est.get_load_state_input_port().FixValue(c, np.concatenate((rotation_matrix_to_quaternion(R), [0.1, 0.2, 0.3], np.zeros(6))))
+    est.get_load_state_input_port().FixValue(c, np.concatenate((rotation_matrix_to_quaternion(R), [0.1, 0.2, 0.3],
+                                                                np.zeros(6))))
     F_I = est.get_internal_force_output_port().Eval(c)
     F_o = est.get_object_wrench_output_port().Eval(c)
     G = grasp_matrix(r @ R.T)
@@ -67,7 +68,8 @@ def test_internal_force_estimator_with_desired_internal_forces():
 def test_trajectory_config_builds_and_rejects():
     R0 = np.eye(3)
     p0 = np.array([0.0, 0.0, 1.0])
-    cfg = TrajectoryConfig(kind="point_to_point", start_delay=0.5, displacement=[0.1, 0, 0], rotation_deg=[0, 0, 30], move_time=1.0)
+    cfg = TrajectoryConfig(kind="point_to_point", start_delay=0.5, displacement=[0.1, 0, 0], rotation_deg=[0, 0, 30],
+                           move_time=1.0)
     traj = cfg.build(p0, R0)
     assert cfg.motion_time() == pytest.approx(1.5)
     x = traj.evaluate(5.0)
@@ -97,7 +99,8 @@ def sim():
 
 def test_diagram_wiring_and_initial_state(sim):
     names = {s.get_name() for s in sim.diagram.GetSystems()}
-    assert {"adaptive_cooperative_controller", "internal_force_estimator", "load_trajectory", "wrist_wrench_sensor"} <= names
+    assert {"adaptive_cooperative_controller", "internal_force_estimator", "load_trajectory",
+            "wrist_wrench_sensor"} <= names
     simulator = sim.create_simulator()
     ctx = simulator.get_context()
     c = sim.controller.GetMyContextFromRoot(ctx)
@@ -154,7 +157,8 @@ def test_a_diverging_run_stops_with_its_cause_and_keeps_the_log(sim, tmp_path):
     log = run_simulation(sim, 0.3, max_torque=1.0)
     assert log.status.startswith("stopped: torque") and "exceeds the bound 1.0" in log.status
     # The message names the arm and the joint (not an index into all arms' joints).
-    assert re.search(r"torque -?\d+\.\d on arm '(left|right)', joint 'iiwa_joint_[1-7]' exceeds", log.status), log.status
+    assert re.search(r"torque -?\d+\.\d on arm '(left|right)', joint 'iiwa_joint_[1-7]' exceeds",
+                     log.status), log.status
 
 
 def test_cli_simulate_writes_outputs(tmp_path, capsys):

@@ -67,6 +67,7 @@ def test_an_infinite_drift_bound_skips_the_kinematics():
     monitor = StepMonitor(sim, simulator.get_mutable_context(), torque_bound=math.inf, max_grasp_drift=math.inf)
     assert monitor._grasp_in_load.shape == (0, 3)
     x = np.zeros(sim.handle.plant.num_multibody_states())  # a zero quaternion: never read
-    assert first_violation(x, np.zeros(3), np.zeros(sim.handle.n), np.full(sim.handle.n, math.inf), math.inf, monitor._arm_q,
+    assert first_violation(x, np.zeros(3), np.zeros(sim.handle.n), np.full(sim.handle.n, math.inf), math.inf,
+                           monitor._arm_q,
                            monitor._load_q, monitor._grasp_in_load, *monitor._kinematics, monitor._v_index,
                            np.zeros(0))[0] == OK

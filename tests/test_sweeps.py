@@ -231,7 +231,9 @@ def test_the_wall_clock_budget_ends_a_trial_at_a_step_with_its_log():
     # 1 ms: used up by the build on any machine, so the run stops at its first step (a budget
     # meant to end mid-run would end it at a time that depends on the machine's speed)
     answer = run_trial({"scenario_yaml": trial.scenario_yaml, "timeout_s": 0.001})
-    assert answer["status"].startswith("timed out: at t = ") and "wall-clock budget of 0.001 s used up" in answer["status"]
+    assert (
+        answer["status"].startswith("timed out: at t = ") and "wall-clock budget of 0.001 s used up" in answer["status"]
+    )
     summary = answer["summary"]
     assert 0 < summary["simulated_time_s"] < 3.0 and summary["samples"] > 0
     assert summary["status"] == answer["status"]

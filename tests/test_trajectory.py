@@ -320,7 +320,8 @@ def test_multisine_from_the_config_and_its_errors():
     assert_at_rest(traj(6.5))
     assert np.linalg.norm(traj(3.0).v) > 0
     with pytest.raises(TrajectoryConfigError, match=r"harmonics\[2\] must be a non-empty list of positive integers"):
-        TrajectoryConfig(kind="multisine", excitation_harmonics=[[1], [2], [0.5], [1], [1], [1]]).build(np.zeros(3), np.eye(3))
+        TrajectoryConfig(kind="multisine", excitation_harmonics=[[1], [2], [0.5], [1], [1], [1]]).build(np.zeros(3),
+                                                                                                        np.eye(3))
     with pytest.raises(TrajectoryConfigError, match="one list per coordinate"):
         TrajectoryConfig(kind="multisine", excitation_harmonics=[[1]]).build(np.zeros(3), np.eye(3))
     with pytest.raises(TrajectoryConfigError, match="amplitudes must be >= 0"):

@@ -72,7 +72,7 @@ def test_plot_redraws_an_interrupted_and_a_killed_run(tmp_path):
         for sig, proc in procs.items():
             _wait_for_progress(proc, tmp_path / sig.name, 0.3)
             proc.send_signal(sig)
-        for sig, proc in procs.items():
+        for proc in procs.values():
             proc.communicate(timeout=240)
     finally:
         for proc in procs.values():
@@ -130,7 +130,8 @@ def test_csv_is_the_tidy_table_with_exact_values(saved_run):
 
 def test_component_units(saved_run):
     log = load_log(saved_run)
-    assert component_units("load_state", log["load_state"]) == ["quaternion"] * 4 + ["m"] * 3 + ["rad/s"] * 3 + ["m/s"] * 3
+    assert component_units("load_state",
+                           log["load_state"]) == ["quaternion"] * 4 + ["m"] * 3 + ["rad/s"] * 3 + ["m/s"] * 3
     units = component_units("internal_force", log["internal_force"])
     assert units == (["N"] * 3 + ["N·m"] * 3) * len(log.arm_names)
     P = component_units("parameter_estimates", log["parameter_estimates"])

@@ -165,7 +165,8 @@ def test_sensor_matches_newton_euler_on_drakes_tool_kinematics(name):
         np.testing.assert_allclose(F_e, ref, rtol=0, atol=1e-12 * scale)
         R, w = sensor.tool_kinematics(h.plant.GetPositionsAndVelocities(pc))
         for i, tool in enumerate(h.tool_bodies):
-            np.testing.assert_allclose(R[i], h.plant.EvalBodyPoseInWorld(pc, tool).rotation().matrix(), rtol=0, atol=1e-14)
+            np.testing.assert_allclose(R[i], h.plant.EvalBodyPoseInWorld(pc, tool).rotation().matrix(), rtol=0,
+                                       atol=1e-14)
             w_drake = h.plant.EvalBodySpatialVelocityInWorld(pc, tool).rotational()
             assert np.linalg.norm(w_drake) > 1e-3
             np.testing.assert_allclose(w[i], w_drake, rtol=0, atol=1e-14 * max(1.0, np.linalg.norm(w_drake)))
@@ -199,4 +200,5 @@ def test_tool_kinematics_with_prismatic_joints(box_scenario):
         R, w = sensor.tool_kinematics(p.GetPositionsAndVelocities(ctx))
         for i, tool in enumerate(h.tool_bodies):
             np.testing.assert_allclose(R[i], p.EvalBodyPoseInWorld(ctx, tool).rotation().matrix(), rtol=0, atol=1e-14)
-            np.testing.assert_allclose(w[i], p.EvalBodySpatialVelocityInWorld(ctx, tool).rotational(), rtol=0, atol=1e-13)
+            np.testing.assert_allclose(w[i], p.EvalBodySpatialVelocityInWorld(ctx, tool).rotational(), rtol=0,
+                                       atol=1e-13)

@@ -134,7 +134,8 @@ _PUBLIC = {
     "write_sweep_plots": "coop_drake.app.sweeps.plots",
 }
 
-__all__ = sorted(_PUBLIC) + ["__version__"]
+# derived from _PUBLIC, the one table of the lazily imported names (so not a literal list)
+__all__ = sorted(_PUBLIC) + ["__version__"]  # noqa: PLE0605
 
 
 def __getattr__(name: str):

@@ -274,7 +274,8 @@ def closed_loop(sim, duration: float, repeats: int = 3) -> dict:
         "plant_only_wall_s_all": plant,
         "plant_replaying_closed_loop_torques_wall_s": min(replay),
         "closed_loop_over_plant_replaying_its_torques": best_closed / min(replay),
-        "closed_loop_over_plant_replaying_its_torques_of_medians": statistics.median(closed) / statistics.median(replay),
+        "closed_loop_over_plant_replaying_its_torques_of_medians": (statistics.median(closed)
+                                                                    / statistics.median(replay)),
         "closed_loop_real_time_factor": duration / best_closed,
         "plant_only_real_time_factor": duration / best_plant,
         "status": status,

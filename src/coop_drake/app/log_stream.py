@@ -56,7 +56,7 @@ STREAM_FOLDER_NAME = "log.stream"
 def _npy_header(rows: int, width: int | None) -> bytes:
     """A .npy version 1.0 header of exactly :data:`NPY_HEADER_BYTES` for float64 (rows, width) or (rows,)."""
     shape = (rows,) if width is None else (rows, width)
-    text = "{'descr': '<f8', 'fortran_order': False, 'shape': %r, }" % (shape,)
+    text = f"{{'descr': '<f8', 'fortran_order': False, 'shape': {shape!r}, }}"
     text = text.ljust(NPY_HEADER_BYTES - 10 - 1) + "\n"
     if len(text) != NPY_HEADER_BYTES - 10:
         raise ValueError(f"a stream file of shape {shape} does not fit a {NPY_HEADER_BYTES}-byte header")

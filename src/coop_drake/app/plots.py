@@ -325,7 +325,8 @@ def joint_torque_figure(log):
             color = f"C{c % 10}"
             label = names[j].split("/", 1)[-1]
             limit = limits[j] if limits is not None and math.isfinite(limits[j]) and limits[j] > 0 else None
-            high, low = (float(np.nanmax(measured[:, j])), float(np.nanmin(measured[:, j]))) if measured.shape[0] else (0.0, 0.0)
+            high, low = (float(np.nanmax(measured[:, j])),
+                         float(np.nanmin(measured[:, j]))) if measured.shape[0] else (0.0, 0.0)
             if limit is not None:
                 label += f" ({100 * max(abs(high), abs(low)) / limit:.0f} % of τ_max)"
                 for side, extreme in ((1.0, high), (-1.0, low)):

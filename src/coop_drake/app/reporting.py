@@ -92,7 +92,8 @@ def summarize(log: SimulationLog) -> dict:
     if samples == 0:
         return out
     first_measured = log.first_measured_sample()
-    out["first_measured_sample_time_s"] = float(pose_error.times[first_measured]) if first_measured < samples else math.nan
+    out["first_measured_sample_time_s"] = (float(pose_error.times[first_measured]) if first_measured < samples
+                                           else math.nan)
     ep = _per_row(pose_error, lambda e: _norm3(e[:, :3]))
     eo = _per_row(pose_error, lambda e: _norm3(e[:, 3:]))
     force_error = log["internal_force_error"]
@@ -171,7 +172,8 @@ def joint_speed_summary(log: SimulationLog) -> dict:
     """Peak joint speeds against the models' velocity limits (empty if the log has no limits).
 
     From the logged ``arm_state`` ([q; q̇], stacked): per joint ``arm/joint`` its peak
-    |q̇| over the run (from its first measured sample, as every maximum of :func:`summarize`), its velocity limit and their ratio, and the joints whose peak
+    |q̇| over the run (from its first measured sample, as every maximum of
+    :func:`summarize`), its velocity limit and their ratio, and the joints whose peak
     exceeded the limit.
 
     Returns:

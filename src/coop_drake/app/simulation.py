@@ -329,7 +329,8 @@ def _log_from_npz(path) -> SimulationLog:
 def _log_from_stream(folder) -> SimulationLog:
     stream = read_log_stream(folder)
     times = stream["times"]
-    signals = {n: Signal(times=times, values=v, unit=u, labels=labels) for n, (v, u, labels) in stream["signals"].items()}
+    signals = {n: Signal(times=times, values=v, unit=u, labels=labels) for n,
+               (v, u, labels) in stream["signals"].items()}
     meta = dict(stream["meta"])
     status = stream["status"]
     meta.update(status=status["status"], end_time=status["end_time"], wall_time=status["wall_time"],
@@ -747,7 +748,8 @@ def build_simulation(
     if meshcat is not None:
         from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams
 
-        MeshcatVisualizer.AddToBuilder(builder, handle.scene_graph, meshcat, MeshcatVisualizerParams(publish_period=1 / 32))
+        MeshcatVisualizer.AddToBuilder(builder, handle.scene_graph, meshcat,
+                                       MeshcatVisualizerParams(publish_period=1 / 32))
     diagram = builder.Build()
     diagram.set_name(f"coop_drake_{scenario.name}")
     return CooperativeSimulation(
@@ -993,7 +995,8 @@ def run_simulation(
     Every plant step is checked for divergence (:class:`~coop_drake.app.step_checks.StepMonitor`,
     the simulator's monitor): a non-finite plant state, controller state or torque,
     a joint's |τ_j| above its torque bound (by default
-    :data:`~coop_drake.app.step_checks.TORQUE_STOP_FACTOR` × its own effort limit), closed-chain drift above ``max_grasp_drift``, and,
+    :data:`~coop_drake.app.step_checks.TORQUE_STOP_FACTOR` × its own effort limit),
+    closed-chain drift above ``max_grasp_drift``, and,
     with ``max_speed_ratio``, a joint speed above that multiple of its limit. A
     violation, or an error raised inside the diagram (e.g. NaN on a controller
     input, w_t overflow), stops the run at that step with

@@ -289,7 +289,8 @@ def violation_message(code: int, j: int, value: float, at: str, controller, join
         return f"non-finite torque {value} on {describe_stacked_joint(joint_limits, j)} {at}"
     if code == TORQUE_BOUND:
         unit = joint_limits[j].effort_unit if 0 <= j < len(joint_limits) else "N·m"
-        return f"torque {value:.1f} on {describe_stacked_joint(joint_limits, j)} exceeds {torque_bound.describe(j, unit)} {at}"
+        return (f"torque {value:.1f} on {describe_stacked_joint(joint_limits, j)} "
+                f"exceeds {torque_bound.describe(j, unit)} {at}")
     lim = joint_limits[j]
     return (f"speed {value:.4g} {lim.velocity_unit} of {lim.describe()} exceeds {speed_bound[j]:.4g} "
             f"{lim.velocity_unit} (its limit {lim.velocity_limit:.4g}) {at} (max_speed_ratio {max_speed_ratio:g})")

@@ -61,7 +61,8 @@ GAIN_NAMES = (
     GainName("mu", "mu", "μ_i (33)", "1/s (per unit M_h)", "one value ≤ 0, all arms", "(k,)"),
     GainName("joint_damping", "K_r", "K_r (44)", "N·m·s/rad (N·s/m prismatic)",
              "diagonal: 1, n_i (each arm) or n values; empty: derived", "(n, n)"),
-    GainName("load_damping", "K_o", "K_o (44)", "N·s/m ×3, N·m·s/rad ×3", "diagonal: 6 values; empty: derived", "(6, 6)"),
+    GainName("load_damping", "K_o", "K_o (44)", "N·s/m ×3, N·m·s/rad ×3", "diagonal: 6 values; empty: derived",
+             "(6, 6)"),
     GainName("robot_adaptation", "adaptation_r", "Γ_r⁻¹ (46)",
              "kg²/J, (kg·m)²/J, (kg·m²)²/J; armature (kg·m²)²/J, friction (N·m·s)²/J (revolute joints)",
              "3 values [mass, first moment, inertia], each body, or 5: […, armature, friction] (with 3 "
@@ -114,7 +115,8 @@ def gain_table_markdown() -> str:
     ]
     for row in GAIN_NAMES:
         field = f"`{row.gains_field}`" if row.gains_field else "—"
-        lines.append(f"| `{row.yaml_key}` | {field} | {row.symbol} | {row.unit} | {row.yaml_form} | {row.gains_shape} |")
+        lines.append(f"| `{row.yaml_key}` | {field} | {row.symbol} | {row.unit} | {row.yaml_form} "
+                     f"| {row.gains_shape} |")
     return "\n".join(lines)
 
 
@@ -191,10 +193,12 @@ class InitialEstimateConfig:
         lo, hi = ARM_ERROR_RANGE
         if not math.isfinite(self.arm_error):
             raise ParameterEstimateError(
-                f"controller.initial_estimate.arm_error must be a finite number in ({lo:g}, {hi:g}), got {self.arm_error}")
+                f"controller.initial_estimate.arm_error must be a finite number in ({lo:g}, {hi:g}), "
+                f"got {self.arm_error}")
         if not lo < self.arm_error < hi:
             raise ParameterEstimateError(
-                f"controller.initial_estimate.arm_error must be in ({lo:g}, {hi:g}), got {self.arm_error:g}: arm body j "
+                f"controller.initial_estimate.arm_error must be in ({lo:g}, {hi:g}), got {self.arm_error:g}: "
+                f"arm body j "
                 f"is scaled by 1 + arm_error·(−1)^j, which would be {1 - abs(self.arm_error):g} for every "
                 f"{'odd' if self.arm_error > 0 else 'even'}-numbered body of every arm (its mass and inertia ≤ 0)"
             )
@@ -203,7 +207,8 @@ class InitialEstimateConfig:
             if not (math.isfinite(value) and value > LOAD_ERROR_LOWER_BOUND):
                 what = "mass" if name == "load_mass_error" else "inertia"
                 raise ParameterEstimateError(
-                    f"controller.initial_estimate.{name} must be > {LOAD_ERROR_LOWER_BOUND:g}, got {value:g}: the load's "
+                    f"controller.initial_estimate.{name} must be > {LOAD_ERROR_LOWER_BOUND:g}, got {value:g}: "
+                    f"the load's "
                     f"{what} is scaled by 1 + {name} = {1 + value:g}, and a rigid body's {what} must stay positive"
                 )
 
@@ -556,7 +561,8 @@ def make_gains(
     if config.internal_force:
         F_Id = np.asarray(config.internal_force, dtype=float)
         if F_Id.shape != (k, 6):
-            raise GainError(f"controller.internal_force: {k} rows of 6 values [f; eta] are required, got shape {F_Id.shape}")
+            raise GainError(f"controller.internal_force: {k} rows of 6 values [f; eta] are required, "
+                            f"got shape {F_Id.shape}")
     else:
         F_Id = np.zeros((k, 6))
     q_c = per_joint("redundancy_center", config.redundancy_center, dofs) if config.redundancy_center else nominal_q

@@ -53,7 +53,8 @@ class FaultConfig:
         std = np.asarray(self.wrench_noise_std, dtype=float)
         if std.shape != (2,) or not np.all(np.isfinite(std)) or np.any(std < 0):
             raise FaultConfigError(
-                f"faults.wrench_noise_std must be 2 finite values >= 0 [force N, torque N·m], got {list(self.wrench_noise_std)}"
+                f"faults.wrench_noise_std must be 2 finite values >= 0 [force N, torque N·m], "
+                f"got {list(self.wrench_noise_std)}"
             )
         bias = np.asarray(self.wrench_bias, dtype=float)
         if bias.shape != (6,) or not np.all(np.isfinite(bias)):

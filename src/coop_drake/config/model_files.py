@@ -131,11 +131,13 @@ def model_path(name: str | os.PathLike, base_dir: str | os.PathLike = "",
     if text.startswith(PACKAGE_URL_SCHEME):
         return _resolve_package_url(text, packages or {})
     if re.match(r"^[A-Za-z][A-Za-z0-9+.-]*://", text):
-        raise FileNotFoundError(f"model reference {text!r}: unsupported URL scheme (use {PACKAGE_URL_SCHEME}NAME/PATH or a file path)")
+        raise FileNotFoundError(f"model reference {text!r}: unsupported URL scheme "
+                                f"(use {PACKAGE_URL_SCHEME}NAME/PATH or a file path)")
     user = _user_path(name, base_dir)
     if user is not None:
         if not user.is_file():
-            where = f" (relative to {os.fspath(base_dir)!r})" if base_dir and not Path(text).expanduser().is_absolute() else ""
+            relative = base_dir and not Path(text).expanduser().is_absolute()
+            where = f" (relative to {os.fspath(base_dir)!r})" if relative else ""
             raise FileNotFoundError(f"model file not found: {text!r}{where}")
         return str(user.resolve())
     path = models_dir() / text
@@ -338,7 +340,8 @@ def how_to_provide_package(name: str) -> str:
     """How to give a local copy of package ``name`` (the end of every missing-package message)."""
     source = _DRAKE_PACKAGE_SOURCES.get(name)
     example = f", e.g. a clone of {source}" if source else ""
-    return (f"give a local copy of {name!r} (a folder holding its package.xml{example}): `packages: {{{name}: FOLDER}}` "
+    return (f"give a local copy of {name!r} (a folder holding its package.xml{example}): "
+            f"`packages: {{{name}: FOLDER}}` "
             f"in the scenario (relative to its file), or FOLDER on {PACKAGE_PATH_ENV} or {ROS_PACKAGE_PATH_ENV}")
 
 
@@ -442,7 +445,8 @@ def _resolve_package_url(url: str, packages: typing.Mapping[str, str], referrer:
     else:
         listed = ", ".join(sorted(set(packages) | set(drake_default_packages())))
         raise MissingPackageError(
-            f"{prefix}{url!r}: unknown package {name!r}; known packages: {listed}; {how_to_provide_package(name)}{notes}",
+            f"{prefix}{url!r}: unknown package {name!r}; known packages: {listed}; "
+            f"{how_to_provide_package(name)}{notes}",
             package=name,
         )
     path = Path(folder) / rel

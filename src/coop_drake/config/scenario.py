@@ -320,7 +320,8 @@ class Scenario:
         folders = environment_packages()
         for name, folder in self.packages.items():
             if not name or "/" in name:
-                raise ScenarioError(f"{self._label()}: packages: a package name must be non-empty without '/', got {name!r}")
+                raise ScenarioError(f"{self._label()}: packages: a package name must be non-empty without '/', "
+                                    f"got {name!r}")
             path = Path(folder).expanduser()
             if not path.is_absolute():
                 path = Path(self.base_dir or ".") / path
@@ -456,13 +457,16 @@ class Scenario:
                 lo, hi = info.bounds[0] - GRASP_MARGIN, info.bounds[1] + GRASP_MARGIN
                 if np.any(p < lo) or np.any(p > hi):
                     raise ScenarioError(
-                        f"{label}: arm {arm.name!r}: grasp_pose.xyz {p.tolist()} is off the load: a grasp point must lie "
+                        f"{label}: arm {arm.name!r}: grasp_pose.xyz {p.tolist()} is off the load: "
+                        f"a grasp point must lie "
                         f"within the load geometry's bounding box enlarged by {GRASP_MARGIN} m, "
-                        f"x in [{lo[0]:.3f}, {hi[0]:.3f}], y in [{lo[1]:.3f}, {hi[1]:.3f}], z in [{lo[2]:.3f}, {hi[2]:.3f}] m (load frame)"
+                        f"x in [{lo[0]:.3f}, {hi[0]:.3f}], y in [{lo[1]:.3f}, {hi[1]:.3f}], "
+                        f"z in [{lo[2]:.3f}, {hi[2]:.3f}] m (load frame)"
                     )
             elif np.linalg.norm(p) > MAX_GRASP_DISTANCE:
                 raise ScenarioError(
-                    f"{label}: arm {arm.name!r}: grasp_pose.xyz {p.tolist()} is {np.linalg.norm(p):.3f} m from the load's "
+                    f"{label}: arm {arm.name!r}: grasp_pose.xyz {p.tolist()} is {np.linalg.norm(p):.3f} m "
+                    f"from the load's "
                     f"centre of mass; a load without geometry allows at most {MAX_GRASP_DISTANCE} m"
                 )
 

@@ -126,7 +126,8 @@ class TrajectoryConfig:
                     raise TrajectoryConfigError("trajectory.period and cycles must be > 0")
                 duration = self.cycles * self.period
                 segments.append(Multisine(
-                    p0, R0, self.excitation_amplitude, np.radians(np.asarray(self.excitation_rotation_deg, dtype=float)),
+                    p0, R0, self.excitation_amplitude,
+                                          np.radians(np.asarray(self.excitation_rotation_deg, dtype=float)),
                     self.period, self.excitation_harmonics, ramp_time=min(self.period, 0.5 * duration),
                     duration=duration))
                 segments.append(Hold(p0, R0))

@@ -360,7 +360,8 @@ class CompiledArmSet:
         return regressor_products(
             self.nbody, self.parent, self.qidx, self.pofs, self.joint_params, R, p, S, Sdot, V,
             checked_vector("qdot", qdot, self.n),
-            checked_vector("v", v, self.n), checked_vector("a", a, self.n), checked_vector("P_hat", P_hat, self.n_params),
+            checked_vector("v", v, self.n), checked_vector("a", a, self.n),
+                                  checked_vector("P_hat", P_hat, self.n_params),
             checked_vector("s", s, self.n), self.gravity)
 
 

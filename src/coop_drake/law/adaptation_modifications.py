@@ -428,7 +428,8 @@ class AdaptationModifier:
             Li = np.linalg.inv(L)
             Et = np.zeros((BODY_PARAMETER_COUNT, 4, 4))
             Et[:count] = np.einsum("ab,ibc,dc->iad", Li, E, Li)
-            index.append(np.concatenate((np.arange(start, start + count), np.full(BODY_PARAMETER_COUNT - count, total))))
+            index.append(np.concatenate((np.arange(start, start + count),
+                                         np.full(BODY_PARAMETER_COUNT - count, total))))
             basis.append(Et)
 
         for i, (arm, sl) in enumerate(zip(parameter_layout.arms, parameter_layout.arm_slices)):

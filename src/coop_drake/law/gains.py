@@ -220,7 +220,8 @@ class ControllerGains:
         M_h = tuple(as_matrix(f"{name['M_h']}[{i}]", m, dofs[i]) for i, m in enumerate(M_h))
         if not isinstance(weighting, WeightingSchedule):
             raise GainError(f"{name['weighting']} must be a WeightingSchedule")
-        for field, val in (("singularity_threshold", singularity_threshold), ("singularity_damping", singularity_damping)):
+        for field, val in (("singularity_threshold", singularity_threshold),
+                           ("singularity_damping", singularity_damping)):
             if not (np.isfinite(val) and val >= 0.0):
                 raise GainError(f"{name[field]} must be >= 0, got {val}")
         modifications = AdaptationModifications() if modifications is None else modifications

@@ -172,7 +172,9 @@ def _law_kernel(nbody, parent, qidx, pofs, joint_params, qoff, dofs, gravity, me
         for c in range(6):
             x -= K_o[a, c] * s_o[c]
         Fo[a] = x
-    for j in range(n):  # an element loop: an array-to-array slice assignment compiles numba's shape-mismatch message (~2 s)
+    for j in range(
+        n
+    ):  # an element loop: an array-to-array slice assignment compiles numba's shape-mismatch message (~2 s)
         tau[j] = Y_r_P[j]
     F_Id = np.empty(6 * k)
     wrenches_to_world_kernel(R_load, F_Id_load, F_Id)

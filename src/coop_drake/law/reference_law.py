@@ -294,7 +294,9 @@ def load_pose_disagreement(meas: ArmMeasurement) -> np.ndarray:
     dp = np.sqrt(((meas.p_load_arms - meas.p_load) ** 2).sum(axis=1)).max()
     A = meas.R_load.T @ meas.R_load_arms  # (k, 3, 3) relative rotations
     cos = (np.trace(A, axis1=1, axis2=2) - 1.0) * 0.5
-    sin = 0.5 * np.sqrt((A[:, 2, 1] - A[:, 1, 2]) ** 2 + (A[:, 0, 2] - A[:, 2, 0]) ** 2 + (A[:, 1, 0] - A[:, 0, 1]) ** 2)
+    sin = 0.5 * np.sqrt(
+        (A[:, 2, 1] - A[:, 1, 2]) ** 2 + (A[:, 0, 2] - A[:, 2, 0]) ** 2 + (A[:, 1, 0] - A[:, 0, 1]) ** 2
+    )
     return np.array([dp, float(np.arctan2(sin, cos).max())])  # atan2: accurate near 0
 
 

@@ -65,9 +65,11 @@ try:
 except ImportError:  # not POSIX: no compile lock
     fcntl = None
 
-__all__ = ["CACHE_ENV_VAR", "KERNEL_FOLDERS", "KERNEL_FILES", "KERNEL_MODULES", "KEEP_DAYS", "SHIPPED_FOLDER", "PRECOMPILED_ENV_VAR",
+__all__ = ["CACHE_ENV_VAR", "KERNEL_FOLDERS", "KERNEL_FILES", "KERNEL_MODULES", "KEEP_DAYS", "SHIPPED_FOLDER",
+           "PRECOMPILED_ENV_VAR",
            "target_machine", "seed_from_shipped", "precompile", "kernel_source_digest",
-           "kernel_cache_root", "kernel_cache_folder", "install", "CHILD_ENV_VAR", "CHILD_CHOICE_ENV_VAR", "MIN_IDLE_CORES", "compile_kernels",
+           "kernel_cache_root", "kernel_cache_folder", "install", "CHILD_ENV_VAR", "CHILD_CHOICE_ENV_VAR",
+           "MIN_IDLE_CORES", "compile_kernels",
            "idle_cores", "compile_seconds", "claim_compile_seconds", "report_compile_time"]
 
 #: The environment variable that overrides the cache location (a folder; created if needed).

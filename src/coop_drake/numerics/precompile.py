@@ -25,7 +25,8 @@ def main(argv=None) -> int:
     except (RuntimeError, OSError) as error:
         print(f"coop_drake: {error}", file=sys.stderr)
         return 1
-    print(f"coop_drake: compiled the numba kernels into {folder} in {time.perf_counter() - started:.1f} s", file=sys.stderr)
+    print(f"coop_drake: compiled the numba kernels into {folder} in {time.perf_counter() - started:.1f} s",
+          file=sys.stderr)
     return 0
 
 

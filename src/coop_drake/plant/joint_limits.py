@@ -102,7 +102,8 @@ def arm_joint_limits(plant: MultibodyPlant, arm_name: str) -> list[JointLimits]:
             effort_limit=effort.get(int(joint.index()), math.inf),
         )
     if sorted(by_position) != list(range(plant.num_positions())):
-        raise ValueError(f"arm {arm_name!r}: the 1-DOF joints do not cover the plant's {plant.num_positions()} positions")
+        raise ValueError(f"arm {arm_name!r}: the 1-DOF joints do not cover the plant's "
+                         f"{plant.num_positions()} positions")
     return [by_position[p] for p in range(plant.num_positions())]
 
 

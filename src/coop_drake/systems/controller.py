@@ -212,7 +212,8 @@ class AdaptiveCooperativeController(LeafSystem):
         self._arm_state_port = self.DeclareVectorInputPort("arm_state", 2 * n)
         self._desired_load_state_port = self.DeclareVectorInputPort("desired_load_state", DESIRED_LOAD_STATE_SIZE)
         self._measured_wrenches_port = self.DeclareVectorInputPort("measured_wrenches", 6 * k)
-        x0 = np.concatenate((P_r0, P_o0, np.zeros(6 * k), np.asarray(() if extra_state is None else extra_state, float)))
+        x0 = np.concatenate((P_r0, P_o0, np.zeros(6 * k),
+                             np.asarray(() if extra_state is None else extra_state, float)))
         self.DeclareContinuousState(BasicVector(x0))
         state_ticket = self.xc_ticket()
 

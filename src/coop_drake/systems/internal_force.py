@@ -65,7 +65,8 @@ class InternalForceEstimator(LeafSystem):
             raise ValueError(f"grasp_offsets_load must be (k, 3), got shape {r.shape}")
         self.k = r.shape[0]
         self._r_load = np.ascontiguousarray(r)
-        F = np.zeros((self.k, 6)) if desired_internal_force_load is None else np.asarray(desired_internal_force_load, float)
+        F = np.zeros((self.k, 6)) if desired_internal_force_load is None else np.asarray(desired_internal_force_load,
+                                                                                         float)
         if F.size != 6 * self.k:
             raise ValueError(f"desired_internal_force_load must have 6k = {6 * self.k} values, got {F.size}")
         self._F_Id_load = np.ascontiguousarray(F.reshape(self.k, 6), dtype=float)

@@ -348,7 +348,8 @@ def _plant_and_sensor_joints(plant, sensor_joints) -> tuple:
     for i, joint in enumerate(joints):
         j = int(joint.index())
         if j in seen:
-            raise ConfigurationError(f"sensor_joints[{i}] is sensor_joints[{seen[j]}] again ({_scoped(plant, joint)!r})")
+            raise ConfigurationError(f"sensor_joints[{i}] is sensor_joints[{seen[j]}] again "
+                                     f"({_scoped(plant, joint)!r})")
         seen[j] = i
         if joint.type_name() != "weld":
             raise ConfigurationError(

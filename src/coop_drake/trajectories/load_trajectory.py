@@ -204,7 +204,8 @@ class LoadTrajectory:
     def evaluate(self, t: float) -> LoadState:
         """The :class:`LoadState` at ``t``."""
         x = self.evaluate_vector(t)
-        parts = {_LOAD_STATE_ATTRIBUTE[name]: view.copy() for name, view in DESIRED_LOAD_STATE.views(x)._asdict().items()}
+        parts = {_LOAD_STATE_ATTRIBUTE[name]: view.copy() for name,
+                 view in DESIRED_LOAD_STATE.views(x)._asdict().items()}
         return LoadState(R=quaternion_to_rotation_matrix(parts["quaternion"], validate=False), **parts)
 
     __call__ = evaluate

@@ -66,5 +66,6 @@ def run_experiment(name: str, output, duration: float | None = None, scenario: s
     allowed = set(inspect.signature(module.run).parameters) - {"output", "duration", "scenario"}
     unknown = sorted(set(options) - allowed)
     if unknown:
-        raise ExperimentError(f"experiment {name!r} has no option(s) {unknown}; its options: {sorted(allowed) or 'none'}")
+        raise ExperimentError(f"experiment {name!r} has no option(s) {unknown}; "
+                              f"its options: {sorted(allowed) or 'none'}")
     return module.run(output, duration=duration, scenario=scenario, **options)

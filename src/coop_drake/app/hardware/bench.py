@@ -34,7 +34,8 @@ def lcm_loopback_benchmark(scenario: str = "two_iiwa_box", duration: float = 3.0
                               text=True, start_new_session=True)
         try:
             ctl = subprocess.run([*cli, "control", *common, "--duration", str(duration), "--output", str(out),
-                                  "--realtime-priority", str(realtime_priority), *(["--busy-wait"] if busy_wait else [])],
+                                  "--realtime-priority", str(realtime_priority),
+                                  *(["--busy-wait"] if busy_wait else [])],
                                  capture_output=True, text=True, timeout=600 + 60 * duration)
         finally:
             time.sleep(0.1)

@@ -32,8 +32,9 @@ Safety: it refuses to start (exit 2) without a complete set of fresh status with
 gravity-compensating torque (the arm plants' ``CalcGravityGeneralizedForces``). It
 stops commanding (exit 2, the reason printed) on a channel without a new message for
 ``hardware.status_timeout`` (dropped) or whose timestamp does not advance (stale), a
-NaN/Inf or a wrong size in a message, a torque above its joint's bound (``hardware.max_torque``, else 5 × the joint's own effort
-limit, as in simulation) or a joint speed above
+NaN/Inf or a wrong size in a message, a torque above its joint's bound
+(``hardware.max_torque``, else 5 × the joint's own effort limit, as in simulation) or a
+joint speed above
 ``max_speed_ratio`` × its limit (:func:`coop_drake.app.step_checks.first_violation`, the
 simulation's bounds), or an error of the controller. SIGINT/SIGTERM/SIGHUP end it
 cleanly (exit 128 + signal). Its log (``log.npz``, a
@@ -126,7 +127,8 @@ class ControlLoop:
         self._controller_context = self.controller.GetMyMutableContextFromRoot(self.context)
         self._xc = self._controller_context.get_mutable_continuous_state_vector()
         self._actuation = self.controller.get_actuation_output_port()
-        self._kinematics = arm_kinematics(self.controller.arm_set)  # (the drift is not checked: no load pose on the wire)
+        # (the drift is not checked: no load pose on the wire)
+        self._kinematics = arm_kinematics(self.controller.arm_set)
         self._v_index = np.arange(n, 2 * n, dtype=np.int64)
 
     def first_violation(self, x, xc, tau) -> tuple:
@@ -205,7 +207,8 @@ def build_control(scenario: Scenario, *, lcm_url: str | None = None, channel_pre
     loop = ControlLoop(
         scenario=scenario, diagram=diagram, context=context, controller=controller, channels=channels, config=config,
         lcm=lcm, period=config.period(scenario.time_step), arm_state_input=fixed[0], measured_wrenches_input=fixed[1],
-        desired_load_state_input=fixed[2], wrench_converter=wrenches, trajectory=trajectory, arm_plants=parts.arm_plants,
+        desired_load_state_input=fixed[2], wrench_converter=wrenches, trajectory=trajectory,
+                       arm_plants=parts.arm_plants,
         joint_limits=limits, torque_bound=torque_bound, speed_bound=speed_bound,
         true_robot_parameters=parts.true_robot_parameters, true_load_parameters=parts.true_load_parameters,
         effort_limits=effort)
@@ -444,7 +447,8 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
         if gc_was_enabled:
             gc.enable()
     report = timing.report()
-    report.update(scheduling=scheduling, busy_wait=bool(busy_wait), status=reason or "completed", control_time=rows["t"][-1] if rows["t"] else 0.0)
+    report.update(scheduling=scheduling, busy_wait=bool(busy_wait), status=reason or "completed",
+                  control_time=rows["t"][-1] if rows["t"] else 0.0)
     print(f"coop-drake control: {reason or 'completed'}; {timing.summary()}", file=out, flush=True)
     print("timing " + json.dumps(report), file=out, flush=True)
     if output:
@@ -462,7 +466,8 @@ def _silent_channel(wire: _Wire, now: float, timeout: float) -> str | None:
         return (f"stale status on {wire.slots[i]}: messages arrive but their timestamp has not advanced for "
                 f"{timeout:g} s (stuck at {wire.last_stamp[i] * 1e-6:.6f} s: the hardware stopped or is braked)")
     others = "" if len(silent) == 2 * wire.k else " while the other channels go on"
-    return f"channel {wire.slots[i]} dropped: no message for {now - wire.last_any[i]:.3f} s (timeout {timeout:g} s){others}"
+    return (f"channel {wire.slots[i]} dropped: no message for {now - wire.last_any[i]:.3f} s "
+            f"(timeout {timeout:g} s){others}")
 
 
 def _write_outputs(loop: ControlLoop, rows: dict, report: dict, output: str, status: str, wall: float) -> None:

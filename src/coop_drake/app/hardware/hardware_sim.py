@@ -110,7 +110,8 @@ def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None, channe
         builder.Connect(q, sender.get_position_measured_input_port())
         builder.Connect(torque, sender.get_torque_commanded_input_port())
         builder.Connect(torque, sender.get_torque_measured_input_port())
-        pub = builder.AddSystem(LcmPublisherSystem.Make(ch.status, STATUS_MESSAGES[ch.driver], lcm, publish_period=period,
+        pub = builder.AddSystem(LcmPublisherSystem.Make(ch.status, STATUS_MESSAGES[ch.driver], lcm,
+                                                        publish_period=period,
                                                         use_cpp_serializer=True))
         builder.Connect(sender.get_output_port(0), pub.get_input_port(0))
         publishers.append(pub)
@@ -134,7 +135,8 @@ def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None, channe
     diagram = builder.Build()
     diagram.set_name(f"hardware_sim_{scenario.name}")
     return HardwareSim(scenario=scenario, diagram=diagram, handle=handle, channels=channels, config=config, lcm=lcm,
-                       period=period, publishers=publishers, subscribers=subscribers, command_stamps=stamps, command_wall=walls)
+                       period=period, publishers=publishers, subscribers=subscribers, command_stamps=stamps,
+                       command_wall=walls)
 
 
 def run_hardware_sim(hw: HardwareSim, duration: float | None = None, *, realtime_rate: float = 1.0,
@@ -214,7 +216,8 @@ def run_hardware_sim(hw: HardwareSim, duration: float | None = None, *, realtime
         if signals.received is not None:
             status = exit_codes.interrupted(signals.received)
     how = f"interrupted ({signal_name(signals.received)})" if signals.received is not None else "completed"
-    print(f"coop-drake hardware-sim: {how} at t = {context.get_time():.4f} s: {steps} plant steps, {late} applied a command older "
+    print(f"coop-drake hardware-sim: {how} at t = {context.get_time():.4f} s: {steps} plant steps, "
+          f"{late} applied a command older "
           f"than the last status (late), brakes engaged {brake_events} time(s) after the start; real-time factor "
           f"{moved_time / max(moving_wall, 1e-9):.3f} while moving", file=out, flush=True)
     return status

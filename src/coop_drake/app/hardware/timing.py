@@ -54,7 +54,8 @@ class LoopTiming:
                                  "max": float(lat.max())}
         if self.marks:
             m = np.diff(np.array(self.marks), axis=1) * 1e6
-            out["stages_us"] = {name: {"p50": float(np.percentile(m[:, j], 50)), "p99": float(np.percentile(m[:, j], 99))}
+            out["stages_us"] = {name: {"p50": float(np.percentile(m[:, j], 50)),
+                                       "p99": float(np.percentile(m[:, j], 99))}
                                 for j, name in enumerate(self.STAGES)}
         if len(self.arrivals) > 1:
             d = 1e3 * np.diff(np.array(self.arrivals))
@@ -76,5 +77,6 @@ class LoopTiming:
             return f"{r['cycles']} cycles"
         lat, per = r["latency_us"], r.get("loop_period_ms", {})
         period = (f"loop period {per['mean']:.3f} ms (p99 {per['p99']:.3f}, max {per['max']:.3f} ms)" if per else "")
-        return (f"{r['cycles']} cycles, {r['missed_cycles']} missed; status-to-command latency p50 {lat['p50']:.0f} µs, "
+        return (f"{r['cycles']} cycles, {r['missed_cycles']} missed; "
+                f"status-to-command latency p50 {lat['p50']:.0f} µs, "
                 f"p99 {lat['p99']:.0f} µs, max {lat['max']:.0f} µs; {period}")

@@ -71,7 +71,8 @@ def _cmd_sweep(args) -> int:
     from coop_drake.errors import SweepError
 
     if args.dry_run:
-        print(f"{spec.source}: {len(trials)} valid trials over {', '.join(str(a.path) for a in spec.axes) or 'no axis'}")
+        axes = ", ".join(str(a.path) for a in spec.axes) or "no axis"
+        print(f"{spec.source}: {len(trials)} valid trials over {axes}")
         return exit_codes.COMPLETED
     out = Path(args.output)
     with prepare_output_folder(out):

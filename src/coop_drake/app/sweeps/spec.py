@@ -354,7 +354,8 @@ class SweepSpec:
                 else:
                     problems.append(problem)
         if problems:
-            listed = "\n  ".join(problems[:50]) + (f"\n  ... and {len(problems) - 50} more" if len(problems) > 50 else "")
+            listed = "\n  ".join(problems[:50]) + (f"\n  ... and {len(problems) - 50} more"
+                                                   if len(problems) > 50 else "")
             raise SweepError(f"{self.source}: {len(problems)} of {len(trials) + len(problems)} trials are invalid, "
                              f"nothing was run:\n  {listed}")
         return trials
@@ -381,7 +382,8 @@ def _load_tune(data, where: str) -> TuneSettings:
             _unknown_keys(form, ("choices",), pwhere)
             if not isinstance(form["choices"], list) or not form["choices"]:
                 raise SweepError(f"{pwhere}.choices must be a non-empty list")
-            parameters.append(TuneParameter(path, choices=[check_value(path, v, f"{pwhere}: ") for v in form["choices"]]))
+            parameters.append(TuneParameter(path, choices=[check_value(path, v,
+                                                                       f"{pwhere}: ") for v in form["choices"]]))
             continue
         _unknown_keys(form, ("low", "high", "log"), pwhere)
         lo, hi = _pair([form.get("low"), form.get("high")], f"{pwhere} [low, high]")

@@ -94,7 +94,8 @@ def run_trial(request: dict) -> dict:
         ``{"status", "summary" (summary.json's dict, None after an error before the run),
         "trial_wall_s" (build + run + summary), "files" ({name: base64 bytes})}``.
         ``status`` is ``completed``, ``stopped: <cause>``, ``timed out: ...``,
-        ``refused by the pre-flight: ...`` or ``error: <message>`` (the scenario could not be built, e.g. an unreachable grasp).
+        ``refused by the pre-flight: ...`` or ``error: <message>`` (the scenario could not
+        be built, e.g. an unreachable grasp).
     """
     from coop_drake.app.preflight import preflight_entries, require_preflight
     from coop_drake.app.reporting import summarize
