@@ -61,14 +61,23 @@ import keyword
 import math
 import operator
 import zlib
-from collections.abc import Iterable, Mapping, Sequence
+import builtins
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
 
 import numba
 import numpy as np
 
+from coop_drake.numerics.array_types import FloatArray
+
 __all__ = ["BufferLayout"]
 
 _RESERVED = ("buf",)  # the buffer argument of the generated numba function
+
+
+#: A shape entry as its factors (ints and dimension names); a field's shape as its entries.
+_Factors = tuple[int | str, ...]
+_Shape = tuple[_Factors, ...]
 
 
 class BufferLayout:
@@ -103,11 +112,11 @@ class BufferLayout:
             :meth:`views` and :attr:`numba_views` return.
     """
 
-    def __init__(self, name: str, fields: Iterable, dimensions: Sequence[str] | None = None):
+    def __init__(self, name: str, fields: Iterable[Sequence[Any]], dimensions: Sequence[str] | None = None) -> None:
         if not isinstance(name, str) or not name.isidentifier():
             raise ValueError(f"a layout's name must be an identifier, got {name!r}")
         self.name = name
-        entries = []
+        entries: list[tuple[str, _Shape, str]] = []
         for entry in fields:
             if not isinstance(entry, (tuple, list)) or len(entry) not in (2, 3):
                 raise ValueError(f"layout {name!r}: each field is (name, shape) or (name, shape, description); "
@@ -127,7 +136,7 @@ class BufferLayout:
         self._fields = tuple(entries)
         self.names = tuple(e[0] for e in entries)
         self._index = {n: i for i, n in enumerate(self.names)}
-        used = []
+        used: list[str] = []
         for _, shape, _ in entries:
             used.extend(f for factors in shape for f in factors if isinstance(f, str) and f not in used)
         if dimensions is None:
@@ -137,10 +146,12 @@ class BufferLayout:
             if sorted(self.dimensions) != sorted(used):
                 raise ValueError(f"layout {name!r}: dimensions {self.dimensions} must list each of the dimensions "
                                  f"the shapes use once: {tuple(used)}")
-        self.views_type = collections.namedtuple(f"{name}_views", self.names)
-        self._numba_views = None
+        #: a class made at run time (one per layout): mypy sees a tuple subclass
+        self.views_type: Callable[..., tuple[Any, ...]] = collections.namedtuple(  # type: ignore[misc]  # a run-time name
+            f"{name}_views", self.names)
+        self._numba_views: Any = None  # a numba dispatcher (numba has no type hints)
 
-    def _checked_shape(self, field_name: str, shape) -> tuple:
+    def _checked_shape(self, field_name: str, shape: Any) -> _Shape:
         if isinstance(shape, (int, str)):
             shape = (shape,)
         shape = tuple(shape)
@@ -148,13 +159,13 @@ class BufferLayout:
             raise ValueError(f"layout {self.name!r}: field {field_name!r} has an empty shape; use (1,) for a scalar")
         return tuple(self._factors(field_name, entry) for entry in shape)
 
-    def _factors(self, field_name: str, entry) -> tuple:
+    def _factors(self, field_name: str, entry: Any) -> _Factors:
         """A shape entry as the tuple of its factors (ints and dimension names)."""
         bad = ValueError(f"layout {self.name!r}: shape entry {entry!r} of field {field_name!r} must be a "
                          "non-negative int, a dimension name (an identifier not starting with '_', not "
                          f"{' or '.join(_RESERVED)}) or a product of those such as '6*k'")
         if isinstance(entry, str):
-            factors = []
+            factors: list[int | str] = []
             for part in entry.split("*"):
                 part = part.strip()
                 if part.isdigit():
@@ -177,10 +188,10 @@ class BufferLayout:
     # --- the description --------------------------------------------------------------
 
     @staticmethod
-    def _entry_text(factors: tuple) -> str:
+    def _entry_text(factors: _Factors) -> str:
         return "*".join(map(str, factors))
 
-    def shape_of(self, field_name: str) -> tuple:
+    def shape_of(self, field_name: str) -> tuple[int | str, ...]:
         """The shape of ``field_name`` as described: ints, and strings for the entries with
         dimensions (``"k"``, ``"6*k"``)."""
         shape = self._fields[self._position(field_name)][1]
@@ -204,7 +215,7 @@ class BufferLayout:
     def __len__(self) -> int:
         return len(self._fields)
 
-    def __contains__(self, field_name) -> bool:
+    def __contains__(self, field_name: object) -> bool:
         return field_name in self._index
 
     def _position(self, field_name: str) -> int:
@@ -214,7 +225,7 @@ class BufferLayout:
             raise KeyError(f"layout {self.name!r} has no field {field_name!r}; its fields: "
                            f"{', '.join(self.names)}") from None
 
-    def fields_between(self, first: str, last: str) -> tuple:
+    def fields_between(self, first: str, last: str) -> tuple[str, ...]:
         """The names of the fields ``first`` … ``last`` (inclusive), in buffer order."""
         i, j = self._position(first), self._position(last)
         if j < i:
@@ -230,7 +241,7 @@ class BufferLayout:
 
     # --- sizes, offsets, slices -------------------------------------------------------
 
-    def _dimension_values(self, dims: Mapping) -> dict:
+    def _dimension_values(self, dims: Mapping[str, Any]) -> dict[str, int]:
         unknown = [d for d in dims if d not in self.dimensions]
         if unknown:
             has = ", ".join(self.dimensions) if self.dimensions else "none"
@@ -252,15 +263,15 @@ class BufferLayout:
             values[d] = v
         return values
 
-    def shapes(self, **dims) -> dict:
+    def shapes(self, **dims: int) -> dict[str, tuple[int, ...]]:
         """``{field: shape as ints}`` for the given dimension values."""
         values = self._dimension_values(dims)
         return {n: tuple(math.prod(values[f] if isinstance(f, str) else f for f in factors) for factors in shape)
                 for n, shape, _ in self._fields}
 
-    def slices(self, **dims) -> dict:
+    def slices(self, **dims: int) -> dict[str, builtins.slice]:
         """``{field: its slice of the buffer}`` for the given dimension values."""
-        out = {}
+        out: dict[str, builtins.slice] = {}
         start = 0
         for n, shape in self.shapes(**dims).items():
             stop = start + math.prod(shape)
@@ -268,38 +279,38 @@ class BufferLayout:
             start = stop
         return out
 
-    def offsets(self, **dims) -> dict:
+    def offsets(self, **dims: int) -> dict[str, int]:
         """``{field: index of its first entry}`` for the given dimension values."""
         return {n: s.start for n, s in self.slices(**dims).items()}
 
-    def offsets_tuple(self, **dims):
+    def offsets_tuple(self, **dims: int) -> tuple[int, ...]:
         """The offsets as a :attr:`views_type` named tuple of ints. As a module global of a
         numba kernel it is a compile-time constant: ``d[at.quaternion + 1]`` compiles to the
         same code as ``d[4]``, for kernels that read a few entries (making views costs
         a reference count update each)."""
         return self.views_type(*self.offsets(**dims).values())
 
-    def slice(self, field_name: str, **dims) -> slice:
+    def slice(self, field_name: str, **dims: int) -> builtins.slice:
         """The slice of ``field_name`` in the buffer."""
         self._position(field_name)
         return self.slices(**dims)[field_name]
 
-    def span(self, first: str, last: str, **dims) -> slice:
+    def span(self, first: str, last: str, **dims: int) -> builtins.slice:
         """One slice covering the fields ``first`` … ``last`` (:meth:`fields_between`):
         adjacent fields read together without a copy."""
         self.fields_between(first, last)
         sl = self.slices(**dims)
         return slice(sl[first].start, sl[last].stop)
 
-    def size(self, **dims) -> int:
+    def size(self, **dims: int) -> int:
         """The number of entries of the buffer."""
         return sum(math.prod(s) for s in self.shapes(**dims).values())
 
-    def zeros(self, **dims) -> np.ndarray:
+    def zeros(self, **dims: int) -> FloatArray:
         """A new zeroed float64 buffer of this layout."""
         return np.zeros(self.size(**dims))
 
-    def component_names(self, labels: Mapping | None = None, **dims) -> tuple:
+    def component_names(self, labels: Mapping[str, Iterable[str]] | None = None, **dims: int) -> tuple[str, ...]:
         """One name per entry of the buffer, in buffer order: ``<field>_<label>`` for the
         fields given labels, ``<field>_<i>`` (``<field>_<i>_<j>`` …) for the others (e.g.
         for Drake's ``namedview``).
@@ -311,7 +322,7 @@ class BufferLayout:
         labels = dict(labels or {})
         for field_name in labels:
             self._position(field_name)
-        out = []
+        out: list[str] = []
         for n, shape in self.shapes(**dims).items():
             if n in labels:
                 lab = tuple(labels[n])
@@ -324,7 +335,7 @@ class BufferLayout:
 
     # --- views ------------------------------------------------------------------------
 
-    def views(self, buf: np.ndarray, **dims):
+    def views(self, buf: FloatArray, **dims: int) -> tuple[FloatArray, ...]:
         """Each field as a view (never a copy) of ``buf`` with its shape, as a
         :attr:`views_type` named tuple (``views.J``; ``views._asdict()`` for a dict).
 
@@ -369,7 +380,7 @@ class BufferLayout:
         return "\n".join(lines) + "\n"
 
     @property
-    def numba_views(self):
+    def numba_views(self) -> Any:  # a numba dispatcher (numba has no type hints)
         """A ``numba.njit`` function ``views(buf, *dimensions)`` → the :attr:`views_type`
         named tuple of the fields' views (dimension arguments in the order of :attr:`dimensions`).
         Made once per layout; not cached on disk itself (its source is generated): a

@@ -14,10 +14,13 @@ import math
 import numba
 import numpy as np
 
+from coop_drake.numerics.array_types import ArrayLike, BoolArray, FloatArray
+from coop_drake.numerics.kernel_types import KernelDecorator
+
 __all__ = ["solve", "inverse", "eigvalsh", "positive_definite", "cholesky_inverse_kernel", "jacobi_eigen",
            "min_eigenpair"]
 
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_jit: KernelDecorator = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 #: A Cholesky pivot at or below this fraction of the largest diagonal entry counts as
 #: zero: the matrix is numerically singular (for J Jᵀ: σ_min(J) below about 1e-6 σ_max).
@@ -26,6 +29,9 @@ _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 #: could disagree.
 SINGULAR_PIVOT = 1e-12
 
+_RAW_SOLVE: np.ufunc | None
+_RAW_INV: np.ufunc | None
+_RAW_EIGVALSH: np.ufunc | None
 try:  # The gufuncs behind np.linalg.{solve, inv, eigvalsh}, without the wrapper overhead.
     from numpy.linalg import _umath_linalg as _ulinalg
 
@@ -36,35 +42,35 @@ except (ImportError, AttributeError):  # pragma: no cover - other numpy layouts
     _RAW_SOLVE = _RAW_INV = _RAW_EIGVALSH = None
 
 
-def solve(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+def solve(A: FloatArray, B: FloatArray) -> FloatArray:
     """``np.linalg.solve(A, B)`` for float64 ``(..., m, m)``, ``(..., m, n)`` stacks."""
     if _RAW_SOLVE is not None and A.dtype == np.float64 and B.dtype == np.float64 \
             and B.ndim >= 2:
-        X = _RAW_SOLVE(A, B, signature="dd->d")
+        X: FloatArray = _RAW_SOLVE(A, B, signature="dd->d")
         if math.isfinite(X.sum()):
             return X
-    return np.linalg.solve(A, B)
+    return np.linalg.solve(A, B)  # type: ignore[return-value]  # numpy's stubs: floating[Any], float64 here
 
 
-def inverse(A: np.ndarray) -> np.ndarray:
+def inverse(A: FloatArray) -> FloatArray:
     """``np.linalg.inv(A)`` for a float64 ``(..., m, m)`` stack."""
     if _RAW_INV is not None and A.dtype == np.float64:
-        X = _RAW_INV(A, signature="d->d")
+        X: FloatArray = _RAW_INV(A, signature="d->d")
         if math.isfinite(X.sum()):
             return X
-    return np.linalg.inv(A)
+    return np.linalg.inv(A)  # type: ignore[return-value]  # numpy's stubs: floating[Any], float64 here
 
 
-def eigvalsh(A: np.ndarray) -> np.ndarray:
+def eigvalsh(A: FloatArray) -> FloatArray:
     """``np.linalg.eigvalsh(A)`` (ascending, lower triangle) for a float64 stack."""
     if _RAW_EIGVALSH is not None and A.dtype == np.float64:
-        ev = _RAW_EIGVALSH(A, signature="d->d")
+        ev: FloatArray = _RAW_EIGVALSH(A, signature="d->d")
         if math.isfinite(ev.sum()):
             return ev
-    return np.linalg.eigvalsh(A)
+    return np.linalg.eigvalsh(A)  # type: ignore[return-value]  # numpy's stubs: floating[Any], float64 here
 
 
-def positive_definite(A: np.ndarray) -> np.ndarray:
+def positive_definite(A: ArrayLike) -> BoolArray:
     """Whether each symmetric matrix of the stack ``A`` (..., m, m) is positive definite
     and not numerically singular: has a finite Cholesky factor (numpy's LAPACK one) whose
     squared pivots all exceed :data:`SINGULAR_PIVOT` times the matrix's largest diagonal
@@ -84,7 +90,7 @@ def positive_definite(A: np.ndarray) -> np.ndarray:
 
 
 @_jit
-def cholesky_inverse_kernel(A, out):
+def cholesky_inverse_kernel(A: FloatArray, out: FloatArray) -> bool:
     """out = A⁻¹ for a symmetric positive definite A (n x n) by Cholesky; returns False
     (out undefined) if A is not positive definite, numerically singular (a pivot at or
     below :data:`SINGULAR_PIVOT` times the largest diagonal entry) or not finite. Compiled."""
@@ -128,7 +134,7 @@ def cholesky_inverse_kernel(A, out):
 
 
 @_jit
-def min_eigenpair(A):
+def min_eigenpair(A: FloatArray) -> tuple[float, FloatArray]:
     """Smallest eigenvalue and a unit eigenvector of a symmetric A."""
     ev, V = jacobi_eigen(A)
     best = 0
@@ -139,7 +145,7 @@ def min_eigenpair(A):
 
 
 @_jit
-def jacobi_eigen(A):
+def jacobi_eigen(A: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Eigenvalues (unsorted) and unit eigenvectors (columns) of a symmetric A, by
     cyclic Jacobi rotations to full precision."""
     n = A.shape[0]

@@ -59,7 +59,11 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterable, Iterator, Mapping
+from types import ModuleType
+from typing import Any, TextIO
 
+fcntl: ModuleType | None
 try:
     import fcntl
 except ImportError:  # not POSIX: no compile lock
@@ -78,7 +82,7 @@ CACHE_ENV_VAR = "COOP_DRAKE_CACHE_DIR"
 #: no pydrake, so the kernels can be compiled where Drake is not installed, e.g. at install).
 KERNEL_FOLDERS = ("numerics", "geometry", "dynamics", "trajectories", "law")
 #: Kernel modules outside those folders (none: a kernel belongs in a math layer).
-KERNEL_FILES = ()
+KERNEL_FILES: tuple[str, ...] = ()
 #: The modules that compile kernels at import (:func:`compile_kernels`): importing them all
 #: compiles (or loads) every kernel the package runs (:func:`precompile`).
 KERNEL_MODULES = ("coop_drake.dynamics.compiled_chain", "coop_drake.geometry.grasp", "coop_drake.dynamics.wrist_wrench",
@@ -106,7 +110,7 @@ def kernel_source_digest(package: pathlib.Path = _PACKAGE) -> str:
     return digest.hexdigest()
 
 
-def kernel_cache_root(environ=None) -> pathlib.Path:
+def kernel_cache_root(environ: Mapping[str, str] | None = None) -> pathlib.Path:
     """The user's cache folder of the package (see the module docstring), not created."""
     environ = os.environ if environ is None else environ
     if environ.get(CACHE_ENV_VAR):
@@ -124,7 +128,8 @@ def _writable_folder(path: pathlib.Path) -> bool:
         return False
 
 
-def kernel_cache_folder(package: pathlib.Path = _PACKAGE, environ=None) -> pathlib.Path | None:
+def kernel_cache_folder(package: pathlib.Path = _PACKAGE, environ: Mapping[str, str] | None = None
+                        ) -> pathlib.Path | None:
     """The folder the kernels of these sources are cached in (created), or None if neither
     the user's cache folder nor the temporary directory can be written (numba then
     uses its own default)."""
@@ -157,15 +162,16 @@ def _mark_used_and_prune(folder: pathlib.Path) -> None:
             shutil.rmtree(other, ignore_errors=True)
 
 
-_installed: dict = {}
+_installed: dict[str, Any] = {}
 
 
-def install(package: pathlib.Path = _PACKAGE, environ=None) -> pathlib.Path | None:
+def install(package: pathlib.Path = _PACKAGE, environ: Mapping[str, str] | None = None) -> pathlib.Path | None:
     """Caches the package's kernels in :func:`kernel_cache_folder` and announces their
     compilation on stderr (once per process). Returns the folder (None: numba's default).
     Idempotent."""
     if "folder" in _installed:
-        return _installed["folder"]
+        folder_: pathlib.Path | None = _installed["folder"]
+        return folder_
     folder = kernel_cache_folder(package, environ)
     _installed["folder"] = folder
     if folder is not None:
@@ -179,28 +185,29 @@ def install(package: pathlib.Path = _PACKAGE, environ=None) -> pathlib.Path | No
     return folder
 
 
-def _package_locator(caching, package: pathlib.Path, folder: pathlib.Path):
+def _package_locator(caching: Any, package: pathlib.Path, folder: pathlib.Path) -> type:
     """A numba cache locator for the source files under ``package``: their cache goes to
     ``folder/<subpackage>`` (numba's content hash of each file still guards its entries)."""
     package_str = str(package) + os.sep
 
-    class PackageCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):
-        def __init__(self, py_func, py_file):
+    # numba's classes (numba has no type hints)
+    class PackageCacheLocator(caching._SourceFileBackedLocatorMixin, caching._CacheLocator):  # type: ignore[misc]
+        def __init__(self, py_func: Any, py_file: str) -> None:
             self._py_file = py_file
             self._lineno = py_func.__code__.co_firstlineno
             relative = os.path.relpath(os.path.dirname(os.path.abspath(py_file)), package)
             self._cache_path = str(folder / relative.replace(os.sep, "."))
 
-        def get_cache_path(self):
+        def get_cache_path(self) -> str:
             return self._cache_path
 
-        def get_source_stamp(self):
+        def get_source_stamp(self) -> str:
             # The file's contents, not its mtime (numba before 0.63 used (mtime, size)): kernels
             # compiled at install stay valid for the installed copy of the same sources.
             return _source_hash(self._py_file)
 
         @classmethod
-        def from_function(cls, py_func, py_file):
+        def from_function(cls, py_func: Any, py_file: str) -> Any:
             if not os.path.abspath(py_file).startswith(package_str):
                 return None  # not one of the package's kernels: numba's own locators
             return super().from_function(py_func, py_file)
@@ -236,7 +243,8 @@ def target_machine() -> str:
     return f"numba {numba.__version__}\npython {sys.version_info[0]}.{sys.version_info[1]}\ntarget {magic!r}\n"
 
 
-def seed_from_shipped(folder: pathlib.Path, shipped_root: pathlib.Path = SHIPPED_FOLDER, environ=None) -> int:
+def seed_from_shipped(folder: pathlib.Path, shipped_root: pathlib.Path = SHIPPED_FOLDER,
+                      environ: Mapping[str, str] | None = None) -> int:
     """Copies the kernels compiled at install (``shipped_root/<folder's name>``) into the
     user's cache ``folder`` once, if they were compiled for this :func:`target_machine`
     and :data:`PRECOMPILED_ENV_VAR` is not ``0``; files already in ``folder`` are kept.
@@ -269,7 +277,7 @@ def seed_from_shipped(folder: pathlib.Path, shipped_root: pathlib.Path = SHIPPED
         return 0  # the kernels then compile at first use
 
 
-def precompile(root, modules=KERNEL_MODULES) -> pathlib.Path:
+def precompile(root: str | os.PathLike[str], modules: Iterable[str] = KERNEL_MODULES) -> pathlib.Path:
     """Compiles every kernel of the package (imports ``modules``) in a fresh Python process
     into ``root/kernels-<digest>`` and marks that folder with the :func:`target_machine` it
     was compiled for: what ``setup.py``'s build step ships in the package
@@ -306,7 +314,7 @@ class _Clock:
     where = "numba's default cache"
 
 
-def _compile_clock(listener_base, package: pathlib.Path, folder):
+def _compile_clock(listener_base: Any, package: pathlib.Path, folder: pathlib.Path | None) -> Any:
     """A numba event listener: one line on stderr when the first of the package's kernels
     starts compiling (numba raises no compile event for a kernel loaded from its cache),
     and the clock of :func:`compile_seconds`: the duration of each outermost compile event
@@ -314,12 +322,12 @@ def _compile_clock(listener_base, package: pathlib.Path, folder):
     package_str = str(package) + os.sep
     _Clock.where = f"cached in {folder}" if folder is not None else "numba's default cache"
 
-    class CompileClock(listener_base):
+    class CompileClock(listener_base):  # type: ignore[misc]  # numba's class (numba has no type hints)
         announced = False
         depth = 0  # nested compile events (a kernel's callees, numba's own overloads)
-        started = None  # perf_counter of the outermost compile of a package kernel
+        started: float | None = None  # perf_counter of the outermost compile of a package kernel
 
-        def on_start(self, ev):
+        def on_start(self, ev: Any) -> None:
             self.depth += 1
             if self.depth != 1:
                 return
@@ -332,7 +340,7 @@ def _compile_clock(listener_base, package: pathlib.Path, folder):
                 print(f"coop_drake: compiling the numba kernels (once after an install or upgrade; {_Clock.where})",
                       file=sys.stderr, flush=True)
 
-        def on_end(self, ev):
+        def on_end(self, ev: Any) -> None:
             self.depth -= 1
             if self.depth == 0 and self.started is not None:
                 _Clock.total += time.perf_counter() - self.started
@@ -357,7 +365,7 @@ def claim_compile_seconds() -> float:
     return unclaimed
 
 
-def report_compile_time(file=None) -> float:
+def report_compile_time(file: TextIO | None = None) -> float:
     """Prints ``coop_drake: compiled the numba kernels in <s> s (…)`` on stderr (or ``file``)
     if kernels compiled since the last report; returns those seconds (0.0: no line).
     Registered to run at exit too, so every command reports a compile once."""
@@ -384,7 +392,7 @@ CHILD_TIMEOUT_S = 900.0
 _PACKAGE_PARENT = str(_PACKAGE.parent)
 
 
-def compile_kernels(module: str, signatures: dict, background: tuple = ()) -> None:
+def compile_kernels(module: str, signatures: dict[str, tuple[Any, Any]], background: tuple[str, ...] = ()) -> None:
     """Compiles (or loads from the cache) each kernel of ``module`` in ``signatures``
     (kernel name → (dispatcher, numba signature)), so each has exactly that one
     specialisation, made now rather than at its first call.
@@ -414,7 +422,8 @@ def compile_kernels(module: str, signatures: dict, background: tuple = ()) -> No
         _compile_or_load(module, signatures, background, stamp)
 
 
-def _compile_or_load(module: str, signatures: dict, background: tuple, stamp) -> None:
+def _compile_or_load(module: str, signatures: dict[str, tuple[Any, Any]], background: tuple[str, ...],
+                     stamp: pathlib.Path | None) -> None:
     """:func:`compile_kernels` in the process that holds the module's compile lock."""
     fresh = bool(background) and stamp is not None and not stamp.exists()
     choice = os.environ.get(CHILD_CHOICE_ENV_VAR, "")
@@ -448,7 +457,7 @@ def _compile_or_load(module: str, signatures: dict, background: tuple, stamp) ->
 
 
 @contextlib.contextmanager
-def _compile_lock(folder, module: str, stamp):
+def _compile_lock(folder: pathlib.Path | None, module: str, stamp: pathlib.Path | None) -> Iterator[None]:
     """Holds an exclusive lock (``<module>.lock`` in the cache folder) while this process
     compiles the module's kernels into a cache that has no ``<module>.compiled`` stamp yet:
     two processes starting on the same empty cache (parallel test workers, two runs of a
@@ -458,6 +467,7 @@ def _compile_lock(folder, module: str, stamp):
     if stamp is None or stamp.exists() or fcntl is None:
         yield
         return
+    assert folder is not None  # a stamp is only made for a folder (compile_kernels)
     try:
         handle = open(folder / f"{module}.lock", "a+b")
     except OSError:
@@ -471,7 +481,7 @@ def _compile_lock(folder, module: str, stamp):
         yield  # closing the file releases the lock
 
 
-def _start_compile_child(module: str, names) -> subprocess.Popen | None:
+def _start_compile_child(module: str, names: Iterable[str]) -> subprocess.Popen[bytes] | None:
     """A child Python process importing ``module`` and compiling the kernels ``names`` into the
     cache, or None if it cannot be started."""
     env = {**os.environ, CHILD_ENV_VAR: f"{module}:{','.join(names)}"}
@@ -486,7 +496,7 @@ def _start_compile_child(module: str, names) -> subprocess.Popen | None:
 def idle_cores(window_s: float = 0.1) -> float:
     """How many cores were idle during the next ``window_s`` seconds (Linux ``/proc/stat``),
     else ``os.cpu_count()`` minus the 1-minute load average, else 0."""
-    def sample():
+    def sample() -> tuple[float, float]:
         with open("/proc/stat", encoding="ascii") as f:
             fields = [float(x) for x in f.readline().split()[1:]]
         return fields[3] + fields[4], sum(fields)  # idle + iowait, all

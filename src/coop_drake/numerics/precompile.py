@@ -9,12 +9,13 @@ run it into a cache folder (``COOP_DRAKE_CACHE_DIR``) for the same effect.
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 import time
 
 from coop_drake.numerics.kernel_cache import precompile
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else list(argv)
     if len(args) != 1 or args[0].startswith("-"):
         print("usage: python -m coop_drake.numerics.precompile DIR", file=sys.stderr)
