@@ -31,6 +31,7 @@ from coop_drake.dynamics.arm_set_state import ArmSetState
 from coop_drake.dynamics.robot_parameters import ArmParameterLayout, RobotParameterLayout
 from coop_drake.dynamics.spatial_algebra import motion_transform, spatial_inertia_matrix
 from coop_drake.geometry.rotation import hat
+from coop_drake.numerics.array_types import FloatArray
 from coop_drake.numerics.checks import finite_vector
 
 __all__ = [
@@ -120,22 +121,22 @@ class ArmChain:
     body_names: tuple
     body_indices: tuple
     joint_names: tuple
-    parent: np.ndarray
-    joint_type: np.ndarray
-    axis: np.ndarray
-    q_index: np.ndarray
-    X_PF: np.ndarray
-    X_CM: np.ndarray
-    X_WBase: np.ndarray
+    parent: FloatArray
+    joint_type: FloatArray
+    axis: FloatArray
+    q_index: FloatArray
+    X_PF: FloatArray
+    X_CM: FloatArray
+    X_WBase: FloatArray
     base_body_name: str
-    inertia: np.ndarray
+    inertia: FloatArray
     tool: int
     n: int
     b: int
-    gravity: np.ndarray
+    gravity: FloatArray
     position_names: tuple
-    armature: np.ndarray = None
-    friction: np.ndarray = None
+    armature: FloatArray = None
+    friction: FloatArray = None
     armature_joints: tuple = ()
     friction_joints: tuple = ()
 
@@ -165,7 +166,7 @@ class ArmChain:
         return out
 
 
-def true_parameters(chain: ArmChain) -> np.ndarray:
+def true_parameters(chain: ArmChain) -> FloatArray:
     """The arm's true parameter vector ``pi`` in the layout ``chain.parameter_layout``
     (:data:`coop_drake.dynamics.robot_parameters.ARM_PARAMETERS`): the 10 inertial
     parameters of each body in body order, then the model's armature of each
@@ -205,7 +206,7 @@ def parameters_to_inertias(pi) -> list:
     return out
 
 
-def inertias_to_parameters(inertias: Sequence) -> np.ndarray:
+def inertias_to_parameters(inertias: Sequence) -> FloatArray:
     """Inverse of :func:`parameters_to_inertias`.
 
     Args:
@@ -370,7 +371,7 @@ class ArmSet:
         self._coef[..., 0, 0] = 1.0
 
 
-    def true_parameters(self) -> np.ndarray:
+    def true_parameters(self) -> FloatArray:
         """Stacked true parameters of all arms, size ``n_params`` (see :func:`true_parameters`)."""
         return np.concatenate([true_parameters(c) for c in self.chains])
 

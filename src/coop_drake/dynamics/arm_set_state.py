@@ -48,6 +48,7 @@ from coop_drake.dynamics.spatial_algebra import (
     POINT_SHIFT_TENSOR,
     SKEW_VEE_INDEX,
 )
+from coop_drake.numerics.array_types import FloatArray
 from coop_drake.numerics.checks import finite_vector
 
 if TYPE_CHECKING:
@@ -71,7 +72,7 @@ class ArmSetState:
     __slots__ = ("arm_set", "X_W", "S", "Sdot", "_XinvT", "_ncrmS", "_u", "_Vu",
                  "_VuB", "_R_tool", "_p_tool", "_twist_tool")
 
-    def __init__(self, arm_set: ArmSet, qs: np.ndarray):
+    def __init__(self, arm_set: ArmSet, qs: FloatArray):
         A = arm_set
         k, B = A.k, A.B
         self.arm_set = A
@@ -111,21 +112,21 @@ class ArmSetState:
         self._p_tool = px.take(SKEW_VEE_INDEX, axis=1)
 
     @property
-    def R_tool(self) -> np.ndarray:
+    def R_tool(self) -> FloatArray:
         """``(k, 3, 3)`` world orientation of each tool frame."""
         if self._R_tool is None:
             self._tool_pose()
         return self._R_tool
 
     @property
-    def p_tool(self) -> np.ndarray:
+    def p_tool(self) -> FloatArray:
         """``(k, 3)`` world position of each tool frame origin."""
         if self._p_tool is None:
             self._tool_pose()
         return self._p_tool
 
     @property
-    def twist_tool(self) -> np.ndarray:
+    def twist_tool(self) -> FloatArray:
         """``(k, 6)`` tool twist ``[v; w]`` (world frame, at the tool origin)."""
         if self._twist_tool is None:
             A = self.arm_set
@@ -148,7 +149,7 @@ class ArmSetState:
         T += POINT_SHIFT_CONSTANT
         return T.reshape(k, 6, 6)
 
-    def point_jacobian(self, p_W) -> np.ndarray:
+    def point_jacobian(self, p_W) -> FloatArray:
         """Jacobians of points rigidly attached to each tool body.
 
         Args:
@@ -162,7 +163,7 @@ class ArmSetState:
         T = self._shift(p_W)
         return T @ self.S.swapaxes(-1, -2) @ self.arm_set._sel
 
-    def point_jacobian_dot(self, p_W) -> np.ndarray:
+    def point_jacobian_dot(self, p_W) -> FloatArray:
         """Exact time derivative of :meth:`point_jacobian` (the point moves with the tool).
 
         Args:
@@ -197,7 +198,7 @@ class ArmSetState:
         Jdot = (T @ self.Sdot.swapaxes(-1, -2) + Tdot @ St) @ A._sel
         return J, Jdot
 
-    def tool_jacobian(self) -> np.ndarray:
+    def tool_jacobian(self) -> FloatArray:
         """Jacobian of the tool frame origin, ``(k, 6, n_max)`` (see point_jacobian)."""
         return self.point_jacobian(self.p_tool)
 
@@ -285,7 +286,7 @@ class ArmSetState:
         yts[A._friction_params] = v[jf] * s[jf]
         return tau, yts
 
-    def regressor(self, v, a) -> np.ndarray:
+    def regressor(self, v, a) -> FloatArray:
         """Full block-diagonal regressor ``Y_r(q, qdot, v, a)``, ``(n, n_params)``.
 
         ``Y_r pi = D(q) a + C(q, qdot) v + G_r(q) + B v`` (eqs. (3), (17)), ``C`` the
@@ -310,6 +311,6 @@ class ArmSetState:
         Y[A._friction_joints, A._friction_params] = v[A._friction_joints]
         return Y
 
-    def inverse_dynamics(self, v, a, P) -> np.ndarray:
+    def inverse_dynamics(self, v, a, P) -> FloatArray:
         """``Y_r(q, qdot, v, a) P`` only (e.g. with the true parameters)."""
         return self.dynamics_products(v, a, P, np.zeros(self.arm_set.n))[0]

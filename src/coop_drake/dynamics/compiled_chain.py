@@ -20,14 +20,15 @@ import numba
 import numpy as np
 
 from coop_drake.dynamics.arm_chain import JointType
+from coop_drake.numerics.array_types import FloatArray
 from coop_drake.numerics.checks import finite_vector
 from coop_drake.numerics.kernel_cache import compile_kernels
-from coop_drake.numerics.kernel_types import F1
+from coop_drake.numerics.kernel_types import F1, KernelDecorator
 
 __all__ = ["CompiledArmSet", "all_finite", "checked_vector", "fill_forward_kinematics", "forward_kinematics",
            "regressor_products"]
 
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_jit: KernelDecorator = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
 @_jit
@@ -365,7 +366,7 @@ class CompiledArmSet:
             checked_vector("s", s, self.n), self.gravity)
 
 
-def checked_vector(name: str, x, size: int) -> np.ndarray:
+def checked_vector(name: str, x, size: int) -> FloatArray:
     """x as a contiguous float64 (size,) array with finite entries; otherwise the
     ValueError of :func:`coop_drake.numerics.checks.finite_vector`, naming ``name``."""
     if type(x) is np.ndarray and x.dtype == _F64 and x.shape == (size,) and x.flags.c_contiguous \

@@ -30,6 +30,7 @@ import numba
 import numpy as np
 
 from coop_drake.geometry.rotation import cross, hat
+from coop_drake.numerics.array_types import FloatArray
 from coop_drake.numerics.checks import finite_vector
 
 __all__ = [
@@ -68,7 +69,7 @@ def _rot(R):
     return R
 
 
-def load_parameters(mass, I_body) -> np.ndarray:
+def load_parameters(mass, I_body) -> FloatArray:
     """Pack ``P_o = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`` (inertia about the COM, load frame).
 
     Args:
@@ -123,7 +124,7 @@ def load_matrices(R, omega, P_o, gravity=_DEFAULT_GRAVITY):
     return M, N, G_l
 
 
-def load_dynamics(R, omega, v_o, a_o, P_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
+def load_dynamics(R, omega, v_o, a_o, P_o, gravity=_DEFAULT_GRAVITY) -> FloatArray:
     """Direct evaluation of ``M a_o + N v_o + G_l`` (left side of eq. (18))."""
     v_o = _vec("v_o", v_o, 6)
     a_o = _vec("a_o", a_o, 6)
@@ -173,7 +174,7 @@ def _rot_list(R) -> list:
     return r
 
 
-def load_regressor(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
+def load_regressor(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> FloatArray:
     """Load regressor ``Y_o`` (6 x 7) with ``Y_o P_o = M a_o + N v_o + G_l`` (eq. (18)).
 
     Validates its arguments and evaluates :func:`load_regressor_kernel` (compiled
@@ -242,7 +243,7 @@ def load_regressor_kernel(R, omega, v_o, a_o, gravity):
     return Y
 
 
-def load_regressor_reference(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> np.ndarray:
+def load_regressor_reference(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> FloatArray:
     """Matrix-form evaluation of :func:`load_regressor` in numpy (no compiled code): the
     numpy control law's ``Y_o`` (:mod:`coop_drake.law.reference_law`) and the reference
     the compiled :func:`load_regressor_kernel` is tested against.

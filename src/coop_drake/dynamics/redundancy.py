@@ -39,6 +39,7 @@ from __future__ import annotations
 import numpy as np
 
 from coop_drake.errors import SingularJacobianError
+from coop_drake.numerics.array_types import FloatArray
 from coop_drake.numerics.dense import eigvalsh, inverse, positive_definite, solve
 
 __all__ = [
@@ -76,11 +77,11 @@ _I6 = np.eye(6)
 # --------------------------------------------------------------------------------------
 
 
-def _T(a: np.ndarray) -> np.ndarray:
+def _T(a: FloatArray) -> FloatArray:
     return np.swapaxes(a, -1, -2)
 
 
-def check_jacobian(J, name: str = "J", *, rcond: float = 1e-12) -> np.ndarray:
+def check_jacobian(J, name: str = "J", *, rcond: float = 1e-12) -> FloatArray:
     """Validate a (batched) task Jacobian and return it as a float array.
 
     Args:
@@ -113,7 +114,7 @@ def _check_pair(J, Jdot, validate: bool):
     return J, Jdot
 
 
-def _active_diag(n: int, n_joints, batch_shape) -> np.ndarray:
+def _active_diag(n: int, n_joints, batch_shape) -> FloatArray:
     """``(..., n)`` 0/1 mask of active columns."""
     if n_joints is None:
         return np.ones(batch_shape + (n,))
@@ -124,7 +125,7 @@ def _active_diag(n: int, n_joints, batch_shape) -> np.ndarray:
     return (np.arange(n) < nj[..., None]).astype(float) * np.ones(batch_shape + (n,))
 
 
-def pinv_right(J: np.ndarray, *, validate: bool = False) -> np.ndarray:
+def pinv_right(J: FloatArray, *, validate: bool = False) -> FloatArray:
     """``J^+ = J^T (J J^T)^{-1}`` (Section 3.1), batched.
 
     Args:
@@ -138,8 +139,8 @@ def pinv_right(J: np.ndarray, *, validate: bool = False) -> np.ndarray:
     return _T(solve(J @ _T(J), J))  # J^T (J J^T)^{-1}, A symmetric
 
 
-def pinv_right_dot(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray | None = None, *,
-                   validate: bool = False) -> np.ndarray:
+def pinv_right_dot(J: FloatArray, Jdot: FloatArray, Jpinv: FloatArray | None = None, *,
+                   validate: bool = False) -> FloatArray:
     """Exact ``d/dt J^+ = Jdot^T A^{-1} - J^T A^{-1} (Jdot J^T + J Jdot^T) A^{-1}``, ``A = J J^T``.
 
     Uses ``J^T A^{-1} = J^+``: ``dJ^+/dt = (Jdot^T - J^+ (Jdot J^T + J Jdot^T)) A^{-1}``.
@@ -162,7 +163,7 @@ def pinv_right_dot(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray | None = N
     return _pinv_dot_core(J, Jdot, np.asarray(Jpinv, dtype=float), J @ _T(J))
 
 
-def pinv_right_and_dot(J: np.ndarray, Jdot: np.ndarray, *, validate: bool = False,
+def pinv_right_and_dot(J: FloatArray, Jdot: FloatArray, *, validate: bool = False,
                        with_condition: bool = False):
     """Fused ``(J^+, dJ^+/dt)`` of Section 3.1 with one inverse of ``A = J J^T``, batched.
 
@@ -207,8 +208,8 @@ def _pinv_dot_core(J, Jdot, Jpinv, A):
     return _T(solve(A, _T(X)))  # ... A^{-1}  (A symmetric)
 
 
-def nullspace_projector(J: np.ndarray, Jpinv: np.ndarray | None = None, *,
-                        n_joints=None, validate: bool = False) -> np.ndarray:
+def nullspace_projector(J: FloatArray, Jpinv: FloatArray | None = None, *,
+                        n_joints=None, validate: bool = False) -> FloatArray:
     """``P_J = I - J^+ J`` (Section 3.1, eq. 22), batched.
 
     Args:
@@ -234,9 +235,9 @@ def nullspace_projector(J: np.ndarray, Jpinv: np.ndarray | None = None, *,
     return eye - Jpinv @ J  # eq. (22): P_J = I - J^+ J
 
 
-def nullspace_projector_dot(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray | None = None,
-                            Jpinv_dot: np.ndarray | None = None, *,
-                            validate: bool = False) -> np.ndarray:
+def nullspace_projector_dot(J: FloatArray, Jdot: FloatArray, Jpinv: FloatArray | None = None,
+                            Jpinv_dot: FloatArray | None = None, *,
+                            validate: bool = False) -> FloatArray:
     """Exact ``dP_J/dt = -(dJ^+/dt J + J^+ Jdot)``, batched (padding-safe).
 
     Args:
@@ -252,8 +253,8 @@ def nullspace_projector_dot(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray |
     return -(Jpinv_dot @ J + Jpinv @ Jdot)
 
 
-def nullspace_basis(J: np.ndarray, *, n_joints=None, validate: bool = True,
-                    tol: float = 1e-10) -> np.ndarray:
+def nullspace_basis(J: FloatArray, *, n_joints=None, validate: bool = True,
+                    tol: float = 1e-10) -> FloatArray:
     """Orthonormal basis ``N_J`` of ``ker J`` from the SVD (eqs. 22-24).
 
     Unbatched ``(6, n)`` -> ``(n, n - 6)``. Batched ``(k, 6, n)`` -> ``(k, n, n - 6)``;
@@ -284,7 +285,7 @@ def nullspace_basis(J: np.ndarray, *, n_joints=None, validate: bool = True,
     return N * keep[..., None, :]
 
 
-def pinv_damped(J: np.ndarray, lam: float, *, validate: bool = False) -> np.ndarray:
+def pinv_damped(J: FloatArray, lam: float, *, validate: bool = False) -> FloatArray:
     """Damped least-squares inverse ``J^+_lam = J^T (J J^T + lam^2 I)^{-1}`` (batched).
 
     Fallback for near-singular postures (the paper's (A4) excludes them). For
@@ -301,8 +302,8 @@ def pinv_damped(J: np.ndarray, lam: float, *, validate: bool = False) -> np.ndar
     return _T(np.linalg.solve(J @ _T(J) + (lam * lam) * _I6, J))
 
 
-def pinv_damped_dot(J: np.ndarray, Jdot: np.ndarray, lam: float,
-                    Jpinv_damped: np.ndarray | None = None, *, validate: bool = False) -> np.ndarray:
+def pinv_damped_dot(J: FloatArray, Jdot: FloatArray, lam: float,
+                    Jpinv_damped: FloatArray | None = None, *, validate: bool = False) -> FloatArray:
     """Exact derivative of :func:`pinv_damped` (constant ``lam``).
 
     ``B = J J^T + lam^2 I``: ``d/dt J^+_lam = Jdot^T B^{-1} - J^T B^{-1}(Jdot J^T + J Jdot^T) B^{-1}``.
@@ -331,14 +332,14 @@ def _check_damped_args(J, lam):
     return J
 
 
-def manipulability(J: np.ndarray) -> np.ndarray:
+def manipulability(J: FloatArray) -> FloatArray:
     """Yoshikawa manipulability ``sqrt(det(J J^T))`` (batched; float or ``(k,)``)."""
     J = np.asarray(J, dtype=float)
     d = np.linalg.det(J @ _T(J))
     return np.sqrt(np.maximum(d, 0.0))
 
 
-def jacobian_condition(J: np.ndarray, A: np.ndarray | None = None) -> np.ndarray:
+def jacobian_condition(J: FloatArray, A: FloatArray | None = None) -> FloatArray:
     """Condition number of ``J`` = ``sqrt(cond(J J^T))`` (``inf`` if rank deficient).
 
     Args:
@@ -368,7 +369,7 @@ def jacobian_condition(J: np.ndarray, A: np.ndarray | None = None) -> np.ndarray
     return c
 
 
-def quadratic_cost(q: np.ndarray, q_c: np.ndarray, M_h: np.ndarray) -> np.ndarray:
+def quadratic_cost(q: FloatArray, q_c: FloatArray, M_h: FloatArray) -> FloatArray:
     """``H(q) = 1/2 (q - q_c)^T M_h (q - q_c)`` of eq. (88) (batched over a leading axis).
 
     Args:
@@ -379,7 +380,7 @@ def quadratic_cost(q: np.ndarray, q_c: np.ndarray, M_h: np.ndarray) -> np.ndarra
     return 0.5 * np.einsum("...i,...ij,...j->...", e, M_h, e)  # eq. (88)
 
 
-def quadratic_cost_gradient(q: np.ndarray, q_c: np.ndarray, M_h: np.ndarray) -> np.ndarray:
+def quadratic_cost_gradient(q: FloatArray, q_c: FloatArray, M_h: FloatArray) -> FloatArray:
     """``grad H = M_h (q - q_c)`` of eq. (88) for symmetric ``M_h`` (batched).
 
     Its time derivative is ``M_h qdot``.
@@ -393,9 +394,9 @@ def _mu_col(mu):
     return mu[..., None] if mu.ndim else mu
 
 
-def reference_joint_velocity(J: np.ndarray | None, Jpinv: np.ndarray | None,
-                             P: np.ndarray | None, v_o: np.ndarray, mu, grad_H: np.ndarray
-                             ) -> np.ndarray:
+def reference_joint_velocity(J: FloatArray | None, Jpinv: FloatArray | None,
+                             P: FloatArray | None, v_o: FloatArray, mu, grad_H: FloatArray
+                             ) -> FloatArray:
     """Reference joint velocity ``v_r = J^+ v_o + mu P_J grad H`` (eqs. 33, 92), batched.
 
     Args:
@@ -418,9 +419,9 @@ def reference_joint_velocity(J: np.ndarray | None, Jpinv: np.ndarray | None,
             + _mu_col(mu) * (P @ np.asarray(grad_H, dtype=float)[..., None])[..., 0])  # + mu P grad H
 
 
-def reference_joint_velocity_dot(Jpinv: np.ndarray, Jpinv_dot: np.ndarray, P: np.ndarray,
-                                 P_dot: np.ndarray, v_o: np.ndarray, v_o_dot: np.ndarray, mu,
-                                 grad_H: np.ndarray, grad_H_dot: np.ndarray) -> np.ndarray:
+def reference_joint_velocity_dot(Jpinv: FloatArray, Jpinv_dot: FloatArray, P: FloatArray,
+                                 P_dot: FloatArray, v_o: FloatArray, v_o_dot: FloatArray, mu,
+                                 grad_H: FloatArray, grad_H_dot: FloatArray) -> FloatArray:
     """Exact ``dv_r/dt = dJ^+ v_o + J^+ dv_o + mu (dP grad H + P d(grad H))`` (from eq. 33).
 
     Args:
@@ -442,8 +443,8 @@ def reference_joint_velocity_dot(Jpinv: np.ndarray, Jpinv_dot: np.ndarray, P: np
     return lin + _mu_col(mu) * null
 
 
-def null_space_term_and_rate(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray, Jpinv_dot: np.ndarray,
-                             grad_H: np.ndarray, grad_H_dot: np.ndarray):
+def null_space_term_and_rate(J: FloatArray, Jdot: FloatArray, Jpinv: FloatArray, Jpinv_dot: FloatArray,
+                             grad_H: FloatArray, grad_H_dot: FloatArray):
     """The null-space part ``P_J grad H`` of ``v_r`` (eq. 33, without ``mu``) and its exact
     time derivative, batched, without forming ``P_J`` or ``dP_J/dt``.
 
@@ -474,9 +475,9 @@ def null_space_term_and_rate(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray,
     return P_g, P_g_dot
 
 
-def reference_joint_velocity_and_rate(J: np.ndarray, Jdot: np.ndarray, v_o: np.ndarray,
-                                      v_o_dot: np.ndarray, mu, grad_H: np.ndarray,
-                                      grad_H_dot: np.ndarray, *, n_joints=None,
+def reference_joint_velocity_and_rate(J: FloatArray, Jdot: FloatArray, v_o: FloatArray,
+                                      v_o_dot: FloatArray, mu, grad_H: FloatArray,
+                                      grad_H_dot: FloatArray, *, n_joints=None,
                                       validate: bool = False):
     """Fused hot-path evaluation of ``v_r`` (eq. 33/92) and ``dv_r/dt`` (for eq. 42).
 
@@ -519,7 +520,7 @@ def reference_joint_velocity_and_rate(J: np.ndarray, Jdot: np.ndarray, v_o: np.n
     return v_r, v_r_dot, Jpinv, Jpinv_dot
 
 
-def singularity_robust_pinv_and_dot(J: np.ndarray, Jdot: np.ndarray, sigma_threshold: float,
+def singularity_robust_pinv_and_dot(J: FloatArray, Jdot: FloatArray, sigma_threshold: float,
                                     max_damping: float):
     """``J^+`` and ``dJ^+/dt`` with damping switched on smoothly near singularities.
 

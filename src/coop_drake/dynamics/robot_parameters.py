@@ -33,6 +33,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from coop_drake.numerics.array_types import FloatArray
 from coop_drake.numerics.buffer_layout import BufferLayout
 
 __all__ = [
@@ -158,12 +159,12 @@ class ArmParameterLayout:
         """``{"bodies", "armature", "friction"}`` → slice of the arm's block."""
         return ARM_PARAMETERS.slices(**self.dimensions)
 
-    def kinds(self) -> np.ndarray:
+    def kinds(self) -> FloatArray:
         """(size,) the index in :data:`PARAMETER_KINDS` of each entry."""
         return np.concatenate((np.tile(_BODY_KINDS, self.num_bodies),
                                np.full(len(self.armature_joints), 3), np.full(len(self.friction_joints), 4)))
 
-    def alternating_index(self) -> np.ndarray:
+    def alternating_index(self) -> FloatArray:
         """(size,) for each entry, the index of its body among the bodies, or of its joint
         among the armature (friction) joints: the position whose parity alternates the
         sign of the initial estimate errors."""
@@ -218,7 +219,7 @@ class RobotParameterLayout:
         """True if any arm has armature or friction parameters."""
         return any(a.has_joint_terms for a in self.arms)
 
-    def joint_parameter_index(self) -> np.ndarray:
+    def joint_parameter_index(self) -> FloatArray:
         """(2, n) int64: for each stacked joint, the index in P_r of its armature (row 0)
         and of its friction (row 1) parameter, −1 where it has none (n = Σ n_i)."""
         out = []
@@ -230,7 +231,7 @@ class RobotParameterLayout:
             out.append(index)
         return np.concatenate(out, axis=1) if out else np.zeros((2, 0), dtype=np.int64)
 
-    def kinds(self) -> np.ndarray:
+    def kinds(self) -> FloatArray:
         """(s_r,) the index in :data:`PARAMETER_KINDS` of each entry."""
         return np.concatenate([a.kinds() for a in self.arms])
 

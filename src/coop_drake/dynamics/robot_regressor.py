@@ -14,9 +14,8 @@ against, are in :mod:`coop_drake.plant.drake_reference`.
 
 from __future__ import annotations
 
-import numpy as np
-
 from coop_drake.dynamics.arm_set_state import ArmSetState
+from coop_drake.numerics.array_types import FloatArray
 
 __all__ = [
     "robot_regressor",
@@ -25,7 +24,7 @@ __all__ = [
 ]
 
 
-def robot_regressor(state: ArmSetState, v, a) -> np.ndarray:
+def robot_regressor(state: ArmSetState, v, a) -> FloatArray:
     """Block-diagonal ``Y_r(q, qdot, v, a)`` of all arms (eqs. (3), (17)).
 
     Args:
@@ -44,7 +43,7 @@ def regressor_products(state: ArmSetState, v, a, P_hat, s):
     return state.dynamics_products(v, a, P_hat, s)
 
 
-def robot_dynamics(state: ArmSetState, v, a, P) -> np.ndarray:
+def robot_dynamics(state: ArmSetState, v, a, P) -> FloatArray:
     """``Y_r(q, qdot, v, a) P`` (``= D a + C v + G_r + B v`` when ``P`` is the true ``P_r``)."""
     return state.inverse_dynamics(v, a, P)
 

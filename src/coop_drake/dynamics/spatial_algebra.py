@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from coop_drake.geometry.rotation import hat
+from coop_drake.numerics.array_types import FloatArray
 
 __all__ = [
     "motion_transform",
@@ -28,7 +29,7 @@ __all__ = [
 ]
 
 
-def motion_transform(T: np.ndarray) -> np.ndarray:
+def motion_transform(T: FloatArray) -> FloatArray:
     """6x6 Pluecker motion transform [[R, 0], [[p]x R, R]] of a 4x4 pose."""
     R, p = T[:3, :3], T[:3, 3]
     X = np.zeros((6, 6))
@@ -38,7 +39,7 @@ def motion_transform(T: np.ndarray) -> np.ndarray:
     return X
 
 
-def motion_cross_matrix(V: np.ndarray) -> np.ndarray:
+def motion_cross_matrix(V: FloatArray) -> FloatArray:
     """Motion cross-product matrix crm(V): crm(V) m = V x m (angular first)."""
     X = np.zeros((6, 6))
     X[:3, :3] = hat(V[:3])
@@ -47,7 +48,7 @@ def motion_cross_matrix(V: np.ndarray) -> np.ndarray:
     return X
 
 
-def spatial_inertia_matrix(pi_b: np.ndarray) -> np.ndarray:
+def spatial_inertia_matrix(pi_b: FloatArray) -> FloatArray:
     """Angular-first 6x6 spatial inertia about the body origin, in the body frame.
 
     Args:
@@ -71,7 +72,7 @@ def spatial_inertia_matrix(pi_b: np.ndarray) -> np.ndarray:
     return M
 
 
-def _point_shift_tensors() -> tuple[np.ndarray, np.ndarray]:
+def _point_shift_tensors() -> tuple[FloatArray, np.ndarray]:
     """``(T0, TP)``: ``p @ TP + T0`` is the 6x6 matrix (flattened) that shifts an
     angular-first motion vector to the point ``p`` and reorders it to linear first,
     ``[s_v + s_w x p; s_w]``."""
@@ -86,11 +87,11 @@ def _point_shift_tensors() -> tuple[np.ndarray, np.ndarray]:
     return t0.ravel(), tp
 
 
-def _body_regressor_tensor() -> np.ndarray:
+def _body_regressor_tensor() -> FloatArray:
     """(42, 60) tensor: [A, vec(U W^T)] @ T = vec(K), K = E(A) + sym. crf(U) E(W)."""
     E = np.stack([spatial_inertia_matrix(e) for e in np.eye(10)])  # (10, 6, 6)
 
-    def EX(x: np.ndarray) -> np.ndarray:  # 6 x 10 matrix with columns E_p x
+    def EX(x: FloatArray) -> FloatArray:  # 6 x 10 matrix with columns E_p x
         return np.einsum("pij,j->ip", E, x)
 
     T = np.zeros((42, 60))

@@ -14,11 +14,11 @@ import numpy as np
 
 from coop_drake.dynamics.arm_chain import JointType
 from coop_drake.numerics.kernel_cache import compile_kernels
-from coop_drake.numerics.kernel_types import F1, F2, F3, I1, I2
+from coop_drake.numerics.kernel_types import F1, F2, F3, I1, I2, KernelDecorator
 
 __all__ = ["TOOL_COLUMNS", "tool_orientations_kernel", "wrist_wrench_kernel"]
 
-_jit = numba.njit(cache=True)
+_jit: KernelDecorator = numba.njit(cache=True)
 
 #: Columns of the per-arm tool table (``tool``): R_TJc (9), p_TJc (3), m (1), p_TScm (3), I_Scm_T (9).
 TOOL_COLUMNS = 25

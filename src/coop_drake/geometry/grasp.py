@@ -28,6 +28,7 @@ import numba
 import numpy as np
 
 from coop_drake.geometry.rotation import hat, rotation_from_unit_quaternion_kernel
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
 from coop_drake.numerics.checks import check_finite
 from coop_drake.numerics.dense import cholesky_inverse_kernel, solve
 from coop_drake.numerics.kernel_cache import compile_kernels
@@ -55,7 +56,7 @@ __all__ = [
 ]
 
 
-def _as_offsets(r) -> np.ndarray:
+def _as_offsets(r: ArrayLike) -> FloatArray:
     r = np.asarray(r, dtype=float)
     if r.ndim == 1:
         r = r[None, :]
@@ -66,7 +67,7 @@ def _as_offsets(r) -> np.ndarray:
     return r
 
 
-def _check_G(G) -> np.ndarray:
+def _check_G(G: ArrayLike) -> FloatArray:
     G = np.asarray(G, dtype=float)
     if G.ndim != 2 or G.shape[0] != 6 or G.shape[1] < 6 or G.shape[1] % 6 != 0:
         raise ValueError(f"G must have shape (6, 6k) with k >= 1; got {G.shape}")
@@ -74,7 +75,7 @@ def _check_G(G) -> np.ndarray:
     return G
 
 
-def _stacked_wrenches(name: str, F, G: np.ndarray) -> np.ndarray:
+def _stacked_wrenches(name: str, F: ArrayLike, G: FloatArray) -> FloatArray:
     """F as a finite float (6k,) array matching the columns of G; else a ValueError naming ``name``."""
     F = np.asarray(F, dtype=float)
     if F.shape != (G.shape[1],):
@@ -83,7 +84,7 @@ def _stacked_wrenches(name: str, F, G: np.ndarray) -> np.ndarray:
     return F
 
 
-def skew(r: np.ndarray) -> np.ndarray:
+def skew(r: ArrayLike) -> FloatArray:
     """``Omega(r)`` of eq. (9): the cross-product matrix, ``Omega(r) f = r x f``.
 
     Args:
@@ -98,7 +99,7 @@ def skew(r: np.ndarray) -> np.ndarray:
     return hat(r)  # eq. (9): Omega_i
 
 
-def grasp_blocks(r) -> np.ndarray:
+def grasp_blocks(r: ArrayLike) -> FloatArray:
     """Batched ``T_i`` of eq. (9): ``(k, 6, 6)`` from ``(k, 3)`` offsets."""
     r = _as_offsets(r)
     k = r.shape[0]
@@ -108,7 +109,7 @@ def grasp_blocks(r) -> np.ndarray:
     return T
 
 
-def grasp_block(r: np.ndarray) -> np.ndarray:
+def grasp_block(r: ArrayLike) -> FloatArray:
     """``T_i = [[I3, 0], [Omega(r_i), I3]]`` of eq. (9) for one contact.
 
     Args:
@@ -124,7 +125,7 @@ def grasp_block(r: np.ndarray) -> np.ndarray:
     return grasp_blocks(r)[0]
 
 
-_G_TEMPLATES: dict = {}
+_G_TEMPLATES: dict[int, tuple[FloatArray, FloatArray]] = {}
 
 
 def _g_template(k: int):
@@ -142,7 +143,7 @@ def _g_template(k: int):
     return t
 
 
-def grasp_matrix(r, *, validate: bool = True) -> np.ndarray:
+def grasp_matrix(r, *, validate: bool = True) -> FloatArray:
     """Grasp matrix ``G = [T_1 ... T_k]`` of eq. (9).
 
     Built as ``template + r.ravel() @ T`` with constant 0/+-1 tensors (exact: every
@@ -177,7 +178,7 @@ def grasp_matrix(r, *, validate: bool = True) -> np.ndarray:
     return G.reshape(6, 6 * k)
 
 
-def grasp_gram(r) -> np.ndarray:
+def grasp_gram(r) -> FloatArray:
     """``G G^T = sum_i T_i T_i^T`` in closed form from the offsets (``(6, 6)``)."""
     r = _as_offsets(r)
     k = r.shape[0]
@@ -190,7 +191,7 @@ def grasp_gram(r) -> np.ndarray:
     return A
 
 
-def grasp_pinv(G: np.ndarray, *, validate: bool = True, rcond: float = 1e-10) -> np.ndarray:
+def grasp_pinv(G: FloatArray, *, validate: bool = True, rcond: float = 1e-10) -> FloatArray:
     """``G^+ = G^T (G G^T)^{-1}`` of eq. (16) for an explicit ``G``.
 
     Args:
@@ -218,7 +219,7 @@ def grasp_pinv(G: np.ndarray, *, validate: bool = True, rcond: float = 1e-10) ->
     return solve(A, G).T  # eq. (16): G^T (G G^T)^{-1}  (A symmetric)
 
 
-def grasp_pinv_from_offsets(r) -> np.ndarray:
+def grasp_pinv_from_offsets(r) -> FloatArray:
     """``G^+`` of eq. (16) from the offsets, using the block structure of ``G G^T``.
 
     With ``cbar = mean r_i``, ``rho_i = r_i - cbar``: ``G = T(cbar) G_rho`` and
@@ -250,8 +251,8 @@ def grasp_pinv_from_offsets(r) -> np.ndarray:
     return out.reshape(6 * k, 6)
 
 
-def internal_force_projector(G: np.ndarray, G_pinv: np.ndarray | None = None, *,
-                             validate: bool = True) -> np.ndarray:
+def internal_force_projector(G: FloatArray, G_pinv: FloatArray | None = None, *,
+                             validate: bool = True) -> FloatArray:
     """``I - G^+ G`` (``6k x 6k``): orthogonal projector onto ``ker G`` (eq. 16).
 
     Args:
@@ -265,7 +266,7 @@ def internal_force_projector(G: np.ndarray, G_pinv: np.ndarray | None = None, *,
     return np.eye(n) - G_pinv @ G  # eq. (16): F_I = (I - G^+ G) F_e
 
 
-def decompose_wrenches(G: np.ndarray, F_e: np.ndarray, G_pinv: np.ndarray | None = None, *,
+def decompose_wrenches(G: FloatArray, F_e: FloatArray, G_pinv: FloatArray | None = None, *,
                        validate: bool = True):
     """Split stacked contact wrenches into the load wrench and internal forces.
 
@@ -289,8 +290,8 @@ def decompose_wrenches(G: np.ndarray, F_e: np.ndarray, G_pinv: np.ndarray | None
     return F_o, F_I
 
 
-def project_internal_force(G: np.ndarray, F_Id: np.ndarray, G_pinv: np.ndarray | None = None,
-                           *, validate: bool = True) -> np.ndarray:
+def project_internal_force(G: FloatArray, F_Id: FloatArray, G_pinv: FloatArray | None = None,
+                           *, validate: bool = True) -> FloatArray:
     """Closest (least-squares) internal force to a user's ``F_Id``: ``(I - G^+ G) F_Id``.
 
     The paper requires ``G F_{I,d} = 0`` (Section 2.3); this enforces it.
@@ -312,7 +313,7 @@ def project_internal_force(G: np.ndarray, F_Id: np.ndarray, G_pinv: np.ndarray |
     return F_Id - G_pinv @ (G @ F_Id)  # eq. (16): F_I in ker G
 
 
-def is_internal(G: np.ndarray, F_Id: np.ndarray, tol: float = 1e-9) -> bool:
+def is_internal(G: FloatArray, F_Id: FloatArray, tol: float = 1e-9) -> bool:
     """True if ``G F_Id = 0`` within ``tol`` (Section 2.3: ``G F_{I,d} = 0``).
 
     The test is ``|G F_Id|_inf <= tol * max(1, |F_Id|_inf)`` (relative for large

@@ -34,9 +34,11 @@ import math
 import numba
 import numpy as np
 
+from coop_drake.numerics.array_types import FloatArray
 from coop_drake.numerics.checks import check_finite
+from coop_drake.numerics.kernel_types import KernelDecorator
 
-_jit = numba.njit(cache=True, nogil=True)
+_jit: KernelDecorator = numba.njit(cache=True, nogil=True)
 
 __all__ = [
     "hat",
@@ -60,7 +62,7 @@ _I1 = np.array([1, 2, 0])
 _I2 = np.array([2, 0, 1])
 
 
-def _as_array(name: str, a, last_shape: tuple) -> np.ndarray:
+def _as_array(name: str, a, last_shape: tuple) -> FloatArray:
     a = np.asarray(a, dtype=float)
     n = len(last_shape)
     if a.ndim < n or a.shape[a.ndim - n:] != last_shape:
@@ -70,7 +72,7 @@ def _as_array(name: str, a, last_shape: tuple) -> np.ndarray:
     return a
 
 
-def _check_rotation(name: str, R: np.ndarray, tol: float) -> None:
+def _check_rotation(name: str, R: FloatArray, tol: float) -> None:
     check_finite(name, R)
     RtR = np.swapaxes(R, -1, -2) @ R
     if np.max(np.abs(RtR - np.eye(3)), initial=0.0) > tol:
@@ -87,7 +89,7 @@ for _k, _i, _j, _s in ((0, 1, 2, 1.0), (0, 2, 1, -1.0), (1, 2, 0, 1.0), (1, 0, 2
     _EPS_CROSS[3 * _i + _j, _k] = _s
 
 
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def cross(a: FloatArray, b: FloatArray) -> FloatArray:
     """Cross product of 3-vectors along the last axis (batched, broadcasting).
 
     Several times faster than ``np.cross`` on the small arrays of the control loop:
@@ -117,7 +119,7 @@ def _cross_stack(a, b):
     return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
 
 
-def hat(v: np.ndarray) -> np.ndarray:
+def hat(v: FloatArray) -> FloatArray:
     """Skew-symmetric matrix ``[v]x`` with ``[v]x u = v x u`` (batched).
 
     Args:
@@ -138,7 +140,7 @@ def hat(v: np.ndarray) -> np.ndarray:
     return S
 
 
-def quaternion_normalize(q: np.ndarray) -> np.ndarray:
+def quaternion_normalize(q: FloatArray) -> FloatArray:
     """Return ``q / |q|`` (batched).
 
     Raises:
@@ -152,8 +154,8 @@ def quaternion_normalize(q: np.ndarray) -> np.ndarray:
     return q / n
 
 
-def quaternion_to_rotation_matrix(q: np.ndarray, *, normalize: bool = False,
-                                  validate: bool = True, tol: float = 1e-6) -> np.ndarray:
+def quaternion_to_rotation_matrix(q: FloatArray, *, normalize: bool = False,
+                                  validate: bool = True, tol: float = 1e-6) -> FloatArray:
     """Rotation matrix of a quaternion ``(w, x, y, z)`` (batched).
 
     Args:
@@ -191,8 +193,8 @@ def _rotation_entries(w, x, y, z) -> tuple:
             2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y))
 
 
-def rotation_matrix_to_quaternion(R: np.ndarray, *, validate: bool = True,
-                                  tol: float = 1e-6) -> np.ndarray:
+def rotation_matrix_to_quaternion(R: FloatArray, *, validate: bool = True,
+                                  tol: float = 1e-6) -> FloatArray:
     """Unit quaternion ``(w, x, y, z)`` with ``w >= 0`` of a rotation matrix (batched).
 
     Uses Shepperd's method (the largest of ``w, x, y, z`` is computed from a
@@ -230,7 +232,7 @@ _SHEP0 = np.array([1.0, 1, 1, 1, 0, 0, 0, 0, 0, 0])
 _SHEP_IDX = np.array([[0, 4, 5, 6], [4, 1, 9, 8], [5, 9, 2, 7], [6, 8, 7, 3]])
 
 
-def _quat_batched(R: np.ndarray) -> np.ndarray:
+def _quat_batched(R: FloatArray) -> FloatArray:
     c = R.reshape(R.shape[:-2] + (9,)) @ _SHEP + _SHEP0
     cand = c[..., _SHEP_IDX]  # (..., 4 pivots, 4)
     idx = np.argmax(c[..., :4], axis=-1)
@@ -240,7 +242,7 @@ def _quat_batched(R: np.ndarray) -> np.ndarray:
     return q * scale
 
 
-def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def quaternion_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
     """Hamilton product ``a * b`` of ``(w, x, y, z)`` quaternions (batched).
 
     ``R(a * b) = R(a) R(b)``.
@@ -255,11 +257,11 @@ def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
                      aw * bz + ax * by - ay * bx + az * bw], axis=-1)
 
 
-def _theta(phi: np.ndarray) -> np.ndarray:
+def _theta(phi: FloatArray) -> FloatArray:
     return np.sqrt(np.sum(phi * phi, axis=-1))
 
 
-def rotation_exp(phi: np.ndarray, *, validate: bool = True) -> np.ndarray:
+def rotation_exp(phi: FloatArray, *, validate: bool = True) -> FloatArray:
     """Exponential map ``exp([phi]x)`` (Rodrigues), batched, series near 0.
 
     Args:
@@ -284,7 +286,7 @@ def rotation_exp(phi: np.ndarray, *, validate: bool = True) -> np.ndarray:
     return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
 
 
-def rotation_log(R: np.ndarray, *, validate: bool = True, tol: float = 1e-6) -> np.ndarray:
+def rotation_log(R: FloatArray, *, validate: bool = True, tol: float = 1e-6) -> FloatArray:
     """Logarithm map: rotation vector ``phi`` with ``exp([phi]x) = R``, ``|phi| <= pi``.
 
     Goes through a Shepperd quaternion and ``phi = 2 atan2(|v|, w) v/|v|``, which
@@ -305,7 +307,7 @@ def rotation_log(R: np.ndarray, *, validate: bool = True, tol: float = 1e-6) -> 
     return _quaternion_log(_quat_batched(R))
 
 
-def _quaternion_log(q: np.ndarray) -> np.ndarray:
+def _quaternion_log(q: FloatArray) -> FloatArray:
     """Rotation vector of unit quaternion(s) with ``w >= 0``."""
     w = q[..., 0]
     v = q[..., 1:]
@@ -317,7 +319,7 @@ def _quaternion_log(q: np.ndarray) -> np.ndarray:
     return f[..., None] * v
 
 
-def _jl_coefficients(th: np.ndarray):
+def _jl_coefficients(th: FloatArray):
     """(1 - cos th)/th^2 and (th - sin th)/th^3, with series near 0."""
     th2 = th * th
     small = th < _SMALL_ANGLE
@@ -329,7 +331,7 @@ def _jl_coefficients(th: np.ndarray):
     return a, b
 
 
-def left_jacobian(phi: np.ndarray, *, validate: bool = True) -> np.ndarray:
+def left_jacobian(phi: FloatArray, *, validate: bool = True) -> FloatArray:
     """Left Jacobian of SO(3), ``J_l(phi) = I + (1-cos)/th^2 K + (th-sin)/th^3 K^2``.
 
     ``d/dt exp(phi) exp(phi)^T = [J_l(phi) phi_dot]x``, ``K = [phi]x``.
@@ -349,7 +351,7 @@ def left_jacobian(phi: np.ndarray, *, validate: bool = True) -> np.ndarray:
     return np.eye(3) + a[..., None, None] * K + b[..., None, None] * (K @ K)
 
 
-def _jl_inverse_coefficient(th: np.ndarray) -> np.ndarray:
+def _jl_inverse_coefficient(th: FloatArray) -> FloatArray:
     """c(th) = 1/th^2 - (1 + cos th)/(2 th sin th), series near 0."""
     th2 = th * th
     small = th < _SMALL_ANGLE
@@ -359,7 +361,7 @@ def _jl_inverse_coefficient(th: np.ndarray) -> np.ndarray:
     return np.where(small, series, closed)
 
 
-def left_jacobian_inverse(phi: np.ndarray, *, validate: bool = True) -> np.ndarray:
+def left_jacobian_inverse(phi: FloatArray, *, validate: bool = True) -> FloatArray:
     """Inverse left Jacobian ``J_l^{-1}(phi) = I - K/2 + c(th) K^2``.
 
     ``c(th) = 1/th^2 - (1 + cos th)/(2 th sin th)`` (series near 0). Singular at
@@ -383,8 +385,8 @@ def left_jacobian_inverse(phi: np.ndarray, *, validate: bool = True) -> np.ndarr
     return np.eye(3) - 0.5 * K + c[..., None, None] * (K @ K)
 
 
-def orientation_error(R: np.ndarray, R_d: np.ndarray, *, validate: bool = True,
-                      tol: float = 1e-6) -> np.ndarray:
+def orientation_error(R: FloatArray, R_d: FloatArray, *, validate: bool = True,
+                      tol: float = 1e-6) -> FloatArray:
     """World-frame orientation error ``phi = log(R R_d^T)`` (batched).
 
     Args:
@@ -405,8 +407,8 @@ def orientation_error(R: np.ndarray, R_d: np.ndarray, *, validate: bool = True,
     return rotation_log(E, validate=False)
 
 
-def orientation_error_rate(phi: np.ndarray, omega: np.ndarray,
-                           omega_d_rotated: np.ndarray, *, validate: bool = True) -> np.ndarray:
+def orientation_error_rate(phi: FloatArray, omega: FloatArray,
+                           omega_d_rotated: FloatArray, *, validate: bool = True) -> FloatArray:
     """Time derivative of ``phi = log(R R_d^T)``: ``J_l^{-1}(phi) (omega - E omega_d)``.
 
     Args:
@@ -439,8 +441,8 @@ def orientation_error_rate(phi: np.ndarray, omega: np.ndarray,
     return u - 0.5 * pxu + c * (phi * d - th2 * u)
 
 
-def orientation_error_and_rate(R: np.ndarray, R_d: np.ndarray, omega: np.ndarray,
-                               omega_d: np.ndarray, *, validate: bool = True):
+def orientation_error_and_rate(R: FloatArray, R_d: FloatArray, omega: FloatArray,
+                               omega_d: FloatArray, *, validate: bool = True):
     """Convenience: ``(phi, phi_dot)`` from ``R, R_d, omega, omega_d`` (batched).
 
     Returns:

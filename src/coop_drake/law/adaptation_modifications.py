@@ -55,7 +55,9 @@ import numpy as np
 
 from coop_drake.dynamics.robot_parameters import BODY_PARAMETER_COUNT
 from coop_drake.errors import GainError, ParameterEstimateError
+from coop_drake.numerics.array_types import FloatArray
 from coop_drake.numerics.dense import jacobi_eigen
+from coop_drake.numerics.kernel_types import KernelDecorator
 
 __all__ = [
     "KEEP",
@@ -70,7 +72,7 @@ __all__ = [
     "modify_rates_kernel",
 ]
 
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_jit: KernelDecorator = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 #: The fraction of J̃ − ε·1 (in the matrix order) that one Euler step must keep.
 KEEP = 0.5
@@ -78,7 +80,7 @@ KEEP = 0.5
 TINY = 1e-30
 
 
-def body_pseudo_inertia_basis() -> np.ndarray:
+def body_pseudo_inertia_basis() -> FloatArray:
     """(10, 4, 4) E_i with J(π) = Σ π_i E_i for a body's ``[m, hx, hy, hz, Ixx, Iyy, Izz,
     Ixy, Ixz, Iyz]`` (inertia about the body origin): J = [[½tr(I)·1 − I, h], [hᵀ, m]]."""
     E = np.zeros((BODY_PARAMETER_COUNT, 4, 4))
@@ -92,12 +94,12 @@ def body_pseudo_inertia_basis() -> np.ndarray:
     return E
 
 
-def load_pseudo_inertia_basis() -> np.ndarray:
+def load_pseudo_inertia_basis() -> FloatArray:
     """(7, 4, 4) E_i for the load's ``[m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`` about its COM (h = 0)."""
     return body_pseudo_inertia_basis()[[0, 4, 5, 6, 7, 8, 9]]
 
 
-def pseudo_inertia(pi) -> np.ndarray:
+def pseudo_inertia(pi) -> FloatArray:
     """J(π) (4, 4) of a body's 10 parameters or of the load's 7."""
     pi = np.asarray(pi, dtype=float)
     E = body_pseudo_inertia_basis() if pi.size == BODY_PARAMETER_COUNT else load_pseudo_inertia_basis()
@@ -188,7 +190,7 @@ def dead_zone_factor(norm_rho, threshold, width):
     return x * x * (3.0 - 2.0 * x)
 
 
-def modify_rates_numpy(mod: AdaptationModifier, P, rates, s_r, s_o, w) -> np.ndarray:
+def modify_rates_numpy(mod: AdaptationModifier, P, rates, s_r, s_o, w) -> FloatArray:
     """The modified [Ṗ̂_r; Ṗ̂_o] (a new array) at P = [P̂_r; P̂_o] from the paper's ``rates``
     (eqs. 46–47), s_r = q̇ − v_r, s_o = ẋ − v_o and w = w_t; numpy only."""
     s = mod.settings
@@ -234,7 +236,7 @@ def modify_rates_numpy(mod: AdaptationModifier, P, rates, s_r, s_o, w) -> np.nda
     return out
 
 
-def _step_scale_numpy(distance, mu, h) -> np.ndarray:
+def _step_scale_numpy(distance, mu, h) -> FloatArray:
     """α = min(1, (1 − KEEP)·distance / (−h μ)) where μ < 0, else 1 (0 if distance ≤ 0)."""
     distance, mu = np.asarray(distance, float), np.asarray(mu, float)
     limited = mu < 0.0
@@ -450,7 +452,7 @@ class AdaptationModifier:
         self.scalar_zone = np.where(positive, settings.projection_zone, 0.0)
         self.frozen_index = np.array(frozen, dtype=np.int64)
 
-    def apply_numpy(self, P, rates, s_r, s_o, w) -> np.ndarray:
+    def apply_numpy(self, P, rates, s_r, s_o, w) -> FloatArray:
         """The modified rates (new array), numpy only (:func:`modify_rates_numpy`)."""
         return modify_rates_numpy(self, np.asarray(P, float), rates, np.asarray(s_r, float), np.asarray(s_o, float),
                                   float(w))

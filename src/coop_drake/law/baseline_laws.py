@@ -26,6 +26,7 @@ import numpy as np
 
 from coop_drake.geometry.grasp import skew
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix, rotation_log
+from coop_drake.numerics.array_types import FloatArray
 from coop_drake.trajectories.load_state_layout import (
     ACCELERATION,
     ANGULAR_ACCELERATION,
@@ -55,33 +56,33 @@ class BaselineLawOutput:
         w, rate: the weight and its rate, 1 and 0 (no weighting).
     """
 
-    tau: np.ndarray
-    e: np.ndarray
-    v_r: np.ndarray
-    s_r: np.ndarray
-    s_o: np.ndarray
-    parameter_rates: np.ndarray
-    state_rate: np.ndarray
+    tau: FloatArray
+    e: FloatArray
+    v_r: FloatArray
+    s_r: FloatArray
+    s_o: FloatArray
+    parameter_rates: FloatArray
+    state_rate: FloatArray
     w: float = 1.0
     rate: float = 0.0
 
 
-def desired_load_twist(desired: np.ndarray) -> np.ndarray:
+def desired_load_twist(desired: FloatArray) -> FloatArray:
     """(6,) ẋ_d = [v_d; ω_d] of a (19,) desired load state."""
     return np.concatenate((desired[VELOCITY], desired[ANGULAR_VELOCITY]))
 
 
-def pose_error(p: np.ndarray, R: np.ndarray, p_d: np.ndarray, R_d: np.ndarray) -> np.ndarray:
+def pose_error(p: FloatArray, R: FloatArray, p_d: FloatArray, R_d: FloatArray) -> FloatArray:
     """(6,) [p − p_d; log(R R_dᵀ)] of a frame (eq. 29's form)."""
     return np.concatenate((p - p_d, rotation_log(R @ R_d.T, validate=False)))
 
 
-def desired_rotation(desired: np.ndarray) -> np.ndarray:
+def desired_rotation(desired: FloatArray) -> FloatArray:
     """R_d (3, 3) of a (19,) desired load state (its quaternion must be a unit one)."""
     return quaternion_to_rotation_matrix(desired[QUATERNION], validate=False)
 
 
-def grasp_twist_map(r: np.ndarray) -> np.ndarray:
+def grasp_twist_map(r: FloatArray) -> FloatArray:
     """(6, 6) T with [v_t; ω] = T [v_L; ω]: the twist of a point at r from the load's
     COM, from the load's twist (v_t = v_L + ω × r); J_e = T J for a load Jacobian J."""
     T = np.eye(6)
@@ -89,42 +90,42 @@ def grasp_twist_map(r: np.ndarray) -> np.ndarray:
     return T
 
 
-def load_weight_wrenches(G_pinv: np.ndarray, mass: float, gravity: np.ndarray) -> np.ndarray:
+def load_weight_wrenches(G_pinv: FloatArray, mass: float, gravity: FloatArray) -> FloatArray:
     """(6k,) the grasp wrenches G⁺ [−m g; 0] that hold a load of mass m still (eq. 16
     with F_o the weight's opposite and no internal part)."""
     return G_pinv @ np.concatenate((-mass * np.asarray(gravity, float), np.zeros(3)))
 
 
-def internal_force_world(R_load: np.ndarray, F_Id_load: np.ndarray) -> np.ndarray:
+def internal_force_world(R_load: FloatArray, F_Id_load: FloatArray) -> FloatArray:
     """(6k,) F_I,d rotated from the load frame to the world ([R f; R η] per arm)."""
     F = np.asarray(F_Id_load, float).reshape(-1, 2, 3)
     return (F @ R_load.T).reshape(-1)
 
 
-def resolved_rate_velocity(J_pinv: np.ndarray, xdot_d: np.ndarray, e: np.ndarray, ik_gain: float,
-                           null_velocity: np.ndarray) -> np.ndarray:
+def resolved_rate_velocity(J_pinv: FloatArray, xdot_d: FloatArray, e: FloatArray, ik_gain: float,
+                           null_velocity: FloatArray) -> FloatArray:
     """q̇_d = J⁺ (ẋ_d − k_ik e) + null_velocity: one arm's resolved-rate IK step toward the
     desired load pose (e: the pose error of the load as the arm's posture q_d carries it;
     null_velocity: the null-space term μ P_J ∇H of eq. 33 at q_d, which keeps q_d near q_c)."""
     return J_pinv @ (xdot_d - ik_gain * e) + null_velocity
 
 
-def joint_pd_torque(q, qdot, q_d, qdot_d, K_p, K_d) -> np.ndarray:
+def joint_pd_torque(q, qdot, q_d, qdot_d, K_p, K_d) -> FloatArray:
     """K_p (q_d − q) + K_d (q̇_d − q̇) with diagonal gains (arrays of the joints' size)."""
     return K_p * (q_d - q) + K_d * (qdot_d - qdot)
 
 
-def impedance_wrench(e_tool: np.ndarray, twist_error: np.ndarray, K_x: np.ndarray, D_x: np.ndarray) -> np.ndarray:
+def impedance_wrench(e_tool: FloatArray, twist_error: FloatArray, K_x: FloatArray, D_x: FloatArray) -> FloatArray:
     """(6,) −K_x e − D_x (V − V_d): the spring-damper wrench on a tool (diagonal K_x, D_x)."""
     return -K_x * e_tool - D_x * twist_error
 
 
-def null_space_torque(J_e: np.ndarray, tau0: np.ndarray) -> np.ndarray:
+def null_space_torque(J_e: FloatArray, tau0: FloatArray) -> FloatArray:
     """(I − J_e⁺ J_e) τ_0: the part of τ_0 that exerts no wrench at the tool."""
     return tau0 - np.linalg.pinv(J_e) @ (J_e @ tau0)
 
 
-def integral_augmented_desired(desired: np.ndarray, z: np.ndarray, e: np.ndarray, K_I: float) -> np.ndarray:
+def integral_augmented_desired(desired: FloatArray, z: FloatArray, e: FloatArray, K_I: float) -> FloatArray:
     """The desired load state that puts an integral of the pose error into the law's v_o.
 
     With ẋ_d' = ẋ_d − K_I z and ẍ_d' = ẍ_d − K_I e (z = ∫e), eq. (34) becomes
@@ -140,7 +141,7 @@ def integral_augmented_desired(desired: np.ndarray, z: np.ndarray, e: np.ndarray
     return out
 
 
-def desired_tool_poses(desired: np.ndarray, grasp_offsets_load: np.ndarray, R_load_tool: np.ndarray):
+def desired_tool_poses(desired: FloatArray, grasp_offsets_load: FloatArray, R_load_tool: FloatArray):
     """Each tool's desired position (k, 3), orientation (k, 3, 3) and twist (k, 6) from the
     desired load state and the grasps (r_i^L: tool origin in the load frame; R_LT_i: tool
     orientation in the load frame): p_t = p_d + R_d r^L, R_t = R_d R_LT, V_t = [v_d + ω_d × R_d r^L; ω_d]."""

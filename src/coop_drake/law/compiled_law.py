@@ -52,6 +52,7 @@ from coop_drake.law.measurement_kernels import (
     _internal_force_kernel,
     _measure_kernel,
 )
+from coop_drake.numerics.array_types import FloatArray
 from coop_drake.numerics.kernel_cache import compile_kernels
 
 __all__ = ["CompiledArmSet", "CompiledControlLaw", "SingularJacobianError", "all_finite", "quaternion_norm_if_finite",
@@ -182,14 +183,14 @@ class CompiledMeasurement:
 
     __slots__ = ("buffer", "qdot", "_dims", "_views", "_diagnostics")
 
-    def __init__(self, buffer: np.ndarray, qdot: np.ndarray, k: int, m: int, B: int):
+    def __init__(self, buffer: FloatArray, qdot: FloatArray, k: int, m: int, B: int):
         self.buffer = buffer
         self.qdot = qdot
         self._dims = (k, m, B)
         self._views = None
         self._diagnostics = None
 
-    def _diagnostic(self, part: int) -> np.ndarray:
+    def _diagnostic(self, part: int) -> FloatArray:
         d = self._diagnostics
         if d is None:
             d = self._diagnostics = _diagnostics_kernel(self.buffer, *self._dims)
@@ -197,22 +198,22 @@ class CompiledMeasurement:
         return d[part * k: part * k + k] if part < 3 else d[3 * k:]
 
     @property
-    def null_space_residual(self) -> np.ndarray:
+    def null_space_residual(self) -> FloatArray:
         """(k,) ‖P_Ji ∇H_i‖ (Proposition 5)."""
         return self._diagnostic(0)
 
     @property
-    def jacobian_condition(self) -> np.ndarray:
+    def jacobian_condition(self) -> FloatArray:
         """(k,) condition number of each J_i (large: near a singular posture)."""
         return self._diagnostic(1)
 
     @property
-    def damping(self) -> np.ndarray:
+    def damping(self) -> FloatArray:
         """(k,) damped-least-squares damping in use (0: plain J⁺)."""
         return self._diagnostic(2)
 
     @property
-    def load_pose_disagreement(self) -> np.ndarray:
+    def load_pose_disagreement(self) -> FloatArray:
         """(2,) see :func:`coop_drake.law.reference_law.load_pose_disagreement`."""
         return self._diagnostic(3)
 
@@ -239,7 +240,7 @@ class CompiledLawOutput:
 
     __slots__ = ("buffer", "_slices", "w", "rate")
 
-    def __init__(self, buffer: np.ndarray, slices: dict, w: float, rate: float):
+    def __init__(self, buffer: FloatArray, slices: dict, w: float, rate: float):
         self.buffer = buffer
         self._slices = slices
         self.w = w

@@ -46,6 +46,7 @@ import numpy as np
 
 from coop_drake.errors import GainError
 from coop_drake.law.gains import as_matrix
+from coop_drake.numerics.array_types import FloatArray
 
 __all__ = [
     "EXPLICIT_STEP_BOUND",
@@ -79,7 +80,7 @@ def _positive(name: str, value, *, upper: float = math.inf) -> float:
     return value
 
 
-def _inertia_matrix(name: str, mass_matrix) -> tuple[np.ndarray, np.ndarray]:
+def _inertia_matrix(name: str, mass_matrix) -> tuple[FloatArray, np.ndarray]:
     """(M, L): a symmetric positive definite inertia matrix, checked, and its lower Cholesky factor."""
     M = np.asarray(mass_matrix, dtype=float)
     if M.ndim != 2 or M.shape[0] != M.shape[1] or M.shape[0] == 0:
@@ -115,7 +116,7 @@ def explicit_step_ratio(mass_matrix, damping, time_step: float, *, name: str = "
     return h * lam, int(np.argmax(np.abs(mode))), h * np.diag(K) * M_inv_diag
 
 
-def _largest_mode(L: np.ndarray, K: np.ndarray) -> tuple[float, np.ndarray]:
+def _largest_mode(L: FloatArray, K: FloatArray) -> tuple[float, np.ndarray]:
     """(λ_max(M⁻¹K), its eigenvector) for M = L Lᵀ: M⁻¹K is similar to L⁻¹ K L⁻ᵀ
     (symmetric), with the same eigenvalues and eigenvectors v = L⁻ᵀu."""
     A = np.linalg.solve(L, np.linalg.solve(L, K).T)
@@ -198,7 +199,7 @@ def damping_from_inertia(
     bandwidth: float = VELOCITY_BANDWIDTH,
     velocity_error: float = NOMINAL_VELOCITY_ERROR,
     effort_fraction: float = EFFORT_FRACTION,
-) -> np.ndarray:
+) -> FloatArray:
     """The diagonal of a damping gain (K_r or K_o of eq. 44) for inertia M and plant step h.
 
     K_j = min(I_j · min(c_h/h, ω_v), f_τ · τ_max,j / s_nom) with I_j = 1/(M⁻¹)_jj,
@@ -249,7 +250,7 @@ def damping_from_inertia(
     return K
 
 
-def load_inertia_bound(mass: float, rotational_inertia) -> np.ndarray:
+def load_inertia_bound(mass: float, rotational_inertia) -> FloatArray:
     """diag(m, m, m, I_min, I_min, I_min): the load's inertia for twists [v; ω], at any orientation.
 
     K_o of eq. (44) is a world-frame matrix while the load turns; with this isotropic

@@ -15,6 +15,7 @@ from coop_drake.errors import GainError
 from coop_drake.geometry.grasp import grasp_matrix
 from coop_drake.law.adaptation_modifications import AdaptationModifications
 from coop_drake.law.weighting import WeightingSchedule
+from coop_drake.numerics.array_types import FloatArray
 
 #: How :meth:`ControllerGains.build` names each field in its error messages unless
 #: told otherwise (``names=``; :func:`coop_drake.config.controller_config.make_gains`
@@ -37,13 +38,13 @@ DEFAULT_FIELD_NAMES = {
 }
 
 
-def _finite(name: str, x: np.ndarray) -> np.ndarray:
+def _finite(name: str, x: FloatArray) -> FloatArray:
     if not np.all(np.isfinite(x)):
         raise GainError(f"{name} contains NaN or Inf: {x}")
     return x
 
 
-def as_matrix(name: str, value, size: int, *, definite: str = "pd") -> np.ndarray:
+def as_matrix(name: str, value, size: int, *, definite: str = "pd") -> FloatArray:
     """Return ``value`` as a symmetric ``size x size`` matrix, checked.
 
     Args:
@@ -113,14 +114,14 @@ class ControllerGains:
     """
 
     gamma: float
-    mu: np.ndarray
-    K_r: np.ndarray
-    K_o: np.ndarray
-    adaptation_r: np.ndarray
-    adaptation_o: np.ndarray
-    K_f: np.ndarray
-    internal_force_load: np.ndarray
-    q_c: np.ndarray
+    mu: FloatArray
+    K_r: FloatArray
+    K_o: FloatArray
+    adaptation_r: FloatArray
+    adaptation_o: FloatArray
+    K_f: FloatArray
+    internal_force_load: FloatArray
+    q_c: FloatArray
     M_h: tuple
     weighting: WeightingSchedule
     singularity_threshold: float = 0.0
@@ -132,7 +133,7 @@ class ControllerGains:
         *,
         dofs: list[int],
         num_robot_parameters: int,
-        grasp_offsets_load: np.ndarray,
+        grasp_offsets_load: FloatArray,
         gamma: float,
         mu,
         K_r,

@@ -39,11 +39,11 @@ from coop_drake.law.layout import (
     MEASUREMENT,
     check_cached_layouts,
 )
-from coop_drake.numerics.kernel_types import F1, F2, I1, I2, f8, i8
+from coop_drake.numerics.kernel_types import F1, F2, I1, I2, KernelDecorator, f8, i8
 
 __all__ = ["LAW_KERNEL_SIGNATURES", "quaternion_norm_if_finite"]
 
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_jit: KernelDecorator = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 # The kernels' views of their buffers, generated from the layouts (coop_drake.law.layout).
 _measurement_views = MEASUREMENT.numba_views

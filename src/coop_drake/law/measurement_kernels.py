@@ -26,11 +26,11 @@ from coop_drake.dynamics.compiled_chain import fill_forward_kinematics
 from coop_drake.geometry.grasp import grasp_matrix_and_pinv_kernel, internal_force_kernel, wrenches_to_world_kernel
 from coop_drake.law.layout import LAYOUT_FINGERPRINTS, MEASUREMENT, check_cached_layouts
 from coop_drake.numerics.dense import cholesky_inverse_kernel, jacobi_eigen, min_eigenpair
-from coop_drake.numerics.kernel_types import F1, F2, F3, F4, I1, I2, f8, i8
+from coop_drake.numerics.kernel_types import F1, F2, F3, F4, I1, I2, KernelDecorator, f8, i8
 
 __all__ = ["MEASUREMENT_KERNEL_SIGNATURES"]
 
-_jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+_jit: KernelDecorator = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 # The kernels' views of their buffer, generated from the layout (coop_drake.law.layout).
 _measurement_views = MEASUREMENT.numba_views

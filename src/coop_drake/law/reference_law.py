@@ -51,6 +51,7 @@ from coop_drake.law.layout import (
     MEASUREMENT,
     PARAMETER_RATE_FIELDS,
 )
+from coop_drake.numerics.array_types import FloatArray
 from coop_drake.trajectories.load_state_layout import (
     ACCELERATION,
     ANGULAR_ACCELERATION,
@@ -84,13 +85,13 @@ class ArmLayout:
         for i, d in enumerate(self.dofs):
             self.M_h[i, :d, :d] = np.eye(d) if M_h is None else M_h[i]
 
-    def pad(self, x: np.ndarray) -> np.ndarray:
+    def pad(self, x: FloatArray) -> FloatArray:
         """(n,) stacked -> (k, m) padded with zeros."""
         out = np.zeros(self.k * self.m)
         out[self.index] = x
         return out.reshape(self.k, self.m)
 
-    def unpad(self, x: np.ndarray) -> np.ndarray:
+    def unpad(self, x: FloatArray) -> FloatArray:
         """(k, m) padded -> (n,) stacked."""
         return x.reshape(-1)[self.index]
 
@@ -106,12 +107,12 @@ class _ArmMeasurementProperties:
     __slots__ = ()
 
     @property
-    def jacobian_condition(self) -> np.ndarray:
+    def jacobian_condition(self) -> FloatArray:
         """(k,) condition number of each J_i (large: near a singular posture)."""
         return jacobian_condition(self.J, self.JJt)
 
     @property
-    def load_pose_disagreement(self) -> np.ndarray:
+    def load_pose_disagreement(self) -> FloatArray:
         """(2,) see :func:`load_pose_disagreement`."""
         return load_pose_disagreement(self)
 
@@ -192,7 +193,7 @@ class _ControlLawOutputProperties:
     __slots__ = ()
 
     @property
-    def parameter_rates(self) -> np.ndarray:
+    def parameter_rates(self) -> FloatArray:
         """[Ṗ_r; Ṗ_o], eqs. (46)–(47)."""
         return np.concatenate([getattr(self, name) for name in PARAMETER_RATE_FIELDS])
 
@@ -214,7 +215,7 @@ Attributes:
 )
 
 
-def load_reference(meas: ArmMeasurement, desired: np.ndarray, gamma: float):
+def load_reference(meas: ArmMeasurement, desired: FloatArray, gamma: float):
     """e (29), v_o (34) and v̇_o for the load, from the measurement and x_d.
 
     With E = R R_dᵀ, φ = log E and Ė = [ω − Eω_d]× E: φ̇ = J_l(φ)⁻¹(ω − Eω_d) and
@@ -287,7 +288,7 @@ def evaluate_control_law(meas, layout, t, desired, P_r, P_o, int_e_f, gains) -> 
     )
 
 
-def load_pose_disagreement(meas: ArmMeasurement) -> np.ndarray:
+def load_pose_disagreement(meas: ArmMeasurement) -> FloatArray:
     """[max_i ‖p_i − p_1‖ (m), max_i ∠(R_1ᵀR_i) (rad)]: how far the load poses that the
     arms' kinematics and grasps give (x = K_i(q_i), eq. 21) are from arm 1's. Zero
     for a rigid grasp (A1); a slipping grasp or a wrong grasp offset shows here."""
@@ -300,12 +301,12 @@ def load_pose_disagreement(meas: ArmMeasurement) -> np.ndarray:
     return np.array([dp, float(np.arctan2(sin, cos).max())])  # atan2: accurate near 0
 
 
-def internal_force_world(R_load: np.ndarray, F_load: np.ndarray) -> np.ndarray:
+def internal_force_world(R_load: FloatArray, F_load: FloatArray) -> FloatArray:
     """Rotates per-arm wrenches [f; η] (k, 6) from the load frame to the world (6k,)."""
     return (F_load.reshape(-1, 2, 3) @ R_load.T).reshape(-1)
 
 
-def internal_force_error(meas: ArmMeasurement, F_e: np.ndarray, gains):
+def internal_force_error(meas: ArmMeasurement, F_e: FloatArray, gains):
     """F_I = (I − G⁺G)F_e (eq. 16) and e_f = F_I − F_I,d, both (6k,)."""
     F_I = F_e - meas.G_pinv @ (meas.G @ F_e)
     return F_I, F_I - internal_force_world(meas.R_load, gains.internal_force_load)

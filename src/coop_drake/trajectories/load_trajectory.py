@@ -36,6 +36,7 @@ from coop_drake.geometry.rotation import (
     rotation_log,
     rotation_matrix_to_quaternion,
 )
+from coop_drake.numerics.array_types import FloatArray
 from coop_drake.trajectories.load_state_layout import (
     ACCELERATION,
     ANGULAR_ACCELERATION,
@@ -85,7 +86,7 @@ def quintic(tau: float) -> tuple[float, float, float]:
             60.0 * tau * (1.0 + tau * (-3.0 + 2.0 * tau)))
 
 
-def _as_vec3(name: str, v) -> np.ndarray:
+def _as_vec3(name: str, v) -> FloatArray:
     v = np.asarray(v, dtype=float)
     if v.shape != (3,):
         raise ValueError(f"{name} must have shape (3,); got {v.shape}")
@@ -94,7 +95,7 @@ def _as_vec3(name: str, v) -> np.ndarray:
     return v.copy()
 
 
-def _as_unit(name: str, v) -> np.ndarray:
+def _as_unit(name: str, v) -> FloatArray:
     v = _as_vec3(name, v)
     n = np.linalg.norm(v)
     if n < 1e-12:
@@ -102,7 +103,7 @@ def _as_unit(name: str, v) -> np.ndarray:
     return v / n
 
 
-def _as_quaternion(name: str, rot) -> np.ndarray:
+def _as_quaternion(name: str, rot) -> FloatArray:
     """Unit quaternion (w >= 0) from a (3, 3) rotation matrix or a (4,) quaternion."""
     rot = np.asarray(rot, dtype=float)
     if not np.all(np.isfinite(rot)):
@@ -122,7 +123,7 @@ def _as_quaternion(name: str, rot) -> np.ndarray:
                      f"(w, x, y, z); got shape {rot.shape}")
 
 
-def _right_mult_columns(q0: np.ndarray) -> np.ndarray:
+def _right_mult_columns(q0: FloatArray) -> FloatArray:
     """``M`` with ``M @ a = a * q0`` (Hamilton product) for any quaternion ``a``."""
     return quaternion_multiply(np.eye(4), q0).T
 
@@ -141,25 +142,25 @@ class LoadState:
         alpha: ``(3,)`` angular acceleration.
     """
 
-    p: np.ndarray
-    R: np.ndarray
-    quaternion: np.ndarray
-    v: np.ndarray
-    omega: np.ndarray
-    a: np.ndarray
-    alpha: np.ndarray
+    p: FloatArray
+    R: FloatArray
+    quaternion: FloatArray
+    v: FloatArray
+    omega: FloatArray
+    a: FloatArray
+    alpha: FloatArray
 
     @property
-    def twist(self) -> np.ndarray:
+    def twist(self) -> FloatArray:
         """``xdot_d = [v; omega]`` (6,)."""
         return np.concatenate([self.v, self.omega])
 
     @property
-    def acceleration(self) -> np.ndarray:
+    def acceleration(self) -> FloatArray:
         """``xddot_d = [a; alpha]`` (6,)."""
         return np.concatenate([self.a, self.alpha])
 
-    def to_vector(self) -> np.ndarray:
+    def to_vector(self) -> FloatArray:
         """The desired load state vector ``[p, quaternion, v, omega, a, alpha]`` (19,)."""
         return np.concatenate([getattr(self, _LOAD_STATE_ATTRIBUTE[name]) for name in DESIRED_LOAD_STATE.names])
 
@@ -179,22 +180,22 @@ class LoadTrajectory:
 
     duration: float = math.inf
 
-    def _fill(self, t: float, out: np.ndarray) -> None:  # pragma: no cover - abstract
+    def _fill(self, t: float, out: FloatArray) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def initial_pose(self) -> tuple[np.ndarray, np.ndarray]:
+    def initial_pose(self) -> tuple[FloatArray, np.ndarray]:
         """``(p, quaternion)`` at ``t = 0``."""
         x = self.evaluate_vector(0.0)
         return x[POSITION].copy(), x[QUATERNION].copy()
 
-    def final_pose(self) -> tuple[np.ndarray, np.ndarray]:
+    def final_pose(self) -> tuple[FloatArray, np.ndarray]:
         """``(p, quaternion)`` at ``t = duration`` (raises for endless trajectories)."""
         if not math.isfinite(self.duration):
             raise ValueError("trajectory has infinite duration; no final pose")
         x = self.evaluate_vector(self.duration)
         return x[POSITION].copy(), x[QUATERNION].copy()
 
-    def evaluate_vector(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
+    def evaluate_vector(self, t: float, out: FloatArray | None = None) -> FloatArray:
         """The desired load state vector (19,) at ``t`` (written into ``out`` if given). Cheap: hot path."""
         if out is None:
             out = np.empty(STATE_SIZE)
@@ -296,7 +297,7 @@ class PointToPoint(LoadTrajectory):
         self._scalars = tuple(x.tolist() for x in (self._p0, self._dp, self._m_c, self._m_s, self._phi))
 
     @property
-    def rotation_vector(self) -> np.ndarray:
+    def rotation_vector(self) -> FloatArray:
         """``(3,)`` the world-frame rotation vector ``phi`` the move turns through (rad)."""
         return self._phi.copy()
 
@@ -318,7 +319,7 @@ class PointToPoint(LoadTrajectory):
         )
 
 
-def _turn_vector(geodesic: np.ndarray, turn, R0: np.ndarray, R_goal: np.ndarray) -> np.ndarray:
+def _turn_vector(geodesic: FloatArray, turn, R0: FloatArray, R_goal: FloatArray) -> FloatArray:
     """The rotation vector ``phi`` of :class:`PointToPoint`'s path ``R(s) = exp(s phi) R0``.
 
     ``geodesic`` (``log(R_goal R0^T)``) when no ``turn`` is given or when it is
