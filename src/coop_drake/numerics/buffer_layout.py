@@ -56,12 +56,12 @@ Imports numpy and numba only.
 
 from __future__ import annotations
 
+import builtins
 import collections
 import keyword
 import math
 import operator
 import zlib
-import builtins
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
 

@@ -9,8 +9,8 @@ run it into a cache folder (``COOP_DRAKE_CACHE_DIR``) for the same effect.
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
 import time
+from collections.abc import Sequence
 
 from coop_drake.numerics.kernel_cache import precompile
 
