@@ -32,7 +32,10 @@ from coop_drake.numerics.array_types import ArrayLike, FloatArray
 from coop_drake.numerics.checks import check_finite
 from coop_drake.numerics.dense import cholesky_inverse_kernel, solve
 from coop_drake.numerics.kernel_cache import compile_kernels
-from coop_drake.numerics.kernel_types import F1, F2
+from coop_drake.numerics.kernel_types import F1, F2, KernelDecorator
+
+_jit: KernelDecorator = numba.njit(cache=True, nogil=True)
+_jit_gil: KernelDecorator = numba.njit(cache=True)
 
 __all__ = [
     "decompose_wrenches_kernel",
@@ -122,13 +125,14 @@ def grasp_block(r: ArrayLike) -> FloatArray:
     r = np.asarray(r, dtype=float)
     if r.shape != (3,):
         raise ValueError(f"r must have shape (3,); got {r.shape}")
-    return grasp_blocks(r)[0]
+    T: FloatArray = grasp_blocks(r)[0]
+    return T
 
 
 _G_TEMPLATES: dict[int, tuple[FloatArray, FloatArray]] = {}
 
 
-def _g_template(k: int):
+def _g_template(k: int) -> tuple[FloatArray, FloatArray]:
     """Identity blocks of ``G`` (flat, ``(36 k,)``) and the ``(3 k, 36 k)`` 0/+-1 tensor
     with ``r.ravel() @ T`` = the ``Omega(r_i)`` blocks of eq. (9), flattened."""
     t = _G_TEMPLATES.get(k)
@@ -143,7 +147,7 @@ def _g_template(k: int):
     return t
 
 
-def grasp_matrix(r, *, validate: bool = True) -> FloatArray:
+def grasp_matrix(r: ArrayLike, *, validate: bool = True) -> FloatArray:
     """Grasp matrix ``G = [T_1 ... T_k]`` of eq. (9).
 
     Built as ``template + r.ravel() @ T`` with constant 0/+-1 tensors (exact: every
@@ -178,7 +182,7 @@ def grasp_matrix(r, *, validate: bool = True) -> FloatArray:
     return G.reshape(6, 6 * k)
 
 
-def grasp_gram(r) -> FloatArray:
+def grasp_gram(r: ArrayLike) -> FloatArray:
     """``G G^T = sum_i T_i T_i^T`` in closed form from the offsets (``(6, 6)``)."""
     r = _as_offsets(r)
     k = r.shape[0]
@@ -219,7 +223,7 @@ def grasp_pinv(G: FloatArray, *, validate: bool = True, rcond: float = 1e-10) ->
     return solve(A, G).T  # eq. (16): G^T (G G^T)^{-1}  (A symmetric)
 
 
-def grasp_pinv_from_offsets(r) -> FloatArray:
+def grasp_pinv_from_offsets(r: ArrayLike) -> FloatArray:
     """``G^+`` of eq. (16) from the offsets, using the block structure of ``G G^T``.
 
     With ``cbar = mean r_i``, ``rho_i = r_i - cbar``: ``G = T(cbar) G_rho`` and
@@ -267,7 +271,7 @@ def internal_force_projector(G: FloatArray, G_pinv: FloatArray | None = None, *,
 
 
 def decompose_wrenches(G: FloatArray, F_e: FloatArray, G_pinv: FloatArray | None = None, *,
-                       validate: bool = True):
+                       validate: bool = True) -> tuple[FloatArray, FloatArray]:
     """Split stacked contact wrenches into the load wrench and internal forces.
 
     Args:
@@ -337,8 +341,8 @@ def is_internal(G: FloatArray, F_Id: FloatArray, tol: float = 1e-9) -> bool:
 # Compiled kernels (no validation; used by coop_drake.law.compiled_law and
 # coop_drake.systems.internal_force, tested against the functions above).
 # --------------------------------------------------------------------------------------
-@numba.njit(cache=True, nogil=True)
-def grasp_matrix_and_pinv_kernel(r, G, G_pinv):
+@_jit
+def grasp_matrix_and_pinv_kernel(r: FloatArray, G: FloatArray, G_pinv: FloatArray) -> bool:
     """Writes G = [T_1 … T_k], T_i = [[I, 0], [Ω(r_i), I]] (eq. 9) and G⁺ = Gᵀ(GGᵀ)⁻¹
     (eq. 16) for offsets r (k, 3) into G (6, 6k) and G_pinv (6k, 6); returns False if
     G Gᵀ is not positive definite (only for non-finite r: G Gᵀ ≥ k I)."""
@@ -373,8 +377,8 @@ def grasp_matrix_and_pinv_kernel(r, G, G_pinv):
     return True
 
 
-@numba.njit(cache=True, nogil=True)
-def wrenches_to_world_kernel(R, F_load, out):
+@_jit
+def wrenches_to_world_kernel(R: FloatArray, F_load: FloatArray, out: FloatArray) -> None:
     """out (6k,) = per-arm wrenches [f; η] (k, 6) rotated from the load frame by R
     (the compiled twin of :func:`coop_drake.law.reference_law.internal_force_world`)."""
     for i in range(F_load.shape[0]):
@@ -384,8 +388,9 @@ def wrenches_to_world_kernel(R, F_load, out):
                     + R[a, 2] * F_load[i, 3 * h + 2]
 
 
-@numba.njit(cache=True, nogil=True)
-def internal_force_kernel(G, G_pinv, F_e, F_Id, F_o, F_I, e_f):
+@_jit
+def internal_force_kernel(G: FloatArray, G_pinv: FloatArray, F_e: FloatArray, F_Id: FloatArray,
+                          F_o: FloatArray, F_I: FloatArray, e_f: FloatArray) -> None:
     """F_o = G F_e (eq. 13), F_I = F_e − G⁺F_o (eq. 16) and e_f = F_I − F_I,d (F_Id in
     the world), written into F_o (6,), F_I and e_f (6k,)."""
     n = F_e.shape[0]
@@ -406,8 +411,10 @@ def internal_force_kernel(G, G_pinv, F_e, F_Id, F_o, F_I, e_f):
 QUATERNION_OK, QUATERNION_NOT_FINITE, QUATERNION_ZERO = 0, 1, 2
 
 
-@numba.njit(cache=True)
-def decompose_wrenches_kernel(F_e, x, r_load, F_Id_load, F_I, F_o, e_f):
+@_jit_gil
+def decompose_wrenches_kernel(F_e: FloatArray, x: FloatArray, r_load: FloatArray,
+                              F_Id_load: FloatArray, F_I: FloatArray, F_o: FloatArray,
+                              e_f: FloatArray) -> int:
     """F_o = G F_e (13), F_I = (I − G⁺G) F_e (16), e_f = F_I − R F_I,d.
 
     G (eq. 9) has the offsets r_i = R r_i,load rotated with the load, R from the

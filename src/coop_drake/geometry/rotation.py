@@ -30,11 +30,12 @@ numpy ones.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
 
-from coop_drake.numerics.array_types import FloatArray
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
 from coop_drake.numerics.checks import check_finite
 from coop_drake.numerics.kernel_types import KernelDecorator
 
@@ -62,14 +63,14 @@ _I1 = np.array([1, 2, 0])
 _I2 = np.array([2, 0, 1])
 
 
-def _as_array(name: str, a, last_shape: tuple) -> FloatArray:
-    a = np.asarray(a, dtype=float)
+def _as_array(name: str, a: ArrayLike, last_shape: tuple[int, ...]) -> FloatArray:
+    arr: FloatArray = np.asarray(a, dtype=float)
     n = len(last_shape)
-    if a.ndim < n or a.shape[a.ndim - n:] != last_shape:
+    if arr.ndim < n or arr.shape[arr.ndim - n:] != last_shape:
         raise ValueError(
             f"{name} must have shape {last_shape} or (..., {', '.join(map(str, last_shape))}); "
-            f"got {a.shape}")
-    return a
+            f"got {arr.shape}")
+    return arr
 
 
 def _check_rotation(name: str, R: FloatArray, tol: float) -> None:
@@ -112,11 +113,12 @@ def cross(a: FloatArray, b: FloatArray) -> FloatArray:
     return _cross_stack(a, b)
 
 
-def _cross_stack(a, b):
+def _cross_stack(a: FloatArray, b: FloatArray) -> FloatArray:
     """Reference component-wise cross product (also used for non-float / non-finite input)."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
-    return np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+    out: FloatArray = np.stack((a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0), axis=-1)
+    return out
 
 
 def hat(v: FloatArray) -> FloatArray:
@@ -148,7 +150,7 @@ def quaternion_normalize(q: FloatArray) -> FloatArray:
     """
     q = _as_array("q", q, (4,))
     check_finite("q", q)
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
+    n: FloatArray = np.linalg.norm(q, axis=-1, keepdims=True)
     if np.any(n < 1e-12):
         raise ValueError("q has (near) zero norm; cannot normalise")
     return q / n
@@ -185,7 +187,7 @@ def quaternion_to_rotation_matrix(q: FloatArray, *, normalize: bool = False,
         q.shape[:-1] + (3, 3))
 
 
-def _rotation_entries(w, x, y, z) -> tuple:
+def _rotation_entries(w: Any, x: Any, y: Any, z: Any) -> tuple[Any, ...]:
     """The 9 entries of R(q), row by row, for a unit quaternion (w, x, y, z) given as four
     floats or four arrays of one shape."""
     return (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
@@ -236,9 +238,9 @@ def _quat_batched(R: FloatArray) -> FloatArray:
     c = R.reshape(R.shape[:-2] + (9,)) @ _SHEP + _SHEP0
     cand = c[..., _SHEP_IDX]  # (..., 4 pivots, 4)
     idx = np.argmax(c[..., :4], axis=-1)
-    q = np.take_along_axis(cand, idx[..., None, None], axis=-2)[..., 0, :]
+    q: FloatArray = np.take_along_axis(cand, idx[..., None, None], axis=-2)[..., 0, :]
     # normalise and make w >= 0 in one scale
-    scale = np.where(q[..., :1] < 0.0, -1.0, 1.0) / np.sqrt(np.sum(q * q, axis=-1, keepdims=True))
+    scale: FloatArray = np.where(q[..., :1] < 0.0, -1.0, 1.0) / np.sqrt(np.sum(q * q, axis=-1, keepdims=True))
     return q * scale
 
 
@@ -258,7 +260,8 @@ def quaternion_multiply(a: FloatArray, b: FloatArray) -> FloatArray:
 
 
 def _theta(phi: FloatArray) -> FloatArray:
-    return np.sqrt(np.sum(phi * phi, axis=-1))
+    th: FloatArray = np.sqrt(np.sum(phi * phi, axis=-1))
+    return th
 
 
 def rotation_exp(phi: FloatArray, *, validate: bool = True) -> FloatArray:
@@ -319,7 +322,7 @@ def _quaternion_log(q: FloatArray) -> FloatArray:
     return f[..., None] * v
 
 
-def _jl_coefficients(th: FloatArray):
+def _jl_coefficients(th: FloatArray) -> tuple[FloatArray, FloatArray]:
     """(1 - cos th)/th^2 and (th - sin th)/th^3, with series near 0."""
     th2 = th * th
     small = th < _SMALL_ANGLE
@@ -427,22 +430,23 @@ def orientation_error_rate(phi: FloatArray, omega: FloatArray,
         check_finite("omega", omega)
         check_finite("omega_d_rotated", omega_d_rotated)
     phi = np.asarray(phi, dtype=float)
-    u = np.asarray(omega, dtype=float) - omega_d_rotated
+    u: FloatArray = np.asarray(omega, dtype=float) - omega_d_rotated
     if validate:
         phi = _as_array("phi", phi, (3,))
         check_finite("phi", phi)
         if np.any(_theta(phi) >= 2 * np.pi - 1e-9):
             raise ValueError("phi has norm >= 2*pi; J_l^{-1} is singular there")
     # J_l^{-1} u = u - (phi x u)/2 + c (phi (phi . u) - th^2 u), batched.
-    th2 = np.sum(phi * phi, axis=-1, keepdims=True)
+    th2: FloatArray = np.sum(phi * phi, axis=-1, keepdims=True)
     c = _jl_inverse_coefficient(np.sqrt(th2[..., 0]))[..., None]
-    pxu = phi[..., _I1] * u[..., _I2] - phi[..., _I2] * u[..., _I1]
-    d = np.sum(phi * u, axis=-1, keepdims=True)
+    pxu: FloatArray = phi[..., _I1] * u[..., _I2] - phi[..., _I2] * u[..., _I1]
+    d: FloatArray = np.sum(phi * u, axis=-1, keepdims=True)
     return u - 0.5 * pxu + c * (phi * d - th2 * u)
 
 
 def orientation_error_and_rate(R: FloatArray, R_d: FloatArray, omega: FloatArray,
-                               omega_d: FloatArray, *, validate: bool = True):
+                               omega_d: FloatArray, *, validate: bool = True
+                               ) -> tuple[FloatArray, FloatArray]:
     """Convenience: ``(phi, phi_dot)`` from ``R, R_d, omega, omega_d`` (batched).
 
     Returns:
@@ -474,7 +478,7 @@ def orientation_error_and_rate(R: FloatArray, R_d: FloatArray, omega: FloatArray
 # numpy functions above, which are the reference they are tested against.
 # --------------------------------------------------------------------------------------
 @_jit
-def quaternion_from_rotation_kernel(R):
+def quaternion_from_rotation_kernel(R: FloatArray) -> tuple[float, float, float, float]:
     """Shepperd's method on one 3x3 rotation (array, no validation); returns (w, x, y, z)
     with w >= 0. Compiled: also called from the kernels of coop_drake.law.compiled_law."""
     r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
@@ -499,7 +503,7 @@ def quaternion_from_rotation_kernel(R):
 
 
 @_jit
-def rotation_log_kernel(R):
+def rotation_log_kernel(R: FloatArray) -> tuple[float, float, float]:
     """Rotation vector (x, y, z) of one 3x3 rotation (array, no validation), through its
     quaternion; compiled (see :func:`quaternion_from_rotation_kernel`)."""
     w, x, y, z = quaternion_from_rotation_kernel(R)
@@ -509,7 +513,8 @@ def rotation_log_kernel(R):
 
 
 @_jit
-def left_jacobian_inverse_apply_kernel(px, py, pz, ux, uy, uz):
+def left_jacobian_inverse_apply_kernel(px: float, py: float, pz: float, ux: float, uy: float,
+                                       uz: float) -> tuple[float, float, float]:
     """J_l^{-1}(phi) u = u - (phi x u)/2 + c(th) phi x (phi x u) for one rotation vector
     and one 3-vector given as scalars; returns 3 floats (compiled, no validation)."""
     th2 = px * px + py * py + pz * pz
@@ -527,7 +532,8 @@ def left_jacobian_inverse_apply_kernel(px, py, pz, ux, uy, uz):
 
 
 @_jit
-def rotation_from_unit_quaternion_kernel(w, x, y, z, out):
+def rotation_from_unit_quaternion_kernel(w: float, x: float, y: float, z: float,
+                                         out: FloatArray) -> None:
     """Writes R(q) of a unit quaternion (w, x, y, z) into the 3x3 ``out`` (compiled,
     no validation or normalisation)."""
     out[0, 0] = 1 - 2 * (y * y + z * z)
