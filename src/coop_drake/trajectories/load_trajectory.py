@@ -25,7 +25,10 @@ from __future__ import annotations
 
 import bisect
 import math
+from collections import abc
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -36,7 +39,7 @@ from coop_drake.geometry.rotation import (
     rotation_log,
     rotation_matrix_to_quaternion,
 )
-from coop_drake.numerics.array_types import FloatArray
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
 from coop_drake.trajectories.load_state_layout import (
     ACCELERATION,
     ANGULAR_ACCELERATION,
@@ -86,26 +89,27 @@ def quintic(tau: float) -> tuple[float, float, float]:
             60.0 * tau * (1.0 + tau * (-3.0 + 2.0 * tau)))
 
 
-def _as_vec3(name: str, v) -> FloatArray:
-    v = np.asarray(v, dtype=float)
-    if v.shape != (3,):
-        raise ValueError(f"{name} must have shape (3,); got {v.shape}")
-    if not np.all(np.isfinite(v)):
+def _as_vec3(name: str, v: ArrayLike) -> FloatArray:
+    a: FloatArray = np.asarray(v, dtype=float)
+    if a.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,); got {a.shape}")
+    if not np.all(np.isfinite(a)):
         raise ValueError(f"{name} contains NaN or Inf")
-    return v.copy()
+    return a.copy()
 
 
-def _as_unit(name: str, v) -> FloatArray:
-    v = _as_vec3(name, v)
-    n = np.linalg.norm(v)
+def _as_unit(name: str, v: ArrayLike) -> FloatArray:
+    u = _as_vec3(name, v)
+    n = np.linalg.norm(u)
     if n < 1e-12:
         raise ValueError(f"{name} must be non-zero")
-    return v / n
+    unit: FloatArray = u / n
+    return unit
 
 
-def _as_quaternion(name: str, rot) -> FloatArray:
+def _as_quaternion(name: str, rotation: ArrayLike) -> FloatArray:
     """Unit quaternion (w >= 0) from a (3, 3) rotation matrix or a (4,) quaternion."""
-    rot = np.asarray(rot, dtype=float)
+    rot: FloatArray = np.asarray(rotation, dtype=float)
     if not np.all(np.isfinite(rot)):
         raise ValueError(f"{name} contains NaN or Inf")
     if rot.shape == (3, 3):
@@ -117,7 +121,7 @@ def _as_quaternion(name: str, rot) -> FloatArray:
         n = np.linalg.norm(rot)
         if abs(n - 1.0) > 1e-6:
             raise ValueError(f"{name} is not a unit quaternion (norm {n})")
-        q = rot / n
+        q: FloatArray = rot / n
         return q if q[0] >= 0 else -q
     raise ValueError(f"{name} must be a (3, 3) rotation matrix or a (4,) quaternion "
                      f"(w, x, y, z); got shape {rot.shape}")
@@ -183,12 +187,12 @@ class LoadTrajectory:
     def _fill(self, t: float, out: FloatArray) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def initial_pose(self) -> tuple[FloatArray, np.ndarray]:
+    def initial_pose(self) -> tuple[FloatArray, FloatArray]:
         """``(p, quaternion)`` at ``t = 0``."""
         x = self.evaluate_vector(0.0)
         return x[POSITION].copy(), x[QUATERNION].copy()
 
-    def final_pose(self) -> tuple[FloatArray, np.ndarray]:
+    def final_pose(self) -> tuple[FloatArray, FloatArray]:
         """``(p, quaternion)`` at ``t = duration`` (raises for endless trajectories)."""
         if not math.isfinite(self.duration):
             raise ValueError("trajectory has infinite duration; no final pose")
@@ -206,7 +210,7 @@ class LoadTrajectory:
         """The :class:`LoadState` at ``t``."""
         x = self.evaluate_vector(t)
         parts = {_LOAD_STATE_ATTRIBUTE[name]: view.copy() for name,
-                 view in DESIRED_LOAD_STATE.views(x)._asdict().items()}
+                 view in zip(DESIRED_LOAD_STATE.names, DESIRED_LOAD_STATE.views(x))}
         return LoadState(R=quaternion_to_rotation_matrix(parts["quaternion"], validate=False), **parts)
 
     __call__ = evaluate
@@ -221,7 +225,7 @@ class Hold(LoadTrajectory):
         duration: segment length (for :class:`Sequence`); ``inf`` by default.
     """
 
-    def __init__(self, position, rotation, duration: float = math.inf):
+    def __init__(self, position: ArrayLike, rotation: ArrayLike, duration: float = math.inf) -> None:
         if not duration >= 0:
             raise ValueError(f"duration must be >= 0; got {duration}")
         self.duration = float(duration)
@@ -229,7 +233,7 @@ class Hold(LoadTrajectory):
         self._x[POSITION] = _as_vec3("position", position)
         self._x[QUATERNION] = _as_quaternion("rotation", rotation)
 
-    def _fill(self, t, out):
+    def _fill(self, t: float, out: FloatArray) -> None:
         out[:] = self._x
 
 
@@ -268,7 +272,8 @@ class PointToPoint(LoadTrajectory):
             ``exp(rotation_vector) R0``.
     """
 
-    def __init__(self, p0, R0, p_goal, R_goal, duration: float, *, rotation_vector=None):
+    def __init__(self, p0: ArrayLike, R0: ArrayLike, p_goal: ArrayLike, R_goal: ArrayLike | None, duration: float,
+                 *, rotation_vector: ArrayLike | None = None) -> None:
         duration = float(duration)
         if not (math.isfinite(duration) and duration > 0):
             raise ValueError(f"duration must be finite and > 0; got {duration}")
@@ -294,14 +299,15 @@ class PointToPoint(LoadTrajectory):
         self._m_s = M[:, 1:] @ axis
         # The same numbers as Python floats: _fill runs once per plant step, and scalar
         # arithmetic with one array assignment costs a fraction of six small numpy ops.
-        self._scalars = tuple(x.tolist() for x in (self._p0, self._dp, self._m_c, self._m_s, self._phi))
+        self._scalars: tuple[Any, ...] = tuple(
+            x.tolist() for x in (self._p0, self._dp, self._m_c, self._m_s, self._phi))
 
     @property
     def rotation_vector(self) -> FloatArray:
         """``(3,)`` the world-frame rotation vector ``phi`` the move turns through (rad)."""
         return self._phi.copy()
 
-    def _fill(self, t, out):
+    def _fill(self, t: float, out: FloatArray) -> None:
         T = self.duration
         s, ds, dds = quintic(t / T)
         ds /= T
@@ -319,7 +325,7 @@ class PointToPoint(LoadTrajectory):
         )
 
 
-def _turn_vector(geodesic: FloatArray, turn, R0: FloatArray, R_goal: FloatArray) -> FloatArray:
+def _turn_vector(geodesic: FloatArray, turn: FloatArray | None, R0: FloatArray, R_goal: FloatArray) -> FloatArray:
     """The rotation vector ``phi`` of :class:`PointToPoint`'s path ``R(s) = exp(s phi) R0``.
 
     ``geodesic`` (``log(R_goal R0^T)``) when no ``turn`` is given or when it is
@@ -375,10 +381,11 @@ class Periodic(LoadTrajectory):
         duration: ``inf`` (default) or finite ``>= 2 T_r``: ramp out and hold.
     """
 
-    def __init__(self, centre, R0, amplitude: float, period: float, shape: str = "circle", *,
-                 plane_axes=((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)), wobble_axis=(0.0, 0.0, 1.0),
+    def __init__(self, centre: ArrayLike, R0: ArrayLike, amplitude: float, period: float, shape: str = "circle", *,
+                 plane_axes: tuple[ArrayLike, ArrayLike] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
+                 wobble_axis: ArrayLike = (0.0, 0.0, 1.0),
                  wobble_amplitude: float = 0.0, wobble_period: float | None = None,
-                 ramp_time: float | None = None, duration: float = math.inf):
+                 ramp_time: float | None = None, duration: float = math.inf) -> None:
         if shape not in ("circle", "figure_eight"):
             raise ValueError(f"shape must be 'circle' or 'figure_eight'; got {shape!r}")
         for name, val in (("amplitude", amplitude), ("wobble_amplitude", wobble_amplitude)):
@@ -414,10 +421,10 @@ class Periodic(LoadTrajectory):
         self._m_c = M[:, 0].copy()
         self._m_s = M[:, 1:] @ self._axis
 
-    def _ramp(self, t):
+    def _ramp(self, t: float) -> tuple[float, float, float]:
         return _ramp_in_out(t, self._Tr, self.duration)
 
-    def _fill(self, t, out):
+    def _fill(self, t: float, out: FloatArray) -> None:
         b, db, ddb = self._ramp(t)
         A, Om = self._A, self._Om
         if self.shape == "circle":
@@ -490,8 +497,8 @@ class Multisine(LoadTrajectory):
         duration: ``D >= 2 T_r`` (finite).
     """
 
-    def __init__(self, p0, R0, position_amplitudes, rotation_amplitudes, period: float, harmonics, *,
-                 ramp_time: float, duration: float):
+    def __init__(self, p0: ArrayLike, R0: ArrayLike, position_amplitudes: ArrayLike, rotation_amplitudes: ArrayLike,
+                 period: float, harmonics: abc.Sequence[ArrayLike], *, ramp_time: float, duration: float) -> None:
         amplitudes = np.concatenate((_as_vec3("position_amplitudes", position_amplitudes),
                                      _as_vec3("rotation_amplitudes", rotation_amplitudes)))
         if np.any(amplitudes < 0):
@@ -503,7 +510,8 @@ class Multisine(LoadTrajectory):
             raise ValueError(f"duration must be >= 2 * ramp_time = {2 * ramp_time}; got {duration}")
         if len(harmonics) != 6:
             raise ValueError(f"harmonics needs one list per coordinate (6); got {len(harmonics)}")
-        self._terms = []  # per coordinate: (amplitudes, angular frequencies, phases)
+        # per coordinate: (amplitudes, angular frequencies, phases)
+        self._terms: list[tuple[FloatArray, FloatArray, FloatArray]] = []
         Om = 2 * math.pi / period
         for j, h in enumerate(harmonics):
             h = np.asarray(h, dtype=float).reshape(-1)
@@ -517,7 +525,7 @@ class Multisine(LoadTrajectory):
         self._p0 = _as_vec3("p0", p0)
         self._q0 = _as_quaternion("R0", R0)
 
-    def _coordinates(self, t):
+    def _coordinates(self, t: float) -> FloatArray:
         """(6, 3): x_j, x_j', x_j'' of the six coordinates."""
         b, db, ddb = _ramp_in_out(t, self._Tr, self.duration)
         out = np.zeros((6, 3))
@@ -529,7 +537,7 @@ class Multisine(LoadTrajectory):
             out[j] = (b * f, db * f + b * df, ddb * f + 2 * db * df + b * ddf)
         return out
 
-    def _fill(self, t, out):
+    def _fill(self, t: float, out: FloatArray) -> None:
         x = self._coordinates(t)
         out[POSITION] = self._p0 + x[:3, 0]
         out[VELOCITY] = x[:3, 1]
@@ -563,11 +571,13 @@ class Sequence(LoadTrajectory):
         tol: junction tolerance.
     """
 
-    def __init__(self, segments, tol: float = 1e-6):
+    def __init__(self, segments: Iterable[LoadTrajectory], tol: float = 1e-6) -> None:
         segments = list(segments)
         if not segments or not all(isinstance(s, LoadTrajectory) for s in segments):
             raise ValueError("segments must be a non-empty list of LoadTrajectory")
-        starts, signs, t = [], [], 0.0
+        starts: list[float] = []
+        signs: list[float] = []
+        t = 0.0
         for i, seg in enumerate(segments):
             if i < len(segments) - 1 and not math.isfinite(seg.duration):
                 raise ValueError(f"segments[{i}] has infinite duration but is not last")
@@ -591,7 +601,7 @@ class Sequence(LoadTrajectory):
         self._signs = signs
         self.duration = t
 
-    def _fill(self, t, out):
+    def _fill(self, t: float, out: FloatArray) -> None:
         i = max(0, bisect.bisect_right(self._starts, t) - 1)
         self.segments[i]._fill(t - self._starts[i], out)
         if self._signs[i] < 0:
