@@ -24,6 +24,7 @@ import dataclasses
 import enum
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +32,7 @@ from coop_drake.dynamics.arm_set_state import ArmSetState
 from coop_drake.dynamics.robot_parameters import ArmParameterLayout, RobotParameterLayout
 from coop_drake.dynamics.spatial_algebra import motion_transform, spatial_inertia_matrix
 from coop_drake.geometry.rotation import hat
-from coop_drake.numerics.array_types import FloatArray
+from coop_drake.numerics.array_types import ArrayLike, FloatArray, IntArray
 from coop_drake.numerics.checks import finite_vector
 
 __all__ = [
@@ -118,13 +119,13 @@ class ArmChain:
     """
 
     name: str
-    body_names: tuple
-    body_indices: tuple
-    joint_names: tuple
-    parent: FloatArray
-    joint_type: FloatArray
+    body_names: tuple[str, ...]
+    body_indices: tuple[int, ...]
+    joint_names: tuple[str, ...]
+    parent: IntArray
+    joint_type: IntArray
     axis: FloatArray
-    q_index: FloatArray
+    q_index: IntArray
     X_PF: FloatArray
     X_CM: FloatArray
     X_WBase: FloatArray
@@ -134,13 +135,14 @@ class ArmChain:
     n: int
     b: int
     gravity: FloatArray
-    position_names: tuple
-    armature: FloatArray = None
-    friction: FloatArray = None
-    armature_joints: tuple = ()
-    friction_joints: tuple = ()
+    position_names: tuple[str, ...]
+    # None: zeros; __post_init__ sets an (n,) float array
+    armature: FloatArray = None  # type: ignore[assignment]  # the declared type is the attribute's after __post_init__
+    friction: FloatArray = None  # type: ignore[assignment]  # likewise
+    armature_joints: tuple[int, ...] = ()
+    friction_joints: tuple[int, ...] = ()
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         for name in ("armature", "friction"):
             value = getattr(self, name)
             value = np.zeros(self.n) if value is None else np.array(value, dtype=float).reshape(-1)
@@ -157,9 +159,9 @@ class ArmChain:
         """The arm's block of P_r: its bodies, then its armature and friction joints."""
         return ArmParameterLayout(self.body_names, self.position_names, self.armature_joints, self.friction_joints)
 
-    def ancestors(self, k: int) -> list:
+    def ancestors(self, k: int) -> list[int]:
         """Indices of body ``k`` and its ancestors in the arm (excluding the base)."""
-        out = []
+        out: list[int] = []
         while k >= 0:
             out.append(k)
             k = int(self.parent[k])
@@ -177,7 +179,7 @@ def true_parameters(chain: ArmChain) -> FloatArray:
                            chain.friction[list(chain.friction_joints)]))
 
 
-def parameters_to_inertias(pi) -> list:
+def parameters_to_inertias(pi: ArrayLike) -> list[tuple[float, FloatArray, FloatArray]]:
     """Convert a stacked parameter vector to physical quantities per body.
 
     Args:
@@ -189,13 +191,13 @@ def parameters_to_inertias(pi) -> list:
     Raises:
         ValueError: size not a multiple of 10, non-finite entries, mass <= 0.
     """
-    pi = np.asarray(pi, dtype=float)
-    if pi.ndim != 1 or pi.size % 10 != 0:
-        raise ValueError(f"parameter vector size must be a multiple of 10, got shape {pi.shape}")
-    if not np.all(np.isfinite(pi)):
+    params: FloatArray = np.asarray(pi, dtype=float)
+    if params.ndim != 1 or params.size % 10 != 0:
+        raise ValueError(f"parameter vector size must be a multiple of 10, got shape {params.shape}")
+    if not np.all(np.isfinite(params)):
         raise ValueError("parameter vector contains NaN or infinite entries")
-    out = []
-    for k, p in enumerate(pi.reshape(-1, 10)):
+    out: list[tuple[float, FloatArray, FloatArray]] = []
+    for k, p in enumerate(params.reshape(-1, 10)):
         m = p[0]
         if m <= 0:
             raise ValueError(f"body {k}: mass must be positive, got {m}")
@@ -206,7 +208,7 @@ def parameters_to_inertias(pi) -> list:
     return out
 
 
-def inertias_to_parameters(inertias: Sequence) -> FloatArray:
+def inertias_to_parameters(inertias: Sequence[tuple[float, ArrayLike, ArrayLike]]) -> FloatArray:
     """Inverse of :func:`parameters_to_inertias`.
 
     Args:
@@ -215,10 +217,10 @@ def inertias_to_parameters(inertias: Sequence) -> FloatArray:
     Returns:
         ``(10 b,)`` parameter vector.
     """
-    out = []
-    for k, (m, c, Ic) in enumerate(inertias):
-        c = np.asarray(c, dtype=float)
-        Ic = np.asarray(Ic, dtype=float)
+    out: list[list[Any]] = []
+    for k, (m, com, I_com) in enumerate(inertias):
+        c: FloatArray = np.asarray(com, dtype=float)
+        Ic: FloatArray = np.asarray(I_com, dtype=float)
         if c.shape != (3,) or Ic.shape != (3, 3):
             raise ValueError(f"body {k}: com must have shape (3,) and inertia (3, 3)")
         Io = Ic + m * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
@@ -242,7 +244,7 @@ class ArmSet:
     world (identity pose, zero inertia), slot ``s >= 1`` is body ``s - 1``.
     """
 
-    def __init__(self, chains: Sequence[ArmChain]):
+    def __init__(self, chains: Sequence[ArmChain]) -> None:
         chains = list(chains)
         if not chains:
             raise ValueError("ArmSet needs at least one ArmChain")
@@ -277,7 +279,9 @@ class ArmSet:
         tool = np.zeros(k, dtype=int)
         sel = np.zeros((k, B, self.n_max))
         depth = np.zeros((k, B), dtype=int)
-        pi_idx, body_param_idx, tau_idx = [], [], np.zeros(self.n, dtype=int)
+        pi_idx: list[int] = []
+        body_param_idx: list[int] = []
+        tau_idx = np.zeros(self.n, dtype=int)
         for i, c in enumerate(chains):
             tool[i] = c.tool + 1
             for bb in range(c.b):
@@ -375,11 +379,11 @@ class ArmSet:
         """Stacked true parameters of all arms, size ``n_params`` (see :func:`true_parameters`)."""
         return np.concatenate([true_parameters(c) for c in self.chains])
 
-    def split_dofs(self, x) -> list:
+    def split_dofs(self, x: FloatArray) -> list[FloatArray]:
         """Split a stacked joint-space vector into per-arm pieces."""
         return [x[sl] for sl in self.dof_slices]
 
-    def kinematics(self, q, qdot) -> ArmSetState:
+    def kinematics(self, q: ArrayLike, qdot: ArrayLike) -> ArmSetState:
         """Evaluate all state-dependent quantities at ``(q, qdot)``.
 
         Args:

@@ -15,12 +15,13 @@ inside the kernels; what is returned to Python callers is documented per functio
 from __future__ import annotations
 
 import math
+from typing import TypeAlias
 
 import numba
 import numpy as np
 
-from coop_drake.dynamics.arm_chain import JointType
-from coop_drake.numerics.array_types import FloatArray
+from coop_drake.dynamics.arm_chain import ArmSet, JointType
+from coop_drake.numerics.array_types import ArrayLike, FloatArray, IntArray
 from coop_drake.numerics.checks import finite_vector
 from coop_drake.numerics.kernel_cache import compile_kernels
 from coop_drake.numerics.kernel_types import F1, KernelDecorator
@@ -30,16 +31,20 @@ __all__ = ["CompiledArmSet", "all_finite", "checked_vector", "fill_forward_kinem
 
 _jit: KernelDecorator = numba.njit(cache=True, nogil=True, error_model="numpy")
 
+#: (R, p, S, dS/dt, V) of every body (see :func:`forward_kinematics`).
+Kinematics: TypeAlias = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+
 
 @_jit
-def _cross_into(a0, a1, a2, b0, b1, b2, out, o):
+def _cross_into(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float, out: FloatArray,
+                o: int) -> None:
     out[o] = a1 * b2 - a2 * b1
     out[o + 1] = a2 * b0 - a0 * b2
     out[o + 2] = a0 * b1 - a1 * b0
 
 
 @_jit
-def _motion_cross(V, m, out):
+def _motion_cross(V: FloatArray, m: FloatArray, out: FloatArray) -> None:
     """out = V × m for angular-first spatial motion vectors (crm)."""
     w0, w1, w2, v0, v1, v2 = V[0], V[1], V[2], V[3], V[4], V[5]
     m0, m1, m2, m3, m4, m5 = m[0], m[1], m[2], m[3], m[4], m[5]
@@ -52,7 +57,7 @@ def _motion_cross(V, m, out):
 
 
 @_jit
-def _to_body(R, p, V, out):
+def _to_body(R: FloatArray, p: FloatArray, V: FloatArray, out: FloatArray) -> None:
     """Body-frame motion vector X⁻¹V: ω_B = Rᵀω, v_B = Rᵀ(v_O + ω × p)."""
     w0, w1, w2 = V[0], V[1], V[2]
     u0 = V[3] + w1 * p[2] - w2 * p[1]
@@ -64,7 +69,7 @@ def _to_body(R, p, V, out):
 
 
 @_jit
-def _inertia_times(pi, o, z, out):
+def _inertia_times(pi: FloatArray, o: int, z: FloatArray, out: FloatArray) -> None:
     """out = I(π) z, the body-frame spatial inertia with parameters π[o:o+10]
     ([m, h, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]) times an angular-first motion vector."""
     m = pi[o]
@@ -80,7 +85,7 @@ def _inertia_times(pi, o, z, out):
 
 
 @_jit
-def _add_force_cross(V, f, scale, out):
+def _add_force_cross(V: FloatArray, f: FloatArray, scale: float, out: FloatArray) -> None:
     """out += scale · (V ×* f) (crf, angular first: [ω × n + v × f; ω × f])."""
     w0, w1, w2, v0, v1, v2 = V[0], V[1], V[2], V[3], V[4], V[5]
     n0, n1, n2, f0, f1, f2 = f[0], f[1], f[2], f[3], f[4], f[5]
@@ -93,7 +98,7 @@ def _add_force_cross(V, f, scale, out):
 
 
 @_jit
-def _add_bilinear_coefficients(x, z, scale, out, o):
+def _add_bilinear_coefficients(x: FloatArray, z: FloatArray, scale: float, out: FloatArray, o: int) -> None:
     """out[o:o+10] += scale · φ(x, z), where x·I(π)z = φ(x, z)·π (φ symmetric)."""
     xw0, xw1, xw2, xv0, xv1, xv2 = x[0], x[1], x[2], x[3], x[4], x[5]
     zw0, zw1, zw2, zv0, zv1, zv2 = z[0], z[1], z[2], z[3], z[4], z[5]
@@ -111,7 +116,8 @@ def _add_bilinear_coefficients(x, z, scale, out, o):
 
 
 @_jit
-def forward_kinematics(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx):
+def forward_kinematics(q: FloatArray, qd: FloatArray, nbody: IntArray, parent: IntArray, jtype: IntArray,
+                       axis: FloatArray, X_PF: FloatArray, X_MC: FloatArray, qidx: IntArray) -> Kinematics:
     """World poses R (k, B, 3, 3), p (k, B, 3) of every body; S, dS/dt and body
     velocities V (k, B, 6), angular-first world-origin Pluecker coordinates."""
     k, B = parent.shape
@@ -125,7 +131,9 @@ def forward_kinematics(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx):
 
 
 @_jit
-def fill_forward_kinematics(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, R, p, S, Sdot, V):
+def fill_forward_kinematics(q: FloatArray, qd: FloatArray, nbody: IntArray, parent: IntArray, jtype: IntArray,
+                            axis: FloatArray, X_PF: FloatArray, X_MC: FloatArray, qidx: IntArray, R: FloatArray,
+                            p: FloatArray, S: FloatArray, Sdot: FloatArray, V: FloatArray) -> None:
     """:func:`forward_kinematics` into zeroed arrays."""
     k = parent.shape[0]
     RF = np.empty((3, 3))
@@ -198,7 +206,10 @@ def fill_forward_kinematics(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx,
 
 
 @_jit
-def regressor_products(nbody, parent, qidx, pofs, joint_params, R, p, S, Sdot, V, qd, v, a, P_hat, s, gravity):
+def regressor_products(nbody: IntArray, parent: IntArray, qidx: IntArray, pofs: IntArray, joint_params: IntArray,
+                       R: FloatArray, p: FloatArray, S: FloatArray, Sdot: FloatArray, V: FloatArray, qd: FloatArray,
+                       v: FloatArray, a: FloatArray, P_hat: FloatArray, s: FloatArray,
+                       gravity: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Y_r(q, q̇, v, a) P̂ and Y_r(q, q̇, v, a)ᵀ s without forming Y_r (eq. 17).
 
     ``pofs[i]`` is where arm i's body parameters start in P̂ (10 per body);
@@ -307,7 +318,7 @@ class CompiledArmSet:
         arm_set: the :class:`coop_drake.dynamics.arm_chain.ArmSet` to compile.
     """
 
-    def __init__(self, arm_set):
+    def __init__(self, arm_set: ArmSet) -> None:
         chains = arm_set.chains
         k = len(chains)
         B = max(c.b for c in chains)
@@ -340,7 +351,7 @@ class CompiledArmSet:
             self.qidx[i, :b] = np.where(c.q_index >= 0, c.q_index + self.qoff[i], -1)
         self.gravity = np.asarray(arm_set.gravity, dtype=float).copy()
 
-    def kinematics(self, q, qdot):
+    def kinematics(self, q: ArrayLike, qdot: ArrayLike) -> Kinematics:
         """(R, p, S, dS/dt, V) of every body at (q, q̇): world poses (k, B, 3, 3), (k, B, 3);
         joint motion subspaces, their rates and body velocities (k, B, 6), angular first,
         world-origin Pluecker coordinates."""
@@ -349,7 +360,8 @@ class CompiledArmSet:
         return forward_kinematics(q, qdot, self.nbody, self.parent, self.jtype, self.axis, self.X_PF, self.X_MC,
                                    self.qidx)
 
-    def dynamics_products(self, q, qdot, v, a, P_hat, s, kinematics=None):
+    def dynamics_products(self, q: ArrayLike, qdot: ArrayLike, v: ArrayLike, a: ArrayLike, P_hat: ArrayLike,
+                          s: ArrayLike, kinematics: Kinematics | None = None) -> tuple[FloatArray, FloatArray]:
         """(Y_r P̂, Y_rᵀ s) with Y_r = Y_r(q, q̇, v, a) of eq. (17), the Christoffel form
         (as :meth:`coop_drake.dynamics.arm_chain.ArmSetState.dynamics_products`).
 
@@ -366,7 +378,7 @@ class CompiledArmSet:
             checked_vector("s", s, self.n), self.gravity)
 
 
-def checked_vector(name: str, x, size: int) -> FloatArray:
+def checked_vector(name: str, x: ArrayLike, size: int) -> FloatArray:
     """x as a contiguous float64 (size,) array with finite entries; otherwise the
     ValueError of :func:`coop_drake.numerics.checks.finite_vector`, naming ``name``."""
     if type(x) is np.ndarray and x.dtype == _F64 and x.shape == (size,) and x.flags.c_contiguous \
@@ -379,7 +391,7 @@ _F64 = np.dtype(np.float64)
 
 
 @_jit
-def all_finite(x):
+def all_finite(x: FloatArray) -> bool:
     """True if no entry of the float vector x is NaN or infinite (compiled: ~0.1 µs)."""
     for v in x:
         if not math.isfinite(v):

@@ -24,6 +24,7 @@ import numpy as np
 
 from coop_drake.dynamics.arm_chain import parameters_to_inertias
 from coop_drake.dynamics.load_regressor import load_inertia_from_parameters
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
 
 __all__ = [
     "TRIANGLE_TOLERANCE",
@@ -38,7 +39,7 @@ __all__ = [
 TRIANGLE_TOLERANCE = 1e-10
 
 
-def rotational_inertia_violation(I_com) -> str:
+def rotational_inertia_violation(I_com: FloatArray) -> str:
     """Why a rotational inertia about the COM is not a rigid body's ('' if it is one).
 
     Args:
@@ -59,7 +60,7 @@ def rotational_inertia_violation(I_com) -> str:
     return ""
 
 
-def body_parameter_violation(body_parameters, massless: bool = False) -> str:
+def body_parameter_violation(body_parameters: ArrayLike, massless: bool = False) -> str:
     """Why an arm body's 10 inertial parameters are not a rigid body's ('' if they are one).
 
     Args:
@@ -83,7 +84,8 @@ def body_parameter_violation(body_parameters, massless: bool = False) -> str:
     return rotational_inertia_violation(I_com)
 
 
-def robot_parameter_violations(robot_parameters, massless=None) -> list[tuple[int, str]]:
+def robot_parameter_violations(robot_parameters: ArrayLike,
+                               massless: ArrayLike | None = None) -> list[tuple[int, str]]:
     """The bodies of a stacked P_r (10 per body) that are not rigid bodies.
 
     Args:
@@ -97,7 +99,7 @@ def robot_parameter_violations(robot_parameters, massless=None) -> list[tuple[in
     """
     bodies = np.asarray(robot_parameters, dtype=float).reshape(-1, 10)
     allowed = np.zeros(len(bodies), dtype=bool) if massless is None else np.asarray(massless, dtype=bool)
-    violations = []
+    violations: list[tuple[int, str]] = []
     for j, (p, zero_ok) in enumerate(zip(bodies, allowed)):
         reason = body_parameter_violation(p, massless=bool(zero_ok))
         if reason:
@@ -105,7 +107,7 @@ def robot_parameter_violations(robot_parameters, massless=None) -> list[tuple[in
     return violations
 
 
-def load_parameter_violation(load_parameters) -> str:
+def load_parameter_violation(load_parameters: ArrayLike) -> str:
     """Why the load's 7 parameters ``[m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`` (about its COM)
     are not a rigid body's ('' if they are one): see :func:`body_parameter_violation`."""
     p = np.asarray(load_parameters, dtype=float)

@@ -29,11 +29,12 @@ declares a nonzero value, ``all`` — every joint, ``none`` — no joint.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 
-from coop_drake.numerics.array_types import FloatArray
+from coop_drake.numerics.array_types import ArrayLike, FloatArray, IntArray
 from coop_drake.numerics.buffer_layout import BufferLayout
 
 __all__ = [
@@ -70,7 +71,7 @@ ARM_PARAMETERS = BufferLayout("arm_parameters", (
 JOINT_TERM_RULES = ("auto", "all", "none")
 
 
-def checked_joint_term_rule(what: str, rule) -> str:
+def checked_joint_term_rule(what: str, rule: Any) -> str:
     """``rule`` if it is one of :data:`JOINT_TERM_RULES`.
 
     Raises:
@@ -81,7 +82,7 @@ def checked_joint_term_rule(what: str, rule) -> str:
     return rule
 
 
-def modelled_joints(rule: str, model_values, what: str = "joint term") -> tuple:
+def modelled_joints(rule: str, model_values: ArrayLike, what: str = "joint term") -> tuple[int, ...]:
     """The joints (indices into the arm's joint order) that get a parameter under ``rule``.
 
     Args:
@@ -100,7 +101,7 @@ def modelled_joints(rule: str, model_values, what: str = "joint term") -> tuple:
     return tuple(range(values.size)) if rule == "all" else ()
 
 
-def _joint_indices(name: str, joints, n: int) -> tuple:
+def _joint_indices(name: str, joints: Iterable[Any], n: int) -> tuple[int, ...]:
     out = tuple(int(j) for j in joints)
     if any(b <= a for a, b in zip(out, out[1:])) or any(not 0 <= j < n for j in out):
         raise ValueError(f"{name} must be increasing joint indices in [0, {n}), got {list(out)}")
@@ -123,12 +124,13 @@ class ArmParameterLayout:
         ValueError: joint indices out of range or not increasing.
     """
 
-    body_names: tuple
-    joint_names: tuple
-    armature_joints: tuple = ()
-    friction_joints: tuple = ()
+    # Sequences as given; tuples after __post_init__.
+    body_names: Sequence[str]
+    joint_names: Sequence[str]
+    armature_joints: Sequence[int] = ()
+    friction_joints: Sequence[int] = ()
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         n = len(self.joint_names)
         object.__setattr__(self, "body_names", tuple(self.body_names))
         object.__setattr__(self, "joint_names", tuple(self.joint_names))
@@ -136,7 +138,7 @@ class ArmParameterLayout:
         object.__setattr__(self, "friction_joints", _joint_indices("friction_joints", self.friction_joints, n))
 
     @property
-    def dimensions(self) -> dict:
+    def dimensions(self) -> dict[str, int]:
         """The dimensions of :data:`ARM_PARAMETERS` for this arm."""
         return {"b": len(self.body_names), "n_a": len(self.armature_joints), "n_f": len(self.friction_joints)}
 
@@ -155,40 +157,41 @@ class ArmParameterLayout:
         """10 b + n_a + n_f."""
         return ARM_PARAMETERS.size(**self.dimensions)
 
-    def slices(self) -> dict:
+    def slices(self) -> dict[str, slice]:
         """``{"bodies", "armature", "friction"}`` → slice of the arm's block."""
         return ARM_PARAMETERS.slices(**self.dimensions)
 
-    def kinds(self) -> FloatArray:
+    def kinds(self) -> IntArray:
         """(size,) the index in :data:`PARAMETER_KINDS` of each entry."""
         return np.concatenate((np.tile(_BODY_KINDS, self.num_bodies),
                                np.full(len(self.armature_joints), 3), np.full(len(self.friction_joints), 4)))
 
-    def alternating_index(self) -> FloatArray:
+    def alternating_index(self) -> IntArray:
         """(size,) for each entry, the index of its body among the bodies, or of its joint
         among the armature (friction) joints: the position whose parity alternates the
         sign of the initial estimate errors."""
         return np.concatenate((np.repeat(np.arange(self.num_bodies), BODY_PARAMETER_COUNT),
                                np.arange(len(self.armature_joints)), np.arange(len(self.friction_joints))))
 
-    def labels(self) -> tuple:
+    def labels(self) -> tuple[str, ...]:
         """One label per entry: ``<body>.<m|hx|…|Iyz>``, ``<joint>.armature``, ``<joint>.friction``."""
         return (tuple(f"{b}.{p}" for b in self.body_names for p in BODY_PARAMETER_NAMES)
                 + tuple(f"{self.joint_names[j]}.armature" for j in self.armature_joints)
                 + tuple(f"{self.joint_names[j]}.friction" for j in self.friction_joints))
 
-    def split(self, pi) -> dict:
+    def split(self, pi: ArrayLike) -> dict[str, FloatArray]:
         """The arm's parameter vector as ``{"bodies": (b, 10), "armature": (n_a,),
         "friction": (n_f,)}`` views.
 
         Raises:
             ValueError: ``pi`` is not a vector of :attr:`size` entries.
         """
-        pi = np.asarray(pi, dtype=float)
-        if pi.shape != (self.size,):
+        p: FloatArray = np.asarray(pi, dtype=float)
+        if p.shape != (self.size,):
             raise ValueError(f"the arm's parameter vector must have {self.size} entries "
-                             f"({self.description()}), got shape {pi.shape}")
-        return ARM_PARAMETERS.views(np.ascontiguousarray(pi), **self.dimensions)._asdict()
+                             f"({self.description()}), got shape {p.shape}")
+        # the fields of the views' named tuple (BufferLayout.views types it as a tuple)
+        return dict(zip(ARM_PARAMETERS.names, ARM_PARAMETERS.views(np.ascontiguousarray(p), **self.dimensions)))
 
     def description(self) -> str:
         """E.g. ``"10 per body for 8 bodies, 7 armatures, 0 frictions"``."""
@@ -219,10 +222,10 @@ class RobotParameterLayout:
         """True if any arm has armature or friction parameters."""
         return any(a.has_joint_terms for a in self.arms)
 
-    def joint_parameter_index(self) -> FloatArray:
+    def joint_parameter_index(self) -> IntArray:
         """(2, n) int64: for each stacked joint, the index in P_r of its armature (row 0)
         and of its friction (row 1) parameter, −1 where it has none (n = Σ n_i)."""
-        out = []
+        out: list[IntArray] = []
         for a, sl in zip(self.arms, self.arm_slices):
             index = np.full((2, len(a.joint_names)), -1, dtype=np.int64)
             block = a.slices()
@@ -231,11 +234,11 @@ class RobotParameterLayout:
             out.append(index)
         return np.concatenate(out, axis=1) if out else np.zeros((2, 0), dtype=np.int64)
 
-    def kinds(self) -> FloatArray:
+    def kinds(self) -> IntArray:
         """(s_r,) the index in :data:`PARAMETER_KINDS` of each entry."""
         return np.concatenate([a.kinds() for a in self.arms])
 
-    def labels(self, arm_names: Sequence[str] | None = None) -> tuple:
+    def labels(self, arm_names: Sequence[str] | None = None) -> tuple[str, ...]:
         """One label per entry of P_r, ``<arm>/<label of ArmParameterLayout.labels>``
         (arms named ``arm<i>`` unless ``arm_names`` is given)."""
         names = [f"arm{i}" for i in range(len(self.arms))] if arm_names is None else list(arm_names)

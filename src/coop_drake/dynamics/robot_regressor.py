@@ -15,7 +15,7 @@ against, are in :mod:`coop_drake.plant.drake_reference`.
 from __future__ import annotations
 
 from coop_drake.dynamics.arm_set_state import ArmSetState
-from coop_drake.numerics.array_types import FloatArray
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
 
 __all__ = [
     "robot_regressor",
@@ -24,7 +24,7 @@ __all__ = [
 ]
 
 
-def robot_regressor(state: ArmSetState, v, a) -> FloatArray:
+def robot_regressor(state: ArmSetState, v: ArrayLike, a: ArrayLike) -> FloatArray:
     """Block-diagonal ``Y_r(q, qdot, v, a)`` of all arms (eqs. (3), (17)).
 
     Args:
@@ -38,12 +38,13 @@ def robot_regressor(state: ArmSetState, v, a) -> FloatArray:
     return state.regressor(v, a)
 
 
-def regressor_products(state: ArmSetState, v, a, P_hat, s):
+def regressor_products(state: ArmSetState, v: ArrayLike, a: ArrayLike, P_hat: ArrayLike,
+                       s: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """``(Y_r P_hat, Y_r^T s)`` without forming ``Y_r`` (used by (44) and (46))."""
     return state.dynamics_products(v, a, P_hat, s)
 
 
-def robot_dynamics(state: ArmSetState, v, a, P) -> FloatArray:
+def robot_dynamics(state: ArmSetState, v: ArrayLike, a: ArrayLike, P: ArrayLike) -> FloatArray:
     """``Y_r(q, qdot, v, a) P`` (``= D a + C v + G_r + B v`` when ``P`` is the true ``P_r``)."""
     return state.inverse_dynamics(v, a, P)
 

@@ -92,7 +92,8 @@ def _body_regressor_tensor() -> FloatArray:
     E = np.stack([spatial_inertia_matrix(e) for e in np.eye(10)])  # (10, 6, 6)
 
     def EX(x: FloatArray) -> FloatArray:  # 6 x 10 matrix with columns E_p x
-        return np.einsum("pij,j->ip", E, x)
+        M: FloatArray = np.einsum("pij,j->ip", E, x)
+        return M
 
     T = np.zeros((42, 60))
     for a in range(6):

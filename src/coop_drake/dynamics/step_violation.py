@@ -10,8 +10,11 @@ import numba
 import numpy as np
 
 from coop_drake.dynamics.compiled_chain import fill_forward_kinematics
+from coop_drake.numerics.array_types import FloatArray, IntArray
 from coop_drake.numerics.kernel_cache import compile_kernels
-from coop_drake.numerics.kernel_types import F1, F1_READONLY, F2, F3, F4, I1, I2, f8, i8
+from coop_drake.numerics.kernel_types import F1, F1_READONLY, F2, F3, F4, I1, I2, KernelDecorator, f8, i8
+
+_jit: KernelDecorator = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 __all__ = ["OK", "NONFINITE_PLANT_STATE", "NONFINITE_CONTROLLER_STATE", "NONFINITE_TORQUE", "TORQUE_BOUND",
            "GRASP_DRIFT", "SPEED_BOUND", "first_violation"]
@@ -22,9 +25,11 @@ OK, NONFINITE_PLANT_STATE, NONFINITE_CONTROLLER_STATE, NONFINITE_TORQUE, TORQUE_
 )
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def first_violation(x, xc, tau, torque_bound, max_drift, arm_q, load_q, grasp_in_load, nbody, parent, jtype, axis,
-                    X_PF, X_MC, qidx, tool, v_index, speed_bound):
+@_jit
+def first_violation(x: FloatArray, xc: FloatArray, tau: FloatArray, torque_bound: FloatArray, max_drift: float,
+                    arm_q: IntArray, load_q: int, grasp_in_load: FloatArray, nbody: IntArray, parent: IntArray,
+                    jtype: IntArray, axis: FloatArray, X_PF: FloatArray, X_MC: FloatArray, qidx: IntArray,
+                    tool: IntArray, v_index: IntArray, speed_bound: FloatArray) -> tuple[int, int, float]:
     """The first bound a step violates: ``(code, index, value)``, ``(OK, -1, 0.0)`` if none.
 
     Checked in this order: non-finite x, xc, τ; |τ_j| > ``torque_bound[j]`` (index:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from pydrake.math import RigidTransform
@@ -132,7 +133,8 @@ def arm_chain_from_plant(plant, model_instance, tool_body: str = "tool", context
     X_CM = np.zeros((b, 4, 4))
     inertia = np.zeros((b, 10))
     names, jnames = [], []
-    base_name, X_WBase = None, None
+    base_name: str | None = None
+    X_WBase: Any = None
     for k, bi in enumerate(order):
         jt = inboard[bi]
         body = plant.get_body(BodyIndex(bi))
@@ -179,7 +181,7 @@ def arm_chain_from_plant(plant, model_instance, tool_body: str = "tool", context
     n = int(nq_i)
     if sorted(qidx[qidx >= 0].tolist()) != list(range(n)):
         raise ValueError("the arm's joints do not cover all its generalized coordinates")
-    pnames = [None] * n
+    pnames: list[Any] = [None] * n  # each set below: the joints cover all n coordinates (checked above)
     reflected_inertia, damping = np.zeros(n), np.zeros(n)
     actuated = {int(plant.get_joint_actuator(a).joint().index()): plant.get_joint_actuator(a)
                 for a in plant.GetJointActuatorIndices(model_instance)}
@@ -190,6 +192,8 @@ def arm_chain_from_plant(plant, model_instance, tool_body: str = "tool", context
             if int(joint.index()) in actuated:
                 reflected_inertia[qidx[k]] = actuated[int(joint.index())].calc_reflected_inertia(context)
             damping[qidx[k]] = joint.GetDampingVector(context)[0]
+    # order[0] hangs from a body welded to the world (moving is not empty), which set both
+    assert base_name is not None and X_WBase is not None
     return ArmChain(
         name=plant.GetModelInstanceName(model_instance),
         body_names=tuple(names),
