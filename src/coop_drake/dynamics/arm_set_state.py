@@ -48,7 +48,7 @@ from coop_drake.dynamics.spatial_algebra import (
     POINT_SHIFT_TENSOR,
     SKEW_VEE_INDEX,
 )
-from coop_drake.numerics.array_types import FloatArray
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
 from coop_drake.numerics.checks import finite_vector
 
 if TYPE_CHECKING:
@@ -71,8 +71,19 @@ class ArmSetState:
 
     __slots__ = ("arm_set", "X_W", "S", "Sdot", "_XinvT", "_ncrmS", "_u", "_Vu",
                  "_VuB", "_R_tool", "_p_tool", "_twist_tool")
+    X_W: FloatArray
+    S: FloatArray
+    Sdot: FloatArray
+    _XinvT: FloatArray
+    _ncrmS: FloatArray
+    _u: FloatArray
+    _Vu: FloatArray
+    _VuB: FloatArray
+    _R_tool: FloatArray | None
+    _p_tool: FloatArray | None
+    _twist_tool: FloatArray | None
 
-    def __init__(self, arm_set: ArmSet, qs: FloatArray):
+    def __init__(self, arm_set: ArmSet, qs: FloatArray) -> None:
         A = arm_set
         k, B = A.k, A.B
         self.arm_set = A
@@ -81,7 +92,7 @@ class ArmSetState:
         np.sin(q, out=coef[..., 0, 1])
         np.cos(q, out=coef[..., 0, 2])
         coef[..., 0, 3] = q
-        X = (coef @ A._P).reshape(k * B, 6, 6)  # joint-local transforms X_{parent, i}(q)
+        X: FloatArray = (coef @ A._P).reshape(k * B, 6, 6)  # joint-local transforms X_{parent, i}(q)
         for ptr in A._ptrs:  # pointer jumping: X_{anc(i), i} <- X_{anc(anc(i)), anc(i)} X
             X = X.take(ptr, axis=0) @ X
         X2 = X.reshape(k * B, 36)
@@ -103,26 +114,27 @@ class ArmSetState:
         self._VuB = VuB
         self._R_tool = self._p_tool = self._twist_tool = None  # computed when first asked for
 
-    def _tool_pose(self):
+    def _tool_pose(self) -> tuple[FloatArray, FloatArray]:
         A = self.arm_set
         Xt = self.X_W.reshape(A.k * A.B, 6, 6).take(A._tool_flat, axis=0)
         R = Xt[:, :3, :3]
         px = (Xt[:, 3:, :3] @ R.swapaxes(-1, -2)).reshape(A.k, 9)
         self._R_tool = R
-        self._p_tool = px.take(SKEW_VEE_INDEX, axis=1)
+        self._p_tool = p = px.take(SKEW_VEE_INDEX, axis=1)
+        return R, p
 
     @property
     def R_tool(self) -> FloatArray:
         """``(k, 3, 3)`` world orientation of each tool frame."""
         if self._R_tool is None:
-            self._tool_pose()
+            return self._tool_pose()[0]
         return self._R_tool
 
     @property
     def p_tool(self) -> FloatArray:
         """``(k, 3)`` world position of each tool frame origin."""
         if self._p_tool is None:
-            self._tool_pose()
+            return self._tool_pose()[1]
         return self._p_tool
 
     @property
@@ -132,13 +144,15 @@ class ArmSetState:
             A = self.arm_set
             # Body-frame [w_B; v_B] rotated to the world, reordered to [v; w].
             wv = self.R_tool @ self._VuB.reshape(A.k * A.B, 2, 3).take(A._tool_flat, axis=0).swapaxes(-1, -2)
-            self._twist_tool = wv[:, :, ::-1].swapaxes(-1, -2).reshape(A.k, 6)
+            twist: FloatArray = wv[:, :, ::-1].swapaxes(-1, -2).reshape(A.k, 6)
+            self._twist_tool = twist
+            return twist
         return self._twist_tool
 
 
     # ---- Jacobians -------------------------------------------------------------------
-    def _shift(self, p_W):
-        p_W = np.asarray(p_W, dtype=float)
+    def _shift(self, p: ArrayLike) -> FloatArray:
+        p_W: FloatArray = np.asarray(p, dtype=float)
         k = self.arm_set.k
         if p_W.shape != (k, 3):
             raise ValueError(f"p_W must have shape ({k}, 3), got {p_W.shape}")
@@ -149,7 +163,7 @@ class ArmSetState:
         T += POINT_SHIFT_CONSTANT
         return T.reshape(k, 6, 6)
 
-    def point_jacobian(self, p_W) -> FloatArray:
+    def point_jacobian(self, p_W: ArrayLike) -> FloatArray:
         """Jacobians of points rigidly attached to each tool body.
 
         Args:
@@ -163,7 +177,7 @@ class ArmSetState:
         T = self._shift(p_W)
         return T @ self.S.swapaxes(-1, -2) @ self.arm_set._sel
 
-    def point_jacobian_dot(self, p_W) -> FloatArray:
+    def point_jacobian_dot(self, p_W: ArrayLike) -> FloatArray:
         """Exact time derivative of :meth:`point_jacobian` (the point moves with the tool).
 
         Args:
@@ -174,11 +188,11 @@ class ArmSetState:
         """
         T = self._shift(p_W)
         Vt = self._Vu.reshape(-1, 6).take(self.arm_set._tool_flat, axis=0)  # tool twist
-        pdot = (T[:, :3, :] @ Vt[..., None])[..., 0]  # velocity of the point
+        pdot: FloatArray = (T[:, :3, :] @ Vt[..., None])[..., 0]  # velocity of the point
         Tdot = (pdot @ POINT_SHIFT_TENSOR).reshape(-1, 6, 6)
         return (T @ self.Sdot.swapaxes(-1, -2) + Tdot @ self.S.swapaxes(-1, -2)) @ self.arm_set._sel
 
-    def point_jacobian_and_dot(self, p_W):
+    def point_jacobian_and_dot(self, p_W: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Fused :meth:`point_jacobian` and :meth:`point_jacobian_dot` (one validation,
         one shift matrix, shared products); results equal the separate calls.
 
@@ -192,7 +206,7 @@ class ArmSetState:
         A = self.arm_set
         St = self.S.swapaxes(-1, -2)
         Vt = self._Vu.reshape(-1, 6).take(A._tool_flat, axis=0)  # tool twist
-        pdot = (T[:, :3, :] @ Vt[..., None])[..., 0]  # velocity of the point
+        pdot: FloatArray = (T[:, :3, :] @ Vt[..., None])[..., 0]  # velocity of the point
         Tdot = (pdot @ POINT_SHIFT_TENSOR).reshape(-1, 6, 6)
         J = (T @ St) @ A._sel
         Jdot = (T @ self.Sdot.swapaxes(-1, -2) + Tdot @ St) @ A._sel
@@ -203,7 +217,7 @@ class ArmSetState:
         return self.point_jacobian(self.p_tool)
 
     # ---- Dynamics --------------------------------------------------------------------
-    def _body_quantities(self, v, a, s):
+    def _body_quantities(self, v: ArrayLike, a: ArrayLike, s: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """Per-body regressor matrices K_b (f_b^B = K_b pi_b) and J_b^B s (body frame)."""
         A = self.arm_set
         n, k, B = A.n, A.k, A.B
@@ -237,14 +251,15 @@ class ArmSetState:
         K = buf.reshape(k * B, 42).dot(BODY_REGRESSOR_TENSOR).reshape(k, B, 6, 10)
         return K, R[:, :, 2]
 
-    def _validate(self, v, a, s):
+    def _validate(self, v: ArrayLike, a: ArrayLike, s: ArrayLike | None) -> None:
         n = self.arm_set.n
         finite_vector("v", v, n)
         finite_vector("a", a, n)
         if s is not None:
             finite_vector("s", s, n)
 
-    def dynamics_products(self, v, a, P_hat, s):
+    def dynamics_products(self, v: ArrayLike, a: ArrayLike, P_hat: ArrayLike,
+                          s: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """The two regressor products of the adaptive law (44), (46).
 
         Args:
@@ -286,7 +301,7 @@ class ArmSetState:
         yts[A._friction_params] = v[jf] * s[jf]
         return tau, yts
 
-    def regressor(self, v, a) -> FloatArray:
+    def regressor(self, v: ArrayLike, a: ArrayLike) -> FloatArray:
         """Full block-diagonal regressor ``Y_r(q, qdot, v, a)``, ``(n, n_params)``.
 
         ``Y_r pi = D(q) a + C(q, qdot) v + G_r(q) + B v`` (eqs. (3), (17)), ``C`` the
@@ -311,6 +326,6 @@ class ArmSetState:
         Y[A._friction_joints, A._friction_params] = v[A._friction_joints]
         return Y
 
-    def inverse_dynamics(self, v, a, P) -> FloatArray:
+    def inverse_dynamics(self, v: ArrayLike, a: ArrayLike, P: ArrayLike) -> FloatArray:
         """``Y_r(q, qdot, v, a) P`` only (e.g. with the true parameters)."""
         return self.dynamics_products(v, a, P, np.zeros(self.arm_set.n))[0]

@@ -72,7 +72,7 @@ def spatial_inertia_matrix(pi_b: FloatArray) -> FloatArray:
     return M
 
 
-def _point_shift_tensors() -> tuple[FloatArray, np.ndarray]:
+def _point_shift_tensors() -> tuple[FloatArray, FloatArray]:
     """``(T0, TP)``: ``p @ TP + T0`` is the 6x6 matrix (flattened) that shifts an
     angular-first motion vector to the point ``p`` and reorders it to linear first,
     ``[s_v + s_w x p; s_w]``."""
