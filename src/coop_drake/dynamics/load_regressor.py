@@ -30,8 +30,11 @@ import numba
 import numpy as np
 
 from coop_drake.geometry.rotation import cross, hat
-from coop_drake.numerics.array_types import FloatArray
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
 from coop_drake.numerics.checks import finite_vector
+from coop_drake.numerics.kernel_types import KernelDecorator
+
+_jit: KernelDecorator = numba.njit(cache=True, nogil=True)
 
 __all__ = [
     "LOAD_PARAMETER_NAMES",
@@ -58,8 +61,8 @@ _skew = hat
 _vec = finite_vector
 
 
-def _rot(R):
-    R = np.asarray(R, dtype=float)
+def _rot(rotation: ArrayLike) -> FloatArray:
+    R: FloatArray = np.asarray(rotation, dtype=float)
     if R.shape != (3, 3):
         raise ValueError(f"R must be a 3x3 rotation matrix, got shape {R.shape}")
     if not np.all(np.isfinite(R)):
@@ -69,7 +72,7 @@ def _rot(R):
     return R
 
 
-def load_parameters(mass, I_body) -> FloatArray:
+def load_parameters(mass: float, I_body: ArrayLike) -> FloatArray:
     """Pack ``P_o = [m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`` (inertia about the COM, load frame).
 
     Args:
@@ -89,14 +92,15 @@ def load_parameters(mass, I_body) -> FloatArray:
                      I_body[0, 2], I_body[1, 2]])
 
 
-def load_inertia_from_parameters(P_o):
+def load_inertia_from_parameters(P_o: ArrayLike) -> tuple[float, FloatArray]:
     """Inverse of :func:`load_parameters`: returns ``(mass, I_body (3, 3))``."""
     P_o = _vec("P_o", P_o, LOAD_PARAMETER_COUNT)
     m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz = P_o
     return float(m), np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
 
 
-def load_matrices(R, omega, P_o, gravity=_DEFAULT_GRAVITY):
+def load_matrices(R: ArrayLike, omega: ArrayLike, P_o: ArrayLike,
+                  gravity: ArrayLike = _DEFAULT_GRAVITY) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``(M, N, G_l)`` of eq. (7)-(8) in the world frame.
 
     Args:
@@ -124,39 +128,41 @@ def load_matrices(R, omega, P_o, gravity=_DEFAULT_GRAVITY):
     return M, N, G_l
 
 
-def load_dynamics(R, omega, v_o, a_o, P_o, gravity=_DEFAULT_GRAVITY) -> FloatArray:
+def load_dynamics(R: ArrayLike, omega: ArrayLike, v_o: ArrayLike, a_o: ArrayLike, P_o: ArrayLike,
+                  gravity: ArrayLike = _DEFAULT_GRAVITY) -> FloatArray:
     """Direct evaluation of ``M a_o + N v_o + G_l`` (left side of eq. (18))."""
     v_o = _vec("v_o", v_o, 6)
     a_o = _vec("a_o", a_o, 6)
     M, N, G_l = load_matrices(R, omega, P_o, gravity)
-    return M @ a_o + N @ v_o + G_l
+    out: FloatArray = M @ a_o + N @ v_o + G_l
+    return out
 
 
-def _L(x):
+def _L(x: FloatArray) -> FloatArray:
     """3 x 6 matrix with ``I x = L(x) [Ixx, Iyy, Izz, Ixy, Ixz, Iyz]``."""
     return np.array([[x[0], 0.0, 0.0, x[1], x[2], 0.0],
                      [0.0, x[1], 0.0, x[0], 0.0, x[2]],
                      [0.0, 0.0, x[2], 0.0, x[0], x[1]]])
 
 
-def _vec_list(name, x, size) -> list:
+def _vec_list(name: str, x: ArrayLike, size: int) -> list[float]:
     """Validated ``(size,)`` vector as a list of Python floats (same errors as :func:`_vec`)."""
-    x = np.asarray(x, dtype=float)
-    if x.shape != (size,):
-        raise ValueError(f"{name} must be a vector of size {size}, got shape {x.shape}")
-    xs = x.tolist()
+    a: FloatArray = np.asarray(x, dtype=float)
+    if a.shape != (size,):
+        raise ValueError(f"{name} must be a vector of size {size}, got shape {a.shape}")
+    xs: list[float] = a.tolist()
     # A sum of finite floats is finite unless it overflows; only then check entry-wise.
     if not math.isfinite(sum(xs)) and not all(map(math.isfinite, xs)):
         raise ValueError(f"{name} contains NaN or infinite entries")
     return xs
 
 
-def _rot_list(R) -> list:
+def _rot_list(rotation: ArrayLike) -> list[float]:
     """Validated rotation as a flat list of 9 Python floats (same checks as :func:`_rot`)."""
-    R = np.asarray(R, dtype=float)
+    R: FloatArray = np.asarray(rotation, dtype=float)
     if R.shape != (3, 3):
         raise ValueError(f"R must be a 3x3 rotation matrix, got shape {R.shape}")
-    r = R.ravel().tolist()
+    r: list[float] = R.ravel().tolist()
     if not math.isfinite(sum(r)) and not all(map(math.isfinite, r)):
         raise ValueError("R contains NaN or infinite entries")
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = r
@@ -174,7 +180,8 @@ def _rot_list(R) -> list:
     return r
 
 
-def load_regressor(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> FloatArray:
+def load_regressor(R: ArrayLike, omega: ArrayLike, v_o: ArrayLike, a_o: ArrayLike,
+                   gravity: ArrayLike = _DEFAULT_GRAVITY) -> FloatArray:
     """Load regressor ``Y_o`` (6 x 7) with ``Y_o P_o = M a_o + N v_o + G_l`` (eq. (18)).
 
     Validates its arguments and evaluates :func:`load_regressor_kernel` (compiled
@@ -195,14 +202,15 @@ def load_regressor(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> FloatArray:
         ValueError: wrong shapes, NaN/Inf entries, or ``R`` not a rotation.
     """
     _rot_list(R)
-    args = [np.asarray(R, dtype=float)]
+    args: list[FloatArray] = [np.asarray(R, dtype=float)]
     for name, x, size in (("omega", omega, 3), ("v_o", v_o, 6), ("a_o", a_o, 6), ("gravity", gravity, 3)):
         args.append(np.asarray(_vec_list(name, x, size)))
     return load_regressor_kernel(*args)
 
 
-@numba.njit(cache=True, nogil=True)
-def load_regressor_kernel(R, omega, v_o, a_o, gravity):
+@_jit
+def load_regressor_kernel(R: FloatArray, omega: FloatArray, v_o: FloatArray, a_o: FloatArray,
+                          gravity: FloatArray) -> FloatArray:
     """:func:`load_regressor` without validation (compiled; arrays of the documented shapes)."""
     r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
     r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
@@ -243,7 +251,8 @@ def load_regressor_kernel(R, omega, v_o, a_o, gravity):
     return Y
 
 
-def load_regressor_reference(R, omega, v_o, a_o, gravity=_DEFAULT_GRAVITY) -> FloatArray:
+def load_regressor_reference(R: ArrayLike, omega: ArrayLike, v_o: ArrayLike, a_o: ArrayLike,
+                             gravity: ArrayLike = _DEFAULT_GRAVITY) -> FloatArray:
     """Matrix-form evaluation of :func:`load_regressor` in numpy (no compiled code): the
     numpy control law's ``Y_o`` (:mod:`coop_drake.law.reference_law`) and the reference
     the compiled :func:`load_regressor_kernel` is tested against.

@@ -13,6 +13,7 @@ import numba
 import numpy as np
 
 from coop_drake.dynamics.arm_chain import JointType
+from coop_drake.numerics.array_types import FloatArray, IntArray
 from coop_drake.numerics.kernel_cache import compile_kernels
 from coop_drake.numerics.kernel_types import F1, F2, F3, I1, I2, KernelDecorator
 
@@ -25,7 +26,8 @@ TOOL_COLUMNS = 25
 
 
 @_jit
-def tool_orientations_kernel(x, chain_rot, chain_axis, chain_int, arm_start, R_out, w_out):
+def tool_orientations_kernel(x: FloatArray, chain_rot: FloatArray, chain_axis: FloatArray, chain_int: IntArray,
+                             arm_start: IntArray, R_out: FloatArray, w_out: FloatArray) -> None:
     """Tool orientation R_WT and angular velocity w_WT (world) of each arm from [q; v].
 
     Row j of chain_int is [JointType code, position index, velocity index in x] of joint j.
@@ -71,7 +73,7 @@ def tool_orientations_kernel(x, chain_rot, chain_axis, chain_int, arm_start, R_o
 
 
 @_jit
-def _right_multiply(R, F):
+def _right_multiply(R: FloatArray, F: FloatArray) -> None:
     """R <- R F in place (3 x 3)."""
     for r in range(3):
         x0, x1, x2 = R[r, 0], R[r, 1], R[r, 2]
@@ -80,7 +82,7 @@ def _right_multiply(R, F):
 
 
 @_jit
-def _mv(M, x0, x1, x2):
+def _mv(M: FloatArray, x0: float, x1: float, x2: float) -> tuple[float, float, float]:
     """M x for 3 x 3 M, as three scalars."""
     return (M[0, 0] * x0 + M[0, 1] * x1 + M[0, 2] * x2,
             M[1, 0] * x0 + M[1, 1] * x1 + M[1, 2] * x2,
@@ -88,13 +90,15 @@ def _mv(M, x0, x1, x2):
 
 
 @_jit
-def _cross(a0, a1, a2, b0, b1, b2):
+def _cross(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> tuple[float, float, float]:
     """a x b, as three scalars."""
     return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
 
 
 @_jit
-def wrist_wrench_kernel(x, F, A, chain_rot, chain_axis, chain_int, arm_start, tool, g, out):
+def wrist_wrench_kernel(x: FloatArray, F: FloatArray, A: FloatArray, chain_rot: FloatArray, chain_axis: FloatArray,
+                        chain_int: IntArray, arm_start: IntArray, tool: FloatArray, g: FloatArray,
+                        out: FloatArray) -> None:
     """F_e (6k, force first, world) into out from the plant state x = [q; v], the sensor
     joints' reactions F (k, 6: [torque; force] on the tool at Jc, in Jc) and the tools'
     spatial accelerations A (k, 6: [alpha; a_To], world). See :mod:`coop_drake.systems.wrist_sensor`."""
