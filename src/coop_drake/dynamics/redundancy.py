@@ -36,10 +36,12 @@ with exact derivative :func:`pinv_damped_dot`; note that with damping
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from coop_drake.errors import SingularJacobianError
-from coop_drake.numerics.array_types import FloatArray
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
 from coop_drake.numerics.dense import eigvalsh, inverse, positive_definite, solve
 
 __all__ = [
@@ -81,7 +83,7 @@ def _T(a: FloatArray) -> FloatArray:
     return np.swapaxes(a, -1, -2)
 
 
-def check_jacobian(J, name: str = "J", *, rcond: float = 1e-12) -> FloatArray:
+def check_jacobian(J: ArrayLike, name: str = "J", *, rcond: float = 1e-12) -> FloatArray:
     """Validate a (batched) task Jacobian and return it as a float array.
 
     Args:
@@ -103,7 +105,7 @@ def check_jacobian(J, name: str = "J", *, rcond: float = 1e-12) -> FloatArray:
     return J
 
 
-def _check_pair(J, Jdot, validate: bool):
+def _check_pair(J: FloatArray, Jdot: FloatArray, validate: bool) -> tuple[FloatArray, FloatArray]:
     if validate:
         J = check_jacobian(J)
         Jdot = np.asarray(Jdot, dtype=float)
@@ -114,7 +116,7 @@ def _check_pair(J, Jdot, validate: bool):
     return J, Jdot
 
 
-def _active_diag(n: int, n_joints, batch_shape) -> FloatArray:
+def _active_diag(n: int, n_joints: ArrayLike | None, batch_shape: tuple[int, ...]) -> FloatArray:
     """``(..., n)`` 0/1 mask of active columns."""
     if n_joints is None:
         return np.ones(batch_shape + (n,))
@@ -122,7 +124,8 @@ def _active_diag(n: int, n_joints, batch_shape) -> FloatArray:
     if nj.shape not in ((), batch_shape) or np.any(nj < 6) or np.any(nj > n):
         raise ValueError(f"n_joints must be an int or shape {batch_shape} array with "
                          f"6 <= n_joints <= {n}; got {n_joints!r}")
-    return (np.arange(n) < nj[..., None]).astype(float) * np.ones(batch_shape + (n,))
+    active: FloatArray = (np.arange(n) < nj[..., None]).astype(float) * np.ones(batch_shape + (n,))
+    return active
 
 
 def pinv_right(J: FloatArray, *, validate: bool = False) -> FloatArray:
@@ -164,7 +167,8 @@ def pinv_right_dot(J: FloatArray, Jdot: FloatArray, Jpinv: FloatArray | None = N
 
 
 def pinv_right_and_dot(J: FloatArray, Jdot: FloatArray, *, validate: bool = False,
-                       with_condition: bool = False):
+                       with_condition: bool = False
+                       ) -> tuple[FloatArray, FloatArray] | tuple[FloatArray, FloatArray, FloatArray]:
     """Fused ``(J^+, dJ^+/dt)`` of Section 3.1 with one inverse of ``A = J J^T``, batched.
 
     ``J^+ = J^T A^{-1}`` and ``dJ^+/dt = (Jdot^T - J^+ (Jdot J^T + J Jdot^T)) A^{-1}``
@@ -191,7 +195,7 @@ def pinv_right_and_dot(J: FloatArray, Jdot: FloatArray, *, validate: bool = Fals
     return Jpinv, Jpinv_dot
 
 
-def _pinv_and_dot_core(J, Jdot):
+def _pinv_and_dot_core(J: FloatArray, Jdot: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``(J^+, dJ^+/dt, A)`` with a single ``A^{-1}``, ``A = J J^T`` (float arrays)."""
     Jt = _T(J)
     A = J @ Jt
@@ -202,14 +206,14 @@ def _pinv_and_dot_core(J, Jdot):
     return Jpinv, Jpinv_dot, A
 
 
-def _pinv_dot_core(J, Jdot, Jpinv, A):
+def _pinv_dot_core(J: FloatArray, Jdot: FloatArray, Jpinv: FloatArray, A: FloatArray) -> FloatArray:
     JdJt = Jdot @ _T(J)
     X = _T(Jdot) - Jpinv @ (JdJt + _T(JdJt))  # Jdot^T - J^T A^-1 (Jdot J^T + J Jdot^T)
     return _T(solve(A, _T(X)))  # ... A^{-1}  (A symmetric)
 
 
 def nullspace_projector(J: FloatArray, Jpinv: FloatArray | None = None, *,
-                        n_joints=None, validate: bool = False) -> FloatArray:
+                        n_joints: ArrayLike | None = None, validate: bool = False) -> FloatArray:
     """``P_J = I - J^+ J`` (Section 3.1, eq. 22), batched.
 
     Args:
@@ -253,7 +257,7 @@ def nullspace_projector_dot(J: FloatArray, Jdot: FloatArray, Jpinv: FloatArray |
     return -(Jpinv_dot @ J + Jpinv @ Jdot)
 
 
-def nullspace_basis(J: FloatArray, *, n_joints=None, validate: bool = True,
+def nullspace_basis(J: FloatArray, *, n_joints: ArrayLike | None = None, validate: bool = True,
                     tol: float = 1e-10) -> FloatArray:
     """Orthonormal basis ``N_J`` of ``ker J`` from the SVD (eqs. 22-24).
 
@@ -282,7 +286,8 @@ def nullspace_basis(J: FloatArray, *, n_joints=None, validate: bool = True,
     N = _T(Vt[..., 6:, :])  # candidates, last are null
     s_tail = s[..., 6:]
     keep = s_tail <= tol * s[..., :1]
-    return N * keep[..., None, :]
+    basis: FloatArray = N * keep[..., None, :]
+    return basis
 
 
 def pinv_damped(J: FloatArray, lam: float, *, validate: bool = False) -> FloatArray:
@@ -299,7 +304,8 @@ def pinv_damped(J: FloatArray, lam: float, *, validate: bool = False) -> FloatAr
     """
     if validate:
         J = _check_damped_args(J, lam)
-    return _T(np.linalg.solve(J @ _T(J) + (lam * lam) * _I6, J))
+    # cast: numpy's stubs give solve floating[Any]; float64 here
+    return _T(cast(FloatArray, np.linalg.solve(J @ _T(J) + (lam * lam) * _I6, J)))
 
 
 def pinv_damped_dot(J: FloatArray, Jdot: FloatArray, lam: float,
@@ -315,11 +321,11 @@ def pinv_damped_dot(J: FloatArray, Jdot: FloatArray, lam: float,
             raise ValueError(f"Jdot must be finite with shape {J.shape}; got {Jdot.shape}")
     B = J @ _T(J) + (lam * lam) * _I6
     if Jpinv_damped is None:
-        Jpinv_damped = _T(np.linalg.solve(B, J))
+        Jpinv_damped = _T(cast(FloatArray, np.linalg.solve(B, J)))  # float64 (see pinv_damped)
     return _pinv_dot_core(J, Jdot, Jpinv_damped, B)
 
 
-def _check_damped_args(J, lam):
+def _check_damped_args(J: ArrayLike, lam: float) -> FloatArray:
     J = np.asarray(J, dtype=float)
     if J.ndim not in (2, 3) or J.shape[-2] != 6:
         raise ValueError(f"J must have shape (6, n) or (k, 6, n); got {J.shape}")
@@ -336,7 +342,8 @@ def manipulability(J: FloatArray) -> FloatArray:
     """Yoshikawa manipulability ``sqrt(det(J J^T))`` (batched; float or ``(k,)``)."""
     J = np.asarray(J, dtype=float)
     d = np.linalg.det(J @ _T(J))
-    return np.sqrt(np.maximum(d, 0.0))
+    w: FloatArray = np.sqrt(np.maximum(d, 0.0))
+    return w
 
 
 def jacobian_condition(J: FloatArray, A: FloatArray | None = None) -> FloatArray:
@@ -377,7 +384,8 @@ def quadratic_cost(q: FloatArray, q_c: FloatArray, M_h: FloatArray) -> FloatArra
         M_h: ``(n, n)`` or ``(k, n, n)`` constant symmetric weight.
     """
     e = np.asarray(q, dtype=float) - q_c
-    return 0.5 * np.einsum("...i,...ij,...j->...", e, M_h, e)  # eq. (88)
+    H: FloatArray = 0.5 * np.einsum("...i,...ij,...j->...", e, M_h, e)  # eq. (88)
+    return H
 
 
 def quadratic_cost_gradient(q: FloatArray, q_c: FloatArray, M_h: FloatArray) -> FloatArray:
@@ -386,16 +394,17 @@ def quadratic_cost_gradient(q: FloatArray, q_c: FloatArray, M_h: FloatArray) -> 
     Its time derivative is ``M_h qdot``.
     """
     e = np.asarray(q, dtype=float) - q_c
-    return (M_h @ e[..., None])[..., 0]  # eq. (92): M_h (q - q_c)
+    grad: FloatArray = (M_h @ e[..., None])[..., 0]  # eq. (92): M_h (q - q_c)
+    return grad
 
 
-def _mu_col(mu):
-    mu = np.asarray(mu, dtype=float)
-    return mu[..., None] if mu.ndim else mu
+def _mu_col(mu: ArrayLike) -> FloatArray:
+    m: FloatArray = np.asarray(mu, dtype=float)
+    return m[..., None] if m.ndim else m
 
 
 def reference_joint_velocity(J: FloatArray | None, Jpinv: FloatArray | None,
-                             P: FloatArray | None, v_o: FloatArray, mu, grad_H: FloatArray
+                             P: FloatArray | None, v_o: FloatArray, mu: ArrayLike, grad_H: FloatArray
                              ) -> FloatArray:
     """Reference joint velocity ``v_r = J^+ v_o + mu P_J grad H`` (eqs. 33, 92), batched.
 
@@ -411,16 +420,18 @@ def reference_joint_velocity(J: FloatArray | None, Jpinv: FloatArray | None,
     Returns:
         ``(n,)`` or ``(k, n)``.
     """
+    # J may be None only when Jpinv and P are both given (see Args)
     if Jpinv is None:
-        Jpinv = pinv_right(J)
+        Jpinv = pinv_right(cast(FloatArray, J))
     if P is None:
-        P = nullspace_projector(J, Jpinv)
-    return ((Jpinv @ np.asarray(v_o, dtype=float)[..., None])[..., 0]  # eq. (33): J^+ v_o
-            + _mu_col(mu) * (P @ np.asarray(grad_H, dtype=float)[..., None])[..., 0])  # + mu P grad H
+        P = nullspace_projector(cast(FloatArray, J), Jpinv)
+    v_r: FloatArray = ((Jpinv @ np.asarray(v_o, dtype=float)[..., None])[..., 0]  # eq. (33): J^+ v_o
+                       + _mu_col(mu) * (P @ np.asarray(grad_H, dtype=float)[..., None])[..., 0])  # + mu P grad H
+    return v_r
 
 
 def reference_joint_velocity_dot(Jpinv: FloatArray, Jpinv_dot: FloatArray, P: FloatArray,
-                                 P_dot: FloatArray, v_o: FloatArray, v_o_dot: FloatArray, mu,
+                                 P_dot: FloatArray, v_o: FloatArray, v_o_dot: FloatArray, mu: ArrayLike,
                                  grad_H: FloatArray, grad_H_dot: FloatArray) -> FloatArray:
     """Exact ``dv_r/dt = dJ^+ v_o + J^+ dv_o + mu (dP grad H + P d(grad H))`` (from eq. 33).
 
@@ -438,13 +449,13 @@ def reference_joint_velocity_dot(Jpinv: FloatArray, Jpinv_dot: FloatArray, P: Fl
     v_o_dot = np.asarray(v_o_dot, dtype=float)[..., None]
     g = np.asarray(grad_H, dtype=float)[..., None]
     gd = np.asarray(grad_H_dot, dtype=float)[..., None]
-    lin = (Jpinv_dot @ v_o + Jpinv @ v_o_dot)[..., 0]
-    null = (P_dot @ g + P @ gd)[..., 0]
+    lin: FloatArray = (Jpinv_dot @ v_o + Jpinv @ v_o_dot)[..., 0]
+    null: FloatArray = (P_dot @ g + P @ gd)[..., 0]
     return lin + _mu_col(mu) * null
 
 
 def null_space_term_and_rate(J: FloatArray, Jdot: FloatArray, Jpinv: FloatArray, Jpinv_dot: FloatArray,
-                             grad_H: FloatArray, grad_H_dot: FloatArray):
+                             grad_H: FloatArray, grad_H_dot: FloatArray) -> tuple[FloatArray, FloatArray]:
     """The null-space part ``P_J grad H`` of ``v_r`` (eq. 33, without ``mu``) and its exact
     time derivative, batched, without forming ``P_J`` or ``dP_J/dt``.
 
@@ -476,9 +487,9 @@ def null_space_term_and_rate(J: FloatArray, Jdot: FloatArray, Jpinv: FloatArray,
 
 
 def reference_joint_velocity_and_rate(J: FloatArray, Jdot: FloatArray, v_o: FloatArray,
-                                      v_o_dot: FloatArray, mu, grad_H: FloatArray,
-                                      grad_H_dot: FloatArray, *, n_joints=None,
-                                      validate: bool = False):
+                                      v_o_dot: FloatArray, mu: ArrayLike, grad_H: FloatArray,
+                                      grad_H_dot: FloatArray, *, n_joints: ArrayLike | None = None,
+                                      validate: bool = False) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Fused hot-path evaluation of ``v_r`` (eq. 33/92) and ``dv_r/dt`` (for eq. 42).
 
     Never forms ``P_J`` or ``dP_J/dt``: with ``g = grad H``, ``gd = d(grad H)/dt`` and
@@ -521,7 +532,7 @@ def reference_joint_velocity_and_rate(J: FloatArray, Jdot: FloatArray, v_o: Floa
 
 
 def singularity_robust_pinv_and_dot(J: FloatArray, Jdot: FloatArray, sigma_threshold: float,
-                                    max_damping: float):
+                                    max_damping: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """``J^+`` and ``dJ^+/dt`` with damping switched on smoothly near singularities.
 
     The documented fallback for assumption (A4) failing. With ``A = J J^T`` and
