@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 
@@ -48,7 +50,8 @@ class LoopTiming:
         p99, max of the arrival intervals), ``latency_us`` (p50, p99, max) and ``stages_us``
         (p50, p99 of each stage of :data:`STAGES`)."""
         lat = self._latency_us()
-        out = {"cycles": len(self.stamps), "missed_cycles": self.missed_cycles(), "status_period_ms": 1e3 * self.period}
+        out: dict[str, Any] = {"cycles": len(self.stamps), "missed_cycles": self.missed_cycles(),
+                               "status_period_ms": 1e3 * self.period}
         if lat.size:
             out["latency_us"] = {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
                                  "max": float(lat.max())}

@@ -60,7 +60,7 @@ def _fields(cls) -> dict:
 def _describe(hint) -> str:
     hint, _ = _unwrap_optional(hint)
     if dataclasses.is_dataclass(hint):
-        return f"a section ({hint.__name__}) with the fields {', '.join(_fields(hint))}"
+        return f"a section ({typing.cast(type, hint).__name__}) with the fields {', '.join(_fields(hint))}"
     if typing.get_origin(hint) is list:
         return f"a list of {_describe(typing.get_args(hint)[0])}"
     return {float: "a number", int: "an integer", str: "a string", bool: "a boolean"}.get(hint, str(hint))
@@ -103,9 +103,10 @@ def parse_path(text: str, where: str = "") -> FieldPath:
             (item,) = typing.get_args(hint)
             index = index.strip()
             if re.fullmatch(r"-?\d+", index):
-                key: int | str = int(index)
-                if key < 0:
+                number = int(index)
+                if number < 0:
                     raise SweepError(f"{label}path {text!r}: index [{index}] must be >= 0")
+                key: int | str = number
             elif dataclasses.is_dataclass(item) and "name" in _fields(item):
                 key = index
             else:
@@ -174,7 +175,7 @@ def _list_index(items: list, key, path: FieldPath, walked: str) -> int:
 def _walk(scenario: Scenario, path: FieldPath, create: bool):
     """The object that holds the path's last step (None inside an absent optional section
     unless ``create``, which makes that section with its defaults)."""
-    obj = scenario
+    obj: typing.Any = scenario  # then each step's section, list or list entry
     for i, (kind, key) in enumerate(path.steps[:-1]):
         if kind == "index":
             obj = obj[_list_index(obj, key, path, _render(path.steps[:i]))]
