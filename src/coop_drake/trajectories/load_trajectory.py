@@ -382,7 +382,7 @@ class Periodic(LoadTrajectory):
     """
 
     def __init__(self, centre: ArrayLike, R0: ArrayLike, amplitude: float, period: float, shape: str = "circle", *,
-                 plane_axes: tuple[ArrayLike, ArrayLike] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
+                 plane_axes: abc.Sequence[ArrayLike] = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0)),
                  wobble_axis: ArrayLike = (0.0, 0.0, 1.0),
                  wobble_amplitude: float = 0.0, wobble_period: float | None = None,
                  ramp_time: float | None = None, duration: float = math.inf) -> None:

@@ -24,6 +24,7 @@ from __future__ import annotations
 import os
 import tempfile
 import time
+import typing
 
 import numpy as np
 
@@ -76,7 +77,7 @@ def sweep_throughput(trials: int = 16, duration: float = 3.0, workers=(1, 2), ro
         with open(spec_file, "w", encoding="utf-8") as f:
             f.write(bench_spec_text(trials, duration))
         runs = [dict(_one(spec_file, n), round=r) for r in range(rounds) for n in workers]
-    best = {}
+    best: dict[int, dict[str, typing.Any]] = {}
     for run in runs:
         if run["workers"] not in best or run["trials_per_minute"] > best[run["workers"]]["trials_per_minute"]:
             best[run["workers"]] = run

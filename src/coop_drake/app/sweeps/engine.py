@@ -35,8 +35,8 @@ try:  # the extra coop_drake[sweep]; without it this module still imports (its A
     import pandas as pd
     from distributed import WorkerPlugin
 except ImportError:  # pragma: no cover - exercised where the extra is not installed
-    distributed = pd = None
-    WorkerPlugin = object
+    distributed = pd = None  # type: ignore[assignment]  # the optional extra's modules: None when absent
+    WorkerPlugin = object  # type: ignore[misc,assignment]  # a plain base class in its place
 
 from coop_drake.app.output import atomic_write, atomic_write_text
 from coop_drake.app.sweeps.runner import close_runners, execute_trial, hard_limit_s, warm_runner
@@ -123,7 +123,7 @@ def _cell(value):
 class ResultsTable:
     """``results.parquet`` + ``results.csv`` of an output folder, one row per finished trial."""
 
-    def __init__(self, folder):
+    def __init__(self, folder: str | os.PathLike[str]) -> None:
         self.folder = Path(folder)
         self.rows: list[dict] = []
         path = self.folder / RESULTS_PARQUET

@@ -27,6 +27,7 @@ import subprocess
 import sys
 import threading
 import time
+from typing import Any
 
 __all__ = ["TrialRunner", "execute_trial", "warm_runner", "close_runners", "hard_limit_s", "WARM_DURATION_S"]
 
@@ -45,8 +46,8 @@ def hard_limit_s(timeout_s: float) -> float:
 class TrialRunner:
     """A runner process (see the module docstring), started on first use."""
 
-    def __init__(self):
-        self._proc: subprocess.Popen | None = None
+    def __init__(self) -> None:
+        self._proc: subprocess.Popen[bytes] | None = None
 
     @property
     def pid(self) -> int | None:
@@ -69,6 +70,7 @@ class TrialRunner:
         if self._proc is None:
             return
         try:
+            assert self._proc.stdin is not None  # started with stdin=PIPE
             self._proc.stdin.close()
             self._proc.wait(timeout=5)
         except (OSError, subprocess.TimeoutExpired):
@@ -84,6 +86,8 @@ class TrialRunner:
         if self._proc is None or self._proc.poll() is not None:
             self.start()
         proc = self._proc
+        # start() set it, with stdin and stdout pipes
+        assert proc is not None and proc.stdin is not None and proc.stdout is not None
         t0 = time.perf_counter()
         try:
             proc.stdin.write((json.dumps(request) + "\n").encode())
@@ -139,7 +143,8 @@ def execute_trial(request: dict, limit_s: float) -> dict:
 def warm_runner(request: dict) -> dict:
     """Starts a runner in this process and warms it with a short run of ``request``'s
     scenario (:data:`WARM_DURATION_S`); returns the warm-up's answer."""
-    warm = dict(request, duration=WARM_DURATION_S, outputs=[], label="warm-up", preflight=False)  # it must run
+    warm: dict[str, Any] = dict(request, duration=WARM_DURATION_S, outputs=[], label="warm-up",
+                                preflight=False)  # it must run
     return execute_trial(warm, WARM_LIMIT_S)
 
 

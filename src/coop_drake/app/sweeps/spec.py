@@ -33,6 +33,7 @@ import hashlib
 import itertools
 import math
 import os
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -76,7 +77,7 @@ def list_specs() -> list[str]:
     """Names of the shipped example specs (``coop-drake sweep NAME``)."""
     from importlib import resources
 
-    root = Path(os.fspath(resources.files(_SPECS_PACKAGE)))
+    root = Path(os.fspath(typing.cast("os.PathLike[str]", resources.files(_SPECS_PACKAGE))))  # a directory
     return sorted(p.stem for p in root.glob("*.yaml"))
 
 
@@ -91,7 +92,7 @@ def spec_path(name_or_path) -> Path:
     p = Path(name_or_path)
     if p.is_file():
         return p.resolve()
-    root = Path(os.fspath(resources.files(_SPECS_PACKAGE)))
+    root = Path(os.fspath(typing.cast("os.PathLike[str]", resources.files(_SPECS_PACKAGE))))  # a directory
     shipped = root / (p.name if p.suffix == ".yaml" else f"{p.name}.yaml")
     if p.parent == Path(".") and shipped.is_file():
         return shipped
@@ -153,7 +154,7 @@ class TuneSettings:
     """
 
     metric: str
-    direction: str
+    direction: typing.Literal["minimize", "maximize"]
     parameters: list
     completed: bool = True
     no_torque_saturation: bool = False
@@ -345,11 +346,13 @@ class SweepSpec:
         Raises:
             SweepError: one or more trials are invalid; the message lists each (with why).
         """
-        trials, problems = [], []
+        trials: list[Trial] = []
+        problems: list[str] = []
         for point in self.points():
             for seed in self.seeds if self.seeds is not None else [None]:
                 trial, problem = self.make_trial(len(trials) + len(problems), point, seed)
                 if problem is None:
+                    assert trial is not None  # make_trial gives a trial or a problem
                     trials.append(trial)
                 else:
                     problems.append(problem)

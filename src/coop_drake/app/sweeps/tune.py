@@ -22,12 +22,14 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+from typing import Any
 
 try:  # the extra coop_drake[sweep]; without it this module still imports (its API is documented)
     import distributed
     import optuna
+    import optuna.storages.journal  # JournalFileBackend (imported by optuna.storages too)
 except ImportError:  # pragma: no cover - exercised where the extra is not installed
-    distributed = optuna = None
+    distributed = optuna = None  # type: ignore[assignment]  # the optional extra's modules: None when absent
 
 from coop_drake.app.output import atomic_write_text
 from coop_drake.app.sweeps.engine import ProgressBar, TrialEngine
@@ -159,9 +161,10 @@ def _best(spec: SweepSpec, study, output: Path) -> dict:
     """The best feasible trial; its scenario written to :data:`BEST_SCENARIO_FILE`."""
     trials = study.get_trials(deepcopy=False)
     feasible = [t for t in trials if _feasible(t)]
-    result = {"trials": len(trials), "feasible": len(feasible), "best": None, "best_scenario": None}
+    result: dict[str, Any] = {"trials": len(trials), "feasible": len(feasible), "best": None, "best_scenario": None}
     if not feasible:
         return result
+    assert spec.tune is not None  # tune() checked it
     sign = 1.0 if spec.tune.direction == "minimize" else -1.0
     best = min(feasible, key=lambda t: (sign * t.value, t.number))
     values = {p.path: best.params[str(p.path)] for p in spec.tune.parameters}
