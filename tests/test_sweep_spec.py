@@ -35,6 +35,22 @@ def test_paths_name_fields_lists_and_arms():
     assert s.controller.internal_force[1][0] == -12.5
 
 
+def test_optional_sections_are_recognised_in_both_spellings():
+    # Scenario's hints went from typing.Optional[X] to X | None (ruff UP007): get_origin of
+    # the latter is types.UnionType, not typing.Union; both are an optional X.
+    import typing
+
+    from coop_drake.app.sweeps.paths import _unwrap_optional
+    from coop_drake.config.fault_config import FaultConfig
+
+    assert _unwrap_optional(typing.Optional[FaultConfig]) == (FaultConfig, True)  # noqa: UP045 - the old spelling
+    assert _unwrap_optional(FaultConfig | None) == (FaultConfig, True)
+    assert _unwrap_optional(FaultConfig) == (FaultConfig, False)
+    assert _unwrap_optional(int | str) == (int | str, False)
+    assert parse_path("faults.wrench_noise_std[0]").steps == (("field", "faults"), ("field", "wrench_noise_std"),
+                                                             ("index", 0))
+
+
 @pytest.mark.parametrize("path, message", [
     ("controller.gama", r"controller has no field 'gama'; did you mean 'gamma'"),
     ("controler.gamma", r"the scenario has no field 'controler'; did you mean 'controller'"),

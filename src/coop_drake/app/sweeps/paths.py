@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import re
+import types
 import typing
 
 from coop_drake.config.scenario import Scenario
@@ -43,9 +44,9 @@ class FieldPath:
         return self.text
 
 
-def _unwrap_optional(hint):
-    """``Optional[X]`` -> ``(X, True)``; anything else -> ``(hint, False)``."""
-    if typing.get_origin(hint) is typing.Union:
+def _unwrap_optional(hint: typing.Any) -> tuple[typing.Any, bool]:
+    """``Optional[X]`` or ``X | None`` -> ``(X, True)``; anything else -> ``(hint, False)``."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(hint) if a is not type(None)]
         if len(args) == 1:
             return args[0], True
