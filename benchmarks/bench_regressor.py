@@ -34,12 +34,12 @@ from pydrake.math import RigidTransform, RollPitchYaw  # noqa: E402
 from pydrake.multibody.parsing import Parser  # noqa: E402
 from pydrake.multibody.plant import MultibodyPlant  # noqa: E402
 
-from coop_drake.plant.arm_model import arm_chain_from_plant  # noqa: E402
-from coop_drake.dynamics.arm_chain import ArmChain, ArmSet  # noqa: E402
-from coop_drake.dynamics.compiled_chain import CompiledArmSet  # noqa: E402
-from coop_drake.plant.drake_reference import autodiff_regressor  # noqa: E402
-from coop_drake.geometry import grasp, rotation  # noqa: E402
 from coop_drake.dynamics import load_regressor, redundancy  # noqa: E402
+from coop_drake.dynamics.arm_chain import ArmSet  # noqa: E402
+from coop_drake.dynamics.compiled_chain import CompiledArmSet  # noqa: E402
+from coop_drake.geometry import grasp, rotation  # noqa: E402
+from coop_drake.plant.arm_model import arm_chain_from_plant  # noqa: E402
+from coop_drake.plant.drake_reference import autodiff_regressor  # noqa: E402
 
 BASES = {"iiwa14": "iiwa_link_0", "gantry7": "gantry_base"}
 
@@ -192,11 +192,11 @@ def main():
         Pk = rng.normal(size=ak.n_params)
 
         def fk():
-            ak.kinematics(qk, uk).dynamics_products(vk, ack, Pk, sk)
+            ak.kinematics(qk, uk).dynamics_products(vk, ack, Pk, sk)  # noqa: B023 (timed within this iteration)
 
         ck = CompiledArmSet(ak)
         multi[str(k)] = median_us(fk, 200, 20)
-        multi_c[str(k)] = median_us(lambda: ck.dynamics_products(qk, uk, vk, ack, Pk, sk), 200, 20)
+        multi_c[str(k)] = median_us(lambda: ck.dynamics_products(qk, uk, vk, ack, Pk, sk), 200, 20)  # noqa: B023 (timed now)
     out["compiled_us_by_arms"] = multi_c
     out["numpy_us_by_arms"] = multi
     per, tot = kernels(rng)

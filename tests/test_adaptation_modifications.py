@@ -10,17 +10,22 @@ import dataclasses
 
 import numpy as np
 import pytest
+from test_scenario import GOOD as GOOD_SCENARIO
 
 from coop_drake.config.controller_config import ControllerConfig, RobustAdaptationConfig, make_gains
 from coop_drake.config.scenario import load_scenario
 from coop_drake.dynamics.inertial_parameters import body_parameter_violation, load_parameter_violation
 from coop_drake.dynamics.robot_parameters import ArmParameterLayout, RobotParameterLayout
 from coop_drake.errors import GainError, ParameterEstimateError, ScenarioError
-from coop_drake.law.adaptation_modifications import (KEEP, AdaptationModifications, AdaptationModifier,
-                                                     adaptation_modifier, body_pseudo_inertia_basis,
-                                                     dead_zone_factor, pseudo_inertia)
+from coop_drake.law.adaptation_modifications import (
+    AdaptationModifications,
+    AdaptationModifier,
+    adaptation_modifier,
+    body_pseudo_inertia_basis,
+    dead_zone_factor,
+    pseudo_inertia,
+)
 from coop_drake.law.gains import ControllerGains
-from test_scenario import GOOD as GOOD_SCENARIO
 
 # --- a synthetic P̂ layout: two arms, one with armatures/frictions and a massless body ---------------
 
@@ -216,7 +221,7 @@ def test_numpy_and_numba_agree_on_every_branch(problem):
                     projection_margin=0.1, projection_zone=0.3)
     s_r_len = 5
     hits = {"zone": 0, "guard": 0, "dead": 0, "ramp": 0}
-    for trial in range(300):
+    for _trial in range(300):
         # Estimates anywhere from well inside to the edge of the set: P0 shrunk per body by a random factor.
         P = _shrunk(mod, rng, 0.11, 1.3)
         if mod.estimate_margins(P)["groups"].min() <= mod.settings.projection_margin:
@@ -238,6 +243,7 @@ def test_numpy_and_numba_agree_on_every_branch(problem):
 
 def test_the_compiled_law_and_the_reference_agree_with_all_modifications_on(tmp_path):
     from test_compiled_law import _arm_set, _gains, _inputs
+
     from coop_drake.geometry.rotation import rotation_exp
     from coop_drake.law.compiled_law import CompiledControlLaw
     from coop_drake.law.reference_law import ArmLayout, NumpyControlLaw
@@ -383,5 +389,7 @@ def test_dead_zone_stops_adaptation_inside_it_and_ramps_smoothly(problem, backen
         assert f[0] == pytest.approx(dead_zone_factor(norm, 1.0, 0.5), abs=1e-13)
     factors = np.array(factors)
     assert np.all(factors[norms <= 1.0] == 0.0) and np.all(factors[norms >= 1.5] == 1.0)
-    assert np.all(np.diff(factors) >= 0) and np.max(np.diff(factors)) <= 1.5 * 0.025 / 0.5 + 1e-12  # slope ≤ 3/(2 width): no jump
+    assert (
+        np.all(np.diff(factors) >= 0) and np.max(np.diff(factors)) <= 1.5 * 0.025 / 0.5 + 1e-12
+    )  # slope ≤ 3/(2 width): no jump
     assert dead_zone_factor(1.2, 1.0, 0.0) == 1.0 and dead_zone_factor(1.0, 1.0, 0.0) == 0.0  # hard switch

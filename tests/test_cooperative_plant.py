@@ -8,6 +8,8 @@ import pytest
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.framework import DiagramBuilder
 
+from coop_drake.config.model_files import model_path
+from coop_drake.config.scenario import ArmSpec, Pose, ScenarioError, load_scenario
 from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, arm_controller_plant
 from coop_drake.plant.initial_configuration import (
     UnreachableGraspError,
@@ -15,8 +17,6 @@ from coop_drake.plant.initial_configuration import (
     set_initial_configuration,
     solve_initial_configuration,
 )
-from coop_drake.config.model_files import model_path
-from coop_drake.config.scenario import ArmSpec, Pose, ScenarioError, load_scenario
 
 
 def build(scenario):
@@ -67,7 +67,11 @@ def test_state_and_actuation_maps(box_scenario):
     for i, inst in enumerate(h.arm_instances):
         for j in range(7):
             joint = p.GetJointByName(f"iiwa_joint_{j + 1}", inst)
-            (a,) = [p.get_joint_actuator(k) for k in p.GetJointActuatorIndices(inst) if p.get_joint_actuator(k).joint().index() == joint.index()]
+            (a,) = [
+                p.get_joint_actuator(k)
+                for k in p.GetJointActuatorIndices(inst)
+                if p.get_joint_actuator(k).joint().index() == joint.index()
+            ]
             assert u[a.input_start()] == q[h.q_slices[i]][j]
 
 

@@ -2,10 +2,24 @@ import numpy as np
 import pytest
 
 from coop_drake.dynamics.redundancy import (
-    check_jacobian, jacobian_condition, manipulability, nullspace_basis, nullspace_projector,
-    null_space_term_and_rate, nullspace_projector_dot, pinv_damped, pinv_damped_dot, pinv_right,
-    pinv_right_dot, quadratic_cost, quadratic_cost_gradient, reference_joint_velocity,
-    reference_joint_velocity_and_rate, reference_joint_velocity_dot, singularity_robust_pinv_and_dot)
+    check_jacobian,
+    jacobian_condition,
+    manipulability,
+    null_space_term_and_rate,
+    nullspace_basis,
+    nullspace_projector,
+    nullspace_projector_dot,
+    pinv_damped,
+    pinv_damped_dot,
+    pinv_right,
+    pinv_right_dot,
+    quadratic_cost,
+    quadratic_cost_gradient,
+    reference_joint_velocity,
+    reference_joint_velocity_and_rate,
+    reference_joint_velocity_dot,
+    singularity_robust_pinv_and_dot,
+)
 
 RANDOM_SEED = 2  # each test draws from its own stream of it (conftest._own_random_stream)
 rng = np.random.default_rng(RANDOM_SEED)
@@ -61,7 +75,7 @@ def test_derivatives_vs_finite_differences():
         for lam in [0.0, 0.3]:
             np.testing.assert_allclose(
                 pinv_damped_dot(J, Jd, lam, validate=True),
-                fd(lambda s: pinv_damped(J_of_t(s, J0, J1, J2)[0], lam), t), atol=1e-7)
+                fd(lambda s: pinv_damped(J_of_t(s, J0, J1, J2)[0], lam), t), atol=1e-7)  # noqa: B023 (called now)
 
 
 def test_damped():
@@ -212,7 +226,7 @@ def test_null_space_term_equals_the_projector_formula_and_its_rate():
         g = g0 + t * g1
         np.testing.assert_allclose(P_g, (P @ g[..., None])[..., 0], atol=1e-12)
         np.testing.assert_allclose(P_g_dot, (P_dot @ g[..., None] + P @ g1[..., None])[..., 0], atol=1e-12)
-        np.testing.assert_allclose(P_g_dot, fd(lambda s: term(s, sigma_threshold, max_damping)[4][0], t),
+        np.testing.assert_allclose(P_g_dot, fd(lambda s: term(s, sigma_threshold, max_damping)[4][0], t),  # noqa: B023
                                    atol=1e-7)
         np.testing.assert_array_equal(P_g[~cols], 0)
         np.testing.assert_array_equal(P_g_dot[~cols], 0)

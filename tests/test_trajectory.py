@@ -9,7 +9,15 @@ from coop_drake.errors import TrajectoryConfigError
 from coop_drake.geometry.rotation import orientation_error, quaternion_to_rotation_matrix, rotation_exp, rotation_log
 from coop_drake.systems.trajectory_source import AddLoadTrajectorySource, DesiredLoadState, LoadTrajectorySource
 from coop_drake.trajectories import load_state_layout as layout
-from coop_drake.trajectories.load_trajectory import STATE_SIZE, Hold, Multisine, Periodic, PointToPoint, Sequence, quintic
+from coop_drake.trajectories.load_trajectory import (
+    STATE_SIZE,
+    Hold,
+    Multisine,
+    Periodic,
+    PointToPoint,
+    Sequence,
+    quintic,
+)
 
 R0 = rotation_exp([0.2, -0.4, 0.3])
 RG = rotation_exp([-1.0, 0.8, 2.0])
@@ -312,7 +320,8 @@ def test_multisine_from_the_config_and_its_errors():
     assert_at_rest(traj(6.5))
     assert np.linalg.norm(traj(3.0).v) > 0
     with pytest.raises(TrajectoryConfigError, match=r"harmonics\[2\] must be a non-empty list of positive integers"):
-        TrajectoryConfig(kind="multisine", excitation_harmonics=[[1], [2], [0.5], [1], [1], [1]]).build(np.zeros(3), np.eye(3))
+        TrajectoryConfig(kind="multisine", excitation_harmonics=[[1], [2], [0.5], [1], [1], [1]]).build(np.zeros(3),
+                                                                                                        np.eye(3))
     with pytest.raises(TrajectoryConfigError, match="one list per coordinate"):
         TrajectoryConfig(kind="multisine", excitation_harmonics=[[1]]).build(np.zeros(3), np.eye(3))
     with pytest.raises(TrajectoryConfigError, match="amplitudes must be >= 0"):

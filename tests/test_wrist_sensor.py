@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
+from conftest import build_held_diagram
 from pydrake.systems.analysis import Simulator
 
+from coop_drake.config.scenario import load_scenario
 from coop_drake.geometry.grasp import decompose_wrenches, grasp_matrix
 from coop_drake.plant.initial_configuration import set_initial_configuration
-from coop_drake.config.scenario import load_scenario
-from conftest import build_held_diagram
 
 T_SIM = 1.0
 
@@ -165,7 +165,8 @@ def test_sensor_matches_newton_euler_on_drakes_tool_kinematics(name):
         np.testing.assert_allclose(F_e, ref, rtol=0, atol=1e-12 * scale)
         R, w = sensor.tool_kinematics(h.plant.GetPositionsAndVelocities(pc))
         for i, tool in enumerate(h.tool_bodies):
-            np.testing.assert_allclose(R[i], h.plant.EvalBodyPoseInWorld(pc, tool).rotation().matrix(), rtol=0, atol=1e-14)
+            np.testing.assert_allclose(R[i], h.plant.EvalBodyPoseInWorld(pc, tool).rotation().matrix(), rtol=0,
+                                       atol=1e-14)
             w_drake = h.plant.EvalBodySpatialVelocityInWorld(pc, tool).rotational()
             assert np.linalg.norm(w_drake) > 1e-3
             np.testing.assert_allclose(w[i], w_drake, rtol=0, atol=1e-14 * max(1.0, np.linalg.norm(w_drake)))
@@ -177,8 +178,8 @@ def test_tool_kinematics_with_prismatic_joints(box_scenario):
 
     from pydrake.systems.framework import DiagramBuilder
 
-    from coop_drake.plant.cooperative_plant import AddCooperativePlant
     from coop_drake.config.model_files import model_path
+    from coop_drake.plant.cooperative_plant import AddCooperativePlant
     from coop_drake.systems.wrist_sensor import WristWrenchSensor
 
     try:
@@ -199,4 +200,5 @@ def test_tool_kinematics_with_prismatic_joints(box_scenario):
         R, w = sensor.tool_kinematics(p.GetPositionsAndVelocities(ctx))
         for i, tool in enumerate(h.tool_bodies):
             np.testing.assert_allclose(R[i], p.EvalBodyPoseInWorld(ctx, tool).rotation().matrix(), rtol=0, atol=1e-14)
-            np.testing.assert_allclose(w[i], p.EvalBodySpatialVelocityInWorld(ctx, tool).rotational(), rtol=0, atol=1e-13)
+            np.testing.assert_allclose(w[i], p.EvalBodySpatialVelocityInWorld(ctx, tool).rotational(), rtol=0,
+                                       atol=1e-13)

@@ -87,7 +87,7 @@ def controller_evaluation(sim, repeats: int = 300) -> dict:
     one context, both halves of the law recomputed) with the compiled law and with the
     numpy reference, and the compiled law's stages."""
     from coop_drake.dynamics import compiled_chain as kernels
-    from coop_drake.law import compiled_law as law_kernels
+    from coop_drake.law import law_kernels
     from coop_drake.law.compiled_law import CompiledControlLaw
     from coop_drake.law.reference_law import NumpyControlLaw
 
@@ -273,7 +273,8 @@ def closed_loop(sim, duration: float, repeats: int = 3) -> dict:
         "plant_only_wall_s_all": plant,
         "plant_replaying_closed_loop_torques_wall_s": min(replay),
         "closed_loop_over_plant_replaying_its_torques": best_closed / min(replay),
-        "closed_loop_over_plant_replaying_its_torques_of_medians": statistics.median(closed) / statistics.median(replay),
+        "closed_loop_over_plant_replaying_its_torques_of_medians": (statistics.median(closed)
+                                                                    / statistics.median(replay)),
         "closed_loop_real_time_factor": duration / best_closed,
         "plant_only_real_time_factor": duration / best_plant,
         "status": status,

@@ -36,11 +36,13 @@ with exact derivative :func:`pinv_damped_dot`; note that with damping
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from coop_drake.errors import SingularJacobianError
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
 from coop_drake.numerics.dense import eigvalsh, inverse, positive_definite, solve
-
 
 __all__ = [
     "check_jacobian",
@@ -77,11 +79,11 @@ _I6 = np.eye(6)
 # --------------------------------------------------------------------------------------
 
 
-def _T(a: np.ndarray) -> np.ndarray:
+def _T(a: FloatArray) -> FloatArray:
     return np.swapaxes(a, -1, -2)
 
 
-def check_jacobian(J, name: str = "J", *, rcond: float = 1e-12) -> np.ndarray:
+def check_jacobian(J: ArrayLike, name: str = "J", *, rcond: float = 1e-12) -> FloatArray:
     """Validate a (batched) task Jacobian and return it as a float array.
 
     Args:
@@ -103,7 +105,7 @@ def check_jacobian(J, name: str = "J", *, rcond: float = 1e-12) -> np.ndarray:
     return J
 
 
-def _check_pair(J, Jdot, validate: bool):
+def _check_pair(J: FloatArray, Jdot: FloatArray, validate: bool) -> tuple[FloatArray, FloatArray]:
     if validate:
         J = check_jacobian(J)
         Jdot = np.asarray(Jdot, dtype=float)
@@ -114,7 +116,7 @@ def _check_pair(J, Jdot, validate: bool):
     return J, Jdot
 
 
-def _active_diag(n: int, n_joints, batch_shape) -> np.ndarray:
+def _active_diag(n: int, n_joints: ArrayLike | None, batch_shape: tuple[int, ...]) -> FloatArray:
     """``(..., n)`` 0/1 mask of active columns."""
     if n_joints is None:
         return np.ones(batch_shape + (n,))
@@ -122,10 +124,11 @@ def _active_diag(n: int, n_joints, batch_shape) -> np.ndarray:
     if nj.shape not in ((), batch_shape) or np.any(nj < 6) or np.any(nj > n):
         raise ValueError(f"n_joints must be an int or shape {batch_shape} array with "
                          f"6 <= n_joints <= {n}; got {n_joints!r}")
-    return (np.arange(n) < nj[..., None]).astype(float) * np.ones(batch_shape + (n,))
+    active: FloatArray = (np.arange(n) < nj[..., None]).astype(float) * np.ones(batch_shape + (n,))
+    return active
 
 
-def pinv_right(J: np.ndarray, *, validate: bool = False) -> np.ndarray:
+def pinv_right(J: FloatArray, *, validate: bool = False) -> FloatArray:
     """``J^+ = J^T (J J^T)^{-1}`` (Section 3.1), batched.
 
     Args:
@@ -139,8 +142,8 @@ def pinv_right(J: np.ndarray, *, validate: bool = False) -> np.ndarray:
     return _T(solve(J @ _T(J), J))  # J^T (J J^T)^{-1}, A symmetric
 
 
-def pinv_right_dot(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray | None = None, *,
-                   validate: bool = False) -> np.ndarray:
+def pinv_right_dot(J: FloatArray, Jdot: FloatArray, Jpinv: FloatArray | None = None, *,
+                   validate: bool = False) -> FloatArray:
     """Exact ``d/dt J^+ = Jdot^T A^{-1} - J^T A^{-1} (Jdot J^T + J Jdot^T) A^{-1}``, ``A = J J^T``.
 
     Uses ``J^T A^{-1} = J^+``: ``dJ^+/dt = (Jdot^T - J^+ (Jdot J^T + J Jdot^T)) A^{-1}``.
@@ -163,8 +166,9 @@ def pinv_right_dot(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray | None = N
     return _pinv_dot_core(J, Jdot, np.asarray(Jpinv, dtype=float), J @ _T(J))
 
 
-def pinv_right_and_dot(J: np.ndarray, Jdot: np.ndarray, *, validate: bool = False,
-                       with_condition: bool = False):
+def pinv_right_and_dot(J: FloatArray, Jdot: FloatArray, *, validate: bool = False,
+                       with_condition: bool = False
+                       ) -> tuple[FloatArray, FloatArray] | tuple[FloatArray, FloatArray, FloatArray]:
     """Fused ``(J^+, dJ^+/dt)`` of Section 3.1 with one inverse of ``A = J J^T``, batched.
 
     ``J^+ = J^T A^{-1}`` and ``dJ^+/dt = (Jdot^T - J^+ (Jdot J^T + J Jdot^T)) A^{-1}``
@@ -191,7 +195,7 @@ def pinv_right_and_dot(J: np.ndarray, Jdot: np.ndarray, *, validate: bool = Fals
     return Jpinv, Jpinv_dot
 
 
-def _pinv_and_dot_core(J, Jdot):
+def _pinv_and_dot_core(J: FloatArray, Jdot: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """``(J^+, dJ^+/dt, A)`` with a single ``A^{-1}``, ``A = J J^T`` (float arrays)."""
     Jt = _T(J)
     A = J @ Jt
@@ -202,14 +206,14 @@ def _pinv_and_dot_core(J, Jdot):
     return Jpinv, Jpinv_dot, A
 
 
-def _pinv_dot_core(J, Jdot, Jpinv, A):
+def _pinv_dot_core(J: FloatArray, Jdot: FloatArray, Jpinv: FloatArray, A: FloatArray) -> FloatArray:
     JdJt = Jdot @ _T(J)
     X = _T(Jdot) - Jpinv @ (JdJt + _T(JdJt))  # Jdot^T - J^T A^-1 (Jdot J^T + J Jdot^T)
     return _T(solve(A, _T(X)))  # ... A^{-1}  (A symmetric)
 
 
-def nullspace_projector(J: np.ndarray, Jpinv: np.ndarray | None = None, *,
-                        n_joints=None, validate: bool = False) -> np.ndarray:
+def nullspace_projector(J: FloatArray, Jpinv: FloatArray | None = None, *,
+                        n_joints: ArrayLike | None = None, validate: bool = False) -> FloatArray:
     """``P_J = I - J^+ J`` (Section 3.1, eq. 22), batched.
 
     Args:
@@ -235,9 +239,9 @@ def nullspace_projector(J: np.ndarray, Jpinv: np.ndarray | None = None, *,
     return eye - Jpinv @ J  # eq. (22): P_J = I - J^+ J
 
 
-def nullspace_projector_dot(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray | None = None,
-                            Jpinv_dot: np.ndarray | None = None, *,
-                            validate: bool = False) -> np.ndarray:
+def nullspace_projector_dot(J: FloatArray, Jdot: FloatArray, Jpinv: FloatArray | None = None,
+                            Jpinv_dot: FloatArray | None = None, *,
+                            validate: bool = False) -> FloatArray:
     """Exact ``dP_J/dt = -(dJ^+/dt J + J^+ Jdot)``, batched (padding-safe).
 
     Args:
@@ -253,8 +257,8 @@ def nullspace_projector_dot(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray |
     return -(Jpinv_dot @ J + Jpinv @ Jdot)
 
 
-def nullspace_basis(J: np.ndarray, *, n_joints=None, validate: bool = True,
-                    tol: float = 1e-10) -> np.ndarray:
+def nullspace_basis(J: FloatArray, *, n_joints: ArrayLike | None = None, validate: bool = True,
+                    tol: float = 1e-10) -> FloatArray:
     """Orthonormal basis ``N_J`` of ``ker J`` from the SVD (eqs. 22-24).
 
     Unbatched ``(6, n)`` -> ``(n, n - 6)``. Batched ``(k, 6, n)`` -> ``(k, n, n - 6)``;
@@ -282,10 +286,11 @@ def nullspace_basis(J: np.ndarray, *, n_joints=None, validate: bool = True,
     N = _T(Vt[..., 6:, :])  # candidates, last are null
     s_tail = s[..., 6:]
     keep = s_tail <= tol * s[..., :1]
-    return N * keep[..., None, :]
+    basis: FloatArray = N * keep[..., None, :]
+    return basis
 
 
-def pinv_damped(J: np.ndarray, lam: float, *, validate: bool = False) -> np.ndarray:
+def pinv_damped(J: FloatArray, lam: float, *, validate: bool = False) -> FloatArray:
     """Damped least-squares inverse ``J^+_lam = J^T (J J^T + lam^2 I)^{-1}`` (batched).
 
     Fallback for near-singular postures (the paper's (A4) excludes them). For
@@ -299,11 +304,12 @@ def pinv_damped(J: np.ndarray, lam: float, *, validate: bool = False) -> np.ndar
     """
     if validate:
         J = _check_damped_args(J, lam)
-    return _T(np.linalg.solve(J @ _T(J) + (lam * lam) * _I6, J))
+    # cast: numpy's stubs give solve floating[Any]; float64 here
+    return _T(cast(FloatArray, np.linalg.solve(J @ _T(J) + (lam * lam) * _I6, J)))
 
 
-def pinv_damped_dot(J: np.ndarray, Jdot: np.ndarray, lam: float,
-                    Jpinv_damped: np.ndarray | None = None, *, validate: bool = False) -> np.ndarray:
+def pinv_damped_dot(J: FloatArray, Jdot: FloatArray, lam: float,
+                    Jpinv_damped: FloatArray | None = None, *, validate: bool = False) -> FloatArray:
     """Exact derivative of :func:`pinv_damped` (constant ``lam``).
 
     ``B = J J^T + lam^2 I``: ``d/dt J^+_lam = Jdot^T B^{-1} - J^T B^{-1}(Jdot J^T + J Jdot^T) B^{-1}``.
@@ -315,11 +321,11 @@ def pinv_damped_dot(J: np.ndarray, Jdot: np.ndarray, lam: float,
             raise ValueError(f"Jdot must be finite with shape {J.shape}; got {Jdot.shape}")
     B = J @ _T(J) + (lam * lam) * _I6
     if Jpinv_damped is None:
-        Jpinv_damped = _T(np.linalg.solve(B, J))
+        Jpinv_damped = _T(cast(FloatArray, np.linalg.solve(B, J)))  # float64 (see pinv_damped)
     return _pinv_dot_core(J, Jdot, Jpinv_damped, B)
 
 
-def _check_damped_args(J, lam):
+def _check_damped_args(J: ArrayLike, lam: float) -> FloatArray:
     J = np.asarray(J, dtype=float)
     if J.ndim not in (2, 3) or J.shape[-2] != 6:
         raise ValueError(f"J must have shape (6, n) or (k, 6, n); got {J.shape}")
@@ -332,14 +338,15 @@ def _check_damped_args(J, lam):
     return J
 
 
-def manipulability(J: np.ndarray) -> np.ndarray:
+def manipulability(J: FloatArray) -> FloatArray:
     """Yoshikawa manipulability ``sqrt(det(J J^T))`` (batched; float or ``(k,)``)."""
     J = np.asarray(J, dtype=float)
     d = np.linalg.det(J @ _T(J))
-    return np.sqrt(np.maximum(d, 0.0))
+    w: FloatArray = np.sqrt(np.maximum(d, 0.0))
+    return w
 
 
-def jacobian_condition(J: np.ndarray, A: np.ndarray | None = None) -> np.ndarray:
+def jacobian_condition(J: FloatArray, A: FloatArray | None = None) -> FloatArray:
     """Condition number of ``J`` = ``sqrt(cond(J J^T))`` (``inf`` if rank deficient).
 
     Args:
@@ -369,7 +376,7 @@ def jacobian_condition(J: np.ndarray, A: np.ndarray | None = None) -> np.ndarray
     return c
 
 
-def quadratic_cost(q: np.ndarray, q_c: np.ndarray, M_h: np.ndarray) -> np.ndarray:
+def quadratic_cost(q: FloatArray, q_c: FloatArray, M_h: FloatArray) -> FloatArray:
     """``H(q) = 1/2 (q - q_c)^T M_h (q - q_c)`` of eq. (88) (batched over a leading axis).
 
     Args:
@@ -377,26 +384,28 @@ def quadratic_cost(q: np.ndarray, q_c: np.ndarray, M_h: np.ndarray) -> np.ndarra
         M_h: ``(n, n)`` or ``(k, n, n)`` constant symmetric weight.
     """
     e = np.asarray(q, dtype=float) - q_c
-    return 0.5 * np.einsum("...i,...ij,...j->...", e, M_h, e)  # eq. (88)
+    H: FloatArray = 0.5 * np.einsum("...i,...ij,...j->...", e, M_h, e)  # eq. (88)
+    return H
 
 
-def quadratic_cost_gradient(q: np.ndarray, q_c: np.ndarray, M_h: np.ndarray) -> np.ndarray:
+def quadratic_cost_gradient(q: FloatArray, q_c: FloatArray, M_h: FloatArray) -> FloatArray:
     """``grad H = M_h (q - q_c)`` of eq. (88) for symmetric ``M_h`` (batched).
 
     Its time derivative is ``M_h qdot``.
     """
     e = np.asarray(q, dtype=float) - q_c
-    return (M_h @ e[..., None])[..., 0]  # eq. (92): M_h (q - q_c)
+    grad: FloatArray = (M_h @ e[..., None])[..., 0]  # eq. (92): M_h (q - q_c)
+    return grad
 
 
-def _mu_col(mu):
-    mu = np.asarray(mu, dtype=float)
-    return mu[..., None] if mu.ndim else mu
+def _mu_col(mu: ArrayLike) -> FloatArray:
+    m: FloatArray = np.asarray(mu, dtype=float)
+    return m[..., None] if m.ndim else m
 
 
-def reference_joint_velocity(J: np.ndarray | None, Jpinv: np.ndarray | None,
-                             P: np.ndarray | None, v_o: np.ndarray, mu, grad_H: np.ndarray
-                             ) -> np.ndarray:
+def reference_joint_velocity(J: FloatArray | None, Jpinv: FloatArray | None,
+                             P: FloatArray | None, v_o: FloatArray, mu: ArrayLike, grad_H: FloatArray
+                             ) -> FloatArray:
     """Reference joint velocity ``v_r = J^+ v_o + mu P_J grad H`` (eqs. 33, 92), batched.
 
     Args:
@@ -411,17 +420,19 @@ def reference_joint_velocity(J: np.ndarray | None, Jpinv: np.ndarray | None,
     Returns:
         ``(n,)`` or ``(k, n)``.
     """
+    # J may be None only when Jpinv and P are both given (see Args)
     if Jpinv is None:
-        Jpinv = pinv_right(J)
+        Jpinv = pinv_right(cast(FloatArray, J))
     if P is None:
-        P = nullspace_projector(J, Jpinv)
-    return ((Jpinv @ np.asarray(v_o, dtype=float)[..., None])[..., 0]  # eq. (33): J^+ v_o
-            + _mu_col(mu) * (P @ np.asarray(grad_H, dtype=float)[..., None])[..., 0])  # + mu P grad H
+        P = nullspace_projector(cast(FloatArray, J), Jpinv)
+    v_r: FloatArray = ((Jpinv @ np.asarray(v_o, dtype=float)[..., None])[..., 0]  # eq. (33): J^+ v_o
+                       + _mu_col(mu) * (P @ np.asarray(grad_H, dtype=float)[..., None])[..., 0])  # + mu P grad H
+    return v_r
 
 
-def reference_joint_velocity_dot(Jpinv: np.ndarray, Jpinv_dot: np.ndarray, P: np.ndarray,
-                                 P_dot: np.ndarray, v_o: np.ndarray, v_o_dot: np.ndarray, mu,
-                                 grad_H: np.ndarray, grad_H_dot: np.ndarray) -> np.ndarray:
+def reference_joint_velocity_dot(Jpinv: FloatArray, Jpinv_dot: FloatArray, P: FloatArray,
+                                 P_dot: FloatArray, v_o: FloatArray, v_o_dot: FloatArray, mu: ArrayLike,
+                                 grad_H: FloatArray, grad_H_dot: FloatArray) -> FloatArray:
     """Exact ``dv_r/dt = dJ^+ v_o + J^+ dv_o + mu (dP grad H + P d(grad H))`` (from eq. 33).
 
     Args:
@@ -438,13 +449,13 @@ def reference_joint_velocity_dot(Jpinv: np.ndarray, Jpinv_dot: np.ndarray, P: np
     v_o_dot = np.asarray(v_o_dot, dtype=float)[..., None]
     g = np.asarray(grad_H, dtype=float)[..., None]
     gd = np.asarray(grad_H_dot, dtype=float)[..., None]
-    lin = (Jpinv_dot @ v_o + Jpinv @ v_o_dot)[..., 0]
-    null = (P_dot @ g + P @ gd)[..., 0]
+    lin: FloatArray = (Jpinv_dot @ v_o + Jpinv @ v_o_dot)[..., 0]
+    null: FloatArray = (P_dot @ g + P @ gd)[..., 0]
     return lin + _mu_col(mu) * null
 
 
-def null_space_term_and_rate(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray, Jpinv_dot: np.ndarray,
-                             grad_H: np.ndarray, grad_H_dot: np.ndarray):
+def null_space_term_and_rate(J: FloatArray, Jdot: FloatArray, Jpinv: FloatArray, Jpinv_dot: FloatArray,
+                             grad_H: FloatArray, grad_H_dot: FloatArray) -> tuple[FloatArray, FloatArray]:
     """The null-space part ``P_J grad H`` of ``v_r`` (eq. 33, without ``mu``) and its exact
     time derivative, batched, without forming ``P_J`` or ``dP_J/dt``.
 
@@ -475,10 +486,10 @@ def null_space_term_and_rate(J: np.ndarray, Jdot: np.ndarray, Jpinv: np.ndarray,
     return P_g, P_g_dot
 
 
-def reference_joint_velocity_and_rate(J: np.ndarray, Jdot: np.ndarray, v_o: np.ndarray,
-                                      v_o_dot: np.ndarray, mu, grad_H: np.ndarray,
-                                      grad_H_dot: np.ndarray, *, n_joints=None,
-                                      validate: bool = False):
+def reference_joint_velocity_and_rate(J: FloatArray, Jdot: FloatArray, v_o: FloatArray,
+                                      v_o_dot: FloatArray, mu: ArrayLike, grad_H: FloatArray,
+                                      grad_H_dot: FloatArray, *, n_joints: ArrayLike | None = None,
+                                      validate: bool = False) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """Fused hot-path evaluation of ``v_r`` (eq. 33/92) and ``dv_r/dt`` (for eq. 42).
 
     Never forms ``P_J`` or ``dP_J/dt``: with ``g = grad H``, ``gd = d(grad H)/dt`` and
@@ -520,8 +531,8 @@ def reference_joint_velocity_and_rate(J: np.ndarray, Jdot: np.ndarray, v_o: np.n
     return v_r, v_r_dot, Jpinv, Jpinv_dot
 
 
-def singularity_robust_pinv_and_dot(J: np.ndarray, Jdot: np.ndarray, sigma_threshold: float,
-                                    max_damping: float):
+def singularity_robust_pinv_and_dot(J: FloatArray, Jdot: FloatArray, sigma_threshold: float,
+                                    max_damping: float) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
     """``J^+`` and ``dJ^+/dt`` with damping switched on smoothly near singularities.
 
     The documented fallback for assumption (A4) failing. With ``A = J J^T`` and

@@ -6,7 +6,7 @@ parameters, then the armatures (in ``D``) and viscous frictions (``B``) of the c
 Public API:
 
 * :func:`robot_regressor` / :func:`regressor_products` / :func:`robot_dynamics` --
-  thin wrappers over the batched engine :class:`coop_drake.dynamics.arm_chain.ArmSetState`
+  thin wrappers over the batched engine :class:`coop_drake.dynamics.arm_set_state.ArmSetState`
   (fast path used by the controller, eqs. (44), (46)).
 Drake's own dynamics and the AutoDiff regressor, the exact references these are tested
 against, are in :mod:`coop_drake.plant.drake_reference`.
@@ -14,9 +14,8 @@ against, are in :mod:`coop_drake.plant.drake_reference`.
 
 from __future__ import annotations
 
-import numpy as np
-
-from coop_drake.dynamics.arm_chain import ArmSetState
+from coop_drake.dynamics.arm_set_state import ArmSetState
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
 
 __all__ = [
     "robot_regressor",
@@ -25,7 +24,7 @@ __all__ = [
 ]
 
 
-def robot_regressor(state: ArmSetState, v, a) -> np.ndarray:
+def robot_regressor(state: ArmSetState, v: ArrayLike, a: ArrayLike) -> FloatArray:
     """Block-diagonal ``Y_r(q, qdot, v, a)`` of all arms (eqs. (3), (17)).
 
     Args:
@@ -39,12 +38,13 @@ def robot_regressor(state: ArmSetState, v, a) -> np.ndarray:
     return state.regressor(v, a)
 
 
-def regressor_products(state: ArmSetState, v, a, P_hat, s):
+def regressor_products(state: ArmSetState, v: ArrayLike, a: ArrayLike, P_hat: ArrayLike,
+                       s: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """``(Y_r P_hat, Y_r^T s)`` without forming ``Y_r`` (used by (44) and (46))."""
     return state.dynamics_products(v, a, P_hat, s)
 
 
-def robot_dynamics(state: ArmSetState, v, a, P) -> np.ndarray:
+def robot_dynamics(state: ArmSetState, v: ArrayLike, a: ArrayLike, P: ArrayLike) -> FloatArray:
     """``Y_r(q, qdot, v, a) P`` (``= D a + C v + G_r + B v`` when ``P`` is the true ``P_r``)."""
     return state.inverse_dynamics(v, a, P)
 

@@ -27,12 +27,15 @@ import math
 import numba
 import numpy as np
 
-from coop_drake.numerics.checks import check_finite
 from coop_drake.geometry.rotation import hat, rotation_from_unit_quaternion_kernel
-
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
+from coop_drake.numerics.checks import check_finite
 from coop_drake.numerics.dense import cholesky_inverse_kernel, solve
 from coop_drake.numerics.kernel_cache import compile_kernels
-from coop_drake.numerics.kernel_types import F1, F2
+from coop_drake.numerics.kernel_types import F1, F2, KernelDecorator
+
+_jit: KernelDecorator = numba.njit(cache=True, nogil=True)
+_jit_gil: KernelDecorator = numba.njit(cache=True)
 
 __all__ = [
     "decompose_wrenches_kernel",
@@ -56,7 +59,7 @@ __all__ = [
 ]
 
 
-def _as_offsets(r) -> np.ndarray:
+def _as_offsets(r: ArrayLike) -> FloatArray:
     r = np.asarray(r, dtype=float)
     if r.ndim == 1:
         r = r[None, :]
@@ -67,7 +70,7 @@ def _as_offsets(r) -> np.ndarray:
     return r
 
 
-def _check_G(G) -> np.ndarray:
+def _check_G(G: ArrayLike) -> FloatArray:
     G = np.asarray(G, dtype=float)
     if G.ndim != 2 or G.shape[0] != 6 or G.shape[1] < 6 or G.shape[1] % 6 != 0:
         raise ValueError(f"G must have shape (6, 6k) with k >= 1; got {G.shape}")
@@ -75,7 +78,7 @@ def _check_G(G) -> np.ndarray:
     return G
 
 
-def _stacked_wrenches(name: str, F, G: np.ndarray) -> np.ndarray:
+def _stacked_wrenches(name: str, F: ArrayLike, G: FloatArray) -> FloatArray:
     """F as a finite float (6k,) array matching the columns of G; else a ValueError naming ``name``."""
     F = np.asarray(F, dtype=float)
     if F.shape != (G.shape[1],):
@@ -84,7 +87,7 @@ def _stacked_wrenches(name: str, F, G: np.ndarray) -> np.ndarray:
     return F
 
 
-def skew(r: np.ndarray) -> np.ndarray:
+def skew(r: ArrayLike) -> FloatArray:
     """``Omega(r)`` of eq. (9): the cross-product matrix, ``Omega(r) f = r x f``.
 
     Args:
@@ -99,7 +102,7 @@ def skew(r: np.ndarray) -> np.ndarray:
     return hat(r)  # eq. (9): Omega_i
 
 
-def grasp_blocks(r) -> np.ndarray:
+def grasp_blocks(r: ArrayLike) -> FloatArray:
     """Batched ``T_i`` of eq. (9): ``(k, 6, 6)`` from ``(k, 3)`` offsets."""
     r = _as_offsets(r)
     k = r.shape[0]
@@ -109,7 +112,7 @@ def grasp_blocks(r) -> np.ndarray:
     return T
 
 
-def grasp_block(r: np.ndarray) -> np.ndarray:
+def grasp_block(r: ArrayLike) -> FloatArray:
     """``T_i = [[I3, 0], [Omega(r_i), I3]]`` of eq. (9) for one contact.
 
     Args:
@@ -122,13 +125,14 @@ def grasp_block(r: np.ndarray) -> np.ndarray:
     r = np.asarray(r, dtype=float)
     if r.shape != (3,):
         raise ValueError(f"r must have shape (3,); got {r.shape}")
-    return grasp_blocks(r)[0]
+    T: FloatArray = grasp_blocks(r)[0]
+    return T
 
 
-_G_TEMPLATES: dict = {}
+_G_TEMPLATES: dict[int, tuple[FloatArray, FloatArray]] = {}
 
 
-def _g_template(k: int):
+def _g_template(k: int) -> tuple[FloatArray, FloatArray]:
     """Identity blocks of ``G`` (flat, ``(36 k,)``) and the ``(3 k, 36 k)`` 0/+-1 tensor
     with ``r.ravel() @ T`` = the ``Omega(r_i)`` blocks of eq. (9), flattened."""
     t = _G_TEMPLATES.get(k)
@@ -143,7 +147,7 @@ def _g_template(k: int):
     return t
 
 
-def grasp_matrix(r, *, validate: bool = True) -> np.ndarray:
+def grasp_matrix(r: ArrayLike, *, validate: bool = True) -> FloatArray:
     """Grasp matrix ``G = [T_1 ... T_k]`` of eq. (9).
 
     Built as ``template + r.ravel() @ T`` with constant 0/+-1 tensors (exact: every
@@ -178,7 +182,7 @@ def grasp_matrix(r, *, validate: bool = True) -> np.ndarray:
     return G.reshape(6, 6 * k)
 
 
-def grasp_gram(r) -> np.ndarray:
+def grasp_gram(r: ArrayLike) -> FloatArray:
     """``G G^T = sum_i T_i T_i^T`` in closed form from the offsets (``(6, 6)``)."""
     r = _as_offsets(r)
     k = r.shape[0]
@@ -191,7 +195,7 @@ def grasp_gram(r) -> np.ndarray:
     return A
 
 
-def grasp_pinv(G: np.ndarray, *, validate: bool = True, rcond: float = 1e-10) -> np.ndarray:
+def grasp_pinv(G: FloatArray, *, validate: bool = True, rcond: float = 1e-10) -> FloatArray:
     """``G^+ = G^T (G G^T)^{-1}`` of eq. (16) for an explicit ``G``.
 
     Args:
@@ -219,7 +223,7 @@ def grasp_pinv(G: np.ndarray, *, validate: bool = True, rcond: float = 1e-10) ->
     return solve(A, G).T  # eq. (16): G^T (G G^T)^{-1}  (A symmetric)
 
 
-def grasp_pinv_from_offsets(r) -> np.ndarray:
+def grasp_pinv_from_offsets(r: ArrayLike) -> FloatArray:
     """``G^+`` of eq. (16) from the offsets, using the block structure of ``G G^T``.
 
     With ``cbar = mean r_i``, ``rho_i = r_i - cbar``: ``G = T(cbar) G_rho`` and
@@ -251,8 +255,8 @@ def grasp_pinv_from_offsets(r) -> np.ndarray:
     return out.reshape(6 * k, 6)
 
 
-def internal_force_projector(G: np.ndarray, G_pinv: np.ndarray | None = None, *,
-                             validate: bool = True) -> np.ndarray:
+def internal_force_projector(G: FloatArray, G_pinv: FloatArray | None = None, *,
+                             validate: bool = True) -> FloatArray:
     """``I - G^+ G`` (``6k x 6k``): orthogonal projector onto ``ker G`` (eq. 16).
 
     Args:
@@ -266,8 +270,8 @@ def internal_force_projector(G: np.ndarray, G_pinv: np.ndarray | None = None, *,
     return np.eye(n) - G_pinv @ G  # eq. (16): F_I = (I - G^+ G) F_e
 
 
-def decompose_wrenches(G: np.ndarray, F_e: np.ndarray, G_pinv: np.ndarray | None = None, *,
-                       validate: bool = True):
+def decompose_wrenches(G: FloatArray, F_e: FloatArray, G_pinv: FloatArray | None = None, *,
+                       validate: bool = True) -> tuple[FloatArray, FloatArray]:
     """Split stacked contact wrenches into the load wrench and internal forces.
 
     Args:
@@ -290,8 +294,8 @@ def decompose_wrenches(G: np.ndarray, F_e: np.ndarray, G_pinv: np.ndarray | None
     return F_o, F_I
 
 
-def project_internal_force(G: np.ndarray, F_Id: np.ndarray, G_pinv: np.ndarray | None = None,
-                           *, validate: bool = True) -> np.ndarray:
+def project_internal_force(G: FloatArray, F_Id: FloatArray, G_pinv: FloatArray | None = None,
+                           *, validate: bool = True) -> FloatArray:
     """Closest (least-squares) internal force to a user's ``F_Id``: ``(I - G^+ G) F_Id``.
 
     The paper requires ``G F_{I,d} = 0`` (Section 2.3); this enforces it.
@@ -313,7 +317,7 @@ def project_internal_force(G: np.ndarray, F_Id: np.ndarray, G_pinv: np.ndarray |
     return F_Id - G_pinv @ (G @ F_Id)  # eq. (16): F_I in ker G
 
 
-def is_internal(G: np.ndarray, F_Id: np.ndarray, tol: float = 1e-9) -> bool:
+def is_internal(G: FloatArray, F_Id: FloatArray, tol: float = 1e-9) -> bool:
     """True if ``G F_Id = 0`` within ``tol`` (Section 2.3: ``G F_{I,d} = 0``).
 
     The test is ``|G F_Id|_inf <= tol * max(1, |F_Id|_inf)`` (relative for large
@@ -337,8 +341,8 @@ def is_internal(G: np.ndarray, F_Id: np.ndarray, tol: float = 1e-9) -> bool:
 # Compiled kernels (no validation; used by coop_drake.law.compiled_law and
 # coop_drake.systems.internal_force, tested against the functions above).
 # --------------------------------------------------------------------------------------
-@numba.njit(cache=True, nogil=True)
-def grasp_matrix_and_pinv_kernel(r, G, G_pinv):
+@_jit
+def grasp_matrix_and_pinv_kernel(r: FloatArray, G: FloatArray, G_pinv: FloatArray) -> bool:
     """Writes G = [T_1 … T_k], T_i = [[I, 0], [Ω(r_i), I]] (eq. 9) and G⁺ = Gᵀ(GGᵀ)⁻¹
     (eq. 16) for offsets r (k, 3) into G (6, 6k) and G_pinv (6k, 6); returns False if
     G Gᵀ is not positive definite (only for non-finite r: G Gᵀ ≥ k I)."""
@@ -373,8 +377,8 @@ def grasp_matrix_and_pinv_kernel(r, G, G_pinv):
     return True
 
 
-@numba.njit(cache=True, nogil=True)
-def wrenches_to_world_kernel(R, F_load, out):
+@_jit
+def wrenches_to_world_kernel(R: FloatArray, F_load: FloatArray, out: FloatArray) -> None:
     """out (6k,) = per-arm wrenches [f; η] (k, 6) rotated from the load frame by R
     (the compiled twin of :func:`coop_drake.law.reference_law.internal_force_world`)."""
     for i in range(F_load.shape[0]):
@@ -384,8 +388,9 @@ def wrenches_to_world_kernel(R, F_load, out):
                     + R[a, 2] * F_load[i, 3 * h + 2]
 
 
-@numba.njit(cache=True, nogil=True)
-def internal_force_kernel(G, G_pinv, F_e, F_Id, F_o, F_I, e_f):
+@_jit
+def internal_force_kernel(G: FloatArray, G_pinv: FloatArray, F_e: FloatArray, F_Id: FloatArray,
+                          F_o: FloatArray, F_I: FloatArray, e_f: FloatArray) -> None:
     """F_o = G F_e (eq. 13), F_I = F_e − G⁺F_o (eq. 16) and e_f = F_I − F_I,d (F_Id in
     the world), written into F_o (6,), F_I and e_f (6k,)."""
     n = F_e.shape[0]
@@ -406,8 +411,10 @@ def internal_force_kernel(G, G_pinv, F_e, F_Id, F_o, F_I, e_f):
 QUATERNION_OK, QUATERNION_NOT_FINITE, QUATERNION_ZERO = 0, 1, 2
 
 
-@numba.njit(cache=True)
-def decompose_wrenches_kernel(F_e, x, r_load, F_Id_load, F_I, F_o, e_f):
+@_jit_gil
+def decompose_wrenches_kernel(F_e: FloatArray, x: FloatArray, r_load: FloatArray,
+                              F_Id_load: FloatArray, F_I: FloatArray, F_o: FloatArray,
+                              e_f: FloatArray) -> int:
     """F_o = G F_e (13), F_I = (I − G⁺G) F_e (16), e_f = F_I − R F_I,d.
 
     G (eq. 9) has the offsets r_i = R r_i,load rotated with the load, R from the

@@ -38,17 +38,28 @@ import dataclasses
 
 import numpy as np
 
-from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
-from coop_drake.law.adaptation_modifications import adaptation_modifier
 from coop_drake.dynamics.load_regressor import load_regressor_reference
-from coop_drake.dynamics.redundancy import (jacobian_condition, null_space_term_and_rate,
-                                            singularity_robust_pinv_and_dot)
-from coop_drake.geometry.rotation import (cross, orientation_error_rate, quaternion_to_rotation_matrix,
-                                          rotation_log)
-from coop_drake.law.layout import ARM_1_LOAD_POSE, ARM_MEASUREMENT_FIELDS, LAW_OUTPUT, MEASUREMENT, PARAMETER_RATE_FIELDS
-from coop_drake.law.layout import DESIRED_LOAD_STATE_SIZE  # noqa: F401 (defined here before; kept importable)
-from coop_drake.trajectories.load_state_layout import (ACCELERATION, ANGULAR_ACCELERATION, ANGULAR_VELOCITY, POSITION,
-                                                       QUATERNION, VELOCITY)
+from coop_drake.dynamics.redundancy import jacobian_condition, null_space_term_and_rate, singularity_robust_pinv_and_dot
+from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
+from coop_drake.geometry.rotation import cross, orientation_error_rate, quaternion_to_rotation_matrix, rotation_log
+from coop_drake.law.adaptation_modifications import adaptation_modifier
+from coop_drake.law.layout import (
+    ARM_1_LOAD_POSE,
+    ARM_MEASUREMENT_FIELDS,
+    DESIRED_LOAD_STATE_SIZE,  # noqa: F401 (defined here before; kept importable)
+    LAW_OUTPUT,
+    MEASUREMENT,
+    PARAMETER_RATE_FIELDS,
+)
+from coop_drake.numerics.array_types import FloatArray
+from coop_drake.trajectories.load_state_layout import (
+    ACCELERATION,
+    ANGULAR_ACCELERATION,
+    ANGULAR_VELOCITY,
+    POSITION,
+    QUATERNION,
+    VELOCITY,
+)
 
 
 class ArmLayout:
@@ -74,13 +85,13 @@ class ArmLayout:
         for i, d in enumerate(self.dofs):
             self.M_h[i, :d, :d] = np.eye(d) if M_h is None else M_h[i]
 
-    def pad(self, x: np.ndarray) -> np.ndarray:
+    def pad(self, x: FloatArray) -> FloatArray:
         """(n,) stacked -> (k, m) padded with zeros."""
         out = np.zeros(self.k * self.m)
         out[self.index] = x
         return out.reshape(self.k, self.m)
 
-    def unpad(self, x: np.ndarray) -> np.ndarray:
+    def unpad(self, x: FloatArray) -> FloatArray:
         """(k, m) padded -> (n,) stacked."""
         return x.reshape(-1)[self.index]
 
@@ -96,12 +107,12 @@ class _ArmMeasurementProperties:
     __slots__ = ()
 
     @property
-    def jacobian_condition(self) -> np.ndarray:
+    def jacobian_condition(self) -> FloatArray:
         """(k,) condition number of each J_i (large: near a singular posture)."""
         return jacobian_condition(self.J, self.JJt)
 
     @property
-    def load_pose_disagreement(self) -> np.ndarray:
+    def load_pose_disagreement(self) -> FloatArray:
         """(2,) see :func:`load_pose_disagreement`."""
         return load_pose_disagreement(self)
 
@@ -182,7 +193,7 @@ class _ControlLawOutputProperties:
     __slots__ = ()
 
     @property
-    def parameter_rates(self) -> np.ndarray:
+    def parameter_rates(self) -> FloatArray:
         """[Ṗ_r; Ṗ_o], eqs. (46)–(47)."""
         return np.concatenate([getattr(self, name) for name in PARAMETER_RATE_FIELDS])
 
@@ -204,7 +215,7 @@ Attributes:
 )
 
 
-def load_reference(meas: ArmMeasurement, desired: np.ndarray, gamma: float):
+def load_reference(meas: ArmMeasurement, desired: FloatArray, gamma: float):
     """e (29), v_o (34) and v̇_o for the load, from the measurement and x_d.
 
     With E = R R_dᵀ, φ = log E and Ė = [ω − Eω_d]× E: φ̇ = J_l(φ)⁻¹(ω − Eω_d) and
@@ -277,23 +288,25 @@ def evaluate_control_law(meas, layout, t, desired, P_r, P_o, int_e_f, gains) -> 
     )
 
 
-def load_pose_disagreement(meas: ArmMeasurement) -> np.ndarray:
+def load_pose_disagreement(meas: ArmMeasurement) -> FloatArray:
     """[max_i ‖p_i − p_1‖ (m), max_i ∠(R_1ᵀR_i) (rad)]: how far the load poses that the
     arms' kinematics and grasps give (x = K_i(q_i), eq. 21) are from arm 1's. Zero
     for a rigid grasp (A1); a slipping grasp or a wrong grasp offset shows here."""
     dp = np.sqrt(((meas.p_load_arms - meas.p_load) ** 2).sum(axis=1)).max()
     A = meas.R_load.T @ meas.R_load_arms  # (k, 3, 3) relative rotations
     cos = (np.trace(A, axis1=1, axis2=2) - 1.0) * 0.5
-    sin = 0.5 * np.sqrt((A[:, 2, 1] - A[:, 1, 2]) ** 2 + (A[:, 0, 2] - A[:, 2, 0]) ** 2 + (A[:, 1, 0] - A[:, 0, 1]) ** 2)
+    sin = 0.5 * np.sqrt(
+        (A[:, 2, 1] - A[:, 1, 2]) ** 2 + (A[:, 0, 2] - A[:, 2, 0]) ** 2 + (A[:, 1, 0] - A[:, 0, 1]) ** 2
+    )
     return np.array([dp, float(np.arctan2(sin, cos).max())])  # atan2: accurate near 0
 
 
-def internal_force_world(R_load: np.ndarray, F_load: np.ndarray) -> np.ndarray:
+def internal_force_world(R_load: FloatArray, F_load: FloatArray) -> FloatArray:
     """Rotates per-arm wrenches [f; η] (k, 6) from the load frame to the world (6k,)."""
     return (F_load.reshape(-1, 2, 3) @ R_load.T).reshape(-1)
 
 
-def internal_force_error(meas: ArmMeasurement, F_e: np.ndarray, gains):
+def internal_force_error(meas: ArmMeasurement, F_e: FloatArray, gains):
     """F_I = (I − G⁺G)F_e (eq. 16) and e_f = F_I − F_I,d, both (6k,)."""
     F_I = F_e - meas.G_pinv @ (meas.G @ F_e)
     return F_I, F_I - internal_force_world(meas.R_load, gains.internal_force_load)

@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Sequence
 
 from coop_drake.numerics.kernel_cache import precompile
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     args = sys.argv[1:] if argv is None else list(argv)
     if len(args) != 1 or args[0].startswith("-"):
         print("usage: python -m coop_drake.numerics.precompile DIR", file=sys.stderr)
@@ -25,7 +26,8 @@ def main(argv=None) -> int:
     except (RuntimeError, OSError) as error:
         print(f"coop_drake: {error}", file=sys.stderr)
         return 1
-    print(f"coop_drake: compiled the numba kernels into {folder} in {time.perf_counter() - started:.1f} s", file=sys.stderr)
+    print(f"coop_drake: compiled the numba kernels into {folder} in {time.perf_counter() - started:.1f} s",
+          file=sys.stderr)
     return 0
 
 

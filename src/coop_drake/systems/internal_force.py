@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import InputPort, LeafSystem, OutputPort
 
-from coop_drake.systems.cache_entries import object_value_producer
 from coop_drake.geometry.grasp import QUATERNION_NOT_FINITE, QUATERNION_ZERO, decompose_wrenches_kernel
+from coop_drake.systems.cache_entries import object_value_producer
 
 FREE_BODY_STATE_SIZE = 13
 """Drake's free-body state: [q_w, q_x, q_y, q_z, x, y, z, ω (3), v (3)], world frame."""
@@ -65,7 +65,8 @@ class InternalForceEstimator(LeafSystem):
             raise ValueError(f"grasp_offsets_load must be (k, 3), got shape {r.shape}")
         self.k = r.shape[0]
         self._r_load = np.ascontiguousarray(r)
-        F = np.zeros((self.k, 6)) if desired_internal_force_load is None else np.asarray(desired_internal_force_load, float)
+        F = np.zeros((self.k, 6)) if desired_internal_force_load is None else np.asarray(desired_internal_force_load,
+                                                                                         float)
         if F.size != 6 * self.k:
             raise ValueError(f"desired_internal_force_load must have 6k = {6 * self.k} values, got {F.size}")
         self._F_Id_load = np.ascontiguousarray(F.reshape(self.k, 6), dtype=float)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 
@@ -48,13 +50,15 @@ class LoopTiming:
         p99, max of the arrival intervals), ``latency_us`` (p50, p99, max) and ``stages_us``
         (p50, p99 of each stage of :data:`STAGES`)."""
         lat = self._latency_us()
-        out = {"cycles": len(self.stamps), "missed_cycles": self.missed_cycles(), "status_period_ms": 1e3 * self.period}
+        out: dict[str, Any] = {"cycles": len(self.stamps), "missed_cycles": self.missed_cycles(),
+                               "status_period_ms": 1e3 * self.period}
         if lat.size:
             out["latency_us"] = {"p50": float(np.percentile(lat, 50)), "p99": float(np.percentile(lat, 99)),
                                  "max": float(lat.max())}
         if self.marks:
             m = np.diff(np.array(self.marks), axis=1) * 1e6
-            out["stages_us"] = {name: {"p50": float(np.percentile(m[:, j], 50)), "p99": float(np.percentile(m[:, j], 99))}
+            out["stages_us"] = {name: {"p50": float(np.percentile(m[:, j], 50)),
+                                       "p99": float(np.percentile(m[:, j], 99))}
                                 for j, name in enumerate(self.STAGES)}
         if len(self.arrivals) > 1:
             d = 1e3 * np.diff(np.array(self.arrivals))
@@ -76,5 +80,6 @@ class LoopTiming:
             return f"{r['cycles']} cycles"
         lat, per = r["latency_us"], r.get("loop_period_ms", {})
         period = (f"loop period {per['mean']:.3f} ms (p99 {per['p99']:.3f}, max {per['max']:.3f} ms)" if per else "")
-        return (f"{r['cycles']} cycles, {r['missed_cycles']} missed; status-to-command latency p50 {lat['p50']:.0f} µs, "
+        return (f"{r['cycles']} cycles, {r['missed_cycles']} missed; "
+                f"status-to-command latency p50 {lat['p50']:.0f} µs, "
                 f"p99 {lat['p99']:.0f} µs, max {lat['max']:.0f} µs; {period}")

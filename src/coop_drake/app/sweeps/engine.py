@@ -35,8 +35,8 @@ try:  # the extra coop_drake[sweep]; without it this module still imports (its A
     import pandas as pd
     from distributed import WorkerPlugin
 except ImportError:  # pragma: no cover - exercised where the extra is not installed
-    distributed = pd = None
-    WorkerPlugin = object
+    distributed = pd = None  # type: ignore[assignment]  # the optional extra's modules: None when absent
+    WorkerPlugin = object  # type: ignore[misc,assignment]  # a plain base class in its place
 
 from coop_drake.app.output.files import atomic_write, atomic_write_text
 from coop_drake.app.sweeps.runner import close_runners, execute_trial, hard_limit_s, warm_runner
@@ -80,7 +80,7 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
         try:
             try:
                 client.wait_for_workers(1, timeout=worker_wait)
-            except (TimeoutError, asyncio.TimeoutError):
+            except TimeoutError:
                 raise SweepError(f"the Dask scheduler at {scheduler!r} has no worker after {worker_wait:g} s; "
                                  "start one with `dask worker " + scheduler + "`") from None
             yield client
@@ -123,7 +123,7 @@ def _cell(value):
 class ResultsTable:
     """``results.parquet`` + ``results.csv`` of an output folder, one row per finished trial."""
 
-    def __init__(self, folder):
+    def __init__(self, folder: str | os.PathLike[str]) -> None:
         self.folder = Path(folder)
         self.rows: list[dict] = []
         path = self.folder / RESULTS_PARQUET
@@ -210,7 +210,7 @@ class TrialEngine:
         """A finished future's answer; a task that Dask could not run becomes an ``error`` status."""
         try:
             return future.result()
-        except Exception as e:  # noqa: BLE001 - e.g. KilledWorker: recorded, the sweep goes on
+        except Exception as e:
             return {"status": f"error: {type(e).__name__}: {e}", "summary": None, "trial_wall_s": float("nan"),
                     "files": {}}
 

@@ -33,6 +33,7 @@ import hashlib
 import itertools
 import math
 import os
+import typing
 from pathlib import Path
 
 import numpy as np
@@ -76,7 +77,7 @@ def list_specs() -> list[str]:
     """Names of the shipped example specs (``coop-drake sweep NAME``)."""
     from importlib import resources
 
-    root = Path(os.fspath(resources.files(_SPECS_PACKAGE)))
+    root = Path(os.fspath(typing.cast("os.PathLike[str]", resources.files(_SPECS_PACKAGE))))  # a directory
     return sorted(p.stem for p in root.glob("*.yaml"))
 
 
@@ -91,7 +92,7 @@ def spec_path(name_or_path) -> Path:
     p = Path(name_or_path)
     if p.is_file():
         return p.resolve()
-    root = Path(os.fspath(resources.files(_SPECS_PACKAGE)))
+    root = Path(os.fspath(typing.cast("os.PathLike[str]", resources.files(_SPECS_PACKAGE))))  # a directory
     shipped = root / (p.name if p.suffix == ".yaml" else f"{p.name}.yaml")
     if p.parent == Path(".") and shipped.is_file():
         return shipped
@@ -153,7 +154,7 @@ class TuneSettings:
     """
 
     metric: str
-    direction: str
+    direction: typing.Literal["minimize", "maximize"]
     parameters: list
     completed: bool = True
     no_torque_saturation: bool = False
@@ -345,16 +346,19 @@ class SweepSpec:
         Raises:
             SweepError: one or more trials are invalid; the message lists each (with why).
         """
-        trials, problems = [], []
+        trials: list[Trial] = []
+        problems: list[str] = []
         for point in self.points():
             for seed in self.seeds if self.seeds is not None else [None]:
                 trial, problem = self.make_trial(len(trials) + len(problems), point, seed)
                 if problem is None:
+                    assert trial is not None  # make_trial gives a trial or a problem
                     trials.append(trial)
                 else:
                     problems.append(problem)
         if problems:
-            listed = "\n  ".join(problems[:50]) + (f"\n  ... and {len(problems) - 50} more" if len(problems) > 50 else "")
+            listed = "\n  ".join(problems[:50]) + (f"\n  ... and {len(problems) - 50} more"
+                                                   if len(problems) > 50 else "")
             raise SweepError(f"{self.source}: {len(problems)} of {len(trials) + len(problems)} trials are invalid, "
                              f"nothing was run:\n  {listed}")
         return trials
@@ -381,7 +385,8 @@ def _load_tune(data, where: str) -> TuneSettings:
             _unknown_keys(form, ("choices",), pwhere)
             if not isinstance(form["choices"], list) or not form["choices"]:
                 raise SweepError(f"{pwhere}.choices must be a non-empty list")
-            parameters.append(TuneParameter(path, choices=[check_value(path, v, f"{pwhere}: ") for v in form["choices"]]))
+            parameters.append(TuneParameter(path, choices=[check_value(path, v,
+                                                                       f"{pwhere}: ") for v in form["choices"]]))
             continue
         _unknown_keys(form, ("low", "high", "log"), pwhere)
         lo, hi = _pair([form.get("low"), form.get("high")], f"{pwhere} [low, high]")
