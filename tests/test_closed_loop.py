@@ -9,14 +9,13 @@ import math
 
 import numpy as np
 import pytest
-
 from conftest import law_engines
 
-from coop_drake.geometry.grasp import grasp_matrix
 from coop_drake.app.output.reporting import summarize
-from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
-from coop_drake.config.scenario import load_scenario
 from coop_drake.app.simulation import build_simulation, run_simulation
+from coop_drake.config.scenario import load_scenario
+from coop_drake.geometry.grasp import grasp_matrix
+from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
 
 pytestmark = pytest.mark.numerics  # the paper's claims measured on closed loops: run again on generic-CPU kernels by .ci/run
 

@@ -7,25 +7,26 @@ controller's fast path.
 """
 
 import dataclasses
+
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform, RotationMatrix
+from conftest import law_engines
+from pydrake.math import RotationMatrix
 from pydrake.multibody.tree import JacobianWrtVariable, SpatialInertia, UnitInertia
 
-from conftest import law_engines
-from coop_drake.dynamics.arm_chain import parameters_to_inertias, true_parameters
-from coop_drake.plant.arm_model import arm_chain_of
-from coop_drake.systems.controller import AdaptiveCooperativeController, InputError
 from coop_drake.config.controller_config import ControllerConfig, make_gains
-from coop_drake.errors import GainError, ParameterEstimateError, SingularJacobianError
-from coop_drake.plant.cooperative_plant import arm_controller_plant
-from coop_drake.plant.initial_configuration import solve_initial_configuration
-from coop_drake.dynamics.load_regressor import load_dynamics, load_parameters
-from coop_drake.plant.drake_reference import autodiff_regressor, drake_dynamics
 from coop_drake.config.scenario import load_scenario
-from coop_drake.trajectories.load_trajectory import PointToPoint
+from coop_drake.dynamics.arm_chain import parameters_to_inertias, true_parameters
+from coop_drake.dynamics.load_regressor import load_dynamics, load_parameters
+from coop_drake.errors import GainError, ParameterEstimateError, SingularJacobianError
 from coop_drake.geometry.rotation import rotation_exp
 from coop_drake.law.weighting import WeightingSchedule
+from coop_drake.plant.arm_model import arm_chain_of
+from coop_drake.plant.cooperative_plant import arm_controller_plant
+from coop_drake.plant.drake_reference import autodiff_regressor, drake_dynamics
+from coop_drake.plant.initial_configuration import solve_initial_configuration
+from coop_drake.systems.controller import AdaptiveCooperativeController, InputError
+from coop_drake.trajectories.load_trajectory import PointToPoint
 
 
 def _omega(r):

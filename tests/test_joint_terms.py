@@ -16,16 +16,22 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import (
+    DRAKE_ARMS,
+    JOINT_TERM_VARIANTS,
+    add_drake_arm,
+    law_engines,
+    requires_drake_models,
+    write_joint_term_variant,
+)
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import MultibodyForces
 
-from conftest import (DRAKE_ARMS, law_engines, JOINT_TERM_VARIANTS, add_drake_arm, requires_drake_models,
-                      write_joint_term_variant)
 from coop_drake.config.controller_config import ControllerConfig, InitialEstimateConfig, make_gains
 from coop_drake.config.model_files import model_path
-from coop_drake.dynamics.arm_chain import ArmChain, ArmSet, true_parameters
+from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
 from coop_drake.dynamics.compiled_chain import CompiledArmSet
 from coop_drake.dynamics.load_regressor import load_parameters
 from coop_drake.dynamics.robot_parameters import ARM_PARAMETERS, ArmParameterLayout, modelled_joints

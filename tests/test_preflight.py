@@ -11,6 +11,7 @@ import pytest
 import yaml
 
 from coop_drake.app.cli import main
+from coop_drake.app.output.reporting import summarize
 from coop_drake.app.preflight import (
     PREFLIGHT_VIOLATION_EXIT_CODE,
     PreflightReport,
@@ -18,7 +19,6 @@ from coop_drake.app.preflight import (
     preflight_check,
     sigma_min_threshold,
 )
-from coop_drake.app.output.reporting import summarize
 from coop_drake.app.simulation import build_simulation, run_simulation
 from coop_drake.config.model_files import scenario_path
 from coop_drake.config.scenario import load_scenario

@@ -27,8 +27,8 @@ import yaml
 from coop_drake.app import exit_codes
 from coop_drake.app.cli import main
 from coop_drake.app.interrupts import STOP_SIGNALS
-from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME, LogStreamWriter, read_log_stream
 from coop_drake.app.output.files import LOCK_FILE_NAME, atomic_write, prepare_output_folder
+from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME, LogStreamWriter, read_log_stream
 from coop_drake.app.output.reporting import summarize
 from coop_drake.app.simulation import Signal, SimulationLog, build_simulation, load_log, run_simulation
 from coop_drake.config.model_files import scenario_path

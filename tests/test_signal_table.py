@@ -7,8 +7,16 @@ import pytest
 from coop_drake.app.output.log_table import component_units
 from coop_drake.app.simulation import build_simulation, run_simulation
 from coop_drake.config.scenario import load_scenario
-from coop_drake.law.signals import (SIGNALS, SignalDimensions, SignalSize, UnitParts, controller_signals,
-                                    logged_signals_size, parameter_kind, signal)
+from coop_drake.law.signals import (
+    SIGNALS,
+    SignalDimensions,
+    SignalSize,
+    UnitParts,
+    controller_signals,
+    logged_signals_size,
+    parameter_kind,
+    signal,
+)
 
 
 def _sim(kind="adaptive"):

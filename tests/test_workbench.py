@@ -17,9 +17,9 @@ from test_reliability import CLI, _start_simulate, _wait_for_progress
 import coop_drake
 from coop_drake.app import exit_codes
 from coop_drake.app.cli import main
+from coop_drake.app.output.figures import FIGURES, standard_figures
 from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME
 from coop_drake.app.output.log_table import TIDY_COLUMNS, component_units
-from coop_drake.app.output.figures import FIGURES, standard_figures
 from coop_drake.app.simulation import SimulationLog, build_simulation, load_log, run_simulation
 from coop_drake.config.scenario import load_scenario
 

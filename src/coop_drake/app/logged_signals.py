@@ -71,7 +71,7 @@ class SignalLogger:
         self.sink = sink
         self.rows = slice(start, start + size)
 
-    def FindLog(self, context) -> "SignalLog":
+    def FindLog(self, context) -> SignalLog:
         """This signal's samples in the log held by the root ``context``."""
         return SignalLog(self.sink.FindLog(context), self.rows)
 

@@ -52,7 +52,6 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.app import exit_codes
-from coop_drake.numerics.checks import positive_seconds
 from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.scenario_controller import ScenarioGains, scenario_gains, true_load_parameters
 from coop_drake.config.scenario import Scenario
@@ -68,6 +67,7 @@ from coop_drake.errors import PreflightRefused, RunError
 from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
 from coop_drake.geometry.rotation import cross, quaternion_to_rotation_matrix, rotation_log
 from coop_drake.law.reference_law import ArmLayout
+from coop_drake.numerics.checks import positive_seconds
 from coop_drake.plant.cooperative_plant import CooperativePlant
 from coop_drake.plant.initial_configuration import InitialConfiguration
 from coop_drake.plant.joint_limits import JointLimits, stacked_joint_limits

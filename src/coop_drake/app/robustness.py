@@ -37,14 +37,14 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.config.model_files import DEFAULT_SCENARIO
-from coop_drake.config.fault_config import FaultConfig
-from coop_drake.app.output.reporting import summarize
-from coop_drake.geometry.rotation import orientation_error, quaternion_to_rotation_matrix
-from coop_drake.config.scenario import Scenario, load_scenario
-from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.output.figures import figure, finish_log_axes, positive_or_nan, save_figure
+from coop_drake.app.output.files import atomic_write_text
+from coop_drake.app.output.reporting import summarize
 from coop_drake.app.simulation import SimulationLog, build_simulation, run_simulation
+from coop_drake.config.fault_config import FaultConfig
+from coop_drake.config.model_files import DEFAULT_SCENARIO
+from coop_drake.config.scenario import Scenario, load_scenario
+from coop_drake.geometry.rotation import orientation_error, quaternion_to_rotation_matrix
 
 __all__ = ["BOUNDS", "default_faults", "true_errors", "scenario_with_effort_limit", "run_fault_study"]
 
@@ -234,7 +234,7 @@ def run_fault_study(
             results[name] = _evaluate(log)
             curves[name] = true_errors(log)
     ref = results["fault_free"]["errors"]
-    for name, r in results.items():
+    for r in results.values():
         r["growth"] = {
             key: {"rms_ratio": _ratio(r["errors"][key]["rms"], ref[key]["rms"]),
                   "max_ratio": _ratio(r["errors"][key]["max"], ref[key]["max"])}

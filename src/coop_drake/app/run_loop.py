@@ -9,7 +9,8 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from typing import TYPE_CHECKING, Callable
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
@@ -88,7 +89,7 @@ class _LogDrain:
         if t > self.last_time() + 1e-12:
             try:
                 self.sink.ForcedPublish(self.sink_context)
-            except Exception:  # noqa: BLE001 - the log up to here is what matters
+            except Exception:
                 pass
 
     def signals(self, sim: CooperativeSimulation) -> dict:

@@ -23,7 +23,7 @@ from coop_drake.plant.arm_model import arm_chain_of
 from coop_drake.plant.cooperative_plant import CooperativePlant
 from coop_drake.plant.damping import closed_chain_inertia, nominal_inertia
 from coop_drake.plant.initial_configuration import InitialConfiguration, solve_initial_configuration
-from coop_drake.systems.controller import AddAdaptiveCooperativeController, AdaptiveCooperativeController
+from coop_drake.systems.controller import AdaptiveCooperativeController, AddAdaptiveCooperativeController
 from coop_drake.systems.faults import perturbed_grasp_poses
 
 

@@ -12,18 +12,21 @@ the keys through it, its error messages name the keys from it, and docs/scenario
 
 
 import dataclasses
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 
 from coop_drake.config.baseline_config import BaselineConfig
 from coop_drake.config.initial_estimate import InitialEstimateConfig
-from coop_drake.dynamics.robot_parameters import (PARAMETER_KINDS, ArmParameterLayout, RobotParameterLayout,
-                                                  checked_joint_term_rule)
+from coop_drake.dynamics.robot_parameters import (
+    PARAMETER_KINDS,
+    ArmParameterLayout,
+    RobotParameterLayout,
+    checked_joint_term_rule,
+)
 from coop_drake.law.adaptation_modifications import AdaptationModifications
 from coop_drake.law.controller_kinds import CONTROLLER_KINDS, DEFAULT_CONTROLLER_KIND, controller_kind
-from coop_drake.law.gains import (DEFAULT_SINGULARITY_DAMPING, DEFAULT_SINGULARITY_THRESHOLD, ControllerGains,
-                                  GainError)
+from coop_drake.law.gains import DEFAULT_SINGULARITY_DAMPING, DEFAULT_SINGULARITY_THRESHOLD, ControllerGains, GainError
 from coop_drake.law.weighting import WeightingSchedule
 
 __all__ = [

@@ -7,7 +7,7 @@ stays a rigid body (:mod:`coop_drake.dynamics.inertial_parameters`).
 
 import dataclasses
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

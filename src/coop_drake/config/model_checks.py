@@ -10,7 +10,6 @@ package map (:func:`_model_info`).
 import contextlib
 import math
 import os
-import typing
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -174,7 +173,7 @@ class _ModelInfo:
     masses: dict
     warnings: list
     com: np.ndarray
-    bounds: typing.Optional[tuple]
+    bounds: tuple | None
     error: str = ""
     first_body: str = ""
     inboard: dict = field(default_factory=dict)
@@ -183,7 +182,7 @@ class _ModelInfo:
     positions: list = field(default_factory=list)
 
 
-def _shape_corners(shape) -> typing.Optional[np.ndarray]:
+def _shape_corners(shape) -> np.ndarray | None:
     """Corners (or vertices) of a shape's bounding volume in its geometry frame; None if unknown."""
     from pydrake.geometry import Box, Capsule, Convex, Cylinder, Ellipsoid, Mesh, Sphere
 
@@ -201,7 +200,7 @@ def _shape_corners(shape) -> typing.Optional[np.ndarray]:
         try:
             hull = shape.GetConvexHull()
             return np.array([hull.vertex(i) for i in range(hull.num_vertices())])
-        except Exception:  # noqa: BLE001 - unreadable mesh: no bound from it
+        except Exception:
             return None
     else:
         return None
@@ -209,7 +208,7 @@ def _shape_corners(shape) -> typing.Optional[np.ndarray]:
     return signs * h
 
 
-def load_geometry_bounds(plant, scene_graph, body) -> typing.Optional[tuple]:
+def load_geometry_bounds(plant, scene_graph, body) -> tuple | None:
     """(lo, hi) of the axis-aligned bounding box, in the body frame, of a body's visual and
     collision geometry; None if it has none (or none of a known shape)."""
     inspector = scene_graph.model_inspector()
@@ -282,7 +281,7 @@ def _model_info(path: str, body_name: str, packages: dict, where: str) -> _Model
         parser = make_parser(plant, packages, auto_renaming=False)  # MissingPackageError: Drake has no package map
         try:
             instances = parser.AddModels(path)
-        except Exception as e:  # noqa: BLE001 - Drake's parser error, reported with the file
+        except Exception as e:
             raise ScenarioError(f"{where}: model file {path!r} cannot be parsed: {e}") from None
         plant.Finalize()
     finally:

@@ -24,16 +24,24 @@ import os
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import UnionType
 
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from coop_drake.numerics.checks import positive_seconds
-from coop_drake.errors import GainError, MissingPackageError, ParameterEstimateError, ScenarioError
 from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.config.fault_config import FaultConfig, FaultConfigError
 from coop_drake.config.hardware_config import HardwareConfig
+from coop_drake.config.model_checks import (
+    GRASP_MARGIN,
+    MAX_GRASP_DISTANCE,
+    check_scenario_models,
+    describe_frames,
+    load_geometry_bounds,
+    model_errors,
+)
+from coop_drake.config.model_files import environment_packages, make_parser, model_path, scenario_path
 from coop_drake.config.pose_schema import (
     PROJECT_POSE_KEYS,
     TRANSFORM_POSE_KEYS,
@@ -42,12 +50,10 @@ from coop_drake.config.pose_schema import (
     Rpy,
     rotation_rpy_deg,
 )
-from coop_drake.config.model_checks import (GRASP_MARGIN, MAX_GRASP_DISTANCE, model_errors, check_scenario_models,
-                                            describe_frames, load_geometry_bounds)
-from coop_drake.config.model_files import environment_packages, make_parser, model_path, scenario_path
 from coop_drake.config.trajectory_config import TrajectoryConfig
-from coop_drake.config.yaml_loading import (check_scalar, field_types, tagged_choice, wrong_type,
-                                            load_yaml_unique_keys)
+from coop_drake.config.yaml_loading import check_scalar, field_types, load_yaml_unique_keys, tagged_choice, wrong_type
+from coop_drake.errors import GainError, MissingPackageError, ParameterEstimateError, ScenarioError
+from coop_drake.numerics.checks import positive_seconds
 
 __all__ = [
     "Pose", "ArmSpec", "LoadSpec", "Scenario", "ScenarioError", "load_scenario", "scenario_parser", "MAX_TIME_STEP",
@@ -90,8 +96,8 @@ class Pose:
 
     xyz: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     rpy_deg: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    translation: typing.Optional[list[float]] = None
-    rotation: typing.Union[None, Rpy, AngleAxis, Identity] = None
+    translation: list[float] | None = None
+    rotation: None | Rpy | AngleAxis | Identity = None
 
     def check(self, where: str) -> None:
         """Raises ScenarioError unless xyz and rpy_deg are finite 3-vectors (after
@@ -282,8 +288,8 @@ class Scenario:
     duration: float = 6.0
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
-    faults: typing.Optional[FaultConfig] = None
-    hardware: typing.Optional[HardwareConfig] = None
+    faults: FaultConfig | None = None
+    hardware: HardwareConfig | None = None
     packages: dict[str, str] = field(default_factory=dict)
     base_dir: str = ""
 
@@ -423,7 +429,8 @@ class Scenario:
 
 def _check_keys(data, schema, where: str, source: str) -> None:
     """Walks raw YAML data against the dataclass schema; rejects unknown keys and wrong types."""
-    if typing.get_origin(schema) is typing.Union:  # Optional[X], or a tagged choice of dataclasses
+    # Optional[X] or X | None, or a tagged choice of dataclasses (both spellings of a union)
+    if typing.get_origin(schema) in (typing.Union, UnionType):
         args = [a for a in typing.get_args(schema) if a is not type(None)]
         if data is None:
             return

@@ -36,6 +36,7 @@ from coop_drake.trajectories.load_state_layout import (
     VELOCITY,
 )
 
+
 @dataclasses.dataclass
 class BaselineLawOutput:
     """One evaluation of a baseline law, with the fields the controller's outputs read.

@@ -142,7 +142,7 @@ class ControllerGains:
         internal_force_tol: float = 1e-9,
         names: dict | None = None,
         modifications: AdaptationModifications | None = None,
-    ) -> "ControllerGains":
+    ) -> ControllerGains:
         """Checks every gain and returns the validated set.
 
         Args:

@@ -30,7 +30,8 @@ from __future__ import annotations
 
 import dataclasses
 import textwrap
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 __all__ = ["CONTROLLER_SOURCES", "PARAMETER_KINDS", "SIGNALS", "SignalDimensions", "SignalSize", "SignalSpec", "UnitParts",
            "component_units", "controller_signals", "logged_signals_size", "parameter_kind", "signal",
@@ -81,7 +82,7 @@ class SignalSize:
     def __call__(self, dims: SignalDimensions) -> int:
         return self.const + self.n * dims.n + self.k * dims.k + self.s_r * dims.s_r
 
-    def __add__(self, other: "SignalSize") -> "SignalSize":
+    def __add__(self, other: SignalSize) -> SignalSize:
         return SignalSize(*(getattr(self, f.name) + getattr(other, f.name) for f in dataclasses.fields(self)))
 
     def __str__(self) -> str:

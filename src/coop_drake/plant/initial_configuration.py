@@ -19,10 +19,10 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import Solve
 
-from coop_drake.errors import ConfigurationError, UnreachableGraspError
-from coop_drake.plant.cooperative_plant import CooperativePlant, arm_controller_plant
 from coop_drake.config.plant_description import PlantDescription, describe_plant
 from coop_drake.config.scenario import Scenario, ScenarioError
+from coop_drake.errors import ConfigurationError, UnreachableGraspError
+from coop_drake.plant.cooperative_plant import CooperativePlant, arm_controller_plant
 
 __all__ = [
     "InitialConfiguration",

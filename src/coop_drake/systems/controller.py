@@ -4,29 +4,27 @@ from __future__ import annotations
 
 import math
 from collections import namedtuple
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import BasicVector, InputPort, LeafSystem, OutputPort
 
+from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
+from coop_drake.dynamics.compiled_chain import all_finite
+from coop_drake.dynamics.inertial_parameters import load_parameter_violation, robot_parameter_violations
+from coop_drake.dynamics.robot_parameters import checked_joint_term_rule
 from coop_drake.errors import GainError, InputError, ParameterEstimateError, SingularJacobianError
+from coop_drake.law.compiled_law import CompiledControlLaw, quaternion_norm_if_finite
+from coop_drake.law.controller_kinds import AdaptiveLaw, ControllerLaw, LawSetup
+from coop_drake.law.gains import ControllerGains
 from coop_drake.law.layout import ESTIMATOR_STATE, LOAD_PARAMETER_COUNT, LOAD_PARAMETER_NAMES
 from coop_drake.law.reference_law import ArmLayout
 from coop_drake.law.signals import SignalDimensions, controller_signals, port_list_lines
-from coop_drake.systems.cache_entries import object_value_producer
-from coop_drake.dynamics.compiled_chain import all_finite
-from coop_drake.law.compiled_law import CompiledControlLaw, quaternion_norm_if_finite
-from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
-from coop_drake.dynamics.robot_parameters import checked_joint_term_rule
-from coop_drake.dynamics.inertial_parameters import load_parameter_violation, robot_parameter_violations
 from coop_drake.plant.arm_model import arm_chain_of
-from coop_drake.law.controller_kinds import AdaptiveLaw, ControllerLaw, LawSetup
-from coop_drake.law.gains import ControllerGains
+from coop_drake.systems.cache_entries import object_value_producer
 from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_COMPONENTS, DESIRED_LOAD_STATE_SIZE, QUATERNION
-
-
 
 _InternalForceEstimate = namedtuple("_InternalForceEstimate", ("F_I", "e_f"))  # (6k,) each (eq. 16)
 
@@ -393,7 +391,7 @@ class AdaptiveCooperativeController(LeafSystem):
         xc = self.estimator_state(context)
         return ESTIMATOR_STATE.views(xc[:self._slice_int.stop], s_r=self.num_robot_parameters, k=self.k)
 
-    def _force_estimate(self, context) -> "_InternalForceEstimate":
+    def _force_estimate(self, context) -> _InternalForceEstimate:
         """(F_I, e_f) of the cache entry behind ``internal_force_error``, named."""
         return _InternalForceEstimate(*self._force_cache.Eval(context))
 

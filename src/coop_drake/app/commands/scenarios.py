@@ -47,7 +47,7 @@ def _cmd_list(args) -> int:
                     detail = f"NEEDS package {e.package!r}, which is not on this machine: {_description(name)}"
                 else:
                     detail = f"UNAVAILABLE: {e}"
-            except Exception as e:  # noqa: BLE001 - list must still show the others
+            except Exception as e:
                 detail = f"INVALID: {e}"
             mark = " (default)" if name == DEFAULT_SCENARIO else ""
             print(f"{name}{mark}: {detail}")
@@ -81,6 +81,7 @@ def _cmd_check(args) -> int:
     from pydrake.systems.framework import DiagramBuilder
 
     from coop_drake.app.preflight import PREFLIGHT_VIOLATION_EXIT_CODE, preflight_check
+    from coop_drake.config.scenario import load_scenario
     from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts
     from coop_drake.plant.initial_configuration import (
         ORIENTATION_TOLERANCE,
@@ -89,7 +90,6 @@ def _cmd_check(args) -> int:
         set_initial_configuration,
         solve_initial_configuration,
     )
-    from coop_drake.config.scenario import load_scenario
     from coop_drake.systems.wrist_sensor import AddWristWrenchSensor
 
     try:

@@ -105,7 +105,7 @@ def _load_plotting_library() -> None:
         import matplotlib
 
         matplotlib.use("Agg")
-        import matplotlib.pyplot  # noqa: F401 - the figures are made with pyplot
+        import matplotlib.pyplot
     except ImportError as e:
         raise OutputError(f"the plots need matplotlib, which cannot be imported: {e}") from e
 
@@ -115,9 +115,9 @@ def _cmd_simulate(args) -> int:
     import shutil
     from pathlib import Path
 
-    from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME
     from coop_drake.app.output.figures import FIGURES  # the plots' file names (no matplotlib imported)
     from coop_drake.app.output.files import check_free_space, check_output_file, prepare_output_folder
+    from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME
     from coop_drake.errors import OutputError
 
     bad = bad_seconds("--duration", args.duration)
@@ -131,12 +131,12 @@ def _cmd_simulate(args) -> int:
         if args.html:
             check_output_file(args.html, "--html file")
         _load_plotting_library()
-        from coop_drake.app.preflight import preflight_entries, require_preflight
         from coop_drake.app.output.figures import write_plots
         from coop_drake.app.output.reporting import write_summary
+        from coop_drake.app.preflight import preflight_entries, require_preflight
         from coop_drake.app.simulation import build_simulation, estimated_log_bytes, run_simulation
-        from coop_drake.errors import PreflightRefused
         from coop_drake.config.scenario import load_scenario
+        from coop_drake.errors import PreflightRefused
         from coop_drake.numerics.kernel_cache import report_compile_time
 
         stream = out / STREAM_FOLDER_NAME

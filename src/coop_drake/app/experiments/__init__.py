@@ -54,7 +54,9 @@ def run_experiment(name: str, output, duration: float | None = None, scenario: s
     if name not in EXPERIMENTS:
         raise ExperimentError(f"unknown experiment {name!r}; choose one of: {', '.join(EXPERIMENTS)}")
     if duration is not None:
-        from coop_drake.numerics.checks import positive_seconds  # here: numerics imports numba (the CLI lists EXPERIMENTS)
+        from coop_drake.numerics.checks import (
+            positive_seconds,  # here: numerics imports numba (the CLI lists EXPERIMENTS)
+        )
 
         try:
             duration = positive_seconds("duration", duration)

@@ -17,17 +17,17 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
-    modified_config,
     markdown_table,
+    modified_config,
     orientation_error,
     position_error,
     simulate,
     write_json,
 )
 from coop_drake.app.output.figures import save_figure
+from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.output.reporting import measured_maximum
 from coop_drake.config.scenario import load_scenario
 

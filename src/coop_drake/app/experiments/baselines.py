@@ -21,9 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.config.model_files import DEFAULT_SCENARIO
 from coop_drake.app.experiments.ablations import metrics
-from coop_drake.app.output.figures import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     ExperimentError,
     markdown_table,
@@ -33,8 +31,10 @@ from coop_drake.app.experiments.common import (
     simulate,
     write_json,
 )
+from coop_drake.app.output.figures import figure, positive_or_nan
 from coop_drake.app.output.reporting import measured_maximum
 from coop_drake.config.fault_config import FaultConfig
+from coop_drake.config.model_files import DEFAULT_SCENARIO
 from coop_drake.config.scenario import load_scenario
 from coop_drake.law.controller_kinds import CONTROLLER_KINDS
 

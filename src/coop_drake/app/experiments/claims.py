@@ -26,9 +26,6 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.config.model_files import DEFAULT_SCENARIO
-from coop_drake.app.output.files import atomic_write_text
-from coop_drake.app.output.figures import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     applied_wrench_action,
     cumulative_integral,
@@ -37,18 +34,21 @@ from coop_drake.app.experiments.common import (
     internal_force_residual,
     largest_relative_increase,
     lyapunov_function,
+    markdown_table,
+    modified_config,
     orientation_error,
     position_error,
     redundancy_cost_rate_parts,
     redundancy_costs,
-    modified_config,
     save_experiment_figure,
     simulate,
     write_json,
-    markdown_table,
 )
+from coop_drake.app.output.figures import figure, positive_or_nan
+from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.output.reporting import fitted_decay_rate, measured_maximum
 from coop_drake.app.scenario_controller import stacked_effort_limits
+from coop_drake.config.model_files import DEFAULT_SCENARIO
 from coop_drake.config.scenario import load_scenario
 
 DEFAULT_SCENARIOS = (DEFAULT_SCENARIO, "three_iiwa_plate")

@@ -23,17 +23,21 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.errors import ExperimentError
-from coop_drake.config.controller_config import ControllerConfig
-from coop_drake.geometry.grasp import grasp_matrix
-from coop_drake.dynamics.load_regressor import load_matrices, load_regressor
-from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
-from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.output.figures import finish_log_axes, save_figure
-from coop_drake.app.simulation import (DEFAULT_LOG_PERIOD, CooperativeSimulation, SimulationLog, build_simulation,
-                                       run_simulation)
+from coop_drake.app.output.files import atomic_write_text
+from coop_drake.app.simulation import (
+    DEFAULT_LOG_PERIOD,
+    CooperativeSimulation,
+    SimulationLog,
+    build_simulation,
+    run_simulation,
+)
+from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.config.model_files import DEFAULT_SCENARIO  # the experiments' default scenario, as the CLI's
-
+from coop_drake.dynamics.load_regressor import load_matrices, load_regressor
+from coop_drake.errors import ExperimentError
+from coop_drake.geometry.grasp import grasp_matrix
+from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
 
 __all__ = [
     "DEFAULT_SCENARIO",

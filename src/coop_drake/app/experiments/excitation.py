@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output.figures import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
     markdown_table,
@@ -26,6 +25,7 @@ from coop_drake.app.experiments.common import (
     simulate,
     write_json,
 )
+from coop_drake.app.output.figures import figure, positive_or_nan
 from coop_drake.app.output.reporting import measured_maximum
 from coop_drake.config.scenario import load_scenario
 from coop_drake.dynamics.load_regressor import load_regressor

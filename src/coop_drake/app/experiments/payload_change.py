@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output.figures import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     ExperimentError,
     hold_scenario,
@@ -28,6 +27,7 @@ from coop_drake.app.experiments.common import (
     simulate,
     write_json,
 )
+from coop_drake.app.output.figures import figure, positive_or_nan
 from coop_drake.dynamics.load_regressor import load_parameters
 
 DEFAULT_DURATION = 12.0

@@ -29,14 +29,19 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.config.model_files import DEFAULT_SCENARIO
+from coop_drake.app.experiments.common import (
+    ExperimentError,
+    markdown_table,
+    modified_config,
+    save_experiment_figure,
+    write_json,
+)
 from coop_drake.app.output.figures import figure, positive_or_nan
-from coop_drake.app.experiments.common import (ExperimentError, markdown_table, modified_config,
-                                               save_experiment_figure, write_json)
+from coop_drake.app.output.reporting import measured_maximum
 from coop_drake.app.robustness import true_errors
 from coop_drake.app.simulation import build_simulation, run_simulation
-from coop_drake.app.output.reporting import measured_maximum
 from coop_drake.config.fault_config import FaultConfig
+from coop_drake.config.model_files import DEFAULT_SCENARIO
 from coop_drake.dynamics.inertial_parameters import load_parameter_violation, robot_parameter_violations
 from coop_drake.law.adaptation_modifications import AdaptationModifications, AdaptationModifier
 

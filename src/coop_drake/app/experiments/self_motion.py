@@ -14,10 +14,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
 from matplotlib.lines import Line2D
 
-from coop_drake.app.output.figures import arm_style, figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     ExperimentError,
     hold_scenario,
@@ -30,6 +28,7 @@ from coop_drake.app.experiments.common import (
     simulate,
     write_json,
 )
+from coop_drake.app.output.figures import arm_style, figure, positive_or_nan
 from coop_drake.app.output.reporting import measured_maximum
 from coop_drake.plant.initial_configuration import solve_initial_configuration
 

@@ -19,20 +19,20 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output.files import atomic_write_text
-from coop_drake.app.output.figures import figure, positive_or_nan
 from coop_drake.app.experiments.common import (
     DEFAULT_SCENARIO,
     ExperimentError,
     load_regressor_norms,
+    markdown_table,
     modified_config,
     orientation_error,
     position_error,
     save_experiment_figure,
     simulate,
     write_json,
-    markdown_table,
 )
+from coop_drake.app.output.figures import figure, positive_or_nan
+from coop_drake.app.output.files import atomic_write_text
 from coop_drake.config.scenario import load_scenario
 
 DEFAULT_DURATION = 40.0

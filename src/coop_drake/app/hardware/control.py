@@ -59,8 +59,8 @@ from coop_drake.app import exit_codes
 from coop_drake.app.hardware.timing import LoopTiming
 from coop_drake.app.hardware.wire import describe_channels, make_lcm, scenario_channels
 from coop_drake.app.interrupts import StopSignals, signal_name
-from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.logged_signals import DEFAULT_LOG_PERIOD
+from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.output.log import Signal, SimulationLog
 from coop_drake.app.scenario_controller import add_scenario_controller, stacked_effort_limits
 from coop_drake.app.step_checks import OK, TorqueBound, arm_kinematics, first_violation_without_drift, violation_message

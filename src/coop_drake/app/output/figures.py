@@ -32,8 +32,9 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
+
 from coop_drake.app.output.files import atomic_write
-from coop_drake.law.signals import PARAMETER_KINDS, parameter_kind  # noqa: F401 (PARAMETER_KINDS: the order drawn)
+from coop_drake.law.signals import PARAMETER_KINDS, parameter_kind
 
 #: A log axis spans at most this many decades below its largest sample.
 MAX_LOG_DECADES = 6

@@ -112,7 +112,7 @@ class SimulationLog:
         """True if a stop signal (SIGINT, SIGTERM, SIGHUP) ended the run."""
         return self.interrupt_signal is not None
 
-    def raise_if_stopped(self) -> "SimulationLog":
+    def raise_if_stopped(self) -> SimulationLog:
         """Returns the log of a completed run; raises :class:`~coop_drake.errors.RunStopped`
         (carrying this log, with everything recorded up to the stop) otherwise."""
         if self.stopped:
@@ -213,7 +213,7 @@ class SimulationLog:
 
         return log_to_pandas(self, signals)
 
-    def decimated(self, max_samples: int, names=None) -> "SimulationLog":
+    def decimated(self, max_samples: int, names=None) -> SimulationLog:
         """This log with its signals (those in ``names``, default all) thinned to at
         most ``max_samples`` samples (every k-th sample, the last one always kept) and
         held in memory; the log itself when it has no more samples than that (e.g. for

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from coop_drake.app.output.files import prepare_output_folder
 from coop_drake.app.output.figures import FIGURES, initial_weight_rate, write_plots
+from coop_drake.app.output.files import prepare_output_folder
 from coop_drake.app.output.log import load_log
 
 

@@ -11,6 +11,7 @@ import numpy as np
 from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.output.log import SimulationLog
 
+
 def _norm3(x: np.ndarray) -> np.ndarray:
     return np.linalg.norm(x, axis=1)
 

@@ -97,8 +97,8 @@ def run_trial(request: dict) -> dict:
         ``refused by the pre-flight: ...`` or ``error: <message>`` (the scenario could not
         be built, e.g. an unreachable grasp).
     """
-    from coop_drake.app.preflight import preflight_entries, require_preflight
     from coop_drake.app.output.reporting import summarize
+    from coop_drake.app.preflight import preflight_entries, require_preflight
     from coop_drake.app.simulation import build_simulation, run_simulation
     from coop_drake.config.scenario import scenario_from_yaml
 

@@ -12,7 +12,8 @@ the derivative of its continuous state [P̂_r; P̂_o; ∫e_f; the kind's own sta
 from __future__ import annotations
 
 import dataclasses
-from typing import Callable, ClassVar
+from collections.abc import Callable
+from typing import ClassVar
 
 import numpy as np
 
@@ -67,7 +68,7 @@ class ControllerLaw:
     system_name: ClassVar[str] = ""
 
     @classmethod
-    def from_scenario(cls, baseline, *, gains, mass_matrices, initial_posture) -> "ControllerLaw":
+    def from_scenario(cls, baseline, *, gains, mass_matrices, initial_posture) -> ControllerLaw:
         """The law with its gains from a scenario.
 
         Args:

@@ -35,7 +35,7 @@ class CartesianImpedanceLaw(NominalModelLaw):
         self.null_damping = np.asarray(null_damping, float).reshape(-1)
 
     @classmethod
-    def from_scenario(cls, baseline, *, gains, mass_matrices, initial_posture) -> "CartesianImpedanceLaw":
+    def from_scenario(cls, baseline, *, gains, mass_matrices, initial_posture) -> CartesianImpedanceLaw:
         """K_x, D_x from ``baseline.cartesian_stiffness`` / ``cartesian_damping``, K_n =
         ``baseline.null_stiffness`` on every joint, D_n the diagonal of K_r (the law's damping)."""
         K_x, D_x = baseline.cartesian_gains()

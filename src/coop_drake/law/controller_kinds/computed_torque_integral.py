@@ -27,7 +27,7 @@ class ComputedTorqueIntegralLaw(ControllerLaw):
         self.integral_gain = float(integral_gain)
 
     @classmethod
-    def from_scenario(cls, baseline, *, gains, mass_matrices, initial_posture) -> "ComputedTorqueIntegralLaw":
+    def from_scenario(cls, baseline, *, gains, mass_matrices, initial_posture) -> ComputedTorqueIntegralLaw:
         """K_I = ``baseline.integral_gain``."""
         return cls(integral_gain=baseline.integral_gain)
 

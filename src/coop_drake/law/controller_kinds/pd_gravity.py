@@ -35,7 +35,7 @@ class JointPdGravityLaw(NominalModelLaw):
         self.initial_posture = np.asarray(initial_posture, float).reshape(-1)
 
     @classmethod
-    def from_scenario(cls, baseline, *, gains, mass_matrices, initial_posture) -> "JointPdGravityLaw":
+    def from_scenario(cls, baseline, *, gains, mass_matrices, initial_posture) -> JointPdGravityLaw:
         """K_p = ω² M_jj and K_d = 2ω M_jj per joint (``baseline.joint_frequency`` ω, M_jj the
         diagonal of the arm's mass matrix at its nominal posture), k_ik = ``baseline.ik_gain``."""
         M_jj = np.concatenate([np.diag(M) for M in mass_matrices])
