@@ -75,6 +75,19 @@ def test_unknown_key_is_named(tmp_path, bad, key):
     assert "s.yaml" in str(e.value)
 
 
+@pytest.mark.parametrize("section, key, suggestion", [
+    ("faults:\n  wrench_noise_stdd: [0.1, 0.01]\n", "faults.wrench_noise_stdd", "wrench_noise_std"),
+    ("hardware:\n  lcm_urll: udpm://239.255.76.67:7667\n", "hardware.lcm_urll", "lcm_url"),
+])
+def test_an_optional_section_is_checked_key_by_key(tmp_path, section, key, suggestion):
+    """faults: and hardware: are optional sections (``X | None``); their keys are checked like
+    any other section's (the message names the key with its section and the closest field),
+    whichever way the union is spelt in the dataclass."""
+    with pytest.raises(ScenarioError, match=rf"unknown key '{key.split('.')[1]}'.*did you mean '{suggestion}'") as e:
+        load_scenario(write(tmp_path, GOOD + section))
+    assert key.split(".")[0] in str(e.value) and "s.yaml" in str(e.value)
+
+
 def test_unknown_key_suggests_and_locates(tmp_path):
     with pytest.raises(ScenarioError, match=r"arms\[0\]\.grasp_pose.*did you mean 'rpy_deg'"):
         load_scenario(write(tmp_path, GOOD.replace("rpy_deg: [0, 90, 0]", "rpy_dg: [0, 90, 0]")))
