@@ -17,14 +17,10 @@ existing files.
 
 
 
-import dataclasses
-import difflib
 import math
 import os
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import UnionType
 
 import numpy as np
 from pydrake.common.yaml import yaml_load_typed
@@ -51,7 +47,7 @@ from coop_drake.config.pose_schema import (
     rotation_rpy_deg,
 )
 from coop_drake.config.trajectory_config import TrajectoryConfig
-from coop_drake.config.yaml_loading import check_scalar, field_types, load_yaml_unique_keys, tagged_choice, wrong_type
+from coop_drake.config.yaml_loading import check_keys, load_yaml_unique_keys
 from coop_drake.errors import GainError, MissingPackageError, ParameterEstimateError, ScenarioError
 from coop_drake.numerics.checks import positive_seconds
 
@@ -427,51 +423,19 @@ class Scenario:
         check_scenario_models(self, label)
 
 
-def _check_keys(data, schema, where: str, source: str) -> None:
-    """Walks raw YAML data against the dataclass schema; rejects unknown keys and wrong types."""
-    # Optional[X] or X | None, or a tagged choice of dataclasses (both spellings of a union)
-    if typing.get_origin(schema) in (typing.Union, UnionType):
-        args = [a for a in typing.get_args(schema) if a is not type(None)]
-        if data is None:
-            return
-        schema = args[0] if len(args) == 1 else tagged_choice(data, args, where, source)
-    if dataclasses.is_dataclass(schema):
-        if data is None:
-            return
-        if not isinstance(data, dict):
-            raise wrong_type(source, where, "a mapping (key: value)", data)
-        if schema is Pose and set(data) & set(PROJECT_POSE_KEYS) and set(data) & set(TRANSFORM_POSE_KEYS):
-            raise ScenarioError(f"{source}: {_mixed_pose_message(where or 'the pose')}")
-        types = field_types(schema)
-        for key, value in data.items():
-            if schema is Scenario and key in _LOADER_FIELDS:
-                raise ScenarioError(
-                    f"{source}: {key!r} is not a key of a scenario file: it is set by the loader (the file's folder)"
-                )
-            if key not in types:
-                close = difflib.get_close_matches(str(key), list(types), n=1)
-                hint = f" (did you mean {close[0]!r}?)" if close else ""
-                known = ", ".join(types)
-                raise ScenarioError(
-                    f"{source}: unknown key {key!r} in {where or 'the top level'}{hint}; known keys: {known}"
-                )
-            _check_keys(value, types[key], f"{where}.{key}" if where else str(key), source)
-    elif typing.get_origin(schema) is dict:
-        key_type, value_type = typing.get_args(schema)
-        if not isinstance(data, dict):
-            raise wrong_type(source, where, "a mapping (key: value)", data)
-        for key, value in data.items():
-            check_scalar(key, key_type, f"{where} key {key!r}", source)
-            _check_keys(value, value_type, f"{where}.{key}", source)
-    elif typing.get_origin(schema) is list:
-        (item,) = typing.get_args(schema)
-        if not isinstance(data, list):
-            inner = {float: "numbers", int: "integers", str: "strings"}.get(item, "entries")
-            raise wrong_type(source, where, f"a list of {inner}", data)
-        for i, value in enumerate(data):
-            _check_keys(value, item, f"{where}[{i}]", source)
-    else:
-        check_scalar(data, schema, where, source)
+def _check_pose_form(data: dict, where: str, source: str) -> None:
+    """A pose in a file takes one form (``xyz``/``rpy_deg`` or Drake's ``translation``/``rotation``)."""
+    if set(data) & set(PROJECT_POSE_KEYS) and set(data) & set(TRANSFORM_POSE_KEYS):
+        raise ScenarioError(f"{source}: {_mixed_pose_message(where or 'the pose')}")
+
+
+def _check_no_loader_keys(data: dict, where: str, source: str) -> None:
+    """A scenario file does not set the fields the loader sets."""
+    for key in data:
+        if key in _LOADER_FIELDS:
+            raise ScenarioError(
+                f"{source}: {key!r} is not a key of a scenario file: it is set by the loader (the file's folder)"
+            )
 
 
 def _check_required_keys(raw: dict, source: str) -> None:
@@ -525,7 +489,8 @@ def scenario_from_yaml(text: str, source: str, base_dir: str = "", default_name:
     if raw is None:
         raise ScenarioError(f"{source}: the file is empty (no YAML mapping in it); a scenario needs at least "
                             f"'load:' and 'arms:' (see docs/scenarios.md)")
-    _check_keys(raw, Scenario, "", source)
+    check_keys(raw, Scenario, "", source,
+               mapping_rules={Pose: _check_pose_form, Scenario: _check_no_loader_keys})
     _check_required_keys(raw, source)
     try:
         scenario = yaml_load_typed(schema=Scenario, data=text)

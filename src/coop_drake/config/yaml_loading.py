@@ -3,12 +3,14 @@
 :func:`load_yaml_unique_keys` parses the text (PyYAML's safe loader, local tags such as
 ``!Rpy`` kept with their mapping); the helpers below turn a value that Drake's
 ``yaml_load_typed`` would not convert into a message naming the key, what it must be
-and what it is (:func:`coop_drake.config.scenario.scenario_from_yaml` walks the schema
-with them).
+and what it is; :func:`check_keys` walks a file's data against its dataclass schema with
+them (:func:`coop_drake.config.scenario.scenario_from_yaml` calls it).
 """
 
 import dataclasses
+import difflib
 import typing
+from types import UnionType
 
 import yaml
 
@@ -129,3 +131,56 @@ def load_yaml_unique_keys(text: str, source: str):
         raise ScenarioError(f"{source}: {e}") from None
     except yaml.YAMLError as e:
         raise ScenarioError(f"{source}: not valid YAML: {e}") from None
+
+
+#: A dataclass's own rule for its mapping in a file: ``rule(data, where, source)`` raises.
+MappingRule = typing.Callable[[dict, str, str], None]
+
+
+def check_keys(data, schema, where: str, source: str, *,
+               mapping_rules: typing.Mapping[type, MappingRule] | None = None) -> None:
+    """Walks raw YAML data against a dataclass schema; rejects unknown keys (naming the closest
+    field) and wrong types, with ``where`` the key path and ``source`` the file.
+
+    ``mapping_rules`` maps a dataclass to its own rule, called on each mapping of that
+    dataclass before its keys are checked (e.g. the scenario's: a pose in one form only)."""
+    # Optional[X] or X | None, or a tagged choice of dataclasses (both spellings of a union)
+    if typing.get_origin(schema) in (typing.Union, UnionType):
+        args = [a for a in typing.get_args(schema) if a is not type(None)]
+        if data is None:
+            return
+        schema = args[0] if len(args) == 1 else tagged_choice(data, args, where, source)
+    if dataclasses.is_dataclass(schema):
+        if data is None:
+            return
+        if not isinstance(data, dict):
+            raise wrong_type(source, where, "a mapping (key: value)", data)
+        rule = None if mapping_rules is None else mapping_rules.get(schema)
+        if rule is not None:
+            rule(data, where, source)
+        types = field_types(schema)
+        for key, value in data.items():
+            if key not in types:
+                close = difflib.get_close_matches(str(key), list(types), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                known = ", ".join(types)
+                raise ScenarioError(
+                    f"{source}: unknown key {key!r} in {where or 'the top level'}{hint}; known keys: {known}"
+                )
+            check_keys(value, types[key], f"{where}.{key}" if where else str(key), source, mapping_rules=mapping_rules)
+    elif typing.get_origin(schema) is dict:
+        key_type, value_type = typing.get_args(schema)
+        if not isinstance(data, dict):
+            raise wrong_type(source, where, "a mapping (key: value)", data)
+        for key, value in data.items():
+            check_scalar(key, key_type, f"{where} key {key!r}", source)
+            check_keys(value, value_type, f"{where}.{key}", source, mapping_rules=mapping_rules)
+    elif typing.get_origin(schema) is list:
+        (item,) = typing.get_args(schema)
+        if not isinstance(data, list):
+            inner = {float: "numbers", int: "integers", str: "strings"}.get(item, "entries")
+            raise wrong_type(source, where, f"a list of {inner}", data)
+        for i, value in enumerate(data):
+            check_keys(value, item, f"{where}[{i}]", source, mapping_rules=mapping_rules)
+    else:
+        check_scalar(data, schema, where, source)
