@@ -8,6 +8,7 @@ fails at construction with a message naming it, never deep inside a simulation.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -15,6 +16,7 @@ from coop_drake.errors import GainError
 from coop_drake.geometry.grasp import grasp_matrix
 from coop_drake.law.adaptation_modifications import AdaptationModifications
 from coop_drake.law.weighting import WeightingSchedule
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
 
 #: The defaults of the singular-posture fallback (assumption A4): the threshold on σ_min(J_i)
 #: and the damping reached at σ_min = 0 (also the scenario's, ``controller.singularity_*``).
@@ -22,19 +24,19 @@ DEFAULT_SINGULARITY_THRESHOLD = 0.02
 DEFAULT_SINGULARITY_DAMPING = 0.05
 
 
-def _called(text: str) -> dict:
+def _called(text: str) -> dict[str, str]:
     """The metadata of a :class:`ControllerGains` field that error messages call ``text``
     (unless :meth:`ControllerGains.build` is told otherwise)."""
     return {"called": text}
 
 
-def _finite(name: str, x: np.ndarray) -> np.ndarray:
+def _finite(name: str, x: FloatArray) -> FloatArray:
     if not np.all(np.isfinite(x)):
         raise GainError(f"{name} contains NaN or Inf: {x}")
     return x
 
 
-def as_matrix(name: str, value, size: int, *, definite: str = "pd") -> np.ndarray:
+def as_matrix(name: str, value: ArrayLike, size: int, *, definite: str = "pd") -> FloatArray:
     """Return ``value`` as a symmetric ``size x size`` matrix, checked.
 
     Args:
@@ -46,7 +48,7 @@ def as_matrix(name: str, value, size: int, *, definite: str = "pd") -> np.ndarra
     Raises:
         GainError: wrong size, not symmetric, not (semi-)definite, NaN.
     """
-    a = np.asarray(value, dtype=float)
+    a: FloatArray = np.asarray(value, dtype=float)
     if a.ndim == 0:
         a = float(a) * np.eye(size)
     elif a.ndim == 1:
@@ -104,15 +106,15 @@ class ControllerGains:
     """
 
     gamma: float
-    mu: np.ndarray
-    K_r: np.ndarray
-    K_o: np.ndarray
-    adaptation_r: np.ndarray = dataclasses.field(metadata=_called("adaptation gain Gamma_r^-1"))
-    adaptation_o: np.ndarray = dataclasses.field(metadata=_called("adaptation gain Gamma_o^-1"))
-    K_f: np.ndarray
-    internal_force_load: np.ndarray = dataclasses.field(metadata=_called("desired internal force F_Id"))
-    q_c: np.ndarray
-    M_h: tuple
+    mu: FloatArray
+    K_r: FloatArray
+    K_o: FloatArray
+    adaptation_r: FloatArray = dataclasses.field(metadata=_called("adaptation gain Gamma_r^-1"))
+    adaptation_o: FloatArray = dataclasses.field(metadata=_called("adaptation gain Gamma_o^-1"))
+    K_f: FloatArray
+    internal_force_load: FloatArray = dataclasses.field(metadata=_called("desired internal force F_Id"))
+    q_c: FloatArray
+    M_h: tuple[FloatArray, ...]
     weighting: WeightingSchedule
     singularity_threshold: float = 0.0
     singularity_damping: float = 0.0
@@ -125,22 +127,22 @@ class ControllerGains:
         *,
         dofs: list[int],
         num_robot_parameters: int,
-        grasp_offsets_load: np.ndarray,
+        grasp_offsets_load: ArrayLike,
         gamma: float,
-        mu,
-        K_r,
-        K_o,
-        adaptation_r,
-        adaptation_o,
-        K_f,
-        internal_force_load,
-        q_c,
-        M_h,
+        mu: ArrayLike,
+        K_r: ArrayLike,
+        K_o: ArrayLike,
+        adaptation_r: ArrayLike,
+        adaptation_o: ArrayLike,
+        K_f: ArrayLike,
+        internal_force_load: ArrayLike,
+        q_c: ArrayLike,
+        M_h: Sequence[ArrayLike],
         weighting: WeightingSchedule,
         singularity_threshold: float = DEFAULT_SINGULARITY_THRESHOLD,
         singularity_damping: float = DEFAULT_SINGULARITY_DAMPING,
         internal_force_tol: float = 1e-9,
-        names: dict | None = None,
+        names: dict[str, str] | None = None,
         modifications: AdaptationModifications | None = None,
     ) -> ControllerGains:
         """Checks every gain and returns the validated set.
@@ -197,7 +199,7 @@ class ControllerGains:
         _finite(name["internal_force_load"], F_Id)
         r = np.asarray(grasp_offsets_load, dtype=float).reshape(k, 3)
         residual = grasp_matrix(r) @ F_Id.reshape(-1)
-        if np.linalg.norm(residual) > internal_force_tol * max(1.0, np.linalg.norm(F_Id)):
+        if np.linalg.norm(residual) > internal_force_tol * max(1.0, float(np.linalg.norm(F_Id))):
             raise GainError(
                 f"{name['internal_force_load']} is not internal: G F_Id = "
                 f"{np.array2string(residual, precision=4)} (it must be 0; eq. 16)"
@@ -210,10 +212,12 @@ class ControllerGains:
         _finite(name["q_c"], q_c)
         if len(M_h) != k:
             raise GainError(f"{name['M_h']}: one matrix per arm ({k}) is required, got {len(M_h)}")
-        M_h = tuple(as_matrix(f"{name['M_h']}[{i}]", m, dofs[i]) for i, m in enumerate(M_h))
+        M_h_checked = tuple(as_matrix(f"{name['M_h']}[{i}]", m, dofs[i]) for i, m in enumerate(M_h))
         if not isinstance(weighting, WeightingSchedule):
             raise GainError(f"{name['weighting']} must be a WeightingSchedule")
-        for field, val in (("singularity_threshold", singularity_threshold), ("singularity_damping", singularity_damping)):
+        singularity_values = (("singularity_threshold", singularity_threshold),
+                              ("singularity_damping", singularity_damping))
+        for field, val in singularity_values:
             if not (np.isfinite(val) and val >= 0.0):
                 raise GainError(f"{name[field]} must be >= 0, got {val}")
         modifications = AdaptationModifications() if modifications is None else modifications
@@ -225,7 +229,7 @@ class ControllerGains:
                             f"({name['adaptation_r']}, {name['adaptation_o']})")
         return ControllerGains(
             gamma=gamma, mu=mu, K_r=K_r, K_o=K_o, adaptation_r=adaptation_r,
-            adaptation_o=adaptation_o, K_f=K_f, internal_force_load=F_Id, q_c=q_c, M_h=M_h,
+            adaptation_o=adaptation_o, K_f=K_f, internal_force_load=F_Id, q_c=q_c, M_h=M_h_checked,
             weighting=weighting, singularity_threshold=float(singularity_threshold),
             singularity_damping=float(singularity_damping), modifications=modifications,
         )

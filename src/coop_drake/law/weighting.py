@@ -43,6 +43,7 @@ Schedules (``kind``):
 from __future__ import annotations
 
 import math
+from typing import cast
 
 from coop_drake.errors import WeightOverflowError
 
@@ -109,8 +110,8 @@ class WeightingSchedule:
                 raise ValueError(f"w_max = {w_max} is too small for the blend: need "
                                  f"w_max >= exp(lam * t_blend / 2) = {math.exp(0.5 * lam * t_blend):.6g}"
                                  " (shorten t_blend)")
-        else:
-            t1 = float(t1)
+        else:  # t1 is not None: exactly one of w_max, t1 is given (checked above)
+            t1 = float(cast(float, t1))
             if not (math.isfinite(t1) and t1 >= 0):
                 raise ValueError(f"t1 must be finite and >= 0; got {t1}")
             log_w_max = lam * (t1 + 0.5 * t_blend)
