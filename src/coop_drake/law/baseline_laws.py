@@ -65,7 +65,7 @@ class BaselineLawOutput:
     rate: float = 0.0
 
     @property
-    def rho_r(self) -> np.ndarray:
+    def rho_r(self) -> FloatArray:
         """(n,) ρ_r = w_t s_r (eq. 36's form; w_t = 1: the velocity error itself)."""
         return self.w * self.s_r
 
@@ -96,13 +96,15 @@ def grasp_twist_map(r: FloatArray) -> FloatArray:
 def load_weight_wrenches(G_pinv: FloatArray, mass: float, gravity: FloatArray) -> FloatArray:
     """(6k,) the grasp wrenches G⁺ [−m g; 0] that hold a load of mass m still (eq. 16
     with F_o the weight's opposite and no internal part)."""
-    return G_pinv @ np.concatenate((-mass * np.asarray(gravity, float), np.zeros(3)))
+    out: FloatArray = G_pinv @ np.concatenate((-mass * np.asarray(gravity, float), np.zeros(3)))
+    return out
 
 
 def internal_force_world(R_load: FloatArray, F_Id_load: FloatArray) -> FloatArray:
     """(6k,) F_I,d rotated from the load frame to the world ([R f; R η] per arm)."""
-    F = np.asarray(F_Id_load, float).reshape(-1, 2, 3)
-    return (F @ R_load.T).reshape(-1)
+    F: FloatArray = np.asarray(F_Id_load, float).reshape(-1, 2, 3)
+    out: FloatArray = (F @ R_load.T).reshape(-1)
+    return out
 
 
 def resolved_rate_velocity(J_pinv: FloatArray, xdot_d: FloatArray, e: FloatArray, ik_gain: float,
@@ -113,9 +115,11 @@ def resolved_rate_velocity(J_pinv: FloatArray, xdot_d: FloatArray, e: FloatArray
     return J_pinv @ (xdot_d - ik_gain * e) + null_velocity
 
 
-def joint_pd_torque(q, qdot, q_d, qdot_d, K_p, K_d) -> FloatArray:
+def joint_pd_torque(q: FloatArray, qdot: FloatArray, q_d: FloatArray, qdot_d: FloatArray, K_p: FloatArray,
+                    K_d: FloatArray) -> FloatArray:
     """K_p (q_d − q) + K_d (q̇_d − q̇) with diagonal gains (arrays of the joints' size)."""
-    return K_p * (q_d - q) + K_d * (qdot_d - qdot)
+    out: FloatArray = K_p * (q_d - q) + K_d * (qdot_d - qdot)
+    return out
 
 
 def impedance_wrench(e_tool: FloatArray, twist_error: FloatArray, K_x: FloatArray, D_x: FloatArray) -> FloatArray:
@@ -144,7 +148,8 @@ def integral_augmented_desired(desired: FloatArray, z: FloatArray, e: FloatArray
     return out
 
 
-def desired_tool_poses(desired: FloatArray, grasp_offsets_load: FloatArray, R_load_tool: FloatArray):
+def desired_tool_poses(desired: FloatArray, grasp_offsets_load: FloatArray,
+                       R_load_tool: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
     """Each tool's desired position (k, 3), orientation (k, 3, 3) and twist (k, 6) from the
     desired load state and the grasps (r_i^L: tool origin in the load frame; R_LT_i: tool
     orientation in the load frame): p_t = p_d + R_d r^L, R_t = R_d R_LT, V_t = [v_d + ω_d × R_d r^L; ω_d]."""

@@ -41,12 +41,14 @@ so a K_r beyond the arm-alone bound can be well inside the closed chain's.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 
 from coop_drake.errors import GainError
 from coop_drake.law.gains import as_matrix
-from coop_drake.numerics.array_types import FloatArray
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
 
 __all__ = [
     "EXPLICIT_STEP_BOUND",
@@ -72,7 +74,7 @@ NOMINAL_VELOCITY_ERROR = 0.5
 EFFORT_FRACTION = 0.25
 
 
-def _positive(name: str, value, *, upper: float = math.inf) -> float:
+def _positive(name: str, value: float, *, upper: float = math.inf) -> float:
     value = float(value)
     if not (math.isfinite(value) and 0.0 < value < upper):
         bound = f" and < {upper:g}" if math.isfinite(upper) else ""
@@ -80,16 +82,18 @@ def _positive(name: str, value, *, upper: float = math.inf) -> float:
     return value
 
 
-def _inertia_matrix(name: str, mass_matrix) -> tuple[FloatArray, np.ndarray]:
+def _inertia_matrix(name: str, mass_matrix: ArrayLike) -> tuple[FloatArray, FloatArray]:
     """(M, L): a symmetric positive definite inertia matrix, checked, and its lower Cholesky factor."""
     M = np.asarray(mass_matrix, dtype=float)
     if M.ndim != 2 or M.shape[0] != M.shape[1] or M.shape[0] == 0:
         raise GainError(f"{name}: a square, non-empty inertia matrix is required, got shape {M.shape}")
     M = as_matrix(name, M, M.shape[0])
-    return M, np.linalg.cholesky(M)
+    L = cast(FloatArray, np.linalg.cholesky(M))  # numpy's stub: floating[Any] for a float64 M
+    return M, L
 
 
-def explicit_step_ratio(mass_matrix, damping, time_step: float, *, name: str = "inertia matrix"):
+def explicit_step_ratio(mass_matrix: ArrayLike, damping: ArrayLike, time_step: float, *,
+                        name: str = "inertia matrix") -> tuple[float, int, FloatArray]:
     """h·λ_max(M⁻¹K): how close explicit damping K on inertia M is to instability (< 2).
 
     Args:
@@ -112,20 +116,22 @@ def explicit_step_ratio(mass_matrix, damping, time_step: float, *, name: str = "
     n = M.shape[0]
     K = as_matrix("damping", damping, n, definite="psd")
     lam, mode = _largest_mode(L, K)
-    M_inv_diag = np.diag(np.linalg.inv(M))
+    M_inv_diag: FloatArray = np.diag(np.linalg.inv(M))
     return h * lam, int(np.argmax(np.abs(mode))), h * np.diag(K) * M_inv_diag
 
 
-def _largest_mode(L: FloatArray, K: FloatArray) -> tuple[float, np.ndarray]:
+def _largest_mode(L: FloatArray, K: FloatArray) -> tuple[float, FloatArray]:
     """(λ_max(M⁻¹K), its eigenvector) for M = L Lᵀ: M⁻¹K is similar to L⁻¹ K L⁻ᵀ
     (symmetric), with the same eigenvalues and eigenvectors v = L⁻ᵀu."""
     A = np.linalg.solve(L, np.linalg.solve(L, K).T)
     lam, U = np.linalg.eigh(0.5 * (A + A.T))
-    return float(lam[-1]), np.linalg.solve(L.T, U[:, -1])
+    v: FloatArray = np.linalg.solve(L.T, U[:, -1])
+    return float(lam[-1]), v
 
 
-def closed_chain_step_ratio(mass_matrices, load_jacobians, load_inertia, joint_damping, load_damping,
-                            time_step: float):
+def closed_chain_step_ratio(mass_matrices: Sequence[ArrayLike], load_jacobians: Sequence[ArrayLike],
+                            load_inertia: ArrayLike, joint_damping: ArrayLike, load_damping: ArrayLike,
+                            time_step: float) -> tuple[float, FloatArray, FloatArray]:
     """h·λ_max(M⁻¹K) of the closed chain: the arms holding the load, on its constraint manifold.
 
     The grasped load's twist ẋ (world frame, [v; ω] of its centre of mass) is each arm's
@@ -190,9 +196,9 @@ def closed_chain_step_ratio(mass_matrices, load_jacobians, load_inertia, joint_d
 
 
 def damping_from_inertia(
-    mass_matrix,
+    mass_matrix: ArrayLike,
     time_step: float,
-    effort_limits=None,
+    effort_limits: ArrayLike | None = None,
     *,
     name: str = "inertia matrix",
     step_fraction: float = STEP_FRACTION,
@@ -250,7 +256,7 @@ def damping_from_inertia(
     return K
 
 
-def load_inertia_bound(mass: float, rotational_inertia) -> FloatArray:
+def load_inertia_bound(mass: float, rotational_inertia: ArrayLike) -> FloatArray:
     """diag(m, m, m, I_min, I_min, I_min): the load's inertia for twists [v; ω], at any orientation.
 
     K_o of eq. (44) is a world-frame matrix while the load turns; with this isotropic
