@@ -49,15 +49,19 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 
-from coop_drake.dynamics.robot_parameters import BODY_PARAMETER_COUNT
+from coop_drake.dynamics.robot_parameters import BODY_PARAMETER_COUNT, RobotParameterLayout
 from coop_drake.errors import GainError, ParameterEstimateError
-from coop_drake.numerics.array_types import FloatArray
+from coop_drake.numerics.array_types import ArrayLike, FloatArray, IntArray
 from coop_drake.numerics.dense import jacobi_eigen
 from coop_drake.numerics.kernel_types import KernelDecorator
+
+if TYPE_CHECKING:  # gains imports this module
+    from coop_drake.law.gains import ControllerGains
 
 __all__ = [
     "KEEP",
@@ -99,14 +103,15 @@ def load_pseudo_inertia_basis() -> FloatArray:
     return body_pseudo_inertia_basis()[[0, 4, 5, 6, 7, 8, 9]]
 
 
-def pseudo_inertia(pi) -> FloatArray:
+def pseudo_inertia(pi: ArrayLike) -> FloatArray:
     """J(π) (4, 4) of a body's 10 parameters or of the load's 7."""
-    pi = np.asarray(pi, dtype=float)
-    E = body_pseudo_inertia_basis() if pi.size == BODY_PARAMETER_COUNT else load_pseudo_inertia_basis()
-    return np.einsum("i,ijk->jk", pi, E)
+    p: FloatArray = np.asarray(pi, dtype=float)
+    E = body_pseudo_inertia_basis() if p.size == BODY_PARAMETER_COUNT else load_pseudo_inertia_basis()
+    J: FloatArray = np.einsum("i,ijk->jk", p, E)
+    return J
 
 
-def _nonnegative(what: str, value) -> float:
+def _nonnegative(what: str, value: object) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < 0:
         raise GainError(f"{what} must be a finite number >= 0, got {value!r}")
     return float(value)
@@ -148,8 +153,9 @@ class AdaptationModifications:
         return self.sigma > 0.0 or self.has_dead_zone or self.projection
 
     @staticmethod
-    def build(*, sigma=0.0, dead_zone=0.0, dead_zone_width=0.0, projection=False, projection_margin=0.05,
-              projection_zone=0.25, projection_step=0.0, name: str = "robust_adaptation") -> AdaptationModifications:
+    def build(*, sigma: float = 0.0, dead_zone: float = 0.0, dead_zone_width: float = 0.0, projection: bool = False,
+              projection_margin: float = 0.05, projection_zone: float = 0.25, projection_step: float = 0.0,
+              name: str = "robust_adaptation") -> AdaptationModifications:
         """The validated settings.
 
         Raises:
@@ -180,7 +186,7 @@ class AdaptationModifications:
 # --------------------------------------------------------------------------------------
 
 
-def dead_zone_factor(norm_rho, threshold, width):
+def dead_zone_factor(norm_rho: float, threshold: float, width: float) -> float:
     """f(‖ρ‖): 0 up to ``threshold``, 1 from ``threshold + width``, a C¹ smoothstep between (floats)."""
     if norm_rho <= threshold:
         return 0.0
@@ -190,11 +196,12 @@ def dead_zone_factor(norm_rho, threshold, width):
     return x * x * (3.0 - 2.0 * x)
 
 
-def modify_rates_numpy(mod: AdaptationModifier, P, rates, s_r, s_o, w) -> FloatArray:
+def modify_rates_numpy(mod: AdaptationModifier, P: FloatArray, rates: ArrayLike, s_r: FloatArray, s_o: FloatArray,
+                       w: float) -> FloatArray:
     """The modified [Ṗ̂_r; Ṗ̂_o] (a new array) at P = [P̂_r; P̂_o] from the paper's ``rates``
     (eqs. 46–47), s_r = q̇ − v_r, s_o = ẋ − v_o and w = w_t; numpy only."""
     s = mod.settings
-    out = np.array(rates, dtype=float)
+    out: FloatArray = np.array(rates, dtype=float)
     if s.has_dead_zone:
         out *= dead_zone_factor(w * math.sqrt(float(s_r @ s_r) + float(s_o @ s_o)), s.dead_zone, s.dead_zone_width)
     if s.sigma > 0.0:
@@ -236,12 +243,14 @@ def modify_rates_numpy(mod: AdaptationModifier, P, rates, s_r, s_o, w) -> FloatA
     return out
 
 
-def _step_scale_numpy(distance, mu, h) -> FloatArray:
+def _step_scale_numpy(distance: ArrayLike, mu: ArrayLike, h: float) -> FloatArray:
     """α = min(1, (1 − KEEP)·distance / (−h μ)) where μ < 0, else 1 (0 if distance ≤ 0)."""
-    distance, mu = np.asarray(distance, float), np.asarray(mu, float)
-    limited = mu < 0.0
-    bound = (1.0 - KEEP) * np.maximum(distance, 0.0) / np.where(limited, -h * mu, 1.0)
-    return np.where(limited, np.minimum(1.0, bound), 1.0)
+    d: FloatArray = np.asarray(distance, float)
+    m: FloatArray = np.asarray(mu, float)
+    limited = m < 0.0
+    bound = (1.0 - KEEP) * np.maximum(d, 0.0) / np.where(limited, -h * m, 1.0)
+    alpha: FloatArray = np.where(limited, np.minimum(1.0, bound), 1.0)
+    return alpha
 
 
 # --------------------------------------------------------------------------------------
@@ -254,14 +263,14 @@ _dead_zone_factor_kernel = _jit(dead_zone_factor)
 
 
 @_jit
-def _step_scale_kernel(distance, mu, h):
+def _step_scale_kernel(distance: float, mu: float, h: float) -> float:
     if mu >= 0.0:
         return 1.0
     return min(1.0, (1.0 - KEEP) * max(distance, 0.0) / (-h * mu))
 
 
 @_jit
-def _combine_kernel(values, idx, E, out):
+def _combine_kernel(values: FloatArray, idx: IntArray, E: FloatArray, out: FloatArray) -> None:
     """out = Σ_i values[idx_i] E_i over the entries with idx_i < len(values) (J̃ of a group)."""
     out[:, :] = 0.0
     for i in range(idx.shape[0]):
@@ -272,9 +281,11 @@ def _combine_kernel(values, idx, E, out):
 
 
 @_jit
-def modify_rates_kernel(P, P0, rates, s_r, s_o, w, gain, sigma, dead_zone, dead_zone_width, projection, margin,
-                        zone, step, group_index, group_basis, scalar_index, scalar_scale, scalar_floor, scalar_zone,
-                        frozen_index):
+def modify_rates_kernel(P: FloatArray, P0: FloatArray, rates: FloatArray, s_r: FloatArray, s_o: FloatArray, w: float,
+                        gain: FloatArray, sigma: float, dead_zone: float, dead_zone_width: float, projection: bool,
+                        margin: float, zone: float, step: float, group_index: IntArray, group_basis: FloatArray,
+                        scalar_index: IntArray, scalar_scale: FloatArray, scalar_floor: FloatArray,
+                        scalar_zone: FloatArray, frozen_index: IntArray) -> None:
     """Modifies ``rates`` = [Ṗ̂_r; Ṗ̂_o] in place (see :func:`modify_rates_numpy`, same steps)."""
     total = P.shape[0]
     if dead_zone > 0.0 or dead_zone_width > 0.0:
@@ -399,24 +410,31 @@ class AdaptationModifier:
             thin rod: no margin can be relative to it).
     """
 
-    def __init__(self, settings: AdaptationModifications, adaptation_r, adaptation_o, P_r0, P_o0, parameter_layout):
+    def __init__(self, settings: AdaptationModifications, adaptation_r: ArrayLike, adaptation_o: ArrayLike,
+                 P_r0: ArrayLike, P_o0: ArrayLike, parameter_layout: RobotParameterLayout) -> None:
         self.settings = settings
-        Gr, Go = np.asarray(adaptation_r, float), np.asarray(adaptation_o, float)
+        Gr: FloatArray = np.asarray(adaptation_r, float)
+        Go: FloatArray = np.asarray(adaptation_o, float)
         for what, G in (("robot", Gr), ("load", Go)):
             if np.any(G - np.diag(np.diag(G))):
                 raise GainError(f"robust_adaptation needs a diagonal {what} adaptation gain Γ⁻¹ (eqs. 46–47)")
-        P_r0, P_o0 = np.asarray(P_r0, float).reshape(-1), np.asarray(P_o0, float).reshape(-1)
+        P_r0_: FloatArray = np.asarray(P_r0, float).reshape(-1)
+        P_o0_: FloatArray = np.asarray(P_o0, float).reshape(-1)
         s_r = parameter_layout.size
-        if P_r0.shape != (s_r,) or P_o0.shape != (7,) or Gr.shape != (s_r, s_r):
+        if P_r0_.shape != (s_r,) or P_o0_.shape != (7,) or Gr.shape != (s_r, s_r):
             raise ParameterEstimateError(f"robust_adaptation: P̂_r(0) must have {s_r} entries "
                                          f"({parameter_layout.description()}) and P̂_o(0) 7")
-        self.P0 = np.ascontiguousarray(np.concatenate((P_r0, P_o0)))
-        self.gain = np.ascontiguousarray(np.concatenate((np.diag(Gr), np.diag(Go))))
+        self.P0: FloatArray = np.ascontiguousarray(np.concatenate((P_r0_, P_o0_)))
+        self.gain: FloatArray = np.ascontiguousarray(np.concatenate((np.diag(Gr), np.diag(Go))))
         total = self.P0.size
-        index, basis, scalars, scales, frozen = [], [], [], [], []
+        index: list[IntArray] = []
+        basis: list[FloatArray] = []
+        scalars: list[int] = []
+        scales: list[float] = []
+        frozen: list[int] = []
         E_body, E_load = body_pseudo_inertia_basis(), load_pseudo_inertia_basis()
 
-        def add_group(what, start, count, E):
+        def add_group(what: str, start: int, count: int, E: FloatArray) -> None:
             block = self.P0[start:start + count]
             if not np.any(block):
                 frozen.extend(range(start, start + count))
@@ -442,22 +460,23 @@ class AdaptationModifier:
                 scalars.append(j)
                 scales.append(1.0 / self.P0[j] if self.P0[j] > 0.0 else 1.0)
         add_group("the load", s_r, 7, E_load)
-        self.group_index = np.array(index, dtype=np.int64).reshape(-1, BODY_PARAMETER_COUNT)
-        self.group_basis = np.ascontiguousarray(np.array(basis).reshape(-1, BODY_PARAMETER_COUNT, 4, 4))
-        self.group_gain = np.where(self.group_index < total, np.concatenate((self.gain, [0.0]))[self.group_index], 0.0)
-        self.scalar_index = np.array(scalars, dtype=np.int64)
-        self.scalar_scale = np.array(scales, dtype=float)
+        self.group_index: IntArray = np.array(index, dtype=np.int64).reshape(-1, BODY_PARAMETER_COUNT)
+        self.group_basis: FloatArray = np.ascontiguousarray(np.array(basis).reshape(-1, BODY_PARAMETER_COUNT, 4, 4))
+        self.group_gain: FloatArray = np.where(self.group_index < total,
+                                               np.concatenate((self.gain, [0.0]))[self.group_index], 0.0)
+        self.scalar_index: IntArray = np.array(scalars, dtype=np.int64)
+        self.scalar_scale: FloatArray = np.array(scales, dtype=float)
         positive = self.P0[self.scalar_index] > 0.0 if scalars else np.zeros(0, bool)
-        self.scalar_floor = np.where(positive, settings.projection_margin, 0.0)
-        self.scalar_zone = np.where(positive, settings.projection_zone, 0.0)
-        self.frozen_index = np.array(frozen, dtype=np.int64)
+        self.scalar_floor: FloatArray = np.where(positive, settings.projection_margin, 0.0)
+        self.scalar_zone: FloatArray = np.where(positive, settings.projection_zone, 0.0)
+        self.frozen_index: IntArray = np.array(frozen, dtype=np.int64)
 
-    def apply_numpy(self, P, rates, s_r, s_o, w) -> FloatArray:
+    def apply_numpy(self, P: ArrayLike, rates: ArrayLike, s_r: ArrayLike, s_o: ArrayLike, w: float) -> FloatArray:
         """The modified rates (new array), numpy only (:func:`modify_rates_numpy`)."""
         return modify_rates_numpy(self, np.asarray(P, float), rates, np.asarray(s_r, float), np.asarray(s_o, float),
                                   float(w))
 
-    def apply_compiled(self, P, rates, s_r, s_o, w) -> None:
+    def apply_compiled(self, P: FloatArray, rates: FloatArray, s_r: FloatArray, s_o: FloatArray, w: float) -> None:
         """Modifies ``rates`` in place with the numba kernel (:func:`modify_rates_kernel`)."""
         s = self.settings
         modify_rates_kernel(P, self.P0, rates, s_r, s_o, float(w), self.gain, s.sigma, s.dead_zone,
@@ -465,16 +484,17 @@ class AdaptationModifier:
                             s.projection_step, self.group_index, self.group_basis, self.scalar_index,
                             self.scalar_scale, self.scalar_floor, self.scalar_zone, self.frozen_index)
 
-    def estimate_margins(self, P) -> dict:
+    def estimate_margins(self, P: ArrayLike) -> dict[str, FloatArray]:
         """λ_min(J̃) of every body group and the load, x = a / a(0) of every armature/friction
         (for tests and reports): ``{"groups": (G,), "scalars": (S,)}``."""
-        P = np.asarray(P, float)
-        pi = np.where(self.group_index < P.size, np.concatenate((P, [0.0]))[self.group_index], 0.0)
-        lam = np.linalg.eigvalsh(np.einsum("gi,gijk->gjk", pi, self.group_basis))[:, 0]
-        return {"groups": lam, "scalars": P[self.scalar_index] * self.scalar_scale}
+        Pa: FloatArray = np.asarray(P, float)
+        pi = np.where(self.group_index < Pa.size, np.concatenate((Pa, [0.0]))[self.group_index], 0.0)
+        lam: FloatArray = np.linalg.eigvalsh(np.einsum("gi,gijk->gjk", pi, self.group_basis))[:, 0]
+        return {"groups": lam, "scalars": Pa[self.scalar_index] * self.scalar_scale}
 
 
-def adaptation_modifier(gains, parameter_layout, initial_estimates):
+def adaptation_modifier(gains: ControllerGains, parameter_layout: RobotParameterLayout,
+                        initial_estimates: tuple[ArrayLike, ArrayLike] | None) -> AdaptationModifier | None:
     """The :class:`~coop_drake.law.adaptation_modifications.AdaptationModifier` of
     ``gains.modifications`` bound to P̂(0) = ``initial_estimates``, or None when they are off.
 
