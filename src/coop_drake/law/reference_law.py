@@ -35,6 +35,8 @@ rotational counterpart of ė = −γe (eq. 81); at e = 0, v_o = ẋ_d as in (34)
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -42,7 +44,7 @@ from coop_drake.dynamics.load_regressor import load_regressor_reference
 from coop_drake.dynamics.redundancy import jacobian_condition, null_space_term_and_rate, singularity_robust_pinv_and_dot
 from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
 from coop_drake.geometry.rotation import cross, orientation_error_rate, quaternion_to_rotation_matrix, rotation_log
-from coop_drake.law.adaptation_modifications import adaptation_modifier
+from coop_drake.law.adaptation_modifications import AdaptationModifier, adaptation_modifier
 from coop_drake.law.layout import (
     ARM_1_LOAD_POSE,
     ARM_MEASUREMENT_FIELDS,
@@ -51,7 +53,7 @@ from coop_drake.law.layout import (
     MEASUREMENT,
     PARAMETER_RATE_FIELDS,
 )
-from coop_drake.numerics.array_types import FloatArray
+from coop_drake.numerics.array_types import ArrayLike, FloatArray, IntArray
 from coop_drake.trajectories.load_state_layout import (
     ACCELERATION,
     ANGULAR_ACCELERATION,
@@ -60,6 +62,12 @@ from coop_drake.trajectories.load_state_layout import (
     QUATERNION,
     VELOCITY,
 )
+
+if TYPE_CHECKING:  # annotations only: the module's imports stay those of the numpy reference
+    from coop_drake.dynamics.arm_chain import ArmSet
+    from coop_drake.dynamics.arm_set_state import ArmSetState
+    from coop_drake.law.gains import ControllerGains
+    from coop_drake.numerics.buffer_layout import BufferLayout
 
 
 class ArmLayout:
@@ -74,14 +82,15 @@ class ArmLayout:
         M_h: k matrices (n_i, n_i) of the cost (88).
     """
 
-    def __init__(self, dofs, q_c=None, M_h=None):
+    def __init__(self, dofs: Sequence[int], q_c: FloatArray | None = None,
+                 M_h: Sequence[ArrayLike] | None = None) -> None:
         self.dofs = tuple(int(d) for d in dofs)
         self.k = len(self.dofs)
         self.m = max(self.dofs)
         self.n = sum(self.dofs)
-        self.index = np.concatenate([i * self.m + np.arange(d) for i, d in enumerate(self.dofs)])
+        self.index: IntArray = np.concatenate([i * self.m + np.arange(d) for i, d in enumerate(self.dofs)])
         self.q_c = self.pad(np.zeros(self.n) if q_c is None else q_c)
-        self.M_h = np.zeros((self.k, self.m, self.m))
+        self.M_h: FloatArray = np.zeros((self.k, self.m, self.m))
         for i, d in enumerate(self.dofs):
             self.M_h[i, :d, :d] = np.eye(d) if M_h is None else M_h[i]
 
@@ -93,10 +102,11 @@ class ArmLayout:
 
     def unpad(self, x: FloatArray) -> FloatArray:
         """(k, m) padded -> (n,) stacked."""
-        return x.reshape(-1)[self.index]
+        out: FloatArray = x.reshape(-1)[self.index]
+        return out
 
 
-def _attributes(layout, names) -> str:
+def _attributes(layout: BufferLayout, names: Sequence[str]) -> str:
     """The ``Attributes:`` lines of a generated docstring for the fields ``names`` of ``layout``."""
     return "".join(f"    {name}: {layout.summary(name)}.\n" for name in names)
 
@@ -106,6 +116,10 @@ class _ArmMeasurementProperties:
 
     __slots__ = ()
 
+    if TYPE_CHECKING:
+        def __getattr__(self, name: str) -> FloatArray:
+            """For mypy: the array fields, generated from the layout (see :class:`ArmMeasurement`)."""
+
     @property
     def jacobian_condition(self) -> FloatArray:
         """(k,) condition number of each J_i (large: near a singular posture)."""
@@ -114,16 +128,11 @@ class _ArmMeasurementProperties:
     @property
     def load_pose_disagreement(self) -> FloatArray:
         """(2,) see :func:`load_pose_disagreement`."""
-        return load_pose_disagreement(self)
+        return load_pose_disagreement(cast("ArmMeasurement", self))  # its one subclass
 
 
-ArmMeasurement = dataclasses.make_dataclass(
-    "ArmMeasurement",
-    [("qdot", np.ndarray)] + [(name, np.ndarray) for name in (*ARM_1_LOAD_POSE, *ARM_MEASUREMENT_FIELDS)]
-    + [("dynamics", object)],
-    bases=(_ArmMeasurementProperties,),
-    namespace={"__module__": __name__, "__doc__": (
-        """Quantities of the control law that depend only on the measured [q; q̇].
+_ARM_MEASUREMENT_DOC = (
+    """Quantities of the control law that depend only on the measured [q; q̇].
 
 Its fields other than qdot, R_load, p_load and dynamics are those of
 :data:`coop_drake.law.layout.MEASUREMENT` (:data:`~coop_drake.law.layout.ARM_MEASUREMENT_FIELDS`),
@@ -137,11 +146,29 @@ Attributes:
 """ + _attributes(MEASUREMENT, ARM_MEASUREMENT_FIELDS) + """\
     dynamics: the arm-set kinematic state, for the regressor products (an
         ``ArmSetState``; the compiled law keeps its own kinematic arrays instead).
-""")},
-)
+""")
+
+if TYPE_CHECKING:
+    class ArmMeasurement(_ArmMeasurementProperties):
+        """As mypy sees the class generated below: its array fields come from
+        :data:`coop_drake.law.layout.MEASUREMENT`, so they are not written out again here (the
+        inherited ``__getattr__`` gives each one the type FloatArray); ``dynamics`` is not an array."""
+
+        dynamics: ArmSetState
+
+        def __init__(self, **fields: FloatArray | ArmSetState) -> None: ...
+else:
+    ArmMeasurement = dataclasses.make_dataclass(
+        "ArmMeasurement",
+        [("qdot", np.ndarray)] + [(name, np.ndarray) for name in (*ARM_1_LOAD_POSE, *ARM_MEASUREMENT_FIELDS)]
+        + [("dynamics", object)],
+        bases=(_ArmMeasurementProperties,),
+        namespace={"__module__": __name__, "__doc__": _ARM_MEASUREMENT_DOC},
+    )
 
 
-def measure_arms(arm_set, layout, q_stacked, qdot_stacked, p_tool_load, R_tool_load, gains) -> ArmMeasurement:
+def measure_arms(arm_set: ArmSet, layout: ArmLayout, q_stacked: FloatArray, qdot_stacked: FloatArray,
+                 p_tool_load: FloatArray, R_tool_load: FloatArray, gains: ControllerGains) -> ArmMeasurement:
     """Evaluates the state-only half of the control law.
 
     Args:
@@ -192,18 +219,22 @@ class _ControlLawOutputProperties:
 
     __slots__ = ()
 
+    if TYPE_CHECKING:
+        def __getattr__(self, name: str) -> FloatArray:
+            """For mypy: the array fields, generated from the layout (see :class:`ControlLawOutput`)."""
+
+        def __setattr__(self, name: str, value: FloatArray) -> None:
+            """For mypy: the array fields may be replaced (the robustness modifications do)."""
+
     @property
     def parameter_rates(self) -> FloatArray:
         """[Ṗ_r; Ṗ_o], eqs. (46)–(47)."""
-        return np.concatenate([getattr(self, name) for name in PARAMETER_RATE_FIELDS])
+        rates: FloatArray = np.concatenate([getattr(self, name) for name in PARAMETER_RATE_FIELDS])
+        return rates
 
 
-ControlLawOutput = dataclasses.make_dataclass(
-    "ControlLawOutput",
-    [(name, np.ndarray) for name in LAW_OUTPUT.names] + [("w", float), ("rate", float)],
-    bases=(_ControlLawOutputProperties,),
-    namespace={"__module__": __name__, "__doc__": (
-        """Everything eqs. (29)–(47) produce at one instant.
+_CONTROL_LAW_OUTPUT_DOC = (
+    """Everything eqs. (29)–(47) produce at one instant.
 
 Its array fields are those of :data:`coop_drake.law.layout.LAW_OUTPUT`, the compiled
 law's output buffer (dimensions n joints, s_r robot parameters).
@@ -211,11 +242,29 @@ law's output buffer (dimensions n joints, s_r robot parameters).
 Attributes:
 """ + _attributes(LAW_OUTPUT, LAW_OUTPUT.names) + """\
     w, rate: the weight w_t and λ_t = ẇ/w.
-""")},
-)
+""")
+
+if TYPE_CHECKING:
+    class ControlLawOutput(_ControlLawOutputProperties):
+        """As mypy sees the class generated below: its array fields come from
+        :data:`coop_drake.law.layout.LAW_OUTPUT`, so they are not written out again here (the
+        inherited ``__getattr__`` and ``__setattr__`` type each one FloatArray); w and rate are floats."""
+
+        w: float
+        rate: float
+
+        def __init__(self, **fields: FloatArray | float) -> None: ...
+else:
+    ControlLawOutput = dataclasses.make_dataclass(
+        "ControlLawOutput",
+        [(name, np.ndarray) for name in LAW_OUTPUT.names] + [("w", float), ("rate", float)],
+        bases=(_ControlLawOutputProperties,),
+        namespace={"__module__": __name__, "__doc__": _CONTROL_LAW_OUTPUT_DOC},
+    )
 
 
-def load_reference(meas: ArmMeasurement, desired: FloatArray, gamma: float):
+def load_reference(meas: ArmMeasurement, desired: FloatArray,
+                   gamma: float) -> tuple[FloatArray, FloatArray, FloatArray]:
     """e (29), v_o (34) and v̇_o for the load, from the measurement and x_d.
 
     With E = R R_dᵀ, φ = log E and Ė = [ω − Eω_d]× E: φ̇ = J_l(φ)⁻¹(ω − Eω_d) and
@@ -237,7 +286,8 @@ def load_reference(meas: ArmMeasurement, desired: FloatArray, gamma: float):
     return e, v_o, v_o_dot
 
 
-def evaluate_control_law(meas, layout, t, desired, P_r, P_o, int_e_f, gains) -> ControlLawOutput:
+def evaluate_control_law(meas: ArmMeasurement, layout: ArmLayout, t: float, desired: FloatArray, P_r: FloatArray,
+                         P_o: FloatArray, int_e_f: FloatArray, gains: ControllerGains) -> ControlLawOutput:
     """The time-dependent half of the law: eqs. (33)–(47) at one instant.
 
     Args:
@@ -306,7 +356,8 @@ def internal_force_world(R_load: FloatArray, F_load: FloatArray) -> FloatArray:
     return (F_load.reshape(-1, 2, 3) @ R_load.T).reshape(-1)
 
 
-def internal_force_error(meas: ArmMeasurement, F_e: FloatArray, gains):
+def internal_force_error(meas: ArmMeasurement, F_e: FloatArray,
+                         gains: ControllerGains) -> tuple[FloatArray, FloatArray]:
     """F_I = (I − G⁺G)F_e (eq. 16) and e_f = F_I − F_I,d, both (6k,)."""
     F_I = F_e - meas.G_pinv @ (meas.G @ F_e)
     return F_I, F_I - internal_force_world(meas.R_load, gains.internal_force_load)
@@ -326,20 +377,22 @@ class NumpyControlLaw:
             (:func:`adaptation_modifier`).
     """
 
-    def __init__(self, arm_set, layout, p_tool_load, R_tool_load, gains, initial_estimates=None):
+    def __init__(self, arm_set: ArmSet, layout: ArmLayout, p_tool_load: ArrayLike, R_tool_load: ArrayLike,
+                 gains: ControllerGains, initial_estimates: tuple[ArrayLike, ArrayLike] | None = None) -> None:
         self.arm_set, self.layout, self.gains = arm_set, layout, gains
-        self.p_tool_load = np.asarray(p_tool_load, dtype=float)
-        self.R_tool_load = np.asarray(R_tool_load, dtype=float)
+        self.p_tool_load: FloatArray = np.asarray(p_tool_load, dtype=float)
+        self.R_tool_load: FloatArray = np.asarray(R_tool_load, dtype=float)
         #: The bound robustness modifications of (46)–(47), or None (the paper's law).
-        self.modifier = adaptation_modifier(gains, arm_set.parameter_layout, initial_estimates)
+        self.modifier: AdaptationModifier | None = adaptation_modifier(gains, arm_set.parameter_layout,
+                                                                       initial_estimates)
 
-    def measure(self, q, qdot, *, validate: bool = True) -> ArmMeasurement:
+    def measure(self, q: FloatArray, qdot: FloatArray, *, validate: bool = True) -> ArmMeasurement:
         """The state-only half at the measured (q, q̇) (stacked, (n,) each); this
         reference always validates its inputs (``validate`` is for interface parity)."""
         return measure_arms(self.arm_set, self.layout, q, qdot, self.p_tool_load, self.R_tool_load, self.gains)
 
-    def evaluate(self, meas: ArmMeasurement, t: float, desired, P_r, P_o, int_e_f, *,
-                 validate: bool = True) -> ControlLawOutput:
+    def evaluate(self, meas: ArmMeasurement, t: float, desired: FloatArray, P_r: FloatArray, P_o: FloatArray,
+                 int_e_f: FloatArray, *, validate: bool = True) -> ControlLawOutput:
         """The time-dependent half at time t (see :func:`evaluate_control_law`), with the
         robustness modifications of ``gains.modifications`` applied to Ṗ̂ when they are on."""
         out = evaluate_control_law(meas, self.layout, t, desired, P_r, P_o, int_e_f, self.gains)
@@ -348,6 +401,7 @@ class NumpyControlLaw:
             out.P_r_dot, out.P_o_dot = rates[:out.P_r_dot.size], rates[out.P_r_dot.size:]
         return out
 
-    def internal_force_error(self, meas: ArmMeasurement, F_e, *, validate: bool = True):
+    def internal_force_error(self, meas: ArmMeasurement, F_e: FloatArray, *,
+                             validate: bool = True) -> tuple[FloatArray, FloatArray]:
         """(F_I, e_f) of the measured wrenches F_e (see :func:`internal_force_error`)."""
         return internal_force_error(meas, F_e, self.gains)
