@@ -30,11 +30,11 @@ from __future__ import annotations
 
 import dataclasses
 import textwrap
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Sequence
 from typing import NamedTuple
 
-__all__ = ["CONTROLLER_SOURCES", "PARAMETER_KINDS", "SIGNALS", "SignalDimensions", "SignalSize", "SignalSpec", "UnitParts",
-           "component_units", "controller_signals", "logged_signals_size", "parameter_kind", "signal",
+__all__ = ["CONTROLLER_SOURCES", "PARAMETER_KINDS", "SIGNALS", "SignalDimensions", "SignalSize", "SignalSpec",
+           "UnitParts", "component_units", "controller_signals", "logged_signals_size", "parameter_kind", "signal",
            "port_list_lines"]
 
 #: Where the controller's outputs are read: its law output (the time-dependent half),
@@ -53,9 +53,9 @@ class SignalDimensions(NamedTuple):
             :meth:`coop_drake.dynamics.robot_parameters.RobotParameterLayout.labels`).
     """
 
-    arm_names: tuple
-    num_joints: tuple
-    robot_parameter_labels: tuple = ()
+    arm_names: tuple[str, ...]
+    num_joints: tuple[int, ...]
+    robot_parameter_labels: tuple[str, ...] = ()
 
     @property
     def n(self) -> int:
@@ -98,7 +98,7 @@ class UnitParts:
     components (``[q; q̇]``: two halves). ``text`` is the one-line form the logs keep
     (``"m | rad"``)."""
 
-    parts: tuple
+    parts: tuple[tuple[str, int | None], ...]
 
     @property
     def text(self) -> str:
@@ -159,9 +159,9 @@ class SignalSpec:
     source: str
     size: SignalSize
     units: UnitParts | None
-    labels: Callable[[SignalDimensions], list]
+    labels: Callable[[SignalDimensions], list[str]]
     description: str
-    field: tuple = ()
+    field: tuple[str, ...] = ()
     unit_text: str = ""
     optional: bool = False
     bundled: bool = True
@@ -175,14 +175,14 @@ class SignalSpec:
         """The one-line unit the logs keep (``"m | rad"``)."""
         return self.units.text if self.units is not None else self.unit_text
 
-    def component_units(self, labels) -> list[str]:
+    def component_units(self, labels: Sequence[str]) -> list[str]:
         """The unit of each component, given its labels."""
         if self.units is None:
             return [parameter_kind(label)[1] for label in labels]
         return self.units.components(len(labels))
 
 
-def _joint_labels(prefix: str) -> Callable[[SignalDimensions], list]:
+def _joint_labels(prefix: str) -> Callable[[SignalDimensions], list[str]]:
     """``arm/<prefix><j>`` for every joint j = 1 … n_i of every arm, in the stacked order."""
     return lambda d: [f"{a}/{prefix}{j + 1}" for a, n in zip(d.arm_names, d.num_joints) for j in range(n)]
 
@@ -194,23 +194,23 @@ _FORCE_UNITS = UnitParts((("N", 3), ("N·m", 3)))
 _ARM_STATE_UNITS = UnitParts((("rad", None), ("rad/s (m, m/s for prismatic joints)", None)))
 
 
-def _arm_state_labels(d: SignalDimensions) -> list:
+def _arm_state_labels(d: SignalDimensions) -> list[str]:
     return _joint_labels("q")(d) + _joint_labels("qdot")(d)
 
 
-def _wrench_labels(d: SignalDimensions) -> list:
+def _wrench_labels(d: SignalDimensions) -> list[str]:
     return [f"{a}/{c}" for a in d.arm_names for c in _WRENCH]
 
 
-def _fixed(labels) -> Callable[[SignalDimensions], list]:
+def _fixed(labels: Iterable[str]) -> Callable[[SignalDimensions], list[str]]:
     return lambda d: list(labels)
 
 
-def _per_arm(d: SignalDimensions) -> list:
+def _per_arm(d: SignalDimensions) -> list[str]:
     return list(d.arm_names)
 
 
-def _parameter_labels(d: SignalDimensions) -> list:
+def _parameter_labels(d: SignalDimensions) -> list[str]:
     # imported here: the load regressor's module compiles numba kernels, and the log's
     # readers (log_table, figures) import this table without needing numba
     from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_NAMES
@@ -292,7 +292,7 @@ def signal(name: str) -> SignalSpec:
         raise KeyError(f"no logged signal {name!r}; the signals are {list(_BY_NAME)}") from None
 
 
-def controller_signals() -> tuple:
+def controller_signals() -> tuple[SignalSpec, ...]:
     """The controller's outputs, in the table's order (``actuation`` first)."""
     return tuple(s for s in SIGNALS if s.in_controller)
 
@@ -306,7 +306,7 @@ def logged_signals_size() -> SignalSize:
     return total
 
 
-def component_units(name: str, labels) -> list[str] | None:
+def component_units(name: str, labels: Iterable[str]) -> list[str] | None:
     """The unit of each component of the logged signal ``name`` with these column labels,
     or None for a signal the table does not know (a log of another version)."""
     spec = _BY_NAME.get(name)

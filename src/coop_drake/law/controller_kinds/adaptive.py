@@ -2,9 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
-from coop_drake.law.controller_kinds.base import ControllerLaw
+from coop_drake.law.controller_kinds.base import ControllerLaw, LawEngine, LawOutput, Meas
+from coop_drake.numerics.array_types import FloatArray
 
 
 class AdaptiveLaw(ControllerLaw):
@@ -20,10 +23,11 @@ class AdaptiveLaw(ControllerLaw):
     uses_baseline_gains = False
     system_name = "adaptive_cooperative_controller"
 
-    def evaluate(self, engine, meas, t, desired, xc, joint_state):
+    def evaluate(self, engine: LawEngine[Meas], meas: Meas, t: float, desired: FloatArray, xc: FloatArray,
+                 joint_state: Callable[[], tuple[FloatArray, FloatArray]]) -> LawOutput:
         setup = self.setup
         return engine.evaluate(meas, t, desired, xc[setup.P_r], xc[setup.P_o], xc[setup.int_e_f], validate=False)
 
-    def state_rate(self, output, e_f: np.ndarray) -> np.ndarray:
+    def state_rate(self, output: LawOutput, e_f: FloatArray) -> FloatArray:
         """[(46); (47); e_f]."""
         return np.concatenate((output.parameter_rates, e_f))

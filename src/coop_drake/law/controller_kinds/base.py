@@ -12,10 +12,84 @@ the derivative of its continuous state [P̂_r; P̂_o; ∫e_f; the kind's own sta
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
-from typing import ClassVar
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, ClassVar, Protocol, TypeVar
 
 import numpy as np
+
+from coop_drake.numerics.array_types import FloatArray
+
+if TYPE_CHECKING:
+    from coop_drake.config.baseline_config import BaselineConfig
+    from coop_drake.dynamics.arm_chain import ArmSet
+    from coop_drake.law.gains import ControllerGains
+
+__all__ = ["ControllerLaw", "LawEngine", "LawMeasurement", "LawOutput", "LawSetup"]
+
+
+class LawMeasurement(Protocol):
+    """The state-only half of the law as the kinds read it (the engine's ``measure``:
+    :class:`~coop_drake.law.compiled_law.CompiledMeasurement` or the reference's
+    :class:`~coop_drake.law.reference_law.ArmMeasurement`; fields of
+    :data:`coop_drake.law.layout.MEASUREMENT`)."""
+
+    @property
+    def R_load_arms(self) -> FloatArray: ...
+    @property
+    def p_load_arms(self) -> FloatArray: ...
+    @property
+    def R_load(self) -> FloatArray: ...
+    @property
+    def p_load(self) -> FloatArray: ...
+    @property
+    def xdot(self) -> FloatArray: ...
+    @property
+    def J(self) -> FloatArray: ...
+    @property
+    def J_pinv(self) -> FloatArray: ...
+    @property
+    def null_velocity(self) -> FloatArray: ...
+    @property
+    def G_pinv(self) -> FloatArray: ...
+
+
+class LawOutput(Protocol):
+    """One evaluation of a law: the fields the controller's outputs read
+    (:class:`~coop_drake.law.compiled_law.CompiledLawOutput`, the reference's
+    :class:`~coop_drake.law.reference_law.ControlLawOutput`,
+    :class:`~coop_drake.law.baseline_laws.BaselineLawOutput`)."""
+
+    @property
+    def tau(self) -> FloatArray: ...
+    @property
+    def e(self) -> FloatArray: ...
+    @property
+    def v_r(self) -> FloatArray: ...
+    @property
+    def s_r(self) -> FloatArray: ...
+    @property
+    def s_o(self) -> FloatArray: ...
+    @property
+    def parameter_rates(self) -> FloatArray: ...
+    @property
+    def w(self) -> float: ...
+    @property
+    def rate(self) -> float: ...
+
+
+#: The engine's measurement type (what its ``measure`` returns and its ``evaluate`` takes).
+Meas = TypeVar("Meas", bound=LawMeasurement)
+
+
+class LawEngine(Protocol[Meas]):
+    """The adaptive law's implementation a controller system holds (its ``law``:
+    :class:`~coop_drake.law.compiled_law.CompiledControlLaw` or the reference's
+    :class:`~coop_drake.law.reference_law.NumpyControlLaw`)."""
+
+    def measure(self, q: FloatArray, qdot: FloatArray, *, validate: bool = ...) -> Meas: ...
+
+    def evaluate(self, meas: Meas, t: float, desired: FloatArray, P_r: FloatArray, P_o: FloatArray,
+                 int_e_f: FloatArray, *, validate: bool = ...) -> LawOutput: ...
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,12 +107,12 @@ class LawSetup:
         own_state: slice of the kind's own state (after ∫e_f; empty for none).
     """
 
-    arm_set: object
-    gains: object
-    grasp_offsets_load: np.ndarray
-    R_tool_load: np.ndarray
-    initial_robot_parameters: np.ndarray
-    initial_load_parameters: np.ndarray
+    arm_set: ArmSet
+    gains: ControllerGains
+    grasp_offsets_load: FloatArray
+    R_tool_load: FloatArray
+    initial_robot_parameters: FloatArray
+    initial_load_parameters: FloatArray
     P_r: slice
     P_o: slice
     int_e_f: slice
@@ -67,8 +141,12 @@ class ControllerLaw:
     zero_adaptation_gains: ClassVar[bool] = False
     system_name: ClassVar[str] = ""
 
+    #: What the controller system gave (:meth:`bind`).
+    setup: LawSetup
+
     @classmethod
-    def from_scenario(cls, baseline, *, gains, mass_matrices, initial_posture) -> ControllerLaw:
+    def from_scenario(cls, baseline: BaselineConfig, *, gains: ControllerGains, mass_matrices: Sequence[FloatArray],
+                      initial_posture: FloatArray) -> ControllerLaw:
         """The law with its gains from a scenario.
 
         Args:
@@ -88,12 +166,12 @@ class ControllerLaw:
         """
         self.setup = setup
 
-    def initial_own_state(self) -> np.ndarray:
+    def initial_own_state(self) -> FloatArray:
         """Initial values of the law's own continuous state (after ∫e_f); none by default."""
         return np.zeros(0)
 
-    def evaluate(self, engine, meas, t: float, desired: np.ndarray, xc: np.ndarray,
-                 joint_state: Callable[[], tuple]):
+    def evaluate(self, engine: LawEngine[Meas], meas: Meas, t: float, desired: FloatArray, xc: FloatArray,
+                 joint_state: Callable[[], tuple[FloatArray, FloatArray]]) -> LawOutput:
         """One evaluation: an output with ``tau``, ``e``, ``v_r``, ``s_r``, ``s_o``,
         ``parameter_rates``, ``w`` and ``rate`` (the fields the controller's outputs read).
 
@@ -108,10 +186,10 @@ class ControllerLaw:
         """
         raise NotImplementedError(f"{type(self).__name__} does not implement evaluate")
 
-    def own_state_rate(self, output) -> np.ndarray:
+    def own_state_rate(self, output: LawOutput) -> FloatArray:
         """Derivative of the law's own state from an :meth:`evaluate` output; none by default."""
         return np.zeros(0)
 
-    def state_rate(self, output, e_f: np.ndarray) -> np.ndarray:
+    def state_rate(self, output: LawOutput, e_f: FloatArray) -> FloatArray:
         """d/dt [P̂_r; P̂_o; ∫e_f; own state] = [parameter rates; e_f; :meth:`own_state_rate`]."""
         return np.concatenate((output.parameter_rates, e_f, self.own_state_rate(output)))

@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from coop_drake.law import baseline_laws as bl
-from coop_drake.law.controller_kinds.base import LawSetup
+from coop_drake.law.controller_kinds.base import LawEngine, LawOutput, LawSetup, Meas
 from coop_drake.law.controller_kinds.nominal_model import NominalModelLaw
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
+from coop_drake.trajectories.load_state_layout import POSITION
+
+if TYPE_CHECKING:
+    from coop_drake.config.baseline_config import BaselineConfig
+    from coop_drake.law.gains import ControllerGains
 
 
 class CartesianImpedanceLaw(NominalModelLaw):
@@ -28,14 +37,16 @@ class CartesianImpedanceLaw(NominalModelLaw):
     kind = "cartesian_impedance"
     label = "Cartesian impedance + squeeze"
 
-    def __init__(self, *, stiffness, damping, null_stiffness, null_damping):
-        self.stiffness = np.asarray(stiffness, float).reshape(6)
-        self.damping = np.asarray(damping, float).reshape(6)
-        self.null_stiffness = np.asarray(null_stiffness, float).reshape(-1)
-        self.null_damping = np.asarray(null_damping, float).reshape(-1)
+    def __init__(self, *, stiffness: ArrayLike, damping: ArrayLike, null_stiffness: ArrayLike,
+                 null_damping: ArrayLike) -> None:
+        self.stiffness: FloatArray = np.asarray(stiffness, float).reshape(6)
+        self.damping: FloatArray = np.asarray(damping, float).reshape(6)
+        self.null_stiffness: FloatArray = np.asarray(null_stiffness, float).reshape(-1)
+        self.null_damping: FloatArray = np.asarray(null_damping, float).reshape(-1)
 
     @classmethod
-    def from_scenario(cls, baseline, *, gains, mass_matrices, initial_posture) -> CartesianImpedanceLaw:
+    def from_scenario(cls, baseline: BaselineConfig, *, gains: ControllerGains, mass_matrices: Sequence[FloatArray],
+                      initial_posture: FloatArray) -> CartesianImpedanceLaw:
         """K_x, D_x from ``baseline.cartesian_stiffness`` / ``cartesian_damping``, K_n =
         ``baseline.null_stiffness`` on every joint, D_n the diagonal of K_r (the law's damping)."""
         K_x, D_x = baseline.cartesian_gains()
@@ -49,7 +60,8 @@ class CartesianImpedanceLaw(NominalModelLaw):
                 raise ValueError(f"{type(self).__name__}: {name} needs {self.n} values (one per joint), got "
                                  f"{getattr(self, name).size}")
 
-    def evaluate(self, engine, meas, t, desired, xc, joint_state):
+    def evaluate(self, engine: LawEngine[Meas], meas: Meas, t: float, desired: FloatArray, xc: FloatArray,
+                 joint_state: Callable[[], tuple[FloatArray, FloatArray]]) -> LawOutput:
         q, qdot = joint_state()
         setup = self.setup
         R_d = bl.desired_rotation(desired)
@@ -68,5 +80,5 @@ class CartesianImpedanceLaw(NominalModelLaw):
             v_r[sl] = np.linalg.pinv(J_e) @ V_t_d[i]
         xdot_d = bl.desired_load_twist(desired)
         return bl.BaselineLawOutput(
-            tau=tau, e=bl.pose_error(meas.p_load, meas.R_load, desired[bl.POSITION], R_d), v_r=v_r,
+            tau=tau, e=bl.pose_error(meas.p_load, meas.R_load, desired[POSITION], R_d), v_r=v_r,
             s_r=qdot - v_r, s_o=meas.xdot - xdot_d, parameter_rates=self._zero_rates, state_rate=np.zeros(0))

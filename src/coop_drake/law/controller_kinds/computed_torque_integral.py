@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from coop_drake.law import baseline_laws as bl
-from coop_drake.law.controller_kinds.base import ControllerLaw, LawSetup
+from coop_drake.law.controller_kinds.base import ControllerLaw, LawEngine, LawOutput, LawSetup, Meas
+from coop_drake.numerics.array_types import FloatArray
+
+if TYPE_CHECKING:
+    from coop_drake.config.baseline_config import BaselineConfig
+    from coop_drake.law.gains import ControllerGains
 
 
 class ComputedTorqueIntegralLaw(ControllerLaw):
@@ -23,11 +31,12 @@ class ComputedTorqueIntegralLaw(ControllerLaw):
     label = "computed torque, nominal, + ∫e"
     zero_adaptation_gains = True
 
-    def __init__(self, *, integral_gain: float):
+    def __init__(self, *, integral_gain: float) -> None:
         self.integral_gain = float(integral_gain)
 
     @classmethod
-    def from_scenario(cls, baseline, *, gains, mass_matrices, initial_posture) -> ComputedTorqueIntegralLaw:
+    def from_scenario(cls, baseline: BaselineConfig, *, gains: ControllerGains, mass_matrices: Sequence[FloatArray],
+                      initial_posture: FloatArray) -> ComputedTorqueIntegralLaw:
         """K_I = ``baseline.integral_gain``."""
         return cls(integral_gain=baseline.integral_gain)
 
@@ -37,17 +46,18 @@ class ComputedTorqueIntegralLaw(ControllerLaw):
             raise ValueError("ComputedTorqueIntegralLaw needs zero adaptation gains (Γ⁻¹ = 0)")
         super().bind(setup)
 
-    def initial_own_state(self) -> np.ndarray:
+    def initial_own_state(self) -> FloatArray:
         """∫e(0) = 0."""
         return np.zeros(6)
 
-    def evaluate(self, engine, meas, t, desired, xc, joint_state):
+    def evaluate(self, engine: LawEngine[Meas], meas: Meas, t: float, desired: FloatArray, xc: FloatArray,
+                 joint_state: Callable[[], tuple[FloatArray, FloatArray]]) -> LawOutput:
         setup = self.setup
         P_r, P_o, int_e_f = xc[setup.P_r], xc[setup.P_o], xc[setup.int_e_f]
-        e = np.array(engine.evaluate(meas, t, desired, P_r, P_o, int_e_f, validate=False).e)
+        e: FloatArray = np.array(engine.evaluate(meas, t, desired, P_r, P_o, int_e_f, validate=False).e)
         augmented = bl.integral_augmented_desired(desired, xc[setup.own_state], e, self.integral_gain)
         return engine.evaluate(meas, t, augmented, P_r, P_o, int_e_f, validate=False)
 
-    def own_state_rate(self, output) -> np.ndarray:
+    def own_state_rate(self, output: LawOutput) -> FloatArray:
         """d/dt ∫e = e."""
         return output.e

@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from coop_drake.law import baseline_laws as bl
-from coop_drake.law.controller_kinds.base import LawSetup
+from coop_drake.law.controller_kinds.base import LawEngine, LawOutput, LawSetup, Meas
 from coop_drake.law.controller_kinds.nominal_model import NominalModelLaw
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
+from coop_drake.trajectories.load_state_layout import POSITION
+
+if TYPE_CHECKING:
+    from coop_drake.config.baseline_config import BaselineConfig
+    from coop_drake.law.gains import ControllerGains
 
 
 class JointPdGravityLaw(NominalModelLaw):
@@ -28,14 +37,15 @@ class JointPdGravityLaw(NominalModelLaw):
     kind = "pd_gravity"
     label = "joint PD + nominal gravity (IK)"
 
-    def __init__(self, *, stiffness, damping, ik_gain: float, initial_posture):
-        self.stiffness = np.asarray(stiffness, float).reshape(-1)
-        self.damping = np.asarray(damping, float).reshape(-1)
+    def __init__(self, *, stiffness: ArrayLike, damping: ArrayLike, ik_gain: float, initial_posture: ArrayLike) -> None:
+        self.stiffness: FloatArray = np.asarray(stiffness, float).reshape(-1)
+        self.damping: FloatArray = np.asarray(damping, float).reshape(-1)
         self.ik_gain = float(ik_gain)
-        self.initial_posture = np.asarray(initial_posture, float).reshape(-1)
+        self.initial_posture: FloatArray = np.asarray(initial_posture, float).reshape(-1)
 
     @classmethod
-    def from_scenario(cls, baseline, *, gains, mass_matrices, initial_posture) -> JointPdGravityLaw:
+    def from_scenario(cls, baseline: BaselineConfig, *, gains: ControllerGains, mass_matrices: Sequence[FloatArray],
+                      initial_posture: FloatArray) -> JointPdGravityLaw:
         """K_p = ω² M_jj and K_d = 2ω M_jj per joint (``baseline.joint_frequency`` ω, M_jj the
         diagonal of the arm's mass matrix at its nominal posture), k_ik = ``baseline.ik_gain``."""
         M_jj = np.concatenate([np.diag(M) for M in mass_matrices])
@@ -50,11 +60,12 @@ class JointPdGravityLaw(NominalModelLaw):
                 raise ValueError(f"{type(self).__name__}: {name} needs {self.n} values (one per joint), got "
                                  f"{getattr(self, name).size}")
 
-    def initial_own_state(self) -> np.ndarray:
+    def initial_own_state(self) -> FloatArray:
         """q_d(0)."""
         return self.initial_posture
 
-    def evaluate(self, engine, meas, t, desired, xc, joint_state):
+    def evaluate(self, engine: LawEngine[Meas], meas: Meas, t: float, desired: FloatArray, xc: FloatArray,
+                 joint_state: Callable[[], tuple[FloatArray, FloatArray]]) -> LawOutput:
         q, qdot = joint_state()
         q_d = xc[self.setup.own_state]
         meas_d = engine.measure(q_d, np.zeros(self.n), validate=False)
@@ -63,7 +74,7 @@ class JointPdGravityLaw(NominalModelLaw):
         qdot_d = np.empty(self.n)
         for i, sl in enumerate(self.setup.arm_set.dof_slices):
             n_i = sl.stop - sl.start
-            e_i = bl.pose_error(meas_d.p_load_arms[i], meas_d.R_load_arms[i], desired[bl.POSITION], R_d)
+            e_i = bl.pose_error(meas_d.p_load_arms[i], meas_d.R_load_arms[i], desired[POSITION], R_d)
             qdot_d[sl] = bl.resolved_rate_velocity(meas_d.J_pinv[i][:n_i], xdot_d, e_i, self.ik_gain,
                                                    meas_d.null_velocity[i][:n_i])
         F = self.feedforward_wrenches(meas, with_squeeze=False)
@@ -71,5 +82,5 @@ class JointPdGravityLaw(NominalModelLaw):
         for i, (sl, J_e) in enumerate(zip(self.setup.arm_set.dof_slices, self.tool_jacobians(meas))):
             tau[sl] += J_e.T @ F[6 * i:6 * i + 6]
         return bl.BaselineLawOutput(
-            tau=tau, e=bl.pose_error(meas.p_load, meas.R_load, desired[bl.POSITION], R_d), v_r=qdot_d,
+            tau=tau, e=bl.pose_error(meas.p_load, meas.R_load, desired[POSITION], R_d), v_r=qdot_d,
             s_r=qdot - qdot_d, s_o=meas.xdot - xdot_d, parameter_rates=self._zero_rates, state_rate=qdot_d)
