@@ -19,6 +19,7 @@ reason for compiling: :mod:`coop_drake.law.compiled_law`.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, NamedTuple, TypeAlias, cast
 
 import numba
 import numpy as np
@@ -39,9 +40,10 @@ from coop_drake.law.layout import (
     MEASUREMENT,
     check_cached_layouts,
 )
+from coop_drake.numerics.array_types import FloatArray, IntArray
 from coop_drake.numerics.kernel_types import F1, F2, I1, I2, KernelDecorator, f8, i8
 
-__all__ = ["LAW_KERNEL_SIGNATURES", "quaternion_norm_if_finite"]
+__all__ = ["GainOperand", "LAW_KERNEL_SIGNATURES", "quaternion_norm_if_finite"]
 
 _jit: KernelDecorator = numba.njit(cache=True, nogil=True, error_model="numpy")
 
@@ -50,7 +52,22 @@ _measurement_views = MEASUREMENT.numba_views
 _law_views = LAW_OUTPUT.numba_views
 #: Where each part of the desired load state starts (compile-time constants: the few
 #: entries the kernels read cost no views).
-_X_D = DESIRED_LOAD_STATE.offsets_tuple()
+_X_D = cast("_DesiredLoadStateOffsets", DESIRED_LOAD_STATE.offsets_tuple())
+
+#: A gain matrix as the kernels take it: (diagonal, empty) or (empty, Mᵀ) (see _gain_times).
+GainOperand: TypeAlias = tuple[FloatArray, FloatArray]
+
+if TYPE_CHECKING:
+    class _DesiredLoadStateOffsets(NamedTuple):
+        """What mypy sees of ``DESIRED_LOAD_STATE.offsets_tuple()`` (a named tuple made at run
+        time, its fields those of coop_drake.trajectories.load_state_layout.DESIRED_LOAD_STATE)."""
+
+        position: int
+        quaternion: int
+        velocity: int
+        angular_velocity: int
+        acceleration: int
+        angular_acceleration: int
 
 
 @_jit
@@ -68,7 +85,7 @@ check_cached_layouts(_cached_layout_fingerprints, __file__)
 
 
 @_jit
-def _gain_times(diag, MT, y, scale, out):
+def _gain_times(diag: FloatArray, MT: FloatArray, y: FloatArray, scale: float, out: FloatArray) -> None:
     """out += scale · M y for a gain matrix M given as its diagonal ``diag`` (when M is
     diagonal, the usual case) or else as MT = Mᵀ (row-major, ``diag`` empty): the
     inner loop then runs along a row of MT, so it vectorises without reassociating."""
@@ -83,7 +100,8 @@ def _gain_times(diag, MT, y, scale, out):
 
 
 @_jit
-def _load_reference(R, p, xdot, desired, gamma):
+def _load_reference(R: FloatArray, p: FloatArray, xdot: FloatArray, desired: FloatArray,
+                    gamma: float) -> tuple[FloatArray, FloatArray, FloatArray]:
     """e (29), v_o (34) and v̇_o (see coop_drake.law.reference_law.load_reference)."""
     d = desired
     p_d, q_d, v_d, w_d, a_d, alpha_d = _X_D  # offsets of p_d, the quaternion, v_d, ω_d, a_d, α_d
@@ -118,8 +136,11 @@ def _load_reference(R, p, xdot, desired, gamma):
 
 
 @_jit
-def _law_kernel(nbody, parent, qidx, pofs, joint_params, qoff, dofs, gravity, meas, m, qd, w, lam, desired, P_r,
-                P_o, int_e_f, gamma, K_r, adaptation_r, adaptation_o, K_o, K_f, F_Id_load, out):
+def _law_kernel(nbody: IntArray, parent: IntArray, qidx: IntArray, pofs: IntArray, joint_params: IntArray,
+                qoff: IntArray, dofs: IntArray, gravity: FloatArray, meas: FloatArray, m: int, qd: FloatArray,
+                w: float, lam: float, desired: FloatArray, P_r: FloatArray, P_o: FloatArray, int_e_f: FloatArray,
+                gamma: float, K_r: GainOperand, adaptation_r: GainOperand, adaptation_o: GainOperand,
+                K_o: FloatArray, K_f: FloatArray, F_Id_load: FloatArray, out: FloatArray) -> FloatArray:
     """Fills ``out`` (layout LAW_OUTPUT) from the measurement buffer ``meas`` (layout MEASUREMENT)."""
     k, B = parent.shape
     n = qd.shape[0]
@@ -206,7 +227,7 @@ def _law_kernel(nbody, parent, qidx, pofs, joint_params, qoff, dofs, gravity, me
 
 
 @_jit
-def quaternion_norm_if_finite(desired):
+def quaternion_norm_if_finite(desired: FloatArray) -> float:
     """The norm of the desired load state's quaternion, or NaN if any entry of the desired
     load state is NaN or infinite."""
     for v in desired:

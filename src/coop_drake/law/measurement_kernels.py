@@ -25,6 +25,7 @@ import numpy as np
 from coop_drake.dynamics.compiled_chain import fill_forward_kinematics
 from coop_drake.geometry.grasp import grasp_matrix_and_pinv_kernel, internal_force_kernel, wrenches_to_world_kernel
 from coop_drake.law.layout import LAYOUT_FINGERPRINTS, MEASUREMENT, check_cached_layouts
+from coop_drake.numerics.array_types import FloatArray, IntArray
 from coop_drake.numerics.dense import cholesky_inverse_kernel, jacobi_eigen, min_eigenpair
 from coop_drake.numerics.kernel_types import F1, F2, F3, F4, I1, I2, KernelDecorator, f8, i8
 
@@ -46,8 +47,11 @@ check_cached_layouts(_cached_layout_fingerprints, __file__)
 
 
 @_jit
-def _measure_kernel(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, qoff, dofs, tool,
-                    p_tool_load, R_tool_load, q_c, M_h, mu, s0, max_damping, buf):
+def _measure_kernel(q: FloatArray, qd: FloatArray, nbody: IntArray, parent: IntArray, jtype: IntArray,
+                    axis: FloatArray, X_PF: FloatArray, X_MC: FloatArray, qidx: IntArray, qoff: IntArray,
+                    dofs: IntArray, tool: IntArray, p_tool_load: FloatArray, R_tool_load: FloatArray,
+                    q_c: FloatArray, M_h: FloatArray, mu: FloatArray, s0: float, max_damping: float,
+                    buf: FloatArray) -> int:
     """Fills the zeroed measurement buffer ``buf``; returns 0, i + 1 if J_i J_iᵀ cannot
     be inverted (no damping configured), or -1 if G Gᵀ cannot (non-finite input)."""
     k = nbody.shape[0]
@@ -60,6 +64,7 @@ def _measure_kernel(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, qoff, d
     G, G_pinv = views.G, views.G_pinv
     R, p, S, Sdot, V = views.R_bodies, views.p_bodies, views.S, views.Sdot, views.V
     fill_forward_kinematics(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, R, p, S, Sdot, V)
+    d: float  # a column index (int) below, then a damping: no bytecode, numba types each assignment
     Jdot = np.zeros((k, 6, m))
     for i in range(k):
         t = tool[i]
@@ -206,7 +211,8 @@ def _measure_kernel(q, qd, nbody, parent, jtype, axis, X_PF, X_MC, qidx, qoff, d
 
 
 @_jit
-def _internal_force_kernel(buf, k, m, B, F_e, F_Id_load):
+def _internal_force_kernel(buf: FloatArray, k: int, m: int, B: int, F_e: FloatArray,
+                           F_Id_load: FloatArray) -> tuple[FloatArray, FloatArray]:
     """F_I = F_e − G⁺(G F_e) (eq. 16) and e_f = F_I − F_I,d (F_I,d rotated from the load
     frame by arm 1's R_load), both (6k,)."""
     views = _measurement_views(buf, k, m, B)
@@ -221,7 +227,7 @@ def _internal_force_kernel(buf, k, m, B, F_e, F_Id_load):
 
 
 @_jit
-def _diagnostics_kernel(buf, k, m, B):
+def _diagnostics_kernel(buf: FloatArray, k: int, m: int, B: int) -> FloatArray:
     """[‖P_Ji ∇H_i‖ (k), cond(J_i) (k), damping (k), load pose disagreement (2)] of one
     measurement (see ArmMeasurement.jacobian_condition and
     coop_drake.law.reference_law.load_pose_disagreement)."""
