@@ -32,12 +32,14 @@ that the cache matches the descriptions (see :mod:`coop_drake.numerics.buffer_la
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Protocol, cast
+
 import numpy as np
 
 from coop_drake.dynamics.compiled_chain import CompiledArmSet, all_finite, checked_vector
 from coop_drake.errors import SingularJacobianError
 from coop_drake.law.adaptation_modifications import adaptation_modifier
-from coop_drake.law.law_kernels import LAW_KERNEL_SIGNATURES, _law_kernel, quaternion_norm_if_finite
+from coop_drake.law.law_kernels import LAW_KERNEL_SIGNATURES, GainOperand, _law_kernel, quaternion_norm_if_finite
 from coop_drake.law.layout import (
     ARM_1_LOAD_POSE,
     DESIRED_LOAD_STATE_SIZE,
@@ -52,8 +54,18 @@ from coop_drake.law.measurement_kernels import (
     _internal_force_kernel,
     _measure_kernel,
 )
-from coop_drake.numerics.array_types import FloatArray
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
 from coop_drake.numerics.kernel_cache import compile_kernels
+
+if TYPE_CHECKING:
+    from coop_drake.dynamics.arm_chain import ArmSet
+    from coop_drake.law.gains import ControllerGains
+    from coop_drake.law.reference_law import ArmLayout
+
+    class _FieldViews(Protocol):
+        """What BufferLayout.views returns (declared a tuple of arrays): a named tuple made at run time."""
+
+        def _asdict(self) -> dict[str, FloatArray]: ...
 
 __all__ = ["CompiledArmSet", "CompiledControlLaw", "SingularJacobianError", "all_finite", "quaternion_norm_if_finite",
            "KERNEL_SIGNATURES"]
@@ -78,7 +90,8 @@ class CompiledControlLaw:
         initial_estimates: (P̂_r(0), P̂_o(0)), needed when ``gains.modifications`` is on.
     """
 
-    def __init__(self, arm_set, layout, p_tool_load, R_tool_load, gains, initial_estimates=None):
+    def __init__(self, arm_set: ArmSet, layout: ArmLayout, p_tool_load: ArrayLike, R_tool_load: ArrayLike,
+                 gains: ControllerGains, initial_estimates: tuple[ArrayLike, ArrayLike] | None = None) -> None:
         self.arms = A = CompiledArmSet(arm_set)
         k = A.k
         self.k, self.n, self.m = k, A.n, layout.m
@@ -110,9 +123,10 @@ class CompiledControlLaw:
         self._law_slices["parameter_rates"] = LAW_OUTPUT.span(PARAMETER_RATE_FIELDS[0], PARAMETER_RATE_FIELDS[-1],
                                                               **law_dims)
         #: The bound robustness modifications of (46)–(47), or None (the paper's law).
-        self.modifier = adaptation_modifier(gains, arm_set.parameter_layout, initial_estimates)
+        self.modifier = adaptation_modifier(  # type: ignore[no-untyped-call]  # typed on mypy-law-a: drop at that merge
+            gains, arm_set.parameter_layout, initial_estimates)
 
-    def measure(self, q, qdot, *, validate: bool = True) -> CompiledMeasurement:
+    def measure(self, q: FloatArray, qdot: FloatArray, *, validate: bool = True) -> CompiledMeasurement:
         """The state-only half (see :func:`coop_drake.law.reference_law.measure_arms`).
 
         Args:
@@ -139,8 +153,8 @@ class CompiledControlLaw:
             raise SingularJacobianError("G G^T is not positive definite: the grasp offsets r_i are not finite")
         return CompiledMeasurement(buf, qdot, self.k, self.m, self._B)
 
-    def evaluate(self, meas: CompiledMeasurement, t: float, desired, P_r, P_o, int_e_f, *,
-                 validate: bool = True) -> CompiledLawOutput:
+    def evaluate(self, meas: CompiledMeasurement, t: float, desired: FloatArray, P_r: FloatArray, P_o: FloatArray,
+                 int_e_f: FloatArray, *, validate: bool = True) -> CompiledLawOutput:
         """The time-dependent half (see :func:`coop_drake.law.reference_law.evaluate_control_law`);
         ``validate`` as in :meth:`measure`."""
         A = self.arms
@@ -162,7 +176,8 @@ class CompiledControlLaw:
                                          out[sl["s_o"]], w)
         return CompiledLawOutput(out, self._law_slices, w, lam)
 
-    def internal_force_error(self, meas: CompiledMeasurement, F_e, *, validate: bool = True):
+    def internal_force_error(self, meas: CompiledMeasurement, F_e: FloatArray, *,
+                             validate: bool = True) -> tuple[FloatArray, FloatArray]:
         """F_I = (I − G⁺G)F_e (eq. 16) and e_f = F_I − F_I,d, both (6k,)
         (see :func:`coop_drake.law.reference_law.internal_force_error`); ``validate`` as in
         :meth:`measure`."""
@@ -183,12 +198,12 @@ class CompiledMeasurement:
 
     __slots__ = ("buffer", "qdot", "_dims", "_views", "_diagnostics")
 
-    def __init__(self, buffer: FloatArray, qdot: FloatArray, k: int, m: int, B: int):
+    def __init__(self, buffer: FloatArray, qdot: FloatArray, k: int, m: int, B: int) -> None:
         self.buffer = buffer
         self.qdot = qdot
         self._dims = (k, m, B)
-        self._views = None
-        self._diagnostics = None
+        self._views: dict[str, FloatArray] | None = None
+        self._diagnostics: FloatArray | None = None
 
     def _diagnostic(self, part: int) -> FloatArray:
         d = self._diagnostics
@@ -217,12 +232,13 @@ class CompiledMeasurement:
         """(2,) see :func:`coop_drake.law.reference_law.load_pose_disagreement`."""
         return self._diagnostic(3)
 
-    def __getattr__(self, name):
+    def __getattr__(self, name: str) -> FloatArray:
         if name.startswith("_"):
             raise AttributeError(name)
         views = self._views
         if views is None:
-            views = MEASUREMENT.views(self.buffer, **dict(zip(MEASUREMENT.dimensions, self._dims)))._asdict()
+            field_views = MEASUREMENT.views(self.buffer, **dict(zip(MEASUREMENT.dimensions, self._dims)))
+            views = cast("_FieldViews", field_views)._asdict()
             for attribute, field in ARM_1_LOAD_POSE.items():
                 views[attribute] = views[field][0]
             self._views = views
@@ -240,13 +256,13 @@ class CompiledLawOutput:
 
     __slots__ = ("buffer", "_slices", "w", "rate")
 
-    def __init__(self, buffer: FloatArray, slices: dict, w: float, rate: float):
+    def __init__(self, buffer: FloatArray, slices: dict[str, slice], w: float, rate: float) -> None:
         self.buffer = buffer
         self._slices = slices
         self.w = w
         self.rate = rate
 
-    def __getattr__(self, name):
+    def __getattr__(self, name: str) -> FloatArray:
         if name.startswith("_"):
             raise AttributeError(name)
         try:
@@ -255,7 +271,7 @@ class CompiledLawOutput:
             raise AttributeError(f"CompiledLawOutput has no attribute {name!r}") from None
 
 
-def _gain_operand(M) -> tuple:
+def _gain_operand(M: ArrayLike) -> GainOperand:
     """(diagonal, empty) for a diagonal gain matrix, (empty, Mᵀ) otherwise (see _gain_times)."""
     M = np.asarray(M, dtype=float)
     if np.array_equal(M, np.diag(np.diag(M))):
