@@ -123,7 +123,7 @@ class CompiledControlLaw:
         self._law_slices["parameter_rates"] = LAW_OUTPUT.span(PARAMETER_RATE_FIELDS[0], PARAMETER_RATE_FIELDS[-1],
                                                               **law_dims)
         #: The bound robustness modifications of (46)–(47), or None (the paper's law).
-        self.modifier = adaptation_modifier(  # type: ignore[no-untyped-call]  # typed on mypy-law-a: drop at that merge
+        self.modifier = adaptation_modifier(
             gains, arm_set.parameter_layout, initial_estimates)
 
     def measure(self, q: FloatArray, qdot: FloatArray, *, validate: bool = True) -> CompiledMeasurement:
