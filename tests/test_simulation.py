@@ -161,6 +161,17 @@ def test_a_diverging_run_stops_with_its_cause_and_keeps_the_log(sim, tmp_path):
                      log.status), log.status
 
 
+def test_an_os_error_of_a_progress_callback_propagates_from_a_run_without_a_stream(sim):
+    # An OSError inside the run (here a progress callback's broken pipe) is the streamed
+    # log's output error only when there is a stream; without one it reached for the
+    # missing stream's folder (AttributeError) and now propagates as raised.
+    def progress(t, duration):
+        raise BrokenPipeError("progress output closed")
+
+    with pytest.raises(BrokenPipeError, match="progress output closed"):
+        run_simulation(sim, 0.1, progress=progress, handle_signals=False)
+
+
 def test_cli_simulate_writes_outputs(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["simulate", "--duration", "0.3", "--output", str(out), "--quiet"]) == 0

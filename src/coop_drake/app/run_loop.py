@@ -253,6 +253,8 @@ def run_simulation(
                 drain.record_final_sample(context.get_time())
             drain.drain()
     except OSError as err:  # the stream could not be written (e.g. the disk is full)
+        if drain.writer is None:  # no stream: not an output error of the run's (e.g. from a progress callback)
+            raise
         output_error = err if isinstance(err, OutputError) else OutputError(
             f"cannot write the streamed log in {drain.writer.folder}: {describe_os_error(err)}")
         status = f"stopped: output error at t = {context.get_time():.{digits}f} s: {output_error}"
