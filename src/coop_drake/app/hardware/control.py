@@ -50,10 +50,12 @@ import math
 import os
 import sys
 import time
+from typing import Any
 
 import numpy as np
 from drake import lcmt_force_torque
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.lcm import DrakeLcm
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, FixedInputPortValue
 
 from coop_drake.app import exit_codes
 from coop_drake.app.hardware.timing import LoopTiming
@@ -64,11 +66,13 @@ from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.output.log import Signal, SimulationLog
 from coop_drake.app.scenario_controller import add_scenario_controller, stacked_effort_limits
 from coop_drake.app.step_checks import OK, TorqueBound, arm_kinematics, first_violation_without_drift, violation_message
+from coop_drake.config.hardware_config import HardwareConfig
 from coop_drake.config.scenario import Scenario
 from coop_drake.errors import CoopDrakeError, RunError
 from coop_drake.law.signals import SignalDimensions, signal
 from coop_drake.plant.cooperative_plant import AddCooperativePlant
 from coop_drake.plant.joint_limits import describe_stacked_joint, stacked_joint_limits
+from coop_drake.systems.controller import AdaptiveCooperativeController
 from coop_drake.systems.lcm_interfaces import (
     FORCE_TORQUE_FIELDS,
     STATUS_FIELDS,
@@ -79,6 +83,7 @@ from coop_drake.systems.lcm_interfaces import (
     status_message,
 )
 from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_SIZE
+from coop_drake.trajectories.load_trajectory import LoadTrajectory
 
 #: The signals of the loop's ``log.npz``: rows of :data:`coop_drake.law.signals.SIGNALS`
 #: (the same units and labels as a simulation's log).
@@ -95,18 +100,18 @@ class ControlLoop:
     steps between the wire and the controller (see the module docstring)."""
 
     scenario: Scenario
-    diagram: object
-    context: object
-    controller: object
+    diagram: Diagram
+    context: Context
+    controller: AdaptiveCooperativeController
     channels: list
-    config: object
-    lcm: object
+    config: HardwareConfig
+    lcm: DrakeLcm
     period: float
-    arm_state_input: object
-    measured_wrenches_input: object
-    desired_load_state_input: object
+    arm_state_input: FixedInputPortValue
+    measured_wrenches_input: FixedInputPortValue
+    desired_load_state_input: FixedInputPortValue
     wrench_converter: WorldFrameWrenches
-    trajectory: object
+    trajectory: LoadTrajectory
     arm_plants: list
     joint_limits: list
     torque_bound: TorqueBound
@@ -242,14 +247,15 @@ class _Wire:
         k = len(loop.channels)
         self.k = k
         self.slots = [c.status for c in loop.channels] + [c.force_torque for c in loop.channels]
-        self.types = [STATUS_MESSAGES[c.driver] for c in loop.channels] + [None] * k
+        self.types: list[type | None] = [STATUS_MESSAGES[c.driver] for c in loop.channels] + [None] * k
         self.last_any = [math.nan] * (2 * k)  # wall time of the last message
         self.last_new = [math.nan] * (2 * k)  # wall time of the last message with an advancing timestamp
         self.last_stamp = [-1] * (2 * k)
-        self.pending: dict = {}
-        self.complete = None  # (stamp, messages, arrival) of a complete set not yet used
+        self.pending: dict[int, dict[int, Any]] = {}  # timestamp -> {slot: message}
+        # (stamp, {slot: message}, arrival) of a complete set not yet used
+        self.complete: tuple[int, dict[int, Any], float] | None = None
         self.error: str | None = None
-        self.latest = [None] * (2 * k)  # the last message decoded on each channel
+        self.latest: list[Any] = [None] * (2 * k)  # the last message decoded on each channel
 
     def handler(self, slot: int, message_type):
         def handle(data: bytes) -> None:
@@ -291,9 +297,9 @@ def _message_problem(msg, driver: str | None, n: int, channel: str, loop: Contro
             return f"{channel}: {field} has {len(values)} entries, the arm has {n} joints"
         if math.isfinite(sum(values)):
             continue
-        bad = [j for j, v in enumerate(values) if not math.isfinite(v)]
-        if bad:
-            j = bad[0]
+        bad_joints = [j for j, v in enumerate(values) if not math.isfinite(v)]
+        if bad_joints:
+            j = bad_joints[0]
             return (f"{field}[{j}] = {values[j]} ({describe_stacked_joint(loop.joint_limits, first_joint + j)}) "
                     f"in {channel}")
     return None
@@ -325,8 +331,8 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
         try:
             os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(int(realtime_priority)))
             scheduling = f"SCHED_FIFO {int(realtime_priority)}"
-        except (AttributeError, OSError) as e:
-            print(f"coop-drake control: warning: SCHED_FIFO priority {realtime_priority} not granted ({e}); "
+        except (AttributeError, OSError) as error:
+            print(f"coop-drake control: warning: SCHED_FIFO priority {realtime_priority} not granted ({error}); "
                   "running with normal scheduling", file=err, flush=True)
     if busy_wait and scheduling != "normal":
         print("coop-drake control: warning: --busy-wait at SCHED_FIFO priority never yields its core: any process "
@@ -344,7 +350,7 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
     dofs, starts = loop.dofs, loop.starts
     wait_ms = 0 if busy_wait else max(1, min(10, int(cfg.status_timeout * 1e3 / 4)))
     timing = LoopTiming(loop.period)
-    rows = {"t": [], **{name: [] for name in HARDWARE_LOGGED_SIGNALS}}
+    rows: dict[str, list] = {"t": [], **{name: [] for name in HARDWARE_LOGGED_SIGNALS}}
     gravity_contexts: dict = {}
     print(f"coop-drake control: {loop.scenario.name}, {k} arms on {lcm.get_lcm_url()}\n{describe_channels(ch)}\n"
           f"waiting up to {cfg.startup_timeout:g} s for status (holding gravity compensation meanwhile)",
@@ -353,7 +359,7 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
     t0_stamp = None
     t_prev = None
     next_progress = next_log = 0.0
-    held = [None] * k
+    held: list[float | None] = [None] * k  # per arm, the arrival time of the status it is held at
     start_wall = time.perf_counter()
     gc_was_enabled = gc.isenabled()
     signals = StopSignals()
@@ -404,8 +410,8 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                         x, xc, tau, t_euler = loop.step([msgs[i] for i in range(k)], [msgs[k + i] for i in range(k)],
                                                         t_prev, t)
                         t_law = time.perf_counter()
-                    except CoopDrakeError as e:
-                        raise RunError(f"controller error at t = {t:.4f} s: {e}") from None
+                    except CoopDrakeError as error:
+                        raise RunError(f"controller error at t = {t:.4f} s: {error}") from None
                     code, j, value = loop.first_violation(x, xc, tau)
                     if code != OK:
                         raise RunError(violation_message(code, j, value, f"at t = {t:.4f} s", ctl, loop.joint_limits,
@@ -420,8 +426,8 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                         next_log += log_period
                         try:
                             F = wrench_port.Eval(ctl_context)
-                        except CoopDrakeError as err:
-                            raise RunError(f"controller error at t = {t:.4f} s: {err}") from None
+                        except CoopDrakeError as error:  # (not `err`: that is the stream the stop is printed to)
+                            raise RunError(f"controller error at t = {t:.4f} s: {error}") from None
                         e = pose_error.Eval(ctl_context).copy()
                         for name, value in (("t", t), ("arm_state", x.copy()), ("actuation", tau.copy()),
                                             ("load_pose_error", e), ("measured_wrenches", F)):
