@@ -39,6 +39,11 @@ argument (as numpy does).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from coop_drake.app.output.log import SimulationLog
+
 __all__ = [
     "CoopDrakeError",
     "ConfigurationError",
@@ -134,7 +139,7 @@ class SingularJacobianError(RunError):
     """J_i J_iᵀ (or G Gᵀ) is not positive definite and no damping is configured."""
 
     #: The arm's index in the stacked order (None: not about one arm, e.g. G Gᵀ).
-    arm = None
+    arm: int | None = None
 
     @classmethod
     def for_arm(cls, arm: int, name: str | None = None) -> SingularJacobianError:
@@ -195,5 +200,11 @@ class OutputError(CoopDrakeError, OSError):
     needed, a path below a file, no write permission, a read-only file system, too
     little free space, a folder locked by another run) and when a write fails
     (e.g. the disk filled up); ``coop-drake`` exits 3 on it.
+
+    Attributes:
+        log: when a run's streamed log could not be written, the
+            :class:`~coop_drake.app.output.log.SimulationLog` recorded up to then; else None.
     """
+
+    log: SimulationLog | None = None
 

@@ -78,13 +78,12 @@ class StopSignals(_SignalScope):
         super().__init__()
         self._outer = None
 
-    def __exit__(self, *exc) -> bool:
+    def __exit__(self, *exc) -> None:
         if self.received is not None:
             outer = getattr(self._previous.get(self.received), "__self__", None)
             self._outer = outer if isinstance(outer, CommandSignals) else None
         self._restore()
         self._previous.clear()
-        return False
 
     def pass_on(self) -> None:
         """After the scope: tells an enclosing :class:`CommandSignals` (if the handlers
@@ -125,7 +124,6 @@ class CommandSignals(_SignalScope):
         if not self.keep_run_logs:
             raise KeyboardInterrupt(signal_name(signum))
 
-    def __exit__(self, *exc) -> bool:
+    def __exit__(self, *exc) -> None:
         self._restore()
         self._previous.clear()
-        return False

@@ -140,7 +140,7 @@ def replay_commands(html: str) -> list[bytes]:
 
 def replay_scene_paths(html: str) -> set[str]:
     """The scene-tree paths (``/drake/...``) that the replay's commands set objects or transforms on."""
-    out = set()
+    out: set[str] = set()
     for cmd in replay_commands(html):
         out.update(p.decode("ascii", "replace") for p in _PATH.findall(cmd))
     return out

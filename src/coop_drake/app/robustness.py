@@ -220,7 +220,8 @@ def run_fault_study(
     for r in names:
         if r not in faults:
             raise ValueError(f"unknown fault run {r!r}; known: {', '.join(faults)}")
-    results, curves = {}, {}
+    results: dict[str, dict] = {}
+    curves: dict[str, dict[str, np.ndarray]] = {}
     with tempfile.TemporaryDirectory(prefix="coop_drake_faults_") as tmp:
         for name in names:
             if progress is not None:
@@ -234,21 +235,24 @@ def run_fault_study(
             results[name] = _evaluate(log)
             curves[name] = true_errors(log)
     ref = results["fault_free"]["errors"]
-    for r in results.values():
-        r["growth"] = {
-            key: {"rms_ratio": _ratio(r["errors"][key]["rms"], ref[key]["rms"]),
-                  "max_ratio": _ratio(r["errors"][key]["max"], ref[key]["max"])}
+    for result in results.values():
+        result["growth"] = {
+            key: {"rms_ratio": _ratio(result["errors"][key]["rms"], ref[key]["rms"]),
+                  "max_ratio": _ratio(result["errors"][key]["max"], ref[key]["max"])}
             for key in ref
         }
+    payload_change = faults["payload_plus_50pct"]
+    assert payload_change is not None  # (only torque_saturation's is None)
     study = {
         "scenario": base.name,
         "duration_s": float(duration),
         "bounds": dict(BOUNDS),
         "faults": {
-            "wrench_noise_bias": "arm 0 wrist sensor: noise 1 N / 0.1 N·m per component, bias [2, 0, -2] N, [0.1, 0, 0] N·m",
+            "wrench_noise_bias": "arm 0 wrist sensor: noise 1 N / 0.1 N·m per component, "
+                                 "bias [2, 0, -2] N, [0.1, 0, 0] N·m",
             "joint_velocity_noise": "noise 0.02 rad/s on every measured joint velocity",
             "torque_saturation": f"arm {SATURATED_ARM} {SATURATED_JOINT} effort limit 40 -> {SATURATED_LIMIT:g} N·m",
-            "payload_plus_50pct": f"load mass and inertia x1.5 at t = {faults['payload_plus_50pct'].payload_change_time:g} s",
+            "payload_plus_50pct": f"load mass and inertia x1.5 at t = {payload_change.payload_change_time:g} s",
             "grasp_offset_plus_20pct": "controller told r_i x 1.2",
         },
         "runs": results,

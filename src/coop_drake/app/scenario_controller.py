@@ -19,9 +19,10 @@ from coop_drake.config.scenario import Scenario
 from coop_drake.dynamics.arm_chain import ArmSet, true_parameters
 from coop_drake.dynamics.load_regressor import load_inertia_from_parameters, load_parameters
 from coop_drake.law.controller_kinds import controller_kind
+from coop_drake.law.gains import ControllerGains
 from coop_drake.plant.arm_model import arm_chain_of
 from coop_drake.plant.cooperative_plant import CooperativePlant
-from coop_drake.plant.damping import closed_chain_inertia, nominal_inertia
+from coop_drake.plant.damping import NominalInertia, closed_chain_inertia, nominal_inertia
 from coop_drake.plant.initial_configuration import InitialConfiguration, solve_initial_configuration
 from coop_drake.systems.controller import AdaptiveCooperativeController, AddAdaptiveCooperativeController
 from coop_drake.systems.faults import perturbed_grasp_poses
@@ -64,8 +65,8 @@ class ScenarioGains:
     initial: InitialConfiguration
     nominal_q: np.ndarray
     controller_grasps: list
-    inertia: object
-    gains: object
+    inertia: NominalInertia
+    gains: ControllerGains
     true_load_parameters: np.ndarray
 
 
@@ -137,8 +138,8 @@ class ScenarioController:
     controller: AdaptiveCooperativeController
     arm_plants: list
     initial: InitialConfiguration
-    gains: object
-    inertia: object
+    gains: ControllerGains
+    inertia: NominalInertia
     grasp_offsets: np.ndarray
     true_robot_parameters: np.ndarray
     true_load_parameters: np.ndarray

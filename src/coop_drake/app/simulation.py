@@ -27,7 +27,7 @@ import dataclasses
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder
 
 from coop_drake.app.fault_wiring import AddMeasurementFaults
 from coop_drake.app.logged_signals import (
@@ -87,7 +87,7 @@ class CooperativeSimulation:
     """
 
     scenario: Scenario
-    diagram: object
+    diagram: Diagram
     cooperative_plant: CooperativePlant
     controller: AdaptiveCooperativeController
     trajectory_source: LoadTrajectorySource

@@ -101,7 +101,7 @@ class TorqueBound:
     def describe(self, j: int, unit: str = "N·m") -> str:
         """``the bound 200.0 (5 × its effort limit 40 N·m)``: joint j's bound and where it comes from."""
         bound = f"the bound {self.values[j]:.1f}"
-        if self.factor is None:
+        if self.factor is None or self.effort_limits is None:  # per_joint sets both
             return bound
         limit = self.effort_limits[j]
         if math.isfinite(limit) and limit > 0:

@@ -13,6 +13,7 @@ the keys through it, its error messages name the keys from it, and docs/scenario
 
 import dataclasses
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -24,9 +25,10 @@ from coop_drake.dynamics.robot_parameters import (
     RobotParameterLayout,
     checked_joint_term_rule,
 )
+from coop_drake.errors import GainError
 from coop_drake.law.adaptation_modifications import AdaptationModifications
 from coop_drake.law.controller_kinds import CONTROLLER_KINDS, DEFAULT_CONTROLLER_KIND, controller_kind
-from coop_drake.law.gains import DEFAULT_SINGULARITY_DAMPING, DEFAULT_SINGULARITY_THRESHOLD, ControllerGains, GainError
+from coop_drake.law.gains import DEFAULT_SINGULARITY_DAMPING, DEFAULT_SINGULARITY_THRESHOLD, ControllerGains
 from coop_drake.law.weighting import WeightingSchedule
 
 __all__ = [
@@ -426,7 +428,7 @@ def make_gains(
         raise GainError(f"controller.load_damping: 6 values are required, got {lo.size}")
     joint_damping = (per_joint("joint_damping", config.joint_damping, dofs) if config.joint_damping
                      else _derived("joint_damping", derived_joint_damping))
-    by_yaml_key = {
+    by_yaml_key: dict[str, Any] = {  # each value of its own type: passed by keyword to build()
         "gamma": config.gamma,
         "mu": config.mu,
         "joint_damping": joint_damping,

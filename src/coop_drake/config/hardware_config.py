@@ -121,7 +121,8 @@ class HardwareConfig:
         """Each arm's driver and channels, in the stacked arm order; ScenarioError when two
         arms share a channel."""
         single = len(arm_names) == 1
-        out, owner = [], {}
+        out: list[ArmChannels] = []
+        owner: dict[str, str] = {}
         for name, model in zip(arm_names, arm_models):
             given = self.arms.get(name, ArmHardwareConfig())
             driver = given.driver or ("panda" if "panda" in os.path.basename(str(model)).lower() else "iiwa")

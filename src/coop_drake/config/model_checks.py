@@ -233,15 +233,15 @@ def _file_masses(path: str) -> dict:
         root = ET.parse(path).getroot()
     except (ET.ParseError, OSError):
         return {}
-    out = {}
+    out: dict[str, float] = {}
     for link in root.iter("link"):
         mass = link.find("inertial/mass")
         if mass is None:
             continue
         text = mass.get("value") if mass.get("value") is not None else mass.text
         try:
-            out[link.get("name", "?")] = float(text)
-        except (TypeError, ValueError):
+            out[link.get("name", "?")] = math.nan if text is None else float(text)
+        except ValueError:
             out[link.get("name", "?")] = math.nan
     return out
 

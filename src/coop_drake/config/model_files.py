@@ -78,7 +78,8 @@ _MODEL_SUFFIXES = (".sdf", ".urdf", ".xml")
 
 def _package_dir(package: str) -> Path:
     root = resources.files(package)
-    path = Path(os.fspath(root))
+    # A package on the file system: its Traversable is a pathlib.Path (typeshed types it without __fspath__).
+    path = Path(os.fspath(typing.cast("os.PathLike[str]", root)))
     if not path.is_dir():  # pragma: no cover - only for zipped installs
         raise FileNotFoundError(f"package data folder of {package!r} is not on the file system: {root}")
     return path

@@ -90,7 +90,7 @@ class TrajectoryConfig:
             raise TrajectoryConfigError(f"trajectory.kind must be one of {TRAJECTORY_KINDS}, got {self.kind!r}")
         if not (math.isfinite(self.start_delay) and self.start_delay >= 0):
             raise TrajectoryConfigError(f"trajectory.start_delay must be >= 0, got {self.start_delay}")
-        segments = []
+        segments: list[LoadTrajectory] = []
         if self.start_delay > 0 or self.kind == "hold":
             segments.append(Hold(p0, R0, duration=self.start_delay if self.kind != "hold" else math.inf))
         try:

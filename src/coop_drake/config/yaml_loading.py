@@ -69,7 +69,7 @@ def tagged_choice(data, choices, where: str, source: str):
 class _TaggedMapping(dict):
     """A YAML mapping written with a local tag (``!Rpy {deg: [...]}``): the dict and its ``yaml_tag``."""
 
-    yaml_tag = None
+    yaml_tag: str | None = None
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):

@@ -22,13 +22,14 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields
 
 import numpy as np
+from pydrake.geometry import SceneGraph
 from pydrake.math import RigidTransform
 from pydrake.multibody.plant import (
     AddMultibodyPlant,
     MultibodyPlant,
     MultibodyPlantConfig,
 )
-from pydrake.multibody.tree import ModelInstanceIndex, SpatialInertia, WeldJoint
+from pydrake.multibody.tree import ModelInstanceIndex, RigidBody, SpatialInertia, WeldJoint
 from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import ConstantVectorSource, Selector, SelectorParams
 
@@ -180,9 +181,9 @@ class CooperativePlant(ArmStack):
     scenario: Scenario | None
     description: PlantDescription
     arm_plants: list
-    scene_graph: object
-    load_instance: object
-    load_body: object
+    scene_graph: SceneGraph
+    load_instance: ModelInstanceIndex
+    load_body: RigidBody
     load_q_indices: np.ndarray
     load_v_indices: np.ndarray
     tool_bodies: list

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from pydrake.common.containers import namedview
 from pydrake.systems.framework import LeafSystem, OutputPort
 
@@ -61,7 +63,7 @@ class LoadTrajectorySource(LeafSystem):
         """The published trajectory."""
         return self._trajectory
 
-    def desired_load_state(self, context) -> DesiredLoadState:
+    def desired_load_state(self, context) -> Any:  # a DesiredLoadState: a class made at run time
         """The output at ``context`` (this system's context) as a :data:`DesiredLoadState`."""
         return DesiredLoadState(self.get_output_port().Eval(context))
 

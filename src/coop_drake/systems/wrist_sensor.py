@@ -74,7 +74,8 @@ def _tool_chain(plant, tool, arm_name: str):
         path.append(joint)
         body = joint.parent_body()
     path.reverse()
-    entries, R = [], np.eye(3)
+    entries: list[tuple[np.ndarray, Joint | None, JointType | None]] = []
+    R = np.eye(3)
     for joint in path:
         R_PF = joint.frame_on_parent().GetFixedPoseInBodyFrame().rotation().matrix()
         R_CM = joint.frame_on_child().GetFixedPoseInBodyFrame().rotation().matrix()
@@ -117,7 +118,7 @@ def sensor_chain_tables(arms) -> SensorChainTables:
     Each tool body is its sensor joint's child; its inertia is the plant's default.
     """
     tool_rows, chain_rot, chain_axis, chain_int, arm_start = [], [], [], [], [0]
-    contexts = {}
+    contexts: dict[int, object] = {}  # id(plant) -> its default context
     for plant, joint, q_offset, v_offset in arms:
         context = contexts.setdefault(id(plant), plant.CreateDefaultContext())
         tool = joint.child_body()
@@ -344,7 +345,7 @@ def _plant_and_sensor_joints(plant, sensor_joints) -> tuple:
             f"[(left, 'wrist_ft_sensor'), (right, 'wrist_ft_sensor')]; got {sensor_joints!r}"
         )
     joints = [_sensor_joint(plant, spec, i) for i, spec in enumerate(sensor_joints)]
-    seen = {}
+    seen: dict[int, int] = {}  # joint index -> its place in sensor_joints
     for i, joint in enumerate(joints):
         j = int(joint.index())
         if j in seen:

@@ -4,6 +4,7 @@ output folder, and its figures redrawn from a saved log."""
 from __future__ import annotations
 
 import sys
+from typing import Any
 
 from coop_drake.app import exit_codes
 from coop_drake.app.cli import DEFAULT_SCENARIO
@@ -166,7 +167,7 @@ def _cmd_simulate(args) -> int:
 
         print(f"simulating {scenario.name} for {duration:g} s (k = {scenario.num_arms} arms)")
         progress = None if args.quiet else _ProgressBar()
-        run_options = {"stream": stream}
+        run_options: dict[str, Any] = {"stream": stream}  # run_simulation's (or record_replay's) keywords
         if args.stop_at_speed_limit:
             run_options["max_speed_ratio"] = 1.0
         try:
@@ -182,6 +183,7 @@ def _cmd_simulate(args) -> int:
                 if args.html:
                     print(f"wrote the 3-D replay {args.html}")
             else:
+                assert sim is not None  # built above when not replaying
                 before_run(sim)
                 log = run_simulation(sim, duration, progress=progress, **run_options)
         except PreflightRefused as e:

@@ -14,6 +14,7 @@ Same scenario, same duration, side by side:
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +32,7 @@ from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.output.reporting import measured_maximum
 from coop_drake.config.scenario import load_scenario
 
-VARIANTS = {
+VARIANTS: dict[str, tuple[str, dict[str, Any]]] = {  # key -> (label, the controller config's changes)
     "adaptive": ("adaptive law (44)–(47)", {}),
     "frozen": ("frozen wrong estimates (Γ⁻¹ = 0)",
                {"robot_adaptation": [0.0, 0.0, 0.0], "load_adaptation": [0.0, 0.0]}),
@@ -83,7 +84,7 @@ def metrics(log) -> dict:
 #: How each variant is drawn: the adaptive law as a wide pale band underneath, the
 #: variants on top in dash patterns, so that a variant equal to it (K_f = 0 and μ = 0
 #: barely change the tracking) does not hide it.
-_VARIANT_STYLES = {
+_VARIANT_STYLES: dict[str, dict[str, Any]] = {  # key -> matplotlib line properties
     "adaptive": {"color": "0.55", "lw": 4.0, "alpha": 0.6, "zorder": 1},
     "frozen": {"color": "C1", "lw": 1.2},
     "exact": {"color": "C2", "lw": 1.2},
@@ -109,7 +110,7 @@ def ablation_figure(scenario_name: str, duration: float, motion_time: float, log
 
     fig, ax = figure(3, sharex=True, height_per_row=2.4, squeeze=False)
     ax = ax[:, 0]
-    curves = ([], [], [])
+    curves: tuple[list[np.ndarray], ...] = ([], [], [])  # per panel, each run's curve
     for key, log in logs.items():
         style = _VARIANT_STYLES.get(key, {})
         t, ep = position_error(log)

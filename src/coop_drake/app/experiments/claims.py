@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -107,7 +108,7 @@ def analyse(sim, log) -> dict:
     sc = sim.scenario
     g = sim.controller.gains
     res = {"scenario": sc.name, "status": log.status, "end_time_s": log.end_time, "wall_time_s": log.wall_time}
-    claims = []
+    claims: list[dict[str, Any]] = []
 
     # --- Theorem 1 ---------------------------------------------------------------------
     L = lyapunov_function(sim, log)
@@ -387,7 +388,7 @@ def disturbed_theorem_2(scenario, duration: float) -> dict:
 
     sc = load_scenario(scenario) if isinstance(scenario, str) else scenario
     t_d = 0.5 * duration
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name, (wrenches, label) in DISTURBANCES.items():
         for kf_label, changes in (("K_f > 0", {}), ("K_f = 0", {"force_integral_gain": [0.0]})):
             sim0, log = simulate(sc, duration, config=modified_config(sc.controller, **changes),
@@ -484,7 +485,7 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, s
     folder = Path(output)
     folder.mkdir(parents=True, exist_ok=True)
     names = list(scenarios) if scenarios else ([scenario] if scenario else list(DEFAULT_SCENARIOS))
-    results = {"experiment": "claims", "duration_s": duration, "runs": []}
+    results: dict[str, Any] = {"experiment": "claims", "duration_s": duration, "runs": []}
     figures = []
     rows = []
     for nm in names:

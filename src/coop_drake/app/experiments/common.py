@@ -222,7 +222,7 @@ def internal_force_residual(sim: CooperativeSimulation, log: SimulationLog, stri
     for j in range(0, FI.shape[0], stride):
         R = quaternion_to_rotation_matrix(ls[j, :4], normalize=True)
         G = grasp_matrix(r_load @ R.T)
-        worst = max(worst, float(np.linalg.norm(G @ FI[j]) / max(1.0, np.linalg.norm(Fe[j]))))
+        worst = max(worst, float(np.linalg.norm(G @ FI[j]) / max(1.0, float(np.linalg.norm(Fe[j])))))
     return worst
 
 

@@ -112,7 +112,7 @@ def measure(*, duration: float | None = None, scenario: str | None = None, chang
         raise ExperimentError(f"change_time must lie in (0, duration = {T:g}) s, got {tc}")
     if not mass_change > -1:
         raise ExperimentError(f"mass_change must be > -1, got {mass_change}")
-    record = {}
+    record: dict = {}  # filled by the mass change: the masses before and after, the new P_o, the time
     cfg = sc.controller
     if exact_initial_estimates:
         cfg = modified_config(cfg, initial_estimate__arm_error=0.0, initial_estimate__load_mass_error=0.0,

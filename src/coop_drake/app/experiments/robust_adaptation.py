@@ -54,7 +54,7 @@ MASS_FACTOR = 1.5
 #: above the noise's ‖ρ‖ once w_t is capped (w_max ≈ 33, 0.02 rad/s on 14 joints:
 #: ‖ρ‖ ≈ 2.5); σ = 0.5 leaks the masses back to P̂(0) in 4 s, the first moments in 40 s
 #: and the inertias in 400 s (σΓ⁻¹ with Γ⁻¹ = [0.5, 0.05, 0.005]).
-VARIANTS = {
+VARIANTS: dict[str, dict[str, bool | float]] = {  # name -> the robust_adaptation settings
     "plain": {},
     "projection": {"projection": True},
     "sigma": {"sigma": 0.5},

@@ -70,12 +70,12 @@ def measure(*, duration: float | None = None, scenario: str | None = None, offse
     joints = [int(j) for j in joints]
     if any(j < 0 or j >= min(len(q) for q in q0) for j in joints):
         raise ExperimentError(f"joints must be indices in [0, {min(len(q) for q in q0)}), got {joints}")
-    q_c = []
+    centres = []
     for q in q0:
         c = np.array(q, float)
         c[joints] += offset
-        q_c.append(c)
-    q_c = np.concatenate(q_c)
+        centres.append(c)
+    q_c = np.concatenate(centres)
     cfg = modified_config(sc.controller, redundancy_center=q_c.tolist(), initial_estimate__arm_error=0.0,
                           initial_estimate__load_mass_error=0.0, initial_estimate__load_inertia_error=0.0)
     sim, log = simulate(sc, T, config=cfg)

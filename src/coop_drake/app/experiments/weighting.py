@@ -109,9 +109,9 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, l
         ax[0, 0].semilogy(tw, w, label=kind)
         ax[0, 1].semilogy(ty, positive_or_nan(index), label=kind)
         ax[1, 0].semilogy(t, positive_or_nan(ep), label=kind)
-        P = log["parameter_estimates"]
+        estimates = log["parameter_estimates"]
         nr = log.true_robot_parameters.size
-        ax[1, 1].plot(P.times, P.values[:, nr], label=f"{kind}: m̂")
+        ax[1, 1].plot(estimates.times, estimates.values[:, nr], label=f"{kind}: m̂")
         if log.status != "completed":
             for a in ax.flat:
                 a.axvline(log.end_time, color="r", ls=":", lw=0.8)

@@ -32,6 +32,7 @@ import sys
 import time
 
 from drake import lcmt_force_torque
+from pydrake.lcm import DrakeLcm
 from pydrake.manipulation import (
     IiwaCommandReceiver,
     IiwaControlMode,
@@ -41,15 +42,16 @@ from pydrake.manipulation import (
     PandaStatusSender,
 )
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.lcm import LcmPublisherSystem, LcmSubscriberSystem
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
 from coop_drake.app import exit_codes
 from coop_drake.app.hardware.wire import describe_channels, make_lcm, scenario_channels, wait_until
 from coop_drake.app.interrupts import StopSignals, signal_name
+from coop_drake.config.hardware_config import HardwareConfig
 from coop_drake.config.scenario import Scenario
-from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts
+from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, CooperativePlant
 from coop_drake.plant.initial_configuration import set_initial_configuration, solve_initial_configuration
 from coop_drake.systems.lcm_interfaces import COMMAND_MESSAGES, STATUS_MESSAGES, ForceTorqueSender, SensorFrameWrenches
 
@@ -59,11 +61,11 @@ class HardwareSim:
     """The simulated hardware's diagram and its LCM ends (from :func:`build_hardware_sim`)."""
 
     scenario: Scenario
-    diagram: object
-    handle: object
+    diagram: Diagram
+    handle: CooperativePlant
     channels: list
-    config: object
-    lcm: object
+    config: HardwareConfig
+    lcm: DrakeLcm
     period: float
     publishers: list
     subscribers: list

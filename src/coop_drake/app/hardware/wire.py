@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from typing import Any
 
 from pydrake.lcm import DrakeLcm
 
@@ -13,12 +14,12 @@ from coop_drake.config.scenario import Scenario
 
 
 def scenario_channels(scenario: Scenario, channel_prefix: str | None = None,
-                      **overrides) -> tuple[HardwareConfig, list[ArmChannels]]:
+                      **overrides: Any) -> tuple[HardwareConfig, list[ArmChannels]]:
     """The scenario's hardware section (``channel_prefix`` and the ``overrides`` that are not
     None replacing its own fields, validated again) and each arm's driver and channels, in
     the stacked order."""
     config = scenario.hardware_config()
-    changes = {k: v for k, v in dict(overrides, channel_prefix=channel_prefix).items() if v is not None}
+    changes: dict[str, Any] = {k: v for k, v in dict(overrides, channel_prefix=channel_prefix).items() if v is not None}
     if changes:
         config = dataclasses.replace(config, **changes).validate([a.name for a in scenario.arms], scenario.time_step)
     channels = config.arm_channels([a.name for a in scenario.arms], [a.model for a in scenario.arms])

@@ -28,8 +28,9 @@ drawing it and the signals it reads);
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -87,7 +88,7 @@ def release_freed_memory() -> None:
         _MALLOC_TRIM(0)
 
 
-_MALLOC_TRIM = None
+_MALLOC_TRIM: Callable[[int], object] | Literal[False] | None = None  # None: not looked up yet; False: none
 
 
 def save_figure(fig, path) -> Path:
@@ -231,7 +232,7 @@ def parameter_relative_errors(log) -> dict:
     """
     P = log["parameter_estimates"].values
     true = np.concatenate((np.asarray(log.true_robot_parameters, float), np.asarray(log.true_load_parameters, float)))
-    out = {}
+    out: dict[str, dict[str, np.ndarray]] = {}
     for owner, kinds in parameter_groups(log).items():
         for kind, cols in kinds.items():
             scale = np.linalg.norm(true[cols])
@@ -400,7 +401,7 @@ def joint_torque_figure(log):
 class StandardFigure(NamedTuple):
     """One figure of a run: the function drawing it and the signals of the log it reads."""
 
-    draw: object
+    draw: Callable[..., Any]
     signals: tuple
 
 
@@ -449,7 +450,7 @@ def write_plots(log, folder, lam: float | None = None) -> list[Path]:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     log = log.decimated(MAX_PLOT_SAMPLES, PLOTTED_SIGNALS)
-    paths = []
+    paths: list[Path] = []
     if log["load_pose_error"].values.shape[0] == 0:
         return paths
     for name, entry in FIGURES.items():

@@ -88,7 +88,7 @@ class GrowingNpy:
         self.rows = 0
         self._pending = 0
         self._row_bytes = 8 * (1 if width is None else int(width))
-        self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)  # None: closed
         _pwrite_all(self._fd, _npy_header(0, width), 0)
 
     def append(self, rows: np.ndarray) -> None:
@@ -98,12 +98,14 @@ class GrowingNpy:
         if m == 0:
             return
         offset = NPY_HEADER_BYTES + (self.rows + self._pending) * self._row_bytes
+        assert self._fd is not None, f"{self.path}: appended to after close()"
         _pwrite_all(self._fd, data.tobytes(), offset)
         self._pending += m
 
     def commit(self) -> None:
         """Announces the appended rows in the header."""
         if self._pending:
+            assert self._fd is not None, f"{self.path}: committed to after close()"
             _pwrite_all(self._fd, _npy_header(self.rows + self._pending, self.width), 0)
             self.rows += self._pending
             self._pending = 0
@@ -265,12 +267,13 @@ def row_blocks(array, rows: int | None = None):
     the process's memory stays bounded; an in-memory array is yielded whole unless
     ``rows`` is given.
     """
-    if isinstance(array, np.memmap) and getattr(array, "filename", None) and array.flags.c_contiguous:
+    filename = getattr(array, "filename", None) if isinstance(array, np.memmap) else None
+    if filename and array.flags.c_contiguous:
         total = array.shape[0]
         row_shape = array.shape[1:]
         per_row = int(np.prod(row_shape, dtype=np.int64))
         rows = max(64, BLOCK_BYTES // max(1, per_row * array.itemsize)) if rows is None else int(rows)
-        with open(array.filename, "rb") as f:
+        with open(filename, "rb") as f:
             f.seek(_memmap_data_offset(array))
             for first in range(0, total, rows):
                 m = min(rows, total - first)
