@@ -17,7 +17,8 @@ from coop_drake.config.scenario import load_scenario
 from coop_drake.geometry.grasp import grasp_matrix
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
 
-pytestmark = pytest.mark.numerics  # the paper's claims measured on closed loops: run again on generic-CPU kernels by .ci/run
+# the paper's claims measured on closed loops: run again on generic-CPU kernels by .ci/run
+pytestmark = pytest.mark.numerics
 
 
 def _run(name, frozen=False):
@@ -106,7 +107,8 @@ def test_theorem_1_parameter_error_never_grows(run, request):
     s_r = log.true_robot_parameters.size
     err = P - np.concatenate((log.true_robot_parameters, log.true_load_parameters))
     Gr, Go = np.linalg.inv(g.adaptation_r), np.linalg.inv(g.adaptation_o)
-    W = np.einsum("ti,ij,tj->t", err[:, :s_r], Gr, err[:, :s_r]) + np.einsum("ti,ij,tj->t", err[:, s_r:], Go, err[:, s_r:])
+    W = (np.einsum("ti,ij,tj->t", err[:, :s_r], Gr, err[:, :s_r])
+         + np.einsum("ti,ij,tj->t", err[:, s_r:], Go, err[:, s_r:]))
     rho0 = np.linalg.norm(log["velocity_error"].values[0])
     assert rho0 < 1e-4
     assert W.max() <= W[0] * (1 + 1e-6) + 1e-6

@@ -157,7 +157,8 @@ def _literal_weight(schedule, t):
 
 def _literal_rate(schedule, t, h=1e-6):
     """λ_t = ẇ/w by a central difference of the literal w_t (replaces λ in eqs. 42–43)."""
-    return (_literal_weight(schedule, t + h) - _literal_weight(schedule, t - h)) / (2 * h * _literal_weight(schedule, t))
+    return ((_literal_weight(schedule, t + h) - _literal_weight(schedule, t - h))
+            / (2 * h * _literal_weight(schedule, t)))
 
 
 def _literal_law(ref, plants, chains, gains, P_r, P_o, t, q, qdot, F_e, int_e_f, w, lam_t):
@@ -185,7 +186,8 @@ def _literal_law(ref, plants, chains, gains, P_r, P_o, t, q, qdot, F_e, int_e_f,
         b = chains[i].b
         Pi = P_r[offset: offset + 10 * b]
         for (m, com, I), name in zip(parameters_to_inertias(Pi), chains[i].body_names):
-            M = SpatialInertia(m, com, UnitInertia(*(np.diag(I) / m), *(I[[0, 0, 1], [1, 2, 2]] / m)).ShiftFromCenterOfMass(-com))
+            G_com = UnitInertia(*(np.diag(I) / m), *(I[[0, 0, 1], [1, 2, 2]] / m))
+            M = SpatialInertia(m, com, G_com.ShiftFromCenterOfMass(-com))
             p.GetBodyByName(name).SetSpatialInertiaInBodyFrame(c, M)
         YP.append(drake_dynamics(p, c, q[sl], qdot[sl], v_r[sl], a_r[sl]))  # Y_r P̂_r = D̂a + Ĉv + Ĝ (19)
         Y = autodiff_regressor(p, p.CreateDefaultContext(), q[sl], qdot[sl], v_r[sl], a_r[sl])
@@ -268,7 +270,8 @@ def _assert_matches(ctl, context, out):
 @pytest.mark.parametrize("backend", ["compiled", "numpy"])
 @pytest.mark.parametrize("arms", ["setup", "mixed_setup"])
 def test_torque_and_state_derivatives_match_the_paper(arms, backend, case, request):
-    ctl, context, ref, gains, q, P_r, P_o, w, lam_t, literal, _ = _controller_and_reference(arms, backend, case, request)
+    ctl, context, ref, gains, q, P_r, P_o, w, lam_t, literal, _ = _controller_and_reference(arms, backend, case,
+                                                                                             request)
     k = ctl.k
     schedule, t = LITERAL_CASES[case]
     expected_rate = {"exponential": 0.8, "capped_blend": 0.64, "capped_after_cap": 0.0}[case]
@@ -287,7 +290,8 @@ def test_torque_and_state_derivatives_match_the_paper(arms, backend, case, reque
         P = np.eye(J.shape[1]) - np.linalg.pinv(J) @ J
         sl = slice(ref.cuts[i], ref.cuts[i + 1])
         gH = gains.M_h[i] @ (q[sl] - gains.q_c[sl])
-        assert ctl.get_null_space_residual_output_port().Eval(context)[i] == pytest.approx(np.linalg.norm(P @ gH), rel=1e-9)
+        residual = ctl.get_null_space_residual_output_port().Eval(context)[i]
+        assert residual == pytest.approx(np.linalg.norm(P @ gH), rel=1e-9)
 
 
 @pytest.mark.parametrize("case", ["capped_blend", "capped_after_cap"])
@@ -296,7 +300,8 @@ def test_literal_test_tells_the_rate_lambda_t_from_the_constant_lambda(backend, 
     """The mutation check of the literal test, without editing the source: where λ_t ≠ λ, the law
     written with the constant λ in a_r, a_o (eqs. 42–43) differs from the controller by far more than
     the literal test's tolerance, while the λ_t = ẇ/w version agrees with it to that tolerance."""
-    ctl, context, _, _, _, _, _, _, _, literal, constant_lam = _controller_and_reference("setup", backend, case, request)
+    ctl, context, _, _, _, _, _, _, _, literal, constant_lam = _controller_and_reference("setup", backend, case,
+                                                                                          request)
     _assert_matches(ctl, context, literal)
     s_r = ctl.robot_parameter_count()
     tau = ctl.get_actuation_output_port().Eval(context)

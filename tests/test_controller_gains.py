@@ -259,7 +259,8 @@ def test_the_singular_posture_defaults_are_one_constant():
     from coop_drake.law import gains
 
     build = ControllerGains.build.__kwdefaults__
-    assert build["singularity_threshold"] == ControllerConfig().singularity_threshold == gains.DEFAULT_SINGULARITY_THRESHOLD
+    assert (build["singularity_threshold"] == ControllerConfig().singularity_threshold
+            == gains.DEFAULT_SINGULARITY_THRESHOLD)
     assert build["singularity_damping"] == ControllerConfig().singularity_damping == gains.DEFAULT_SINGULARITY_DAMPING
 
 

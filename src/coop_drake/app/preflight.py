@@ -519,8 +519,8 @@ def preflight_of_simulation(sim, duration: float | None = None) -> tuple[Preflig
     import time
 
     t0 = time.perf_counter()
-    report = preflight_check(sim.scenario, handle=sim.cooperative_plant, initial=sim.initial_configuration, design=sim.design,
-                             duration=preflight_span(sim.scenario, duration))
+    report = preflight_check(sim.scenario, handle=sim.cooperative_plant, initial=sim.initial_configuration,
+                             design=sim.design, duration=preflight_span(sim.scenario, duration))
     return report, time.perf_counter() - t0
 
 

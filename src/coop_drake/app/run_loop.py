@@ -124,8 +124,9 @@ def run_simulation(
     Every plant step is checked for divergence (:class:`~coop_drake.app.step_checks.StepMonitor`,
     the simulator's monitor): a non-finite plant state, controller state or torque,
     a joint's |τ_j| above its torque bound (by default
-    :data:`~coop_drake.app.step_checks.TORQUE_STOP_FACTOR` × its own effort limit), closed-chain drift above ``max_grasp_drift``, and,
-    with ``max_speed_ratio``, a joint speed above that multiple of its limit. A
+    :data:`~coop_drake.app.step_checks.TORQUE_STOP_FACTOR` × its own effort limit),
+    closed-chain drift above ``max_grasp_drift``, and, with ``max_speed_ratio``, a
+    joint speed above that multiple of its limit. A
     violation, or an error raised inside the diagram (e.g. NaN on a controller
     input, w_t overflow), stops the run at that step with
     ``status = "stopped: <reason> at t = <step time> s"``; the log up to then is

@@ -105,7 +105,8 @@ def scenario_gains(scenario: Scenario, cooperative_plant: CooperativePlant, conf
     # The closed chain at the initial configuration: what the gains' step bound is checked on.
     R_WL = initial.X_WLoad.rotation().matrix()
     inertia = dataclasses.replace(inertia, closed_chain=closed_chain_inertia(
-        arm_plants, initial.q_arms, load_jacobians(ArmSet(chains), cooperative_plant, initial.q), load_mass, load_I_com, R_WL))
+        arm_plants, initial.q_arms, load_jacobians(ArmSet(chains), cooperative_plant, initial.q), load_mass, load_I_com,
+        R_WL))
     gains = make_gains(
         config,
         dofs=list(cooperative_plant.num_joints),
@@ -114,7 +115,8 @@ def scenario_gains(scenario: Scenario, cooperative_plant: CooperativePlant, conf
         nominal_q=nominal,
         derived_joint_damping=None if config.joint_damping else inertia.default_joint_damping(),
         derived_load_damping=None if config.load_damping else inertia.default_load_damping(),
-        integration_step=cooperative_plant.description.time_step,  # the Euler step of create_simulator (robust_adaptation)
+        # the Euler step of create_simulator (robust_adaptation)
+        integration_step=cooperative_plant.description.time_step,
     )
     return ScenarioGains(arm_plants=arm_plants, chains=chains, joint_terms=joint_terms, initial=initial,
                          nominal_q=nominal, controller_grasps=controller_grasps, inertia=inertia, gains=gains,
@@ -149,10 +151,11 @@ class ScenarioController:
 def add_scenario_controller(builder, scenario: Scenario, cooperative_plant: CooperativePlant, config: ControllerConfig,
                             faults: FaultConfig | None = None) -> ScenarioController:
     """Adds the controller of ``config`` (its ``kind``: the adaptive law or a baseline, see
-    :func:`build_simulation`) for the plant ``cooperative_plant`` of ``scenario`` to ``builder``, unconnected: the arm plants, the
-    initial configuration, the gains (:func:`scenario_gains`: derived damping where not given) and the initial
-    estimates exactly as a simulation of the scenario builds them (``coop-drake control``
-    builds the same controller against LCM)."""
+    :func:`build_simulation`) for the plant ``cooperative_plant`` of ``scenario`` to
+    ``builder``, unconnected: the arm plants, the initial configuration, the gains
+    (:func:`scenario_gains`: derived damping where not given) and the initial estimates
+    exactly as a simulation of the scenario builds them (``coop-drake control`` builds
+    the same controller against LCM)."""
     kind = config.check_kind()
     config = law_config_of_kind(config, kind)
     design = scenario_gains(scenario, cooperative_plant, config, faults)
@@ -166,7 +169,8 @@ def add_scenario_controller(builder, scenario: Scenario, cooperative_plant: Coop
     controller_args = (
         arm_plants,
         design.controller_grasps,
-        config.initial_estimate.robot_parameters(true_per_arm, parameter_layouts, arm_names=list(cooperative_plant.arm_names),
+        config.initial_estimate.robot_parameters(true_per_arm, parameter_layouts,
+                                                 arm_names=list(cooperative_plant.arm_names),
                                                  body_names=[c.body_names for c in chains]),
         config.initial_estimate.load_parameters(P_o_true),
         gains,

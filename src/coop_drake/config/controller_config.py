@@ -310,7 +310,8 @@ def gain_table_markdown() -> str:
     ]
     for row in GAIN_NAMES:
         field = f"`{row.gains_field}`" if row.gains_field else "—"
-        lines.append(f"| `{row.yaml_key}` | {field} | {row.symbol} | {row.unit} | {row.yaml_form} | {row.gains_shape} |")
+        lines.append(f"| `{row.yaml_key}` | {field} | {row.symbol} | {row.unit} | {row.yaml_form} "
+                     f"| {row.gains_shape} |")
     return "\n".join(lines)
 
 
@@ -415,7 +416,8 @@ def make_gains(
     if config.internal_force:
         F_Id = np.asarray(config.internal_force, dtype=float)
         if F_Id.shape != (k, 6):
-            raise GainError(f"controller.internal_force: {k} rows of 6 values [f; eta] are required, got shape {F_Id.shape}")
+            raise GainError(f"controller.internal_force: {k} rows of 6 values [f; eta] are required, "
+                            f"got shape {F_Id.shape}")
     else:
         F_Id = np.zeros((k, 6))
     q_c = per_joint("redundancy_center", config.redundancy_center, dofs) if config.redundancy_center else nominal_q

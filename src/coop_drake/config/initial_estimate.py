@@ -57,11 +57,12 @@ class InitialEstimateConfig:
         lo, hi = ARM_ERROR_RANGE
         if not math.isfinite(self.arm_error):
             raise ParameterEstimateError(
-                f"controller.initial_estimate.arm_error must be a finite number in ({lo:g}, {hi:g}), got {self.arm_error}")
+                f"controller.initial_estimate.arm_error must be a finite number in ({lo:g}, {hi:g}), "
+                f"got {self.arm_error}")
         if not lo < self.arm_error < hi:
             raise ParameterEstimateError(
-                f"controller.initial_estimate.arm_error must be in ({lo:g}, {hi:g}), got {self.arm_error:g}: arm body j "
-                f"is scaled by 1 + arm_error·(−1)^j, which would be {1 - abs(self.arm_error):g} for every "
+                f"controller.initial_estimate.arm_error must be in ({lo:g}, {hi:g}), got {self.arm_error:g}: "
+                f"arm body j is scaled by 1 + arm_error·(−1)^j, which would be {1 - abs(self.arm_error):g} for every "
                 f"{'odd' if self.arm_error > 0 else 'even'}-numbered body of every arm (its mass and inertia ≤ 0)"
             )
         for name in ("load_mass_error", "load_inertia_error"):
@@ -69,8 +70,9 @@ class InitialEstimateConfig:
             if not (math.isfinite(value) and value > LOAD_ERROR_LOWER_BOUND):
                 what = "mass" if name == "load_mass_error" else "inertia"
                 raise ParameterEstimateError(
-                    f"controller.initial_estimate.{name} must be > {LOAD_ERROR_LOWER_BOUND:g}, got {value:g}: the load's "
-                    f"{what} is scaled by 1 + {name} = {1 + value:g}, and a rigid body's {what} must stay positive"
+                    f"controller.initial_estimate.{name} must be > {LOAD_ERROR_LOWER_BOUND:g}, got {value:g}: "
+                    f"the load's {what} is scaled by 1 + {name} = {1 + value:g}, and a rigid body's {what} "
+                    "must stay positive"
                 )
 
     def arm_factors(self, bodies: int) -> np.ndarray:

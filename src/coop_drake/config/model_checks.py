@@ -79,7 +79,8 @@ def check_scenario_models(scenario, label: str) -> None:
                 raise ScenarioError(
                     f"{label}: arm {arm.name!r}: grasp_pose.xyz {p.tolist()} is off the load: a grasp point must lie "
                     f"within the load geometry's bounding box enlarged by {GRASP_MARGIN} m, "
-                    f"x in [{lo[0]:.3f}, {hi[0]:.3f}], y in [{lo[1]:.3f}, {hi[1]:.3f}], z in [{lo[2]:.3f}, {hi[2]:.3f}] m (load frame)"
+                    f"x in [{lo[0]:.3f}, {hi[0]:.3f}], y in [{lo[1]:.3f}, {hi[1]:.3f}], "
+                    f"z in [{lo[2]:.3f}, {hi[2]:.3f}] m (load frame)"
                 )
         elif np.linalg.norm(p) > MAX_GRASP_DISTANCE:
             raise ScenarioError(

@@ -319,7 +319,8 @@ class Scenario:
         folders = environment_packages()
         for name, folder in self.packages.items():
             if not name or "/" in name:
-                raise ScenarioError(f"{self._label()}: packages: a package name must be non-empty without '/', got {name!r}")
+                raise ScenarioError(f"{self._label()}: packages: a package name must be non-empty without '/', "
+                                    f"got {name!r}")
             path = Path(folder).expanduser()
             if not path.is_absolute():
                 path = Path(self.base_dir or ".") / path

@@ -71,7 +71,8 @@ def _attach_tool(plant: MultibodyPlant, instance: ModelInstanceIndex, arm: ArmDe
             "remove tool_frame to use the model's own tool"
         )
     frame = plant.GetFrameByName(arm.tool_frame, instance)
-    tool = plant.AddRigidBody(arm.tool_body, instance, SpatialInertia.SolidSphereWithMass(arm.tool_mass, ADDED_TOOL_RADIUS))
+    tool = plant.AddRigidBody(arm.tool_body, instance,
+                              SpatialInertia.SolidSphereWithMass(arm.tool_mass, ADDED_TOOL_RADIUS))
     plant.AddJoint(WeldJoint(arm.sensor_joint, frame, tool.body_frame(), arm.X_FrameTool))
 
 

@@ -110,7 +110,8 @@ def _cmd_check(args) -> int:
     systems = diagram.GetSystems()
     n_in = sum(s.num_input_ports() for s in systems)
     n_out = sum(s.num_output_ports() for s in systems)
-    print(f"scenario {scenario.name}: k={cooperative_plant.k} arms {cooperative_plant.arm_names}, n={cooperative_plant.n} joints {cooperative_plant.num_joints}")
+    print(f"scenario {scenario.name}: k={cooperative_plant.k} arms {cooperative_plant.arm_names}, "
+          f"n={cooperative_plant.n} joints {cooperative_plant.num_joints}")
     print(f"diagram: {len(systems)} systems, {n_in} input ports, {n_out} output ports")
     for i, name in enumerate(cooperative_plant.arm_names):
         print(f"  {name}: q = {[round(float(x), 4) for x in config.q_arms[i]]}")

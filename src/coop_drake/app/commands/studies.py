@@ -13,10 +13,12 @@ def add_parsers(subparsers) -> None:
     """Adds ``experiment``, ``faults`` and ``bench`` to ``subparsers``, each with its handler."""
     from coop_drake.app.experiments import EXPERIMENTS
 
-    p = subparsers.add_parser("experiment", help="reproduce one of the paper's guarantees; write figures and results.json")
+    p = subparsers.add_parser("experiment",
+                              help="reproduce one of the paper's guarantees; write figures and results.json")
     p.add_argument("name", choices=EXPERIMENTS, help="the experiment")
     p.add_argument("--output", default=None, help="output folder (default: out/experiments/NAME)")
-    p.add_argument("--duration", type=float, default=None, help="simulated time of each run in s (default: the experiment's)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="simulated time of each run in s (default: the experiment's)")
     p.add_argument("--scenario", default=None, help="scenario name or YAML path (default: the experiment's)")
     p.set_defaults(func=_cmd_experiment)
 

@@ -232,8 +232,10 @@ def analyse(sim, log) -> dict:
                          "null_space_residual_end": [float(x) for x in end],
                          "H_start": [float(x) for x in Hh[0]], "H_end": [float(x) for x in Hh[-1]],
                          "joint_motion_last_0.25s_rad": drift,
-                         "final_joint_speed_rad_s": [float(np.linalg.norm(qdot[-1, sl])) for sl in sim.cooperative_plant.q_slices]},
-            "holds": bool(np.all(end < NULL_SPACE_FINAL_LIMIT) and np.all(end < NULL_SPACE_RATIO * np.maximum(start, 1e-3))),
+                         "final_joint_speed_rad_s": [float(np.linalg.norm(qdot[-1, sl]))
+                                                     for sl in sim.cooperative_plant.q_slices]},
+            "holds": bool(np.all(end < NULL_SPACE_FINAL_LIMIT)
+                          and np.all(end < NULL_SPACE_RATIO * np.maximum(start, 1e-3))),
             "departure": ("Judged on ‖P_J∇H‖ (end < 1e-3 and < 0.2× the hold's start); V_i is the next claim."),
         })
         rel_change = [(float(Hh[-1, i]) - float(Hh[0, i])) / max(float(Hh[0, i]), 1e-12) for i in range(H.shape[1])]
@@ -280,7 +282,8 @@ def analyse(sim, log) -> dict:
                      "max_orientation_error_deg": float(np.degrees(measured_maximum(log, eo)))},
         "holds": (bool(final_p < FINAL_POSITION_LIMIT and final_o < FINAL_ORIENTATION_LIMIT_DEG)
                   if in_hold.sum() >= 20 else None),
-        "departure": "Measured at the end of the hold (limits 1 mm, 0.1°); not measured if the horizon ends during the motion.",
+        "departure": ("Measured at the end of the hold (limits 1 mm, 0.1°); not measured if the horizon ends "
+                      "during the motion."),
     })
     res["claims"] = claims
     res["_series"] = {"lyapunov": L, "internal_force_bound": B, "H": H, "t_hold": t_hold}
@@ -370,7 +373,8 @@ def _squeeze(sim, plant_context):
 
 def _load_wrench(sim, plant_context):
     """An unmodelled constant wrench on the load at its body origin."""
-    return [(sim.cooperative_plant.load_body, np.zeros(3), np.array(LOAD_DISTURBANCE_TORQUE_NM), np.array(LOAD_DISTURBANCE_FORCE_N))]
+    return [(sim.cooperative_plant.load_body, np.zeros(3), np.array(LOAD_DISTURBANCE_TORQUE_NM),
+             np.array(LOAD_DISTURBANCE_FORCE_N))]
 
 
 DISTURBANCES = {"squeeze": (_squeeze, f"a {SQUEEZE_FORCE_N:g} N squeeze on each arm's last link"),
@@ -406,7 +410,8 @@ def disturbed_theorem_2(scenario, duration: float) -> dict:
                          "final_position_error_mm": float(1e3 * ep[-1])})
     by = {(r["disturbance"], r["K_f"]): r for r in rows}
     holds = all(np.isfinite(r["bound_max_after_N"]) and r["status"] == "completed" for r in rows)
-    squeeze_rejected = by[("squeeze", "K_f > 0")]["force_error_final_N"] < by[("squeeze", "K_f = 0")]["force_error_final_N"]
+    squeeze_rejected = (by[("squeeze", "K_f > 0")]["force_error_final_N"]
+                        < by[("squeeze", "K_f = 0")]["force_error_final_N"])
     return {"id": "theorem_2_disturbed",
             "claim": "under a constant squeeze / load wrench, e_f + K_f∫e_f stays bounded and K_f > 0 reduces the "
                      "squeeze's e_f (Theorem 2, eqs. 45, 60)",
@@ -519,8 +524,8 @@ def _headline(c: dict) -> str:
                 f"the 1 % allowance is {m['allowed_rise_over_max_kinetic']:.3g}× the max kinetic part")
     if i == "theorem_1_eq59":
         return (f"ΔV = {m['delta_V']:.4g} vs −∫ρᵀKρ = {m['minus_dissipation']:.4g}: residual "
-                f"{100 * m['residual_over_dissipation']:.2g} % of the dissipation (ΔV kinetic {m['kinetic_change']:.2e}, "
-                f"parameter {m['parameter_change']:.3g})")
+                f"{100 * m['residual_over_dissipation']:.2g} % of the dissipation "
+                f"(ΔV kinetic {m['kinetic_change']:.2e}, parameter {m['parameter_change']:.3g})")
     if i == "theorem_1_bounded_estimates":
         return f"max P̃ᵀΓP̃ / 2V(0) = {m['max_parameter_term_over_2V0']:.4f}"
     if i == "corollary_1":
@@ -532,8 +537,10 @@ def _headline(c: dict) -> str:
                              f"C = {v['envelope_constant']:.2f}; windows {win}")
         return "; ".join(parts) or "not measured"
     if i == "theorem_2":
-        return (f"after the first wrench (t = {m['first_measured_wrench_t_s']:.3g} s): max {m['max_after_first_wrench_N']:.3g} N "
-                f"(first half {m['max_first_half_after_first_wrench_N']:.3g}, second half {m['max_second_half_N']:.3g}); "
+        return (f"after the first wrench (t = {m['first_measured_wrench_t_s']:.3g} s): "
+                f"max {m['max_after_first_wrench_N']:.3g} N "
+                f"(first half {m['max_first_half_after_first_wrench_N']:.3g}, "
+                f"second half {m['max_second_half_N']:.3g}); "
                 f"‖e_f‖ max {m['force_error_max_after_first_wrench_N']:.3g} N, final {m['force_error_final_N']:.3g} N "
                 f"(t = 0 sample, before any wrench: {m['max_N']:.3g} N)")
     if i == "theorem_2_disturbed":

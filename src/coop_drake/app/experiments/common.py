@@ -97,8 +97,8 @@ def modified_config(config: ControllerConfig, **changes) -> ControllerConfig:
     return out
 
 
-def simulate(scenario, duration: float, *, config: ControllerConfig | None = None, actions=(), log_period: float = DEFAULT_LOG_PERIOD,
-             **run_kwargs) -> tuple[CooperativeSimulation, SimulationLog]:
+def simulate(scenario, duration: float, *, config: ControllerConfig | None = None, actions=(),
+             log_period: float = DEFAULT_LOG_PERIOD, **run_kwargs) -> tuple[CooperativeSimulation, SimulationLog]:
     """Builds and runs one closed loop; returns ``(sim, log)`` (a stopped run keeps its log)."""
     sim = build_simulation(scenario, controller_config=config, log_period=log_period)
     log = run_simulation(sim, duration, actions=actions, **run_kwargs)
@@ -311,7 +311,8 @@ def applied_wrench_action(wrenches):
     return action
 
 
-def load_regressor_norms(sim: CooperativeSimulation, log: SimulationLog, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def load_regressor_norms(sim: CooperativeSimulation, log: SimulationLog,
+                         stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(times, ‖Y_o‖₂) of the load regressor of eq. (18) along the run.
 
     Y_o(R, ω, v_o, a_o) is evaluated at the logged load state with

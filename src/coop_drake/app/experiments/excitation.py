@@ -124,9 +124,12 @@ def run(output, *, duration: float | None = None, scenario: str | None = None) -
     fig, ax = figure(1, 2, figsize=(10, 3.8))
     for r in runs:
         s = r["_series"]
-        ax[0].semilogy(s["t"], positive_or_nan(s["excited"]), label=f"{r['trajectory']}: {r['well_excited_count']} well-excited")
-        ax[0].semilogy(s["t"], positive_or_nan(s["rest"]), "--", label=f"{r['trajectory']}: the other {r['parameter_count'] - r['well_excited_count']}")
-        ax[1].semilogy(r["singular_values_over_max"], ".-", label=f"{r['trajectory']} (rank {r['base_parameter_count']})")
+        ax[0].semilogy(s["t"], positive_or_nan(s["excited"]),
+                       label=f"{r['trajectory']}: {r['well_excited_count']} well-excited")
+        ax[0].semilogy(s["t"], positive_or_nan(s["rest"]), "--",
+                       label=f"{r['trajectory']}: the other {r['parameter_count'] - r['well_excited_count']}")
+        ax[1].semilogy(r["singular_values_over_max"], ".-",
+                       label=f"{r['trajectory']} (rank {r['base_parameter_count']})")
     ax[0].set_title("‖u_kᵀ(P̂ − P)‖ (scaled) of the combinations")
     ax[0].set_xlabel("t (s)")
     ax[1].axhline(WELL_EXCITED, color="k", ls=":")

@@ -91,7 +91,8 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, c
     folder.mkdir(parents=True, exist_ok=True)
     results, series = measure(duration=duration, scenario=scenario, change_time=change_time, mass_change=mass_change,
                               exact_initial_estimates=exact_initial_estimates)
-    results["figures"] = [save_experiment_figure(payload_change_figure(results, series), folder / "payload_change.png").name]
+    results["figures"] = [save_experiment_figure(payload_change_figure(results, series),
+                                                 folder / "payload_change.png").name]
     return write_json(folder / "results.json", results)
 
 
@@ -107,7 +108,8 @@ def measure(*, duration: float | None = None, scenario: str | None = None, chang
     """
     sc = hold_scenario(scenario)
     T = DEFAULT_DURATION if duration is None else float(duration)
-    tc = (DEFAULT_CHANGE_TIME if T >= 2 * DEFAULT_CHANGE_TIME else 0.4 * T) if change_time is None else float(change_time)
+    tc = ((DEFAULT_CHANGE_TIME if T >= 2 * DEFAULT_CHANGE_TIME else 0.4 * T) if change_time is None
+          else float(change_time))
     if not 0 < tc < T:
         raise ExperimentError(f"change_time must lie in (0, duration = {T:g}) s, got {tc}")
     if not mass_change > -1:
@@ -147,11 +149,13 @@ def measure(*, duration: float | None = None, scenario: str | None = None, chang
         "recovery_time_to_1mm_s": rec_abs,
         "final_position_error_mm": float(1e3 * ep[-1]),
         "final_orientation_error_deg": float(np.degrees(eo[-1])),
-        "load_mass_estimate": {"at_change": float(np.interp(tc, P.times, P.values[:, nr])), "final": float(P.values[-1, nr])},
+        "load_mass_estimate": {"at_change": float(np.interp(tc, P.times, P.values[:, nr])),
+                               "final": float(P.values[-1, nr])},
         "total_vertical_wrist_force_N": {"before": float(np.interp(tc - 0.05, t, fz)), "final": float(fz[-1])},
         "weight_N": {"before": float(9.81 * record.get("mass_before", np.nan)),
                      "after": float(9.81 * record.get("mass_after", np.nan))},
-        "V_after_change_largest_relative_increase": float(np.max(np.diff(L["V"][jump]) / L["V"][jump][:-1])) if jump.size > 2 else None,
+        "V_after_change_largest_relative_increase": (float(np.max(np.diff(L["V"][jump]) / L["V"][jump][:-1]))
+                                                     if jump.size > 2 else None),
     }
     measured = log.first_measured_sample()
     series = {"t": t, "position_error": ep, "estimate_t": P.times, "mass_estimate": P.values[:, nr],

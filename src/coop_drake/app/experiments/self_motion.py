@@ -140,7 +140,8 @@ def self_motion_figure(results: dict, series: dict):
         ax[1, 1].semilogy(t, positive_or_nan(series["null_space_residual"][:, i]), color="C0",
                           label=f"‖P_J∇H‖ {arm}", **style)
     longest = max(range(len(arms)), key=lambda i: len(series["joint_labels"][i]))
-    handles = [Line2D([], [], color=f"C{j % 10}", lw=1.5, label=name) for j, name in enumerate(series["joint_labels"][longest])]
+    handles = [Line2D([], [], color=f"C{j % 10}", lw=1.5, label=name)
+               for j, name in enumerate(series["joint_labels"][longest])]
     handles += [Line2D([], [], color="k", ls=arm_style(i), lw=2.2 if i == 0 else 1.0, alpha=0.55 if i == 0 else 1.0,
                        label=f"arm {arm}") for i, arm in enumerate(arms)]
     ax[0, 0].legend(handles=handles, fontsize=6, ncol=2)

@@ -128,7 +128,8 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, l
     fig.suptitle(f"{sc.name}: w_t = e^(λt) vs capped (λ = {lam:g}, h = {h * 1e3:g} ms); red: stop of a diverged run")
     fig_path = save_experiment_figure(fig, folder / "weighting.png")
     table = markdown_table(rows, [("kind", "weighting"), ("status", "status"), ("stop_time_s", "stop (s)"),
-                                  ("w_max_reached", "max w_t"), ("max_effective_load_mass_gain", "max Γ_o⁻¹w_t² (mass)"),
+                                  ("w_max_reached", "max w_t"),
+                                  ("max_effective_load_mass_gain", "max Γ_o⁻¹w_t² (mass)"),
                                   ("max_stiffness_index", "max h‖Γ_o⁻¹‖w²‖Y_o‖²"),
                                   ("schedule_max_time_s", "schedule refuses at (s)"),
                                   ("final_position_error_mm", "final ‖e_p‖ (mm)")])

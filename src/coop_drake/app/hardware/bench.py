@@ -22,8 +22,8 @@ LATENCY_GOAL_P99_US = 300.0
 LOOPBACK_DURATION = 3.0
 
 
-def lcm_loopback_benchmark(scenario: str = DEFAULT_SCENARIO, duration: float = LOOPBACK_DURATION, port: int | None = None,
-                           realtime_priority: int = 0, busy_wait: bool = False) -> dict:
+def lcm_loopback_benchmark(scenario: str = DEFAULT_SCENARIO, duration: float = LOOPBACK_DURATION,
+                           port: int | None = None, realtime_priority: int = 0, busy_wait: bool = False) -> dict:
     """Runs the two processes for ``duration`` s of control time on loopback LCM (a port of
     its own; the control with ``--realtime-priority``) and returns the control's timing
     report, the hardware's summary line (real-time factor, late steps) and whether the p99

@@ -283,7 +283,8 @@ def log_from_stream(folder) -> SimulationLog:
     read-only memory maps, and a run that has not finished gets ``status = "unfinished: …"``."""
     stream = read_log_stream(folder)
     times = stream["times"]
-    signals = {n: Signal(times=times, values=v, unit=u, labels=labels) for n, (v, u, labels) in stream["signals"].items()}
+    signals = {n: Signal(times=times, values=v, unit=u, labels=labels)
+               for n, (v, u, labels) in stream["signals"].items()}
     meta = dict(stream["meta"])
     status = stream["status"]
     meta.update(status=status["status"], end_time=status["end_time"], wall_time=status["wall_time"],
