@@ -13,6 +13,7 @@ the keys through it, its error messages name the keys from it, and docs/scenario
 
 import dataclasses
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -24,9 +25,10 @@ from coop_drake.dynamics.robot_parameters import (
     RobotParameterLayout,
     checked_joint_term_rule,
 )
+from coop_drake.errors import GainError
 from coop_drake.law.adaptation_modifications import AdaptationModifications
 from coop_drake.law.controller_kinds import CONTROLLER_KINDS, DEFAULT_CONTROLLER_KIND, controller_kind
-from coop_drake.law.gains import DEFAULT_SINGULARITY_DAMPING, DEFAULT_SINGULARITY_THRESHOLD, ControllerGains, GainError
+from coop_drake.law.gains import DEFAULT_SINGULARITY_DAMPING, DEFAULT_SINGULARITY_THRESHOLD, ControllerGains
 from coop_drake.law.weighting import WeightingSchedule
 
 __all__ = [
@@ -308,7 +310,8 @@ def gain_table_markdown() -> str:
     ]
     for row in GAIN_NAMES:
         field = f"`{row.gains_field}`" if row.gains_field else "—"
-        lines.append(f"| `{row.yaml_key}` | {field} | {row.symbol} | {row.unit} | {row.yaml_form} | {row.gains_shape} |")
+        lines.append(f"| `{row.yaml_key}` | {field} | {row.symbol} | {row.unit} | {row.yaml_form} "
+                     f"| {row.gains_shape} |")
     return "\n".join(lines)
 
 
@@ -413,7 +416,8 @@ def make_gains(
     if config.internal_force:
         F_Id = np.asarray(config.internal_force, dtype=float)
         if F_Id.shape != (k, 6):
-            raise GainError(f"controller.internal_force: {k} rows of 6 values [f; eta] are required, got shape {F_Id.shape}")
+            raise GainError(f"controller.internal_force: {k} rows of 6 values [f; eta] are required, "
+                            f"got shape {F_Id.shape}")
     else:
         F_Id = np.zeros((k, 6))
     q_c = per_joint("redundancy_center", config.redundancy_center, dofs) if config.redundancy_center else nominal_q
@@ -426,7 +430,7 @@ def make_gains(
         raise GainError(f"controller.load_damping: 6 values are required, got {lo.size}")
     joint_damping = (per_joint("joint_damping", config.joint_damping, dofs) if config.joint_damping
                      else _derived("joint_damping", derived_joint_damping))
-    by_yaml_key = {
+    by_yaml_key: dict[str, Any] = {  # each value of its own type: passed by keyword to build()
         "gamma": config.gamma,
         "mu": config.mu,
         "joint_damping": joint_damping,

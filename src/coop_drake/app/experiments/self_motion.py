@@ -70,12 +70,12 @@ def measure(*, duration: float | None = None, scenario: str | None = None, offse
     joints = [int(j) for j in joints]
     if any(j < 0 or j >= min(len(q) for q in q0) for j in joints):
         raise ExperimentError(f"joints must be indices in [0, {min(len(q) for q in q0)}), got {joints}")
-    q_c = []
+    centres = []
     for q in q0:
         c = np.array(q, float)
         c[joints] += offset
-        q_c.append(c)
-    q_c = np.concatenate(q_c)
+        centres.append(c)
+    q_c = np.concatenate(centres)
     cfg = modified_config(sc.controller, redundancy_center=q_c.tolist(), initial_estimate__arm_error=0.0,
                           initial_estimate__load_mass_error=0.0, initial_estimate__load_inertia_error=0.0)
     sim, log = simulate(sc, T, config=cfg)
@@ -140,7 +140,8 @@ def self_motion_figure(results: dict, series: dict):
         ax[1, 1].semilogy(t, positive_or_nan(series["null_space_residual"][:, i]), color="C0",
                           label=f"‖P_J∇H‖ {arm}", **style)
     longest = max(range(len(arms)), key=lambda i: len(series["joint_labels"][i]))
-    handles = [Line2D([], [], color=f"C{j % 10}", lw=1.5, label=name) for j, name in enumerate(series["joint_labels"][longest])]
+    handles = [Line2D([], [], color=f"C{j % 10}", lw=1.5, label=name)
+               for j, name in enumerate(series["joint_labels"][longest])]
     handles += [Line2D([], [], color="k", ls=arm_style(i), lw=2.2 if i == 0 else 1.0, alpha=0.55 if i == 0 else 1.0,
                        label=f"arm {arm}") for i, arm in enumerate(arms)]
     ax[0, 0].legend(handles=handles, fontsize=6, ncol=2)

@@ -109,9 +109,9 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, l
         ax[0, 0].semilogy(tw, w, label=kind)
         ax[0, 1].semilogy(ty, positive_or_nan(index), label=kind)
         ax[1, 0].semilogy(t, positive_or_nan(ep), label=kind)
-        P = log["parameter_estimates"]
+        estimates = log["parameter_estimates"]
         nr = log.true_robot_parameters.size
-        ax[1, 1].plot(P.times, P.values[:, nr], label=f"{kind}: m̂")
+        ax[1, 1].plot(estimates.times, estimates.values[:, nr], label=f"{kind}: m̂")
         if log.status != "completed":
             for a in ax.flat:
                 a.axvline(log.end_time, color="r", ls=":", lw=0.8)
@@ -128,7 +128,8 @@ def run(output, *, duration: float | None = None, scenario: str | None = None, l
     fig.suptitle(f"{sc.name}: w_t = e^(λt) vs capped (λ = {lam:g}, h = {h * 1e3:g} ms); red: stop of a diverged run")
     fig_path = save_experiment_figure(fig, folder / "weighting.png")
     table = markdown_table(rows, [("kind", "weighting"), ("status", "status"), ("stop_time_s", "stop (s)"),
-                                  ("w_max_reached", "max w_t"), ("max_effective_load_mass_gain", "max Γ_o⁻¹w_t² (mass)"),
+                                  ("w_max_reached", "max w_t"),
+                                  ("max_effective_load_mass_gain", "max Γ_o⁻¹w_t² (mass)"),
                                   ("max_stiffness_index", "max h‖Γ_o⁻¹‖w²‖Y_o‖²"),
                                   ("schedule_max_time_s", "schedule refuses at (s)"),
                                   ("final_position_error_mm", "final ‖e_p‖ (mm)")])
