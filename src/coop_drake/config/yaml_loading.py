@@ -138,7 +138,7 @@ MappingRule = typing.Callable[[dict, str, str], None]
 
 
 def check_keys(data, schema, where: str, source: str, *,
-               mapping_rules: typing.Mapping[type, MappingRule] | None = None) -> None:
+               mapping_rules: typing.Mapping[typing.Any, MappingRule] | None = None) -> None:
     """Walks raw YAML data against a dataclass schema; rejects unknown keys (naming the closest
     field) and wrong types, with ``where`` the key path and ``source`` the file.
 
