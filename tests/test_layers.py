@@ -58,6 +58,16 @@ def test_every_module_belongs_to_a_layer():
         assert _layer(rel) in LAYERS, f"{rel}: not in a layer folder ({sorted(LAYERS)})"
 
 
+#: The longest a module of the package may be (issue 24: one job per module).
+MAX_MODULE_LINES = 600
+
+
+def test_no_module_is_longer_than_the_limit():
+    long = {str(rel): n for rel, path in _modules()
+            if (n := len(path.read_text(encoding="utf-8").splitlines())) > MAX_MODULE_LINES}
+    assert not long, f"modules over {MAX_MODULE_LINES} lines (split them by job): {long}"
+
+
 @pytest.mark.parametrize("rel", [rel for rel, _ in _modules()], ids=str)
 def test_imports_go_down_only(rel):
     path = SRC / rel

@@ -13,13 +13,12 @@ from coop_drake.dynamics.redundancy import (
     pinv_damped_dot,
     pinv_right,
     pinv_right_dot,
-    quadratic_cost,
-    quadratic_cost_gradient,
     reference_joint_velocity,
     reference_joint_velocity_and_rate,
     reference_joint_velocity_dot,
     singularity_robust_pinv_and_dot,
 )
+from coop_drake.dynamics.redundancy_cost import quadratic_cost, quadratic_cost_gradient
 
 RANDOM_SEED = 2  # each test draws from its own stream of it (conftest._own_random_stream)
 rng = np.random.default_rng(RANDOM_SEED)

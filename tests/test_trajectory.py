@@ -15,9 +15,9 @@ from coop_drake.trajectories.load_trajectory import (
     Multisine,
     Periodic,
     PointToPoint,
-    Sequence,
     quintic,
 )
+from coop_drake.trajectories.sequence import Sequence
 
 R0 = rotation_exp([0.2, -0.4, 0.3])
 RG = rotation_exp([-1.0, 0.8, 2.0])

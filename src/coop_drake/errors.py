@@ -39,10 +39,7 @@ argument (as numpy does).
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from coop_drake.app.output.log import SimulationLog
+from typing import Any
 
 __all__ = [
     "CoopDrakeError",
@@ -206,5 +203,6 @@ class OutputError(CoopDrakeError, OSError):
             :class:`~coop_drake.app.output.log.SimulationLog` recorded up to then; else None.
     """
 
-    log: SimulationLog | None = None
+    #: typed Any: the log's class lives in app/, the top layer, and errors.py is the bottom one
+    log: Any = None
 

@@ -59,10 +59,10 @@ from coop_drake.dynamics.arm_chain import ArmSet
 from coop_drake.dynamics.load_regressor import load_regressor
 from coop_drake.dynamics.redundancy import (
     nullspace_projector,
-    quadratic_cost_gradient,
     reference_joint_velocity,
     singularity_robust_pinv_and_dot,
 )
+from coop_drake.dynamics.redundancy_cost import quadratic_cost_gradient
 from coop_drake.errors import PreflightRefused, RunError
 from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
 from coop_drake.geometry.rotation import cross, quaternion_to_rotation_matrix, rotation_log

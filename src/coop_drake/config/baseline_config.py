@@ -6,6 +6,7 @@ import math
 import numpy as np
 
 from coop_drake.errors import GainError
+from coop_drake.numerics.array_types import FloatArray
 
 
 @dataclasses.dataclass
@@ -50,7 +51,7 @@ class BaselineConfig:
                 raise GainError(f"controller.baseline.{key} must be 2 finite values > 0 [translation, rotation], "
                                 f"got {getattr(self, key)!r}")
 
-    def cartesian_gains(self) -> tuple[np.ndarray, np.ndarray]:
+    def cartesian_gains(self) -> tuple[FloatArray, FloatArray]:
         """(K_x, D_x) diagonals (6,) each: [translation ×3, rotation ×3]."""
         K, D = (np.repeat(np.asarray(v, dtype=float), 3) for v in (self.cartesian_stiffness, self.cartesian_damping))
         return K, D

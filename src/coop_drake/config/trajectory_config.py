@@ -8,7 +8,8 @@ import numpy as np
 
 from coop_drake.errors import TrajectoryConfigError
 from coop_drake.geometry.rotation import rotation_exp
-from coop_drake.trajectories.load_trajectory import Hold, LoadTrajectory, Multisine, Periodic, PointToPoint, Sequence
+from coop_drake.trajectories.load_trajectory import Hold, LoadTrajectory, Multisine, Periodic, PointToPoint
+from coop_drake.trajectories.sequence import Sequence
 
 TRAJECTORY_KINDS = ("point_to_point", "periodic", "hold", "multisine")
 

@@ -56,8 +56,6 @@ __all__ = [
     "pinv_damped_dot",
     "manipulability",
     "jacobian_condition",
-    "quadratic_cost",
-    "quadratic_cost_gradient",
     "null_space_term_and_rate",
     "reference_joint_velocity",
     "reference_joint_velocity_dot",
@@ -374,28 +372,6 @@ def jacobian_condition(J: FloatArray, A: FloatArray | None = None) -> FloatArray
     with np.errstate(divide="ignore", invalid="ignore"):
         c = np.sqrt(np.where(lo > 0, hi / np.where(lo > 0, lo, 1.0), np.inf))
     return c
-
-
-def quadratic_cost(q: FloatArray, q_c: FloatArray, M_h: FloatArray) -> FloatArray:
-    """``H(q) = 1/2 (q - q_c)^T M_h (q - q_c)`` of eq. (88) (batched over a leading axis).
-
-    Args:
-        q, q_c: ``(n,)`` or ``(k, n)``.
-        M_h: ``(n, n)`` or ``(k, n, n)`` constant symmetric weight.
-    """
-    e = np.asarray(q, dtype=float) - q_c
-    H: FloatArray = 0.5 * np.einsum("...i,...ij,...j->...", e, M_h, e)  # eq. (88)
-    return H
-
-
-def quadratic_cost_gradient(q: FloatArray, q_c: FloatArray, M_h: FloatArray) -> FloatArray:
-    """``grad H = M_h (q - q_c)`` of eq. (88) for symmetric ``M_h`` (batched).
-
-    Its time derivative is ``M_h qdot``.
-    """
-    e = np.asarray(q, dtype=float) - q_c
-    grad: FloatArray = (M_h @ e[..., None])[..., 0]  # eq. (92): M_h (q - q_c)
-    return grad
 
 
 def _mu_col(mu: ArrayLike) -> FloatArray:

@@ -20,11 +20,27 @@ import numpy as np
 from coop_drake.numerics.array_types import FloatArray
 
 if TYPE_CHECKING:
-    from coop_drake.config.baseline_config import BaselineConfig
     from coop_drake.dynamics.arm_chain import ArmSet
     from coop_drake.law.gains import ControllerGains
 
-__all__ = ["ControllerLaw", "LawEngine", "LawMeasurement", "LawOutput", "LawSetup"]
+__all__ = ["BaselineGains", "ControllerLaw", "LawEngine", "LawMeasurement", "LawOutput", "LawSetup"]
+
+
+class BaselineGains(Protocol):
+    """What the kinds read of a scenario's ``controller.baseline`` section in
+    :meth:`ControllerLaw.from_scenario` (the section is
+    :class:`~coop_drake.config.baseline_config.BaselineConfig`, a layer above: the law
+    names only what it reads, and mypy checks the section against it where it is passed)."""
+
+    @property
+    def joint_frequency(self) -> float: ...
+    @property
+    def ik_gain(self) -> float: ...
+    @property
+    def integral_gain(self) -> float: ...
+    @property
+    def null_stiffness(self) -> float: ...
+    def cartesian_gains(self) -> tuple[FloatArray, FloatArray]: ...
 
 
 class LawMeasurement(Protocol):
@@ -145,7 +161,7 @@ class ControllerLaw:
     setup: LawSetup
 
     @classmethod
-    def from_scenario(cls, baseline: BaselineConfig, *, gains: ControllerGains, mass_matrices: Sequence[FloatArray],
+    def from_scenario(cls, baseline: BaselineGains, *, gains: ControllerGains, mass_matrices: Sequence[FloatArray],
                       initial_posture: FloatArray) -> ControllerLaw:
         """The law with its gains from a scenario.
 

@@ -8,13 +8,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from coop_drake.law import baseline_laws as bl
-from coop_drake.law.controller_kinds.base import LawEngine, LawOutput, LawSetup, Meas
+from coop_drake.law.controller_kinds.base import BaselineGains, LawEngine, LawOutput, LawSetup, Meas
 from coop_drake.law.controller_kinds.nominal_model import NominalModelLaw
 from coop_drake.numerics.array_types import ArrayLike, FloatArray
 from coop_drake.trajectories.load_state_layout import POSITION
 
 if TYPE_CHECKING:
-    from coop_drake.config.baseline_config import BaselineConfig
     from coop_drake.law.gains import ControllerGains
 
 
@@ -45,7 +44,7 @@ class CartesianImpedanceLaw(NominalModelLaw):
         self.null_damping: FloatArray = np.asarray(null_damping, float).reshape(-1)
 
     @classmethod
-    def from_scenario(cls, baseline: BaselineConfig, *, gains: ControllerGains, mass_matrices: Sequence[FloatArray],
+    def from_scenario(cls, baseline: BaselineGains, *, gains: ControllerGains, mass_matrices: Sequence[FloatArray],
                       initial_posture: FloatArray) -> CartesianImpedanceLaw:
         """K_x, D_x from ``baseline.cartesian_stiffness`` / ``cartesian_damping``, K_n =
         ``baseline.null_stiffness`` on every joint, D_n the diagonal of K_r (the law's damping)."""

@@ -8,11 +8,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from coop_drake.law import baseline_laws as bl
-from coop_drake.law.controller_kinds.base import ControllerLaw, LawEngine, LawOutput, LawSetup, Meas
+from coop_drake.law.controller_kinds.base import BaselineGains, ControllerLaw, LawEngine, LawOutput, LawSetup, Meas
 from coop_drake.numerics.array_types import FloatArray
 
 if TYPE_CHECKING:
-    from coop_drake.config.baseline_config import BaselineConfig
     from coop_drake.law.gains import ControllerGains
 
 
@@ -35,7 +34,7 @@ class ComputedTorqueIntegralLaw(ControllerLaw):
         self.integral_gain = float(integral_gain)
 
     @classmethod
-    def from_scenario(cls, baseline: BaselineConfig, *, gains: ControllerGains, mass_matrices: Sequence[FloatArray],
+    def from_scenario(cls, baseline: BaselineGains, *, gains: ControllerGains, mass_matrices: Sequence[FloatArray],
                       initial_posture: FloatArray) -> ComputedTorqueIntegralLaw:
         """K_I = ``baseline.integral_gain``."""
         return cls(integral_gain=baseline.integral_gain)

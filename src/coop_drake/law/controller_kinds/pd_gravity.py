@@ -8,13 +8,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from coop_drake.law import baseline_laws as bl
-from coop_drake.law.controller_kinds.base import LawEngine, LawOutput, LawSetup, Meas
+from coop_drake.law.controller_kinds.base import BaselineGains, LawEngine, LawOutput, LawSetup, Meas
 from coop_drake.law.controller_kinds.nominal_model import NominalModelLaw
 from coop_drake.numerics.array_types import ArrayLike, FloatArray
 from coop_drake.trajectories.load_state_layout import POSITION
 
 if TYPE_CHECKING:
-    from coop_drake.config.baseline_config import BaselineConfig
     from coop_drake.law.gains import ControllerGains
 
 
@@ -44,7 +43,7 @@ class JointPdGravityLaw(NominalModelLaw):
         self.initial_posture: FloatArray = np.asarray(initial_posture, float).reshape(-1)
 
     @classmethod
-    def from_scenario(cls, baseline: BaselineConfig, *, gains: ControllerGains, mass_matrices: Sequence[FloatArray],
+    def from_scenario(cls, baseline: BaselineGains, *, gains: ControllerGains, mass_matrices: Sequence[FloatArray],
                       initial_posture: FloatArray) -> JointPdGravityLaw:
         """K_p = ω² M_jj and K_d = 2ω M_jj per joint (``baseline.joint_frequency`` ω, M_jj the
         diagonal of the arm's mass matrix at its nominal posture), k_ik = ``baseline.ik_gain``."""
