@@ -14,6 +14,7 @@ runs this build.
 
 from __future__ import annotations
 
+import ast
 import importlib
 import inspect
 import pkgutil
@@ -36,19 +37,25 @@ def documented_modules() -> list[str]:
 
 def _is_generated_dataclass_member(message: str) -> bool:
     """True for pdoc's notice about a field of a class made by ``dataclasses.make_dataclass``
-    (no source to read): the class is a dataclass, has the field, and has no source."""
+    (no source to read): the class is a dataclass, has the field, and no class statement in
+    its module declares it (none at all, or only the declaration mypy reads, which leaves
+    the layout's fields to the layout: :mod:`coop_drake.law.reference_law`)."""
     m = _GENERATED_MEMBER.match(message)
     if m is None:
         return False
     module_name, _, class_name = m["cls"].rpartition(".")
-    cls = getattr(importlib.import_module(module_name), class_name, None)
+    module = importlib.import_module(module_name)
+    cls = getattr(module, class_name, None)
     if cls is None or not hasattr(cls, "__dataclass_fields__") or m["member"] not in cls.__dataclass_fields__:
         return False
     try:
-        inspect.getsource(cls)
+        tree = ast.parse(inspect.getsource(module))
     except (OSError, TypeError):
         return True
-    return False
+    declared = {target.id for node in ast.walk(tree) if isinstance(node, ast.ClassDef) and node.name == class_name
+                for item in node.body if isinstance(item, ast.AnnAssign)
+                for target in [item.target] if isinstance(target, ast.Name)}
+    return m["member"] not in declared
 
 
 def build_api_reference(output=DEFAULT_OUTPUT) -> dict:

@@ -148,16 +148,10 @@ Attributes:
         ``ArmSetState``; the compiled law keeps its own kinematic arrays instead).
 """)
 
-if TYPE_CHECKING:
-    class ArmMeasurement(_ArmMeasurementProperties):
-        """As mypy sees the class generated below: its array fields come from
-        :data:`coop_drake.law.layout.MEASUREMENT`, so they are not written out again here (the
-        inherited ``__getattr__`` gives each one the type FloatArray); ``dynamics`` is not an array."""
-
-        dynamics: ArmSetState
-
-        def __init__(self, **fields: FloatArray | ArmSetState) -> None: ...
-else:
+# The class is made at run time from the layout; mypy reads the declaration in the else branch.
+# (`if not TYPE_CHECKING`, not `if TYPE_CHECKING`: pdoc executes the bodies of `if TYPE_CHECKING:`
+# blocks in the module, which would replace the class by its declaration.)
+if not TYPE_CHECKING:
     ArmMeasurement = dataclasses.make_dataclass(
         "ArmMeasurement",
         [("qdot", np.ndarray)] + [(name, np.ndarray) for name in (*ARM_1_LOAD_POSE, *ARM_MEASUREMENT_FIELDS)]
@@ -165,6 +159,15 @@ else:
         bases=(_ArmMeasurementProperties,),
         namespace={"__module__": __name__, "__doc__": _ARM_MEASUREMENT_DOC},
     )
+else:
+    class ArmMeasurement(_ArmMeasurementProperties):
+        """As mypy sees the class made above at run time: its array fields come from
+        :data:`coop_drake.law.layout.MEASUREMENT`, so they are not written out again here (the
+        inherited ``__getattr__`` gives each one the type FloatArray); ``dynamics`` is not an array."""
+
+        dynamics: ArmSetState
+
+        def __init__(self, **fields: FloatArray | ArmSetState) -> None: ...
 
 
 def measure_arms(arm_set: ArmSet, layout: ArmLayout, q_stacked: FloatArray, qdot_stacked: FloatArray,
@@ -244,9 +247,19 @@ Attributes:
     w, rate: the weight w_t and λ_t = ẇ/w.
 """)
 
-if TYPE_CHECKING:
+# The class is made at run time from the layout; mypy reads the declaration in the else branch.
+# (`if not TYPE_CHECKING`, not `if TYPE_CHECKING`: pdoc executes the bodies of `if TYPE_CHECKING:`
+# blocks in the module, which would replace the class by its declaration.)
+if not TYPE_CHECKING:
+    ControlLawOutput = dataclasses.make_dataclass(
+        "ControlLawOutput",
+        [(name, np.ndarray) for name in LAW_OUTPUT.names] + [("w", float), ("rate", float)],
+        bases=(_ControlLawOutputProperties,),
+        namespace={"__module__": __name__, "__doc__": _CONTROL_LAW_OUTPUT_DOC},
+    )
+else:
     class ControlLawOutput(_ControlLawOutputProperties):
-        """As mypy sees the class generated below: its array fields come from
+        """As mypy sees the class made above at run time: its array fields come from
         :data:`coop_drake.law.layout.LAW_OUTPUT`, so they are not written out again here (the
         inherited ``__getattr__`` and ``__setattr__`` type each one FloatArray); w and rate are floats."""
 
@@ -254,13 +267,6 @@ if TYPE_CHECKING:
         rate: float
 
         def __init__(self, **fields: FloatArray | float) -> None: ...
-else:
-    ControlLawOutput = dataclasses.make_dataclass(
-        "ControlLawOutput",
-        [(name, np.ndarray) for name in LAW_OUTPUT.names] + [("w", float), ("rate", float)],
-        bases=(_ControlLawOutputProperties,),
-        namespace={"__module__": __name__, "__doc__": _CONTROL_LAW_OUTPUT_DOC},
-    )
 
 
 def load_reference(meas: ArmMeasurement, desired: FloatArray,

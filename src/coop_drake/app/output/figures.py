@@ -27,10 +27,11 @@ drawing it and the signals it reads);
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Literal, NamedTuple
+from typing import Any, Literal
 
 import numpy as np
 
@@ -398,7 +399,8 @@ def joint_torque_figure(log):
     return fig
 
 
-class StandardFigure(NamedTuple):
+@dataclasses.dataclass(frozen=True)
+class StandardFigure:
     """One figure of a run: the function drawing it and the signals of the log it reads."""
 
     draw: Callable[..., Any]
