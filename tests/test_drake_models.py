@@ -357,3 +357,20 @@ def test_cli_list_flags_scenarios_whose_package_is_missing(no_drake_models, caps
     for name in NEW_SCENARIOS:
         assert lines[name].startswith(f"{name}: NEEDS package 'drake_models', which is not on this machine: ")
     assert "NEEDS" not in lines["two_iiwa_box"] and "INVALID" not in lines["two_iiwa_box"]
+
+
+def test_arms_with_differently_named_tool_bodies(drake_models):
+    """Each arm's own tool body carries the grasp in the controller's model too (the controller
+    took arm 1's name for every arm before): the mixed scenario with the Panda's added tool
+    named otherwise than the iiwa's builds, its controller's chains end at each arm's tool
+    body, and the controller's load pose agrees with the plant's."""
+    from coop_drake import build_simulation, run_simulation
+
+    s = load_scenario("iiwa_panda_mixed")
+    s.arms[1].tool_body, s.arms[1].sensor_joint = "panda_tool", "panda_wrist_ft_sensor"
+    sim = build_simulation(s)
+    chains = sim.controller.arm_set.chains
+    assert [c.body_names[-1] for c in chains] == ["tool", "panda_tool"]
+    log = run_simulation(sim, duration=0.05)
+    assert log.status == "completed", log.status
+    assert np.max(log["load_pose_disagreement"].values[:, 0]) < 1e-6

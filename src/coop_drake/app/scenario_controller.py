@@ -176,7 +176,7 @@ def add_scenario_controller(builder, scenario: Scenario, cooperative_plant: Coop
         gains,
     )
     joint_terms = design.joint_terms
-    controller_kwargs = dict(tool_body=cooperative_plant.description.arms[0].tool_body,
+    controller_kwargs = dict(tool_body=[arm.tool_body for arm in cooperative_plant.description.arms],
                              model_armature=joint_terms["armature"], model_friction=joint_terms["friction"])
     law = controller_kind(kind).from_scenario(config.baseline, gains=gains, mass_matrices=design.inertia.mass_matrices,
                                               initial_posture=np.concatenate(initial.q_arms))

@@ -107,7 +107,9 @@ class AdaptiveCooperativeController(LeafSystem):
             rigid body too.
         gains: validated :class:`ControllerGains` (build it with
             :meth:`ControllerGains.build`, or with :func:`make_gains`).
-        tool_body: the name of the body that carries the grasp in each arm plant.
+        tool_body: the name of the body that carries the grasp in each arm plant: one name for
+            every arm, or one per arm (arms of different models may name their tool bodies
+            differently).
         check_inputs: stop with :class:`InputError` on NaN/Inf inputs.
         engine: the class of the adaptive law's implementation that computes ``measure`` and
             ``evaluate`` (``self.law``), called as ``engine(arm_set, layout, p_tool_load,
@@ -140,7 +142,7 @@ class AdaptiveCooperativeController(LeafSystem):
         initial_load_parameters,
         gains: ControllerGains,
         *,
-        tool_body: str = "tool",
+        tool_body: str | Sequence[str] = "tool",
         check_inputs: bool = True,
         engine: type | None = None,
         model_armature: str = "auto",
@@ -154,7 +156,10 @@ class AdaptiveCooperativeController(LeafSystem):
             raise ValueError(f"{len(arm_plants)} arm plants but {len(grasp_poses)} grasp poses")
         rules = {"armature": checked_joint_term_rule("model_armature", model_armature),
                  "friction": checked_joint_term_rule("model_friction", model_friction)}
-        self.arm_set = ArmSet([arm_chain_of(p, tool_body, **rules) for p in arm_plants])
+        tool_bodies = [tool_body] * len(arm_plants) if isinstance(tool_body, str) else list(tool_body)
+        if len(tool_bodies) != len(arm_plants):
+            raise ValueError(f"{len(arm_plants)} arm plants but {len(tool_bodies)} tool body names")
+        self.arm_set = ArmSet([arm_chain_of(p, body, **rules) for p, body in zip(arm_plants, tool_bodies)])
         dofs = [c.n for c in self.arm_set.chains]
         for i, d in enumerate(dofs):
             if d < 6:
