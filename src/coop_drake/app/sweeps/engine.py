@@ -35,8 +35,8 @@ try:  # the extra coop_drake[sweep]; without it this module still imports (its A
     import pandas as pd
     from distributed import WorkerPlugin
 except ImportError:  # pragma: no cover - exercised where the extra is not installed
-    distributed = pd = None  # type: ignore[assignment]  # the optional extra's modules: None when absent
-    WorkerPlugin = object  # type: ignore[misc,assignment]  # a plain base class in its place
+    distributed = pd = None  # type: ignore[assignment, unused-ignore]  # the optional extra's modules: None when absent (the ignore is unused where the extra is absent: its names are Any then)
+    WorkerPlugin = object  # type: ignore[misc, assignment, unused-ignore]  # a plain base class in its place
 
 from coop_drake.app.output.files import atomic_write, atomic_write_text
 from coop_drake.app.sweeps.runner import close_runners, execute_trial, hard_limit_s, warm_runner

@@ -29,7 +29,7 @@ try:  # the extra coop_drake[sweep]; without it this module still imports (its A
     import optuna
     import optuna.storages.journal  # JournalFileBackend (imported by optuna.storages too)
 except ImportError:  # pragma: no cover - exercised where the extra is not installed
-    distributed = optuna = None  # type: ignore[assignment]  # the optional extra's modules: None when absent
+    distributed = optuna = None  # type: ignore[assignment, unused-ignore]  # the optional extra's modules: None when absent (the ignore is unused where the extra is absent: its names are Any then)
 
 from coop_drake.app.output.files import atomic_write_text
 from coop_drake.app.sweeps.engine import ProgressBar, TrialEngine
