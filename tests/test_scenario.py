@@ -2,6 +2,7 @@
 
 import dataclasses
 import os
+import re
 
 import numpy as np
 import pytest
@@ -349,6 +350,29 @@ def test_packages_mapping_is_relative_to_the_yaml_file(tmp_path, monkeypatch):
     assert s.packages == {"my_robots": "../pkgs/my_robots"}
     assert s.package_folders() == {"my_robots": str(folder.resolve())}
     assert s.arm_model_path(0) == str((folder / "sdf" / "arm.sdf").resolve())
+
+
+def test_a_package_url_stays_inside_its_package(tmp_path, monkeypatch):
+    """``package://NAME/PATH`` names a file of the package: a PATH that climbs out of the
+    package's folder with '..' is refused, naming the URL, where it leads and the package's
+    folder — although the file exists. A symbolic link inside the package (colcon's
+    ``--symlink-install`` makes them) is the package's own and resolves."""
+    from coop_drake.config.model_files import PACKAGE_PATH_ENV, model_path
+
+    monkeypatch.delenv(PACKAGE_PATH_ENV, raising=False)
+    folder = _own_package(tmp_path / "pkgs")
+    outside = tmp_path / "outside"
+    outside.mkdir()
+    (outside / "arm.sdf").write_text(open(model_path("iiwa14.sdf")).read())
+    packages = "packages: {my_robots: pkgs/my_robots}\n"
+    url = "package://my_robots/../../outside/arm.sdf"
+    expected = (r"model file missing: '" + re.escape(url) + r"' does not resolve inside its package: it leads to '"
+                + re.escape(str(outside / "arm.sdf")) + r"', outside the folder .* of package 'my_robots'")
+    with pytest.raises(ScenarioError, match=expected):
+        load_scenario(write(tmp_path, _with_arm_model(url, packages)))
+    (folder / "sdf" / "linked").symlink_to(outside, target_is_directory=True)
+    s = load_scenario(write(tmp_path, _with_arm_model("package://my_robots/sdf/linked/arm.sdf", packages), "t.yaml"))
+    assert s.arm_model_path(0) == str((outside / "arm.sdf").resolve())
 
 
 def test_package_path_environment_variable(tmp_path, monkeypatch):

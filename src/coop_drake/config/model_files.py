@@ -458,6 +458,14 @@ def _resolve_package_url(url: str, packages: typing.Mapping[str, str], referrer:
             f"{prefix}{url!r} does not resolve: package {name!r} is the folder {folder!r}, and it has no file "
             f"{rel!r} (searched {str(path)!r})"
         )
+    # The URL's path may not climb out of the package ('..'); checked on the path as written,
+    # so that a package's own symbolic links (colcon's --symlink-install) still resolve.
+    written = Path(os.path.normpath(path))
+    if not written.is_relative_to(Path(os.path.normpath(folder))):
+        raise FileNotFoundError(
+            f"{prefix}{url!r} does not resolve inside its package: it leads to {str(written)!r}, outside the "
+            f"folder {folder!r} of package {name!r} (a package URL names a file of its package)"
+        )
     return str(path.resolve())
 
 
