@@ -89,6 +89,20 @@ def test_an_optional_section_is_checked_key_by_key(tmp_path, section, key, sugge
     assert key.split(".")[0] in str(e.value) and "s.yaml" in str(e.value)
 
 
+def test_a_scenario_path_that_is_a_folder_is_named_as_one(tmp_path):
+    (tmp_path / "runs").mkdir()
+    with pytest.raises(FileNotFoundError, match=r"scenario path '.*runs' is a folder, not a YAML file"):
+        load_scenario(tmp_path / "runs")
+
+
+def test_a_scenario_file_that_is_not_utf8_is_named_with_the_byte(tmp_path):
+    path = tmp_path / "latin1.yaml"
+    path.write_bytes(GOOD.replace("name: tiny", "name: caf\xe9").encode("latin-1"))
+    expected = r"latin1\.yaml: not UTF-8 text \(byte 0xe9 at offset \d+\): a scenario file is YAML written in UTF-8"
+    with pytest.raises(ScenarioError, match=expected):
+        load_scenario(path)
+
+
 def test_unknown_key_suggests_and_locates(tmp_path):
     with pytest.raises(ScenarioError, match=r"arms\[0\]\.grasp_pose.*did you mean 'rpy_deg'"):
         load_scenario(write(tmp_path, GOOD.replace("rpy_deg: [0, 90, 0]", "rpy_dg: [0, 90, 0]")))

@@ -169,6 +169,8 @@ def scenario_path(name: str | os.PathLike) -> str:
     """
     user = _user_path(name)
     if user is not None:
+        if user.is_dir():
+            raise FileNotFoundError(f"scenario path {os.fspath(name)!r} is a folder, not a YAML file")
         if not user.is_file():
             raise FileNotFoundError(f"scenario file not found: {os.fspath(name)!r}")
         return str(user.resolve())

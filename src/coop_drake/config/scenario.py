@@ -463,14 +463,19 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         folders in the file are relative to it).
 
     Raises:
-        FileNotFoundError: the scenario file does not exist.
-        ScenarioError: unknown or duplicated key, wrong type, invalid value,
+        FileNotFoundError: the scenario file does not exist (or is a folder).
+        ScenarioError: a file that is not UTF-8 text, unknown or duplicated key, wrong type, invalid value,
             empty file or no ``load:`` with a ``model:`` (the message names the
             key and the file).
     """
     path = scenario_path(name_or_path)
-    with open(path, encoding="utf-8") as f:
-        text = f.read()
+    with open(path, "rb") as f:
+        data = f.read()
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset {e.start}): a scenario "
+                            "file is YAML written in UTF-8") from None
     return scenario_from_yaml(text, path, os.path.dirname(path), os.path.splitext(os.path.basename(path))[0])
 
 
