@@ -36,7 +36,7 @@ def check_scenario_models(scenario, label: str) -> None:
     """
     packages = scenario.package_folders()
     for i, arm in enumerate(scenario.arms):
-        path = scenario.arm_model_path(i)
+        path = scenario.arm_model_path(i, packages)
         where = f"{label}: arm {arm.name!r} (model {arm.model!r}, file {path!r})"
         info = _model_info(path, "", packages, where)
         base = arm.base_body or info.first_body
@@ -56,7 +56,7 @@ def check_scenario_models(scenario, label: str) -> None:
             raise ScenarioError(f"{where}: invalid inertia: {info.warnings[0]}")
         _check_tool_frame(arm, info, where)
         _check_nominal_q(arm, info, f"{label}: arm {arm.name!r}")
-    lpath = scenario.load_model_path()
+    lpath = scenario.load_model_path(packages)
     info = _model_info(lpath, scenario.load.body, packages, f"{label}: load (model {scenario.load.model!r})")
     where = f"{label}: load (model {scenario.load.model!r}, body {scenario.load.body!r})"
     if info.error:

@@ -105,7 +105,7 @@ def describe_plant(scenario: Scenario | PlantDescription, validate: bool = True)
     packages = scenario.package_folders()
     arms = tuple(
         ArmDescription(
-            name=arm.name, model=arm.model, model_file=scenario.arm_model_path(i),
+            name=arm.name, model=arm.model, model_file=scenario.arm_model_path(i, packages),
             X_WBase=arm.base_pose.to_rigid_transform(), X_LoadTool=arm.grasp_pose.to_rigid_transform(),
             nominal_q=np.asarray(arm.nominal_q, dtype=float), base_body=arm.base_body, tool_body=arm.tool_body,
             sensor_joint=arm.sensor_joint, tool_frame=arm.tool_frame, X_FrameTool=arm.tool_offset.to_rigid_transform(),
@@ -113,6 +113,6 @@ def describe_plant(scenario: Scenario | PlantDescription, validate: bool = True)
         for i, arm in enumerate(scenario.arms))
     return PlantDescription(
         name=scenario.name, time_step=float(scenario.time_step), gravity=np.asarray(scenario.gravity, dtype=float),
-        arms=arms, load_model=scenario.load.model, load_model_file=scenario.load_model_path(),
+        arms=arms, load_model=scenario.load.model, load_model_file=scenario.load_model_path(packages),
         load_body=scenario.load.body, X_WLoad=scenario.load.initial_pose.to_rigid_transform(),
         package_folders=dict(packages))

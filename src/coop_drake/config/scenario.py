@@ -19,6 +19,7 @@ existing files.
 
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -328,19 +329,27 @@ class Scenario:
             folders[name] = str(path.resolve())
         return folders
 
-    def _model_path(self, reference: str, owner: str, missing: str) -> str:
-        """Resolves a model reference with the scenario's packages; errors start with ``owner`` / ``missing``."""
+    def _model_path(self, reference: str, owner: str, missing: str,
+                    packages: Mapping[str, str] | None) -> str:
+        """Resolves a model reference with the scenario's packages (``packages``: those of
+        :meth:`package_folders`, when the caller has them already); errors start with
+        ``owner`` / ``missing``."""
         with model_errors(f"{self._label()}: {owner}", f"{self._label()}: {missing}"):
-            return model_path(reference, self.base_dir, self.package_folders())
+            return model_path(reference, self.base_dir, self.package_folders() if packages is None else packages)
 
-    def arm_model_path(self, i: int) -> str:
-        """Returns the resolved model file path of arm i (ScenarioError if it does not resolve)."""
+    def arm_model_path(self, i: int, packages: Mapping[str, str] | None = None) -> str:
+        """Returns the resolved model file path of arm i (ScenarioError if it does not resolve).
+
+        ``packages``: :meth:`package_folders`, if the caller has them (resolving several
+        references, so that the package paths are crawled once); found here if None.
+        """
         owner = f"arm {self.arms[i].name!r}"
-        return self._model_path(self.arms[i].model, owner, f"{owner}: model file missing")
+        return self._model_path(self.arms[i].model, owner, f"{owner}: model file missing", packages)
 
-    def load_model_path(self) -> str:
-        """Returns the resolved model file path of the load (ScenarioError if it does not resolve)."""
-        return self._model_path(self.load.model, "load", "load model file missing")
+    def load_model_path(self, packages: Mapping[str, str] | None = None) -> str:
+        """Returns the resolved model file path of the load (ScenarioError if it does not resolve);
+        ``packages`` as for :meth:`arm_model_path`."""
+        return self._model_path(self.load.model, "load", "load model file missing", packages)
 
     def validate(self) -> "Scenario":
         """Checks the scenario; raises ScenarioError naming the problem. Returns self."""
