@@ -48,7 +48,7 @@ from coop_drake.config.pose_schema import (
     rotation_rpy_deg,
 )
 from coop_drake.config.trajectory_config import TrajectoryConfig
-from coop_drake.config.yaml_loading import check_keys, load_yaml_unique_keys
+from coop_drake.config.yaml_loading import check_keys, load_yaml_unique_keys, read_yaml_text
 from coop_drake.errors import GainError, MissingPackageError, ParameterEstimateError, ScenarioError
 from coop_drake.numerics.checks import positive_seconds
 
@@ -478,13 +478,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
             key and the file).
     """
     path = scenario_path(name_or_path)
-    with open(path, "rb") as f:
-        data = f.read()
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise ScenarioError(f"{path}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset {e.start}): a scenario "
-                            "file is YAML written in UTF-8") from None
+    text = read_yaml_text(path, "scenario file")
     return scenario_from_yaml(text, path, os.path.dirname(path), os.path.splitext(os.path.basename(path))[0])
 
 

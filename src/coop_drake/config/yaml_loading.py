@@ -119,18 +119,115 @@ class _UniqueKeyLoader(yaml.SafeLoader):
 _UniqueKeyLoader.add_multi_constructor("!", _UniqueKeyLoader.construct_tagged)
 
 
-def load_yaml_unique_keys(text: str, source: str):
-    """Parses YAML text (PyYAML's safe loader) refusing a key given twice in one mapping.
+#: The largest YAML file the project reads, in bytes: a shipped scenario is 1–4 kB, the
+#: largest shipped sweep spec 2 kB; 4 MiB leaves room for long value lists, not for a flood.
+MAX_YAML_BYTES = 4 * 1024 * 1024
+#: The deepest nesting of mappings and lists: a scenario nests 5 levels (controller.robust.
+#: projection.bounds[i]), a sweep spec 4; beyond 64 PyYAML's composer and the schema walk
+#: would recurse towards Python's limit.
+MAX_YAML_DEPTH = 64
+#: The most nodes the text may stand for once its aliases (``*anchor``) are expanded: a
+#: scenario is some 300 nodes; an alias bomb (each level nine aliases of the last) reaches
+#: 10^9 in 30 lines and would exhaust memory while PyYAML builds it.
+MAX_YAML_NODES = 1_000_000
+
+
+def invalid_yaml(source: str, error: yaml.YAMLError) -> ScenarioError:
+    """PyYAML's error as one line: where (line, column) and what, after ``source``."""
+    mark = getattr(error, "problem_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+    what = " ".join(p for p in (getattr(error, "context", None), getattr(error, "problem", None)) if p)
+    return ScenarioError(f"{source}: not valid YAML{where}: {what or str(error).splitlines()[0]}")
+
+
+def check_yaml_limits(text: str, source: str) -> None:
+    """Refuses YAML text beyond the limits above, before any of it is built.
+
+    Reads the text's event stream (PyYAML's parser keeps its own stack, so a deep text
+    does not recurse): the nesting depth, and the node count with every alias expanded
+    (an anchor's count is known when its node ends, an alias adds it).
 
     Raises:
-        ScenarioError: a duplicate key (both lines named) or invalid YAML, after ``source``.
+        ScenarioError: the text is too large, too deep or expands to too many nodes, after ``source``.
     """
+    if len(text) > MAX_YAML_BYTES:
+        raise ScenarioError(f"{source}: {len(text)} characters, more than the {MAX_YAML_BYTES} a YAML file "
+                            "read by coop_drake may have")
+    counts: list[list] = []  # per open collection: [nodes so far, its anchor]
+    anchored: dict[str, int] = {}
+    total = 0
+    try:
+        for event in yaml.parse(text, Loader=yaml.SafeLoader):
+            if isinstance(event, yaml.CollectionStartEvent):
+                counts.append([1, event.anchor])
+                if len(counts) > MAX_YAML_DEPTH:
+                    line = event.start_mark.line + 1
+                    raise ScenarioError(f"{source}: line {line}: nested more than {MAX_YAML_DEPTH} levels deep "
+                                        "(mappings and lists inside each other)")
+                continue
+            if isinstance(event, yaml.CollectionEndEvent):
+                nodes, anchor = counts.pop()
+            elif isinstance(event, yaml.ScalarEvent):
+                nodes, anchor = 1, event.anchor
+            elif isinstance(event, yaml.AliasEvent):
+                nodes, anchor = anchored.get(event.anchor, 1), None
+            else:
+                continue
+            if anchor is not None:
+                anchored[anchor] = nodes
+            if counts:
+                counts[-1][0] += nodes
+            else:
+                total += nodes
+            if total + sum(c[0] for c in counts) > MAX_YAML_NODES:
+                line = event.start_mark.line + 1
+                raise ScenarioError(f"{source}: line {line}: its aliases (*name) expand to more than "
+                                    f"{MAX_YAML_NODES} values; a file read by coop_drake may not")
+    except yaml.YAMLError as e:
+        raise invalid_yaml(source, e) from None
+
+
+def read_yaml_text(path, what: str = "file") -> str:
+    """The UTF-8 text of a YAML file, refused by name when it is too large or not UTF-8.
+
+    Raises:
+        FileNotFoundError: ``path`` does not exist, or is a folder (said so).
+        ScenarioError: more than :data:`MAX_YAML_BYTES` bytes, or not UTF-8 (the byte and its offset named).
+    """
+    import os
+
+    if os.path.isdir(path):
+        raise FileNotFoundError(f"{what} {str(path)!r} is a folder, not a file")
+    try:
+        size = os.path.getsize(path)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{what} not found: {str(path)!r}") from None
+    if size > MAX_YAML_BYTES:
+        raise ScenarioError(f"{path}: {size} bytes, more than the {MAX_YAML_BYTES} a YAML file read by "
+                            "coop_drake may have")
+    with open(path, "rb") as f:
+        data = f.read(MAX_YAML_BYTES + 1)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{path}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset {e.start}): a {what} "
+                            "is YAML written in UTF-8") from None
+
+
+def load_yaml_unique_keys(text: str, source: str):
+    """Parses YAML text (PyYAML's safe loader) refusing a key given twice in one mapping,
+    and text beyond the size, depth and alias limits (:func:`check_yaml_limits`).
+
+    Raises:
+        ScenarioError: a duplicate key (both lines named), invalid YAML or a limit passed, after ``source``.
+    """
+    check_yaml_limits(text, source)
     try:
         return yaml.load(text, Loader=_UniqueKeyLoader)
     except ScenarioError as e:  # a duplicate key
         raise ScenarioError(f"{source}: {e}") from None
     except yaml.YAMLError as e:
-        raise ScenarioError(f"{source}: not valid YAML: {e}") from None
+        raise invalid_yaml(source, e) from None
 
 
 #: A dataclass's own rule for its mapping in a file: ``rule(data, where, source)`` raises.

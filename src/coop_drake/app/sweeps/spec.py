@@ -43,6 +43,7 @@ from coop_drake.app.sweeps.paths import FieldPath, check_value, parse_path, set_
 from coop_drake.config.model_files import PACKAGE_URL_SCHEME, list_models
 from coop_drake.config.pose_schema import PROJECT_POSE_KEYS, TRANSFORM_POSE_KEYS
 from coop_drake.config.scenario import Scenario, load_scenario, load_yaml_unique_keys, scenario_from_yaml
+from coop_drake.config.yaml_loading import read_yaml_text
 from coop_drake.errors import ScenarioError, SweepError
 
 __all__ = ["Trial", "Axis", "TuneParameter", "TuneSettings", "SweepSpec", "load_spec", "package_version",
@@ -419,7 +420,7 @@ def load_spec(name_or_path) -> SweepSpec:
     path = spec_path(name_or_path)
     source = str(path)
     try:
-        data = load_yaml_unique_keys(path.read_text(encoding="utf-8"), source)
+        data = load_yaml_unique_keys(read_yaml_text(path, "sweep spec"), source)
     except ScenarioError as e:
         raise SweepError(str(e)) from None
     _mapping(data, SPEC_KEYS, source, "a YAML mapping (a sweep spec)")
