@@ -403,6 +403,13 @@ def first_run_compile_overhead(scenario: str = DEFAULT_SCENARIO, duration: float
 BENCHMARK_DURATION = 2.0
 
 
+#: The most repetitions of a timed call: at the controller's ~50 µs an evaluation, 10^5 repeats
+#: take 5 s per timed function (the benchmark times some ten of them).
+MAX_REPEATS = 100_000
+#: The most closed-loop runs of each kind (each a ``--duration`` simulation).
+MAX_LOOP_REPEATS = 100
+
+
 def run_benchmark(duration: float | None = None, repeats: int = 300, arms=ARM_COUNTS, loop_repeats: int = 3,
                   compile_overhead: bool = True, lcm: bool = False) -> dict:
     """All figures of the performance issues in one JSON-serialisable dict (keys: docs/performance.md,
@@ -410,10 +417,17 @@ def run_benchmark(duration: float | None = None, repeats: int = 300, arms=ARM_CO
     kernel cache (about 30 s); with ``lcm``, also a loopback run of ``hardware-sim`` and
     ``control`` (``lcm_loopback``). ``duration``: the closed-loop runs' simulated time (s),
     default :data:`BENCHMARK_DURATION`."""
+    from coop_drake.app.logged_signals import check_log_fits_in_memory
     from coop_drake.app.simulation import build_simulation
 
     duration = BENCHMARK_DURATION if duration is None else duration
+    for name, value, most in (("repeats", repeats, MAX_REPEATS), ("loop_repeats", loop_repeats, MAX_LOOP_REPEATS)):
+        if isinstance(value, bool) or not isinstance(value, int) or not 0 < value <= most:
+            raise ValueError(f"{name} must be an integer from 1 to {most}, got {value!r}")
 
+    # the closed-loop torques are logged at every plant step (_closed_loop_torques): refused here, not minutes in
+    first = _scenario_with_arms(2 if 2 in arms else arms[0])
+    check_log_fits_in_memory(build_simulation(first, log_period=first.time_step), duration)
     sims = {k: build_simulation(_scenario_with_arms(k)) for k in arms}
     base = sims.get(2) or next(iter(sims.values()))
     controller_evaluation(base, repeats)  # warm-up: the first timings of a process run slow

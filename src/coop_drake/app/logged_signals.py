@@ -141,3 +141,46 @@ def estimated_log_bytes(sim, duration: float) -> int:
     """Bytes of a run's streamed log: 8 × (columns + 1) per sample, one sample per log period."""
     samples = int(math.ceil(duration / sim.log_period)) + 2
     return 8 * (logged_columns(sim) + 1) * samples
+
+
+def available_memory_bytes() -> int | None:
+    """The memory the system can give a process without swapping (Linux's ``MemAvailable``),
+    else the free physical pages; None where neither is known."""
+    import os
+
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+#: How many times its samples' bytes a log held in memory may need at its peak: Drake's
+#: ``VectorLog`` doubles its buffer when full (``Reserve(2 × capacity)``, a
+#: ``conservativeResize`` that holds the old buffer and the new one at once).
+IN_MEMORY_LOG_PEAK_FACTOR = 3
+
+
+def check_log_fits_in_memory(sim, duration: float, what: str = "duration") -> None:
+    """Refuses, before the run, a duration whose log, held in memory, would not fit in the
+    memory available (at its peak, :data:`IN_MEMORY_LOG_PEAK_FACTOR` × its samples' bytes).
+
+    Raises:
+        ValueError: ``what`` (e.g. ``--duration``) named with the run's estimated log size and
+            the memory available, and what to do (a shorter run, a longer log period, or a
+            streamed log: ``run_simulation(..., stream=FOLDER)``, as ``coop-drake simulate`` does).
+    """
+    available = available_memory_bytes()
+    needed = IN_MEMORY_LOG_PEAK_FACTOR * estimated_log_bytes(sim, duration)
+    if available is not None and needed > available:
+        raise ValueError(
+            f"{what} {duration:g} s: its log, held in memory, would need about {needed / 2**30:.3g} GiB "
+            f"(one sample every {sim.log_period:g} s), more than the {available / 2**30:.3g} GiB available; run "
+            "a shorter time, log less often, or stream the log to disk (run_simulation(..., stream=FOLDER), "
+            "as coop-drake simulate does)")

@@ -16,6 +16,7 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from coop_drake.app.interrupts import StopSignals, signal_name
+from coop_drake.app.logged_signals import check_log_fits_in_memory
 from coop_drake.app.output.files import describe_os_error
 from coop_drake.app.output.log import Signal, SimulationLog, log_from_stream
 from coop_drake.app.output.log_stream import LogStreamWriter
@@ -174,13 +175,16 @@ def run_simulation(
         handle_signals: False leaves the process's signal handlers alone.
 
     Raises:
-        ValueError: ``duration`` or ``chunk`` is not finite and > 0, ``max_torque`` or
+        ValueError: ``duration`` or ``chunk`` is not finite and > 0, a log kept in memory would not fit
+            in the memory available (:func:`~coop_drake.app.logged_signals.check_log_fits_in_memory`), ``max_torque`` or
             ``max_grasp_drift`` is not > 0, or a bad ``max_speed_ratio`` (each named).
         OutputError: the stream could not be written (the run stops there; the
             error's ``log`` is the log streamed so far).
     """
     duration = sim.scenario.run_duration(duration)
     chunk = positive_seconds("chunk", chunk)
+    if stream is None:  # the log is held in memory: refused before the run if it cannot fit
+        check_log_fits_in_memory(sim, duration)
     simulator = sim.create_simulator() if simulator is None else simulator
     context = simulator.get_mutable_context()
     speed_bound = _speed_bound(sim, max_speed_ratio)

@@ -71,7 +71,7 @@ def _cmd_experiment(args) -> int:
     status, results = _run_in_output_folder(
         "experiment", args,
         lambda: run_experiment(args.name, args.output, duration=args.duration, scenario=args.scenario),
-        (ExperimentError, ScenarioError, FileNotFoundError))
+        (ExperimentError, ScenarioError, FileNotFoundError, ValueError))
     if results is None:
         return status
     table = results.get("table_markdown")
@@ -98,12 +98,21 @@ def _cmd_faults(args) -> int:
 def _cmd_bench(args) -> int:
     import json
 
-    from coop_drake.app.benchmark import run_benchmark
+    from coop_drake.app.benchmark import MAX_LOOP_REPEATS, MAX_REPEATS, run_benchmark
 
-    if bad_seconds("--duration", args.duration) or not (args.repeats > 0 and args.loop_repeats > 0):
-        print("coop-drake bench: --duration must be finite and > 0 s, --repeats and --loop-repeats > 0",
-              file=sys.stderr)
+    bad = bad_seconds("--duration", args.duration)
+    for option, value, most in (("--repeats", args.repeats, MAX_REPEATS),
+                                ("--loop-repeats", args.loop_repeats, MAX_LOOP_REPEATS)):
+        if not bad and not 0 < value <= most:
+            bad = f"{option} must be from 1 to {most}, got {value}"
+    if bad:
+        print(f"coop-drake bench: {bad}", file=sys.stderr)
         return exit_codes.BAD_INPUT
-    print(json.dumps(run_benchmark(duration=args.duration, repeats=args.repeats, loop_repeats=args.loop_repeats,
-                                   compile_overhead=not args.skip_first_run, lcm=args.lcm), indent=1))
+    try:
+        result = run_benchmark(duration=args.duration, repeats=args.repeats, loop_repeats=args.loop_repeats,
+                               compile_overhead=not args.skip_first_run, lcm=args.lcm)
+    except ValueError as e:  # a --duration whose logs would not fit in memory
+        print(f"coop-drake bench: {e}", file=sys.stderr)
+        return exit_codes.BAD_INPUT
+    print(json.dumps(result, indent=1))
     return exit_codes.COMPLETED
