@@ -202,3 +202,16 @@ def test_cli_fault_study(tmp_path):
     assert result  # one entry per run, compared with the fault-free run
     assert (out / "fault_study.png").stat().st_size > 10_000
     assert main(["faults", "--duration", "0", "--output", str(out)]) == 1
+
+
+def test_the_stop_times_are_the_chunks_and_the_actions_in_order_each_once():
+    """run_simulation's stops (issue 25: a set of every chunk boundary, built before the run,
+    took minutes and gigabytes for 1e9 s): lazily merged, in order, without repeats."""
+    import itertools
+
+    from coop_drake.app.run_loop import stop_times
+
+    assert list(stop_times(1.0, 0.25, [0.5, 0.1, 1.0, -1.0, 0.1])) == [0.1, 0.25, 0.5, 0.75, 1.0]
+    assert list(stop_times(0.3, 1.0)) == [0.3]
+    first = list(itertools.islice(stop_times(1e9, 0.001), 3))  # a generator: answers at once
+    assert first == [0.001, 0.002, 0.003]

@@ -106,6 +106,21 @@ class _LogDrain:
         return out
 
 
+def stop_times(duration: float, chunk: float, action_times=()):
+    """The times a run advances to, in order and each once: every ``chunk`` s, ``duration``
+    last, and the action times within ``[0, duration)``. A generator: a long run at a short
+    chunk (10^9 stops) costs no memory before it starts."""
+    import heapq
+
+    steps = max(1, int(math.ceil(duration / chunk - 1e-9)))
+    chunks = (duration if i == steps - 1 else (i + 1) * chunk for i in range(steps))
+    last = None
+    for t in heapq.merge(chunks, sorted(ta for ta in action_times if 0.0 <= ta < duration)):
+        if t != last:
+            yield t
+        last = t
+
+
 def run_simulation(
     sim: CooperativeSimulation,
     duration: float | None = None,
@@ -203,9 +218,7 @@ def run_simulation(
         actions.append((sim.faults.payload_change_time, payload_change_action(sim.faults.payload_mass_factor)))
     events = []
     pending = sorted(((float(ta), fn) for ta, fn in actions), key=lambda x: x[0])
-    steps = max(1, int(math.ceil(duration / chunk - 1e-9)))
-    stops = sorted({duration if i == steps - 1 else (i + 1) * chunk for i in range(steps)}
-                   | {ta for ta, _ in pending if 0.0 <= ta < duration})
+    stops = stop_times(duration, chunk, [ta for ta, _ in pending])
     digits = time_digits(sim.scenario.time_step)
     drain = _LogDrain(sim, context, stream, duration)
     signals = StopSignals() if handle_signals else None
