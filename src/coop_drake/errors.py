@@ -13,8 +13,10 @@
     │   ├── GainError: a controller gain has the wrong size, sign or value
     │   ├── ParameterEstimateError: an initial estimate P̂_r(0), P̂_o(0) is malformed
     │   ├── ExperimentError: an experiment asked for by a bad name or arguments
-    │   └── SweepError: a sweep or tune spec (an axis path, a value, a trial's scenario), or
-    │       a Dask scheduler that cannot be reached
+    │   ├── SweepError: a sweep or tune spec (an axis path, a value, a trial's scenario), or
+    │   │   a Dask scheduler that cannot be reached
+    │   └── LogError: a file or folder read as a run's log is not one (``load_log``, ``plot``;
+    │       names the file and what is wrong)
     ├── RunError (also a RuntimeError): a failure while the closed loop runs
     │   ├── InputError: a system's input port carried NaN/Inf or an invalid value
     │   ├── SingularJacobianError: J_i J_iᵀ (or G Gᵀ) singular and no damping set
@@ -53,6 +55,7 @@ __all__ = [
     "ParameterEstimateError",
     "ExperimentError",
     "SweepError",
+    "LogError",
     "RunError",
     "InputError",
     "SingularJacobianError",
@@ -122,6 +125,12 @@ class ExperimentError(ConfigurationError):
 class SweepError(ConfigurationError):
     """A sweep or tune spec is invalid (names the spec, the axis path and the trials), or
     the Dask scheduler it is to run on cannot be reached; found before any trial runs."""
+
+
+class LogError(ConfigurationError):
+    """A file or folder read as a run's log (:func:`coop_drake.app.output.log.load_log`,
+    ``coop-drake plot``) is not a log this version reads: the message names the path (and
+    the member, signal or field) and what is wrong."""
 
 
 class RunError(CoopDrakeError, RuntimeError):

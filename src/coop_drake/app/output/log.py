@@ -10,12 +10,34 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 
 from coop_drake.app.output.files import atomic_write
-from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME, is_log_stream, read_log_stream, row_blocks, write_npz
+from coop_drake.app.output.log_checks import (
+    NPZ_FORMAT,
+    LogError,
+    check_dimensions,
+    check_format,
+    check_npz_members,
+    check_same_samples,
+    check_signal_arrays,
+    check_times,
+    describe_read_error,
+    meta_value,
+    regular_file,
+)
+from coop_drake.app.output.log_stream import (
+    HEADER_FILE,
+    STREAM_FOLDER_NAME,
+    TIMES_FILE,
+    read_log_stream,
+    row_blocks,
+    write_npz,
+)
 from coop_drake.errors import RunStopped
 
 
@@ -198,6 +220,7 @@ class SimulationLog:
             data[f"{name}/unit"] = np.array(s.unit)
             data[f"{name}/labels"] = np.array(s.labels)
         data.update({f"meta/{k}": v for k, v in self.metadata().items()})
+        data["meta/format"] = np.array(NPZ_FORMAT)
         if hasattr(path, "write"):
             write_npz(path, data)
             return
@@ -240,7 +263,8 @@ class SimulationLog:
 
 def load_log(path) -> SimulationLog:
     """Reads a run's log: a ``log.npz``, a streamed log folder (finished or not, e.g.
-    of a run that was killed), or an output folder holding either.
+    of a run that was killed), or an output folder holding either (``simulate``'s,
+    ``control``'s, a sweep trial's folder).
 
     In an output folder the newer of ``log.npz`` and ``log.stream`` is read (a run
     that is going, or was killed, has only its stream, or a stream newer than an
@@ -248,34 +272,116 @@ def load_log(path) -> SimulationLog:
     (read from disk as used). For a run that has not finished, ``status`` is
     ``"unfinished: …"`` and ``end_time`` is the time of its last sample.
 
+    The log holds the signals its run logged (a ``control`` log fewer than a
+    simulation's); everything read is checked first
+    (:mod:`~coop_drake.app.output.log_checks`).
+
     Raises:
-        FileNotFoundError: no log at ``path``.
+        FileNotFoundError: nothing at ``path``.
+        LogError: ``path`` holds no log, or not one this version reads (an empty,
+            damaged or half-written file, another program's ``.npz``, a newer
+            format, arrays that disagree, times that are not finite): the message
+            names the file and what is wrong.
     """
     p = Path(path)
-    if p.is_dir():
-        if is_log_stream(p):
-            return log_from_stream(p)
-        npz, stream = p / "log.npz", p / STREAM_FOLDER_NAME
-        stream_ok = is_log_stream(stream)
-        if npz.is_file() and not (stream_ok and (stream / "header.json").stat().st_mtime > npz.stat().st_mtime):
-            return log_from_npz(npz)
-        if stream_ok:
-            return log_from_stream(stream)
-        raise FileNotFoundError(f"{p} holds no log (neither log.npz nor a streamed log {STREAM_FOLDER_NAME}/)")
-    if p.is_file():
+    if not p.exists() and not p.is_symlink():
+        raise FileNotFoundError(f"{p}: no such file or folder (no log there)")
+    if not p.is_dir():
         return log_from_npz(p)
-    raise FileNotFoundError(f"no log at {p}")
+    if (p / HEADER_FILE).exists():
+        return log_from_stream(p)
+    npz, stream = p / "log.npz", p / STREAM_FOLDER_NAME
+    if npz.is_dir():
+        raise LogError(f"{npz}: a folder, not a log file (a run's log.npz is a file)")
+    has_npz, has_stream = npz.exists() or npz.is_symlink(), (stream / HEADER_FILE).exists()
+    if has_npz and has_stream:
+        newer_stream = (stream / HEADER_FILE).stat().st_mtime > npz.stat().st_mtime
+        return log_from_stream(stream) if newer_stream else log_from_npz(npz)
+    if has_npz:
+        return log_from_npz(npz)
+    if has_stream:
+        return log_from_stream(stream)
+    raise LogError(_no_log_in(p))
+
+
+def _no_log_in(folder: Path) -> str:
+    """Why ``folder`` holds no log, and where the log would be."""
+    stream = folder / STREAM_FOLDER_NAME
+    if stream.is_dir():
+        return (f"{stream}: a streamed log folder without its {HEADER_FILE} (the run was killed before it began "
+                "logging, or the folder is damaged): no log to read")
+    if (folder / "summary.json").is_file() and (folder / "scenario.yaml").is_file():
+        return (f"{folder}: a sweep trial's folder without a log.npz: the sweep keeps a trial's log only when its "
+                "spec's outputs include log (outputs: [log])")
+    if (folder / "trials").is_dir() and any((folder / n).exists() for n in ("results.csv", "results.parquet")):
+        return (f"{folder}: a sweep's output folder; each trial's log is in {folder / 'trials'}/<key>/log.npz "
+                "(when the spec's outputs include log)")
+    return f"{folder}: holds no log (neither log.npz nor a streamed log {STREAM_FOLDER_NAME}/)"
+
+
+def _npz_member(path: Path, data, key: str) -> np.ndarray:
+    try:
+        return data[key]
+    except ValueError as err:  # an object array (pickled) or a damaged .npy header
+        raise LogError(f"{path}: member {key!r} cannot be read ({err}): not an array coop_drake writes") from None
+    except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as err:
+        raise LogError(f"{path}: member {key!r} is damaged ({type(err).__name__}: {err}): the file is truncated "
+                       "or corrupt") from None
 
 
 def log_from_npz(path) -> SimulationLog:
-    """The log in the ``log.npz`` at ``path`` (:meth:`SimulationLog.save_npz`)."""
-    with np.load(path) as data:
-        keys = set(data.files)
-        meta = {k[len("meta/"):]: data[k] for k in keys if k.startswith("meta/")}
-        names = [k[: -len("/values")] for k in data.files if k.endswith("/values") and not k.startswith("meta/")]
-        signals = {n: Signal(times=data[f"{n}/t"], values=data[f"{n}/values"], unit=str(data[f"{n}/unit"]),
-                             labels=[str(x) for x in data[f"{n}/labels"]]) for n in names}
-    return _log_with_meta(signals, {k: (v.tolist() if v.ndim else v.item()) for k, v in meta.items()})
+    """The log in the ``log.npz`` at ``path`` (:meth:`SimulationLog.save_npz`), checked
+    (:func:`load_log`)."""
+    path = Path(path)
+    size = regular_file(path)
+    if size == 0:
+        raise LogError(f"{path}: the file is empty (0 bytes): not a log (a run killed before it wrote its log "
+                       f"leaves its {STREAM_FOLDER_NAME}/ instead)")
+    try:
+        with open(path, "rb") as f:
+            magic = f.read(6)
+        zip_ok = zipfile.is_zipfile(path)
+    except OSError as err:
+        raise LogError(f"{path}: cannot be read: {describe_read_error(err)}") from None
+    if not zip_ok:
+        if magic.startswith(b"PK"):
+            raise LogError(f"{path}: a truncated or damaged zip archive ({size} bytes; half-written?): not a "
+                           "readable log.npz")
+        if magic == b"\x93NUMPY":
+            raise LogError(f"{path}: a single numpy array (.npy), not a log.npz archive")
+        raise LogError(f"{path}: not a log.npz (not a numpy .npz archive: {size} bytes of another kind of file)")
+    try:
+        data = np.load(path, allow_pickle=False)
+    except (ValueError, zipfile.BadZipFile, zlib.error, EOFError, OSError) as err:
+        raise LogError(f"{path}: a damaged archive ({type(err).__name__}: {err})") from None
+    with data:
+        files = list(data.files)
+        check_npz_members(path, files)
+        if "meta/format" in files:
+            check_format(path, str(_npz_member(path, data, "meta/format")), NPZ_FORMAT)
+        meta = {}
+        for key in files:
+            if key.startswith("meta/") and key != "meta/format":
+                value = _npz_member(path, data, key)
+                meta[key[len("meta/"):]] = value.tolist() if value.ndim else value.item()
+        names = [k[: -len("/values")] for k in files if k.endswith("/values") and not k.startswith("meta/")]
+        if not names:
+            raise LogError(f"{path}: a coop_drake log without any signal (no <signal>/values member)")
+        signals = {}
+        for n in names:
+            missing = [f"{n}/{part}" for part in ("t", "unit", "labels") if f"{n}/{part}" not in files]
+            if missing:
+                raise LogError(f"{path}: signal {n!r} lacks {', '.join(missing)}: a damaged log")
+            times, values = _npz_member(path, data, f"{n}/t"), _npz_member(path, data, f"{n}/values")
+            unit, labels = _npz_member(path, data, f"{n}/unit"), _npz_member(path, data, f"{n}/labels")
+            if unit.ndim or labels.ndim != 1 or unit.dtype.kind != "U" or labels.dtype.kind not in "U":
+                raise LogError(f"{path}: signal {n!r}: its unit or labels are not text")
+            label_texts = [str(x) for x in labels]
+            check_signal_arrays(path, n, times, values, str(unit), label_texts)
+            check_times(path, n, times)
+            signals[n] = Signal(times=times.astype(float, copy=False), values=values.astype(float, copy=False),
+                                unit=str(unit), labels=label_texts)
+    return _checked(path, signals, meta)
 
 
 def log_from_stream(folder) -> SimulationLog:
@@ -283,34 +389,68 @@ def log_from_stream(folder) -> SimulationLog:
     read-only memory maps, and a run that has not finished gets ``status = "unfinished: …"``."""
     stream = read_log_stream(folder)
     times = stream["times"]
+    check_times(Path(folder), TIMES_FILE, times)
     signals = {n: Signal(times=times, values=v, unit=u, labels=labels)
                for n, (v, u, labels) in stream["signals"].items()}
     meta = dict(stream["meta"])
     status = stream["status"]
-    meta.update(status=status["status"], end_time=status["end_time"], wall_time=status["wall_time"],
-                events=status.get("events", []), interrupt_signal=status.get("interrupt_signal"))
+    meta.update(status=status.get("status", "running"), end_time=status.get("end_time", 0.0),
+                wall_time=status.get("wall_time", 0.0), events=status.get("events", []),
+                interrupt_signal=status.get("interrupt_signal"))
     if not status.get("finished", False):
         last = float(times[-1]) if times.size else 0.0
         meta.update(status=f"unfinished: the log ends at t = {last:.4f} s (the run is still going, or was killed)",
                     end_time=last)
-    return _log_with_meta(signals, meta)
+    return _checked(Path(folder) / HEADER_FILE, signals, meta)
 
 
-def _log_with_meta(signals: dict, meta: dict) -> SimulationLog:
-    """A SimulationLog from signals and the metadata of an npz or a stream header."""
-    def optional_array(key):
-        return None if meta.get(key) is None else np.asarray(meta[key], dtype=float)
+def _checked(where: Path, signals: dict, meta: dict) -> SimulationLog:
+    """The log of ``signals`` and ``meta``, its metadata and signals checked against each other."""
+    check_same_samples(where, signals)
+    log = _log_with_meta(where, signals, meta)
+    check_dimensions(where, log)
+    return log
 
+
+def _text_list(x) -> list:
+    if isinstance(x, (str, bytes)) or not isinstance(x, (list, tuple)):
+        raise TypeError("not a list")
+    return [str(a) for a in x]
+
+
+def _int_list(x) -> list:
+    out = []
+    for d in x if isinstance(x, (list, tuple)) else [x]:
+        if isinstance(d, (bool, str)) or not float(d).is_integer():
+            raise ValueError("not an integer")
+        out.append(int(d))
+    return out
+
+
+def _float_array(x) -> np.ndarray:
+    a = np.asarray(x, dtype=float)
+    if a.ndim > 1:
+        raise ValueError("not a vector")
+    return a.reshape(-1)
+
+
+def _log_with_meta(where, signals: dict, meta: dict) -> SimulationLog:
+    """A SimulationLog from signals and the metadata of an npz or a stream header (each field
+    converted, or a LogError naming it)."""
+    def get(key, convert, default):
+        return meta_value(where, meta, key, convert, default)
+
+    optional = lambda key: get(key, _float_array, None)  # noqa: E731
     return SimulationLog(
-        signals=signals, scenario_name=str(meta.get("scenario", "")),
-        true_robot_parameters=np.asarray(meta.get("true_robot_parameters", []), dtype=float),
-        true_load_parameters=np.asarray(meta.get("true_load_parameters", []), dtype=float),
-        arm_names=[str(a) for a in meta.get("arm_names", [])], dofs=[int(d) for d in meta.get("dofs", [])],
-        status=str(meta.get("status", "completed")), end_time=float(meta.get("end_time", 0.0)),
-        wall_time=float(meta.get("wall_time", 0.0)), compile_time=float(meta.get("compile_time", 0.0)),
-        effort_limits=optional_array("effort_limits"),
-        events=[str(e) for e in meta.get("events", [])],
-        joint_names=None if meta.get("joint_names") is None else [str(j) for j in meta["joint_names"]],
-        velocity_limits=optional_array("velocity_limits"), interrupt_signal=meta.get("interrupt_signal"),
-        wrench_measured_at_start=bool(meta.get("wrench_measured_at_start", False)),
+        signals=signals, scenario_name=get("scenario", str, ""),
+        true_robot_parameters=get("true_robot_parameters", _float_array, np.zeros(0)),
+        true_load_parameters=get("true_load_parameters", _float_array, np.zeros(0)),
+        arm_names=get("arm_names", _text_list, []), dofs=get("dofs", _int_list, []),
+        status=get("status", str, "completed"), end_time=get("end_time", float, 0.0),
+        wall_time=get("wall_time", float, 0.0), compile_time=get("compile_time", float, 0.0),
+        effort_limits=optional("effort_limits"),
+        events=get("events", _text_list, []),
+        joint_names=get("joint_names", _text_list, None),
+        velocity_limits=optional("velocity_limits"), interrupt_signal=get("interrupt_signal", str, None),
+        wrench_measured_at_start=get("wrench_measured_at_start", bool, False),
     )

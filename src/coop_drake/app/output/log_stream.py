@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from coop_drake.app.output.files import atomic_write_text
+from coop_drake.app.output.log_checks import LogError, check_format, describe_read_error, read_json, regular_file
 
 #: The ``format`` entry of a stream's ``header.json``.
 STREAM_FORMAT = "coop_drake.log_stream/1"
@@ -210,11 +211,37 @@ def is_log_stream(folder) -> bool:
         return False
 
 
-def _rows_announced(path: Path) -> int:
-    with open(path, "rb") as f:
-        version = np.lib.format.read_magic(f)
-        read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
-        shape = read(f)[0]
+def _stream_file(folder: Path, header_path: Path, entry, what: str) -> Path:
+    """A stream file the header names: a plain ``.npy`` name inside the folder."""
+    if not isinstance(entry, str) or not entry.endswith(".npy") or Path(entry).name != entry or entry.startswith("."):
+        raise LogError(f"{header_path}: {what} names the file {entry!r}, not a .npy file in the stream's folder: "
+                       "the header is damaged")
+    return folder / entry
+
+
+def _stream_rows(path: Path, width: int | None) -> int:
+    """The rows a stream file announces in its header, checked against its layout and its size:
+    every announced row must be there (a killed run leaves unannounced rows, never missing ones)."""
+    size = regular_file(path, "stream file")
+    shape_text = "(rows,)" if width is None else f"(rows, {width})"
+    try:
+        with open(path, "rb") as f:
+            version = np.lib.format.read_magic(f)
+            read = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
+            shape, fortran, dtype = read(f)
+            data_start = f.tell()
+    except OSError as err:
+        raise LogError(f"{path}: cannot be read: {describe_read_error(err)}") from None
+    except ValueError as err:
+        raise LogError(f"{path}: not a .npy file ({err}; {size} bytes): the stream file is damaged") from None
+    expected = (1,) if width is None else (2,)
+    if dtype != np.dtype("<f8") or fortran or len(shape) != expected[0] or (width is not None and shape[1] != width):
+        raise LogError(f"{path}: a {dtype} array of shape {shape}; the stream's header makes it float64 {shape_text}")
+    row_bytes = 8 * (1 if width is None else int(width))
+    present = (size - data_start) // row_bytes if row_bytes else shape[0]
+    if shape[0] > present:
+        raise LogError(f"{path}: its header announces {shape[0]} rows but the file holds {max(present, 0)}: a "
+                       "truncated block (the file was cut short, e.g. copied incompletely or its disk filled up)")
     return int(shape[0])
 
 
@@ -223,6 +250,25 @@ def _open_rows(path: Path, rows: int, width: int | None) -> np.ndarray:
     if rows == 0:
         return np.zeros((0,) if width is None else (0, width))
     return np.load(path, mmap_mode="r")[:rows]
+
+
+def _header_signals(header_path: Path, header: dict) -> dict:
+    """``{name: (file name, width, unit, labels)}`` of a stream's header, checked."""
+    signals = header.get("signals")
+    if not isinstance(signals, dict) or not signals:
+        raise LogError(f"{header_path}: no 'signals' table (name -> file, width, unit, labels): the header is damaged")
+    out = {}
+    for name, s in signals.items():
+        what = f"signal {name!r}"
+        if not isinstance(s, dict) or not {"file", "width", "unit", "labels"} <= set(s):
+            raise LogError(f"{header_path}: {what} lacks one of file, width, unit, labels: the header is damaged")
+        width, labels = s["width"], s["labels"]
+        if isinstance(width, bool) or not isinstance(width, int) or width < 1:
+            raise LogError(f"{header_path}: {what} has width {width!r}, not a positive whole number")
+        if not isinstance(labels, list) or len(labels) != width or not isinstance(s["unit"], str):
+            raise LogError(f"{header_path}: {what}: its unit must be a text and its labels {width} texts")
+        out[name] = (s["file"], width, s["unit"], [str(x) for x in labels])
+    return out
 
 
 def read_log_stream(folder) -> dict:
@@ -236,27 +282,34 @@ def read_log_stream(folder) -> dict:
         ``"running"``.
 
     Raises:
-        FileNotFoundError: ``folder`` holds no streamed log.
-        ValueError: its ``header.json`` has another format.
+        FileNotFoundError: ``folder`` holds no streamed log (no ``header.json``).
+        LogError: it is not one this version reads: its header or status is not
+            JSON or has another (e.g. a newer) format, a file it names is missing,
+            damaged, of another layout or cut short (rows announced but not there).
     """
     folder = Path(folder)
     header_path = folder / HEADER_FILE
-    if not header_path.is_file():
+    if not header_path.exists():
         raise FileNotFoundError(f"{folder} holds no streamed log (no {HEADER_FILE})")
-    header = json.loads(header_path.read_text())
-    if header.get("format") != STREAM_FORMAT:
-        raise ValueError(f"{header_path}: format {header.get('format')!r}, expected {STREAM_FORMAT!r}")
-    try:
-        status = json.loads((folder / STATUS_FILE).read_text())
-    except (OSError, ValueError):  # replaced atomically, so only missing if killed before the first one
+    header = read_json(header_path, "stream's header")
+    check_format(header_path, header.get("format"), STREAM_FORMAT)
+    status_path = folder / STATUS_FILE
+    if status_path.exists():
+        status = read_json(status_path, "stream's status")
+    else:  # replaced atomically, so only missing if killed before the first one
         status = {"status": "running", "end_time": 0.0, "wall_time": 0.0, "events": [], "finished": False}
-    times_path = folder / header.get("times_file", TIMES_FILE)
-    signal_paths = {name: folder / s["file"] for name, s in header["signals"].items()}
-    n = min([_rows_announced(times_path)] + [_rows_announced(p) for p in signal_paths.values()])
+    meta = header.get("meta", {})
+    if not isinstance(meta, dict):
+        raise LogError(f"{header_path}: its 'meta' entry is not an object: the header is damaged")
+    specs = _header_signals(header_path, header)
+    times_path = _stream_file(folder, header_path, header.get("times_file", TIMES_FILE), "times_file")
+    signal_paths = {name: _stream_file(folder, header_path, f, f"signal {name!r}")
+                    for name, (f, _, _, _) in specs.items()}
+    n = min([_stream_rows(times_path, None)] + [_stream_rows(signal_paths[name], specs[name][1]) for name in specs])
     times = np.array(_open_rows(times_path, n, None))
-    signals = {name: (_open_rows(signal_paths[name], n, s["width"]), s["unit"], list(s["labels"]))
-               for name, s in header["signals"].items()}
-    return {"times": times, "signals": signals, "meta": header.get("meta", {}), "status": status}
+    signals = {name: (_open_rows(signal_paths[name], n, width), unit, labels)
+               for name, (_, width, unit, labels) in specs.items()}
+    return {"times": times, "signals": signals, "meta": meta, "status": status}
 
 
 def row_blocks(array, rows: int | None = None):
