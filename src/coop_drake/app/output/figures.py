@@ -172,8 +172,9 @@ def tracking_error_figure(log, lam: float | None = None):
     starts at :func:`log_axis_floor` of its curves.
     """
     e = log["load_pose_error"]
-    s, so = log["velocity_error"], log["load_velocity_error"]
-    fig, ax = figure(3, sharex=True, squeeze=False)
+    s, so = log.signals.get("velocity_error"), log.signals.get("load_velocity_error")
+    velocities = s is not None or so is not None  # a log without them (control's): no velocity panel
+    fig, ax = figure(3 if velocities else 2, sharex=True, squeeze=False)
     ax = ax[:, 0]
     ep = np.linalg.norm(e.values[:, :3], axis=1)
     eo = np.linalg.norm(e.values[:, 3:6], axis=1)
@@ -181,21 +182,29 @@ def tracking_error_figure(log, lam: float | None = None):
     ax[0].set_ylabel("position error (m)")
     ax[1].semilogy(e.times, positive_or_nan(eo), color="C1", label="‖log(R R_dᵀ)‖")
     ax[1].set_ylabel("orientation error (rad)")
-    ns = np.linalg.norm(s.values, axis=1)
-    nv = np.linalg.norm(so.values[:, :3], axis=1)
-    nw = np.linalg.norm(so.values[:, 3:6], axis=1)
-    ax[2].semilogy(s.times, positive_or_nan(ns), label="‖q̇ − v_r‖ (rad/s)")
-    ax[2].semilogy(so.times, positive_or_nan(nv), label="‖v − v_o‖ (m/s)")
-    ax[2].semilogy(so.times, positive_or_nan(nw), label="‖ω − ω_o‖ (rad/s)")
-    if lam and ns.size and np.isfinite(ns).any() and np.nanmax(ns) > 0:  # Corollary 1
-        p = int(np.nanargmax(ns))
-        tp = s.times[p:]
-        ax[2].semilogy(tp, ns[p] * np.exp(-lam * (tp - tp[0])), "k--", lw=1,
-                       label=f"peak · e^(−λ (t − t_peak)), λ = {lam:g} 1/s")
-    ax[2].set_ylabel("velocity errors (rad/s, m/s)")
-    ax[2].set_xlabel("t (s)")
-    for a, curves in zip(ax, ((ep,), (eo,), (ns, nv, nw))):
-        finish_log_axis(a, *curves)
+    curves: list[tuple] = [(ep,), (eo,)]
+    if velocities:
+        drawn = []
+        if s is not None:
+            ns = np.linalg.norm(s.values, axis=1)
+            ax[2].semilogy(s.times, positive_or_nan(ns), label="‖q̇ − v_r‖ (rad/s)")
+            drawn.append(ns)
+        if so is not None:
+            nv = np.linalg.norm(so.values[:, :3], axis=1)
+            nw = np.linalg.norm(so.values[:, 3:6], axis=1)
+            ax[2].semilogy(so.times, positive_or_nan(nv), label="‖v − v_o‖ (m/s)")
+            ax[2].semilogy(so.times, positive_or_nan(nw), label="‖ω − ω_o‖ (rad/s)")
+            drawn += [nv, nw]
+        if s is not None and lam and ns.size and np.isfinite(ns).any() and np.nanmax(ns) > 0:  # Corollary 1
+            p = int(np.nanargmax(ns))
+            tp = s.times[p:]
+            ax[2].semilogy(tp, ns[p] * np.exp(-lam * (tp - tp[0])), "k--", lw=1,
+                           label=f"peak · e^(−λ (t − t_peak)), λ = {lam:g} 1/s")
+        ax[2].set_ylabel("velocity errors (rad/s, m/s)")
+        curves.append(tuple(drawn))
+    ax[-1].set_xlabel("t (s)")
+    for a, series in zip(ax, curves):
+        finish_log_axis(a, *series)
         a.legend(loc="best", fontsize=8)
     fig.suptitle(f"{log.scenario_name}: tracking errors (eqs. 29, 36–37)")
     return fig
@@ -295,7 +304,7 @@ def parameter_error_figure(log):
             for kind, err in errors["load"].items():
                 a.plot(P.times, err, color=f"C{PARAMETER_KINDS.index(kind)}", lw=1.6)
                 kinds_drawn.append(kind)
-            a.set_ylim(bottom=0.0, top=1.1 * max(float(np.nanmax(e)) for e in errors["load"].values()) or 1.0)
+            a.set_ylim(bottom=0.0, top=1.1 * _finite_max(errors["load"].values()) or 1.0)
             a.set_ylabel("load: rel. error (%)")
         a.grid(True, alpha=0.3)
     ax[-1].set_xlabel("t (s)")
@@ -309,6 +318,13 @@ def parameter_error_figure(log):
 
 
 _AXES = ("x", "y", "z")
+
+
+def _finite_max(series) -> float:
+    """The largest finite sample of ``series`` (0 if none: NaN or inf, e.g. a diverging run's
+    last samples, cannot bound an axis)."""
+    finite = [x[np.isfinite(x)] for x in (np.asarray(s, dtype=float) for s in series)]
+    return max((float(x.max()) for x in finite if x.size), default=0.0)
 
 
 def internal_wrench_figure(log):
@@ -405,34 +421,55 @@ class StandardFigure:
 
     draw: Callable[..., Any]
     signals: tuple
+    #: Signals it draws when the log has them (a figure without them is still drawn).
+    optional: tuple = ()
 
 
 #: PNG file name -> the figure of a run written under it (``lam`` is passed to the tracking
 #: figure only): the one list of the figure files of ``coop-drake simulate`` and ``plot``.
 FIGURES = {
-    "tracking_error.png": StandardFigure(tracking_error_figure,
-                                         ("load_pose_error", "velocity_error", "load_velocity_error")),
+    "tracking_error.png": StandardFigure(tracking_error_figure, ("load_pose_error",),
+                                         optional=("velocity_error", "load_velocity_error")),
     "parameter_estimates.png": StandardFigure(parameter_error_figure, ("parameter_estimates",)),
     "internal_forces.png": StandardFigure(internal_wrench_figure, ("internal_force", "internal_force_error")),
     "joint_torques.png": StandardFigure(joint_torque_figure, ("actuation",)),
 }
 #: The signals the figures of :data:`FIGURES` read (in their order).
-PLOTTED_SIGNALS = tuple(dict.fromkeys(name for f in FIGURES.values() for name in f.signals))
+PLOTTED_SIGNALS = tuple(dict.fromkeys(name for f in FIGURES.values() for name in f.signals + f.optional))
+
+
+def missing_figures(log) -> dict:
+    """The figures of :data:`FIGURES` the log cannot draw: ``{file name: the signals it needs and
+    the log lacks}`` (e.g. a ``control`` log has no parameter estimates nor internal forces)."""
+    out = {}
+    for name, entry in FIGURES.items():
+        missing = [s for s in entry.signals if s not in log.signals]
+        if missing:
+            out[name] = missing
+    return out
 
 
 def _draw(entry: StandardFigure, log, lam: float | None):
-    return entry.draw(log, lam) if entry.draw is tracking_error_figure else entry.draw(log)
+    """The figure of ``entry``; NaN or inf in the log (a diverging run's last samples) are gaps in
+    its curves, without numpy's warnings about them."""
+    import warnings
+
+    with warnings.catch_warnings(), np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return entry.draw(log, lam) if entry.draw is tracking_error_figure else entry.draw(log)
 
 
 def standard_figures(log, lam: float | None = None) -> dict:
-    """Every figure of :data:`FIGURES` for ``log`` (empty for a log without samples).
+    """Every figure of :data:`FIGURES` for ``log`` (empty for a log without samples) whose
+    signals the log has (:func:`missing_figures`: the others are left out).
 
     Returns:
         ``{file name: matplotlib Figure}``.
     """
-    if log["load_pose_error"].values.shape[0] == 0:
+    if log.num_samples == 0:
         return {}
-    return {name: _draw(entry, log, lam) for name, entry in FIGURES.items()}
+    skip = missing_figures(log)
+    return {name: _draw(entry, log, lam) for name, entry in FIGURES.items() if name not in skip}
 
 
 def write_plots(log, folder, lam: float | None = None) -> list[Path]:
@@ -440,7 +477,8 @@ def write_plots(log, folder, lam: float | None = None) -> list[Path]:
 
     Plots: tracking errors on log axes (with the e^{−λt} envelope of Corollary 1 when
     ``lam`` is given), the parameter estimates' relative errors, internal forces and
-    moments against the desired ones, joint torques per arm with their effort limits. A
+    moments against the desired ones, joint torques per arm with their effort limits; a
+    figure whose signals the log lacks is not drawn (:func:`missing_figures`). A
     log of more than :data:`MAX_PLOT_SAMPLES` samples is plotted from every k-th sample
     (:meth:`~coop_drake.app.output.log.SimulationLog.decimated`). The figures are drawn one
     at a time, each saved by :func:`save_figure` (atomically; the previous file is intact
@@ -453,8 +491,10 @@ def write_plots(log, folder, lam: float | None = None) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
     log = log.decimated(MAX_PLOT_SAMPLES, PLOTTED_SIGNALS)
     paths: list[Path] = []
-    if log["load_pose_error"].values.shape[0] == 0:
+    if log.num_samples == 0:
         return paths
+    skip = missing_figures(log)
     for name, entry in FIGURES.items():
-        paths.append(save_figure(_draw(entry, log, lam), folder / name))
+        if name not in skip:
+            paths.append(save_figure(_draw(entry, log, lam), folder / name))
     return paths

@@ -54,6 +54,12 @@ def _first_last_rows(signal) -> tuple[np.ndarray, np.ndarray]:
     return np.array(signal.values[0]), np.array(signal.values[-1])
 
 
+#: The signals each part of :func:`summarize` reads (a part whose signals the log lacks is left out, and
+#: the summary's ``absent_signals`` names them).
+SUMMARY_SIGNALS = ("load_pose_error", "internal_force_error", "parameter_estimates", "null_space_residual",
+                   "actuation", "jacobian_condition")
+
+
 def summarize(log: SimulationLog) -> dict:
     """The run's key numbers (SI units; angles also in degrees).
 
@@ -65,13 +71,18 @@ def summarize(log: SimulationLog) -> dict:
     signals are reduced to per-sample figures as they are read, so a long run is
     summarised in bounded memory, with the same numbers as from memory.
 
+    The numbers come from the signals the log has: a log without some of
+    :data:`SUMMARY_SIGNALS` (``coop-drake control``'s logs the loop's signals: arm
+    state, torques, pose error, wrenches) has no entries computed from those, and
+    ``absent_signals`` lists them (the key is there only when one is absent).
+
     Returns:
         A JSON-serialisable dict: tracking errors (final, max, RMS), internal-force
         error, parameter estimates, null-space residual, torques, timing, and the
         peak joint speeds against the velocity limits (:func:`joint_speed_summary`).
     """
-    pose_error = log["load_pose_error"]
-    samples = int(pose_error.values.shape[0])
+    absent = [name for name in SUMMARY_SIGNALS if name not in log.signals]
+    samples = log.num_samples
     out = {
         "scenario": log.scenario_name,
         "status": log.status,
@@ -82,61 +93,42 @@ def summarize(log: SimulationLog) -> dict:
         "samples": samples,
     }
     if samples == 0:
-        return out
+        return {**out, "absent_signals": absent} if absent else out
     first_measured = log.first_measured_sample()
-    out["first_measured_sample_time_s"] = (float(pose_error.times[first_measured]) if first_measured < samples
-                                           else math.nan)
-    ep = _per_row(pose_error, lambda e: _norm3(e[:, :3]))
-    eo = _per_row(pose_error, lambda e: _norm3(e[:, 3:]))
-    force_error = log["internal_force_error"]
-    ef_force = _per_row(force_error, lambda ef: _per_arm_norms(ef, slice(0, 3)))
-    ef_moment = _per_row(force_error, lambda ef: _per_arm_norms(ef, slice(3, 6)))
-    s_r = log.true_robot_parameters.size
-    estimates = log["parameter_estimates"]
-    norm_P_r = _per_row(estimates, lambda P: np.linalg.norm(P[:, :s_r], axis=1))
-    norm_P_o = _per_row(estimates, lambda P: np.linalg.norm(P[:, s_r:], axis=1))
-    P_first, P_last = _first_last_rows(estimates)
-    tau = log["actuation"]
-    max_abs_torque = measured_maximum(log, _per_row(tau, lambda t: np.abs(t).max(axis=1)))
-    max_torque_jump = _max_row_jump(tau, first_measured)
-    cond = log["jacobian_condition"]
-    rel = lambda est, true: float(np.linalg.norm(est - true) / np.linalg.norm(true))  # noqa: E731
-    out.update(
-        {
-            "final_position_error_m": float(ep[-1]),
-            "max_position_error_m": measured_maximum(log, ep),
-            "rms_position_error_m": float(np.sqrt(np.mean(ep**2))),
-            "final_orientation_error_deg": float(np.degrees(eo[-1])),
-            "max_orientation_error_deg": float(np.degrees(measured_maximum(log, eo))),
-            "rms_orientation_error_deg": float(np.degrees(np.sqrt(np.mean(eo**2)))),
-            "max_internal_force_error_N": measured_maximum(log, ef_force.max(axis=1)),
-            "max_internal_moment_error_Nm": measured_maximum(log, ef_moment.max(axis=1)),
-            "final_internal_force_error_N": float(ef_force[-1:].max()),
-            "robot_parameter_estimate_norm": {"initial": float(np.linalg.norm(P_first[:s_r])),
-                                              "final": float(np.linalg.norm(P_last[:s_r])),
-                                              "max": measured_maximum(log, norm_P_r)},
-            "load_parameter_estimate_norm": {"initial": float(np.linalg.norm(P_first[s_r:])),
-                                             "final": float(np.linalg.norm(P_last[s_r:])),
-                                             "max": measured_maximum(log, norm_P_o)},
-            "robot_parameter_relative_error": {"initial": rel(P_first[:s_r], log.true_robot_parameters),
-                                               "final": rel(P_last[:s_r], log.true_robot_parameters)},
-            "load_mass": {"true": float(log.true_load_parameters[0]), "initial_estimate": float(P_first[s_r]),
-                          "final_estimate": float(P_last[s_r])},
-            "final_null_space_residual": [float(x) for x in _first_last_rows(log["null_space_residual"])[1]],
-            "max_abs_torque": max_abs_torque,
-            "max_jacobian_condition": measured_maximum(log, _per_row(cond, lambda c: c.max(axis=1))),
-            "max_load_pose_disagreement_m": measured_maximum(log, _per_row(log["load_pose_disagreement"],
-                                                                            lambda d: d[:, 0]))
-            if "load_pose_disagreement" in log.signals else 0.0,
-            "singularity_fallback_active_fraction": float(np.mean(
-                _per_row(log["singularity_damping"], lambda d: d.max(axis=1)) > 0))
-            if "singularity_damping" in log.signals else 0.0,
-            "max_torque_jump": max_torque_jump,
-            "parameter_estimate_growth": _parameter_growth(estimates.times, estimates.values),
-        }
-    )
+    times = next(iter(log.signals.values())).times
+    out["first_measured_sample_time_s"] = float(times[first_measured]) if first_measured < samples else math.nan
+    if "load_pose_error" in log.signals:
+        out.update(_tracking_numbers(log))
+    if "internal_force_error" in log.signals:
+        force_error = log["internal_force_error"]
+        ef_force = _per_row(force_error, lambda ef: _per_arm_norms(ef, slice(0, 3)))
+        ef_moment = _per_row(force_error, lambda ef: _per_arm_norms(ef, slice(3, 6)))
+        out.update({"max_internal_force_error_N": measured_maximum(log, ef_force.max(axis=1)),
+                    "max_internal_moment_error_Nm": measured_maximum(log, ef_moment.max(axis=1)),
+                    "final_internal_force_error_N": float(ef_force[-1:].max())})
+    if "parameter_estimates" in log.signals:
+        out.update(_estimate_numbers(log))
+    if "null_space_residual" in log.signals:
+        out["final_null_space_residual"] = [float(x) for x in _first_last_rows(log["null_space_residual"])[1]]
+    if "actuation" in log.signals:
+        out["max_abs_torque"] = measured_maximum(log, _per_row(log["actuation"], lambda t: np.abs(t).max(axis=1)))
+    if "jacobian_condition" in log.signals:
+        out["max_jacobian_condition"] = measured_maximum(log, _per_row(log["jacobian_condition"],
+                                                                       lambda c: c.max(axis=1)))
+    out["max_load_pose_disagreement_m"] = measured_maximum(log, _per_row(log["load_pose_disagreement"],
+                                                                         lambda d: d[:, 0])) \
+        if "load_pose_disagreement" in log.signals else 0.0
+    out["singularity_fallback_active_fraction"] = float(np.mean(
+        _per_row(log["singularity_damping"], lambda d: d.max(axis=1)) > 0)) \
+        if "singularity_damping" in log.signals else 0.0
+    if "actuation" in log.signals:
+        out["max_torque_jump"] = _max_row_jump(log["actuation"], first_measured)
+    if "parameter_estimates" in log.signals:
+        estimates = log["parameter_estimates"]
+        out["parameter_estimate_growth"] = _parameter_growth(estimates.times, estimates.values)
     limits = getattr(log, "effort_limits", None)
-    if limits is not None and np.size(limits) == tau.values.shape[1]:
+    tau = log.signals.get("actuation")
+    if tau is not None and limits is not None and np.size(limits) == tau.values.shape[1]:
         # The plant clamps |τ_j| to its effort limit: a sample is saturated when any
         # commanded |τ_j| reaches its limit (to 1e-9 relative).
         threshold = np.asarray(limits, dtype=float) * (1 - 1e-9)
@@ -144,7 +136,52 @@ def summarize(log: SimulationLog) -> dict:
         out["torque_saturation_fraction"] = float(at_limit.any(axis=1).mean())
         out["torque_saturation_fraction_per_joint"] = [float(x) for x in at_limit.mean(axis=0)]
     out.update(joint_speed_summary(log))
+    if absent:
+        out["absent_signals"] = absent
     return out
+
+
+def _tracking_numbers(log: SimulationLog) -> dict:
+    """Final, largest and RMS load position and orientation errors (from ``load_pose_error``)."""
+    pose_error = log["load_pose_error"]
+    ep = _per_row(pose_error, lambda e: _norm3(e[:, :3]))
+    eo = _per_row(pose_error, lambda e: _norm3(e[:, 3:]))
+    return {
+        "final_position_error_m": float(ep[-1]),
+        "max_position_error_m": measured_maximum(log, ep),
+        "rms_position_error_m": float(np.sqrt(np.mean(ep**2))),
+        "final_orientation_error_deg": float(np.degrees(eo[-1])),
+        "max_orientation_error_deg": float(np.degrees(measured_maximum(log, eo))),
+        "rms_orientation_error_deg": float(np.degrees(np.sqrt(np.mean(eo**2)))),
+    }
+
+
+def _relative(estimate: np.ndarray, true: np.ndarray) -> float:
+    scale = float(np.linalg.norm(true))
+    return float(np.linalg.norm(estimate - true)) / scale if scale > 0 else math.nan
+
+
+def _estimate_numbers(log: SimulationLog) -> dict:
+    """The parameter estimates' norms and errors (from ``parameter_estimates``)."""
+    s_r = log.true_robot_parameters.size
+    estimates = log["parameter_estimates"]
+    norm_P_r = _per_row(estimates, lambda P: np.linalg.norm(P[:, :s_r], axis=1))
+    norm_P_o = _per_row(estimates, lambda P: np.linalg.norm(P[:, s_r:], axis=1))
+    P_first, P_last = _first_last_rows(estimates)
+    true_mass = float(log.true_load_parameters[0]) if log.true_load_parameters.size else math.nan
+    return {
+        "robot_parameter_estimate_norm": {"initial": float(np.linalg.norm(P_first[:s_r])),
+                                          "final": float(np.linalg.norm(P_last[:s_r])),
+                                          "max": measured_maximum(log, norm_P_r)},
+        "load_parameter_estimate_norm": {"initial": float(np.linalg.norm(P_first[s_r:])),
+                                         "final": float(np.linalg.norm(P_last[s_r:])),
+                                         "max": measured_maximum(log, norm_P_o)},
+        "robot_parameter_relative_error": {"initial": _relative(P_first[:s_r], log.true_robot_parameters),
+                                           "final": _relative(P_last[:s_r], log.true_robot_parameters)},
+        "load_mass": {"true": true_mass,
+                      "initial_estimate": float(P_first[s_r]) if P_first.size > s_r else math.nan,
+                      "final_estimate": float(P_last[s_r]) if P_last.size > s_r else math.nan},
+    }
 
 
 def _max_row_jump(signal, start: int = 0) -> float:
