@@ -228,13 +228,18 @@ def _signal_number(name: str) -> int:
 
 
 def _cmd_plot(args) -> int:
+    from coop_drake.app.output.figures import missing_figures
+    from coop_drake.app.output.log_checks import LogError
     from coop_drake.app.output.redraw import redraw_plots
 
     try:
         log, paths = redraw_plots(args.run_dir, args.output, csv=args.csv)
-    except FileNotFoundError as e:
+    except (FileNotFoundError, LogError) as e:
         print(f"coop-drake plot: {e}", file=sys.stderr)
         return exit_codes.BAD_INPUT
+    skipped = missing_figures(log) if log.num_samples else {}
+    not_drawn = "".join(f"; not drawn: {name} (the log has no {', '.join(signals)})"
+                        for name, signals in skipped.items())
     print(f"{log.scenario_name}: {log.num_samples} samples to t = {log.last_sample_time:.4f} s ({log.status}); "
-          f"wrote {len(paths)} file(s) in {paths[0].parent if paths else args.output}")
+          f"wrote {len(paths)} file(s) in {paths[0].parent if paths else args.output or args.run_dir}{not_drawn}")
     return exit_codes.COMPLETED

@@ -31,9 +31,16 @@ def redraw_plots(run_dir, output=None, *, csv: bool = False) -> tuple:
         ``(log, written paths)``; λ of the tracking figure's envelope is the
         logged λ_t at t = 0 (:func:`coop_drake.app.output.figures.initial_weight_rate`).
 
+    A figure whose signals the log lacks (a ``control`` log has no parameter estimates nor
+    internal forces) is not drawn: :func:`coop_drake.app.output.figures.missing_figures`
+    names them.
+
     Raises:
-        FileNotFoundError: no log at ``run_dir``.
-        OutputError: the output folder cannot be used or a file not be written.
+        FileNotFoundError: nothing at ``run_dir``.
+        LogError: ``run_dir`` holds no log or not one this version reads
+            (:func:`~coop_drake.app.output.log.load_log`).
+        OutputError: the output folder cannot be used, a file not be written, or a
+            file it would write is the log read (nothing is written then).
     """
     from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME
 
@@ -41,10 +48,24 @@ def redraw_plots(run_dir, output=None, *, csv: bool = False) -> tuple:
     log = load_log(source)
     if output is None:
         output = source if source.is_dir() and source.name != STREAM_FOLDER_NAME else source.parent
-    with prepare_output_folder(output, files=tuple(FIGURES) + (("log.csv",) if csv else ()), lock=False):
+    files = tuple(FIGURES) + (("log.csv",) if csv else ())
+    _refuse_overwriting(source, Path(output), files)
+    with prepare_output_folder(output, files=files, lock=False):
         paths = write_plots(log, output, lam=initial_weight_rate(log))
         if csv:
             from coop_drake.app.output.log_table import write_csv
 
             paths.append(write_csv(log, Path(output) / "log.csv"))
     return log, paths
+
+
+def _refuse_overwriting(source: Path, output: Path, files: tuple) -> None:
+    """Refuses an output that would replace the log read (e.g. ``--output`` the log file
+    itself, or a log file named like a figure)."""
+    from coop_drake.errors import OutputError
+
+    log_file = source.resolve()
+    for name in files:
+        target = (output / name).resolve()
+        if target == log_file:
+            raise OutputError(f"{output / name} would replace the log {source} being read; choose another --output")
