@@ -13,9 +13,13 @@ written by the control module's own writer (``_write_outputs``, on the controlle
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import shutil
+import subprocess
+import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -162,6 +166,20 @@ def _truncate(name: str, drop: int):
     return edit
 
 
+def _npz_with_lying_member(path: Path) -> None:
+    """The simulate log.npz with actuation/values' header announcing 10⁶ rows it does not hold."""
+    with zipfile.ZipFile(SOURCES["sim"] / "log.npz") as src, zipfile.ZipFile(path, "w") as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            if info.filename == "actuation/values.npy":
+                values = np.load(io.BytesIO(data))
+                member = io.BytesIO()
+                np.lib.format.write_array_header_1_0(member, {"descr": "<f8", "fortran_order": False,
+                                                              "shape": (10**6, values.shape[1])})
+                data = member.getvalue() + values.tobytes()
+            dst.writestr(info.filename, data)
+
+
 def _fifo(path: Path) -> None:
     os.mkfifo(path)
 
@@ -245,6 +263,9 @@ CASES = [
     Case("npz-with-pickled-member", (PLOT, "{dir}/log.npz"), BAD,
          r"\S*log\.npz: member 'meta/events' cannot be read \(Object arrays",
          files={"log.npz": npz_edited(_set("meta/events", np.array([{"a": 1}], dtype=object)))}),
+    Case("member-declares-more-rows", (PLOT, "{dir}/log.npz"), BAD,
+         r"\S*log\.npz: member 'actuation/values' cannot be read \(EOF",
+         files={"log.npz": _npz_with_lying_member}),
     Case("a-fifo", (PLOT, "{dir}/log.npz"), BAD, r"\S*log\.npz: not a regular file \(a FIFO", files={"log.npz": _fifo},
          seconds=5),
     Case("a-device", (PLOT, "/dev/zero"), BAD, r"/dev/zero: not a regular file", seconds=5),
@@ -424,3 +445,34 @@ def test_values_that_are_not_finite_are_plotted(tmp_path):
     outcome = replay(Case("non-finite-values", (PLOT, "{dir}/log.npz"), OK, r"wrote 4 file", subprocess=True),
                      tmp_path)
     assert "Warning" not in outcome.stderr, outcome.stderr
+
+
+def _without_root_file_access() -> None:
+    """In a child of root: drops CAP_DAC_OVERRIDE and CAP_DAC_READ_SEARCH from the capability
+    bounding set, so the program it runs obeys file permissions as any user does."""
+    import ctypes
+
+    libc = ctypes.CDLL(None, use_errno=True)
+    for cap in (1, 2):
+        if libc.prctl(24, cap, 0, 0, 0) != 0:  # PR_CAPBSET_DROP
+            raise OSError(ctypes.get_errno(), "prctl(PR_CAPBSET_DROP)")
+
+
+def test_a_log_that_cannot_be_read_is_named_with_permission_denied(tmp_path):
+    """A log.npz its reader may not read: exit 1 naming the file, 'permission denied'. The
+    command runs in a child process; as root (who reads anything) without root's file access."""
+    import coop_drake
+
+    shutil.copyfile(SOURCES["sim"] / "log.npz", tmp_path / "log.npz")
+    (tmp_path / "log.npz").chmod(0o000)
+    env = {**os.environ, "PYTHONPATH": str(Path(coop_drake.__file__).resolve().parents[1])}
+    try:
+        proc = subprocess.run([sys.executable, "-m", "coop_drake.app.cli", "plot", str(tmp_path / "log.npz")],
+                              capture_output=True, text=True, env=env, cwd=tmp_path, timeout=60,
+                              preexec_fn=_without_root_file_access if os.geteuid() == 0 else None)
+    finally:
+        (tmp_path / "log.npz").chmod(0o644)
+    assert proc.returncode == exit_codes.BAD_INPUT, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == (
+        f"coop-drake plot: {tmp_path / 'log.npz'}: cannot be read: permission denied"), proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import zipfile
 import zlib
 from pathlib import Path
@@ -327,6 +328,9 @@ def _npz_member(path: Path, data, key: str) -> np.ndarray:
     except (zipfile.BadZipFile, zlib.error, EOFError, OSError) as err:
         raise LogError(f"{path}: member {key!r} is damaged ({type(err).__name__}: {err}): the file is truncated "
                        "or corrupt") from None
+    except MemoryError:
+        raise LogError(f"{path}: member {key!r} declares more values than this machine's memory holds: a damaged "
+                       "or forged archive") from None
 
 
 def log_from_npz(path) -> SimulationLog:
@@ -350,6 +354,7 @@ def log_from_npz(path) -> SimulationLog:
         if magic == b"\x93NUMPY":
             raise LogError(f"{path}: a single numpy array (.npy), not a log.npz archive")
         raise LogError(f"{path}: not a log.npz (not a numpy .npz archive: {size} bytes of another kind of file)")
+    _check_unpacked_size(path)
     try:
         data = np.load(path, allow_pickle=False)
     except (ValueError, zipfile.BadZipFile, zlib.error, EOFError, OSError) as err:
@@ -382,6 +387,20 @@ def log_from_npz(path) -> SimulationLog:
             signals[n] = Signal(times=times.astype(float, copy=False), values=values.astype(float, copy=False),
                                 unit=str(unit), labels=label_texts)
     return _checked(path, signals, meta)
+
+
+def _check_unpacked_size(path: Path) -> None:
+    """Refuses an archive whose members unpack to more than the memory available (a log.npz is
+    read into memory whole; a zip bomb would exhaust it)."""
+    try:
+        with zipfile.ZipFile(path) as zf:
+            unpacked = sum(info.file_size for info in zf.infolist())
+        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, zipfile.BadZipFile):
+        return  # no size to compare (np.load then reports what is wrong with the archive)
+    if unpacked > available:
+        raise LogError(f"{path}: its arrays unpack to {unpacked / 1e9:.1f} GB, more than the {available / 1e9:.1f} "
+                       "GB of memory available: not read (a log that large is read from its log.stream/)")
 
 
 def log_from_stream(folder) -> SimulationLog:
