@@ -51,7 +51,7 @@ def _stream(folder: Path, log, names=None, blocks: int = 2, finished: bool = Fal
     writer = LogStreamWriter(folder, columns, meta)
     data = np.hstack([log[name].values for name in names])
     times = log[names[0]].times
-    for chunk in np.array_split(np.arange(times.size), blocks):
+    for chunk in np.array_split(np.arange(times.size), blocks) if blocks else []:
         writer.append(times[chunk], data[chunk])
         writer.write_status("running", float(times[chunk[-1]]), 0.1, [])
     if finished:
@@ -218,6 +218,10 @@ CASES = [
     Case("stream-killed-mid-block", (PLOT, "{dir}/s", "--output", "{dir}/figs"), OK, r"\d+ samples.*unfinished",
          files={"s": stream_edited(lambda f: open(f / "actuation.npy", "ab").write(b"\0" * 13))},
          after=_figures_written("figs")),
+    Case("stream-killed-before-its-first-block", (PLOT, "{dir}/run"), OK,
+         r"\S*run: the log of 'two_iiwa_box' holds no sample yet \(unfinished.*\): no figure drawn",
+         files={"run/log.stream": lambda p: _stream(p, load_log(SOURCES["sim"]), blocks=0)},
+         after=_no_figures("run")),
     Case("control-log", (PLOT, "{dir}/control", "--output", "{dir}/figs"), OK,
          r"wrote 2 file.*not drawn: parameter_estimates\.png \(the log has no parameter_estimates\); not drawn: "
          r"internal_forces\.png \(the log has no internal_force, internal_force_error\)",

@@ -237,7 +237,11 @@ def _cmd_plot(args) -> int:
     except (FileNotFoundError, LogError) as e:
         print(f"coop-drake plot: {e}", file=sys.stderr)
         return exit_codes.BAD_INPUT
-    skipped = missing_figures(log) if log.num_samples else {}
+    if not log.num_samples:
+        print(f"coop-drake plot: {args.run_dir}: the log of {log.scenario_name!r} holds no sample yet ({log.status}): "
+              "no figure drawn", file=sys.stderr)
+        return exit_codes.COMPLETED
+    skipped = missing_figures(log)
     not_drawn = "".join(f"; not drawn: {name} (the log has no {', '.join(signals)})"
                         for name, signals in skipped.items())
     print(f"{log.scenario_name}: {log.num_samples} samples to t = {log.last_sample_time:.4f} s ({log.status}); "
