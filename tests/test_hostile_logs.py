@@ -480,3 +480,41 @@ def test_a_log_that_cannot_be_read_is_named_with_permission_denied(tmp_path):
     assert proc.stderr.strip().splitlines()[-1] == (
         f"coop-drake plot: {tmp_path / 'log.npz'}: cannot be read: permission denied"), proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+@pytest.mark.slow
+def test_plot_reads_the_log_of_a_real_control_run(tmp_path):
+    """``coop-drake hardware-sim`` and ``coop-drake control --duration 0.5 --output`` on loopback
+    LCM, real processes; ``plot`` draws the 2 figures of its signals, names the 2 it cannot,
+    and summarize reads the log (the two fixed the KeyError: 'velocity_error')."""
+    import signal
+
+    import coop_drake
+
+    env = {**os.environ, "PYTHONPATH": str(Path(coop_drake.__file__).resolve().parents[1])}
+    url, prefix = f"udpm://239.255.76.67:{9100 + os.getpid() % 400}?ttl=0", f"HL{os.getpid()}_"
+    cli = [sys.executable, "-m", "coop_drake.app.cli"]
+    hw = subprocess.Popen([*cli, "hardware-sim", "two_iiwa_box", "--lcm-url", url, "--channel-prefix", prefix], env=env,
+                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        control = subprocess.run([*cli, "control", "two_iiwa_box", "--lcm-url", url, "--channel-prefix", prefix,
+                                  "--duration", "0.5", "--status-timeout", "5", "--output", str(tmp_path / "control")],
+                                 env=env, capture_output=True, text=True, timeout=240)
+    finally:
+        os.killpg(hw.pid, signal.SIGINT)
+        try:
+            hw.wait(60)
+        except subprocess.TimeoutExpired:
+            os.killpg(hw.pid, signal.SIGKILL)
+            hw.wait(10)
+    assert control.returncode == exit_codes.COMPLETED, control.stdout[-2000:] + control.stderr[-2000:]
+    outcome = replay(Case("real-control-log", (PLOT, "{dir}/control", "--output", "{dir}/figs"), OK,
+                          r"\(completed\); wrote 2 file.*not drawn: parameter_estimates\.png",
+                          unchanged=("control/log.npz",), after=_figures_written("figs", CONTROL_DRAWN)), tmp_path)
+    assert "Warning" not in outcome.stderr
+    log = load_log(tmp_path / "control")
+    assert set(log.signals) == set(CONTROL_SIGNALS) and log.end_time == pytest.approx(0.5, abs=0.01)
+    summary = summarize(log)
+    assert summary["absent_signals"] == ["internal_force_error", "parameter_estimates", "null_space_residual",
+                                         "jacobian_condition"]
+    assert summary["max_position_error_m"] < 0.01 and summary["max_abs_torque"] > 0
