@@ -180,6 +180,15 @@ def _npz_with_lying_member(path: Path) -> None:
             dst.writestr(info.filename, data)
 
 
+def _csv_has_signals(path: Path, names) -> None:
+    import csv
+
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert {r["signal"] for r in rows} == set(names) and len(rows) == 11 * sum(
+        {"arm_state": 28, "actuation": 14, "load_pose_error": 6, "measured_wrenches": 12}[n] for n in names)
+
+
 def _fifo(path: Path) -> None:
     os.mkfifo(path)
 
@@ -331,8 +340,32 @@ CASES = [
          files={"s": stream_edited(_header(lambda h: h["signals"]["weight"].update(file="../weight.npy")))}),
     Case("stream-status-not-json", (PLOT, "{dir}/s"), BAD, r"\S*s/status\.json: not valid JSON",
          files={"s": stream_edited(lambda f: (f / "status.json").write_text("{"))}),
-    Case("stream-nan-in-times", (PLOT, "{dir}/s"), BAD, r"signal 't\.npy': sample 2 has time nan",
+    Case("stream-nan-in-times", (PLOT, "{dir}/s"), BAD, r"\S*s/t\.npy: the sample times: sample 2 has time nan",
          files={"s": stream_edited(lambda f: _poke_npy(f / "t.npy", 2, np.nan))}),
+    Case("stream-header-is-a-folder", (PLOT, "{dir}/s"), BAD, r"\S*s/header\.json: a folder, not a stream's header",
+         files={"s": stream_edited(lambda f: [(f / "header.json").unlink(), (f / "header.json").mkdir()])}),
+    Case("stream-meta-disagrees", (PLOT, "{dir}/s"), BAD,
+         r"header\.json: meta/dofs has 1 entries for 2 arm\(s\) in meta/arm_names",
+         files={"s": stream_edited(_header(lambda h: h["meta"].update(dofs=[14])))}),
+    Case("stream-width-not-a-number", (PLOT, "{dir}/s"), BAD,
+         r"header\.json: signal 'weight' has width True, not a positive whole number",
+         files={"s": stream_edited(_header(lambda h: h["signals"]["weight"].update(width=True)))}),
+    Case("stream-without-signals", (PLOT, "{dir}/s"), BAD, r"header\.json: no 'signals' table",
+         files={"s": stream_edited(_header(lambda h: h.update(signals={})))}),
+    Case("stream-times-go-back", (PLOT, "{dir}/s"), BAD,
+         r"\S*s/t\.npy: the sample times: the time goes back from 0\.02 s \(sample 4\) to -3 s",
+         files={"s": stream_edited(lambda f: _poke_npy(f / "t.npy", 5, -3.0))}),
+    Case("stream-newer-than-the-npz-damaged", (PLOT, "{dir}/run"), BAD,
+         r"\S*run/log\.stream/header\.json: not valid JSON",
+         files={"run/log.npz": b"", "run/log.stream": stream_edited(lambda f: (f / "header.json").write_text("{"))},
+         unchanged=("run/log.npz",)),
+    Case("symlink-loop", (PLOT, "{dir}/loop.npz"), BAD, r"\S*loop\.npz: cannot be read: Too many levels of symbolic",
+         files={"loop.npz": lambda p: os.symlink(p, p)}),
+    Case("dangling-log-symlink", (PLOT, "{dir}/run"), BAD, r"\S*run/log\.npz: no such log file",
+         files={"run/log.npz": lambda p: os.symlink(p.parent / "gone.npz", p)}),
+    Case("control-log-as-csv", (PLOT, "{dir}/control", "--csv"), OK, r"wrote 3 file\(s\)",
+         files={"control": copy_of("control")}, unchanged=("control/log.npz", "control/timing.json"),
+         after=lambda d: _csv_has_signals(d / "control" / "log.csv", CONTROL_SIGNALS)),
     # --- output locations -----------------------------------------------------------------------
     Case("output-is-the-log-file", (PLOT, "{dir}/run/log.npz", "--output", "{dir}/run/log.npz"), OUT,
          r"^coop-drake plot: output error: output folder \S*run/log\.npz exists and is a file",
@@ -346,6 +379,8 @@ CASES = [
     Case("log-named-like-a-figure", (PLOT, "{dir}/run/joint_torques.png"), OUT,
          r"\S*run/joint_torques\.png would replace the log \S*joint_torques\.png being read",
          files={"run/joint_torques.png": copy_of("sim", "log.npz")}, unchanged=("run/joint_torques.png",)),
+    Case("csv-name-is-a-folder", (PLOT, "{dir}/run", "--csv"), OUT, r"\S*run/log\.csv is a folder",
+         files={"run": copy_of("sim"), "run/log.csv/x": "x"}, unchanged=("run/log.npz", "run/tracking_error.png")),
     Case("output-read-only", (PLOT, "{dir}/run", "--output", "/proc/figs"), OUT,
          r"output error: cannot create the output folder /proc/figs", files={"run": copy_of("sim")},
          unchanged=("run/log.npz",)),

@@ -383,7 +383,7 @@ def log_from_npz(path) -> SimulationLog:
                 raise LogError(f"{path}: signal {n!r}: its unit or labels are not text")
             label_texts = [str(x) for x in labels]
             check_signal_arrays(path, n, times, values, str(unit), label_texts)
-            check_times(path, n, times)
+            check_times(path, f"signal {n!r}", times)
             signals[n] = Signal(times=times.astype(float, copy=False), values=values.astype(float, copy=False),
                                 unit=str(unit), labels=label_texts)
     return _checked(path, signals, meta)
@@ -408,7 +408,7 @@ def log_from_stream(folder) -> SimulationLog:
     read-only memory maps, and a run that has not finished gets ``status = "unfinished: …"``."""
     stream = read_log_stream(folder)
     times = stream["times"]
-    check_times(Path(folder), TIMES_FILE, times)
+    check_times(Path(folder) / TIMES_FILE, "the sample times", times)
     signals = {n: Signal(times=times, values=v, unit=u, labels=labels)
                for n, (v, u, labels) in stream["signals"].items()}
     meta = dict(stream["meta"])

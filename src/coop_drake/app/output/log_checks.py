@@ -129,18 +129,18 @@ def check_signal_arrays(where, name: str, times, values, unit, labels) -> None:
         raise LogError(f"{where}: signal {name!r}: its unit is not a text")
 
 
-def check_times(where, name: str, times) -> None:
-    """Sample times that are finite and never go back."""
+def check_times(where, what: str, times) -> None:
+    """Sample times (of ``what``: a signal, or a stream's times file) that are finite and never go back."""
     t = np.asarray(times, dtype=float)
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
-        raise LogError(f"{where}: signal {name!r}: sample {int(bad[0])} has time {t[bad[0]]} (the times must be "
-                       "finite): a damaged log")
+        raise LogError(f"{where}: {what}: sample {int(bad[0])} has time {t[bad[0]]} (the times must be finite): "
+                       "a damaged log")
     back = np.flatnonzero(np.diff(t) < 0)
     if back.size:
         k = int(back[0])
-        raise LogError(f"{where}: signal {name!r}: the time goes back from {t[k]:g} s (sample {k}) to "
-                       f"{t[k + 1]:g} s: a damaged log")
+        raise LogError(f"{where}: {what}: the time goes back from {t[k]:g} s (sample {k}) to {t[k + 1]:g} s: "
+                       "a damaged log")
 
 
 def check_same_samples(where, signals: dict) -> None:
