@@ -180,6 +180,24 @@ def _npz_with_lying_member(path: Path) -> None:
             dst.writestr(info.filename, data)
 
 
+def _zip_bomb(path: Path) -> None:
+    """An .npz whose central directory says its members unpack to more than the memory available
+    (each member's uncompressed size patched to 4 GB; a real bomb would say the same)."""
+    from coop_drake.app.output.log import _available_memory
+
+    members = int((_available_memory() or 2**34) // 0xFFFFFFF0) + 2
+    with zipfile.ZipFile(path, "w") as zf:
+        zf.writestr("meta/scenario.npy", b"x")
+        for i in range(members):
+            zf.writestr(f"s{i}/values.npy", b"x")
+    data = bytearray(path.read_bytes())
+    at = data.find(b"PK\x01\x02")
+    while at >= 0:
+        data[at + 24:at + 28] = (0xFFFFFFF0).to_bytes(4, "little")
+        at = data.find(b"PK\x01\x02", at + 4)
+    path.write_bytes(bytes(data))
+
+
 def _csv_has_signals(path: Path, names) -> None:
     import csv
 
@@ -279,6 +297,8 @@ CASES = [
     Case("member-declares-more-rows", (PLOT, "{dir}/log.npz"), BAD,
          r"\S*log\.npz: member 'actuation/values' cannot be read \(EOF",
          files={"log.npz": _npz_with_lying_member}),
+    Case("zip-bomb", (PLOT, "{dir}/log.npz"), BAD, r"\S*log\.npz: its arrays unpack to [\d.]+ GB, more than the "
+         r"[\d.]+ GB of memory available: not read", files={"log.npz": _zip_bomb}),
     Case("a-fifo", (PLOT, "{dir}/log.npz"), BAD, r"\S*log\.npz: not a regular file \(a FIFO", files={"log.npz": _fifo},
          seconds=5),
     Case("a-device", (PLOT, "/dev/zero"), BAD, r"/dev/zero: not a regular file", seconds=5),

@@ -395,12 +395,30 @@ def _check_unpacked_size(path: Path) -> None:
     try:
         with zipfile.ZipFile(path) as zf:
             unpacked = sum(info.file_size for info in zf.infolist())
-        available = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     except (OSError, ValueError, zipfile.BadZipFile):
         return  # no size to compare (np.load then reports what is wrong with the archive)
+    available = _available_memory()
+    if available is None:
+        return
     if unpacked > available:
         raise LogError(f"{path}: its arrays unpack to {unpacked / 1e9:.1f} GB, more than the {available / 1e9:.1f} "
                        "GB of memory available: not read (a log that large is read from its log.stream/)")
+
+
+def _available_memory() -> int | None:
+    """Bytes of memory a process can still get (MemAvailable: free memory plus what the page
+    cache would give back), else the machine's physical memory; None if unknown."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError):
+        return None
 
 
 def log_from_stream(folder) -> SimulationLog:
