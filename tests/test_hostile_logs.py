@@ -340,6 +340,8 @@ CASES = [
          files={"s": stream_edited(lambda f: (f / "header.json").write_text("{format: nope"))}),
     Case("stream-header-empty", (PLOT, "{dir}/s"), BAD, r"\S*s/header\.json: the file is empty",
          files={"s": stream_edited(lambda f: (f / "header.json").write_text(""))}),
+    Case("stream-header-too-large", (PLOT, "{dir}/s"), BAD, r"\S*s/header\.json: \d+ bytes, more than the 16777216",
+         files={"s": stream_edited(lambda f: (f / "header.json").write_text(" " * (17 * 2**20) + "{}"))}),
     Case("stream-header-a-list", (PLOT, "{dir}/s"), BAD, r"\S*s/header\.json: holds a JSON list, not an object",
          files={"s": stream_edited(lambda f: (f / "header.json").write_text("[1, 2]"))}),
     Case("stream-future-format", (PLOT, "{dir}/s"), BAD,
@@ -458,6 +460,13 @@ def test_write_plots_of_a_control_log_draws_the_figures_it_can(tmp_path):
     figures = standard_figures(log)
     assert list(figures) == list(CONTROL_DRAWN)
     assert len(figures["tracking_error.png"].axes) == 2  # no velocity errors in the log: no velocity panel
+
+
+def test_a_signal_the_log_lacks_is_named_with_those_it_has():
+    log = load_log(SOURCES["control"])
+    with pytest.raises(KeyError, match=r"the log of 'two_iiwa_box' has no signal 'velocity_error'; it has "
+                                       r"arm_state, actuation, load_pose_error, measured_wrenches"):
+        log["velocity_error"]
 
 
 def test_load_log_refuses_with_a_configuration_error(tmp_path):

@@ -123,7 +123,11 @@ class SimulationLog:
     wrench_measured_at_start: bool = False
 
     def __getitem__(self, name: str) -> Signal:
-        return self.signals[name]
+        try:
+            return self.signals[name]
+        except KeyError:
+            raise KeyError(f"the log of {self.scenario_name!r} has no signal {name!r}; it has "
+                           f"{', '.join(self.signals) or 'none'}") from None
 
     @property
     def stopped(self) -> bool:

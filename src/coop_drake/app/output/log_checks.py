@@ -78,9 +78,16 @@ def regular_file(path: Path, what: str = "log file") -> int:
     return int(st.st_size)
 
 
+#: The largest stream header or status read (bytes): a header of 30 signals of 200 columns is ~100 kB.
+MAX_JSON_BYTES = 16 * 2**20
+
+
 def read_json(path: Path, what: str) -> dict:
     """The JSON object in ``path`` (a stream's header or status), or a LogError naming the file."""
-    regular_file(path, what)
+    size = regular_file(path, what)
+    if size > MAX_JSON_BYTES:
+        raise LogError(f"{path}: {size} bytes, more than the {MAX_JSON_BYTES} of any {what}: the file is damaged "
+                       "or not one")
     try:
         text = path.read_bytes().decode("utf-8")
     except OSError as err:
