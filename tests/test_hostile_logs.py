@@ -526,24 +526,46 @@ def _without_root_file_access() -> None:
             raise OSError(ctypes.get_errno(), "prctl(PR_CAPBSET_DROP)")
 
 
-def test_a_log_that_cannot_be_read_is_named_with_permission_denied(tmp_path):
-    """A log.npz its reader may not read: exit 1 naming the file, 'permission denied'. The
-    command runs in a child process; as root (who reads anything) without root's file access."""
+def _plot_as_a_user(tmp_path: Path, *argv: str) -> subprocess.CompletedProcess:
+    """``coop-drake plot ARGV`` in a child process that obeys file permissions (as root: without
+    root's file access)."""
     import coop_drake
 
+    env = {**os.environ, "PYTHONPATH": str(Path(coop_drake.__file__).resolve().parents[1])}
+    proc = subprocess.run([sys.executable, "-m", "coop_drake.app.cli", "plot", *argv], capture_output=True, text=True,
+                          env=env, cwd=tmp_path, timeout=60,
+                          preexec_fn=_without_root_file_access if os.geteuid() == 0 else None)
+    assert "Traceback" not in proc.stderr and "Warning" not in proc.stderr, proc.stderr
+    return proc
+
+
+def test_a_log_that_cannot_be_read_is_named_with_permission_denied(tmp_path):
+    """A log.npz its reader may not read: exit 1 naming the file, 'permission denied'."""
     shutil.copyfile(SOURCES["sim"] / "log.npz", tmp_path / "log.npz")
     (tmp_path / "log.npz").chmod(0o000)
-    env = {**os.environ, "PYTHONPATH": str(Path(coop_drake.__file__).resolve().parents[1])}
     try:
-        proc = subprocess.run([sys.executable, "-m", "coop_drake.app.cli", "plot", str(tmp_path / "log.npz")],
-                              capture_output=True, text=True, env=env, cwd=tmp_path, timeout=60,
-                              preexec_fn=_without_root_file_access if os.geteuid() == 0 else None)
+        proc = _plot_as_a_user(tmp_path, str(tmp_path / "log.npz"))
     finally:
         (tmp_path / "log.npz").chmod(0o644)
     assert proc.returncode == exit_codes.BAD_INPUT, proc.stderr
     assert proc.stderr.strip().splitlines()[-1] == (
         f"coop-drake plot: {tmp_path / 'log.npz'}: cannot be read: permission denied"), proc.stderr
-    assert "Traceback" not in proc.stderr
+
+
+def test_an_output_folder_without_write_permission_is_exit_3(tmp_path):
+    """--output a folder its user may not write: exit 3 naming it; nothing written, the log kept."""
+    copy_of("sim")(tmp_path / "run")
+    before = (tmp_path / "run" / "log.npz").read_bytes()
+    (tmp_path / "figs").mkdir()
+    (tmp_path / "figs").chmod(0o555)
+    try:
+        proc = _plot_as_a_user(tmp_path, str(tmp_path / "run"), "--output", str(tmp_path / "figs"))
+    finally:
+        (tmp_path / "figs").chmod(0o755)
+    assert proc.returncode == exit_codes.OUTPUT_ERROR, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1] == (
+        f"coop-drake plot: output error: output folder {tmp_path / 'figs'} is not writable: permission denied")
+    assert not list((tmp_path / "figs").iterdir()) and (tmp_path / "run" / "log.npz").read_bytes() == before
 
 
 @pytest.mark.slow
