@@ -604,3 +604,23 @@ def test_plot_reads_the_log_of_a_real_control_run(tmp_path):
     assert summary["absent_signals"] == ["internal_force_error", "parameter_estimates", "null_space_residual",
                                          "jacobian_condition"]
     assert summary["max_position_error_m"] < 0.01 and summary["max_abs_torque"] > 0
+
+
+def test_a_log_of_any_one_signal_is_summarised_and_plotted(tmp_path):
+    """The readers are generic over the signals a log has (control's today, its stream after
+    it, any later layout): a log of each single signal of a simulation's, read back from disk,
+    summarises (absent_signals names the rest) and draws exactly the figures it has the
+    signals for."""
+    import dataclasses
+
+    from coop_drake.app.output.figures import write_plots
+    from coop_drake.app.output.reporting import SUMMARY_SIGNALS
+
+    full = load_log(SOURCES["sim"])
+    for name in full.signals:
+        dataclasses.replace(full, signals={name: full[name]}).save_npz(tmp_path / f"{name}.npz")
+        log = load_log(tmp_path / f"{name}.npz")
+        summary = summarize(log)
+        assert summary["samples"] == 11 and summary["absent_signals"] == [s for s in SUMMARY_SIGNALS if s != name]
+        drawn = [p.name for p in write_plots(log, tmp_path / name)]
+        assert drawn == [f for f, entry in FIGURES.items() if entry.signals == (name,)], name

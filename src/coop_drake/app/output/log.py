@@ -300,7 +300,10 @@ def load_log(path) -> SimulationLog:
         raise LogError(f"{npz}: a folder, not a log file (a run's log.npz is a file)")
     has_npz, has_stream = npz.exists() or npz.is_symlink(), (stream / HEADER_FILE).exists()
     if has_npz and has_stream:
-        newer_stream = (stream / HEADER_FILE).stat().st_mtime > npz.stat().st_mtime
+        try:
+            newer_stream = (stream / HEADER_FILE).stat().st_mtime > npz.stat().st_mtime
+        except OSError:  # log.npz a dangling link: the stream is the log
+            newer_stream = True
         return log_from_stream(stream) if newer_stream else log_from_npz(npz)
     if has_npz:
         return log_from_npz(npz)

@@ -57,7 +57,7 @@ def _first_last_rows(signal) -> tuple[np.ndarray, np.ndarray]:
 #: The signals each part of :func:`summarize` reads (a part whose signals the log lacks is left out, and
 #: the summary's ``absent_signals`` names them).
 SUMMARY_SIGNALS = ("load_pose_error", "internal_force_error", "parameter_estimates", "null_space_residual",
-                   "actuation", "jacobian_condition")
+                   "actuation", "jacobian_condition", "arm_state")
 
 
 def summarize(log: SimulationLog) -> dict:
