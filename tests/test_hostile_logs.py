@@ -261,6 +261,9 @@ CASES = [
          files={"trial": copy_of("trial")}, unchanged=("trial/log.npz",), after=_figures_written("figs")),
     # --- folders without a log ------------------------------------------------------------------
     Case("no-such-path", (PLOT, "{dir}/absent"), BAD, r"^coop-drake plot: \S*absent: no such file or folder"),
+    Case("path-too-long", (PLOT, "{dir}/" + "a" * 5000), BAD, r"a{100}: cannot be read: File name too long"),
+    Case("path-through-a-file", (PLOT, "{dir}/notes.txt/log.npz"), BAD, r"notes\.txt/log\.npz: cannot be read: "
+         r"Not a directory", files={"notes.txt": "x"}),
     Case("folder-without-log", (PLOT, "{dir}/empty"), BAD, r"\S*empty: holds no log \(neither log\.npz nor",
          files={"empty/notes.txt": "x"}, after=_no_figures("empty")),
     Case("log-npz-is-a-folder", (PLOT, "{dir}/run"), BAD, r"\S*run/log\.npz: a folder, not a log file",
@@ -403,6 +406,9 @@ CASES = [
          files={"run/joint_torques.png": copy_of("sim", "log.npz")}, unchanged=("run/joint_torques.png",)),
     Case("csv-name-is-a-folder", (PLOT, "{dir}/run", "--csv"), OUT, r"\S*run/log\.csv is a folder",
          files={"run": copy_of("sim"), "run/log.csv/x": "x"}, unchanged=("run/log.npz", "run/tracking_error.png")),
+    Case("output-name-too-long", (PLOT, "{dir}/run", "--output", "{dir}/" + "b" * 5000), OUT,
+         r"output error: cannot create the output folder \S*b{100}: File name too long", files={"run": copy_of("sim")},
+         unchanged=("run/log.npz",)),
     Case("output-read-only", (PLOT, "{dir}/run", "--output", "/proc/figs"), OUT,
          r"output error: cannot create the output folder /proc/figs", files={"run": copy_of("sim")},
          unchanged=("run/log.npz",)),

@@ -52,8 +52,11 @@ def describe_os_error(err: OSError) -> str:
 def _existing_file_above(path: Path) -> Path | None:
     """The first component of ``path`` (itself included) that exists and is not a folder."""
     for p in reversed([path, *path.parents]):
-        if p.exists() and not p.is_dir():
-            return p
+        try:
+            if p.exists() and not p.is_dir():
+                return p
+        except OSError:  # e.g. a name too long: creating the folder then says so
+            return None
     return None
 
 

@@ -289,8 +289,12 @@ def load_log(path) -> SimulationLog:
             names the file and what is wrong.
     """
     p = Path(path)
-    if not p.exists() and not p.is_symlink():
-        raise FileNotFoundError(f"{p}: no such file or folder (no log there)")
+    try:
+        os.lstat(p)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{p}: no such file or folder (no log there)") from None
+    except OSError as err:  # a name too long, a folder on the way not searchable, ...
+        raise LogError(f"{p}: cannot be read: {describe_read_error(err)}") from None
     if not p.is_dir():
         return log_from_npz(p)
     if (p / HEADER_FILE).exists():
