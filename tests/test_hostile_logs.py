@@ -230,18 +230,18 @@ CONTROL_DRAWN = ("tracking_error.png", "joint_torques.png")
 CASES = [
     # --- every log the project writes is read ---------------------------------------------------
     Case("simulate-folder", (PLOT, "{dir}/run", "--output", "{dir}/figs"), OK, r"11 samples.*wrote 4 file",
-         files={"run": copy_of("sim")}, unchanged=("run/log.npz",), after=_figures_written("figs")),
+         files={"run": copy_of("sim")}, unchanged=("run/log.npz",), after=_figures_written("figs"), slow=True),
     Case("simulate-log-npz", (PLOT, "{dir}/run/log.npz", "--output", "{dir}/figs"), OK, r"wrote 4 file",
-         files={"run": copy_of("sim")}, unchanged=("run/log.npz",), after=_figures_written("figs")),
+         files={"run": copy_of("sim")}, unchanged=("run/log.npz",), after=_figures_written("figs"), slow=True),
     Case("output-is-the-run-folder", (PLOT, "{dir}/run", "--output", "{dir}/run"), OK, r"wrote 4 file",
          files={"run": copy_of("sim")}, unchanged=("run/log.npz", "run/summary.json"),
          after=_figures_written("run")),
     Case("stream-killed", (PLOT, "{dir}/log.stream", "--output", "{dir}/figs"), OK,
          r"11 samples.*unfinished: the log ends at t = 0\.0500", files={"log.stream": copy_of("stream_killed")},
-         after=_figures_written("figs")),
+         after=_figures_written("figs"), slow=True),
     Case("stream-finished-in-run-folder", (PLOT, "{dir}/run", "--output", "{dir}/figs"), OK,
          r"11 samples.*\(completed\); wrote 4", files={"run/log.stream": copy_of("stream_done")},
-         after=_figures_written("figs")),
+         after=_figures_written("figs"), slow=True),
     Case("stream-killed-mid-block", (PLOT, "{dir}/s", "--output", "{dir}/figs"), OK, r"\d+ samples.*unfinished",
          files={"s": stream_edited(lambda f: open(f / "actuation.npy", "ab").write(b"\0" * 13))},
          after=_figures_written("figs")),
@@ -256,7 +256,8 @@ CASES = [
          after=_figures_written("figs", CONTROL_DRAWN)),
     Case("control-stream", (PLOT, "{dir}/control/log.stream", "--output", "{dir}/figs"), OK,
          r"unfinished.*wrote 2 file.*not drawn: parameter_estimates\.png",
-         files={"control/log.stream": copy_of("control_stream")}, after=_figures_written("figs", CONTROL_DRAWN)),
+         files={"control/log.stream": copy_of("control_stream")}, after=_figures_written("figs", CONTROL_DRAWN),
+         slow=True),
     Case("sweep-trial-folder", (PLOT, "{dir}/trial", "--output", "{dir}/figs"), OK, r"wrote 4 file",
          files={"trial": copy_of("trial")}, unchanged=("trial/log.npz",), after=_figures_written("figs")),
     # --- folders without a log ------------------------------------------------------------------
@@ -390,7 +391,7 @@ CASES = [
          files={"run/log.npz": lambda p: os.symlink(p.parent / "gone.npz", p)}),
     Case("control-log-as-csv", (PLOT, "{dir}/control", "--csv"), OK, r"wrote 3 file\(s\)",
          files={"control": copy_of("control")}, unchanged=("control/log.npz", "control/timing.json"),
-         after=lambda d: _csv_has_signals(d / "control" / "log.csv", CONTROL_SIGNALS)),
+         after=lambda d: _csv_has_signals(d / "control" / "log.csv", CONTROL_SIGNALS), slow=True),
     # --- output locations -----------------------------------------------------------------------
     Case("output-is-the-log-file", (PLOT, "{dir}/run/log.npz", "--output", "{dir}/run/log.npz"), OUT,
          r"^coop-drake plot: output error: output folder \S*run/log\.npz exists and is a file",
@@ -502,6 +503,7 @@ def test_a_log_read_back_holds_the_format_it_was_written_in(tmp_path):
     np.testing.assert_array_equal(again["actuation"].values, log["actuation"].values)
 
 
+@pytest.mark.slow
 @pytest.mark.filterwarnings("error")
 def test_values_that_are_not_finite_are_plotted(tmp_path):
     """NaN and inf in a signal's values (a diverging run's last samples) are drawn as gaps: exit
