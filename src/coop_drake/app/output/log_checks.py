@@ -48,6 +48,9 @@ def check_format(where, tag, expected: str) -> None:
     if found is not None and found > int(version):
         raise LogError(f"{where}: written in format {tag}, newer than this coop_drake reads ({expected}); "
                        "read it with the newer coop_drake that wrote it, or upgrade")
+    if found is not None:
+        raise LogError(f"{where}: written in format {tag}, older than this coop_drake reads ({expected}); "
+                       "read it with the coop_drake that wrote it")
     raise LogError(f"{where}: format {tag!r} is not a coop_drake log's (expected {expected!r})")
 
 
@@ -108,8 +111,8 @@ def read_json(path: Path, what: str) -> dict:
 
 
 def check_npz_members(path: Path, names: list[str]) -> None:
-    """Refuses an ``.npz`` that is not a coop_drake log (none of its metadata) or that is of another
-    format version."""
+    """Refuses an ``.npz`` that is not a coop_drake log (none of its metadata; its format tag is
+    :func:`check_format`'s)."""
     if not any(marker in names for marker in _NPZ_MARKERS):
         shown = ", ".join(repr(n) for n in names[:4]) + (", …" if len(names) > 4 else "")
         raise LogError(f"{path}: a numpy archive of {len(names)} array(s) ({shown or 'none'}) but not a coop_drake "
