@@ -22,9 +22,9 @@ def redraw_plots(run_dir, output=None, *, csv: bool = False) -> tuple:
         run_dir: a ``coop-drake simulate`` output folder, a ``log.npz`` or a
             ``log.stream`` folder.
         output: the folder to write into (default: ``run_dir``, or the folder of a
-            ``log.npz`` or ``log.stream`` given as ``run_dir``). The folder is not
-            locked: a run may still be streaming into it; each file is written
-            atomically.
+            ``log.npz`` or a streamed log's folder given as ``run_dir``; never a streamed
+            log's folder). The folder is not locked: a run may still be streaming into
+            it; each file is written atomically.
         csv: also write the tidy table ``log.csv`` (:func:`coop_drake.app.output.log_table.write_csv`).
 
     Returns:
@@ -42,12 +42,12 @@ def redraw_plots(run_dir, output=None, *, csv: bool = False) -> tuple:
         OutputError: the output folder cannot be used, a file not be written, or a
             file it would write is the log read (nothing is written then).
     """
-    from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME
+    from coop_drake.app.output.log_stream import HEADER_FILE
 
     source = Path(run_dir)
     log = load_log(source)
-    if output is None:
-        output = source if source.is_dir() and source.name != STREAM_FOLDER_NAME else source.parent
+    if output is None:  # a run's folder, or the folder of its log.npz or streamed log
+        output = source if source.is_dir() and not (source / HEADER_FILE).exists() else source.parent
     files = tuple(FIGURES) + (("log.csv",) if csv else ())
     _refuse_overwriting(source, Path(output), files)
     with prepare_output_folder(output, files=files, lock=False):
@@ -61,9 +61,13 @@ def redraw_plots(run_dir, output=None, *, csv: bool = False) -> tuple:
 
 def _refuse_overwriting(source: Path, output: Path, files: tuple) -> None:
     """Refuses an output that would replace the log read (e.g. ``--output`` the log file
-    itself, or a log file named like a figure)."""
+    itself, or a log file named like a figure), or a streamed log's folder."""
+    from coop_drake.app.output.log_stream import HEADER_FILE
     from coop_drake.errors import OutputError
 
+    if (output / HEADER_FILE).exists():
+        raise OutputError(f"output folder {output} is a streamed log's folder (simulate removes it once its log.npz "
+                          "is written, with anything in it); choose another --output, e.g. the run's folder")
     log_file = source.resolve()
     for name in files:
         target = (output / name).resolve()
