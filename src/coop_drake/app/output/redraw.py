@@ -65,11 +65,18 @@ def _refuse_overwriting(source: Path, output: Path, files: tuple) -> None:
     from coop_drake.app.output.log_stream import HEADER_FILE
     from coop_drake.errors import OutputError
 
-    if (output / HEADER_FILE).exists():
+    try:
+        is_stream = (output / HEADER_FILE).exists()
+    except OSError:  # e.g. a name too long: prepare_output_folder names it
+        is_stream = False
+    if is_stream:
         raise OutputError(f"output folder {output} is a streamed log's folder (simulate removes it once its log.npz "
                           "is written, with anything in it); choose another --output, e.g. the run's folder")
     log_file = source.resolve()
     for name in files:
-        target = (output / name).resolve()
+        try:
+            target = (output / name).resolve()
+        except OSError:
+            continue
         if target == log_file:
             raise OutputError(f"{output / name} would replace the log {source} being read; choose another --output")
