@@ -228,13 +228,22 @@ def _signal_number(name: str) -> int:
 
 
 def _cmd_plot(args) -> int:
+    from coop_drake.app.output.figures import missing_figures
+    from coop_drake.app.output.log_checks import LogError
     from coop_drake.app.output.redraw import redraw_plots
 
     try:
         log, paths = redraw_plots(args.run_dir, args.output, csv=args.csv)
-    except FileNotFoundError as e:
+    except (FileNotFoundError, LogError) as e:
         print(f"coop-drake plot: {e}", file=sys.stderr)
         return exit_codes.BAD_INPUT
+    if not log.num_samples:
+        print(f"coop-drake plot: {args.run_dir}: the log of {log.scenario_name!r} holds no sample yet ({log.status}): "
+              "no figure drawn", file=sys.stderr)
+        return exit_codes.COMPLETED
+    skipped = missing_figures(log)
+    not_drawn = "".join(f"; not drawn: {name} (the log has no {', '.join(signals)})"
+                        for name, signals in skipped.items())
     print(f"{log.scenario_name}: {log.num_samples} samples to t = {log.last_sample_time:.4f} s ({log.status}); "
-          f"wrote {len(paths)} file(s) in {paths[0].parent if paths else args.output}")
+          f"wrote {len(paths)} file(s) in {paths[0].parent if paths else args.output or args.run_dir}{not_drawn}")
     return exit_codes.COMPLETED
