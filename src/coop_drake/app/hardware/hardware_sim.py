@@ -22,6 +22,16 @@ so that it does not compete, polling, with the controller computing that answer 
 machine that runs both. Brakes: the plant does not move until every arm has been commanded, and
 stops again (status keeps coming, with a frozen timestamp) when an arm's commands stop
 for ``hardware.command_timeout``; it resumes when they come back.
+
+Bad commands. Every command is checked before it can reach the plant
+(:func:`command_problem`): a message that does not decode, a torque vector of the wrong
+size, a NaN/Inf torque, a torque beyond its joint's effort limit, a Panda command not in
+torque mode. A bad command engages the brakes at once (the plant holds its position: it
+is not stepped) and prints one line on stderr naming the channel and the field, e.g.
+``coop-drake hardware-sim: IIWA_COMMAND_left: joint_torque has 5 entries, the arm has 7;
+holding``; the plant moves again when every arm has a valid command. Only checked
+commands reach the command receivers: the subscriber systems listen on a private
+in-process LCM (``memq://``) to which the checked commands are forwarded.
 """
 
 from __future__ import annotations
@@ -31,7 +41,7 @@ import math
 import sys
 import time
 
-from drake import lcmt_force_torque
+from drake import lcmt_force_torque, lcmt_panda_status
 from pydrake.lcm import DrakeLcm
 from pydrake.manipulation import (
     IiwaCommandReceiver,
@@ -53,6 +63,7 @@ from coop_drake.config.hardware_config import HardwareConfig
 from coop_drake.config.scenario import Scenario
 from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, CooperativePlant
 from coop_drake.plant.initial_configuration import set_initial_configuration, solve_initial_configuration
+from coop_drake.plant.joint_limits import JointLimits, arm_joint_limits
 from coop_drake.systems.lcm_interfaces import COMMAND_MESSAGES, STATUS_MESSAGES, ForceTorqueSender, SensorFrameWrenches
 
 
@@ -70,7 +81,32 @@ class HardwareSim:
     publishers: list
     subscribers: list
     command_stamps: list  # per arm, the timestamp (µs) of its latest command
-    command_wall: list  # per arm, the wall time its latest command arrived
+    command_wall: list  # per arm, the wall time its latest valid command arrived (NaN after a bad one)
+    private_lcm: DrakeLcm  # in-process: the checked commands, for the subscriber systems
+    problems: list  # per arm, what is wrong with its latest command (None: valid)
+
+
+def command_problem(msg, driver: str, limits: list[JointLimits], channel: str) -> str | None:
+    """What is wrong with a decoded command ``msg`` for an arm of ``driver`` whose joints have
+    ``limits`` (size, NaN/Inf, effort limit, a Panda's mode), naming ``channel`` and the field;
+    None if it can be applied."""
+    n = len(limits)
+    if driver == "panda" and msg.control_mode_expected != lcmt_panda_status.CONTROL_MODE_TORQUE:
+        return (f"{channel}: control_mode_expected = {msg.control_mode_expected}, the arm runs in torque mode "
+                f"(CONTROL_MODE_TORQUE = {lcmt_panda_status.CONTROL_MODE_TORQUE})")
+    tau = msg.joint_torque
+    if len(tau) != n:
+        return f"{channel}: joint_torque has {len(tau)} entries, the arm has {n}"
+    if math.isfinite(sum(tau)) and all(abs(x) <= lim.effort_limit for x, lim in zip(tau, limits)):
+        return None  # the fast path of every command
+    for j, (x, lim) in enumerate(zip(tau, limits)):
+        unit = "N" if lim.prismatic else "N·m"
+        if not math.isfinite(x):
+            return f"{channel}: joint_torque[{j}] = {x} ({lim.joint})"
+        if abs(x) > lim.effort_limit:
+            return (f"{channel}: joint_torque[{j}] = {x:g} {unit} is beyond {lim.joint}'s effort limit "
+                    f"{lim.effort_limit:g} {unit}")
+    return None
 
 
 def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None, channel_prefix: str | None = None,
@@ -79,7 +115,7 @@ def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None, channe
     sender and publisher and a wrist F/T publisher (see the module docstring);
     ``channel_prefix`` and ``command_timeout`` replace the scenario's if given."""
     config, channels = scenario_channels(scenario, channel_prefix, command_timeout=command_timeout)
-    lcm = make_lcm(config, lcm_url)
+    lcm = make_lcm(config, lcm_url, scenario.name)
     period = config.period(scenario.time_step)
     builder = DiagramBuilder()
     handle = AddCooperativePlant(builder, scenario)
@@ -91,9 +127,13 @@ def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None, channe
     builder.Connect(torques.get_output_port(0), arm_actuation.get_arm_torques_input_port())
     k = len(dofs)
     publishers, subscribers, stamps, walls = [], [], [-1] * k, [math.nan] * k
+    private = DrakeLcm("memq://")
+    problems: list[str | None] = [None] * k
+    printed: list[tuple[str | None, float]] = [(None, -math.inf)] * k  # per arm, the last problem printed, when
+    arm_limits = [arm_joint_limits(p, c.arm) for p, c in zip(handle.arm_plants, channels)]
     for i, (ch, n) in enumerate(zip(channels, dofs)):
         q, v = split.get_output_port(i), split.get_output_port(k + i)
-        sub = builder.AddSystem(LcmSubscriberSystem.Make(ch.command, COMMAND_MESSAGES[ch.driver], lcm,
+        sub = builder.AddSystem(LcmSubscriberSystem.Make(ch.command, COMMAND_MESSAGES[ch.driver], private,
                                                          use_cpp_serializer=True))
         subscribers.append(sub)
         if ch.driver == "iiwa":
@@ -118,12 +158,23 @@ def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None, channe
         builder.Connect(sender.get_output_port(0), pub.get_input_port(0))
         publishers.append(pub)
 
-        def note(data, i=i, message_type=COMMAND_MESSAGES[ch.driver]):  # bookkeeping of the command arrivals
-            walls[i] = time.perf_counter()  # (the subscriber system keeps the message itself)
+        def note(data, i=i, ch=ch, message_type=COMMAND_MESSAGES[ch.driver],
+                 limits=arm_limits[i]):  # checks a command; forwards a valid one
+            now = time.perf_counter()
             try:
-                stamps[i] = message_type.decode(data).utime
-            except Exception:
-                pass
+                msg = message_type.decode(data)
+                problem = command_problem(msg, ch.driver, limits, ch.command)
+            except Exception as err:  # (LCM's decoder raises ValueError, struct.error, ...)
+                msg, problem = None, f"{ch.command}: not a {message_type.__name__} message ({len(data)} bytes: {err})"
+            if problem is None:
+                assert msg is not None
+                problems[i], walls[i], stamps[i] = None, now, msg.utime
+                private.Publish(ch.command, msg.encode())  # re-encoded: exactly the bytes of the fields checked
+                return
+            problems[i], walls[i] = problem, math.nan
+            if printed[i][0] != problem or now - printed[i][1] > 1.0:  # once per problem (again every second)
+                printed[i] = (problem, now)
+                print(f"coop-drake hardware-sim: {problem}; holding", file=sys.stderr, flush=True)
 
         lcm.Subscribe(ch.command, note)
     wrenches = builder.AddSystem(SensorFrameWrenches(handle))
@@ -138,16 +189,17 @@ def build_hardware_sim(scenario: Scenario, *, lcm_url: str | None = None, channe
     diagram.set_name(f"hardware_sim_{scenario.name}")
     return HardwareSim(scenario=scenario, diagram=diagram, handle=handle, channels=channels, config=config, lcm=lcm,
                        period=period, publishers=publishers, subscribers=subscribers, command_stamps=stamps,
-                       command_wall=walls)
+                       command_wall=walls, private_lcm=private, problems=problems)
 
 
 def run_hardware_sim(hw: HardwareSim, duration: float | None = None, *, realtime_rate: float = 1.0,
-                     out=sys.stdout) -> int:
+                     out=None) -> int:
     """Runs the simulated hardware until SIGINT/SIGTERM/SIGHUP (or ``duration`` simulated
     seconds); prints what happens (brakes, a summary) to ``out``. ``realtime_rate`` < 1
     runs slower than real time (simulated seconds per wall second; the status period
     and the command timeout stay wall-clock). Returns the exit status: 0 after
     ``duration``, 128 + the signal's number after a stop signal."""
+    out = sys.stdout if out is None else out  # (at call time: a redirected sys.stdout counts)
     if not (math.isfinite(realtime_rate) and realtime_rate > 0):
         raise ValueError(f"realtime_rate must be finite and > 0, got {realtime_rate}")
     scenario, lcm = hw.scenario, hw.lcm
@@ -192,6 +244,7 @@ def run_hardware_sim(hw: HardwareSim, duration: float | None = None, *, realtime
                     ever_moved = True
                     wall_ref, t_ref = time.perf_counter(), t
                 continue
+            hw.private_lcm.HandleSubscriptions(0)  # the checked commands, to the subscriber systems
             for sub, sub_context in subscribers:  # the commands handled so far, into this step (not the next)
                 sub.ExecuteForcedEvents(sub_context)
             step_wall = time.perf_counter()
@@ -210,12 +263,15 @@ def run_hardware_sim(hw: HardwareSim, duration: float | None = None, *, realtime
             if any(c < answer for c in hw.command_stamps):
                 late += 1
             stale = [names[i] for i, w in enumerate(hw.command_wall) if now - w > timeout]
-            if stale:
+            bad = [names[i] for i, p in enumerate(hw.problems) if p is not None]
+            if stale or bad:
                 braked = True
                 brake_events += 1
                 next_publish = now
-                print(f"t = {context.get_time():.4f} s: no command on {', '.join(stale)} for {timeout:g} s: brakes on "
-                      "(status goes on with a frozen timestamp)", file=out, flush=True)
+                why = (f"a bad command on {', '.join(bad)}" if bad else
+                       f"no command on {', '.join(stale)} for {timeout:g} s")
+                print(f"t = {context.get_time():.4f} s: {why}: brakes on (status goes on with a frozen timestamp)",
+                      file=out, flush=True)
         if signals.received is not None:
             status = exit_codes.interrupted(signals.received)
     how = f"interrupted ({signal_name(signals.received)})" if signals.received is not None else "completed"
