@@ -43,16 +43,32 @@ def add_parsers(sub) -> None:
     p.set_defaults(func=_cmd_control)
 
 
+def _bad_options(args, *timeouts: str) -> str | None:
+    """Why the command's options are unusable (checked before the scenario is loaded): a bad
+    --duration or timeout option, an --lcm-url LCM would not deliver on; None if they are fine."""
+    from coop_drake.app.commands import bad_seconds
+    from coop_drake.app.hardware.wire import check_lcm_url
+    from coop_drake.errors import ConfigurationError
+
+    for option in ("--duration", *timeouts):
+        bad = bad_seconds(option, getattr(args, option[2:].replace("-", "_")))
+        if bad:
+            return bad
+    if args.lcm_url is not None:
+        if not args.lcm_url:
+            return "--lcm-url is empty; give a URL, or leave the option out for the scenario's or LCM's default"
+        try:
+            check_lcm_url(args.lcm_url, "--lcm-url")
+        except ConfigurationError as e:
+            return str(e)
+    return None
+
+
 def _build(args, build, **options):
     """``build(scenario, lcm_url=…, channel_prefix=…, **options)`` for the command's scenario, or
-    None after printing why (a bad --duration, scenario or option)."""
-    from coop_drake.app.commands import bad_seconds
+    None after printing why (a bad scenario, or a scenario field that makes the options unusable)."""
     from coop_drake.config.scenario import load_scenario
 
-    bad = bad_seconds("--duration", args.duration)
-    if bad:
-        print(f"coop-drake {args.command}: {bad}", file=sys.stderr)
-        return None
     try:
         return build(load_scenario(args.scenario), lcm_url=args.lcm_url, channel_prefix=args.channel_prefix,
                      **options)
@@ -68,6 +84,10 @@ def _cmd_hardware_sim(args) -> int:
         print(f"coop-drake hardware-sim: --realtime-rate must be finite and > 0, got {args.realtime_rate}",
               file=sys.stderr)
         return exit_codes.BAD_INPUT
+    bad = _bad_options(args, "--command-timeout")
+    if bad:
+        print(f"coop-drake hardware-sim: {bad}", file=sys.stderr)
+        return exit_codes.BAD_INPUT
     hw = _build(args, build_hardware_sim, command_timeout=args.command_timeout)
     if hw is None:
         return exit_codes.BAD_INPUT
@@ -75,10 +95,22 @@ def _cmd_hardware_sim(args) -> int:
 
 
 def _cmd_control(args) -> int:
-    from coop_drake.app.hardware.control import build_control, run_control
+    import contextlib
 
-    loop = _build(args, build_control, status_timeout=args.status_timeout)
-    if loop is None:
+    bad = _bad_options(args, "--status-timeout")
+    if bad is None and not 0 <= args.realtime_priority <= 99:
+        bad = (f"--realtime-priority must be 1-99 (a SCHED_FIFO priority) or 0 for normal scheduling, "
+               f"got {args.realtime_priority}")
+    if bad:
+        print(f"coop-drake control: {bad}", file=sys.stderr)
         return exit_codes.BAD_INPUT
-    return run_control(loop, args.duration, output=args.output, realtime_priority=args.realtime_priority,
-                       busy_wait=args.busy_wait)
+    from coop_drake.app.hardware.control import build_control, prepare_control_output, run_control
+
+    # The output location is checked and locked before anything is built or commanded (OutputError: exit 3).
+    folder = prepare_control_output(args.output) if args.output is not None else None
+    with folder or contextlib.nullcontext():
+        loop = _build(args, build_control, status_timeout=args.status_timeout)
+        if loop is None:
+            return exit_codes.BAD_INPUT
+        return run_control(loop, args.duration, output=folder, realtime_priority=args.realtime_priority,
+                           busy_wait=args.busy_wait)

@@ -37,8 +37,19 @@ NaN/Inf or a wrong size in a message, a torque above its joint's bound
 joint speed above
 ``max_speed_ratio`` × its limit (:func:`coop_drake.app.step_checks.first_violation`, the
 simulation's bounds), or an error of the controller. SIGINT/SIGTERM/SIGHUP end it
-cleanly (exit 128 + signal). Its log (``log.npz``, a
-:class:`~coop_drake.app.simulation.SimulationLog`) and ``timing.json`` go to ``--output``.
+cleanly (exit 128 + signal).
+
+One controller per channel set: before it sends anything it listens on its command channels
+for :func:`listen_seconds` (another controller commanding there: it refuses to start,
+exit 2), and while it runs it counts the messages on them against those it sent (LCM
+delivers a process's own messages back to it): one more than it sent is another
+controller's, and it stops commanding (exit 2), naming the channel.
+
+Its log goes to ``--output`` (checked and locked before the loop starts,
+:func:`~coop_drake.app.hardware.control_log.prepare_control_output`), streamed as the loop
+runs (:mod:`~coop_drake.app.hardware.control_log`: a SIGKILL loses at most
+:data:`~coop_drake.app.hardware.control_log.STREAM_CHUNK` s of cycles) and ``log.npz`` (a
+:class:`~coop_drake.app.simulation.SimulationLog`) when it ends, with ``timing.json``.
 """
 
 from __future__ import annotations
@@ -58,18 +69,22 @@ from pydrake.lcm import DrakeLcm
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder, FixedInputPortValue
 
 from coop_drake.app import exit_codes
+from coop_drake.app.hardware.control_log import (
+    HARDWARE_LOGGED_SIGNALS,
+    ControlLog,
+    prepare_control_output,
+)
 from coop_drake.app.hardware.timing import LoopTiming
 from coop_drake.app.hardware.wire import describe_channels, make_lcm, scenario_channels
 from coop_drake.app.interrupts import StopSignals, signal_name
 from coop_drake.app.logged_signals import DEFAULT_LOG_PERIOD
-from coop_drake.app.output.files import atomic_write_text
-from coop_drake.app.output.log import Signal, SimulationLog
+from coop_drake.app.output.files import OutputFolder, atomic_write_text
+from coop_drake.app.output.log import SimulationLog
 from coop_drake.app.scenario_controller import add_scenario_controller, stacked_effort_limits
 from coop_drake.app.step_checks import OK, TorqueBound, arm_kinematics, first_violation_without_drift, violation_message
 from coop_drake.config.hardware_config import HardwareConfig
 from coop_drake.config.scenario import Scenario
-from coop_drake.errors import CoopDrakeError, RunError
-from coop_drake.law.signals import SignalDimensions, signal
+from coop_drake.errors import CoopDrakeError, OutputError, RunError
 from coop_drake.plant.cooperative_plant import AddCooperativePlant
 from coop_drake.plant.joint_limits import describe_stacked_joint, stacked_joint_limits
 from coop_drake.systems.controller import AdaptiveCooperativeController
@@ -85,9 +100,14 @@ from coop_drake.systems.lcm_interfaces import (
 from coop_drake.trajectories.load_state_layout import DESIRED_LOAD_STATE_SIZE
 from coop_drake.trajectories.load_trajectory import LoadTrajectory
 
-#: The signals of the loop's ``log.npz``: rows of :data:`coop_drake.law.signals.SIGNALS`
-#: (the same units and labels as a simulation's log).
-HARDWARE_LOGGED_SIGNALS = ("arm_state", "actuation", "load_pose_error", "measured_wrenches")
+__all__ = ["ControlLoop", "build_control", "run_control", "prepare_control_output", "listen_seconds",
+           "HARDWARE_LOGGED_SIGNALS", "gravity_hold_torques"]
+
+
+def listen_seconds(period: float) -> float:
+    """How long ``control`` listens on its command channels before it sends anything: 0.1 s,
+    or 20 status periods if longer (another controller answers every status)."""
+    return max(0.1, 20 * period)
 
 
 @dataclasses.dataclass
@@ -136,6 +156,7 @@ class ControlLoop:
         # (the drift is not checked: no load pose on the wire)
         self._kinematics = arm_kinematics(self.controller.arm_set)
         self._v_index = np.arange(n, 2 * n, dtype=np.int64)
+        self.sent = [0] * k  # per arm, the commands this loop published
 
     def first_violation(self, x, xc, tau) -> tuple:
         """(code, index, value) of the first bound ``x``, ``xc``, ``tau`` break, the simulation's
@@ -181,6 +202,7 @@ class ControlLoop:
     def publish(self, i: int, t: float, tau) -> None:
         """Publishes arm i's torque command ``tau`` with the timestamp t (s)."""
         self.lcm.Publish(self.channels[i].command, self.encoders[i].encode(t, tau))
+        self.sent[i] += 1
 
 
 def build_control(scenario: Scenario, *, lcm_url: str | None = None, channel_prefix: str | None = None,
@@ -189,7 +211,7 @@ def build_control(scenario: Scenario, *, lcm_url: str | None = None, channel_pre
     loop to set (see the module docstring) and its LCM ends; ``channel_prefix`` and
     ``status_timeout`` replace the scenario's if given."""
     config, channels = scenario_channels(scenario, channel_prefix, status_timeout=status_timeout)
-    lcm = make_lcm(config, lcm_url)
+    lcm = make_lcm(config, lcm_url, scenario.name)
     model = DiagramBuilder()  # the model of the system (grasps, the load's nominal inertia); never simulated
     handle = AddCooperativePlant(model, scenario)
     builder = DiagramBuilder()
@@ -256,6 +278,23 @@ class _Wire:
         self.complete: tuple[int, dict[int, Any], float] | None = None
         self.error: str | None = None
         self.latest: list[Any] = [None] * (2 * k)  # the last message decoded on each channel
+        self.commands = [0] * k  # per arm, the messages seen on its command channel (ours come back too)
+
+    def command_counter(self, i: int):
+        def count(data: bytes) -> None:
+            self.commands[i] += 1
+        return count
+
+    def foreign(self) -> str | None:
+        """The message for another controller's commands on a command channel (more messages
+        there than this loop sent), None if there are none."""
+        for i, (seen, sent) in enumerate(zip(self.commands, self.loop.sent)):
+            if seen > sent:
+                channel = self.loop.channels[i].command
+                return (f"another controller is commanding on {channel}: {seen - sent} message(s) there that this "
+                        f"process did not send; two controllers on the same channels would fight over the arms "
+                        f"(stop the other one, or give this one its own --channel-prefix / --lcm-url)")
+        return None
 
     def handler(self, slot: int, message_type):
         def handle(data: bytes) -> None:
@@ -313,18 +352,50 @@ def gravity_hold_torques(arm_plant, contexts: dict, q) -> np.ndarray:
     return -arm_plant.CalcGravityGeneralizedForces(context)
 
 
-def run_control(loop: ControlLoop, duration: float | None = None, *, output: str | None = None,
-                out=sys.stdout, err=sys.stderr, progress_period: float = 1.0, realtime_priority: int = 0,
+def _log_meta(loop: ControlLoop) -> dict:
+    """The metadata of the loop's log (a SimulationLog's, without the run's status and times)."""
+    return SimulationLog(
+        signals={}, scenario_name=loop.scenario.name, true_robot_parameters=loop.true_robot_parameters,
+        true_load_parameters=loop.true_load_parameters, arm_names=loop.arm_names, dofs=list(loop.dofs),
+        effort_limits=loop.effort_limits, joint_names=[lim.name for lim in loop.joint_limits],
+        velocity_limits=np.array([lim.velocity_limit for lim in loop.joint_limits]),
+        wrench_measured_at_start=True,  # the loop starts on a complete set of wrist messages
+    ).metadata()
+
+
+def run_control(loop: ControlLoop, duration: float | None = None, *, output: str | OutputFolder | None = None,
+                out=None, err=None, progress_period: float = 1.0, realtime_priority: int = 0,
                 log_period: float = DEFAULT_LOG_PERIOD, busy_wait: bool = False) -> int:
     """Runs the control loop until a stop signal, ``duration`` seconds of control time, or a
-    safety stop (see the module docstring). Writes ``log.npz`` and ``timing.json`` to
-    ``output`` (if given; one sample of the signals every ``log_period`` s of control time,
-    the timing of every cycle). ``realtime_priority`` > 0 asks for that SCHED_FIFO priority for the
+    safety stop (see the module docstring). With ``output`` (a folder, or an
+    :class:`~coop_drake.app.output.files.OutputFolder` the caller checked and locked) it
+    streams its log there as it runs (one sample of the signals every ``log_period`` s of
+    control time) and writes ``log.npz`` and ``timing.json`` (the timing of every cycle) when
+    it ends. Progress goes to ``out``, stops and warnings to ``err`` (default: sys.stdout,
+    sys.stderr). ``realtime_priority`` > 0 asks for that SCHED_FIFO priority for the
     process (as libfranka does for its 1 kHz loop; a warning, and normal scheduling, where
     it is not permitted). ``busy_wait``: poll LCM without blocking (the process keeps its core
     busy between cycles, so the cycle runs on a warm CPU; see docs/performance.md, "The LCM
-    loop", for what it buys here). Returns the exit status (0, 2 stopped by a check,
-    128 + signal)."""
+    loop", for what it buys here). Returns the exit status (0, 2 stopped by a check or another
+    controller on its channels, 3 the log could not be written, 128 + signal).
+
+    Raises:
+        OutputError: ``output`` cannot be used (checked before anything is sent).
+    """
+    out = sys.stdout if out is None else out  # (at call time: a redirected sys.stdout / sys.stderr counts)
+    err = sys.stderr if err is None else err
+    own_folder = output is not None and not isinstance(output, OutputFolder)
+    folder = prepare_control_output(output) if own_folder else output
+    assert folder is None or isinstance(folder, OutputFolder)
+    try:
+        return _run(loop, duration, folder, out, err, progress_period, realtime_priority, log_period, busy_wait)
+    finally:
+        if own_folder and folder is not None:
+            folder.close()
+
+
+def _run(loop: ControlLoop, duration, folder: OutputFolder | None, out, err, progress_period: float,
+         realtime_priority: int, log_period: float, busy_wait: bool) -> int:
     cfg, lcm, ch = loop.config, loop.lcm, loop.channels
     scheduling = "normal"
     if realtime_priority > 0:
@@ -343,6 +414,9 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
     wire = _Wire(loop)
     for slot in range(2 * k):
         lcm.Subscribe(wire.slots[slot], wire.handler(slot, wire.types[slot] or lcmt_force_torque))
+    for i in range(k):
+        lcm.Subscribe(ch[i].command, wire.command_counter(i))
+    loop.sent = [0] * k
     ctl = loop.controller
     ctl_context = ctl.GetMyMutableContextFromRoot(loop.context)
     pose_error = ctl.get_load_pose_error_output_port()
@@ -350,14 +424,16 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
     dofs, starts = loop.dofs, loop.starts
     wait_ms = 0 if busy_wait else max(1, min(10, int(cfg.status_timeout * 1e3 / 4)))
     timing = LoopTiming(loop.period)
-    rows: dict[str, list] = {"t": [], **{name: [] for name in HARDWARE_LOGGED_SIGNALS}}
+    log = None if folder is None else ControlLog(folder.path, _log_meta(loop), loop.arm_names, dofs, log_period)
     gravity_contexts: dict = {}
+    listen = listen_seconds(loop.period)
     print(f"coop-drake control: {loop.scenario.name}, {k} arms on {lcm.get_lcm_url()}\n{describe_channels(ch)}\n"
-          f"waiting up to {cfg.startup_timeout:g} s for status (holding gravity compensation meanwhile)",
-          file=out, flush=True)
+          f"listening {listen:g} s for another controller on the command channels, then waiting up to "
+          f"{cfg.startup_timeout:g} s for status (holding gravity compensation meanwhile)", file=out, flush=True)
     reason, status = None, exit_codes.COMPLETED
     t0_stamp = None
     t_prev = None
+    t = 0.0
     next_progress = next_log = 0.0
     held: list[float | None] = [None] * k  # per arm, the arrival time of the status it is held at
     start_wall = time.perf_counter()
@@ -371,6 +447,11 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                 now = time.perf_counter()
                 if wire.error is not None:
                     raise RunError(wire.error)
+                other = wire.foreign()
+                if other is not None:
+                    raise RunError(("refusing to start: " if t0_stamp is None else "") + other)
+                if now - start_wall < listen:  # nothing sent yet: only listening
+                    continue
                 if t0_stamp is None and wire.complete is None:  # starting: hold the arms that reported
                     for i in range(k):
                         msg = wire.latest[i]
@@ -422,16 +503,15 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
                     done = time.perf_counter()
                     timing.record(stamp, arrival, done, (t_start, t_checked, t_euler, t_law, t_bounds))
                     t_prev = t
-                    if t >= next_log - 1e-9:  # a sample every log period, as a simulation logs
+                    if log is not None and t >= next_log - 1e-9:  # a sample every log period, as a simulation logs
                         next_log += log_period
                         try:
                             F = wrench_port.Eval(ctl_context)
                         except CoopDrakeError as error:  # (not `err`: that is the stream the stop is printed to)
                             raise RunError(f"controller error at t = {t:.4f} s: {error}") from None
-                        e = pose_error.Eval(ctl_context).copy()
-                        for name, value in (("t", t), ("arm_state", x.copy()), ("actuation", tau.copy()),
-                                            ("load_pose_error", e), ("measured_wrenches", F)):
-                            rows[name].append(value)
+                        log.add(t, x, tau, pose_error.Eval(ctl_context), F)
+                        if log.due(t):  # a block of the stream: after the commands are out
+                            log.flush(time.perf_counter() - start_wall)
                     if t >= next_progress:
                         e = pose_error.Eval(ctl_context)
                         print(f"t = {t:.3f} s: position error {1e3 * np.linalg.norm(e[:3]):.3f} mm, orientation error "
@@ -450,16 +530,26 @@ def run_control(loop: ControlLoop, duration: float | None = None, *, output: str
         reason = str(stop)
         status = exit_codes.STOPPED
         print(f"coop-drake control: stopped commanding: {reason}", file=err, flush=True)
+    except OutputError as error:  # the stream could not be written: no command goes out unlogged
+        reason = f"output error: {error}"
+        status = exit_codes.OUTPUT_ERROR
+        print(f"coop-drake control: stopped commanding: {reason}", file=err, flush=True)
     finally:
         if gc_was_enabled:
             gc.enable()
     report = timing.report()
     report.update(scheduling=scheduling, busy_wait=bool(busy_wait), status=reason or "completed",
-                  control_time=rows["t"][-1] if rows["t"] else 0.0)
+                  control_time=t if t0_stamp is not None else 0.0)
     print(f"coop-drake control: {reason or 'completed'}; {timing.summary()}", file=out, flush=True)
     print("timing " + json.dumps(report), file=out, flush=True)
-    if output:
-        _write_outputs(loop, rows, report, output, reason or "completed", time.perf_counter() - start_wall)
+    if log is not None and status != exit_codes.OUTPUT_ERROR:
+        wall = time.perf_counter() - start_wall
+        if signals.received is not None:
+            final = f"interrupted at t = {log.last_time:.4f} s ({signal_name(signals.received)})"
+        else:
+            final = "completed" if reason is None else f"stopped: {reason}"
+        log.finish(final, wall, None if signals.received is None else signal_name(signals.received))
+        atomic_write_text(os.path.join(log.folder, "timing.json"), json.dumps(report, indent=1))
     return status
 
 
@@ -475,26 +565,3 @@ def _silent_channel(wire: _Wire, now: float, timeout: float) -> str | None:
     others = "" if len(silent) == 2 * wire.k else " while the other channels go on"
     return (f"channel {wire.slots[i]} dropped: no message for {now - wire.last_any[i]:.3f} s "
             f"(timeout {timeout:g} s){others}")
-
-
-def _write_outputs(loop: ControlLoop, rows: dict, report: dict, output: str, status: str, wall: float) -> None:
-    """``log.npz`` (the cycles' signals) and ``timing.json`` in ``output``."""
-    os.makedirs(output, exist_ok=True)
-    times = np.array(rows["t"], dtype=float)
-    names = [lim.name for lim in loop.joint_limits]
-    arms = loop.arm_names
-    dims = SignalDimensions(tuple(arms), tuple(loop.dofs))
-    signals = {}
-    for name in HARDWARE_LOGGED_SIGNALS:  # units and labels: the signal table's, as a simulation logs them
-        spec = signal(name)
-        signals[name] = Signal(times=times, values=np.array(rows[name], dtype=float).reshape(-1, spec.size(dims)),
-                               unit=spec.unit, labels=spec.labels(dims))
-    log = SimulationLog(signals=signals, scenario_name=loop.scenario.name,
-                        true_robot_parameters=loop.true_robot_parameters,
-                        true_load_parameters=loop.true_load_parameters, arm_names=arms, dofs=list(loop.dofs),
-                        status=status, end_time=float(times[-1]) if times.size else 0.0, wall_time=wall,
-                        effort_limits=loop.effort_limits, joint_names=names,
-                        velocity_limits=np.array([lim.velocity_limit for lim in loop.joint_limits]),
-                        wrench_measured_at_start=True)  # the loop starts on a complete set of wrist messages
-    log.save_npz(os.path.join(output, "log.npz"))
-    atomic_write_text(os.path.join(output, "timing.json"), json.dumps(report, indent=1))
