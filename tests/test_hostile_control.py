@@ -12,6 +12,7 @@ import fcntl
 import itertools
 import math
 import os
+import re
 import signal
 import subprocess
 import threading
@@ -215,6 +216,10 @@ def _hardware_then_intruder(commands_before: int = 40):
     return publish
 
 
+def _no_stream(out: Path) -> None:
+    assert not (out / "log.stream").exists()
+
+
 def _stopped_log(out: Path) -> None:
     """The stopped run's log.npz holds its cycles and says why it stopped (the stream is gone)."""
     from coop_drake import load_log
@@ -315,7 +320,9 @@ CASES = [
          exit_codes.STOPPED,
          rf"^coop-drake control: stopped commanding: refusing to start: another controller is commanding on "
          rf"{_PEER_PREFIX}IIWA_COMMAND_left: \d+ message\(s\) there that this process did not send",
-         files={"peer.txt": _peer_file(_PEER_URL, _PEER_PREFIX, publish=_foreign_commands())}),
+         files={"peer.txt": _peer_file(_PEER_URL, _PEER_PREFIX, publish=_foreign_commands()),
+                "out/log.npz": b"an earlier run's log", "out/timing.json": "{}\n"},
+         unchanged=("out/log.npz", "out/timing.json"), after=lambda d: _no_stream(d / "out")),
     Case("control-second-controller-while-running",
          _control("--lcm-url", _INTRUDER_URL, "--channel-prefix", _INTRUDER_PREFIX, "--status-timeout", "2",
                   "--output", "{dir}/out"),
@@ -377,6 +384,31 @@ def test_hostile(case, tmp_path):
     finally:
         while _LOCKS:
             os.close(_LOCKS.pop())
+
+
+@pytest.mark.slow
+def test_hardware_sim_brakes_on_a_stale_command_stream_and_resumes(tmp_path):
+    """Commands that stop coming on one arm (stale: nothing for --command-timeout) engage the
+    brakes, naming the channel; when they come back the plant moves on to its duration."""
+    from hostile import run_command
+
+    url, prefix = _url(), f"H{os.getpid()}_stale_"
+    seen = [0, 0]
+
+    def answer(i, status, count):
+        seen[i] += 1
+        if i == 0 and 30 < seen[i] <= 400:  # the left arm's controller pauses
+            return None
+        return _command(utime=status.utime), True
+    _PEERS[str(tmp_path)] = _Peer(url, prefix, answer)
+    outcome = run_command(["hardware-sim", "two_iiwa_box", "--lcm-url", url, "--channel-prefix", prefix,
+                           "--duration", "0.1", "--command-timeout", "0.1"], timeout=20,
+                          in_subprocess=True)  # (its own interpreter: the peer's thread does not wait for its GIL)
+    assert outcome.status == exit_codes.COMPLETED, outcome.stderr
+    # (the right arm's too, at times: the simulated hardware waits command_window for the left's answer)
+    assert re.search(rf"no command on {prefix}IIWA_COMMAND_left(, {prefix}IIWA_COMMAND_right)? for 0\.1 s: "
+                     r"brakes on", outcome.stdout), outcome.stdout
+    assert "every arm commanded, resuming" in outcome.stdout and "completed at t = 0.1000 s" in outcome.stdout
 
 
 # --- a real control against a real hardware-sim: killed, and a second controller ------------

@@ -49,7 +49,8 @@ Its log goes to ``--output`` (checked and locked before the loop starts,
 :func:`~coop_drake.app.hardware.control_log.prepare_control_output`), streamed as the loop
 runs (:mod:`~coop_drake.app.hardware.control_log`: a SIGKILL loses at most
 :data:`~coop_drake.app.hardware.control_log.STREAM_CHUNK` s of cycles) and ``log.npz`` (a
-:class:`~coop_drake.app.simulation.SimulationLog`) when it ends, with ``timing.json``.
+:class:`~coop_drake.app.simulation.SimulationLog`) when it ends, with ``timing.json`` (a run
+that never started, e.g. refused, writes neither: an earlier run's files stay).
 """
 
 from __future__ import annotations
@@ -542,7 +543,10 @@ def _run(loop: ControlLoop, duration, folder: OutputFolder | None, out, err, pro
                   control_time=t if t0_stamp is not None else 0.0)
     print(f"coop-drake control: {reason or 'completed'}; {timing.summary()}", file=out, flush=True)
     print("timing " + json.dumps(report), file=out, flush=True)
-    if log is not None and status != exit_codes.OUTPUT_ERROR:
+    if log is not None and log.empty:  # it never started: nothing to write, an earlier run's files stay
+        log.discard()
+        print(f"coop-drake control: nothing logged; {log.folder} is left as it was", file=out, flush=True)
+    elif log is not None and status != exit_codes.OUTPUT_ERROR:
         wall = time.perf_counter() - start_wall
         if signals.received is not None:
             final = f"interrupted at t = {log.last_time:.4f} s ({signal_name(signals.received)})"

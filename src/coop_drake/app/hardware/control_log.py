@@ -102,6 +102,20 @@ class ControlLog:
         self._times.clear()
         self._rows.clear()
 
+    @property
+    def empty(self) -> bool:
+        """True while no sample has been logged (the loop never started)."""
+        return not self._times and self.writer.samples == 0
+
+    def discard(self) -> None:
+        """Closes and removes the stream of a run that logged nothing: an earlier run's
+        ``log.npz`` in the folder stays as it is."""
+        try:
+            self.writer.close()
+        except OSError:
+            pass
+        shutil.rmtree(self.stream, ignore_errors=True)
+
     def finish(self, status: str, wall: float, interrupt_signal: str | None = None) -> SimulationLog:
         """Closes the stream with the run's final status and writes ``log.npz`` from it (the
         stream is then removed); returns the log. An OutputError keeps the stream."""
