@@ -310,6 +310,11 @@ CASES = [
          r"output folder {dir}/out is in use by another coop-drake run \(process 4242\)",
          files={"out/.coop-drake.lock": _locked, "out/log.npz": b"an earlier run's log"},
          unchanged=("out/log.npz",), seconds=3),
+    Case("control-output-holds-a-killed-runs-stream", _control("--output", "{dir}/out"), exit_codes.OUTPUT_ERROR,
+         r"^coop-drake control: output error: {dir}/out/log\.stream holds the streamed log of an earlier run that "
+         r"did not end", files={"out/log.stream/header.json": '{"format": "coop_drake.log_stream/1", "signals": {}}',
+                                "out/log.stream/t.npy": b"rows"},
+         unchanged=("out/log.stream/header.json", "out/log.stream/t.npy"), seconds=3),
     Case("control-bad-url-keeps-earlier-log", _control("--output", "{dir}/out", "--lcm-url", "udpm://nowhere"),
          exit_codes.BAD_INPUT, r"--lcm-url 'udpm://nowhere': 'nowhere' is not an IPv4 address",
          files={"out/log.npz": b"an earlier run's log", "out/timing.json": "{}\n"},

@@ -20,7 +20,7 @@ import numpy as np
 
 from coop_drake.app.output.files import OutputFolder, check_free_space, describe_os_error, prepare_output_folder
 from coop_drake.app.output.log import SimulationLog, log_from_stream
-from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME, LogStreamWriter
+from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME, LogStreamWriter, is_log_stream
 from coop_drake.errors import OutputError
 from coop_drake.law.signals import SignalDimensions, signal
 
@@ -37,10 +37,15 @@ def prepare_control_output(path) -> OutputFolder:
     """Checks and locks ``control``'s output folder before the loop starts
     (:func:`~coop_drake.app.output.files.prepare_output_folder`: not a file, writable, not in
     use by another run, ``log.npz`` / ``timing.json`` not folders, ``log.stream`` not a file;
-    and 16 MB free). Raises OutputError naming the path."""
+    and 16 MB free), and that it holds no stream of an earlier run that did not end (a
+    killed run's log, which the new run would replace). Raises OutputError naming the path."""
     folder = prepare_output_folder(path, files=CONTROL_FILES, folders=(STREAM_FOLDER_NAME,))
     try:
         check_free_space(folder.path, 0)
+        stream = folder.path / STREAM_FOLDER_NAME
+        if is_log_stream(stream):  # a run that did not end (killed): its log is all there is of it
+            raise OutputError(f"{stream} holds the streamed log of an earlier run that did not end (killed?); "
+                              "coop_drake.load_log reads it: move it away, or choose another --output")
     except OutputError:
         folder.close()
         raise
