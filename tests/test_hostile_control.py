@@ -184,48 +184,85 @@ def _garbage_status():
     return lambda peer: [("IIWA_STATUS_left", b"\x00garbage")]
 
 
-def _hardware_then_intruder(commands_before: int = 40):
+def _status(q, utime: int, n: int = 7) -> lcmt_iiwa_status:
+    """An iiwa status at rest at positions ``q`` (its first ``n``)."""
+    m = lcmt_iiwa_status()
+    m.utime, m.num_joints = utime, n
+    m.joint_position_measured = [float(x) for x in q[:n]]
+    for f in ("joint_velocity_estimated", "joint_position_commanded", "joint_position_ipo",
+              "joint_torque_measured", "joint_torque_commanded", "joint_torque_external"):
+        setattr(m, f, [0.0] * n)
+    return m
+
+
+def _hardware(fault=None, intruder: bool = False, commands_before: int = 40):
     """A ``publish``: two_iiwa_box's hardware at rest at its initial configuration (status and
     zero F/T at about 1 kHz); once the controller has sent ``commands_before`` commands,
-    another controller's commands on the left arm's channel as well."""
+    ``fault(i, utime, q)`` -> (status, F/T) replaces arm i's messages, and with ``intruder``
+    another controller's commands on the left arm's channel come as well."""
     from coop_drake.config.scenario import load_scenario
     from coop_drake.plant.initial_configuration import solve_initial_configuration
 
     q = solve_initial_configuration(load_scenario("two_iiwa_box")).q_arms
-    state = {"cycle": 0, "intruding": False}
-    intruder = _command()
+    state = {"cycle": 0, "faulty": False}
+    intruding = _command()
 
     def publish(peer):
         state["cycle"] += 1
         utime = 1000 * state["cycle"]
+        state["faulty"] = state["faulty"] or peer.commands_seen >= commands_before
         out = []
         for i, arm in enumerate(_Peer.ARMS):
-            m = lcmt_iiwa_status()
-            m.utime, m.num_joints = utime, 7
-            m.joint_position_measured = [float(x) for x in q[i]]
-            for f in ("joint_velocity_estimated", "joint_position_commanded", "joint_position_ipo",
-                      "joint_torque_measured", "joint_torque_commanded", "joint_torque_external"):
-                setattr(m, f, [0.0] * 7)
-            ft = lcmt_force_torque()
+            status, ft = _status(q[i], utime), lcmt_force_torque()
             ft.timestamp = utime
-            out += [(f"IIWA_STATUS_{arm}", m.encode()), (f"FORCE_TORQUE_{arm}", ft.encode())]
-        state["intruding"] = state["intruding"] or peer.commands_seen >= commands_before
-        if state["intruding"]:
-            out.append(("IIWA_COMMAND_left", intruder))
+            if state["faulty"] and fault is not None:
+                status, ft = fault(i, utime, q[i])
+            out += [(f"IIWA_STATUS_{arm}", status.encode()), (f"FORCE_TORQUE_{arm}", ft.encode())]
+        if state["faulty"] and intruder:
+            out.append(("IIWA_COMMAND_left", intruding))
         return out
     return publish
+
+
+def _fault(arm: int, *, n: int = 7, joint: int | None = None, value: float = 0.0, fz: float = 0.0,
+           jump: int = 0):
+    """A fault of :func:`_hardware` on arm ``arm``: ``n`` joints in its status, joint ``joint``'s
+    position set to ``value``, ``fz`` in its F/T message, every timestamp ``jump`` µs later."""
+    def fault(i, utime, q):
+        status, ft = _status(q, utime + jump, n if i == arm else 7), lcmt_force_torque()
+        ft.timestamp = utime + jump
+        if i == arm:
+            if joint is not None:
+                p = list(status.joint_position_measured)
+                p[joint] = value
+                status.joint_position_measured = p
+            ft.fz = fz
+        return status, ft
+    return fault
+
+
+def _faulty_case(case_id: str, fault, message: str) -> Case:
+    """control against two_iiwa_box's hardware played by the test that turns faulty (``fault``)
+    once control has sent 40 commands: it must stop commanding (exit 2) with ``message``
+    ({prefix}: the case's channel prefix) and keep the log of the cycles before."""
+    url, prefix = _url(), f"C{os.getpid()}_{case_id.replace('-', '_')[8:]}_"
+    return Case(case_id, _control("--lcm-url", url, "--channel-prefix", prefix, "--status-timeout", "2",
+                                  "--output", "{dir}/out"), exit_codes.STOPPED,
+                r"^coop-drake control: stopped commanding: " + message.replace("{prefix}", prefix),
+                files={"peer.txt": _peer_file(url, prefix, publish=_hardware(fault))},
+                after=lambda d: _stopped_log(d / "out", "stopped: "), seconds=20)
 
 
 def _no_stream(out: Path) -> None:
     assert not (out / "log.stream").exists()
 
 
-def _stopped_log(out: Path) -> None:
+def _stopped_log(out: Path, status: str = "stopped: another controller is commanding on") -> None:
     """The stopped run's log.npz holds its cycles and says why it stopped (the stream is gone)."""
     from coop_drake import load_log
 
     log = load_log(out / "log.npz")
-    assert log.status.startswith("stopped: another controller is commanding on"), log.status
+    assert log.status.startswith(status), log.status
     assert log.num_samples > 10 and not (out / "log.stream").exists() and (out / "timing.json").is_file()
 
 
@@ -289,6 +326,12 @@ CASES = [
          r"--status-timeout must be a finite number of seconds > 0, got -1", seconds=3),
     Case("control-duration-inf", _control("--duration", "inf"), exit_codes.BAD_INPUT,
          r"^coop-drake control: --duration must be a finite number of seconds > 0, got inf", seconds=3),
+    Case("control-channel-prefix-too-long", _control("--channel-prefix", "P" * 50), exit_codes.BAD_INPUT,
+         r"^coop-drake control: scenario 'two_iiwa_box': LCM channel 'P{50}IIWA_COMMAND_left' has 67 characters, "
+         r"more than LCM's 63 .* shorten --channel-prefix"),
+    Case("hardware-sim-channel-prefix-too-long", ("hardware-sim", "two_iiwa_box", "--channel-prefix", "Q" * 60),
+         exit_codes.BAD_INPUT,
+         r"^coop-drake hardware-sim: scenario 'two_iiwa_box': LCM channel 'Q{60}IIWA_COMMAND_left' has 77 characters"),
     Case("control-realtime-priority-1000", _control("--realtime-priority", "1000"), exit_codes.BAD_INPUT,
          r"--realtime-priority must be 1-99 \(a SCHED_FIFO priority\) or 0 for normal scheduling, got 1000", seconds=3),
     Case("control-realtime-priority-negative", _control("--realtime-priority", "-5"), exit_codes.BAD_INPUT,
@@ -334,8 +377,18 @@ CASES = [
          exit_codes.STOPPED,
          rf"^coop-drake control: stopped commanding: another controller is commanding on "
          rf"{_INTRUDER_PREFIX}IIWA_COMMAND_left: \d+ message\(s\) there that this process did not send",
-         files={"peer.txt": _peer_file(_INTRUDER_URL, _INTRUDER_PREFIX, publish=_hardware_then_intruder())},
+         files={"peer.txt": _peer_file(_INTRUDER_URL, _INTRUDER_PREFIX, publish=_hardware(intruder=True))},
          after=lambda d: _stopped_log(d / "out"), seconds=20),
+    _faulty_case("control-5-joint-status", _fault(0, n=5),
+                 r"bad message: {prefix}IIWA_STATUS_left: joint_position_measured has 5 entries, the arm has 7 joints"),
+    _faulty_case("control-inf-position", _fault(1, joint=2, value=math.inf),
+                 r"bad message: joint_position_measured\[2\] = inf \(arm 'right', joint 'iiwa_joint_3'\) in "
+                 r"{prefix}IIWA_STATUS_right"),
+    _faulty_case("control-nan-force", _fault(1, fz=math.nan),
+                 r"bad message: fz = nan in {prefix}FORCE_TORQUE_right \(lcmt_force_torque\)"),
+    _faulty_case("control-timestamp-jump", _fault(0, jump=3_600_000_000),
+                 r"status timestamps jumped by 3600\.\d+ s between two complete sets .* more than the status "
+                 r"timeout 2 s"),
     Case("control-malformed-status",
          _control("--lcm-url", _GARBAGE_URL, "--channel-prefix", _GARBAGE_PREFIX),
          exit_codes.STOPPED,

@@ -31,7 +31,8 @@ Safety: it refuses to start (exit 2) without a complete set of fresh status with
 ``hardware.startup_timeout``; until then it holds the arms that did report with a
 gravity-compensating torque (the arm plants' ``CalcGravityGeneralizedForces``). It
 stops commanding (exit 2, the reason printed) on a channel without a new message for
-``hardware.status_timeout`` (dropped) or whose timestamp does not advance (stale), a
+``hardware.status_timeout`` (dropped) or whose timestamp does not advance (stale), status
+timestamps that jump by more than ``hardware.status_timeout`` between two cycles, a
 NaN/Inf or a wrong size in a message, a torque above its joint's bound
 (``hardware.max_torque``, else 5 × the joint's own effort limit, as in simulation) or a
 joint speed above
@@ -487,6 +488,11 @@ def _run(loop: ControlLoop, duration, folder: OutputFolder | None, out, err, pro
                         print(f"first complete status set at timestamp {stamp * 1e-6:.6f} s: control starts",
                               file=out, flush=True)
                     t = (stamp - t0_stamp) * 1e-6
+                    if t_prev is not None and t - t_prev > cfg.status_timeout:  # no Euler step over a jump
+                        raise RunError(
+                            f"status timestamps jumped by {t - t_prev:.6g} s between two complete sets (t = "
+                            f"{t_prev:.4f} s -> {t:.4f} s), more than the status timeout {cfg.status_timeout:g} s: "
+                            "the hardware's clock jumped, or every set in between was lost")
                     t_checked = time.perf_counter()
                     try:
                         x, xc, tau, t_euler = loop.step([msgs[i] for i in range(k)], [msgs[k + i] for i in range(k)],

@@ -21,6 +21,9 @@ from coop_drake.errors import ConfigurationError
 ACCEPTED_LCM_URLS = ("udpm://GROUP:PORT?ttl=N (GROUP a multicast IPv4 address 224.0.0.0-239.255.255.255, "
                      "PORT 1-65535, options ttl=0-255 and recv_buf_size=BYTES), e.g. "
                      "udpm://239.255.76.67:7667?ttl=0; or none for LCM's default")
+#: The longest channel name LCM carries (``LCM_MAX_CHANNEL_NAME_LENGTH``: a longer one is
+#: dropped with an error printed, never delivered).
+MAX_CHANNEL_LENGTH = 63
 #: The options of a ``udpm://`` URL and their bounds.
 _UDPM_OPTIONS = {"ttl": (0, 255), "recv_buf_size": (1, 2**31 - 1)}
 
@@ -78,12 +81,21 @@ def scenario_channels(scenario: Scenario, channel_prefix: str | None = None,
                       **overrides: Any) -> tuple[HardwareConfig, list[ArmChannels]]:
     """The scenario's hardware section (``channel_prefix`` and the ``overrides`` that are not
     None replacing its own fields, validated again) and each arm's driver and channels, in
-    the stacked order."""
+    the stacked order. A channel name longer than LCM carries (:data:`MAX_CHANNEL_LENGTH`) is
+    a ConfigurationError naming it."""
     config = scenario.hardware_config()
     changes: dict[str, Any] = {k: v for k, v in dict(overrides, channel_prefix=channel_prefix).items() if v is not None}
     if changes:
         config = dataclasses.replace(config, **changes).validate([a.name for a in scenario.arms], scenario.time_step)
     channels = config.arm_channels([a.name for a in scenario.arms], [a.model for a in scenario.arms])
+    for c in channels:
+        for name in (c.command, c.status, c.force_torque):
+            if len(name) > MAX_CHANNEL_LENGTH:
+                where = "--channel-prefix" if channel_prefix is not None else "hardware.channel_prefix"
+                raise ConfigurationError(
+                    f"scenario {scenario.name!r}: LCM channel {name!r} has {len(name)} characters, more than LCM's "
+                    f"{MAX_CHANNEL_LENGTH} (LCM would drop every message on it); shorten {where} "
+                    f"{config.channel_prefix!r} or the arm's channel names")
     return config, channels
 
 
