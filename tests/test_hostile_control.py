@@ -404,6 +404,11 @@ CASES = [
     Case("hardware-sim-command-timeout-nan", ("hardware-sim", "two_iiwa_box", "--command-timeout", "nan"),
          exit_codes.BAD_INPUT, r"^coop-drake hardware-sim: --command-timeout must be a finite number of seconds > 0",
          seconds=3),
+    Case("hardware-sim-realtime-rate-zero", ("hardware-sim", "two_iiwa_box", "--realtime-rate", "0"),
+         exit_codes.BAD_INPUT, r"^coop-drake hardware-sim: --realtime-rate must be finite and > 0, got 0\.0",
+         seconds=3),
+    Case("hardware-sim-realtime-rate-nan", ("hardware-sim", "two_iiwa_box", "--realtime-rate", "nan"),
+         exit_codes.BAD_INPUT, r"--realtime-rate must be finite and > 0, got nan", seconds=3),
     Case("hardware-sim-duration-negative", ("hardware-sim", "two_iiwa_box", "--duration", "-2"),
          exit_codes.BAD_INPUT, r"--duration must be a finite number of seconds > 0, got -2", seconds=3),
     # --- hardware-sim: bad commands make it hold, never die
