@@ -617,3 +617,34 @@ def test_control_ends_with_log_npz_on_completion_and_on_sigterm(tmp_path):
             assert (log[signal_name].unit, log[signal_name].labels) == (unit, labels), signal_name
         assert log.num_samples >= 0.5 / 0.005 and log.first_measured_sample() == 0
     assert load_log(tmp_path / "done" / "log.npz").last_sample_time >= 0.5 - 1e-9
+
+
+@pytest.mark.parametrize("url", ["udpm://", "udpm://239.255.76.67:7667?ttl=0", "udpm://239.255.76.67:7667",
+                                 "udpm://239.255.76.67", "udpm://224.0.0.1:1?ttl=255",
+                                 "udpm://239.255.76.67:7667?ttl=1&recv_buf_size=2097152"])
+def test_every_usable_udpm_url_is_accepted(url):
+    from coop_drake.app.hardware.wire import check_lcm_url, lcm_url_problem
+
+    assert lcm_url_problem(url) is None
+    assert check_lcm_url(url, "--lcm-url") == url
+
+
+def test_a_panda_command_not_in_torque_mode_is_refused_naming_the_field():
+    """(Drake's PandaCommandReceiver in torque mode fails a DRAKE_DEMAND on such a command.)"""
+    from drake import lcmt_panda_command, lcmt_panda_status
+
+    from coop_drake.app.hardware.hardware_sim import command_problem
+    from coop_drake.plant.joint_limits import JointLimits
+
+    limits = [JointLimits("panda", f"panda_joint{j + 1}", False, -2.8, 2.8, 2.1, 87.0) for j in range(7)]
+    msg = lcmt_panda_command()
+    msg.num_joint_torque, msg.joint_torque = 7, [1.0] * 7
+    msg.control_mode_expected = lcmt_panda_status.CONTROL_MODE_POSITION
+    assert command_problem(msg, "panda", limits, "PANDA_COMMAND_panda") == (
+        f"PANDA_COMMAND_panda: control_mode_expected = {lcmt_panda_status.CONTROL_MODE_POSITION}, the arm runs in "
+        f"torque mode (CONTROL_MODE_TORQUE = {lcmt_panda_status.CONTROL_MODE_TORQUE})")
+    msg.control_mode_expected = lcmt_panda_status.CONTROL_MODE_TORQUE
+    assert command_problem(msg, "panda", limits, "PANDA_COMMAND_panda") is None
+    msg.joint_torque = [1.0] * 6 + [-87.5]
+    assert command_problem(msg, "panda", limits, "PANDA_COMMAND_panda") == (
+        "PANDA_COMMAND_panda: joint_torque[6] = -87.5 N·m is beyond panda_joint7's effort limit 87 N·m")
