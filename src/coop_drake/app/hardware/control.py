@@ -477,6 +477,7 @@ def _run(loop: ControlLoop, duration, folder: OutputFolder | None, out, err, pro
                     stamp, msgs, arrival = wire.complete
                     wire.complete = None
                     t_start = time.perf_counter()
+                    arrival = max(arrival, start_wall + listen)  # (a set held while listening: from then)
                     for slot in range(2 * k):
                         i = slot % k
                         problem = _message_problem(msgs[slot], ch[i].driver if slot < k else None, dofs[i],
