@@ -648,3 +648,23 @@ def test_a_panda_command_not_in_torque_mode_is_refused_naming_the_field():
     msg.joint_torque = [1.0] * 6 + [-87.5]
     assert command_problem(msg, "panda", limits, "PANDA_COMMAND_panda") == (
         "PANDA_COMMAND_panda: joint_torque[6] = -87.5 N·m is beyond panda_joint7's effort limit 87 N·m")
+
+
+def test_run_control_checks_an_output_path_before_it_sends_anything(tmp_path):
+    """The Python API: run_control(loop, output=PATH) checks (and locks) PATH itself, before
+    the loop listens or sends; a file there is an OutputError naming it."""
+    from coop_drake.app.hardware.control import build_control, run_control
+    from coop_drake.config.scenario import load_scenario
+    from coop_drake.errors import OutputError
+
+    url, prefix = _url(), f"A{os.getpid()}_"
+    listener = _CommandListener(url, f"{prefix}IIWA_COMMAND_left")
+    try:
+        loop = build_control(load_scenario("two_iiwa_box"), lcm_url=url, channel_prefix=prefix)
+        (tmp_path / "afile").write_text("x")
+        with pytest.raises(OutputError, match=r"output folder .*afile exists and is a file"):
+            run_control(loop, 0.1, output=str(tmp_path / "afile"))
+        time.sleep(0.2)
+    finally:
+        listener.stop()
+    assert listener.utimes == []
