@@ -60,6 +60,7 @@ class _Peer:
         self.answer, self.publish = answer, publish
         self.count = 0
         self.statuses: list[tuple[float, int, int]] = []
+        self.speeds: list[float] = []  # per status, its largest joint speed
         self.sent: list[tuple[float, int, int, bool]] = []  # (wall, arm, utime answered, good)
         self.commands_seen = 0
         for i, arm in enumerate(self.ARMS):
@@ -75,6 +76,7 @@ class _Peer:
         except ValueError:  # (a case's own garbage on the status channel)
             return
         self.statuses.append((time.monotonic(), i, status.utime))
+        self.speeds.append(max(abs(v) for v in status.joint_velocity_estimated) if status.num_joints else 0.0)
         if self.answer is not None:
             self.count += 1
             reply = self.answer(i, status, self.count)
@@ -162,15 +164,18 @@ def _sim_case(case_id: str, answer, message: str, *, after=None, slow: bool = Tr
 
 def _held_while_bad(folder: Path) -> None:
     """While the peer sent bad commands, hardware-sim held the plant: the status timestamps
-    it published stopped advancing within a few steps of the first bad command."""
+    it published stopped advancing within a few steps of the first bad command, and the
+    joint speeds they report are zero (braked)."""
     peer = _PEERS[str(folder)]
     bad = [s for s in peer.sent if not s[3]]
     assert len(bad) >= 50, f"only {len(bad)} bad commands sent"
     first_bad, last_bad = bad[0][0], bad[-1][0]
     first_utime = bad[0][2]
-    during = [u for (w, _, u) in peer.statuses if first_bad + 0.05 < w <= last_bad]
+    during = [(u, v) for (w, _, u), v in zip(peer.statuses, peer.speeds) if first_bad + 0.05 < w <= last_bad]
     assert during, "no status while the commands were bad"
-    assert max(during) <= first_utime + 5000, (first_utime, max(during))  # held: at most a few steps more
+    assert max(u for u, _ in during) <= first_utime + 5000, (first_utime, during[-1])  # held: a few steps more at most
+    assert max(v for _, v in during) == 0.0  # and stopped
+    assert max(peer.speeds) > 0.0  # (it moved before)
     assert max(u for (_, _, u) in peer.statuses) >= 90_000  # and ran to its duration once they were good
 
 
@@ -251,6 +256,10 @@ def _faulty_case(case_id: str, fault, message: str) -> Case:
                 r"^coop-drake control: stopped commanding: " + message.replace("{prefix}", prefix),
                 files={"peer.txt": _peer_file(url, prefix, publish=_hardware(fault))},
                 after=lambda d: _stopped_log(d / "out", "stopped: "), seconds=20)
+
+
+def _nothing_in(folder: Path) -> None:
+    assert list(folder.iterdir()) == [], list(folder.iterdir())
 
 
 def _no_stream(out: Path) -> None:
@@ -340,6 +349,8 @@ CASES = [
     Case("control-output-is-a-file", _control("--output", "{dir}/afile"), exit_codes.OUTPUT_ERROR,
          r"^coop-drake control: output error: output folder {dir}/afile exists and is a file",
          files={"afile": "not a folder\n"}, unchanged=("afile",), seconds=3),
+    Case("control-output-empty", _control("--output", ""), exit_codes.BAD_INPUT,
+         r"^coop-drake control: --output is empty; give a folder", after=lambda d: _nothing_in(d), seconds=3),
     Case("control-output-below-a-file", _control("--output", "{dir}/afile/run"), exit_codes.OUTPUT_ERROR,
          r"output folder {dir}/afile/run is below {dir}/afile, which is a file", files={"afile": "x\n"},
          unchanged=("afile",), seconds=3),

@@ -98,6 +98,8 @@ def _cmd_control(args) -> int:
     import contextlib
 
     bad = _bad_options(args, "--status-timeout")
+    if bad is None and args.output is not None and not args.output.strip():
+        bad = "--output is empty; give a folder, or leave the option out to write nothing"
     if bad is None and not 0 <= args.realtime_priority <= 99:
         bad = (f"--realtime-priority must be 1-99 (a SCHED_FIFO priority) or 0 for normal scheduling, "
                f"got {args.realtime_priority}")

@@ -20,14 +20,15 @@ deadline, falling behind real time instead of applying every command a step late
 summary reports the real-time factor); it blocks on LCM meanwhile (woken by the answer),
 so that it does not compete, polling, with the controller computing that answer on a
 machine that runs both. Brakes: the plant does not move until every arm has been commanded, and
-stops again (status keeps coming, with a frozen timestamp) when an arm's commands stop
-for ``hardware.command_timeout``; it resumes when they come back.
+stops again (its velocities set to zero and the plant no longer stepped: status keeps
+coming, with a frozen timestamp and zero velocities) when an arm's commands stop for
+``hardware.command_timeout``; it resumes, from rest, when they come back.
 
 Bad commands. Every command is checked before it can reach the plant
 (:func:`command_problem`): a message that does not decode, a torque vector of the wrong
 size, a NaN/Inf torque, a torque beyond its joint's effort limit, a Panda command not in
-torque mode. A bad command engages the brakes at once (the plant holds its position: it
-is not stepped) and prints one line on stderr naming the channel and the field, e.g.
+torque mode. A bad command engages the brakes at once (the plant stops and holds its
+position) and prints one line on stderr naming the channel and the field, e.g.
 ``coop-drake hardware-sim: IIWA_COMMAND_left: joint_torque has 5 entries, the arm has 7;
 holding``; the plant moves again when every arm has a valid command. Only checked
 commands reach the command receivers: the subscriber systems listen on a private
@@ -41,6 +42,7 @@ import math
 import sys
 import time
 
+import numpy as np
 from drake import lcmt_force_torque, lcmt_panda_status
 from pydrake.lcm import DrakeLcm
 from pydrake.manipulation import (
@@ -268,6 +270,7 @@ def run_hardware_sim(hw: HardwareSim, duration: float | None = None, *, realtime
                 braked = True
                 brake_events += 1
                 next_publish = now
+                hw.handle.plant.SetVelocities(plant_context, np.zeros(hw.handle.plant.num_velocities()))  # stopped
                 why = (f"a bad command on {', '.join(bad)}" if bad else
                        f"no command on {', '.join(stale)} for {timeout:g} s")
                 print(f"t = {context.get_time():.4f} s: {why}: brakes on (status goes on with a frozen timestamp)",
