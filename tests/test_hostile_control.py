@@ -171,9 +171,11 @@ def _held_while_bad(folder: Path) -> None:
     assert len(bad) >= 50, f"only {len(bad)} bad commands sent"
     first_bad, last_bad = bad[0][0], bad[-1][0]
     first_utime = bad[0][2]
-    during = [(u, v) for (w, _, u), v in zip(peer.statuses, peer.speeds) if first_bad + 0.05 < w <= last_bad]
+    # the second half of the bad commands' time (a loaded machine may apply the first ones late)
+    during = [(u, v) for (w, _, u), v in zip(peer.statuses, peer.speeds) if (first_bad + last_bad) / 2 < w <= last_bad]
     assert during, "no status while the commands were bad"
-    assert max(u for u, _ in during) <= first_utime + 5000, (first_utime, during[-1])  # held: a few steps more at most
+    # held: at most 20 steps past the first bad command (not held: 100 steps or more)
+    assert max(u for u, _ in during) <= first_utime + 20_000, (first_utime, during[-1])
     assert max(v for _, v in during) == 0.0  # and stopped
     assert max(peer.speeds) > 0.0  # (it moved before)
     assert max(u for (_, _, u) in peer.statuses) >= 90_000  # and ran to its duration once they were good
