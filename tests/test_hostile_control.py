@@ -574,7 +574,7 @@ def test_killed_control_keeps_its_log_and_a_second_controller_is_refused(tmp_pat
                                          f"controller is commanding on {prefix}IIWA_COMMAND_"), second.err[-3:]
         first.wait_for("t = 2.000 s")  # the first goes on, undisturbed
         assert first.proc.poll() is None, first.err[-5:]
-        time.sleep(0.37)  # (mid-block)
+        time.sleep(0.37)  # (somewhere in a block: the control time goes slower than the wall clock when loaded)
         first.signal(signal.SIGKILL)
         assert first.finish() == -signal.SIGKILL
         time.sleep(0.3)  # commands still on their way to the listener
@@ -589,7 +589,7 @@ def test_killed_control_keeps_its_log_and_a_second_controller_is_refused(tmp_pat
     assert sorted(log.signals) == sorted(HARDWARE_LOGGED_SIGNALS)
     assert log.status.startswith("unfinished: the log ends at t = ")
     last_command_t = (max(listener.utimes) - min(listener.utimes)) * 1e-6  # control time of the last cycle
-    assert last_command_t > 2.3, last_command_t
+    assert last_command_t >= 2.0, last_command_t  # (killed after its progress line at t = 2 s)
     lost = last_command_t - log.last_sample_time
     assert lost <= STREAM_CHUNK + 0.005 + 1e-9, f"the kill lost {lost:.4f} s of cycles"
     assert np.all(np.isfinite(log["actuation"].values))
