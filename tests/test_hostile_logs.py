@@ -5,7 +5,7 @@ signals only), a sweep trial's folder — and refuse anything else by name (exit
 output that cannot be written is exit 3, and the log read is never replaced.
 
 The logs are real: one ``coop-drake simulate --duration 0.05`` run; the control log
-written by the control module's own writer (``_write_outputs``, on the controller
+written by the control module's own writer (``ControlLog``, on the controller
 ``build_control`` builds) from that run's signals; streams by
 :class:`~coop_drake.app.output.log_stream.LogStreamWriter`; the sweep trial by
 :func:`~coop_drake.app.sweeps.trial.run_trial`. The hostile ones are derived from them.
@@ -60,7 +60,8 @@ def _stream(folder: Path, log, names=None, blocks: int = 2, finished: bool = Fal
 
 
 def _make_sources(root: Path) -> None:
-    from coop_drake.app.hardware.control import HARDWARE_LOGGED_SIGNALS, _write_outputs, build_control
+    from coop_drake.app.hardware.control import HARDWARE_LOGGED_SIGNALS, _log_meta, build_control
+    from coop_drake.app.hardware.control_log import ControlLog
     from coop_drake.app.sweeps.trial import run_trial
     from coop_drake.config.model_files import scenario_path
     from coop_drake.config.scenario import load_scenario
@@ -77,8 +78,11 @@ def _make_sources(root: Path) -> None:
     # control's log.npz: its own writer, on the controller it builds, with the rows of the run above
     url = f"udpm://239.255.76.67:{7700 + os.getpid() % 200}?ttl=0"  # loopback; no message is sent
     loop = build_control(load_scenario("two_iiwa_box"), lcm_url=url)
-    rows = {"t": list(log["load_pose_error"].times), **{n: list(log[n].values) for n in CONTROL_SIGNALS}}
-    _write_outputs(loop, rows, {"cycles": log.num_samples}, str(root / "control"), "interrupted (SIGINT)", 0.05)
+    (root / "control").mkdir()
+    writer = ControlLog(root / "control", _log_meta(loop), loop.arm_names, loop.dofs, loop.period)
+    for i, t in enumerate(log["load_pose_error"].times):
+        writer.add(float(t), *(log[n].values[i] for n in CONTROL_SIGNALS))
+    writer.finish("interrupted (SIGINT)", 0.05, "SIGINT")
     SOURCES["control"] = root / "control"
     _stream(root / "control_stream", load_log(root / "control" / "log.npz"))
     SOURCES["control_stream"] = root / "control_stream"
