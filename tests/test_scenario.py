@@ -428,7 +428,8 @@ def test_package_errors_name_what_is_known_and_searched(tmp_path, monkeypatch):
                        match=r"packages.my_robots: folder 'nope' does not exist \(looked for '.*nope'\)"):
         load_scenario(write(tmp_path,
                             _with_arm_model("package://my_robots/sdf/arm.sdf", "packages: {my_robots: nope}\n")))
-    with pytest.raises(ScenarioError, match=r"unsupported URL scheme"):
+    with pytest.raises(ScenarioError, match=r"arm 'left': model reference 'model://my_robots/sdf/arm.sdf': the URL "
+                                            r"scheme 'model://' is not supported"):
         load_scenario(write(tmp_path, _with_arm_model("model://my_robots/sdf/arm.sdf", head)))
 
 

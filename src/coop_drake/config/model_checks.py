@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from coop_drake.config.model_files import check_package_references, make_parser
+from coop_drake.config.model_files import BadModelReference, check_package_references, make_parser
+from coop_drake.config.model_text import check_model_text, check_model_urls
 from coop_drake.errors import MissingPackageError, ScenarioError
 
 #: A grasp point may lie this far (m, per axis) outside the load geometry's bounding box.
@@ -91,10 +92,14 @@ def check_scenario_models(scenario, label: str) -> None:
 
 @contextlib.contextmanager
 def model_errors(where: str, missing: str):
-    """Re-raises a missing file (FileNotFoundError) as ScenarioError after ``missing``, and a
-    MissingPackageError with ``where`` in front (same class: ``coop-drake list`` tells them apart)."""
+    """Re-raises a missing file (FileNotFoundError) as ScenarioError after ``missing``, a reference
+    that cannot name a file (BadModelReference: a folder, another URL scheme) as ScenarioError after
+    ``where``, and a MissingPackageError with ``where`` in front (same class: ``coop-drake list``
+    tells them apart)."""
     try:
         yield
+    except BadModelReference as e:
+        raise ScenarioError(f"{where}: {e}") from None
     except FileNotFoundError as e:
         raise ScenarioError(f"{missing}: {e}") from None
     except MissingPackageError as e:
@@ -264,7 +269,9 @@ def _model_info(path: str, body_name: str, packages: dict, where: str) -> _Model
     key = (os.path.abspath(path), os.stat(path).st_mtime_ns, body_name, tuple(sorted(packages.items())))
     if key in _MODEL_INFO_CACHE:
         return _MODEL_INFO_CACHE[key]
+    root = check_model_text(path, where)  # empty, not UTF-8, not XML: named before Drake parses it
     with model_errors(where, where):
+        check_model_urls(path, root, packages)
         check_package_references(path, packages)
     warnings: list = []
 

@@ -48,6 +48,7 @@ __all__ = [
     "ROS_PACKAGE_PATH_ENV", "PACKAGE_URL_SCHEME", "environment_packages", "package_path_problems",
     "drake_builtin_packages", "drake_default_packages", "no_package_download", "forget_remote_package_lookups",
     "how_to_provide_package", "check_package_references", "configure_package_map", "make_parser",
+    "BadModelReference", "package_xml_name",
 ]
 
 #: Environment variable naming package folders, separated by ``os.pathsep`` (``:`` on Linux).
@@ -74,6 +75,25 @@ _MODELS_PACKAGE = "coop_drake.models"
 DEFAULT_SCENARIO = "two_iiwa_box"
 _SCENARIOS_PACKAGE = "coop_drake.models.scenarios"
 _MODEL_SUFFIXES = (".sdf", ".urdf", ".xml")
+#: ``scheme://`` at the start of a reference or URL.
+_URL_SCHEME = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*)://")
+
+
+class BadModelReference(FileNotFoundError):
+    """A model reference or URL that cannot name a model file: a folder, a URL scheme other
+    than ``package://``, a package URL without a package name or a path. (A FileNotFoundError,
+    as before; the scenario's messages do not call it a missing file.)"""
+
+
+def _unsupported_scheme(text: str, what: str = "model reference") -> BadModelReference | None:
+    """The error for a ``scheme://`` reference other than ``package://`` (None for any other text)."""
+    match = _URL_SCHEME.match(text)
+    if match is None or text.startswith(PACKAGE_URL_SCHEME):
+        return None
+    scheme = match.group(1)
+    hint = " (URL schemes are lower case)" if scheme.lower() == "package" else ""
+    return BadModelReference(f"{what} {text!r}: the URL scheme '{scheme}://' is not supported{hint}; a model "
+                             f"reference is {PACKAGE_URL_SCHEME}NAME/PATH, a file path or a shipped model's name")
 
 
 def _package_dir(package: str) -> Path:
@@ -129,18 +149,24 @@ def model_path(name: str | os.PathLike, base_dir: str | os.PathLike = "",
             path searched), and for a bare name listing the shipped models.
         MissingPackageError: a URL names a package that is not known (listing
             the known ones).
+        BadModelReference: (a FileNotFoundError) the reference is a folder, a URL
+            of another scheme than ``package://`` (``http://``, ``file://``,
+            ``model://``, ...), or a package URL without a package name or a path.
     """
     text = os.fspath(name)
     if text.startswith(PACKAGE_URL_SCHEME):
         return _resolve_package_url(text, packages or {})
-    if re.match(r"^[A-Za-z][A-Za-z0-9+.-]*://", text):
-        raise FileNotFoundError(f"model reference {text!r}: unsupported URL scheme "
-                                f"(use {PACKAGE_URL_SCHEME}NAME/PATH or a file path)")
+    bad = _unsupported_scheme(text)
+    if bad is not None:
+        raise bad
     user = _user_path(name, base_dir)
     if user is not None:
         if not user.is_file():
             relative = base_dir and not Path(text).expanduser().is_absolute()
             where = f" (relative to {os.fspath(base_dir)!r})" if relative else ""
+            if user.is_dir():
+                raise BadModelReference(f"model file path {text!r}{where} is a folder, not a model file "
+                                        f"(give the .sdf, .urdf or .xml file in it)")
             raise FileNotFoundError(f"model file not found: {text!r}{where}")
         return str(user.resolve())
     path = models_dir() / text
@@ -188,7 +214,7 @@ def scenario_path(name: str | os.PathLike) -> str:
 # --------------------------------------------------------------------------------------
 # Packages (package://NAME/PATH).
 # --------------------------------------------------------------------------------------
-def _package_xml_name(package_xml: Path) -> str:
+def package_xml_name(package_xml: Path) -> str:
     """The ``<name>`` of a package.xml; raises MissingPackageError if it has none."""
     try:
         name = ET.parse(package_xml).getroot().findtext("name")
@@ -215,7 +241,7 @@ def _crawl_packages(folder: str, ros: bool) -> tuple:
             dirs[:] = []
             continue
         if "package.xml" in files:
-            found.append((_package_xml_name(Path(root) / "package.xml"), str(Path(root).resolve())))
+            found.append((package_xml_name(Path(root) / "package.xml"), str(Path(root).resolve())))
             if ros:
                 dirs[:] = []
     return tuple(found)
@@ -439,6 +465,11 @@ def _resolve_package_url(url: str, packages: typing.Mapping[str, str], referrer:
     """
     name, _, rel = url[len(PACKAGE_URL_SCHEME):].partition("/")
     prefix = f"model file {referrer!r} refers to " if referrer else ""
+    if not name:
+        raise BadModelReference(f"{prefix}{url!r} names no package: a package URL is {PACKAGE_URL_SCHEME}NAME/PATH")
+    if not rel:
+        raise BadModelReference(f"{prefix}{url!r} names no file of package {name!r}: a package URL is "
+                                f"{PACKAGE_URL_SCHEME}NAME/PATH")
     notes = "".join(f"; note: {problem}" for problem in package_path_problems())
     if name in packages:
         folder = packages[name]
@@ -455,18 +486,22 @@ def _resolve_package_url(url: str, packages: typing.Mapping[str, str], referrer:
             package=name,
         )
     path = Path(folder) / rel
-    if not rel or not path.is_file():
-        raise FileNotFoundError(
-            f"{prefix}{url!r} does not resolve: package {name!r} is the folder {folder!r}, and it has no file "
-            f"{rel!r} (searched {str(path)!r})"
-        )
-    # The URL's path may not climb out of the package ('..'); checked on the path as written,
-    # so that a package's own symbolic links (colcon's --symlink-install) still resolve.
+    # The URL's path may not climb out of the package ('..', or '//' making it absolute); checked on the
+    # path as written, so that a package's own symbolic links (colcon's --symlink-install) still resolve.
     written = Path(os.path.normpath(path))
     if not written.is_relative_to(Path(os.path.normpath(folder))):
         raise FileNotFoundError(
             f"{prefix}{url!r} does not resolve inside its package: it leads to {str(written)!r}, outside the "
             f"folder {folder!r} of package {name!r} (a package URL names a file of its package)"
+        )
+    if path.is_dir():
+        raise BadModelReference(f"{prefix}{url!r} names the folder {str(path)!r} of package {name!r}, not a file")
+    if not path.is_file():
+        hint = ("; '%' escapes are not decoded: write the path as it is on disk" if "%" in rel else
+                "; a backslash is not a path separator: use '/'" if "\\" in rel else "")
+        raise FileNotFoundError(
+            f"{prefix}{url!r} does not resolve: package {name!r} is the folder {folder!r}, and it has no file "
+            f"{rel!r} (searched {str(path)!r}){hint}"
         )
     return str(path.resolve())
 
