@@ -38,7 +38,7 @@ from coop_drake.config.model_checks import (
     load_geometry_bounds,
     model_errors,
 )
-from coop_drake.config.model_files import environment_packages, make_parser, model_path, scenario_path
+from coop_drake.config.model_files import environment_packages, make_parser, model_path, package_xml_name, scenario_path
 from coop_drake.config.pose_schema import (
     PROJECT_POSE_KEYS,
     TRANSFORM_POSE_KEYS,
@@ -49,7 +49,13 @@ from coop_drake.config.pose_schema import (
 )
 from coop_drake.config.trajectory_config import TrajectoryConfig
 from coop_drake.config.yaml_loading import check_keys, load_yaml_unique_keys, read_yaml_text
-from coop_drake.errors import GainError, MissingPackageError, ParameterEstimateError, ScenarioError
+from coop_drake.errors import (
+    GainError,
+    MissingPackageError,
+    ParameterEstimateError,
+    ScenarioError,
+    TrajectoryConfigError,
+)
 from coop_drake.numerics.checks import positive_seconds
 
 __all__ = [
@@ -326,6 +332,11 @@ class Scenario:
                     f"{self._label()}: packages.{name}: folder {folder!r} does not exist (looked for {str(path)!r})",
                     package=name,
                 )
+            manifest = path / "package.xml"
+            if manifest.is_file() and (declared := package_xml_name(manifest)) != name:
+                raise ScenarioError(f"{self._label()}: packages.{name}: folder {folder!r} holds the package "
+                                    f"{declared!r} (its package.xml), not {name!r}; name it {declared!r} or give the "
+                                    f"folder of package {name!r}")
             folders[name] = str(path.resolve())
         return folders
 
@@ -396,6 +407,10 @@ class Scenario:
         try:
             self.controller.initial_estimate.check()
         except ParameterEstimateError as e:
+            raise ScenarioError(f"{label}: {e}") from None
+        try:
+            self.trajectory.check()
+        except TrajectoryConfigError as e:
             raise ScenarioError(f"{label}: {e}") from None
         try:
             self.controller.check_kind()

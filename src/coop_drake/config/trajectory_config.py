@@ -15,6 +15,20 @@ TRAJECTORY_KINDS = ("point_to_point", "periodic", "hold", "multisine")
 
 
 
+def _finite(name: str, value) -> None:
+    """``trajectory.NAME`` is a finite number (TrajectoryConfigError naming it otherwise)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise TrajectoryConfigError(f"trajectory.{name} must be a finite number, got {value!r}")
+
+
+def _vector(name: str, values, size: int) -> None:
+    """``trajectory.NAME`` is ``size`` finite numbers (TrajectoryConfigError naming it and the entry otherwise)."""
+    if len(values) != size:
+        raise TrajectoryConfigError(f"trajectory.{name} needs {size} values, got {len(values)}: {list(values)}")
+    for i, value in enumerate(values):
+        _finite(f"{name}[{i}]", value)
+
+
 @dataclasses.dataclass
 class TrajectoryConfig:
     """Desired load trajectory, relative to the load's initial pose.
@@ -70,6 +84,38 @@ class TrajectoryConfig:
     excitation_rotation_deg: list[float] = dataclasses.field(default_factory=lambda: [6.0, 6.0, 6.0])
     excitation_harmonics: list[list[int]] = dataclasses.field(
         default_factory=lambda: [[1, 5], [2, 7], [3, 8], [1, 4], [2, 6], [3, 5]])
+
+    def check(self) -> None:
+        """Checks every field of the section, named as in a scenario file (``trajectory.displacement``).
+
+        Raises:
+            TrajectoryConfigError: an unknown kind or shape, a vector of the wrong size, a
+                value that is not finite, a time that is not > 0 (``start_delay``: >= 0).
+        """
+        if self.kind not in TRAJECTORY_KINDS:
+            raise TrajectoryConfigError(f"trajectory.kind must be one of {', '.join(TRAJECTORY_KINDS)}, "
+                                        f"got {self.kind!r}")
+        for name in ("start_delay", "move_time", "amplitude", "period", "cycles", "wobble_deg", "wobble_period"):
+            _finite(name, getattr(self, name))
+        for name in ("displacement", "rotation_deg", "wobble_axis", "excitation_amplitude", "excitation_rotation_deg"):
+            _vector(name, getattr(self, name), 3)
+        if len(self.plane_axes) != 2:
+            raise TrajectoryConfigError(f"trajectory.plane_axes must be two 3-vectors, got {len(self.plane_axes)}")
+        for i, axis in enumerate(self.plane_axes):
+            _vector(f"plane_axes[{i}]", axis, 3)
+        if self.start_delay < 0:
+            raise TrajectoryConfigError(f"trajectory.start_delay must be >= 0 s, got {self.start_delay}")
+        positive = {"point_to_point": ("move_time",), "periodic": ("period", "cycles"),
+                    "multisine": ("period", "cycles")}.get(self.kind, ())
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise TrajectoryConfigError(f"trajectory.{name} must be > 0 (kind {self.kind}), "
+                                            f"got {getattr(self, name)}")
+        if self.wobble_period < 0:
+            raise TrajectoryConfigError(f"trajectory.wobble_period must be >= 0 s (0: the period), "
+                                        f"got {self.wobble_period}")
+        if self.kind == "periodic" and self.shape not in ("circle", "figure_eight"):
+            raise TrajectoryConfigError(f"trajectory.shape must be circle or figure_eight, got {self.shape!r}")
 
     def motion_time(self) -> float:
         """Duration of the motion, from the start of the run to the final hold (s)."""
