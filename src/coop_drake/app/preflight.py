@@ -67,7 +67,7 @@ from coop_drake.errors import PreflightRefused, RunError
 from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
 from coop_drake.geometry.rotation import cross, quaternion_to_rotation_matrix, rotation_log
 from coop_drake.law.reference_law import ArmLayout
-from coop_drake.numerics.checks import positive_seconds
+from coop_drake.numerics.checks import positive_seconds, require_type
 from coop_drake.plant.cooperative_plant import CooperativePlant
 from coop_drake.plant.initial_configuration import InitialConfiguration
 from coop_drake.plant.joint_limits import JointLimits, stacked_joint_limits
@@ -353,12 +353,12 @@ def preflight_check(
         ValueError: a non-positive step or duration.
         RunError: the replay produced a non-finite joint speed.
     """
-    step = REPLAY_STEP_MULTIPLE * scenario.time_step if step is None else float(step)
-    step = positive_seconds("pre-flight step", step)
+    require_type("scenario", scenario, Scenario, "a Scenario (from load_scenario)")
+    step = positive_seconds("pre-flight step", REPLAY_STEP_MULTIPLE * scenario.time_step if step is None else step)
     try:
         duration = scenario.run_duration(duration)
-    except ValueError as e:
-        raise ValueError(f"pre-flight {e}") from None
+    except ValueError as e:  # an ArgumentTypeError (a TypeError too) stays one
+        raise type(e)(f"pre-flight {e}") from None
     if handle is None:
         from pydrake.systems.framework import DiagramBuilder
 

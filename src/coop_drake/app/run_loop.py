@@ -8,8 +8,9 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -22,7 +23,13 @@ from coop_drake.app.output.log_stream import LogStreamWriter
 from coop_drake.app.scenario_controller import stacked_effort_limits
 from coop_drake.app.step_checks import TORQUE_BOUND, StepMonitor, TorqueBound, time_digits
 from coop_drake.errors import OutputError
-from coop_drake.numerics.checks import positive_seconds
+from coop_drake.numerics.checks import (
+    ArgumentTypeError,
+    describe_type,
+    positive_seconds,
+    real_number,
+    require_type,
+)
 from coop_drake.numerics.kernel_cache import claim_compile_seconds, compile_seconds
 
 if TYPE_CHECKING:
@@ -179,14 +186,15 @@ def run_simulation(
         OutputError: the stream could not be written (the run stops there; the
             error's ``log`` is the log streamed so far).
     """
+    _check_run_arguments(sim, progress, stream, actions)
     duration = sim.scenario.run_duration(duration)
     chunk = positive_seconds("chunk", chunk)
-    simulator = sim.create_simulator() if simulator is None else simulator
-    context = simulator.get_mutable_context()
     speed_bound = _speed_bound(sim, max_speed_ratio)
     for name, bound in (("max_torque", max_torque), ("max_grasp_drift", max_grasp_drift)):
-        if bound is not None and not float(bound) > 0:
+        if bound is not None and not real_number(name, bound) > 0:
             raise ValueError(f"{name} must be > 0 (inf: no bound), got {bound}")
+    simulator = sim.create_simulator() if simulator is None else simulator
+    context = simulator.get_mutable_context()
     torque_bound = TorqueBound.of(stacked_effort_limits(sim.cooperative_plant), max_torque)
     status = "completed"
     wall0 = time.perf_counter()
@@ -326,11 +334,25 @@ def payload_change_action(factor: float):
     return action
 
 
+def _check_run_arguments(sim, progress, stream, actions) -> None:
+    """run_simulation's arguments of the wrong type, named (an ArgumentTypeError: a TypeError and a ValueError)."""
+    from coop_drake.app.simulation import CooperativeSimulation  # here: that module imports this one
+
+    require_type("sim", sim, CooperativeSimulation, "a CooperativeSimulation (from build_simulation)")
+    if progress is not None and not callable(progress):
+        raise ArgumentTypeError(f"progress must be a function progress(t, duration) or None, "
+                                f"got {describe_type(progress)}")
+    if stream is not None:
+        require_type("stream", stream, (str, os.PathLike), "a folder path or None")
+    if isinstance(actions, (str, bytes)) or not isinstance(actions, Iterable):
+        raise ArgumentTypeError(f"actions must be (t, action) pairs, got {describe_type(actions)}")
+
+
 def _speed_bound(sim: CooperativeSimulation, max_speed_ratio: float | None) -> np.ndarray | None:
     """(n,) max_speed_ratio × each joint's velocity limit (None when not asked for)."""
     if max_speed_ratio is None:
         return None
-    ratio = float(max_speed_ratio)
+    ratio = real_number("max_speed_ratio", max_speed_ratio)
     if not (math.isfinite(ratio) and ratio > 0):
         raise ValueError(f"max_speed_ratio must be finite and > 0, got {max_speed_ratio}")
     if len(sim.joint_limits) != sim.cooperative_plant.n:

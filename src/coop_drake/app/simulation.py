@@ -53,6 +53,7 @@ from coop_drake.app.scenario_controller import (
 from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.config.fault_config import FaultConfig
 from coop_drake.config.scenario import Scenario
+from coop_drake.numerics.checks import positive_seconds, require_type
 from coop_drake.plant.cooperative_plant import AddCooperativePlant, AddStackedArmPorts, CooperativePlant
 from coop_drake.plant.initial_configuration import InitialConfiguration, set_initial_configuration
 from coop_drake.plant.joint_limits import stacked_joint_limits
@@ -175,6 +176,10 @@ def build_simulation(
     Returns:
         The :class:`CooperativeSimulation`.
     """
+    require_type("scenario", scenario, Scenario, "a Scenario (from load_scenario)")
+    require_type("controller_config", controller_config, (ControllerConfig, type(None)), "a ControllerConfig or None")
+    require_type("faults", faults, (FaultConfig, type(None)), "a FaultConfig or None")
+    log_period = positive_seconds("log_period", log_period)
     # The scenario, resolved once: every Add… below gets plain values.
     config = scenario.controller if controller_config is None else controller_config
     config.check_kind()

@@ -153,6 +153,13 @@ def model_path(name: str | os.PathLike, base_dir: str | os.PathLike = "",
             of another scheme than ``package://`` (``http://``, ``file://``,
             ``model://``, ...), or a package URL without a package name or a path.
     """
+    for argument, value in (("name", name), ("base_dir", base_dir)):
+        if not isinstance(value, (str, os.PathLike)):
+            raise TypeError(f"model_path: {argument} must be a string or a path, got {value!r} "
+                            f"(a {type(value).__name__})")
+    if packages is not None and not (isinstance(packages, typing.Mapping) and all(
+            isinstance(k, str) and isinstance(v, (str, os.PathLike)) for k, v in packages.items())):
+        raise TypeError(f"model_path: packages must map package names to folders, got {packages!r}")
     text = os.fspath(name)
     if text.startswith(PACKAGE_URL_SCHEME):
         return _resolve_package_url(text, packages or {})

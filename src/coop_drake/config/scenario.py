@@ -29,6 +29,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.config.fault_config import FaultConfig, FaultConfigError
+from coop_drake.config.field_types import check_field_types
 from coop_drake.config.hardware_config import HardwareConfig
 from coop_drake.config.model_checks import (
     GRASP_MARGIN,
@@ -56,7 +57,7 @@ from coop_drake.errors import (
     ScenarioError,
     TrajectoryConfigError,
 )
-from coop_drake.numerics.checks import positive_seconds
+from coop_drake.numerics.checks import positive_seconds, require_type
 
 __all__ = [
     "Pose", "ArmSpec", "LoadSpec", "Scenario", "ScenarioError", "load_scenario", "scenario_parser", "MAX_TIME_STEP",
@@ -363,7 +364,9 @@ class Scenario:
         return self._model_path(self.load.model, "load", "load model file missing", packages)
 
     def validate(self) -> "Scenario":
-        """Checks the scenario; raises ScenarioError naming the problem. Returns self."""
+        """Checks the scenario; raises ScenarioError naming the problem (ArgumentTypeError, a TypeError
+        and a ValueError, for a field of the wrong type: ``scenario.time_step must be a number``). Returns self."""
+        check_field_types(self, "scenario", recurse=(ArmSpec, LoadSpec, Pose, TrajectoryConfig))
         label = self._label()
         if not (np.isfinite(self.time_step) and 0.0 < self.time_step <= MAX_TIME_STEP):
             raise ScenarioError(
@@ -492,6 +495,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
             empty file or no ``load:`` with a ``model:`` (the message names the
             key and the file).
     """
+    require_type("name_or_path", name_or_path, (str, os.PathLike), "a scenario name or a path")
     path = scenario_path(name_or_path)
     text = read_yaml_text(path, "scenario file")
     return scenario_from_yaml(text, path, os.path.dirname(path), os.path.splitext(os.path.basename(path))[0])
@@ -536,4 +540,5 @@ def scenario_parser(plant, scenario: Scenario, auto_renaming: bool = True):
     plants and the scenario checks. See
     :func:`coop_drake.config.model_files.make_parser`.
     """
+    require_type("scenario", scenario, Scenario, "a Scenario (from load_scenario)")
     return make_parser(plant, scenario.package_folders(), auto_renaming=auto_renaming)

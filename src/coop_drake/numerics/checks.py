@@ -1,5 +1,7 @@
 """Argument checks shared by the pure-math modules: clear errors naming the argument."""
 
+import numbers
+
 import numpy as np
 
 from coop_drake.numerics.array_types import ArrayLike, FloatArray
@@ -20,13 +22,40 @@ def finite_vector(name: str, x: ArrayLike, size: int) -> FloatArray:
     return v
 
 
+class ArgumentTypeError(TypeError, ValueError):
+    """An argument of the wrong type (a string for a number, None for a scenario): a TypeError
+    naming the argument, and a ValueError too, so that the callers that catch bad values catch it."""
+
+
+def describe_type(value: object) -> str:
+    """``"'2' (a str)"``: a value and its type, for the messages."""
+    text = repr(value)
+    kind = type(value).__name__
+    return f"{text if len(text) <= 80 else text[:77] + '...'} ({'an' if kind[0] in 'aeiouAEIOU' else 'a'} {kind})"
+
+
+def require_type(name: str, value: object, types, what: str) -> None:
+    """Raises :class:`ArgumentTypeError` naming ``name`` unless ``value`` is an instance of ``types``
+    (``what`` says what it must be: ``"a Scenario (from load_scenario)"``)."""
+    if not isinstance(value, types):
+        raise ArgumentTypeError(f"{name} must be {what}, got {describe_type(value)}")
+
+
+def real_number(name: str, value: object) -> float:
+    """``value`` as a float if it is a real number (not a bool, a string or an array), else an
+    :class:`ArgumentTypeError` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ArgumentTypeError(f"{name} must be a number, got {describe_type(value)}")
+    return float(value)
+
+
 def positive_seconds(name: str, value: object) -> float:
     """``value`` as a finite number of seconds > 0 (a duration, a period, a step), or a ValueError
-    naming ``name``: ``duration must be a finite number of seconds > 0, got -1.0``."""
-    try:
-        x = float(value)  # type: ignore[arg-type]  # any value: float() decides, its TypeError becomes ours
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number of seconds > 0, got {value!r}") from None
+    naming ``name``: ``duration must be a finite number of seconds > 0, got -1.0`` (an
+    :class:`ArgumentTypeError`, also a TypeError, for a value that is not a number: ``'2'``, True)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ArgumentTypeError(f"{name} must be a finite number of seconds > 0, got {describe_type(value)}")
+    x = float(value)
     if not (np.isfinite(x) and x > 0.0):
         raise ValueError(f"{name} must be a finite number of seconds > 0, got {value!r}")
     return x
