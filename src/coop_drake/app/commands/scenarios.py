@@ -132,5 +132,13 @@ def _cmd_check(args) -> int:
         report.write_json(args.json)
         print(f"wrote the pre-flight report {args.json}")
     if not ok:
+        print(f"coop-drake check: scenario {scenario.name!r}: the closed-chain grasp check failed (mismatch "
+              f"{ep.max():.3e} m, {eo.max():.3e} rad)", file=sys.stderr)
         return exit_codes.BAD_INPUT
-    return exit_codes.COMPLETED if report.ok else PREFLIGHT_VIOLATION_EXIT_CODE
+    if not report.ok:
+        problems = report.warnings
+        more = f" (and {len(problems) - 1} more, listed above)" if len(problems) > 1 else ""
+        print(f"coop-drake check: scenario {scenario.name!r}: the pre-flight replay found {len(problems)} "
+              f"problem(s): {problems[0]}{more}", file=sys.stderr)
+        return PREFLIGHT_VIOLATION_EXIT_CODE
+    return exit_codes.COMPLETED

@@ -151,10 +151,12 @@ def _cmd_simulate(args) -> int:
         duration = scenario.run_duration(args.duration)
 
         preflight = preflight_entries(reason="--no-check")
+        joint_limits: list = []  # the built simulation's (for the limits the run reached)
 
         def before_run(s) -> None:
             """Refuses the run when its pre-flight replay exceeds a joint limit (PreflightRefused) or
             its outputs would not fit; removes the previous run's outputs."""
+            joint_limits[:] = s.joint_limits
             csv_bytes = CSV_BYTES_PER_VALUE * estimated_log_bytes(s, duration) // 8 if args.csv else 0
             check_free_space(out, 2 * estimated_log_bytes(s, duration) + PLOTS_BYTES + csv_bytes)
             if not args.no_check:
@@ -193,22 +195,38 @@ def _cmd_simulate(args) -> int:
             if progress is not None:
                 progress.end_line()
             report_compile_time()  # the kernels' compile, if any: one line, apart from the run's time
+        saved = False  # log.npz written (it comes first: a second Ctrl-C during the plots leaves it readable)
         try:
-            summary = write_summary(log, out / "summary.json", preflight)
-            plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
             log.save_npz(out / "log.npz")
+            saved = True
+            at_limit = joints_at_position_limit(log, joint_limits)
+            summary = write_summary(log, out / "summary.json", {**preflight, "joints_at_position_limit": at_limit})
+            plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
             if args.csv:  # the tidy table (coop_drake.app.output.log_table)
                 from coop_drake.app.output.log_table import write_csv
 
                 write_csv(log, out / "log.csv")
         except OutputError as e:
             raise OutputError(f"{e}; the run's streamed log {stream} is kept (coop_drake.load_log reads it)") from e
+        except KeyboardInterrupt as e:  # a (second) stop signal while the outputs were written
+            first = log.interrupt_signal if log.interrupted else str(e) or "SIGINT"
+            where = (f"the log up to t = {log.last_sample_time:.4f} s is in {out / 'log.npz'} (coop-drake plot {out} "
+                     "redraws the figures)" if saved else f"the run's streamed log up to t = {log.last_sample_time:.4f}"
+                     f" s is kept in {stream} (coop_drake.load_log and coop-drake plot read it)")
+            print(f"{_fresh_line()}coop-drake simulate: interrupted ({str(e) or 'SIGINT'}) while writing the outputs; "
+                  f"{where}", file=sys.stderr)
+            return exit_codes.interrupted(_signal_number(first))
         shutil.rmtree(stream, ignore_errors=True)  # log.npz holds it all now
         if log.interrupted:
             print(f"coop-drake simulate: run {log.status}; the log up to then is in {out / 'log.npz'} "
                   f"(summary.json and {len(plots)} plots beside it)", file=sys.stderr)
             return exit_codes.interrupted(_signal_number(log.interrupt_signal))
         print(json.dumps({k: summary[k] for k in summary if not isinstance(summary[k], (dict, list))}, indent=1))
+        reached = limits_reached(summary, joint_limits)
+        if reached:
+            why = "the pre-flight replay was skipped: --no-check" if args.no_check else "the pre-flight replay passed"
+            print(f"coop-drake simulate: warning: the run reached joint limits ({why}): {reached}; see summary.json",
+                  file=sys.stderr)
         print(f"wrote {out / 'log.npz'}, {out / 'summary.json'} and {len(plots)} plots in {out}")
         if replay and args.meshcat:
             try:
@@ -221,10 +239,55 @@ def _cmd_simulate(args) -> int:
         return exit_codes.COMPLETED
 
 
+#: How close (rad or m) a joint comes to a position limit to count as at it (the plant's limits are
+#: soft constraints: a joint driven into one stops at it, or slightly beyond).
+POSITION_LIMIT_TOLERANCE = 1e-3
+
+
+def joints_at_position_limit(log, joint_limits) -> list[str]:
+    """The joints (``arm/joint``) whose logged position came within :data:`POSITION_LIMIT_TOLERANCE`
+    of a position limit of their model (the log's ``arm_state`` is [q; q̇], stacked)."""
+    import numpy as np
+
+    n = len(joint_limits)
+    if not n or "arm_state" not in log.signals or log["arm_state"].values.shape[1] != 2 * n:
+        return []
+    lower = np.array([lim.position_lower for lim in joint_limits]) + POSITION_LIMIT_TOLERANCE
+    upper = np.array([lim.position_upper for lim in joint_limits]) - POSITION_LIMIT_TOLERANCE
+    hit = np.zeros(n, dtype=bool)
+    for _, values in log["arm_state"].blocks():
+        q = values[:, :n]
+        hit |= ((q <= lower) | (q >= upper)).any(axis=0)
+    return [lim.name for lim, h in zip(joint_limits, hit) if h]
+
+
+def limits_reached(summary: dict, joint_limits) -> str:
+    """One phrase naming the joint limits a run reached (summary.json's entries), '' if none:
+    position limits, velocity limits (the peak ratio), effort limits (the commands saturated)."""
+    parts = []
+    if summary.get("joints_at_position_limit"):
+        parts.append(f"position limit of {', '.join(summary['joints_at_position_limit'])}")
+    if summary.get("joints_over_velocity_limit"):
+        parts.append(f"velocity limit of {', '.join(summary['joints_over_velocity_limit'])} (peak "
+                     f"{summary.get('max_joint_speed_ratio', float('nan')):.3g} × the limit, "
+                     f"{summary.get('max_joint_speed_ratio_joint', '?')})")
+    saturated = [lim.name for lim, f in zip(joint_limits, summary.get("torque_saturation_fraction_per_joint", []))
+                 if f > 0]
+    if saturated:
+        parts.append(f"effort limit of {', '.join(saturated)} (commands saturated in "
+                     f"{100 * summary.get('torque_saturation_fraction', 0.0):.3g} % of the samples)")
+    return "; ".join(parts)
+
+
 def _signal_number(name: str) -> int:
     import signal
 
-    return int(signal.Signals[name])
+    return int(signal.Signals[name]) if name in signal.Signals.__members__ else int(signal.SIGINT)
+
+
+def _fresh_line() -> str:
+    """A newline on a terminal (a progress bar may be on the current line), else nothing."""
+    return "\n" if getattr(sys.stderr, "isatty", lambda: False)() else ""
 
 
 def _cmd_plot(args) -> int:
