@@ -24,6 +24,10 @@
     │   │   simulator monitor, ends the run at that step)
     │   └── RunStopped: a run stopped early (raised by ``SimulationLog.raise_if_stopped``;
     │       carries the log, which keeps everything recorded up to the stop)
+    ├── ArgumentTypeError (also a TypeError and a ValueError): an argument of the wrong
+    │   type (``run_simulation(sim, "2")``, ``build_simulation(None)``); names the argument
+    ├── BadModelReference (also a FileNotFoundError): a model reference or URL that cannot
+    │   name a model file (a folder, an unsupported URL scheme, no package name or path)
     ├── PreflightRefused: the pre-flight replay of a scenario's desired load motion
     │   exceeds a joint's position, speed or effort limit, so the run was not started
     │   (carries the report; ``coop-drake simulate`` exits 4, ``--no-check`` runs anyway)
@@ -48,6 +52,8 @@ __all__ = [
     "TrajectoryConfigError",
     "FaultConfigError",
     "MissingPackageError",
+    "BadModelReference",
+    "ArgumentTypeError",
     "UnreachableGraspError",
     "GainError",
     "ParameterEstimateError",
@@ -101,6 +107,18 @@ class MissingPackageError(ScenarioError):
 
     def __reduce__(self):  # keeps ``package`` across processes (sweep workers)
         return type(self), (str(self), self.package)
+
+
+class BadModelReference(CoopDrakeError, FileNotFoundError):
+    """A model reference or URL that cannot name a model file: a folder, a URL scheme other
+    than ``package://``, a package URL without a package name or a path. A FileNotFoundError
+    (as a reference that does not resolve always was); the scenario's messages do not call it
+    a missing file."""
+
+
+class ArgumentTypeError(CoopDrakeError, TypeError, ValueError):
+    """An argument of the wrong type (a string for a number, None for a scenario): a TypeError
+    naming the argument, and a ValueError too, so that the callers that catch bad values catch it."""
 
 
 class UnreachableGraspError(ScenarioError):

@@ -100,7 +100,10 @@ def record_replay(scenario, *, duration: float | None = None, html=None, live: b
     from pydrake.geometry import Meshcat
 
     from coop_drake.app.simulation import build_simulation, run_simulation
+    from coop_drake.config.scenario import Scenario
+    from coop_drake.numerics.checks import require_type
 
+    require_type("scenario", scenario, Scenario, "a Scenario (from load_scenario)")  # before Meshcat starts
     if meshcat is None:
         meshcat = Meshcat()
     if live:

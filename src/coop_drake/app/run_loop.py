@@ -22,9 +22,8 @@ from coop_drake.app.output.log import Signal, SimulationLog, log_from_stream
 from coop_drake.app.output.log_stream import LogStreamWriter
 from coop_drake.app.scenario_controller import stacked_effort_limits
 from coop_drake.app.step_checks import TORQUE_BOUND, StepMonitor, TorqueBound, time_digits
-from coop_drake.errors import OutputError
+from coop_drake.errors import ArgumentTypeError, OutputError
 from coop_drake.numerics.checks import (
-    ArgumentTypeError,
     describe_type,
     positive_seconds,
     real_number,
@@ -183,6 +182,10 @@ def run_simulation(
     Raises:
         ValueError: ``duration`` or ``chunk`` is not finite and > 0, ``max_torque`` or
             ``max_grasp_drift`` is not > 0, or a bad ``max_speed_ratio`` (each named).
+        TypeError: an argument of the wrong type, named (``sim`` that is not a
+            CooperativeSimulation, a ``duration`` that is a string or a bool, a
+            ``progress`` that is not callable, ...): an
+            :class:`~coop_drake.errors.ArgumentTypeError`, a ValueError too.
         OutputError: the stream could not be written (the run stops there; the
             error's ``log`` is the log streamed so far).
     """

@@ -175,6 +175,12 @@ def build_simulation(
 
     Returns:
         The :class:`CooperativeSimulation`.
+
+    Raises:
+        TypeError: ``scenario`` is not a Scenario, ``controller_config`` / ``faults`` not
+            one of theirs (an :class:`~coop_drake.errors.ArgumentTypeError`, a
+            ValueError too).
+        ValueError: ``log_period`` is not a finite number of seconds > 0.
     """
     require_type("scenario", scenario, Scenario, "a Scenario (from load_scenario)")
     require_type("controller_config", controller_config, (ControllerConfig, type(None)), "a ControllerConfig or None")

@@ -9,7 +9,6 @@ field (``scenario.arms[0].nominal_q[2] must be a number, got '0' (a str)``).
 from __future__ import annotations
 
 import dataclasses
-import functools
 import numbers
 import os
 import types
@@ -18,14 +17,20 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from coop_drake.numerics.checks import ArgumentTypeError, describe_type
+from coop_drake.errors import ArgumentTypeError
+from coop_drake.numerics.checks import describe_type
 
 __all__ = ["check_field_types"]
 
 
-@functools.lru_cache(maxsize=64)
+_HINTS: dict[type, dict] = {}
+
+
 def _hints(cls: type) -> dict:
-    return typing.get_type_hints(cls)
+    """The resolved annotations of a dataclass (cached per class)."""
+    if cls not in _HINTS:
+        _HINTS[cls] = typing.get_type_hints(cls)
+    return _HINTS[cls]
 
 
 def _check(value, hint, where: str, recurse: tuple) -> None:

@@ -41,7 +41,7 @@ import xml.etree.ElementTree as ET
 from importlib import resources
 from pathlib import Path
 
-from coop_drake.errors import MissingPackageError
+from coop_drake.errors import BadModelReference, MissingPackageError
 
 __all__ = [
     "models_dir", "model_path", "scenario_path", "list_scenarios", "list_models", "PACKAGE_PATH_ENV",
@@ -77,12 +77,6 @@ _SCENARIOS_PACKAGE = "coop_drake.models.scenarios"
 _MODEL_SUFFIXES = (".sdf", ".urdf", ".xml")
 #: ``scheme://`` at the start of a reference or URL.
 _URL_SCHEME = re.compile(r"^([A-Za-z][A-Za-z0-9+.-]*)://")
-
-
-class BadModelReference(FileNotFoundError):
-    """A model reference or URL that cannot name a model file: a folder, a URL scheme other
-    than ``package://``, a package URL without a package name or a path. (A FileNotFoundError,
-    as before; the scenario's messages do not call it a missing file.)"""
 
 
 def _unsupported_scheme(text: str, what: str = "model reference") -> BadModelReference | None:

@@ -17,6 +17,8 @@ from pydrake.math import RigidTransform
 
 from coop_drake.config.model_files import make_parser
 from coop_drake.config.scenario import Scenario
+from coop_drake.errors import ArgumentTypeError
+from coop_drake.numerics.checks import describe_type
 
 __all__ = ["ArmDescription", "PlantDescription", "describe_plant"]
 
@@ -98,6 +100,9 @@ def describe_plant(scenario: Scenario | PlantDescription, validate: bool = True)
     Raises:
         ScenarioError: an invalid scenario (see :meth:`Scenario.validate`).
     """
+    if not isinstance(scenario, (Scenario, PlantDescription)):
+        raise ArgumentTypeError(f"scenario must be a Scenario (from load_scenario) or its PlantDescription, "
+                                f"got {describe_type(scenario)}")
     if isinstance(scenario, PlantDescription):
         return scenario
     if validate:

@@ -4,6 +4,7 @@ import numbers
 
 import numpy as np
 
+from coop_drake.errors import ArgumentTypeError
 from coop_drake.numerics.array_types import ArrayLike, FloatArray
 
 
@@ -22,11 +23,6 @@ def finite_vector(name: str, x: ArrayLike, size: int) -> FloatArray:
     return v
 
 
-class ArgumentTypeError(TypeError, ValueError):
-    """An argument of the wrong type (a string for a number, None for a scenario): a TypeError
-    naming the argument, and a ValueError too, so that the callers that catch bad values catch it."""
-
-
 def describe_type(value: object) -> str:
     """``"'2' (a str)"``: a value and its type, for the messages."""
     text = repr(value)
@@ -34,7 +30,7 @@ def describe_type(value: object) -> str:
     return f"{text if len(text) <= 80 else text[:77] + '...'} ({'an' if kind[0] in 'aeiouAEIOU' else 'a'} {kind})"
 
 
-def require_type(name: str, value: object, types, what: str) -> None:
+def require_type(name: str, value: object, types: type | tuple[type, ...], what: str) -> None:
     """Raises :class:`ArgumentTypeError` naming ``name`` unless ``value`` is an instance of ``types``
     (``what`` says what it must be: ``"a Scenario (from load_scenario)"``)."""
     if not isinstance(value, types):
