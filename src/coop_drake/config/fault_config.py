@@ -73,6 +73,11 @@ class FaultConfig:
             raise FaultConfigError(f"faults.payload_mass_factor must be finite and > 0, got {self.payload_mass_factor}")
         if not math.isfinite(self.payload_change_time):
             raise FaultConfigError(f"faults.payload_change_time must be finite, got {self.payload_change_time}")
+        if self.payload_change_time < 0 and self.payload_mass_factor != 1.0:
+            raise FaultConfigError(
+                f"faults.payload_mass_factor is {self.payload_mass_factor:g} but payload_change_time is "
+                f"{self.payload_change_time:g} (< 0: no change), so the payload would never change; give the time "
+                "of the change (s, >= 0), or leave payload_mass_factor at 1")
         return self
 
     @property

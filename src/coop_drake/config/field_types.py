@@ -20,7 +20,7 @@ import numpy as np
 from coop_drake.errors import ArgumentTypeError
 from coop_drake.numerics.checks import describe_type
 
-__all__ = ["check_field_types"]
+__all__ = ["check_field_types", "first_nan_field"]
 
 
 _HINTS: dict[type, dict] = {}
@@ -81,3 +81,23 @@ def check_field_types(obj, where: str, recurse: tuple = ()) -> None:
         hint = hints.get(f.name)
         if hint is not None:
             _check(getattr(obj, f.name), hint, f"{where}.{f.name}", recurse)
+
+
+def first_nan_field(value, where: str) -> str | None:
+    """The path (``where.controller.joint_damping[0]``) of the first NaN in ``value``: a number,
+    a list / tuple / mapping of them or a dataclass, searched through; None when there is none.
+    (No field of a scenario takes NaN: its value is never a choice, always a mistake.)"""
+    if isinstance(value, float) or isinstance(value, np.floating):
+        return where if value != value else None
+    if isinstance(value, np.ndarray) and value.dtype.kind == "f":
+        bad = np.argwhere(np.isnan(value))
+        return f"{where}{list(bad[0])}" if bad.size else None
+    if isinstance(value, (list, tuple)):
+        items = enumerate(value)
+        return next((p for i, v in items if (p := first_nan_field(v, f"{where}[{i}]")) is not None), None)
+    if isinstance(value, Mapping):
+        return next((p for k, v in value.items() if (p := first_nan_field(v, f"{where}.{k}")) is not None), None)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return next((p for f in dataclasses.fields(value)
+                     if (p := first_nan_field(getattr(value, f.name), f"{where}.{f.name}")) is not None), None)
+    return None

@@ -29,7 +29,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.config.fault_config import FaultConfig, FaultConfigError
-from coop_drake.config.field_types import check_field_types
+from coop_drake.config.field_types import check_field_types, first_nan_field
 from coop_drake.config.hardware_config import HardwareConfig
 from coop_drake.config.model_checks import (
     GRASP_MARGIN,
@@ -368,6 +368,10 @@ class Scenario:
         and a ValueError, for a field of the wrong type: ``scenario.time_step must be a number``). Returns self."""
         check_field_types(self, "scenario", recurse=(ArmSpec, LoadSpec, Pose, TrajectoryConfig))
         label = self._label()
+        for section in ("controller", "faults", "hardware"):
+            nan = first_nan_field(getattr(self, section), section)
+            if nan is not None:
+                raise ScenarioError(f"{label}: {nan} is NaN; give a number")
         if not (np.isfinite(self.time_step) and 0.0 < self.time_step <= MAX_TIME_STEP):
             raise ScenarioError(
                 f"{label}: time_step must be in (0, {MAX_TIME_STEP}] s, got {self.time_step}"

@@ -32,7 +32,8 @@ def _called(text: str) -> dict[str, str]:
 
 def _finite(name: str, x: FloatArray) -> FloatArray:
     if not np.all(np.isfinite(x)):
-        raise GainError(f"{name} contains NaN or Inf: {x}")
+        where = np.argwhere(~np.isfinite(np.atleast_1d(x)))[0].tolist()
+        raise GainError(f"{name} contains NaN or Inf (first at entry {where}: {np.atleast_1d(x)[tuple(where)]})")
     return x
 
 
@@ -168,7 +169,7 @@ class ControllerGains:
         n = int(sum(dofs))
         gamma = float(gamma)
         if not np.isfinite(gamma) or gamma <= 0.0:
-            raise GainError(f"{name['gamma']} must be > 0, got {gamma}")
+            raise GainError(f"{name['gamma']} must be > 0 and finite, got {gamma}")
         mu = np.broadcast_to(np.asarray(mu, dtype=float), (k,)).copy() if np.ndim(mu) == 0 else np.asarray(mu, float)
         if mu.shape != (k,):
             raise GainError(f"{name['mu']}: one value per arm ({k}) is required, got shape {mu.shape}")

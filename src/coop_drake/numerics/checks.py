@@ -50,7 +50,7 @@ def positive_seconds(name: str, value: object) -> float:
     naming ``name``: ``duration must be a finite number of seconds > 0, got -1.0`` (an
     :class:`ArgumentTypeError`, also a TypeError, for a value that is not a number: ``'2'``, True)."""
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise ArgumentTypeError(f"{name} must be a finite number of seconds > 0, got {describe_type(value)}")
+        raise ArgumentTypeError(f"{name} must be a finite number of seconds > 0, got {value!r}")
     x = float(value)
     if not (np.isfinite(x) and x > 0.0):
         raise ValueError(f"{name} must be a finite number of seconds > 0, got {value!r}")
