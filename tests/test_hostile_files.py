@@ -153,6 +153,10 @@ CASES += [
               r"refers to 'model://mypkg/\.\./\.\./outside\.obj' does not resolve inside its package"),
     mesh_case("mesh-url-package-escape", "package://mypkg/../outside.obj",
               r"refers to 'package://mypkg/\.\./outside\.obj' does not resolve inside its package"),
+    mesh_case("mesh-url-package-no-name", "package:///box.obj",
+              r"model file '{dir}/box\.sdf' refers to 'package:///box\.obj' names no package"),
+    mesh_case("mesh-url-package-no-path", "package://mypkg",
+              r"model file '{dir}/box\.sdf' refers to 'package://mypkg' names no file of package 'mypkg'"),
     mesh_case("mesh-url-package-missing-file", "package://mypkg/nope.obj",
               r"refers to 'package://mypkg/nope\.obj' does not resolve: package 'mypkg' .* has no file 'nope\.obj'"),
     # model files: a folder, empty, not UTF-8, not XML, missing

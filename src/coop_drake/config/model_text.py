@@ -82,19 +82,23 @@ def _urls(root: ET.Element) -> list[str]:
 def check_model_urls(path: str, root: ET.Element | None, packages: typing.Mapping[str, str]) -> None:
     """Checks the scheme of every URL written in a model file (see the module docstring).
 
-    ``model://NAME/PATH`` is resolved as ``package://NAME/PATH`` (inside the package's folder);
-    the ``package://`` URLs are checked by
-    :func:`~coop_drake.config.model_files.check_package_references`.
+    ``package://NAME/PATH`` and ``model://NAME/PATH`` are resolved (inside the package's folder;
+    :func:`~coop_drake.config.model_files.check_package_references` scans the file's whole text
+    for the ``package://`` URLs besides).
 
     Raises:
-        BadModelReference: a URL of another scheme (a FileNotFoundError).
-        MissingPackageError, FileNotFoundError: a ``model://`` URL that does not resolve.
+        BadModelReference: a URL of another scheme, or a package URL without a name or a
+            path (a FileNotFoundError).
+        MissingPackageError, FileNotFoundError: a package URL that does not resolve.
     """
     if root is None:
         return
     for url in sorted(set(_urls(root))):
         match = _URL_SCHEME.match(url)
-        if match is None or url.startswith(PACKAGE_URL_SCHEME):
+        if match is None:
+            continue
+        if url.startswith(PACKAGE_URL_SCHEME):  # also one without a name or a path, which the text scan misses
+            _resolve_package_url(url, packages, referrer=path)
             continue
         if url.startswith(MODEL_URL_SCHEME):
             as_package = PACKAGE_URL_SCHEME + url[len(MODEL_URL_SCHEME):]
