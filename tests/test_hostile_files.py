@@ -242,6 +242,12 @@ CASES += [
          unchanged=("f",)),
     Case("check-json-is-a-folder", ("check", "--json", "{dir}/d"), exit_codes.OUTPUT_ERROR,
          r"--json file {dir}/d is a folder", files={"d/x": "keep me"}, unchanged=("d/x",)),
+    Case("check-json-is-the-scenario", ("check", "{dir}/s.yaml", "--json", "{dir}/s.yaml"), exit_codes.OUTPUT_ERROR,
+         r"--json file {dir}/s\.yaml is the scenario file {dir}/s\.yaml: writing it would replace the scenario",
+         files={"s.yaml": BASE}, unchanged=("s.yaml",)),
+    Case("simulate-html-is-the-scenario", ("simulate", "s.yaml", "--output", "{dir}/out", "--html", "./s.yaml"),
+         exit_codes.OUTPUT_ERROR, r"--html file \./s\.yaml is the scenario file {dir}/s\.yaml",
+         files={"s.yaml": BASE}, unchanged=("s.yaml",)),
     Case("simulate-unknown-scenario", ("simulate", "no_such_scenario", "--output", "{dir}/out"),
          exit_codes.BAD_INPUT, r"no shipped scenario named 'no_such_scenario'; shipped scenarios: .*two_iiwa_box"),
     # beyond the joints' limits: refused by the pre-flight, or said when it is skipped (issue 25 item 6)

@@ -32,3 +32,21 @@ def bad_seconds(name: str, value) -> str | None:
     except ValueError as e:
         return str(e)
     return None
+
+
+def refuse_overwriting_scenario(output, scenario, what: str) -> None:
+    """Raises OutputError (exit 3) when the output file ``output`` is the scenario's own file
+    (``check s.yaml --json s.yaml`` would replace the scenario by its report). A scenario that
+    does not resolve is left to the command's own error."""
+    import os
+
+    from coop_drake.config.model_files import scenario_path
+    from coop_drake.errors import OutputError
+
+    try:
+        source = scenario_path(scenario)
+    except (FileNotFoundError, TypeError, ValueError):
+        return
+    if os.path.exists(output) and os.path.samefile(output, source):
+        raise OutputError(f"{what} {output} is the scenario file {source}: writing it would replace the scenario; "
+                          "give another file name")

@@ -6,7 +6,7 @@ import sys
 
 from coop_drake.app import exit_codes
 from coop_drake.app.cli import DEFAULT_SCENARIO
-from coop_drake.app.commands import bad_seconds
+from coop_drake.app.commands import bad_seconds, refuse_overwriting_scenario
 from coop_drake.config.model_files import list_scenarios
 
 
@@ -78,6 +78,7 @@ def _cmd_check(args) -> int:
 
     if args.json:
         check_output_file(args.json, "--json file")  # an OutputError: exit 3 (main)
+        refuse_overwriting_scenario(args.json, args.scenario, "--json file")
     from pydrake.systems.framework import DiagramBuilder
 
     from coop_drake.app.preflight import PREFLIGHT_VIOLATION_EXIT_CODE, preflight_check

@@ -8,7 +8,7 @@ from typing import Any
 
 from coop_drake.app import exit_codes
 from coop_drake.app.cli import DEFAULT_SCENARIO
-from coop_drake.app.commands import bad_seconds
+from coop_drake.app.commands import bad_seconds, refuse_overwriting_scenario
 
 
 def add_parsers(subparsers) -> None:
@@ -131,6 +131,7 @@ def _cmd_simulate(args) -> int:
     with folder:
         if args.html:
             check_output_file(args.html, "--html file")
+            refuse_overwriting_scenario(args.html, args.scenario, "--html file")
         _load_plotting_library()
         from coop_drake.app.output.figures import write_plots
         from coop_drake.app.output.reporting import write_summary
