@@ -88,10 +88,16 @@ def mesh_case(id: str, uri: str, message: str) -> Case:
                        "s.yaml": scenario(load_model="box.sdf", tail=WITH_PACKAGE)})
 
 
-def model_file_case(id: str, content: str | bytes, message: str) -> Case:
+def model_file_case(id: str, content, message: str) -> Case:
     """``check`` of the default scenario whose arms' model file arm.sdf holds ``content``."""
     return Case(id, ("check", "{dir}/s.yaml"), exit_codes.BAD_INPUT, message,
                 files={"arm.sdf": content, "s.yaml": scenario("arm.sdf")})
+
+
+def _sparse(path: Path, size: int) -> None:
+    """A file of ``size`` bytes that takes no disk space (a hole)."""
+    with open(path, "wb") as f:
+        f.truncate(size)
 
 
 def trajectory_case(id: str, command: str, message: str, **edits: str) -> Case:
@@ -172,6 +178,11 @@ CASES += [
                     r"model file '{dir}/arm\.sdf' is not valid XML at line 1, column 1"),
     model_file_case("model-file-truncated", IIWA[: len(IIWA) // 2],
                     r"model file '{dir}/arm\.sdf' is not valid XML at line \d+"),
+    model_file_case("model-file-nested-200000", "<sdf version='1.9'><model name='m'>" + "<a>" * 200_000
+                    + "</a>" * 200_000 + "</model></sdf>",
+                    r"model file '{dir}/arm\.sdf' cannot be parsed: .*Element nesting is too deep"),
+    model_file_case("model-file-too-large", lambda path: _sparse(path, 65 * 2**20),
+                    r"model file '{dir}/arm\.sdf' is 68157440 bytes, more than the 67108864 bytes \(64 MiB\)"),
     Case("model-file-missing", ("check", "{dir}/s.yaml"), exit_codes.BAD_INPUT,
          r"arm 'left': model file missing: model file not found: 'robots/arm\.sdf'",
          files={"s.yaml": scenario("robots/arm.sdf")}),

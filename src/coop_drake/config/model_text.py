@@ -20,10 +20,13 @@ from pathlib import Path
 from coop_drake.config.model_files import _URL_SCHEME, PACKAGE_URL_SCHEME, BadModelReference, _resolve_package_url
 from coop_drake.errors import MissingPackageError, ScenarioError
 
-__all__ = ["XML_MODEL_SUFFIXES", "check_model_text", "check_model_urls"]
+__all__ = ["XML_MODEL_SUFFIXES", "MAX_MODEL_FILE_BYTES", "check_model_text", "check_model_urls"]
 
 #: The model formats that are XML (SDFormat, URDF, MuJoCo's MJCF).
 XML_MODEL_SUFFIXES = (".sdf", ".urdf", ".xml")
+#: The largest XML model file read (a model's meshes are files of their own; a file this large is
+#: not a robot description, and Drake would read it whole into memory).
+MAX_MODEL_FILE_BYTES = 64 * 2**20
 #: SDFormat's scheme for a model in a package, resolved as ``package://``.
 MODEL_URL_SCHEME = "model://"
 #: The attributes of URDF and MJCF elements that hold a file's URL.
@@ -44,12 +47,17 @@ def check_model_text(path: str, where: str) -> ET.Element | None:
     element (None for the other formats, left to Drake).
 
     Raises:
-        ScenarioError: ``where`` first, naming the file: empty, not UTF-8 (the byte and its
-            offset), not XML (the line and column), or unreadable.
+        ScenarioError: ``where`` first, naming the file: empty, larger than
+            :data:`MAX_MODEL_FILE_BYTES`, not UTF-8 (the byte and its offset), not XML (the line
+            and column), or unreadable.
     """
     if Path(path).suffix.lower() not in XML_MODEL_SUFFIXES:
         return None
     try:
+        size = Path(path).stat().st_size
+        if size > MAX_MODEL_FILE_BYTES:
+            raise ScenarioError(f"{where}: model file {path!r} is {size} bytes, more than the {MAX_MODEL_FILE_BYTES} "
+                                "bytes (64 MiB) a model file may have")
         data = Path(path).read_bytes()
     except OSError as e:
         raise ScenarioError(f"{where}: model file {path!r} cannot be read: {e.strerror or e}") from None
