@@ -448,14 +448,15 @@ def test_simulate_ctrl_c_twice_keeps_a_readable_log(tmp_path, delay):
     assert "Traceback" not in err, err
     assert proc.returncode == exit_codes.interrupted(signal.SIGINT), err
     last = [line for line in err.splitlines() if line.strip()][-1]
-    # Either the outputs were finished (the second signal came too late to matter), or the line names
-    # where the log is: log.npz (written first) or the streamed log.
+    # The last line names where the log is: log.npz (the outputs were finished, the second signal came
+    # too late to matter; or it came while the outputs were written: log.npz is written first), or the
+    # streamed log (the second signal came as the run ended, or before log.npz was written).
     npz, stream = out / "log.npz", out / "log.stream"
-    if "while writing the outputs" in last:
-        named = npz if f"is in {npz}" in last else stream
-        assert f"{named}" in last, last
-    else:
-        assert f"the log up to then is in {npz}" in last, last
+    assert last.startswith("coop-drake simulate: ") and "interrupted" in last, last
+    if f"is in {npz}" in last:
         named = npz
+    else:
+        assert f"is kept in {stream} (coop_drake.load_log and coop-drake plot read it)" in last, last
+        named = stream
     log = coop_drake.load_log(named)
     assert log.num_samples > 5 and log.interrupted, (log.num_samples, log.status)

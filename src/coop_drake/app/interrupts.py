@@ -79,9 +79,12 @@ class StopSignals(_SignalScope):
         self._outer = None
 
     def __exit__(self, *exc) -> None:
+        owners = (getattr(handler, "__self__", None) for handler in self._previous.values())
+        outer = next((o for o in owners if isinstance(o, CommandSignals)), None)
+        if outer is not None and outer.keep_run_logs:
+            outer.defer()  # before its handlers are back: from now on a signal is recorded, not raised
         if self.received is not None:
-            outer = getattr(self._previous.get(self.received), "__self__", None)
-            self._outer = outer if isinstance(outer, CommandSignals) else None
+            self._outer = outer
         self._restore()
         self._previous.clear()
 
@@ -112,10 +115,27 @@ class CommandSignals(_SignalScope):
         super().__init__()
         self.keep_run_logs = bool(keep_run_logs)
 
+    #: True once a run of a command that keeps its run's log has ended (:meth:`defer`): a stop
+    #: signal is then recorded in :attr:`pending`, not raised (a ``KeyboardInterrupt`` raised in
+    #: the middle of writing the outputs may land in a garbage-collection callback, where Python
+    #: prints it as "Exception ignored" with a traceback and drops it); the command checks
+    #: :func:`pending_stop_signal` between its output files.
+    deferring = False
+    #: The first stop signal received while deferring, or None.
+    pending: int | None = None
+
     def _handle(self, signum, frame) -> None:
         if self.received is None:
             self.received = signum
+        if self.deferring:
+            if self.pending is None:
+                self.pending = signum
+            return
         raise KeyboardInterrupt(signal_name(signum))
+
+    def defer(self) -> None:
+        """From now on a stop signal is recorded in :attr:`pending` instead of raised."""
+        self.deferring = True
 
     def run_interrupted(self, signum: int) -> None:
         """Called by :class:`StopSignals` when a signal ended a run inside this scope."""
@@ -127,3 +147,37 @@ class CommandSignals(_SignalScope):
     def __exit__(self, *exc) -> None:
         self._restore()
         self._previous.clear()
+
+
+def _command_signals() -> CommandSignals | None:
+    """The CommandSignals whose handler is installed, if any."""
+    for s in STOP_SIGNALS:
+        owner = getattr(signal.getsignal(s), "__self__", None)
+        if isinstance(owner, CommandSignals):
+            return owner
+    return None
+
+
+def pending_stop_signal() -> str | None:
+    """The name of a stop signal received (and deferred, see :attr:`CommandSignals.deferring`) since
+    the run ended, e.g. the second Ctrl-C while ``simulate`` writes its outputs; None if none."""
+    owner = _command_signals()
+    return None if owner is None or owner.pending is None else signal_name(owner.pending)
+
+
+def hold_stop_signals() -> None:
+    """From now on the command's stop signals (its :class:`CommandSignals`, if one is installed) are
+    only recorded, no longer raised: the command has written its outputs and prints its last line,
+    which a late Ctrl-C (the second one of an impatient user) must not replace by a bare
+    ``interrupted``. Outside a command (no CommandSignals installed) it does nothing."""
+    owner = _command_signals()
+    if owner is not None:
+        owner.defer()
+
+
+def resume_stop_signals() -> None:
+    """A stop signal raises ``KeyboardInterrupt`` again (e.g. while ``simulate --meshcat`` waits
+    for Enter after its outputs are written); nothing is pending any more."""
+    owner = _command_signals()
+    if owner is not None:
+        owner.deferring, owner.pending = False, None

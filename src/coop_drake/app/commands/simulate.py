@@ -116,6 +116,7 @@ def _cmd_simulate(args) -> int:
     import shutil
     from pathlib import Path
 
+    from coop_drake.app.interrupts import hold_stop_signals, resume_stop_signals
     from coop_drake.app.output.figures import FIGURES  # the plots' file names (no matplotlib imported)
     from coop_drake.app.output.files import check_free_space, check_output_file, prepare_output_folder
     from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME
@@ -153,6 +154,7 @@ def _cmd_simulate(args) -> int:
 
         preflight = preflight_entries(reason="--no-check")
         joint_limits: list = []  # the built simulation's (for the limits the run reached)
+        run_started: list = []  # one entry once the run starts
 
         def before_run(s) -> None:
             """Refuses the run when its pre-flight replay exceeds a joint limit (PreflightRefused) or
@@ -167,56 +169,70 @@ def _cmd_simulate(args) -> int:
                     print(f"coop-drake simulate: pre-flight warning: {message}", file=sys.stderr)
             for name in SIMULATE_FILES + tuple(FIGURES):
                 (out / name).unlink(missing_ok=True)
+            run_started.append(True)  # the run (and its stream) starts right after this
 
         print(f"simulating {scenario.name} for {duration:g} s (k = {scenario.num_arms} arms)")
         progress = None if args.quiet else _ProgressBar()
         run_options: dict[str, Any] = {"stream": stream}  # run_simulation's (or record_replay's) keywords
         if args.stop_at_speed_limit:
             run_options["max_speed_ratio"] = 1.0
-        try:
-            if replay:
-                from coop_drake.app.replay import record_replay
-
-                try:
-                    log, meshcat = record_replay(scenario, duration=duration, html=args.html, live=args.meshcat,
-                                                 progress=progress, before_run=before_run, **run_options)
-                except RuntimeError as e:
-                    print(f"coop-drake simulate: {e}", file=sys.stderr)
-                    return exit_codes.BAD_INPUT
-                if args.html:
-                    print(f"wrote the 3-D replay {args.html}")
-            else:
-                assert sim is not None  # built above when not replaying
-                before_run(sim)
-                log = run_simulation(sim, duration, progress=progress, **run_options)
-        except PreflightRefused as e:
-            print(f"coop-drake simulate: {e} (--no-check runs it anyway)", file=sys.stderr)
-            return exit_codes.REFUSED
-        finally:
-            if progress is not None:
-                progress.end_line()
-            report_compile_time()  # the kernels' compile, if any: one line, apart from the run's time
         saved = False  # log.npz written (it comes first: a second Ctrl-C during the plots leaves it readable)
         try:
+            try:
+                if replay:
+                    from coop_drake.app.replay import record_replay
+
+                    try:
+                        log, meshcat = record_replay(scenario, duration=duration, html=args.html, live=args.meshcat,
+                                                     progress=progress, before_run=before_run, **run_options)
+                    except RuntimeError as e:
+                        print(f"coop-drake simulate: {e}", file=sys.stderr)
+                        return exit_codes.BAD_INPUT
+                    if args.html:
+                        print(f"wrote the 3-D replay {args.html}")
+                else:
+                    assert sim is not None  # built above when not replaying
+                    before_run(sim)
+                    log = run_simulation(sim, duration, progress=progress, **run_options)
+            except PreflightRefused as e:
+                print(f"coop-drake simulate: {e} (--no-check runs it anyway)", file=sys.stderr)
+                return exit_codes.REFUSED
+            finally:
+                if progress is not None:
+                    progress.end_line()
+                report_compile_time()  # the kernels' compile, if any: one line, apart from the run's time
+        except KeyboardInterrupt as e:  # a second stop signal as the run ended, before it returned its log
+            if not run_started:
+                raise
+            return _interrupted_at_run_end(e, stream)
+        try:  # a stop signal from the end of the run on is deferred, and checked between the files
+            _stop_if_signalled()
             log.save_npz(out / "log.npz")
             saved = True
+            _stop_if_signalled()
             at_limit = joints_at_position_limit(log, joint_limits)
             summary = write_summary(log, out / "summary.json", {**preflight, "joints_at_position_limit": at_limit})
+            _stop_if_signalled()
             plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
+            _stop_if_signalled()
             if args.csv:  # the tidy table (coop_drake.app.output.log_table)
                 from coop_drake.app.output.log_table import write_csv
 
                 write_csv(log, out / "log.csv")
+                _stop_if_signalled()
         except OutputError as e:
             raise OutputError(f"{e}; the run's streamed log {stream} is kept (coop_drake.load_log reads it)") from e
         except KeyboardInterrupt as e:  # a (second) stop signal while the outputs were written
-            first = log.interrupt_signal if log.interrupted else str(e) or "SIGINT"
+            hold_stop_signals()  # a third one may not replace the line below
+            first = (log.interrupt_signal if log.interrupted else None) or str(e) or "SIGINT"
             where = (f"the log up to t = {log.last_sample_time:.4f} s is in {out / 'log.npz'} (coop-drake plot {out} "
                      "redraws the figures)" if saved else f"the run's streamed log up to t = {log.last_sample_time:.4f}"
                      f" s is kept in {stream} (coop_drake.load_log and coop-drake plot read it)")
             print(f"{_fresh_line()}coop-drake simulate: interrupted ({str(e) or 'SIGINT'}) while writing the outputs; "
                   f"{where}", file=sys.stderr)
             return exit_codes.interrupted(_signal_number(first))
+        if log.interrupted:
+            hold_stop_signals()  # the outputs are written: a late signal may not replace the last line
         shutil.rmtree(stream, ignore_errors=True)  # log.npz holds it all now
         if log.interrupted:
             print(f"coop-drake simulate: run {log.status}; the log up to then is in {out / 'log.npz'} "
@@ -230,6 +246,7 @@ def _cmd_simulate(args) -> int:
                   file=sys.stderr)
         print(f"wrote {out / 'log.npz'}, {out / 'summary.json'} and {len(plots)} plots in {out}")
         if replay and args.meshcat:
+            resume_stop_signals()  # Ctrl-C at the prompt ends the command
             try:
                 input(f"Meshcat replay at {meshcat.web_url()} — press Enter to quit ")
             except EOFError:
@@ -278,6 +295,33 @@ def limits_reached(summary: dict, joint_limits) -> str:
         parts.append(f"effort limit of {', '.join(saturated)} (commands saturated in "
                      f"{100 * summary.get('torque_saturation_fraction', 0.0):.3g} % of the samples)")
     return "; ".join(parts)
+
+
+def _stop_if_signalled() -> None:
+    """Raises KeyboardInterrupt if a stop signal came (deferred) since the run ended."""
+    from coop_drake.app.interrupts import pending_stop_signal
+
+    name = pending_stop_signal()
+    if name is not None:
+        raise KeyboardInterrupt(name)
+
+
+def _interrupted_at_run_end(error: KeyboardInterrupt, stream) -> int:
+    """A stop signal that ended the command as its run ended (the run's log not returned yet): one line
+    naming the streamed log, if the run had started one; else the signal as any other (raised again)."""
+    from coop_drake.app.interrupts import hold_stop_signals
+    from coop_drake.app.output.log import load_log
+
+    hold_stop_signals()  # a third signal may not replace the line below
+    try:
+        log = load_log(stream)
+    except Exception:  # no stream (the run had not started) or none readable: reported as any interruption
+        raise error from None
+    signal_name = (log.interrupt_signal if log.interrupted else None) or str(error) or "SIGINT"
+    print(f"{_fresh_line()}coop-drake simulate: interrupted ({str(error) or 'SIGINT'}) as the run ended; the run's "
+          f"streamed log up to t = {log.last_sample_time:.4f} s is kept in {stream} (coop_drake.load_log and "
+          "coop-drake plot read it)", file=sys.stderr)
+    return exit_codes.interrupted(_signal_number(signal_name))
 
 
 def _signal_number(name: str) -> int:
