@@ -29,6 +29,7 @@ from pydrake.math import RigidTransform, RollPitchYaw
 
 from coop_drake.config.controller_config import ControllerConfig
 from coop_drake.config.fault_config import FaultConfig, FaultConfigError
+from coop_drake.config.field_types import check_field_types, first_nan_field
 from coop_drake.config.hardware_config import HardwareConfig
 from coop_drake.config.model_checks import (
     GRASP_MARGIN,
@@ -38,7 +39,7 @@ from coop_drake.config.model_checks import (
     load_geometry_bounds,
     model_errors,
 )
-from coop_drake.config.model_files import environment_packages, make_parser, model_path, scenario_path
+from coop_drake.config.model_files import environment_packages, make_parser, model_path, package_xml_name, scenario_path
 from coop_drake.config.pose_schema import (
     PROJECT_POSE_KEYS,
     TRANSFORM_POSE_KEYS,
@@ -49,8 +50,14 @@ from coop_drake.config.pose_schema import (
 )
 from coop_drake.config.trajectory_config import TrajectoryConfig
 from coop_drake.config.yaml_loading import check_keys, load_yaml_unique_keys, read_yaml_text
-from coop_drake.errors import GainError, MissingPackageError, ParameterEstimateError, ScenarioError
-from coop_drake.numerics.checks import positive_seconds
+from coop_drake.errors import (
+    GainError,
+    MissingPackageError,
+    ParameterEstimateError,
+    ScenarioError,
+    TrajectoryConfigError,
+)
+from coop_drake.numerics.checks import positive_seconds, require_type
 
 __all__ = [
     "Pose", "ArmSpec", "LoadSpec", "Scenario", "ScenarioError", "load_scenario", "scenario_parser", "MAX_TIME_STEP",
@@ -326,6 +333,11 @@ class Scenario:
                     f"{self._label()}: packages.{name}: folder {folder!r} does not exist (looked for {str(path)!r})",
                     package=name,
                 )
+            manifest = path / "package.xml"
+            if manifest.is_file() and (declared := package_xml_name(manifest)) != name:
+                raise ScenarioError(f"{self._label()}: packages.{name}: folder {folder!r} holds the package "
+                                    f"{declared!r} (its package.xml), not {name!r}; name it {declared!r} or give the "
+                                    f"folder of package {name!r}")
             folders[name] = str(path.resolve())
         return folders
 
@@ -352,8 +364,14 @@ class Scenario:
         return self._model_path(self.load.model, "load", "load model file missing", packages)
 
     def validate(self) -> "Scenario":
-        """Checks the scenario; raises ScenarioError naming the problem. Returns self."""
+        """Checks the scenario; raises ScenarioError naming the problem (ArgumentTypeError, a TypeError
+        and a ValueError, for a field of the wrong type: ``scenario.time_step must be a number``). Returns self."""
+        check_field_types(self, "scenario", recurse=(ArmSpec, LoadSpec, Pose, TrajectoryConfig))
         label = self._label()
+        for section in ("controller", "faults", "hardware"):
+            nan = first_nan_field(getattr(self, section), section)
+            if nan is not None:
+                raise ScenarioError(f"{label}: {nan} is NaN; give a number")
         if not (np.isfinite(self.time_step) and 0.0 < self.time_step <= MAX_TIME_STEP):
             raise ScenarioError(
                 f"{label}: time_step must be in (0, {MAX_TIME_STEP}] s, got {self.time_step}"
@@ -396,6 +414,10 @@ class Scenario:
         try:
             self.controller.initial_estimate.check()
         except ParameterEstimateError as e:
+            raise ScenarioError(f"{label}: {e}") from None
+        try:
+            self.trajectory.check()
+        except TrajectoryConfigError as e:
             raise ScenarioError(f"{label}: {e}") from None
         try:
             self.controller.check_kind()
@@ -477,6 +499,7 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
             empty file or no ``load:`` with a ``model:`` (the message names the
             key and the file).
     """
+    require_type("name_or_path", name_or_path, (str, os.PathLike), "a scenario name or a path")
     path = scenario_path(name_or_path)
     text = read_yaml_text(path, "scenario file")
     return scenario_from_yaml(text, path, os.path.dirname(path), os.path.splitext(os.path.basename(path))[0])
@@ -521,4 +544,5 @@ def scenario_parser(plant, scenario: Scenario, auto_renaming: bool = True):
     plants and the scenario checks. See
     :func:`coop_drake.config.model_files.make_parser`.
     """
+    require_type("scenario", scenario, Scenario, "a Scenario (from load_scenario)")
     return make_parser(plant, scenario.package_folders(), auto_renaming=auto_renaming)

@@ -6,7 +6,7 @@ import sys
 
 from coop_drake.app import exit_codes
 from coop_drake.app.cli import DEFAULT_SCENARIO
-from coop_drake.app.commands import bad_seconds
+from coop_drake.app.commands import bad_seconds, refuse_overwriting_scenario
 from coop_drake.config.model_files import list_scenarios
 
 
@@ -78,6 +78,7 @@ def _cmd_check(args) -> int:
 
     if args.json:
         check_output_file(args.json, "--json file")  # an OutputError: exit 3 (main)
+        refuse_overwriting_scenario(args.json, args.scenario, "--json file")
     from pydrake.systems.framework import DiagramBuilder
 
     from coop_drake.app.preflight import PREFLIGHT_VIOLATION_EXIT_CODE, preflight_check
@@ -132,5 +133,13 @@ def _cmd_check(args) -> int:
         report.write_json(args.json)
         print(f"wrote the pre-flight report {args.json}")
     if not ok:
+        print(f"coop-drake check: scenario {scenario.name!r}: the closed-chain grasp check failed (mismatch "
+              f"{ep.max():.3e} m, {eo.max():.3e} rad)", file=sys.stderr)
         return exit_codes.BAD_INPUT
-    return exit_codes.COMPLETED if report.ok else PREFLIGHT_VIOLATION_EXIT_CODE
+    if not report.ok:
+        problems = report.warnings
+        more = f" (and {len(problems) - 1} more, listed above)" if len(problems) > 1 else ""
+        print(f"coop-drake check: scenario {scenario.name!r}: the pre-flight replay found {len(problems)} "
+              f"problem(s): {problems[0]}{more}", file=sys.stderr)
+        return PREFLIGHT_VIOLATION_EXIT_CODE
+    return exit_codes.COMPLETED

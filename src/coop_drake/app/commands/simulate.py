@@ -8,7 +8,7 @@ from typing import Any
 
 from coop_drake.app import exit_codes
 from coop_drake.app.cli import DEFAULT_SCENARIO
-from coop_drake.app.commands import bad_seconds
+from coop_drake.app.commands import bad_seconds, refuse_overwriting_scenario
 
 
 def add_parsers(subparsers) -> None:
@@ -116,6 +116,7 @@ def _cmd_simulate(args) -> int:
     import shutil
     from pathlib import Path
 
+    from coop_drake.app.interrupts import hold_stop_signals, resume_stop_signals
     from coop_drake.app.output.figures import FIGURES  # the plots' file names (no matplotlib imported)
     from coop_drake.app.output.files import check_free_space, check_output_file, prepare_output_folder
     from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME
@@ -131,6 +132,7 @@ def _cmd_simulate(args) -> int:
     with folder:
         if args.html:
             check_output_file(args.html, "--html file")
+            refuse_overwriting_scenario(args.html, args.scenario, "--html file")
         _load_plotting_library()
         from coop_drake.app.output.figures import write_plots
         from coop_drake.app.output.reporting import write_summary
@@ -151,10 +153,13 @@ def _cmd_simulate(args) -> int:
         duration = scenario.run_duration(args.duration)
 
         preflight = preflight_entries(reason="--no-check")
+        joint_limits: list = []  # the built simulation's (for the limits the run reached)
+        run_started: list = []  # one entry once the run starts
 
         def before_run(s) -> None:
             """Refuses the run when its pre-flight replay exceeds a joint limit (PreflightRefused) or
             its outputs would not fit; removes the previous run's outputs."""
+            joint_limits[:] = s.joint_limits
             csv_bytes = CSV_BYTES_PER_VALUE * estimated_log_bytes(s, duration) // 8 if args.csv else 0
             check_free_space(out, 2 * estimated_log_bytes(s, duration) + PLOTS_BYTES + csv_bytes)
             if not args.no_check:
@@ -164,53 +169,84 @@ def _cmd_simulate(args) -> int:
                     print(f"coop-drake simulate: pre-flight warning: {message}", file=sys.stderr)
             for name in SIMULATE_FILES + tuple(FIGURES):
                 (out / name).unlink(missing_ok=True)
+            run_started.append(True)  # the run (and its stream) starts right after this
 
         print(f"simulating {scenario.name} for {duration:g} s (k = {scenario.num_arms} arms)")
         progress = None if args.quiet else _ProgressBar()
         run_options: dict[str, Any] = {"stream": stream}  # run_simulation's (or record_replay's) keywords
         if args.stop_at_speed_limit:
             run_options["max_speed_ratio"] = 1.0
+        saved = False  # log.npz written (it comes first: a second Ctrl-C during the plots leaves it readable)
         try:
-            if replay:
-                from coop_drake.app.replay import record_replay
+            try:
+                if replay:
+                    from coop_drake.app.replay import record_replay
 
-                try:
-                    log, meshcat = record_replay(scenario, duration=duration, html=args.html, live=args.meshcat,
-                                                 progress=progress, before_run=before_run, **run_options)
-                except RuntimeError as e:
-                    print(f"coop-drake simulate: {e}", file=sys.stderr)
-                    return exit_codes.BAD_INPUT
-                if args.html:
-                    print(f"wrote the 3-D replay {args.html}")
-            else:
-                assert sim is not None  # built above when not replaying
-                before_run(sim)
-                log = run_simulation(sim, duration, progress=progress, **run_options)
-        except PreflightRefused as e:
-            print(f"coop-drake simulate: {e} (--no-check runs it anyway)", file=sys.stderr)
-            return exit_codes.REFUSED
-        finally:
-            if progress is not None:
-                progress.end_line()
-            report_compile_time()  # the kernels' compile, if any: one line, apart from the run's time
-        try:
-            summary = write_summary(log, out / "summary.json", preflight)
-            plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
+                    try:
+                        log, meshcat = record_replay(scenario, duration=duration, html=args.html, live=args.meshcat,
+                                                     progress=progress, before_run=before_run, **run_options)
+                    except RuntimeError as e:
+                        print(f"coop-drake simulate: {e}", file=sys.stderr)
+                        return exit_codes.BAD_INPUT
+                    if args.html:
+                        print(f"wrote the 3-D replay {args.html}")
+                else:
+                    assert sim is not None  # built above when not replaying
+                    before_run(sim)
+                    log = run_simulation(sim, duration, progress=progress, **run_options)
+            except PreflightRefused as e:
+                print(f"coop-drake simulate: {e} (--no-check runs it anyway)", file=sys.stderr)
+                return exit_codes.REFUSED
+            finally:
+                if progress is not None:
+                    progress.end_line()
+                report_compile_time()  # the kernels' compile, if any: one line, apart from the run's time
+        except KeyboardInterrupt as e:  # a second stop signal as the run ended, before it returned its log
+            if not run_started:
+                raise
+            return _interrupted_at_run_end(e, stream)
+        try:  # a stop signal from the end of the run on is deferred, and checked between the files
+            _stop_if_signalled()
             log.save_npz(out / "log.npz")
+            saved = True
+            _stop_if_signalled()
+            at_limit = joints_at_position_limit(log, joint_limits)
+            summary = write_summary(log, out / "summary.json", {**preflight, "joints_at_position_limit": at_limit})
+            _stop_if_signalled()
+            plots = write_plots(log, out, lam=scenario.controller.weighting.lam)
+            _stop_if_signalled()
             if args.csv:  # the tidy table (coop_drake.app.output.log_table)
                 from coop_drake.app.output.log_table import write_csv
 
                 write_csv(log, out / "log.csv")
+                _stop_if_signalled()
         except OutputError as e:
             raise OutputError(f"{e}; the run's streamed log {stream} is kept (coop_drake.load_log reads it)") from e
+        except KeyboardInterrupt as e:  # a (second) stop signal while the outputs were written
+            hold_stop_signals()  # a third one may not replace the line below
+            first = (log.interrupt_signal if log.interrupted else None) or str(e) or "SIGINT"
+            where = (f"the log up to t = {log.last_sample_time:.4f} s is in {out / 'log.npz'} (coop-drake plot {out} "
+                     "redraws the figures)" if saved else f"the run's streamed log up to t = {log.last_sample_time:.4f}"
+                     f" s is kept in {stream} (coop_drake.load_log and coop-drake plot read it)")
+            print(f"{_fresh_line()}coop-drake simulate: interrupted ({str(e) or 'SIGINT'}) while writing the outputs; "
+                  f"{where}", file=sys.stderr)
+            return exit_codes.interrupted(_signal_number(first))
+        if log.interrupted:
+            hold_stop_signals()  # the outputs are written: a late signal may not replace the last line
         shutil.rmtree(stream, ignore_errors=True)  # log.npz holds it all now
         if log.interrupted:
             print(f"coop-drake simulate: run {log.status}; the log up to then is in {out / 'log.npz'} "
                   f"(summary.json and {len(plots)} plots beside it)", file=sys.stderr)
             return exit_codes.interrupted(_signal_number(log.interrupt_signal))
         print(json.dumps({k: summary[k] for k in summary if not isinstance(summary[k], (dict, list))}, indent=1))
+        reached = limits_reached(summary, joint_limits)
+        if reached:
+            why = "the pre-flight replay was skipped: --no-check" if args.no_check else "the pre-flight replay passed"
+            print(f"coop-drake simulate: warning: the run reached joint limits ({why}): {reached}; see summary.json",
+                  file=sys.stderr)
         print(f"wrote {out / 'log.npz'}, {out / 'summary.json'} and {len(plots)} plots in {out}")
         if replay and args.meshcat:
+            resume_stop_signals()  # Ctrl-C at the prompt ends the command
             try:
                 input(f"Meshcat replay at {meshcat.web_url()} — press Enter to quit ")
             except EOFError:
@@ -221,10 +257,82 @@ def _cmd_simulate(args) -> int:
         return exit_codes.COMPLETED
 
 
+#: How close (rad or m) a joint comes to a position limit to count as at it (the plant's limits are
+#: soft constraints: a joint driven into one stops at it, or slightly beyond).
+POSITION_LIMIT_TOLERANCE = 1e-3
+
+
+def joints_at_position_limit(log, joint_limits) -> list[str]:
+    """The joints (``arm/joint``) whose logged position came within :data:`POSITION_LIMIT_TOLERANCE`
+    of a position limit of their model (the log's ``arm_state`` is [q; q̇], stacked)."""
+    import numpy as np
+
+    n = len(joint_limits)
+    if not n or "arm_state" not in log.signals or log["arm_state"].values.shape[1] != 2 * n:
+        return []
+    lower = np.array([lim.position_lower for lim in joint_limits]) + POSITION_LIMIT_TOLERANCE
+    upper = np.array([lim.position_upper for lim in joint_limits]) - POSITION_LIMIT_TOLERANCE
+    hit = np.zeros(n, dtype=bool)
+    for _, values in log["arm_state"].blocks():
+        q = values[:, :n]
+        hit |= ((q <= lower) | (q >= upper)).any(axis=0)
+    return [lim.name for lim, h in zip(joint_limits, hit) if h]
+
+
+def limits_reached(summary: dict, joint_limits) -> str:
+    """One phrase naming the joint limits a run reached (summary.json's entries), '' if none:
+    position limits, velocity limits (the peak ratio), effort limits (the commands saturated)."""
+    parts = []
+    if summary.get("joints_at_position_limit"):
+        parts.append(f"position limit of {', '.join(summary['joints_at_position_limit'])}")
+    if summary.get("joints_over_velocity_limit"):
+        parts.append(f"velocity limit of {', '.join(summary['joints_over_velocity_limit'])} (peak "
+                     f"{summary.get('max_joint_speed_ratio', float('nan')):.3g} × the limit, "
+                     f"{summary.get('max_joint_speed_ratio_joint', '?')})")
+    saturated = [lim.name for lim, f in zip(joint_limits, summary.get("torque_saturation_fraction_per_joint", []))
+                 if f > 0]
+    if saturated:
+        parts.append(f"effort limit of {', '.join(saturated)} (commands saturated in "
+                     f"{100 * summary.get('torque_saturation_fraction', 0.0):.3g} % of the samples)")
+    return "; ".join(parts)
+
+
+def _stop_if_signalled() -> None:
+    """Raises KeyboardInterrupt if a stop signal came (deferred) since the run ended."""
+    from coop_drake.app.interrupts import pending_stop_signal
+
+    name = pending_stop_signal()
+    if name is not None:
+        raise KeyboardInterrupt(name)
+
+
+def _interrupted_at_run_end(error: KeyboardInterrupt, stream) -> int:
+    """A stop signal that ended the command as its run ended (the run's log not returned yet): one line
+    naming the streamed log, if the run had started one; else the signal as any other (raised again)."""
+    from coop_drake.app.interrupts import hold_stop_signals
+    from coop_drake.app.output.log import load_log
+
+    hold_stop_signals()  # a third signal may not replace the line below
+    try:
+        log = load_log(stream)
+    except Exception:  # no stream (the run had not started) or none readable: reported as any interruption
+        raise error from None
+    signal_name = (log.interrupt_signal if log.interrupted else None) or str(error) or "SIGINT"
+    print(f"{_fresh_line()}coop-drake simulate: interrupted ({str(error) or 'SIGINT'}) as the run ended; the run's "
+          f"streamed log up to t = {log.last_sample_time:.4f} s is kept in {stream} (coop_drake.load_log and "
+          "coop-drake plot read it)", file=sys.stderr)
+    return exit_codes.interrupted(_signal_number(signal_name))
+
+
 def _signal_number(name: str) -> int:
     import signal
 
-    return int(signal.Signals[name])
+    return int(signal.Signals[name]) if name in signal.Signals.__members__ else int(signal.SIGINT)
+
+
+def _fresh_line() -> str:
+    """A newline on a terminal (a progress bar may be on the current line), else nothing."""
+    return "\n" if getattr(sys.stderr, "isatty", lambda: False)() else ""
 
 
 def _cmd_plot(args) -> int:
