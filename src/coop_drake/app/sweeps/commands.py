@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from coop_drake.app import exit_codes
+from coop_drake.app.sweeps.spec import DEFAULT_MAX_TRIALS
 
 __all__ = ["add_parsers", "SWEEP_EXTRA_MODULES", "missing_sweep_modules"]
 
@@ -34,62 +35,141 @@ def _fail(command: str, message: str) -> int:
     return exit_codes.BAD_INPUT
 
 
+def _check_options(command: str, args) -> str | None:
+    """What is wrong with the engine options (None: nothing), before the spec is read."""
+    from coop_drake.app.sweeps.engine import available_cores
+
+    if args.max_trials < 1:
+        return f"--max-trials must be >= 1, got {args.max_trials}"
+    if args.workers is not None:
+        cores = available_cores()
+        if args.scheduler:
+            return ("--workers sets the size of the local cluster; with --scheduler the cluster's own workers run "
+                    "the trials (start them with `dask worker ADDRESS --nthreads 1`)")
+        if args.workers < 1:
+            return f"--workers must be >= 1, got {args.workers}"
+        if args.workers > cores:
+            return (f"--workers {args.workers}: this machine lets the command run on {cores} core"
+                    f"{'s' if cores != 1 else ''}, and a trial keeps one busy; give at most {cores}")
+    if not args.connect_timeout > 0 or args.connect_timeout > 3600:
+        return f"--connect-timeout must be in (0, 3600] s, got {args.connect_timeout:g}"
+    if command == "tune" and not 1 <= args.trials <= args.max_trials:
+        return (f"--trials must be >= 1, got {args.trials}" if args.trials < 1 else
+                f"--trials {args.trials:,} is more than --max-trials {args.max_trials:,}; raise --max-trials if the "
+                "machine can run that many")
+    return None
+
+
 def _prepare(command: str, args):
-    """(spec, trials or None, exit status or None): the spec and its trials valid (checked
-    first: that needs no optional dependency), then the extra present."""
+    """(spec, trials or None, exit status or None): the options and the spec and its trials
+    valid (checked first: that needs no optional dependency), then the extra present."""
     from coop_drake.app.sweeps.spec import load_spec
     from coop_drake.errors import SweepError
 
+    problem = _check_options(command, args)
+    if problem is not None:
+        return None, None, _fail(command, problem)
     try:
-        spec = load_spec(args.spec)
-        trials = spec.trials() if command == "sweep" else None
+        spec = load_spec(args.spec, max_trials=args.max_trials)
+        if command == "sweep":
+            trials = spec.trials()
+        else:
+            if spec.tune is None:
+                raise SweepError(f"{spec.source}: no 'tune:' section (metric, parameters, constraints)")
+            spec.check_tune()
+            trials = None
     except (SweepError, FileNotFoundError) as e:
         return None, None, _fail(command, str(e))
     missing = missing_sweep_modules()
     if missing and not getattr(args, "dry_run", False):
         return None, None, _fail(command, f"needs the optional dependencies {', '.join(missing)}: "
                                           "pip install 'coop_drake[sweep]'")
-    if args.workers is not None and args.workers < 1:
-        return None, None, _fail(command, f"--workers must be >= 1, got {args.workers}")
     if args.output is None:
         args.output = str(Path("out") / ("sweeps" if command == "sweep" else "tune") / spec.name)
     return spec, trials, None
 
 
-def _client(args):
-    from coop_drake.app.sweeps.engine import dask_client
+def _check_metrics(command: str, spec, names: dict) -> int | None:
+    """Each of ``names`` (where -> metric name) is a numeric metric of a trial's summary
+    (from a short run of the base scenario, :func:`~coop_drake.app.sweeps.trial.metric_names`);
+    an exit status when one is not."""
+    from coop_drake.app.sweeps.trial import check_metric_names
+    from coop_drake.errors import SweepError
 
-    return dask_client(args.scheduler, args.workers, connect_timeout=args.connect_timeout)
+    try:
+        check_metric_names(spec, names)
+    except SweepError as e:
+        return _fail(command, str(e))
+    return None
+
+
+def _say(command: str, notice: str | None) -> None:
+    if notice:
+        print(f"coop-drake {command}: {notice}", file=sys.stderr)
+
+
+def _client(args, jobs: int):
+    """The Dask client; a local cluster of no more workers than ``jobs`` (trials to run)."""
+    from coop_drake.app.sweeps.engine import available_cores, dask_client
+
+    workers = None if args.scheduler else max(1, min(args.workers or available_cores(), jobs))
+    return dask_client(args.scheduler, workers, connect_timeout=args.connect_timeout)
+
+
+def _where(args, jobs: int) -> str:
+    from coop_drake.app.sweeps.engine import available_cores
+
+    if args.scheduler:
+        return args.scheduler
+    n = max(1, min(args.workers or available_cores(), jobs))
+    return f"a local cluster of {n} worker{'s' if n != 1 else ''}"
 
 
 def _cmd_sweep(args) -> int:
     spec, trials, status = _prepare("sweep", args)
     if status is not None:
         return status
-    from coop_drake.app.output.files import atomic_write_text, prepare_output_folder
-    from coop_drake.app.sweeps.engine import ResultsTable, TrialEngine
+    from coop_drake.app.output.files import prepare_output_folder
+    from coop_drake.app.sweeps import engine as eng
     from coop_drake.errors import SweepError
 
     if args.dry_run:
         axes = ", ".join(str(a.path) for a in spec.axes) or "no axis"
         print(f"{spec.source}: {len(trials)} valid trials over {axes}")
         return exit_codes.COMPLETED
+    if args.plot:
+        from coop_drake.app.sweeps.plots import DEFAULT_METRIC
+
+        status = _check_metrics("sweep", spec, {f"{spec.source}: plot.metric": spec.plot.get("metric",
+                                                                                             DEFAULT_METRIC)})
+        if status is not None:
+            return status
     out = Path(args.output)
-    with prepare_output_folder(out):
-        atomic_write_text(out / "spec.yaml", Path(spec.source).read_text(encoding="utf-8"))
-        todo = sum(t.key not in ResultsTable(out).by_key for t in trials)
-        where = args.scheduler or f"a local cluster of {args.workers or 'one worker per core'}"
-        print(f"sweep {spec.name}: {len(trials)} trials, {len(trials) - todo} already recorded in {out}, "
-              f"running {todo} on {where}")
+    with prepare_output_folder(out, files=(eng.RESULTS_PARQUET, eng.RESULTS_CSV, eng.SPEC_COPY),
+                               folders=(eng.TRIALS_FOLDER,)):
         try:
-            with _client(args) as client:
-                engine = TrialEngine(client, out, spec.timeout_s, spec.outputs)
-                rows = engine.run(trials, progress=not args.quiet)
+            eng.claim_output(out, "sweep", spec.source, _spec_text(spec))
+        except SweepError as e:
+            return _fail("sweep", str(e))
+        table = eng.ResultsTable(out)
+        _say("sweep", table.notice)
+        todo = sum(t.key not in table.by_key for t in trials)
+        print(f"sweep {spec.name}: {len(trials)} trials, {len(trials) - todo} already recorded in {out}, "
+              f"running {todo}{f' on {_where(args, todo)}' if todo else ''}", flush=True)
+        try:
+            if todo:
+                with _client(args, todo) as client:
+                    engine = eng.TrialEngine(client, out, spec.timeout_s, spec.outputs, table=table)
+                    rows = engine.run(trials, progress=not args.quiet)
+            else:
+                engine = eng.TrialEngine(None, out, spec.timeout_s, spec.outputs, table=table)
+                rows = engine.run(trials, progress=False)
         except SweepError as e:
             return _fail("sweep", str(e))
         counts = collections.Counter(str(r["status"]).split(":")[0] for r in rows)
+        parquet, csv = table.files
         print(f"{len(rows)} trials recorded ({', '.join(f'{n} {k}' for k, n in sorted(counts.items()))}): "
-              f"{out / 'results.parquet'}, {out / 'results.csv'}, per-trial files in {out / 'trials'}")
+              f"{parquet}, {csv}, per-trial files in {out / eng.TRIALS_FOLDER}")
         if args.plot:
             from coop_drake.app.sweeps.plots import write_sweep_plots
 
@@ -101,24 +181,40 @@ def _cmd_sweep(args) -> int:
     return exit_codes.COMPLETED
 
 
+def _spec_text(spec) -> str:
+    """The spec file's text (it was read as UTF-8 when loaded)."""
+    return Path(spec.source).read_text(encoding="utf-8")
+
+
 def _cmd_tune(args) -> int:
     spec, _, status = _prepare("tune", args)
     if status is not None:
         return status
-    if args.trials < 1:
-        return _fail("tune", f"--trials must be >= 1, got {args.trials}")
-    if spec.tune is None:
-        return _fail("tune", f"{spec.source}: no 'tune:' section (metric, parameters, constraints)")
     from coop_drake.app.output.files import prepare_output_folder
-    from coop_drake.app.sweeps.tune import run_tune
+    from coop_drake.app.sweeps import engine as eng
+    from coop_drake.app.sweeps.tune import STUDY_FILE, run_tune
     from coop_drake.errors import SweepError
 
+    where = f"{spec.source}: tune"
+    names = {f"{where}.metric": spec.tune.metric}
+    names.update({f"{where}.constraints.below": name for name in spec.tune.below})
+    status = _check_metrics("tune", spec, names)
+    if status is not None:
+        return status
     out = Path(args.output)
-    with prepare_output_folder(out):
-        print(f"tune {spec.name}: {args.trials} trials, {spec.tune.direction} {spec.tune.metric}; study in {out}")
+    with prepare_output_folder(out, files=(eng.RESULTS_PARQUET, eng.RESULTS_CSV, eng.SPEC_COPY, STUDY_FILE),
+                               folders=(eng.TRIALS_FOLDER,)):
         try:
-            with _client(args) as client:
-                result = run_tune(spec, out, client, args.trials, progress=not args.quiet)
+            eng.claim_output(out, "tune", spec.source, _spec_text(spec))
+        except SweepError as e:
+            return _fail("tune", str(e))
+        table = eng.ResultsTable(out)
+        _say("tune", table.notice)
+        print(f"tune {spec.name}: {args.trials} trials, {spec.tune.direction} {spec.tune.metric}; study in {out}",
+              flush=True)
+        try:
+            with _client(args, args.trials) as client:
+                result = run_tune(spec, out, client, args.trials, progress=not args.quiet, table=table)
         except SweepError as e:
             return _fail("tune", str(e))
     print(json.dumps(result, indent=1))
@@ -136,6 +232,9 @@ def _engine_options(p) -> None:
                    help="run on an existing Dask scheduler (e.g. tcp://host:8786) instead of a local cluster")
     p.add_argument("--connect-timeout", type=float, default=5.0, metavar="S",
                    help="seconds to wait for --scheduler to answer (default 5)")
+    p.add_argument("--max-trials", type=int, default=DEFAULT_MAX_TRIALS, metavar="N",
+                   help=f"refuse a spec (or --trials) of more trials than N, counted before any is made "
+                        f"(default {DEFAULT_MAX_TRIALS:,}: what a 2-core machine checks in minutes and runs in hours)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

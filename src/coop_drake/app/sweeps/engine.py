@@ -11,7 +11,12 @@
   rewritten atomically (:func:`~coop_drake.app.output.atomic_write`) after every
   finished trial, so a sweep killed with SIGKILL loses only the trials in flight;
   a trial already in the table (same key: hash of its resolved scenario and the
-  package version) is not run again.
+  package version) is not run again. Each trial's row is also ``row.json`` in its
+  folder: a table that is damaged (truncated, not parquet, not a results table) or
+  lacks rows is rebuilt from them when it is opened, and said so.
+* :func:`claim_output` makes an output folder one spec's: ``DIR/spec.yaml`` is the
+  spec's copy with a first line naming the command and the spec file; another spec
+  into the same folder is refused, naming both.
 * :class:`TrialEngine` submits trials and records their results: per trial
   ``DIR/trials/<key16>/`` holds ``scenario.yaml`` (the resolved scenario: ``coop-drake
   simulate`` runs it), ``summary.json`` and the requested log and plots.
@@ -25,8 +30,10 @@ import contextlib
 import json
 import logging
 import os
+import re
 import sys
 import uuid
+import warnings
 from pathlib import Path
 
 try:  # the extra coop_drake[sweep]; without it this module still imports (its API is documented), and
@@ -45,11 +52,17 @@ from coop_drake.app.sweeps.trial import flat_metrics
 from coop_drake.errors import SweepError
 
 __all__ = ["dask_client", "WarmTrialRunners", "ResultsTable", "TrialEngine", "RESULTS_PARQUET", "RESULTS_CSV",
-           "TRIALS_FOLDER", "DEFAULT_CONNECT_TIMEOUT_S", "trial_folder", "ProgressBar"]
+           "TRIALS_FOLDER", "ROW_FILE", "SPEC_COPY", "DEFAULT_CONNECT_TIMEOUT_S", "trial_folder", "ProgressBar",
+           "claim_output", "available_cores"]
 
 RESULTS_PARQUET = "results.parquet"
 RESULTS_CSV = "results.csv"
 TRIALS_FOLDER = "trials"
+#: A trial's row of the results table, in its folder (the table is rebuilt from them).
+ROW_FILE = "row.json"
+#: The copy of the spec in an output folder (its first line names the command and the spec).
+SPEC_COPY = "spec.yaml"
+_SPEC_HEADER = re.compile(r"# coop-drake (sweep|tune) of the spec (.+)")
 #: How long ``--scheduler`` may take to answer (s).
 DEFAULT_CONNECT_TIMEOUT_S = 5.0
 #: How long a reached scheduler may take to have a worker (s).
@@ -87,11 +100,26 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
         finally:
             client.close()
         return
-    n = workers or os.cpu_count() or 1
-    with distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                  silence_logs=logging.ERROR) as cluster:
+    n = workers or available_cores()
+    with warnings.catch_warnings():
+        # The scheduler's HTTP server (health routes; the dashboard is off) binds a free port:
+        # its default, 8787, is often taken, and distributed warns when it moves off it.
+        warnings.filterwarnings("ignore", message=r"Port \d+ is already in use", category=UserWarning)
+        cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=logging.ERROR,
+                                           scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
+    with cluster:
         with distributed.Client(cluster, set_as_default=False) as client:
             yield client
+
+
+def available_cores() -> int:
+    """The cores this process may run on (its CPU affinity; ``os.cpu_count()`` where the
+    system has no affinity)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - macOS, Windows
+        return os.cpu_count() or 1
 
 
 class WarmTrialRunners(WorkerPlugin):
@@ -120,16 +148,92 @@ def _cell(value):
     return json.dumps(value) if isinstance(value, (list, tuple, dict)) else value
 
 
+def claim_output(folder: Path, command: str, source: str, text: str) -> None:
+    """Makes ``folder`` the output of the spec ``source`` (its ``text``): writes
+    ``folder/spec.yaml``, the spec's copy headed by a line naming ``command`` and ``source``.
+    A folder that holds the results of the same spec (the same file, or the same text)
+    is resumed.
+
+    Raises:
+        SweepError: the folder holds the output of another spec or of the other command.
+    """
+    path = folder / SPEC_COPY
+    header = f"# coop-drake {command} of the spec {source}\n"
+    first, _, rest = text.partition("\n")
+    if _SPEC_HEADER.fullmatch(first):  # the spec is a copy written here
+        text = rest
+    if path.is_file():
+        old = path.read_text(encoding="utf-8", errors="replace")
+        first, _, rest = old.partition("\n")
+        match = _SPEC_HEADER.fullmatch(first)
+        old_command, old_source, old_text = (match.group(1), match.group(2), rest) if match else (None, None, old)
+        owner = f"the spec {old_source}" if old_source else f"the spec copied in {path}"
+        if old_command not in (None, command):
+            raise SweepError(f"{folder}: holds the {old_command} of {owner}; give `coop-drake {command}` "
+                             "another --output")
+        if old_text != text and old_source != source:
+            raise SweepError(f"{folder}: holds the results of {owner}, not of {source}; give another --output "
+                             f"(the same spec resumes the folder)")
+    atomic_write_text(path, header + text)
+
+
+def _read_parquet(path: Path) -> tuple[list[dict] | None, str | None]:
+    """The rows of a results table, or ``(None, what is wrong with it)``."""
+    try:
+        frame = pd.read_parquet(path)
+    except Exception as e:  # pyarrow's ArrowInvalid (not parquet, truncated), OSError, ...
+        reason = str(e).splitlines()[0] if str(e) else type(e).__name__
+        return None, f"{path} is not a readable parquet table ({reason})"
+    if "key" not in frame.columns:
+        return None, f"{path} is not a results table of coop-drake (no 'key' column)"
+    return frame.to_dict("records"), None
+
+
+def _recorded_rows(folder: Path) -> list[dict]:
+    """The rows in the trial folders' ``row.json`` files (unreadable ones left out: their
+    trials are not recorded, and run again)."""
+    rows = []
+    for path in sorted((folder / TRIALS_FOLDER).glob(f"*/{ROW_FILE}")):
+        try:
+            row = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            continue
+        if isinstance(row, dict) and isinstance(row.get("key"), str):
+            rows.append(row)
+    return rows
+
+
 class ResultsTable:
-    """``results.parquet`` + ``results.csv`` of an output folder, one row per finished trial."""
+    """``results.parquet`` + ``results.csv`` of an output folder, one row per finished trial.
+
+    Opened, it reads ``results.parquet``; a table that cannot be read, or that lacks rows
+    recorded in the trial folders (``trials/*/row.json``), is rebuilt from those folders
+    and rewritten; :attr:`notice` then says what was repaired (None otherwise).
+    """
 
     def __init__(self, folder: str | os.PathLike[str]) -> None:
         self.folder = Path(folder)
         self.rows: list[dict] = []
+        self.notice: str | None = None
         path = self.folder / RESULTS_PARQUET
+        problem = None
         if path.is_file():
-            self.rows = pd.read_parquet(path).to_dict("records")
+            rows, problem = _read_parquet(path)
+            self.rows = rows or []
         self.by_key = {row["key"]: row for row in self.rows}
+        recorded = _recorded_rows(self.folder)
+        missing = [row for row in recorded if row["key"] not in self.by_key]
+        for row in sorted(missing, key=lambda r: (r.get("trial", 0), r["key"])):
+            self.rows.append(row)
+            self.by_key[row["key"]] = row
+        if problem is not None:
+            self.notice = (f"{problem}: rebuilt from the {len(recorded)} trials recorded in "
+                           f"{self.folder / TRIALS_FOLDER}")
+        elif missing:
+            self.notice = (f"{path} lacked {len(missing)} of the trials recorded in {self.folder / TRIALS_FOLDER}: "
+                           "added back")
+        if self.notice is not None:
+            self.write()
 
     def add(self, row: dict) -> None:
         """Appends a row (a trial key seen before replaces its row) and rewrites both files."""
@@ -150,6 +254,10 @@ class ResultsTable:
             frame.to_parquet(f, index=False)
         with atomic_write(self.folder / RESULTS_CSV, "w", encoding="utf-8", newline="") as f:
             frame.to_csv(f, index=False)
+
+    @property
+    def files(self) -> tuple[Path, Path]:
+        return self.folder / RESULTS_PARQUET, self.folder / RESULTS_CSV
 
 
 class ProgressBar:
@@ -180,12 +288,12 @@ class TrialEngine:
         outputs: per-trial files besides summary.json (``log``, ``plots``).
     """
 
-    def __init__(self, client, output, timeout_s: float, outputs=()):
+    def __init__(self, client, output, timeout_s: float, outputs=(), table: ResultsTable | None = None):
         self.client = client
         self.output = Path(output)
         self.timeout_s = float(timeout_s)
         self.outputs = list(outputs)
-        self.table = ResultsTable(self.output)
+        self.table = table if table is not None else ResultsTable(self.output)
         self._warmed = False
 
     def request(self, trial: Trial) -> dict:
@@ -231,6 +339,7 @@ class TrialEngine:
         row["trial_wall_s"] = float(answer["trial_wall_s"])
         if answer["summary"] is not None:
             row.update({k: v for k, v in flat_metrics(answer["summary"]).items() if k not in row})
+        atomic_write_text(folder / ROW_FILE, json.dumps(row, allow_nan=True) + "\n")
         self.table.add(row)
         return row
 
@@ -245,6 +354,8 @@ class TrialEngine:
                     trial = futures[future]
                     row = self.record(trial, self.answer(future))
                     bar.update(f"trial {trial.index}: {row['status']}")
+            else:
+                self.table.write()  # both files as the table is (a damaged results.csv is rewritten)
         finally:
             bar.close()
         return [self.table.by_key[t.key] for t in trials if t.key in self.table.by_key]

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 import re
 import types
 import typing
@@ -23,7 +24,7 @@ import typing
 from coop_drake.config.scenario import Scenario
 from coop_drake.errors import SweepError
 
-__all__ = ["FieldPath", "parse_path", "set_path", "get_path", "check_value"]
+__all__ = ["FieldPath", "parse_path", "set_path", "get_path", "check_value", "short_repr"]
 
 _SEGMENT = re.compile(r"([A-Za-z_][A-Za-z0-9_]*)((?:\[[^\[\]]+\])*)$")
 _INDEX = re.compile(r"\[([^\[\]]+)\]")
@@ -122,7 +123,8 @@ def check_value(path: FieldPath, value, where: str = ""):
     """Returns ``value`` converted to the field's type (an int for a number field becomes a float).
 
     Raises:
-        SweepError: the value has the wrong type for the field (both are named).
+        SweepError: the value has the wrong type for the field (both are named), or is a
+            number that is not finite (NaN, an infinity, an integer too large for a float).
     """
     def convert(hint, v):
         hint, optional = _unwrap_optional(hint)
@@ -130,7 +132,14 @@ def check_value(path: FieldPath, value, where: str = ""):
             return None
         if hint is float:
             if isinstance(v, (int, float)) and not isinstance(v, bool):
-                return float(v)
+                try:
+                    number = float(v)
+                except OverflowError:
+                    number = math.inf
+                if not math.isfinite(number):
+                    raise SweepError(f"{where}{path}: the value {short_repr(v)} is not a finite number (NaN and "
+                                     "infinities are refused)")
+                return number
         elif hint is int:
             if isinstance(v, int) and not isinstance(v, bool):
                 return v
@@ -148,9 +157,14 @@ def check_value(path: FieldPath, value, where: str = ""):
     try:
         return convert(path.leaf, value)
     except TypeError:
-        shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:57] + "..."
-        raise SweepError(f"{where}{path}: the value {shown} ({type(value).__name__}) is not "
+        raise SweepError(f"{where}{path}: the value {short_repr(value)} ({type(value).__name__}) is not "
                          f"{_describe(path.leaf)}") from None
+
+
+def short_repr(value) -> str:
+    """``repr(value)``, cut to 60 characters."""
+    shown = repr(value)
+    return shown if len(shown) <= 60 else shown[:57] + "..."
 
 
 def _render(steps) -> str:

@@ -40,6 +40,7 @@ import numpy as np
 import yaml
 
 from coop_drake.app.sweeps.paths import FieldPath, check_value, parse_path, set_path
+from coop_drake.app.sweeps.paths import short_repr as _short
 from coop_drake.config.model_files import PACKAGE_URL_SCHEME, list_models
 from coop_drake.config.pose_schema import PROJECT_POSE_KEYS, TRANSFORM_POSE_KEYS
 from coop_drake.config.scenario import Scenario, load_scenario, load_yaml_unique_keys, scenario_from_yaml
@@ -48,7 +49,7 @@ from coop_drake.errors import ScenarioError, SweepError
 
 __all__ = ["Trial", "Axis", "TuneParameter", "TuneSettings", "SweepSpec", "load_spec", "package_version",
            "scenario_yaml", "SPEC_KEYS", "DEFAULT_TIMEOUT_S", "DEFAULT_SEED_PATH", "TRIAL_OUTPUTS",
-           "list_specs", "spec_path"]
+           "list_specs", "spec_path", "DEFAULT_MAX_TRIALS"]
 
 #: The keys of a spec file.
 SPEC_KEYS = ("scenario", "duration", "set", "axes", "combine", "seeds", "repeats", "seed_path", "timeout_s",
@@ -59,6 +60,12 @@ DEFAULT_TIMEOUT_S = 900.0
 DEFAULT_SEED_PATH = "faults.seed"
 #: Per-trial files a spec may ask for besides summary.json.
 TRIAL_OUTPUTS = ("log", "plots")
+#: The most trials a spec may make unless ``--max-trials`` says otherwise. On the 2-core
+#: machine the project is measured on, checking one trial's scenario takes ~55 ms and its
+#: resolved YAML holds ~2.6 kB: 10,000 trials are checked in ~9 min, held in ~30 MB and run
+#: (two at a time, a second or more each) in hours; ten times as many would be checked for
+#: an hour and a half before the first one runs.
+DEFAULT_MAX_TRIALS = 10_000
 _TUNE_KEYS = ("metric", "direction", "parameters", "constraints", "seed")
 _CONSTRAINT_KEYS = ("completed", "no_torque_saturation", "below")
 _SPECS_PACKAGE = "coop_drake.models.sweeps"
@@ -93,6 +100,8 @@ def spec_path(name_or_path) -> Path:
     p = Path(name_or_path)
     if p.is_file():
         return p.resolve()
+    if p.is_dir():
+        raise FileNotFoundError(f"{name_or_path}: is a folder, not a spec file")
     root = Path(os.fspath(typing.cast("os.PathLike[str]", resources.files(_SPECS_PACKAGE))))  # a directory
     shipped = root / (p.name if p.suffix == ".yaml" else f"{p.name}.yaml")
     if p.parent == Path(".") and shipped.is_file():
@@ -181,38 +190,61 @@ def _mapping(data, known, where: str, what: str) -> dict:
 
 def _number(value, where: str, integer: bool = False):
     ok = isinstance(value, int) if integer else isinstance(value, (int, float))
-    if isinstance(value, bool) or not ok or not math.isfinite(value):
-        raise SweepError(f"{where} must be {'an integer' if integer else 'a finite number'}, got {value!r}")
+    if ok and not integer and not isinstance(value, bool):
+        try:
+            ok = math.isfinite(value)
+        except OverflowError:  # an integer beyond any float
+            ok = False
+    if isinstance(value, bool) or not ok:
+        raise SweepError(f"{where} must be {'an integer' if integer else 'a finite number'}, got {_short(value)}")
     return value
 
 
 def _pair(value, where: str) -> tuple[float, float]:
     if not isinstance(value, list) or len(value) != 2:
-        raise SweepError(f"{where} must be [low, high], got {value!r}")
+        raise SweepError(f"{where} must be [low, high], got {_short(value)}")
     lo, hi = (_number(v, where) for v in value)
     if not lo <= hi:
         raise SweepError(f"{where}: low {lo} is above high {hi}")
     return float(lo), float(hi)
 
 
-def _axis_values(path: FieldPath, form, where: str) -> list:
-    """The values of an axis written as a list, ``{values}``, ``{grid, num, log}`` or
-    ``{uniform | log_uniform, num, seed}``, each checked against the field's type."""
+def _axis_form(form, where: str):
+    """The axis written as a list, or as a ``{grid | uniform | log_uniform, num, ...}``
+    mapping (its keys and ``num`` checked); ``{values: [...]}`` becomes its list."""
     if isinstance(form, dict) and set(form) <= {"values"} and "values" in form:
         form = form["values"]
     if isinstance(form, list):
+        return form
+    if not isinstance(form, dict):
+        raise SweepError(f"{where}: give the axis's values as a list or a mapping, got {_short(form)}")
+    kinds = [k for k in ("grid", "uniform", "log_uniform") if k in form]
+    if len(kinds) != 1:
+        raise SweepError(f"{where}: give a list of values, or one of 'values', 'grid', 'uniform', "
+                         f"'log_uniform', got the keys {sorted(map(str, form))}")
+    kind = kinds[0]
+    _unknown_keys(form, (kind, "num", "log") if kind == "grid" else (kind, "num", "seed"), where)
+    num = _number(form.get("num"), f"{where}.num", integer=True)
+    if num < 1:
+        raise SweepError(f"{where}.num must be >= 1, got {num}")
+    return form
+
+
+def _axis_size(form) -> int:
+    """How many values an axis (checked by :func:`_axis_form`) has, without making them."""
+    return len(form) if isinstance(form, list) else int(form["num"])
+
+
+def _axis_values(path: FieldPath, form, where: str) -> list:
+    """The values of an axis written as a list, ``{values}``, ``{grid, num, log}`` or
+    ``{uniform | log_uniform, num, seed}``, each checked against the field's type."""
+    form = _axis_form(form, where)
+    if isinstance(form, list):
         values = form
-    elif isinstance(form, dict):
-        kinds = [k for k in ("grid", "uniform", "log_uniform") if k in form]
-        if len(kinds) != 1:
-            raise SweepError(f"{where}: give a list of values, or one of 'values', 'grid', 'uniform', "
-                             f"'log_uniform', got the keys {sorted(form)}")
-        kind = kinds[0]
-        _unknown_keys(form, (kind, "num", "log") if kind == "grid" else (kind, "num", "seed"), where)
+    else:
+        kind = next(k for k in ("grid", "uniform", "log_uniform") if k in form)
         lo, hi = _pair(form[kind], f"{where}.{kind}")
-        num = _number(form.get("num"), f"{where}.num", integer=True)
-        if num < 1:
-            raise SweepError(f"{where}.num must be >= 1, got {num}")
+        num = form["num"]
         log = kind == "log_uniform" or bool(form.get("log", False))
         if log and lo <= 0:
             raise SweepError(f"{where}: a log-spaced range needs low > 0, got {lo}")
@@ -222,11 +254,9 @@ def _axis_values(path: FieldPath, form, where: str) -> list:
             rng = np.random.default_rng(_number(form.get("seed", 0), f"{where}.seed", integer=True))
             draws = rng.uniform(np.log(lo), np.log(hi), num) if log else rng.uniform(lo, hi, num)
             values = (np.exp(draws) if log else draws).tolist()
-    else:
-        raise SweepError(f"{where}: give the axis's values as a list or a mapping, got {form!r}")
     if not values:
         raise SweepError(f"{where}: the axis has no values")
-    return [check_value(path, v, f"{where}: ") for v in values]
+    return [check_value(path, v, f"{where.removesuffix(str(path))}") for v in values]
 
 
 def _portable(scenario: Scenario) -> Scenario:
@@ -332,6 +362,29 @@ class SweepSpec:
             return None, message if message.startswith(label) else f"{label}: {message}"
         return Trial(index, {str(p): v for p, v in values.items()}, seed, text, _trial_key(text)), None
 
+    def check_tune(self) -> None:
+        """Checks, before any tune trial runs, that each end of each ``tune.parameters`` range
+        (or each of its choices), set alone on the base scenario, makes a valid scenario.
+
+        Raises:
+            SweepError: one does not (the parameter, the value and why are named).
+        """
+        assert self.tune is not None  # the caller checked it
+        seed = self.seeds[0] if self.seeds else None
+        for p in self.tune.parameters:
+            if p.choices is not None:
+                ends = list(p.choices)
+            else:
+                assert p.low is not None and p.high is not None  # a range has both
+                ends = [int(p.low), int(p.high)] if p.path.leaf is int else [p.low, p.high]
+            for value in ends:
+                label = f"{self.source}: tune.parameters.{p.path} = {value!r}"
+                try:
+                    scenario_from_yaml(self.resolve({p.path: value}, seed, f"{label}: "), label)
+                except (SweepError, ScenarioError) as e:
+                    message = str(e)
+                    raise SweepError(message if message.startswith(label) else f"{label}: {message}") from None
+
     def points(self) -> list[dict]:
         """The axis points in order (FieldPath -> value): the product of the axes, or
         their values side by side (``combine: zip``); one empty point without axes."""
@@ -408,9 +461,57 @@ def _load_tune(data, where: str) -> TuneSettings:
                         _number(data.get("seed", 0), f"{where}.seed", integer=True))
 
 
-def load_spec(name_or_path) -> SweepSpec:
+def _trial_count(sizes: list[int], combine: str, seeds: int) -> int:
+    if not sizes:
+        return seeds
+    return (math.prod(sizes) if combine == "product" else sizes[0]) * seeds
+
+
+def _check_count(source: str, axes: dict, combine: str, seeds: int, max_trials: int) -> None:
+    """Refuses a spec of more than ``max_trials`` trials, counted from the axes' sizes (no
+    value made, no trial built)."""
+    count = _trial_count(list(axes.values()), combine, seeds)
+    if count <= max_trials:
+        return
+    sizes = [f"{n:,} ({t})" for t, n in axes.items()]
+    how = (" x ".join(sizes) if combine == "product" else f"zip of {sizes[0]}") if sizes else "no axis"
+    raise SweepError(f"{source}: {count:,} trials ({how}{f' x {seeds:,} seeds' if seeds != 1 else ''}), more than "
+                     f"--max-trials {max_trials:,}; make the axes coarser, or raise --max-trials if the machine "
+                     "can run that many")
+
+
+def _step_key(steps: tuple, base: Scenario) -> tuple:
+    """A path's steps with an arm named by its name written as its index in ``base``, so that
+    two spellings of one field compare equal."""
+    names = [arm.name for arm in base.arms]
+    out = []
+    for i, (kind, key) in enumerate(steps):
+        if kind == "index" and isinstance(key, str) and steps[:i] == (("field", "arms"),) and key in names:
+            key = names.index(key)
+        out.append((kind, key))
+    return tuple(out)
+
+
+def _check_distinct(source: str, named: list[tuple[str, FieldPath]], base: Scenario) -> None:
+    """Refuses two entries (``set``, ``axes``, ``seed_path``, ``tune.parameters``) that name one
+    field, or a field and a part of it (one would silently overwrite the other)."""
+    keys = [(where, path, _step_key(path.steps, base)) for where, path in named]
+    for i, (where_a, a, key_a) in enumerate(keys):
+        for where_b, b, key_b in keys[i + 1:]:
+            shorter, longer = sorted((key_a, key_b), key=len)
+            if longer[:len(shorter)] == shorter:
+                what = "the same field" if key_a == key_b else "overlapping fields"
+                raise SweepError(f"{source}: {where_a} {str(a)!r} and {where_b} {str(b)!r} name {what}; "
+                                 "give each field once")
+
+
+def load_spec(name_or_path, max_trials: int = DEFAULT_MAX_TRIALS) -> SweepSpec:
     """Reads and checks a spec file (see the module docstring); the trials are checked by
     :meth:`SweepSpec.trials`.
+
+    Args:
+        name_or_path: a spec file or a shipped spec's name.
+        max_trials: the most trials the spec may make (counted before any is made).
 
     Raises:
         FileNotFoundError: the spec or its scenario does not exist.
@@ -423,6 +524,8 @@ def load_spec(name_or_path) -> SweepSpec:
         data = load_yaml_unique_keys(read_yaml_text(path, "sweep spec"), source)
     except ScenarioError as e:
         raise SweepError(str(e)) from None
+    if data is None:
+        raise SweepError(f"{source}: the file is empty; a sweep spec needs at least 'scenario:' (docs/sweeps.md)")
     _mapping(data, SPEC_KEYS, source, "a YAML mapping (a sweep spec)")
     ref = data.get("scenario")
     if not isinstance(ref, str) or not ref:
@@ -447,26 +550,32 @@ def load_spec(name_or_path) -> SweepSpec:
     axes_data = data.get("axes", {}) or {}
     if not isinstance(axes_data, dict):
         raise SweepError(f"{source}: 'axes' must map field paths to their values")
-    axes = [Axis(p, _axis_values(p, form, f"{source}: axes.{text}"))
-            for text, form in axes_data.items() for p in [parse_path(text, f"{source}: axes")]]
+    axis_paths = [(text, parse_path(text, f"{source}: axes")) for text in axes_data]
+    forms = {text: _axis_form(form, f"{source}: axes.{text}") for text, form in axes_data.items()}
+    sizes = {text: _axis_size(form) for text, form in forms.items()}
     combine = data.get("combine", "product")
     if combine not in ("product", "zip"):
-        raise SweepError(f"{source}: combine must be 'product' or 'zip', got {combine!r}")
-    if combine == "zip" and len({len(a.values) for a in axes}) > 1:
-        lengths = ", ".join(f"{a.path}: {len(a.values)}" for a in axes)
+        raise SweepError(f"{source}: combine must be 'product' or 'zip', got {_short(combine)}")
+    if combine == "zip" and len(set(sizes.values())) > 1:
+        lengths = ", ".join(f"{t}: {n}" for t, n in sizes.items())
         raise SweepError(f"{source}: combine: zip needs axes of one length, got {lengths}")
     if "seeds" in data and "repeats" in data:
         raise SweepError(f"{source}: give 'seeds' or 'repeats', not both")
+    if "seeds" in data and (not isinstance(data["seeds"], list) or not data["seeds"]):
+        raise SweepError(f"{source}: seeds must be a non-empty list of integers")
+    repeats = None
+    if "repeats" in data:
+        repeats = _number(data["repeats"], f"{source}: repeats", integer=True)
+        if repeats < 1:
+            raise SweepError(f"{source}: repeats must be >= 1, got {repeats}")
+    n_seeds = len(data["seeds"]) if "seeds" in data else repeats or 1
+    _check_count(source, sizes, combine, n_seeds, max_trials)
+    axes = [Axis(p, _axis_values(p, forms[text], f"{source}: axes.{p}")) for text, p in axis_paths]
     seeds = None
     if "seeds" in data:
-        if not isinstance(data["seeds"], list) or not data["seeds"]:
-            raise SweepError(f"{source}: seeds must be a non-empty list of integers")
         seeds = [_number(s, f"{source}: seeds entry", integer=True) for s in data["seeds"]]
-    elif "repeats" in data:
-        n = _number(data["repeats"], f"{source}: repeats", integer=True)
-        if n < 1:
-            raise SweepError(f"{source}: repeats must be >= 1, got {n}")
-        seeds = list(range(n))
+    elif repeats is not None:
+        seeds = list(range(repeats))
     seed_path = parse_path(data.get("seed_path", DEFAULT_SEED_PATH), f"{source}: seed_path")
     if seed_path.leaf is not int:
         raise SweepError(f"{source}: seed_path {seed_path} must name an integer field")
@@ -478,5 +587,11 @@ def load_spec(name_or_path) -> SweepSpec:
         raise SweepError(f"{source}: outputs must be a list of {', '.join(TRIAL_OUTPUTS)}, got {outputs!r}")
     plot = _mapping(data.get("plot", {}) or {}, ("metric", "x", "y"), f"{source}: plot", "a mapping")
     tune = _load_tune(data["tune"], f"{source}: tune") if "tune" in data else None
+    named = [("set", p) for p, _ in fixed] + [("axes", p) for _, p in axis_paths]
+    named += [("seed_path", seed_path)] if seeds is not None else []
+    named_tune = [("tune.parameters", p.path) for p in tune.parameters] if tune is not None else []
+    _check_distinct(source, named, base)
+    if tune is not None:  # tune runs no axes: its parameters may repeat an axis, not what every trial sets
+        _check_distinct(source, [n for n in named if n[0] != "axes"] + named_tune, base)
     return SweepSpec(source, ref, base, None if duration is None else float(duration), fixed, axes, combine, seeds,
                      seed_path, float(timeout), list(outputs), dict(plot), tune, str(data.get("description", "")))

@@ -28,6 +28,7 @@ from pathlib import Path
 from coop_drake.errors import BudgetExceededError, PreflightRefused
 
 __all__ = ["run_trial", "WallClockBudget", "TIMED_OUT", "COMPLETED", "REFUSED", "trial_status", "flat_metrics",
+           "check_metric_names", "ROW_COLUMNS",
            "TIMING_METRICS"]
 
 COMPLETED = "completed"
@@ -145,3 +146,64 @@ def _trial_files(log, scenario, outputs) -> dict:
         if "plots" in outputs:
             paths += write_plots(log, folder, lam=scenario.controller.weighting.lam)
         return {p.name: base64.b64encode(p.read_bytes()).decode("ascii") for p in paths}
+
+
+#: Columns of a results row besides the summary's metrics (``trial_wall_s`` is numeric).
+ROW_COLUMNS = ("trial", "key", "seed", "status", "trial_wall_s", "optuna_trial")
+#: Simulated time (s) of the run whose summary names the metrics (:func:`check_metric_names`).
+PROBE_DURATION_S = 0.01
+
+
+def _kinds(summary: dict, prefix: str = "") -> dict:
+    """Every key of a summary (nested keys joined with ``.``) -> the kind of its value."""
+    out = {}
+    for key, value in summary.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, dict):
+            out.update(_kinds(value, f"{name}."))
+        elif isinstance(value, bool):
+            out[name] = "a boolean"
+        elif isinstance(value, (int, float)):
+            out[name] = "a number"
+        elif isinstance(value, str):
+            out[name] = f"text, e.g. {value[:30]!r}"
+        else:
+            out[name] = "a list" if isinstance(value, list) else type(value).__name__
+    return out
+
+
+def check_metric_names(spec, names: dict) -> None:
+    """Checks that each of ``names`` (where it is given -> a metric name) is a numeric metric
+    of a trial's results row, before any trial runs: from the summary of a short run
+    (:data:`PROBE_DURATION_S`, no pre-flight) of the spec's base scenario in this process.
+
+    A base scenario that cannot be built checks nothing (each trial then says why).
+
+    Raises:
+        SweepError: a name that is not a metric (the nearest are given) or not a number.
+    """
+    import difflib
+
+    from coop_drake.errors import SweepError
+
+    text = spec.resolve({}, spec.seeds[0] if spec.seeds else None)
+    answer = run_trial({"scenario_yaml": text, "duration": PROBE_DURATION_S, "preflight": False, "timeout_s": 300,
+                        "label": "metric check"})
+    if answer["summary"] is None:
+        return
+    kinds = _kinds(answer["summary"])
+    kinds.update({"status": "text, e.g. 'completed'", "key": "text", "trial_wall_s": "a number",
+                  "trial": "a number", "seed": "a number", "optuna_trial": "a number"})
+    numeric = sorted(k for k, v in kinds.items() if v == "a number" and k not in ROW_COLUMNS)
+    for where, name in names.items():
+        kind = kinds.get(name)
+        if kind == "a number" or (kind is None and str(name).startswith("preflight.")):
+            continue
+        if kind is not None:
+            raise SweepError(f"{where}: {name!r} is {kind} in a trial's results, not a number; name a numeric "
+                             "metric, e.g. rms_position_error_m")
+        close = difflib.get_close_matches(str(name), numeric, n=3, cutoff=0.6)
+        hint = f"; did you mean {' or '.join(repr(c) for c in close)}?" if close else ""
+        top = [k for k in numeric if "." not in k]
+        raise SweepError(f"{where}: {name!r} is not a metric of a trial's summary{hint} (metrics: "
+                         f"{', '.join(top)}, and nested ones such as load_mass.final_estimate)")

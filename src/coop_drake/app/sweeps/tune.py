@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -49,10 +50,11 @@ def constraint_values(settings: TuneSettings, row: dict) -> list[float]:
     if settings.completed:
         values.append(0.0 if row["status"] == "completed" else 1.0)
     if settings.no_torque_saturation:
-        values.append(float(row.get("torque_saturation_fraction", 1.0)))
+        saturation = _number(row.get("torque_saturation_fraction", 1.0))
+        values.append(saturation if math.isfinite(saturation) else 1.0)
     for metric, bound in settings.below.items():
-        value = row.get(metric, math.nan)
-        values.append(float(value) - bound if value is not None and math.isfinite(float(value)) else 1.0)
+        value = _number(row.get(metric))
+        values.append(value - bound if math.isfinite(value) else 1.0)
     return values
 
 
@@ -78,7 +80,15 @@ def _feasible(trial) -> bool:
     return trial.state == optuna.trial.TrialState.COMPLETE and all(c <= 0 for c in _constraints(trial))
 
 
-def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = True) -> dict:
+def _number(value) -> float:
+    """A results-row value as a float (NaN when it is none or not a number)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = True, table=None) -> dict:
     """Runs (or resumes) the study of ``spec`` until it has ``n_trials`` finished trials.
 
     Returns:
@@ -99,12 +109,17 @@ def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = Tr
     # with the same one it would draw its first random points again.
     previous = [s for s in optuna.get_all_study_summaries(storage) if s.study_name == spec.name]
     start = previous[0].n_trials if previous else 0
-    sampler = optuna.samplers.TPESampler(seed=settings.seed + start, constraints_func=_constraints)
+    with warnings.catch_warnings():
+        # Optuna 5 deprecates constraints_func for Trial.set_constraint, which Optuna 4 (allowed
+        # by the extra) does not have: the warning is about this call, not the user's input.
+        warnings.filterwarnings("ignore", message=r".*constraints_func", category=FutureWarning)
+        warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+        sampler = optuna.samplers.TPESampler(seed=settings.seed + start, constraints_func=_constraints)
     study = optuna.create_study(study_name=spec.name, storage=storage, sampler=sampler,
                                 direction=settings.direction, load_if_exists=True)
     for stale in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
         study.tell(stale.number, state=optuna.trial.TrialState.FAIL)  # left by a killed tune
-    engine = TrialEngine(client, output, spec.timeout_s, spec.outputs)
+    engine = TrialEngine(client, output, spec.timeout_s, spec.outputs, table=table)
     slots = max(1, sum(client.nthreads().values()))
     finished = len(study.get_trials(deepcopy=False))
     in_flight: dict = {}
@@ -132,10 +147,10 @@ def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = Tr
 
     def tell(trial, made, row) -> None:
         nonlocal finished
-        value = row.get(settings.metric)
+        value = _number(row.get(settings.metric))
         trial.set_user_attr(_CONSTRAINTS_ATTR, constraint_values(settings, row))
         trial.set_user_attr("status", row["status"])
-        if value is None or not math.isfinite(float(value)):
+        if not math.isfinite(value):
             study.tell(trial, state=optuna.trial.TrialState.FAIL)
         else:
             study.tell(trial, float(value))
