@@ -173,7 +173,7 @@ timeout_s: 120
     kept = after[after["key"].isin(before["key"])].reset_index(drop=True)
     assert kept.equals(before)  # their timings too: those trials were not run again
     run = _cli("sweep", spec_file, "--workers", 1, "--output", out, "--quiet")
-    assert run.returncode == 0 and "6 already recorded" in run.stdout and "running 0 on" in run.stdout
+    assert run.returncode == 0 and "6 already recorded" in run.stdout and "running 0\n" in run.stdout
     assert _table(out).equals(after)
 
 

@@ -31,6 +31,7 @@ import json
 import logging
 import os
 import re
+import signal
 import sys
 import uuid
 import warnings
@@ -101,7 +102,8 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
             client.close()
         return
     n = workers or available_cores()
-    with warnings.catch_warnings():
+    _quiet_resource_tracker()
+    with warnings.catch_warnings(), _children_ignore_interrupts():
         # The scheduler's HTTP server (health routes; the dashboard is off) binds a free port:
         # its default, 8787, is often taken, and distributed warns when it moves off it.
         warnings.filterwarnings("ignore", message=r"Port \d+ is already in use", category=UserWarning)
@@ -111,6 +113,38 @@ def dask_client(scheduler: str | None = None, workers: int | None = None,
     with cluster:
         with distributed.Client(cluster, set_as_default=False) as client:
             yield client
+
+
+#: The resource tracker's warning after a kill (our worker processes' semaphores, which it
+#: then cleans up): ``-W`` for the tracker process, which multiprocessing starts with this
+#: interpreter's warning options.
+_TRACKER_WARNING = "ignore::UserWarning:multiprocessing.resource_tracker"
+
+
+def _quiet_resource_tracker() -> None:
+    """Keeps multiprocessing's resource tracker from warning about leaked semaphores when a
+    sweep is killed: they are the local cluster's, and the tracker removes them."""
+    if _TRACKER_WARNING not in sys.warnoptions:
+        sys.warnoptions.append(_TRACKER_WARNING)
+
+
+@contextlib.contextmanager
+def _children_ignore_interrupts():
+    """SIGINT ignored while the local cluster starts its processes, which inherit that (an
+    ignored signal stays ignored across ``exec``, and Python then installs no handler of its
+    own): a Ctrl-C, sent to the whole process group, interrupts the command, which stops
+    them, instead of printing a traceback from each. SIGTERM stays (Dask stops its workers
+    with it). A Ctrl-C during those seconds of start-up is lost (press it again)."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def available_cores() -> int:
@@ -222,10 +256,7 @@ class ResultsTable:
             self.rows = rows or []
         self.by_key = {row["key"]: row for row in self.rows}
         recorded = _recorded_rows(self.folder)
-        missing = [row for row in recorded if row["key"] not in self.by_key]
-        for row in sorted(missing, key=lambda r: (r.get("trial", 0), r["key"])):
-            self.rows.append(row)
-            self.by_key[row["key"]] = row
+        missing = self.merge(recorded)
         if problem is not None:
             self.notice = (f"{problem}: rebuilt from the {len(recorded)} trials recorded in "
                            f"{self.folder / TRIALS_FOLDER}")
@@ -234,6 +265,16 @@ class ResultsTable:
                            "added back")
         if self.notice is not None:
             self.write()
+
+    def merge(self, recorded: list[dict] | None = None) -> list[dict]:
+        """Adds the rows of ``recorded`` (default: the trial folders' ``row.json``) that the
+        table lacks; returns them."""
+        recorded = _recorded_rows(self.folder) if recorded is None else recorded
+        missing = [row for row in recorded if row["key"] not in self.by_key]
+        for row in sorted(missing, key=lambda r: (r.get("trial", 0), r["key"])):
+            self.rows.append(row)
+            self.by_key[row["key"]] = row
+        return missing
 
     def add(self, row: dict) -> None:
         """Appends a row (a trial key seen before replaces its row) and rewrites both files."""
@@ -356,6 +397,10 @@ class TrialEngine:
                     bar.update(f"trial {trial.index}: {row['status']}")
             else:
                 self.table.write()  # both files as the table is (a damaged results.csv is rewritten)
+        except BaseException:  # interrupted (KeyboardInterrupt from a signal): every recorded trial in the table
+            self.table.merge()
+            self.table.write()
+            raise
         finally:
             bar.close()
         return [self.table.by_key[t.key] for t in trials if t.key in self.table.by_key]

@@ -169,6 +169,11 @@ def _watch_parent(parent: int) -> None:
 def _serve() -> None:
     """The runner's main loop: one JSON request per stdin line, one JSON answer per line on
     the original stdout (fd 1 is pointed at stderr so that nothing else lands there)."""
+    import signal
+
+    # A Ctrl-C reaches the whole process group: the sweep's command stops this runner (its
+    # stdin closes, or it is killed), so the runner itself ignores the signal.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     answers = os.fdopen(os.dup(1), "w", encoding="utf-8")
     os.dup2(2, 1)
     sys.stdout = sys.stderr
@@ -185,8 +190,11 @@ def _serve() -> None:
             answer = run_trial(request)
         except Exception as e:
             answer = _failed(f"error: {type(e).__name__}: {e}", t0)
-        answers.write(json.dumps(answer) + "\n")
-        answers.flush()
+        try:
+            answers.write(json.dumps(answer) + "\n")
+            answers.flush()
+        except OSError:  # the worker that asked is gone (killed): nobody reads the answer
+            os._exit(0)
 
 
 if __name__ == "__main__":
