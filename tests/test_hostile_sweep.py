@@ -222,6 +222,11 @@ CASES = [
          r"--workers sets the size of the local cluster; with --scheduler", files={"spec.yaml": spec()}),
     Case("connect-timeout-negative", SWEEP + ("--connect-timeout", "-1"), BAD,
          r"--connect-timeout must be in \(0, 3600\] s, got -1", files={"spec.yaml": spec()}),
+    Case("scheduler-unknown-protocol", SWEEP + ("--scheduler", "notaurl://x"), BAD,
+         r"--scheduler 'notaurl://x': Dask has no protocol 'notaurl' \(it has .*tcp.*\)", files={"spec.yaml": spec()},
+         after=_nothing_written),
+    Case("scheduler-empty", SWEEP + ("--scheduler", ""), BAD, r"--scheduler must be an address like tcp://host:8786",
+         files={"spec.yaml": spec()}),
     Case("workers-not-a-number", SWEEP + ("--workers", "many"), exit_codes.BAD_INPUT,
          r"--workers: invalid int value: 'many'", files={"spec.yaml": spec()}),
     # --- values, checked before any trial (item 3) --------------------------------------------------------------
@@ -291,6 +296,19 @@ CASES = [
          files={"spec.yaml": tune(extra="  constraints: {below: {max_internal_force_error_N: .inf}}\n")}),
     Case("tune-without-a-tune-section", TUNE_ARGS, BAD, r"spec\.yaml: no 'tune:' section",
          files={"spec.yaml": spec()}),
+    Case("plot-x-not-an-axis", SWEEP, BAD,
+         r"plot\.x 'controller\.mu' is not an axis of the spec; give one of controller\.gamma, seed",
+         files={"spec.yaml": spec(extra="plot: {x: controller.mu}\n")}),
+    Case("plot-metric-a-number", SWEEP, BAD, r"plot\.metric must name a metric, got 3",
+         files={"spec.yaml": spec(extra="plot: {metric: 3}\n")}),
+    Case("outputs-unknown", SWEEP, BAD, r"outputs must be a list of log, plots, got \['video'\]",
+         files={"spec.yaml": spec(extra="outputs: [video]\n")}),
+    Case("base-scenario-missing", SWEEP, BAD, r"no shipped scenario named 'nope'",
+         files={"spec.yaml": spec().replace("two_iiwa_box", "nope")}),
+    Case("base-scenario-not-utf8", SWEEP, BAD, r"base\.yaml.*not UTF-8",
+         files={"base.yaml": b"arms: \x9f\n", "spec.yaml": spec().replace("two_iiwa_box", "base.yaml")}),
+    Case("timeout-zero", SWEEP, BAD, r"timeout_s must be > 0, got 0",
+         files={"spec.yaml": spec(extra="timeout_s: 0\n")}),
     Case("sweep-plot-metric-misspelt", SWEEP + ("--plot",), BAD,
          r"plot\.metric: 'rms_eror' is not a metric of a trial's summary",
          files={"spec.yaml": spec(extra="plot: {metric: rms_eror}\n")}, after=_nothing_written),
@@ -332,6 +350,12 @@ CASES = [
          files={"spec.yaml": spec(), "out/trials": "x"}),
     Case("output-is-a-file", SWEEP, exit_codes.OUTPUT_ERROR, r"output folder .*out exists and is a file",
          files={"spec.yaml": spec(), "out": "x"}),
+    Case("tune-journal-not-a-journal", TUNE_ARGS, BAD,
+         r"out/study\.journal: not a readable Optuna journal \(.*\); move it away to start a new study",
+         files={"spec.yaml": tune(), "out/study.journal": b"garbage\x00\xff{{{\n"}, unchanged=("out/study.journal",)),
+    Case("sweep-into-a-tune-folder", SWEEP, BAD, r"out: holds the tune of the spec .*; give `coop-drake sweep` another",
+         files={"spec.yaml": spec(), "out/spec.yaml": "# coop-drake tune of the spec /x/t.yaml\n" + tune()},
+         unchanged=("out/spec.yaml",)),
     Case("same-spec-resumes", SWEEP, 0, r"2 trials recorded \(2 completed\)",
          files={"done": with_recorded(lambda out: None)}, after=_spec_copy_is(TINY)),
 ]
@@ -345,6 +369,33 @@ def test_case_ids_are_unique():
 @pytest.mark.parametrize("case", [c.param() for c in CASES])
 def test_hostile(case, tmp_path):
     replay(case, tmp_path)
+
+
+def test_a_tune_journal_cut_short_is_resumed_without_its_last_line(tmp_path):
+    """A journal written by Optuna, its last line cut (a tune killed while it was appended):
+    the line is dropped, said, and the study loads with the trials before it."""
+    import optuna
+    import optuna.storages.journal
+
+    from coop_drake.app.sweeps.spec import load_spec
+    from coop_drake.app.sweeps.tune import STUDY_FILE, open_study
+
+    (tmp_path / "spec.yaml").write_text(tune())
+    loaded = load_spec(tmp_path / "spec.yaml")
+    journal = tmp_path / STUDY_FILE
+    storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(journal)))
+    study = optuna.create_study(study_name=loaded.name, storage=storage)
+    for value in (1.0, 2.0):
+        study.tell(study.ask(), value)
+    data = journal.read_bytes()
+    journal.write_bytes(data[:-20])
+    study, notice = open_study(loaded, tmp_path)
+    assert notice is not None and "its last line was cut short" in notice and str(journal) in notice
+    for line in journal.read_text().splitlines():  # every line whole (the cut one dropped)
+        json.loads(line)
+    trials = study.get_trials(deepcopy=False)
+    assert [t.value for t in trials] == [1.0, None]  # the second one's end was in the cut line:
+    assert trials[1].state == optuna.trial.TrialState.FAIL  # left running, then marked failed
 
 
 # --- real sweeps and tunes (slow): library warnings, signals ---------------------------------------------------------

@@ -35,12 +35,33 @@ def _fail(command: str, message: str) -> int:
     return exit_codes.BAD_INPUT
 
 
+def _scheduler_problem(address: str) -> str | None:
+    """What is wrong with a ``--scheduler`` address (None: nothing seen before connecting)."""
+    example = "an address like tcp://host:8786"
+    if not address.strip():
+        return f"--scheduler must be {example}, got an empty string"
+    if "://" in address:
+        scheme = address.split("://", 1)[0]
+        try:
+            from distributed.comm.registry import backends
+        except ImportError:  # pragma: no cover - the extra missing: said later
+            return None
+        if scheme not in backends:
+            return (f"--scheduler {address!r}: Dask has no protocol {scheme!r} (it has {', '.join(sorted(backends))}); "
+                    f"give {example}")
+    return None
+
+
 def _check_options(command: str, args) -> str | None:
     """What is wrong with the engine options (None: nothing), before the spec is read."""
     from coop_drake.app.sweeps.engine import available_cores
 
     if args.max_trials < 1:
         return f"--max-trials must be >= 1, got {args.max_trials}"
+    if args.scheduler is not None:
+        problem = _scheduler_problem(args.scheduler)
+        if problem is not None:
+            return problem
     if args.workers is not None:
         cores = available_cores()
         if args.scheduler:
@@ -72,7 +93,7 @@ def _prepare(command: str, args):
     try:
         spec = load_spec(args.spec, max_trials=args.max_trials)
         if command == "sweep":
-            trials = spec.trials()
+            trials = spec.trials(progress=not args.quiet)
         else:
             if spec.tune is None:
                 raise SweepError(f"{spec.source}: no 'tune:' section (metric, parameters, constraints)")
@@ -192,7 +213,7 @@ def _cmd_tune(args) -> int:
         return status
     from coop_drake.app.output.files import prepare_output_folder
     from coop_drake.app.sweeps import engine as eng
-    from coop_drake.app.sweeps.tune import STUDY_FILE, run_tune
+    from coop_drake.app.sweeps.tune import STUDY_FILE, open_study, run_tune
     from coop_drake.errors import SweepError
 
     where = f"{spec.source}: tune"
@@ -208,13 +229,18 @@ def _cmd_tune(args) -> int:
             eng.claim_output(out, "tune", spec.source, _spec_text(spec))
         except SweepError as e:
             return _fail("tune", str(e))
+        try:
+            study, notice = open_study(spec, out)
+        except SweepError as e:
+            return _fail("tune", str(e))
+        _say("tune", notice)
         table = eng.ResultsTable(out)
         _say("tune", table.notice)
         print(f"tune {spec.name}: {args.trials} trials, {spec.tune.direction} {spec.tune.metric}; study in {out}",
               flush=True)
         try:
             with _client(args, args.trials) as client:
-                result = run_tune(spec, out, client, args.trials, progress=not args.quiet, table=table)
+                result = run_tune(spec, out, client, args.trials, progress=not args.quiet, table=table, study=study)
         except SweepError as e:
             return _fail("tune", str(e))
     print(json.dumps(result, indent=1))

@@ -41,6 +41,7 @@ import yaml
 
 from coop_drake.app.sweeps.paths import FieldPath, check_value, parse_path, set_path
 from coop_drake.app.sweeps.paths import short_repr as _short
+from coop_drake.app.sweeps.spec_checks import check_count, check_distinct, trial_count
 from coop_drake.config.model_files import PACKAGE_URL_SCHEME, list_models
 from coop_drake.config.pose_schema import PROJECT_POSE_KEYS, TRANSFORM_POSE_KEYS
 from coop_drake.config.scenario import Scenario, load_scenario, load_yaml_unique_keys, scenario_from_yaml
@@ -394,14 +395,22 @@ class SweepSpec:
         rows = itertools.product(*columns) if self.combine == "product" else zip(*columns)
         return [dict(row) for row in rows]
 
-    def trials(self) -> list[Trial]:
-        """Every trial, each validated before any runs.
+    @property
+    def count(self) -> int:
+        """How many trials :meth:`trials` makes (counted, none made)."""
+        return trial_count([len(a.values) for a in self.axes], self.combine,
+                           len(self.seeds) if self.seeds is not None else 1)
+
+    def trials(self, progress: bool = False) -> list[Trial]:
+        """Every trial, each validated before any runs (``progress``: a progress bar on
+        stderr while a spec of :data:`PROGRESS_FROM` trials or more is checked).
 
         Raises:
             SweepError: one or more trials are invalid; the message lists each (with why).
         """
         trials: list[Trial] = []
         problems: list[str] = []
+        bar = _checking_bar(self.count) if progress and self.count >= PROGRESS_FROM else None
         for point in self.points():
             for seed in self.seeds if self.seeds is not None else [None]:
                 trial, problem = self.make_trial(len(trials) + len(problems), point, seed)
@@ -410,12 +419,33 @@ class SweepSpec:
                     trials.append(trial)
                 else:
                     problems.append(problem)
+                if bar is not None:
+                    bar.update(1)
+        if bar is not None:
+            bar.close()
         if problems:
             listed = "\n  ".join(problems[:50]) + (f"\n  ... and {len(problems) - 50} more"
                                                    if len(problems) > 50 else "")
             raise SweepError(f"{self.source}: {len(problems)} of {len(trials) + len(problems)} trials are invalid, "
                              f"nothing was run:\n  {listed}")
         return trials
+
+
+#: From how many trials :meth:`SweepSpec.trials` shows its progress (~55 ms a trial: 10 s).
+PROGRESS_FROM = 200
+
+
+def _checking_bar(total: int):
+    """A progress bar on stderr for checking ``total`` trials (tqdm, of the sweep extra; a
+    line without it)."""
+    import sys
+
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - the extra missing
+        print(f"checking the scenarios of {total:,} trials", file=sys.stderr, flush=True)
+        return None
+    return tqdm(total=total, file=sys.stderr, unit="trial", desc="checking the trials' scenarios", dynamic_ncols=True)
 
 
 def _load_tune(data, where: str) -> TuneSettings:
@@ -459,50 +489,6 @@ def _load_tune(data, where: str) -> TuneSettings:
                         bool(constraints.get("no_torque_saturation", False)),
                         {str(k): float(v) for k, v in below.items()},
                         _number(data.get("seed", 0), f"{where}.seed", integer=True))
-
-
-def _trial_count(sizes: list[int], combine: str, seeds: int) -> int:
-    if not sizes:
-        return seeds
-    return (math.prod(sizes) if combine == "product" else sizes[0]) * seeds
-
-
-def _check_count(source: str, axes: dict, combine: str, seeds: int, max_trials: int) -> None:
-    """Refuses a spec of more than ``max_trials`` trials, counted from the axes' sizes (no
-    value made, no trial built)."""
-    count = _trial_count(list(axes.values()), combine, seeds)
-    if count <= max_trials:
-        return
-    sizes = [f"{n:,} ({t})" for t, n in axes.items()]
-    how = (" x ".join(sizes) if combine == "product" else f"zip of {sizes[0]}") if sizes else "no axis"
-    raise SweepError(f"{source}: {count:,} trials ({how}{f' x {seeds:,} seeds' if seeds != 1 else ''}), more than "
-                     f"--max-trials {max_trials:,}; make the axes coarser, or raise --max-trials if the machine "
-                     "can run that many")
-
-
-def _step_key(steps: tuple, base: Scenario) -> tuple:
-    """A path's steps with an arm named by its name written as its index in ``base``, so that
-    two spellings of one field compare equal."""
-    names = [arm.name for arm in base.arms]
-    out = []
-    for i, (kind, key) in enumerate(steps):
-        if kind == "index" and isinstance(key, str) and steps[:i] == (("field", "arms"),) and key in names:
-            key = names.index(key)
-        out.append((kind, key))
-    return tuple(out)
-
-
-def _check_distinct(source: str, named: list[tuple[str, FieldPath]], base: Scenario) -> None:
-    """Refuses two entries (``set``, ``axes``, ``seed_path``, ``tune.parameters``) that name one
-    field, or a field and a part of it (one would silently overwrite the other)."""
-    keys = [(where, path, _step_key(path.steps, base)) for where, path in named]
-    for i, (where_a, a, key_a) in enumerate(keys):
-        for where_b, b, key_b in keys[i + 1:]:
-            shorter, longer = sorted((key_a, key_b), key=len)
-            if longer[:len(shorter)] == shorter:
-                what = "the same field" if key_a == key_b else "overlapping fields"
-                raise SweepError(f"{source}: {where_a} {str(a)!r} and {where_b} {str(b)!r} name {what}; "
-                                 "give each field once")
 
 
 def load_spec(name_or_path, max_trials: int = DEFAULT_MAX_TRIALS) -> SweepSpec:
@@ -569,7 +555,7 @@ def load_spec(name_or_path, max_trials: int = DEFAULT_MAX_TRIALS) -> SweepSpec:
         if repeats < 1:
             raise SweepError(f"{source}: repeats must be >= 1, got {repeats}")
     n_seeds = len(data["seeds"]) if "seeds" in data else repeats or 1
-    _check_count(source, sizes, combine, n_seeds, max_trials)
+    check_count(source, sizes, combine, n_seeds, max_trials)
     axes = [Axis(p, _axis_values(p, forms[text], f"{source}: axes.{p}")) for text, p in axis_paths]
     seeds = None
     if "seeds" in data:
@@ -586,12 +572,20 @@ def load_spec(name_or_path, max_trials: int = DEFAULT_MAX_TRIALS) -> SweepSpec:
     if not isinstance(outputs, list) or any(o not in TRIAL_OUTPUTS for o in outputs):
         raise SweepError(f"{source}: outputs must be a list of {', '.join(TRIAL_OUTPUTS)}, got {outputs!r}")
     plot = _mapping(data.get("plot", {}) or {}, ("metric", "x", "y"), f"{source}: plot", "a mapping")
+    columns = [text for text, _ in axis_paths] + ["seed"]
+    for key in ("metric", "x", "y"):
+        if key in plot and not (isinstance(plot[key], str) and plot[key]):
+            raise SweepError(f"{source}: plot.{key} must name a {'metric' if key == 'metric' else 'axis'}, got "
+                             f"{_short(plot[key])}")
+        if key != "metric" and key in plot and plot[key] not in columns:
+            raise SweepError(f"{source}: plot.{key} {plot[key]!r} is not an axis of the spec; give one of "
+                             f"{', '.join(columns)}")
     tune = _load_tune(data["tune"], f"{source}: tune") if "tune" in data else None
     named = [("set", p) for p, _ in fixed] + [("axes", p) for _, p in axis_paths]
     named += [("seed_path", seed_path)] if seeds is not None else []
     named_tune = [("tune.parameters", p.path) for p in tune.parameters] if tune is not None else []
-    _check_distinct(source, named, base)
+    check_distinct(source, named, base)
     if tune is not None:  # tune runs no axes: its parameters may repeat an axis, not what every trial sets
-        _check_distinct(source, [n for n in named if n[0] != "axes"] + named_tune, base)
+        check_distinct(source, [n for n in named if n[0] != "axes"] + named_tune, base)
     return SweepSpec(source, ref, base, None if duration is None else float(duration), fixed, axes, combine, seeds,
                      seed_path, float(timeout), list(outputs), dict(plot), tune, str(data.get("description", "")))

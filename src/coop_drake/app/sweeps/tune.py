@@ -32,12 +32,12 @@ try:  # the extra coop_drake[sweep]; without it this module still imports (its A
 except ImportError:  # pragma: no cover - exercised where the extra is not installed
     distributed = optuna = None  # type: ignore[assignment, unused-ignore]  # the optional extra's modules: None when absent (the ignore is unused where the extra is absent: its names are Any then)
 
-from coop_drake.app.output.files import atomic_write_text
+from coop_drake.app.output.files import atomic_write, atomic_write_text
 from coop_drake.app.sweeps.engine import ProgressBar, TrialEngine
 from coop_drake.app.sweeps.spec import SweepSpec, TuneSettings
 from coop_drake.errors import SweepError
 
-__all__ = ["run_tune", "constraint_values", "STUDY_FILE", "BEST_SCENARIO_FILE", "suggest"]
+__all__ = ["run_tune", "open_study", "constraint_values", "STUDY_FILE", "BEST_SCENARIO_FILE", "suggest"]
 
 STUDY_FILE = "study.journal"
 BEST_SCENARIO_FILE = "best_scenario.yaml"
@@ -88,23 +88,38 @@ def _number(value) -> float:
         return math.nan
 
 
-def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = True, table=None) -> dict:
-    """Runs (or resumes) the study of ``spec`` until it has ``n_trials`` finished trials.
+def _cut_last_line(journal: Path) -> str | None:
+    """Drops a last line that was cut short (a tune killed while Optuna appended it); says so."""
+    data = journal.read_bytes() if journal.is_file() else b""
+    if not data or data.endswith(b"\n"):
+        return None
+    with atomic_write(journal, "wb") as f:
+        f.write(data[:data.rfind(b"\n") + 1])
+    return f"{journal}: its last line was cut short (a tune killed while it was written): dropped"
 
-    Returns:
-        ``{"trials": finished, "feasible": count, "best": {"trial", "value", "params"} or None,
-        "best_scenario": path or None}``.
+
+def open_study(spec: SweepSpec, output):
+    """``(study, notice)``: the study of ``spec`` in ``output/study.journal``, created or
+    loaded (a trial left running by a killed tune is marked failed; a last line cut short
+    is dropped, which ``notice`` says, else None).
 
     Raises:
-        SweepError: the spec has no ``tune:`` section, or its metric is not a scalar
-            summary metric of a completed trial.
+        SweepError: the journal cannot be read (how to start again is said).
     """
-    settings = spec.tune
-    if settings is None:
-        raise SweepError(f"{spec.source}: no 'tune:' section (metric, parameters, constraints)")
-    output = Path(output)
+    assert spec.tune is not None  # the caller checked it
+    journal = Path(output) / STUDY_FILE
     optuna.logging.set_verbosity(optuna.logging.WARNING)
-    storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(output / STUDY_FILE)))
+    try:
+        notice = _cut_last_line(journal)
+        return _open_study(spec, spec.tune, journal), notice
+    except Exception as e:  # Optuna's journal reader raises whatever its damaged input makes of it
+        reason = str(e).splitlines()[0] if str(e) else ""
+        raise SweepError(f"{journal}: not a readable Optuna journal ({type(e).__name__}: {reason}); move it away "
+                         "to start a new study (scenarios already in results.parquet are not run again)") from None
+
+
+def _open_study(spec: SweepSpec, settings: TuneSettings, journal: Path):
+    storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(journal)))
     # A resumed study's sampler starts from another seed (the spec's + the trials so far):
     # with the same one it would draw its first random points again.
     previous = [s for s in optuna.get_all_study_summaries(storage) if s.study_name == spec.name]
@@ -119,6 +134,25 @@ def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = Tr
                                 direction=settings.direction, load_if_exists=True)
     for stale in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
         study.tell(stale.number, state=optuna.trial.TrialState.FAIL)  # left by a killed tune
+    return study
+
+
+def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = True, table=None, study=None) -> dict:
+    """Runs (or resumes) the study of ``spec`` until it has ``n_trials`` finished trials.
+
+    Returns:
+        ``{"trials": finished, "feasible": count, "best": {"trial", "value", "params"} or None,
+        "best_scenario": path or None}``.
+
+    Raises:
+        SweepError: the spec has no ``tune:`` section, or its metric is not a scalar
+            summary metric of a completed trial.
+    """
+    settings = spec.tune
+    if settings is None:
+        raise SweepError(f"{spec.source}: no 'tune:' section (metric, parameters, constraints)")
+    output = Path(output)
+    study = open_study(spec, output)[0] if study is None else study
     engine = TrialEngine(client, output, spec.timeout_s, spec.outputs, table=table)
     slots = max(1, sum(client.nthreads().values()))
     finished = len(study.get_trials(deepcopy=False))

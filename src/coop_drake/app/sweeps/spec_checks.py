@@ -1,0 +1,57 @@
+"""Checks of a sweep spec made before any value or trial is (:func:`~coop_drake.app.sweeps.spec.load_spec`):
+the number of trials, counted from the axes' sizes, and fields given twice."""
+
+from __future__ import annotations
+
+import math
+
+from coop_drake.app.sweeps.paths import FieldPath
+from coop_drake.config.scenario import Scenario
+from coop_drake.errors import SweepError
+
+__all__ = ["check_count", "check_distinct", "trial_count"]
+
+
+def trial_count(sizes: list[int], combine: str, seeds: int) -> int:
+    """The trials of axes of ``sizes`` (their product, or one size for ``zip``) x ``seeds``."""
+    if not sizes:
+        return seeds
+    return (math.prod(sizes) if combine == "product" else sizes[0]) * seeds
+
+
+def check_count(source: str, axes: dict, combine: str, seeds: int, max_trials: int) -> None:
+    """Refuses a spec of more than ``max_trials`` trials, counted from the axes' sizes (no
+    value made, no trial built)."""
+    count = trial_count(list(axes.values()), combine, seeds)
+    if count <= max_trials:
+        return
+    sizes = [f"{n:,} ({t})" for t, n in axes.items()]
+    how = (" x ".join(sizes) if combine == "product" else f"zip of {sizes[0]}") if sizes else "no axis"
+    raise SweepError(f"{source}: {count:,} trials ({how}{f' x {seeds:,} seeds' if seeds != 1 else ''}), more than "
+                     f"--max-trials {max_trials:,}; make the axes coarser, or raise --max-trials if the machine "
+                     "can run that many")
+
+
+def _step_key(steps: tuple, base: Scenario) -> tuple:
+    """A path's steps with an arm named by its name written as its index in ``base``, so that
+    two spellings of one field compare equal."""
+    names = [arm.name for arm in base.arms]
+    out = []
+    for i, (kind, key) in enumerate(steps):
+        if kind == "index" and isinstance(key, str) and steps[:i] == (("field", "arms"),) and key in names:
+            key = names.index(key)
+        out.append((kind, key))
+    return tuple(out)
+
+
+def check_distinct(source: str, named: list[tuple[str, FieldPath]], base: Scenario) -> None:
+    """Refuses two entries (``set``, ``axes``, ``seed_path``, ``tune.parameters``) that name one
+    field, or a field and a part of it (one would silently overwrite the other)."""
+    keys = [(where, path, _step_key(path.steps, base)) for where, path in named]
+    for i, (where_a, a, key_a) in enumerate(keys):
+        for where_b, b, key_b in keys[i + 1:]:
+            shorter, longer = sorted((key_a, key_b), key=len)
+            if longer[:len(shorter)] == shorter:
+                what = "the same field" if key_a == key_b else "overlapping fields"
+                raise SweepError(f"{source}: {where_a} {str(a)!r} and {where_b} {str(b)!r} name {what}; "
+                                 "give each field once")
