@@ -2,6 +2,7 @@
 
 * :mod:`~coop_drake.app.sweeps.paths` — dotted paths over the scenario fields.
 * :mod:`~coop_drake.app.sweeps.spec` — the spec file, its axes and its trials.
+* :mod:`~coop_drake.app.sweeps.spec_checks` — the trial count and the fields given twice.
 * :mod:`~coop_drake.app.sweeps.trial` — one trial, a pure function of its scenario.
 * :mod:`~coop_drake.app.sweeps.runner` — the warm trial process of a worker (hard timeout).
 * :mod:`~coop_drake.app.sweeps.engine` — the Dask client, the results table, resume.
