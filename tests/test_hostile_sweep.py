@@ -274,6 +274,13 @@ CASES = [
     Case("tune-parameter-also-set", TUNE_ARGS, BAD,
          r"set 'controller\.gamma' and tune\.parameters 'controller\.gamma' name the same field",
          files={"spec.yaml": tune(extra="set: {controller.gamma: 3.0}\n")}),
+    Case("same-value-twice", SWEEP, BAD,
+         r"trial 2 \(controller\.gamma = 1\.0\) is the same scenario as trial 0 \(controller\.gamma = 1\.0\)",
+         files={"spec.yaml": spec("  controller.gamma: [1, 2, 1.0]\n")}, after=_nothing_written),
+    Case("same-seed-twice", SWEEP, BAD, r"trial 1 \(controller\.gamma = 1\.0, seed 3\) is the same scenario as "
+         r"trial 0", files={"spec.yaml": spec("  controller.gamma: [1]\n", "seeds: [3, 3]\n")}),
+    Case("axis-path-not-a-string", SWEEP, BAD, r"axes: an axis path must be a non-empty string .*, got 1",
+         files={"spec.yaml": spec("  1: [2]\n")}),
     # --- tune: metrics and parameter ranges, before any trial (item 3) ------------------------------------------
     Case("tune-metric-misspelt", TUNE_ARGS, BAD,
          r"tune\.metric: 'rms_position_eror_m' is not a metric of a trial's summary; did you mean "

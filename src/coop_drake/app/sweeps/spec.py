@@ -423,10 +423,20 @@ class SweepSpec:
                     bar.update(1)
         if bar is not None:
             bar.close()
+        first: dict[str, Trial] = {}
+        for trial in trials:
+            other = first.setdefault(trial.key, trial)
+            if other is not trial:
+                def shown(t: Trial) -> str:
+                    values = ", ".join(f"{p} = {v!r}" for p, v in t.values.items())
+                    return f"trial {t.index} ({values}{', ' if values and t.seed is not None else ''}" \
+                           f"{f'seed {t.seed}' if t.seed is not None else ''})"
+                problems.append(f"{shown(trial)} is the same scenario as {shown(other)}; give each value once "
+                                "(a trial is identified by its scenario)")
         if problems:
             listed = "\n  ".join(problems[:50]) + (f"\n  ... and {len(problems) - 50} more"
                                                    if len(problems) > 50 else "")
-            raise SweepError(f"{self.source}: {len(problems)} of {len(trials) + len(problems)} trials are invalid, "
+            raise SweepError(f"{self.source}: {len(problems)} of {self.count} trials are invalid, "
                              f"nothing was run:\n  {listed}")
         return trials
 
