@@ -493,3 +493,36 @@ def test_a_signalled_sweep_keeps_every_finished_trial(tmp_path, signum, group):
     assert f"6 trials, {len(recorded)} already recorded" in run.stdout, run.stdout
     assert len(_table_keys(out)) == 6 and _table_keys(out) == _row_keys(out)
     assert {k: (out / "trials" / k[:16] / "row.json").read_bytes() for k in recorded} == kept  # not run again
+
+
+@pytest.mark.slow
+def test_an_interrupted_tune_keeps_every_finished_trial(tmp_path):
+    """Ctrl-C (SIGINT to the process group) of a real tune once its first trial is recorded:
+    one line, exit 130, no traceback or warning; the table holds every recorded trial, and
+    the same command resumes the study up to --trials without running them again."""
+    (tmp_path / "spec.yaml").write_text(tune().replace("0.05", "0.3"))
+    out = tmp_path / "out"
+    argv = [a.replace("{dir}", str(tmp_path)) for a in TUNE_ARGS[:-2] + ("--trials", "5", "--workers", "1")]
+    proc = subprocess.Popen(CLI + argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    deadline = time.monotonic() + 300
+    try:
+        while not ((out / "trials").is_dir() and _row_keys(out)):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "no trial recorded in 300 s"
+            time.sleep(0.05)
+        os.killpg(proc.pid, signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert FORBIDDEN.search(stderr) is None and FORBIDDEN.search(stdout) is None, stderr
+    assert proc.returncode == 130 and last_line(stderr) == "coop-drake tune: interrupted (SIGINT)", stderr
+    recorded = _row_keys(out)
+    assert 1 <= len(recorded) < 5 and _table_keys(out) == recorded
+    kept = {k: (out / "trials" / k[:16] / "row.json").read_bytes() for k in recorded}
+    run = subprocess.run(CLI + argv, capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0 and FORBIDDEN.search(run.stderr) is None, run.stderr
+    assert '"trials": 5' in run.stdout, run.stdout
+    assert {k: (out / "trials" / k[:16] / "row.json").read_bytes() for k in recorded} == kept

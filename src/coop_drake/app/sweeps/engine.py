@@ -33,6 +33,8 @@ import os
 import re
 import signal
 import sys
+import threading
+import time
 import uuid
 import warnings
 from pathlib import Path
@@ -54,7 +56,7 @@ from coop_drake.errors import SweepError
 
 __all__ = ["dask_client", "WarmTrialRunners", "ResultsTable", "TrialEngine", "RESULTS_PARQUET", "RESULTS_CSV",
            "TRIALS_FOLDER", "ROW_FILE", "SPEC_COPY", "DEFAULT_CONNECT_TIMEOUT_S", "trial_folder", "ProgressBar",
-           "claim_output", "available_cores"]
+           "claim_output", "available_cores", "Interrupts"]
 
 RESULTS_PARQUET = "results.parquet"
 RESULTS_CSV = "results.csv"
@@ -301,6 +303,67 @@ class ResultsTable:
         return self.folder / RESULTS_PARQUET, self.folder / RESULTS_CSV
 
 
+class Interrupts:
+    """While a run waits for its trials: notes each stop signal (SIGINT, SIGTERM, SIGHUP) and
+    passes it on to the handler before (the command's, which raises ``KeyboardInterrupt``).
+
+    That exception may be raised inside a garbage-collector callback or a finaliser of a
+    library (Dask's), which swallows it and prints it as "Exception ignored": such a
+    report of this interrupt is not printed, and :meth:`check`, called between waits,
+    raises it again. A context manager; a no-op off the main thread.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self._previous: dict = {}
+        self._hook = sys.unraisablehook
+
+    def __enter__(self) -> Interrupts:
+        if threading.current_thread() is threading.main_thread():
+            for signum in self.SIGNALS:
+                previous = signal.getsignal(signum)
+                if callable(previous):
+                    self._previous[signum] = previous
+                    signal.signal(signum, self._handler(previous))
+        self._hook = sys.unraisablehook
+        sys.unraisablehook = self._unraisable
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for signum, previous in self._previous.items():
+            signal.signal(signum, previous)
+        self._previous.clear()
+        sys.unraisablehook = self._hook
+
+    def _handler(self, previous):
+        def handle(signum, frame):
+            if self.received is None:
+                self.received = signum
+            previous(signum, frame)
+        return handle
+
+    def _unraisable(self, unraisable) -> None:
+        if not (self.received is not None and isinstance(unraisable.exc_value, KeyboardInterrupt)):
+            self._hook(unraisable)
+
+    def check(self) -> None:
+        """Raises ``KeyboardInterrupt`` if a stop signal came (its first raise may have been
+        swallowed)."""
+        if self.received is not None:
+            raise KeyboardInterrupt(signal.Signals(self.received).name)
+
+    def next_finished(self, queue):
+        """The next finished future of a ``distributed.as_completed`` queue, waiting in short
+        steps with :meth:`check` between them."""
+        while not queue.has_ready():
+            self.check()
+            time.sleep(0.05)
+        self.check()
+        return next(queue)
+
+
 class ProgressBar:
     """A progress bar on stderr (tqdm) over the trials of a run."""
 
@@ -390,11 +453,14 @@ class TrialEngine:
         bar = ProgressBar(len(trials), len(trials) - len(pending), progress, what)
         try:
             if pending:
-                futures = {self.submit(t): t for t in pending}
-                for future in distributed.as_completed(futures, loop=self.client.loop):
-                    trial = futures[future]
-                    row = self.record(trial, self.answer(future))
-                    bar.update(f"trial {trial.index}: {row['status']}")
+                with Interrupts() as interrupts:
+                    futures = {self.submit(t): t for t in pending}
+                    queue = distributed.as_completed(futures, loop=self.client.loop)
+                    for _ in range(len(futures)):
+                        future = interrupts.next_finished(queue)
+                        trial = futures[future]
+                        row = self.record(trial, self.answer(future))
+                        bar.update(f"trial {trial.index}: {row['status']}")
             else:
                 self.table.write()  # both files as the table is (a damaged results.csv is rewritten)
         except BaseException:  # interrupted (KeyboardInterrupt from a signal): every recorded trial in the table

@@ -33,7 +33,7 @@ except ImportError:  # pragma: no cover - exercised where the extra is not insta
     distributed = optuna = None  # type: ignore[assignment, unused-ignore]  # the optional extra's modules: None when absent (the ignore is unused where the extra is absent: its names are Any then)
 
 from coop_drake.app.output.files import atomic_write, atomic_write_text
-from coop_drake.app.sweeps.engine import ProgressBar, TrialEngine
+from coop_drake.app.sweeps.engine import Interrupts, ProgressBar, TrialEngine
 from coop_drake.app.sweeps.spec import SweepSpec, TuneSettings
 from coop_drake.errors import SweepError
 
@@ -191,17 +191,24 @@ def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = Tr
         finished += 1
         bar.update(f"trial {trial.number}: {row['status']}")
 
+    interrupts = Interrupts()
     try:
+        interrupts.__enter__()
         while finished + len(in_flight) < n_trials and len(in_flight) < slots:
             ask()
         while in_flight:
-            future = next(queue)
+            future = interrupts.next_finished(queue)
             trial, made = in_flight.pop(future)
             row = engine.record(made, engine.answer(future), {"optuna_trial": trial.number})
             tell(trial, made, row)
             while finished + len(in_flight) < n_trials and len(in_flight) < slots:
                 ask()
+    except BaseException:  # interrupted (KeyboardInterrupt from a signal): every recorded trial in the table
+        engine.table.merge()
+        engine.table.write()
+        raise
     finally:
+        interrupts.__exit__(None, None, None)
         bar.close()
     return _best(spec, study, output)
 
