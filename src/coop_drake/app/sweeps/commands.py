@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from coop_drake.app import exit_codes
-from coop_drake.app.sweeps.spec import DEFAULT_MAX_TRIALS
+from coop_drake.app.sweeps.spec_checks import DEFAULT_MAX_TRIALS
 
 __all__ = ["add_parsers", "SWEEP_EXTRA_MODULES", "missing_sweep_modules"]
 

@@ -48,11 +48,11 @@ except ImportError:  # pragma: no cover - exercised where the extra is not insta
     distributed = pd = None  # type: ignore[assignment, unused-ignore]  # the optional extra's modules: None when absent (the ignore is unused where the extra is absent: its names are Any then)
     WorkerPlugin = object  # type: ignore[misc, assignment, unused-ignore]  # a plain base class in its place
 
-from coop_drake.app.output.files import atomic_write, atomic_write_text
+from coop_drake.app.output.files import atomic_write, atomic_write_text, describe_os_error
 from coop_drake.app.sweeps.runner import close_runners, execute_trial, hard_limit_s, warm_runner
 from coop_drake.app.sweeps.spec import Trial
 from coop_drake.app.sweeps.trial import flat_metrics
-from coop_drake.errors import SweepError
+from coop_drake.errors import OutputError, SweepError
 
 __all__ = ["dask_client", "WarmTrialRunners", "ResultsTable", "TrialEngine", "RESULTS_PARQUET", "RESULTS_CSV",
            "TRIALS_FOLDER", "ROW_FILE", "SPEC_COPY", "DEFAULT_CONNECT_TIMEOUT_S", "trial_folder", "ProgressBar",
@@ -199,7 +199,11 @@ def claim_output(folder: Path, command: str, source: str, text: str) -> None:
     if _SPEC_HEADER.fullmatch(first):  # the spec is a copy written here
         text = rest
     if path.is_file():
-        old = path.read_text(encoding="utf-8", errors="replace")
+        try:
+            old = path.read_text(encoding="utf-8", errors="replace")
+        except OSError as err:
+            raise OutputError(f"cannot read {path}, the copy of the spec the folder holds: "
+                              f"{describe_os_error(err)}") from None
         first, _, rest = old.partition("\n")
         match = _SPEC_HEADER.fullmatch(first)
         old_command, old_source, old_text = (match.group(1), match.group(2), rest) if match else (None, None, old)
@@ -429,7 +433,10 @@ class TrialEngine:
     def record(self, trial: Trial, answer: dict, extra: dict | None = None) -> dict:
         """Writes the trial's folder, then its row in the results table; returns the row."""
         folder = trial_folder(self.output, trial.key)
-        folder.mkdir(parents=True, exist_ok=True)
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise OutputError(f"cannot create the trial folder {folder}: {describe_os_error(err)}") from None
         atomic_write_text(folder / "scenario.yaml", trial.scenario_yaml)
         summary = answer["summary"] if answer["summary"] is not None else {"status": answer["status"]}
         atomic_write_text(folder / "summary.json", json.dumps(summary, indent=2, allow_nan=True) + "\n")

@@ -41,7 +41,7 @@ import yaml
 
 from coop_drake.app.sweeps.paths import FieldPath, check_value, parse_path, set_path
 from coop_drake.app.sweeps.paths import short_repr as _short
-from coop_drake.app.sweeps.spec_checks import check_count, check_distinct, trial_count
+from coop_drake.app.sweeps.spec_checks import DEFAULT_MAX_TRIALS, check_count, check_distinct, trial_count
 from coop_drake.config.model_files import PACKAGE_URL_SCHEME, list_models
 from coop_drake.config.pose_schema import PROJECT_POSE_KEYS, TRANSFORM_POSE_KEYS
 from coop_drake.config.scenario import Scenario, load_scenario, load_yaml_unique_keys, scenario_from_yaml
@@ -61,12 +61,6 @@ DEFAULT_TIMEOUT_S = 900.0
 DEFAULT_SEED_PATH = "faults.seed"
 #: Per-trial files a spec may ask for besides summary.json.
 TRIAL_OUTPUTS = ("log", "plots")
-#: The most trials a spec may make unless ``--max-trials`` says otherwise. On the 2-core
-#: machine the project is measured on, checking one trial's scenario takes ~55 ms and its
-#: resolved YAML holds ~2.6 kB: 10,000 trials are checked in ~9 min, held in ~30 MB and run
-#: (two at a time, a second or more each) in hours; ten times as many would be checked for
-#: an hour and a half before the first one runs.
-DEFAULT_MAX_TRIALS = 10_000
 _TUNE_KEYS = ("metric", "direction", "parameters", "constraints", "seed")
 _CONSTRAINT_KEYS = ("completed", "no_torque_saturation", "below")
 _SPECS_PACKAGE = "coop_drake.models.sweeps"

@@ -4,12 +4,22 @@ the number of trials, counted from the axes' sizes, and fields given twice."""
 from __future__ import annotations
 
 import math
+import typing
 
-from coop_drake.app.sweeps.paths import FieldPath
-from coop_drake.config.scenario import Scenario
 from coop_drake.errors import SweepError
 
-__all__ = ["check_count", "check_distinct", "trial_count"]
+if typing.TYPE_CHECKING:  # this module stays light: commands.py reads DEFAULT_MAX_TRIALS when the CLI starts
+    from coop_drake.app.sweeps.paths import FieldPath
+    from coop_drake.config.scenario import Scenario
+
+__all__ = ["check_count", "check_distinct", "trial_count", "DEFAULT_MAX_TRIALS"]
+
+#: The most trials a spec may make unless ``--max-trials`` says otherwise. On the 2-core
+#: machine the project is measured on, checking one trial's scenario takes ~55 ms and its
+#: resolved YAML holds ~2.6 kB: 10,000 trials are checked in ~9 min, held in ~30 MB and run
+#: (two at a time, a second or more each) in hours; ten times as many would be checked for
+#: an hour and a half before the first one runs.
+DEFAULT_MAX_TRIALS = 10_000
 
 
 def trial_count(sizes: list[int], combine: str, seeds: int) -> int:
