@@ -188,6 +188,8 @@ CASES = [
          r"spec file not found: '.*absent\.yaml'", after=_nothing_written),
     Case("spec-is-a-folder", ("sweep", "{dir}/folder.yaml", "--dry-run"), BAD, r"folder\.yaml: is a folder",
          files={"folder.yaml/x": "x"}),
+    Case("spec-is-a-pipe", ("sweep", "{dir}/fifo.yaml", "--dry-run"), BAD, r"fifo\.yaml: is not a regular file",
+         files={"fifo.yaml": lambda path: os.mkfifo(path)}),
     # --- trial counts, computed without making the trials, and the engine options (item 2) ----------------------
     Case("grid-of-1e7-trials-dry-run", ("sweep", "{dir}/spec.yaml", "--dry-run"), BAD,
          r"spec\.yaml: 10,000,000 trials \(10,000 \(controller\.gamma\) x 1,000 \(controller\.mu\)\), "
@@ -252,6 +254,14 @@ CASES = [
          files={"spec.yaml": spec("  time_step: [0.001, 0.5]\n")}, after=_nothing_written),
     Case("seed-not-an-integer", SWEEP, BAD, r"seeds entry must be an integer, got 'one'",
          files={"spec.yaml": spec(extra="seeds: [0, one]\n")}),
+    Case("seed-negative", SWEEP, BAD, r"seeds entry must be an integer in \[0, 9,223,372,036,854,775,808\), got -1",
+         files={"spec.yaml": spec(extra="seeds: [0, -1]\n")}),
+    Case("uniform-seed-negative", SWEEP, BAD, r"axes\.controller\.gamma\.seed must be an integer in \[0, .*got -1",
+         files={"spec.yaml": spec("  controller.gamma: {uniform: [1, 2], num: 2, seed: -1}\n")}),
+    Case("tune-seed-negative", TUNE_ARGS, BAD, r"tune\.seed must be an integer in \[0, 4,294,967,296\), got -1",
+         files={"spec.yaml": tune(extra="  seed: -1\n")}),
+    Case("timeout-beyond-a-week", SWEEP, BAD, r"timeout_s must be in \(0, 604800\] s, got 1e\+300",
+         files={"spec.yaml": spec(extra="timeout_s: 1.0e+300\n")}),
     Case("duration-nan", SWEEP, BAD, r"spec\.yaml: duration must be a finite number, got nan",
          files={"spec.yaml": spec().replace("duration: 0.05", "duration: .nan")}),
     # --- one field given twice (item 3) -------------------------------------------------------------------------
@@ -314,7 +324,7 @@ CASES = [
          files={"spec.yaml": spec().replace("two_iiwa_box", "nope")}),
     Case("base-scenario-not-utf8", SWEEP, BAD, r"base\.yaml.*not UTF-8",
          files={"base.yaml": b"arms: \x9f\n", "spec.yaml": spec().replace("two_iiwa_box", "base.yaml")}),
-    Case("timeout-zero", SWEEP, BAD, r"timeout_s must be > 0, got 0",
+    Case("timeout-zero", SWEEP, BAD, r"timeout_s must be in \(0, 604800\] s, got 0",
          files={"spec.yaml": spec(extra="timeout_s: 0\n")}),
     Case("sweep-plot-metric-misspelt", SWEEP + ("--plot",), BAD,
          r"plot\.metric: 'rms_eror' is not a metric of a trial's summary",

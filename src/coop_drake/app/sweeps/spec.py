@@ -57,6 +57,8 @@ SPEC_KEYS = ("scenario", "duration", "set", "axes", "combine", "seeds", "repeats
              "outputs", "plot", "tune", "description")
 #: Per-trial wall-clock budget (s) when a spec gives none.
 DEFAULT_TIMEOUT_S = 900.0
+#: The longest per-trial budget (s): a week (the hard limit's wait must stay a number ``select`` takes).
+MAX_TIMEOUT_S = 7 * 24 * 3600.0
 #: Where a trial's seed is written.
 DEFAULT_SEED_PATH = "faults.seed"
 #: Per-trial files a spec may ask for besides summary.json.
@@ -97,6 +99,8 @@ def spec_path(name_or_path) -> Path:
         return p.resolve()
     if p.is_dir():
         raise FileNotFoundError(f"{name_or_path}: is a folder, not a spec file")
+    if p.exists():
+        raise FileNotFoundError(f"{name_or_path}: is not a regular file (a pipe or a device); give a spec file")
     root = Path(os.fspath(typing.cast("os.PathLike[str]", resources.files(_SPECS_PACKAGE))))  # a directory
     shipped = root / (p.name if p.suffix == ".yaml" else f"{p.name}.yaml")
     if p.parent == Path(".") and shipped.is_file():
@@ -195,6 +199,14 @@ def _number(value, where: str, integer: bool = False):
     return value
 
 
+def _seed(value, where: str, bound: int = 2**63) -> int:
+    """A seed: an integer in [0, ``bound``) (numpy's generators refuse negative ones)."""
+    _number(value, where, integer=True)
+    if not 0 <= value < bound:
+        raise SweepError(f"{where} must be an integer in [0, {bound:,}), got {_short(value)}")
+    return value
+
+
 def _pair(value, where: str) -> tuple[float, float]:
     if not isinstance(value, list) or len(value) != 2:
         raise SweepError(f"{where} must be [low, high], got {_short(value)}")
@@ -246,7 +258,7 @@ def _axis_values(path: FieldPath, form, where: str) -> list:
         if kind == "grid":
             values = (np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)).tolist()
         else:
-            rng = np.random.default_rng(_number(form.get("seed", 0), f"{where}.seed", integer=True))
+            rng = np.random.default_rng(_seed(form.get("seed", 0), f"{where}.seed"))
             draws = rng.uniform(np.log(lo), np.log(hi), num) if log else rng.uniform(lo, hi, num)
             values = (np.exp(draws) if log else draws).tolist()
     if not values:
@@ -492,7 +504,7 @@ def _load_tune(data, where: str) -> TuneSettings:
     return TuneSettings(metric, direction, parameters, bool(constraints.get("completed", True)),
                         bool(constraints.get("no_torque_saturation", False)),
                         {str(k): float(v) for k, v in below.items()},
-                        _number(data.get("seed", 0), f"{where}.seed", integer=True))
+                        _seed(data.get("seed", 0), f"{where}.seed", 2**32))
 
 
 def load_spec(name_or_path, max_trials: int = DEFAULT_MAX_TRIALS) -> SweepSpec:
@@ -563,15 +575,15 @@ def load_spec(name_or_path, max_trials: int = DEFAULT_MAX_TRIALS) -> SweepSpec:
     axes = [Axis(p, _axis_values(p, forms[text], f"{source}: axes.{p}")) for text, p in axis_paths]
     seeds = None
     if "seeds" in data:
-        seeds = [_number(s, f"{source}: seeds entry", integer=True) for s in data["seeds"]]
+        seeds = [_seed(s, f"{source}: seeds entry") for s in data["seeds"]]
     elif repeats is not None:
         seeds = list(range(repeats))
     seed_path = parse_path(data.get("seed_path", DEFAULT_SEED_PATH), f"{source}: seed_path")
     if seed_path.leaf is not int:
         raise SweepError(f"{source}: seed_path {seed_path} must name an integer field")
     timeout = _number(data.get("timeout_s", DEFAULT_TIMEOUT_S), f"{source}: timeout_s")
-    if not timeout > 0:
-        raise SweepError(f"{source}: timeout_s must be > 0, got {timeout}")
+    if not 0 < timeout <= MAX_TIMEOUT_S:
+        raise SweepError(f"{source}: timeout_s must be in (0, {MAX_TIMEOUT_S:g}] s, got {timeout:g}")
     outputs = data.get("outputs", []) or []
     if not isinstance(outputs, list) or any(o not in TRIAL_OUTPUTS for o in outputs):
         raise SweepError(f"{source}: outputs must be a list of {', '.join(TRIAL_OUTPUTS)}, got {outputs!r}")

@@ -129,7 +129,7 @@ def _open_study(spec: SweepSpec, settings: TuneSettings, journal: Path):
         # by the extra) does not have: the warning is about this call, not the user's input.
         warnings.filterwarnings("ignore", message=r".*constraints_func", category=FutureWarning)
         warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
-        sampler = optuna.samplers.TPESampler(seed=settings.seed + start, constraints_func=_constraints)
+        sampler = optuna.samplers.TPESampler(seed=(settings.seed + start) % 2**32, constraints_func=_constraints)
     study = optuna.create_study(study_name=spec.name, storage=storage, sampler=sampler,
                                 direction=settings.direction, load_if_exists=True)
     for stale in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
