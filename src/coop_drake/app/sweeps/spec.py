@@ -28,10 +28,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import difflib
 import hashlib
 import itertools
-import math
 import os
 import typing
 from pathlib import Path
@@ -42,6 +40,11 @@ import yaml
 from coop_drake.app.sweeps.paths import FieldPath, check_value, parse_path, set_path
 from coop_drake.app.sweeps.paths import short_repr as _short
 from coop_drake.app.sweeps.spec_checks import DEFAULT_MAX_TRIALS, check_count, check_distinct, trial_count
+from coop_drake.app.sweeps.spec_checks import mapping as _mapping
+from coop_drake.app.sweeps.spec_checks import number as _number
+from coop_drake.app.sweeps.spec_checks import pair as _pair
+from coop_drake.app.sweeps.spec_checks import seed as _seed
+from coop_drake.app.sweeps.spec_checks import unknown_keys as _unknown_keys
 from coop_drake.config.model_files import PACKAGE_URL_SCHEME, list_models
 from coop_drake.config.pose_schema import PROJECT_POSE_KEYS, TRANSFORM_POSE_KEYS
 from coop_drake.config.scenario import Scenario, load_scenario, load_yaml_unique_keys, scenario_from_yaml
@@ -169,51 +172,6 @@ class TuneSettings:
     no_torque_saturation: bool = False
     below: dict = dataclasses.field(default_factory=dict)
     seed: int = 0
-
-
-def _unknown_keys(data: dict, known, where: str) -> None:
-    for key in data:
-        if key not in known:
-            close = difflib.get_close_matches(str(key), list(known), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise SweepError(f"{where}: unknown key {key!r}{hint}; known keys: {', '.join(known)}")
-
-
-def _mapping(data, known, where: str, what: str) -> dict:
-    """``data`` checked to be a mapping (``what`` it should hold) with only ``known`` keys."""
-    if not isinstance(data, dict):
-        raise SweepError(f"{where} must be {what} with the keys {', '.join(known)}")
-    _unknown_keys(data, known, where)
-    return data
-
-
-def _number(value, where: str, integer: bool = False):
-    ok = isinstance(value, int) if integer else isinstance(value, (int, float))
-    if ok and not integer and not isinstance(value, bool):
-        try:
-            ok = math.isfinite(value)
-        except OverflowError:  # an integer beyond any float
-            ok = False
-    if isinstance(value, bool) or not ok:
-        raise SweepError(f"{where} must be {'an integer' if integer else 'a finite number'}, got {_short(value)}")
-    return value
-
-
-def _seed(value, where: str, bound: int = 2**63) -> int:
-    """A seed: an integer in [0, ``bound``) (numpy's generators refuse negative ones)."""
-    _number(value, where, integer=True)
-    if not 0 <= value < bound:
-        raise SweepError(f"{where} must be an integer in [0, {bound:,}), got {_short(value)}")
-    return value
-
-
-def _pair(value, where: str) -> tuple[float, float]:
-    if not isinstance(value, list) or len(value) != 2:
-        raise SweepError(f"{where} must be [low, high], got {_short(value)}")
-    lo, hi = (_number(v, where) for v in value)
-    if not lo <= hi:
-        raise SweepError(f"{where}: low {lo} is above high {hi}")
-    return float(lo), float(hi)
 
 
 def _axis_form(form, where: str):

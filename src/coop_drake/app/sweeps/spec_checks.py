@@ -1,8 +1,9 @@
 """Checks of a sweep spec made before any value or trial is (:func:`~coop_drake.app.sweeps.spec.load_spec`):
-the number of trials, counted from the axes' sizes, and fields given twice."""
+the number of trials, counted from the axes' sizes, fields given twice, and the spec's keys, numbers and seeds."""
 
 from __future__ import annotations
 
+import difflib
 import math
 import typing
 
@@ -12,7 +13,8 @@ if typing.TYPE_CHECKING:  # this module stays light: commands.py reads DEFAULT_M
     from coop_drake.app.sweeps.paths import FieldPath
     from coop_drake.config.scenario import Scenario
 
-__all__ = ["check_count", "check_distinct", "trial_count", "DEFAULT_MAX_TRIALS"]
+__all__ = ["check_count", "check_distinct", "trial_count", "DEFAULT_MAX_TRIALS", "unknown_keys", "mapping", "number",
+           "seed", "pair"]
 
 #: The most trials a spec may make unless ``--max-trials`` says otherwise. On the 2-core
 #: machine the project is measured on, checking one trial's scenario takes ~55 ms and its
@@ -65,3 +67,53 @@ def check_distinct(source: str, named: list[tuple[str, FieldPath]], base: Scenar
                 what = "the same field" if key_a == key_b else "overlapping fields"
                 raise SweepError(f"{source}: {where_a} {str(a)!r} and {where_b} {str(b)!r} name {what}; "
                                  "give each field once")
+
+
+def _short(value) -> str:
+    shown = repr(value)
+    return shown if len(shown) <= 60 else shown[:57] + "..."
+
+
+def unknown_keys(data: dict, known, where: str) -> None:
+    for key in data:
+        if key not in known:
+            close = difflib.get_close_matches(str(key), list(known), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise SweepError(f"{where}: unknown key {key!r}{hint}; known keys: {', '.join(known)}")
+
+
+def mapping(data, known, where: str, what: str) -> dict:
+    """``data`` checked to be a mapping (``what`` it should hold) with only ``known`` keys."""
+    if not isinstance(data, dict):
+        raise SweepError(f"{where} must be {what} with the keys {', '.join(known)}")
+    unknown_keys(data, known, where)
+    return data
+
+
+def number(value, where: str, integer: bool = False):
+    ok = isinstance(value, int) if integer else isinstance(value, (int, float))
+    if ok and not integer and not isinstance(value, bool):
+        try:
+            ok = math.isfinite(value)
+        except OverflowError:  # an integer beyond any float
+            ok = False
+    if isinstance(value, bool) or not ok:
+        raise SweepError(f"{where} must be {'an integer' if integer else 'a finite number'}, got {_short(value)}")
+    return value
+
+
+def seed(value, where: str, bound: int = 2**63) -> int:
+    """A seed: an integer in [0, ``bound``) (numpy's generators refuse negative ones)."""
+    number(value, where, integer=True)
+    if not 0 <= value < bound:
+        raise SweepError(f"{where} must be an integer in [0, {bound:,}), got {_short(value)}")
+    return value
+
+
+def pair(value, where: str) -> tuple[float, float]:
+    if not isinstance(value, list) or len(value) != 2:
+        raise SweepError(f"{where} must be [low, high], got {_short(value)}")
+    lo, hi = (number(v, where) for v in value)
+    if not lo <= hi:
+        raise SweepError(f"{where}: low {lo} is above high {hi}")
+    return float(lo), float(hi)
