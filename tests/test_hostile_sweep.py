@@ -269,6 +269,11 @@ CASES = [
          r"axes 'arms\[0\]\.base_pose\.xyz\[0\]' and axes 'arms\[left\]\.base_pose\.xyz\[0\]' name the same field",
          files={"spec.yaml": spec("  arms[0].base_pose.xyz[0]: [0.0]\n  arms[left].base_pose.xyz[0]: [0.1]\n")},
          after=_nothing_written),
+    Case("20000-axes-one-given-twice", SWEEP, BAD,
+         r"axes 'controller\.joint_damping\[17\]' and axes 'controller\.joint_damping\[ 17 \]' name the same field",
+         files={"spec.yaml": spec("".join(f"  controller.joint_damping[{i}]: [1.0]\n" for i in range(20000))
+                                  + "  controller.joint_damping[ 17 ]: [2.0]\n")}, after=_nothing_written,
+         slow=True),  # ~6 s, most of it reading the YAML; two entries compared each with each took minutes
     Case("same-field-in-set-and-axes", SWEEP, BAD,
          r"set 'controller\.gamma' and axes 'controller\.gamma' name the same field",
          files={"spec.yaml": spec(extra="set: {controller.gamma: 3.0}\n")}),

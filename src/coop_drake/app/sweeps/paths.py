@@ -54,9 +54,16 @@ def _unwrap_optional(hint: typing.Any) -> tuple[typing.Any, bool]:
     return hint, False
 
 
+_FIELDS: dict = {}
+
+
 def _fields(cls) -> dict:
-    hints = typing.get_type_hints(cls)
-    return {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+    """A dataclass's field names -> type hints (cached: ``get_type_hints`` is slow, and a
+    spec may hold thousands of paths)."""
+    if cls not in _FIELDS:
+        hints = typing.get_type_hints(cls)
+        _FIELDS[cls] = {f.name: hints[f.name] for f in dataclasses.fields(cls)}
+    return _FIELDS[cls]
 
 
 def _describe(hint) -> str:

@@ -316,7 +316,8 @@ class SweepSpec:
 
     def make_trial(self, index: int, values: dict, seed: int | None) -> tuple[Trial | None, str | None]:
         """One trial, validated: ``(trial, None)``, or ``(None, why it is invalid)``."""
-        shown = ", ".join(f"{p} = {v!r}" for p, v in values.items())
+        shown = ", ".join(f"{p} = {v!r}" for p, v in list(values.items())[:6])
+        shown += f", ... ({len(values)} values)" if len(values) > 6 else ""
         label = f"trial {index} ({shown}{', ' if shown and seed is not None else ''}" \
                 f"{f'seed {seed}' if seed is not None else ''})"
         try:

@@ -59,14 +59,23 @@ def _step_key(steps: tuple, base: Scenario) -> tuple:
 def check_distinct(source: str, named: list[tuple[str, FieldPath]], base: Scenario) -> None:
     """Refuses two entries (``set``, ``axes``, ``seed_path``, ``tune.parameters``) that name one
     field, or a field and a part of it (one would silently overwrite the other)."""
-    keys = [(where, path, _step_key(path.steps, base)) for where, path in named]
-    for i, (where_a, a, key_a) in enumerate(keys):
-        for where_b, b, key_b in keys[i + 1:]:
-            shorter, longer = sorted((key_a, key_b), key=len)
-            if longer[:len(shorter)] == shorter:
-                what = "the same field" if key_a == key_b else "overlapping fields"
-                raise SweepError(f"{source}: {where_a} {str(a)!r} and {where_b} {str(b)!r} name {what}; "
-                                 "give each field once")
+    # Sorted, a field comes right before the fields inside it: if two entries overlap, two
+    # neighbours do (n log n, for a spec of many thousands of entries).
+    keys = sorted(((_sortable(_step_key(path.steps, base)), i, where, path) for i, (where, path) in enumerate(named)),
+                  key=lambda k: (k[0], k[1]))
+    for (key_a, i, where_a, a), (key_b, j, where_b, b) in zip(keys, keys[1:]):
+        if key_b[:len(key_a)] == key_a:
+            if j < i:  # named in the order the spec gives them
+                (where_a, a), (where_b, b) = (where_b, b), (where_a, a)
+            what = "the same field" if key_a == key_b else "overlapping fields"
+            raise SweepError(f"{source}: {where_a} {str(a)!r} and {where_b} {str(b)!r} name {what}; "
+                             "give each field once")
+
+
+def _sortable(steps: tuple) -> tuple:
+    """Steps that sort whatever their keys (an index's int, an unknown arm name's str)."""
+    return tuple((kind, isinstance(key, str), key if isinstance(key, str) else f"{key:020d}")
+                 for kind, key in steps)
 
 
 def _short(value) -> str:
