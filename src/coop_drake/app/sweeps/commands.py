@@ -253,7 +253,8 @@ def _cmd_tune(args) -> int:
 
 def _engine_options(p) -> None:
     p.add_argument("--workers", type=int, default=None,
-                   help="worker processes of the local cluster (default: the number of cores)")
+                   help="worker processes of the local cluster (default and most: the cores the command may "
+                        "run on; never more than the trials to run)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run on an existing Dask scheduler (e.g. tcp://host:8786) instead of a local cluster")
     p.add_argument("--connect-timeout", type=float, default=5.0, metavar="S",
