@@ -133,6 +133,12 @@ def _foreign_parquet(out: Path) -> None:
     pd.DataFrame({"a": [1, 2], "b": ["x", "y"]}).to_parquet(out / "results.parquet")
 
 
+def _foreign_keys(out: Path) -> None:
+    import pandas as pd
+
+    pd.DataFrame({"key": [1, 2], "status": ["x", "y"]}).to_parquet(out / "results.parquet")
+
+
 def _drop_a_row(out: Path) -> None:
     import pandas as pd
 
@@ -358,6 +364,9 @@ CASES = [
     Case("results-parquet-of-another-program", SWEEP, 0,
          r"results\.parquet is not a results table of coop-drake \(no 'key' column\): rebuilt from the 2 trials",
          files={"done": with_recorded(_foreign_parquet)}, after=_table_complete),
+    Case("results-parquet-keys-not-trial-keys", SWEEP, 0,
+         r"results\.parquet is not a results table of coop-drake \(its 'key' column holds other than trial keys\)",
+         files={"done": with_recorded(_foreign_keys)}, after=_table_complete),
     Case("results-rows-missing", SWEEP, 0,
          r"results\.parquet lacked 1 of the trials recorded in .*trials: added back",
          files={"done": with_recorded(_drop_a_row)}, after=_table_complete),

@@ -226,6 +226,8 @@ def _read_parquet(path: Path) -> tuple[list[dict] | None, str | None]:
         return None, f"{path} is not a readable parquet table ({reason})"
     if "key" not in frame.columns:
         return None, f"{path} is not a results table of coop-drake (no 'key' column)"
+    if not all(isinstance(key, str) and len(key) == 64 for key in frame["key"]):
+        return None, f"{path} is not a results table of coop-drake (its 'key' column holds other than trial keys)"
     return frame.to_dict("records"), None
 
 
