@@ -431,7 +431,15 @@ def test_a_tune_journal_cut_short_is_resumed_without_its_last_line(tmp_path):
 
 # --- real sweeps and tunes (slow): library warnings, signals ---------------------------------------------------------
 
+def _damage_a_row_and_the_table(out: Path) -> None:
+    _truncate("results.parquet")(out)
+    sorted((out / "trials").glob("*/row.json"))[0].write_bytes(b"{not json")
+
+
 REAL = [
+    Case("results-rebuilt-and-a-damaged-trial-run-again", SWEEP + ("--workers", "1"), 0,
+         r"results\.parquet is not a readable parquet table .*: rebuilt from the 1 trial recorded in", files={"done": with_recorded(_damage_a_row_and_the_table)},
+         seconds=150, subprocess=True, slow=True, after=_table_complete),
     Case("sweep-with-the-dashboard-port-taken", SWEEP + ("--workers", "1"), 0, r"2 trials recorded \(2 completed\)",
          files={"spec.yaml": TINY}, seconds=150, subprocess=True, slow=True, after=_spec_copy_is(TINY)),
     Case("tune-prints-no-optuna-warning", TUNE_ARGS + ("--workers", "1"), 0, r"best scenario: .*best_scenario\.yaml",

@@ -232,15 +232,17 @@ def _read_parquet(path: Path) -> tuple[list[dict] | None, str | None]:
 
 
 def _recorded_rows(folder: Path) -> list[dict]:
-    """The rows in the trial folders' ``row.json`` files (unreadable ones left out: their
-    trials are not recorded, and run again)."""
+    """The rows in the trial folders' ``row.json`` files (unreadable ones, and ones that are
+    not a row of their folder's trial, left out: those trials are not recorded, and run again)."""
     rows = []
     for path in sorted((folder / TRIALS_FOLDER).glob(f"*/{ROW_FILE}")):
         try:
             row = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, ValueError):
             continue
-        if isinstance(row, dict) and isinstance(row.get("key"), str):
+        if (isinstance(row, dict) and isinstance(row.get("key"), str) and len(row["key"]) == 64
+                and isinstance(row.get("trial"), int) and isinstance(row.get("status"), str)
+                and row["key"].startswith(path.parent.name)):
             rows.append(row)
     return rows
 
@@ -266,7 +268,8 @@ class ResultsTable:
         recorded = _recorded_rows(self.folder)
         missing = self.merge(recorded)
         if problem is not None:
-            self.notice = (f"{problem}: rebuilt from the {len(recorded)} trials recorded in "
+            self.notice = (f"{problem}: rebuilt from the {len(recorded)} trial{'s' if len(recorded) != 1 else ''} "
+                           "recorded in "
                            f"{self.folder / TRIALS_FOLDER}")
         elif missing:
             self.notice = (f"{path} lacked {len(missing)} of the trials recorded in {self.folder / TRIALS_FOLDER}: "
