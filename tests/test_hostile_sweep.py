@@ -438,7 +438,8 @@ def _damage_a_row_and_the_table(out: Path) -> None:
 
 REAL = [
     Case("results-rebuilt-and-a-damaged-trial-run-again", SWEEP + ("--workers", "1"), 0,
-         r"results\.parquet is not a readable parquet table .*: rebuilt from the 1 trial recorded in", files={"done": with_recorded(_damage_a_row_and_the_table)},
+         r"results\.parquet is not a readable parquet table .*: rebuilt from the 1 trial recorded in",
+         files={"done": with_recorded(_damage_a_row_and_the_table)},
          seconds=150, subprocess=True, slow=True, after=_table_complete),
     Case("sweep-with-the-dashboard-port-taken", SWEEP + ("--workers", "1"), 0, r"2 trials recorded \(2 completed\)",
          files={"spec.yaml": TINY}, seconds=150, subprocess=True, slow=True, after=_spec_copy_is(TINY)),
