@@ -559,3 +559,19 @@ def test_an_interrupted_tune_keeps_every_finished_trial(tmp_path):
     assert run.returncode == 0 and FORBIDDEN.search(run.stderr) is None, run.stderr
     assert '"trials": 5' in run.stdout, run.stdout
     assert {k: (out / "trials" / k[:16] / "row.json").read_bytes() for k in recorded} == kept
+
+
+@pytest.mark.parametrize("argv", [SWEEP, TUNE_ARGS], ids=["sweep", "tune"])
+def test_a_folder_another_run_holds_is_refused(argv, tmp_path):
+    """Another run holds the output folder's lock (taken here, as a running command does):
+    exit 3 naming the folder, nothing of its files changed."""
+    from coop_drake.app.output.files import prepare_output_folder
+
+    case = Case(f"output-folder-in-use-{argv[0]}", argv, exit_codes.OUTPUT_ERROR,
+                r"output folder .*out is in use by another coop-drake run \(process \d+\)",
+                files={"spec.yaml": TINY if argv[0] == "sweep" else tune(), "out/results.csv": "trial,key\n"},
+                unchanged=("out/results.csv",))
+    (tmp_path / "out").mkdir()
+    with prepare_output_folder(tmp_path / "out"):
+        replay(case, tmp_path)
+    assert not (tmp_path / "out" / "spec.yaml").exists()
