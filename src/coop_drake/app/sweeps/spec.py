@@ -28,10 +28,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import difflib
 import hashlib
 import itertools
-import math
 import os
 import typing
 from pathlib import Path
@@ -40,6 +38,13 @@ import numpy as np
 import yaml
 
 from coop_drake.app.sweeps.paths import FieldPath, check_value, parse_path, set_path
+from coop_drake.app.sweeps.paths import short_repr as _short
+from coop_drake.app.sweeps.spec_checks import DEFAULT_MAX_TRIALS, check_count, check_distinct, trial_count
+from coop_drake.app.sweeps.spec_checks import mapping as _mapping
+from coop_drake.app.sweeps.spec_checks import number as _number
+from coop_drake.app.sweeps.spec_checks import pair as _pair
+from coop_drake.app.sweeps.spec_checks import seed as _seed
+from coop_drake.app.sweeps.spec_checks import unknown_keys as _unknown_keys
 from coop_drake.config.model_files import PACKAGE_URL_SCHEME, list_models
 from coop_drake.config.pose_schema import PROJECT_POSE_KEYS, TRANSFORM_POSE_KEYS
 from coop_drake.config.scenario import Scenario, load_scenario, load_yaml_unique_keys, scenario_from_yaml
@@ -48,13 +53,15 @@ from coop_drake.errors import ScenarioError, SweepError
 
 __all__ = ["Trial", "Axis", "TuneParameter", "TuneSettings", "SweepSpec", "load_spec", "package_version",
            "scenario_yaml", "SPEC_KEYS", "DEFAULT_TIMEOUT_S", "DEFAULT_SEED_PATH", "TRIAL_OUTPUTS",
-           "list_specs", "spec_path"]
+           "list_specs", "spec_path", "DEFAULT_MAX_TRIALS"]
 
 #: The keys of a spec file.
 SPEC_KEYS = ("scenario", "duration", "set", "axes", "combine", "seeds", "repeats", "seed_path", "timeout_s",
              "outputs", "plot", "tune", "description")
 #: Per-trial wall-clock budget (s) when a spec gives none.
 DEFAULT_TIMEOUT_S = 900.0
+#: The longest per-trial budget (s): a week (the hard limit's wait must stay a number ``select`` takes).
+MAX_TIMEOUT_S = 7 * 24 * 3600.0
 #: Where a trial's seed is written.
 DEFAULT_SEED_PATH = "faults.seed"
 #: Per-trial files a spec may ask for besides summary.json.
@@ -93,6 +100,10 @@ def spec_path(name_or_path) -> Path:
     p = Path(name_or_path)
     if p.is_file():
         return p.resolve()
+    if p.is_dir():
+        raise FileNotFoundError(f"{name_or_path}: is a folder, not a spec file")
+    if p.exists():
+        raise FileNotFoundError(f"{name_or_path}: is not a regular file (a pipe or a device); give a spec file")
     root = Path(os.fspath(typing.cast("os.PathLike[str]", resources.files(_SPECS_PACKAGE))))  # a directory
     shipped = root / (p.name if p.suffix == ".yaml" else f"{p.name}.yaml")
     if p.parent == Path(".") and shipped.is_file():
@@ -163,70 +174,54 @@ class TuneSettings:
     seed: int = 0
 
 
-def _unknown_keys(data: dict, known, where: str) -> None:
-    for key in data:
-        if key not in known:
-            close = difflib.get_close_matches(str(key), list(known), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise SweepError(f"{where}: unknown key {key!r}{hint}; known keys: {', '.join(known)}")
+def _axis_form(form, where: str):
+    """The axis written as a list, or as a ``{grid | uniform | log_uniform, num, ...}``
+    mapping (its keys and ``num`` checked); ``{values: [...]}`` becomes its list."""
+    if isinstance(form, dict) and set(form) <= {"values"} and "values" in form:
+        form = form["values"]
+    if isinstance(form, list):
+        return form
+    if not isinstance(form, dict):
+        raise SweepError(f"{where}: give the axis's values as a list or a mapping, got {_short(form)}")
+    kinds = [k for k in ("grid", "uniform", "log_uniform") if k in form]
+    if len(kinds) != 1:
+        raise SweepError(f"{where}: give a list of values, or one of 'values', 'grid', 'uniform', "
+                         f"'log_uniform', got the keys {sorted(map(str, form))}")
+    kind = kinds[0]
+    _unknown_keys(form, (kind, "num", "log") if kind == "grid" else (kind, "num", "seed"), where)
+    num = _number(form.get("num"), f"{where}.num", integer=True)
+    if num < 1:
+        raise SweepError(f"{where}.num must be >= 1, got {num}")
+    return form
 
 
-def _mapping(data, known, where: str, what: str) -> dict:
-    """``data`` checked to be a mapping (``what`` it should hold) with only ``known`` keys."""
-    if not isinstance(data, dict):
-        raise SweepError(f"{where} must be {what} with the keys {', '.join(known)}")
-    _unknown_keys(data, known, where)
-    return data
-
-
-def _number(value, where: str, integer: bool = False):
-    ok = isinstance(value, int) if integer else isinstance(value, (int, float))
-    if isinstance(value, bool) or not ok or not math.isfinite(value):
-        raise SweepError(f"{where} must be {'an integer' if integer else 'a finite number'}, got {value!r}")
-    return value
-
-
-def _pair(value, where: str) -> tuple[float, float]:
-    if not isinstance(value, list) or len(value) != 2:
-        raise SweepError(f"{where} must be [low, high], got {value!r}")
-    lo, hi = (_number(v, where) for v in value)
-    if not lo <= hi:
-        raise SweepError(f"{where}: low {lo} is above high {hi}")
-    return float(lo), float(hi)
+def _axis_size(form) -> int:
+    """How many values an axis (checked by :func:`_axis_form`) has, without making them."""
+    return len(form) if isinstance(form, list) else int(form["num"])
 
 
 def _axis_values(path: FieldPath, form, where: str) -> list:
     """The values of an axis written as a list, ``{values}``, ``{grid, num, log}`` or
     ``{uniform | log_uniform, num, seed}``, each checked against the field's type."""
-    if isinstance(form, dict) and set(form) <= {"values"} and "values" in form:
-        form = form["values"]
+    form = _axis_form(form, where)
     if isinstance(form, list):
         values = form
-    elif isinstance(form, dict):
-        kinds = [k for k in ("grid", "uniform", "log_uniform") if k in form]
-        if len(kinds) != 1:
-            raise SweepError(f"{where}: give a list of values, or one of 'values', 'grid', 'uniform', "
-                             f"'log_uniform', got the keys {sorted(form)}")
-        kind = kinds[0]
-        _unknown_keys(form, (kind, "num", "log") if kind == "grid" else (kind, "num", "seed"), where)
+    else:
+        kind = next(k for k in ("grid", "uniform", "log_uniform") if k in form)
         lo, hi = _pair(form[kind], f"{where}.{kind}")
-        num = _number(form.get("num"), f"{where}.num", integer=True)
-        if num < 1:
-            raise SweepError(f"{where}.num must be >= 1, got {num}")
+        num = form["num"]
         log = kind == "log_uniform" or bool(form.get("log", False))
         if log and lo <= 0:
             raise SweepError(f"{where}: a log-spaced range needs low > 0, got {lo}")
         if kind == "grid":
             values = (np.geomspace(lo, hi, num) if log else np.linspace(lo, hi, num)).tolist()
         else:
-            rng = np.random.default_rng(_number(form.get("seed", 0), f"{where}.seed", integer=True))
+            rng = np.random.default_rng(_seed(form.get("seed", 0), f"{where}.seed"))
             draws = rng.uniform(np.log(lo), np.log(hi), num) if log else rng.uniform(lo, hi, num)
             values = (np.exp(draws) if log else draws).tolist()
-    else:
-        raise SweepError(f"{where}: give the axis's values as a list or a mapping, got {form!r}")
     if not values:
         raise SweepError(f"{where}: the axis has no values")
-    return [check_value(path, v, f"{where}: ") for v in values]
+    return [check_value(path, v, f"{where.removesuffix(str(path))}") for v in values]
 
 
 def _portable(scenario: Scenario) -> Scenario:
@@ -321,7 +316,8 @@ class SweepSpec:
 
     def make_trial(self, index: int, values: dict, seed: int | None) -> tuple[Trial | None, str | None]:
         """One trial, validated: ``(trial, None)``, or ``(None, why it is invalid)``."""
-        shown = ", ".join(f"{p} = {v!r}" for p, v in values.items())
+        shown = ", ".join(f"{p} = {v!r}" for p, v in list(values.items())[:6])
+        shown += f", ... ({len(values)} values)" if len(values) > 6 else ""
         label = f"trial {index} ({shown}{', ' if shown and seed is not None else ''}" \
                 f"{f'seed {seed}' if seed is not None else ''})"
         try:
@@ -332,6 +328,29 @@ class SweepSpec:
             return None, message if message.startswith(label) else f"{label}: {message}"
         return Trial(index, {str(p): v for p, v in values.items()}, seed, text, _trial_key(text)), None
 
+    def check_tune(self) -> None:
+        """Checks, before any tune trial runs, that each end of each ``tune.parameters`` range
+        (or each of its choices), set alone on the base scenario, makes a valid scenario.
+
+        Raises:
+            SweepError: one does not (the parameter, the value and why are named).
+        """
+        assert self.tune is not None  # the caller checked it
+        seed = self.seeds[0] if self.seeds else None
+        for p in self.tune.parameters:
+            if p.choices is not None:
+                ends = list(p.choices)
+            else:
+                assert p.low is not None and p.high is not None  # a range has both
+                ends = [int(p.low), int(p.high)] if p.path.leaf is int else [p.low, p.high]
+            for value in ends:
+                label = f"{self.source}: tune.parameters.{p.path} = {value!r}"
+                try:
+                    scenario_from_yaml(self.resolve({p.path: value}, seed, f"{label}: "), label)
+                except (SweepError, ScenarioError) as e:
+                    message = str(e)
+                    raise SweepError(message if message.startswith(label) else f"{label}: {message}") from None
+
     def points(self) -> list[dict]:
         """The axis points in order (FieldPath -> value): the product of the axes, or
         their values side by side (``combine: zip``); one empty point without axes."""
@@ -341,14 +360,22 @@ class SweepSpec:
         rows = itertools.product(*columns) if self.combine == "product" else zip(*columns)
         return [dict(row) for row in rows]
 
-    def trials(self) -> list[Trial]:
-        """Every trial, each validated before any runs.
+    @property
+    def count(self) -> int:
+        """How many trials :meth:`trials` makes (counted, none made)."""
+        return trial_count([len(a.values) for a in self.axes], self.combine,
+                           len(self.seeds) if self.seeds is not None else 1)
+
+    def trials(self, progress: bool = False) -> list[Trial]:
+        """Every trial, each validated before any runs (``progress``: a progress bar on
+        stderr while a spec of :data:`PROGRESS_FROM` trials or more is checked).
 
         Raises:
             SweepError: one or more trials are invalid; the message lists each (with why).
         """
         trials: list[Trial] = []
         problems: list[str] = []
+        bar = _checking_bar(self.count) if progress and self.count >= PROGRESS_FROM else None
         for point in self.points():
             for seed in self.seeds if self.seeds is not None else [None]:
                 trial, problem = self.make_trial(len(trials) + len(problems), point, seed)
@@ -357,12 +384,43 @@ class SweepSpec:
                     trials.append(trial)
                 else:
                     problems.append(problem)
+                if bar is not None:
+                    bar.update(1)
+        if bar is not None:
+            bar.close()
+        first: dict[str, Trial] = {}
+        for trial in trials:
+            other = first.setdefault(trial.key, trial)
+            if other is not trial:
+                def shown(t: Trial) -> str:
+                    values = ", ".join(f"{p} = {v!r}" for p, v in t.values.items())
+                    return f"trial {t.index} ({values}{', ' if values and t.seed is not None else ''}" \
+                           f"{f'seed {t.seed}' if t.seed is not None else ''})"
+                problems.append(f"{shown(trial)} is the same scenario as {shown(other)}; give each value once "
+                                "(a trial is identified by its scenario)")
         if problems:
             listed = "\n  ".join(problems[:50]) + (f"\n  ... and {len(problems) - 50} more"
                                                    if len(problems) > 50 else "")
-            raise SweepError(f"{self.source}: {len(problems)} of {len(trials) + len(problems)} trials are invalid, "
+            raise SweepError(f"{self.source}: {len(problems)} of {self.count} trials are invalid, "
                              f"nothing was run:\n  {listed}")
         return trials
+
+
+#: From how many trials :meth:`SweepSpec.trials` shows its progress (~55 ms a trial: 10 s).
+PROGRESS_FROM = 200
+
+
+def _checking_bar(total: int):
+    """A progress bar on stderr for checking ``total`` trials (tqdm, of the sweep extra; a
+    line without it)."""
+    import sys
+
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover - the extra missing
+        print(f"checking the scenarios of {total:,} trials", file=sys.stderr, flush=True)
+        return None
+    return tqdm(total=total, file=sys.stderr, unit="trial", desc="checking the trials' scenarios", dynamic_ncols=True)
 
 
 def _load_tune(data, where: str) -> TuneSettings:
@@ -405,12 +463,16 @@ def _load_tune(data, where: str) -> TuneSettings:
     return TuneSettings(metric, direction, parameters, bool(constraints.get("completed", True)),
                         bool(constraints.get("no_torque_saturation", False)),
                         {str(k): float(v) for k, v in below.items()},
-                        _number(data.get("seed", 0), f"{where}.seed", integer=True))
+                        _seed(data.get("seed", 0), f"{where}.seed", 2**32))
 
 
-def load_spec(name_or_path) -> SweepSpec:
+def load_spec(name_or_path, max_trials: int = DEFAULT_MAX_TRIALS) -> SweepSpec:
     """Reads and checks a spec file (see the module docstring); the trials are checked by
     :meth:`SweepSpec.trials`.
+
+    Args:
+        name_or_path: a spec file or a shipped spec's name.
+        max_trials: the most trials the spec may make (counted before any is made).
 
     Raises:
         FileNotFoundError: the spec or its scenario does not exist.
@@ -423,6 +485,8 @@ def load_spec(name_or_path) -> SweepSpec:
         data = load_yaml_unique_keys(read_yaml_text(path, "sweep spec"), source)
     except ScenarioError as e:
         raise SweepError(str(e)) from None
+    if data is None:
+        raise SweepError(f"{source}: the file is empty; a sweep spec needs at least 'scenario:' (docs/sweeps.md)")
     _mapping(data, SPEC_KEYS, source, "a YAML mapping (a sweep spec)")
     ref = data.get("scenario")
     if not isinstance(ref, str) or not ref:
@@ -447,36 +511,56 @@ def load_spec(name_or_path) -> SweepSpec:
     axes_data = data.get("axes", {}) or {}
     if not isinstance(axes_data, dict):
         raise SweepError(f"{source}: 'axes' must map field paths to their values")
-    axes = [Axis(p, _axis_values(p, form, f"{source}: axes.{text}"))
-            for text, form in axes_data.items() for p in [parse_path(text, f"{source}: axes")]]
+    axis_paths = [(text, parse_path(text, f"{source}: axes")) for text in axes_data]
+    forms = {text: _axis_form(form, f"{source}: axes.{text}") for text, form in axes_data.items()}
+    sizes = {text: _axis_size(form) for text, form in forms.items()}
     combine = data.get("combine", "product")
     if combine not in ("product", "zip"):
-        raise SweepError(f"{source}: combine must be 'product' or 'zip', got {combine!r}")
-    if combine == "zip" and len({len(a.values) for a in axes}) > 1:
-        lengths = ", ".join(f"{a.path}: {len(a.values)}" for a in axes)
+        raise SweepError(f"{source}: combine must be 'product' or 'zip', got {_short(combine)}")
+    if combine == "zip" and len(set(sizes.values())) > 1:
+        lengths = ", ".join(f"{t}: {n}" for t, n in sizes.items())
         raise SweepError(f"{source}: combine: zip needs axes of one length, got {lengths}")
     if "seeds" in data and "repeats" in data:
         raise SweepError(f"{source}: give 'seeds' or 'repeats', not both")
+    if "seeds" in data and (not isinstance(data["seeds"], list) or not data["seeds"]):
+        raise SweepError(f"{source}: seeds must be a non-empty list of integers")
+    repeats = None
+    if "repeats" in data:
+        repeats = _number(data["repeats"], f"{source}: repeats", integer=True)
+        if repeats < 1:
+            raise SweepError(f"{source}: repeats must be >= 1, got {repeats}")
+    n_seeds = len(data["seeds"]) if "seeds" in data else repeats or 1
+    check_count(source, sizes, combine, n_seeds, max_trials)
+    axes = [Axis(p, _axis_values(p, forms[text], f"{source}: axes.{p}")) for text, p in axis_paths]
     seeds = None
     if "seeds" in data:
-        if not isinstance(data["seeds"], list) or not data["seeds"]:
-            raise SweepError(f"{source}: seeds must be a non-empty list of integers")
-        seeds = [_number(s, f"{source}: seeds entry", integer=True) for s in data["seeds"]]
-    elif "repeats" in data:
-        n = _number(data["repeats"], f"{source}: repeats", integer=True)
-        if n < 1:
-            raise SweepError(f"{source}: repeats must be >= 1, got {n}")
-        seeds = list(range(n))
+        seeds = [_seed(s, f"{source}: seeds entry") for s in data["seeds"]]
+    elif repeats is not None:
+        seeds = list(range(repeats))
     seed_path = parse_path(data.get("seed_path", DEFAULT_SEED_PATH), f"{source}: seed_path")
     if seed_path.leaf is not int:
         raise SweepError(f"{source}: seed_path {seed_path} must name an integer field")
     timeout = _number(data.get("timeout_s", DEFAULT_TIMEOUT_S), f"{source}: timeout_s")
-    if not timeout > 0:
-        raise SweepError(f"{source}: timeout_s must be > 0, got {timeout}")
+    if not 0 < timeout <= MAX_TIMEOUT_S:
+        raise SweepError(f"{source}: timeout_s must be in (0, {MAX_TIMEOUT_S:g}] s, got {timeout:g}")
     outputs = data.get("outputs", []) or []
     if not isinstance(outputs, list) or any(o not in TRIAL_OUTPUTS for o in outputs):
         raise SweepError(f"{source}: outputs must be a list of {', '.join(TRIAL_OUTPUTS)}, got {outputs!r}")
     plot = _mapping(data.get("plot", {}) or {}, ("metric", "x", "y"), f"{source}: plot", "a mapping")
+    columns = [text for text, _ in axis_paths] + ["seed"]
+    for key in ("metric", "x", "y"):
+        if key in plot and not (isinstance(plot[key], str) and plot[key]):
+            raise SweepError(f"{source}: plot.{key} must name a {'metric' if key == 'metric' else 'axis'}, got "
+                             f"{_short(plot[key])}")
+        if key != "metric" and key in plot and plot[key] not in columns:
+            raise SweepError(f"{source}: plot.{key} {plot[key]!r} is not an axis of the spec; give one of "
+                             f"{', '.join(columns)}")
     tune = _load_tune(data["tune"], f"{source}: tune") if "tune" in data else None
+    named = [("set", p) for p, _ in fixed] + [("axes", p) for _, p in axis_paths]
+    named += [("seed_path", seed_path)] if seeds is not None else []
+    named_tune = [("tune.parameters", p.path) for p in tune.parameters] if tune is not None else []
+    check_distinct(source, named, base)
+    if tune is not None:  # tune runs no axes: its parameters may repeat an axis, not what every trial sets
+        check_distinct(source, [n for n in named if n[0] != "axes"] + named_tune, base)
     return SweepSpec(source, ref, base, None if duration is None else float(duration), fixed, axes, combine, seeds,
                      seed_path, float(timeout), list(outputs), dict(plot), tune, str(data.get("description", "")))

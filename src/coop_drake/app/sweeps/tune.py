@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import json
 import math
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -31,12 +32,12 @@ try:  # the extra coop_drake[sweep]; without it this module still imports (its A
 except ImportError:  # pragma: no cover - exercised where the extra is not installed
     distributed = optuna = None  # type: ignore[assignment, unused-ignore]  # the optional extra's modules: None when absent (the ignore is unused where the extra is absent: its names are Any then)
 
-from coop_drake.app.output.files import atomic_write_text
-from coop_drake.app.sweeps.engine import ProgressBar, TrialEngine
+from coop_drake.app.output.files import atomic_write, atomic_write_text
+from coop_drake.app.sweeps.engine import Interrupts, ProgressBar, TrialEngine
 from coop_drake.app.sweeps.spec import SweepSpec, TuneSettings
 from coop_drake.errors import SweepError
 
-__all__ = ["run_tune", "constraint_values", "STUDY_FILE", "BEST_SCENARIO_FILE", "suggest"]
+__all__ = ["run_tune", "open_study", "constraint_values", "STUDY_FILE", "BEST_SCENARIO_FILE", "suggest"]
 
 STUDY_FILE = "study.journal"
 BEST_SCENARIO_FILE = "best_scenario.yaml"
@@ -49,10 +50,11 @@ def constraint_values(settings: TuneSettings, row: dict) -> list[float]:
     if settings.completed:
         values.append(0.0 if row["status"] == "completed" else 1.0)
     if settings.no_torque_saturation:
-        values.append(float(row.get("torque_saturation_fraction", 1.0)))
+        saturation = _number(row.get("torque_saturation_fraction", 1.0))
+        values.append(saturation if math.isfinite(saturation) else 1.0)
     for metric, bound in settings.below.items():
-        value = row.get(metric, math.nan)
-        values.append(float(value) - bound if value is not None and math.isfinite(float(value)) else 1.0)
+        value = _number(row.get(metric))
+        values.append(value - bound if math.isfinite(value) else 1.0)
     return values
 
 
@@ -78,7 +80,64 @@ def _feasible(trial) -> bool:
     return trial.state == optuna.trial.TrialState.COMPLETE and all(c <= 0 for c in _constraints(trial))
 
 
-def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = True) -> dict:
+def _number(value) -> float:
+    """A results-row value as a float (NaN when it is none or not a number)."""
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return math.nan
+
+
+def _cut_last_line(journal: Path) -> str | None:
+    """Drops a last line that was cut short (a tune killed while Optuna appended it); says so."""
+    data = journal.read_bytes() if journal.is_file() else b""
+    if not data or data.endswith(b"\n"):
+        return None
+    with atomic_write(journal, "wb") as f:
+        f.write(data[:data.rfind(b"\n") + 1])
+    return f"{journal}: its last line was cut short (a tune killed while it was written): dropped"
+
+
+def open_study(spec: SweepSpec, output):
+    """``(study, notice)``: the study of ``spec`` in ``output/study.journal``, created or
+    loaded (a trial left running by a killed tune is marked failed; a last line cut short
+    is dropped, which ``notice`` says, else None).
+
+    Raises:
+        SweepError: the journal cannot be read (how to start again is said).
+    """
+    assert spec.tune is not None  # the caller checked it
+    journal = Path(output) / STUDY_FILE
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        notice = _cut_last_line(journal)
+        return _open_study(spec, spec.tune, journal), notice
+    except Exception as e:  # Optuna's journal reader raises whatever its damaged input makes of it
+        reason = str(e).splitlines()[0] if str(e) else ""
+        raise SweepError(f"{journal}: not a readable Optuna journal ({type(e).__name__}: {reason}); move it away "
+                         "to start a new study (scenarios already in results.parquet are not run again)") from None
+
+
+def _open_study(spec: SweepSpec, settings: TuneSettings, journal: Path):
+    storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(journal)))
+    # A resumed study's sampler starts from another seed (the spec's + the trials so far):
+    # with the same one it would draw its first random points again.
+    previous = [s for s in optuna.get_all_study_summaries(storage) if s.study_name == spec.name]
+    start = previous[0].n_trials if previous else 0
+    with warnings.catch_warnings():
+        # Optuna 5 deprecates constraints_func for Trial.set_constraint, which Optuna 4 (allowed
+        # by the extra) does not have: the warning is about this call, not the user's input.
+        warnings.filterwarnings("ignore", message=r".*constraints_func", category=FutureWarning)
+        warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+        sampler = optuna.samplers.TPESampler(seed=(settings.seed + start) % 2**32, constraints_func=_constraints)
+    study = optuna.create_study(study_name=spec.name, storage=storage, sampler=sampler,
+                                direction=settings.direction, load_if_exists=True)
+    for stale in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
+        study.tell(stale.number, state=optuna.trial.TrialState.FAIL)  # left by a killed tune
+    return study
+
+
+def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = True, table=None, study=None) -> dict:
     """Runs (or resumes) the study of ``spec`` until it has ``n_trials`` finished trials.
 
     Returns:
@@ -93,18 +152,8 @@ def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = Tr
     if settings is None:
         raise SweepError(f"{spec.source}: no 'tune:' section (metric, parameters, constraints)")
     output = Path(output)
-    optuna.logging.set_verbosity(optuna.logging.WARNING)
-    storage = optuna.storages.JournalStorage(optuna.storages.journal.JournalFileBackend(str(output / STUDY_FILE)))
-    # A resumed study's sampler starts from another seed (the spec's + the trials so far):
-    # with the same one it would draw its first random points again.
-    previous = [s for s in optuna.get_all_study_summaries(storage) if s.study_name == spec.name]
-    start = previous[0].n_trials if previous else 0
-    sampler = optuna.samplers.TPESampler(seed=settings.seed + start, constraints_func=_constraints)
-    study = optuna.create_study(study_name=spec.name, storage=storage, sampler=sampler,
-                                direction=settings.direction, load_if_exists=True)
-    for stale in study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)):
-        study.tell(stale.number, state=optuna.trial.TrialState.FAIL)  # left by a killed tune
-    engine = TrialEngine(client, output, spec.timeout_s, spec.outputs)
+    study = open_study(spec, output)[0] if study is None else study
+    engine = TrialEngine(client, output, spec.timeout_s, spec.outputs, table=table)
     slots = max(1, sum(client.nthreads().values()))
     finished = len(study.get_trials(deepcopy=False))
     in_flight: dict = {}
@@ -132,27 +181,34 @@ def run_tune(spec: SweepSpec, output, client, n_trials: int, progress: bool = Tr
 
     def tell(trial, made, row) -> None:
         nonlocal finished
-        value = row.get(settings.metric)
+        value = _number(row.get(settings.metric))
         trial.set_user_attr(_CONSTRAINTS_ATTR, constraint_values(settings, row))
         trial.set_user_attr("status", row["status"])
-        if value is None or not math.isfinite(float(value)):
+        if not math.isfinite(value):
             study.tell(trial, state=optuna.trial.TrialState.FAIL)
         else:
             study.tell(trial, float(value))
         finished += 1
         bar.update(f"trial {trial.number}: {row['status']}")
 
+    interrupts = Interrupts()
     try:
+        interrupts.__enter__()
         while finished + len(in_flight) < n_trials and len(in_flight) < slots:
             ask()
         while in_flight:
-            future = next(queue)
+            future = interrupts.next_finished(queue)
             trial, made = in_flight.pop(future)
             row = engine.record(made, engine.answer(future), {"optuna_trial": trial.number})
             tell(trial, made, row)
             while finished + len(in_flight) < n_trials and len(in_flight) < slots:
                 ask()
+    except BaseException:  # interrupted (KeyboardInterrupt from a signal): every recorded trial in the table
+        engine.table.merge()
+        engine.table.write()
+        raise
     finally:
+        interrupts.__exit__(None, None, None)
         bar.close()
     return _best(spec, study, output)
 
