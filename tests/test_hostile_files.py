@@ -33,7 +33,7 @@ CASES = [
     Case("scenario-nested-20000", ("check", "{dir}/deep.yaml"), exit_codes.BAD_INPUT,
          r"deep\.yaml: line 1: nested more than 64 levels", files={"deep.yaml": "a: " + "[" * 20000 + "]" * 20000}),
     Case("scenario-too-large", ("check", "{dir}/big.yaml"), exit_codes.BAD_INPUT,
-         r"big\.yaml: \d+ bytes, more than the 4194304", files={"big.yaml": "# " + "x" * (4 * 1024 * 1024) + "\n"}),
+         r"big\.yaml: \d+ bytes, more than the 1048576", files={"big.yaml": "# " + "x" * (1024 * 1024) + "\n"}),
     Case("scenario-invalid-yaml", ("check", "{dir}/bad.yaml"), exit_codes.BAD_INPUT,
          r"bad\.yaml: not valid YAML", files={"bad.yaml": "a: [1, 2\n"}),
     Case("scenario-empty", ("check", "{dir}/empty.yaml"), exit_codes.BAD_INPUT,
