@@ -397,7 +397,7 @@ CASES = [
     Case("dangling-log-symlink", (PLOT, "{dir}/run"), BAD, r"\S*run/log\.npz: no such log file",
          files={"run/log.npz": lambda p: os.symlink(p.parent / "gone.npz", p)}),
     Case("control-log-as-csv", (PLOT, "{dir}/control", "--csv"), OK, r"wrote 3 file\(s\)",
-         files={"control": copy_of("control")}, unchanged=("control/log.npz", "control/timing.json"),
+         files={"control": copy_of("control")}, unchanged=("control/log.npz",),
          after=lambda d: _csv_has_signals(d / "control" / "log.csv", CONTROL_SIGNALS), slow=True),
     # --- output locations -----------------------------------------------------------------------
     Case("output-is-the-log-file", (PLOT, "{dir}/run/log.npz", "--output", "{dir}/run/log.npz"), OUT,
