@@ -195,3 +195,61 @@ def check_ids(cases: list[Case]) -> None:
     ids = [c.id for c in cases]
     duplicates = sorted({i for i in ids if ids.count(i) > 1})
     assert not duplicates, f"case ids used twice: {duplicates}"
+
+
+class CommandProcess:
+    """A ``coop-drake`` child in its own session (so a signal reaches it and its children as
+    a Ctrl-C would), its output lines collected by threads as they come."""
+
+    def __init__(self, *args: str):
+        import threading
+
+        self.proc = subprocess.Popen([*CLI, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                                     start_new_session=True)
+        self.out: list[str] = []
+        self.err: list[str] = []
+        self._threads = [threading.Thread(target=self._read, args=(s, lines), daemon=True)
+                         for s, lines in ((self.proc.stdout, self.out), (self.proc.stderr, self.err))]
+        for t in self._threads:
+            t.start()
+
+    @staticmethod
+    def _read(stream, lines: list[str]) -> None:
+        for line in stream:
+            lines.append(line.rstrip("\n"))
+
+    def wait_for(self, text: str, timeout: float = 240.0) -> str:
+        """The first stdout line containing ``text``, waited for; fails if the child ends first."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for line in list(self.out):
+                if text in line:
+                    return line
+            assert self.proc.poll() is None, f"exited {self.proc.returncode} before {text!r}: {self.err[-5:]}"
+            time.sleep(0.02)
+        raise AssertionError(f"{text!r} not seen; stdout: {self.out[-20:]}, stderr: {self.err[-20:]}")
+
+    def signal(self, signum: int) -> None:
+        """Sends ``signum`` to the child's process group."""
+        os.killpg(self.proc.pid, signum)
+
+    def interrupt(self) -> None:
+        """Ctrl-C: SIGINT to the child's process group."""
+        self.signal(2)
+
+    def finish(self, timeout: float = 120.0) -> int:
+        """The child's exit status, once it has ended (killed, and the wait failed, after ``timeout``)."""
+        try:
+            code = self.proc.wait(timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.proc.pid, 9)
+            raise
+        for t in self._threads:
+            t.join(5)
+        return code
+
+    def kill(self) -> None:
+        """SIGKILL to the child's group, if it still runs."""
+        if self.proc.poll() is None:
+            os.killpg(self.proc.pid, 9)
+            self.proc.wait(30)

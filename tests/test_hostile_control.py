@@ -14,7 +14,6 @@ import math
 import os
 import re
 import signal
-import subprocess
 import threading
 import time
 from pathlib import Path
@@ -22,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status
-from hostile import CLI, Case, check_ids, replay
+from hostile import Case, CommandProcess, check_ids, replay
 from pydrake.lcm import DrakeLcm
 
 from coop_drake.app import exit_codes
@@ -489,48 +488,6 @@ def test_hardware_sim_brakes_on_a_stale_command_stream_and_resumes(tmp_path):
 
 # --- a real control against a real hardware-sim: killed, and a second controller ------------
 
-class _Process:
-    """A coop-drake subprocess in its own process group; its output lines collected as they come."""
-
-    def __init__(self, *args: str):
-        self.proc = subprocess.Popen([*CLI, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     start_new_session=True)
-        self.out: list[str] = []
-        self.err: list[str] = []
-        self._threads = [threading.Thread(target=self._read, args=(s, lines), daemon=True)
-                         for s, lines in ((self.proc.stdout, self.out), (self.proc.stderr, self.err))]
-        for t in self._threads:
-            t.start()
-
-    @staticmethod
-    def _read(stream, lines) -> None:
-        for line in stream:
-            lines.append(line.rstrip("\n"))
-
-    def wait_for(self, text: str, timeout: float = 240.0) -> None:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            if any(text in line for line in list(self.out)):
-                return
-            assert self.proc.poll() is None, f"exited {self.proc.returncode} before {text!r}: {self.err[-5:]}"
-            time.sleep(0.02)
-        raise AssertionError(f"{text!r} not seen; stdout: {self.out[-10:]}, stderr: {self.err[-10:]}")
-
-    def signal(self, signum: int) -> None:
-        os.killpg(self.proc.pid, signum)
-
-    def finish(self, timeout: float = 120.0) -> int:
-        code = self.proc.wait(timeout)
-        for t in self._threads:
-            t.join(5)
-        return code
-
-    def kill(self) -> None:
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait(30)
-
-
 class _CommandListener:
     """Records the timestamps of the commands on a channel (a real LCM subscriber in a thread)."""
 
@@ -563,12 +520,12 @@ def test_killed_control_keeps_its_log_and_a_second_controller_is_refused(tmp_pat
     common = ("two_iiwa_box", "--lcm-url", url, "--channel-prefix", prefix)
     out = tmp_path / "control"
     listener = _CommandListener(url, f"{prefix}IIWA_COMMAND_left")
-    hw = _Process("hardware-sim", *common, "--command-timeout", "2")
-    first = _Process("control", *common, "--output", str(out), "--status-timeout", "2")
+    hw = CommandProcess("hardware-sim", *common, "--command-timeout", "2")
+    first = CommandProcess("control", *common, "--output", str(out), "--status-timeout", "2")
     second = None
     try:
         first.wait_for("t = 1.000 s")
-        second = _Process("control", *common, "--output", str(tmp_path / "second"))
+        second = CommandProcess("control", *common, "--output", str(tmp_path / "second"))
         assert second.finish() == exit_codes.STOPPED, (second.out[-5:], second.err[-5:])
         assert second.err[-1].startswith(f"coop-drake control: stopped commanding: refusing to start: another "
                                          f"controller is commanding on {prefix}IIWA_COMMAND_"), second.err[-3:]
@@ -606,12 +563,12 @@ def test_control_ends_with_log_npz_on_completion_and_on_sigterm(tmp_path):
 
     url, prefix = _url(), f"E{os.getpid()}_"
     common = ("two_iiwa_box", "--lcm-url", url, "--channel-prefix", prefix, "--status-timeout", "2")
-    hw = _Process("hardware-sim", *common[:5], "--command-timeout", "2")
+    hw = CommandProcess("hardware-sim", *common[:5], "--command-timeout", "2")
     try:
-        done = _Process("control", *common, "--duration", "0.5", "--output", str(tmp_path / "done"))
+        done = CommandProcess("control", *common, "--duration", "0.5", "--output", str(tmp_path / "done"))
         assert done.finish() == exit_codes.COMPLETED, done.err[-5:]
         hw.wait_for("brakes on (status goes on")
-        term = _Process("control", *common, "--output", str(tmp_path / "term"))
+        term = CommandProcess("control", *common, "--output", str(tmp_path / "term"))
         term.wait_for("t = 1.000 s")
         term.signal(signal.SIGTERM)
         assert term.finish() == exit_codes.interrupted(signal.SIGTERM), term.err[-5:]

@@ -187,9 +187,9 @@ def _npz_with_lying_member(path: Path) -> None:
 def _zip_bomb(path: Path) -> None:
     """An .npz whose central directory says its members unpack to more than the memory available
     (each member's uncompressed size patched to 4 GB; a real bomb would say the same)."""
-    from coop_drake.app.output.log import _available_memory
+    from coop_drake.app.output.files import available_memory_bytes
 
-    members = int((_available_memory() or 2**34) // 0xFFFFFFF0) + 2
+    members = int((available_memory_bytes() or 2**34) // 0xFFFFFFF0) + 2
     with zipfile.ZipFile(path, "w") as zf:
         zf.writestr("meta/scenario.npy", b"x")
         for i in range(members):

@@ -482,6 +482,27 @@ def _row_keys(out: Path) -> list[str]:
     return sorted(json.loads(p.read_text())["key"] for p in (out / "trials").glob("*/row.json"))
 
 
+def _signalled_once_a_trial_is_recorded(argv, out: Path, signum: int, group: bool):
+    """Starts ``coop-drake ARGV`` in its own process group and, once a trial folder holds its
+    row, sends it ``signum`` (to the group, or to the command alone); returns
+    ``(proc, stdout, stderr)`` once it and its children have ended (they hold stderr open)."""
+    proc = subprocess.Popen(CLI + argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    deadline = time.monotonic() + 300
+    try:
+        while not ((out / "trials").is_dir() and _row_keys(out)):
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "no trial recorded in 300 s"
+            time.sleep(0.05)
+        os.killpg(proc.pid, signum) if group else os.kill(proc.pid, signum)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    return proc, stdout, stderr
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("signum, group", [(signal.SIGINT, True), (signal.SIGTERM, False), (signal.SIGKILL, False),
                                            (signal.SIGKILL, True)],
@@ -495,20 +516,7 @@ def test_a_signalled_sweep_keeps_every_finished_trial(tmp_path, signum, group):
     (tmp_path / "spec.yaml").write_text(SIX)
     out = tmp_path / "out"
     argv = [_arg.replace("{dir}", str(tmp_path)) for _arg in SWEEP + ("--workers", "1")]
-    proc = subprocess.Popen(CLI + argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    deadline = time.monotonic() + 300
-    try:
-        while not ((out / "trials").is_dir() and _row_keys(out)):
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "no trial recorded in 300 s"
-            time.sleep(0.05)
-        os.killpg(proc.pid, signum) if group else os.kill(proc.pid, signum)
-        stdout, stderr = proc.communicate(timeout=120)  # the children too: they hold stderr until they end
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
+    proc, stdout, stderr = _signalled_once_a_trial_is_recorded(argv, out, signum, group)
     bad = FORBIDDEN.search(stderr) or FORBIDDEN.search(stdout)
     assert bad is None, stderr
     if signum == signal.SIGKILL:
@@ -536,20 +544,7 @@ def test_an_interrupted_tune_keeps_every_finished_trial(tmp_path):
     (tmp_path / "spec.yaml").write_text(tune().replace("0.05", "0.3"))
     out = tmp_path / "out"
     argv = [a.replace("{dir}", str(tmp_path)) for a in TUNE_ARGS[:-2] + ("--trials", "5", "--workers", "1")]
-    proc = subprocess.Popen(CLI + argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    deadline = time.monotonic() + 300
-    try:
-        while not ((out / "trials").is_dir() and _row_keys(out)):
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "no trial recorded in 300 s"
-            time.sleep(0.05)
-        os.killpg(proc.pid, signal.SIGINT)
-        stdout, stderr = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
+    proc, stdout, stderr = _signalled_once_a_trial_is_recorded(argv, out, signal.SIGINT, True)
     assert FORBIDDEN.search(stderr) is None and FORBIDDEN.search(stdout) is None, stderr
     assert proc.returncode == 130 and last_line(stderr) == "coop-drake tune: interrupted (SIGINT)", stderr
     recorded = _row_keys(out)

@@ -12,7 +12,6 @@ import itertools
 import math
 import os
 import signal
-import subprocess
 import sys
 import threading
 import time
@@ -20,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 from drake import lcmt_force_torque, lcmt_iiwa_command, lcmt_iiwa_status
+from hostile import CommandProcess
 from pydrake.lcm import DrakeLcm
 
 from coop_drake.app import exit_codes
@@ -28,7 +28,6 @@ from coop_drake.config.scenario import load_scenario
 from coop_drake.plant.cooperative_plant import arm_controller_plant
 from coop_drake.plant.initial_configuration import solve_initial_configuration
 
-CLI = [sys.executable, "-m", "coop_drake.app.cli"]
 _PORTS = itertools.count(7800 + (os.getpid() % 500) * 2)
 #: The loopback run may differ from the single-process simulation only where a cycle is
 #: late (a command applied a step later) or by the tool-inertia term the F/T message
@@ -38,54 +37,6 @@ POSITION_TOLERANCE_M, POSITION_TOLERANCE_REL, ANGLE_TOLERANCE_DEG = 5e-5, 0.02, 
 
 def _url() -> str:
     return f"udpm://239.255.76.67:{next(_PORTS)}?ttl=0"
-
-
-class _Process:
-    """A coop-drake subprocess in its own session; its output lines are collected as they come."""
-
-    def __init__(self, *args):
-        self.proc = subprocess.Popen([*CLI, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                     start_new_session=True)
-        self.out: list[str] = []
-        self.err: list[str] = []
-        self._threads = [threading.Thread(target=self._read, args=(s, lines), daemon=True)
-                         for s, lines in ((self.proc.stdout, self.out), (self.proc.stderr, self.err))]
-        for t in self._threads:
-            t.start()
-
-    @staticmethod
-    def _read(stream, lines):
-        for line in stream:
-            lines.append(line.rstrip("\n"))
-
-    def wait_for(self, text: str, timeout: float = 240.0) -> str:
-        end = time.monotonic() + timeout
-        while time.monotonic() < end:
-            for line in list(self.out):
-                if text in line:
-                    return line
-            if self.proc.poll() is not None:
-                break
-            time.sleep(0.05)
-        raise AssertionError(f"{text!r} not seen; stdout: {self.out[-20:]}, stderr: {self.err[-20:]}")
-
-    def interrupt(self) -> None:
-        os.killpg(self.proc.pid, signal.SIGINT)
-
-    def finish(self, timeout: float = 120.0) -> int:
-        try:
-            code = self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            raise
-        for t in self._threads:
-            t.join(5)
-        return code
-
-    def kill(self) -> None:
-        if self.proc.poll() is None:
-            os.killpg(self.proc.pid, signal.SIGKILL)
-            self.proc.wait(30)
 
 
 def _error_at(path: Path, t: float) -> np.ndarray:
@@ -100,9 +51,10 @@ def _loopback_run(scenario_name: str, t_check: float, tmp_path: Path, *control_o
     both exit codes."""
     url, prefix = _url(), f"T{os.getpid()}_{scenario_name}_"
     # generous timeouts: the shared test machine may stall a process for a few 0.1 s
-    hw = _Process("hardware-sim", scenario_name, "--lcm-url", url, "--channel-prefix", prefix, "--command-timeout", "2")
+    hw = CommandProcess("hardware-sim", scenario_name, "--lcm-url", url, "--channel-prefix", prefix,
+                        "--command-timeout", "2")
     out = tmp_path / "control"
-    ctl = _Process("control", scenario_name, "--lcm-url", url, "--channel-prefix", prefix, "--output", str(out),
+    ctl = CommandProcess("control", scenario_name, "--lcm-url", url, "--channel-prefix", prefix, "--output", str(out),
                    "--status-timeout", "2", *control_options)
     try:
         ctl.wait_for(f"t = {t_check:.3f} s")
@@ -225,7 +177,7 @@ def _control_against_fake(tmp_path, fault, *, fault_after_commands: int = 200, s
     url, prefix = _url(), f"S{os.getpid()}_{tmp_path.name[-12:]}_"
     with _FakeHardware(url, prefix) as hw:
         hw.send_force_torque = send_force_torque
-        ctl = _Process("control", "two_iiwa_box", "--lcm-url", url, "--channel-prefix", prefix, *control_options)
+        ctl = CommandProcess("control", "two_iiwa_box", "--lcm-url", url, "--channel-prefix", prefix, *control_options)
         try:
             end = time.monotonic() + timeout
             while fault is not None and len(hw.commands) < fault_after_commands and time.monotonic() < end:

@@ -143,24 +143,6 @@ def estimated_log_bytes(sim, duration: float) -> int:
     return 8 * (logged_columns(sim) + 1) * samples
 
 
-def available_memory_bytes() -> int | None:
-    """The memory the system can give a process without swapping (Linux's ``MemAvailable``),
-    else the free physical pages; None where neither is known."""
-    import os
-
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
-    except (OSError, ValueError, AttributeError):
-        return None
-
-
 #: How many times its samples' bytes a log held in memory may need at its peak: Drake's
 #: ``VectorLog`` doubles its buffer when full (``Reserve(2 × capacity)``, a
 #: ``conservativeResize`` that holds the old buffer and the new one at once).
@@ -176,6 +158,8 @@ def check_log_fits_in_memory(sim, duration: float, what: str = "duration") -> No
             the memory available, and what to do (a shorter run, a longer log period, or a
             streamed log: ``run_simulation(..., stream=FOLDER)``, as ``coop-drake simulate`` does).
     """
+    from coop_drake.app.output.files import available_memory_bytes
+
     available = available_memory_bytes()
     needed = IN_MEMORY_LOG_PEAK_FACTOR * estimated_log_bytes(sim, duration)
     if available is not None and needed > available:

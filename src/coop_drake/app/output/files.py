@@ -183,6 +183,24 @@ def check_output_file(path, what: str = "output file") -> Path:
     return p
 
 
+def available_memory_bytes() -> int | None:
+    """The memory the system can give a process without swapping (Linux's ``MemAvailable``),
+    else the free physical pages; None where neither is known. (What a log held in memory,
+    or a log.npz unpacked, may take: :func:`~coop_drake.app.logged_signals.check_log_fits_in_memory`,
+    :func:`~coop_drake.app.output.log.load_log`.)"""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
 def check_free_space(folder, needed_bytes: int) -> None:
     """Refuses a run when the file system of ``folder`` has less than
     ``needed_bytes`` + :data:`FREE_SPACE_MARGIN` free.

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from coop_drake.app.output.files import atomic_write
+from coop_drake.app.output.files import atomic_write, available_memory_bytes
 from coop_drake.app.output.log_checks import (
     NPZ_FORMAT,
     LogError,
@@ -408,28 +408,12 @@ def _check_unpacked_size(path: Path) -> None:
             unpacked = sum(info.file_size for info in zf.infolist())
     except (OSError, ValueError, zipfile.BadZipFile):
         return  # no size to compare (np.load then reports what is wrong with the archive)
-    available = _available_memory()
+    available = available_memory_bytes()
     if available is None:
         return
     if unpacked > available:
         raise LogError(f"{path}: its arrays unpack to {unpacked / 1e9:.1f} GB, more than the {available / 1e9:.1f} "
                        "GB of memory available: not read (a log that large is read from its log.stream/)")
-
-
-def _available_memory() -> int | None:
-    """Bytes of memory a process can still get (MemAvailable: free memory plus what the page
-    cache would give back), else the machine's physical memory; None if unknown."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        pass
-    try:
-        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-    except (OSError, ValueError):
-        return None
 
 
 def log_from_stream(folder) -> SimulationLog:
