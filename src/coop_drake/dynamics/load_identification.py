@@ -1,0 +1,385 @@
+"""Batch identification of the load's inertial parameters P_o from its measured wrench
+and motion (issue 26): a filtered momentum regression, weighted least squares, its
+excitation analysis and a physically consistent projection. Plain numpy.
+
+The measurement. The arms' wrist sensors give F_e (eq. 4); the net wrench on the load at
+its centre of mass is F_o = G F_e (eqs. 9, 13). The load's Newton-Euler equations (5),
+(6), written with its momentum ``h = [m v; I_W ω]`` (world frame, ``I_W = R I_B Rᵀ``)::
+
+    F_o = dh/dt + G_l,        G_l = [-m g; 0]   (g: the gravity vector)          (M1)
+
+(``d(I_W ω)/dt = I_W ω̇ + ω × I_W ω``: eq. (7) with eq. (8)'s N). The momentum is linear
+in P_o (eq. 18's parameters ``[m, Ixx, Iyy, Izz, Ixy, Ixz, Iyz]``)::
+
+    h = Φ(R, ω, v) P_o,   Φ = [[v, 0], [0, R L(Rᵀω)]]                             (M2)
+
+with ``L(x) θ_I = I_B x``. Differentiating (M2) needs the measured velocities' derivative;
+instead both sides of (M1) pass through the same stable filter H(s) = λ/(s + λ) (zero
+initial state). With ``Φ_f = H Φ`` started at ``Φ(t_0)``, ``H[dΦ/dt] = λ (Φ − Φ_f)``
+(d/dt Φ_f = λ (Φ − Φ_f), so λ(Φ − Φ_f) obeys the filter's equation driven by dΦ/dt, from 0)::
+
+    H F_o = W P_o,    W = λ (Φ − Φ_f) + [[−H g, 0], [0, 0]]                        (M3)
+
+No velocity is differentiated: W holds the measured velocities and their filtered copy.
+W equals H applied to eq. (18)'s regressor Y_o(R, ω, ẋ, ẍ) (whose N is eq. 8's), which
+the tests check on an analytic motion.
+
+Sampled records. The filter runs on the samples with the exact discretisation for a
+signal linear between samples (first-order hold), the same for every column and for F_o.
+
+The estimate. Weighted least squares over every sample of (M3), rows weighted by
+1/σ_a² per axis a (force x, y, z, torque x, y, z), σ_a the axis's residual spread of a
+first unweighted fit (then refitted once more). Its standard errors come from a
+heteroscedasticity-and-autocorrelation-consistent covariance (Newey-West, Bartlett
+weights): the filter makes consecutive residuals correlated for ~1/λ, so the white-noise
+formula would be optimistic. The excitation: the SVD of the weighted regressor with
+columns scaled to unit norm; its condition number; the combinations whose singular
+value is below :data:`WEAK_EXCITATION` σ_max are named "not excited".
+
+Physical consistency: m > 0 and the density's second moment ``Σ = ½ tr(I_B) 1 − I_B ⪰ 0``
+(the load block of the pseudo-inertia J of :mod:`coop_drake.law.adaptation_modifications`
+with h = 0; equivalent to I_B ⪰ 0 with the triangle inequalities). An LS estimate outside
+is projected onto it in the metric of the LS information matrix B = WᵀΛW: the LS cost is
+(P − P̂)ᵀ B (P − P̂) + const, so that projection IS the constrained weighted LS estimate,
+and a consistent P̂ is returned unchanged. Why a projection and not a log-Cholesky
+parameterisation of the fit: with the fit linear in P_o the projection is a convex problem
+with one answer (ADMM: a linear solve and an eigenvalue clip per iteration), and the
+estimate on the boundary (a flat body, Σ singular) is reached exactly, where log-Cholesky
+coordinates would run to −∞ (tried first: 2 % off the minimum after 2000 iterations).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_COUNT, LOAD_PARAMETER_NAMES
+from coop_drake.numerics.array_types import ArrayLike, FloatArray
+
+__all__ = [
+    "AXIS_NAMES", "WEAK_EXCITATION", "LoadIdentification", "momentum_regressor", "first_order_filter",
+    "filtered_regression", "identify_load", "is_consistent", "second_moment", "project_consistent",
+    "weak_combinations", "principal_moments",
+]
+
+#: The rows of (M3): force then torque on the load, world frame.
+AXIS_NAMES = ("fx", "fy", "fz", "tx", "ty", "tz")
+#: A combination with singular value < WEAK_EXCITATION · σ_max (columns scaled to unit
+#: norm) is named "not excited" (the excitation experiment's "well excited" floor).
+WEAK_EXCITATION = 1e-2
+#: Below RANK_TOLERANCE · σ_max a direction carries no information: the LS estimate is
+#: the minimum-norm one there and its standard error is infinite.
+RANK_TOLERANCE = 1e-9
+
+
+def _L(x: FloatArray) -> FloatArray:
+    """(N, 3, 6) with ``I_B x = L(x) [Ixx, Iyy, Izz, Ixy, Ixz, Iyz]`` for x (N, 3)."""
+    out = np.zeros(x.shape[:-1] + (3, 6))
+    x0, x1, x2 = x[..., 0], x[..., 1], x[..., 2]
+    out[..., 0, 0], out[..., 0, 3], out[..., 0, 4] = x0, x1, x2
+    out[..., 1, 1], out[..., 1, 3], out[..., 1, 5] = x1, x0, x2
+    out[..., 2, 2], out[..., 2, 4], out[..., 2, 5] = x2, x0, x1
+    return out
+
+
+def momentum_regressor(R: ArrayLike, omega: ArrayLike, v: ArrayLike) -> FloatArray:
+    """Φ (N, 6, 7) with ``Φ P_o = [m v; R I_B Rᵀ ω]``, the load's momentum (M2).
+
+    Args:
+        R: (N, 3, 3) orientations; omega: (N, 3) angular velocities; v: (N, 3) velocities
+            of the centre of mass (world frame).
+    """
+    R = np.asarray(R, float)
+    omega = np.asarray(omega, float)
+    v = np.asarray(v, float)
+    n = v.shape[0]
+    if R.shape != (n, 3, 3) or omega.shape != (n, 3) or v.shape != (n, 3):
+        raise ValueError(f"R, omega, v must be (N, 3, 3), (N, 3), (N, 3), got {R.shape}, {omega.shape}, {v.shape}")
+    Phi = np.zeros((n, 6, LOAD_PARAMETER_COUNT))
+    Phi[:, :3, 0] = v  # m v
+    wB = np.einsum("nji,nj->ni", R, omega)  # Rᵀ ω
+    Phi[:, 3:, 1:] = np.einsum("nij,njk->nik", R, _L(wB))  # R L(Rᵀω) θ_I = I_W ω
+    return Phi
+
+
+def first_order_filter(times: ArrayLike, x: ArrayLike, lam: float, initial: ArrayLike | None = None) -> FloatArray:
+    """H(s) = λ/(s + λ) applied to the samples ``x`` (N, ...) at ``times`` (N,), exact for a
+    signal linear between samples (first-order hold); state ``initial`` at times[0]
+    (default 0). Uneven sample spacing is allowed.
+
+    For a step Δ, with a = e^{-λΔ} and c = (1 − a)/(λΔ):
+    ``y_n = a y_{n-1} + (1 − c) x_n + (c − a) x_{n-1}``.
+    """
+    t = np.asarray(times, float)
+    x = np.asarray(x, float)
+    if t.ndim != 1 or x.shape[0] != t.size:
+        raise ValueError(f"times must be (N,) and x (N, ...), got {t.shape} and {x.shape}")
+    if not (math.isfinite(lam) and lam > 0):
+        raise ValueError(f"the filter's bandwidth lambda must be finite and > 0 (1/s), got {lam}")
+    dt = np.diff(t)
+    if np.any(dt <= 0):
+        raise ValueError("times must increase strictly")
+    a = np.exp(-lam * dt)
+    c = -np.expm1(-lam * dt) / (lam * dt)
+    y = np.empty_like(x)
+    y[0] = 0.0 if initial is None else np.asarray(initial, float)
+    flat_x = x.reshape(t.size, -1)
+    flat_y = y.reshape(t.size, -1)
+    b0, b1 = 1.0 - c, c - a
+    for n in range(1, t.size):  # a recursion: N steps on (…) arrays
+        flat_y[n] = a[n - 1] * flat_y[n - 1] + b0[n - 1] * flat_x[n] + b1[n - 1] * flat_x[n - 1]
+    return y
+
+
+def filtered_regression(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike, wrench: ArrayLike,
+                        gravity: ArrayLike, lam: float, *, bias: bool = False) -> tuple[FloatArray, FloatArray]:
+    """``(W, y)`` of (M3): W (N, 6, 7) (or (N, 6, 13) with ``bias``) and y = H F_o (N, 6).
+
+    Args:
+        times: (N,) sample times; R, omega, v: the load's motion (see :func:`momentum_regressor`).
+        wrench: (N, 6) F_o = G F_e (eq. 13), the net wrench on the load at its COM.
+        gravity: (3,) the gravity vector.
+        lam: the filter's bandwidth λ (1/s).
+        bias: also 6 columns H·1 for a constant offset of F_o (a sensor bias, world frame).
+    """
+    t = np.asarray(times, float)
+    Phi = momentum_regressor(R, omega, v)
+    W = lam * (Phi - first_order_filter(t, Phi, lam, initial=Phi[0]))  # H[dΦ/dt]
+    ones = first_order_filter(t, np.ones(t.size), lam)  # H·1 (zero initial state)
+    g = np.asarray(gravity, float)
+    W[:, :3, 0] -= ones[:, None] * g[None, :]  # H[-g] m (M1)
+    if bias:
+        W = np.concatenate((W, ones[:, None, None] * np.eye(6)[None]), axis=2)
+    y = first_order_filter(t, np.asarray(wrench, float), lam)
+    return W, y
+
+
+def second_moment(P_o: ArrayLike) -> FloatArray:
+    """Σ = ½ tr(I_B) 1 − I_B (3, 3): the second moment of the load's mass about its COM."""
+    p = np.asarray(P_o, float)
+    I_B = np.array([[p[1], p[4], p[5]], [p[4], p[2], p[6]], [p[5], p[6], p[3]]])
+    out: FloatArray = 0.5 * np.trace(I_B) * np.eye(3) - I_B
+    return out
+
+
+def _from_second_moment(m: float, S: FloatArray) -> FloatArray:
+    I_B = np.trace(S) * np.eye(3) - S
+    return np.array([m, I_B[0, 0], I_B[1, 1], I_B[2, 2], I_B[0, 1], I_B[0, 2], I_B[1, 2]])
+
+
+def is_consistent(P_o: ArrayLike) -> bool:
+    """m > 0 and Σ ⪰ 0 (I_B positive semidefinite with the triangle inequalities), Σ's
+    eigenvalues to round-off (−1e-12 of the largest)."""
+    p = np.asarray(P_o, float)
+    eig = np.linalg.eigvalsh(second_moment(p))
+    return bool(p[0] > 0 and eig[0] >= -1e-12 * max(float(np.abs(eig).max()), 1e-300))
+
+
+def principal_moments(P_o: ArrayLike) -> FloatArray:
+    """The eigenvalues of I_B, ascending (3,)."""
+    p = np.asarray(P_o, float)
+    eig: FloatArray = np.linalg.eigvalsh(np.trace(second_moment(p)) * np.eye(3) - second_moment(p))
+    return eig
+
+
+def _moment_map() -> FloatArray:
+    """K (7, 7): P_o -> z = [m, Σ11, Σ22, Σ33, √2 Σ12, √2 Σ13, √2 Σ23] (|z| = √(m² + |Σ|_F²))."""
+    K = np.zeros((LOAD_PARAMETER_COUNT, LOAD_PARAMETER_COUNT))
+    for j in range(LOAD_PARAMETER_COUNT):
+        e = np.zeros(LOAD_PARAMETER_COUNT)
+        e[j] = 1.0
+        S = second_moment(e)
+        K[:, j] = [e[0], S[0, 0], S[1, 1], S[2, 2], math.sqrt(2) * S[0, 1], math.sqrt(2) * S[0, 2],
+                   math.sqrt(2) * S[1, 2]]
+    return K
+
+
+def _cone_projection(z: FloatArray, d_m: float, d_s: float, m_floor: float) -> FloatArray:
+    """The Euclidean projection of the scaled z (m = d_m z_0, Σ = d_s Σ(z)) onto m ≥ m_floor, Σ ⪰ 0."""
+    r2 = math.sqrt(2)
+    S = np.array([[z[1], z[4] / r2, z[5] / r2], [z[4] / r2, z[2], z[6] / r2], [z[5] / r2, z[6] / r2, z[3]]])
+    lam, V = np.linalg.eigh(S)
+    S = (V * np.maximum(lam, 0.0)) @ V.T
+    return np.array([max(z[0], m_floor / d_m), S[0, 0], S[1, 1], S[2, 2], r2 * S[0, 1], r2 * S[0, 2], r2 * S[1, 2]])
+
+
+def project_consistent(P_hat: ArrayLike, information: ArrayLike, *, tolerance: float = 1e-12,
+                       iterations: int = 20000) -> FloatArray:
+    """The consistent P_o nearest ``P_hat`` in the metric ``information`` B (7, 7): P̂ itself
+    when it is consistent, else argmin (P − P̂)ᵀ B (P − P̂) over m ≥ m_floor, Σ ⪰ 0 — a
+    convex problem (Σ is linear in P_o), solved by ADMM (Boyd et al. 2011, §5): a linear
+    solve in B's metric, then the Euclidean projection onto the cone (m clipped, Σ's
+    eigenvalues clipped at 0), with the mass and Σ blocks scaled to unit information.
+
+    m_floor = 1e-9 |m̂| (1e-12 kg at least): a negative LS mass becomes a tiny positive one.
+    A direction B does not weigh (an unexcited one) is held by a ridge of 1e-9 of B's
+    largest diagonal entry.
+    """
+    p_hat = np.asarray(P_hat, float)
+    if is_consistent(p_hat):
+        return p_hat.copy()
+    B = np.asarray(information, float)
+    B = 0.5 * (B + B.T) + 1e-9 * max(float(np.abs(np.diag(B)).max()), 1e-300) * np.eye(LOAD_PARAMETER_COUNT)
+    K = _moment_map()
+    Kinv = np.linalg.inv(K)
+    Bz = Kinv.T @ B @ Kinv  # the metric in z
+    d_m = 1.0 / math.sqrt(Bz[0, 0])
+    d_s = 1.0 / math.sqrt(float(np.mean(np.diag(Bz)[1:])))
+    D = np.diag([d_m] + [d_s] * 6)
+    Bw = D @ Bz @ D  # the metric in w, z = D w: unit diagonal blocks
+    w_hat = np.linalg.solve(D, K @ p_hat)
+    m_floor = 1e-9 * max(abs(float(p_hat[0])), 1e-3)
+    rho = 1.0
+    solve = np.linalg.inv(Bw + rho * np.eye(LOAD_PARAMETER_COUNT))
+    y = _cone_projection(w_hat, d_m, d_s, m_floor)
+    u = np.zeros(LOAD_PARAMETER_COUNT)
+    for _ in range(iterations):
+        x = solve @ (Bw @ w_hat + rho * (y - u))
+        y_old = y
+        y = _cone_projection(x + u, d_m, d_s, m_floor)
+        u = u + x - y
+        scale = max(float(np.linalg.norm(y)), 1e-300)
+        if np.linalg.norm(x - y) < tolerance * scale and rho * np.linalg.norm(y - y_old) < tolerance * scale:
+            break
+    out: FloatArray = Kinv @ (D @ y)
+    return out
+
+
+def weak_combinations(Vt: FloatArray, sv: FloatArray, scale: FloatArray, names: tuple[str, ...],
+                      floor: float = WEAK_EXCITATION) -> list[dict[str, object]]:
+    """The combinations of parameters with σ_k < floor · σ_max, each as
+    ``{"relative_singular_value", "direction" (unit, physical coordinates), "combination"}``
+    (its dominant terms: e.g. ``"0.71 Ixx - 0.70 Iyy"``)."""
+    out = []
+    smax = sv[0] if sv.size and sv[0] > 0 else 1.0
+    for k in range(sv.size):
+        if sv[k] >= floor * smax:
+            continue
+        d = Vt[k] / scale  # the direction in physical coordinates (the SVD's are P_o ⊙ scale)
+        d = d / np.linalg.norm(d)
+        d = d * (1.0 if d[np.argmax(np.abs(d))] > 0 else -1.0)
+        keep = np.abs(d) >= 0.2 * np.abs(d).max()
+        terms = [f"{'-' if d[i] < 0 else '+'} {abs(d[i]):.2f} {names[i]}" for i in np.flatnonzero(keep)]
+        text = " ".join(terms).lstrip("+ ")
+        out.append({"relative_singular_value": float(sv[k] / smax), "direction": d.tolist(), "combination": text})
+    return out
+
+
+@dataclasses.dataclass
+class LoadIdentification:
+    """The result of :func:`identify_load`.
+
+    Attributes:
+        estimate: P_o (7,), physically consistent (``least_squares`` projected if needed).
+        least_squares: the weighted LS estimate (7,) before the projection.
+        projected: True if the LS estimate was not consistent and was projected.
+        standard_errors: (7,) of the LS estimate (HAC; inf along unexcited directions).
+        covariance: (7, 7) (the first 7 parameters; with a bias, its block).
+        bias: (6,) the estimated constant offset of F_o, or None.
+        bias_standard_errors: (6,) or None.
+        noise_std: (6,) σ_a per axis of the filtered residual (N, N·m).
+        residuals: (N, 6) y − W P̂ of the consistent estimate.
+        filtered_wrench: (N, 6) y = H F_o.
+        condition_number: σ_max/σ_min of the weighted regressor, columns scaled to unit norm.
+        singular_values: (p,) those singular values over σ_max.
+        weak: :func:`weak_combinations` of the parameters (not excited).
+        names: the parameter names (P_o's, then the bias's if any).
+    """
+
+    estimate: FloatArray
+    least_squares: FloatArray
+    projected: bool
+    standard_errors: FloatArray
+    covariance: FloatArray
+    bias: FloatArray | None
+    bias_standard_errors: FloatArray | None
+    noise_std: FloatArray
+    residuals: FloatArray
+    filtered_wrench: FloatArray
+    condition_number: float
+    singular_values: FloatArray
+    weak: list[dict[str, object]]
+    names: tuple[str, ...]
+
+
+def _hac_covariance(A: FloatArray, r: FloatArray, w: FloatArray, Binv: FloatArray, lags: int) -> FloatArray:
+    """Newey-West covariance Binv S Binv of the weighted LS: A (N, 6, p), r (N, 6), w (6,)."""
+    scores = np.einsum("nap,na->np", A, r * w[None, :])  # per sample Aᵀ Λ r
+    S = scores.T @ scores
+    for lag in range(1, min(lags, scores.shape[0] - 1) + 1):
+        G = scores[lag:].T @ scores[:-lag]
+        S += (1.0 - lag / (lags + 1.0)) * (G + G.T)
+    out: FloatArray = Binv @ S @ Binv
+    return out
+
+
+def identify_load(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike, wrench: ArrayLike,
+                  gravity: ArrayLike, lam: float = 20.0, *, bias: bool = False,
+                  correlation_times: float = 5.0) -> LoadIdentification:
+    """Weighted batch LS of (M3) over the whole record, its excitation and a consistent estimate.
+
+    Args:
+        times, R, omega, v, wrench, gravity, lam, bias: see :func:`filtered_regression`.
+        correlation_times: the HAC covariance's lag window in filter time constants 1/λ.
+
+    Raises:
+        ValueError: fewer samples than parameters, or non-finite entries.
+    """
+    t = np.asarray(times, float)
+    for name, a in (("times", t), ("R", R), ("omega", omega), ("v", v), ("wrench", wrench), ("gravity", gravity)):
+        if not np.all(np.isfinite(np.asarray(a, float))):
+            raise ValueError(f"{name} contains NaN or infinite entries")
+    W, y = filtered_regression(t, R, omega, v, wrench, gravity, lam, bias=bias)
+    p = W.shape[2]
+    if t.size * 6 < 2 * p:
+        raise ValueError(f"{t.size} samples are too few to estimate {p} parameters")
+    names = LOAD_PARAMETER_NAMES + (tuple(f"bias_{a}" for a in AXIS_NAMES) if bias else ())
+    w = np.ones(6)
+    for _ in range(3):  # unweighted, then weighted by the residual spread per axis, twice
+        Aw = W * np.sqrt(w)[None, :, None]
+        yw = y * np.sqrt(w)[None, :]
+        A2 = Aw.reshape(-1, p)
+        scale = np.linalg.norm(A2, axis=0)
+        scale[scale == 0] = 1.0
+        U, sv, Vt = np.linalg.svd(A2 / scale, full_matrices=False)
+        keep = sv > RANK_TOLERANCE * sv[0] if sv[0] > 0 else np.zeros(sv.size, bool)
+        z = (U[:, keep].T @ yw.reshape(-1)) / sv[keep]
+        theta = (Vt[keep].T @ z) / scale
+        res = y - np.einsum("nap,p->na", W, theta)
+        spread = np.sqrt(np.mean(res ** 2, axis=0))
+        positive = spread[spread > 0]
+        spread = np.where(spread > 0, spread, positive.min() if positive.size else 1.0)
+        w = 1.0 / spread ** 2
+    # The scaled SVD of the final weighted fit (the loop's last one) gives B's inverse.
+    Binv_scaled = np.zeros((p, p))
+    Binv_scaled[:] = (Vt[keep].T / sv[keep] ** 2) @ Vt[keep]
+    Binv = Binv_scaled / np.outer(scale, scale)
+    dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
+    lags = int(math.ceil(correlation_times / (lam * dt)))
+    cov = _hac_covariance(W, res, w, Binv, lags)
+    se = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    null = Vt[~keep] / scale[None, :]  # directions with no information: infinite errors
+    for d in null:
+        se[np.abs(d) > 1e-6 * np.abs(d).max()] = math.inf
+    B = (A2.T @ A2)  # the information matrix WᵀΛW
+    P_ls = theta[:LOAD_PARAMETER_COUNT]
+    n7 = LOAD_PARAMETER_COUNT
+    if bias:  # the P_o block's information with the bias marginalised (Schur complement)
+        B_o = np.linalg.inv(Binv[:n7, :n7]) if np.all(np.isfinite(se[:n7])) else B[:n7, :n7]
+    else:
+        B_o = B
+    estimate = project_consistent(P_ls, B_o)
+    theta_c = theta.copy()
+    theta_c[:n7] = estimate
+    if bias and not np.array_equal(estimate, P_ls):  # the bias refitted with the projected P_o
+        cross = B[n7:, :n7] @ (estimate - P_ls)
+        theta_c[n7:] = theta[n7:] - np.linalg.solve(B[n7:, n7:], cross)
+    residuals = y - np.einsum("nap,p->na", W, theta_c)
+    return LoadIdentification(
+        estimate=estimate, least_squares=P_ls, projected=not np.array_equal(estimate, P_ls),
+        standard_errors=se[:n7], covariance=cov[:n7, :n7], bias=theta_c[n7:] if bias else None,
+        bias_standard_errors=se[n7:] if bias else None, noise_std=spread, residuals=residuals, filtered_wrench=y,
+        condition_number=float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf, singular_values=sv / sv[0],
+        weak=weak_combinations(Vt, sv, scale, names), names=names)
