@@ -29,6 +29,7 @@ COMMAND_MODULES = (
     "coop_drake.app.commands.studies",  # experiment, faults, bench
     "coop_drake.app.hardware.commands",  # hardware-sim, control: the controller on the robots' LCM wire
     "coop_drake.app.sweeps.commands",  # sweep, tune (extra coop_drake[sweep])
+    "coop_drake.app.commands.identify",  # identify: the load's mass and inertia from a log
 )
 
 __all__ = ["build_parser", "main", "DEFAULT_SCENARIO", "ArgumentParser", "COMMAND_MODULES"]

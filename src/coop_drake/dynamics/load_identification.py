@@ -134,15 +134,18 @@ def first_order_filter(times: ArrayLike, x: ArrayLike, lam: float, initial: Arra
 
 
 def filtered_regression(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike, wrench: ArrayLike,
-                        gravity: ArrayLike, lam: float, *, bias: bool = False) -> tuple[FloatArray, FloatArray]:
-    """``(W, y)`` of (M3): W (N, 6, 7) (or (N, 6, 13) with ``bias``) and y = H F_o (N, 6).
+                        gravity: ArrayLike, lam: float, *, bias: bool | ArrayLike = False
+                        ) -> tuple[FloatArray, FloatArray]:
+    """``(W, y)`` of (M3): W (N, 6, 7 + q) (q bias columns) and y = H F_o (N, 6).
 
     Args:
         times: (N,) sample times; R, omega, v: the load's motion (see :func:`momentum_regressor`).
         wrench: (N, 6) F_o = G F_e (eq. 13), the net wrench on the load at its COM.
         gravity: (3,) the gravity vector.
         lam: the filter's bandwidth λ (1/s).
-        bias: also 6 columns H·1 for a constant offset of F_o (a sensor bias, world frame).
+        bias: False; True for 6 columns H·1, a constant offset of F_o (world frame); or an
+            (N, 6, q) regressor C(t) of an offset C(t) b of F_o with b constant (e.g. each
+            arm's sensor bias b_i reaches F_o as T_i(R) b_i, eq. 9), filtered as H C.
     """
     t = np.asarray(times, float)
     Phi = momentum_regressor(R, omega, v)
@@ -150,8 +153,14 @@ def filtered_regression(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: Arr
     ones = first_order_filter(t, np.ones(t.size), lam)  # H·1 (zero initial state)
     g = np.asarray(gravity, float)
     W[:, :3, 0] -= ones[:, None] * g[None, :]  # H[-g] m (M1)
-    if bias:
-        W = np.concatenate((W, ones[:, None, None] * np.eye(6)[None]), axis=2)
+    if isinstance(bias, bool):
+        if bias:
+            W = np.concatenate((W, ones[:, None, None] * np.eye(6)[None]), axis=2)
+    else:
+        C = np.asarray(bias, float)
+        if C.ndim != 3 or C.shape[:2] != (t.size, 6):
+            raise ValueError(f"the bias regressor must be (N, 6, q) = ({t.size}, 6, q), got {C.shape}")
+        W = np.concatenate((W, first_order_filter(t, C, lam)), axis=2)
     y = first_order_filter(t, np.asarray(wrench, float), lam)
     return W, y
 
@@ -277,14 +286,18 @@ class LoadIdentification:
         projected: True if the LS estimate was not consistent and was projected.
         standard_errors: (7,) of the LS estimate (HAC; inf along unexcited directions).
         covariance: (7, 7) (the first 7 parameters; with a bias, its block).
-        bias: (6,) the estimated constant offset of F_o, or None.
-        bias_standard_errors: (6,) or None.
+        bias: (q,) the estimated bias parameters, or None.
+        bias_standard_errors: (q,) or None (inf for a bias combination the record cannot tell).
+        bias_unidentified: the combinations of bias parameters alone the record cannot tell
+            (as in ``weak``; e.g. two arms' opposite torque biases, which cancel in F_o).
         noise_std: (6,) σ_a per axis of the filtered residual (N, N·m).
         residuals: (N, 6) y − W P̂ of the consistent estimate.
         filtered_wrench: (N, 6) y = H F_o.
-        condition_number: σ_max/σ_min of the weighted regressor, columns scaled to unit norm.
-        singular_values: (p,) those singular values over σ_max.
-        weak: :func:`weak_combinations` of the parameters (not excited).
+        condition_number: σ_max/σ_min of the weighted regressor of P_o, columns scaled to
+            unit norm (with a bias: its columns projected out first); inf below
+            :data:`RANK_TOLERANCE`.
+        singular_values: (7,) those singular values over σ_max.
+        weak: :func:`weak_combinations` of P_o (not excited), from the same SVD.
         names: the parameter names (P_o's, then the bias's if any).
     """
 
@@ -301,6 +314,7 @@ class LoadIdentification:
     condition_number: float
     singular_values: FloatArray
     weak: list[dict[str, object]]
+    bias_unidentified: list[dict[str, object]]
     names: tuple[str, ...]
 
 
@@ -316,12 +330,14 @@ def _hac_covariance(A: FloatArray, r: FloatArray, w: FloatArray, Binv: FloatArra
 
 
 def identify_load(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike, wrench: ArrayLike,
-                  gravity: ArrayLike, lam: float = 20.0, *, bias: bool = False,
+                  gravity: ArrayLike, lam: float = 20.0, *, bias: bool | ArrayLike = False,
+                  bias_names: tuple[str, ...] | None = None,
                   correlation_times: float = 5.0) -> LoadIdentification:
     """Weighted batch LS of (M3) over the whole record, its excitation and a consistent estimate.
 
     Args:
         times, R, omega, v, wrench, gravity, lam, bias: see :func:`filtered_regression`.
+        bias_names: the bias parameters' names (default ``bias_fx`` … or ``bias_0`` …).
         correlation_times: the HAC covariance's lag window in filter time constants 1/λ.
 
     Raises:
@@ -335,7 +351,13 @@ def identify_load(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike
     p = W.shape[2]
     if t.size * 6 < 2 * p:
         raise ValueError(f"{t.size} samples are too few to estimate {p} parameters")
-    names = LOAD_PARAMETER_NAMES + (tuple(f"bias_{a}" for a in AXIS_NAMES) if bias else ())
+    q = p - LOAD_PARAMETER_COUNT
+    if bias_names is None:
+        bias_names = tuple(f"bias_{a}" for a in AXIS_NAMES) if q == 6 else tuple(f"bias_{j}" for j in range(q))
+    if len(bias_names) != q:
+        raise ValueError(f"{len(bias_names)} bias names for {q} bias parameters")
+    names = LOAD_PARAMETER_NAMES + tuple(bias_names)
+    has_bias = q > 0
     w = np.ones(6)
     for _ in range(3):  # unweighted, then weighted by the residual spread per axis, twice
         Aw = W * np.sqrt(w)[None, :, None]
@@ -366,20 +388,36 @@ def identify_load(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike
     B = (A2.T @ A2)  # the information matrix WᵀΛW
     P_ls = theta[:LOAD_PARAMETER_COUNT]
     n7 = LOAD_PARAMETER_COUNT
-    if bias:  # the P_o block's information with the bias marginalised (Schur complement)
-        B_o = np.linalg.inv(Binv[:n7, :n7]) if np.all(np.isfinite(se[:n7])) else B[:n7, :n7]
+    if has_bias:  # the P_o block's information with the bias marginalised (Schur complement)
+        B_o = B[:n7, :n7] - B[:n7, n7:] @ np.linalg.pinv(B[n7:, n7:], rcond=RANK_TOLERANCE, hermitian=True) \
+            @ B[n7:, :n7]
+        B_o = 0.5 * (B_o + B_o.T)
     else:
         B_o = B
     estimate = project_consistent(P_ls, B_o)
     theta_c = theta.copy()
     theta_c[:n7] = estimate
-    if bias and not np.array_equal(estimate, P_ls):  # the bias refitted with the projected P_o
+    if has_bias and not np.array_equal(estimate, P_ls):  # the bias refitted with the projected P_o
         cross = B[n7:, :n7] @ (estimate - P_ls)
-        theta_c[n7:] = theta[n7:] - np.linalg.solve(B[n7:, n7:], cross)
+        theta_c[n7:] = theta[n7:] - np.linalg.lstsq(B[n7:, n7:], cross, rcond=None)[0]
     residuals = y - np.einsum("nap,p->na", W, theta_c)
+    # The excitation of P_o (with any bias marginalised): B_o with P_o's columns scaled to unit
+    # norm is the Gram matrix of the (projected) scaled regressor; its singular values are √eig.
+    s_o = scale[:n7]
+    eig, vec = np.linalg.eigh(B_o / np.outer(s_o, s_o))
+    sv_o = np.sqrt(np.maximum(eig[::-1], 0.0))
+    weak_all = weak_combinations(Vt, sv, scale, names)
     return LoadIdentification(
         estimate=estimate, least_squares=P_ls, projected=not np.array_equal(estimate, P_ls),
-        standard_errors=se[:n7], covariance=cov[:n7, :n7], bias=theta_c[n7:] if bias else None,
-        bias_standard_errors=se[n7:] if bias else None, noise_std=spread, residuals=residuals, filtered_wrench=y,
-        condition_number=float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf, singular_values=sv / sv[0],
-        weak=weak_combinations(Vt, sv, scale, names), names=names)
+        standard_errors=se[:n7], covariance=cov[:n7, :n7], bias=theta_c[n7:] if has_bias else None,
+        bias_standard_errors=se[n7:] if has_bias else None, noise_std=spread, residuals=residuals, filtered_wrench=y,
+        condition_number=float(sv_o[0] / sv_o[-1]) if sv_o[-1] > RANK_TOLERANCE * sv_o[0] else math.inf,
+        singular_values=sv_o / sv_o[0] if sv_o[0] > 0 else sv_o,
+        weak=weak_combinations(vec[:, ::-1].T, sv_o, s_o, LOAD_PARAMETER_NAMES),
+        bias_unidentified=[w for w in weak_all if not _involves_load(w)], names=names)
+
+
+def _involves_load(w: dict[str, object]) -> bool:
+    """True if a weak direction has a P_o component ≥ 0.2 of its largest."""
+    d = np.abs(np.asarray(w["direction"], float))
+    return bool(d[:LOAD_PARAMETER_COUNT].max() >= 0.2 * d.max())

@@ -1,0 +1,325 @@
+"""``coop-drake identify RUN_DIR``: the load's inertial parameters P_o estimated from a log
+(issue 26 item 3), with the math of :mod:`coop_drake.dynamics.load_identification`.
+
+What a log needs:
+
+* ``load_state`` (13): the load's quaternion, position, angular velocity and velocity
+  (Drake's free-body order; the load frame's origin is its centre of mass, as the
+  controller assumes). A simulation logs it; ``coop-drake control``'s log does not (the
+  load's pose there is only known through the arms' kinematics), so it cannot be used yet.
+* the wrench on the load, one of:
+
+  - ``measured_wrenches`` (6k, F_e of eq. 4: what the wrist sensors measured, with any
+    sensor fault) and the grasp offsets r_i (from the scenario: its arms' ``grasp_pose``
+    translations), giving F_o = G F_e (eqs. 9, 13) — the default (``wrench="measured"``);
+  - ``object_wrench`` (6, F_o as the run's internal-force estimator computed it; in a
+    simulation from the TRUE sensor, before any fault) (``wrench="object"``).
+
+The gravity vector is the scenario's. The scenario is ``scenario`` (a name or a path) or,
+by default, the shipped scenario the log names; a log of a user's scenario needs
+``scenario`` (or ``wrench="object"`` and its ``gravity``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from coop_drake.dynamics.load_identification import (
+    AXIS_NAMES,
+    LoadIdentification,
+    identify_load,
+    is_consistent,
+    principal_moments,
+)
+from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_NAMES
+from coop_drake.errors import ConfigurationError
+from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
+
+__all__ = ["IdentifyInput", "read_identify_input", "object_wrench_from_sensors", "identify_log",
+           "result_dict", "result_table", "residual_figure", "DEFAULT_LAMBDA"]
+
+#: The filter bandwidth λ (1/s) unless told: a time constant of 50 ms, 10 log samples.
+DEFAULT_LAMBDA = 20.0
+#: The fewest samples a record needs (6 equations each, 7 + 6 unknowns).
+MIN_SAMPLES = 10
+UNITS = {"m": "kg", "Ixx": "kg m²", "Iyy": "kg m²", "Izz": "kg m²", "Ixy": "kg m²", "Ixz": "kg m²", "Iyz": "kg m²"}
+
+
+@dataclasses.dataclass
+class IdentifyInput:
+    """The record :func:`identify_log` fits: times (N,), R (N, 3, 3), omega, v (N, 3), F_o (N, 6)."""
+
+    source: str
+    times: np.ndarray
+    R: np.ndarray
+    omega: np.ndarray
+    v: np.ndarray
+    wrench: np.ndarray
+    gravity: np.ndarray
+    wrench_source: str
+    true_parameters: np.ndarray | None
+    scenario_name: str
+    grasp_offsets: np.ndarray | None = None
+    arm_names: tuple[str, ...] = ()
+
+
+def object_wrench_from_sensors(R: np.ndarray, r_load: np.ndarray, F_e: np.ndarray) -> np.ndarray:
+    """F_o = G F_e (eqs. 9, 13) per sample: Σ_i [f_i; η_i + r_i × f_i], r_i = R r_i,load.
+
+    Args:
+        R: (N, 3, 3) load orientations; r_load: (k, 3) grasp points minus the COM, load
+            frame; F_e: (N, 6k) the arms' wrenches on the load, world frame.
+    """
+    k = r_load.shape[0]
+    F = F_e.reshape(F_e.shape[0], k, 6)
+    r = np.einsum("nij,kj->nki", R, r_load)
+    out = np.empty((F_e.shape[0], 6))
+    out[:, :3] = F[:, :, :3].sum(axis=1)
+    out[:, 3:] = (F[:, :, 3:] + np.cross(r, F[:, :, :3])).sum(axis=1)
+    return out
+
+
+def _scenario(name_or_path, log_scenario: str, source: str):
+    from coop_drake.config.model_files import list_scenarios
+    from coop_drake.config.scenario import load_scenario
+
+    if name_or_path is None:
+        if log_scenario not in list_scenarios():
+            raise ConfigurationError(
+                f"{source}: its scenario {log_scenario!r} is not a shipped one, so its grasp offsets and gravity "
+                "are unknown: pass --scenario NAME_OR_PATH (the run's scenario file), or --wrench object with "
+                "--gravity")
+        name_or_path = log_scenario
+    try:
+        return load_scenario(name_or_path)
+    except (OSError, ValueError) as e:
+        raise ConfigurationError(f"--scenario {name_or_path}: {e}") from None
+
+
+def _signal(log, name: str, width: int | None, source: str, what: str) -> np.ndarray:
+    if name not in log.signals:
+        raise ConfigurationError(f"{source}: the log has no signal {name!r} ({what}), which identify needs")
+    values = np.asarray(log[name].values, dtype=float)
+    if values.ndim != 2 or (width is not None and values.shape[1] != width):
+        raise ConfigurationError(f"{source}: signal {name!r} has {values.shape[1:] or 'no'} columns per sample, "
+                            f"not {width}")
+    return values
+
+
+def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gravity=None,
+                        start: float | None = None, end: float | None = None) -> IdentifyInput:
+    """The record of the log at ``run_dir`` (:func:`coop_drake.app.output.log.load_log`), from its
+    first sample that holds a measured wrench, within [start, end] if given.
+
+    Raises:
+        ConfigurationError: (the log is bad input) no log, an unreadable one, a missing or non-finite signal, a
+            scenario that does not match the log, or too few samples.
+    """
+    from coop_drake.app.output.log import load_log
+
+    source = str(run_dir)
+    try:
+        log = load_log(run_dir)
+    except FileNotFoundError as e:
+        raise ConfigurationError(str(e)) from None
+    except Exception as e:  # a damaged or foreign file: zip, npz or header errors alike
+        raise ConfigurationError(f"{source}: not a readable coop-drake log ({type(e).__name__}: {e})") from None
+    state = _signal(log, "load_state", 13, source, "the load's quaternion, position and twist")
+    times = np.asarray(log["load_state"].times, dtype=float)
+    if wrench == "measured":
+        F_e = _signal(log, "measured_wrenches", None, source, "the wrist sensors' wrenches F_e")
+        sc = _scenario(scenario, log.scenario_name, source)
+        if F_e.shape[1] != 6 * sc.num_arms:
+            raise ConfigurationError(f"{source}: signal 'measured_wrenches' has {F_e.shape[1]} columns, but scenario "
+                                f"{sc.name!r} has {sc.num_arms} arms (6 each): pass the run's --scenario")
+        r_load = np.array([a.grasp_pose.xyz for a in sc.arms], dtype=float)
+        g = np.asarray(sc.gravity if gravity is None else gravity, dtype=float)
+    elif wrench == "object":
+        F_e = _signal(log, "object_wrench", 6, source, "the net wrench on the load, F_o = G F_e")
+        r_load, sc = None, None
+        g = np.asarray(_scenario(scenario, log.scenario_name, source).gravity if gravity is None else gravity,
+                       dtype=float)
+    else:
+        raise ConfigurationError(f"--wrench must be 'measured' or 'object', got {wrench!r}")
+    first = log.first_measured_sample()
+    keep = np.arange(times.size) >= first
+    if start is not None:
+        keep &= times >= start
+    if end is not None:
+        keep &= times <= end
+    idx = np.flatnonzero(keep)
+    window = "" if start is None and end is None else f" in [{start if start is not None else '-inf'}, " \
+                                                       f"{end if end is not None else 'inf'}] s"
+    if idx.size < MIN_SAMPLES:
+        raise ConfigurationError(f"{source}: {idx.size} samples with a measured wrench{window}, fewer than the "
+                            f"{MIN_SAMPLES} identify needs")
+    times, state, F_e = times[idx], state[idx], F_e[idx]
+    for name, values in (("load_state", state), ("measured_wrenches" if wrench == "measured" else "object_wrench",
+                                                  F_e)):
+        bad = ~np.all(np.isfinite(values), axis=1)
+        if bad.any():
+            j = int(np.flatnonzero(bad)[0])
+            col = int(np.flatnonzero(~np.isfinite(values[j]))[0])
+            label = log[name].labels[col] if col < len(log[name].labels) else str(col)
+            raise ConfigurationError(f"{source}: signal {name!r} is not finite at t = {times[j]:.4f} s "
+                                f"(component {label}: {values[j, col]})")
+    if np.any(np.diff(times) <= 0):
+        j = int(np.flatnonzero(np.diff(times) <= 0)[0])
+        raise ConfigurationError(f"{source}: the sample times do not increase at t = {times[j]:.4f} s")
+    norms = np.linalg.norm(state[:, :4], axis=1)
+    if np.any(norms < 1e-6):
+        j = int(np.flatnonzero(norms < 1e-6)[0])
+        raise ConfigurationError(f"{source}: signal 'load_state' has a zero quaternion at t = {times[j]:.4f} s")
+    R = quaternion_to_rotation_matrix(state[:, :4], normalize=True)
+    F_o = F_e if r_load is None else object_wrench_from_sensors(R, r_load, F_e)
+    true = np.asarray(log.true_load_parameters, dtype=float)
+    return IdentifyInput(source=source, times=times, R=R, omega=state[:, 7:10], v=state[:, 10:13], wrench=F_o,
+                         gravity=g, wrench_source="measured_wrenches" if r_load is not None else "object_wrench",
+                         true_parameters=true if true.shape == (7,) and np.all(np.isfinite(true)) else None,
+                         scenario_name=log.scenario_name, grasp_offsets=r_load,
+                         arm_names=tuple(a.name for a in sc.arms) if r_load is not None else ())
+
+
+def arm_bias_regressor(R: np.ndarray, r_load: np.ndarray) -> np.ndarray:
+    """(N, 6, 6k): each arm's constant sensor bias b_i (world frame, as the faults add it)
+    reaches F_o = G F_e as T_i(R) b_i = [b_f,i; b_η,i + (R r_i) × b_f,i] (eq. 9)."""
+    k = r_load.shape[0]
+    r = np.einsum("nij,kj->nki", R, r_load)
+    C = np.zeros((R.shape[0], 6, 6 * k))
+    for i in range(k):
+        C[:, :, 6 * i: 6 * i + 6] = np.eye(6)
+        x, y, z = r[:, i, 0], r[:, i, 1], r[:, i, 2]
+        block = C[:, 3:, 6 * i: 6 * i + 3]  # [r]x: r × f
+        block[:, 0, 1], block[:, 0, 2] = -z, y
+        block[:, 1, 0], block[:, 1, 2] = z, -x
+        block[:, 2, 0], block[:, 2, 1] = -y, x
+    return C
+
+
+def identify_log(data: IdentifyInput, *, lam: float = DEFAULT_LAMBDA, bias: bool = False) -> LoadIdentification:
+    """:func:`~coop_drake.dynamics.load_identification.identify_load` on a log's record; with
+    ``bias``, a constant bias per wrist sensor (from ``measured_wrenches``) or a constant
+    offset of F_o (from ``object_wrench``)."""
+    if not bias:
+        return identify_load(data.times, data.R, data.omega, data.v, data.wrench, data.gravity, lam)
+    if data.grasp_offsets is None:
+        return identify_load(data.times, data.R, data.omega, data.v, data.wrench, data.gravity, lam, bias=True)
+    names = tuple(f"{arm}/{a}" for arm in data.arm_names for a in AXIS_NAMES)
+    return identify_load(data.times, data.R, data.omega, data.v, data.wrench, data.gravity, lam,
+                         bias=arm_bias_regressor(data.R, data.grasp_offsets), bias_names=names)
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def result_dict(data: IdentifyInput, result: LoadIdentification, *, lam: float, plot: str | None) -> dict:
+    """The JSON object of ``identify --json``."""
+    params = {}
+    for i, name in enumerate(LOAD_PARAMETER_NAMES):
+        entry = {"estimate": float(result.estimate[i]), "least_squares": float(result.least_squares[i]),
+                 "standard_error": _finite_or_none(result.standard_errors[i]), "unit": UNITS[name]}
+        if data.true_parameters is not None:
+            entry["true"] = float(data.true_parameters[i])
+        params[name] = entry
+    out = {
+        "source": data.source, "scenario": data.scenario_name, "wrench": data.wrench_source,
+        "samples": int(data.times.size), "time_span_s": [float(data.times[0]), float(data.times[-1])],
+        "gravity": data.gravity.tolist(), "filter_lambda_per_s": lam, "parameters": params,
+        "principal_moments": principal_moments(result.estimate).tolist(),
+        "physically_consistent": is_consistent(result.estimate), "projected": result.projected,
+        "condition_number": _finite_or_none(result.condition_number),
+        "singular_values_over_max": result.singular_values.tolist(),
+        "not_excited": [{"combination": w["combination"], "relative_singular_value": w["relative_singular_value"]}
+                        for w in result.weak],
+        "residual_rms": dict(zip(AXIS_NAMES, result.noise_std.tolist(), strict=True)),
+        "residual_plot": plot,
+    }
+    if result.bias is not None and result.bias_standard_errors is not None:
+        out["bias"] = {a: {"estimate": float(b), "standard_error": _finite_or_none(s)} for a, b, s in
+                       zip(result.names[len(LOAD_PARAMETER_NAMES):], result.bias, result.bias_standard_errors,
+                           strict=True)}
+        out["bias_not_identifiable"] = [w["combination"] for w in result.bias_unidentified]
+    if data.true_parameters is not None:
+        t = data.true_parameters
+        out["errors_against_log_truth"] = {
+            "mass_relative": float(result.estimate[0] / t[0] - 1.0),
+            "principal_moments_relative": (principal_moments(result.estimate) / principal_moments(t) - 1.0).tolist(),
+        }
+    return out
+
+
+def result_table(d: dict) -> str:
+    """The human-readable table ``identify`` prints (from :func:`result_dict`)."""
+    lines = [f"{d['source']}: {d['samples']} samples, t = {d['time_span_s'][0]:.3f} .. {d['time_span_s'][1]:.3f} s, "
+             f"wrench from {d['wrench']}, gravity {d['gravity']}, filter λ = {d['filter_lambda_per_s']:g} 1/s"]
+    has_true = any("true" in p for p in d["parameters"].values())
+    head = f"{'parameter':<14}{'estimate':>14}{'std. error':>13}{'LS (raw)':>14}"
+    head += f"{'true':>14}" if has_true else ""
+    lines += [head, "-" * len(head)]
+    for name, p in d["parameters"].items():
+        se = "inf" if p["standard_error"] is None else f"{p['standard_error']:.3g}"
+        row = f"{name + ' (' + p['unit'] + ')':<14}{p['estimate']:>14.6g}{se:>13}{p['least_squares']:>14.6g}"
+        if has_true:
+            row += f"{p['true']:>14.6g}"
+        lines.append(row)
+    if "bias" in d:
+        lines.append("bias: " + ", ".join(f"{a} {b['estimate']:.3g}" + ("" if b["standard_error"] is None else
+                                                                       f" ± {b['standard_error']:.2g}")
+                                          for a, b in d["bias"].items()))
+        if d["bias_not_identifiable"]:
+            lines.append(f"  ({len(d['bias_not_identifiable'])} combinations of the bias alone do not reach F_o "
+                         "or are not excited; shown as the minimum-norm solution)")
+    lines.append("principal moments (kg m²): " + ", ".join(f"{x:.6g}" for x in d["principal_moments"]))
+    lines.append(f"physically consistent: {'yes' if d['physically_consistent'] else 'no'}"
+                 + (" (the LS estimate was not: projected in the LS metric)" if d["projected"] else ""))
+    cond = "inf" if d["condition_number"] is None else f"{d['condition_number']:.3g}"
+    lines.append(f"condition number of the weighted regressor (columns scaled): {cond}")
+    if d["not_excited"]:
+        lines += ["not excited by the motion (σ/σ_max):"] + [
+            f"  {w['combination']}  ({w['relative_singular_value']:.2e})" for w in d["not_excited"]]
+    else:
+        lines.append("every parameter combination excited (σ/σ_max ≥ 1e-2)")
+    lines.append("residual rms per axis: " + ", ".join(f"{a} {v:.3g}" for a, v in d["residual_rms"].items()))
+    if "errors_against_log_truth" in d:
+        e = d["errors_against_log_truth"]
+        lines.append(f"against the log's true load: mass {100 * e['mass_relative']:+.3f} %, principal moments "
+                     + ", ".join(f"{100 * x:+.3f} %" for x in e["principal_moments_relative"]))
+    if d["residual_plot"]:
+        lines.append(f"residual plot: {d['residual_plot']}")
+    return "\n".join(lines)
+
+
+def residual_figure(data: IdentifyInput, result: LoadIdentification, path) -> Path:
+    """Writes the residual plot: per axis, the filtered wrench H F_o and the fit W P̂ (top),
+    and the residual (bottom)."""
+    from coop_drake.app.output.figures import figure, save_figure
+
+    fig, ax = figure(2, 2, figsize=(11, 6.5), sharex=True)
+    t = data.times
+    fit = result.filtered_wrench - result.residuals
+    for col, (rows, unit) in enumerate(((slice(0, 3), "N"), (slice(3, 6), "N·m"))):
+        for j in range(rows.start, rows.stop):
+            line, = ax[0, col].plot(t, result.filtered_wrench[:, j], lw=1.0, label=f"H F_o {AXIS_NAMES[j]}")
+            ax[0, col].plot(t, fit[:, j], "--", lw=1.0, color=line.get_color(), label=f"W P̂ {AXIS_NAMES[j]}")
+            ax[1, col].plot(t, result.residuals[:, j], lw=0.8, color=line.get_color(),
+                            label=f"{AXIS_NAMES[j]} (rms {result.noise_std[j]:.3g})")
+        ax[0, col].set_title(f"filtered {'force' if col == 0 else 'torque'} on the load and its fit ({unit})")
+        ax[1, col].set_title(f"residual H F_o − W P̂ ({unit})")
+        ax[1, col].set_xlabel("t (s)")
+        for a in ax[:, col]:
+            a.grid(True, alpha=0.3)
+            a.legend(fontsize=7, ncol=2)
+    fig.suptitle(f"{data.scenario_name}: load identification (m = {result.estimate[0]:.4g} kg)", fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def dumps(d: dict) -> str:
+    """One JSON object on one line."""
+    return json.dumps(d, allow_nan=False)

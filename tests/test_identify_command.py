@@ -1,0 +1,77 @@
+"""``coop-drake identify`` on logs with known truth: synthetic logs of an analytic motion
+(fast) and a closed-loop two_iiwa_box run with the shipped multisine (slow)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from hostile import run_command
+from identify_logs import BOX, write_log
+
+from coop_drake.app import exit_codes
+from coop_drake.dynamics.load_identification import principal_moments
+
+
+def _identify(*argv):
+    out = run_command(["identify", *map(str, argv)])
+    assert out.status == exit_codes.COMPLETED, out.stderr
+    return out
+
+
+def test_json_of_an_exact_log_gives_the_true_load(tmp_path):
+    write_log(tmp_path / "log.npz")
+    d = json.loads(_identify(tmp_path, "--json").stdout)
+    est = np.array([d["parameters"][n]["estimate"] for n in ("m", "Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz")])
+    # the first-order hold's error on 5 ms samples (measured: mass 2e-7, moments 1.6e-4)
+    assert abs(est[0] / BOX[0] - 1) < 1e-5
+    np.testing.assert_allclose(principal_moments(est), principal_moments(BOX), rtol=1e-3)
+    assert d["wrench"] == "measured_wrenches" and d["physically_consistent"] and d["not_excited"] == []
+    assert d["errors_against_log_truth"]["mass_relative"] == pytest.approx(est[0] / BOX[0] - 1)
+    plot = tmp_path / "identification.png"
+    assert d["residual_plot"] == str(plot) and plot.stat().st_size > 0
+    assert all(d["parameters"][n]["standard_error"] is not None for n in d["parameters"])
+
+
+def test_table_and_the_object_wrench(tmp_path):
+    write_log(tmp_path / "log.npz")
+    table = _identify(tmp_path / "log.npz", "--wrench", "object", "--no-plot").stdout
+    assert "wrench from object_wrench" in table and "physically consistent: yes" in table
+    assert "every parameter combination excited" in table
+    assert not (tmp_path / "identification.png").exists()
+    assert "m (kg)" in table and "against the log's true load: mass" in table
+
+
+def test_noise_and_bias_on_one_wrist(tmp_path):
+    """The faults study's sensor fault on arm 0 (noise 1 N / 0.1 N·m, bias [2, 0, −2] N,
+    [0.1, 0, 0] N·m): without --bias the mass is off by the bias's weight (measured −4.0 %),
+    with it (a bias per wrist sensor) every estimate is within 3 standard errors (measured:
+    ≤ 0.97; mass +0.52 %, principal moments ≤ 2.2 %), and the arms' opposite torque biases,
+    which cancel in F_o, are named as not identifiable."""
+    write_log(tmp_path / "log.npz", noise=(1.0, 0.1), bias=[2.0, 0.0, -2.0, 0.1, 0.0, 0.0], seed=3)
+    plain = json.loads(_identify(tmp_path, "--json", "--no-plot").stdout)
+    assert plain["errors_against_log_truth"]["mass_relative"] < -0.03  # −2 N read as 0.2 kg
+    d = json.loads(_identify(tmp_path, "--json", "--no-plot", "--bias").stdout)
+    for name, p in d["parameters"].items():
+        assert abs(p["least_squares"] - p["true"]) < 3 * p["standard_error"], name
+    fz = d["bias"]["left/fz"]
+    assert fz["estimate"] == pytest.approx(-2.0, abs=3 * fz["standard_error"])
+    assert sorted(d["bias_not_identifiable"]) == [f"- 0.71 left/{a} + 0.71 right/{a}" for a in ("tx", "ty", "tz")]
+    assert d["physically_consistent"]
+
+
+def test_a_motion_without_rotation_names_the_inertia(tmp_path):
+    write_log(tmp_path / "log.npz", rotate=False)
+    out = _identify(tmp_path, "--no-plot").stdout
+    assert "not excited by the motion" in out
+    for name in ("Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz"):
+        assert f"1.00 {name}" in out
+    d = json.loads(_identify(tmp_path, "--no-plot", "--json").stdout)
+    assert d["parameters"]["Ixx"]["standard_error"] is None and d["condition_number"] is None
+
+
+def test_a_time_window(tmp_path):
+    write_log(tmp_path / "log.npz")
+    d = json.loads(_identify(tmp_path, "--json", "--no-plot", "--start", "2", "--end", "4").stdout)
+    assert d["time_span_s"][0] >= 2.0 and d["time_span_s"][1] <= 4.0 and d["samples"] == 401
