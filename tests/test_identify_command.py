@@ -75,3 +75,58 @@ def test_a_time_window(tmp_path):
     write_log(tmp_path / "log.npz")
     d = json.loads(_identify(tmp_path, "--json", "--no-plot", "--start", "2", "--end", "4").stdout)
     assert d["time_span_s"][0] >= 2.0 and d["time_span_s"][1] <= 4.0 and d["samples"] == 401
+
+
+def test_a_streamed_log_still_going(tmp_path):
+    """A run's ``log.stream/`` that has not finished (no status 'finished'): read as it is."""
+    from coop_drake.app.output.log import load_log
+    from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME, LogStreamWriter
+
+    write_log(tmp_path / "whole.npz")
+    log = load_log(tmp_path / "whole.npz")
+    names = ("load_state", "measured_wrenches", "object_wrench")
+    columns, start = {}, 0
+    for n in names:
+        width = log[n].values.shape[1]
+        columns[n] = (start, width, log[n].unit, log[n].labels)
+        start += width
+    meta = {k: v for k, v in log.metadata().items()}
+    writer = LogStreamWriter(tmp_path / "run" / STREAM_FOLDER_NAME, columns, meta)
+    half = log.num_samples // 2
+    writer.append(log["load_state"].times[:half], np.concatenate([log[n].values[:half] for n in names], axis=1))
+    writer.close()
+    d = json.loads(_identify(tmp_path / "run", "--json", "--no-plot").stdout)
+    assert d["samples"] == half
+    assert abs(d["errors_against_log_truth"]["mass_relative"]) < 1e-5  # as the whole log (measured 2e-7)
+
+
+@pytest.mark.slow
+def test_closed_loop_multisine_with_and_without_the_faults_study_sensor_fault(tmp_path):
+    """two_iiwa_box under the paper's law with the shipped multisine (2 periods of 4 s), 8 s:
+    identify on its log. Without a fault (measured at 12 s: mass 0.000 %, moments ≤ 0.03 %);
+    with the faults study's fault on arm 0's wrist (noise 1 N / 0.1 N·m, bias [2, 0, −2] N,
+    [0.1, 0, 0] N·m) and --bias, each estimate within 3 of its standard errors."""
+    import copy
+
+    from coop_drake.app.experiments.common import simulate
+    from coop_drake.config.fault_config import FaultConfig
+    from coop_drake.config.scenario import load_scenario
+
+    base = load_scenario("two_iiwa_box")
+    base.trajectory.kind = "multisine"
+    for name, faults, extra in (
+            ("clean", None, ()),
+            ("fault", FaultConfig(wrench_noise_std=[1.0, 0.1], wrench_bias=[2.0, 0.0, -2.0, 0.1, 0.0, 0.0],
+                                  faulty_arms=[0], seed=1), ("--bias",))):
+        sc = copy.deepcopy(base)
+        sc.faults = faults
+        _, log = simulate(sc, 8.0)
+        log.save_npz(tmp_path / f"{name}.npz")
+        d = json.loads(_identify(tmp_path / f"{name}.npz", "--json", "--no-plot", *extra).stdout)
+        e = d["errors_against_log_truth"]
+        if faults is None:
+            assert abs(e["mass_relative"]) < 1e-3 and max(map(abs, e["principal_moments_relative"])) < 1e-2, e
+        else:
+            for pname, p in d["parameters"].items():
+                assert abs(p["least_squares"] - p["true"]) < 3 * p["standard_error"], (pname, p)
+        assert d["physically_consistent"]

@@ -101,6 +101,17 @@ def _scenario(name_or_path, log_scenario: str, source: str):
         raise ConfigurationError(f"--scenario {name_or_path}: {e}") from None
 
 
+def _log_file(p: Path) -> Path:
+    """The file or stream :func:`~coop_drake.app.output.log.load_log` reads at ``p`` (for a message)."""
+    from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME
+
+    if p.is_dir() and (p / "log.npz").is_file():
+        return p / "log.npz"
+    if p.is_dir() and (p / STREAM_FOLDER_NAME).is_dir():
+        return p / STREAM_FOLDER_NAME
+    return p
+
+
 def _signal(log, name: str, width: int | None, source: str, what: str) -> np.ndarray:
     if name not in log.signals:
         raise ConfigurationError(f"{source}: the log has no signal {name!r} ({what}), which identify needs")
@@ -128,7 +139,8 @@ def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gra
     except FileNotFoundError as e:
         raise ConfigurationError(str(e)) from None
     except Exception as e:  # a damaged or foreign file: zip, npz or header errors alike
-        raise ConfigurationError(f"{source}: not a readable coop-drake log ({type(e).__name__}: {e})") from None
+        raise ConfigurationError(f"{_log_file(Path(run_dir))}: not a readable coop-drake log "
+                                 f"({type(e).__name__}: {e})") from None
     state = _signal(log, "load_state", 13, source, "the load's quaternion, position and twist")
     times = np.asarray(log["load_state"].times, dtype=float)
     if wrench == "measured":

@@ -1,0 +1,88 @@
+"""Hostile input to ``coop-drake identify`` (issue 26 item 3): cases replayed by :mod:`hostile`."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hostile import Case, check_ids, replay
+from identify_logs import write_log
+
+from coop_drake.app import exit_codes
+
+
+def _log(**kwargs):
+    return lambda path: write_log(path, duration=1.0, **kwargs)
+
+
+def _nan_log(path):
+    from coop_drake.app.output.log import load_log
+
+    write_log(path, duration=1.0)
+    log = load_log(path)
+    values = np.array(log["load_state"].values)
+    values[50, 11] = np.nan
+    log.signals["load_state"].values = values
+    log.save_npz(path)
+
+
+def _short_log(path):
+    write_log(path, duration=0.02)
+
+
+CONTROL_SIGNALS = ("arm_state", "measured_wrenches")  # what coop-drake control logs besides actuation
+
+CASES = [
+    Case("identify-missing", ("identify", "{dir}/absent"), exit_codes.BAD_INPUT, r"no log at .*absent"),
+    Case("identify-folder-without-log", ("identify", "{dir}/run"), exit_codes.BAD_INPUT,
+         r"run holds no log", files={"run/notes.txt": "x"}),
+    Case("identify-not-a-log", ("identify", "{dir}/run"), exit_codes.BAD_INPUT,
+         r"run/log\.npz: not a readable coop-drake log", files={"run/log.npz": b"PK\x03\x04 broken"},
+         unchanged=("run/log.npz",)),
+    Case("identify-control-log", ("identify", "{dir}/run"), exit_codes.BAD_INPUT,
+         r"run: the log has no signal 'load_state' \(the load's quaternion, position and twist\)",
+         files={"run/log.npz": _log(signals=CONTROL_SIGNALS)}, unchanged=("run/log.npz",)),
+    Case("identify-no-wrist-wrenches", ("identify", "{dir}/run"), exit_codes.BAD_INPUT,
+         r"run: the log has no signal 'measured_wrenches'", files={"run/log.npz": _log(signals=("load_state",))}),
+    Case("identify-no-object-wrench", ("identify", "{dir}/run", "--wrench", "object"), exit_codes.BAD_INPUT,
+         r"run: the log has no signal 'object_wrench'",
+         files={"run/log.npz": _log(signals=("load_state", "measured_wrenches"))}),
+    Case("identify-nan-in-load-state", ("identify", "{dir}/run"), exit_codes.BAD_INPUT,
+         r"run: signal 'load_state' is not finite at t = 0\.2500 s \(component s11: nan\)",
+         files={"run/log.npz": _nan_log}, unchanged=("run/log.npz",)),
+    Case("identify-too-short", ("identify", "{dir}/run"), exit_codes.BAD_INPUT,
+         r"run: 5 samples with a measured wrench, fewer than the 10", files={"run/log.npz": _short_log}),
+    Case("identify-window-empty", ("identify", "{dir}/run", "--start", "5", "--end", "6"), exit_codes.BAD_INPUT,
+         r"run: 0 samples with a measured wrench in \[5\.0, 6\.0\] s", files={"run/log.npz": _log()}),
+    Case("identify-window-reversed", ("identify", "{dir}/run", "--start", "0.8", "--end", "0.2"),
+         exit_codes.BAD_INPUT, r"--end 0\.2 s must be after --start 0\.8 s", files={"run/log.npz": _log()}),
+    Case("identify-user-scenario", ("identify", "{dir}/run"), exit_codes.BAD_INPUT,
+         r"run: its scenario 'my_cell' is not a shipped one.*--scenario",
+         files={"run/log.npz": _log(scenario="my_cell")}),
+    Case("identify-scenario-arm-count", ("identify", "{dir}/run", "--scenario", "three_iiwa_plate"),
+         exit_codes.BAD_INPUT, r"'measured_wrenches' has 12 columns, but scenario 'three_iiwa_plate' has 3 arms",
+         files={"run/log.npz": _log()}),
+    Case("identify-scenario-missing", ("identify", "{dir}/run", "--scenario", "{dir}/nope.yaml"),
+         exit_codes.BAD_INPUT, r"--scenario .*nope\.yaml", files={"run/log.npz": _log()}),
+    Case("identify-lambda-negative", ("identify", "{dir}/run", "--lambda", "-1"), exit_codes.BAD_INPUT,
+         r"--lambda must be a finite bandwidth in \(0, 1e4\] 1/s, got -1", files={"run/log.npz": _log()}),
+    Case("identify-lambda-nan", ("identify", "{dir}/run", "--lambda", "nan"), exit_codes.BAD_INPUT,
+         r"--lambda must be a finite bandwidth", files={"run/log.npz": _log()}),
+    Case("identify-lambda-too-fast", ("identify", "{dir}/run", "--lambda", "5000"), exit_codes.BAD_INPUT,
+         r"--lambda 5000 1/s is too fast for samples 0\.005 s apart", files={"run/log.npz": _log()}),
+    Case("identify-gravity-inf", ("identify", "{dir}/run", "--gravity", "0", "0", "inf"), exit_codes.BAD_INPUT,
+         r"--gravity must be 3 finite numbers", files={"run/log.npz": _log()}),
+    Case("identify-plot-below-a-file", ("identify", "{dir}/run", "--plot", "{dir}/run/log.npz/fit.png"),
+         exit_codes.OUTPUT_ERROR, r"output error: residual plot .*fit\.png is below .*log\.npz, which is a file",
+         files={"run/log.npz": _log()}, unchanged=("run/log.npz",)),
+    Case("identify-plot-and-no-plot", ("identify", "{dir}/run", "--plot", "{dir}/p.png", "--no-plot"),
+         exit_codes.BAD_INPUT, r"--plot and --no-plot exclude each other", files={"run/log.npz": _log()}),
+]
+
+
+def test_case_ids_are_unique():
+    check_ids(CASES)
+
+
+@pytest.mark.parametrize("case", [c.param() for c in CASES])
+def test_hostile(case, tmp_path):
+    replay(case, tmp_path)
