@@ -77,16 +77,25 @@ def quaternions(R: np.ndarray) -> np.ndarray:
 
 def write_log(path, *, duration: float = 8.0, period: float = 0.005, P_o=BOX, noise=(0.0, 0.0), bias=None,
               seed: int = 0, rotate: bool = True, translate: bool = True, scenario: str = "two_iiwa_box",
+              change: tuple[float, float] | None = None,
               signals: tuple[str, ...] = ("load_state", "measured_wrenches", "object_wrench")) -> None:
     """Writes a ``log.npz`` of the analytic motion carrying ``P_o``: ``load_state``, the two arms'
     ``measured_wrenches`` (F_e = G⁺ F_o: each arm carries half, with ``noise`` [N, N·m] std and
-    ``bias`` (6,) on arm 0) and ``object_wrench`` (the exact F_o), and ``P_o`` as its truth."""
+    ``bias`` (6,) on arm 0) and ``object_wrench`` (the exact F_o), and ``P_o`` as its truth.
+    ``change = (time, factor)``: the load's mass and inertia scaled by ``factor`` from ``time``
+    on, recorded in the log's events as a simulation's payload change is."""
     from coop_drake.app.output.log import Signal, SimulationLog
     from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
 
     t = np.arange(0.0, duration + 0.5 * period, period)
     m = analytic_motion(t, rotate=rotate, translate=translate)
     F_o = exact_wrench(m, np.asarray(P_o, float))
+    events = []
+    if change is not None:
+        after = t >= change[0]
+        F_o[after] = exact_wrench({k: x[after] for k, x in m.items()}, change[1] * np.asarray(P_o, float))
+        events.append(f"t = {change[0]:.4f} s: payload mass x{change[1]:g} ({P_o[0]:.4g} kg -> "
+                      f"{P_o[0] * change[1]:.4g} kg)")
     F_e = np.empty((t.size, 12))
     for n in range(t.size):
         r = m["R"][n] @ BOX_GRASPS.T
@@ -106,6 +115,6 @@ def write_log(path, *, duration: float = 8.0, period: float = 0.005, P_o=BOX, no
     }
     log = SimulationLog(signals={k: all_signals[k] for k in signals}, scenario_name=scenario,
                         true_robot_parameters=np.zeros(0), true_load_parameters=np.asarray(P_o, float),
-                        arm_names=["left", "right"], dofs=[7, 7], end_time=float(t[-1]),
+                        arm_names=["left", "right"], dofs=[7, 7], end_time=float(t[-1]), events=events,
                         wrench_measured_at_start=True)
     log.save_npz(path)

@@ -77,6 +77,31 @@ def test_a_time_window(tmp_path):
     assert d["time_span_s"][0] >= 2.0 and d["time_span_s"][1] <= 4.0 and d["samples"] == 401
 
 
+def test_a_payload_change_is_detected_and_reidentified(tmp_path):
+    """+50 % at t = 4 s (mass and inertia), noise 1 N / 0.1 N·m: the split lands 40 ms after the
+    change (the filter's lag, 1/λ = 50 ms), the new mass is within 5 % of 7.5 kg by 0.1 s after
+    the change (measured 0.045 s), each segment's mass within 3 standard errors of its truth."""
+    write_log(tmp_path / "log.npz", change=(4.0, 1.5), noise=(1.0, 0.1), seed=4)
+    d = json.loads(_identify(tmp_path, "--json", "--no-plot", "--change").stdout)
+    c = d["change"]
+    assert c["detected"] and 4.0 <= c["time_s"] <= 4.1 and c["true"]["time_s"] == 4.0
+    assert c["true"]["time_to_within_5_percent_s"] < 0.1
+    for name, segment, mass in (("before", c["before"], BOX[0]), ("after", c["after"], 1.5 * BOX[0])):
+        assert abs(segment["mass"] - mass) < 3 * segment["mass_standard_error"], (name, segment)
+        assert segment["physically_consistent"]
+    table = _identify(tmp_path, "--no-plot", "--change").stdout
+    assert "payload change: detected at t = 4.0" in table and "the log's change: t = 4 s, x1.5 -> 7.5 kg" in table
+
+
+def test_no_payload_change_is_reported_as_none(tmp_path):
+    """Without a change the best split is ≤ 3 standard errors (measured: 1.5–2.1 on the analytic
+    motion, 0.4–2.8 on the closed-loop logs of docs/identification.md) of the 10 needed."""
+    write_log(tmp_path / "log.npz", noise=(1.0, 0.1), seed=5)
+    d = json.loads(_identify(tmp_path, "--json", "--no-plot", "--change").stdout)
+    assert not d["change"]["detected"] and d["change"]["separation_standard_errors"] < 10
+    assert "payload change: none significant" in _identify(tmp_path, "--no-plot", "--change").stdout
+
+
 def test_a_streamed_log_still_going(tmp_path):
     """A run's ``log.stream/`` that has not finished (no status 'finished'): read as it is."""
     from coop_drake.app.output.log import load_log
@@ -130,3 +155,27 @@ def test_closed_loop_multisine_with_and_without_the_faults_study_sensor_fault(tm
             for pname, p in d["parameters"].items():
                 assert abs(p["least_squares"] - p["true"]) < 3 * p["standard_error"], (pname, p)
         assert d["physically_consistent"]
+
+
+@pytest.mark.slow
+def test_closed_loop_payload_change_at_30_s(tmp_path):
+    """The payload-change fault (+50 % at 30 s) on two_iiwa_box with the multisine repeated
+    (10 periods of 4 s), 40 s: the change is found at 30.045 s and the new mass is within 5 %
+    of 7.5 kg 0.05 s after the change (measured), both segments consistent."""
+    import copy
+
+    from coop_drake.app.experiments.common import simulate
+    from coop_drake.config.fault_config import FaultConfig
+    from coop_drake.config.scenario import load_scenario
+
+    sc = copy.deepcopy(load_scenario("two_iiwa_box"))
+    sc.trajectory.kind = "multisine"
+    sc.trajectory.cycles = 10.0
+    sc.faults = FaultConfig(payload_change_time=30.0, payload_mass_factor=1.5)
+    _, log = simulate(sc, 40.0)
+    log.save_npz(tmp_path / "log.npz")
+    c = json.loads(_identify(tmp_path, "--json", "--no-plot", "--change").stdout)["change"]
+    assert c["detected"] and 30.0 <= c["time_s"] <= 30.1
+    assert c["true"]["time_to_within_5_percent_s"] < 0.1
+    assert abs(c["true"]["mass_after_relative_error"]) < 1e-3  # measured 0.000 %
+    assert c["before"]["physically_consistent"] and c["after"]["physically_consistent"]

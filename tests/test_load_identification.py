@@ -13,6 +13,7 @@ from coop_drake.dynamics.load_identification import (
     first_order_filter,
     identify_load,
     is_consistent,
+    mass_change,
     momentum_regressor,
     principal_moments,
     project_consistent,
@@ -172,6 +173,21 @@ def test_a_motion_without_rotation_names_the_inertia_not_excited():
     for name in ("Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz"):
         assert name in named
     assert len(r.weak) == 6 and is_consistent(r.estimate)
+
+
+def test_mass_change_is_found_where_it_happens():
+    """+50 % at 6 s on the exact record: split at 6.035 s (the filter's lag), each segment exact
+    (measured: 5.00 and 7.50 kg to 5e-6), the growing window within 5 % of 7.5 kg at once."""
+    t, m, F = _record(duration=12.0)
+    after = t >= 6.0
+    F[after] = exact_wrench({k: x[after] for k, x in m.items()}, 1.5 * BOX)
+    r = mass_change(t, m["R"], m["w"], m["v"], F, GRAVITY, 20.0, reference=7.5)
+    assert r.detected and 6.0 <= r.time <= 6.05
+    assert abs(r.before.estimate[0] / 5.0 - 1) < 1e-4 and abs(r.after.estimate[0] / 7.5 - 1) < 1e-4
+    np.testing.assert_allclose(principal_moments(r.after.estimate), 1.5 * principal_moments(BOX), rtol=2e-3)
+    assert r.settle_time < 0.02
+    none = mass_change(t, m["R"], m["w"], m["v"], _record(duration=12.0)[2], GRAVITY, 20.0)
+    assert not none.detected
 
 
 def test_bad_record_is_refused():

@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -32,16 +33,18 @@ import numpy as np
 from coop_drake.dynamics.load_identification import (
     AXIS_NAMES,
     LoadIdentification,
+    MassChange,
     identify_load,
     is_consistent,
+    mass_change,
     principal_moments,
 )
 from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_NAMES
 from coop_drake.errors import ConfigurationError
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
 
-__all__ = ["IdentifyInput", "read_identify_input", "object_wrench_from_sensors", "identify_log",
-           "result_dict", "result_table", "residual_figure", "DEFAULT_LAMBDA"]
+__all__ = ["detect_change", "change_dict", "IdentifyInput", "read_identify_input", "object_wrench_from_sensors",
+           "identify_log", "result_dict", "result_table", "residual_figure", "DEFAULT_LAMBDA"]
 
 #: The filter bandwidth λ (1/s) unless told: a time constant of 50 ms, 10 log samples.
 DEFAULT_LAMBDA = 20.0
@@ -66,6 +69,7 @@ class IdentifyInput:
     scenario_name: str
     grasp_offsets: np.ndarray | None = None
     arm_names: tuple[str, ...] = ()
+    payload_change: tuple[float, float] | None = None  # (time s, mass factor) from the log's events
 
 
 def object_wrench_from_sensors(R: np.ndarray, r_load: np.ndarray, F_e: np.ndarray) -> np.ndarray:
@@ -193,7 +197,7 @@ def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gra
     return IdentifyInput(source=source, times=times, R=R, omega=state[:, 7:10], v=state[:, 10:13], wrench=F_o,
                          gravity=g, wrench_source="measured_wrenches" if r_load is not None else "object_wrench",
                          true_parameters=true if true.shape == (7,) and np.all(np.isfinite(true)) else None,
-                         scenario_name=log.scenario_name, grasp_offsets=r_load,
+                         scenario_name=log.scenario_name, grasp_offsets=r_load, payload_change=_payload_event(log),
                          arm_names=tuple(a.name for a in sc.arms) if r_load is not None else ())
 
 
@@ -213,24 +217,75 @@ def arm_bias_regressor(R: np.ndarray, r_load: np.ndarray) -> np.ndarray:
     return C
 
 
+_PAYLOAD_EVENT = re.compile(r"t = (?P<t>[-+\d.eE]+) s: payload mass x(?P<f>[-+\d.eE]+)")
+
+
+def _payload_event(log) -> tuple[float, float] | None:
+    """(time, factor) of a payload change the log's events record (a simulation's fault), else None."""
+    for event in log.events:
+        match = _PAYLOAD_EVENT.match(event)
+        if match:
+            return float(match["t"]), float(match["f"])
+    return None
+
+
+def _bias_args(data: IdentifyInput, bias: bool) -> dict:
+    if not bias:
+        return {}
+    if data.grasp_offsets is None:
+        return {"bias": True}
+    return {"bias": arm_bias_regressor(data.R, data.grasp_offsets),
+            "bias_names": tuple(f"{arm}/{a}" for arm in data.arm_names for a in AXIS_NAMES)}
+
+
+def detect_change(data: IdentifyInput, *, lam: float = DEFAULT_LAMBDA, bias: bool = False) -> MassChange:
+    """:func:`~coop_drake.dynamics.load_identification.mass_change` on a log's record (the
+    settle time against the true new mass when the log records its payload change)."""
+    reference = None
+    if data.payload_change is not None and data.true_parameters is not None:
+        reference = float(data.true_parameters[0] * data.payload_change[1])
+    return mass_change(data.times, data.R, data.omega, data.v, data.wrench, data.gravity, lam, reference=reference,
+                       **_bias_args(data, bias))
+
+
 def identify_log(data: IdentifyInput, *, lam: float = DEFAULT_LAMBDA, bias: bool = False) -> LoadIdentification:
     """:func:`~coop_drake.dynamics.load_identification.identify_load` on a log's record; with
     ``bias``, a constant bias per wrist sensor (from ``measured_wrenches``) or a constant
     offset of F_o (from ``object_wrench``)."""
-    if not bias:
-        return identify_load(data.times, data.R, data.omega, data.v, data.wrench, data.gravity, lam)
-    if data.grasp_offsets is None:
-        return identify_load(data.times, data.R, data.omega, data.v, data.wrench, data.gravity, lam, bias=True)
-    names = tuple(f"{arm}/{a}" for arm in data.arm_names for a in AXIS_NAMES)
     return identify_load(data.times, data.R, data.omega, data.v, data.wrench, data.gravity, lam,
-                         bias=arm_bias_regressor(data.R, data.grasp_offsets), bias_names=names)
+                         **_bias_args(data, bias))
 
 
 def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def result_dict(data: IdentifyInput, result: LoadIdentification, *, lam: float, plot: str | None) -> dict:
+def change_dict(data: IdentifyInput, change: MassChange) -> dict:
+    """The ``change`` entry of ``identify --change --json``."""
+    def segment(r: LoadIdentification) -> dict:
+        return {"mass": float(r.estimate[0]), "mass_standard_error": _finite_or_none(r.standard_errors[0]),
+                "parameters": dict(zip(LOAD_PARAMETER_NAMES, r.estimate.tolist(), strict=True)),
+                "principal_moments": principal_moments(r.estimate).tolist(),
+                "physically_consistent": is_consistent(r.estimate)}
+
+    out = {"detected": change.detected, "time_s": change.time, "separation_standard_errors": change.separation,
+           "before": segment(change.before), "after": segment(change.after),
+           "settle_time_s": _finite_or_none(change.settle_time),
+           "settle_reference": "the log's true new mass" if data.payload_change and data.true_parameters is not None
+           else "the after segment's estimate"}
+    if data.payload_change is not None and data.true_parameters is not None:
+        t_true, factor = data.payload_change
+        new = data.true_parameters * np.r_[factor, np.full(6, factor)]  # mass and inertia scaled alike
+        out["true"] = {"time_s": t_true, "mass_factor": factor, "mass_after": float(new[0]),
+                       "mass_after_relative_error": float(change.after.estimate[0] / new[0] - 1.0),
+                       "principal_moments_after_relative_error":
+                           (principal_moments(change.after.estimate) / principal_moments(new) - 1.0).tolist(),
+                       "time_to_within_5_percent_s": _finite_or_none(change.time + change.settle_time - t_true)}
+    return out
+
+
+def result_dict(data: IdentifyInput, result: LoadIdentification, *, lam: float, plot: str | None,
+                change: MassChange | None = None) -> dict:
     """The JSON object of ``identify --json``."""
     params = {}
     for i, name in enumerate(LOAD_PARAMETER_NAMES):
@@ -252,6 +307,8 @@ def result_dict(data: IdentifyInput, result: LoadIdentification, *, lam: float, 
         "residual_rms": dict(zip(AXIS_NAMES, result.noise_std.tolist(), strict=True)),
         "residual_plot": plot,
     }
+    if change is not None:
+        out["change"] = change_dict(data, change)
     if result.bias is not None and result.bias_standard_errors is not None:
         out["bias"] = {a: {"estimate": float(b), "standard_error": _finite_or_none(s)} for a, b, s in
                        zip(result.names[len(LOAD_PARAMETER_NAMES):], result.bias, result.bias_standard_errors,
@@ -302,6 +359,23 @@ def result_table(d: dict) -> str:
         e = d["errors_against_log_truth"]
         lines.append(f"against the log's true load: mass {100 * e['mass_relative']:+.3f} %, principal moments "
                      + ", ".join(f"{100 * x:+.3f} %" for x in e["principal_moments_relative"]))
+    if "change" in d:
+        c = d["change"]
+        verdict = "detected" if c["detected"] else "none significant (best split"
+        lines.append(f"payload change: {verdict} at t = {c['time_s']:.3f} s{'' if c['detected'] else ')'}: mass "
+                     f"{c['before']['mass']:.4g} -> {c['after']['mass']:.4g} kg "
+                     f"({c['separation_standard_errors']:.3g} standard errors apart)")
+        if c["detected"]:
+            settle = "never" if c["settle_time_s"] is None else f"{c['settle_time_s']:.3f} s after the split"
+            lines.append(f"  the new mass re-identified within 5 % of {c['settle_reference']}: {settle}")
+            lines.append("  after it: " + ", ".join(f"{k} {v:.4g}" for k, v in c["after"]["parameters"].items()))
+        if "true" in c:
+            tr = c["true"]
+            within = tr["time_to_within_5_percent_s"]
+            lines.append(f"  the log's change: t = {tr['time_s']:g} s, x{tr['mass_factor']:g} -> "
+                         f"{tr['mass_after']:.4g} kg; after-segment mass "
+                         f"{100 * tr['mass_after_relative_error']:+.3f} %; within 5 % "
+                         + ("never" if within is None else f"{within:.3f} s after the change"))
     if d["residual_plot"]:
         lines.append(f"residual plot: {d['residual_plot']}")
     return "\n".join(lines)

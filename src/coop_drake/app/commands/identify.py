@@ -33,6 +33,9 @@ def add_parsers(subparsers) -> None:
                    help="bandwidth λ of the filter λ/(s + λ) both sides pass through, 1/s (default 20)")
     p.add_argument("--bias", action="store_true",
                    help="also estimate a constant offset of the wrench on the load (a sensor bias)")
+    p.add_argument("--change", action="store_true",
+                   help="also look for one change of the load's mass (a payload picked up or dropped): its time, "
+                        "each segment identified, the time the new mass took to be re-identified within 5 %%")
     p.add_argument("--start", type=float, default=None, metavar="S", help="use the samples from t = S s on")
     p.add_argument("--end", type=float, default=None, metavar="S", help="use the samples up to t = S s")
     p.add_argument("--plot", default=None, metavar="PATH",
@@ -70,6 +73,7 @@ def _cmd_identify(args) -> int:
         return _bad("--plot and --no-plot exclude each other")
     from coop_drake.app.identify import (
         DEFAULT_LAMBDA,
+        detect_change,
         dumps,
         identify_log,
         read_identify_input,
@@ -87,6 +91,7 @@ def _cmd_identify(args) -> int:
         if lam * dt > 10.0:
             raise ConfigurationError(f"--lambda {lam:g} 1/s is too fast for samples {dt:g} s apart (λ·Δt > 10)")
         result = identify_log(data, lam=lam, bias=args.bias)
+        change = detect_change(data, lam=lam, bias=args.bias) if args.change else None
     except (ConfigurationError, ValueError) as e:
         return _bad(str(e))
     plot = None
@@ -95,6 +100,6 @@ def _cmd_identify(args) -> int:
 
         path = check_output_file(args.plot or _default_plot(args.run_dir), "residual plot")
         plot = str(residual_figure(data, result, path))
-    d = result_dict(data, result, lam=lam, plot=plot)
+    d = result_dict(data, result, lam=lam, plot=plot, change=change)
     print(dumps(d) if args.json else result_table(d))
     return exit_codes.COMPLETED
