@@ -11,6 +11,7 @@ from identify_logs import BOX, GRAVITY, analytic_motion, exact_wrench
 from coop_drake.dynamics.load_identification import (
     filtered_regression,
     first_order_filter,
+    growing_estimates,
     identify_load,
     is_consistent,
     mass_change,
@@ -188,6 +189,20 @@ def test_mass_change_is_found_where_it_happens():
     assert r.settle_time < 0.02
     none = mass_change(t, m["R"], m["w"], m["v"], _record(duration=12.0)[2], GRAVITY, 20.0)
     assert not none.detected
+
+
+def test_growing_estimates_end_at_the_batch_estimate_and_stay_consistent():
+    t, m, F = _record()
+    F = F + np.r_[[1.0] * 3, [0.1] * 3] * np.random.default_rng(7).normal(size=F.shape)
+    r = identify_load(t, m["R"], m["w"], m["v"], F, GRAVITY, 20.0)
+    at = np.linspace(0.5, t[-1], 8)
+    grow, ls = growing_estimates(t, m["R"], m["w"], m["v"], F, GRAVITY, 20.0, r.noise_std, at)
+    # The same equations, weighted by the last fit's spread (identify_load's last fit used the
+    # spread of the fit before it): measured 5e-7 apart.
+    np.testing.assert_allclose(ls[-1], r.least_squares, rtol=5e-6)
+    np.testing.assert_allclose(grow[-1], r.estimate, rtol=5e-6)
+    assert all(is_consistent(g) for g in grow if np.all(np.isfinite(g)))
+    assert np.all(np.isfinite(grow[1:]))
 
 
 def test_bad_record_is_refused():

@@ -34,6 +34,7 @@ from coop_drake.dynamics.load_identification import (
     AXIS_NAMES,
     LoadIdentification,
     MassChange,
+    growing_estimates,
     identify_load,
     is_consistent,
     mass_change,
@@ -70,6 +71,7 @@ class IdentifyInput:
     grasp_offsets: np.ndarray | None = None
     arm_names: tuple[str, ...] = ()
     payload_change: tuple[float, float] | None = None  # (time s, mass factor) from the log's events
+    law_estimates: tuple[np.ndarray, np.ndarray] | None = None  # the adaptive law's P̂_o: (times, (M, 7))
 
 
 def object_wrench_from_sensors(R: np.ndarray, r_load: np.ndarray, F_e: np.ndarray) -> np.ndarray:
@@ -198,7 +200,22 @@ def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gra
                          gravity=g, wrench_source="measured_wrenches" if r_load is not None else "object_wrench",
                          true_parameters=true if true.shape == (7,) and np.all(np.isfinite(true)) else None,
                          scenario_name=log.scenario_name, grasp_offsets=r_load, payload_change=_payload_event(log),
-                         arm_names=tuple(a.name for a in sc.arms) if r_load is not None else ())
+                         arm_names=tuple(a.name for a in sc.arms) if r_load is not None else (),
+                         law_estimates=_law_estimates(log))
+
+
+def _law_estimates(log) -> tuple[np.ndarray, np.ndarray] | None:
+    """The adaptive law's load estimate P̂_o over time (the last 7 columns of
+    ``parameter_estimates``, after the s_r of P̂_r), thinned to ≤ 2000 samples; None if absent."""
+    if "parameter_estimates" not in log.signals:
+        return None
+    s_r = int(np.asarray(log.true_robot_parameters).size)
+    signal = log["parameter_estimates"]
+    if signal.values.ndim != 2 or signal.values.shape[1] != s_r + len(LOAD_PARAMETER_NAMES):
+        return None
+    stride = max(1, signal.values.shape[0] // 2000)
+    values = np.asarray(signal.values[::stride, s_r:], dtype=float)
+    return np.asarray(signal.times[::stride], dtype=float), values
 
 
 def arm_bias_regressor(R: np.ndarray, r_load: np.ndarray) -> np.ndarray:
@@ -381,12 +398,17 @@ def result_table(d: dict) -> str:
     return "\n".join(lines)
 
 
-def residual_figure(data: IdentifyInput, result: LoadIdentification, path) -> Path:
-    """Writes the residual plot: per axis, the filtered wrench H F_o and the fit W P̂ (top),
-    and the residual (bottom)."""
+def residual_figure(data: IdentifyInput, result: LoadIdentification, path, *, lam: float = DEFAULT_LAMBDA,
+                    bias: bool = False, points: int = 24) -> Path:
+    """Writes the residual plot: per axis, the filtered wrench H F_o and the fit W P̂ (top), the
+    residual (middle), and (bottom) the batch estimate of the record up to t
+    (:func:`~coop_drake.dynamics.load_identification.growing_estimates`, at ``points`` times)
+    beside the adaptive law's logged P̂_o and the log's truth, when it has them: the mass
+    (left) and the principal moments' relative errors (right; against the final batch
+    estimate when the log has no truth)."""
     from coop_drake.app.output.figures import figure, save_figure
 
-    fig, ax = figure(2, 2, figsize=(11, 6.5), sharex=True)
+    fig, ax = figure(3, 2, figsize=(11, 9.0))
     t = data.times
     fit = result.filtered_wrench - result.residuals
     for col, (rows, unit) in enumerate(((slice(0, 3), "N"), (slice(3, 6), "N·m"))):
@@ -397,10 +419,38 @@ def residual_figure(data: IdentifyInput, result: LoadIdentification, path) -> Pa
                             label=f"{AXIS_NAMES[j]} (rms {result.noise_std[j]:.3g})")
         ax[0, col].set_title(f"filtered {'force' if col == 0 else 'torque'} on the load and its fit ({unit})")
         ax[1, col].set_title(f"residual H F_o − W P̂ ({unit})")
-        ax[1, col].set_xlabel("t (s)")
-        for a in ax[:, col]:
-            a.grid(True, alpha=0.3)
-            a.legend(fontsize=7, ncol=2)
+    at = t[0] + (t[-1] - t[0]) * np.arange(1, points + 1) / points
+    grow, _ = growing_estimates(t, data.R, data.omega, data.v, data.wrench, data.gravity, lam, result.noise_std, at,
+                                **_bias_args(data, bias))
+    truth = data.true_parameters
+    reference = truth if truth is not None else result.estimate
+    ref_moments = principal_moments(reference)
+    ax[2, 0].plot(at, grow[:, 0], "o-", ms=3, color="C0", label="batch LS of the record up to t (consistent)")
+    rel = np.full((at.size, 3), np.nan)
+    for j in range(at.size):
+        if np.all(np.isfinite(grow[j])):
+            rel[j] = principal_moments(grow[j]) / ref_moments - 1.0
+    for i in range(3):
+        ax[2, 1].plot(at, 100 * rel[:, i], "o-", ms=3, color=f"C{i}", label=f"batch, moment {i + 1}")
+    if data.law_estimates is not None:
+        lt, lp = data.law_estimates
+        ax[2, 0].plot(lt, lp[:, 0], color="C3", lw=1.0, label="the adaptive law's P̂_o (logged)")
+        law_rel = np.array([principal_moments(p) / ref_moments - 1.0 for p in lp])
+        for i in range(3):
+            ax[2, 1].plot(lt, 100 * law_rel[:, i], color=f"C{i}", lw=0.8, ls=":",
+                          label=f"adaptive law, moment {i + 1}")
+    if truth is not None:
+        ax[2, 0].axhline(truth[0], color="k", ls="--", lw=0.8, label="true (the log's)")
+    ax[2, 0].set_title("load mass estimate (kg)")
+    ax[2, 1].set_title("principal moments, error (%) against " + ("the truth" if truth is not None
+                                                                  else "the final batch estimate"))
+    ax[2, 1].set_ylim(-100, 100)
+    for a in ax.ravel():
+        a.grid(True, alpha=0.3)
+        a.legend(fontsize=7, ncol=2)
+    ax[2, 0].legend(fontsize=7, loc="center right")
+    for a in ax[2]:
+        a.set_xlabel("t (s)")
     fig.suptitle(f"{data.scenario_name}: load identification (m = {result.estimate[0]:.4g} kg)", fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)

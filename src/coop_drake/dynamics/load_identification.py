@@ -62,6 +62,7 @@ __all__ = [
     "AXIS_NAMES", "WEAK_EXCITATION", "LoadIdentification", "momentum_regressor", "first_order_filter",
     "filtered_regression", "identify_load", "is_consistent", "second_moment", "project_consistent",
     "weak_combinations", "principal_moments", "MassChange", "mass_change", "CHANGE_SIGMAS", "CHANGE_FRACTION",
+    "growing_estimates",
 ]
 
 #: The rows of (M3): force then torque on the load, world frame.
@@ -250,8 +251,14 @@ def project_consistent(P_hat: ArrayLike, information: ArrayLike, *, tolerance: f
         y = _cone_projection(x + u, d_m, d_s, m_floor)
         u = u + x - y
         scale = max(float(np.linalg.norm(y)), 1e-300)
-        if np.linalg.norm(x - y) < tolerance * scale and rho * np.linalg.norm(y - y_old) < tolerance * scale:
+        primal, dual = float(np.linalg.norm(x - y)), rho * float(np.linalg.norm(y - y_old))
+        if primal < tolerance * scale and dual < tolerance * scale:
             break
+        if primal > 10.0 * dual or dual > 10.0 * primal:  # residual balancing (Boyd et al. 2011, §3.4.1)
+            factor = 2.0 if primal > dual else 0.5
+            rho *= factor
+            u = u / factor
+            solve = np.linalg.inv(Bw + rho * np.eye(LOAD_PARAMETER_COUNT))
     out: FloatArray = Kinv @ (D @ y)
     return out
 
@@ -544,3 +551,42 @@ def _rows(bias: bool | ArrayLike, first: int, last: int) -> bool | FloatArray:
         return bias
     out: FloatArray = np.asarray(bias, float)[first:last]
     return out
+
+
+def growing_estimates(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike, wrench: ArrayLike,
+                      gravity: ArrayLike, lam: float, noise_std: ArrayLike, at: ArrayLike, *,
+                      bias: bool | ArrayLike = False) -> tuple[FloatArray, FloatArray]:
+    """The batch estimate of the record up to each time of ``at``: what the same weighted LS
+    (axis weights 1/``noise_std``², e.g. :attr:`LoadIdentification.noise_std`) knew by then,
+    projected onto the consistent set (:func:`project_consistent`). The filter runs forward, so
+    the rows up to t are exactly the record up to t; the normal equations are cumulated once.
+
+    Returns:
+        (K, 7) the consistent estimates and (K, 7) the LS ones (NaN before the record
+        determines every parameter, i.e. while its information matrix is singular).
+    """
+    t = np.asarray(times, float)
+    W, y = filtered_regression(t, R, omega, v, wrench, gravity, lam, bias=bias)
+    wgt = 1.0 / np.maximum(np.asarray(noise_std, float), 1e-300) ** 2
+    info = np.cumsum(np.einsum("nap,a,naq->npq", W, wgt, W), axis=0)
+    rhs = np.cumsum(np.einsum("nap,a,na->np", W, wgt, y), axis=0)
+    idx = np.searchsorted(t, np.asarray(at, float), side="right") - 1
+    n7 = LOAD_PARAMETER_COUNT
+    ls = np.full((idx.size, n7), np.nan)
+    out = np.full((idx.size, n7), np.nan)
+    for j, i in enumerate(idx):
+        if i < 0:
+            continue
+        B = info[i]
+        d = np.sqrt(np.maximum(np.diag(B), 0.0))
+        if np.any(d == 0):
+            continue
+        Bs = B / np.outer(d, d)
+        eig = np.linalg.eigvalsh(Bs)
+        if eig[0] <= 1e-10 * eig[-1]:
+            continue
+        theta = np.linalg.solve(Bs, rhs[i] / d) / d
+        ls[j] = theta[:n7]
+        B_o = B[:n7, :n7] - B[:n7, n7:] @ np.linalg.solve(B[n7:, n7:], B[n7:, :n7]) if B.shape[0] > n7 else B
+        out[j] = project_consistent(theta[:n7], B_o)
+    return out, ls

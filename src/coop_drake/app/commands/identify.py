@@ -99,7 +99,7 @@ def _cmd_identify(args) -> int:
         from coop_drake.app.output.files import check_output_file
 
         path = check_output_file(args.plot or _default_plot(args.run_dir), "residual plot")
-        plot = str(residual_figure(data, result, path))
+        plot = str(residual_figure(data, result, path, lam=lam, bias=args.bias))
     d = result_dict(data, result, lam=lam, plot=plot, change=change)
     print(dumps(d) if args.json else result_table(d))
     return exit_codes.COMPLETED
