@@ -95,7 +95,7 @@ def test_a_payload_change_is_detected_and_reidentified(tmp_path):
 
 def test_no_payload_change_is_reported_as_none(tmp_path):
     """Without a change the best split is ≤ 3 standard errors (measured: 1.5–2.1 on the analytic
-    motion, 0.4–2.8 on the closed-loop logs of docs/identification.md) of the 10 needed."""
+    motion, at most 2.83 on the closed-loop logs of docs/identification.md) of the 10 needed."""
     write_log(tmp_path / "log.npz", noise=(1.0, 0.1), seed=5)
     d = json.loads(_identify(tmp_path, "--json", "--no-plot", "--change").stdout)
     assert not d["change"]["detected"] and d["change"]["separation_standard_errors"] < 10
