@@ -11,7 +11,7 @@ from coop_drake.app import exit_codes
 
 
 def _log(**kwargs):
-    return lambda path: write_log(path, duration=1.0, **kwargs)
+    return lambda path: write_log(path, **{"duration": 1.0, **kwargs})
 
 
 def _nan_log(path):
@@ -74,6 +74,8 @@ CASES = [
     Case("identify-plot-below-a-file", ("identify", "{dir}/run", "--plot", "{dir}/run/log.npz/fit.png"),
          exit_codes.OUTPUT_ERROR, r"output error: residual plot .*fit\.png is below .*log\.npz, which is a file",
          files={"run/log.npz": _log()}, unchanged=("run/log.npz",)),
+    Case("identify-change-too-short", ("identify", "{dir}/run", "--change", "--end", "1.5"), exit_codes.BAD_INPUT,
+         r"the record \(1\.5 s\) is too short for two segments of 1 s", files={"run/log.npz": _log(duration=3.0)}),
     Case("identify-plot-and-no-plot", ("identify", "{dir}/run", "--plot", "{dir}/p.png", "--no-plot"),
          exit_codes.BAD_INPUT, r"--plot and --no-plot exclude each other", files={"run/log.npz": _log()}),
 ]
@@ -86,3 +88,19 @@ def test_case_ids_are_unique():
 @pytest.mark.parametrize("case", [c.param() for c in CASES])
 def test_hostile(case, tmp_path):
     replay(case, tmp_path)
+
+
+def test_a_record_too_large_for_the_memory_is_refused(tmp_path, monkeypatch):
+    """The fit's peak (10 arrays of N × 6 × p floats) against the memory available: with 1 MiB
+    available, 200 samples (10 × 200 × 6 × 7 × 8 = 0.67 MB) pass and 400 do not."""
+    from hostile import run_command
+
+    import coop_drake.app.logged_signals as logged_signals
+
+    monkeypatch.setattr(logged_signals, "available_memory_bytes", lambda: 2 ** 20)
+    write_log(tmp_path / "short.npz", duration=0.995)
+    write_log(tmp_path / "long.npz", duration=1.995)
+    assert run_command(["identify", str(tmp_path / "short.npz"), "--no-plot"]).status == exit_codes.COMPLETED
+    out = run_command(["identify", str(tmp_path / "long.npz"), "--no-plot"])
+    assert out.status == exit_codes.BAD_INPUT
+    assert "fitting its 400 samples would need about 0.00125 GiB, more than the 0.000977 GiB available" in out.stderr

@@ -44,8 +44,9 @@ from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_NAMES
 from coop_drake.errors import ConfigurationError
 from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
 
-__all__ = ["detect_change", "change_dict", "IdentifyInput", "read_identify_input", "object_wrench_from_sensors",
-           "identify_log", "result_dict", "result_table", "residual_figure", "DEFAULT_LAMBDA"]
+__all__ = ["check_memory", "detect_change", "change_dict", "IdentifyInput", "read_identify_input",
+           "object_wrench_from_sensors", "identify_log", "result_dict", "result_table", "residual_figure",
+           "DEFAULT_LAMBDA"]
 
 #: The filter bandwidth λ (1/s) unless told: a time constant of 50 ms, 10 log samples.
 DEFAULT_LAMBDA = 20.0
@@ -265,6 +266,30 @@ def detect_change(data: IdentifyInput, *, lam: float = DEFAULT_LAMBDA, bias: boo
                        **_bias_args(data, bias))
 
 
+#: Arrays of the record's size (N × 6 × p floats) the fit holds at its peak (Φ, its filtered
+#: copy, W, the weighted and the scaled regressor, the SVD's U, the bias regressor and its
+#: filtered copy: counted in load_identification, rounded up).
+PEAK_COPIES = 10
+
+
+def check_memory(data: IdentifyInput, *, bias: bool = False) -> None:
+    """Refuses a record whose fit would not fit in the memory available, naming its size and
+    what to do (a shorter window with --start/--end).
+
+    Raises:
+        ConfigurationError: the estimate exceeds the memory available.
+    """
+    from coop_drake.app.logged_signals import available_memory_bytes
+
+    p = len(LOAD_PARAMETER_NAMES) + (6 * max(len(data.arm_names), 1) if bias else 0)
+    needed = PEAK_COPIES * data.times.size * 6 * p * 8
+    available = available_memory_bytes()
+    if available is not None and needed > available:
+        raise ConfigurationError(
+            f"{data.source}: fitting its {data.times.size} samples would need about {needed / 2**30:.3g} GiB, more "
+            f"than the {available / 2**30:.3g} GiB available; fit a time window (--start S --end S)")
+
+
 def identify_log(data: IdentifyInput, *, lam: float = DEFAULT_LAMBDA, bias: bool = False) -> LoadIdentification:
     """:func:`~coop_drake.dynamics.load_identification.identify_load` on a log's record; with
     ``bias``, a constant bias per wrist sensor (from ``measured_wrenches``) or a constant
@@ -456,6 +481,17 @@ def residual_figure(data: IdentifyInput, result: LoadIdentification, path, *, la
     return save_figure(fig, path)
 
 
+def _json_safe(x):
+    """``x`` with every non-finite float replaced by None (JSON has no inf or NaN)."""
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    return x
+
+
 def dumps(d: dict) -> str:
-    """One JSON object on one line."""
-    return json.dumps(d, allow_nan=False)
+    """One JSON object on one line (a non-finite number as null)."""
+    return json.dumps(_json_safe(d), allow_nan=False)

@@ -559,7 +559,8 @@ def growing_estimates(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: Array
     """The batch estimate of the record up to each time of ``at``: what the same weighted LS
     (axis weights 1/``noise_std``², e.g. :attr:`LoadIdentification.noise_std`) knew by then,
     projected onto the consistent set (:func:`project_consistent`). The filter runs forward, so
-    the rows up to t are exactly the record up to t; the normal equations are cumulated once.
+    the rows up to t are exactly the record up to t; the normal equations are cumulated once,
+    block by block (``at`` ascending).
 
     Returns:
         (K, 7) the consistent estimates and (K, 7) the LS ones (NaN before the record
@@ -568,16 +569,20 @@ def growing_estimates(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: Array
     t = np.asarray(times, float)
     W, y = filtered_regression(t, R, omega, v, wrench, gravity, lam, bias=bias)
     wgt = 1.0 / np.maximum(np.asarray(noise_std, float), 1e-300) ** 2
-    info = np.cumsum(np.einsum("nap,a,naq->npq", W, wgt, W), axis=0)
-    rhs = np.cumsum(np.einsum("nap,a,na->np", W, wgt, y), axis=0)
     idx = np.searchsorted(t, np.asarray(at, float), side="right") - 1
-    n7 = LOAD_PARAMETER_COUNT
+    if np.any(np.diff(idx) < 0):
+        raise ValueError("the times of 'at' must not decrease")
+    n7, p = LOAD_PARAMETER_COUNT, W.shape[2]
     ls = np.full((idx.size, n7), np.nan)
     out = np.full((idx.size, n7), np.nan)
+    B, rhs, done = np.zeros((p, p)), np.zeros(p), 0  # the normal equations of the rows [0, done)
     for j, i in enumerate(idx):
         if i < 0:
             continue
-        B = info[i]
+        Wb, yb = W[done:i + 1], y[done:i + 1]
+        B = B + np.einsum("nap,a,naq->pq", Wb, wgt, Wb)
+        rhs = rhs + np.einsum("nap,a,na->p", Wb, wgt, yb)
+        done = i + 1
         d = np.sqrt(np.maximum(np.diag(B), 0.0))
         if np.any(d == 0):
             continue
@@ -585,7 +590,7 @@ def growing_estimates(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: Array
         eig = np.linalg.eigvalsh(Bs)
         if eig[0] <= 1e-10 * eig[-1]:
             continue
-        theta = np.linalg.solve(Bs, rhs[i] / d) / d
+        theta = np.linalg.solve(Bs, rhs / d) / d
         ls[j] = theta[:n7]
         B_o = B[:n7, :n7] - B[:n7, n7:] @ np.linalg.solve(B[n7:, n7:], B[n7:, :n7]) if B.shape[0] > n7 else B
         out[j] = project_consistent(theta[:n7], B_o)

@@ -32,7 +32,8 @@ def add_parsers(subparsers) -> None:
     p.add_argument("--lambda", dest="lam", type=float, default=None, metavar="PER_S",
                    help="bandwidth λ of the filter λ/(s + λ) both sides pass through, 1/s (default 20)")
     p.add_argument("--bias", action="store_true",
-                   help="also estimate a constant offset of the wrench on the load (a sensor bias)")
+                   help="also estimate a constant bias of each wrist sensor (with --wrench object: a constant "
+                        "offset of the wrench on the load)")
     p.add_argument("--change", action="store_true",
                    help="also look for one change of the load's mass (a payload picked up or dropped): its time, "
                         "each segment identified, the time the new mass took to be re-identified within 5 %%")
@@ -73,6 +74,7 @@ def _cmd_identify(args) -> int:
         return _bad("--plot and --no-plot exclude each other")
     from coop_drake.app.identify import (
         DEFAULT_LAMBDA,
+        check_memory,
         detect_change,
         dumps,
         identify_log,
@@ -90,6 +92,7 @@ def _cmd_identify(args) -> int:
         dt = float(data.times[-1] - data.times[0]) / max(data.times.size - 1, 1)
         if lam * dt > 10.0:
             raise ConfigurationError(f"--lambda {lam:g} 1/s is too fast for samples {dt:g} s apart (λ·Δt > 10)")
+        check_memory(data, bias=args.bias)
         result = identify_log(data, lam=lam, bias=args.bias)
         change = detect_change(data, lam=lam, bias=args.bias) if args.change else None
     except (ConfigurationError, ValueError) as e:
