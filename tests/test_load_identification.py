@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 from identify_logs import BOX, GRAVITY, analytic_motion, exact_wrench
 
+from coop_drake.dynamics.load_change import mass_change
 from coop_drake.dynamics.load_identification import (
     filtered_regression,
     first_order_filter,
     growing_estimates,
     identify_load,
     is_consistent,
-    mass_change,
     momentum_regressor,
     principal_moments,
     project_consistent,

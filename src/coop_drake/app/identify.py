@@ -30,14 +30,13 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.dynamics.load_change import MassChange, mass_change
 from coop_drake.dynamics.load_identification import (
     AXIS_NAMES,
     LoadIdentification,
-    MassChange,
     growing_estimates,
     identify_load,
     is_consistent,
-    mass_change,
     principal_moments,
 )
 from coop_drake.dynamics.load_regressor import LOAD_PARAMETER_NAMES
@@ -257,7 +256,7 @@ def _bias_args(data: IdentifyInput, bias: bool) -> dict:
 
 
 def detect_change(data: IdentifyInput, *, lam: float = DEFAULT_LAMBDA, bias: bool = False) -> MassChange:
-    """:func:`~coop_drake.dynamics.load_identification.mass_change` on a log's record (the
+    """:func:`~coop_drake.dynamics.load_change.mass_change` on a log's record (the
     settle time against the true new mass when the log records its payload change)."""
     reference = None
     if data.payload_change is not None and data.true_parameters is not None:
