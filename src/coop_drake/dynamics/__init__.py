@@ -12,6 +12,10 @@
   viscous frictions b_j of the chosen joints (their columns a_j, v_j of Y_r).
 * ``robot_regressor`` (P4, eq. 17), ``load_regressor`` (P3, P5, eqs. 5–8, 18).
 * ``redundancy`` — J⁺, P_J, N_J and their rates, H_i (eqs. 21–26, 33, 88).
+* ``load_identification`` — batch identification of P_o from the load's measured wrench
+  and motion (the momentum form of eqs. 5–8 through a first-order filter, weighted LS,
+  its excitation, the consistent projection); ``load_change`` — a change of the load's
+  mass within a record (issue 26).
 
 Imports :mod:`coop_drake.numerics` and :mod:`coop_drake.geometry`; no pydrake (arm
 chains are read from a plant by :mod:`coop_drake.plant.arm_model`).
