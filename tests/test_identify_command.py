@@ -47,7 +47,7 @@ def test_noise_and_bias_on_one_wrist(tmp_path):
     """The faults study's sensor fault on arm 0 (noise 1 N / 0.1 N·m, bias [2, 0, −2] N,
     [0.1, 0, 0] N·m): without --bias the mass is off by the bias's weight (measured −4.0 %),
     with it (a bias per wrist sensor) every estimate is within 3 standard errors (measured:
-    ≤ 0.97; mass +0.52 %, principal moments ≤ 2.2 %), and the arms' opposite torque biases,
+    ≤ 0.91; mass +0.52 %, principal moments ≤ 2.2 %), and the arms' opposite torque biases,
     which cancel in F_o, are named as not identifiable."""
     write_log(tmp_path / "log.npz", noise=(1.0, 0.1), bias=[2.0, 0.0, -2.0, 0.1, 0.0, 0.0], seed=3)
     plain = json.loads(_identify(tmp_path, "--json", "--no-plot").stdout)
@@ -94,8 +94,8 @@ def test_a_payload_change_is_detected_and_reidentified(tmp_path):
 
 
 def test_no_payload_change_is_reported_as_none(tmp_path):
-    """Without a change the best split is ≤ 3 standard errors (measured: 1.5–2.1 on the analytic
-    motion, at most 2.83 on the closed-loop logs of docs/identification.md) of the 10 needed."""
+    """Without a change the best split is ≤ 3 standard errors (measured: 2.69 here, at most 2.93
+    on the closed-loop logs of docs/identification.md) of the 10 needed."""
     write_log(tmp_path / "log.npz", noise=(1.0, 0.1), seed=5)
     d = json.loads(_identify(tmp_path, "--json", "--no-plot", "--change").stdout)
     assert not d["change"]["detected"] and d["change"]["separation_standard_errors"] < 10

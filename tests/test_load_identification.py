@@ -136,9 +136,9 @@ def test_exact_record_gives_the_true_parameters():
 
 def test_noisy_record_within_its_standard_errors():
     """White noise of the faults study's level (1 N, 0.1 N·m per component) on F_o: each
-    estimate within 4 of its own standard errors of the truth (measured: at most 2.8), and
+    estimate within 4 of its own standard errors of the truth (measured: at most 2.95), and
     the spread over these 8 noise seeds over the mean standard error in (0.5, 2.5) (measured
-    0.98–1.86 here; over 24 seeds 0.94–1.37: the HAC errors are up to ~35 % optimistic, and
+    0.97–1.92 here; over 100 seeds 1.00–1.24: the HAC errors are up to ~25 % optimistic, and
     an 8-seed spread has a sampling error of ~27 %, whence 2.5)."""
     estimates, ses = [], []
     t, m, F0 = _record()

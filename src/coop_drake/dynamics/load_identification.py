@@ -338,7 +338,7 @@ def _hac_covariance(A: FloatArray, r: FloatArray, w: FloatArray, Binv: FloatArra
 def identify_load(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike, wrench: ArrayLike,
                   gravity: ArrayLike, lam: float = 20.0, *, bias: bool | ArrayLike = False,
                   bias_names: tuple[str, ...] | None = None,
-                  correlation_times: float = 5.0) -> LoadIdentification:
+                  correlation_times: float = 10.0) -> LoadIdentification:
     """Weighted batch LS of (M3) over the whole record, its excitation and a consistent estimate.
 
     Args:
