@@ -124,7 +124,7 @@ def _signal(log, name: str, width: int | None, source: str, what: str) -> np.nda
     values = np.asarray(log[name].values, dtype=float)
     if values.ndim != 2 or (width is not None and values.shape[1] != width):
         raise ConfigurationError(f"{source}: signal {name!r} has {values.shape[1:] or 'no'} columns per sample, "
-                            f"not {width}")
+                                 f"not {width}")
     return values
 
 
@@ -134,8 +134,8 @@ def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gra
     first sample that holds a measured wrench, within [start, end] if given.
 
     Raises:
-        ConfigurationError: (the log is bad input) no log, an unreadable one, a missing or non-finite signal, a
-            scenario that does not match the log, or too few samples.
+        ConfigurationError: (the log is bad input) no log, an unreadable one, a missing or
+            non-finite signal, a scenario that does not match the log, or too few samples.
     """
     from coop_drake.app.output.log import load_log
 
@@ -154,7 +154,7 @@ def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gra
         sc = _scenario(scenario, log.scenario_name, source)
         if F_e.shape[1] != 6 * sc.num_arms:
             raise ConfigurationError(f"{source}: signal 'measured_wrenches' has {F_e.shape[1]} columns, but scenario "
-                                f"{sc.name!r} has {sc.num_arms} arms (6 each): pass the run's --scenario")
+                                     f"{sc.name!r} has {sc.num_arms} arms (6 each): pass the run's --scenario")
         r_load = np.array([a.grasp_pose.xyz for a in sc.arms], dtype=float)
         g = np.asarray(sc.gravity if gravity is None else gravity, dtype=float)
     elif wrench == "object":
@@ -175,7 +175,7 @@ def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gra
                                                        f"{end if end is not None else 'inf'}] s"
     if idx.size < MIN_SAMPLES:
         raise ConfigurationError(f"{source}: {idx.size} samples with a measured wrench{window}, fewer than the "
-                            f"{MIN_SAMPLES} identify needs")
+                                 f"{MIN_SAMPLES} identify needs")
     times, state, F_e = times[idx], state[idx], F_e[idx]
     for name, values in (("load_state", state), ("measured_wrenches" if wrench == "measured" else "object_wrench",
                                                   F_e)):
@@ -185,7 +185,7 @@ def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gra
             col = int(np.flatnonzero(~np.isfinite(values[j]))[0])
             label = log[name].labels[col] if col < len(log[name].labels) else str(col)
             raise ConfigurationError(f"{source}: signal {name!r} is not finite at t = {times[j]:.4f} s "
-                                f"(component {label}: {values[j, col]})")
+                                     f"(component {label}: {values[j, col]})")
     if np.any(np.diff(times) <= 0):
         j = int(np.flatnonzero(np.diff(times) <= 0)[0])
         raise ConfigurationError(f"{source}: the sample times do not increase at t = {times[j]:.4f} s")
