@@ -176,6 +176,20 @@ def test_a_motion_without_rotation_names_the_inertia_not_excited():
     assert len(r.weak) == 6 and is_consistent(r.estimate)
 
 
+def test_a_hold_cannot_tell_the_mass_from_a_bias():
+    """A load held still: with a bias estimated, the weight and the bias's vertical force are the
+    same column (H·1), so the mass is named not excited and its standard error is infinite
+    (an exact record: the residual is round-off, which must not be read as information)."""
+    t = np.arange(0.0, 4.0, 0.005)
+    m = analytic_motion(t, rotate=False, translate=False)
+    F = exact_wrench(m, BOX)
+    plain = identify_load(t, m["R"], m["w"], m["v"], F, GRAVITY, 20.0)
+    assert abs(plain.estimate[0] / BOX[0] - 1) < 1e-9 and np.isfinite(plain.standard_errors[0])
+    r = identify_load(t, m["R"], m["w"], m["v"], F, GRAVITY, 20.0, bias=True)
+    assert np.all(np.isinf(r.standard_errors)) and np.all(np.isinf(r.bias_standard_errors[[2]]))
+    assert "1.00 m" in [w["combination"] for w in r.weak] and is_consistent(r.estimate)
+
+
 def test_mass_change_is_found_where_it_happens():
     """+50 % at 6 s on the exact record: split at 6.035 s (the filter's lag), each segment exact
     (measured: 5.00 and 7.50 kg to 5e-6), the growing window within 5 % of 7.5 kg at once."""

@@ -70,8 +70,11 @@ AXIS_NAMES = ("fx", "fy", "fz", "tx", "ty", "tz")
 #: norm) is named "not excited" (the excitation experiment's "well excited" floor).
 WEAK_EXCITATION = 1e-2
 #: Below RANK_TOLERANCE · σ_max a direction carries no information: the LS estimate is
-#: the minimum-norm one there and its standard error is infinite.
-RANK_TOLERANCE = 1e-9
+#: the minimum-norm one there and its standard error is infinite. 1e-7: P_o's information
+#: with a bias marginalised comes from normal equations, whose singular values carry a
+#: round-off of √ε σ_max ≈ 1.5e-8 σ_max (the same floor for the regressor's own SVD).
+RANK_TOLERANCE = 1e-7
+NORMAL_RANK_TOLERANCE = RANK_TOLERANCE
 
 
 def _L(x: FloatArray) -> FloatArray:
@@ -230,7 +233,9 @@ def project_consistent(P_hat: ArrayLike, information: ArrayLike, *, tolerance: f
     if is_consistent(p_hat):
         return p_hat.copy()
     B = np.asarray(information, float)
-    B = 0.5 * (B + B.T) + 1e-9 * max(float(np.abs(np.diag(B)).max()), 1e-300) * np.eye(LOAD_PARAMETER_COUNT)
+    lam_B, V_B = np.linalg.eigh(0.5 * (B + B.T))  # PSD to round-off (a Schur complement may dip below 0)
+    B = (V_B * np.maximum(lam_B, 0.0)) @ V_B.T
+    B = B + 1e-9 * max(float(np.abs(np.diag(B)).max()), 1e-300) * np.eye(LOAD_PARAMETER_COUNT)
     K = _moment_map()
     Kinv = np.linalg.inv(K)
     Bz = Kinv.T @ B @ Kinv  # the metric in z
@@ -377,8 +382,10 @@ def identify_load(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike
         theta = (Vt[keep].T @ z) / scale
         res = y - np.einsum("nap,p->na", W, theta)
         spread = np.sqrt(np.mean(res ** 2, axis=0))
-        positive = spread[spread > 0]
-        spread = np.where(spread > 0, spread, positive.min() if positive.size else 1.0)
+        # An exact record leaves round-off (1e-65 N seen): no axis is weighted more than 1e12 x
+        # another, nor below 1e-12 of the wrench's rms.
+        floor = max(1e-6 * float(spread.max()), 1e-12 * float(np.sqrt(np.mean(y ** 2))), 1e-300)
+        spread = np.maximum(spread, floor)
         w = 1.0 / spread ** 2
     # The scaled SVD of the final weighted fit (the loop's last one) gives B's inverse.
     Binv_scaled = np.zeros((p, p))
@@ -388,9 +395,8 @@ def identify_load(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike
     lags = int(math.ceil(correlation_times / (lam * dt)))
     cov = _hac_covariance(W, res, w, Binv, lags)
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
-    null = Vt[~keep] / scale[None, :]  # directions with no information: infinite errors
-    for d in null:
-        se[np.abs(d) > 1e-6 * np.abs(d).max()] = math.inf
+    for d in Vt[~keep]:  # directions with no information (unit vectors, scaled coordinates): infinite errors
+        se[np.abs(d) > 1e-6] = math.inf
     B = (A2.T @ A2)  # the information matrix WᵀΛW
     P_ls = theta[:LOAD_PARAMETER_COUNT]
     n7 = LOAD_PARAMETER_COUNT
@@ -412,6 +418,10 @@ def identify_load(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike
     s_o = scale[:n7]
     eig, vec = np.linalg.eigh(B_o / np.outer(s_o, s_o))
     sv_o = np.sqrt(np.maximum(eig[::-1], 0.0))
+    vec_o = vec[:, ::-1].T
+    for k in np.flatnonzero(sv_o <= NORMAL_RANK_TOLERANCE * max(float(sv_o[0]), 1e-300)):
+        # a direction of P_o the record (with the bias) does not determine (scaled coordinates)
+        se[:n7][np.abs(vec_o[k]) > 1e-6] = math.inf
     weak_all = weak_combinations(Vt, sv, scale, names)
     return LoadIdentification(
         estimate=estimate, least_squares=P_ls, projected=not np.array_equal(estimate, P_ls),
@@ -419,7 +429,7 @@ def identify_load(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike
         bias_standard_errors=se[n7:] if has_bias else None, noise_std=spread, residuals=residuals, filtered_wrench=y,
         condition_number=float(sv_o[0] / sv_o[-1]) if sv_o[-1] > RANK_TOLERANCE * sv_o[0] else math.inf,
         singular_values=sv_o / sv_o[0] if sv_o[0] > 0 else sv_o,
-        weak=weak_combinations(vec[:, ::-1].T, sv_o, s_o, LOAD_PARAMETER_NAMES),
+        weak=weak_combinations(vec_o, sv_o, s_o, LOAD_PARAMETER_NAMES),
         bias_unidentified=[w for w in weak_all if not _involves_load(w)], names=names)
 
 
