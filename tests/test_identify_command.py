@@ -179,3 +179,11 @@ def test_closed_loop_payload_change_at_30_s(tmp_path):
     assert c["true"]["time_to_within_5_percent_s"] < 0.1
     assert abs(c["true"]["mass_after_relative_error"]) < 1e-3  # measured 0.000 %
     assert c["before"]["physically_consistent"] and c["after"]["physically_consistent"]
+
+
+def test_a_user_scenarios_log_with_the_object_wrench_and_gravity(tmp_path):
+    """A log of a scenario identify cannot look up: --wrench object with --gravity needs none."""
+    write_log(tmp_path / "log.npz", scenario="my_cell")
+    d = json.loads(_identify(tmp_path, "--json", "--no-plot", "--wrench", "object", "--gravity", "0", "0",
+                             "-9.81").stdout)
+    assert d["wrench"] == "object_wrench" and abs(d["errors_against_log_truth"]["mass_relative"]) < 1e-5
