@@ -77,18 +77,24 @@ def quaternions(R: np.ndarray) -> np.ndarray:
 
 def write_log(path, *, duration: float = 8.0, period: float = 0.005, P_o=BOX, noise=(0.0, 0.0), bias=None,
               seed: int = 0, rotate: bool = True, translate: bool = True, scenario: str = "two_iiwa_box",
-              change: tuple[float, float] | None = None,
+              change: tuple[float, float] | None = None, arm_state=None, load_pose=None,
               signals: tuple[str, ...] = ("load_state", "measured_wrenches", "object_wrench")) -> None:
     """Writes a ``log.npz`` of the analytic motion carrying ``P_o``: ``load_state``, the two arms'
     ``measured_wrenches`` (F_e = G⁺ F_o: each arm carries half, with ``noise`` [N, N·m] std and
     ``bias`` (6,) on arm 0) and ``object_wrench`` (the exact F_o), and ``P_o`` as its truth.
     ``change = (time, factor)``: the load's mass and inertia scaled by ``factor`` from ``time``
-    on, recorded in the log's events as a simulation's payload change is."""
+    on, recorded in the log's events as a simulation's payload change is. ``arm_state``: the
+    row the (constant) ``arm_state`` signal holds (default 28 zeros); ``load_pose``: (R, p) of a
+    load held still there (the motion is then that hold)."""
     from coop_drake.app.output.log import Signal, SimulationLog
     from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
 
     t = np.arange(0.0, duration + 0.5 * period, period)
     m = analytic_motion(t, rotate=rotate, translate=translate)
+    if load_pose is not None:
+        m = analytic_motion(t, rotate=False, translate=False)
+        m["R"][:] = load_pose[0]
+        m["p"][:] = load_pose[1]
     F_o = exact_wrench(m, np.asarray(P_o, float))
     events = []
     if change is not None:
@@ -105,13 +111,14 @@ def write_log(path, *, duration: float = 8.0, period: float = 0.005, P_o=BOX, no
     F_e += np.repeat(np.tile([[noise[0]] * 3 + [noise[1]] * 3], (1, 2)), t.size, axis=0) * rng.normal(size=F_e.shape)
     if bias is not None:
         F_e[:, :6] += np.asarray(bias, float)
+    arm_row = np.zeros(28) if arm_state is None else np.asarray(arm_state, float)
     q = quaternions(m["R"])
     state = np.concatenate((q, m["p"], m["w"], m["v"]), axis=1)
     all_signals = {
         "load_state": Signal(t, state, "quaternion,m,rad/s,m/s", [f"s{i}" for i in range(13)]),
         "measured_wrenches": Signal(t, F_e, "N,N*m", [f"f{i}" for i in range(12)]),
         "object_wrench": Signal(t, F_o, "N,N*m", ["fx", "fy", "fz", "tx", "ty", "tz"]),
-        "arm_state": Signal(t, np.zeros((t.size, 28)), "rad,rad/s", [f"q{i}" for i in range(28)]),
+        "arm_state": Signal(t, np.tile(arm_row, (t.size, 1)), "rad,rad/s", [f"q{i}" for i in range(arm_row.size)]),
     }
     log = SimulationLog(signals={k: all_signals[k] for k in signals}, scenario_name=scenario,
                         true_robot_parameters=np.zeros(0), true_load_parameters=np.asarray(P_o, float),

@@ -130,7 +130,8 @@ def test_closed_loop_multisine_with_and_without_the_faults_study_sensor_fault(tm
     """two_iiwa_box under the paper's law with the shipped multisine (2 periods of 4 s), 8 s:
     identify on its log. Without a fault (measured at 12 s: mass 0.000 %, moments ≤ 0.03 %);
     with the faults study's fault on arm 0's wrist (noise 1 N / 0.1 N·m, bias [2, 0, −2] N,
-    [0.1, 0, 0] N·m) and --bias, each estimate within 3 of its standard errors."""
+    [0.1, 0, 0] N·m) and --bias, each estimate within 3 of its standard errors. The clean run's
+    log cut to the signals ``coop-drake control`` logs gives the same estimates."""
     import copy
 
     from coop_drake.app.experiments.common import simulate
@@ -151,6 +152,15 @@ def test_closed_loop_multisine_with_and_without_the_faults_study_sensor_fault(tm
         e = d["errors_against_log_truth"]
         if faults is None:
             assert abs(e["mass_relative"]) < 1e-3 and max(map(abs, e["principal_moments_relative"])) < 1e-2, e
+            # the signals coop-drake control logs: the load's motion from the arms (measured at 12 s:
+            # mass 0.000 %, moments within 0.02 %, as from load_state)
+            control = ("arm_state", "actuation", "load_pose_error", "measured_wrenches")
+            log.signals = {k: log.signals[k] for k in control}
+            log.save_npz(tmp_path / "control.npz")
+            c = json.loads(_identify(tmp_path / "control.npz", "--json", "--no-plot").stdout)
+            assert c["motion"].startswith("arm_state")
+            ce = c["errors_against_log_truth"]
+            assert abs(ce["mass_relative"]) < 1e-3 and max(map(abs, ce["principal_moments_relative"])) < 1e-2, ce
         else:
             for pname, p in d["parameters"].items():
                 assert abs(p["least_squares"] - p["true"]) < 3 * p["standard_error"], (pname, p)
@@ -187,3 +197,24 @@ def test_a_user_scenarios_log_with_the_object_wrench_and_gravity(tmp_path):
     d = json.loads(_identify(tmp_path, "--json", "--no-plot", "--wrench", "object", "--gravity", "0", "0",
                              "-9.81").stdout)
     assert d["wrench"] == "object_wrench" and abs(d["errors_against_log_truth"]["mass_relative"]) < 1e-5
+
+
+def test_a_control_log_gives_the_load_motion_through_the_arms(tmp_path):
+    """``coop-drake control``'s log has no load_state: the load's pose and twist come from the
+    arms' forward kinematics (here the arms held still at two_iiwa_box's nominal posture, the
+    wrenches those of the box held there): the mass is exact, the inertia named not excited.
+    (The closed-loop version is in the slow test below: the same estimates as from load_state.)"""
+    from coop_drake.app.load_kinematics import load_state_from_arm_state
+    from coop_drake.config.scenario import load_scenario
+    from coop_drake.geometry.rotation import quaternion_to_rotation_matrix
+
+    sc = load_scenario("two_iiwa_box")
+    q = np.concatenate([a.nominal_q for a in sc.arms])
+    row = np.concatenate((q, np.zeros(q.size)))
+    state = load_state_from_arm_state(sc, row[None, :])[0]
+    write_log(tmp_path / "log.npz", arm_state=row, signals=("arm_state", "measured_wrenches"),
+              load_pose=(quaternion_to_rotation_matrix(state[:4], normalize=True), state[4:7]))
+    d = json.loads(_identify(tmp_path, "--json", "--no-plot").stdout)
+    assert d["motion"].startswith("arm_state") and abs(d["errors_against_log_truth"]["mass_relative"]) < 1e-6
+    assert {w["combination"] for w in d["not_excited"]} == {f"1.00 {n}" for n in ("Ixx", "Iyy", "Izz", "Ixy", "Ixz",
+                                                                                    "Iyz")}

@@ -72,6 +72,7 @@ class IdentifyInput:
     arm_names: tuple[str, ...] = ()
     payload_change: tuple[float, float] | None = None  # (time s, mass factor) from the log's events
     law_estimates: tuple[np.ndarray, np.ndarray] | None = None  # the adaptive law's P̂_o: (times, (M, 7))
+    motion_source: str = "load_state"
 
 
 def object_wrench_from_sensors(R: np.ndarray, r_load: np.ndarray, F_e: np.ndarray) -> np.ndarray:
@@ -147,8 +148,30 @@ def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gra
     except Exception as e:  # a damaged or foreign file: zip, npz or header errors alike
         raise ConfigurationError(f"{_log_file(Path(run_dir))}: not a readable coop-drake log "
                                  f"({type(e).__name__}: {e})") from None
-    state = _signal(log, "load_state", 13, source, "the load's quaternion, position and twist")
-    times = np.asarray(log["load_state"].times, dtype=float)
+    motion_source = "load_state"
+    if "load_state" not in log.signals and "arm_state" in log.signals:
+        sc_motion = _scenario(scenario, log.scenario_name, source)
+        from coop_drake.app.load_kinematics import load_state_from_arm_state
+
+        arm_state = _signal(log, "arm_state", None, source, "the arms' joint positions and velocities")
+        bad = ~np.all(np.isfinite(arm_state), axis=1)
+        if bad.any():
+            j = int(np.flatnonzero(bad)[0])
+            raise ConfigurationError(f"{source}: signal 'arm_state' is not finite at "
+                                     f"t = {log['arm_state'].times[j]:.4f} s")
+        try:
+            state = load_state_from_arm_state(sc_motion, arm_state)
+        except ValueError as e:
+            raise ConfigurationError(f"{source}: signal {e} (scenario {sc_motion.name!r})") from None
+        times = np.asarray(log["arm_state"].times, dtype=float)
+        motion_source = "arm_state (the arms' forward kinematics)"
+    else:
+        if "load_state" not in log.signals:
+            raise ConfigurationError(f"{source}: the log has no signal 'load_state' (the load's quaternion, position "
+                                     "and twist) nor 'arm_state' (the arms' joints, which give it), which identify "
+                                     "needs")
+        state = _signal(log, "load_state", 13, source, "the load's quaternion, position and twist")
+        times = np.asarray(log["load_state"].times, dtype=float)
     if wrench == "measured":
         F_e = _signal(log, "measured_wrenches", None, source, "the wrist sensors' wrenches F_e")
         sc = _scenario(scenario, log.scenario_name, source)
@@ -177,8 +200,9 @@ def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gra
         raise ConfigurationError(f"{source}: {idx.size} samples with a measured wrench{window}, fewer than the "
                                  f"{MIN_SAMPLES} identify needs")
     times, state, F_e = times[idx], state[idx], F_e[idx]
-    for name, values in (("load_state", state), ("measured_wrenches" if wrench == "measured" else "object_wrench",
-                                                  F_e)):
+    checks = ((("load_state", state),) if motion_source == "load_state" else ()) + (
+        ("measured_wrenches" if wrench == "measured" else "object_wrench", F_e),)
+    for name, values in checks:
         bad = ~np.all(np.isfinite(values), axis=1)
         if bad.any():
             j = int(np.flatnonzero(bad)[0])
@@ -201,7 +225,7 @@ def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gra
                          true_parameters=true if true.shape == (7,) and np.all(np.isfinite(true)) else None,
                          scenario_name=log.scenario_name, grasp_offsets=r_load, payload_change=_payload_event(log),
                          arm_names=tuple(a.name for a in sc.arms) if r_load is not None else (),
-                         law_estimates=_law_estimates(log))
+                         law_estimates=_law_estimates(log), motion_source=motion_source)
 
 
 def _law_estimates(log) -> tuple[np.ndarray, np.ndarray] | None:
@@ -337,6 +361,7 @@ def result_dict(data: IdentifyInput, result: LoadIdentification, *, lam: float, 
         params[name] = entry
     out = {
         "source": data.source, "scenario": data.scenario_name, "wrench": data.wrench_source,
+        "motion": data.motion_source,
         "samples": int(data.times.size), "time_span_s": [float(data.times[0]), float(data.times[-1])],
         "gravity": data.gravity.tolist(), "filter_lambda_per_s": lam, "parameters": params,
         "principal_moments": principal_moments(result.estimate).tolist(),
@@ -368,6 +393,8 @@ def result_table(d: dict) -> str:
     """The human-readable table ``identify`` prints (from :func:`result_dict`)."""
     lines = [f"{d['source']}: {d['samples']} samples, t = {d['time_span_s'][0]:.3f} .. {d['time_span_s'][1]:.3f} s, "
              f"wrench from {d['wrench']}, gravity {d['gravity']}, filter λ = {d['filter_lambda_per_s']:g} 1/s"]
+    if d["motion"] != "load_state":
+        lines.append(f"the load's motion from {d['motion']}")
     has_true = any("true" in p for p in d["parameters"].values())
     head = f"{'parameter':<14}{'estimate':>14}{'std. error':>13}{'LS (raw)':>14}"
     head += f"{'true':>14}" if has_true else ""
