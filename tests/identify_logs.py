@@ -77,7 +77,7 @@ def quaternions(R: np.ndarray) -> np.ndarray:
 
 def write_log(path, *, duration: float = 8.0, period: float = 0.005, P_o=BOX, noise=(0.0, 0.0), bias=None,
               seed: int = 0, rotate: bool = True, translate: bool = True, scenario: str = "two_iiwa_box",
-              change: tuple[float, float] | None = None, arm_state=None, load_pose=None,
+              change: tuple[float, float] | None = None, arm_state=None, load_pose=None, hardware: bool = False,
               signals: tuple[str, ...] = ("load_state", "measured_wrenches", "object_wrench")) -> None:
     """Writes a ``log.npz`` of the analytic motion carrying ``P_o``: ``load_state``, the two arms'
     ``measured_wrenches`` (F_e = G⁺ F_o: each arm carries half, with ``noise`` [N, N·m] std and
@@ -85,7 +85,10 @@ def write_log(path, *, duration: float = 8.0, period: float = 0.005, P_o=BOX, no
     ``change = (time, factor)``: the load's mass and inertia scaled by ``factor`` from ``time``
     on, recorded in the log's events as a simulation's payload change is. ``arm_state``: the
     row the (constant) ``arm_state`` signal holds (default 28 zeros); ``load_pose``: (R, p) of a
-    load held still there (the motion is then that hold)."""
+    load held still there (the motion is then that hold). ``hardware``: marked as a hardware
+    loop's log (``wrench_measured_at_start``: every sample counts, and ``identify`` takes its
+    wrenches to keep the tools' inertial forces); else, as a simulation's, its first sample is
+    skipped."""
     from coop_drake.app.output.log import Signal, SimulationLog
     from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
 
@@ -123,5 +126,5 @@ def write_log(path, *, duration: float = 8.0, period: float = 0.005, P_o=BOX, no
     log = SimulationLog(signals={k: all_signals[k] for k in signals}, scenario_name=scenario,
                         true_robot_parameters=np.zeros(0), true_load_parameters=np.asarray(P_o, float),
                         arm_names=["left", "right"], dofs=[7, 7], end_time=float(t[-1]), events=events,
-                        wrench_measured_at_start=True)
+                        wrench_measured_at_start=hardware)
     log.save_npz(path)

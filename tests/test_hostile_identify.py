@@ -53,7 +53,7 @@ CASES = [
          r"run: signal 'load_state' is not finite at t = 0\.2500 s \(component s11: nan\)",
          files={"run/log.npz": _nan_log}, unchanged=("run/log.npz",)),
     Case("identify-too-short", ("identify", "{dir}/run"), exit_codes.BAD_INPUT,
-         r"run: 5 samples with a measured wrench, fewer than the 10", files={"run/log.npz": _short_log}),
+         r"run: 4 samples with a measured wrench, fewer than the 10", files={"run/log.npz": _short_log}),
     Case("identify-window-empty", ("identify", "{dir}/run", "--start", "5", "--end", "6"), exit_codes.BAD_INPUT,
          r"run: 0 samples with a measured wrench in \[5\.0, 6\.0\] s", files={"run/log.npz": _log()}),
     Case("identify-window-reversed", ("identify", "{dir}/run", "--start", "0.8", "--end", "0.2"),
@@ -95,7 +95,7 @@ def test_hostile(case, tmp_path):
 
 def test_a_record_too_large_for_the_memory_is_refused(tmp_path, monkeypatch):
     """The fit's peak (10 arrays of N × 6 × p floats) against the memory available: with 1 MiB
-    available, 200 samples (10 × 200 × 6 × 7 × 8 = 0.67 MB) pass and 400 do not."""
+    available, 199 samples (10 × 199 × 6 × 7 × 8 = 0.67 MB) pass and 399 do not."""
     from hostile import run_command
 
     import coop_drake.app.logged_signals as logged_signals
@@ -106,4 +106,4 @@ def test_a_record_too_large_for_the_memory_is_refused(tmp_path, monkeypatch):
     assert run_command(["identify", str(tmp_path / "short.npz"), "--no-plot"]).status == exit_codes.COMPLETED
     out = run_command(["identify", str(tmp_path / "long.npz"), "--no-plot"])
     assert out.status == exit_codes.BAD_INPUT
-    assert "fitting its 400 samples would need about 0.00125 GiB, more than the 0.000977 GiB available" in out.stderr
+    assert "fitting its 399 samples would need about 0.00125 GiB, more than the 0.000977 GiB available" in out.stderr

@@ -47,7 +47,7 @@ def test_noise_and_bias_on_one_wrist(tmp_path):
     """The faults study's sensor fault on arm 0 (noise 1 N / 0.1 N·m, bias [2, 0, −2] N,
     [0.1, 0, 0] N·m): without --bias the mass is off by the bias's weight (measured −4.0 %),
     with it (a bias per wrist sensor) every estimate is within 3 standard errors (measured:
-    ≤ 0.91; mass +0.52 %, principal moments ≤ 2.2 %), and the arms' opposite torque biases,
+    ≤ 0.91; mass +0.51 %, principal moments ≤ 2.5 %), and the arms' opposite torque biases,
     which cancel in F_o, are named as not identifiable."""
     write_log(tmp_path / "log.npz", noise=(1.0, 0.1), bias=[2.0, 0.0, -2.0, 0.1, 0.0, 0.0], seed=3)
     plain = json.loads(_identify(tmp_path, "--json", "--no-plot").stdout)
@@ -57,7 +57,11 @@ def test_noise_and_bias_on_one_wrist(tmp_path):
         assert abs(p["least_squares"] - p["true"]) < 3 * p["standard_error"], name
     fz = d["bias"]["left/fz"]
     assert fz["estimate"] == pytest.approx(-2.0, abs=3 * fz["standard_error"])
-    assert sorted(d["bias_not_identifiable"]) == [f"- 0.71 left/{a} + 0.71 right/{a}" for a in ("tx", "ty", "tz")]
+    combos = set()
+    for c in d["bias_not_identifiable"]:  # "0.71 left/tx - 0.71 right/tx", either overall sign
+        a, n1, b, n2 = c.replace("- ", "-").replace("+ ", "").split()
+        combos.add((n1, n2, float(a) * float(b) < 0, abs(float(a))))
+    assert combos == {(f"left/{a}", f"right/{a}", True, 0.71) for a in ("tx", "ty", "tz")}, d["bias_not_identifiable"]
     assert d["physically_consistent"]
 
 
@@ -121,7 +125,7 @@ def test_a_streamed_log_still_going(tmp_path):
     writer.append(log["load_state"].times[:half], np.concatenate([log[n].values[:half] for n in names], axis=1))
     writer.close()
     d = json.loads(_identify(tmp_path / "run", "--json", "--no-plot").stdout)
-    assert d["samples"] == half
+    assert d["samples"] == half - 1  # a simulation's first sample holds no measured wrench
     assert abs(d["errors_against_log_truth"]["mass_relative"]) < 1e-5  # as the whole log (measured 2e-7)
 
 
@@ -212,9 +216,41 @@ def test_a_control_log_gives_the_load_motion_through_the_arms(tmp_path):
     q = np.concatenate([a.nominal_q for a in sc.arms])
     row = np.concatenate((q, np.zeros(q.size)))
     state = load_state_from_arm_state(sc, row[None, :])[0]
-    write_log(tmp_path / "log.npz", arm_state=row, signals=("arm_state", "measured_wrenches"),
+    write_log(tmp_path / "log.npz", arm_state=row, signals=("arm_state", "measured_wrenches"), hardware=True,
               load_pose=(quaternion_to_rotation_matrix(state[:4], normalize=True), state[4:7]))
     d = json.loads(_identify(tmp_path, "--json", "--no-plot").stdout)
     assert d["motion"].startswith("arm_state") and abs(d["errors_against_log_truth"]["mass_relative"]) < 1e-6
     assert {w["combination"] for w in d["not_excited"]} == {f"1.00 {n}" for n in ("Ixx", "Iyy", "Izz", "Ixy", "Ixz",
                                                                                     "Iyz")}
+
+
+def test_the_tools_inertial_forces_are_removed_exactly():
+    """Wrist wrenches that keep two tools' M·A (point masses 0.3 kg at ±0.135 m on x, plus a
+    rotational inertia; their ω × Iω removed, as a converter does): with the tools' terms
+    (tool_wrench_terms, the momentum form) the box comes back to the first-order hold's
+    error (measured: mass 2e-7, moments 1.6e-4); without, the moments read the tools' too:
+    +0.8 %, +24.2 %, +20.9 % — what a coop-drake control log gives (docs/identification.md)."""
+    from identify_logs import GRAVITY, analytic_motion, exact_wrench
+
+    from coop_drake.app.load_kinematics import tool_wrench_terms
+    from coop_drake.dynamics.load_identification import identify_load
+
+    t = np.arange(0.0, 8.0, 0.005)
+    m = analytic_motion(t)
+    masses = np.array([0.3, 0.3])
+    com = np.array([[-0.135, 0.0, 0.0], [0.135, 0.0, 0.0]])
+    inertia = np.array([np.diag([1e-4, 2e-4, 2e-4])] * 2)
+    F = exact_wrench(m, BOX)
+    for i in range(2):  # each tool's m a_c at ρ = R c and I_W α, from the analytic accelerations
+        rho = np.einsum("nij,j->ni", m["R"], com[i])
+        a_c = m["a"] + np.cross(m["alpha"], rho) + np.cross(m["w"], np.cross(m["w"], rho))
+        I_W = np.einsum("nij,jk,nlk->nil", m["R"], inertia[i], m["R"])
+        F[:, :3] += masses[i] * a_c
+        F[:, 3:] += np.cross(rho, masses[i] * a_c) + np.einsum("nij,nj->ni", I_W, m["alpha"])
+    known = tool_wrench_terms(m["R"], m["w"], m["v"], masses, com, inertia)
+    fixed = identify_load(t, m["R"], m["w"], m["v"], F, GRAVITY, 20.0, known=known)
+    raw = identify_load(t, m["R"], m["w"], m["v"], F, GRAVITY, 20.0)
+    assert abs(fixed.estimate[0] / BOX[0] - 1) < 1e-5
+    np.testing.assert_allclose(principal_moments(fixed.estimate), principal_moments(BOX), rtol=1e-3)
+    raw_err = principal_moments(raw.estimate) / principal_moments(BOX) - 1
+    assert raw_err[1] > 0.15 and raw_err[2] > 0.15

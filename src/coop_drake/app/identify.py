@@ -73,6 +73,7 @@ class IdentifyInput:
     payload_change: tuple[float, float] | None = None  # (time s, mass factor) from the log's events
     law_estimates: tuple[np.ndarray, np.ndarray] | None = None  # the adaptive law's P̂_o: (times, (M, 7))
     motion_source: str = "load_state"
+    known: tuple[np.ndarray, np.ndarray] | None = None  # the tools' inertial forces in the wrench, if removed
 
 
 def object_wrench_from_sensors(R: np.ndarray, r_load: np.ndarray, F_e: np.ndarray) -> np.ndarray:
@@ -130,9 +131,16 @@ def _signal(log, name: str, width: int | None, source: str, what: str) -> np.nda
 
 
 def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gravity=None,
-                        start: float | None = None, end: float | None = None) -> IdentifyInput:
+                        start: float | None = None, end: float | None = None,
+                        tools_in_wrench: str = "auto") -> IdentifyInput:
     """The record of the log at ``run_dir`` (:func:`coop_drake.app.output.log.load_log`), from its
     first sample that holds a measured wrench, within [start, end] if given.
+
+    ``tools_in_wrench``: ``"yes"`` if the wrist wrenches keep the tools' inertial forces M·A
+    (:func:`~coop_drake.app.load_kinematics.tool_wrench_terms`, removed in the fit), ``"no"``,
+    or ``"auto"``: yes for a hardware loop's log (``coop-drake control``'s, marked
+    ``wrench_measured_at_start``: its wrench converter cannot remove them, the tools'
+    accelerations are not on the wire), no for a simulation's (its sensor removes them).
 
     Raises:
         ConfigurationError: (the log is bad input) no log, an unreadable one, a missing or
@@ -218,6 +226,14 @@ def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gra
         j = int(np.flatnonzero(norms < 1e-6)[0])
         raise ConfigurationError(f"{source}: signal 'load_state' has a zero quaternion at t = {times[j]:.4f} s")
     R = quaternion_to_rotation_matrix(state[:, :4], normalize=True)
+    if tools_in_wrench not in ("auto", "yes", "no"):
+        raise ConfigurationError(f"--tools-in-wrench must be auto, yes or no, got {tools_in_wrench!r}")
+    known = None
+    if tools_in_wrench == "yes" or (tools_in_wrench == "auto" and log.wrench_measured_at_start):
+        from coop_drake.app.load_kinematics import tool_inertias, tool_wrench_terms
+
+        known = tool_wrench_terms(R, state[:, 7:10], state[:, 10:13],
+                                  *tool_inertias(_scenario(scenario, log.scenario_name, source)))
     F_o = F_e if r_load is None else object_wrench_from_sensors(R, r_load, F_e)
     true = np.asarray(log.true_load_parameters, dtype=float)
     return IdentifyInput(source=source, times=times, R=R, omega=state[:, 7:10], v=state[:, 10:13], wrench=F_o,
@@ -225,7 +241,7 @@ def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gra
                          true_parameters=true if true.shape == (7,) and np.all(np.isfinite(true)) else None,
                          scenario_name=log.scenario_name, grasp_offsets=r_load, payload_change=_payload_event(log),
                          arm_names=tuple(a.name for a in sc.arms) if r_load is not None else (),
-                         law_estimates=_law_estimates(log), motion_source=motion_source)
+                         law_estimates=_law_estimates(log), motion_source=motion_source, known=known)
 
 
 def _law_estimates(log) -> tuple[np.ndarray, np.ndarray] | None:
@@ -286,7 +302,7 @@ def detect_change(data: IdentifyInput, *, lam: float = DEFAULT_LAMBDA, bias: boo
     if data.payload_change is not None and data.true_parameters is not None:
         reference = float(data.true_parameters[0] * data.payload_change[1])
     return mass_change(data.times, data.R, data.omega, data.v, data.wrench, data.gravity, lam, reference=reference,
-                       **_bias_args(data, bias))
+                       known=data.known, **_bias_args(data, bias))
 
 
 #: Arrays of the record's size (N × 6 × p floats) the fit holds at its peak (Φ, its filtered
@@ -318,7 +334,7 @@ def identify_log(data: IdentifyInput, *, lam: float = DEFAULT_LAMBDA, bias: bool
     ``bias``, a constant bias per wrist sensor (from ``measured_wrenches``) or a constant
     offset of F_o (from ``object_wrench``)."""
     return identify_load(data.times, data.R, data.omega, data.v, data.wrench, data.gravity, lam,
-                         **_bias_args(data, bias))
+                         known=data.known, **_bias_args(data, bias))
 
 
 def _finite_or_none(x: float) -> float | None:
@@ -361,7 +377,7 @@ def result_dict(data: IdentifyInput, result: LoadIdentification, *, lam: float, 
         params[name] = entry
     out = {
         "source": data.source, "scenario": data.scenario_name, "wrench": data.wrench_source,
-        "motion": data.motion_source,
+        "motion": data.motion_source, "tools_inertia_removed": data.known is not None,
         "samples": int(data.times.size), "time_span_s": [float(data.times[0]), float(data.times[-1])],
         "gravity": data.gravity.tolist(), "filter_lambda_per_s": lam, "parameters": params,
         "principal_moments": principal_moments(result.estimate).tolist(),
@@ -395,6 +411,9 @@ def result_table(d: dict) -> str:
              f"wrench from {d['wrench']}, gravity {d['gravity']}, filter λ = {d['filter_lambda_per_s']:g} 1/s"]
     if d["motion"] != "load_state":
         lines.append(f"the load's motion from {d['motion']}")
+    if d["tools_inertia_removed"]:
+        lines.append("the tools' inertial forces, which these wrist wrenches keep, removed (the tools' mass and "
+                     "inertia from the models)")
     has_true = any("true" in p for p in d["parameters"].values())
     head = f"{'parameter':<14}{'estimate':>14}{'std. error':>13}{'LS (raw)':>14}"
     head += f"{'true':>14}" if has_true else ""
@@ -472,7 +491,7 @@ def residual_figure(data: IdentifyInput, result: LoadIdentification, path, *, la
         ax[1, col].set_title(f"residual H F_o − W P̂ ({unit})")
     at = t[0] + (t[-1] - t[0]) * np.arange(1, points + 1) / points
     grow, _ = growing_estimates(t, data.R, data.omega, data.v, data.wrench, data.gravity, lam, result.noise_std, at,
-                                **_bias_args(data, bias))
+                                known=data.known, **_bias_args(data, bias))
     truth = data.true_parameters
     reference = truth if truth is not None else result.estimate
     ref_moments = principal_moments(reference)

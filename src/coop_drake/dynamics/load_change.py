@@ -14,6 +14,9 @@ from coop_drake.numerics.array_types import ArrayLike, FloatArray, IntArray
 
 __all__ = ["CHANGE_SIGMAS", "CHANGE_FRACTION", "MassChange", "mass_change"]
 
+#: Known wrench terms (h_k, e_k) (see :func:`~coop_drake.dynamics.load_identification.filtered_regression`).
+Known = tuple[FloatArray, FloatArray] | None
+
 
 #: A mass change is reported when the two segments' masses differ by more than this many
 #: of their combined standard errors (see :func:`mass_change`).
@@ -50,16 +53,17 @@ class MassChange:
 
 
 def _mass_rows(t: FloatArray, R: FloatArray, omega: FloatArray, v: FloatArray, wrench: FloatArray,
-               gravity: ArrayLike, lam: float) -> tuple[FloatArray, FloatArray]:
+               gravity: ArrayLike, lam: float, known: Known = None) -> tuple[FloatArray, FloatArray]:
     """The force rows of (M3) (only the mass enters them): x (N, 3) and y (N, 3) with y = x m."""
-    W, y = filtered_regression(t, R, omega, v, wrench, gravity, lam)
+    W, y = filtered_regression(t, R, omega, v, wrench, gravity, lam, known=known)
     return W[:, :3, 0], y[:, :3]
 
 
 def mass_change(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike, wrench: ArrayLike,
                 gravity: ArrayLike, lam: float = 20.0, *, min_segment: float = 1.0, tolerance: float = 0.05,
                 reference: float | None = None, bias: bool | ArrayLike = False,
-                bias_names: tuple[str, ...] | None = None) -> MassChange:
+                bias_names: tuple[str, ...] | None = None,
+                known: tuple[ArrayLike, ArrayLike] | None = None) -> MassChange:
     """The single change of the load's mass that best splits the record (a payload picked up
     or dropped), each segment identified afresh, and how fast the new mass is re-identified.
 
@@ -75,8 +79,9 @@ def mass_change(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike, 
     window [τ, t] (the same filtered force rows, restarted at τ) against time.
 
     Args:
-        times, R, omega, v, wrench, gravity, lam, bias, bias_names: as :func:`identify_load`
-            (the bias for the segment fits only).
+        times, R, omega, v, wrench, gravity, lam, bias, bias_names, known: as
+            :func:`~coop_drake.dynamics.load_identification.identify_load` (the bias for the
+            segment fits only).
         min_segment: the shortest segment (s).
         tolerance: the relative band of ``settle_time``.
         reference: the new mass ``settle_time`` is measured against (default: the after
@@ -84,7 +89,8 @@ def mass_change(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike, 
     """
     t = np.asarray(times, float)
     Rm, w_, v_, F = (np.asarray(a, float) for a in (R, omega, v, wrench))
-    x, y = _mass_rows(t, Rm, w_, v_, F, gravity, lam)
+    kn: Known = None if known is None else (np.asarray(known[0], float), np.asarray(known[1], float))
+    x, y = _mass_rows(t, Rm, w_, v_, F, gravity, lam, kn)
     m_all = float(np.sum(x * y) / np.sum(x * x))
     spread = np.sqrt(np.mean((y - x * m_all) ** 2, axis=0))
     candidates = np.flatnonzero((t - t[0] >= min_segment) & (t[-1] - t >= min_segment))
@@ -94,15 +100,17 @@ def mass_change(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike, 
         wgt = 1.0 / np.where(spread > 0, spread, max(float(spread.max()), 1e-300)) ** 2
         split = _best_split(x, y, wgt, candidates)
         before = identify_load(t[:split], Rm[:split], w_[:split], v_[:split], F[:split], gravity, lam,
-                               bias=_rows(bias, 0, split), bias_names=bias_names)
+                               bias=_rows(bias, 0, split), bias_names=bias_names, known=_known(kn, 0, split))
         after = identify_load(t[split:], Rm[split:], w_[split:], v_[split:], F[split:], gravity, lam,
-                              bias=_rows(bias, split, t.size), bias_names=bias_names)
+                              bias=_rows(bias, split, t.size), bias_names=bias_names,
+                              known=_known(kn, split, t.size))
         spread = np.sqrt(0.5 * (before.noise_std[:3] ** 2 + after.noise_std[:3] ** 2))
     dm = float(after.estimate[0] - before.estimate[0])
     se = math.hypot(float(before.standard_errors[0]), float(after.standard_errors[0]))
     separation = abs(dm) / se if se > 0 else math.inf
     detected = separation > CHANGE_SIGMAS and abs(dm) > CHANGE_FRACTION * abs(float(before.estimate[0]))
-    xs, ys = _mass_rows(t[split:], Rm[split:], w_[split:], v_[split:], F[split:], gravity, lam)
+    xs, ys = _mass_rows(t[split:], Rm[split:], w_[split:], v_[split:], F[split:], gravity, lam,
+                        _known(kn, split, t.size))
     wgt = 1.0 / np.maximum(after.noise_std[:3], 1e-300) ** 2  # the new segment's own spread
     grow = np.cumsum(np.sum(wgt * xs * ys, axis=1)) / np.maximum(np.cumsum(np.sum(wgt * xs * xs, axis=1)), 1e-300)
     ref = float(after.estimate[0]) if reference is None else float(reference)
@@ -128,6 +136,11 @@ def _best_split(x: FloatArray, y: FloatArray, wgt: FloatArray, candidates: IntAr
     a2, b2, c2 = a[-1] - a1, b[-1] - b1, c[-1] - c1
     sse = (c1 - a1 ** 2 / np.maximum(b1, 1e-300)) + (c2 - a2 ** 2 / np.maximum(b2, 1e-300))
     return int(k[np.argmin(sse)])
+
+
+def _known(known: Known, first: int, last: int) -> Known:
+    """The rows [first, last) of known wrench terms (None passes through)."""
+    return None if known is None else (known[0][first:last], known[1][first:last])
 
 
 def _rows(bias: bool | ArrayLike, first: int, last: int) -> bool | FloatArray:

@@ -137,8 +137,8 @@ def first_order_filter(times: ArrayLike, x: ArrayLike, lam: float, initial: Arra
 
 
 def filtered_regression(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike, wrench: ArrayLike,
-                        gravity: ArrayLike, lam: float, *, bias: bool | ArrayLike = False
-                        ) -> tuple[FloatArray, FloatArray]:
+                        gravity: ArrayLike, lam: float, *, bias: bool | ArrayLike = False,
+                        known: tuple[ArrayLike, ArrayLike] | None = None) -> tuple[FloatArray, FloatArray]:
     """``(W, y)`` of (M3): W (N, 6, 7 + q) (q bias columns) and y = H F_o (N, 6).
 
     Args:
@@ -149,6 +149,10 @@ def filtered_regression(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: Arr
         bias: False; True for 6 columns H·1, a constant offset of F_o (world frame); or an
             (N, 6, q) regressor C(t) of an offset C(t) b of F_o with b constant (e.g. each
             arm's sensor bias b_i reaches F_o as T_i(R) b_i, eq. 9), filtered as H C.
+        known: (h_k, e_k), each (N, 6): a part of ``wrench`` known to be dh_k/dt + e_k (e.g.
+            the inertial forces of tools a wrist sensor leaves in), removed in the filtered
+            domain as H F_o − λ(h_k − H h_k) − H e_k (H h_k started at h_k(t₀)): no
+            differentiation.
     """
     t = np.asarray(times, float)
     Phi = momentum_regressor(R, omega, v)
@@ -165,6 +169,11 @@ def filtered_regression(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: Arr
             raise ValueError(f"the bias regressor must be (N, 6, q) = ({t.size}, 6, q), got {C.shape}")
         W = np.concatenate((W, first_order_filter(t, C, lam)), axis=2)
     y = first_order_filter(t, np.asarray(wrench, float), lam)
+    if known is not None:
+        h_k, e_k = (np.asarray(a, float) for a in known)
+        if h_k.shape != (t.size, 6) or e_k.shape != (t.size, 6):
+            raise ValueError(f"the known wrench terms must be (N, 6) = ({t.size}, 6), got {h_k.shape}, {e_k.shape}")
+        y = y - lam * (h_k - first_order_filter(t, h_k, lam, initial=h_k[0])) - first_order_filter(t, e_k, lam)
     return W, y
 
 
@@ -342,13 +351,14 @@ def _hac_covariance(A: FloatArray, r: FloatArray, w: FloatArray, Binv: FloatArra
 
 def identify_load(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike, wrench: ArrayLike,
                   gravity: ArrayLike, lam: float = 20.0, *, bias: bool | ArrayLike = False,
-                  bias_names: tuple[str, ...] | None = None,
+                  bias_names: tuple[str, ...] | None = None, known: tuple[ArrayLike, ArrayLike] | None = None,
                   correlation_times: float = 10.0) -> LoadIdentification:
     """Weighted batch LS of (M3) over the whole record, its excitation and a consistent estimate.
 
     Args:
         times, R, omega, v, wrench, gravity, lam, bias: see :func:`filtered_regression`.
         bias_names: the bias parameters' names (default ``bias_fx`` … or ``bias_0`` …).
+        known: see :func:`filtered_regression`.
         correlation_times: the HAC covariance's lag window in filter time constants 1/λ.
 
     Raises:
@@ -358,7 +368,7 @@ def identify_load(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike
     for name, a in (("times", t), ("R", R), ("omega", omega), ("v", v), ("wrench", wrench), ("gravity", gravity)):
         if not np.all(np.isfinite(np.asarray(a, float))):
             raise ValueError(f"{name} contains NaN or infinite entries")
-    W, y = filtered_regression(t, R, omega, v, wrench, gravity, lam, bias=bias)
+    W, y = filtered_regression(t, R, omega, v, wrench, gravity, lam, bias=bias, known=known)
     p = W.shape[2]
     if t.size * 6 < 2 * p:
         raise ValueError(f"{t.size} samples are too few to estimate {p} parameters")
@@ -441,7 +451,8 @@ def _involves_load(w: dict[str, object]) -> bool:
 
 def growing_estimates(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: ArrayLike, wrench: ArrayLike,
                       gravity: ArrayLike, lam: float, noise_std: ArrayLike, at: ArrayLike, *,
-                      bias: bool | ArrayLike = False) -> tuple[FloatArray, FloatArray]:
+                      bias: bool | ArrayLike = False, known: tuple[ArrayLike, ArrayLike] | None = None
+                      ) -> tuple[FloatArray, FloatArray]:
     """The batch estimate of the record up to each time of ``at``: what the same weighted LS
     (axis weights 1/``noise_std``², e.g. :attr:`LoadIdentification.noise_std`) knew by then,
     projected onto the consistent set (:func:`project_consistent`). The filter runs forward, so
@@ -453,7 +464,7 @@ def growing_estimates(times: ArrayLike, R: ArrayLike, omega: ArrayLike, v: Array
         determines every parameter, i.e. while its information matrix is singular).
     """
     t = np.asarray(times, float)
-    W, y = filtered_regression(t, R, omega, v, wrench, gravity, lam, bias=bias)
+    W, y = filtered_regression(t, R, omega, v, wrench, gravity, lam, bias=bias, known=known)
     wgt = 1.0 / np.maximum(np.asarray(noise_std, float), 1e-300) ** 2
     idx = np.searchsorted(t, np.asarray(at, float), side="right") - 1
     if np.any(np.diff(idx) < 0):

@@ -37,6 +37,10 @@ def add_parsers(subparsers) -> None:
     p.add_argument("--change", action="store_true",
                    help="also look for one change of the load's mass (a payload picked up or dropped): its time, "
                         "each segment identified, the time the new mass took to be re-identified within 5 %%")
+    p.add_argument("--tools-in-wrench", choices=("auto", "yes", "no"), default="auto",
+                   help="whether the wrist wrenches keep the tools' inertial forces, which the fit then removes "
+                        "(auto: yes for coop-drake control's log, whose converter cannot remove them; no for a "
+                        "simulation's)")
     p.add_argument("--start", type=float, default=None, metavar="S", help="use the samples from t = S s on")
     p.add_argument("--end", type=float, default=None, metavar="S", help="use the samples up to t = S s")
     p.add_argument("--plot", default=None, metavar="PATH",
@@ -88,7 +92,7 @@ def _cmd_identify(args) -> int:
     lam = DEFAULT_LAMBDA if args.lam is None else args.lam
     try:
         data = read_identify_input(args.run_dir, scenario=args.scenario, wrench=args.wrench, gravity=args.gravity,
-                                   start=args.start, end=args.end)
+                                   start=args.start, end=args.end, tools_in_wrench=args.tools_in_wrench)
         dt = float(data.times[-1] - data.times[0]) / max(data.times.size - 1, 1)
         if lam * dt > 10.0:
             raise ConfigurationError(f"--lambda {lam:g} 1/s is too fast for samples {dt:g} s apart (λ·Δt > 10)")
