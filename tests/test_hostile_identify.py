@@ -32,17 +32,18 @@ def _short_log(path):
 CONTROL_SIGNALS = ("arm_state", "measured_wrenches")  # what coop-drake control logs besides actuation
 
 CASES = [
-    Case("identify-missing", ("identify", "{dir}/absent"), exit_codes.BAD_INPUT, r"no log at .*absent"),
+    Case("identify-missing", ("identify", "{dir}/absent"), exit_codes.BAD_INPUT, r"absent: no such file or folder"),
     Case("identify-folder-without-log", ("identify", "{dir}/run"), exit_codes.BAD_INPUT,
-         r"run holds no log", files={"run/notes.txt": "x"}),
+         r"run: holds no log", files={"run/notes.txt": "x"}),
     Case("identify-not-a-log", ("identify", "{dir}/run"), exit_codes.BAD_INPUT,
-         r"run/log\.npz: not a readable coop-drake log", files={"run/log.npz": b"PK\x03\x04 broken"},
+         r"run/log\.npz: a truncated or damaged zip archive .*not a readable log\.npz",
+         files={"run/log.npz": b"PK\x03\x04 broken"},
          unchanged=("run/log.npz",)),
     Case("identify-no-load-motion", ("identify", "{dir}/run"), exit_codes.BAD_INPUT,
          r"run: the log has no signal 'load_state' \(the load's quaternion, position and twist\) nor 'arm_state'",
          files={"run/log.npz": _log(signals=("measured_wrenches",))}, unchanged=("run/log.npz",)),
     Case("identify-arm-state-other-arms", ("identify", "{dir}/run"), exit_codes.BAD_INPUT,
-         r"run: signal arm_state has \(20,\) columns, but the scenario's arms have 14 joints \(28 columns",
+         r"run/log\.npz: signal 'arm_state' has 20 columns; the log's 2 arm\(s\) with 14 joints",
          files={"run/log.npz": _log(signals=CONTROL_SIGNALS, arm_state=np.zeros(20))}),
     Case("identify-no-wrist-wrenches", ("identify", "{dir}/run"), exit_codes.BAD_INPUT,
          r"run: the log has no signal 'measured_wrenches'", files={"run/log.npz": _log(signals=("load_state",))}),
@@ -98,9 +99,9 @@ def test_a_record_too_large_for_the_memory_is_refused(tmp_path, monkeypatch):
     available, 199 samples (10 × 199 × 6 × 7 × 8 = 0.67 MB) pass and 399 do not."""
     from hostile import run_command
 
-    import coop_drake.app.logged_signals as logged_signals
+    import coop_drake.app.output.files as output_files
 
-    monkeypatch.setattr(logged_signals, "available_memory_bytes", lambda: 2 ** 20)
+    monkeypatch.setattr(output_files, "available_memory_bytes", lambda: 2 ** 20)
     write_log(tmp_path / "short.npz", duration=0.995)
     write_log(tmp_path / "long.npz", duration=1.995)
     assert run_command(["identify", str(tmp_path / "short.npz"), "--no-plot"]).status == exit_codes.COMPLETED

@@ -109,17 +109,6 @@ def _scenario(name_or_path, log_scenario: str, source: str):
         raise ConfigurationError(f"--scenario {name_or_path}: {e}") from None
 
 
-def _log_file(p: Path) -> Path:
-    """The file or stream :func:`~coop_drake.app.output.log.load_log` reads at ``p`` (for a message)."""
-    from coop_drake.app.output.log_stream import STREAM_FOLDER_NAME
-
-    if p.is_dir() and (p / "log.npz").is_file():
-        return p / "log.npz"
-    if p.is_dir() and (p / STREAM_FOLDER_NAME).is_dir():
-        return p / STREAM_FOLDER_NAME
-    return p
-
-
 def _signal(log, name: str, width: int | None, source: str, what: str) -> np.ndarray:
     if name not in log.signals:
         raise ConfigurationError(f"{source}: the log has no signal {name!r} ({what}), which identify needs")
@@ -150,12 +139,9 @@ def read_identify_input(run_dir, *, scenario=None, wrench: str = "measured", gra
 
     source = str(run_dir)
     try:
-        log = load_log(run_dir)
+        log = load_log(run_dir)  # anything but a log is a LogError (a ConfigurationError) naming the file
     except FileNotFoundError as e:
         raise ConfigurationError(str(e)) from None
-    except Exception as e:  # a damaged or foreign file: zip, npz or header errors alike
-        raise ConfigurationError(f"{_log_file(Path(run_dir))}: not a readable coop-drake log "
-                                 f"({type(e).__name__}: {e})") from None
     motion_source = "load_state"
     if "load_state" not in log.signals and "arm_state" in log.signals:
         sc_motion = _scenario(scenario, log.scenario_name, source)
@@ -318,7 +304,7 @@ def check_memory(data: IdentifyInput, *, bias: bool = False) -> None:
     Raises:
         ConfigurationError: the estimate exceeds the memory available.
     """
-    from coop_drake.app.logged_signals import available_memory_bytes
+    from coop_drake.app.output.files import available_memory_bytes
 
     p = len(LOAD_PARAMETER_NAMES) + (6 * max(len(data.arm_names), 1) if bias else 0)
     needed = PEAK_COPIES * data.times.size * 6 * p * 8
