@@ -61,9 +61,15 @@ def _summaries(folder: Path) -> dict:
 
 
 def _table(folder: Path):
+    """The results table, read from one snapshot of its bytes: pyarrow opens a path more
+    than once (its footer, then its pages), and a running sweep may replace the file in
+    between (atomically, but the two opens would see two tables)."""
+    import io
+
     import pandas as pd
 
-    return pd.read_parquet(folder / "results.parquet").sort_values("key").reset_index(drop=True)
+    data = (folder / "results.parquet").read_bytes()
+    return pd.read_parquet(io.BytesIO(data)).sort_values("key").reset_index(drop=True)
 
 
 @pytest.fixture
