@@ -27,13 +27,14 @@ from coop_drake.dynamics.robot_parameters import (
 )
 from coop_drake.errors import GainError
 from coop_drake.law.adaptation_modifications import AdaptationModifications
+from coop_drake.law.composite_adaptation import DEFAULT_FILTER_BANDWIDTH, CompositeAdaptation
 from coop_drake.law.controller_kinds import CONTROLLER_KINDS, DEFAULT_CONTROLLER_KIND, controller_kind
 from coop_drake.law.gains import DEFAULT_SINGULARITY_DAMPING, DEFAULT_SINGULARITY_THRESHOLD, ControllerGains
 from coop_drake.law.weighting import WeightingSchedule
 
 __all__ = [
     "GainName", "GAIN_NAMES", "GAINS_FIELD", "gain_table_markdown", "WeightingConfig", "RobustAdaptationConfig",
-    "ControllerConfig", "InitialEstimateConfig", "BaselineConfig", "per_joint", "make_gains",
+    "CompositeConfig", "ControllerConfig", "InitialEstimateConfig", "BaselineConfig", "per_joint", "make_gains",
 ]
 
 
@@ -145,6 +146,44 @@ class RobustAdaptationConfig:
         return AdaptationModifications.build(name="controller.robust_adaptation", **fields)
 
 
+def _composite_key(default=dataclasses.MISSING, *, factory=dataclasses.MISSING, symbol: str, unit: str):
+    """A :class:`CompositeConfig` field with its paper symbol and unit as metadata."""
+    metadata = {"composite": dict(symbol=symbol, unit=unit)}
+    if factory is not dataclasses.MISSING:
+        return dataclasses.field(default_factory=factory, metadata=metadata)
+    return dataclasses.field(default=default, metadata=metadata)
+
+
+@dataclasses.dataclass
+class CompositeConfig:
+    """Composite adaptation of the load's parameters (issue 26), NOT in the paper: the term
+    −Γ_o⁻¹ W_fᵀ K_p (W_f P̂_o − F_f) of the measured wrist wrenches added to (47)
+    (:mod:`coop_drake.law.composite_adaptation`, docs/identification.md "Composite
+    adaptation"). Absent or empty (``{}``): off, the paper's law.
+
+    Attributes:
+        prediction_gain: [κ_f, κ_η] ≥ 0, K_p = diag(κ_f 1₃, κ_η 1₃) on the force and
+            torque rows of the prediction error; empty: off (and then no other key may be given).
+        filter_bandwidth: λ > 0 of the filter H(s) = λ/(s + λ) of Φ and F_o (1/s); empty
+            (null): :data:`~coop_drake.law.composite_adaptation.DEFAULT_FILTER_BANDWIDTH`.
+            λh ≤ 0.5 with the plant step h.
+    """
+
+    prediction_gain: list[float] = _composite_key(
+        factory=list, symbol="K_p = diag(κ_f 1₃, κ_η 1₃) of (47c)", unit="m/(N·s), 1/(N·m·s)")
+    filter_bandwidth: float | None = _composite_key(
+        None, symbol=f"λ of H(s) = λ/(s + λ) (default {DEFAULT_FILTER_BANDWIDTH:g})", unit="1/s")
+
+    def settings(self, integration_step=None) -> CompositeAdaptation:
+        """The validated :class:`CompositeAdaptation`; ``integration_step`` (s) bounds λ.
+
+        Raises:
+            GainError: naming ``controller.composite.<key>`` and what is allowed.
+        """
+        return CompositeAdaptation.build(filter_bandwidth=self.filter_bandwidth, prediction_gain=self.prediction_gain,
+                                         name="controller.composite", integration_step=integration_step)
+
+
 @dataclasses.dataclass
 class ControllerConfig:
     """Gains of the adaptive law (44)–(47) and of the redundancy cost (88), and the controller kind.
@@ -197,6 +236,8 @@ class ControllerConfig:
         baseline: the baselines' own gains (:class:`~coop_drake.config.baseline_config.BaselineConfig`).
         robust_adaptation: modifications of (46)–(47) beyond the paper, off by default
             (:class:`RobustAdaptationConfig`).
+        composite: composite adaptation of P̂_o beyond the paper, off by default
+            (:class:`CompositeConfig`).
     """
 
     gamma: float = _key(2.0, gains_field="gamma", symbol="γ (34)", unit="1/s", yaml_form="one value > 0",
@@ -267,6 +308,12 @@ class ControllerConfig:
         unit="σ: 1/s per unit of Γ⁻¹; dead zone: as ρ; margin, zone: 1; step: s",
         yaml_form="{" + ", ".join(f.name for f in dataclasses.fields(RobustAdaptationConfig)) + "}; default: all off",
         gains_shape="AdaptationModifications")
+    composite: CompositeConfig = _key(
+        factory=CompositeConfig, gains_field="composite",
+        symbol="NOT in the paper: composite adaptation, (47) + −Γ_o⁻¹W_fᵀK_p(W_fP̂_o − F_f) (47c)",
+        unit="; ".join(f"{f.name}: {f.metadata['composite']['unit']}" for f in dataclasses.fields(CompositeConfig)),
+        yaml_form="{" + ", ".join(f.name for f in dataclasses.fields(CompositeConfig)) + "}; absent or empty: off",
+        gains_shape="CompositeAdaptation")
 
     def check_kind(self) -> str:
         """``kind``, checked; with a kind that uses them, also the baseline gains
@@ -445,6 +492,7 @@ def make_gains(
         "singularity_threshold": config.singularity_threshold,
         "singularity_damping": config.singularity_damping,
         "robust_adaptation": config.robust_adaptation.settings(integration_step),
+        "composite": config.composite.settings(integration_step),
     }
     return ControllerGains.build(
         dofs=dofs,

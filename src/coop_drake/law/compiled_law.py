@@ -39,6 +39,7 @@ import numpy as np
 from coop_drake.dynamics.compiled_chain import CompiledArmSet, all_finite, checked_vector
 from coop_drake.errors import SingularJacobianError
 from coop_drake.law.adaptation_modifications import adaptation_modifier
+from coop_drake.law.composite_adaptation import FILTER_STATE_SIZE, composite_term_kernel, filter_rate_kernel
 from coop_drake.law.law_kernels import LAW_KERNEL_SIGNATURES, GainOperand, _law_kernel, quaternion_norm_if_finite
 from coop_drake.law.layout import (
     ARM_1_LOAD_POSE,
@@ -125,6 +126,8 @@ class CompiledControlLaw:
         #: The bound robustness modifications of (46)–(47), or None (the paper's law).
         self.modifier = adaptation_modifier(
             gains, arm_set.parameter_layout, initial_estimates)
+        self._composite_weights = np.ascontiguousarray(gains.composite.weights)
+        self._composite_lam = float(gains.composite.filter_bandwidth)
 
     def measure(self, q: FloatArray, qdot: FloatArray, *, validate: bool = True) -> CompiledMeasurement:
         """The state-only half (see :func:`coop_drake.law.reference_law.measure_arms`).
@@ -154,9 +157,11 @@ class CompiledControlLaw:
         return CompiledMeasurement(buf, qdot, self.k, self.m, self._B)
 
     def evaluate(self, meas: CompiledMeasurement, t: float, desired: FloatArray, P_r: FloatArray, P_o: FloatArray,
-                 int_e_f: FloatArray, *, validate: bool = True) -> CompiledLawOutput:
-        """The time-dependent half (see :func:`coop_drake.law.reference_law.evaluate_control_law`);
-        ``validate`` as in :meth:`measure`."""
+                 int_e_f: FloatArray, *, validate: bool = True,
+                 filter_state: FloatArray | None = None) -> CompiledLawOutput:
+        """The time-dependent half (see :func:`coop_drake.law.reference_law.evaluate_control_law`
+        and, for ``filter_state`` and composite adaptation,
+        :meth:`coop_drake.law.reference_law.NumpyControlLaw.evaluate`); ``validate`` as in :meth:`measure`."""
         A = self.arms
         g = self.gains
         w, lam = g.weighting.weight_and_rate(t)
@@ -170,6 +175,14 @@ class CompiledControlLaw:
             A.nbody, A.parent, A.qidx, A.pofs, A.joint_params, A.qoff, A.dofs, A.gravity, meas.buffer, self.m,
             meas.qdot, float(w), float(lam), desired, P_r, P_o, int_e_f, self._gamma, self._K_r, self._adaptation_r,
             self._adaptation_o, self._K_o, self._K_f, self._F_Id_load, out)
+        if g.composite.enabled:  # beyond the paper (off by default): eq. (47c), into Ṗ̂_o in the buffer
+            if filter_state is None:
+                raise ValueError("composite adaptation is on: evaluate needs its filter_state")
+            if validate:
+                filter_state = checked_vector("filter_state", filter_state, FILTER_STATE_SIZE)
+            composite_term_kernel(meas.buffer, self.k, self.m, self._B, filter_state, P_o, self._composite_lam,
+                                  A.gravity, self._composite_weights, self._adaptation_o[0], self._adaptation_o[1],
+                                  out[self._law_slices["P_o_dot"]])
         if self.modifier is not None:  # beyond the paper (off by default): modifies Ṗ̂ in the buffer
             sl = self._law_slices
             self.modifier.apply_compiled(np.concatenate((P_r, P_o)), out[sl["parameter_rates"]], out[sl["s_r"]],
@@ -184,6 +197,17 @@ class CompiledControlLaw:
         if validate:
             F_e = checked_vector("F_e", F_e, 6 * self.k)
         return _internal_force_kernel(meas.buffer, self.k, self.m, self._B, F_e, self._F_Id_load)
+
+    def composite_filter_rate(self, meas: CompiledMeasurement, F_e: FloatArray, filter_state: FloatArray, *,
+                              validate: bool = True) -> FloatArray:
+        """d/dt of composite adaptation's filter state, λ([Φ; 1; G F_e] − state)
+        (:func:`coop_drake.law.composite_adaptation.filter_rate_kernel`); ``validate`` as in :meth:`measure`."""
+        if validate:
+            F_e = checked_vector("F_e", F_e, 6 * self.k)
+            filter_state = checked_vector("filter_state", filter_state, FILTER_STATE_SIZE)
+        out = np.empty(FILTER_STATE_SIZE)
+        filter_rate_kernel(meas.buffer, self.k, self.m, self._B, F_e, filter_state, self._composite_lam, out)
+        return out
 
 
 class CompiledMeasurement:

@@ -15,6 +15,7 @@ import numpy as np
 from coop_drake.errors import GainError
 from coop_drake.geometry.grasp import grasp_matrix
 from coop_drake.law.adaptation_modifications import AdaptationModifications
+from coop_drake.law.composite_adaptation import CompositeAdaptation
 from coop_drake.law.weighting import WeightingSchedule
 from coop_drake.numerics.array_types import ArrayLike, FloatArray
 
@@ -104,6 +105,9 @@ class ControllerGains:
         modifications: robustness modifications of (46)–(47) that the paper does not
             have (σ-modification, dead zone on ρ, projection;
             :mod:`coop_drake.law.adaptation_modifications`); the default is all off.
+        composite: composite adaptation of the load's parameters, a prediction-error term
+            of the measured wrist wrenches added to (47) that the paper does not have
+            (:mod:`coop_drake.law.composite_adaptation`); the default is off.
     """
 
     gamma: float
@@ -121,6 +125,7 @@ class ControllerGains:
     singularity_damping: float = 0.0
     modifications: AdaptationModifications = dataclasses.field(default=AdaptationModifications(),
                                                                metadata=_called("robust_adaptation"))
+    composite: CompositeAdaptation = dataclasses.field(default=CompositeAdaptation(), metadata=_called("composite"))
 
 
     @staticmethod
@@ -145,6 +150,7 @@ class ControllerGains:
         internal_force_tol: float = 1e-9,
         names: dict[str, str] | None = None,
         modifications: AdaptationModifications | None = None,
+        composite: CompositeAdaptation | None = None,
     ) -> ControllerGains:
         """Checks every gain and returns the validated set.
 
@@ -156,6 +162,7 @@ class ControllerGains:
                 load centre of mass), used to check G F_I,d = 0.
             internal_force_tol: tolerance of ‖G F_I,d‖ relative to ‖F_I,d‖.
             modifications: validated :class:`AdaptationModifications` (None: all off).
+            composite: validated :class:`CompositeAdaptation` (None: off).
             names: field name -> how error messages call it (default
                 :data:`DEFAULT_FIELD_NAMES`; fields not given keep their default).
             Other arguments: see the class attributes; matrices may be given as a
@@ -228,11 +235,14 @@ class ControllerGains:
                                       or np.any(adaptation_o - np.diag(np.diag(adaptation_o)))):
             raise GainError(f"{name['modifications']} needs diagonal adaptation gains "
                             f"({name['adaptation_r']}, {name['adaptation_o']})")
+        composite = CompositeAdaptation() if composite is None else composite
+        if not isinstance(composite, CompositeAdaptation):
+            raise GainError(f"{name['composite']} must be a CompositeAdaptation")
         return ControllerGains(
             gamma=gamma, mu=mu, K_r=K_r, K_o=K_o, adaptation_r=adaptation_r,
             adaptation_o=adaptation_o, K_f=K_f, internal_force_load=F_Id, q_c=q_c, M_h=M_h_checked,
             weighting=weighting, singularity_threshold=float(singularity_threshold),
-            singularity_damping=float(singularity_damping), modifications=modifications,
+            singularity_damping=float(singularity_damping), modifications=modifications, composite=composite,
         )
 
 

@@ -45,6 +45,7 @@ __all__ = [
     "LAW_OUTPUT",
     "PARAMETER_RATE_FIELDS",
     "ESTIMATOR_STATE",
+    "COMPOSITE_FILTER_STATE",
     "LAYOUT_FINGERPRINTS",
     "check_cached_layouts",
     "LOAD_PARAMETER_COUNT",
@@ -118,6 +119,16 @@ ESTIMATOR_STATE = BufferLayout("estimator_state", (
     ("int_e_f", ("6*k",), "∫e_f, the integral of the internal force error (eq. 45)"),
 ), dimensions=("s_r", "k"))
 """The controller's continuous state; its derivative is [(46); (47); e_f]."""
+
+COMPOSITE_FILTER_STATE = BufferLayout("composite_filter_state", (
+    ("Phi_f", (6, LOAD_PARAMETER_COUNT), "H Φ, the load's momentum regressor Φ(R, ω, v) (h = Φ P_o) through "
+                                         "H(s) = λ/(s + λ), from Φ(0) = 0 (the load at rest)"),
+    ("unit_f", (1,), "H·1, the filtered constant (the gravity column of W_f)"),
+    ("F_f", (6,), "H F_o, the filtered measured load wrench F_o = G F_e (eqs. 9, 13), from 0"),
+))
+"""The filter states of composite adaptation (:mod:`coop_drake.law.composite_adaptation`),
+appended to the controller's continuous state when ``controller.composite`` is on; their
+derivative is λ([Φ; 1; G F_e] − state)."""
 
 if len(PARAMETER_RATE_FIELDS) != 2 or any(len(LAW_OUTPUT.shape_of(n)) != 1 for n in LAW_OUTPUT.names):
     raise ImportError("LAW_OUTPUT must hold vectors only, with P_r_dot and P_o_dot adjacent "

@@ -45,6 +45,7 @@ from coop_drake.dynamics.redundancy import jacobian_condition, null_space_term_a
 from coop_drake.geometry.grasp import grasp_matrix, grasp_pinv
 from coop_drake.geometry.rotation import cross, orientation_error_rate, quaternion_to_rotation_matrix, rotation_log
 from coop_drake.law.adaptation_modifications import AdaptationModifier, adaptation_modifier
+from coop_drake.law.composite_adaptation import composite_term_numpy, filter_rate_numpy
 from coop_drake.law.layout import (
     ARM_1_LOAD_POSE,
     ARM_MEASUREMENT_FIELDS,
@@ -398,10 +399,24 @@ class NumpyControlLaw:
         return measure_arms(self.arm_set, self.layout, q, qdot, self.p_tool_load, self.R_tool_load, self.gains)
 
     def evaluate(self, meas: ArmMeasurement, t: float, desired: FloatArray, P_r: FloatArray, P_o: FloatArray,
-                 int_e_f: FloatArray, *, validate: bool = True) -> ControlLawOutput:
+                 int_e_f: FloatArray, *, validate: bool = True,
+                 filter_state: FloatArray | None = None) -> ControlLawOutput:
         """The time-dependent half at time t (see :func:`evaluate_control_law`), with the
-        robustness modifications of ``gains.modifications`` applied to Ṗ̂ when they are on."""
+        composite term (47c) of ``gains.composite`` added to Ṗ̂_o when it is on (its filter
+        state ``filter_state``, layout :data:`coop_drake.law.layout.COMPOSITE_FILTER_STATE`),
+        then the robustness modifications of ``gains.modifications`` applied to Ṗ̂ when they are on.
+
+        Raises:
+            ValueError: composite adaptation on and no ``filter_state``.
+        """
         out = evaluate_control_law(meas, self.layout, t, desired, P_r, P_o, int_e_f, self.gains)
+        composite = self.gains.composite
+        if composite.enabled:  # beyond the paper (off by default): eq. (47c)
+            if filter_state is None:
+                raise ValueError("composite adaptation is on: evaluate needs its filter_state")
+            out.P_o_dot = out.P_o_dot + composite_term_numpy(composite, self.gains.adaptation_o, meas.R_load,
+                                                             meas.xdot, filter_state, P_o,
+                                                             self.arm_set.gravity)
         if self.modifier is not None:
             rates = self.modifier.apply_numpy(np.concatenate((P_r, P_o)), out.parameter_rates, out.s_r, out.s_o, out.w)
             out.P_r_dot, out.P_o_dot = rates[:out.P_r_dot.size], rates[out.P_r_dot.size:]
@@ -411,3 +426,10 @@ class NumpyControlLaw:
                              validate: bool = True) -> tuple[FloatArray, FloatArray]:
         """(F_I, e_f) of the measured wrenches F_e (see :func:`internal_force_error`)."""
         return internal_force_error(meas, F_e, self.gains)
+
+    def composite_filter_rate(self, meas: ArmMeasurement, F_e: FloatArray, filter_state: FloatArray, *,
+                              validate: bool = True) -> FloatArray:
+        """d/dt of composite adaptation's filter state: λ([Φ; 1; G F_e] − state)
+        (:func:`coop_drake.law.composite_adaptation.filter_rate_numpy`)."""
+        return filter_rate_numpy(self.gains.composite.filter_bandwidth, meas.R_load, meas.xdot, meas.G, F_e,
+                                 filter_state)

@@ -19,7 +19,7 @@ from coop_drake.errors import GainError, InputError, ParameterEstimateError, Sin
 from coop_drake.law.compiled_law import CompiledControlLaw, quaternion_norm_if_finite
 from coop_drake.law.controller_kinds import AdaptiveLaw, ControllerLaw, LawSetup
 from coop_drake.law.gains import ControllerGains
-from coop_drake.law.layout import ESTIMATOR_STATE, LOAD_PARAMETER_COUNT, LOAD_PARAMETER_NAMES
+from coop_drake.law.layout import COMPOSITE_FILTER_STATE, ESTIMATOR_STATE, LOAD_PARAMETER_COUNT, LOAD_PARAMETER_NAMES
 from coop_drake.law.reference_law import ArmLayout
 from coop_drake.law.signals import SignalDimensions, controller_signals, port_list_lines
 from coop_drake.plant.arm_model import arm_chain_of
@@ -205,16 +205,23 @@ class AdaptiveCooperativeController(LeafSystem):
         #: The controller kind this system runs (:mod:`coop_drake.law.controller_kinds`).
         self.controller_law = AdaptiveLaw() if law is None else law
         own_state = np.asarray(self.controller_law.initial_own_state(), float).reshape(-1)
+        own_end = self._slice_int.stop + own_state.size
+        # Composite adaptation's filter states (beyond the paper, off by default), after the own state.
+        filter_size = COMPOSITE_FILTER_STATE.size() if gains.composite.enabled else 0
+        if filter_size and not isinstance(self.controller_law, AdaptiveLaw):
+            raise GainError(f"composite adaptation modifies the update law (47): it needs the adaptive kind, not "
+                            f"{self.controller_law.kind!r}")
+        self._slice_filter = slice(own_end, own_end + filter_size)
         self.controller_law.bind(LawSetup(
             arm_set=self.arm_set, gains=gains, grasp_offsets_load=self.grasp_offsets_load,
             R_tool_load=self._R_tool_load, initial_robot_parameters=P_r0, initial_load_parameters=P_o0,
             P_r=self._slice_P_r, P_o=self._slice_P_o, int_e_f=self._slice_int,
-            own_state=slice(self._slice_int.stop, self._slice_int.stop + own_state.size)))
+            own_state=slice(self._slice_int.stop, own_end), composite_filter=self._slice_filter))
 
         self._arm_state_port = self.DeclareVectorInputPort("arm_state", 2 * n)
         self._desired_load_state_port = self.DeclareVectorInputPort("desired_load_state", DESIRED_LOAD_STATE_SIZE)
         self._measured_wrenches_port = self.DeclareVectorInputPort("measured_wrenches", 6 * k)
-        x0 = np.concatenate((P_r0, P_o0, np.zeros(6 * k), own_state))
+        x0 = np.concatenate((P_r0, P_o0, np.zeros(6 * k), own_state, np.zeros(filter_size)))
         self.DeclareContinuousState(BasicVector(x0))
         state_ticket = self.xc_ticket()
 
@@ -301,8 +308,12 @@ class AdaptiveCooperativeController(LeafSystem):
         return self.arm_set.parameter_layout.labels(arm_names)
 
     def state_slices(self) -> dict:
-        """Slices of [P̂_r; P̂_o; ∫e_f] in the controller's continuous state."""
-        return {"P_r": self._slice_P_r, "P_o": self._slice_P_o, "int_e_f": self._slice_int}
+        """Slices of [P̂_r; P̂_o; ∫e_f] in the controller's continuous state (and of composite
+        adaptation's filter state, ``composite_filter``, when it is on)."""
+        out = {"P_r": self._slice_P_r, "P_o": self._slice_P_o, "int_e_f": self._slice_int}
+        if self._slice_filter.stop > self._slice_filter.start:
+            out["composite_filter"] = self._slice_filter
+        return out
 
     # --- calculations -----------------------------------------------------------------
     def _input_entry_names(self, port: str) -> list[str]:
@@ -407,7 +418,14 @@ class AdaptiveCooperativeController(LeafSystem):
     def state_derivative(self, context) -> np.ndarray:
         """d/dt [P̂_r; P̂_o; ∫e_f; own state] at ``context`` (the adaptive law: [(46); (47); e_f])."""
         e_f = self._internal_force(context)[1]  # once per step: no cache entry in between
-        return self.controller_law.state_rate(self._law(context), e_f)
+        rate = self.controller_law.state_rate(self._law(context), e_f)
+        if self._slice_filter.stop == self._slice_filter.start:
+            return rate
+        # composite adaptation's filters, λ([Φ; 1; G F_e] − state) (the port was checked by _internal_force)
+        F_e = self._measured_wrenches_port.Eval(context)
+        xc = context.get_continuous_state_vector().CopyToVector()
+        return np.concatenate((rate, self.law.composite_filter_rate(self._meas(context), F_e, xc[self._slice_filter],
+                                                                    validate=False)))
 
     def _calc_logged_signals(self, context, output) -> None:
         """``logged_signals``: each source evaluated once, each output's value copied to its rows."""

@@ -105,7 +105,11 @@ class LawEngine(Protocol[Meas]):
     def measure(self, q: FloatArray, qdot: FloatArray, *, validate: bool = ...) -> Meas: ...
 
     def evaluate(self, meas: Meas, t: float, desired: FloatArray, P_r: FloatArray, P_o: FloatArray,
-                 int_e_f: FloatArray, *, validate: bool = ...) -> LawOutput: ...
+                 int_e_f: FloatArray, *, validate: bool = ...,
+                 filter_state: FloatArray | None = ...) -> LawOutput: ...
+
+    def composite_filter_rate(self, meas: Meas, F_e: FloatArray, filter_state: FloatArray, *,
+                              validate: bool = ...) -> FloatArray: ...
 
 
 @dataclasses.dataclass(frozen=True)
@@ -121,6 +125,9 @@ class LawSetup:
         initial_load_parameters: (7,) P̂_o(0).
         P_r, P_o, int_e_f: slices of P̂_r, P̂_o and ∫e_f in the continuous state.
         own_state: slice of the kind's own state (after ∫e_f; empty for none).
+        composite_filter: slice of composite adaptation's filter state (after the own
+            state; empty when ``gains.composite`` is off,
+            :data:`coop_drake.law.layout.COMPOSITE_FILTER_STATE`).
     """
 
     arm_set: ArmSet
@@ -133,6 +140,7 @@ class LawSetup:
     P_o: slice
     int_e_f: slice
     own_state: slice
+    composite_filter: slice = dataclasses.field(default_factory=lambda: slice(0, 0))
 
 
 class ControllerLaw:
