@@ -152,6 +152,7 @@ def test_make_gains_puts_each_yaml_key_into_the_field_the_table_names():
         "internal_force": [[5.0, 0, 0, 0, 0, 0], [-5.0, 0, 0, 0, 0, 0]], "redundancy_weight": [2.0],
         "redundancy_center": [0.1], "singularity_threshold": 0.01, "singularity_damping": 0.1,
         "weighting": WeightingConfig(lam=0.5), "robust_adaptation": controller_config.RobustAdaptationConfig(sigma=1.0),
+        "composite": controller_config.CompositeConfig(prediction_gain=[0.1, 1.0]),
     }
     assert set(other) == set(controller_config.GAINS_FIELD)
     reference = make_gains(ControllerConfig(), **base)
@@ -176,6 +177,10 @@ def test_make_gains_puts_each_yaml_key_into_the_field_the_table_names():
         ("gamma", -1.0, r"controller\.gamma must be > 0"),
         ("mu", 1.0, r"controller\.mu must be <= 0"),
         ("singularity_damping", -1.0, r"controller\.singularity_damping must be >= 0"),
+        ("composite", controller_config.CompositeConfig(prediction_gain=[1.0]),
+         r"controller\.composite\.prediction_gain must be 2 finite values >= 0"),
+        ("composite", controller_config.CompositeConfig(prediction_gain=[1.0, 1.0], filter_bandwidth=-2.0),
+         r"controller\.composite\.filter_bandwidth must be a finite number > 0"),
     ],
 )
 def test_make_gains_errors_name_the_yaml_key(key, value, match):
@@ -220,8 +225,8 @@ def test_derived_damping_of_the_wrong_size_is_named():
 
 def test_the_gain_table_is_read_from_the_controller_config_fields():
     """GAIN_NAMES is the metadata of the ControllerConfig fields (nothing written twice); the
-    ``kind`` row lists the registered kinds, the ``baseline`` and ``robust_adaptation`` rows their
-    sections' fields."""
+    ``kind`` row lists the registered kinds, the ``baseline``, ``robust_adaptation`` and
+    ``composite`` rows their sections' fields."""
     from coop_drake.law.controller_kinds import CONTROLLER_KINDS
 
     for field, row in zip(dataclasses.fields(ControllerConfig), controller_config.GAIN_NAMES):
@@ -229,7 +234,8 @@ def test_the_gain_table_is_read_from_the_controller_config_fields():
     rows = {row.yaml_key: row for row in controller_config.GAIN_NAMES}
     assert all(kind in rows["kind"].yaml_form for kind in CONTROLLER_KINDS)
     for key, section in (("baseline", controller_config.BaselineConfig),
-                         ("robust_adaptation", controller_config.RobustAdaptationConfig)):
+                         ("robust_adaptation", controller_config.RobustAdaptationConfig),
+                         ("composite", controller_config.CompositeConfig)):
         assert rows[key].yaml_form.startswith("{" + ", ".join(f.name for f in dataclasses.fields(section)) + "}")
 
 
