@@ -228,3 +228,41 @@ def test_lyapunov_function_does_not_increase_with_composite_adaptation(tmp_path)
     assert V["composite"][-1] < V["composite"][0]
     assert V["composite"][-1] < V["paper"][-1]
     assert V["composite"][0] == V["paper"][0]
+
+
+def test_both_backends_agree_with_composite_adaptation_and_every_modification_on(tmp_path):
+    """(47c) is added before the robustness modifications (so projection keeps the composite
+    estimate physical): with σ, the dead zone and projection on too, the compiled law and the
+    reference agree (to the tolerance of the modifications' own comparison,
+    tests/test_adaptation_modifications.py)."""
+    from test_adaptation_modifications import _random_load
+
+    from coop_drake.geometry.rotation import rotation_exp
+    from coop_drake.law.adaptation_modifications import AdaptationModifications
+    from coop_drake.law.compiled_law import CompiledControlLaw
+    from coop_drake.law.reference_law import ArmLayout, NumpyControlLaw
+
+    rng = np.random.default_rng(12)
+    arm_set = _arm_set(["iiwa14_terms", "gantry7_terms"], tmp_path)
+    modifications = AdaptationModifications.build(sigma=0.4, dead_zone=0.05, dead_zone_width=0.05, projection=True,
+                                                  projection_step=1e-3)
+    gains = dataclasses.replace(_gains(arm_set, rng, dense=False), modifications=modifications,
+                                composite=CompositeAdaptation.build(prediction_gain=[0.3, 2.0]))
+    P_r0, P_o0 = arm_set.true_parameters(), _random_load(rng)
+    p_tool_load = rng.normal(0, 0.15, (2, 3))
+    R_tool_load = np.array([rotation_exp(rng.normal(0, 1.0, 3)) for _ in range(2)])
+    args = (arm_set, ArmLayout(arm_set.n_dofs, gains.q_c, gains.M_h), p_tool_load, R_tool_load)
+    laws = [engine(*args, g, initial_estimates=(P_r0, P_o0)) for engine, g in (
+        (CompiledControlLaw, gains), (NumpyControlLaw, gains),
+        (CompiledControlLaw, dataclasses.replace(gains, composite=CompositeAdaptation())))]
+    changed = 0
+    for _ in range(20):
+        q, qdot, desired, _, _, int_e_f = _inputs(arm_set, rng)
+        P_r = P_r0 * rng.uniform(0.2, 1.5) * (1.0 + rng.normal(0, 0.01, P_r0.size))  # as that test: λ_min simple
+        P_o = P_o0 * rng.uniform(0.2, 1.5) * (1.0 + rng.normal(0, 0.01, 7))
+        Z = rng.normal(0, 1.0, FILTER_STATE_SIZE)
+        a, b, c = (np.asarray(law.evaluate(law.measure(q, qdot), 1.3, desired, P_r, P_o, int_e_f,
+                                           filter_state=Z).parameter_rates) for law in laws)
+        np.testing.assert_allclose(a, b, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(b).max()))
+        changed += not np.allclose(a, c)
+    assert changed > 0
