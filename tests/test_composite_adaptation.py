@@ -199,6 +199,10 @@ def test_off_is_the_papers_law_bit_for_bit(tmp_path):
             np.testing.assert_array_equal(other[name].values, logs[0][name].values, err_msg=name)
     on = _run(_scenario_with(tmp_path, "{prediction_gain: [0.05, 5.0]}"), 0.5)[1]
     assert not np.array_equal(on["parameter_estimates"].values, logs[0]["parameter_estimates"].values)
+    from coop_drake.law.composite_adaptation import COMPOSITE_KERNEL_SIGNATURES
+
+    for name, (dispatcher, signature) in COMPOSITE_KERNEL_SIGNATURES.items():
+        assert dispatcher.signatures == [tuple(signature)], name  # compiled at import, none lazily in the loop
 
 
 def test_composite_needs_the_adaptive_kind(tmp_path):

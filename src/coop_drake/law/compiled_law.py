@@ -39,7 +39,12 @@ import numpy as np
 from coop_drake.dynamics.compiled_chain import CompiledArmSet, all_finite, checked_vector
 from coop_drake.errors import SingularJacobianError
 from coop_drake.law.adaptation_modifications import adaptation_modifier
-from coop_drake.law.composite_adaptation import FILTER_STATE_SIZE, composite_term_kernel, filter_rate_kernel
+from coop_drake.law.composite_adaptation import (
+    COMPOSITE_KERNEL_SIGNATURES,
+    FILTER_STATE_SIZE,
+    composite_term_kernel,
+    filter_rate_kernel,
+)
 from coop_drake.law.law_kernels import LAW_KERNEL_SIGNATURES, GainOperand, _law_kernel, quaternion_norm_if_finite
 from coop_drake.law.layout import (
     ARM_1_LOAD_POSE,
@@ -311,5 +316,5 @@ def _gain_operand(M: ArrayLike) -> GainOperand:
 # --------------------------------------------------------------------------------------
 
 #: Kernel name → (dispatcher, signature).
-KERNEL_SIGNATURES = {**MEASUREMENT_KERNEL_SIGNATURES, **LAW_KERNEL_SIGNATURES}
+KERNEL_SIGNATURES = {**MEASUREMENT_KERNEL_SIGNATURES, **LAW_KERNEL_SIGNATURES, **COMPOSITE_KERNEL_SIGNATURES}
 compile_kernels(__name__, KERNEL_SIGNATURES, background=("_law_kernel",))

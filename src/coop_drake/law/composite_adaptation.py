@@ -51,10 +51,11 @@ from coop_drake.law.layout import (
     check_cached_layouts,
 )
 from coop_drake.numerics.array_types import ArrayLike, FloatArray
-from coop_drake.numerics.kernel_types import KernelDecorator
+from coop_drake.numerics.kernel_types import F1, F2, KernelDecorator, f8, i8
 
 __all__ = ["DEFAULT_FILTER_BANDWIDTH", "FILTER_STATE_SIZE", "CompositeAdaptation", "prediction_regressor_numpy",
-           "composite_term_numpy", "filter_rate_numpy", "composite_term_kernel", "filter_rate_kernel"]
+           "composite_term_numpy", "filter_rate_numpy", "composite_term_kernel", "filter_rate_kernel",
+           "COMPOSITE_KERNEL_SIGNATURES"]
 
 _jit: KernelDecorator = numba.njit(cache=True, nogil=True, error_model="numpy")
 
@@ -247,3 +248,12 @@ def filter_rate_kernel(meas: FloatArray, k: int, m: int, B: int, F_e: FloatArray
         for c in range(G.shape[1]):
             x += G[a, c] * F_e[c]
         out[j + a] = lam * (x - state[j + a])
+
+
+#: Kernel name → (dispatcher, numba signature): the argument types CompiledControlLaw passes
+#: (compiled with the law's kernels at import, :data:`coop_drake.law.compiled_law.KERNEL_SIGNATURES`,
+#: so that a control loop's first cycle does not compile them).
+COMPOSITE_KERNEL_SIGNATURES = {
+    "composite_term_kernel": (composite_term_kernel, (F1, i8, i8, i8, F1, F1, f8, F1, F1, F1, F2, F1)),
+    "filter_rate_kernel": (filter_rate_kernel, (F1, i8, i8, i8, F1, F1, f8, F1)),
+}
