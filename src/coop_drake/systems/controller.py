@@ -43,8 +43,12 @@ class AdaptiveCooperativeController(LeafSystem):
 
     Implements eqs. (29)–(47) of Zribi, Ahmad & Luo (1996): torque (44) with the
     force term (45), and the parameter update laws (46)–(47) as continuous state.
-    Given another ``law`` (a controller kind of :mod:`coop_drake.law.controller_kinds`:
-    the baselines), the same system runs that law instead, with the same ports.
+    With ``gains.composite`` on (beyond the paper, off by default), (47) gains the
+    prediction-error term of composite adaptation and the continuous state its filter
+    states, after the kind's own state (:mod:`coop_drake.law.composite_adaptation`,
+    ``state_slices()["composite_filter"]``). Given another ``law`` (a controller kind of
+    :mod:`coop_drake.law.controller_kinds`: the baselines), the same system runs that law
+    instead, with the same ports.
 
     .. pydrake_system::
 
@@ -131,7 +135,8 @@ class AdaptiveCooperativeController(LeafSystem):
     Raises:
         ParameterEstimateError: P̂_r(0) or P̂_o(0) of the wrong size, non-finite, or
             not physically valid (the message names the arm and body, or the load).
-        GainError: gains built for other arms.
+        GainError: gains built for other arms, or composite adaptation with another kind
+            than the adaptive law.
     """
 
     def __init__(
