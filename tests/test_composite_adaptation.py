@@ -214,6 +214,15 @@ def test_composite_needs_the_adaptive_kind(tmp_path):
         build_simulation(sc)
 
 
+def test_the_filter_must_be_slow_enough_for_the_plant_step(tmp_path):
+    from coop_drake.app.simulation import build_simulation
+
+    sc = _scenario_with(tmp_path, "{prediction_gain: [0.05, 5.0], filter_bandwidth: 600.0}")
+    with pytest.raises(GainError, match=r"controller\.composite\.filter_bandwidth 600 1/s is too fast for the "
+                                        r"integration step 0\.001 s"):
+        build_simulation(sc)
+
+
 def test_lyapunov_function_does_not_increase_with_composite_adaptation(tmp_path):
     """V of eq. (54) along a measured closed-loop run with composite adaptation on: V̇ =
     −ρ_rᵀK_rρ_r − ρ_oᵀK_oρ_o − e_pᵀK_pe_p ≤ 0 (docs/identification.md, "Composite adaptation"),
