@@ -152,7 +152,12 @@ def test_bad_settings_are_named(settings, message):
 
 
 def test_settings_off_and_on():
+    from coop_drake.config.controller_config import GAIN_NAMES, CompositeConfig
+
     assert not CompositeAdaptation.build().enabled
+    assert CompositeConfig().settings() == CompositeAdaptation()  # the section's defaults: off
+    row = next(r for r in GAIN_NAMES if r.yaml_key == "composite")  # its keys' symbols and units, from the fields
+    assert "prediction_gain: K_p" in row.symbol and "filter_bandwidth: 1/s" in row.unit
     s = CompositeAdaptation.build(prediction_gain=[0.1, 2.0], integration_step=1e-3)
     assert s.enabled and s.filter_bandwidth == 20.0
     np.testing.assert_array_equal(s.weights, [0.1] * 3 + [2.0] * 3)

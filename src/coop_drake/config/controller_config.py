@@ -310,7 +310,9 @@ class ControllerConfig:
         gains_shape="AdaptationModifications")
     composite: CompositeConfig = _key(
         factory=CompositeConfig, gains_field="composite",
-        symbol="NOT in the paper: composite adaptation, (47) + −Γ_o⁻¹W_fᵀK_p(W_fP̂_o − F_f) (47c)",
+        symbol="NOT in the paper: composite adaptation, (47) + −Γ_o⁻¹W_fᵀK_p(W_fP̂_o − F_f) (47c); "
+               + "; ".join(f"{f.name}: {f.metadata['composite']['symbol']}"
+                           for f in dataclasses.fields(CompositeConfig)),
         unit="; ".join(f"{f.name}: {f.metadata['composite']['unit']}" for f in dataclasses.fields(CompositeConfig)),
         yaml_form="{" + ", ".join(f.name for f in dataclasses.fields(CompositeConfig)) + "}; absent or empty: off",
         gains_shape="CompositeAdaptation")
