@@ -491,7 +491,7 @@ def _run(loop: ControlLoop, duration, folder: OutputFolder | None, out, err, pro
                     t = (stamp - t0_stamp) * 1e-6
                     if t_prev is not None and t - t_prev > cfg.status_timeout:  # no Euler step over a jump
                         raise RunError(
-                            f"status timestamps jumped by {t - t_prev:.6g} s between two complete sets (t = "
+                            f"status timestamps jumped by {t - t_prev:.4f} s between two complete sets (t = "
                             f"{t_prev:.4f} s -> {t:.4f} s), more than the status timeout {cfg.status_timeout:g} s: "
                             "the hardware's clock jumped, or every set in between was lost")
                     t_checked = time.perf_counter()
