@@ -18,6 +18,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from coop_drake.config.model_files import _URL_SCHEME, PACKAGE_URL_SCHEME, BadModelReference, _resolve_package_url
+from coop_drake.config.yaml_loading import not_utf8
 from coop_drake.errors import MissingPackageError, ScenarioError
 
 __all__ = ["XML_MODEL_SUFFIXES", "MAX_MODEL_FILE_BYTES", "check_model_text", "check_model_urls"]
@@ -31,15 +32,6 @@ MAX_MODEL_FILE_BYTES = 64 * 2**20
 MODEL_URL_SCHEME = "model://"
 #: The attributes of URDF and MJCF elements that hold a file's URL.
 _URL_ATTRIBUTES = ("filename", "file")
-
-
-def _first_bad_byte(data: bytes) -> tuple[int, int]:
-    """(offset, byte) of the first byte that is not UTF-8."""
-    try:
-        data.decode("utf-8")
-    except UnicodeDecodeError as e:
-        return e.start, data[e.start]
-    return -1, 0  # pragma: no cover - only called on a failed decode
 
 
 def check_model_text(path: str, where: str) -> ET.Element | None:
@@ -65,9 +57,8 @@ def check_model_text(path: str, where: str) -> ET.Element | None:
         raise ScenarioError(f"{where}: model file {path!r} is empty")
     try:
         data.decode("utf-8")
-    except UnicodeDecodeError:
-        offset, byte = _first_bad_byte(data)
-        raise ScenarioError(f"{where}: model file {path!r} is not UTF-8 text (byte 0x{byte:02x} at offset {offset}); "
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{where}: model file {path!r} is {not_utf8(e)}; "
                             "Drake reads model files as UTF-8") from None
     try:
         return ET.fromstring(data)

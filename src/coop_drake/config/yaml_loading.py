@@ -201,6 +201,11 @@ def check_yaml_limits(text: str, source: str) -> None:
         raise invalid_yaml(source, e) from None
 
 
+def not_utf8(err: UnicodeDecodeError) -> str:
+    """A failed UTF-8 decode in words, with the byte and its offset: ``not UTF-8 text (byte 0x9f at offset 3)``."""
+    return f"not UTF-8 text (byte 0x{err.object[err.start]:02x} at offset {err.start})"
+
+
 def read_yaml_text(path, what: str = "file") -> str:
     """The UTF-8 text of a YAML file, refused by name when it is too large or not UTF-8.
 
@@ -224,8 +229,7 @@ def read_yaml_text(path, what: str = "file") -> str:
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as e:
-        raise ScenarioError(f"{path}: not UTF-8 text (byte 0x{data[e.start]:02x} at offset {e.start}): a {what} "
-                            "is YAML written in UTF-8") from None
+        raise ScenarioError(f"{path}: {not_utf8(e)}: a {what} is YAML written in UTF-8") from None
 
 
 def load_yaml_unique_keys(text: str, source: str):

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from coop_drake.config.yaml_loading import not_utf8
 from coop_drake.errors import LogError
 
 __all__ = ["NPZ_FORMAT", "LogError", "check_format", "check_npz_members", "check_signal_arrays", "check_times",
@@ -96,8 +97,7 @@ def read_json(path: Path, what: str) -> dict:
     except OSError as err:
         raise LogError(f"{path}: cannot be read: {describe_read_error(err)}") from None
     except UnicodeDecodeError as err:
-        raise LogError(f"{path}: not UTF-8 text (byte {err.object[err.start]:#04x} at offset {err.start}): "
-                       f"the {what} is damaged") from None
+        raise LogError(f"{path}: {not_utf8(err)}: the {what} is damaged") from None
     if not text.strip():
         raise LogError(f"{path}: the file is empty: the {what} is damaged")
     try:
